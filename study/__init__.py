@@ -1,0 +1,1 @@
+"""augstudy's experiment system: grids, launcher, results database, analysis and reports."""

@@ -1,0 +1,48 @@
+"""The ``study`` command line. Each command lives in :mod:`study.commands`; this file only wires them."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from agent.errors import AugstudyError
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 110})
+@click.version_option(package_name="augstudy")
+def cli() -> None:
+    """Run, store and analyse data-augmentation studies for visual RL (DrQ-v2 on the DeepMind Control Suite)."""
+
+
+@cli.group()
+def bench() -> None:
+    """Benchmarks that print figures (ratios measured in one run); they never assert timings."""
+
+
+def _register() -> None:
+    # Imported here so that `study --help` stays cheap and each module stays independent.
+    from study.commands import augment as augment_cmds
+
+    for module in (augment_cmds,):
+        for command in getattr(module, "COMMANDS", ()):
+            cli.add_command(command)
+        for command in getattr(module, "BENCH_COMMANDS", ()):
+            bench.add_command(command)
+
+
+def main() -> None:
+    _register()
+    try:
+        cli.main(standalone_mode=False)
+    except click.exceptions.Abort:
+        click.echo("aborted", err=True)
+        sys.exit(130)
+    except click.ClickException as e:
+        e.show()
+        sys.exit(e.exit_code)
+    except click.exceptions.Exit as e:
+        sys.exit(e.exit_code)
+    except AugstudyError as e:
+        click.echo(f"error: {e}", err=True)
+        sys.exit(2)
