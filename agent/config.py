@@ -1,0 +1,119 @@
+"""Typed configuration of one run. Defaults equal the paper's appendix table "A default set of
+hyper-parameters used in DMC evaluation" (table:DMC), which are DrQ-v2's.
+
+Units: ``*_frames`` are environment frames, ``*_steps`` are agent steps; frames = steps x action_repeat.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from typing import Any
+
+from agent.errors import ConfigError
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """How a DMC task becomes a pixel MDP."""
+
+    image_size: int = 84
+    """Height and width of each rendered frame, in pixels."""
+    frame_stack: int = 3
+    """Consecutive frames stacked along channels to form one observation."""
+    action_repeat: int = 2
+    """Environment frames per agent step (the action is repeated, rewards summed)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentConfig:
+    """DrQ-v2's hyper-parameters (paper table:DMC)."""
+
+    replay_capacity: int = 1_000_000
+    """Replay buffer capacity, in transitions (agent steps)."""
+    seed_frames: int = 4000
+    """Frames of uniform-random actions before the first update."""
+    num_expl_steps: int = 2000
+    """Agent steps whose actions are uniform in [-1, 1] (DrQ-v2's exploration steps)."""
+    nstep: int = 3
+    """n of the n-step returns."""
+    batch_size: int = 256
+    """Mini-batch size of each update."""
+    discount: float = 0.99
+    """Discount gamma per agent step."""
+    lr: float = 1e-4
+    """Adam learning rate for encoder, actor and critic."""
+    update_every_steps: int = 2
+    """Agent update frequency: one update every this many agent steps."""
+    critic_target_tau: float = 0.01
+    """Soft-update rate of the critic's target network."""
+    feature_dim: int = 50
+    """Width of the actor's and critic's trunk (LayerNorm + Tanh) output."""
+    hidden_dim: int = 1024
+    """Width of the hidden layers of the actor and critic MLPs."""
+    stddev_clip: float = 0.3
+    """Clip of the exploration noise when sampling target and actor-update actions."""
+    stddev_schedule: str = "linear(1.0,0.1,500000)"
+    """Exploration stddev schedule over agent steps: a constant, or linear(init,final,duration_steps)."""
+
+    def __post_init__(self):
+        stddev_at(self.stddev_schedule, 0)  # validate early, with the field's name in the message
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """Everything that determines one run's results. Its hash is the run id."""
+
+    task: str
+    """DMC task name, e.g. cartpole_balance, cup_catch, reach_duplo."""
+    seed: int
+    """Seed of every RNG of the run (environment, networks, replay, augmentation, exploration)."""
+    augmentation: dict[str, Any]
+    """Fully resolved augmentation spec, e.g. {'name': 'pad_crop', 'pad': 4}."""
+    train_frames: int = 1_500_000
+    """Training budget, in environment frames."""
+    eval_every_frames: int = 10_000
+    """Evaluate every this many environment frames (and at frame 0 and at the end)."""
+    eval_episodes: int = 10
+    """Evaluation episodes, with the mean policy, at each evaluation."""
+    env: EnvConfig = dataclasses.field(default_factory=EnvConfig)
+    """Pixel-environment settings."""
+    agent: AgentConfig = dataclasses.field(default_factory=AgentConfig)
+    """Agent hyper-parameters."""
+    stability_every_updates: int = 0
+    """Log Q variance and Q-target variance every this many updates (0: off)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RunConfig:
+        data = dict(data)
+        env = EnvConfig(**data.pop("env", {}))
+        agent = AgentConfig(**data.pop("agent", {}))
+        return cls(env=env, agent=agent, **data)
+
+    @property
+    def train_steps(self) -> int:
+        """Training budget in agent steps."""
+        return self.train_frames // self.env.action_repeat
+
+
+_LINEAR = re.compile(r"^linear\(\s*([-+\d.eE]+)\s*,\s*([-+\d.eE]+)\s*,\s*([-+\d.eE]+)\s*\)$")
+
+
+def stddev_at(schedule: str | float, step: int) -> float:
+    """Value of a stddev schedule at agent step ``step``: a float, or ``linear(init,final,duration)``."""
+    if isinstance(schedule, (int, float)):
+        return float(schedule)
+    try:
+        return float(schedule)
+    except ValueError:
+        pass
+    m = _LINEAR.match(schedule)
+    if not m:
+        raise ConfigError(f"stddev_schedule: cannot parse {schedule!r}; valid: a number or "
+                          "'linear(init,final,duration_steps)'")
+    init, final, duration = (float(g) for g in m.groups())
+    mix = min(max(step / duration, 0.0), 1.0)
+    return (1.0 - mix) * init + mix * final

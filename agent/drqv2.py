@@ -1,0 +1,131 @@
+"""DrQ-v2 (Yarats et al., 2021), read top to bottom like the paper.
+
+The augmentation is an object passed in; the agent never builds one. ``obs`` and ``next_obs`` are
+augmented with independently drawn parameters of the same operation, as in DrQ-v2.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+import torch.nn.functional as F
+
+from agent.augment import Augmentation
+from agent.config import AgentConfig, stddev_at
+from agent.networks import Actor, Critic, Encoder, init_weights
+
+Batch = tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]
+
+
+class DrQV2Agent:
+    def __init__(self, obs_shape: tuple[int, int, int], action_shape: tuple[int, ...],
+                 augmentation: Augmentation, config: AgentConfig = AgentConfig(),
+                 device: str | torch.device = "cpu", seed: int = 0):
+        self.config, self.device, self.aug = config, torch.device(device), augmentation
+        # One generator per purpose, all from the run seed: changing one use never shifts another's stream.
+        init_gen = torch.Generator().manual_seed(seed)
+        self.noise_gen = torch.Generator(self.device).manual_seed(seed + 1)
+        self.aug_gen = torch.Generator(self.device).manual_seed(seed + 2)
+        self.action_dim = action_dim = action_shape[0]
+
+        self.encoder = Encoder(obs_shape)
+        repr_dim = self.encoder.repr_dim
+        self.actor = Actor(repr_dim, action_dim, config.feature_dim, config.hidden_dim)
+        self.critic = Critic(repr_dim, action_dim, config.feature_dim, config.hidden_dim)
+        for net in (self.encoder, self.actor, self.critic):
+            init_weights(net, init_gen)
+            net.to(self.device)
+        self.critic_target = copy.deepcopy(self.critic)
+
+        self.encoder_opt = torch.optim.Adam(self.encoder.parameters(), lr=config.lr)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr)
+        self.train(True)
+        self.critic_target.train()
+
+    def train(self, training: bool = True) -> None:
+        for net in (self.encoder, self.actor, self.critic):
+            net.train(training)
+
+    # -- acting ---------------------------------------------------------------------------------------
+    @torch.no_grad()
+    def act(self, obs, step: int, eval_mode: bool) -> torch.Tensor:
+        """Action in [-1, 1] for one observation ``(C, H, W)`` uint8; ``step`` in agent steps."""
+        if not eval_mode and step < self.config.num_expl_steps:
+            # Uniform exploration; DrQ-v2 computes the policy first and discards it, we skip that work.
+            return torch.rand(self.action_dim, generator=self.noise_gen, device=self.device) * 2 - 1
+        obs = torch.as_tensor(obs, device=self.device).unsqueeze(0)
+        dist = self.actor(self.encoder(obs.float()), stddev_at(self.config.stddev_schedule, step))
+        action = dist.mean if eval_mode else dist.sample(self.noise_gen, clip=None)
+        return action[0]
+
+    @torch.no_grad()
+    def act_batch(self, obs: torch.Tensor, step: int) -> torch.Tensor:
+        """Mean actions for a batch ``(B, C, H, W)`` (evaluation of several episodes at once)."""
+        h = self.encoder(obs.to(self.device).float())
+        return self.actor(h, stddev_at(self.config.stddev_schedule, step)).mean
+
+    # -- learning -------------------------------------------------------------------------------------
+    def update(self, batch: Batch, step: int) -> dict[str, torch.Tensor]:
+        """One DrQ-v2 update from a replay batch; returns its metrics as 0-d tensors (no host sync)."""
+        obs, action, reward, discount, next_obs = batch
+        self.aug.set_step(step)
+        obs = self.encoder(self.aug(obs.float(), self.aug_gen))
+        with torch.no_grad():
+            next_obs = self.encoder(self.aug(next_obs.float(), self.aug_gen))
+        metrics = self.update_critic(obs, action, reward, discount, next_obs, step)
+        metrics.update(self.update_actor(obs.detach(), step))
+        self.soft_update_target()
+        return metrics
+
+    def target_q(self, reward, discount, next_h, step: int) -> torch.Tensor:
+        std = stddev_at(self.config.stddev_schedule, step)
+        next_action = self.actor(next_h, std).sample(self.noise_gen, clip=self.config.stddev_clip)
+        target_q1, target_q2 = self.critic_target(next_h, next_action)
+        return reward + discount * torch.min(target_q1, target_q2)
+
+    def update_critic(self, h, action, reward, discount, next_h, step: int) -> dict[str, torch.Tensor]:
+        with torch.no_grad():
+            target_q = self.target_q(reward, discount, next_h, step)
+        q1, q2 = self.critic(h, action)
+        critic_loss = F.mse_loss(q1, target_q) + F.mse_loss(q2, target_q)
+        self.encoder_opt.zero_grad(set_to_none=True)
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        self.encoder_opt.step()
+        return {"critic_loss": critic_loss.detach(), "critic_q1": q1.detach().mean(),
+                "critic_q2": q2.detach().mean(), "critic_target_q": target_q.mean()}
+
+    def update_actor(self, h, step: int) -> dict[str, torch.Tensor]:
+        std = stddev_at(self.config.stddev_schedule, step)
+        dist = self.actor(h, std)
+        action = dist.sample(self.noise_gen, clip=self.config.stddev_clip)
+        q1, q2 = self.critic(h, action)
+        actor_loss = -torch.min(q1, q2).mean()
+        self.actor_opt.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.actor_opt.step()
+        return {"actor_loss": actor_loss.detach(), "actor_ent": dist.entropy().sum(-1).mean()}
+
+    @torch.no_grad()
+    def soft_update_target(self) -> None:
+        tau = self.config.critic_target_tau
+        for p, tp in zip(self.critic.parameters(), self.critic_target.parameters(), strict=True):
+            tp.data.lerp_(p.data, tau)
+
+    # -- checkpointing --------------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        nets = ("encoder", "actor", "critic", "critic_target", "encoder_opt", "actor_opt", "critic_opt")
+        state = {name: getattr(self, name).state_dict() for name in nets}
+        state["noise_gen"] = self.noise_gen.get_state()
+        state["aug_gen"] = self.aug_gen.get_state()
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        for name, value in state.items():
+            if name.endswith("_gen"):
+                getattr(self, name).set_state(value)
+            else:
+                getattr(self, name).load_state_dict(value)

@@ -1,0 +1,120 @@
+"""DeepMind Control tasks as pixel MDPs, exactly as DrQ-v2 builds them.
+
+84x84 RGB frames (camera 2 for quadruped, 0 otherwise), actions scaled to [-1, 1], each action
+repeated ``action_repeat`` frames with rewards summed, and the last ``frame_stack`` frames stacked
+along channels (the first frame of an episode repeated to fill the stack).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections import deque
+
+import numpy as np
+
+from agent import rendering
+from agent.config import EnvConfig
+from agent.errors import UnknownKeyError
+
+# Short names DrQ-v2 uses for suite domains; `cup_catch` is ball_in_cup's catch task.
+_DOMAIN_ALIASES = {"ball_in_cup": "cup"}
+# Tasks from dm_control's manipulation suite, loaded as DrQ-v2 does: name -> (env name, pixel key).
+_MANIPULATION = {"reach_duplo": ("reach_duplo_vision", "front_close")}
+
+
+@functools.cache
+def _suite_tasks() -> dict[str, tuple[str, str]]:
+    rendering.configure()
+    from dm_control import suite
+
+    return {f"{_DOMAIN_ALIASES.get(d, d)}_{t}": (d, t) for d, t in suite.ALL_TASKS}
+
+
+def task_names() -> list[str]:
+    """Every task name :func:`make` accepts."""
+    return sorted([*_suite_tasks(), *_MANIPULATION])
+
+
+@dataclasses.dataclass
+class TimeStep:
+    """One agent step: the newest frame ``(3, H, W)`` uint8 and the stacked observation ``(3k, H, W)``."""
+
+    frame: np.ndarray
+    observation: np.ndarray
+    reward: float
+    discount: float
+    first: bool
+    last: bool
+
+
+class PixelEnv:
+    """A DMC task seen through pixels; ``step`` takes actions in [-1, 1]."""
+
+    def __init__(self, task: str, seed: int, config: EnvConfig = EnvConfig()):
+        self.task, self.config = task, config
+        if task in _MANIPULATION:
+            rendering.configure()
+            from dm_control import manipulation
+
+            name, self._pixel_key = _MANIPULATION[task]
+            self._env = manipulation.load(name, seed=seed)
+            self._camera = None
+        else:
+            tasks = _suite_tasks()
+            if task not in tasks:
+                raise UnknownKeyError("task", task, task_names())
+            from dm_control import suite
+
+            domain, name = tasks[task]
+            self._env = suite.load(domain, name, task_kwargs={"random": seed}, visualize_reward=False)
+            self._pixel_key = None
+            self._camera = 2 if domain == "quadruped" else 0
+        spec = self._env.action_spec()
+        self._low = spec.minimum.astype(np.float32)
+        self._high = spec.maximum.astype(np.float32)
+        self.action_shape: tuple[int, ...] = tuple(spec.shape)
+        size = config.image_size
+        self.frame_shape = (3, size, size)
+        self.observation_shape = (3 * config.frame_stack, size, size)
+        self._frames: deque[np.ndarray] = deque(maxlen=config.frame_stack)
+
+    def reset(self) -> TimeStep:
+        ts = self._env.reset()
+        frame = self._render(ts)
+        self._frames.clear()
+        self._frames.extend([frame] * self.config.frame_stack)
+        return TimeStep(frame, self._stack(), 0.0, 1.0, first=True, last=False)
+
+    def step(self, action: np.ndarray) -> TimeStep:
+        action = np.asarray(action, dtype=np.float32)
+        scaled = self._low + (action + 1.0) * 0.5 * (self._high - self._low)
+        reward, discount = 0.0, 1.0
+        for _ in range(self.config.action_repeat):
+            ts = self._env.step(scaled)
+            reward += (ts.reward or 0.0) * discount
+            discount *= ts.discount if ts.discount is not None else 1.0
+            if ts.last():
+                break
+        frame = self._render(ts)
+        self._frames.append(frame)
+        return TimeStep(frame, self._stack(), float(reward), float(discount), first=False, last=ts.last())
+
+    def _render(self, ts) -> np.ndarray:
+        size = self.config.image_size
+        if self._pixel_key is not None:
+            pixels = np.asarray(ts.observation[self._pixel_key])
+            pixels = pixels.reshape(pixels.shape[-3:])
+        else:
+            pixels = self._env.physics.render(height=size, width=size, camera_id=self._camera)
+        return np.ascontiguousarray(pixels.transpose(2, 0, 1))
+
+    def _stack(self) -> np.ndarray:
+        return np.concatenate(list(self._frames), axis=0)
+
+    def close(self) -> None:
+        self._env.close()
+
+
+def make(task: str, seed: int, config: EnvConfig = EnvConfig()) -> PixelEnv:
+    return PixelEnv(task, seed, config)

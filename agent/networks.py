@@ -1,0 +1,94 @@
+"""DrQ-v2's networks: a conv encoder, an actor and a double-Q critic sharing its trunk design."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+
+def init_weights(module: nn.Module, generator: torch.Generator) -> None:
+    """DrQ-v2's init: orthogonal weights (ReLU gain for convs), zero biases, from ``generator``."""
+    for m in module.modules():
+        if isinstance(m, nn.Linear):
+            nn.init.orthogonal_(m.weight.data, generator=generator)
+            m.bias.data.zero_()
+        elif isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
+            nn.init.orthogonal_(m.weight.data, nn.init.calculate_gain("relu"), generator=generator)
+            m.bias.data.zero_()
+
+
+class Encoder(nn.Module):
+    """Four 3x3 convs with 32 channels (the first with stride 2); pixels scaled to [-0.5, 0.5]."""
+
+    def __init__(self, obs_shape: tuple[int, int, int]):
+        super().__init__()
+        self.convnet = nn.Sequential(
+            nn.Conv2d(obs_shape[0], 32, 3, stride=2), nn.ReLU(),
+            nn.Conv2d(32, 32, 3, stride=1), nn.ReLU(),
+            nn.Conv2d(32, 32, 3, stride=1), nn.ReLU(),
+            nn.Conv2d(32, 32, 3, stride=1), nn.ReLU(),
+        )
+        with torch.no_grad():  # computed, not hard-coded: 32 x 35 x 35 for 84x84 inputs
+            self.repr_dim = math.prod(self.convnet(torch.zeros(1, *obs_shape)).shape[1:])
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        h = self.convnet(obs / 255.0 - 0.5)
+        return h.flatten(1)
+
+
+def _mlp(inp: int, hidden: int, out: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(inp, hidden), nn.ReLU(inplace=True),
+                         nn.Linear(hidden, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, out))
+
+
+def _trunk(repr_dim: int, feature_dim: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(repr_dim, feature_dim), nn.LayerNorm(feature_dim), nn.Tanh())
+
+
+class TruncatedNormal:
+    """Normal(mu, std) clamped to (-1, 1) with straight-through gradients, DrQ-v2's policy law."""
+
+    def __init__(self, loc: torch.Tensor, scale: float, low=-1.0, high=1.0, eps=1e-6):
+        self.loc, self.scale, self.low, self.high, self.eps = loc, scale, low, high, eps
+
+    @property
+    def mean(self) -> torch.Tensor:
+        return self.loc
+
+    def sample(self, generator: torch.Generator, clip: float | None = None) -> torch.Tensor:
+        noise = torch.randn(self.loc.shape, generator=generator, device=self.loc.device,
+                            dtype=self.loc.dtype) * self.scale
+        if clip is not None:
+            noise = noise.clamp(-clip, clip)
+        x = self.loc + noise
+        clamped = x.clamp(self.low + self.eps, self.high - self.eps)
+        return x - x.detach() + clamped.detach()
+
+    def entropy(self) -> torch.Tensor:
+        # Entropy of the untruncated normal, as DrQ-v2 logs it.
+        return torch.full_like(self.loc, 0.5 + 0.5 * math.log(2 * math.pi) + math.log(self.scale))
+
+
+class Actor(nn.Module):
+    def __init__(self, repr_dim: int, action_dim: int, feature_dim: int, hidden_dim: int):
+        super().__init__()
+        self.trunk = _trunk(repr_dim, feature_dim)
+        self.policy = _mlp(feature_dim, hidden_dim, action_dim)
+
+    def forward(self, h: torch.Tensor, std: float) -> TruncatedNormal:
+        mu = torch.tanh(self.policy(self.trunk(h)))
+        return TruncatedNormal(mu, std)
+
+
+class Critic(nn.Module):
+    def __init__(self, repr_dim: int, action_dim: int, feature_dim: int, hidden_dim: int):
+        super().__init__()
+        self.trunk = _trunk(repr_dim, feature_dim)
+        self.q1 = _mlp(feature_dim + action_dim, hidden_dim, 1)
+        self.q2 = _mlp(feature_dim + action_dim, hidden_dim, 1)
+
+    def forward(self, h: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        x = torch.cat([self.trunk(h), action], dim=-1)
+        return self.q1(x), self.q2(x)

@@ -1,0 +1,120 @@
+"""Train one DrQ-v2 agent on one task, reporting results as they come to a :class:`Recorder`.
+
+The loop is DrQ-v2's: uniform actions for the first ``num_expl_steps`` agent steps, no update
+before ``seed_frames``, one update every ``update_every_steps`` agent steps, and an evaluation of
+``eval_episodes`` mean-policy episodes at frame 0, every ``eval_every_frames`` and at the end.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Mapping, Sequence
+from typing import Protocol
+
+import numpy as np
+import torch
+
+from agent import augment, envs
+from agent.config import RunConfig
+from agent.drqv2 import DrQV2Agent
+from agent.replay import ReplayBuffer
+
+
+class Recorder(Protocol):
+    """Where a run's results go (the study's database or journal). Frames are environment frames."""
+
+    def evaluation(self, frame: int, returns: Sequence[float], lengths: Sequence[int]) -> None: ...
+
+    def metrics(self, frame: int, values: Mapping[str, float]) -> None: ...
+
+    def schedule(self, step: int, op: str) -> None:
+        """The augmentation ``op`` is active from agent step ``step`` on."""
+        ...
+
+
+@dataclasses.dataclass
+class Summary:
+    frames: int
+    updates: int
+    final_eval_return: float
+    wall_seconds: float
+
+
+def evaluate(agent: DrQV2Agent, eval_envs: Sequence[envs.PixelEnv], step: int) -> tuple[list[float], list[int]]:
+    """One episode in each env, stepped in lockstep with one batched forward of the mean policy."""
+    steps = [e.reset() for e in eval_envs]
+    returns = [0.0] * len(eval_envs)
+    lengths = [0] * len(eval_envs)
+    alive = list(range(len(eval_envs)))
+    while alive:
+        obs = torch.from_numpy(np.stack([steps[i].observation for i in alive]))
+        actions = agent.act_batch(obs, step).cpu().numpy()
+        for i, action in zip(alive, actions, strict=True):
+            steps[i] = eval_envs[i].step(action)
+            returns[i] += steps[i].reward
+            lengths[i] += 1
+        alive = [i for i in alive if not steps[i].last]
+    return returns, lengths
+
+
+def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "cpu") -> Summary:
+    start = time.perf_counter()
+    cfg, ac = config, config.agent
+    seeds = np.random.SeedSequence(cfg.seed).generate_state(3)
+    env = envs.make(cfg.task, int(seeds[0]), cfg.env)
+    eval_envs = [envs.make(cfg.task, int(s), cfg.env)
+                 for s in np.random.SeedSequence([cfg.seed, 1]).generate_state(cfg.eval_episodes)]
+    aug = augment.build(cfg.augmentation)
+    agent = DrQV2Agent(env.observation_shape, env.action_shape, aug, ac, device=device, seed=cfg.seed)
+    replay = ReplayBuffer(ac.replay_capacity, env.frame_shape, env.action_shape, cfg.env.frame_stack,
+                          ac.nstep, ac.discount, seed=int(seeds[1]), device=device)
+    repeat = cfg.env.action_repeat
+    seed_steps = ac.seed_frames // repeat
+    last_eval_frame, updates, active_op = -1, 0, None
+    pending: dict[str, list[torch.Tensor]] = {}
+
+    def run_eval(step: int) -> float:
+        nonlocal last_eval_frame
+        agent.train(False)
+        returns, lengths = evaluate(agent, eval_envs, step)
+        agent.train(True)
+        last_eval_frame = step * repeat
+        recorder.evaluation(last_eval_frame, returns, lengths)
+        return float(np.mean(returns))
+
+    step, final = 0, float("nan")
+    ts = env.reset()
+    replay.add(ts.frame, None, 0.0, 1.0, first=True, last=False)
+    episode_return, episode_steps, episode_start = 0.0, 0, time.perf_counter()
+    while step < cfg.train_steps:
+        if ts.last:
+            ts = env.reset()
+            replay.add(ts.frame, None, 0.0, 1.0, first=True, last=False)
+            episode_return, episode_steps, episode_start = 0.0, 0, time.perf_counter()
+        if (step * repeat) % cfg.eval_every_frames == 0:
+            final = run_eval(step)
+        action = agent.act(ts.observation, step, eval_mode=False).cpu().numpy()
+        if step >= seed_steps and step % ac.update_every_steps == 0 and len(replay) > 0:
+            metrics = agent.update(replay.sample(ac.batch_size), step)
+            updates += 1
+            for k, v in metrics.items():
+                pending.setdefault(k, []).append(v)
+            if aug.active != active_op:
+                active_op = aug.active
+                recorder.schedule(step, active_op)
+        ts = env.step(action)
+        replay.add(ts.frame, action, ts.reward, ts.discount, first=False, last=ts.last)
+        episode_return += ts.reward
+        episode_steps += 1
+        step += 1
+        if ts.last:  # one host sync per episode for the averaged update metrics
+            values = {"episode_return": episode_return, "episode_length_frames": episode_steps * repeat,
+                      "fps": episode_steps * repeat / max(time.perf_counter() - episode_start, 1e-9)}
+            values.update({k: torch.stack(v).mean().item() for k, v in pending.items()})
+            recorder.metrics(step * repeat, values)
+            pending.clear()
+    if last_eval_frame != step * repeat:
+        final = run_eval(step)
+    return Summary(frames=step * repeat, updates=updates, final_eval_return=final,
+                   wall_seconds=time.perf_counter() - start)

@@ -1,0 +1,1 @@
+"""Pure analysis functions over arrays and DataFrames (rliable style: shapes documented)."""

@@ -1,0 +1,29 @@
+"""``study``'s errors: all extend :class:`agent.errors.AugstudyError` (one hierarchy)."""
+
+from __future__ import annotations
+
+from agent.errors import AugstudyError, ConfigError, UnknownKeyError
+
+__all__ = ["AugstudyError", "ConfigError", "UnknownKeyError", "GridError", "DatabaseError",
+           "SchemaVersionError", "LaunchError"]
+
+
+class GridError(ConfigError):
+    """A grid file is invalid: names the file, the line, the key and what is allowed."""
+
+    def __init__(self, path: str, line: int | None, key: str, message: str):
+        self.path, self.line, self.key = path, line, key
+        where = f"{path}:{line}" if line else path
+        super().__init__(f"{where}: {key}: {message}")
+
+
+class DatabaseError(AugstudyError):
+    """The results database cannot be used as asked (unreachable, locked for too long, ...)."""
+
+
+class SchemaVersionError(DatabaseError):
+    """The database's schema version differs from this code's: says what to run."""
+
+
+class LaunchError(AugstudyError):
+    """Runs cannot be submitted (executor settings, scheduler refusal)."""

@@ -1,0 +1,140 @@
+"""Versioned, transactional schema migrations (a small Alembic-like ladder).
+
+Each migration is frozen once released: it builds the tables of its own version with Core
+definitions of its own, never from the live ORM models, so an old database always upgrades along
+the same path. A test checks that the ladder's result equals the ORM models.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+from collections.abc import Callable
+
+from sqlalchemy import (
+    CheckConstraint,
+    Column,
+    DateTime,
+    Float,
+    ForeignKey,
+    Index,
+    Integer,
+    MetaData,
+    String,
+    Table,
+    Text,
+    UniqueConstraint,
+    inspect,
+    select,
+)
+from sqlalchemy.engine import Connection, Engine
+
+from study.errors import SchemaVersionError
+from study.store.models import NAMING, SCHEMA_VERSION
+
+
+@dataclasses.dataclass(frozen=True)
+class Migration:
+    version: int
+    description: str
+    upgrade: Callable[[Connection], None]
+
+
+def _v1(conn: Connection) -> None:
+    md = MetaData(naming_convention=NAMING)
+    Table("schema_version", md, Column("version", Integer, primary_key=True),
+          Column("description", String(200), nullable=False), Column("applied_at", DateTime, nullable=False))
+    Table("studies", md, Column("id", Integer, primary_key=True, autoincrement=True),
+          Column("name", String(200), nullable=False, unique=True), Column("grid_path", Text, nullable=False),
+          Column("grid_text", Text, nullable=False), Column("grid_hash", String(64), nullable=False),
+          Column("created_at", DateTime, nullable=False))
+    Table("cells", md, Column("id", Integer, primary_key=True, autoincrement=True),
+          Column("study_id", Integer, ForeignKey("studies.id", ondelete="CASCADE"), nullable=False),
+          Column("key", String(64), nullable=False), Column("label", Text, nullable=False),
+          Column("params", Text, nullable=False), UniqueConstraint("study_id", "key"))
+    runs = Table(
+        "runs", md, Column("id", String(32), primary_key=True),
+        Column("study_id", Integer, ForeignKey("studies.id", ondelete="CASCADE"), nullable=False),
+        Column("cell_id", Integer, ForeignKey("cells.id", ondelete="CASCADE"), nullable=False),
+        Column("task", String(100), nullable=False), Column("seed", Integer, nullable=False),
+        Column("config", Text, nullable=False), Column("train_frames", Integer, nullable=False),
+        Column("status", String(16), nullable=False), Column("attempt", Integer, nullable=False),
+        Column("host", String(200)), Column("pid", Integer), Column("device", String(100)),
+        Column("job_id", String(100)), Column("code_version", String(100)), Column("run_dir", Text),
+        Column("log_path", Text), Column("created_at", DateTime, nullable=False),
+        Column("started_at", DateTime), Column("finished_at", DateTime), Column("wall_seconds", Float),
+        Column("frames_done", Integer, nullable=False), Column("error", Text),
+        CheckConstraint("status IN ('pending', 'running', 'done', 'failed', 'preempted')", name="status"))
+    Index(None, runs.c.study_id, runs.c.status)
+    Index(None, runs.c.cell_id)
+    for name, cols in (("eval_episodes", [Column("frame", Integer, nullable=False),
+                                          Column("episode", Integer, nullable=False),
+                                          Column("return", Float), Column("length", Integer, nullable=False)]),
+                       ("train_metrics", [Column("frame", Integer, nullable=False),
+                                          Column("name", String(100), nullable=False), Column("value", Float)]),
+                       ("aug_schedule", [Column("step", Integer, nullable=False),
+                                         Column("op", String(100), nullable=False)])):
+        key = {"eval_episodes": ("frame", "episode"), "train_metrics": ("frame", "name"),
+               "aug_schedule": ("step",)}[name]
+        Table(name, md, Column("id", Integer, primary_key=True, autoincrement=True),
+              Column("run_id", String(32), ForeignKey("runs.id", ondelete="CASCADE"), nullable=False),
+              Column("attempt", Integer, nullable=False), *cols, UniqueConstraint("run_id", "attempt", *key))
+    md.create_all(conn)
+
+
+MIGRATIONS: tuple[Migration, ...] = (
+    Migration(1, "initial schema: studies, cells, runs, eval_episodes, train_metrics, aug_schedule", _v1),
+)
+assert MIGRATIONS[-1].version == SCHEMA_VERSION, "every schema version needs its migration"
+
+
+def current_version(conn: Connection) -> int | None:
+    """Schema version of the database, 0 for an empty one, None for a database that is not ours."""
+    tables = set(inspect(conn).get_table_names())
+    if "schema_version" not in tables:
+        return 0 if not tables else None
+    md = MetaData()
+    table = Table("schema_version", md, autoload_with=conn)
+    return conn.execute(select(table.c.version).order_by(table.c.version.desc()).limit(1)).scalar() or 0
+
+
+def upgrade(engine: Engine, url_for_messages: str) -> list[int]:
+    """Apply pending migrations, each in its own transaction; return the versions applied."""
+    applied = []
+    with engine.begin() as conn:
+        version = current_version(conn)
+    if version is None:
+        raise SchemaVersionError(f"{url_for_messages} holds tables that are not an augstudy database")
+    if version > SCHEMA_VERSION:
+        raise SchemaVersionError(_newer(version, url_for_messages))
+    for migration in MIGRATIONS:
+        if migration.version <= version:
+            continue
+        with engine.begin() as conn:
+            migration.upgrade(conn)
+            md = MetaData()
+            table = Table("schema_version", md, autoload_with=conn)
+            conn.execute(table.insert().values(version=migration.version, description=migration.description,
+                                               applied_at=dt.datetime.now(dt.timezone.utc).replace(tzinfo=None)))
+        applied.append(migration.version)
+    return applied
+
+
+def check(engine: Engine, url_for_messages: str) -> None:
+    """Refuse a database whose version is not this code's, saying what to do."""
+    with engine.connect() as conn:
+        version = current_version(conn)
+    if version == SCHEMA_VERSION:
+        return
+    if version is None:
+        raise SchemaVersionError(f"{url_for_messages} holds tables that are not an augstudy database")
+    if version > SCHEMA_VERSION:
+        raise SchemaVersionError(_newer(version, url_for_messages))
+    raise SchemaVersionError(
+        f"{url_for_messages} has schema version {version}; this code needs {SCHEMA_VERSION}. "
+        f"Run: study db upgrade --db {url_for_messages}")
+
+
+def _newer(version: int, url: str) -> str:
+    return (f"{url} has schema version {version}, newer than this code's {SCHEMA_VERSION}: "
+            "upgrade augstudy (pip install -U augstudy) before using this database")

@@ -1,0 +1,149 @@
+"""SQLAlchemy 2 models of the results database (schema version :data:`SCHEMA_VERSION`).
+
+Conventions: run ids are the grid's 16-hex hashes; ``frame`` columns count environment frames and
+``step`` columns agent steps. A rerun of a run from scratch increments ``runs.attempt``; rows of
+earlier attempts are kept, tagged with their attempt, and the analysis reads the current attempt only.
+Float result columns map NaN to NULL and back (SQLite cannot store NaN), so NULL there means NaN.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+
+from sqlalchemy import (
+    CheckConstraint,
+    Float,
+    ForeignKey,
+    Index,
+    Integer,
+    MetaData,
+    String,
+    Text,
+    TypeDecorator,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+SCHEMA_VERSION = 1
+RUN_STATUSES = ("pending", "running", "done", "failed", "preempted")
+
+NAMING = {
+    "ix": "ix_%(table_name)s_%(column_0_N_name)s",
+    "uq": "uq_%(table_name)s_%(column_0_N_name)s",
+    "ck": "ck_%(table_name)s_%(constraint_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
+    "pk": "pk_%(table_name)s",
+}
+
+
+class NaNFloat(TypeDecorator):
+    """A float column that keeps NaN (as NULL) instead of losing it silently."""
+
+    impl = Float
+    cache_ok = True
+
+    def process_bind_param(self, value, dialect):
+        return None if value is None or (isinstance(value, float) and math.isnan(value)) else float(value)
+
+    def process_result_value(self, value, dialect):
+        return math.nan if value is None else value
+
+
+class Base(DeclarativeBase):
+    metadata = MetaData(naming_convention=NAMING)
+
+
+def _now() -> dt.datetime:
+    return dt.datetime.now(dt.timezone.utc).replace(tzinfo=None)
+
+
+class SchemaVersion(Base):
+    __tablename__ = "schema_version"
+    version: Mapped[int] = mapped_column(Integer, primary_key=True)
+    description: Mapped[str] = mapped_column(String(200))
+    applied_at: Mapped[dt.datetime] = mapped_column(default=_now)
+
+
+class StudyRow(Base):
+    __tablename__ = "studies"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    name: Mapped[str] = mapped_column(String(200), unique=True)
+    grid_path: Mapped[str] = mapped_column(Text, default="")
+    grid_text: Mapped[str] = mapped_column(Text, default="")
+    grid_hash: Mapped[str] = mapped_column(String(64), default="")
+    created_at: Mapped[dt.datetime] = mapped_column(default=_now)
+
+
+class CellRow(Base):
+    __tablename__ = "cells"
+    __table_args__ = (UniqueConstraint("study_id", "key"),)
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"))
+    key: Mapped[str] = mapped_column(String(64))
+    label: Mapped[str] = mapped_column(Text)
+    params: Mapped[str] = mapped_column(Text)  # JSON
+
+
+class RunRow(Base):
+    __tablename__ = "runs"
+    __table_args__ = (
+        CheckConstraint("status IN ('pending', 'running', 'done', 'failed', 'preempted')", name="status"),
+        Index(None, "study_id", "status"),
+        Index(None, "cell_id"),
+    )
+    id: Mapped[str] = mapped_column(String(32), primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"))
+    cell_id: Mapped[int] = mapped_column(ForeignKey("cells.id", ondelete="CASCADE"))
+    task: Mapped[str] = mapped_column(String(100))
+    seed: Mapped[int] = mapped_column(Integer)
+    config: Mapped[str] = mapped_column(Text)  # JSON of the resolved RunConfig
+    train_frames: Mapped[int] = mapped_column(Integer)
+    status: Mapped[str] = mapped_column(String(16), default="pending")
+    attempt: Mapped[int] = mapped_column(Integer, default=0)
+    host: Mapped[str | None] = mapped_column(String(200))
+    pid: Mapped[int | None] = mapped_column(Integer)
+    device: Mapped[str | None] = mapped_column(String(100))
+    job_id: Mapped[str | None] = mapped_column(String(100))
+    code_version: Mapped[str | None] = mapped_column(String(100))
+    run_dir: Mapped[str | None] = mapped_column(Text)
+    log_path: Mapped[str | None] = mapped_column(Text)
+    created_at: Mapped[dt.datetime] = mapped_column(default=_now)
+    started_at: Mapped[dt.datetime | None]
+    finished_at: Mapped[dt.datetime | None]
+    wall_seconds: Mapped[float | None] = mapped_column(Float)
+    frames_done: Mapped[int] = mapped_column(Integer, default=0)
+    error: Mapped[str | None] = mapped_column(Text)
+
+
+class EvalEpisodeRow(Base):
+    __tablename__ = "eval_episodes"
+    __table_args__ = (UniqueConstraint("run_id", "attempt", "frame", "episode"),)
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    run_id: Mapped[str] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
+    attempt: Mapped[int] = mapped_column(Integer)
+    frame: Mapped[int] = mapped_column(Integer)
+    episode: Mapped[int] = mapped_column(Integer)
+    episode_return: Mapped[float] = mapped_column("return", NaNFloat)
+    length: Mapped[int] = mapped_column(Integer)  # agent steps
+
+
+class TrainMetricRow(Base):
+    __tablename__ = "train_metrics"
+    __table_args__ = (UniqueConstraint("run_id", "attempt", "frame", "name"),)
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    run_id: Mapped[str] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
+    attempt: Mapped[int] = mapped_column(Integer)
+    frame: Mapped[int] = mapped_column(Integer)
+    name: Mapped[str] = mapped_column(String(100))
+    value: Mapped[float] = mapped_column(NaNFloat)
+
+
+class AugScheduleRow(Base):
+    __tablename__ = "aug_schedule"
+    __table_args__ = (UniqueConstraint("run_id", "attempt", "step"),)
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    run_id: Mapped[str] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
+    attempt: Mapped[int] = mapped_column(Integer)
+    step: Mapped[int] = mapped_column(Integer)  # agent step from which `op` is active
+    op: Mapped[str] = mapped_column(String(100))

@@ -1,0 +1,290 @@
+"""The store layer: the only code that touches ORM rows and sessions.
+
+One session scope commits or rolls back; writes retry with backoff while SQLite is locked.
+Jobs open the store with ``migrate=False`` and refuse a database of another schema version:
+migrations run once, from the launcher or ``study db upgrade``, never from many jobs at once.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as dt
+import json
+import os
+import random
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any, TypeVar
+
+import pandas as pd
+from sqlalchemy import create_engine, event, func, select, update
+from sqlalchemy.engine import Engine, make_url
+from sqlalchemy.exc import OperationalError
+from sqlalchemy.orm import Session, sessionmaker
+
+from study.errors import DatabaseError
+from study.store import migrations
+from study.store.models import (
+    RUN_STATUSES,
+    AugScheduleRow,
+    CellRow,
+    EvalEpisodeRow,
+    RunRow,
+    StudyRow,
+    TrainMetricRow,
+)
+
+T = TypeVar("T")
+ENV_VAR = "AUGSTUDY_DB"
+BUSY_TIMEOUT_MS = 30_000
+__all__ = ["RUN_STATUSES", "Store", "default_url", "ENV_VAR"]
+
+
+def default_url() -> str:
+    """``$AUGSTUDY_DB`` if set, else the SQLite file ``study.db`` in the current directory."""
+    return os.environ.get(ENV_VAR) or f"sqlite:///{Path('study.db').resolve()}"
+
+
+def _now() -> dt.datetime:
+    return dt.datetime.now(dt.timezone.utc).replace(tzinfo=None)
+
+
+def make_engine(url: str) -> Engine:
+    parsed = make_url(url)
+    if parsed.get_backend_name() != "sqlite":
+        return create_engine(url, pool_pre_ping=True)
+    if parsed.database and parsed.database != ":memory:":
+        Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
+    engine = create_engine(url, connect_args={"timeout": BUSY_TIMEOUT_MS / 1000})
+
+    @event.listens_for(engine, "connect")
+    def _pragmas(dbapi_conn, _record):
+        cur = dbapi_conn.cursor()
+        cur.execute("PRAGMA journal_mode=WAL")
+        cur.execute(f"PRAGMA busy_timeout={BUSY_TIMEOUT_MS}")
+        cur.execute("PRAGMA foreign_keys=ON")
+        cur.execute("PRAGMA synchronous=NORMAL")
+        cur.close()
+
+    return engine
+
+
+class Store:
+    def __init__(self, url: str | None = None, *, migrate: bool = False):
+        self.url = url or default_url()
+        try:
+            self.engine = make_engine(self.url)
+            if migrate:
+                migrations.upgrade(self.engine, self.url)
+            else:
+                migrations.check(self.engine, self.url)
+        except OperationalError as e:
+            raise DatabaseError(f"cannot open the results database {self.url}: {e.orig}") from None
+        self._sessions = sessionmaker(self.engine, expire_on_commit=False)
+
+    def close(self) -> None:
+        self.engine.dispose()
+
+    @contextlib.contextmanager
+    def session(self) -> Iterator[Session]:
+        """One unit of work: commits on success, rolls back on any error."""
+        with self._sessions() as s, s.begin():
+            yield s
+
+    def write(self, fn: Callable[[Session], T], attempts: int = 8) -> T:
+        """Run ``fn`` in a transaction, retrying with jittered backoff while the database is locked."""
+        delay = 0.05
+        for i in range(attempts):
+            try:
+                with self.session() as s:
+                    return fn(s)
+            except OperationalError as e:
+                if "locked" not in str(e.orig).lower() and "busy" not in str(e.orig).lower():
+                    raise DatabaseError(f"{self.url}: {e.orig}") from None
+                if i == attempts - 1:
+                    raise DatabaseError(f"{self.url} stayed locked through {attempts} tries") from None
+                time.sleep(delay * (1 + random.random()))
+                delay *= 2
+        raise AssertionError("unreachable")
+
+    # -- registering a grid -------------------------------------------------------------------------
+    def register(self, grid) -> dict[str, int]:
+        """Insert the grid's study, cells and runs that are missing; never touches existing rows.
+
+        Returns counts ``{"runs": total, "new": inserted}``.
+        """
+
+        def work(s: Session) -> dict[str, int]:
+            study = s.scalar(select(StudyRow).where(StudyRow.name == grid.name))
+            if study is None:
+                study = StudyRow(name=grid.name, grid_path=grid.path, grid_text=grid.text,
+                                 grid_hash=grid.text_hash, created_at=_now())
+                s.add(study)
+                s.flush()
+            cells = {c.key: c for c in s.scalars(select(CellRow).where(CellRow.study_id == study.id))}
+            for cell in grid.cells:
+                if cell.key not in cells:
+                    row = CellRow(study_id=study.id, key=cell.key, label=cell.label,
+                                  params=json.dumps(cell.params, sort_keys=True))
+                    s.add(row)
+                    cells[cell.key] = row
+            s.flush()
+            ids = [r.run_id for r in grid.runs]
+            existing = set()
+            for chunk in _chunks(ids, 500):
+                existing.update(s.scalars(select(RunRow.id).where(RunRow.id.in_(chunk))))
+            new = [RunRow(id=r.run_id, study_id=study.id, cell_id=cells[r.cell_key].id, task=r.config.task,
+                          seed=r.config.seed, config=json.dumps(r.config.to_dict(), sort_keys=True),
+                          train_frames=r.config.train_frames, status="pending", attempt=0, frames_done=0,
+                          created_at=_now())
+                   for r in grid.runs if r.run_id not in existing]
+            s.add_all(new)
+            return {"runs": len(ids), "new": len(new)}
+
+        return self.write(work)
+
+    # -- a run's life ---------------------------------------------------------------------------------
+    def run_states(self, run_ids: Sequence[str]) -> dict[str, dict[str, Any]]:
+        """``{run_id: {status, host, pid, attempt, job_id}}`` for the given runs."""
+        out: dict[str, dict[str, Any]] = {}
+        with self.session() as s:
+            for chunk in _chunks(list(run_ids), 500):
+                rows = s.execute(select(RunRow.id, RunRow.status, RunRow.host, RunRow.pid, RunRow.attempt,
+                                        RunRow.job_id).where(RunRow.id.in_(chunk)))
+                for rid, status, host, pid, attempt, job_id in rows:
+                    out[rid] = {"status": status, "host": host, "pid": pid, "attempt": attempt, "job_id": job_id}
+        return out
+
+    def run_config(self, run_id: str) -> dict[str, Any]:
+        with self.session() as s:
+            text = s.scalar(select(RunRow.config).where(RunRow.id == run_id))
+        if text is None:
+            raise DatabaseError(f"{self.url}: no run {run_id!r}")
+        return json.loads(text)
+
+    def start_run(self, run_id: str, *, host: str, pid: int, device: str, job_id: str | None,
+                  code_version: str, run_dir: str | None, log_path: str | None) -> int:
+        """Mark a run running as a new attempt; return the attempt number."""
+
+        def work(s: Session) -> int:
+            run = s.get(RunRow, run_id)
+            if run is None:
+                raise DatabaseError(f"{self.url}: no run {run_id!r}")
+            if run.status == "done":
+                raise DatabaseError(f"run {run_id} is already done; refusing to run it again")
+            run.attempt += 1
+            run.status, run.host, run.pid, run.device, run.job_id = "running", host, pid, device, job_id
+            run.code_version, run.run_dir, run.log_path = code_version, run_dir, log_path
+            run.started_at, run.finished_at, run.error, run.frames_done = _now(), None, None, 0
+            return run.attempt
+
+        return self.write(work)
+
+    def finish_run(self, run_id: str, attempt: int, *, frames: int, wall_seconds: float) -> None:
+        self._end(run_id, attempt, status="done", frames_done=frames, wall_seconds=wall_seconds, error=None)
+
+    def fail_run(self, run_id: str, attempt: int, error: str, status: str = "failed") -> None:
+        self._end(run_id, attempt, status=status, error=error)
+
+    def mark(self, run_ids: Iterable[str], status: str, error: str | None = None) -> None:
+        """Set the status of runs that are not done (e.g. preempted after their process died)."""
+        ids = list(run_ids)
+
+        def work(s: Session) -> None:
+            for chunk in _chunks(ids, 500):
+                s.execute(update(RunRow).where(RunRow.id.in_(chunk), RunRow.status != "done")
+                          .values(status=status, error=error))
+
+        self.write(work)
+
+    def _end(self, run_id: str, attempt: int, **values: Any) -> None:
+        def work(s: Session) -> None:
+            s.execute(update(RunRow).where(RunRow.id == run_id, RunRow.attempt == attempt)
+                      .values(finished_at=_now(), **values))
+
+        self.write(work)
+
+    # -- results --------------------------------------------------------------------------------------
+    def record_evaluation(self, run_id: str, attempt: int, frame: int, returns: Sequence[float],
+                          lengths: Sequence[int]) -> None:
+        def work(s: Session) -> None:
+            s.add_all(EvalEpisodeRow(run_id=run_id, attempt=attempt, frame=frame, episode=i,
+                                     episode_return=float(r), length=int(n))
+                      for i, (r, n) in enumerate(zip(returns, lengths, strict=True)))
+            s.execute(update(RunRow).where(RunRow.id == run_id, RunRow.attempt == attempt)
+                      .values(frames_done=frame))
+
+        self.write(work)
+
+    def record_metrics(self, run_id: str, attempt: int, frame: int, values: Mapping[str, float]) -> None:
+        self.write(lambda s: s.add_all(TrainMetricRow(run_id=run_id, attempt=attempt, frame=frame, name=k,
+                                                      value=float(v)) for k, v in values.items()))
+
+    def record_schedule(self, run_id: str, attempt: int, step: int, op: str) -> None:
+        self.write(lambda s: s.add(AugScheduleRow(run_id=run_id, attempt=attempt, step=step, op=op)))
+
+    # -- reading --------------------------------------------------------------------------------------
+    def studies(self) -> list[str]:
+        with self.session() as s:
+            return list(s.scalars(select(StudyRow.name).order_by(StudyRow.name)))
+
+    def status_counts(self, study: str | None = None) -> pd.DataFrame:
+        """Columns: study, cell, status, runs."""
+        q = (select(StudyRow.name, CellRow.label, RunRow.status, func.count())
+             .join(RunRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
+             .group_by(StudyRow.name, CellRow.label, RunRow.status))
+        if study:
+            q = q.where(StudyRow.name == study)
+        with self.session() as s:
+            rows = s.execute(q).all()
+        return pd.DataFrame(rows, columns=["study", "cell", "status", "runs"])
+
+    def runs_frame(self, study: str | None = None) -> pd.DataFrame:
+        """One row per run. Columns: run_id, study, cell, cell_key, params (dict), task, seed, status,
+        attempt, train_frames, frames_done, host, device, job_id, code_version, started_at, finished_at,
+        wall_seconds, error, config (dict)."""
+        q = (select(RunRow.id, StudyRow.name, CellRow.label, CellRow.key, CellRow.params, RunRow.task,
+                    RunRow.seed, RunRow.status, RunRow.attempt, RunRow.train_frames, RunRow.frames_done,
+                    RunRow.host, RunRow.device, RunRow.job_id, RunRow.code_version, RunRow.started_at,
+                    RunRow.finished_at, RunRow.wall_seconds, RunRow.error, RunRow.config)
+             .join(StudyRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
+             .order_by(StudyRow.name, CellRow.key, RunRow.task, RunRow.seed))
+        if study:
+            q = q.where(StudyRow.name == study)
+        with self.session() as s:
+            rows = s.execute(q).all()
+        df = pd.DataFrame(rows, columns=["run_id", "study", "cell", "cell_key", "params", "task", "seed",
+                                         "status", "attempt", "train_frames", "frames_done", "host", "device",
+                                         "job_id", "code_version", "started_at", "finished_at",
+                                         "wall_seconds", "error", "config"])
+        df["params"] = df["params"].map(json.loads)
+        df["config"] = df["config"].map(json.loads)
+        return df
+
+    def episodes_frame(self, study: str | None = None) -> pd.DataFrame:
+        """Evaluation episodes of each run's current attempt. Columns: run_id, study, cell, task, seed,
+        status, frame, episode, return, length."""
+        q = (select(RunRow.id, StudyRow.name, CellRow.label, RunRow.task, RunRow.seed, RunRow.status,
+                    EvalEpisodeRow.frame, EvalEpisodeRow.episode, EvalEpisodeRow.episode_return,
+                    EvalEpisodeRow.length)
+             .join(RunRow, EvalEpisodeRow.run_id == RunRow.id)
+             .join(StudyRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
+             .where(EvalEpisodeRow.attempt == RunRow.attempt)
+             .order_by(RunRow.id, EvalEpisodeRow.frame, EvalEpisodeRow.episode))
+        if study:
+            q = q.where(StudyRow.name == study)
+        with self.session() as s:
+            rows = s.execute(q).all()
+        return pd.DataFrame(rows, columns=["run_id", "study", "cell", "task", "seed", "status", "frame",
+                                           "episode", "return", "length"])
+
+    def row_counts(self) -> dict[str, int]:
+        with self.session() as s:
+            return {model.__tablename__: s.scalar(select(func.count()).select_from(model))
+                    for model in (StudyRow, CellRow, RunRow, EvalEpisodeRow, TrainMetricRow, AugScheduleRow)}
+
+
+def _chunks(items: list[T], size: int) -> Iterator[list[T]]:
+    for i in range(0, len(items), size):
+        yield items[i:i + size]
