@@ -3,6 +3,8 @@
 The loop is DrQ-v2's: uniform actions for the first ``num_expl_steps`` agent steps, no update
 before ``seed_frames``, one update every ``update_every_steps`` agent steps, and an evaluation of
 ``eval_episodes`` mean-policy episodes at frame 0, every ``eval_every_frames`` and at the end.
+As in DrQ-v2, updates sample completed episodes only: with ``seed_frames`` shorter than one episode
+(never with the paper's settings) the first updates wait until an episode has ended.
 """
 
 from __future__ import annotations

@@ -132,9 +132,12 @@ def _execute(jobs: list[RunJob], kind: str, parallel: int, timeout_min: int, rep
         try:
             handle.result()
             report.done += 1
-        except Exception as e:  # the run marked itself failed; say which and go on
+        except Exception as e:  # the run marked itself failed in the database; say why and go on
             report.failed.append(job.run_id)
-            console.print(f"[red]run {job.run_id} failed[/]: {str(e).strip().splitlines()[-1] if str(e) else e}"
+            store = Store(job.db_url)
+            error = store.run_error(job.run_id) or f"{type(e).__name__}: {e}"
+            store.close()
+            console.print(f"[red]run {job.run_id} failed[/]: {error.strip().splitlines()[0]}"
                           f"  [dim](log: {_log_of(handle)})[/]")
         on_done()
 

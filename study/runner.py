@@ -109,5 +109,5 @@ def _job_info() -> tuple[str | None, str | None]:
     try:
         env = submitit.JobEnvironment()
         return str(env.job_id), str(env.paths.stdout)
-    except RuntimeError:  # not inside a submitit job (debug executor, direct call)
+    except (RuntimeError, KeyError):  # not inside a scheduled submitit job (debug executor, direct call)
         return None, None

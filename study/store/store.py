@@ -73,6 +73,11 @@ def make_engine(url: str) -> Engine:
 class Store:
     def __init__(self, url: str | None = None, *, migrate: bool = False):
         self.url = url or default_url()
+        parsed = make_url(self.url)
+        if (not migrate and parsed.get_backend_name() == "sqlite" and parsed.database not in (None, "", ":memory:")
+                and not Path(parsed.database).exists()):
+            raise DatabaseError(f"no results database at {self.url}: run `study launch GRID` (or "
+                                f"`study db upgrade --db {self.url}`) to create it")
         try:
             self.engine = make_engine(self.url)
             if migrate:
@@ -162,6 +167,10 @@ class Store:
         if text is None:
             raise DatabaseError(f"{self.url}: no run {run_id!r}")
         return json.loads(text)
+
+    def run_error(self, run_id: str) -> str | None:
+        with self.session() as s:
+            return s.scalar(select(RunRow.error).where(RunRow.id == run_id))
 
     def start_run(self, run_id: str, *, host: str, pid: int, device: str, job_id: str | None,
                   code_version: str, run_dir: str | None, log_path: str | None) -> int:

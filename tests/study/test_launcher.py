@@ -1,0 +1,116 @@
+"""The launcher with real submitit executors and real (tiny) runs: 32x32 frames, no updates."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from study.grid import parse_grid
+from study.launcher import launch
+from study.store import Store
+from tests.conftest import study_cmd
+
+TINY = """
+study: tiny
+tasks: [cartpole_balance]
+seeds: {seeds}
+train_frames: 200
+eval: {{every_frames: 200, episodes: 1}}
+env: {{image_size: 32}}
+agent: {{replay_capacity: {capacity}}}
+axes:
+  augmentation: [none]
+launcher: {{executor: {executor}, max_parallel: 1, device: cpu}}
+"""
+
+
+def tiny(tmp_path, seeds=1, executor="debug", capacity=1000):
+    path = tmp_path / "tiny.yaml"
+    path.write_text(TINY.format(seeds=seeds, executor=executor, capacity=capacity))
+    return path
+
+
+def test_debug_executor_runs_and_records(tmp_path):
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    grid = parse_grid(tiny(tmp_path).read_text(), "tiny.yaml")
+    report = launch(grid, url, run_root=tmp_path / "runs", progress=False)
+    assert report.ok and report.done == 1
+    store = Store(url)
+    runs = store.runs_frame("tiny")
+    (run,) = runs.itertuples()
+    assert run.status == "done" and run.attempt == 1 and run.frames_done == 200
+    assert run.host and run.device == "cpu" and run.code_version and run.started_at <= run.finished_at
+    assert run.config["env"]["image_size"] == 32
+    eps = store.episodes_frame("tiny")
+    assert eps.frame.tolist() == [0, 200] and (eps.length == 500).all()
+    again = launch(grid, url, run_root=tmp_path / "runs", progress=False)
+    assert again.launched == 0 and again.already_done == 1
+    assert store.runs_frame("tiny").equals(runs) and store.episodes_frame("tiny").equals(eps)
+
+
+def test_a_failing_run_is_marked_failed_with_its_error(tmp_path):
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    # A replay smaller than one episode fails at agent step 100, after the first evaluation.
+    grid = parse_grid(tiny(tmp_path, capacity=50).read_text(), "tiny.yaml")
+    report = launch(grid, url, run_root=tmp_path / "runs", progress=False)
+    assert not report.ok and report.failed == [grid.runs[0].run_id]
+    run = Store(url).runs_frame("tiny").iloc[0]
+    assert run.status == "failed" and "smaller than one episode" in run.error
+    assert "Traceback" in run.error
+
+
+def _counts(url):
+    runs = Store(url).runs_frame("tiny")
+    return dict(runs.status.value_counts())
+
+
+@pytest.mark.slow
+def test_killed_launch_relaunch_finishes_only_the_missing_runs(tmp_path, subprocess_env):
+    grid_path = tiny(tmp_path, seeds=3, executor="local")
+    url = subprocess_env["AUGSTUDY_DB"]
+    cmd = study_cmd("launch", str(grid_path), "--run-root", str(tmp_path / "runs"), "--no-progress")
+    proc = subprocess.Popen(cmd, env=subprocess_env, start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        time.sleep(1)
+        if (tmp_path / "study.db").exists():
+            c = _counts(url)
+            if c.get("done", 0) >= 1 and c.get("running", 0) >= 1:
+                break
+    else:
+        proc.kill()
+        pytest.fail(f"the launch did not get going: {proc.communicate()[0]}")
+    first_done = Store(url).runs_frame("tiny").query("status == 'done'").run_id.tolist()
+    os.killpg(proc.pid, signal.SIGKILL)  # the launcher and its running job die at once
+    proc.wait()
+    runs = Store(url).runs_frame("tiny")
+    killed = runs.query("status == 'running'").run_id.tolist()
+    assert len(killed) == 1
+
+    out = subprocess.run(cmd, env=subprocess_env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert f"{len(first_done)} done" in out.stderr and f"{3 - len(first_done)} to launch" in out.stderr
+    after = Store(url).runs_frame("tiny").set_index("run_id")
+    assert (after.status == "done").all()
+    for rid in first_done:  # untouched
+        assert after.loc[rid, "attempt"] == 1
+        assert after.loc[rid, "started_at"] == runs.set_index("run_id").loc[rid, "started_at"]
+    assert after.loc[killed[0], "attempt"] == 2  # rerun from scratch
+    eps = Store(url).episodes_frame("tiny")
+    assert len(eps) == 3 * 2  # two evaluations of one episode per run, no duplicates
+
+
+def test_cli_rejects_a_bad_grid_and_writes_nothing(tmp_path, subprocess_env):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(tiny(tmp_path).read_text().replace("augmentation: [none]", "augmentation: [nonee]"))
+    out = subprocess.run(study_cmd("launch", str(bad)), env=subprocess_env, capture_output=True, text=True,
+                         cwd=tmp_path)
+    assert out.returncode == 2
+    assert "axes.augmentation[0].name" in out.stderr and "nonee" in out.stderr and "pad_crop" in out.stderr
+    assert str(bad) in out.stderr
+    assert not (tmp_path / "study.db").exists() and not (tmp_path / "runs").exists()
+    assert sys.executable  # the subprocess ran this interpreter
