@@ -26,6 +26,7 @@ from sqlalchemy import (
     UniqueConstraint,
     inspect,
     select,
+    text,
 )
 from sqlalchemy.engine import Connection, Engine
 
@@ -82,9 +83,73 @@ def _v1(conn: Connection) -> None:
     md.create_all(conn)
 
 
+# Views for plain-SQL users (sqlite3 shell, DuckDB, psql). NULL in a float column means NaN (see
+# models.NaNFloat); v_curves keeps that: a frame with a NaN episode has a NULL mean, never a mean of the rest.
+V2_VIEWS = {
+    "v_runs": """
+        SELECT r.id AS run_id, s.name AS study, c.label AS cell, c.key AS cell_key, c.params AS params,
+               r.task, r.seed, r.status, r.attempt, r.train_frames, r.frames_done, r.host, r.device,
+               r.job_id, r.code_version, r.run_dir, r.log_path, r.created_at, r.started_at,
+               r.finished_at, r.wall_seconds, r.error, r.config
+        FROM runs r JOIN studies s ON s.id = r.study_id JOIN cells c ON c.id = r.cell_id""",
+    "v_eval_episodes": """
+        SELECT r.id AS run_id, s.name AS study, c.label AS cell, r.task, r.seed, r.status, e.attempt,
+               e.frame, e.episode, e."return" AS "return", e.length
+        FROM eval_episodes e JOIN runs r ON r.id = e.run_id AND e.attempt = r.attempt
+        JOIN studies s ON s.id = r.study_id JOIN cells c ON c.id = r.cell_id""",
+    "v_curves": """
+        SELECT run_id, study, cell, task, seed, status, frame,
+               CASE WHEN COUNT("return") < COUNT(*) THEN NULL ELSE AVG("return") END AS mean_return,
+               COUNT(*) AS episodes
+        FROM v_eval_episodes GROUP BY run_id, study, cell, task, seed, status, frame""",
+    "v_train_metrics": """
+        SELECT r.id AS run_id, s.name AS study, c.label AS cell, r.task, r.seed, m.attempt, m.frame,
+               m.name, m.value
+        FROM train_metrics m JOIN runs r ON r.id = m.run_id AND m.attempt = r.attempt
+        JOIN studies s ON s.id = r.study_id JOIN cells c ON c.id = r.cell_id""",
+    "v_probe_results": """
+        SELECT r.id AS run_id, s.name AS study, c.label AS cell, r.task, r.seed, p.attempt, p.frame,
+               p.op, p.op_spec, p.strength, p.episode, p."return" AS "return"
+        FROM probe_results p JOIN runs r ON r.id = p.run_id AND p.attempt = r.attempt
+        JOIN studies s ON s.id = r.study_id JOIN cells c ON c.id = r.cell_id""",
+}
+
+
+def _v2(conn: Connection) -> None:
+    md = MetaData(naming_convention=NAMING)
+    runs = Table("runs", md, Column("id", String(32), primary_key=True), Column("study_id", Integer),
+                 Column("task", String(100)), Column("seed", Integer))  # the existing table, for FKs
+    probes = Table(
+        "probe_results", md, Column("id", Integer, primary_key=True, autoincrement=True),
+        Column("run_id", String(32), ForeignKey("runs.id", ondelete="CASCADE"), nullable=False),
+        Column("attempt", Integer, nullable=False), Column("frame", Integer, nullable=False),
+        Column("op", String(100), nullable=False), Column("op_spec", String(500), nullable=False),
+        Column("strength", Float, nullable=False), Column("episode", Integer, nullable=False),
+        Column("return", Float), Column("created_at", DateTime, nullable=False),
+        UniqueConstraint("run_id", "attempt", "frame", "op_spec", "strength", "episode",
+                         name="uq_probe_results_key"))
+    checkpoints = Table(
+        "checkpoints", md, Column("id", Integer, primary_key=True, autoincrement=True),
+        Column("run_id", String(32), ForeignKey("runs.id", ondelete="CASCADE"), nullable=False),
+        Column("attempt", Integer, nullable=False), Column("frame", Integer, nullable=False),
+        Column("step", Integer, nullable=False), Column("path", Text, nullable=False),
+        Column("created_at", DateTime, nullable=False), UniqueConstraint("run_id", "attempt", "frame"))
+    progress = Table(
+        "journal_progress", md, Column("path", String(1000), primary_key=True),
+        Column("run_id", String(32), nullable=False), Column("bytes_done", Integer, nullable=False),
+        Column("records", Integer, nullable=False), Column("updated_at", DateTime, nullable=False))
+    md.create_all(conn, tables=[probes, checkpoints, progress])
+    Index("ix_runs_study_id_task_seed", runs.c.study_id, runs.c.task, runs.c.seed).create(conn)
+    for name, sql in V2_VIEWS.items():
+        conn.execute(text(f"CREATE VIEW {name} AS {sql}"))
+
+
 MIGRATIONS: tuple[Migration, ...] = (
     Migration(1, "initial schema: studies, cells, runs, eval_episodes, train_metrics, aug_schedule", _v1),
+    Migration(2, "probe_results, checkpoints, journal_progress, index runs(study, task, seed), SQL views", _v2),
 )
+VIEWS = tuple(V2_VIEWS)
+"""Names of the SQL views of the current schema."""
 assert MIGRATIONS[-1].version == SCHEMA_VERSION, "every schema version needs its migration"
 
 

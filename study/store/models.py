@@ -25,7 +25,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 RUN_STATUSES = ("pending", "running", "done", "failed", "preempted")
 
 NAMING = {
@@ -91,6 +91,7 @@ class RunRow(Base):
         CheckConstraint("status IN ('pending', 'running', 'done', 'failed', 'preempted')", name="status"),
         Index(None, "study_id", "status"),
         Index(None, "cell_id"),
+        Index(None, "study_id", "task", "seed"),
     )
     id: Mapped[str] = mapped_column(String(32), primary_key=True)
     study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"))
@@ -124,7 +125,7 @@ class EvalEpisodeRow(Base):
     attempt: Mapped[int] = mapped_column(Integer)
     frame: Mapped[int] = mapped_column(Integer)
     episode: Mapped[int] = mapped_column(Integer)
-    episode_return: Mapped[float] = mapped_column("return", NaNFloat)
+    episode_return: Mapped[float] = mapped_column("return", NaNFloat, nullable=True)
     length: Mapped[int] = mapped_column(Integer)  # agent steps
 
 
@@ -136,7 +137,7 @@ class TrainMetricRow(Base):
     attempt: Mapped[int] = mapped_column(Integer)
     frame: Mapped[int] = mapped_column(Integer)
     name: Mapped[str] = mapped_column(String(100))
-    value: Mapped[float] = mapped_column(NaNFloat)
+    value: Mapped[float] = mapped_column(NaNFloat, nullable=True)
 
 
 class AugScheduleRow(Base):
@@ -147,3 +148,44 @@ class AugScheduleRow(Base):
     attempt: Mapped[int] = mapped_column(Integer)
     step: Mapped[int] = mapped_column(Integer)  # agent step from which `op` is active
     op: Mapped[str] = mapped_column(String(100))
+
+
+class ProbeResultRow(Base):
+    """One evaluation episode of a trained policy under a test-time augmentation (robustness probes)."""
+
+    __tablename__ = "probe_results"
+    __table_args__ = (UniqueConstraint("run_id", "attempt", "frame", "op_spec", "strength", "episode",
+                                       name="uq_probe_results_key"),)
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    run_id: Mapped[str] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))  # the policy's run
+    attempt: Mapped[int] = mapped_column(Integer)
+    frame: Mapped[int] = mapped_column(Integer)  # environment frames the policy was trained for
+    op: Mapped[str] = mapped_column(String(100))  # augmentation name
+    op_spec: Mapped[str] = mapped_column(String(500))  # JSON of the full augmentation spec
+    strength: Mapped[float] = mapped_column(Float)
+    episode: Mapped[int] = mapped_column(Integer)
+    episode_return: Mapped[float] = mapped_column("return", NaNFloat, nullable=True)
+    created_at: Mapped[dt.datetime] = mapped_column(default=_now)
+
+
+class CheckpointRow(Base):
+    __tablename__ = "checkpoints"
+    __table_args__ = (UniqueConstraint("run_id", "attempt", "frame"),)
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    run_id: Mapped[str] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
+    attempt: Mapped[int] = mapped_column(Integer)
+    frame: Mapped[int] = mapped_column(Integer)  # environment frames
+    step: Mapped[int] = mapped_column(Integer)  # agent steps
+    path: Mapped[str] = mapped_column(Text)
+    created_at: Mapped[dt.datetime] = mapped_column(default=_now)
+
+
+class JournalProgressRow(Base):
+    """How much of each run journal ``study sync`` has ingested (an optimisation: ingesting is idempotent)."""
+
+    __tablename__ = "journal_progress"
+    path: Mapped[str] = mapped_column(String(1000), primary_key=True)
+    run_id: Mapped[str] = mapped_column(String(32))
+    bytes_done: Mapped[int] = mapped_column(Integer)
+    records: Mapped[int] = mapped_column(Integer)
+    updated_at: Mapped[dt.datetime] = mapped_column(default=_now)

@@ -29,7 +29,10 @@ from study.store.models import (
     RUN_STATUSES,
     AugScheduleRow,
     CellRow,
+    CheckpointRow,
     EvalEpisodeRow,
+    JournalProgressRow,
+    ProbeResultRow,
     RunRow,
     StudyRow,
     TrainMetricRow,
@@ -81,6 +84,8 @@ class Store:
                 migrations.check(self.engine, self.url)
         except OperationalError as e:
             raise DatabaseError(f"cannot open the results database {self.url}: {e.orig}") from None
+        except OSError as e:  # e.g. the SQLite file's folder cannot be created
+            raise DatabaseError(f"cannot open the results database {self.url}: {e}") from None
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
 
     def close(self) -> None:
@@ -224,7 +229,51 @@ class Store:
     def record_schedule(self, run_id: str, attempt: int, step: int, op: str) -> None:
         self.write(lambda s: s.add(AugScheduleRow(run_id=run_id, attempt=attempt, step=step, op=op)))
 
+    def record_probe(self, run_id: str, attempt: int, frame: int, op_spec: Mapping[str, Any], strength: float,
+                     returns: Sequence[float]) -> None:
+        """Episode returns of run ``run_id``'s policy (trained ``frame`` env frames) under augmentation ``op_spec``."""
+        spec = json.dumps(dict(op_spec), sort_keys=True)
+        self.write(lambda s: s.add_all(
+            ProbeResultRow(run_id=run_id, attempt=attempt, frame=frame, op=str(op_spec["name"]), op_spec=spec,
+                           strength=float(strength), episode=i, episode_return=float(r), created_at=_now())
+            for i, r in enumerate(returns)))
+
+    def record_checkpoint(self, run_id: str, attempt: int, frame: int, step: int, path: str) -> None:
+        self.write(lambda s: s.add(CheckpointRow(run_id=run_id, attempt=attempt, frame=frame, step=step,
+                                                 path=path, created_at=_now())))
+
     # -- reading --------------------------------------------------------------------------------------
+    def checkpoints(self, run_id: str, attempt: int | None = None) -> pd.DataFrame:
+        """Checkpoints of a run (its current attempt unless ``attempt`` is given), oldest first.
+        Columns: run_id, attempt, frame, step, path, created_at."""
+        with self.session() as s:
+            if attempt is None:
+                attempt = s.scalar(select(RunRow.attempt).where(RunRow.id == run_id))
+            rows = s.execute(select(CheckpointRow.run_id, CheckpointRow.attempt, CheckpointRow.frame,
+                                    CheckpointRow.step, CheckpointRow.path, CheckpointRow.created_at)
+                             .where(CheckpointRow.run_id == run_id, CheckpointRow.attempt == attempt)
+                             .order_by(CheckpointRow.frame)).all()
+        return pd.DataFrame(rows, columns=["run_id", "attempt", "frame", "step", "path", "created_at"])
+
+    def probes_frame(self, study: str | None = None) -> pd.DataFrame:
+        """Probe episodes of each run's current attempt. Columns: run_id, study, cell, task, seed, frame, op,
+        op_spec (dict), strength, episode, return."""
+        q = (select(RunRow.id, StudyRow.name, CellRow.label, RunRow.task, RunRow.seed, ProbeResultRow.frame,
+                    ProbeResultRow.op, ProbeResultRow.op_spec, ProbeResultRow.strength, ProbeResultRow.episode,
+                    ProbeResultRow.episode_return)
+             .join(RunRow, ProbeResultRow.run_id == RunRow.id)
+             .join(StudyRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
+             .where(ProbeResultRow.attempt == RunRow.attempt)
+             .order_by(RunRow.id, ProbeResultRow.op_spec, ProbeResultRow.strength, ProbeResultRow.episode))
+        if study:
+            q = q.where(StudyRow.name == study)
+        with self.session() as s:
+            rows = s.execute(q).all()
+        df = pd.DataFrame(rows, columns=["run_id", "study", "cell", "task", "seed", "frame", "op", "op_spec",
+                                         "strength", "episode", "return"])
+        df["op_spec"] = df["op_spec"].map(json.loads)
+        return df
+
     def studies(self) -> list[str]:
         with self.session() as s:
             return list(s.scalars(select(StudyRow.name).order_by(StudyRow.name)))
@@ -280,9 +329,30 @@ class Store:
                                            "episode", "return", "length"])
 
     def row_counts(self) -> dict[str, int]:
+        """Rows per table."""
         with self.session() as s:
-            return {model.__tablename__: s.scalar(select(func.count()).select_from(model))
-                    for model in (StudyRow, CellRow, RunRow, EvalEpisodeRow, TrainMetricRow, AugScheduleRow)}
+            return {model.__tablename__: s.scalar(select(func.count()).select_from(model)) for model in TABLES}
+
+    def study_row_counts(self) -> pd.DataFrame:
+        """Rows per study of each per-run table (every attempt). Columns: study, runs, and one per result table."""
+        with self.session() as s:
+            frame = pd.DataFrame(s.execute(select(StudyRow.name, func.count(RunRow.id))
+                                           .join(RunRow, RunRow.study_id == StudyRow.id, isouter=True)
+                                           .group_by(StudyRow.name)).all(), columns=["study", "runs"])
+            for model in RESULT_TABLES:
+                counts = dict(s.execute(select(StudyRow.name, func.count(model.id))
+                                        .join(RunRow, RunRow.study_id == StudyRow.id)
+                                        .join(model, model.run_id == RunRow.id).group_by(StudyRow.name)).all())
+                frame[model.__tablename__] = [int(counts.get(n, 0)) for n in frame.study]
+        return frame.sort_values("study").reset_index(drop=True)
+
+    def schema_version(self) -> int | None:
+        with self.engine.connect() as conn:
+            return migrations.current_version(conn)
+
+
+RESULT_TABLES = (EvalEpisodeRow, TrainMetricRow, AugScheduleRow, ProbeResultRow, CheckpointRow)
+TABLES = (StudyRow, CellRow, RunRow, *RESULT_TABLES, JournalProgressRow)
 
 
 def _chunks(items: list[T], size: int) -> Iterator[list[T]]:

@@ -1,0 +1,94 @@
+"""Schema migrations: the ladder builds what the models describe, old databases upgrade, newer ones are refused."""
+
+from __future__ import annotations
+
+import math
+import shutil
+import sqlite3
+from pathlib import Path
+
+import pytest
+from sqlalchemy import create_engine, inspect, text
+
+from study.errors import SchemaVersionError
+from study.store import Store
+from study.store.migrations import VIEWS
+from study.store.models import SCHEMA_VERSION, Base
+
+FIXTURE_V1 = Path(__file__).resolve().parents[1] / "fixtures" / "schema_v1.db"
+
+
+def _schema(url: str) -> dict:
+    insp = inspect(create_engine(url))
+    out = {}
+    for table in insp.get_table_names():
+        out[table] = {
+            "columns": {c["name"]: (str(c["type"]), c["nullable"]) for c in insp.get_columns(table)},
+            "unique": sorted((u["name"], tuple(u["column_names"])) for u in insp.get_unique_constraints(table)),
+            "indexes": sorted((i["name"], tuple(i["column_names"])) for i in insp.get_indexes(table)),
+            "fks": sorted((f["name"], tuple(f["constrained_columns"]), f["referred_table"])
+                          for f in insp.get_foreign_keys(table)),
+            "checks": sorted(c["name"] for c in insp.get_check_constraints(table)),
+        }
+    return out
+
+
+def test_ladder_builds_the_models(tmp_path):
+    Store(f"sqlite:///{tmp_path / 'ladder.db'}", migrate=True).close()
+    models_url = f"sqlite:///{tmp_path / 'models.db'}"
+    Base.metadata.create_all(create_engine(models_url))
+    ladder, models = _schema(f"sqlite:///{tmp_path / 'ladder.db'}"), _schema(models_url)
+    assert ladder.keys() == models.keys()
+    for table in models:
+        for part in ("columns", "unique", "indexes", "fks", "checks"):
+            assert ladder[table][part] == models[table][part], (table, part)
+
+
+def test_v1_fixture_upgrades_and_keeps_its_rows(tmp_path):
+    db = tmp_path / "v1.db"
+    shutil.copy(FIXTURE_V1, db)
+    before = sqlite3.connect(db)
+    rows_before = {t: before.execute(f"SELECT * FROM {t} ORDER BY 1").fetchall()
+                   for t in ("studies", "cells", "runs", "eval_episodes", "train_metrics", "aug_schedule")}
+    before.close()
+    url = f"sqlite:///{db}"
+    with pytest.raises(SchemaVersionError, match="study db upgrade"):
+        Store(url)  # jobs never migrate: they say what to run
+    store = Store(url, migrate=True)
+    assert store.schema_version() == SCHEMA_VERSION
+    after = sqlite3.connect(db)
+    for table, rows in rows_before.items():
+        assert after.execute(f"SELECT * FROM {table} ORDER BY 1").fetchall() == rows, table
+    assert after.execute("PRAGMA integrity_check").fetchone() == ("ok",)
+    views = {r[0] for r in after.execute("SELECT name FROM sqlite_master WHERE type = 'view'")}
+    assert views == set(VIEWS)
+    curve = after.execute("SELECT frame, mean_return, episodes FROM v_curves ORDER BY frame").fetchall()
+    assert curve == [(0, 11.0, 2), (2000, None, 2)]  # NaN episode -> NULL mean, not the mean of the rest
+    after.close()
+    episodes = store.episodes_frame("micro")
+    assert len(episodes) == 4 and math.isnan(episodes["return"].iloc[-1])
+    runs = store.runs_frame("micro")
+    assert sorted(runs.status) == ["done", "failed", "pending", "pending"]
+    store.write(lambda s: None)
+    store.record_checkpoint(runs.run_id[runs.status == "done"].iloc[0], 1, 2000, 1000, "/x/ckpt.pt")
+    assert store.row_counts()["checkpoints"] == 1
+
+
+def test_newer_database_is_refused(tmp_path):
+    url = f"sqlite:///{tmp_path / 'new.db'}"
+    Store(url, migrate=True).close()
+    with create_engine(url).begin() as conn:
+        conn.execute(text("INSERT INTO schema_version (version, description, applied_at) "
+                          "VALUES (:v, 'from the future', CURRENT_TIMESTAMP)"), {"v": SCHEMA_VERSION + 1})
+    for migrate in (False, True):
+        with pytest.raises(SchemaVersionError, match=f"schema version {SCHEMA_VERSION + 1}, newer"):
+            Store(url, migrate=migrate)
+
+
+def test_foreign_database_is_refused(tmp_path):
+    db = tmp_path / "other.db"
+    conn = sqlite3.connect(db)
+    conn.execute("CREATE TABLE something (x INTEGER)")
+    conn.close()
+    with pytest.raises(SchemaVersionError, match="not an augstudy database"):
+        Store(f"sqlite:///{db}", migrate=True)
