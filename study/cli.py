@@ -23,10 +23,11 @@ def bench() -> None:
 def _register() -> None:
     # Imported here so that `study --help` stays cheap and each module stays independent.
     from study.commands import augment as augment_cmds
+    from study.commands import db as db_cmds
     from study.commands import report as report_cmds
     from study.commands import runs as run_cmds
 
-    for module in (run_cmds, report_cmds, augment_cmds):
+    for module in (run_cmds, report_cmds, augment_cmds, db_cmds):
         for command in getattr(module, "COMMANDS", ()):
             cli.add_command(command)
         for command in getattr(module, "BENCH_COMMANDS", ()):

@@ -5,7 +5,7 @@ from __future__ import annotations
 from agent.errors import AugstudyError, ConfigError, UnknownKeyError
 
 __all__ = ["AugstudyError", "ConfigError", "UnknownKeyError", "GridError", "DatabaseError",
-           "SchemaVersionError", "LaunchError"]
+           "SchemaVersionError", "LaunchError", "JournalError", "JournalConflictError"]
 
 
 class GridError(ConfigError):
@@ -27,3 +27,11 @@ class SchemaVersionError(DatabaseError):
 
 class LaunchError(AugstudyError):
     """Runs cannot be submitted (executor settings, scheduler refusal)."""
+
+
+class JournalError(DatabaseError):
+    """A run journal cannot be read: names the file and the byte offset of the bad line."""
+
+
+class JournalConflictError(DatabaseError):
+    """A journal record disagrees with the row already in the database for the same key: names both."""

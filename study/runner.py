@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 from functools import cache
 from pathlib import Path
 
+from study.recorder import JournaledRecorder
 from study.store import Store
 
 
@@ -71,6 +72,10 @@ class RunJob:
     device_index: int = 0
     threads: int = 1
     code_version: str = "unknown"
+    config: dict | None = None
+    """The run's resolved RunConfig (to_dict); None: read it from the database."""
+    direct_db: bool = True
+    """Write results to the database as they come (one machine); False: journal only, ``study sync`` lands them."""
 
     def __call__(self) -> dict:
         import torch
@@ -82,23 +87,23 @@ class RunJob:
         torch.set_num_threads(self.threads)
         device = resolve_device(self.device, self.device_index)
         rendering.configure(gpu=torch.device(device).index if device.startswith("cuda") else None)
-        store = Store(self.db_url)
-        config = RunConfig.from_dict(store.run_config(self.run_id))
-        Path(self.run_dir).mkdir(parents=True, exist_ok=True)
-        job_id, log_path = _job_info()
-        attempt = store.start_run(self.run_id, host=socket.gethostname(), pid=os.getpid(), device=device,
-                                  job_id=job_id, code_version=self.code_version, run_dir=self.run_dir,
-                                  log_path=log_path)
+        # Journal first, database directly when it can: a locked or unreachable database loses nothing.
+        recorder = JournaledRecorder(self.run_id, self.run_dir, self.db_url, direct=self.direct_db)
         try:
-            summary = train(config, DatabaseRecorder(store, self.run_id, attempt), device=device)
-        except BaseException as e:
-            status = "preempted" if isinstance(e, KeyboardInterrupt) else "failed"
-            store.fail_run(self.run_id, attempt, f"{type(e).__name__}: {e}\n{traceback.format_exc()}", status)
-            raise
+            config_dict = self.config or recorder.run_config()
+            config = RunConfig.from_dict(config_dict)
+            job_id, log_path = _job_info()
+            recorder.start(host=socket.gethostname(), pid=os.getpid(), device=device, job_id=job_id,
+                             code_version=self.code_version, log_path=log_path, config=config_dict)
+            try:
+                summary = train(config, recorder, device=device)
+                recorder.finish(frames=summary.frames, wall_seconds=summary.wall_seconds)
+            except BaseException as e:
+                status = "preempted" if isinstance(e, KeyboardInterrupt) else "failed"
+                recorder.fail(f"{type(e).__name__}: {e}\n{traceback.format_exc()}", status)
+                raise
         finally:
-            store.close()
-        store.finish_run(self.run_id, attempt, frames=summary.frames, wall_seconds=summary.wall_seconds)
-        store.close()
+            recorder.close()
         return dataclasses.asdict(summary)
 
 

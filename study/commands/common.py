@@ -14,3 +14,15 @@ db_option = click.option(
 
 def resolve_db(db_url: str | None) -> str:
     return db_url or default_url()
+
+run_root_option = click.option(
+    "--run-root", default="runs", show_default=True, type=click.Path(file_okay=False),
+    help="Folder holding one directory per run; the run journals found there are ingested first.")
+
+
+def sync_first(store, run_root: str) -> None:
+    """Land every run journal under ``run_root`` in ``store`` before reading it (``study sync``)."""
+    counts = store.sync(run_root)
+    if counts.inserted:
+        click.echo(f"synced {counts.inserted} new records from {counts.journals - counts.skipped} journals "
+                   f"under {run_root}", err=True)

@@ -8,7 +8,7 @@ import click
 from rich.console import Console
 from rich.table import Table
 
-from study.commands.common import db_option, resolve_db
+from study.commands.common import db_option, resolve_db, run_root_option, sync_first
 from study.grid import EXECUTORS, load_grid
 from study.store import RUN_STATUSES, Store
 
@@ -47,9 +47,11 @@ def launch(grid_path, db_url, executor, max_parallel, device, run_root, no_progr
 @click.command()
 @db_option
 @click.option("--study", "study_name", default=None, metavar="NAME", help="Only this study. Default: every study.")
-def status(db_url, study_name):
+@run_root_option
+def status(db_url, study_name, run_root):
     """Print a table of runs by state (pending, running, done, failed, preempted) per study and cell."""
     store = Store(resolve_db(db_url))
+    sync_first(store, run_root)
     counts = store.status_counts(study_name)
     console = Console(width=None if sys.stdout.isatty() else 160)
     if counts.empty:

@@ -78,8 +78,10 @@ class Store:
         self.url = url or default_url()
         try:
             self.engine = make_engine(self.url)
+            self.applied: list[int] = []
+            """Schema versions this open applied (``migrate=True``)."""
             if migrate:
-                migrations.upgrade(self.engine, self.url)
+                self.applied = migrations.upgrade(self.engine, self.url)
             else:
                 migrations.check(self.engine, self.url)
         except OperationalError as e:
@@ -96,6 +98,24 @@ class Store:
         """One unit of work: commits on success, rolls back on any error."""
         with self._sessions() as s, s.begin():
             yield s
+
+    def ingest(self, records, attempts: int = 8):
+        """Apply journal records ``[(where, record)]`` idempotently (see :mod:`study.store.ingest`)."""
+        from study.store.ingest import ingest
+
+        return ingest(self, records, attempts=attempts)
+
+    def sync(self, run_root: str | Path):
+        """Ingest every run journal under ``run_root``; returns :class:`study.store.ingest.IngestCounts`."""
+        from study.store.ingest import sync
+
+        return sync(self, run_root)
+
+    def sync_journal(self, path: str | Path):
+        """Ingest one run journal (its part not ingested yet)."""
+        from study.store.ingest import sync_one
+
+        return sync_one(self, Path(path)) if Path(path).exists() else None
 
     def write(self, fn: Callable[[Session], T], attempts: int = 8) -> T:
         """Run ``fn`` in a transaction, retrying with jittered backoff while the database is locked."""

@@ -1,0 +1,59 @@
+"""``study db upgrade|info|export|load``, ``study sync`` and ``study import``: the results database itself."""
+
+from __future__ import annotations
+
+import click
+
+from study.commands.common import db_option, resolve_db, run_root_option
+
+
+@click.group()
+def db() -> None:
+    """Manage the results database: upgrade its schema, inspect it, export and load studies."""
+
+
+@db.command()
+@db_option
+def upgrade(db_url):
+    """Create the database or upgrade its schema to this code's version (run once, before jobs start)."""
+    from study.store import Store
+
+    store = Store(resolve_db(db_url), migrate=True)
+    click.echo(f"{store.url}: schema version {store.schema_version()}" +
+               (f" (applied {', '.join(map(str, store.applied))})" if store.applied else " (already current)"))
+    store.close()
+
+
+@db.command()
+@db_option
+def info(db_url):
+    """Print the database URL, its schema version, and row counts per table and per study."""
+    from study.store import Store
+
+    store = Store(resolve_db(db_url))
+    click.echo(f"url: {store.url}")
+    click.echo(f"schema version: {store.schema_version()}")
+    click.echo("rows per table:")
+    for table, n in store.row_counts().items():
+        click.echo(f"  {table:<18} {n}")
+    per_study = store.study_row_counts()
+    click.echo("rows per study:" + ("" if len(per_study) else " (no studies)"))
+    if len(per_study):
+        click.echo(per_study.to_string(index=False))
+
+
+@click.command()
+@db_option
+@run_root_option
+def sync(db_url, run_root):
+    """Ingest every run journal under the run root into the database; records already there are checked,
+    never duplicated or overwritten (a disagreeing record is an error naming it)."""
+    from study.store import Store
+
+    store = Store(resolve_db(db_url))
+    counts = store.sync(run_root)
+    click.echo(f"{run_root}: {counts.journals} journals ({counts.skipped} unchanged), "
+               f"{counts.inserted} records landed, {counts.present} already in {store.url}")
+
+
+COMMANDS = [db, sync]

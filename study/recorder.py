@@ -1,0 +1,143 @@
+"""The recorder a run writes its results through: journal always, database directly when it can.
+
+Every record goes to the run's journal first (fsync'd), so nothing is lost whatever happens to the
+database. With ``direct=True`` (runs on the database's own machine) each record is then ingested at
+once; the first time the database is locked for too long, unreachable or read-only, the recorder
+warns and carries on journal-only, and ``study sync`` (which ``status`` and ``report`` run first)
+lands the rest. With ``direct=False`` (cluster nodes whose shared filesystem cannot lock SQLite
+safely) the database is never touched from the run.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from study import journal
+from study.errors import DatabaseError, JournalConflictError
+from study.store import Store
+from study.store.ingest import probe_key
+
+DIRECT_WRITE_ATTEMPTS = 3
+"""Tries of one direct write while the database is locked (each waits up to the busy timeout)."""
+
+
+def _now() -> str:
+    return dt.datetime.now(dt.timezone.utc).replace(tzinfo=None).isoformat()
+
+
+class JournaledRecorder:
+    """:class:`agent.train.Recorder` of one run attempt; call :meth:`start` first, then finish or fail, close."""
+
+    def __init__(self, run_id: str, run_dir: str | Path, db_url: str | None = None, *, direct: bool = True):
+        self.run_id, self.run_dir, self.db_url = run_id, str(run_dir), db_url
+        self.journal = journal.Journal(journal.journal_path(run_dir))
+        self.attempt = 0
+        self.store: Store | None = None
+        self.fell_back = False
+        if db_url and direct:
+            try:
+                self.store = Store(db_url)
+            except Exception as e:  # noqa: BLE001 - any failure to open means journal-only
+                self._fall_back(e)
+
+    # -- the run's life -------------------------------------------------------------------------------
+    def run_config(self) -> dict[str, Any]:
+        if self.store is None:
+            raise DatabaseError(f"run {self.run_id}: the database {self.db_url} is not available to read the "
+                                "run's config; pass it to the job (RunJob.config)")
+        return self.store.run_config(self.run_id)
+
+    def start(self, *, host: str, pid: int, device: str, job_id: str | None, code_version: str,
+              log_path: str | None, config: Mapping[str, Any] | None = None) -> int:
+        """Begin a new attempt (one more than any in the journal or the database); return its number."""
+        attempt = journal.last_attempt(self.journal.path, self.run_id)
+        if self.store is not None:
+            try:
+                self.store.sync_journal(self.journal.path)  # earlier journal-only attempts first
+                state = self.store.run_states([self.run_id]).get(self.run_id)
+            except JournalConflictError:
+                raise
+            except Exception as e:  # noqa: BLE001
+                self._fall_back(e)
+            else:
+                if state is None:
+                    raise DatabaseError(f"{self.db_url}: no run {self.run_id!r}")
+                if state["status"] == "done":
+                    raise DatabaseError(f"run {self.run_id} is already done; refusing to run it again")
+                attempt = max(attempt, state["attempt"])
+        self.attempt = attempt + 1
+        value = {"host": host, "pid": pid, "device": device, "job_id": job_id, "code_version": code_version,
+                 "run_dir": self.run_dir, "log_path": log_path, "started_at": _now()}
+        if config is not None:
+            value["config"] = dict(config)
+        self._record("start", "", value, conflicts_raise=True)
+        return self.attempt
+
+    def finish(self, *, frames: int, wall_seconds: float) -> None:
+        self._record("finish", "", {"frames": int(frames), "wall_seconds": float(wall_seconds),
+                                    "finished_at": _now()})
+
+    def fail(self, error: str, status: str = "failed") -> None:
+        self._record("fail", "", {"status": status, "error": error, "finished_at": _now()})
+
+    def close(self) -> None:
+        """Close the journal; a direct run that fell back tries once to land its whole journal."""
+        if self.fell_back and self.db_url:
+            try:
+                store = self.store or Store(self.db_url)
+                store.sync_journal(self.journal.path)
+                store.close()
+            except Exception:  # noqa: BLE001,S110 - the journal holds everything; study sync lands it later
+                pass
+        elif self.store is not None:
+            self.store.close()
+        self.store = None
+        self.journal.close()
+
+    # -- agent.train.Recorder -------------------------------------------------------------------------
+    def evaluation(self, frame: int, returns: Sequence[float], lengths: Sequence[int]) -> None:
+        self._record("eval", frame, {"returns": [float(r) for r in returns], "lengths": [int(n) for n in lengths]})
+
+    def metrics(self, frame: int, values: Mapping[str, float]) -> None:
+        self._record("metrics", frame, {k: float(v) for k, v in values.items()})
+
+    def schedule(self, step: int, op: str) -> None:
+        self._record("schedule", step, {"op": op})
+
+    def checkpoint(self, frame: int, step: int, path: str) -> None:
+        self._record("checkpoint", frame, {"step": int(step), "path": str(path), "created_at": _now()})
+
+    def probe(self, frame: int, op_spec: Mapping[str, Any], strength: float, returns: Sequence[float]) -> None:
+        spec = dict(op_spec)
+        self._record("probe", probe_key(frame, spec, strength),
+                     {"frame": int(frame), "op_spec": spec, "strength": float(strength),
+                      "returns": [float(r) for r in returns], "created_at": _now()})
+
+    # -- internals ------------------------------------------------------------------------------------
+    def _record(self, kind: str, key: str | int, value: dict[str, Any], conflicts_raise: bool = False) -> None:
+        rec = journal.record(self.run_id, self.attempt, kind, key, value)
+        self.journal.append(rec)
+        if self.store is None:
+            return
+        try:
+            self.store.ingest([(f"run {self.run_id} (direct write)", rec)], attempts=DIRECT_WRITE_ATTEMPTS)
+        except JournalConflictError:
+            if conflicts_raise:
+                raise
+            self._fall_back(sys.exc_info()[1])
+        except Exception as e:  # noqa: BLE001 - locked, unreachable, read-only: the journal has it
+            self._fall_back(e)
+
+    def _fall_back(self, error: BaseException) -> None:
+        print(f"augstudy: run {self.run_id}: results database {self.db_url} not writable ({error}); "
+              f"writing to the journal {self.journal.path} only: run `study sync` to land it", file=sys.stderr)
+        if self.store is not None:
+            self.store.close()
+        self.store, self.fell_back = None, True
+
+
+__all__ = ["JournaledRecorder"]
