@@ -1,0 +1,209 @@
+"""Run journals: every result reaches the journal, `study sync` lands each exactly once, conflicts are errors."""
+
+from __future__ import annotations
+
+import json
+import math
+import sqlite3
+
+import pytest
+from click.testing import CliRunner
+
+from study import journal
+from study.cli import _register, cli
+from study.errors import DatabaseError, JournalConflictError, JournalError
+from study.grid import parse_grid
+from study.recorder import JournaledRecorder
+from study.runner import RunJob
+from study.store import Store
+
+GRID = """
+study: journal-test
+tasks: [cartpole_balance]
+seeds: [0]
+train_frames: 1000
+eval: {every_frames: 1000, episodes: 1}
+agent: {seed_frames: 1000}
+env: {action_repeat: 8}
+axes:
+  augmentation: [none]
+"""
+
+
+def _cli(*args: str):
+    _register()
+    result = CliRunner().invoke(cli, list(args), catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    return result.output
+
+
+def _grid_store(tmp_path, text=GRID):
+    grid = parse_grid(text, "test.yaml")
+    url = f"sqlite:///{tmp_path / 'study.db'}"
+    store = Store(url, migrate=True)
+    store.register(grid)
+    return grid, store, url
+
+
+def _start(rec: JournaledRecorder) -> int:
+    return rec.start(host="h", pid=1, device="cpu", job_id=None, code_version="test", log_path=None)
+
+
+def test_run_without_database_lands_everything_once_on_sync(tmp_path):
+    """The acceptance test: a real (tiny) run whose database is unreachable for its whole life."""
+    grid, store, url = _grid_store(tmp_path)
+    spec = grid.runs[0]
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("a file where the database's folder should be")
+    unavailable = f"sqlite:///{blocker / 'study.db'}"
+    run_dir = tmp_path / "runs" / spec.run_id
+    summary = RunJob(run_id=spec.run_id, db_url=unavailable, run_dir=str(run_dir), device="cpu",
+                     config=spec.config.to_dict())()
+    assert summary["frames"] == 1000
+    records, _ = journal.read(journal.journal_path(run_dir))
+    kinds = [r["kind"] for _, r in records]
+    assert kinds[0] == "start" and kinds[-1] == "finish" and kinds.count("eval") == 2 and "metrics" in kinds
+    assert store.row_counts()["eval_episodes"] == 0  # nothing reached the database during the run
+
+    out = _cli("sync", "--db", url, "--run-root", str(tmp_path / "runs"))
+    assert f"{len(records)} records landed" in out
+    counts = store.row_counts()
+    assert counts["eval_episodes"] == 2  # two evaluations (frame 0 and 1000) of one episode
+    metric_names = sum(len(r["value"]) for _, r in records if r["kind"] == "metrics")
+    assert counts["train_metrics"] == metric_names
+    runs = store.runs_frame("journal-test")
+    assert runs.status.tolist() == ["done"] and runs.attempt.tolist() == [1] and runs.frames_done.tolist() == [1000]
+    episodes = store.episodes_frame("journal-test")
+    journal_returns = [r["value"]["returns"][0] for _, r in records if r["kind"] == "eval"]
+    assert episodes["return"].tolist() == journal_returns
+
+    assert "0 records landed" in _cli("sync", "--db", url, "--run-root", str(tmp_path / "runs"))
+    assert store.row_counts() == counts
+    # Without the progress bookkeeping every record is re-verified, and still nothing changes.
+    with sqlite3.connect(tmp_path / "study.db") as conn:
+        conn.execute("DELETE FROM journal_progress")
+    out = _cli("sync", "--db", url, "--run-root", str(tmp_path / "runs"))
+    assert f"0 records landed, {len(records)} already" in out
+    assert store.row_counts() == {**counts, "journal_progress": 1}
+    # status and report sync first
+    assert "journal-test" in _cli("status", "--db", url, "--run-root", str(tmp_path / "runs"))
+
+
+def test_direct_writes_then_sync_finds_everything_present(tmp_path):
+    grid, store, url = _grid_store(tmp_path)
+    rid = grid.runs[0].run_id
+    rec = JournaledRecorder(rid, tmp_path / "runs" / rid, url)
+    assert _start(rec) == 1
+    rec.evaluation(0, [1.5, math.nan], [10, 10])
+    rec.metrics(0, {"loss": math.inf, "q": -2.0})
+    rec.schedule(0, "none")
+    rec.checkpoint(0, 0, "/ckpt/0.pt")
+    rec.probe(1000, {"name": "pad_crop", "pad": 4}, 4.0, [3.0, 4.0])
+    assert store.row_counts()["eval_episodes"] == 2  # written directly, before any sync
+    rec.finish(frames=1000, wall_seconds=1.0)
+    rec.close()
+    counts = store.sync(tmp_path / "runs")
+    assert (counts.inserted, counts.present) == (0, 7)
+    episodes = store.episodes_frame("journal-test")
+    assert episodes["return"].iloc[0] == 1.5 and math.isnan(episodes["return"].iloc[1])
+    assert store.probes_frame()["return"].tolist() == [3.0, 4.0]
+    assert store.checkpoints(rid).path.tolist() == ["/ckpt/0.pt"]
+    # A second attempt of a done run is refused before anything is journaled.
+    again = JournaledRecorder(rid, tmp_path / "runs" / rid, url)
+    with pytest.raises(DatabaseError, match="already done"):
+        _start(again)
+    again.close()
+
+
+def test_locked_database_falls_back_to_the_journal(tmp_path, monkeypatch):
+    import study.store.store as store_module
+
+    grid, store, url = _grid_store(tmp_path)
+    rid = grid.runs[0].run_id
+    monkeypatch.setattr(store_module, "BUSY_TIMEOUT_MS", 100)
+    rec = JournaledRecorder(rid, tmp_path / "runs" / rid, url)
+    _start(rec)
+    rec.evaluation(0, [1.0], [5])
+    locker = sqlite3.connect(tmp_path / "study.db", isolation_level=None)
+    locker.execute("BEGIN EXCLUSIVE")
+    rec.evaluation(1000, [2.0], [5])  # locked: journal only, no error
+    assert rec.store is None and rec.fell_back
+    locker.execute("ROLLBACK")
+    locker.close()
+    rec.finish(frames=1000, wall_seconds=1.0)
+    rec.close()  # a direct run that fell back lands its journal when it ends
+    assert store.episodes_frame()["return"].tolist() == [1.0, 2.0]
+    assert store.runs_frame().status.tolist() == ["done"]
+
+
+def test_journal_only_attempts_count_on(tmp_path):
+    grid, store, url = _grid_store(tmp_path)
+    rid = grid.runs[0].run_id
+    run_dir = tmp_path / "runs" / rid
+    for expected in (1, 2):
+        rec = JournaledRecorder(rid, run_dir, url, direct=False)
+        assert _start(rec) == expected
+        rec.evaluation(0, [float(expected)], [5])
+        rec.fail("RuntimeError: boom")
+        rec.close()
+    assert store.row_counts()["eval_episodes"] == 0
+    store.sync(tmp_path / "runs")
+    runs = store.runs_frame()
+    assert runs.attempt.tolist() == [2] and runs.status.tolist() == ["failed"]
+    assert store.episodes_frame()["return"].tolist() == [2.0]  # current attempt only
+    assert store.row_counts()["eval_episodes"] == 2  # the earlier attempt's rows are kept
+
+
+def test_torn_last_line_is_ignored_then_cut(tmp_path):
+    grid, store, url = _grid_store(tmp_path)
+    rid = grid.runs[0].run_id
+    run_dir = tmp_path / "runs" / rid
+    rec = JournaledRecorder(rid, run_dir, url, direct=False)
+    _start(rec)
+    rec.evaluation(0, [1.0], [5])
+    rec.close()
+    path = journal.journal_path(run_dir)
+    with open(path, "ab") as f:
+        f.write(b'{"run_id": "' + rid.encode() + b'", "attempt": 1, "kind": "ev')  # died mid-write
+    records, end = journal.read(path)
+    assert len(records) == 2 and end < path.stat().st_size
+    assert store.sync(tmp_path / "runs").inserted == 2
+    rec = JournaledRecorder(rid, run_dir, url, direct=False)  # the next writer cuts the torn tail
+    assert path.read_bytes().endswith(b"\n")
+    assert _start(rec) == 2
+    rec.close()
+    assert store.sync(tmp_path / "runs").inserted == 1
+
+
+def test_conflicting_duplicate_is_an_error_naming_the_record(tmp_path):
+    grid, store, url = _grid_store(tmp_path)
+    rid = grid.runs[0].run_id
+    run_dir = tmp_path / "runs" / rid
+    rec = JournaledRecorder(rid, run_dir, url)
+    _start(rec)
+    rec.evaluation(0, [1.0], [5])
+    rec.close()
+    path = journal.journal_path(run_dir)
+    lines = path.read_text().splitlines()
+    forged = json.loads(lines[1])
+    forged["value"]["returns"] = [99.0]
+    path.write_text("\n".join(lines + [json.dumps(forged)]) + "\n")
+    with pytest.raises(JournalConflictError, match=r"eval, key '0'.*episode 0 return.*1\.0.*99\.0"):
+        store.sync(tmp_path / "runs")
+    assert store.episodes_frame()["return"].tolist() == [1.0]  # not overwritten
+
+
+def test_malformed_line_names_file_and_offset(tmp_path):
+    path = tmp_path / "journal.jsonl"
+    path.write_text('{"run_id": "a", "attempt": 1, "kind": "start", "key": "", "value": {}}\nnot json\n')
+    with pytest.raises(JournalError, match=r"journal.jsonl \(byte \d+\): malformed"):
+        journal.read(path)
+
+
+def test_unregistered_run_is_an_error(tmp_path):
+    _, store, url = _grid_store(tmp_path)
+    rec = JournaledRecorder("0123456789abcdef", tmp_path / "runs" / "x", url, direct=False)
+    _start(rec)
+    rec.close()
+    with pytest.raises(DatabaseError, match="0123456789abcdef is not in the database"):
+        store.sync(tmp_path / "runs")
