@@ -1,0 +1,116 @@
+"""The notebook API (study.results) and the SQL views, against a database written by direct Store writes."""
+
+from __future__ import annotations
+
+import math
+import sqlite3
+
+import numpy as np
+import pytest
+
+from study import results
+from study.grid import parse_grid
+from study.store import Store
+
+SMALL_GRID = """
+study: small
+tasks: [cartpole_balance, walker_walk]
+seeds: 3
+train_frames: 2000
+axes:
+  augmentation:
+    - none
+    - {name: pad_crop, pad: 4}
+"""
+FRAMES = (0, 1000, 2000)
+
+
+def episode_return(cell: int, task: int, seed: int, frame: int, episode: int) -> float:
+    return 100.0 * cell + 10.0 * task + seed + frame / 1000 + episode / 4
+
+
+def build_small_db(path) -> str:
+    """12 runs (2 cells x 2 tasks x 3 seeds) with 3 evaluations of 2 episodes each; the last run failed
+    half-way, and one episode of the first run is NaN."""
+    url = f"sqlite:///{path}"
+    store = Store(url, migrate=True)
+    grid = parse_grid(SMALL_GRID, "small.yaml")
+    store.register(grid)
+    cell_index = {c.key: int(c.label != "augmentation=none") for c in grid.cells}
+    tasks = sorted(grid.tasks)
+    for n, spec in enumerate(grid.runs):
+        c, t, seed = cell_index[spec.cell_key], tasks.index(spec.config.task), spec.config.seed
+        attempt = store.start_run(spec.run_id, host="test", pid=1, device="cpu", job_id=None, code_version="t",
+                                  run_dir=None, log_path=None)
+        last = n == len(grid.runs) - 1
+        for frame in FRAMES[:2] if last else FRAMES:
+            returns = [episode_return(c, t, seed, frame, e) for e in range(2)]
+            if n == 0 and frame == 1000:
+                returns[1] = math.nan
+            store.record_evaluation(spec.run_id, attempt, frame, returns, [500, 500])
+        if last:
+            store.fail_run(spec.run_id, attempt, "RuntimeError: test")
+        else:
+            store.finish_run(spec.run_id, attempt, frames=2000, wall_seconds=1.0)
+    store.close()
+    return url
+
+
+@pytest.fixture(scope="module")
+def db(tmp_path_factory):
+    return build_small_db(tmp_path_factory.mktemp("results") / "small.db")
+
+
+def test_runs_filters(db):
+    assert len(results.runs(db)) == 12
+    assert len(results.runs(db, study="small", status="done")) == 11
+    assert len(results.runs(db, task="walker_walk", seed=[0, 1])) == 4
+    none = results.runs(db, augmentation="none")
+    assert len(none) == 6 and set(none.cell) == {"augmentation=none"}
+    assert len(results.runs(db, augmentation="pad_crop")) == 6  # an augmentation matches by its name
+    assert len(results.runs(db, params={"augmentation": {"name": "pad_crop", "pad": 4}})) == 6
+    assert results.runs(db, study="other").empty
+
+
+def test_episodes_and_curves(db):
+    eps = results.episodes(db, status="done")
+    assert len(eps) == 11 * 3 * 2
+    assert list(eps.columns) == ["run_id", "study", "cell", "task", "seed", "status", "frame", "episode",
+                                 "return", "length"]
+    curves = results.curves(db)
+    assert len(curves) == 11 * 3 + 2
+    first = results.runs(db).run_id  # the run with a NaN episode at frame 1000
+    nan_points = curves[curves.mean_return.isna()]
+    assert len(nan_points) == 1 and nan_points.frame.item() == 1000 and nan_points.run_id.item() in set(first)
+
+
+def test_final_scores_ready_for_rliable(db):
+    scores = results.final_scores(db)
+    assert set(scores) == {"augmentation=none", "augmentation=pad_crop"}
+    none = scores["augmentation=none"]
+    assert none.shape == (3, 2)  # seeds x tasks (cartpole_balance, walker_walk)
+    expected = np.array([[(episode_return(0, t, s, 2000, 0) + episode_return(0, t, s, 2000, 1)) / 2 / 1000
+                          for t in range(2)] for s in range(3)])
+    assert np.allclose(none, expected)
+    assert scores["augmentation=pad_crop"].shape[0] == 2  # the failed run's seed is not done on every task
+    finals = results.final_returns(db)
+    assert len(finals) == 11 and set(finals.frame) == {2000}
+
+
+def test_sql_views_match_the_api(db):
+    path = db.removeprefix("sqlite:///")
+    with sqlite3.connect(path) as conn:
+        assert conn.execute("SELECT COUNT(*) FROM v_runs").fetchone() == (12,)
+        assert conn.execute("SELECT COUNT(*) FROM v_eval_episodes").fetchone() == (11 * 6 + 4,)
+        rows = conn.execute("SELECT run_id, frame, mean_return FROM v_curves ORDER BY run_id, frame").fetchall()
+    curves = results.curves(db).sort_values(["run_id", "frame"])
+    assert [r[:2] for r in rows] == list(zip(curves.run_id, curves.frame, strict=True))
+    for (_, _, mean), api in zip(rows, curves.mean_return, strict=True):
+        assert (mean is None and math.isnan(api)) or mean == pytest.approx(api)
+
+
+def test_open_store_accepts_a_path_and_the_env_var(db, monkeypatch):
+    path = db.removeprefix("sqlite:///")
+    assert len(results.runs(path)) == 12
+    monkeypatch.setenv("AUGSTUDY_DB", db)
+    assert len(results.runs()) == 12
