@@ -56,4 +56,28 @@ def sync(db_url, run_root):
                f"{counts.inserted} records landed, {counts.present} already in {store.url}")
 
 
-COMMANDS = [db, sync]
+@click.group(name="import")
+def import_() -> None:
+    """Import published runs as an external study, beside our own in reports and notebooks."""
+
+
+@import_.command(name="drqv2-curves")
+@click.argument("files", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
+@db_option
+@click.option("--study", "study_name", default="drqv2-published", show_default=True, metavar="NAME",
+              help="Study the imported runs go to (one cell per agent, one run per task and seed).")
+def drqv2_curves(files, db_url, study_name):
+    """Load DrQ-v2's published curve CSVs (columns agent, task, seed, frame, episode_reward, hour).
+
+    Importing the same files again adds nothing; a file disagreeing with an earlier import is an error."""
+    from study.importers import drqv2_curves as run_import
+    from study.store import Store
+
+    store = Store(resolve_db(db_url), migrate=True)
+    counts = run_import(store, files, study=study_name)
+    runs = store.runs_frame(study_name)
+    click.echo(f"{study_name}: {len(runs)} runs in {store.url}; {counts.inserted} records added, "
+               f"{counts.present} already there")
+
+
+COMMANDS = [db, sync, import_]

@@ -139,31 +139,43 @@ class Store:
 
         Returns counts ``{"runs": total, "new": inserted}``.
         """
+        return self.register_rows(
+            {"name": grid.name, "grid_path": grid.path, "grid_text": grid.text, "grid_hash": grid.text_hash},
+            [{"key": c.key, "label": c.label, "params": c.params} for c in grid.cells],
+            [{"run_id": r.run_id, "cell_key": r.cell_key, "task": r.config.task, "seed": r.config.seed,
+              "config": r.config.to_dict(), "train_frames": r.config.train_frames} for r in grid.runs])
+
+    def register_rows(self, study: Mapping[str, str], cells: Sequence[Mapping[str, Any]],
+                      runs: Sequence[Mapping[str, Any]]) -> dict[str, int]:
+        """:meth:`register` from plain values (imported or loaded studies): study {name, grid_path, grid_text,
+        grid_hash}, cells [{key, label, params}], runs [{run_id, cell_key, task, seed, config, train_frames}].
+        Missing rows are inserted as pending runs; a run id already there under another study is an error."""
 
         def work(s: Session) -> dict[str, int]:
-            study = s.scalar(select(StudyRow).where(StudyRow.name == grid.name))
-            if study is None:
-                study = StudyRow(name=grid.name, grid_path=grid.path, grid_text=grid.text,
-                                 grid_hash=grid.text_hash, created_at=_now())
-                s.add(study)
+            row = s.scalar(select(StudyRow).where(StudyRow.name == study["name"]))
+            if row is None:
+                row = StudyRow(**study, created_at=_now())
+                s.add(row)
                 s.flush()
-            cells = {c.key: c for c in s.scalars(select(CellRow).where(CellRow.study_id == study.id))}
-            for cell in grid.cells:
-                if cell.key not in cells:
-                    row = CellRow(study_id=study.id, key=cell.key, label=cell.label,
-                                  params=json.dumps(cell.params, sort_keys=True))
-                    s.add(row)
-                    cells[cell.key] = row
+            known = {c.key: c for c in s.scalars(select(CellRow).where(CellRow.study_id == row.id))}
+            for cell in cells:
+                if cell["key"] not in known:
+                    known[cell["key"]] = CellRow(study_id=row.id, key=cell["key"], label=cell["label"],
+                                                 params=json.dumps(cell["params"], sort_keys=True))
+                    s.add(known[cell["key"]])
             s.flush()
-            ids = [r.run_id for r in grid.runs]
-            existing = set()
+            ids = [r["run_id"] for r in runs]
+            existing: dict[str, int] = {}
             for chunk in _chunks(ids, 500):
-                existing.update(s.scalars(select(RunRow.id).where(RunRow.id.in_(chunk))))
-            new = [RunRow(id=r.run_id, study_id=study.id, cell_id=cells[r.cell_key].id, task=r.config.task,
-                          seed=r.config.seed, config=json.dumps(r.config.to_dict(), sort_keys=True),
-                          train_frames=r.config.train_frames, status="pending", attempt=0, frames_done=0,
+                existing.update(s.execute(select(RunRow.id, RunRow.study_id).where(RunRow.id.in_(chunk))).all())
+            elsewhere = sorted(rid for rid, sid in existing.items() if sid != row.id)
+            if elsewhere:
+                raise DatabaseError(f"{self.url}: runs {', '.join(elsewhere[:5])} already belong to another study")
+            new = [RunRow(id=r["run_id"], study_id=row.id, cell_id=known[r["cell_key"]].id, task=r["task"],
+                          seed=r["seed"], config=json.dumps(r["config"], sort_keys=True),
+                          train_frames=r["train_frames"], status="pending", attempt=0, frames_done=0,
                           created_at=_now())
-                   for r in grid.runs if r.run_id not in existing]
+                   for r in runs if r["run_id"] not in existing]
             s.add_all(new)
             return {"runs": len(ids), "new": len(new)}
 
