@@ -42,6 +42,38 @@ def info(db_url):
         click.echo(per_study.to_string(index=False))
 
 
+@db.command()
+@db_option
+@click.option("--study", "study_name", required=True, metavar="NAME", help="The study to export.")
+@click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False),
+              help="File to write: JSON lines, gzip-compressed when the name ends in .gz.")
+def export(db_url, study_name, out_path):
+    """Write one study (grid, cells, runs, every result of every attempt) to a portable file."""
+    from study.store import Store
+    from study.store.exchange import export_study
+
+    store = Store(resolve_db(db_url))
+    counts = export_study(store, study_name, out_path)
+    click.echo(f"{out_path}: study {study_name}, {counts['cells']} cells, {counts['runs']} runs, "
+               f"{counts['records']} result records")
+
+
+@db.command()
+@click.argument("file", type=click.Path(exists=True, dir_okay=False))
+@db_option
+def load(file, db_url):
+    """Load a file written by `study db export` into the database (creating it if needed).
+
+    What is already there is checked, never duplicated; loading twice adds nothing."""
+    from study.store import Store
+    from study.store.exchange import load_study
+
+    store = Store(resolve_db(db_url), migrate=True)
+    name, counts = load_study(store, file)
+    click.echo(f"{file}: study {name} into {store.url}: {counts.inserted} records added, "
+               f"{counts.present} already there")
+
+
 @click.command()
 @db_option
 @run_root_option

@@ -1,0 +1,147 @@
+"""``study db export`` / ``study db load``: a study as one portable JSON-lines file (gzip if it ends in .gz).
+
+Line 1 is a header (format, version, schema version, the study's row); then one line per cell and
+per run, then the run's results as journal records (:mod:`study.journal`), every attempt kept. Loading
+registers what is missing and ingests the records, so loading twice adds nothing and a file that
+disagrees with the database is an error naming the record. Floats are Python json's (NaN, Infinity).
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+from pathlib import Path
+from typing import IO, Any
+
+from sqlalchemy import select
+
+from study import journal
+from study.errors import ConfigError, DatabaseError
+from study.store.ingest import IngestCounts, probe_key
+from study.store.models import (
+    SCHEMA_VERSION,
+    AugScheduleRow,
+    CellRow,
+    CheckpointRow,
+    EvalEpisodeRow,
+    ProbeResultRow,
+    RunRow,
+    StudyRow,
+    TrainMetricRow,
+)
+
+FORMAT, VERSION = "augstudy-study-export", 1
+
+
+def _open(path: Path, mode: str) -> IO[str]:
+    return gzip.open(path, mode + "t", encoding="utf-8") if path.suffix == ".gz" else open(path, mode)
+
+
+def _iso(value) -> str | None:
+    return value.isoformat() if value is not None else None
+
+
+def export_study(store, name: str, out: str | Path) -> dict[str, int]:
+    """Write study ``name`` to ``out``; returns counts of cells, runs and records written."""
+    out = Path(out)
+    with store.session() as s:
+        study = s.scalar(select(StudyRow).where(StudyRow.name == name))
+        if study is None:
+            raise DatabaseError(f"{store.url}: no study {name!r}; studies there: {', '.join(store.studies()) or '(none)'}")
+        header = {"format": FORMAT, "version": VERSION, "schema_version": SCHEMA_VERSION,
+                  "study": {"name": study.name, "grid_path": study.grid_path, "grid_text": study.grid_text,
+                            "grid_hash": study.grid_hash}}
+        cells = list(s.scalars(select(CellRow).where(CellRow.study_id == study.id).order_by(CellRow.key)))
+        runs = list(s.scalars(select(RunRow).where(RunRow.study_id == study.id).order_by(RunRow.id)))
+        counts = {"cells": len(cells), "runs": len(runs), "records": 0}
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with _open(out, "w") as f:
+            def put(obj: dict[str, Any]) -> None:
+                f.write(json.dumps(obj, sort_keys=True, separators=(",", ":")) + "\n")
+
+            put(header)
+            for c in cells:
+                put({"type": "cell", "key": c.key, "label": c.label, "params": json.loads(c.params)})
+            for r in runs:
+                put({"type": "run", "run_id": r.id, "cell_key": next(c.key for c in cells if c.id == r.cell_id),
+                     "task": r.task, "seed": r.seed, "config": json.loads(r.config), "train_frames": r.train_frames})
+            for r in runs:
+                for rec in _run_records(s, r):
+                    put({"type": "record", **rec})
+                    counts["records"] += 1
+    return counts
+
+
+def _run_records(s, r: RunRow) -> list[dict[str, Any]]:
+    rid, out = r.id, []
+    if r.attempt:
+        out.append(journal.record(rid, r.attempt, "start", "", {
+            "host": r.host, "pid": r.pid, "device": r.device, "job_id": r.job_id, "code_version": r.code_version,
+            "run_dir": r.run_dir, "log_path": r.log_path, "started_at": _iso(r.started_at),
+            "config": json.loads(r.config)}))
+    evals: dict[tuple[int, int], list[EvalEpisodeRow]] = {}
+    for e in s.scalars(select(EvalEpisodeRow).where(EvalEpisodeRow.run_id == rid)
+                       .order_by(EvalEpisodeRow.attempt, EvalEpisodeRow.frame, EvalEpisodeRow.episode)):
+        evals.setdefault((e.attempt, e.frame), []).append(e)
+    for (attempt, frame), rows in evals.items():
+        out.append(journal.record(rid, attempt, "eval", frame, {"returns": [e.episode_return for e in rows],
+                                                                "lengths": [e.length for e in rows]}))
+    metrics: dict[tuple[int, int], dict[str, float]] = {}
+    for m in s.scalars(select(TrainMetricRow).where(TrainMetricRow.run_id == rid)
+                       .order_by(TrainMetricRow.attempt, TrainMetricRow.frame, TrainMetricRow.name)):
+        metrics.setdefault((m.attempt, m.frame), {})[m.name] = m.value
+    out += [journal.record(rid, a, "metrics", f, v) for (a, f), v in metrics.items()]
+    out += [journal.record(rid, a.attempt, "schedule", a.step, {"op": a.op})
+            for a in s.scalars(select(AugScheduleRow).where(AugScheduleRow.run_id == rid)
+                               .order_by(AugScheduleRow.attempt, AugScheduleRow.step))]
+    out += [journal.record(rid, c.attempt, "checkpoint", c.frame, {"step": c.step, "path": c.path,
+                                                                   "created_at": _iso(c.created_at)})
+            for c in s.scalars(select(CheckpointRow).where(CheckpointRow.run_id == rid)
+                               .order_by(CheckpointRow.attempt, CheckpointRow.frame))]
+    probes: dict[tuple, list[ProbeResultRow]] = {}
+    for p in s.scalars(select(ProbeResultRow).where(ProbeResultRow.run_id == rid)
+                       .order_by(ProbeResultRow.attempt, ProbeResultRow.frame, ProbeResultRow.op_spec,
+                                 ProbeResultRow.strength, ProbeResultRow.episode)):
+        probes.setdefault((p.attempt, p.frame, p.op_spec, p.strength), []).append(p)
+    for (attempt, frame, spec, strength), rows in probes.items():
+        op_spec = json.loads(spec)
+        out.append(journal.record(rid, attempt, "probe", probe_key(frame, op_spec, strength), {
+            "frame": frame, "op_spec": op_spec, "strength": strength,
+            "returns": [p.episode_return for p in rows], "created_at": _iso(rows[0].created_at)}))
+    if r.status == "done":
+        out.append(journal.record(rid, r.attempt, "finish", "", {"frames": r.frames_done,
+                                                                 "wall_seconds": r.wall_seconds,
+                                                                 "finished_at": _iso(r.finished_at)}))
+    elif r.status in ("failed", "preempted"):
+        out.append(journal.record(rid, r.attempt, "fail", "", {"status": r.status, "error": r.error,
+                                                               "finished_at": _iso(r.finished_at)}))
+    return out
+
+
+def load_study(store, path: str | Path) -> tuple[str, IngestCounts]:
+    """Load an export file into ``store``; returns the study name and what was inserted or already there."""
+    path = Path(path)
+    cells, runs, records = [], [], []
+    try:
+        with _open(path, "r") as f:
+            header = json.loads(f.readline())
+            if not isinstance(header, dict) or header.get("format") != FORMAT:
+                raise ConfigError(f"{path}: not an augstudy study export (no {FORMAT!r} header)")
+            if header["version"] > VERSION:
+                raise ConfigError(f"{path}: export format version {header['version']} is newer than this "
+                                  f"code's {VERSION}: upgrade augstudy")
+            for n, line in enumerate(f, start=2):
+                obj = json.loads(line)
+                kind = obj.pop("type")
+                if kind == "cell":
+                    cells.append(obj)
+                elif kind == "run":
+                    runs.append(obj)
+                elif kind == "record":
+                    records.append((f"{path}:{n}", obj))
+                else:
+                    raise ConfigError(f"{path}:{n}: unknown line type {kind!r} (cell, run, record)")
+    except (OSError, ValueError, KeyError) as e:
+        raise ConfigError(f"{path}: cannot read the export: {e}") from None
+    store.register_rows(header["study"], cells, runs)
+    return header["study"]["name"], store.ingest(records)
