@@ -20,7 +20,7 @@ from typing import Any, TypeVar
 import pandas as pd
 from sqlalchemy import create_engine, event, func, select, update
 from sqlalchemy.engine import Engine, make_url
-from sqlalchemy.exc import OperationalError
+from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
 from study.errors import DatabaseError
@@ -124,6 +124,8 @@ class Store:
             try:
                 with self.session() as s:
                     return fn(s)
+            except IntegrityError as e:  # e.g. two writers inserting the same key at once
+                raise DatabaseError(f"{self.url}: {e.orig}") from None
             except OperationalError as e:
                 if "locked" not in str(e.orig).lower() and "busy" not in str(e.orig).lower():
                     raise DatabaseError(f"{self.url}: {e.orig}") from None

@@ -29,10 +29,10 @@ def episode_return(cell: int, task: int, seed: int, frame: int, episode: int) ->
     return 100.0 * cell + 10.0 * task + seed + frame / 1000 + episode / 4
 
 
-def build_small_db(path) -> str:
+def build_small_db(path_or_url) -> str:
     """12 runs (2 cells x 2 tasks x 3 seeds) with 3 evaluations of 2 episodes each; the last run failed
-    half-way, and one episode of the first run is NaN."""
-    url = f"sqlite:///{path}"
+    half-way, and one episode of the first run is NaN. Takes an SQLite file path or any URL."""
+    url = str(path_or_url) if "://" in str(path_or_url) else f"sqlite:///{path_or_url}"
     store = Store(url, migrate=True)
     grid = parse_grid(SMALL_GRID, "small.yaml")
     store.register(grid)
