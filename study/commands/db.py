@@ -28,9 +28,19 @@ def upgrade(db_url):
 @db_option
 def info(db_url):
     """Print the database URL, its schema version, and row counts per table and per study."""
-    from study.store import Store
+    from study.errors import SchemaVersionError
+    from study.store import Store, migrations
+    from study.store.store import make_engine
 
-    store = Store(resolve_db(db_url))
+    url = resolve_db(db_url)
+    try:
+        store = Store(url)
+    except SchemaVersionError:
+        engine = make_engine(url)
+        with engine.connect() as conn:
+            click.echo(f"url: {url}\nschema version: {migrations.current_version(conn)}")
+        engine.dispose()
+        raise
     click.echo(f"url: {store.url}")
     click.echo(f"schema version: {store.schema_version()}")
     click.echo("rows per table:")

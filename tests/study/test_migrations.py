@@ -92,3 +92,22 @@ def test_foreign_database_is_refused(tmp_path):
     conn.close()
     with pytest.raises(SchemaVersionError, match="not an augstudy database"):
         Store(f"sqlite:///{db}", migrate=True)
+
+
+def test_db_upgrade_and_info_commands(tmp_path):
+    from click.testing import CliRunner
+
+    from study.cli import _register, cli
+
+    _register()
+    db = tmp_path / "v1.db"
+    shutil.copy(FIXTURE_V1, db)
+    url = f"sqlite:///{db}"
+    old = CliRunner().invoke(cli, ["db", "info", "--db", url])
+    assert "schema version: 1" in old.output and isinstance(old.exception, SchemaVersionError)
+    out = CliRunner().invoke(cli, ["db", "upgrade", "--db", url], catch_exceptions=False).output
+    assert f"schema version {SCHEMA_VERSION} (applied 2)" in out
+    assert "(already current)" in CliRunner().invoke(cli, ["db", "upgrade", "--db", url]).output
+    info = CliRunner().invoke(cli, ["db", "info", "--db", url], catch_exceptions=False).output
+    assert f"schema version: {SCHEMA_VERSION}" in info and "eval_episodes      4" in info
+    assert info.splitlines()[-1].split()[:3] == ["micro", "4", "4"]
