@@ -1,4 +1,4 @@
-"""What one job executes: a single run, from its row in the database to its results there.
+"""What one job executes: a single run, from its row in the database to its results in its journal and there.
 
 ``RunJob`` is pickled by submitit and called in the job's process (or in-process for debug).
 """
@@ -10,12 +10,10 @@ import os
 import socket
 import subprocess
 import traceback
-from collections.abc import Mapping, Sequence
 from functools import cache
 from pathlib import Path
 
 from study.recorder import JournaledRecorder
-from study.store import Store
 
 
 @cache
@@ -45,22 +43,6 @@ def resolve_device(device: str, index: int = 0) -> str:
     if torch.cuda.is_available():
         return f"cuda:{index % torch.cuda.device_count()}"
     return "cpu"
-
-
-class DatabaseRecorder:
-    """The agent's :class:`agent.train.Recorder`, writing to the results database as results come."""
-
-    def __init__(self, store: Store, run_id: str, attempt: int):
-        self.store, self.run_id, self.attempt = store, run_id, attempt
-
-    def evaluation(self, frame: int, returns: Sequence[float], lengths: Sequence[int]) -> None:
-        self.store.record_evaluation(self.run_id, self.attempt, frame, returns, lengths)
-
-    def metrics(self, frame: int, values: Mapping[str, float]) -> None:
-        self.store.record_metrics(self.run_id, self.attempt, frame, values)
-
-    def schedule(self, step: int, op: str) -> None:
-        self.store.record_schedule(self.run_id, self.attempt, step, op)
 
 
 @dataclasses.dataclass

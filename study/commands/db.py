@@ -94,8 +94,11 @@ def sync(db_url, run_root):
 
     store = Store(resolve_db(db_url))
     counts = store.sync(run_root)
-    click.echo(f"{run_root}: {counts.journals} journals ({counts.skipped} unchanged), "
+    click.echo(f"{run_root}: {counts.journals} journals ({counts.skipped} skipped), "
                f"{counts.inserted} records landed, {counts.present} already in {store.url}")
+    if counts.unknown:
+        click.echo(f"left alone: journals of {len(counts.unknown)} runs this database does not hold: "
+                   f"{' '.join(counts.unknown[:10])}{' ...' if len(counts.unknown) > 10 else ''}", err=True)
 
 
 @click.group(name="import")

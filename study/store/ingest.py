@@ -43,10 +43,12 @@ class IngestCounts:
     journals: int = 0
     skipped: int = 0
     """Journals unchanged since the last sync."""
+    unknown: list[str] = dataclasses.field(default_factory=list)
+    """Runs whose journals were left alone because the database does not hold them (another database's)."""
 
     def add(self, other: IngestCounts) -> None:
         for f in dataclasses.fields(self):
-            setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))
+            setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))  # ints add, lists extend
 
 
 def ingest(store, records: Sequence[Located], attempts: int = 8) -> IngestCounts:
@@ -73,6 +75,10 @@ def sync_one(store, path: Path) -> IngestCounts:
         # A journal only grows; one that shrank was replaced, so it is read (and verified) from the start.
         offset = progress.bytes_done if progress is not None and progress.bytes_done < size else 0
         records, end = journal.read(path, offset)
+        unknown = sorted({r["run_id"] for _, r in records} - set(s.scalars(
+            select(RunRow.id).where(RunRow.id.in_({r["run_id"] for _, r in records})))))
+        if unknown:  # not this database's run: nothing is lost, the journal stays for the right database
+            return IngestCounts(journals=1, skipped=1, unknown=unknown)
         counts = _apply_all(s, records)
         counts.journals = 1
         run_id = records[0][1]["run_id"] if records else (progress.run_id if progress else "")

@@ -77,7 +77,7 @@ def test_run_without_database_lands_everything_once_on_sync(tmp_path):
     journal_returns = [r["value"]["returns"][0] for _, r in records if r["kind"] == "eval"]
     assert episodes["return"].tolist() == journal_returns
 
-    assert "0 records landed" in _cli("sync", "--db", url, "--run-root", str(tmp_path / "runs"))
+    assert "1 skipped), 0 records landed" in _cli("sync", "--db", url, "--run-root", str(tmp_path / "runs"))
     assert store.row_counts() == counts
     # Without the progress bookkeeping every record is re-verified, and still nothing changes.
     with sqlite3.connect(tmp_path / "study.db") as conn:
@@ -200,10 +200,13 @@ def test_malformed_line_names_file_and_offset(tmp_path):
         journal.read(path)
 
 
-def test_unregistered_run_is_an_error(tmp_path):
+def test_journal_of_an_unknown_run_is_left_alone(tmp_path):
     _, store, url = _grid_store(tmp_path)
     rec = JournaledRecorder("0123456789abcdef", tmp_path / "runs" / "x", url, direct=False)
     _start(rec)
     rec.close()
+    counts = store.sync(tmp_path / "runs")
+    assert counts.unknown == ["0123456789abcdef"] and counts.inserted == 0
+    assert store.row_counts()["journal_progress"] == 0  # looked at again next time
     with pytest.raises(DatabaseError, match="0123456789abcdef is not in the database"):
-        store.sync(tmp_path / "runs")
+        store.ingest(journal.read(journal.journal_path(tmp_path / "runs" / "x"))[0])
