@@ -19,7 +19,7 @@ from typing import Any
 from study import journal
 from study.errors import DatabaseError, JournalConflictError
 from study.store import Store
-from study.store.ingest import probe_key
+from study.store.ingest import mark_synced, probe_key
 
 DIRECT_WRITE_ATTEMPTS = 3
 """Tries of one direct write while the database is locked (each waits up to the busy timeout)."""
@@ -38,6 +38,7 @@ class JournaledRecorder:
         self.attempt = 0
         self.store: Store | None = None
         self.fell_back = False
+        self._unlanded = False  # a record reached the journal but not the database
         if db_url and direct:
             try:
                 self.store = Store(db_url)
@@ -93,7 +94,13 @@ class JournaledRecorder:
                 store.close()
             except Exception:  # noqa: BLE001,S110 - the journal holds everything; study sync lands it later
                 pass
-        elif self.store is not None:
+        elif self.store is not None and not self._unlanded:
+            try:  # every record went in directly: `study sync` need not read this journal again
+                records, _ = journal.read(self.journal.path)
+                mark_synced(self.store, self.journal.path, self.run_id, len(records))
+            except Exception:  # noqa: BLE001,S110 - only an optimisation; sync re-verifies instead
+                pass
+        if self.store is not None:
             self.store.close()
         self.store = None
         self.journal.close()
@@ -123,8 +130,10 @@ class JournaledRecorder:
         self.journal.append(rec)
         if self.store is None:
             return
+        self._unlanded = True
         try:
             self.store.ingest([(f"run {self.run_id} (direct write)", rec)], attempts=DIRECT_WRITE_ATTEMPTS)
+            self._unlanded = False
         except JournalConflictError:
             if conflicts_raise:
                 raise

@@ -12,11 +12,11 @@ import dataclasses
 import datetime as dt
 import json
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import insert, select
 from sqlalchemy.orm import Session
 
 from study import journal
@@ -59,9 +59,28 @@ def ingest(store, records: Sequence[Located], attempts: int = 8) -> IngestCounts
 def sync(store, run_root: str | Path) -> IngestCounts:
     """Ingest every journal under ``run_root``; each journal's new part in one transaction."""
     total = IngestCounts()
+    with store.session() as s:
+        done = dict(s.execute(select(JournalProgressRow.path, JournalProgressRow.bytes_done)).all())
     for path in journal.find(run_root):
-        total.add(sync_one(store, path))
+        if done.get(str(path.resolve())) == path.stat().st_size:
+            total.add(IngestCounts(journals=1, skipped=1))  # unchanged: not even opened
+        else:
+            total.add(sync_one(store, path))
     return total
+
+
+def mark_synced(store, path: Path, run_id: str, records: int) -> None:
+    """Record that all of journal ``path`` is in the database (a run that wrote every record directly)."""
+    key, size = str(path.resolve()), path.stat().st_size
+
+    def work(s: Session) -> None:
+        row = s.get(JournalProgressRow, key)
+        if row is None:
+            s.add(JournalProgressRow(path=key, run_id=run_id, bytes_done=size, records=records, updated_at=_now()))
+        else:
+            row.bytes_done, row.records, row.updated_at = size, records, _now()
+
+    store.write(work)
 
 
 def sync_one(store, path: Path) -> IngestCounts:
@@ -93,23 +112,79 @@ def sync_one(store, path: Path) -> IngestCounts:
     return store.write(work)
 
 
-def _apply_all(s: Session, records: Iterable[Located]) -> IngestCounts:
+PRELOAD_ABOVE = 20
+"""Batches of more records than this load each run's existing rows at once instead of one query per record."""
+
+
+def _apply_all(s: Session, records: Sequence[Located]) -> IngestCounts:
     counts = IngestCounts()
+    batch = _Batch(s, preload=len(records) > PRELOAD_ABOVE)
     for where, rec in records:
-        changed = _APPLY[rec["kind"]](s, _Ctx(s, where, rec))
+        changed = _APPLY[rec["kind"]](s, _Ctx(batch, where, rec))
         if changed:
             counts.inserted += 1
         else:
             counts.present += 1
-        s.flush()
+    batch.flush()
     return counts
 
 
+# Per result kind: its table, the journal key's columns, and the columns of one row's sub-key and values.
+_TABLES = {
+    "eval": (EvalEpisodeRow, ("frame",), "episode", ("return", "length")),
+    "metrics": (TrainMetricRow, ("frame",), "name", ("value",)),
+    "schedule": (AugScheduleRow, ("step",), None, ("op",)),
+    "checkpoint": (CheckpointRow, ("frame",), None, ("step", "path")),
+    "probe": (ProbeResultRow, ("frame", "op_spec", "strength"), "episode", ("return",)),
+}
+
+
+class _Batch:
+    """Existing result rows, loaded per run (big batches) or per key (single records), and pending inserts."""
+
+    def __init__(self, s: Session, preload: bool):
+        self.s, self.preload = s, preload
+        self.runs: dict[str, RunRow | None] = {}
+        self.rows: dict[tuple, dict] = {}  # (kind, run_id, attempt, *key) -> {sub-key: values tuple}
+        self.loaded: set[tuple] = set()
+        self.inserts: dict[str, list[dict[str, Any]]] = {}
+
+    def run(self, run_id: str) -> RunRow | None:
+        if run_id not in self.runs:
+            self.runs[run_id] = self.s.get(RunRow, run_id)
+        return self.runs[run_id]
+
+    def existing(self, kind: str, run_id: str, attempt: int, key: tuple) -> dict:
+        model, key_cols, sub_col, value_cols = _TABLES[kind]
+        table = model.__table__
+        scope = (kind, run_id) if self.preload else (kind, run_id, attempt, *key)
+        if scope not in self.loaded:
+            self.loaded.add(scope)
+            q = select(table).where(table.c.run_id == run_id)
+            if not self.preload:
+                q = q.where(table.c.attempt == attempt, *(table.c[c] == v for c, v in zip(key_cols, key, strict=True)))
+            for row in self.s.execute(q).mappings():
+                entry = self.rows.setdefault((kind, run_id, row["attempt"], *(row[c] for c in key_cols)), {})
+                entry[row[sub_col] if sub_col else None] = tuple(row[c] for c in value_cols)
+        return self.rows.setdefault((kind, run_id, attempt, *key), {})
+
+    def insert(self, kind: str, entry: dict, sub: Any, values: dict[str, Any]) -> None:
+        model, _, sub_col, value_cols = _TABLES[kind]
+        entry[sub] = tuple(values[c] for c in value_cols)
+        self.inserts.setdefault(kind, []).append(values)
+
+    def flush(self) -> None:
+        for kind, rows in self.inserts.items():
+            for i in range(0, len(rows), 1000):
+                self.s.execute(insert(_TABLES[kind][0].__table__), rows[i:i + 1000])
+        self.inserts.clear()
+
+
 class _Ctx:
-    def __init__(self, s: Session, where: str, rec: dict[str, Any]):
-        self.where, self.rec = where, rec
+    def __init__(self, batch: _Batch, where: str, rec: dict[str, Any]):
+        self.batch, self.where, self.rec = batch, where, rec
         self.run_id, self.attempt, self.key, self.value = rec["run_id"], rec["attempt"], rec["key"], rec["value"]
-        self.run = s.get(RunRow, self.run_id)
+        self.run = batch.run(self.run_id)
         if self.run is None:
             raise DatabaseError(f"{where}: run {self.run_id} is not in the database: register its grid first "
                                 "(study launch GRID, or study db load for exported studies)")
@@ -123,6 +198,12 @@ class _Ctx:
     def check(self, what: str, in_db: Any, in_journal: Any) -> None:
         if not _same(in_db, in_journal):
             raise self.conflict(what, in_db, in_journal)
+
+    def rows(self, *key) -> dict:
+        return self.batch.existing(self.rec["kind"], self.run_id, self.attempt, key)
+
+    def insert(self, entry: dict, sub: Any, **values: Any) -> None:
+        self.batch.insert(self.rec["kind"], entry, sub, {"run_id": self.run_id, "attempt": self.attempt, **values})
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -194,23 +275,29 @@ def _fail(s: Session, c: _Ctx) -> bool:
     return True
 
 
+def _nan(value: float) -> float | None:
+    """NaN as the database holds it (NULL), for Core inserts that bypass the ORM's NaNFloat."""
+    return None if math.isnan(value) else value
+
+
+def _db_float(value: float | None) -> float:
+    return math.nan if value is None else value
+
+
 def _eval(s: Session, c: _Ctx) -> bool:
     frame = int(c.key)
     returns, lengths = c.value["returns"], c.value["lengths"]
-    existing = {r.episode: r for r in s.scalars(select(EvalEpisodeRow).where(
-        EvalEpisodeRow.run_id == c.run_id, EvalEpisodeRow.attempt == c.attempt, EvalEpisodeRow.frame == frame))}
+    existing = c.rows(frame)
     if set(existing) - set(range(len(returns))):
         raise c.conflict("episodes", sorted(existing), list(range(len(returns))))
     changed = False
     for i, (ret, length) in enumerate(zip(returns, lengths, strict=True)):
-        row = existing.get(i)
-        if row is None:
-            s.add(EvalEpisodeRow(run_id=c.run_id, attempt=c.attempt, frame=frame, episode=i,
-                                 episode_return=float(ret), length=int(length)))
-            changed = True
+        if i in existing:
+            c.check(f"episode {i} return", _db_float(existing[i][0]), float(ret))
+            c.check(f"episode {i} length", existing[i][1], int(length))
         else:
-            c.check(f"episode {i} return", row.episode_return, float(ret))
-            c.check(f"episode {i} length", row.length, int(length))
+            c.insert(existing, i, frame=frame, episode=i, **{"return": _nan(float(ret))}, length=int(length))
+            changed = True
     if c.run.attempt == c.attempt and c.run.frames_done < frame:
         c.run.frames_done = frame
         changed = True
@@ -219,40 +306,34 @@ def _eval(s: Session, c: _Ctx) -> bool:
 
 def _metrics(s: Session, c: _Ctx) -> bool:
     frame = int(c.key)
-    existing = {r.name: r for r in s.scalars(select(TrainMetricRow).where(
-        TrainMetricRow.run_id == c.run_id, TrainMetricRow.attempt == c.attempt, TrainMetricRow.frame == frame))}
+    existing = c.rows(frame)
     changed = False
     for name, value in c.value.items():
         if name in existing:
-            c.check(f"metric {name}", existing[name].value, float(value))
+            c.check(f"metric {name}", _db_float(existing[name][0]), float(value))
         else:
-            s.add(TrainMetricRow(run_id=c.run_id, attempt=c.attempt, frame=frame, name=name, value=float(value)))
+            c.insert(existing, name, frame=frame, name=name, value=_nan(float(value)))
             changed = True
     return changed
 
 
 def _schedule(s: Session, c: _Ctx) -> bool:
-    row = s.scalar(select(AugScheduleRow).where(AugScheduleRow.run_id == c.run_id,
-                                                AugScheduleRow.attempt == c.attempt,
-                                                AugScheduleRow.step == int(c.key)))
-    if row is not None:
-        c.check("op", row.op, c.value["op"])
+    existing = c.rows(int(c.key))
+    if None in existing:
+        c.check("op", existing[None][0], c.value["op"])
         return False
-    s.add(AugScheduleRow(run_id=c.run_id, attempt=c.attempt, step=int(c.key), op=c.value["op"]))
+    c.insert(existing, None, step=int(c.key), op=c.value["op"])
     return True
 
 
 def _checkpoint(s: Session, c: _Ctx) -> bool:
-    row = s.scalar(select(CheckpointRow).where(CheckpointRow.run_id == c.run_id,
-                                               CheckpointRow.attempt == c.attempt,
-                                               CheckpointRow.frame == int(c.key)))
     v = c.value
-    if row is not None:
-        c.check("step", row.step, v["step"])
-        c.check("path", row.path, v["path"])
+    existing = c.rows(int(c.key))
+    if None in existing:
+        c.check("step", existing[None][0], v["step"])
+        c.check("path", existing[None][1], v["path"])
         return False
-    s.add(CheckpointRow(run_id=c.run_id, attempt=c.attempt, frame=int(c.key), step=v["step"], path=v["path"],
-                        created_at=_time(v["created_at"])))
+    c.insert(existing, None, frame=int(c.key), step=v["step"], path=v["path"], created_at=_time(v["created_at"]))
     return True
 
 
@@ -262,19 +343,15 @@ def probe_key(frame: int, op_spec: dict[str, Any], strength: float) -> str:
 
 def _probe(s: Session, c: _Ctx) -> bool:
     v = c.value
-    spec = json.dumps(v["op_spec"], sort_keys=True)
-    existing = {r.episode: r for r in s.scalars(select(ProbeResultRow).where(
-        ProbeResultRow.run_id == c.run_id, ProbeResultRow.attempt == c.attempt,
-        ProbeResultRow.frame == v["frame"], ProbeResultRow.op_spec == spec,
-        ProbeResultRow.strength == float(v["strength"])))}
+    spec, strength = json.dumps(v["op_spec"], sort_keys=True), float(v["strength"])
+    existing = c.rows(v["frame"], spec, strength)
     changed = False
     for i, ret in enumerate(v["returns"]):
         if i in existing:
-            c.check(f"probe episode {i} return", existing[i].episode_return, float(ret))
+            c.check(f"probe episode {i} return", _db_float(existing[i][0]), float(ret))
         else:
-            s.add(ProbeResultRow(run_id=c.run_id, attempt=c.attempt, frame=v["frame"], op=v["op_spec"]["name"],
-                                 op_spec=spec, strength=float(v["strength"]), episode=i,
-                                 episode_return=float(ret), created_at=_time(v["created_at"])))
+            c.insert(existing, i, frame=v["frame"], op=v["op_spec"]["name"], op_spec=spec, strength=strength,
+                     episode=i, **{"return": _nan(float(ret))}, created_at=_time(v["created_at"]))
             changed = True
     return changed
 

@@ -102,6 +102,9 @@ def test_direct_writes_then_sync_finds_everything_present(tmp_path):
     assert store.row_counts()["eval_episodes"] == 2  # written directly, before any sync
     rec.finish(frames=1000, wall_seconds=1.0)
     rec.close()
+    assert store.sync(tmp_path / "runs").skipped == 1  # the run marked its journal as landed
+    with sqlite3.connect(tmp_path / "study.db") as conn:
+        conn.execute("DELETE FROM journal_progress")
     counts = store.sync(tmp_path / "runs")
     assert (counts.inserted, counts.present) == (0, 7)
     episodes = store.episodes_frame("journal-test")
