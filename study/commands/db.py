@@ -125,4 +125,53 @@ def drqv2_curves(files, db_url, study_name):
                f"{counts.present} already there")
 
 
+@click.command(name="db")
+@click.option("--runs", default=4, show_default=True, type=click.IntRange(min=1),
+              help="Journals to write and sync, each shaped like one full run (see --frames).")
+@click.option("--frames", default=1_500_000, show_default=True, type=click.IntRange(min=10_000),
+              help="Training frames of each simulated run: an evaluation of 10 episodes every 10,000 frames "
+                   "and 8 training metrics every 1,000 frames, as the paper's runs write.")
+def bench_db(runs, frames):
+    """Print journal and sync throughput on a temporary SQLite database (figures, never assertions)."""
+    import shutil
+    import tempfile
+    import time
+    from pathlib import Path
+
+    from study.grid import parse_grid
+    from study.recorder import JournaledRecorder
+    from study.store import Store
+
+    tmp = Path(tempfile.mkdtemp(prefix="augstudy-bench-"))
+    grid = parse_grid(f"study: bench\ntasks: [cartpole_balance]\nseeds: {runs}\ntrain_frames: {frames}\n"
+                      "axes:\n  augmentation: [none]\n", "bench.yaml")
+    store = Store(f"sqlite:///{tmp / 'bench.db'}", migrate=True)
+    store.register(grid)
+    start = time.perf_counter()
+    for spec in grid.runs:
+        rec = JournaledRecorder(spec.run_id, tmp / "runs" / spec.run_id, store.url, direct=False)
+        rec.start(host="bench", pid=0, device="cpu", job_id=None, code_version="bench", log_path=None)
+        for frame in range(0, frames + 1, 10_000):
+            rec.evaluation(frame, [1.0] * 10, [500] * 10)
+        for frame in range(1000, frames + 1, 1000):
+            rec.metrics(frame, {f"metric_{i}": 0.5 for i in range(8)})
+        rec.finish(frames=frames, wall_seconds=1.0)
+        rec.close()
+    written = time.perf_counter() - start
+    timings = []
+    for _ in range(2):
+        start = time.perf_counter()
+        counts = store.sync(tmp / "runs")
+        timings.append((time.perf_counter() - start, counts))
+    (first, c1), (second, _) = timings
+    records = c1.inserted
+    click.echo(f"journal writes (fsync'd): {records / written:,.0f} records/s ({written / runs:.2f} s per run)")
+    click.echo(f"first sync: {records / first:,.0f} records/s ({first / runs:.3f} s per run, "
+               f"{sum(store.row_counts()[t] for t in ('eval_episodes', 'train_metrics')):,} rows)")
+    click.echo(f"second sync (unchanged journals): {second * 1000 / runs:.2f} ms per run")
+    store.close()
+    shutil.rmtree(tmp, ignore_errors=True)
+
+
 COMMANDS = [db, sync, import_]
+BENCH_COMMANDS = [bench_db]

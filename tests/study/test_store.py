@@ -85,14 +85,14 @@ def test_db_info_counts_per_table_and_study(source):
 
 def test_every_option_has_help():
     _register()
-    from study.commands.db import COMMANDS
+    from study.commands.db import BENCH_COMMANDS, COMMANDS
 
     def walk(cmd):
         yield cmd
         for sub in getattr(cmd, "commands", {}).values():
             yield from walk(sub)
 
-    for top in COMMANDS:
+    for top in COMMANDS + BENCH_COMMANDS:
         for cmd in walk(top):
             assert cmd.help, cmd.name
             for param in cmd.params:
