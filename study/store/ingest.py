@@ -78,7 +78,7 @@ def mark_synced(store, path: Path, run_id: str, records: int) -> None:
         if row is None:
             s.add(JournalProgressRow(path=key, run_id=run_id, bytes_done=size, records=records, updated_at=_now()))
         else:
-            row.bytes_done, row.records, row.updated_at = size, records, _now()
+            row.run_id, row.bytes_done, row.records, row.updated_at = run_id, size, records, _now()
 
     store.write(work)
 
@@ -100,7 +100,9 @@ def sync_one(store, path: Path) -> IngestCounts:
             return IngestCounts(journals=1, skipped=1, unknown=unknown)
         counts = _apply_all(s, records)
         counts.journals = 1
-        run_id = records[0][1]["run_id"] if records else (progress.run_id if progress else "")
+        if not records and progress is None:
+            return counts  # an empty journal: nothing to remember
+        run_id = records[0][1]["run_id"] if records else progress.run_id
         if progress is None:
             s.add(JournalProgressRow(path=key, run_id=run_id, bytes_done=end, records=len(records),
                                      updated_at=_now()))

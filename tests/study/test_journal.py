@@ -104,6 +104,8 @@ def test_direct_writes_then_sync_finds_everything_present(tmp_path):
     rec.close()
     assert store.sync(tmp_path / "runs").skipped == 1  # the run marked its journal as landed
     with sqlite3.connect(tmp_path / "study.db") as conn:
+        assert conn.execute("SELECT run_id, records FROM journal_progress").fetchall() == [(rid, 7)]
+    with sqlite3.connect(tmp_path / "study.db") as conn:
         conn.execute("DELETE FROM journal_progress")
     counts = store.sync(tmp_path / "runs")
     assert (counts.inserted, counts.present) == (0, 7)
