@@ -5,9 +5,13 @@ from __future__ import annotations
 import json
 import math
 import sqlite3
+import tempfile
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from study import journal
 from study.cli import _register, cli
@@ -215,3 +219,50 @@ def test_journal_of_an_unknown_run_is_left_alone(tmp_path):
     assert store.row_counts()["journal_progress"] == 0  # looked at again next time
     with pytest.raises(DatabaseError, match="0123456789abcdef is not in the database"):
         store.ingest(journal.read(journal.journal_path(tmp_path / "runs" / "x"))[0])
+
+
+def _dump(db_path) -> dict:
+    with sqlite3.connect(db_path) as conn:
+        # rows without their autoincrement id, which follows insertion order
+        return {t: repr(sorted(row[1:] for row in conn.execute(f"SELECT * FROM {t}")))
+                for t in ("eval_episodes", "train_metrics", "aug_schedule")} | {
+            "runs": conn.execute("SELECT id, status, attempt, frames_done, wall_seconds FROM runs").fetchall()}
+
+
+finite_or_not = st.floats(allow_nan=True, allow_infinity=True)
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(returns=st.lists(st.lists(finite_or_not, min_size=1, max_size=3), min_size=1, max_size=4),
+       metric=finite_or_not, direct=st.lists(st.booleans(), min_size=8, max_size=8))
+def test_any_mix_of_direct_writes_and_syncs_gives_one_copy(returns, metric, direct):
+    """Whatever part of a journal reached the database directly, syncing (twice) gives exactly one copy."""
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        grid, store, url = _grid_store(tmp)
+        rid = grid.runs[0].run_id
+        rec = JournaledRecorder(rid, tmp / "runs" / rid, url, direct=False)
+        _start(rec)
+        for i, rets in enumerate(returns):
+            rec.evaluation(i * 1000, rets, [3] * len(rets))
+            rec.metrics(i * 1000, {"loss": metric, "n": float(i)})
+        rec.schedule(0, "none")
+        rec.finish(frames=len(returns) * 1000, wall_seconds=2.5)
+        rec.close()
+        records, _ = journal.read(journal.journal_path(tmp / "runs" / rid))
+        store.ingest(records[:1])
+        store.ingest([r for r, d in zip(records[1:], direct * 4, strict=False) if d])  # some went in directly
+        store.sync(tmp / "runs")
+        once = _dump(tmp / "study.db")
+        with sqlite3.connect(tmp / "study.db") as conn:
+            conn.execute("DELETE FROM journal_progress")
+        store.sync(tmp / "runs")
+        assert _dump(tmp / "study.db") == once
+        fresh = tmp / "fresh"
+        fresh.mkdir()
+        _, other, _ = _grid_store(fresh)
+        other.sync(tmp / "runs")
+        assert _dump(fresh / "study.db") == once  # same as syncing the journal into an empty database
+        assert sum(len(r) for r in returns) == len(other.episodes_frame())
+        store.close()
+        other.close()
