@@ -20,7 +20,7 @@ from sqlalchemy import insert, select
 from sqlalchemy.orm import Session
 
 from study import journal
-from study.errors import DatabaseError, JournalConflictError
+from study.errors import DatabaseError, JournalConflictError, JournalError
 from study.store.models import (
     AugScheduleRow,
     CheckpointRow,
@@ -122,6 +122,9 @@ def _apply_all(s: Session, records: Sequence[Located]) -> IngestCounts:
     counts = IngestCounts()
     batch = _Batch(s, preload=len(records) > PRELOAD_ABOVE)
     for where, rec in records:
+        if rec["kind"] not in _APPLY:
+            raise JournalError(f"{where}: unknown record kind {rec['kind']!r} (this code knows "
+                               f"{', '.join(_APPLY)}): is the journal from a newer augstudy?")
         changed = _APPLY[rec["kind"]](s, _Ctx(batch, where, rec))
         if changed:
             counts.inserted += 1
@@ -171,8 +174,7 @@ class _Batch:
         return self.rows.setdefault((kind, run_id, attempt, *key), {})
 
     def insert(self, kind: str, entry: dict, sub: Any, values: dict[str, Any]) -> None:
-        model, _, sub_col, value_cols = _TABLES[kind]
-        entry[sub] = tuple(values[c] for c in value_cols)
+        entry[sub] = tuple(values[c] for c in _TABLES[kind][3])
         self.inserts.setdefault(kind, []).append(values)
 
     def flush(self) -> None:
