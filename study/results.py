@@ -18,8 +18,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from study.store import Store
+from study.store import Store, default_url
 
+_STORES: dict[str, Store] = {}
 __all__ = ["open_store", "runs", "episodes", "curves", "final_returns", "final_scores", "probes"]
 
 
@@ -27,10 +28,11 @@ def open_store(db: Store | str | Path | None = None) -> Store:
     """The store for ``db`` (see the module doc); an existing Store is returned as is."""
     if isinstance(db, Store):
         return db
-    if db is None:
-        return Store()
-    text = str(db)
-    return Store(text if "://" in text else f"sqlite:///{Path(text).resolve()}")
+    text = default_url() if db is None else str(db)
+    url = text if "://" in text else f"sqlite:///{Path(text).resolve()}"
+    if url not in _STORES:  # one engine per database for the notebook's life, not one per call
+        _STORES[url] = Store(url)
+    return _STORES[url]
 
 
 def runs(db=None, *, study=None, task=None, seed=None, status=None, params: Mapping[str, Any] | None = None,
