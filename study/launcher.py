@@ -94,6 +94,7 @@ def launch(grid: Grid, db_url: str, *, executor: str | None = None, max_parallel
     console = console or Console(stderr=True)
     store = Store(db_url, migrate=True)  # the one place migrations run before jobs start
     counts = store.register(grid)
+    store.sync(run_root)  # land journal-only results first, so finished runs are not run again
     todo, running, done = plan(store, grid)
     console.print(f"study [bold]{grid.name}[/]: {counts['runs']} runs ({counts['new']} new), "
                   f"{done} done, {len(running)} running elsewhere, {len(todo)} to launch "

@@ -20,7 +20,7 @@ from typing import Any, TypeVar
 import pandas as pd
 from sqlalchemy import create_engine, event, func, select, update
 from sqlalchemy.engine import Engine, make_url
-from sqlalchemy.exc import OperationalError
+from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
 from study.errors import DatabaseError
@@ -29,7 +29,10 @@ from study.store.models import (
     RUN_STATUSES,
     AugScheduleRow,
     CellRow,
+    CheckpointRow,
     EvalEpisodeRow,
+    JournalProgressRow,
+    ProbeResultRow,
     RunRow,
     StudyRow,
     TrainMetricRow,
@@ -80,12 +83,16 @@ class Store:
                                 f"`study db upgrade --db {self.url}`) to create it")
         try:
             self.engine = make_engine(self.url)
+            self.applied: list[int] = []
+            """Schema versions this open applied (``migrate=True``)."""
             if migrate:
-                migrations.upgrade(self.engine, self.url)
+                self.applied = migrations.upgrade(self.engine, self.url)
             else:
                 migrations.check(self.engine, self.url)
         except OperationalError as e:
             raise DatabaseError(f"cannot open the results database {self.url}: {e.orig}") from None
+        except OSError as e:  # e.g. the SQLite file's folder cannot be created
+            raise DatabaseError(f"cannot open the results database {self.url}: {e}") from None
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
 
     def close(self) -> None:
@@ -97,6 +104,24 @@ class Store:
         with self._sessions() as s, s.begin():
             yield s
 
+    def ingest(self, records, attempts: int = 8):
+        """Apply journal records ``[(where, record)]`` idempotently (see :mod:`study.store.ingest`)."""
+        from study.store.ingest import ingest
+
+        return ingest(self, records, attempts=attempts)
+
+    def sync(self, run_root: str | Path):
+        """Ingest every run journal under ``run_root``; returns :class:`study.store.ingest.IngestCounts`."""
+        from study.store.ingest import sync
+
+        return sync(self, run_root)
+
+    def sync_journal(self, path: str | Path):
+        """Ingest one run journal (its part not ingested yet)."""
+        from study.store.ingest import sync_one
+
+        return sync_one(self, Path(path)) if Path(path).exists() else None
+
     def write(self, fn: Callable[[Session], T], attempts: int = 8) -> T:
         """Run ``fn`` in a transaction, retrying with jittered backoff while the database is locked."""
         delay = 0.05
@@ -104,6 +129,8 @@ class Store:
             try:
                 with self.session() as s:
                     return fn(s)
+            except IntegrityError as e:  # e.g. two writers inserting the same key at once
+                raise DatabaseError(f"{self.url}: {e.orig}") from None
             except OperationalError as e:
                 if "locked" not in str(e.orig).lower() and "busy" not in str(e.orig).lower():
                     raise DatabaseError(f"{self.url}: {e.orig}") from None
@@ -119,31 +146,43 @@ class Store:
 
         Returns counts ``{"runs": total, "new": inserted}``.
         """
+        return self.register_rows(
+            {"name": grid.name, "grid_path": grid.path, "grid_text": grid.text, "grid_hash": grid.text_hash},
+            [{"key": c.key, "label": c.label, "params": c.params} for c in grid.cells],
+            [{"run_id": r.run_id, "cell_key": r.cell_key, "task": r.config.task, "seed": r.config.seed,
+              "config": r.config.to_dict(), "train_frames": r.config.train_frames} for r in grid.runs])
+
+    def register_rows(self, study: Mapping[str, str], cells: Sequence[Mapping[str, Any]],
+                      runs: Sequence[Mapping[str, Any]]) -> dict[str, int]:
+        """:meth:`register` from plain values (imported or loaded studies): study {name, grid_path, grid_text,
+        grid_hash}, cells [{key, label, params}], runs [{run_id, cell_key, task, seed, config, train_frames}].
+        Missing rows are inserted as pending runs; a run id already there under another study is an error."""
 
         def work(s: Session) -> dict[str, int]:
-            study = s.scalar(select(StudyRow).where(StudyRow.name == grid.name))
-            if study is None:
-                study = StudyRow(name=grid.name, grid_path=grid.path, grid_text=grid.text,
-                                 grid_hash=grid.text_hash, created_at=_now())
-                s.add(study)
+            row = s.scalar(select(StudyRow).where(StudyRow.name == study["name"]))
+            if row is None:
+                row = StudyRow(**study, created_at=_now())
+                s.add(row)
                 s.flush()
-            cells = {c.key: c for c in s.scalars(select(CellRow).where(CellRow.study_id == study.id))}
-            for cell in grid.cells:
-                if cell.key not in cells:
-                    row = CellRow(study_id=study.id, key=cell.key, label=cell.label,
-                                  params=json.dumps(cell.params, sort_keys=True))
-                    s.add(row)
-                    cells[cell.key] = row
+            known = {c.key: c for c in s.scalars(select(CellRow).where(CellRow.study_id == row.id))}
+            for cell in cells:
+                if cell["key"] not in known:
+                    known[cell["key"]] = CellRow(study_id=row.id, key=cell["key"], label=cell["label"],
+                                                 params=json.dumps(cell["params"], sort_keys=True))
+                    s.add(known[cell["key"]])
             s.flush()
-            ids = [r.run_id for r in grid.runs]
-            existing = set()
+            ids = [r["run_id"] for r in runs]
+            existing: dict[str, int] = {}
             for chunk in _chunks(ids, 500):
-                existing.update(s.scalars(select(RunRow.id).where(RunRow.id.in_(chunk))))
-            new = [RunRow(id=r.run_id, study_id=study.id, cell_id=cells[r.cell_key].id, task=r.config.task,
-                          seed=r.config.seed, config=json.dumps(r.config.to_dict(), sort_keys=True),
-                          train_frames=r.config.train_frames, status="pending", attempt=0, frames_done=0,
+                existing.update(s.execute(select(RunRow.id, RunRow.study_id).where(RunRow.id.in_(chunk))).all())
+            elsewhere = sorted(rid for rid, sid in existing.items() if sid != row.id)
+            if elsewhere:
+                raise DatabaseError(f"{self.url}: runs {', '.join(elsewhere[:5])} already belong to another study")
+            new = [RunRow(id=r["run_id"], study_id=row.id, cell_id=known[r["cell_key"]].id, task=r["task"],
+                          seed=r["seed"], config=json.dumps(r["config"], sort_keys=True),
+                          train_frames=r["train_frames"], status="pending", attempt=0, frames_done=0,
                           created_at=_now())
-                   for r in grid.runs if r.run_id not in existing]
+                   for r in runs if r["run_id"] not in existing]
             s.add_all(new)
             return {"runs": len(ids), "new": len(new)}
 
@@ -233,7 +272,51 @@ class Store:
     def record_schedule(self, run_id: str, attempt: int, step: int, op: str) -> None:
         self.write(lambda s: s.add(AugScheduleRow(run_id=run_id, attempt=attempt, step=step, op=op)))
 
+    def record_probe(self, run_id: str, attempt: int, frame: int, op_spec: Mapping[str, Any], strength: float,
+                     returns: Sequence[float]) -> None:
+        """Episode returns of run ``run_id``'s policy (trained ``frame`` env frames) under augmentation ``op_spec``."""
+        spec = json.dumps(dict(op_spec), sort_keys=True)
+        self.write(lambda s: s.add_all(
+            ProbeResultRow(run_id=run_id, attempt=attempt, frame=frame, op=str(op_spec["name"]), op_spec=spec,
+                           strength=float(strength), episode=i, episode_return=float(r), created_at=_now())
+            for i, r in enumerate(returns)))
+
+    def record_checkpoint(self, run_id: str, attempt: int, frame: int, step: int, path: str) -> None:
+        self.write(lambda s: s.add(CheckpointRow(run_id=run_id, attempt=attempt, frame=frame, step=step,
+                                                 path=path, created_at=_now())))
+
     # -- reading --------------------------------------------------------------------------------------
+    def checkpoints(self, run_id: str, attempt: int | None = None) -> pd.DataFrame:
+        """Checkpoints of a run (its current attempt unless ``attempt`` is given), oldest first.
+        Columns: run_id, attempt, frame, step, path, created_at."""
+        with self.session() as s:
+            if attempt is None:
+                attempt = s.scalar(select(RunRow.attempt).where(RunRow.id == run_id))
+            rows = s.execute(select(CheckpointRow.run_id, CheckpointRow.attempt, CheckpointRow.frame,
+                                    CheckpointRow.step, CheckpointRow.path, CheckpointRow.created_at)
+                             .where(CheckpointRow.run_id == run_id, CheckpointRow.attempt == attempt)
+                             .order_by(CheckpointRow.frame)).all()
+        return pd.DataFrame(rows, columns=["run_id", "attempt", "frame", "step", "path", "created_at"])
+
+    def probes_frame(self, study: str | None = None) -> pd.DataFrame:
+        """Probe episodes of each run's current attempt. Columns: run_id, study, cell, task, seed, frame, op,
+        op_spec (dict), strength, episode, return."""
+        q = (select(RunRow.id, StudyRow.name, CellRow.label, RunRow.task, RunRow.seed, ProbeResultRow.frame,
+                    ProbeResultRow.op, ProbeResultRow.op_spec, ProbeResultRow.strength, ProbeResultRow.episode,
+                    ProbeResultRow.episode_return)
+             .join(RunRow, ProbeResultRow.run_id == RunRow.id)
+             .join(StudyRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
+             .where(ProbeResultRow.attempt == RunRow.attempt)
+             .order_by(RunRow.id, ProbeResultRow.op_spec, ProbeResultRow.strength, ProbeResultRow.episode))
+        if study:
+            q = q.where(StudyRow.name == study)
+        with self.session() as s:
+            rows = s.execute(q).all()
+        df = pd.DataFrame(rows, columns=["run_id", "study", "cell", "task", "seed", "frame", "op", "op_spec",
+                                         "strength", "episode", "return"])
+        df["op_spec"] = df["op_spec"].map(json.loads)
+        return df
+
     def studies(self) -> list[str]:
         with self.session() as s:
             return list(s.scalars(select(StudyRow.name).order_by(StudyRow.name)))
@@ -289,9 +372,30 @@ class Store:
                                            "episode", "return", "length"])
 
     def row_counts(self) -> dict[str, int]:
+        """Rows per table."""
         with self.session() as s:
-            return {model.__tablename__: s.scalar(select(func.count()).select_from(model))
-                    for model in (StudyRow, CellRow, RunRow, EvalEpisodeRow, TrainMetricRow, AugScheduleRow)}
+            return {model.__tablename__: s.scalar(select(func.count()).select_from(model)) for model in TABLES}
+
+    def study_row_counts(self) -> pd.DataFrame:
+        """Rows per study of each per-run table (every attempt). Columns: study, runs, and one per result table."""
+        with self.session() as s:
+            frame = pd.DataFrame(s.execute(select(StudyRow.name, func.count(RunRow.id))
+                                           .join(RunRow, RunRow.study_id == StudyRow.id, isouter=True)
+                                           .group_by(StudyRow.name)).all(), columns=["study", "runs"])
+            for model in RESULT_TABLES:
+                counts = dict(s.execute(select(StudyRow.name, func.count(model.id))
+                                        .join(RunRow, RunRow.study_id == StudyRow.id)
+                                        .join(model, model.run_id == RunRow.id).group_by(StudyRow.name)).all())
+                frame[model.__tablename__] = [int(counts.get(n, 0)) for n in frame.study]
+        return frame.sort_values("study").reset_index(drop=True)
+
+    def schema_version(self) -> int | None:
+        with self.engine.connect() as conn:
+            return migrations.current_version(conn)
+
+
+RESULT_TABLES = (EvalEpisodeRow, TrainMetricRow, AugScheduleRow, ProbeResultRow, CheckpointRow)
+TABLES = (StudyRow, CellRow, RunRow, *RESULT_TABLES, JournalProgressRow)
 
 
 def _chunks(items: list[T], size: int) -> Iterator[list[T]]:

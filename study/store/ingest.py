@@ -1,0 +1,365 @@
+"""Ingesting journal records into the database, idempotently.
+
+Each record is keyed by ``(run_id, attempt, kind, key)``. Ingesting inserts what is missing and
+checks that what exists holds equal values (NaN equals NaN); a record that disagrees with the
+database raises :class:`JournalConflictError` naming both, and nothing of that batch is written.
+The same function serves a run writing directly (one record at a time) and ``study sync``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import insert, select
+from sqlalchemy.orm import Session
+
+from study import journal
+from study.errors import DatabaseError, JournalConflictError, JournalError
+from study.store.models import (
+    AugScheduleRow,
+    CheckpointRow,
+    EvalEpisodeRow,
+    JournalProgressRow,
+    ProbeResultRow,
+    RunRow,
+    TrainMetricRow,
+)
+
+Located = tuple[str, dict[str, Any]]  # (where the record came from, the record)
+
+
+@dataclasses.dataclass
+class IngestCounts:
+    inserted: int = 0
+    """Records that added or changed something."""
+    present: int = 0
+    """Records already in the database with equal values (or superseded by a later attempt)."""
+    journals: int = 0
+    skipped: int = 0
+    """Journals unchanged since the last sync."""
+    unknown: list[str] = dataclasses.field(default_factory=list)
+    """Runs whose journals were left alone because the database does not hold them (another database's)."""
+
+    def add(self, other: IngestCounts) -> None:
+        for f in dataclasses.fields(self):
+            setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))  # ints add, lists extend
+
+
+def ingest(store, records: Sequence[Located], attempts: int = 8) -> IngestCounts:
+    """Apply ``records`` in one transaction."""
+    return store.write(lambda s: _apply_all(s, records), attempts=attempts)
+
+
+def sync(store, run_root: str | Path) -> IngestCounts:
+    """Ingest every journal under ``run_root``; each journal's new part in one transaction."""
+    total = IngestCounts()
+    with store.session() as s:
+        done = dict(s.execute(select(JournalProgressRow.path, JournalProgressRow.bytes_done)).all())
+    for path in journal.find(run_root):
+        if done.get(str(path.resolve())) == path.stat().st_size:
+            total.add(IngestCounts(journals=1, skipped=1))  # unchanged: not even opened
+        else:
+            total.add(sync_one(store, path))
+    return total
+
+
+def mark_synced(store, path: Path, run_id: str, records: int) -> None:
+    """Record that all of journal ``path`` is in the database (a run that wrote every record directly)."""
+    key, size = str(path.resolve()), path.stat().st_size
+
+    def work(s: Session) -> None:
+        row = s.get(JournalProgressRow, key)
+        if row is None:
+            s.add(JournalProgressRow(path=key, run_id=run_id, bytes_done=size, records=records, updated_at=_now()))
+        else:
+            row.run_id, row.bytes_done, row.records, row.updated_at = run_id, size, records, _now()
+
+    store.write(work)
+
+
+def sync_one(store, path: Path) -> IngestCounts:
+    key = str(path.resolve())
+    size = path.stat().st_size
+
+    def work(s: Session) -> IngestCounts:
+        progress = s.get(JournalProgressRow, key)
+        if progress is not None and progress.bytes_done == size:
+            return IngestCounts(journals=1, skipped=1)
+        # A journal only grows; one that shrank was replaced, so it is read (and verified) from the start.
+        offset = progress.bytes_done if progress is not None and progress.bytes_done < size else 0
+        records, end = journal.read(path, offset)
+        unknown = sorted({r["run_id"] for _, r in records} - set(s.scalars(
+            select(RunRow.id).where(RunRow.id.in_({r["run_id"] for _, r in records})))))
+        if unknown:  # not this database's run: nothing is lost, the journal stays for the right database
+            return IngestCounts(journals=1, skipped=1, unknown=unknown)
+        counts = _apply_all(s, records)
+        counts.journals = 1
+        if not records and progress is None:
+            return counts  # an empty journal: nothing to remember
+        run_id = records[0][1]["run_id"] if records else progress.run_id
+        if progress is None:
+            s.add(JournalProgressRow(path=key, run_id=run_id, bytes_done=end, records=len(records),
+                                     updated_at=_now()))
+        else:
+            progress.bytes_done, progress.updated_at = end, _now()
+            progress.records = (progress.records if offset else 0) + len(records)
+        return counts
+
+    return store.write(work)
+
+
+PRELOAD_ABOVE = 20
+"""Batches of more records than this load each run's existing rows at once instead of one query per record."""
+
+
+def _apply_all(s: Session, records: Sequence[Located]) -> IngestCounts:
+    counts = IngestCounts()
+    batch = _Batch(s, preload=len(records) > PRELOAD_ABOVE)
+    for where, rec in records:
+        if rec["kind"] not in _APPLY:
+            raise JournalError(f"{where}: unknown record kind {rec['kind']!r} (this code knows "
+                               f"{', '.join(_APPLY)}): is the journal from a newer augstudy?")
+        changed = _APPLY[rec["kind"]](s, _Ctx(batch, where, rec))
+        if changed:
+            counts.inserted += 1
+        else:
+            counts.present += 1
+    batch.flush()
+    return counts
+
+
+# Per result kind: its table, the journal key's columns, and the columns of one row's sub-key and values.
+_TABLES = {
+    "eval": (EvalEpisodeRow, ("frame",), "episode", ("return", "length")),
+    "metrics": (TrainMetricRow, ("frame",), "name", ("value",)),
+    "schedule": (AugScheduleRow, ("step",), None, ("op",)),
+    "checkpoint": (CheckpointRow, ("frame",), None, ("step", "path")),
+    "probe": (ProbeResultRow, ("frame", "op_spec", "strength"), "episode", ("return",)),
+}
+
+
+class _Batch:
+    """Existing result rows, loaded per run (big batches) or per key (single records), and pending inserts."""
+
+    def __init__(self, s: Session, preload: bool):
+        self.s, self.preload = s, preload
+        self.runs: dict[str, RunRow | None] = {}
+        self.rows: dict[tuple, dict] = {}  # (kind, run_id, attempt, *key) -> {sub-key: values tuple}
+        self.loaded: set[tuple] = set()
+        self.inserts: dict[str, list[dict[str, Any]]] = {}
+
+    def run(self, run_id: str) -> RunRow | None:
+        if run_id not in self.runs:
+            self.runs[run_id] = self.s.get(RunRow, run_id)
+        return self.runs[run_id]
+
+    def existing(self, kind: str, run_id: str, attempt: int, key: tuple) -> dict:
+        model, key_cols, sub_col, value_cols = _TABLES[kind]
+        table = model.__table__
+        scope = (kind, run_id) if self.preload else (kind, run_id, attempt, *key)
+        if scope not in self.loaded:
+            self.loaded.add(scope)
+            q = select(table).where(table.c.run_id == run_id)
+            if not self.preload:
+                q = q.where(table.c.attempt == attempt, *(table.c[c] == v for c, v in zip(key_cols, key, strict=True)))
+            for row in self.s.execute(q).mappings():
+                entry = self.rows.setdefault((kind, run_id, row["attempt"], *(row[c] for c in key_cols)), {})
+                entry[row[sub_col] if sub_col else None] = tuple(row[c] for c in value_cols)
+        return self.rows.setdefault((kind, run_id, attempt, *key), {})
+
+    def insert(self, kind: str, entry: dict, sub: Any, values: dict[str, Any]) -> None:
+        entry[sub] = tuple(values[c] for c in _TABLES[kind][3])
+        self.inserts.setdefault(kind, []).append(values)
+
+    def flush(self) -> None:
+        for kind, rows in self.inserts.items():
+            for i in range(0, len(rows), 1000):
+                self.s.execute(insert(_TABLES[kind][0].__table__), rows[i:i + 1000])
+        self.inserts.clear()
+
+
+class _Ctx:
+    def __init__(self, batch: _Batch, where: str, rec: dict[str, Any]):
+        self.batch, self.where, self.rec = batch, where, rec
+        self.run_id, self.attempt, self.key, self.value = rec["run_id"], rec["attempt"], rec["key"], rec["value"]
+        self.run = batch.run(self.run_id)
+        if self.run is None:
+            raise DatabaseError(f"{where}: run {self.run_id} is not in the database: register its grid first "
+                                "(study launch GRID, or study db load for exported studies)")
+
+    def conflict(self, what: str, in_db: Any, in_journal: Any) -> JournalConflictError:
+        return JournalConflictError(
+            f"{self.where}: record (run {self.run_id}, attempt {self.attempt}, {self.rec['kind']}, key "
+            f"{self.key!r}) disagrees with the database on {what}: database {in_db!r}, journal {in_journal!r}; "
+            "nothing was overwritten")
+
+    def check(self, what: str, in_db: Any, in_journal: Any) -> None:
+        if not _same(in_db, in_journal):
+            raise self.conflict(what, in_db, in_journal)
+
+    def rows(self, *key) -> dict:
+        return self.batch.existing(self.rec["kind"], self.run_id, self.attempt, key)
+
+    def insert(self, entry: dict, sub: Any, **values: Any) -> None:
+        self.batch.insert(self.rec["kind"], entry, sub, {"run_id": self.run_id, "attempt": self.attempt, **values})
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, float) or isinstance(b, float):
+        if a is None or b is None:
+            return a is b
+        a, b = float(a), float(b)
+        return (math.isnan(a) and math.isnan(b)) or a == b
+    return a == b
+
+
+def _now() -> dt.datetime:
+    return dt.datetime.now(dt.timezone.utc).replace(tzinfo=None)
+
+
+def _time(value: str | None) -> dt.datetime | None:
+    return dt.datetime.fromisoformat(value) if value else None
+
+
+def _start(s: Session, c: _Ctx) -> bool:
+    v, run = c.value, c.run
+    if "config" in v:
+        c.check("config", json.loads(run.config), v["config"])
+    if run.attempt > c.attempt:
+        return False  # a later attempt exists: this start was applied before it
+    if run.attempt == c.attempt:
+        c.check("host", run.host, v["host"])
+        c.check("pid", run.pid, v["pid"])
+        c.check("started_at", run.started_at, _time(v["started_at"]))
+        return False
+    run.attempt, run.status = c.attempt, "running"
+    run.host, run.pid, run.device, run.job_id = v["host"], v["pid"], v["device"], v.get("job_id")
+    run.code_version, run.run_dir, run.log_path = v["code_version"], v.get("run_dir"), v.get("log_path")
+    run.started_at, run.finished_at, run.error, run.frames_done = _time(v["started_at"]), None, None, 0
+    run.wall_seconds = None
+    return True
+
+
+def _current(c: _Ctx) -> bool:
+    """Whether the record belongs to the run's current attempt (False: an earlier, superseded one)."""
+    if c.run.attempt < c.attempt:
+        raise DatabaseError(f"{c.where}: {c.rec['kind']} of attempt {c.attempt} of run {c.run_id} comes before "
+                            f"its start (the database is at attempt {c.run.attempt}): is the journal truncated?")
+    return c.run.attempt == c.attempt
+
+
+def _finish(s: Session, c: _Ctx) -> bool:
+    if not _current(c):
+        return False
+    run, v = c.run, c.value
+    if run.status == "done":
+        c.check("frames_done", run.frames_done, v["frames"])
+        c.check("wall_seconds", run.wall_seconds, v["wall_seconds"])
+        return False
+    run.status, run.frames_done, run.wall_seconds = "done", v["frames"], v["wall_seconds"]
+    run.finished_at, run.error = _time(v["finished_at"]), None
+    return True
+
+
+def _fail(s: Session, c: _Ctx) -> bool:
+    if not _current(c):
+        return False
+    run, v = c.run, c.value
+    if run.status == "done":
+        raise c.conflict("status", "done", v["status"])
+    if run.status == v["status"] and run.error == v["error"]:
+        return False
+    run.status, run.error, run.finished_at = v["status"], v["error"], _time(v["finished_at"])
+    return True
+
+
+def _nan(value: float) -> float | None:
+    """NaN as the database holds it (NULL), for Core inserts that bypass the ORM's NaNFloat."""
+    return None if math.isnan(value) else value
+
+
+def _db_float(value: float | None) -> float:
+    return math.nan if value is None else value
+
+
+def _eval(s: Session, c: _Ctx) -> bool:
+    frame = int(c.key)
+    returns, lengths = c.value["returns"], c.value["lengths"]
+    existing = c.rows(frame)
+    if set(existing) - set(range(len(returns))):
+        raise c.conflict("episodes", sorted(existing), list(range(len(returns))))
+    changed = False
+    for i, (ret, length) in enumerate(zip(returns, lengths, strict=True)):
+        if i in existing:
+            c.check(f"episode {i} return", _db_float(existing[i][0]), float(ret))
+            c.check(f"episode {i} length", existing[i][1], int(length))
+        else:
+            c.insert(existing, i, frame=frame, episode=i, **{"return": _nan(float(ret))}, length=int(length))
+            changed = True
+    if c.run.attempt == c.attempt and c.run.frames_done < frame:
+        c.run.frames_done = frame
+        changed = True
+    return changed
+
+
+def _metrics(s: Session, c: _Ctx) -> bool:
+    frame = int(c.key)
+    existing = c.rows(frame)
+    changed = False
+    for name, value in c.value.items():
+        if name in existing:
+            c.check(f"metric {name}", _db_float(existing[name][0]), float(value))
+        else:
+            c.insert(existing, name, frame=frame, name=name, value=_nan(float(value)))
+            changed = True
+    return changed
+
+
+def _schedule(s: Session, c: _Ctx) -> bool:
+    existing = c.rows(int(c.key))
+    if None in existing:
+        c.check("op", existing[None][0], c.value["op"])
+        return False
+    c.insert(existing, None, step=int(c.key), op=c.value["op"])
+    return True
+
+
+def _checkpoint(s: Session, c: _Ctx) -> bool:
+    v = c.value
+    existing = c.rows(int(c.key))
+    if None in existing:
+        c.check("step", existing[None][0], v["step"])
+        c.check("path", existing[None][1], v["path"])
+        return False
+    c.insert(existing, None, frame=int(c.key), step=v["step"], path=v["path"], created_at=_time(v["created_at"]))
+    return True
+
+
+def probe_key(frame: int, op_spec: dict[str, Any], strength: float) -> str:
+    return f"{frame}:{json.dumps(op_spec, sort_keys=True)}:{float(strength)!r}"
+
+
+def _probe(s: Session, c: _Ctx) -> bool:
+    v = c.value
+    spec, strength = json.dumps(v["op_spec"], sort_keys=True), float(v["strength"])
+    existing = c.rows(v["frame"], spec, strength)
+    changed = False
+    for i, ret in enumerate(v["returns"]):
+        if i in existing:
+            c.check(f"probe episode {i} return", _db_float(existing[i][0]), float(ret))
+        else:
+            c.insert(existing, i, frame=v["frame"], op=v["op_spec"]["name"], op_spec=spec, strength=strength,
+                     episode=i, **{"return": _nan(float(ret))}, created_at=_time(v["created_at"]))
+            changed = True
+    return changed
+
+
+_APPLY = {"start": _start, "finish": _finish, "fail": _fail, "eval": _eval, "metrics": _metrics,
+          "schedule": _schedule, "checkpoint": _checkpoint, "probe": _probe}
+assert set(_APPLY) == set(journal.KINDS)
