@@ -1,6 +1,18 @@
-"""Augmentations and fusion schemes; build one from a grid spec with :func:`build`."""
+"""Augmentations and fusion schemes; build one from a grid spec with :func:`build`.
 
-from agent.augment import ops  # noqa: F401  (registers the operations)
-from agent.augment.base import AUGMENTATIONS, Augmentation, Params, build, register
+The paper's abbreviations (PC, PR, CS, Tr, Ro, Co, as in its fusion table) are accepted as names
+too; :data:`PAPER_ABBREVIATIONS` says which op each one means.
+"""
 
-__all__ = ["AUGMENTATIONS", "Augmentation", "Params", "build", "register"]
+from agent.augment import fusion, geometric, hd, ops, photometric  # noqa: F401  (register the operations)
+from agent.augment.base import (
+                                AUGMENTATIONS,
+                                PAPER_ABBREVIATIONS,
+                                Augmentation,
+                                Params,
+                                build,
+                                describe,
+                                register,
+)
+
+__all__ = ["AUGMENTATIONS", "PAPER_ABBREVIATIONS", "Augmentation", "Params", "build", "describe", "register"]

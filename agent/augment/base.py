@@ -9,7 +9,10 @@ Schedules (CycAug) see the training clock through :meth:`Augmentation.set_step`,
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import inspect
+import textwrap
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
@@ -21,6 +24,14 @@ from agent.registry import Registry
 Params = dict[str, Any]
 
 AUGMENTATIONS: Registry[type[Augmentation]] = Registry("augmentation")
+
+# The paper's abbreviations (fusion table, CycAug scalability figure) -> spec names. PR is the
+# paper's Random PadResize (its CycAug member); CS and Tr are its controlled -HD operations; Co is
+# cutout (see agent.augment.photometric for why). Lower-case spellings are accepted as well.
+PAPER_ABBREVIATIONS: dict[str, str] = {
+    "PC": "pad_crop", "PR": "rand_pr", "CS": "crop_shift_hd", "Tr": "translate_hd", "Ro": "rotate", "Co": "cutout",
+}
+_ABBREVIATION_LOOKUP = {**PAPER_ABBREVIATIONS, **{k.lower(): v for k, v in PAPER_ABBREVIATIONS.items()}}
 
 
 def register(name: str):
@@ -85,8 +96,11 @@ def build(spec: str | Mapping[str, Any], where: str = "augmentation") -> Augment
         raise ConfigError(f"{where}: expected an augmentation name or a mapping with 'name'; got {spec!r}; "
                           f"valid names: {', '.join(AUGMENTATIONS.names())}")
     name = spec["name"]
+    if name not in AUGMENTATIONS and name in _ABBREVIATION_LOOKUP:
+        name = _ABBREVIATION_LOOKUP[name]
     if name not in AUGMENTATIONS:
-        raise ConfigError(f"{where}.name: unknown augmentation {name!r}; valid: {', '.join(AUGMENTATIONS.names())}")
+        raise ConfigError(f"{where}.name: unknown augmentation {name!r}; valid: {', '.join(AUGMENTATIONS.names())} "
+                          f"(or a paper abbreviation: {', '.join(PAPER_ABBREVIATIONS)})")
     cls = AUGMENTATIONS[name]
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     params = {k: v for k, v in spec.items() if k != "name"}
@@ -100,3 +114,29 @@ def build(spec: str | Mapping[str, Any], where: str = "augmentation") -> Augment
         raise ConfigError(f"{where} ({name}): {e}") from None
     except (TypeError, ValueError) as e:
         raise ConfigError(f"{where} ({name}): {e}") from None
+
+
+def describe(cls: type[Augmentation]) -> list[tuple[str, Any, str]]:
+    """``(field, default, help)`` for each parameter; the help is the attribute docstring under the field."""
+    docs: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        if klass is object or not dataclasses.is_dataclass(klass):
+            continue
+        try:
+            tree = ast.parse(textwrap.dedent(inspect.getsource(klass)))
+        except (OSError, TypeError):
+            continue
+        body = tree.body[0].body
+        for stmt, nxt in zip(body, body[1:], strict=False):
+            if (isinstance(stmt, ast.AnnAssign) and isinstance(stmt.target, ast.Name)
+                    and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)
+                    and isinstance(nxt.value.value, str)):
+                docs[stmt.target.id] = " ".join(nxt.value.value.split())
+    out = []
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else (
+            f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+        out.append((f.name, default, docs.get(f.name, "")))
+    return out

@@ -1,14 +1,14 @@
-"""Single operations: ``none`` and DrQ-v2's random shift ``pad_crop``."""
+"""Single operations: ``none`` and DrQ-v2's random shift ``pad_crop`` (the paper's PC)."""
 
 from __future__ import annotations
 
 import dataclasses
 
 import torch
-import torch.nn.functional as F
 
 from agent.augment.base import Augmentation, Params, register
-from agent.errors import ConfigError
+from agent.augment.common import StrengthSpec, check_bool, draw_strength, parse_strength, uniform_upto
+from agent.augment.resample import gather_shifted
 
 
 @register("none")
@@ -23,33 +23,35 @@ class NoAugmentation(Augmentation):
 @register("pad_crop")
 @dataclasses.dataclass
 class PadCrop(Augmentation):
-    """DrQ-v2's random shift: replicate-pad by ``pad``, then crop back at an integer offset in [0, 2*pad].
+    """DrQ-v2's random shift (PC): replicate-pad by ``pad``, then crop back at an integer offset in [0, 2*pad].
 
     DrQ-v2 writes this as a bilinear ``grid_sample`` at integer shifts, which reads source pixels
-    exactly, so an integer crop gives the identical output with no interpolation work.
+    exactly; replicate padding is index clamping, so one integer gather of clamped indices gives the
+    identical output with no padding copy and no interpolation.
     """
 
-    pad: int = 4
-    """Pixels of replicate padding on each side; the shift per axis is uniform in [0, 2*pad]."""
+    pad: StrengthSpec = 4
+    """Pixels of replicate padding on each side (the strength), fixed or a range [lo, hi]; the shift per axis is uniform in [0, 2*pad]."""
+    strength_per_sample: bool = False
+    """Draw ``pad`` from its range per sample instead of once per batch."""
 
     def __post_init__(self):
-        if not isinstance(self.pad, int) or isinstance(self.pad, bool) or self.pad < 0:
-            raise ConfigError(f"pad must be an integer >= 0; got {self.pad!r}")
+        self._pad = parse_strength(self.pad, "pad", integer=True)
+        check_bool(self.strength_per_sample, "strength_per_sample")
 
     def sample(self, shape, *, generator, device) -> Params:
         n = shape[0]
-        shift = torch.randint(0, 2 * self.pad + 1, (n, 2), generator=generator, device=device)
-        return {"shift": shift}  # (N, 2): (dx, dy) in pixels of the padded image
+        pad = draw_strength(self._pad, n, per_sample=self.strength_per_sample, integer=True,
+                            generator=generator, device=device)
+        shift = uniform_upto((2 * pad)[:, None].expand(n, 2).contiguous(), generator)
+        return {"pad": pad, "shift": shift}  # shift (N, 2): (dx, dy) in pixels of the padded image
 
     def apply(self, x: torch.Tensor, params: Params) -> torch.Tensor:
-        if self.pad == 0:
+        pad, shift = params["pad"], params["shift"]
+        if not bool(pad.any()):
             return x
-        n, c, h, w = x.shape
-        p = self.pad
-        padded = F.pad(x if x.is_floating_point() else x.float(), (p, p, p, p), mode="replicate")
-        shift = params["shift"]
-        rows = (shift[:, 1:2] + torch.arange(h, device=x.device))  # (N, H)
-        cols = (shift[:, 0:1] + torch.arange(w, device=x.device))  # (N, W)
-        batch = torch.arange(n, device=x.device)[:, None, None]
-        out = padded.permute(0, 2, 3, 1)[batch, rows[:, :, None], cols[:, None, :]]  # (N, H, W, C)
-        return out.permute(0, 3, 1, 2).to(x.dtype).contiguous()
+        h, w = x.shape[-2:]
+        offset = (shift - pad[:, None])  # (dx, dy) relative to the unpadded image
+        rows = (offset[:, 1:2] + torch.arange(h, device=x.device)).clamp_(0, h - 1)
+        cols = (offset[:, 0:1] + torch.arange(w, device=x.device)).clamp_(0, w - 1)
+        return gather_shifted(x, rows, cols)

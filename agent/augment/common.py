@@ -1,0 +1,111 @@
+"""Pieces every operation shares: parameter checks, the strength sampler, pad splits, dtype round trips.
+
+Strength follows the paper's "Customized DA with Controllable Hardness and Diversity": an op has a
+fixed strength ``s`` or a range ``[lo, hi]`` (strength diversity). The strength applied is drawn
+uniformly from the range once per batch (the paper: "the specific strength applied to different
+batches is randomly sampled from the given range"); ``strength_per_sample: true`` draws one per
+sample instead. Pixel strengths are integers drawn uniformly from ``{lo, ..., hi}``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from numbers import Real
+
+import torch
+
+from agent.errors import ConfigError
+
+StrengthSpec = int | float | Sequence[int | float]
+
+
+def check_int(value, name: str, *, minimum: int = 0, maximum: int | None = None) -> int:
+    """``value`` as an int in [minimum, maximum], or a ConfigError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"{name} must be an integer; got {value!r}")
+    if value < minimum or (maximum is not None and value > maximum):
+        upper = "" if maximum is None else f" and <= {maximum}"
+        raise ConfigError(f"{name} must be >= {minimum}{upper}; got {value!r}")
+    return value
+
+
+def check_bool(value, name: str) -> bool:
+    if not isinstance(value, bool):
+        raise ConfigError(f"{name} must be true or false; got {value!r}")
+    return value
+
+
+def check_choice(value, name: str, valid: Sequence[str]) -> str:
+    if value not in valid:
+        raise ConfigError(f"{name} must be one of {', '.join(valid)}; got {value!r}")
+    return value
+
+
+def parse_strength(value: StrengthSpec, name: str, *, integer: bool, minimum: float = 0,
+                   maximum: float | None = None) -> tuple[float, float]:
+    """A fixed strength ``s`` or a range ``[lo, hi]`` as ``(lo, hi)``; checked against the bounds."""
+    if isinstance(value, (list, tuple)):
+        if len(value) != 2:
+            raise ConfigError(f"{name} must be a number or a range [lo, hi]; got {value!r}")
+        lo, hi = value
+    else:
+        lo = hi = value
+    for v in (lo, hi):
+        ok = isinstance(v, int) if integer else isinstance(v, Real)
+        if isinstance(v, bool) or not ok:
+            kind = "integers (pixels)" if integer else "numbers"
+            raise ConfigError(f"{name} must be {kind}, fixed or a range [lo, hi]; got {value!r}")
+    upper = "" if maximum is None else f" and <= {maximum}"
+    if lo > hi or lo < minimum or (maximum is not None and hi > maximum):
+        raise ConfigError(f"{name} must satisfy {minimum} <= lo <= hi{upper}; got {value!r}")
+    return lo, hi
+
+
+def draw_strength(bounds: tuple[float, float], n: int, *, per_sample: bool, integer: bool,
+                  generator: torch.Generator, device) -> torch.Tensor:
+    """Strengths for ``n`` samples, uniform on the range: one value shared by the batch unless ``per_sample``.
+
+    Returns int64 for pixel strengths, float32 otherwise, shape ``(n,)``.
+    """
+    lo, hi = bounds
+    count = n if per_sample else 1
+    if integer:
+        s = torch.randint(int(lo), int(hi) + 1, (count,), generator=generator, device=device)
+    else:
+        s = lo + (hi - lo) * torch.rand(count, generator=generator, device=device)
+    return s.expand(n).clone() if count == 1 else s
+
+
+def uniform_upto(high: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+    """An integer uniform on ``{0, ..., high}`` for each element of the int64 tensor ``high``."""
+    u = torch.rand(high.shape, generator=generator, device=high.device)
+    return torch.minimum((u * (high + 1).to(u.dtype)).long(), high)
+
+
+def split_pads(total: torch.Tensor, generator: torch.Generator, *, share_axes: bool = False) -> torch.Tensor:
+    """Split each total into ``(top, bottom, left, right)`` pixel counts summing to it; ``(n, 4)`` int64.
+
+    The split follows the authors' released Rand PR: the horizontal share is uniform on
+    ``{0..total}``, the rest goes vertical, and each axis' share is split uniformly between its two
+    sides per sample. ``share_axes`` draws one horizontal share for the whole batch (all totals equal).
+    """
+    horizontal = uniform_upto(total[:1] if share_axes else total, generator).expand_as(total)
+    vertical = total - horizontal
+    top = uniform_upto(vertical, generator)
+    left = uniform_upto(horizontal, generator)
+    return torch.stack([top, vertical - top, left, horizontal - left], dim=1)
+
+
+def as_float(x: torch.Tensor) -> torch.Tensor:
+    """The working copy for arithmetic: float inputs as they are, integer images as float32."""
+    return x if x.is_floating_point() else x.float()
+
+
+def like_input(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """Bring an arithmetic result back to ``x``'s dtype: integer images are rounded and clamped to their range."""
+    if y.dtype == x.dtype:
+        return y
+    if x.is_floating_point():
+        return y.to(x.dtype)
+    info = torch.iinfo(x.dtype)
+    return y.round_().clamp_(info.min, info.max).to(x.dtype)

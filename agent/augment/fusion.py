@@ -1,0 +1,204 @@
+"""Multi-type fusion schemes (the paper's appendix "Exposition on Multi-Type DA Fusion Schemes") and CycAug.
+
+Each scheme takes ``ops``: a list of op specs (names or mappings), each built with :func:`build`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import torch
+
+from agent.augment.base import Augmentation, Params, build, register
+from agent.augment.common import as_float, check_choice, check_int, like_input
+from agent.errors import ConfigError
+
+
+@dataclasses.dataclass
+class Fusion(Augmentation):
+    """Shared part: build the member ops and pass the training clock on to them."""
+
+    ops: list[Any] = dataclasses.field(default_factory=lambda: ["pad_crop", "rand_pr"])
+    """The operations to fuse: a list of augmentation specs (a name, or a mapping with 'name' and parameters)."""
+
+    def __post_init__(self):
+        if not isinstance(self.ops, (list, tuple)) or not self.ops:
+            raise ConfigError(f"ops must be a non-empty list of augmentation specs; got {self.ops!r}")
+        self.ops = [op if isinstance(op, Augmentation) else build(op, where=f"ops[{i}]")
+                    for i, op in enumerate(self.ops)]
+
+    def set_step(self, step: int) -> None:
+        for op in self.ops:
+            op.set_step(step)
+
+
+@register("composing")
+@dataclasses.dataclass
+class Composing(Fusion):
+    """Composing-based fusion: apply every op in sequence, in list order or in a random order drawn per batch."""
+
+    order: str = "fixed"
+    """'fixed' applies the ops in list order; 'random' draws a permutation per batch."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        check_choice(self.order, "order", ("fixed", "random"))
+
+    def sample(self, shape, *, generator, device) -> Params:
+        k = len(self.ops)
+        order = (torch.randperm(k, generator=generator, device=generator.device).tolist()
+                 if self.order == "random" else list(range(k)))
+        return {"order": order, "members": [op.sample(shape, generator=generator, device=device) for op in self.ops]}
+
+    def apply(self, x: torch.Tensor, params: Params) -> torch.Tensor:
+        for i in params["order"]:
+            x = self.ops[i].apply(x, params["members"][i])
+        return x
+
+
+@register("sampling")
+@dataclasses.dataclass
+class Sampling(Fusion):
+    """Sampling-based fusion (TrivialAugment style): each sample gets one op drawn uniformly, with its own strength draw."""
+
+    def sample(self, shape, *, generator, device) -> Params:
+        choice = torch.randint(0, len(self.ops), (shape[0],), generator=generator, device=device)
+        index = [torch.nonzero(choice == k).flatten() for k in range(len(self.ops))]
+        members = [op.sample((len(i), *shape[1:]), generator=generator, device=device)
+                   for op, i in zip(self.ops, index, strict=True)]
+        return {"choice": choice, "index": index, "members": members}
+
+    def apply(self, x: torch.Tensor, params: Params) -> torch.Tensor:
+        out = torch.empty_like(x)
+        for op, i, p in zip(self.ops, params["index"], params["members"], strict=True):
+            if len(i):
+                out[i] = op.apply(x[i], p)
+        return out
+
+
+@register("mixing")
+@dataclasses.dataclass
+class Mixing(Fusion):
+    """Mixing-based fusion (AugMix style): a per-sample convex combination of the ops' outputs.
+
+    The weights' law: ``w ~ Dirichlet(alpha, ..., alpha)`` over the K ops, drawn per sample
+    (alpha = 1: uniform on the simplex), ``out = sum_k w_k * op_k(x)``. With ``keep_original``, as
+    in AugMix, the mix is blended with the input: ``out = m * x + (1 - m) * mix``, ``m ~ Beta(alpha, alpha)``.
+    AugMix's chains of several ops per branch are not used: each branch is one op.
+    """
+
+    alpha: float = 1.0
+    """Concentration of the Dirichlet (and Beta) weights, > 0."""
+    keep_original: bool = False
+    """Blend the mix with the un-augmented input, AugMix's skip connection."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        if isinstance(self.alpha, bool) or not isinstance(self.alpha, (int, float)) or self.alpha <= 0:
+            raise ConfigError(f"alpha must be a number > 0; got {self.alpha!r}")
+        if not isinstance(self.keep_original, bool):
+            raise ConfigError(f"keep_original must be true or false; got {self.keep_original!r}")
+
+    def sample(self, shape, *, generator, device) -> Params:
+        n, k = shape[0], len(self.ops)
+        concentration = torch.full((n, k + 1), float(self.alpha), device=device)
+        gamma = torch._standard_gamma(concentration, generator=generator)  # Dirichlet = normalised gammas
+        weights = gamma[:, :k] / gamma[:, :k].sum(1, keepdim=True)
+        # Beta(a, a) = G1 / (G1 + G2); reuse the spare gamma and draw one more
+        spare = torch._standard_gamma(concentration[:, :1], generator=generator)[:, 0]
+        original = gamma[:, k] / (gamma[:, k] + spare) if self.keep_original else torch.zeros(n, device=device)
+        return {"weights": weights, "original": original,
+                "members": [op.sample(shape, generator=generator, device=device) for op in self.ops]}
+
+    def apply(self, x: torch.Tensor, params: Params) -> torch.Tensor:
+        w, m = params["weights"], params["original"][:, None, None, None]
+        mix = m * as_float(x)
+        for k, (op, p) in enumerate(zip(self.ops, params["members"], strict=True)):
+            mix = mix + (1 - m) * w[:, k, None, None, None] * as_float(op.apply(x, p))
+        return like_input(mix, x)
+
+
+@register("cycling")
+@dataclasses.dataclass
+class Cycling(Fusion):
+    """CycAug: one op per update, switching to the next op of the list every ``interval_steps`` agent steps, cyclically.
+
+    The op at agent step t is ``ops[(t // interval_steps) % len(ops)]``, so it changes exactly at
+    multiples of the interval. The paper: 1e5 agent steps (2e5 frames at action repeat 2);
+    2e5 for quadruped_walk, quadruped_run and hopper_hop; 2e4 on CARLA.
+    """
+
+    interval_steps: int = 100_000
+    """Agent steps (not frames) between switches."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        check_int(self.interval_steps, "interval_steps", minimum=1)
+        self._step = 0
+
+    def set_step(self, step: int) -> None:
+        self._step = int(step)
+        super().set_step(step)
+
+    def index_at(self, step: int) -> int:
+        return (step // self.interval_steps) % len(self.ops)
+
+    @property
+    def current(self) -> Augmentation:
+        return self.ops[self.index_at(self._step)]
+
+    @property
+    def active(self) -> str:
+        return self.current.active
+
+    def sample(self, shape, *, generator, device) -> Params:
+        i = self.index_at(self._step)  # fixed here so that apply replays the same op
+        return {"index": i, "member": self.ops[i].sample(shape, generator=generator, device=device)}
+
+    def apply(self, x: torch.Tensor, params: Params) -> torch.Tensor:
+        return self.ops[params["index"]].apply(x, params["member"])
+
+
+@register("multi_view")
+@dataclasses.dataclass
+class MultiView(Augmentation):
+    """Several square camera views side by side (CARLA: three 84x84 views in 84x252): augment each view independently.
+
+    The width is split into ``views`` square H x H views, ``op`` is applied to the (N*V) views with
+    independent parameters, and the views are joined back.
+    """
+
+    op: Any = "rand_pr"
+    """The augmentation applied to each view (a spec)."""
+    views: int = 3
+    """Number of square views side by side; the width must equal views * height."""
+
+    def __post_init__(self):
+        if not isinstance(self.op, Augmentation):
+            self.op = build(self.op, where="op")
+        check_int(self.views, "views", minimum=1)
+
+    def _check(self, shape):
+        if shape[-1] != self.views * shape[-2]:
+            raise ConfigError(f"views={self.views} needs width = {self.views} x height; got {tuple(shape)}")
+
+    def sample(self, shape, *, generator, device) -> Params:
+        self._check(shape)
+        n, c, h, _ = shape
+        return self.op.sample((n * self.views, c, h, h), generator=generator, device=device)
+
+    def apply(self, x: torch.Tensor, params: Params) -> torch.Tensor:
+        self._check(x.shape)
+        n, c, h, w = x.shape
+        v = self.views
+        split = x.reshape(n, c, h, v, h).permute(0, 3, 1, 2, 4).reshape(n * v, c, h, h)
+        out = self.op.apply(split, params)
+        return out.reshape(n, v, c, h, h).permute(0, 2, 3, 1, 4).reshape(n, c, h, w)
+
+    def set_step(self, step: int) -> None:
+        self.op.set_step(step)
+
+    @property
+    def active(self) -> str:
+        return self.op.active

@@ -1,0 +1,190 @@
+"""The paper's controlled operations PadResize-HD, CropShift-HD and Translate-HD (appendix
+"Customized DA with Controllable Hardness and Diversity").
+
+Hardness is set by the strength H (a fixed value or a range [lo, hi] for strength diversity),
+spatial diversity by D: at construction, D distinct parameter sets are pre-sampled for every
+strength in the range from the op's own ``seed`` (a local generator, so the sets do not depend on
+the training RNG), and each sample of each batch picks one of them uniformly. ``diversity: null``
+(unlimited) draws fresh parameters from the whole space every time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+
+from agent.augment.base import Augmentation, Params, register
+from agent.augment.common import (
+    StrengthSpec,
+    check_bool,
+    check_int,
+    draw_strength,
+    parse_strength,
+    split_pads,
+    uniform_upto,
+)
+from agent.augment.resample import gather_shifted, pad_resize
+from agent.errors import ConfigError
+
+# The eight directions of Translate-HD as unit (dx, dy); +x moves content right, +y moves it down.
+DIRECTIONS = {
+    "up": (0, -1), "down": (0, 1), "left": (-1, 0), "right": (1, 0),
+    "up_left": (-1, -1), "up_right": (1, -1), "down_left": (-1, 1), "down_right": (1, 1),
+}
+
+
+@dataclasses.dataclass
+class ControlledOperation(Augmentation):
+    """Shared machinery of the -HD operations: strength range, D pre-sampled parameter sets, seed."""
+
+    strength: StrengthSpec = 8
+    """Strength H in pixels (the op's hardness), fixed or a range [lo, hi] (strength diversity)."""
+    diversity: int | None = 1
+    """Spatial diversity D: the number of pre-sampled parameter sets per strength; null = unlimited (fresh parameters every call)."""
+    seed: int = 0
+    """Seed of the local generator that pre-samples the D parameter sets."""
+    strength_per_sample: bool = False
+    """Draw the strength per sample instead of once per batch."""
+
+    def __post_init__(self):
+        self._strength = parse_strength(self.strength, "strength", integer=True)
+        if self.diversity is not None:
+            check_int(self.diversity, "diversity", minimum=1)
+        check_int(self.seed, "seed", minimum=0)
+        check_bool(self.strength_per_sample, "strength_per_sample")
+        self._bank = None if self.diversity is None else self.presample(torch.Generator().manual_seed(self.seed))
+        self._banks_on: dict[str, torch.Tensor] = {}
+
+    # --- what each op defines -------------------------------------------------------------
+    def draw_sets(self, total: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+        """Fresh parameter sets ``(n, P)`` int64 for strengths ``total (n,)``."""
+        raise NotImplementedError
+
+    def apply_sets(self, x: torch.Tensor, sets: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
+
+    # --- shared ----------------------------------------------------------------------------
+    def presample(self, generator: torch.Generator) -> torch.Tensor:
+        """``(strengths, D, P)``: D distinct parameter sets for each strength lo..hi, by rejection."""
+        lo, hi = int(self._strength[0]), int(self._strength[1])
+        return torch.stack([self._distinct_sets(s, generator) for s in range(lo, hi + 1)])
+
+    def _distinct_sets(self, strength: int, generator: torch.Generator) -> torch.Tensor:
+        d, found = self.diversity, []
+        seen: set[tuple[int, ...]] = set()
+        for _ in range(200):  # rejection rounds; the spaces are small only when the strength is small
+            for row in self.draw_sets(torch.full((4 * d,), strength), generator).tolist():
+                if tuple(row) not in seen and len(found) < d:
+                    seen.add(tuple(row))
+                    found.append(row)
+            if len(found) == d:
+                return torch.tensor(found, dtype=torch.long)
+        raise ConfigError(f"diversity must be <= {len(found)} for {self.name} at strength {strength} "
+                          f"(only {len(found)} distinct parameter sets exist); got {d}")
+
+    def bank(self, device) -> torch.Tensor:
+        key = str(device)
+        if key not in self._banks_on:
+            self._banks_on[key] = self._bank.to(device)
+        return self._banks_on[key]
+
+    def sample(self, shape, *, generator, device) -> Params:
+        n = shape[0]
+        total = draw_strength(self._strength, n, per_sample=self.strength_per_sample, integer=True,
+                              generator=generator, device=device)
+        if self._bank is None:
+            return {"sets": self.draw_sets(total, generator)}
+        pick = torch.randint(0, self.diversity, (n,), generator=generator, device=device)
+        return {"sets": self.bank(device)[total - int(self._strength[0]), pick]}
+
+    def apply(self, x: torch.Tensor, params: Params) -> torch.Tensor:
+        return self.apply_sets(x, params["sets"])
+
+
+@register("pad_resize_hd")
+@dataclasses.dataclass
+class PadResizeHD(ControlledOperation):
+    """PadResize-HD: zero-pad H pixels split over the four sides, resize back. A parameter set is (top, bottom, left, right)."""
+
+    def draw_sets(self, total, generator):
+        return split_pads(total, generator)
+
+    def apply_sets(self, x, sets):
+        return pad_resize(x, sets)
+
+
+@register("crop_shift_hd")
+@dataclasses.dataclass
+class CropShiftHD(ControlledOperation):
+    """CropShift-HD: remove H rows+columns from the four borders, place the kept region anywhere in the frame (zero fill).
+
+    A parameter set is (top, bottom, left, right, dy, dx): lines removed per border, and the kept
+    region's offset from the top-left corner, uniform in [0, top+bottom] x [0, left+right].
+    """
+
+    def draw_sets(self, total, generator):
+        crop = split_pads(total, generator)
+        dy = uniform_upto(crop[:, 0] + crop[:, 1], generator)
+        dx = uniform_upto(crop[:, 2] + crop[:, 3], generator)
+        return torch.cat([crop, dy[:, None], dx[:, None]], dim=1)
+
+    def apply_sets(self, x, sets):
+        if not bool(sets[:, :4].any()):
+            return x
+        h, w = x.shape[-2:]
+        top, bottom, left, right, dy, dx = sets.unbind(1)
+        i = torch.arange(h, device=x.device)[None] - dy[:, None]  # row inside the kept region
+        j = torch.arange(w, device=x.device)[None] - dx[:, None]
+        rows_kept = (h - top - bottom)[:, None]
+        cols_kept = (w - left - right)[:, None]
+        rows = (i + top[:, None]).clamp(0, h - 1)
+        cols = (j + left[:, None]).clamp(0, w - 1)
+        return gather_shifted(x, rows, cols, (i >= 0) & (i < rows_kept), (j >= 0) & (j < cols_kept))
+
+
+@register("translate_hd")
+@dataclasses.dataclass
+class TranslateHD(ControlledOperation):
+    """Translate-HD: move the frame H pixels in total (zero fill) in one of its D allowed directions among the 8.
+
+    A diagonal move splits H as ceil(H/2) horizontally and floor(H/2) vertically. D pre-sampled
+    directions are the same for every strength; unlimited D allows all eight.
+    A parameter set is (dx, dy) in pixels.
+    """
+
+    def __post_init__(self):
+        if self.diversity is not None:
+            check_int(self.diversity, "diversity", minimum=1, maximum=len(DIRECTIONS))
+        super().__post_init__()
+
+    @staticmethod
+    def displacement(direction: torch.Tensor, total: torch.Tensor) -> torch.Tensor:
+        """``(n, 2)`` (dx, dy) for unit directions ``(n, 2)`` at strengths ``total (n,)``."""
+        diagonal = (direction != 0).all(dim=1)
+        along_x = torch.where(diagonal, (total + 1) // 2, total)
+        along_y = torch.where(diagonal, total // 2, total)
+        return direction * torch.stack([along_x, along_y], dim=1)
+
+    def allowed(self, device) -> torch.Tensor:
+        return torch.tensor(list(DIRECTIONS.values()), device=device)
+
+    def draw_sets(self, total, generator):
+        pick = torch.randint(0, len(DIRECTIONS), total.shape, generator=generator, device=total.device)
+        return self.displacement(self.allowed(total.device)[pick], total)
+
+    def presample(self, generator):
+        directions = self.allowed("cpu")[torch.randperm(len(DIRECTIONS), generator=generator)[: self.diversity]]
+        lo, hi = int(self._strength[0]), int(self._strength[1])
+        return torch.stack([self.displacement(directions, torch.full((self.diversity,), s))
+                            for s in range(lo, hi + 1)])
+
+    def apply_sets(self, x, sets):
+        if not bool(sets.any()):
+            return x
+        h, w = x.shape[-2:]
+        dx, dy = sets[:, 0:1], sets[:, 1:2]
+        rows = torch.arange(h, device=x.device)[None] - dy  # output row i shows source row i - dy
+        cols = torch.arange(w, device=x.device)[None] - dx
+        return gather_shifted(x, rows.clamp(0, h - 1), cols.clamp(0, w - 1),
+                              (rows >= 0) & (rows < h), (cols >= 0) & (cols < w))

@@ -1,0 +1,109 @@
+"""The three kernels every geometric op is built from: an integer gather, a bilinear grid, a pad-resize.
+
+Pixel coordinates put source pixel centres at the integers ``0..H-1`` (the ``align_corners=False``
+convention of ``F.grid_sample`` / ``F.interpolate``), so a shift by whole pixels reads pixels exactly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+import torch.nn.functional as F
+
+from agent.augment.common import as_float, like_input
+
+# On CPU a big batch is processed in blocks of this many samples: a (256, 9, 84, 84) float
+# temporary is 65 MB, above glibc's mmap threshold (32 MB), so every temporary would be fresh
+# pages faulted in on first touch; blocks keep temporaries small, reused and in cache.
+CPU_BLOCK = 8
+
+
+def blockwise(x: torch.Tensor, fn: Callable[[int, int], torch.Tensor]) -> torch.Tensor:
+    """``fn(start, stop)`` on batch blocks written into one output (one block on accelerators)."""
+    n = x.shape[0]
+    if x.device.type != "cpu" or n <= CPU_BLOCK:
+        return fn(0, n)
+    out = None
+    for start in range(0, n, CPU_BLOCK):
+        part = fn(start, min(start + CPU_BLOCK, n))
+        if out is None:
+            out = part.new_empty((n, *part.shape[1:]))
+        out[start:start + part.shape[0]] = part
+    return out
+
+
+def gather_shifted(x: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor,
+                   row_valid: torch.Tensor | None = None, col_valid: torch.Tensor | None = None) -> torch.Tensor:
+    """``out[n, c, i, j] = x[n, c, rows[n, i], cols[n, j]]``, zero where a row or column is not valid.
+
+    ``rows (N, Ho)`` and ``cols (N, Wo)`` are int64 source indices inside the image (clamp them
+    first); one flat gather over ``H*W`` copies in any dtype with no arithmetic, so integer
+    shifts and crops stay exact.
+    """
+    n, c, h, w = x.shape
+    ho, wo = rows.shape[1], cols.shape[1]
+    flat = (rows[:, :, None] * w + cols[:, None, :]).reshape(n, 1, ho * wo).expand(n, c, ho * wo)
+    out = x.reshape(n, c, h * w).gather(2, flat).view(n, c, ho, wo)
+    if row_valid is not None or col_valid is not None:
+        rv = row_valid if row_valid is not None else torch.ones_like(rows, dtype=torch.bool)
+        cv = col_valid if col_valid is not None else torch.ones_like(cols, dtype=torch.bool)
+        out.mul_((rv[:, :, None] & cv[:, None, :]).to(x.dtype)[:, None])
+    return out
+
+
+def sample_grid(x: torch.Tensor, src_x: torch.Tensor, src_y: torch.Tensor) -> torch.Tensor:
+    """Bilinear sampling at pixel coordinates ``src_x, src_y (N, Ho, Wo)``; outside the image reads zero."""
+    h, w = x.shape[-2:]
+    grid = torch.stack([(2 * src_x + 1) / w - 1, (2 * src_y + 1) / h - 1], dim=-1)
+    xf = as_float(x)
+    out = F.grid_sample(xf, grid.to(xf.dtype), mode="bilinear", padding_mode="zeros", align_corners=False)
+    return like_input(out, x)
+
+
+def resize_source(pad_lo: torch.Tensor, pad_hi: torch.Tensor, size: int) -> torch.Tensor:
+    """Source coordinates ``(N, size)`` of resizing an image padded by ``pad_lo + pad_hi`` back to ``size``.
+
+    Bilinear resize from ``P = size + pad_lo + pad_hi`` to ``size`` (align_corners=False) reads
+    padded coordinate ``(i + 0.5) * P / size - 0.5``; subtracting ``pad_lo`` gives the source pixel.
+    """
+    i = torch.arange(size, device=pad_lo.device, dtype=torch.float64)
+    total = (size + pad_lo + pad_hi).to(torch.float64)
+    return ((i[None] + 0.5) * (total[:, None] / size) - 0.5 - pad_lo[:, None].to(torch.float64)).float()
+
+
+def pad_resize(x: torch.Tensor, pads: torch.Tensor) -> torch.Tensor:
+    """Zero-pad each sample by ``pads (N, 4) = (top, bottom, left, right)`` and resize back to ``H x W``.
+
+    One bilinear resampling (no antialiasing, as ``T.Resize`` on tensors in the authors' code era),
+    and no source pixel is cropped. When the batch shares its total vertical and horizontal pads
+    (Rand PR's default), it places each sample on a shared canvas by an exact integer gather and
+    resizes all at once with ``F.interpolate``; otherwise one ``grid_sample`` with per-sample scales.
+    """
+    n, _, h, w = x.shape
+    if not bool(pads.any()):
+        return x  # strength 0 is the identity, exactly
+    top, bottom, left, right = pads.unbind(1)
+    if _shared(top + bottom) and _shared(left + right):
+        return _canvas_resize(x, top, left, int(top[0] + bottom[0]), int(left[0] + right[0]))
+    src_y = resize_source(top, bottom, h)[:, :, None].expand(n, h, w)
+    src_x = resize_source(left, right, w)[:, None, :].expand(n, h, w)
+    return sample_grid(x, src_x, src_y)
+
+
+def _shared(v: torch.Tensor) -> bool:
+    return bool((v == v[0]).all())
+
+
+def _canvas_resize(x: torch.Tensor, top: torch.Tensor, left: torch.Tensor, pad_v: int, pad_h: int) -> torch.Tensor:
+    n, _, h, w = x.shape
+    rows = torch.arange(h + pad_v, device=x.device)[None] - top[:, None]  # (N, P): source row of each canvas row
+    cols = torch.arange(w + pad_h, device=x.device)[None] - left[:, None]
+
+    def block(a: int, b: int) -> torch.Tensor:
+        r, c = rows[a:b], cols[a:b]
+        canvas = gather_shifted(x[a:b], r.clamp(0, h - 1), c.clamp(0, w - 1), (r >= 0) & (r < h), (c >= 0) & (c < w))
+        out = F.interpolate(as_float(canvas), size=(h, w), mode="bilinear", align_corners=False)
+        return like_input(out, x)
+
+    return blockwise(x, block)
