@@ -1,4 +1,142 @@
-"""``study augment`` and ``study bench augment`` (issue 3)."""
+"""``study augment`` (pictures of an augmentation on a real DMC frame) and ``study bench augment`` (issue 3)."""
 
-COMMANDS: list = []
-BENCH_COMMANDS: list = []
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import click
+import yaml
+
+from agent.errors import ConfigError
+
+# The parameter each op calls its strength, for --strength.
+STRENGTH_FIELDS = ("strength", "pad", "degrees", "size")
+
+
+def parse_strength_option(text: str):
+    """``"8"`` -> 8, ``"0:16"`` -> [0, 16], ``"2.5"`` -> 2.5."""
+    parts = text.split(":")
+    if len(parts) > 2 or not all(parts):
+        raise click.BadParameter(f"expected a number or a range LO:HI; got {text!r}", param_hint="--strength")
+    values = [yaml.safe_load(p) for p in parts]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        raise click.BadParameter(f"expected numbers; got {text!r}", param_hint="--strength")
+    return values[0] if len(values) == 1 else values
+
+
+def op_spec(op: str, params: tuple[str, ...], strength: str | None, diversity: str | None) -> dict:
+    """The augmentation spec from the command-line options (``--param`` values are YAML)."""
+    from agent.augment import AUGMENTATIONS, PAPER_ABBREVIATIONS
+
+    spec: dict = {"name": PAPER_ABBREVIATIONS.get(op, op)}
+    for item in params:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise click.BadParameter(f"expected KEY=VALUE; got {item!r}", param_hint="--param")
+        spec[key] = yaml.safe_load(value)
+    if spec["name"] not in AUGMENTATIONS:
+        return spec  # build() reports the unknown name with the valid ones
+    fields = [f.name for f in dataclasses.fields(AUGMENTATIONS[spec["name"]])]
+    if strength is not None:
+        name = next((f for f in STRENGTH_FIELDS if f in fields), None)
+        if name is None:
+            raise ConfigError(f"--strength: {spec['name']} has no strength; its parameters: {', '.join(fields) or '(none)'}")
+        spec[name] = parse_strength_option(strength)
+    if diversity is not None:
+        if "diversity" not in fields:
+            raise ConfigError(f"--diversity: {spec['name']} has no spatial diversity D; "
+                              "ops with one: pad_resize_hd, crop_shift_hd, translate_hd")
+        spec["diversity"] = None if diversity in ("unlimited", "null", "none") else int(diversity)
+    return spec
+
+
+@click.command("augment")
+@click.option("--op", "op_name", required=True, help="Augmentation name (or paper abbreviation PC, PR, CS, Tr, Ro, Co).")
+@click.option("--param", "params", multiple=True, metavar="KEY=VALUE",
+              help="An op parameter, value in YAML (e.g. diversity=4, ops=[pad_crop, rand_pr]); repeatable.")
+@click.option("--strength", default=None, metavar="S|LO:HI",
+              help="The op's strength (pixels, degrees or fraction): fixed S or a range LO:HI.")
+@click.option("--diversity", default=None, metavar="D|unlimited", help="Spatial diversity D of an -HD op.")
+@click.option("--task", default="cartpole_balance", show_default=True, help="DMC task (domain_task) to render.")
+@click.option("--n", "n", default=8, show_default=True, type=click.IntRange(1, 64), help="Number of augmented samples.")
+@click.option("--seed", default=0, show_default=True, type=int, help="Seed of the task and of the augmentation generator.")
+@click.option("--size", default=84, show_default=True, type=click.IntRange(8, 512), help="Frame size in pixels.")
+@click.option("--one-batch", is_flag=True,
+              help="Augment the N copies as one batch (diversity inside a batch) instead of one call each.")
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False), help="PNG file to write.")
+def augment_command(op_name, params, strength, diversity, task, n, seed, size, one_batch, out):
+    """Render a real DMC frame and N augmented samples of it (the paper's Rand PR illustration)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import torch
+
+    from agent.augment import build
+    from study.illustrate import draw_augmentations, render_frame
+
+    spec = op_spec(op_name, params, strength, diversity)
+    op = build(spec, where="--op/--param")
+    frame = render_frame(task, seed=seed, size=size)
+    cols = min(n + 1, 9)
+    fig = plt.figure(figsize=(1.3 * cols, 1.45 * -(-(n + 1) // cols) + 0.3))
+    described = ", ".join(f"{k}={v}" for k, v in op.spec().items() if k != "name")
+    draw_augmentations(fig, frame, op, n, torch.Generator().manual_seed(seed), title=f"{op.name}({described}) on {task}",
+                       one_batch=one_batch)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    click.echo(f"wrote {out}")
+
+
+@click.command("augment")
+@click.option("--device", default="cpu", show_default=True, help="Device to time on (cpu, cuda, cuda:1, ...).")
+@click.option("--batch", "batches", multiple=True, type=click.IntRange(1), default=(256, 512), show_default=True,
+              help="Batch size; repeatable.")
+@click.option("--repeats", default=5, show_default=True, type=click.IntRange(1), help="Timed calls per figure (median reported).")
+@click.option("--dtype", "dtypes", multiple=True, type=click.Choice(["uint8", "float32"]), default=("uint8", "float32"),
+              show_default=True, help="Input dtype; repeatable.")
+@click.option("--op", "only", multiple=True, help="Time only this bench entry (see the table's op column); repeatable.")
+@click.option("--no-naive", is_flag=True, help="Skip the naive per-sample versions (much faster).")
+@click.option("--frame", default="9,84,84", show_default=True, help="Observation shape C,H,W (H = W).")
+@click.option("--json", "as_json", is_flag=True, help="Print the rows as JSON instead of a table.")
+def bench_augment_command(device, batches, repeats, dtypes, only, no_naive, frame, as_json):
+    """Median time per call of every op and scheme next to a naive version and DrQ-v2's random shift (yardstick)."""
+    from agent.augment.bench import BENCH_SPECS, run_bench
+
+    specs = BENCH_SPECS
+    if only:
+        unknown = [o for o in only if o not in BENCH_SPECS]
+        if unknown:
+            raise click.BadParameter(f"unknown entry {unknown[0]!r}; valid: {', '.join(BENCH_SPECS)}", param_hint="--op")
+        specs = {k: BENCH_SPECS[k] for k in only}
+    try:
+        shape = tuple(int(v) for v in frame.split(","))
+        assert len(shape) == 3 and shape[1] == shape[2]
+    except (ValueError, AssertionError):
+        raise click.BadParameter(f"expected C,H,W with H = W; got {frame!r}", param_hint="--frame") from None
+    rows = run_bench(batches, device=device, repeats=repeats, dtypes=dtypes, specs=specs, naive=not no_naive,
+                     frame=shape)
+    if as_json:
+        click.echo(json.dumps(rows, indent=1))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"augmentation time per call, ({frame}) frames, {device}; "
+                        "yardstick = DrQ-v2 grid-sample random shift on float32")
+    for col in ("batch", "dtype", "op", "ms", "naive ms", "naive/ms", "yardstick ms", "ms/yardstick"):
+        table.add_column(col, justify="left" if col in ("dtype", "op") else "right")
+
+    def fmt(v, spec):
+        return "-" if v is None else format(v, spec)
+
+    for r in rows:
+        table.add_row(str(r["batch"]), r["dtype"], r["op"], fmt(r["ms"], ".1f"), fmt(r["naive_ms"], ".1f"),
+                      fmt(r["speedup"], ".1f"), fmt(r["yardstick_ms"], ".1f"), fmt(r["vs_yardstick"], ".2f"))
+    Console(width=120).print(table)
+
+
+COMMANDS: list = [augment_command]
+BENCH_COMMANDS: list = [bench_augment_command]

@@ -1,0 +1,121 @@
+"""Timing of every op and scheme against a naive version of it and DrQ-v2's random shift (the yardstick).
+
+All figures come from one run on one device, so ratios are comparable; nothing here asserts a time.
+The naive version of an op is the same op looped over samples (batch of one), except ``rand_pr``,
+whose naive version is the authors' released formulation: pad, random-shift crop via
+``grid_sample``, then resize.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable, Sequence
+
+import torch
+import torch.nn.functional as F
+
+from agent.augment.base import Augmentation, build
+
+# What is timed: each op at its paper-default strength, and each scheme over PC + PR.
+BENCH_SPECS: dict[str, dict] = {
+    "none": {"name": "none"},
+    "pad_crop": {"name": "pad_crop", "pad": 4},
+    "rand_pr": {"name": "rand_pr", "strength": [0, 16]},
+    "rand_pr (per-sample)": {"name": "rand_pr", "strength": [0, 16], "strength_per_sample": True},
+    "pad_resize_hd": {"name": "pad_resize_hd", "strength": 8, "diversity": 4},
+    "crop_shift_hd": {"name": "crop_shift_hd", "strength": 8, "diversity": 4},
+    "translate_hd": {"name": "translate_hd", "strength": 8, "diversity": 4},
+    "rotate": {"name": "rotate", "degrees": 5.0},
+    "cutout": {"name": "cutout", "size": 16},
+    "color_jitter": {"name": "color_jitter", "strength": 0.2},
+    "composing": {"name": "composing", "ops": ["pad_crop", "rand_pr"]},
+    "sampling": {"name": "sampling", "ops": ["pad_crop", "rand_pr"]},
+    "mixing": {"name": "mixing", "ops": ["pad_crop", "rand_pr"]},
+    "cycling": {"name": "cycling", "ops": ["pad_crop", "rand_pr"], "interval_steps": 100_000},
+}
+
+
+def drqv2_random_shift(x: torch.Tensor, pad: int, generator: torch.Generator) -> torch.Tensor:
+    """DrQ-v2's ``RandomShiftsAug`` as published: replicate pad, integer shift of a linspace base grid, grid_sample."""
+    n, _, h, w = x.shape
+    assert h == w
+    x = F.pad(x, (pad, pad, pad, pad), mode="replicate")
+    eps = 1.0 / (h + 2 * pad)
+    arange = torch.linspace(-1.0 + eps, 1.0 - eps, h + 2 * pad, device=x.device, dtype=x.dtype)[:h]
+    arange = arange.unsqueeze(0).repeat(h, 1).unsqueeze(2)
+    base_grid = torch.cat([arange, arange.transpose(1, 0)], dim=2).unsqueeze(0).repeat(n, 1, 1, 1)
+    shift = torch.randint(0, 2 * pad + 1, size=(n, 1, 1, 2), generator=generator, device=x.device).to(x.dtype)
+    shift *= 2.0 / (h + 2 * pad)
+    return F.grid_sample(x, base_grid + shift, padding_mode="zeros", align_corners=False)
+
+
+def authors_pad_resize(x: torch.Tensor, highest: int, generator: torch.Generator) -> torch.Tensor:
+    """The authors' released Rand PR: per-batch strength and axis split, symmetric zero pad, crop by grid_sample, resize."""
+    n, _, h, w = x.shape
+    strength = int(torch.randint(0, highest + 1, (1,), generator=generator))
+    pad_x = int(torch.randint(0, strength + 1, (1,), generator=generator))
+    pad_y = strength - pad_x
+    padded = F.pad(x, (pad_x, pad_x, pad_y, pad_y))
+    hp, wp = padded.shape[-2:]
+    xs = torch.linspace(-1.0 + 1.0 / wp, 1.0 - 1.0 / wp, wp, device=x.device)[: wp - pad_x]
+    ys = torch.linspace(-1.0 + 1.0 / hp, 1.0 - 1.0 / hp, hp, device=x.device)[: hp - pad_y]
+    gy, gx = torch.meshgrid(ys, xs, indexing="ij")
+    shift_x = torch.randint(0, pad_x + 1, (n, 1, 1, 1), generator=generator, device=x.device) * (2.0 / wp)
+    shift_y = torch.randint(0, pad_y + 1, (n, 1, 1, 1), generator=generator, device=x.device) * (2.0 / hp)
+    grid = torch.stack([gx, gy], dim=-1)[None] + torch.cat([shift_x, shift_y], dim=-1)
+    cropped = F.grid_sample(padded, grid.to(x.dtype), align_corners=False)
+    return F.interpolate(cropped, size=(h, w), mode="bilinear", align_corners=False)
+
+
+def per_sample_loop(op: Augmentation) -> Callable[[torch.Tensor, torch.Generator], torch.Tensor]:
+    """The naive form of ``op``: the same op called once per sample."""
+    return lambda x, g: torch.cat([op(x[i:i + 1], g) for i in range(x.shape[0])])
+
+
+def median_ms(fn: Callable[[], object], repeats: int, sync: Callable[[], None]) -> float:
+    fn()  # warm-up: allocator, kernels, lazy banks
+    sync()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        sync()
+        times.append(time.perf_counter() - start)
+    return 1000 * statistics.median(times)
+
+
+def run_bench(batches: Sequence[int] = (256, 512), *, device: str = "cpu", repeats: int = 5,
+              dtypes: Sequence[str] = ("uint8", "float32"), specs: dict[str, dict] | None = None,
+              naive: bool = True, frame: tuple[int, int, int] = (9, 84, 84), seed: int = 0) -> list[dict]:
+    """Median milliseconds per call, one row per (batch, dtype, op): ``ms``, ``naive_ms``, ``yardstick_ms``
+    and the ratios ``naive_ms / ms`` (speed-up) and ``ms / yardstick_ms``.
+
+    The yardstick is DrQ-v2's random shift on the float32 batch (DrQ-v2 augments ``obs.float()``),
+    timed at each batch size in the same run.
+    """
+    specs = BENCH_SPECS if specs is None else specs
+    sync = torch.cuda.synchronize if device.startswith("cuda") else (lambda: None)
+    g = torch.Generator(device=device).manual_seed(seed)
+    rows = []
+    for batch in batches:
+        pixels = torch.randint(0, 256, (batch, *frame), generator=g, device=device, dtype=torch.uint8)
+        as_float = pixels.float()
+        yardstick = median_ms(lambda x=as_float: drqv2_random_shift(x, 4, g), repeats, sync)
+        for dtype in dtypes:
+            x = pixels if dtype == "uint8" else pixels.to(getattr(torch, dtype))
+            for label, spec in specs.items():
+                op = build(spec, where=f"bench.{label}")
+                op.set_step(0)
+                ms = median_ms(lambda op=op, x=x: op(x, g), repeats, sync)
+                naive_ms = None
+                if naive and label != "none":
+                    slow = ((lambda x, g: authors_pad_resize(x.float(), 16, g)) if spec["name"] == "rand_pr"
+                            and "strength_per_sample" not in spec else per_sample_loop(op))
+                    naive_ms = median_ms(lambda slow=slow, x=x: slow(x, g), max(1, repeats // 2), sync)
+                rows.append({
+                    "batch": batch, "dtype": dtype, "device": device, "op": label, "ms": ms,
+                    "naive_ms": naive_ms, "speedup": None if naive_ms is None else naive_ms / ms,
+                    "yardstick_ms": yardstick, "vs_yardstick": ms / yardstick,
+                })
+    return rows
