@@ -36,8 +36,12 @@ BENCH_SPECS: dict[str, dict] = {
 }
 
 
-def drqv2_random_shift(x: torch.Tensor, pad: int, generator: torch.Generator) -> torch.Tensor:
-    """DrQ-v2's ``RandomShiftsAug`` as published: replicate pad, integer shift of a linspace base grid, grid_sample."""
+def drqv2_random_shift(x: torch.Tensor, pad: int, generator: torch.Generator | None = None,
+                       shift: torch.Tensor | None = None) -> torch.Tensor:
+    """DrQ-v2's ``RandomShiftsAug`` as published: replicate pad, integer shift of a linspace base grid, grid_sample.
+
+    ``shift (N, 2)`` = (dx, dy) in [0, 2*pad] replays given shifts; otherwise they are drawn from ``generator``.
+    """
     n, _, h, w = x.shape
     assert h == w
     x = F.pad(x, (pad, pad, pad, pad), mode="replicate")
@@ -45,8 +49,9 @@ def drqv2_random_shift(x: torch.Tensor, pad: int, generator: torch.Generator) ->
     arange = torch.linspace(-1.0 + eps, 1.0 - eps, h + 2 * pad, device=x.device, dtype=x.dtype)[:h]
     arange = arange.unsqueeze(0).repeat(h, 1).unsqueeze(2)
     base_grid = torch.cat([arange, arange.transpose(1, 0)], dim=2).unsqueeze(0).repeat(n, 1, 1, 1)
-    shift = torch.randint(0, 2 * pad + 1, size=(n, 1, 1, 2), generator=generator, device=x.device).to(x.dtype)
-    shift *= 2.0 / (h + 2 * pad)
+    if shift is None:
+        shift = torch.randint(0, 2 * pad + 1, size=(n, 2), generator=generator, device=x.device)
+    shift = shift.reshape(n, 1, 1, 2).to(x.dtype) * (2.0 / (h + 2 * pad))
     return F.grid_sample(x, base_grid + shift, padding_mode="zeros", align_corners=False)
 
 

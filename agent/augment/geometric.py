@@ -77,11 +77,12 @@ class Rotate(Augmentation):
         if not bool(angle.any()):
             return x
         n, _, h, w = x.shape
-        # inverse map: output pixel (u, v) relative to the centre reads the source rotated by -angle
+        # inverse map: output pixel (u, v) relative to the centre reads the source turned back by the
+        # angle; a positive angle turns the content counter-clockwise on screen (rows grow downwards)
         v = torch.arange(h, device=x.device, dtype=torch.float32) - (h - 1) / 2
         u = torch.arange(w, device=x.device, dtype=torch.float32) - (w - 1) / 2
         cos, sin = angle.cos()[:, None, None], angle.sin()[:, None, None]
         uu, vv = u[None, None, :], v[None, :, None]
-        src_x = cos * uu + sin * vv + (w - 1) / 2
-        src_y = -sin * uu + cos * vv + (h - 1) / 2
+        src_x = cos * uu - sin * vv + (w - 1) / 2
+        src_y = sin * uu + cos * vv + (h - 1) / 2
         return sample_grid(x, src_x, src_y)

@@ -40,7 +40,7 @@ class ControlledOperation(Augmentation):
 
     strength: StrengthSpec = 8
     """Strength H in pixels (the op's hardness), fixed or a range [lo, hi] (strength diversity)."""
-    diversity: int | None = 1
+    diversity: int | None = None
     """Spatial diversity D: the number of pre-sampled parameter sets per strength; null = unlimited (fresh parameters every call)."""
     seed: int = 0
     """Seed of the local generator that pre-samples the D parameter sets."""

@@ -127,23 +127,24 @@ class ColorJitter(Augmentation):
     @staticmethod
     def _linear_map(factors, hue, xf):
         """The per-sample ``(n, 3, 3)`` matrix and ``(n, frames, 3, 1)`` offset of the fused jitter."""
-        device = xf.device
+        device, dtype = xf.device, xf.dtype
+        factors, hue = factors.to(dtype), hue.to(dtype)
         brightness, contrast, saturation = factors.unbind(1)
-        luma = _LUMA.to(device)
-        eye = torch.eye(3, device=device)
+        luma = _LUMA.to(device, dtype)
+        eye = torch.eye(3, device=device, dtype=dtype)
         gray = luma[None, :].expand(3, 3)  # rows: every output channel gets the luma
         # contrast blends with the mean luma of each brightened frame (an offset, per frame)
         mean_luma = torch.einsum("j,nfjp->nf", luma, xf).div_(xf.shape[-1]) * brightness[:, None]
         sat = saturation[:, None, None] * eye + (1 - saturation)[:, None, None] * gray
         theta = hue * 2 * math.pi
-        rot = torch.zeros(len(hue), 3, 3, device=device)
+        rot = torch.zeros(len(hue), 3, 3, device=device, dtype=dtype)
         rot[:, 0, 0] = 1
         rot[:, 1, 1], rot[:, 1, 2] = theta.cos(), -theta.sin()
         rot[:, 2, 1], rot[:, 2, 2] = theta.sin(), theta.cos()
-        yiq = _RGB_TO_YIQ.to(device)
+        yiq = _RGB_TO_YIQ.to(device, dtype)
         hue_map = torch.linalg.inv(yiq) @ rot @ yiq
         tail = hue_map @ sat  # applied after brightness and contrast
         matrix = tail * (brightness * contrast)[:, None, None]
-        offset = torch.einsum("nij,j->ni", tail, torch.ones(3, device=device))[:, None, :, None] * \
+        offset = tail.sum(dim=2)[:, None, :, None] * \
             ((1 - contrast)[:, None] * mean_luma)[:, :, None, None]
         return matrix, offset

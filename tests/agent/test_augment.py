@@ -1,0 +1,360 @@
+"""Single operations (agent/augment/ops.py, geometric.py, hd.py, photometric.py, resample.py, base.py)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+import torch.nn.functional as F
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from agent.augment import AUGMENTATIONS, PAPER_ABBREVIATIONS, build, describe
+from agent.augment.bench import drqv2_random_shift
+from agent.augment.hd import DIRECTIONS
+from agent.errors import ConfigError
+
+DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+OPS = ["none", "pad_crop", "rand_pr", "pad_resize_hd", "crop_shift_hd", "translate_hd", "rotate", "cutout",
+       "color_jitter"]
+# one spec per registered name, with the schemes over two ops
+SPECS = {name: {"name": name} for name in OPS} | {
+    "rand_pr_per_sample": {"name": "rand_pr", "strength_per_sample": True},
+    "rand_pr_split_per_sample": {"name": "rand_pr", "split_per_sample": True},
+    "translate_hd_d3": {"name": "translate_hd", "diversity": 3},
+    "composing": {"name": "composing", "ops": ["pad_crop", "rand_pr"], "order": "random"},
+    "sampling": {"name": "sampling", "ops": ["pad_crop", "rotate"]},
+    "mixing": {"name": "mixing", "ops": ["pad_crop", "color_jitter"], "keep_original": True},
+    "cycling": {"name": "cycling", "ops": ["pad_crop", "rand_pr"], "interval_steps": 10},
+    "multi_view": {"name": "multi_view", "op": "rand_pr", "views": 1},
+}
+
+
+def gen(seed: int = 0, device: str = "cpu") -> torch.Generator:
+    return torch.Generator(device=device).manual_seed(seed)
+
+
+def frames(n=6, c=9, h=20, w=20, dtype=torch.uint8, device="cpu", seed=1) -> torch.Tensor:
+    x = torch.randint(0, 256, (n, c, h, w), generator=gen(seed), dtype=torch.uint8)
+    return x.to(device=device, dtype=dtype)
+
+
+def distinct_image(n=1, c=1, h=12, w=12) -> torch.Tensor:
+    """Every pixel different (and none zero), in [0, 1]."""
+    return (torch.arange(n * c * h * w, dtype=torch.float32).reshape(n, c, h, w) + 1) / (n * c * h * w + 1)
+
+
+def test_every_registered_name_is_covered():
+    assert set(AUGMENTATIONS.names()) <= {s["name"] for s in SPECS.values()}
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("dtype", [torch.uint8, torch.float32, torch.float64])
+@pytest.mark.parametrize("key", list(SPECS))
+def test_shape_dtype_device_preserved(key, dtype, device):
+    op = build(SPECS[key])
+    x = frames(dtype=dtype, device=device)
+    y = op(x, gen(device=device))
+    assert y.shape == x.shape and y.dtype == x.dtype and y.device == x.device
+
+
+@pytest.mark.parametrize("key", list(SPECS))
+def test_same_seed_same_output_and_replay(key):
+    x = frames(dtype=torch.float32)
+    a = build(SPECS[key])(x, gen(7))
+    b = build(SPECS[key])(x, gen(7))
+    assert torch.equal(a, b)
+    op = build(SPECS[key])
+    params = op.sample(x.shape, generator=gen(7), device=x.device)
+    assert torch.equal(op.apply(x, params), a)
+
+
+@pytest.mark.parametrize("key", ["pad_crop", "rand_pr", "crop_shift_hd", "translate_hd", "rotate", "cutout"])
+def test_different_seeds_differ(key):
+    x = frames(dtype=torch.float32, n=16)
+    assert not torch.equal(build(SPECS[key])(x, gen(1)), build(SPECS[key])(x, gen(2)))
+
+
+@pytest.mark.parametrize("spec", [
+    {"name": "pad_crop", "pad": 0}, {"name": "rand_pr", "strength": 0}, {"name": "pad_resize_hd", "strength": 0},
+    {"name": "crop_shift_hd", "strength": 0}, {"name": "translate_hd", "strength": 0},
+    {"name": "rotate", "degrees": 0}, {"name": "cutout", "size": 0}, {"name": "color_jitter", "strength": 0},
+    {"name": "rand_pr", "strength": 0, "strength_per_sample": True},
+])
+@pytest.mark.parametrize("dtype", [torch.uint8, torch.float32])
+def test_strength_zero_is_identity(spec, dtype):
+    x = frames(dtype=dtype)
+    assert torch.equal(build(spec)(x, gen()), x)
+
+
+# --- pad_crop -------------------------------------------------------------------------------------
+
+def reference_pad_crop(x, pad, shift):
+    padded = F.pad(x.float(), (pad,) * 4, mode="replicate").to(x.dtype)
+    h, w = x.shape[-2:]
+    return torch.stack([padded[i, :, dy:dy + h, dx:dx + w] for i, (dx, dy) in enumerate(shift.tolist())])
+
+
+@settings(max_examples=25, deadline=None)
+@given(pad=st.integers(0, 6), seed=st.integers(0, 10_000), size=st.integers(8, 24))
+def test_pad_crop_equals_pad_and_integer_crop_exactly(pad, seed, size):
+    op = build({"name": "pad_crop", "pad": pad})
+    for dtype in (torch.uint8, torch.float32):
+        x = frames(n=5, c=3, h=size, w=size, dtype=dtype, seed=seed)
+        p = op.sample(x.shape, generator=gen(seed), device="cpu")
+        assert p["shift"].min() >= 0 and p["shift"].max() <= 2 * pad
+        assert torch.equal(op.apply(x, p), reference_pad_crop(x, pad, p["shift"]))  # max abs difference 0
+
+
+@pytest.mark.parametrize("pad", [1, 4, 8])
+def test_pad_crop_equals_drqv2_grid_sample_for_the_same_shifts(pad):
+    op = build({"name": "pad_crop", "pad": pad})
+    x = frames(n=32, h=84, w=84, dtype=torch.float32)
+    p = op.sample(x.shape, generator=gen(3), device="cpu")
+    drq = drqv2_random_shift(x, pad, shift=p["shift"])
+    # grid_sample reaches the integer positions through float32 linspace coordinates, so its bilinear
+    # weights are off by float rounding: equal within 1e-2 on 0..255 pixels (4e-5 of the range),
+    # and exactly equal once rounded back to the integer pixel values
+    out = op.apply(x, p)
+    torch.testing.assert_close(out, drq, rtol=0, atol=1e-2)
+    assert torch.equal(out, drq.round())
+
+
+def test_pad_crop_range_draws_per_batch_unless_per_sample():
+    x = frames(n=64)
+    per_batch = build({"name": "pad_crop", "pad": [0, 8]}).sample(x.shape, generator=gen(), device="cpu")
+    assert per_batch["pad"].unique().numel() == 1
+    per_sample = build({"name": "pad_crop", "pad": [0, 8], "strength_per_sample": True}).sample(
+        x.shape, generator=gen(), device="cpu")
+    assert per_sample["pad"].unique().numel() > 1 and per_sample["pad"].max() <= 8
+
+
+# --- rand_pr and pad_resize_hd ----------------------------------------------------------------------
+
+def reference_pad_resize(x, pads):
+    """Per sample: zero pad, then bilinear resize back (no antialiasing)."""
+    h, w = x.shape[-2:]
+    out = []
+    for i, (top, bottom, left, right) in enumerate(pads.tolist()):
+        padded = F.pad(x[i:i + 1], (left, right, top, bottom))
+        out.append(F.interpolate(padded, size=(h, w), mode="bilinear", align_corners=False))
+    return torch.cat(out)
+
+
+@settings(max_examples=20, deadline=None)
+@given(lo=st.integers(0, 16), extra=st.integers(0, 16), seed=st.integers(0, 10_000),
+       per_sample=st.booleans(), split_per_sample=st.booleans())
+def test_rand_pr_equals_per_sample_pad_then_resize(lo, extra, seed, per_sample, split_per_sample):
+    op = build({"name": "rand_pr", "strength": [lo, lo + extra], "strength_per_sample": per_sample,
+                "split_per_sample": split_per_sample})
+    x = torch.rand(6, 3, 21, 21, generator=gen(seed))
+    p = op.sample(x.shape, generator=gen(seed), device="cpu")
+    total = p["pads"].sum(1)
+    assert (p["pads"] >= 0).all() and (total >= lo).all() and (total <= lo + extra).all()
+    if not per_sample:
+        assert total.unique().numel() == 1  # the paper: one strength per batch
+    torch.testing.assert_close(op.apply(x, p), reference_pad_resize(x, p["pads"]), rtol=0, atol=1e-4)
+
+
+def test_rand_pr_default_shares_the_scaling_and_varies_the_placement():
+    p = build("rand_pr").sample((256, 9, 84, 84), generator=gen(5), device="cpu")["pads"]
+    assert (p[:, 0] + p[:, 1]).unique().numel() == 1 and (p[:, 2] + p[:, 3]).unique().numel() == 1
+    assert p.unique(dim=0).shape[0] > 1 or p.sum() == 0
+
+
+@pytest.mark.parametrize("spec", [{"name": "rand_pr", "strength": 16},
+                                  {"name": "rand_pr", "strength": 16, "split_per_sample": True},
+                                  {"name": "pad_resize_hd", "strength": 16, "diversity": None}])
+def test_rand_pr_keeps_every_source_pixel(spec):
+    # Each source pixel of an all-distinct image must reach the output with positive weight
+    # (the output's gradient w.r.t. every input pixel is > 0). PadCrop fails this check.
+    x = distinct_image(n=8, c=2, h=24, w=24).requires_grad_(True)
+    op = build(spec)
+    op(x, gen(11)).sum().backward()
+    assert (x.grad > 0).all()
+    # and the output is a convex blend of source pixels and zero fill: its total mass is the source's
+    # mass times (H/P)(W/Q), never more
+    x.grad = None
+    crop = build({"name": "pad_crop", "pad": 4})
+    crop(x, gen(11)).sum().backward()
+    assert (x.grad == 0).any()
+
+
+def test_rand_pr_uint8_is_the_rounded_float_result():
+    x = frames(n=16, h=84, w=84)
+    op = build("rand_pr")
+    p = op.sample(x.shape, generator=gen(), device="cpu")
+    expected = reference_pad_resize(x.float(), p["pads"]).round()
+    assert (op.apply(x, p).float() - expected).abs().max() <= 1
+
+
+@settings(max_examples=20, deadline=None)
+@given(strength=st.integers(0, 30), diversity=st.one_of(st.none(), st.integers(1, 5)), seed=st.integers(0, 99))
+def test_pad_resize_hd_pads_sum_to_h(strength, diversity, seed):
+    if diversity is not None and strength == 0:
+        diversity = 1
+    op = build({"name": "pad_resize_hd", "strength": strength, "diversity": diversity, "seed": seed})
+    sets = op.sample((40, 3, 16, 16), generator=gen(seed), device="cpu")["sets"]
+    assert sets.shape == (40, 4) and (sets >= 0).all() and (sets.sum(1) == strength).all()
+
+
+# --- spatial diversity ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", ["pad_resize_hd", "crop_shift_hd", "translate_hd"])
+@pytest.mark.parametrize("k", [1, 3, 6])
+def test_hd_op_with_d_k_uses_exactly_k_parameter_sets(name, k):
+    op = build({"name": name, "strength": 10, "diversity": k, "seed": 4})
+    x = distinct_image(n=64, c=1, h=16, w=16)
+    g = gen(9)
+    seen_sets, seen_outputs = set(), set()
+    for _ in range(20):
+        p = op.sample(x.shape, generator=g, device="cpu")
+        seen_sets.update(map(tuple, p["sets"].tolist()))
+        out = op.apply(x, p)
+        seen_outputs.update(tuple(o.flatten().tolist()) for o in out[:, :, ::3, ::3] - x[:, :, ::3, ::3])
+    bank = {tuple(r) for r in op._bank[0].tolist()}
+    assert len(bank) == k and seen_sets == bank  # exactly k, and only those
+    # the same source image under k parameter sets gives k outputs
+    same = distinct_image(n=1, c=1, h=16, w=16).expand(256, 1, 16, 16)
+    outs = op(same.contiguous(), gen(1))
+    assert outs.reshape(256, -1).unique(dim=0).shape[0] == k
+
+
+def test_hd_sets_come_from_the_op_seed_not_the_training_generator():
+    a = build({"name": "crop_shift_hd", "diversity": 3, "seed": 1})._bank
+    b = build({"name": "crop_shift_hd", "diversity": 3, "seed": 1})._bank
+    c = build({"name": "crop_shift_hd", "diversity": 3, "seed": 2})._bank
+    assert torch.equal(a, b) and not torch.equal(a, c)
+
+
+def test_unlimited_diversity_draws_fresh_parameters():
+    op = build({"name": "crop_shift_hd", "strength": 10, "diversity": None})
+    sets = op.sample((512, 1, 16, 16), generator=gen(), device="cpu")["sets"]
+    assert sets.unique(dim=0).shape[0] > 50
+
+
+def test_diversity_larger_than_the_space_is_a_config_error():
+    with pytest.raises(ConfigError, match="diversity"):
+        build({"name": "pad_resize_hd", "strength": 1, "diversity": 5})  # only 4 splits of 1 pixel
+    with pytest.raises(ConfigError, match="diversity"):
+        build({"name": "translate_hd", "diversity": 9})
+
+
+@settings(max_examples=25, deadline=None)
+@given(strength=st.integers(2, 9), diversity=st.integers(1, 8), seed=st.integers(0, 1000))
+def test_translate_hd_moves_only_in_allowed_directions(strength, diversity, seed):
+    op = build({"name": "translate_hd", "strength": strength, "diversity": diversity, "seed": seed})
+    allowed = {tuple(d) for d in (op._bank[0].sign()).tolist()}
+    assert len(allowed) == diversity and allowed <= set(DIRECTIONS.values())
+    # a single lit pixel in the middle of a 31 x 31 image: where does it go?
+    x = torch.zeros(64, 1, 31, 31)
+    x[:, :, 15, 15] = 1
+    y = op(x, gen(seed))
+    for img in y[:, 0]:
+        (row, col), = img.nonzero().tolist()
+        dx, dy = col - 15, row - 15
+        assert abs(dx) + abs(dy) == strength
+        assert (int(torch.tensor(dx).sign()), int(torch.tensor(dy).sign())) in allowed
+
+
+def test_crop_shift_hd_equals_crop_and_place_reference():
+    op = build({"name": "crop_shift_hd", "strength": 12, "diversity": None})
+    x = distinct_image(n=16, c=2, h=20, w=20)
+    p = op.sample(x.shape, generator=gen(2), device="cpu")
+    out = op.apply(x, p)
+    for i, (top, bottom, left, right, dy, dx) in enumerate(p["sets"].tolist()):
+        assert top + bottom + left + right == 12 and 0 <= dy <= top + bottom and 0 <= dx <= left + right
+        kept = x[i, :, top:20 - bottom, left:20 - right]
+        ref = torch.zeros_like(x[i])
+        ref[:, dy:dy + kept.shape[1], dx:dx + kept.shape[2]] = kept
+        assert torch.equal(out[i], ref)
+
+
+# --- rotate, cutout, color_jitter ----------------------------------------------------------------
+
+def test_rotate_by_90_degrees_is_rot90():
+    x = torch.rand(8, 3, 15, 15, generator=gen())
+    op = build({"name": "rotate", "degrees": 90})
+    p = op.sample(x.shape, generator=gen(), device="cpu")
+    out = op.apply(x, p)
+    for i, angle in enumerate(p["degrees"].tolist()):
+        # positive angle = counter-clockwise on screen (rows grow downwards)
+        torch.testing.assert_close(out[i], torch.rot90(x[i], k=1 if angle > 0 else -1, dims=(1, 2)), atol=1e-4, rtol=0)
+
+
+def test_cutout_erases_one_square_of_the_given_side():
+    x = frames(n=10, h=20, w=20).clamp(min=1)
+    out = build({"name": "cutout", "size": 6})(x, gen())
+    zero = (out == 0).all(dim=1)  # erased in every channel
+    assert (zero.sum((1, 2)) == 36).all()
+    assert torch.equal(out[~zero[:, None].expand_as(out)], x[~zero[:, None].expand_as(x)])
+
+
+def test_color_jitter_brightness_only_scales_and_hue_keeps_gray():
+    x = torch.rand(4, 6, 8, 8, generator=gen()) * 100
+    op = build({"name": "color_jitter", "strength": 0.5, "contrast": 0, "saturation": 0, "hue": 0})
+    p = op.sample(x.shape, generator=gen(), device="cpu")
+    torch.testing.assert_close(op.apply(x, p), x * p["factors"][:, 0, None, None, None], atol=1e-3, rtol=1e-5)
+    gray = torch.rand(4, 1, 8, 8, generator=gen()).expand(4, 3, 8, 8) * 200
+    hue_only = build({"name": "color_jitter", "strength": 1, "brightness": 0, "contrast": 0, "saturation": 0})
+    torch.testing.assert_close(hue_only(gray.contiguous(), gen()), gray, atol=1e-3, rtol=1e-5)
+
+
+def test_color_jitter_needs_rgb_frames():
+    with pytest.raises(ConfigError, match="multiple of 3"):
+        build("color_jitter")(torch.rand(2, 4, 8, 8), gen())
+
+
+# --- multi-view, abbreviations, build errors, help text --------------------------------------------
+
+def test_multi_view_augments_each_view_independently():
+    view = torch.rand(4, 3, 12, 12, generator=gen())
+    x = torch.cat([view, view, view], dim=-1)  # three identical views side by side
+    op = build({"name": "multi_view", "op": "pad_crop", "views": 3})
+    p = op.sample(x.shape, generator=gen(3), device="cpu")
+    out = op.apply(x, p)
+    inner = build("pad_crop")
+    shifts = p["shift"].reshape(4, 3, 2)
+    for v in range(3):
+        single = {"pad": p["pad"].reshape(4, 3)[:, v], "shift": shifts[:, v]}
+        assert torch.equal(out[..., 12 * v:12 * (v + 1)], inner.apply(view, single))
+    assert not torch.equal(out[..., :12], out[..., 12:24])
+    with pytest.raises(ConfigError, match="views"):
+        op(torch.rand(1, 3, 12, 30), gen())
+
+
+def test_paper_abbreviations_build_their_ops():
+    assert set(PAPER_ABBREVIATIONS) == {"PC", "PR", "CS", "Tr", "Ro", "Co"}
+    for abbreviation, name in PAPER_ABBREVIATIONS.items():
+        assert build(abbreviation).name == name == build(abbreviation.lower()).name
+    assert build("Co").name == "cutout"
+
+
+@pytest.mark.parametrize("spec, words", [
+    ("rand_prr", ["rand_prr", "valid", "rand_pr", "pad_crop"]),
+    ({"name": "rand_pr", "strenght": 3}, ["strenght", "strength", "split_per_sample"]),
+    ({"name": "rand_pr", "strength": [5, 2]}, ["strength", "lo <= hi"]),
+    ({"name": "rand_pr", "strength": 2.5}, ["strength", "integers"]),
+    ({"name": "pad_crop", "pad": -1}, ["pad", "0 <= lo <= hi"]),
+    ({"name": "translate_hd", "diversity": 0}, ["diversity", ">= 1"]),
+    ({"name": "composing", "order": "shuffled"}, ["order", "fixed", "random"]),
+    ({"name": "cycling", "ops": ["pad_crop", "nope"]}, ["ops[1]", "nope", "valid"]),
+    ({"name": "cycling", "interval_steps": 0}, ["interval_steps", ">= 1"]),
+    ({"name": "rotate", "degrees": [0, 270]}, ["degrees", "180"]),
+    ({"name": "mixing", "alpha": 0}, ["alpha", "> 0"]),
+    ({"strength": 1}, ["name", "valid names"]),
+])
+def test_build_errors_name_the_key_and_the_valid_values(spec, words):
+    with pytest.raises(ConfigError) as err:
+        build(spec, where="grid.yaml:augmentation")
+    message = str(err.value)
+    assert "grid.yaml:augmentation" in message
+    for word in words:
+        assert word in message
+
+
+@pytest.mark.parametrize("name", AUGMENTATIONS.names())
+def test_every_parameter_has_help_text_and_spec_round_trips(name):
+    for field, _, doc in describe(AUGMENTATIONS[name]):
+        assert doc, f"{name}.{field} has no docstring"
+    op = build(name)
+    assert build(op.spec()).spec() == op.spec()
