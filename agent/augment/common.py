@@ -101,11 +101,16 @@ def as_float(x: torch.Tensor) -> torch.Tensor:
     return x if x.is_floating_point() else x.float()
 
 
-def like_input(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-    """Bring an arithmetic result back to ``x``'s dtype: integer images are rounded and clamped to their range."""
+def like_input(y: torch.Tensor, x: torch.Tensor, *, clamp: bool = True) -> torch.Tensor:
+    """Bring an arithmetic result back to ``x``'s dtype: integer images are rounded and clamped to their range.
+
+    ``clamp=False`` skips the clamp when ``y`` is a convex blend of ``x``'s pixels and zero (it cannot leave the range).
+    """
     if y.dtype == x.dtype:
         return y
     if x.is_floating_point():
         return y.to(x.dtype)
+    if not clamp:
+        return y.round_().to(x.dtype)
     info = torch.iinfo(x.dtype)
     return y.round_().clamp_(info.min, info.max).to(x.dtype)

@@ -24,6 +24,7 @@ from agent.augment.common import (
     parse_strength,
     uniform_upto,
 )
+from agent.augment.resample import blockwise
 from agent.errors import ConfigError
 
 
@@ -119,22 +120,29 @@ class ColorJitter(Augmentation):
         if not bool((factors != 1).any() or hue.any()):
             return x
         n, c, h, w = x.shape
-        xf = as_float(x).reshape(n, c // 3, 3, h * w)
-        matrix, offset = self._linear_map(factors, hue, xf)
-        out = torch.einsum("nij,nfjp->nfip", matrix, xf) + offset
-        return like_input(out.clamp_(0, self.max_value).reshape(n, c, h, w), x)
+        frames = c // 3
+        dtype = x.dtype if x.is_floating_point() else torch.float32
+        matrix, tail = self._linear_map(factors.to(dtype), hue.to(dtype))
+        luma = _LUMA.to(x.device, dtype)
+        # contrast blends each frame with its mean luma after brightness: an offset tail @ 1 * (1 - c) * b * mean
+        weight = ((1 - factors[:, 1]) * factors[:, 0]).to(dtype)
+
+        def block(a: int, b: int) -> torch.Tensor:
+            xf = as_float(x[a:b]).reshape((b - a) * frames, 3, h * w)
+            mean_luma = (luma @ xf.mean(dim=2).T).reshape(b - a, frames)  # (block, frames)
+            offset = (tail.sum(dim=2)[a:b, None, :] * (weight[a:b, None] * mean_luma)[:, :, None])
+            out = torch.baddbmm(offset.reshape(-1, 3, 1), matrix[a:b].repeat_interleave(frames, dim=0), xf)
+            return like_input(out.clamp_(0, self.max_value).view(b - a, c, h, w), x)
+
+        return blockwise(x, block)
 
     @staticmethod
-    def _linear_map(factors, hue, xf):
-        """The per-sample ``(n, 3, 3)`` matrix and ``(n, frames, 3, 1)`` offset of the fused jitter."""
-        device, dtype = xf.device, xf.dtype
-        factors, hue = factors.to(dtype), hue.to(dtype)
+    def _linear_map(factors: torch.Tensor, hue: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The per-sample ``(n, 3, 3)`` matrix of the fused jitter and the part after contrast (for the offset)."""
+        device, dtype = factors.device, factors.dtype
         brightness, contrast, saturation = factors.unbind(1)
-        luma = _LUMA.to(device, dtype)
         eye = torch.eye(3, device=device, dtype=dtype)
-        gray = luma[None, :].expand(3, 3)  # rows: every output channel gets the luma
-        # contrast blends with the mean luma of each brightened frame (an offset, per frame)
-        mean_luma = torch.einsum("j,nfjp->nf", luma, xf).div_(xf.shape[-1]) * brightness[:, None]
+        gray = _LUMA.to(device, dtype)[None, :].expand(3, 3)  # every output channel gets the luma
         sat = saturation[:, None, None] * eye + (1 - saturation)[:, None, None] * gray
         theta = hue * 2 * math.pi
         rot = torch.zeros(len(hue), 3, 3, device=device, dtype=dtype)
@@ -142,9 +150,5 @@ class ColorJitter(Augmentation):
         rot[:, 1, 1], rot[:, 1, 2] = theta.cos(), -theta.sin()
         rot[:, 2, 1], rot[:, 2, 2] = theta.sin(), theta.cos()
         yiq = _RGB_TO_YIQ.to(device, dtype)
-        hue_map = torch.linalg.inv(yiq) @ rot @ yiq
-        tail = hue_map @ sat  # applied after brightness and contrast
-        matrix = tail * (brightness * contrast)[:, None, None]
-        offset = tail.sum(dim=2)[:, None, :, None] * \
-            ((1 - contrast)[:, None] * mean_luma)[:, :, None, None]
-        return matrix, offset
+        tail = torch.linalg.inv(yiq) @ rot @ yiq @ sat  # hue after saturation, both after brightness and contrast
+        return tail * (brightness * contrast)[:, None, None], tail

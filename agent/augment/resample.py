@@ -16,7 +16,7 @@ from agent.augment.common import as_float, like_input
 # On CPU a big batch is processed in blocks of this many samples: a (256, 9, 84, 84) float
 # temporary is 65 MB, above glibc's mmap threshold (32 MB), so every temporary would be fresh
 # pages faulted in on first touch; blocks keep temporaries small, reused and in cache.
-CPU_BLOCK = 8
+CPU_BLOCK = 16
 
 
 def blockwise(x: torch.Tensor, fn: Callable[[int, int], torch.Tensor]) -> torch.Tensor:
@@ -56,9 +56,13 @@ def sample_grid(x: torch.Tensor, src_x: torch.Tensor, src_y: torch.Tensor) -> to
     """Bilinear sampling at pixel coordinates ``src_x, src_y (N, Ho, Wo)``; outside the image reads zero."""
     h, w = x.shape[-2:]
     grid = torch.stack([(2 * src_x + 1) / w - 1, (2 * src_y + 1) / h - 1], dim=-1)
-    xf = as_float(x)
-    out = F.grid_sample(xf, grid.to(xf.dtype), mode="bilinear", padding_mode="zeros", align_corners=False)
-    return like_input(out, x)
+    grid = grid.to(x.dtype if x.is_floating_point() else torch.float32)
+
+    def block(a: int, b: int) -> torch.Tensor:
+        out = F.grid_sample(as_float(x[a:b]), grid[a:b], mode="bilinear", padding_mode="zeros", align_corners=False)
+        return like_input(out, x, clamp=False)  # bilinear blends stay in range
+
+    return blockwise(x, block)
 
 
 def resize_source(pad_lo: torch.Tensor, pad_hi: torch.Tensor, size: int) -> torch.Tensor:
@@ -99,11 +103,12 @@ def _canvas_resize(x: torch.Tensor, top: torch.Tensor, left: torch.Tensor, pad_v
     n, _, h, w = x.shape
     rows = torch.arange(h + pad_v, device=x.device)[None] - top[:, None]  # (N, P): source row of each canvas row
     cols = torch.arange(w + pad_h, device=x.device)[None] - left[:, None]
+    row_ok, col_ok = (rows >= 0) & (rows < h), (cols >= 0) & (cols < w)
+    rows, cols = rows.clamp_(0, h - 1), cols.clamp_(0, w - 1)
 
     def block(a: int, b: int) -> torch.Tensor:
-        r, c = rows[a:b], cols[a:b]
-        canvas = gather_shifted(x[a:b], r.clamp(0, h - 1), c.clamp(0, w - 1), (r >= 0) & (r < h), (c >= 0) & (c < w))
+        canvas = gather_shifted(x[a:b], rows[a:b], cols[a:b], row_ok[a:b], col_ok[a:b])
         out = F.interpolate(as_float(canvas), size=(h, w), mode="bilinear", align_corners=False)
-        return like_input(out, x)
+        return like_input(out, x, clamp=False)  # bilinear blends stay in range
 
     return blockwise(x, block)

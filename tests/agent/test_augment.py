@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 import torch.nn.functional as F
@@ -190,8 +192,8 @@ def test_rand_pr_uint8_is_the_rounded_float_result():
 @settings(max_examples=20, deadline=None)
 @given(strength=st.integers(0, 30), diversity=st.one_of(st.none(), st.integers(1, 5)), seed=st.integers(0, 99))
 def test_pad_resize_hd_pads_sum_to_h(strength, diversity, seed):
-    if diversity is not None and strength == 0:
-        diversity = 1
+    if diversity is not None:
+        diversity = min(diversity, math.comb(strength + 3, 3))  # the number of 4-way splits of H pixels
     op = build({"name": "pad_resize_hd", "strength": strength, "diversity": diversity, "seed": seed})
     sets = op.sample((40, 3, 16, 16), generator=gen(seed), device="cpu")["sets"]
     assert sets.shape == (40, 4) and (sets >= 0).all() and (sets.sum(1) == strength).all()
