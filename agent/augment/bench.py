@@ -8,6 +8,7 @@ whose naive version is the authors' released formulation: pad, random-shift crop
 
 from __future__ import annotations
 
+import os
 import statistics
 import time
 from collections.abc import Callable, Sequence
@@ -78,16 +79,19 @@ def per_sample_loop(op: Augmentation) -> Callable[[torch.Tensor, torch.Generator
     return lambda x, g: torch.cat([op(x[i:i + 1], g) for i in range(x.shape[0])])
 
 
-def median_ms(fn: Callable[[], object], repeats: int, sync: Callable[[], None]) -> float:
-    fn()  # warm-up: allocator, kernels, lazy banks
-    sync()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
+def interleaved_ms(fns: Sequence[Callable[[], object]], repeats: int, sync: Callable[[], None]) -> list[float]:
+    """Median milliseconds of each function, timed in alternation so that all see the same machine load."""
+    for fn in fns:  # warm-up: allocator, kernels, lazy banks
         fn()
-        sync()
-        times.append(time.perf_counter() - start)
-    return 1000 * statistics.median(times)
+    sync()
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeats):
+        for fn, record in zip(fns, times, strict=True):
+            start = time.perf_counter()
+            fn()
+            sync()
+            record.append(time.perf_counter() - start)
+    return [1000 * statistics.median(t) for t in times]
 
 
 def run_bench(batches: Sequence[int] = (256, 512), *, device: str = "cpu", repeats: int = 5,
@@ -96,8 +100,10 @@ def run_bench(batches: Sequence[int] = (256, 512), *, device: str = "cpu", repea
     """Median milliseconds per call, one row per (batch, dtype, op): ``ms``, ``naive_ms``, ``yardstick_ms``
     and the ratios ``naive_ms / ms`` (speed-up) and ``ms / yardstick_ms``.
 
-    The yardstick is DrQ-v2's random shift on the float32 batch (DrQ-v2 augments ``obs.float()``),
-    timed at each batch size in the same run.
+    The yardstick is DrQ-v2's random shift on the float32 batch (DrQ-v2 augments ``obs.float()``).
+    For each row it is timed in alternation with the op (and its naive version), so a ratio compares
+    calls made under the same load. Each row also records the intra-op threads and the 1-minute load
+    average, because CPU figures are only comparable on an otherwise idle machine.
     """
     specs = BENCH_SPECS if specs is None else specs
     sync = torch.cuda.synchronize if device.startswith("cuda") else (lambda: None)
@@ -106,21 +112,26 @@ def run_bench(batches: Sequence[int] = (256, 512), *, device: str = "cpu", repea
     for batch in batches:
         pixels = torch.randint(0, 256, (batch, *frame), generator=g, device=device, dtype=torch.uint8)
         as_float = pixels.float()
-        yardstick = median_ms(lambda x=as_float: drqv2_random_shift(x, 4, g), repeats, sync)
+
+        def yardstick(x=as_float):
+            return drqv2_random_shift(x, 4, g)
+
         for dtype in dtypes:
             x = pixels if dtype == "uint8" else pixels.to(getattr(torch, dtype))
             for label, spec in specs.items():
                 op = build(spec, where=f"bench.{label}")
                 op.set_step(0)
-                ms = median_ms(lambda op=op, x=x: op(x, g), repeats, sync)
-                naive_ms = None
+                fns = [yardstick, lambda op=op, x=x: op(x, g)]
                 if naive and label != "none":
                     slow = ((lambda x, g: authors_pad_resize(x.float(), 16, g)) if spec["name"] == "rand_pr"
                             and "strength_per_sample" not in spec else per_sample_loop(op))
-                    naive_ms = median_ms(lambda slow=slow, x=x: slow(x, g), max(1, repeats // 2), sync)
+                    fns.append(lambda slow=slow, x=x: slow(x, g))
+                yard_ms, ms, *rest = interleaved_ms(fns, repeats, sync)
+                naive_ms = rest[0] if rest else None
                 rows.append({
                     "batch": batch, "dtype": dtype, "device": device, "op": label, "ms": ms,
                     "naive_ms": naive_ms, "speedup": None if naive_ms is None else naive_ms / ms,
-                    "yardstick_ms": yardstick, "vs_yardstick": ms / yardstick,
+                    "yardstick_ms": yard_ms, "vs_yardstick": ms / yard_ms,
+                    "threads": torch.get_num_threads(), "loadavg_1min": os.getloadavg()[0],
                 })
     return rows

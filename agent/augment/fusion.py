@@ -12,6 +12,7 @@ import torch
 
 from agent.augment.base import Augmentation, Params, build, register
 from agent.augment.common import as_float, check_choice, check_int, like_input
+from agent.augment.resample import blockwise
 from agent.errors import ConfigError
 
 
@@ -112,11 +113,16 @@ class Mixing(Fusion):
                 "members": [op.sample(shape, generator=generator, device=device) for op in self.ops]}
 
     def apply(self, x: torch.Tensor, params: Params) -> torch.Tensor:
+        members = [op.apply(x, p) for op, p in zip(self.ops, params["members"], strict=True)]
         w, m = params["weights"], params["original"][:, None, None, None]
-        mix = m * as_float(x)
-        for k, (op, p) in enumerate(zip(self.ops, params["members"], strict=True)):
-            mix = mix + (1 - m) * w[:, k, None, None, None] * as_float(op.apply(x, p))
-        return like_input(mix, x)
+
+        def block(a: int, b: int) -> torch.Tensor:
+            mix = m[a:b] * as_float(x[a:b])
+            for k, out in enumerate(members):
+                mix += (1 - m[a:b]) * w[a:b, k, None, None, None] * as_float(out[a:b])
+            return like_input(mix, x, clamp=False)  # a convex blend stays in range
+
+        return blockwise(x, block)
 
 
 @register("cycling")

@@ -6,7 +6,9 @@ convention of ``F.grid_sample`` / ``F.interpolate``), so a shift by whole pixels
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 
 import torch
 import torch.nn.functional as F
@@ -18,18 +20,39 @@ from agent.augment.common import as_float, like_input
 # pages faulted in on first touch; blocks keep temporaries small, reused and in cache.
 CPU_BLOCK = 16
 
+# Blocks run on a pool of single-threaded workers, one per intra-op thread, rather than one after
+# another each with intra-op threads: small ops pay an OpenMP barrier each, and when the cores are
+# shared (environment workers, other jobs) every barrier can wait a scheduler slice: measured on
+# 2 cores at load 4, a block loop took 900 ms with 2 intra-op threads and 94 ms with this pool.
+_POOL: tuple[int, int, ThreadPoolExecutor] | None = None
+
+
+def _block_pool() -> ThreadPoolExecutor:
+    global _POOL
+    workers = torch.get_num_threads()
+    if _POOL is None or _POOL[0] != os.getpid() or _POOL[1] != workers:  # a forked child needs its own threads
+        _POOL = (os.getpid(), workers, ThreadPoolExecutor(workers, thread_name_prefix="augment-block",
+                                                         initializer=torch.set_num_threads, initargs=(1,)))
+    return _POOL[2]
+
 
 def blockwise(x: torch.Tensor, fn: Callable[[int, int], torch.Tensor]) -> torch.Tensor:
-    """``fn(start, stop)`` on batch blocks written into one output (one block on accelerators)."""
+    """``fn(start, stop)`` on batch blocks written into one output shaped and typed like ``x``.
+
+    ``fn`` must return a tensor like ``x[start:stop]`` and draw no random numbers (parameters are
+    sampled before). On accelerators, or for small batches, it is one call over the whole batch.
+    """
     n = x.shape[0]
     if x.device.type != "cpu" or n <= CPU_BLOCK:
         return fn(0, n)
-    out = None
-    for start in range(0, n, CPU_BLOCK):
-        part = fn(start, min(start + CPU_BLOCK, n))
-        if out is None:
-            out = part.new_empty((n, *part.shape[1:]))
-        out[start:start + part.shape[0]] = part
+    out = torch.empty_like(x)
+
+    def run(start: int) -> None:
+        stop = min(start + CPU_BLOCK, n)
+        out[start:stop] = fn(start, stop)
+
+    for future in [_block_pool().submit(run, start) for start in range(0, n, CPU_BLOCK)]:
+        future.result()
     return out
 
 
@@ -99,15 +122,26 @@ def _shared(v: torch.Tensor) -> bool:
     return bool((v == v[0]).all())
 
 
+def place_on_canvas(x: torch.Tensor, top: torch.Tensor, left: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """Zero canvases ``(N, C, height, width)`` with sample n copied at row ``top[n]``, column ``left[n]``.
+
+    One vectorised copy: a strided view of the canvas storage holds, for each sample, every possible
+    top-left offset ``top * width + left`` as an index, so indexing it by (sample, offset) selects
+    that sample's window.
+    """
+    n, c, h, w = x.shape
+    canvas = x.new_zeros(n, c, height, width)
+    offset = top * width + left
+    windows = canvas.as_strided((n, int(offset.max()) + 1, c, h, w), (c * height * width, 1, height * width, width, 1))
+    windows[torch.arange(n, device=x.device), offset] = x
+    return canvas
+
+
 def _canvas_resize(x: torch.Tensor, top: torch.Tensor, left: torch.Tensor, pad_v: int, pad_h: int) -> torch.Tensor:
-    n, _, h, w = x.shape
-    rows = torch.arange(h + pad_v, device=x.device)[None] - top[:, None]  # (N, P): source row of each canvas row
-    cols = torch.arange(w + pad_h, device=x.device)[None] - left[:, None]
-    row_ok, col_ok = (rows >= 0) & (rows < h), (cols >= 0) & (cols < w)
-    rows, cols = rows.clamp_(0, h - 1), cols.clamp_(0, w - 1)
+    h, w = x.shape[-2:]
 
     def block(a: int, b: int) -> torch.Tensor:
-        canvas = gather_shifted(x[a:b], rows[a:b], cols[a:b], row_ok[a:b], col_ok[a:b])
+        canvas = place_on_canvas(x[a:b], top[a:b], left[a:b], h + pad_v, w + pad_h)
         out = F.interpolate(as_float(canvas), size=(h, w), mode="bilinear", align_corners=False)
         return like_input(out, x, clamp=False)  # bilinear blends stay in range
 

@@ -124,7 +124,9 @@ def bench_augment_command(device, batches, repeats, dtypes, only, no_naive, fram
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"augmentation time per call, ({frame}) frames, {device}; "
+    load = max(r["loadavg_1min"] for r in rows)
+    table = Table(title=f"augmentation time per call (median of {repeats}), ({frame}) frames, {device}, "
+                        f"{rows[0]['threads']} threads, load average up to {load:.1f}; "
                         "yardstick = DrQ-v2 grid-sample random shift on float32")
     for col in ("batch", "dtype", "op", "ms", "naive ms", "naive/ms", "yardstick ms", "ms/yardstick"):
         table.add_column(col, justify="left" if col in ("dtype", "op") else "right")
