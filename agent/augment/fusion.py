@@ -171,8 +171,9 @@ class Cycling(Fusion):
 class MultiView(Augmentation):
     """Several square camera views side by side (CARLA: three 84x84 views in 84x252): augment each view independently.
 
-    The width is split into ``views`` square H x H views, ``op`` is applied to the (N*V) views with
-    independent parameters, and the views are joined back.
+    The width is split into ``views`` square H x H views, ``op`` is applied to each view as a batch
+    of its own (so even per-batch draws such as Rand PR's strength are independent between views),
+    and the views are joined back.
     """
 
     op: Any = "rand_pr"
@@ -192,15 +193,13 @@ class MultiView(Augmentation):
     def sample(self, shape, *, generator, device) -> Params:
         self._check(shape)
         n, c, h, _ = shape
-        return self.op.sample((n * self.views, c, h, h), generator=generator, device=device)
+        return {"views": [self.op.sample((n, c, h, h), generator=generator, device=device) for _ in range(self.views)]}
 
     def apply(self, x: torch.Tensor, params: Params) -> torch.Tensor:
         self._check(x.shape)
-        n, c, h, w = x.shape
-        v = self.views
-        split = x.reshape(n, c, h, v, h).permute(0, 3, 1, 2, 4).reshape(n * v, c, h, h)
-        out = self.op.apply(split, params)
-        return out.reshape(n, v, c, h, h).permute(0, 2, 3, 1, 4).reshape(n, c, h, w)
+        h = x.shape[-2]
+        return torch.cat([self.op.apply(x[..., v * h:(v + 1) * h].contiguous(), p)
+                          for v, p in enumerate(params["views"])], dim=-1)
 
     def set_step(self, step: int) -> None:
         self.op.set_step(step)

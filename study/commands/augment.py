@@ -71,6 +71,7 @@ def augment_command(op_name, params, strength, diversity, task, n, seed, size, o
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import numpy as np
     import torch
 
     from agent.augment import build
@@ -79,8 +80,11 @@ def augment_command(op_name, params, strength, diversity, task, n, seed, size, o
     spec = op_spec(op_name, params, strength, diversity)
     op = build(spec, where="--op/--param")
     frame = render_frame(task, seed=seed, size=size)
+    if op.name == "multi_view":  # several cameras side by side (CARLA-style); here copies of the one view
+        frame = np.concatenate([frame] * op.views, axis=1)
     cols = min(n + 1, 9)
-    fig = plt.figure(figsize=(1.3 * cols, 1.45 * -(-(n + 1) // cols) + 0.3))
+    aspect = frame.shape[1] / frame.shape[0]
+    fig = plt.figure(figsize=(1.3 * cols * aspect, 1.45 * -(-(n + 1) // cols) + 0.3))
     described = ", ".join(f"{k}={v}" for k, v in op.spec().items() if k != "name")
     draw_augmentations(fig, frame, op, n, torch.Generator().manual_seed(seed), title=f"{op.name}({described}) on {task}",
                        one_batch=one_batch)

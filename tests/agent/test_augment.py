@@ -315,10 +315,8 @@ def test_multi_view_augments_each_view_independently():
     p = op.sample(x.shape, generator=gen(3), device="cpu")
     out = op.apply(x, p)
     inner = build("pad_crop")
-    shifts = p["shift"].reshape(4, 3, 2)
     for v in range(3):
-        single = {"pad": p["pad"].reshape(4, 3)[:, v], "shift": shifts[:, v]}
-        assert torch.equal(out[..., 12 * v:12 * (v + 1)], inner.apply(view, single))
+        assert torch.equal(out[..., 12 * v:12 * (v + 1)], inner.apply(view, p["views"][v]))
     assert not torch.equal(out[..., :12], out[..., 12:24])
     with pytest.raises(ConfigError, match="views"):
         op(torch.rand(1, 3, 12, 30), gen())
