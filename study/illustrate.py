@@ -4,6 +4,7 @@ fusion-scheme illustrations reuse :func:`draw_augmentations`)."""
 from __future__ import annotations
 
 import os
+import textwrap
 
 import numpy as np
 import torch
@@ -84,5 +85,5 @@ def draw_augmentations(target, frame: np.ndarray, op: Augmentation, n: int, gene
         ax.set_xticks([])
         ax.set_yticks([])
     if title and hasattr(target, "suptitle"):
-        target.suptitle(title, fontsize=9)
+        target.suptitle(textwrap.fill(title, 140), fontsize=9)
     return axes
