@@ -53,6 +53,7 @@ class ControlledOperation(Augmentation):
             check_int(self.diversity, "diversity", minimum=1)
         check_int(self.seed, "seed", minimum=0)
         check_bool(self.strength_per_sample, "strength_per_sample")
+        self._counts = None
         self._bank = None if self.diversity is None else self.presample(torch.Generator().manual_seed(self.seed))
         self._banks_on: dict[str, torch.Tensor] = {}
 
@@ -66,11 +67,17 @@ class ControlledOperation(Augmentation):
 
     # --- shared ----------------------------------------------------------------------------
     def presample(self, generator: torch.Generator) -> torch.Tensor:
-        """``(strengths, D, P)``: D distinct parameter sets for each strength lo..hi, by rejection."""
-        lo, hi = int(self._strength[0]), int(self._strength[1])
-        return torch.stack([self._distinct_sets(s, generator) for s in range(lo, hi + 1)])
+        """``(strengths, D, P)``: D distinct parameter sets for each strength lo..hi, by rejection.
 
-    def _distinct_sets(self, strength: int, generator: torch.Generator) -> torch.Tensor:
+        A strength of a range with fewer than D distinct sets (0 has one) uses all it has: its rows
+        repeat them, and :meth:`sample` picks among the distinct ones only (``self._counts``).
+        """
+        lo, hi = int(self._strength[0]), int(self._strength[1])
+        banks = [self._distinct_sets(s, generator, exact=lo == hi) for s in range(lo, hi + 1)]
+        self._counts = torch.tensor([len(b) for b in banks])
+        return torch.stack([b[torch.arange(self.diversity) % len(b)] for b in banks])
+
+    def _distinct_sets(self, strength: int, generator: torch.Generator, *, exact: bool) -> torch.Tensor:
         d, found = self.diversity, []
         seen: set[tuple[int, ...]] = set()
         for _ in range(200):  # rejection rounds; the spaces are small only when the strength is small
@@ -79,9 +86,11 @@ class ControlledOperation(Augmentation):
                     seen.add(tuple(row))
                     found.append(row)
             if len(found) == d:
-                return torch.tensor(found, dtype=torch.long)
-        raise ConfigError(f"diversity must be <= {len(found)} for {self.name} at strength {strength} "
-                          f"(only {len(found)} distinct parameter sets exist); got {d}")
+                break
+        if len(found) < d and exact:
+            raise ConfigError(f"diversity must be <= {len(found)} for {self.name} at strength {strength} "
+                              f"(only {len(found)} distinct parameter sets exist); got {d}")
+        return torch.tensor(found, dtype=torch.long)
 
     def bank(self, device) -> torch.Tensor:
         key = str(device)
@@ -95,8 +104,10 @@ class ControlledOperation(Augmentation):
                               generator=generator, device=device)
         if self._bank is None:
             return {"sets": self.draw_sets(total, generator)}
-        pick = torch.randint(0, self.diversity, (n,), generator=generator, device=device)
-        return {"sets": self.bank(device)[total - int(self._strength[0]), pick]}
+        row = total - int(self._strength[0])
+        counts = self._counts.to(device)[row]
+        pick = uniform_upto(counts - 1, generator)  # among the distinct sets of each strength
+        return {"sets": self.bank(device)[row, pick]}
 
     def apply(self, x: torch.Tensor, params: Params) -> torch.Tensor:
         return self.apply_sets(x, params["sets"])
@@ -176,6 +187,7 @@ class TranslateHD(ControlledOperation):
     def presample(self, generator):
         directions = self.allowed("cpu")[torch.randperm(len(DIRECTIONS), generator=generator)[: self.diversity]]
         lo, hi = int(self._strength[0]), int(self._strength[1])
+        self._counts = torch.full((hi - lo + 1,), self.diversity)
         return torch.stack([self.displacement(directions, torch.full((self.diversity,), s))
                             for s in range(lo, hi + 1)])
 

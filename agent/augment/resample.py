@@ -104,7 +104,7 @@ def pad_resize(x: torch.Tensor, pads: torch.Tensor) -> torch.Tensor:
 
     One bilinear resampling (no antialiasing, as ``T.Resize`` on tensors in the authors' code era),
     and no source pixel is cropped. When the batch shares its total vertical and horizontal pads
-    (Rand PR's default), it places each sample on a shared canvas by an exact integer gather and
+    (Rand PR's default), it places each sample on a shared zero canvas by an exact copy and
     resizes all at once with ``F.interpolate``; otherwise one ``grid_sample`` with per-sample scales.
     """
     n, _, h, w = x.shape

@@ -234,6 +234,16 @@ def test_unlimited_diversity_draws_fresh_parameters():
     assert sets.unique(dim=0).shape[0] > 50
 
 
+def test_a_range_uses_at_most_the_sets_each_strength_has():
+    op = build({"name": "pad_resize_hd", "strength": [0, 2], "diversity": 6, "seed": 1})
+    g = gen()
+    seen: dict[int, set] = {0: set(), 1: set(), 2: set()}
+    for _ in range(30):
+        for row in op.sample((64, 1, 8, 8), generator=g, device="cpu")["sets"].tolist():
+            seen[sum(row)].add(tuple(row))
+    assert [len(seen[s]) for s in (0, 1, 2)] == [1, 4, 6]  # 1 and 4 splits exist at strengths 0 and 1
+
+
 def test_diversity_larger_than_the_space_is_a_config_error():
     with pytest.raises(ConfigError, match="diversity"):
         build({"name": "pad_resize_hd", "strength": 1, "diversity": 5})  # only 4 splits of 1 pixel
