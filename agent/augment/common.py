@@ -96,21 +96,31 @@ def split_pads(total: torch.Tensor, generator: torch.Generator, *, share_axes: b
     return torch.stack([top, vertical - top, left, horizontal - left], dim=1)
 
 
+def work_dtype(x: torch.Tensor) -> torch.dtype:
+    """The dtype arithmetic on ``x`` runs in: its own if floating, float32 for integer images."""
+    return x.dtype if x.is_floating_point() else torch.float32
+
+
 def as_float(x: torch.Tensor) -> torch.Tensor:
     """The working copy for arithmetic: float inputs as they are, integer images as float32."""
     return x if x.is_floating_point() else x.float()
 
 
-def like_input(y: torch.Tensor, x: torch.Tensor, *, clamp: bool = True) -> torch.Tensor:
-    """Bring an arithmetic result back to ``x``'s dtype: integer images are rounded and clamped to their range.
+def round_for(y: torch.Tensor, x: torch.Tensor, *, clamp: bool = True) -> torch.Tensor:
+    """An arithmetic result made ready for ``x``'s dtype, still in its own: integer images rounded (and clamped).
 
-    ``clamp=False`` skips the clamp when ``y`` is a convex blend of ``x``'s pixels and zero (it cannot leave the range).
+    ``clamp=False`` skips the clamp when ``y`` is a convex blend of ``x``'s pixels and zero (it cannot
+    leave the range). Converting the result (a copy into an output of ``x``'s dtype) is then exact.
     """
-    if y.dtype == x.dtype:
-        return y
     if x.is_floating_point():
-        return y.to(x.dtype)
-    if not clamp:
-        return y.round_().to(x.dtype)
-    info = torch.iinfo(x.dtype)
-    return y.round_().clamp_(info.min, info.max).to(x.dtype)
+        return y
+    y = y.round_()
+    if clamp:
+        info = torch.iinfo(x.dtype)
+        y = y.clamp_(info.min, info.max)
+    return y
+
+
+def like_input(y: torch.Tensor, x: torch.Tensor, *, clamp: bool = True) -> torch.Tensor:
+    """Bring an arithmetic result back to ``x``'s dtype (see :func:`round_for`)."""
+    return y if y.dtype == x.dtype else round_for(y, x, clamp=clamp).to(x.dtype)

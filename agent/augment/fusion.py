@@ -11,7 +11,7 @@ from typing import Any
 import torch
 
 from agent.augment.base import Augmentation, Params, build, register
-from agent.augment.common import as_float, check_choice, check_int, like_input
+from agent.augment.common import as_float, check_choice, check_int, round_for
 from agent.augment.resample import blockwise
 from agent.errors import ConfigError
 
@@ -120,7 +120,7 @@ class Mixing(Fusion):
             mix = m[a:b] * as_float(x[a:b])
             for k, out in enumerate(members):
                 mix += (1 - m[a:b]) * w[a:b, k, None, None, None] * as_float(out[a:b])
-            return like_input(mix, x, clamp=False)  # a convex blend stays in range
+            return round_for(mix, x, clamp=False)  # a convex blend stays in range
 
         return blockwise(x, block)
 

@@ -20,9 +20,10 @@ from agent.augment.common import (
     as_float,
     check_bool,
     draw_strength,
-    like_input,
     parse_strength,
+    round_for,
     uniform_upto,
+    work_dtype,
 )
 from agent.augment.resample import blockwise
 from agent.errors import ConfigError
@@ -121,7 +122,7 @@ class ColorJitter(Augmentation):
             return x
         n, c, h, w = x.shape
         frames = c // 3
-        dtype = x.dtype if x.is_floating_point() else torch.float32
+        dtype = work_dtype(x)
         matrix, tail = self._linear_map(factors.to(dtype), hue.to(dtype))
         luma = _LUMA.to(x.device, dtype)
         # contrast blends each frame with its mean luma after brightness: an offset tail @ 1 * (1 - c) * b * mean
@@ -132,7 +133,7 @@ class ColorJitter(Augmentation):
             mean_luma = (luma @ xf.mean(dim=2).T).reshape(b - a, frames)  # (block, frames)
             offset = (tail.sum(dim=2)[a:b, None, :] * (weight[a:b, None] * mean_luma)[:, :, None])
             out = torch.baddbmm(offset.reshape(-1, 3, 1), matrix[a:b].repeat_interleave(frames, dim=0), xf)
-            return like_input(out.clamp_(0, self.max_value).view(b - a, c, h, w), x)
+            return round_for(out.clamp_(0, self.max_value).view(b - a, c, h, w), x, clamp=False)  # clamped already
 
         return blockwise(x, block)
 

@@ -13,7 +13,7 @@ from concurrent.futures import ThreadPoolExecutor
 import torch
 import torch.nn.functional as F
 
-from agent.augment.common import as_float, like_input
+from agent.augment.common import as_float, round_for, work_dtype
 
 # On CPU a big batch is processed in blocks of this many samples: a (256, 9, 84, 84) float
 # temporary is 65 MB, above glibc's mmap threshold (32 MB), so every temporary would be fresh
@@ -39,12 +39,13 @@ def _block_pool() -> ThreadPoolExecutor:
 def blockwise(x: torch.Tensor, fn: Callable[[int, int], torch.Tensor]) -> torch.Tensor:
     """``fn(start, stop)`` on batch blocks written into one output shaped and typed like ``x``.
 
-    ``fn`` must return a tensor like ``x[start:stop]`` and draw no random numbers (parameters are
-    sampled before). On accelerators, or for small batches, it is one call over the whole batch.
+    ``fn`` returns a tensor shaped like ``x[start:stop]``, in ``x``'s dtype or already rounded for it
+    (:func:`round_for`: the copy into the output converts it), and draws no random numbers
+    (parameters are sampled before). On accelerators, or for small batches, it is one call.
     """
     n = x.shape[0]
     if x.device.type != "cpu" or n <= CPU_BLOCK:
-        return fn(0, n)
+        return fn(0, n).to(x.dtype)
     out = torch.empty_like(x)
 
     def run(start: int) -> None:
@@ -79,11 +80,11 @@ def sample_grid(x: torch.Tensor, src_x: torch.Tensor, src_y: torch.Tensor) -> to
     """Bilinear sampling at pixel coordinates ``src_x, src_y (N, Ho, Wo)``; outside the image reads zero."""
     h, w = x.shape[-2:]
     grid = torch.stack([(2 * src_x + 1) / w - 1, (2 * src_y + 1) / h - 1], dim=-1)
-    grid = grid.to(x.dtype if x.is_floating_point() else torch.float32)
+    grid = grid.to(work_dtype(x))
 
     def block(a: int, b: int) -> torch.Tensor:
         out = F.grid_sample(as_float(x[a:b]), grid[a:b], mode="bilinear", padding_mode="zeros", align_corners=False)
-        return like_input(out, x, clamp=False)  # bilinear blends stay in range
+        return round_for(out, x, clamp=False)  # bilinear blends stay in range
 
     return blockwise(x, block)
 
@@ -122,18 +123,19 @@ def _shared(v: torch.Tensor) -> bool:
     return bool((v == v[0]).all())
 
 
-def place_on_canvas(x: torch.Tensor, top: torch.Tensor, left: torch.Tensor, height: int, width: int) -> torch.Tensor:
-    """Zero canvases ``(N, C, height, width)`` with sample n copied at row ``top[n]``, column ``left[n]``.
+def place_on_canvas(x: torch.Tensor, top: torch.Tensor, left: torch.Tensor, height: int, width: int,
+                    dtype: torch.dtype | None = None) -> torch.Tensor:
+    """Zero canvases ``(N, C, height, width)`` of ``dtype`` (default ``x``'s) with sample n copied at row ``top[n]``, column ``left[n]``.
 
     One vectorised copy: a strided view of the canvas storage holds, for each sample, every possible
     top-left offset ``top * width + left`` as an index, so indexing it by (sample, offset) selects
     that sample's window.
     """
     n, c, h, w = x.shape
-    canvas = x.new_zeros(n, c, height, width)
+    canvas = x.new_zeros(n, c, height, width, dtype=dtype or x.dtype)
     offset = top * width + left
     windows = canvas.as_strided((n, int(offset.max()) + 1, c, h, w), (c * height * width, 1, height * width, width, 1))
-    windows[torch.arange(n, device=x.device), offset] = x
+    windows[torch.arange(n, device=x.device), offset] = x.to(canvas.dtype)
     return canvas
 
 
@@ -141,8 +143,9 @@ def _canvas_resize(x: torch.Tensor, top: torch.Tensor, left: torch.Tensor, pad_v
     h, w = x.shape[-2:]
 
     def block(a: int, b: int) -> torch.Tensor:
-        canvas = place_on_canvas(x[a:b], top[a:b], left[a:b], h + pad_v, w + pad_h)
-        out = F.interpolate(as_float(canvas), size=(h, w), mode="bilinear", align_corners=False)
-        return like_input(out, x, clamp=False)  # bilinear blends stay in range
+        # integer images go onto a float canvas: converting the source is cheaper than the canvas
+        canvas = place_on_canvas(x[a:b], top[a:b], left[a:b], h + pad_v, w + pad_h, dtype=work_dtype(x))
+        out = F.interpolate(canvas, size=(h, w), mode="bilinear", align_corners=False)
+        return round_for(out, x, clamp=False)  # bilinear blends stay in range
 
     return blockwise(x, block)
