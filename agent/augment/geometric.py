@@ -76,13 +76,14 @@ class Rotate(Augmentation):
         angle = params["degrees"] * (math.pi / 180)
         if not bool(angle.any()):
             return x
-        n, _, h, w = x.shape
+        h, w = x.shape[-2:]
         # inverse map: output pixel (u, v) relative to the centre reads the source turned back by the
         # angle; a positive angle turns the content counter-clockwise on screen (rows grow downwards)
-        v = torch.arange(h, device=x.device, dtype=torch.float32) - (h - 1) / 2
-        u = torch.arange(w, device=x.device, dtype=torch.float32) - (w - 1) / 2
+        v = (torch.arange(h, device=x.device, dtype=torch.float32) - (h - 1) / 2)[None, :, None]
+        u = (torch.arange(w, device=x.device, dtype=torch.float32) - (w - 1) / 2)[None, None, :]
         cos, sin = angle.cos()[:, None, None], angle.sin()[:, None, None]
-        uu, vv = u[None, None, :], v[None, :, None]
-        src_x = cos * uu - sin * vv + (w - 1) / 2
-        src_y = sin * uu + cos * vv + (h - 1) / 2
-        return sample_grid(x, src_x, src_y)
+
+        def coords(a: int, b: int):
+            return (cos[a:b] * u - sin[a:b] * v + (w - 1) / 2, sin[a:b] * u + cos[a:b] * v + (h - 1) / 2)
+
+        return sample_grid(x, coords)

@@ -76,14 +76,18 @@ def gather_shifted(x: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor,
     return out
 
 
-def sample_grid(x: torch.Tensor, src_x: torch.Tensor, src_y: torch.Tensor) -> torch.Tensor:
-    """Bilinear sampling at pixel coordinates ``src_x, src_y (N, Ho, Wo)``; outside the image reads zero."""
+def sample_grid(x: torch.Tensor, coords: Callable[[int, int], tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
+    """Bilinear sampling at pixel coordinates; outside the image reads zero.
+
+    ``coords(start, stop)`` gives ``src_x, src_y (stop - start, Ho, Wo)`` for a batch block, so the
+    grid is built block by block, while it is in cache.
+    """
     h, w = x.shape[-2:]
-    grid = torch.stack([(2 * src_x + 1) / w - 1, (2 * src_y + 1) / h - 1], dim=-1)
-    grid = grid.to(work_dtype(x))
 
     def block(a: int, b: int) -> torch.Tensor:
-        out = F.grid_sample(as_float(x[a:b]), grid[a:b], mode="bilinear", padding_mode="zeros", align_corners=False)
+        src_x, src_y = coords(a, b)
+        grid = torch.stack([(2 * src_x + 1) / w - 1, (2 * src_y + 1) / h - 1], dim=-1).to(work_dtype(x))
+        out = F.grid_sample(as_float(x[a:b]), grid, mode="bilinear", padding_mode="zeros", align_corners=False)
         return round_for(out, x, clamp=False)  # bilinear blends stay in range
 
     return blockwise(x, block)
@@ -108,15 +112,18 @@ def pad_resize(x: torch.Tensor, pads: torch.Tensor) -> torch.Tensor:
     (Rand PR's default), it places each sample on a shared zero canvas by an exact copy and
     resizes all at once with ``F.interpolate``; otherwise one ``grid_sample`` with per-sample scales.
     """
-    n, _, h, w = x.shape
+    h, w = x.shape[-2:]
     if not bool(pads.any()):
         return x  # strength 0 is the identity, exactly
     top, bottom, left, right = pads.unbind(1)
     if _shared(top + bottom) and _shared(left + right):
         return _canvas_resize(x, top, left, int(top[0] + bottom[0]), int(left[0] + right[0]))
-    src_y = resize_source(top, bottom, h)[:, :, None].expand(n, h, w)
-    src_x = resize_source(left, right, w)[:, None, :].expand(n, h, w)
-    return sample_grid(x, src_x, src_y)
+    src_y, src_x = resize_source(top, bottom, h), resize_source(left, right, w)
+
+    def coords(a: int, b: int):
+        return src_x[a:b, None, :].expand(b - a, h, w), src_y[a:b, :, None].expand(b - a, h, w)
+
+    return sample_grid(x, coords)
 
 
 def _shared(v: torch.Tensor) -> bool:
