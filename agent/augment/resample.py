@@ -7,6 +7,7 @@ convention of ``F.grid_sample`` / ``F.interpolate``), so a shift by whole pixels
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
@@ -25,13 +26,14 @@ CPU_BLOCK = 16
 # shared (environment workers, other jobs) every barrier can wait a scheduler slice: measured on
 # 2 cores at load 4, a block loop took 900 ms with 2 intra-op threads and 94 ms with this pool.
 _POOL: tuple[int, int, ThreadPoolExecutor] | None = None
+_WORKER_PREFIX = "augment-block"
 
 
 def _block_pool() -> ThreadPoolExecutor:
     global _POOL
     workers = torch.get_num_threads()
     if _POOL is None or _POOL[0] != os.getpid() or _POOL[1] != workers:  # a forked child needs its own threads
-        _POOL = (os.getpid(), workers, ThreadPoolExecutor(workers, thread_name_prefix="augment-block",
+        _POOL = (os.getpid(), workers, ThreadPoolExecutor(workers, thread_name_prefix=_WORKER_PREFIX,
                                                          initializer=torch.set_num_threads, initargs=(1,)))
     return _POOL[2]
 
@@ -44,7 +46,8 @@ def blockwise(x: torch.Tensor, fn: Callable[[int, int], torch.Tensor]) -> torch.
     (parameters are sampled before). On accelerators, or for small batches, it is one call.
     """
     n = x.shape[0]
-    if x.device.type != "cpu" or n <= CPU_BLOCK:
+    nested = threading.current_thread().name.startswith(_WORKER_PREFIX)  # a block may not wait on its own pool
+    if x.device.type != "cpu" or n <= CPU_BLOCK or nested:
         return fn(0, n).to(x.dtype)
     out = torch.empty_like(x)
 

@@ -368,3 +368,23 @@ def test_every_parameter_has_help_text_and_spec_round_trips(name):
         assert doc, f"{name}.{field} has no docstring"
     op = build(name)
     assert build(op.spec()).spec() == op.spec()
+
+
+@pytest.mark.parametrize("key", ["rand_pr", "rand_pr_per_sample", "rotate", "color_jitter", "mixing", "translate_hd_d3"])
+@pytest.mark.parametrize("dtype", [torch.uint8, torch.float32])
+def test_cpu_blocks_give_the_one_call_result(key, dtype, monkeypatch):
+    from agent.augment import resample
+
+    op = build(SPECS[key])
+    x = frames(n=3 * resample.CPU_BLOCK + 5, dtype=dtype)
+    p = op.sample(x.shape, generator=gen(), device="cpu")
+    blocked = op.apply(x, p)
+    monkeypatch.setattr(resample, "CPU_BLOCK", 10**6)
+    torch.testing.assert_close(blocked, op.apply(x, p), rtol=0, atol=0)
+
+
+def test_rand_pr_in_blocks_equals_the_reference():
+    op = build("rand_pr")
+    x = torch.rand(70, 3, 30, 30, generator=gen())
+    p = op.sample(x.shape, generator=gen(4), device="cpu")
+    torch.testing.assert_close(op.apply(x, p), reference_pad_resize(x, p["pads"]), rtol=0, atol=1e-4)
