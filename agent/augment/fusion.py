@@ -116,10 +116,13 @@ class Mixing(Fusion):
         members = [op.apply(x, p) for op, p in zip(self.ops, params["members"], strict=True)]
         w, m = params["weights"], params["original"][:, None, None, None]
 
+        keep = self.keep_original
+
         def block(a: int, b: int) -> torch.Tensor:
-            mix = m[a:b] * as_float(x[a:b])
-            for k, out in enumerate(members):
-                mix += (1 - m[a:b]) * w[a:b, k, None, None, None] * as_float(out[a:b])
+            weight = (1 - m[a:b, None]) * w[a:b, :, None, None, None]  # (block, K, 1, 1, 1)
+            mix = m[a:b] * as_float(x[a:b]) if keep else weight[:, 0] * as_float(members[0][a:b])
+            for k in range(0 if keep else 1, len(members)):
+                mix += weight[:, k] * as_float(members[k][a:b])
             return round_for(mix, x, clamp=False)  # a convex blend stays in range
 
         return blockwise(x, block)
