@@ -388,3 +388,29 @@ def test_rand_pr_in_blocks_equals_the_reference():
     x = torch.rand(70, 3, 30, 30, generator=gen())
     p = op.sample(x.shape, generator=gen(4), device="cpu")
     torch.testing.assert_close(op.apply(x, p), reference_pad_resize(x, p["pads"]), rtol=0, atol=1e-4)
+
+
+def test_color_jitter_equals_sequential_brightness_contrast_saturation_hue():
+    import math as m
+
+    x = torch.rand(5, 6, 7, 7, generator=gen(), dtype=torch.float64) * 255
+    op = build({"name": "color_jitter", "strength": 0.6})
+    p = op.sample(x.shape, generator=gen(3), device="cpu")
+    luma = torch.tensor([0.299, 0.587, 0.114], dtype=torch.float64)
+    yiq = torch.tensor([[0.299, 0.587, 0.114], [0.596, -0.274, -0.322], [0.211, -0.523, 0.312]], dtype=torch.float64)
+    expected = []
+    for i in range(5):
+        b, c, s = p["factors"][i].double().tolist()
+        t = float(p["hue"][i]) * 2 * m.pi
+        rot = torch.tensor([[1, 0, 0], [0, m.cos(t), -m.sin(t)], [0, m.sin(t), m.cos(t)]], dtype=torch.float64)
+        frames = []
+        for f in x[i].reshape(2, 3, 7, 7):
+            y = f * b
+            gray = torch.einsum("c,chw->hw", luma, y)
+            y = c * y + (1 - c) * gray.mean()
+            y = s * y + (1 - s) * torch.einsum("c,chw->hw", luma, y)
+            y = torch.einsum("ij,jhw->ihw", torch.linalg.inv(yiq) @ rot @ yiq, y)
+            frames.append(y.clamp(0, 255))
+        expected.append(torch.cat(frames))
+    # the op keeps its colour constants in float32: equal to ~1e-7 of the range
+    torch.testing.assert_close(op.apply(x, p), torch.stack(expected), rtol=0, atol=1e-3)
