@@ -52,7 +52,7 @@ def op_spec(op: str, params: tuple[str, ...], strength: str | None, diversity: s
 
 
 @click.command("augment")
-@click.option("--op", "op_name", required=True, help="Augmentation name (or paper abbreviation PC, PR, CS, Tr, Ro, Co).")
+@click.option("--op", "op_name", default=None, help="Augmentation name (or paper abbreviation PC, PR, CS, Tr, Ro, Co).")
 @click.option("--param", "params", multiple=True, metavar="KEY=VALUE",
               help="An op parameter, value in YAML (e.g. diversity=4, ops=[pad_crop, rand_pr]); repeatable.")
 @click.option("--strength", default=None, metavar="S|LO:HI",
@@ -64,9 +64,24 @@ def op_spec(op: str, params: tuple[str, ...], strength: str | None, diversity: s
 @click.option("--size", default=84, show_default=True, type=click.IntRange(8, 512), help="Frame size in pixels.")
 @click.option("--one-batch", is_flag=True,
               help="Augment the N copies as one batch (diversity inside a batch) instead of one call each.")
-@click.option("--out", "out", required=True, type=click.Path(dir_okay=False), help="PNG file to write.")
-def augment_command(op_name, params, strength, diversity, task, n, seed, size, one_batch, out):
+@click.option("--out", "out", default=None, type=click.Path(dir_okay=False), help="PNG file to write.")
+@click.option("--list", "list_ops", is_flag=True, help="List every augmentation with its parameters and exit.")
+def augment_command(op_name, params, strength, diversity, task, n, seed, size, one_batch, out, list_ops):
     """Render a real DMC frame and N augmented samples of it (the paper's Rand PR illustration)."""
+    if list_ops:
+        from agent.augment import AUGMENTATIONS, PAPER_ABBREVIATIONS, describe
+
+        abbreviation = {v: k for k, v in PAPER_ABBREVIATIONS.items()}
+        for name in AUGMENTATIONS:
+            cls = AUGMENTATIONS[name]
+            paper = f" ({abbreviation[name]})" if name in abbreviation else ""
+            click.echo(f"{name}{paper}: {(cls.__doc__ or '').strip().splitlines()[0]}")
+            for field, default, doc in describe(cls):
+                click.echo(f"    {field} = {default!r}: {doc}")
+        return
+    for value, flag in ((op_name, "--op"), (out, "--out")):
+        if value is None:
+            raise click.UsageError(f"missing option {flag} (or give --list)")
     import matplotlib
 
     matplotlib.use("Agg")

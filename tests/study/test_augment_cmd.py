@@ -59,6 +59,17 @@ def test_augment_reports_bad_options(runner, tmp_path, args, words):
         assert word in message
 
 
+def test_augment_lists_every_op_with_its_parameters(runner):
+    from agent.augment import AUGMENTATIONS
+
+    result = runner.invoke(cli, ["augment", "--list"])
+    assert result.exit_code == 0, result.output
+    for name in AUGMENTATIONS:
+        assert f"\n{name}" in "\n" + result.output
+    assert "rand_pr (PR)" in result.output and "diversity = None" in result.output
+    assert runner.invoke(cli, ["augment", "--op", "rand_pr"]).exit_code != 0  # --out is needed
+
+
 def test_every_option_has_help(runner):
     from study.commands.augment import augment_command, bench_augment_command
 
