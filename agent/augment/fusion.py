@@ -61,7 +61,23 @@ class Composing(Fusion):
 @register("sampling")
 @dataclasses.dataclass
 class Sampling(Fusion):
-    """Sampling-based fusion (TrivialAugment style): each sample gets one op drawn uniformly, with its own strength draw."""
+    """Sampling-based fusion (TrivialAugment style): each sample gets one op drawn uniformly, with its own strength draw.
+
+    The paper: "a single augmentation to each image, with the DA operation and strength (uniformly)
+    sampled from the corresponding spaces", so members draw their strength per sample here.
+    """
+
+    strength_per_sample: bool = True
+    """Run the members with strength_per_sample: true (the paper's per-image strength); false keeps each member's own setting."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        if not isinstance(self.strength_per_sample, bool):
+            raise ConfigError(f"strength_per_sample must be true or false; got {self.strength_per_sample!r}")
+        if self.strength_per_sample:
+            self.ops = [dataclasses.replace(op, strength_per_sample=True)
+                        if "strength_per_sample" in {f.name for f in dataclasses.fields(op)} else op
+                        for op in self.ops]
 
     def sample(self, shape, *, generator, device) -> Params:
         choice = torch.randint(0, len(self.ops), (shape[0],), generator=generator, device=device)

@@ -51,11 +51,13 @@ def test_sampling_gives_each_sample_one_op_with_its_own_parameters():
     assert abs(share - 0.5) < 0.03
 
 
-def test_sampling_draws_each_members_strength_from_its_range():
+def test_sampling_draws_each_samples_strength_from_its_range():
     op = build({"name": "sampling", "ops": [{"name": "cutout", "size": [2, 6]}, "none"]})
-    g = gen()
-    sides = torch.cat([op.sample((32, 3, 16, 16), generator=g, device="cpu")["members"][0]["side"] for _ in range(40)])
-    assert sides.min() >= 2 and sides.max() <= 6 and sides.unique().numel() == 5
+    sides = op.sample((64, 3, 16, 16), generator=gen(), device="cpu")["members"][0]["side"]
+    assert sides.min() >= 2 and sides.max() <= 6 and sides.unique().numel() == 5  # per sample, in one batch
+    per_batch = build({"name": "sampling", "ops": [{"name": "cutout", "size": [2, 6]}, "none"],
+                       "strength_per_sample": False})
+    assert per_batch.sample((64, 3, 16, 16), generator=gen(), device="cpu")["members"][0]["side"].unique().numel() == 1
 
 
 def test_mixing_is_a_convex_combination_with_dirichlet_weights():
