@@ -59,8 +59,8 @@ def drqv2_random_shift(x: torch.Tensor, pad: int, generator: torch.Generator | N
 def authors_pad_resize(x: torch.Tensor, highest: int, generator: torch.Generator) -> torch.Tensor:
     """The authors' released Rand PR: per-batch strength and axis split, symmetric zero pad, crop by grid_sample, resize."""
     n, _, h, w = x.shape
-    strength = int(torch.randint(0, highest + 1, (1,), generator=generator))
-    pad_x = int(torch.randint(0, strength + 1, (1,), generator=generator))
+    strength = int(torch.randint(0, highest + 1, (1,), generator=generator, device=x.device))
+    pad_x = int(torch.randint(0, strength + 1, (1,), generator=generator, device=x.device))
     pad_y = strength - pad_x
     padded = F.pad(x, (pad_x, pad_x, pad_y, pad_y))
     hp, wp = padded.shape[-2:]
