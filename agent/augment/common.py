@@ -35,6 +35,19 @@ def check_bool(value, name: str) -> bool:
     return value
 
 
+def check_number(value, name: str, *, minimum: float | None = None, maximum: float | None = None,
+                 above: float | None = None) -> float:
+    """``value`` as a real number within the bounds (``above``: strictly greater), or a ConfigError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, Real):
+        raise ConfigError(f"{name} must be a number; got {value!r}")
+    if ((minimum is not None and value < minimum) or (maximum is not None and value > maximum)
+            or (above is not None and value <= above)):
+        bounds = [f">= {minimum}" if minimum is not None else "", f"> {above}" if above is not None else "",
+                  f"<= {maximum}" if maximum is not None else ""]
+        raise ConfigError(f"{name} must be a number {' and '.join(b for b in bounds if b)}; got {value!r}")
+    return value
+
+
 def check_choice(value, name: str, valid: Sequence[str]) -> str:
     if value not in valid:
         raise ConfigError(f"{name} must be one of {', '.join(valid)}; got {value!r}")

@@ -11,7 +11,7 @@ from typing import Any
 import torch
 
 from agent.augment.base import Augmentation, Params, build, register
-from agent.augment.common import as_float, check_choice, check_int, round_for
+from agent.augment.common import as_float, check_bool, check_choice, check_int, check_number, round_for
 from agent.augment.resample import blockwise
 from agent.errors import ConfigError
 
@@ -72,8 +72,7 @@ class Sampling(Fusion):
 
     def __post_init__(self):
         super().__post_init__()
-        if not isinstance(self.strength_per_sample, bool):
-            raise ConfigError(f"strength_per_sample must be true or false; got {self.strength_per_sample!r}")
+        check_bool(self.strength_per_sample, "strength_per_sample")
         if self.strength_per_sample:
             self.ops = [dataclasses.replace(op, strength_per_sample=True)
                         if "strength_per_sample" in {f.name for f in dataclasses.fields(op)} else op
@@ -112,10 +111,8 @@ class Mixing(Fusion):
 
     def __post_init__(self):
         super().__post_init__()
-        if isinstance(self.alpha, bool) or not isinstance(self.alpha, (int, float)) or self.alpha <= 0:
-            raise ConfigError(f"alpha must be a number > 0; got {self.alpha!r}")
-        if not isinstance(self.keep_original, bool):
-            raise ConfigError(f"keep_original must be true or false; got {self.keep_original!r}")
+        check_number(self.alpha, "alpha", above=0)
+        check_bool(self.keep_original, "keep_original")
 
     def sample(self, shape, *, generator, device) -> Params:
         n, k = shape[0], len(self.ops)

@@ -19,6 +19,7 @@ from agent.augment.common import (
     StrengthSpec,
     as_float,
     check_bool,
+    check_number,
     draw_strength,
     parse_strength,
     round_for,
@@ -97,12 +98,9 @@ class ColorJitter(Augmentation):
 
     def __post_init__(self):
         self._strength = parse_strength(self.strength, "strength", integer=False, maximum=1)
-        if isinstance(self.max_value, bool) or not isinstance(self.max_value, (int, float)) or self.max_value <= 0:
-            raise ConfigError(f"max_value must be a number > 0; got {self.max_value!r}")
+        check_number(self.max_value, "max_value", above=0)
         for name in ("brightness", "contrast", "saturation", "hue"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
-                raise ConfigError(f"{name} must be a number in [0, 1]; got {value!r}")
+            check_number(getattr(self, name), name, minimum=0, maximum=1)
         check_bool(self.strength_per_sample, "strength_per_sample")
 
     def sample(self, shape, *, generator, device) -> Params:
