@@ -96,6 +96,9 @@ def build(spec: str | Mapping[str, Any], where: str = "augmentation") -> Augment
         raise ConfigError(f"{where}: expected an augmentation name or a mapping with 'name'; got {spec!r}; "
                           f"valid names: {', '.join(AUGMENTATIONS.names())}")
     name = spec["name"]
+    if not isinstance(name, str):
+        raise ConfigError(f"{where}.name: expected an augmentation name; got {name!r}; "
+                          f"valid: {', '.join(AUGMENTATIONS.names())}")
     if name not in AUGMENTATIONS and name in _ABBREVIATION_LOOKUP:
         name = _ABBREVIATION_LOOKUP[name]
     if name not in AUGMENTATIONS:

@@ -349,6 +349,7 @@ def test_paper_abbreviations_build_their_ops():
     ({"name": "rotate", "degrees": [0, 270]}, ["degrees", "180"]),
     ({"name": "mixing", "alpha": 0}, ["alpha", "> 0"]),
     ({"strength": 1}, ["name", "valid names"]),
+    ({"name": ["rand_pr"]}, ["name", "valid", "rand_pr"]),
 ])
 def test_build_errors_name_the_key_and_the_valid_values(spec, words):
     with pytest.raises(ConfigError) as err:
