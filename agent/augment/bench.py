@@ -96,14 +96,16 @@ def interleaved_ms(fns: Sequence[Callable[[], object]], repeats: int, sync: Call
 
 def run_bench(batches: Sequence[int] = (256, 512), *, device: str = "cpu", repeats: int = 5,
               dtypes: Sequence[str] = ("uint8", "float32"), specs: dict[str, dict] | None = None,
-              naive: bool = True, frame: tuple[int, int, int] = (9, 84, 84), seed: int = 0) -> list[dict]:
+              naive: bool = True, frame: tuple[int, int, int] = (9, 84, 84), seed: int = 0,
+              progress: Callable[[dict], None] | None = None) -> list[dict]:
     """Median milliseconds per call, one row per (batch, dtype, op): ``ms``, ``naive_ms``, ``yardstick_ms``
     and the ratios ``naive_ms / ms`` (speed-up) and ``ms / yardstick_ms``.
 
     The yardstick is DrQ-v2's random shift on the float32 batch (DrQ-v2 augments ``obs.float()``).
     For each row it is timed in alternation with the op (and its naive version), so a ratio compares
     calls made under the same load. Each row also records the intra-op threads and the 1-minute load
-    average, because CPU figures are only comparable on an otherwise idle machine.
+    average, because CPU figures are only comparable on an otherwise idle machine. ``progress``
+    is called with each row as soon as it is measured.
     """
     specs = BENCH_SPECS if specs is None else specs
     sync = torch.cuda.synchronize if device.startswith("cuda") else (lambda: None)
@@ -134,4 +136,6 @@ def run_bench(batches: Sequence[int] = (256, 512), *, device: str = "cpu", repea
                     "yardstick_ms": yard_ms, "vs_yardstick": ms / yard_ms,
                     "threads": torch.get_num_threads(), "loadavg_1min": os.getloadavg()[0],
                 })
+                if progress is not None:
+                    progress(rows[-1])
     return rows

@@ -135,8 +135,12 @@ def bench_augment_command(device, batches, repeats, dtypes, only, no_naive, fram
         assert len(shape) == 3 and shape[1] == shape[2]
     except (ValueError, AssertionError):
         raise click.BadParameter(f"expected C,H,W with H = W; got {frame!r}", param_hint="--frame") from None
+    def progress(r: dict) -> None:  # to stderr, so that --json output stays clean
+        click.echo(f"  {r['batch']} {r['dtype']} {r['op']}: {r['ms']:.1f} ms "
+                   f"({r['vs_yardstick']:.2f} x yardstick {r['yardstick_ms']:.1f} ms)", err=True)
+
     rows = run_bench(batches, device=device, repeats=repeats, dtypes=dtypes, specs=specs, naive=not no_naive,
-                     frame=shape)
+                     frame=shape, progress=progress)
     if as_json:
         click.echo(json.dumps(rows, indent=1))
         return
