@@ -102,7 +102,7 @@ def test_bench_json_at_tiny_sizes(runner):
     result = runner.invoke(cli, ["bench", "augment", "--batch", "4", "--repeats", "1", "--frame", "3,12,12",
                                  "--op", "pad_crop", "--op", "rand_pr", "--op", "cycling", "--json"])
     assert result.exit_code == 0, result.output
-    rows = json.loads(result.output)
+    rows = json.loads(result.stdout)  # progress lines go to stderr
     assert [(r["op"], r["dtype"]) for r in rows] == [(o, d) for d in ("uint8", "float32")
                                                       for o in ("pad_crop", "rand_pr", "cycling")]
     for r in rows:
