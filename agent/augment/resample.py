@@ -1,0 +1,161 @@
+"""The three kernels every geometric op is built from: an integer gather, a bilinear grid, a pad-resize.
+
+Pixel coordinates put source pixel centres at the integers ``0..H-1`` (the ``align_corners=False``
+convention of ``F.grid_sample`` / ``F.interpolate``), so a shift by whole pixels reads pixels exactly.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+
+import torch
+import torch.nn.functional as F
+
+from agent.augment.common import as_float, round_for, work_dtype
+
+# On CPU a big batch is processed in blocks of this many samples: a (256, 9, 84, 84) float
+# temporary is 65 MB, above glibc's mmap threshold (32 MB), so every temporary would be fresh
+# pages faulted in on first touch; blocks keep temporaries small, reused and in cache.
+CPU_BLOCK = 16
+
+# Blocks run on a pool of single-threaded workers, one per intra-op thread, rather than one after
+# another each with intra-op threads: small ops pay an OpenMP barrier each, and when the cores are
+# shared (environment workers, other jobs) every barrier can wait a scheduler slice: measured on
+# 2 cores at load 4, a block loop took 900 ms with 2 intra-op threads and 94 ms with this pool.
+_POOL: tuple[int, int, ThreadPoolExecutor] | None = None
+_WORKER_PREFIX = "augment-block"
+
+
+def _block_pool() -> ThreadPoolExecutor:
+    global _POOL
+    workers = torch.get_num_threads()
+    if _POOL is None or _POOL[0] != os.getpid() or _POOL[1] != workers:  # a forked child needs its own threads
+        _POOL = (os.getpid(), workers, ThreadPoolExecutor(workers, thread_name_prefix=_WORKER_PREFIX,
+                                                         initializer=torch.set_num_threads, initargs=(1,)))
+    return _POOL[2]
+
+
+def blockwise(x: torch.Tensor, fn: Callable[[int, int], torch.Tensor]) -> torch.Tensor:
+    """``fn(start, stop)`` on batch blocks written into one output shaped and typed like ``x``.
+
+    ``fn`` returns a tensor shaped like ``x[start:stop]``, in ``x``'s dtype or already rounded for it
+    (:func:`round_for`: the copy into the output converts it), and draws no random numbers
+    (parameters are sampled before). On accelerators, or for small batches, it is one call.
+    """
+    n = x.shape[0]
+    nested = threading.current_thread().name.startswith(_WORKER_PREFIX)  # a block may not wait on its own pool
+    if x.device.type != "cpu" or n <= CPU_BLOCK or nested:
+        return fn(0, n).to(x.dtype)
+    out = torch.empty_like(x)
+
+    def run(start: int) -> None:
+        stop = min(start + CPU_BLOCK, n)
+        out[start:stop] = fn(start, stop)
+
+    for future in [_block_pool().submit(run, start) for start in range(0, n, CPU_BLOCK)]:
+        future.result()
+    return out
+
+
+def gather_shifted(x: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor,
+                   row_valid: torch.Tensor | None = None, col_valid: torch.Tensor | None = None) -> torch.Tensor:
+    """``out[n, c, i, j] = x[n, c, rows[n, i], cols[n, j]]``, zero where a row or column is not valid.
+
+    ``rows (N, Ho)`` and ``cols (N, Wo)`` are int64 source indices inside the image (clamp them
+    first); one flat gather over ``H*W`` copies in any dtype with no arithmetic, so integer
+    shifts and crops stay exact.
+    """
+    n, c, h, w = x.shape
+    ho, wo = rows.shape[1], cols.shape[1]
+    flat = (rows[:, :, None] * w + cols[:, None, :]).reshape(n, 1, ho * wo).expand(n, c, ho * wo)
+    out = x.reshape(n, c, h * w).gather(2, flat).view(n, c, ho, wo)
+    if row_valid is not None or col_valid is not None:
+        rv = row_valid if row_valid is not None else torch.ones_like(rows, dtype=torch.bool)
+        cv = col_valid if col_valid is not None else torch.ones_like(cols, dtype=torch.bool)
+        out.mul_((rv[:, :, None] & cv[:, None, :]).to(x.dtype)[:, None])
+    return out
+
+
+def sample_grid(x: torch.Tensor, coords: Callable[[int, int], tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
+    """Bilinear sampling at pixel coordinates; outside the image reads zero.
+
+    ``coords(start, stop)`` gives ``src_x, src_y (stop - start, Ho, Wo)`` for a batch block, so the
+    grid is built block by block, while it is in cache.
+    """
+    h, w = x.shape[-2:]
+
+    def block(a: int, b: int) -> torch.Tensor:
+        src_x, src_y = coords(a, b)
+        grid = torch.stack([(2 * src_x + 1) / w - 1, (2 * src_y + 1) / h - 1], dim=-1).to(work_dtype(x))
+        out = F.grid_sample(as_float(x[a:b]), grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+        return round_for(out, x, clamp=False)  # bilinear blends stay in range
+
+    return blockwise(x, block)
+
+
+def resize_source(pad_lo: torch.Tensor, pad_hi: torch.Tensor, size: int) -> torch.Tensor:
+    """Source coordinates ``(N, size)`` of resizing an image padded by ``pad_lo + pad_hi`` back to ``size``.
+
+    Bilinear resize from ``P = size + pad_lo + pad_hi`` to ``size`` (align_corners=False) reads
+    padded coordinate ``(i + 0.5) * P / size - 0.5``; subtracting ``pad_lo`` gives the source pixel.
+    """
+    i = torch.arange(size, device=pad_lo.device, dtype=torch.float64)
+    total = (size + pad_lo + pad_hi).to(torch.float64)
+    return ((i[None] + 0.5) * (total[:, None] / size) - 0.5 - pad_lo[:, None].to(torch.float64)).float()
+
+
+def pad_resize(x: torch.Tensor, pads: torch.Tensor) -> torch.Tensor:
+    """Zero-pad each sample by ``pads (N, 4) = (top, bottom, left, right)`` and resize back to ``H x W``.
+
+    One bilinear resampling (no antialiasing, as ``T.Resize`` on tensors in the authors' code era),
+    and no source pixel is cropped. When the batch shares its total vertical and horizontal pads
+    (Rand PR's default), it places each sample on a shared zero canvas by an exact copy and
+    resizes all at once with ``F.interpolate``; otherwise one ``grid_sample`` with per-sample scales.
+    """
+    h, w = x.shape[-2:]
+    if not bool(pads.any()):
+        return x  # strength 0 is the identity, exactly
+    top, bottom, left, right = pads.unbind(1)
+    if _shared(top + bottom) and _shared(left + right):
+        return _canvas_resize(x, top, left, int(top[0] + bottom[0]), int(left[0] + right[0]))
+    src_y, src_x = resize_source(top, bottom, h), resize_source(left, right, w)
+
+    def coords(a: int, b: int):
+        return src_x[a:b, None, :].expand(b - a, h, w), src_y[a:b, :, None].expand(b - a, h, w)
+
+    return sample_grid(x, coords)
+
+
+def _shared(v: torch.Tensor) -> bool:
+    return bool((v == v[0]).all())
+
+
+def place_on_canvas(x: torch.Tensor, top: torch.Tensor, left: torch.Tensor, height: int, width: int,
+                    dtype: torch.dtype | None = None) -> torch.Tensor:
+    """Zero canvases ``(N, C, height, width)`` of ``dtype`` (default ``x``'s) with sample n copied at row ``top[n]``, column ``left[n]``.
+
+    One vectorised copy: a strided view of the canvas storage holds, for each sample, every possible
+    top-left offset ``top * width + left`` as an index, so indexing it by (sample, offset) selects
+    that sample's window.
+    """
+    n, c, h, w = x.shape
+    canvas = x.new_zeros(n, c, height, width, dtype=dtype or x.dtype)
+    offset = top * width + left
+    windows = canvas.as_strided((n, int(offset.max()) + 1, c, h, w), (c * height * width, 1, height * width, width, 1))
+    windows[torch.arange(n, device=x.device), offset] = x.to(canvas.dtype)
+    return canvas
+
+
+def _canvas_resize(x: torch.Tensor, top: torch.Tensor, left: torch.Tensor, pad_v: int, pad_h: int) -> torch.Tensor:
+    h, w = x.shape[-2:]
+
+    def block(a: int, b: int) -> torch.Tensor:
+        # integer images go onto a float canvas: converting the source is cheaper than the canvas
+        canvas = place_on_canvas(x[a:b], top[a:b], left[a:b], h + pad_v, w + pad_h, dtype=work_dtype(x))
+        out = F.interpolate(canvas, size=(h, w), mode="bilinear", align_corners=False)
+        return round_for(out, x, clamp=False)  # bilinear blends stay in range
+
+    return blockwise(x, block)
