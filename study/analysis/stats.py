@@ -59,3 +59,65 @@ def iqm_intervals(score_dict: Mapping[str, np.ndarray], reps: int = DEFAULT_REPS
                 confidence_interval_size=confidence, random_state=np.random.RandomState(seed))
         out[name] = (float(points[name][0]), float(intervals[name][0, 0]), float(intervals[name][1, 0]))
     return out
+
+
+# -- vectorised stratified bootstrap ----------------------------------------------------------------
+# rliable resamples with arch one repetition at a time (about 1 ms each); at paper scale (hundreds of
+# cells x 2000 repetitions) that alone takes minutes. The same estimator, vectorised: per task, draw
+# the run indices of every repetition at once, take the IQM of each repetition, percentile interval
+# (arch's default, which rliable uses). tests/study/test_stats.py checks agreement with rliable.
+
+def iqm_rows(x: np.ndarray) -> np.ndarray:
+    """IQM along the last axis, exactly as scipy.stats.trim_mean(x, 0.25) (rliable's aggregate_iqm)."""
+    x = np.sort(x, axis=-1)
+    n = x.shape[-1]
+    cut = int(0.25 * n)
+    return x[..., cut:n - cut].mean(axis=-1)
+
+
+def bootstrap_iqm(scores: np.ndarray, reps: int = DEFAULT_REPS, seed: int = 0,
+                  confidence: float = 0.95) -> tuple[float, float, float]:
+    """``(iqm, low, high)`` of ``scores: (runs, tasks)`` with a stratified (per-task) bootstrap."""
+    scores = np.asarray(scores, dtype=float)
+    if scores.ndim != 2 or scores.shape[0] == 0:
+        raise ValueError(f"scores must be (runs, tasks) with runs >= 1; got {scores.shape}")
+    point = float(iqm_rows(scores.ravel()))
+    runs, tasks = scores.shape
+    if runs == 1:
+        return point, point, point
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, runs, size=(reps, runs, tasks))
+    samples = scores[idx, np.arange(tasks)].reshape(reps, -1)  # (reps, runs, tasks): rows drawn per task
+    stats = iqm_rows(samples)
+    alpha = (1 - confidence) / 2
+    low, high = np.percentile(stats, [100 * alpha, 100 * (1 - alpha)])
+    return point, float(low), float(high)
+
+
+def interval_estimates(score_dict: Mapping[str, np.ndarray], reps: int = DEFAULT_REPS, seed: int = 0,
+                       method: str = "vectorised") -> dict[str, tuple[float, float, float]]:
+    """``{name: (iqm, low, high)}`` by ``method``: ``vectorised`` (default, fast) or ``rliable``."""
+    if method == "rliable":
+        return iqm_intervals(score_dict, reps=reps, seed=seed)
+    if method != "vectorised":
+        raise ValueError(f"unknown bootstrap method {method!r}; valid: vectorised, rliable")
+    return {name: bootstrap_iqm(score_dict[name], reps=reps, seed=seed) for name in sorted(score_dict)}
+
+
+def performance_profile(scores: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """Fraction of (runs x tasks) scores above each threshold in ``taus`` (rliable's run-score profile)."""
+    flat = np.asarray(scores, dtype=float).ravel()
+    return (flat[None, :] > np.asarray(taus, dtype=float)[:, None]).mean(axis=1)
+
+
+def probability_of_improvement(x: np.ndarray, y: np.ndarray, reps: int = DEFAULT_REPS,
+                               seed: int = 0) -> tuple[float, float, float]:
+    """P(X > Y) averaged over tasks (ties count 1/2) for ``x: (n, tasks)``, ``y: (m, tasks)``, with a
+    95% stratified-bootstrap interval through rliable."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    with seeded_global_numpy(seed), warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        points, intervals = rly.get_interval_estimates(
+            {"xy": (x, y)}, lambda a, b: np.array([metrics.probability_of_improvement(a, b)]), reps=reps,
+            random_state=np.random.RandomState(seed))
+    return float(points["xy"][0]), float(intervals["xy"][0, 0]), float(intervals["xy"][1, 0])

@@ -1,4 +1,4 @@
-"""``study report``."""
+"""``study report`` and ``study bench report``."""
 
 from __future__ import annotations
 
@@ -11,19 +11,72 @@ from study.store import Store
 
 @click.command()
 @db_option
+@click.option("--finding", type=click.IntRange(1, 4), default=None,
+              help="Draw the figures (and tables) of one of the paper's findings 1-4 with their appendix figures.")
+@click.option("--figure", "figures", multiple=True, metavar="NAME",
+              help="Draw one figure by its LaTeX label or file stem (repeatable), e.g. 'Spatial Diversity'.")
+@click.option("--table", "tables", multiple=True, metavar="NAME",
+              help="Write one table by its LaTeX label or file stem (repeatable), e.g. 'DM Control Results'.")
+@click.option("--all", "everything", is_flag=True,
+              help="Draw every artifact of the paper and write the index page (Markdown and HTML).")
+@click.option("--list", "list_only", is_flag=True,
+              help="List every artifact, the study it is drawn from, what data it needs and how much is there.")
 @click.option("--study", "study_name", default=None, metavar="NAME",
-              help="Study to report on. Default: every study in the database.")
+              help="Draw the selected artifacts from this study. Default: the study (grid stem) each belongs "
+                   "to; without an artifact option, the per-study report of every study.")
 @click.option("--out", "out_dir", default=None, type=click.Path(file_okay=False),
-              help="Output folder. Default: reports/<study>/.")
+              help="Output folder for every file. Default: reports/<study>/ (per artifact's study; the index "
+                   "goes to reports/).")
 @click.option("--reps", default=DEFAULT_REPS, show_default=True, type=click.IntRange(min=100),
-              help="Bootstrap repetitions for the confidence intervals.")
+              help="Bootstrap repetitions for the 95% confidence intervals.")
 @click.option("--seed", default=0, show_default=True, type=int,
               help="Seed of the bootstrap: the same database and seed give identical tables.")
-def report(db_url, study_name, out_dir, reps, seed):
-    """Write learning curves (PNG, PDF) and a table of final returns with IQM and 95% CIs (CSV, Markdown)."""
-    from study.report import write_report
+@click.option("--protocol", type=click.Choice(["episodes", "runs"]), default="episodes", show_default=True,
+              help="episodes: the paper's (IQM over every final evaluation episode of every seed); runs: a run's "
+                   "score is the mean of its final evaluation episodes.")
+@click.option("--bootstrap", type=click.Choice(["vectorised", "rliable"]), default="vectorised", show_default=True,
+              help="Stratified bootstrap implementation: vectorised numpy (fast; tested against rliable) or "
+                   "rliable itself.")
+def report(db_url, finding, figures, tables, everything, list_only, study_name, out_dir, reps, seed, protocol,
+           bootstrap):
+    """Regenerate the paper's figures (PNG, PDF) and tables (CSV, Markdown, LaTeX) from the database.
+
+    Without an artifact option: per study, learning curves and a table of final returns with IQM and
+    95% CIs. Artifacts without data say "no runs yet" (in the file and the index) and the command exits 0.
+    """
+    from study.reports import registry
+    from study.reports.build import build, listing, summary
+    from study.reports.render import Context, to_markdown
+    from study.runner import code_version
 
     store = Store(resolve_db(db_url))
+    ctx = Context(store, reps=reps, seed=seed, protocol=protocol, bootstrap=bootstrap, study_override=study_name)
+    if list_only:
+        click.echo(to_markdown(listing(ctx, list(registry.load_all().values()))))
+        return
+    selected: list = []
+    if everything:
+        selected = list(registry.load_all().values())
+    if finding:
+        selected += registry.finding(finding)
+    selected += [registry.lookup(n, "figure") for n in figures] + [registry.lookup(n, "table") for n in tables]
+    if not selected:
+        _per_study(store, study_name, out_dir, reps, seed)
+        return
+    selected = list({a.label: a for a in selected}.values())
+    outcomes, extra = build(ctx, selected, out_dir, index=everything, code_version=code_version())
+    for line in summary(ctx, outcomes):
+        click.echo(line)
+    for o in outcomes:
+        for path in o.files:
+            click.echo(str(path))
+    for path in extra:
+        click.echo(str(path))
+
+
+def _per_study(store, study_name, out_dir, reps, seed):
+    from study.report import write_report
+
     studies = [study_name] if study_name else store.studies()
     if not studies:
         raise click.ClickException(f"no studies in {store.url}: run `study launch GRID` first")
@@ -32,4 +85,25 @@ def report(db_url, study_name, out_dir, reps, seed):
             click.echo(str(path))
 
 
+@click.command("report")
+@click.option("--db", "db_path", default="bench/report_paper_scale.db", show_default=True,
+              type=click.Path(dir_okay=False),
+              help="SQLite file of the synthetic paper-scale database (built when missing or with --rebuild).")
+@click.option("--rebuild", is_flag=True, help="Rebuild the synthetic database even if it exists.")
+@click.option("--scale", default=1.0, show_default=True, type=click.FloatRange(min=0.0, min_open=True, max=1.0),
+              help="Fraction of the paper's evaluations per run to store (1 = every 10k frames; smaller is quicker).")
+@click.option("--seeds", default=10, show_default=True, type=click.IntRange(min=1), help="Seeds per cell and task.")
+@click.option("--reps", default=DEFAULT_REPS, show_default=True, type=click.IntRange(min=100),
+              help="Bootstrap repetitions of the timed report.")
+@click.option("--out", "out_dir", default="bench/report_paper_scale", show_default=True,
+              type=click.Path(file_okay=False), help="Output folder of the timed `study report --all`.")
+def bench_report(db_path, rebuild, scale, seeds, reps, out_dir):
+    """Build a synthetic database at paper scale and time `study report --all` on it (prints figures)."""
+    from study.reports.bench import run_bench
+
+    for line in run_bench(db_path, rebuild=rebuild, scale=scale, seeds=seeds, reps=reps, out_dir=out_dir):
+        click.echo(line)
+
+
 COMMANDS = [report]
+BENCH_COMMANDS = [bench_report]

@@ -1,0 +1,53 @@
+"""Drawing a selection of artifacts, and ``--list``: what exists and how much data stands behind it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from study.reports import data as study_data
+from study.reports.registry import Artifact
+from study.reports.render import Context, Outcome, exclusions, render, write_index
+
+
+def out_dir_for(ctx: Context, art: Artifact, out: str | None) -> Path:
+    """``--out DIR`` puts every file in DIR; by default each artifact goes to reports/<its study>/."""
+    if out:
+        return Path(out)
+    return Path("reports") / (ctx.study_name(art) or "illustrations")
+
+
+def build(ctx: Context, artifacts: list[Artifact], out: str | None, index: bool, code_version: str
+          ) -> tuple[list[Outcome], list[Path]]:
+    outcomes = [render(ctx, art, out_dir_for(ctx, art, out)) for art in artifacts]
+    extra = write_index(ctx, outcomes, Path(out or "reports"), code_version) if index else []
+    return outcomes, extra
+
+
+def summary(ctx: Context, outcomes: list[Outcome]) -> list[str]:
+    """What the report printed on the terminal: the policy, then what was excluded and why."""
+    lines = ["missing-data policy: " + "; ".join(study_data.POLICY)]
+    excluded = exclusions(ctx, [o.study for o in outcomes if o.study])
+    if len(excluded):
+        counts = excluded.groupby(["study", "reason"]).size().reset_index(name="runs")
+        lines += [f"excluded {r.runs} run(s) of {r.study}: {r.reason}" for r in counts.itertuples()]
+    else:
+        lines.append("excluded: none")
+    for o in outcomes:
+        state = "ok" if o.has_data else "no runs yet"
+        lines.append(f"{o.artifact.label} [{o.study or '-'}]: {state}, {o.runs} runs, {o.seeds} seeds, "
+                     f"{o.episodes} eval episodes, {len(o.missing_cells)} missing cells")
+    return lines
+
+
+def listing(ctx: Context, artifacts: list[Artifact]) -> pd.DataFrame:
+    rows = []
+    for a in artifacts:
+        study = ctx.study_name(a)
+        sd = ctx.data(study)
+        rows.append({"artifact": a.label, "kind": a.kind, "finding": a.finding or "", "study": study or "-",
+                     "runs (counted/all)": f"{len(sd.counted)}/{len(sd.runs)}" if study else "-",
+                     "cells (with data/all)": f"{sd.counted.cell.nunique()}/{sd.runs.cell.nunique()}" if study else "-",
+                     "needs": a.needs})
+    return pd.DataFrame(rows)

@@ -1,0 +1,146 @@
+"""Building blocks the artifacts share: IQM per group of cells, learning curves, axes labels."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from study.analysis.stats import SCORE_SCALE, interval_estimates
+from study.reports.data import OP_TITLES, StudyData, episode_rectangle, rectangle
+
+FRAMES = "environment frames"
+IQM_LABEL = "IQM normalised return (return / 1000)"
+PAPER_TASKS = {"cup": "cup_catch", "finger": "finger_spin", "cheetah": "cheetah_run"}
+"""Tasks of the appendix figures fig:*_cup, fig:*_finger, fig:*_cheetah."""
+
+
+def title(op: str) -> str:
+    return OP_TITLES.get(op, op)
+
+
+def iqm_by(ctx, sd: StudyData, by: list[str], where: pd.Series | None = None,
+           suite: str = "dmc") -> pd.DataFrame:
+    """IQM of normalised final scores over runs x tasks per group of counted runs, with a 95% interval.
+
+    Columns: *by, iqm, low, high, runs, seeds, run_ids (a list). Groups follow ``by`` in sorted order.
+    """
+    runs = sd.counted if where is None else sd.counted[where.reindex(sd.counted.index, fill_value=False)]
+    cols = [*by, "iqm", "low", "high", "runs", "seeds", "run_ids"]
+    if runs.empty or sd.finals.empty:
+        return pd.DataFrame(columns=cols)
+    scale = SCORE_SCALE[suite]
+    matrices, meta = {}, {}
+    for key, group in runs.groupby(by, dropna=False, sort=True):
+        key = key if isinstance(key, tuple) else (key,)
+        finals = sd.finals[sd.finals.run_id.isin(group.run_id)]
+        if finals.empty:
+            continue
+        if ctx.protocol == "episodes":
+            m = episode_rectangle(finals)
+        else:
+            scores = finals.groupby(["task", "seed"], as_index=False)["return"].mean().rename(
+                columns={"return": "score"})
+            m, _ = rectangle(scores)
+        if m.size == 0:
+            continue
+        name = repr(key)
+        matrices[name], meta[name] = m / scale, (key, group)
+    est = interval_estimates(matrices, reps=ctx.reps, seed=ctx.seed, method=ctx.bootstrap)
+    rows = []
+    for name, (iqm, lo, hi) in est.items():
+        key, group = meta[name]
+        rows.append({**dict(zip(by, key, strict=True)), "iqm": iqm, "low": lo, "high": hi,
+                     "runs": len(group), "seeds": group.seed.nunique(), "run_ids": list(group.run_id)})
+    return pd.DataFrame(rows, columns=cols).sort_values(by, kind="stable").reset_index(drop=True)
+
+
+def curves_by(sd: StudyData, by: list[str], where: pd.Series | None = None, normalise: bool = False
+              ) -> pd.DataFrame:
+    """Mean and std over counted runs of each run's mean evaluation return, per group and frame.
+
+    Runs of several tasks in one group are averaged after normalising by 1000 when ``normalise``.
+    Columns: *by, frame, mean, std, runs.
+    """
+    runs = sd.counted if where is None else sd.counted[where.reindex(sd.counted.index, fill_value=False)]
+    c = sd.curves[sd.curves.run_id.isin(runs.run_id)]
+    if c.empty:
+        return pd.DataFrame(columns=[*by, "frame", "mean", "std", "runs"])
+    c = c.drop(columns=[b for b in by if b in c.columns and b not in ("task",)], errors="ignore")
+    c = c.merge(runs[["run_id", *[b for b in by if b != "task"]]], on="run_id")
+    value = c.mean_return / 1000.0 if normalise else c.mean_return
+    c = c.assign(value=value)
+    return (c.groupby([*by, "frame"], dropna=False)["value"].agg(mean="mean", std="std", runs="count")
+            .reset_index())
+
+
+def plot_curve(ax, group: pd.DataFrame, label: str, color=None) -> None:
+    line, = ax.plot(group.frame, group["mean"], label=label, color=color, lw=1.4)
+    std = group["std"].fillna(0)
+    ax.fill_between(group.frame, group["mean"] - std, group["mean"] + std, color=line.get_color(), alpha=0.15,
+                    lw=0)
+
+
+def frames_axis(ax, ylabel: str = "evaluation return") -> None:
+    ax.set_xlabel(FRAMES)
+    ax.set_ylabel(ylabel)
+    ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
+    ax.grid(alpha=0.3)
+
+
+def used(*frames: pd.DataFrame) -> set[str]:
+    out: set[str] = set()
+    for f in frames:
+        if "run_ids" in f:
+            for ids in f.run_ids:
+                out.update(ids)
+        elif "run_id" in f:
+            out.update(f.run_id)
+    return out
+
+
+def ops_of(sd: StudyData, prefer: tuple[str, ...] = (), limit: int = 6) -> list[str]:
+    """The study's single ops (not none, not fusion): ``prefer`` first, then the rest by name."""
+    have = [o for o in sd.runs.op.dropna().unique() if o != "none" and sd.runs.loc[sd.runs.op == o, "scheme"].isna().all()]
+    ordered = [o for o in prefer if o in have] + sorted(o for o in have if o not in prefer)
+    return ordered[:limit]
+
+
+def d_ticks(ax, values) -> None:
+    """Spatial diversity on a log2 axis; unlimited (inf) is drawn one octave past the largest finite D."""
+    finite = sorted(v for v in values if math.isfinite(v))
+    top = (finite[-1] * 2) if finite else 1
+    ticks = finite + ([top] if any(math.isinf(v) for v in values) else [])
+    ax.set_xscale("log", base=2)
+    ax.set_xticks(ticks)
+    ax.set_xticklabels([f"{t:g}" for t in finite] + (["∞"] if len(ticks) > len(finite) else []))
+
+
+def d_positions(values: pd.Series) -> np.ndarray:
+    finite = values[np.isfinite(values)]
+    top = (finite.max() * 2) if len(finite) else 1
+    return np.where(np.isfinite(values), values, top)
+
+
+PAPER_DATA = Path(__file__).resolve().parent / "paper_data"
+"""The paper's numbers, copied from the paper's tables (the product never reads ../shared)."""
+
+
+def paper_csv(name: str) -> pd.DataFrame:
+    return pd.read_csv(PAPER_DATA / name)
+
+
+def pm(mean, std, digits: int = 0) -> str:
+    """``mean ± std`` as the paper prints it; empty when there is no mean."""
+    if mean is None or (isinstance(mean, float) and math.isnan(mean)):
+        return ""
+    if std is None or (isinstance(std, float) and math.isnan(std)):
+        return f"{mean:.{digits}f}"
+    return f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def task_title(task: str) -> str:
+    """cartpole_swingup_sparse -> Cartpole Swingup Sparse (the paper's spelling)."""
+    return task.replace("_", " ").title()

@@ -1,0 +1,206 @@
+"""The evaluation part: Table 1 (DMC), training curves, CARLA, training stability, scalability, CycAug."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from study.reports import common as c
+from study.reports.registry import artifact
+from study.reports.render import Table, no_runs
+from study.store import reading
+
+OURS = {"none": "w/o DA", "pad_crop": "DrQ-V2", "rand_pr": "Rand PR", "cycling": "CycAug"}
+"""How our DMC cells map onto the paper's methods (DrQ-V2 = DrQ-v2 with its PadCrop)."""
+TRAINING_TASKS = ("finger_turn_hard", "hopper_hop", "quadruped_run", "walker_run")
+
+
+def method(op: str, scheme) -> str:
+    return OURS.get(scheme or op, c.title(scheme or op))
+
+
+def _ours(ctx, study: str) -> tuple[pd.DataFrame, set[str]]:
+    """Per task and method: runs, frame, mean and std over seeds of each run's mean final return."""
+    sd = ctx.data(study)
+    scores = sd.run_scores().merge(sd.runs[["run_id", "op", "scheme"]], on="run_id")
+    if scores.empty:
+        return pd.DataFrame(columns=["task", "method", "runs", "frame", "mean", "std"]), set()
+    scores["method"] = [method(o, s) for o, s in zip(scores.op, scores.scheme, strict=True)]
+    scores["task"] = scores.task.map(c.task_title)
+    agg = (scores.groupby(["task", "method"]).agg(runs=("score", "size"), frame=("frame", "max"),
+                                                  mean=("score", "mean"), std=("score", "std")).reset_index())
+    return agg, set(scores.run_id)
+
+
+@artifact("DM Control Results", "table", "dmc",
+          "done runs of w/o DA, DrQ-V2 (pad_crop), Rand PR and CycAug on the 12 DMC tasks at 1.5M frames")
+def table1(ctx):
+    paper = c.paper_csv("table1_dmc.csv").assign(source="paper", runs=np.nan, frame=1_500_000)
+    ours, used = _ours(ctx, ctx.study_name(ctx.current))
+    ours = ours.assign(source="ours")
+    frame = pd.concat([paper, ours], ignore_index=True)[["task", "method", "source", "runs", "frame", "mean", "std"]]
+    frame = frame.sort_values(["task", "source", "method"], kind="stable").reset_index(drop=True)
+    frame["runs"] = frame.runs.astype("Int64")
+    columns = [f"{m} (paper)" for m in paper.method.unique()] + [f"{m} (ours)" for m in sorted(ours.method.unique())]
+    tasks = list(dict.fromkeys([*paper.task, *sorted(ours.task)]))
+    wide = pd.DataFrame(index=tasks, columns=columns, dtype=object)
+    means = pd.DataFrame(index=tasks + ["Average score"], columns=columns, dtype=float)
+    for r in frame.itertuples():
+        col = f"{r.method} ({r.source})"
+        wide.loc[r.task, col] = c.pm(r.mean, r.std) + (f" (n={r.runs})" if r.source == "ours" else "")
+        means.loc[r.task, col] = r.mean
+    average = means.loc[tasks].mean(axis=0, skipna=True)
+    counts = means.loc[tasks].notna().sum(axis=0)
+    means.loc["Average score"] = average
+    wide.loc["Average score"] = [("" if np.isnan(v) else f"{v:.2f}") + ("" if k in (0, len(tasks)) else f" ({k} tasks)")
+                                 for v, k in zip(average, counts, strict=True)]
+    best = means.eq(means.max(axis=1), axis=0) & means.notna()
+    display = wide.fillna("").reset_index(names="Tasks")
+    bold = best.reset_index(drop=True)
+    bold.insert(0, "Tasks", False)
+    averages = pd.DataFrame({"task": "Average score", "method": [col.rsplit(" (", 1)[0] for col in columns],
+                             "source": [col.rsplit(" (", 1)[1][:-1] for col in columns], "runs": pd.NA,
+                             "frame": pd.NA, "mean": average.to_numpy(), "std": np.nan})
+    frame = pd.concat([frame, averages], ignore_index=True)
+    note = ("Mean ± std over seeds of each run's mean return over its final evaluation (paper: 10 seeds x 10 "
+            "episodes after 1.5M frames); (n=...) counts our runs; best mean per row in bold. Paper numbers of "
+            "previous methods are from the A-LIX report, as in the paper.")
+    return Table(frame, display, bold, note), used
+
+
+@artifact("DMC Training", "figure", "dmc", "evaluation curves of the DMC runs on the four representative tasks",
+          grid=(1, 4), panel=(4.0, 3.2))
+def dmc_training(ctx, axes):
+    sd = ctx.data(ctx.study_name(ctx.current))
+    sd.runs["method"] = [method(o, s) for o, s in zip(sd.runs.op, sd.runs.scheme, strict=True)]
+    curves = c.curves_by(sd, ["task", "method"])
+    for ax, task in zip(axes.flat, TRAINING_TASKS, strict=True):
+        sub = curves[curves.task == task]
+        for m, g in sub.groupby("method"):
+            c.plot_curve(ax, g, f"{m} (n={g.runs.max()})")
+        c.frames_axis(ax)
+        ax.set_title(c.task_title(task))
+        if sub.empty:
+            no_runs(ax)
+        else:
+            ax.legend()
+    return set(sd.counted.loc[sd.counted.task.isin(TRAINING_TASKS), "run_id"])
+
+
+@artifact("CARLA Results", "table", "carla", "CARLA runs (4 weathers x 4 methods); none exist in this project yet")
+def carla_table(ctx):
+    paper = c.paper_csv("table2_carla.csv")
+    ours, used = _ours(ctx, ctx.study_name(ctx.current))
+    ours = ours.rename(columns={"task": "weather"})
+    frame = paper.rename(columns={"mean": "paper_mean", "std": "paper_std"}).merge(
+        ours[["weather", "method", "runs", "mean", "std"]], on=["weather", "method"], how="left")
+    display = pd.DataFrame({"Weather": frame.weather, "method": frame.method, "steps": frame.steps,
+                            "paper": [c.pm(m, s, 1) for m, s in zip(frame.paper_mean, frame.paper_std, strict=True)],
+                            "ours": [c.pm(m, s, 1) for m, s in zip(frame["mean"], frame["std"], strict=True)]})
+    return Table(frame, display, note="Paper: 5 seeds x 20 evaluation runs after 100k and 200k agent steps."), used
+
+
+@artifact("CARLA Training", "figure", "carla", "evaluation curves of CARLA runs; none exist in this project yet",
+          grid=(1, 4), panel=(4.0, 3.2))
+def carla_training(ctx, axes):
+    sd = ctx.data(ctx.study_name(ctx.current))
+    weathers = sorted(sd.counted.task.unique())[:4] or ["Default", "WetNoon", "SoftRainNoon", "HardRainSunset"]
+    for ax, w in zip(axes.flat, weathers, strict=False):
+        c.frames_axis(ax)
+        ax.set_title(w)
+    if sd.counted.empty:
+        return set()
+    sd.runs["method"] = [method(o, s) for o, s in zip(sd.runs.op, sd.runs.scheme, strict=True)]
+    curves = c.curves_by(sd, ["task", "method"])
+    for ax, w in zip(axes.flat, weathers, strict=False):
+        for m, g in curves[curves.task == w].groupby("method"):
+            c.plot_curve(ax, g, m)
+        ax.legend()
+    return set(sd.counted.run_id)
+
+
+@artifact("Variance", "figure", "stability",
+          "train metrics q_variance and q_target_variance of runs with CycAug and the other fusion schemes",
+          grid=(1, 2), panel=(5.0, 3.5))
+def variance(ctx, axes):
+    sd = ctx.data(ctx.study_name(ctx.current))
+    m = reading.train_metrics(ctx.store, sd.name, ["q_variance", "q_target_variance"]) if sd.name else None
+    used = set()
+    for ax, name, title in zip(axes.flat, ("q_variance", "q_target_variance"), ("Q Variance", "Q-Target Variance"),
+                               strict=True):
+        ax.set_title(title)
+        c.frames_axis(ax, f"{title} (4 augmented forward passes)")
+        if m is None or m.empty:
+            no_runs(ax, f"train metric {name}")
+            continue
+        sub = m[(m.name == name) & m.run_id.isin(sd.counted.run_id)].merge(
+            sd.counted[["run_id", "op", "scheme"]], on="run_id")
+        sub["method"] = [c.title(s or o) for o, s in zip(sub.op, sub.scheme, strict=True)]
+        agg = sub.groupby(["method", "frame"])["value"].agg(mean="mean", std="std", runs="count").reset_index()
+        for meth, g in agg.groupby("method"):
+            c.plot_curve(ax, g, f"{meth} (n={g.runs.max()})")
+        if len(agg):
+            ax.set_yscale("log")
+            ax.legend()
+        else:
+            no_runs(ax, f"train metric {name}")
+        used |= set(sub.run_id)
+    return used
+
+
+def _bars(ctx, ax, res: pd.DataFrame, labels: list[str], title: str) -> None:
+    ax.set_title(title)
+    ax.set_ylabel(c.IQM_LABEL)
+    ax.grid(alpha=0.3, axis="y")
+    if res.empty:
+        no_runs(ax)
+        return
+    err = np.vstack([res.iqm - res.low, res.high - res.iqm]).astype(float)
+    ax.bar(labels, res.iqm.astype(float), yerr=err, capsize=4, color=[f"C{i}" for i in range(len(res))])
+    ax.tick_params(axis="x", rotation=30)
+
+
+@artifact("scalability", "figure", "scalability",
+          "done runs of CycAug over PC + one other op (more types) and PC+PR + a third op (more quantities)",
+          grid=(1, 2), panel=(5.0, 3.6))
+def scalability(ctx, axes):
+    sd = ctx.data(ctx.study_name(ctx.current))
+    cyc = sd.runs.scheme == "cycling"
+    n_ops = sd.runs.ops.fillna("").str.count(r"\+") + 1
+    types = c.iqm_by(ctx, sd, ["ops"], cyc & (n_ops == 2) & sd.runs.ops.fillna("").str.startswith("PC+"))
+    _bars(ctx, axes[0, 0], types, [f"CycAug({o})" for o in types.ops], "More types: CycAug(PC + X)")
+    more = cyc & sd.runs.ops.fillna("").str.startswith("PC+PR")
+    quantities = c.iqm_by(ctx, sd, ["ops"], more)
+    _bars(ctx, axes[0, 1], quantities, [f"CycAug({o})" for o in quantities.ops], "More quantities: CycAug(PC+PR + X)")
+    return c.used(types, quantities)
+
+
+@artifact("CycAug", "figure", "dmc", "aug_schedule rows of CycAug runs (which op is active from which step)",
+          panel=(9.0, 3.4))
+def cycaug(ctx, axes):
+    sd = ctx.data(ctx.study_name(ctx.current))
+    ax = axes[0, 0]
+    ax.set_title("CycAug: the operation active over training (one run per task)")
+    ax.set_xlabel(c.FRAMES)
+    runs = sd.runs[sd.runs.scheme == "cycling"]
+    sched = reading.aug_schedule(ctx.store, sd.name) if sd.name and len(runs) else pd.DataFrame()
+    if sched.empty:
+        no_runs(ax, "aug_schedule of cycling runs")
+        return set()
+    sched = sched[sched.run_id.isin(runs.run_id)]
+    first = runs[runs.run_id.isin(sched.run_id)].sort_values(["task", "seed"]).groupby("task").head(1).head(8)
+    ops = sorted(sched.op.unique())
+    colors = {op: f"C{i}" for i, op in enumerate(ops)}
+    for row, r in enumerate(first.itertuples()):
+        repeat = r.config.get("env", {}).get("action_repeat", 2)
+        s = sched[sched.run_id == r.run_id].sort_values("step")
+        starts = s.step.to_numpy() * repeat
+        ends = np.append(starts[1:], r.train_frames)
+        ax.broken_barh([(a, b - a) for a, b in zip(starts, ends, strict=True)], (row - 0.4, 0.8),
+                       facecolors=[colors[o] for o in s.op])
+    ax.set_yticks(range(len(first)), [f"{r.task} (seed {r.seed})" for r in first.itertuples()])
+    ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
+    from matplotlib.patches import Patch
+
+    ax.legend(handles=[Patch(color=colors[o], label=o) for o in ops], loc="upper right", ncol=len(ops))
+    return set(first.run_id)

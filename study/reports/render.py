@@ -1,0 +1,215 @@
+"""Drawing artifacts into files: figures (PNG, PDF), tables (CSV, Markdown, LaTeX), the index page."""
+
+from __future__ import annotations
+
+import dataclasses
+import html
+from collections.abc import Iterable
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from study.analysis.stats import DEFAULT_REPS  # noqa: E402
+from study.reports import data as study_data  # noqa: E402
+from study.reports.registry import Artifact  # noqa: E402
+
+FLOAT_FORMAT = "%.6g"
+NO_RUNS = "no runs yet"
+ILLUSTRATION = "<drawn without runs>"
+"""What an artifact that needs no runs (an illustration) returns instead of run ids: ``True``."""
+plt.rcParams.update({"font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9, "legend.fontsize": 7,
+                     "axes.spines.top": False, "axes.spines.right": False, "svg.hashsalt": "augstudy"})
+
+
+@dataclasses.dataclass
+class Table:
+    frame: pd.DataFrame
+    """The numbers (written as CSV)."""
+    display: pd.DataFrame | None = None
+    """The same table as text for Markdown/LaTeX (default: ``frame`` formatted)."""
+    bold: pd.DataFrame | None = None
+    """Boolean mask over ``display``: cells set in bold (the best per row)."""
+    note: str = ""
+
+
+@dataclasses.dataclass
+class Context:
+    store: object
+    reps: int = DEFAULT_REPS
+    seed: int = 0
+    protocol: str = "episodes"
+    """episodes (the paper's: IQM over every final-evaluation episode of every seed) or runs (a run's
+    score is the mean of its final episodes)."""
+    bootstrap: str = "vectorised"
+    study_override: str | None = None
+    current: Artifact | None = None
+    """The artifact being drawn (its functions read ``ctx.study_name(ctx.current)``)."""
+    _cache: dict = dataclasses.field(default_factory=dict)
+
+    def study_name(self, art: Artifact) -> str | None:
+        return self.study_override or art.study
+
+    def data(self, study: str | None) -> study_data.StudyData:
+        if study is None:
+            return study_data.empty("")
+        if study not in self._cache:
+            self._cache[study] = study_data.load(self.store, study)
+        return self._cache[study]
+
+
+@dataclasses.dataclass
+class Outcome:
+    artifact: Artifact
+    study: str | None
+    files: list[Path]
+    runs: int
+    seeds: int
+    episodes: int
+    missing_cells: list[str]
+    has_data: bool
+
+
+def no_runs(ax, what: str = "") -> None:
+    ax.text(0.5, 0.5, NO_RUNS + (f"\n{what}" if what else ""), ha="center", va="center", fontsize=11,
+            color="0.35", transform=ax.transAxes,
+            bbox={"boxstyle": "round", "facecolor": "0.95", "edgecolor": "0.6"})
+
+
+def _figure(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[str]]:
+    rows, cols = art.grid
+    fig, axes = plt.subplots(rows, cols, figsize=(art.panel[0] * cols, art.panel[1] * rows), squeeze=False)
+    result = art.func(ctx, axes)
+    used = {ILLUSTRATION} if result is True else set(result or ())
+    if not used:
+        for ax in axes.flat:
+            if not ax.texts and ax.get_visible():
+                no_runs(ax, ctx.study_name(art) and f"study {ctx.study_name(art)!r}")
+    fig.suptitle(art.label, fontsize=11)
+    fig.tight_layout()
+    files = []
+    for ext in ("png", "pdf"):
+        p = path.with_suffix(f".{ext}")
+        fig.savefig(p, dpi=110, metadata={"CreationDate": None} if ext == "pdf" else None)
+        files.append(p)
+    plt.close(fig)
+    return files, used
+
+
+def fmt(v) -> str:
+    if isinstance(v, (float, np.floating)):
+        return "" if np.isnan(v) else FLOAT_FORMAT % v
+    return "" if v is None else str(v)
+
+
+def to_markdown(df: pd.DataFrame, bold: pd.DataFrame | None = None) -> str:
+    cells = [[fmt(v) for v in row] for row in df.itertuples(index=False)]
+    if bold is not None:
+        cells = [[f"**{c}**" if bold.iat[i, j] and c else c for j, c in enumerate(r)] for i, r in enumerate(cells)]
+    lines = ["| " + " | ".join(map(str, df.columns)) + " |", "|" + "|".join("---" for _ in df.columns) + "|"]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in cells]) + "\n"
+
+
+def _tex(s: str) -> str:
+    s = str(s)
+    for a, b in (("\\", r"\textbackslash{}"), ("&", r"\&"), ("%", r"\%"), ("_", r"\_"), ("#", r"\#")):
+        s = s.replace(a, b)
+    return s.replace("±", r"$\pm$")
+
+
+def to_latex(df: pd.DataFrame, label: str, caption: str, bold: pd.DataFrame | None = None) -> str:
+    cells = [[_tex(fmt(v)) for v in row] for row in df.itertuples(index=False)]
+    if bold is not None:
+        cells = [[rf"\textbf{{{c}}}" if bold.iat[i, j] and c else c for j, c in enumerate(r)]
+                 for i, r in enumerate(cells)]
+    body = [r"\begin{table}[htbp]", r"\centering", rf"\caption{{{_tex(caption)}}}", rf"\label{{{label}}}",
+            r"\begin{tabular}{l" + "c" * (len(df.columns) - 1) + "}", r"\toprule",
+            " & ".join(_tex(c) for c in df.columns) + r" \\", r"\midrule"]
+    body += [" & ".join(r) + r" \\" for r in cells]
+    body += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+    return "\n".join(body) + "\n"
+
+
+def _table(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[str], Table]:
+    table, result = art.func(ctx)
+    used = {ILLUSTRATION} if result is True else set(result or ())
+    display = table.display if table.display is not None else table.frame
+    csv, md, tex = path.with_suffix(".csv"), path.with_suffix(".md"), path.with_suffix(".tex")
+    table.frame.to_csv(csv, index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
+    head = [f"# {art.label}", ""]
+    if not used and art.study:
+        head += [f"**{NO_RUNS}** (study `{ctx.study_name(art)}`): only reference values are shown.", ""]
+    if table.note:
+        head += [table.note, ""]
+    md.write_text("\n".join(head) + to_markdown(display, table.bold))
+    tex.write_text(to_latex(display, art.label, table.note or art.needs, table.bold))
+    return [csv, md, tex], used, table
+
+
+def render(ctx: Context, art: Artifact, out_dir: Path) -> Outcome:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / art.stem
+    ctx.current = art
+    if art.kind == "figure":
+        files, used = _figure(ctx, art, path)
+    else:
+        files, used, _ = _table(ctx, art, path)
+    study = ctx.study_name(art)
+    sd = ctx.data(study)
+    behind = sd.counted[sd.counted.run_id.isin(used)]
+    episodes = int(sd.curves[sd.curves.run_id.isin(used)].episodes.sum()) if len(behind) else 0
+    return Outcome(art, study, files, runs=len(behind), seeds=behind.seed.nunique(), episodes=episodes,
+                   missing_cells=sd.missing_cells() if study else [], has_data=bool(used))
+
+
+def exclusions(ctx: Context, studies: Iterable[str]) -> pd.DataFrame:
+    frames = [ctx.data(s).excluded.assign(study=s) for s in sorted(set(studies))]
+    frames = [f for f in frames if len(f)]
+    cols = ["study", "cell", "task", "seed", "run_id", "reason"]
+    return pd.concat(frames)[cols].reset_index(drop=True) if frames else pd.DataFrame(columns=cols)
+
+
+def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_version: str) -> list[Path]:
+    rows = [{"artifact": o.artifact.label, "kind": o.artifact.kind, "study": o.study or "-",
+             "finding": o.artifact.finding or "", "status": "ok" if o.has_data else NO_RUNS,
+             "runs": o.runs, "seeds": o.seeds, "eval episodes": o.episodes,
+             "missing cells": len(o.missing_cells),
+             "files": " ".join(str(f.relative_to(out_dir)) for f in o.files)} for o in outcomes]
+    index = pd.DataFrame(rows)
+    excluded = exclusions(ctx, [o.study for o in outcomes if o.study])
+    missing = sorted({(o.study, c) for o in outcomes for c in o.missing_cells})
+    settings = (f"Code version: `{code_version}`. Database: `{ctx.store.url}`. Statistics: IQM of scores "
+                f"normalised by 1000 (DMC), 95% stratified-bootstrap interval ({ctx.bootstrap}, {ctx.reps} "
+                f"repetitions, seed {ctx.seed}); protocol: {ctx.protocol}.")
+    md = ["# Report index", "", settings, "", "## Artifacts", "", to_markdown(index), "## Missing-data policy", ""]
+    md += [f"{i}. {p}" for i, p in enumerate(study_data.POLICY, 1)]
+    md += ["", f"## Excluded runs ({len(excluded)})", ""]
+    md += [to_markdown(excluded) if len(excluded) else "none", "", f"## Missing cells ({len(missing)})", ""]
+    md += [f"- {s}: {c}" for s, c in missing] or ["none"]
+    md_path, html_path = out_dir / "index.md", out_dir / "index.html"
+    md_path.write_text("\n".join(md) + "\n")
+
+    def links(files: str) -> str:
+        return " ".join(f'<a href="{html.escape(f)}">{html.escape(Path(f).suffix[1:])}</a>' for f in files.split())
+
+    body = index.assign(files=index.files.map(links))
+    table = body.to_html(index=False, escape=False, border=0)
+    thumbs = "".join(f'<figure><img src="{html.escape(str(f.relative_to(out_dir)))}" width="420">'
+                     f"<figcaption>{html.escape(o.artifact.label)}</figcaption></figure>"
+                     for o in outcomes for f in o.files if f.suffix == ".png")
+    page = ("<!doctype html><html><head><meta charset='utf-8'><title>augstudy report</title><style>"
+            "body{font-family:sans-serif;margin:2em}td,th{padding:2px 8px;text-align:left}"
+            "figure{display:inline-block;margin:6px}</style></head><body><h1>Report index</h1>"
+            f"<p>{html.escape(settings)}</p>{table}<h2>Missing-data policy</h2><ol>"
+            + "".join(f"<li>{html.escape(p)}</li>" for p in study_data.POLICY)
+            + f"</ol><h2>Excluded runs ({len(excluded)})</h2>"
+            + (excluded.to_html(index=False, border=0) if len(excluded) else "<p>none</p>")
+            + f"<h2>Missing cells ({len(missing)})</h2><ul>"
+            + "".join(f"<li>{html.escape(f'{s}: {c}')}</li>" for s, c in missing)
+            + f"</ul><h2>Figures</h2>{thumbs}</body></html>\n")
+    html_path.write_text(page)
+    return [md_path, html_path]
