@@ -37,8 +37,10 @@ from study.store import Store
 @click.option("--bootstrap", type=click.Choice(["vectorised", "rliable"]), default="vectorised", show_default=True,
               help="Stratified bootstrap implementation: vectorised numpy (fast; tested against rliable) or "
                    "rliable itself.")
+@click.option("--jobs", default=2, show_default=True, type=click.IntRange(min=1),
+              help="Processes drawing artifacts at once (drawing is CPU-bound; results do not depend on it).")
 def report(db_url, finding, figures, tables, everything, list_only, study_name, out_dir, reps, seed, protocol,
-           bootstrap):
+           bootstrap, jobs):
     """Regenerate the paper's figures (PNG, PDF) and tables (CSV, Markdown, LaTeX) from the database.
 
     Without an artifact option: per study, learning curves and a table of final returns with IQM and
@@ -64,7 +66,8 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
         _per_study(store, study_name, out_dir, reps, seed)
         return
     selected = list({a.label: a for a in selected}.values())
-    outcomes, extra = build(ctx, selected, out_dir, index=everything, code_version=code_version())
+    outcomes, extra = build(ctx, selected, out_dir, index=everything, code_version=code_version(),
+                           jobs=jobs)
     for line in summary(ctx, outcomes):
         click.echo(line)
     for o in outcomes:
@@ -97,11 +100,14 @@ def _per_study(store, study_name, out_dir, reps, seed):
               help="Bootstrap repetitions of the timed report.")
 @click.option("--out", "out_dir", default="bench/report_paper_scale", show_default=True,
               type=click.Path(file_okay=False), help="Output folder of the timed `study report --all`.")
-def bench_report(db_path, rebuild, scale, seeds, reps, out_dir):
+@click.option("--jobs", default=2, show_default=True, type=click.IntRange(min=1),
+              help="Processes drawing artifacts at once.")
+def bench_report(db_path, rebuild, scale, seeds, reps, out_dir, jobs):
     """Build a synthetic database at paper scale and time `study report --all` on it (prints figures)."""
     from study.reports.bench import run_bench
 
-    for line in run_bench(db_path, rebuild=rebuild, scale=scale, seeds=seeds, reps=reps, out_dir=out_dir):
+    for line in run_bench(db_path, rebuild=rebuild, scale=scale, seeds=seeds, reps=reps, out_dir=out_dir,
+                          jobs=jobs):
         click.echo(line)
 
 

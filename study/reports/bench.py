@@ -101,7 +101,8 @@ def paper_studies(seeds: int = 10, scale: float = 1.0) -> list[SyntheticStudy]:
     ]
 
 
-def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int, reps: int, out_dir: str) -> list[str]:
+def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int, reps: int, out_dir: str,
+              jobs: int = 2) -> list[str]:
     """Build (if needed) and time; returns the lines to print."""
     from study.reports import registry
     from study.reports.build import build as build_report
@@ -121,9 +122,10 @@ def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int, reps: in
     lines.append("database rows: " + ", ".join(f"{k} {v:,}" for k, v in store.row_counts().items()))
     t = time.perf_counter()
     ctx = Context(store, reps=reps)
-    outcomes, _ = build_report(ctx, list(registry.load_all().values()), out_dir, index=True, code_version="bench")
+    outcomes, _ = build_report(ctx, list(registry.load_all().values()), out_dir, index=True, code_version="bench",
+                                 jobs=jobs)
     total = time.perf_counter() - t
     drawn = sum(o.has_data for o in outcomes)
     lines.append(f"study report --all: {total:.1f} s for {len(outcomes)} artifacts ({drawn} with data), "
-                 f"{reps} bootstrap repetitions; target < 60 s on 2 cores")
+                 f"{reps} bootstrap repetitions, {jobs} processes; target < 60 s on 2 cores")
     return lines

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pandas as pd
 
 from study.reports import data as study_data
+from study.reports import registry
 from study.reports.registry import Artifact
 from study.reports.render import Context, Outcome, exclusions, render, write_index
 
@@ -18,9 +22,36 @@ def out_dir_for(ctx: Context, art: Artifact, out: str | None) -> Path:
     return Path("reports") / (ctx.study_name(art) or "illustrations")
 
 
-def build(ctx: Context, artifacts: list[Artifact], out: str | None, index: bool, code_version: str
-          ) -> tuple[list[Outcome], list[Path]]:
-    outcomes = [render(ctx, art, out_dir_for(ctx, art, out)) for art in artifacts]
+_worker: dict = {}
+
+
+def _init(options: dict) -> None:
+    from study.store import Store
+
+    _worker["ctx"] = Context(Store(options.pop("url")), **options)
+
+
+def _draw(task: tuple[str, str | None]) -> Outcome:
+    label, out = task
+    ctx = _worker["ctx"]
+    outcome = render(ctx, registry.load_all()[label], out_dir_for(ctx, registry.load_all()[label], out))
+    return dataclasses.replace(outcome, artifact=label)  # functions stay in the worker; labels travel
+
+
+def build(ctx: Context, artifacts: list[Artifact], out: str | None, index: bool, code_version: str,
+          jobs: int = 1) -> tuple[list[Outcome], list[Path]]:
+    """Render ``artifacts``; with ``jobs`` > 1 in that many forked processes (figures are CPU-bound)."""
+    if jobs > 1 and len(artifacts) > 1:
+        options = {"url": ctx.store.url, "reps": ctx.reps, "seed": ctx.seed, "protocol": ctx.protocol,
+                   "bootstrap": ctx.bootstrap, "study_override": ctx.study_override}
+        # Artifacts of one study next to each other, so each worker reads few studies.
+        order = sorted(artifacts, key=lambda a: ctx.study_name(a) or "")
+        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("fork"), initializer=_init,
+                                 initargs=(options,)) as pool:
+            done = {o.artifact: o for o in pool.map(_draw, [(a.label, out) for a in order])}
+        outcomes = [dataclasses.replace(done[a.label], artifact=a) for a in artifacts]
+    else:
+        outcomes = [render(ctx, art, out_dir_for(ctx, art, out)) for art in artifacts]
     extra = write_index(ctx, outcomes, Path(out or "reports"), code_version) if index else []
     return outcomes, extra
 

@@ -50,6 +50,10 @@ def table1(ctx):
         wide.loc[r.task, col] = c.pm(r.mean, r.std) + (f" (n={r.runs})" if r.source == "ours" else "")
         means.loc[r.task, col] = r.mean
     average = means.loc[tasks].mean(axis=0, skipna=True)
+    # The paper prints its own averages (computed before rounding the per-task numbers): show those.
+    printed = c.paper_csv("table1_average.csv").set_index("method")["mean"]
+    for m, v in printed.items():
+        average[f"{m} (paper)"] = v
     counts = means.loc[tasks].notna().sum(axis=0)
     means.loc["Average score"] = average
     wide.loc["Average score"] = [("" if np.isnan(v) else f"{v:.2f}") + ("" if k in (0, len(tasks)) else f" ({k} tasks)")
@@ -61,7 +65,9 @@ def table1(ctx):
     averages = pd.DataFrame({"task": "Average score", "method": [col.rsplit(" (", 1)[0] for col in columns],
                              "source": [col.rsplit(" (", 1)[1][:-1] for col in columns], "runs": pd.NA,
                              "frame": pd.NA, "mean": average.to_numpy(), "std": np.nan})
-    frame = pd.concat([frame, averages], ignore_index=True)
+    frame = pd.concat([frame.astype({"runs": object, "frame": object}), averages.astype({"runs": object,
+                                                                                          "frame": object})],
+                      ignore_index=True)
     note = ("Mean ± std over seeds of each run's mean return over its final evaluation (paper: 10 seeds x 10 "
             "episodes after 1.5M frames); (n=...) counts our runs; best mean per row in bold. Paper numbers of "
             "previous methods are from the A-LIX report, as in the paper.")

@@ -16,6 +16,7 @@ from collections.abc import Callable, Iterator, Sequence
 import numpy as np
 from sqlalchemy import Column, Float, Integer, MetaData, String, Table, insert
 
+from agent.config import AgentConfig, EnvConfig
 from study.store.models import AugScheduleRow, CellRow, EvalEpisodeRow, RunRow, StudyRow, TrainMetricRow
 from study.store.reading import PROBE_TABLE
 from study.store.store import Store
@@ -80,8 +81,8 @@ def build(url: str, studies: Sequence[SyntheticStudy], seed: int = 0, probes: bo
                     for s in range(st.seeds):
                         config = {"task": task, "seed": s, "augmentation": params.get("augmentation"),
                                   "train_frames": st.train_frames, "eval_every_frames": st.eval_every_frames,
-                                  "eval_episodes": st.eval_episodes, "env": {"action_repeat": 2},
-                                  "agent": {}, "stability_every_updates": 0}
+                                  "eval_episodes": st.eval_episodes, "env": dataclasses.asdict(EnvConfig()),
+                                  "agent": dataclasses.asdict(AgentConfig()), "stability_every_updates": 0}
                         rid = hashlib.sha256(f"{st.name}/{key}/{task}/{s}".encode()).hexdigest()[:16]
                         runs.append({"id": rid, "study_id": sid, "cell_id": cell_id, "task": task, "seed": s,
                                      "config": json.dumps(config, sort_keys=True), "train_frames": st.train_frames,
