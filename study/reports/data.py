@@ -132,6 +132,8 @@ def load(store, study: str) -> StudyData:
     finals = reading.final_episodes(store, study)
     last = finals.groupby("run_id").agg(last_frame=("frame", "max"), last_episodes=("episode", "count"))
     runs = runs.join(last, on="run_id")
+    runs["last_frame"] = pd.to_numeric(runs.last_frame).astype(float)
+    runs["last_episodes"] = pd.to_numeric(runs.last_episodes).astype(float)
     reason = np.where(runs.status != "done", "status " + runs.status.astype(str), "")
     short = (runs.status == "done") & ~(runs.last_frame.fillna(-1) >= runs.train_frames)
     reason = np.where((reason == "") & short, "short of budget: last evaluation at "

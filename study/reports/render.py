@@ -187,7 +187,11 @@ def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_versi
                 f"repetitions, seed {ctx.seed}); protocol: {ctx.protocol}.")
     md = ["# Report index", "", settings, "", "## Artifacts", "", to_markdown(index), "## Missing-data policy", ""]
     md += [f"{i}. {p}" for i, p in enumerate(study_data.POLICY, 1)]
-    md += ["", f"## Excluded runs ({len(excluded)})", ""]
+    studies = ctx.store.status_counts().pivot_table(index="study", columns="status", values="runs", aggfunc="sum",
+                                                    fill_value=0)
+    md += ["", "## Studies in the database (runs by status)", ""]
+    md += [to_markdown(studies.reset_index()) if len(studies) else "none"]
+    md += ["", f"## Excluded runs of the artifacts' studies ({len(excluded)})", ""]
     md += [to_markdown(excluded) if len(excluded) else "none", "", f"## Missing cells ({len(missing)})", ""]
     md += [f"- {s}: {c}" for s, c in missing] or ["none"]
     md_path, html_path = out_dir / "index.md", out_dir / "index.html"
@@ -206,7 +210,9 @@ def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_versi
             "figure{display:inline-block;margin:6px}</style></head><body><h1>Report index</h1>"
             f"<p>{html.escape(settings)}</p>{table}<h2>Missing-data policy</h2><ol>"
             + "".join(f"<li>{html.escape(p)}</li>" for p in study_data.POLICY)
-            + f"</ol><h2>Excluded runs ({len(excluded)})</h2>"
+            + "</ol><h2>Studies in the database (runs by status)</h2>"
+            + (studies.reset_index().to_html(index=False, border=0) if len(studies) else "<p>none</p>")
+            + f"<h2>Excluded runs of the artifacts' studies ({len(excluded)})</h2>"
             + (excluded.to_html(index=False, border=0) if len(excluded) else "<p>none</p>")
             + f"<h2>Missing cells ({len(missing)})</h2><ul>"
             + "".join(f"<li>{html.escape(f'{s}: {c}')}</li>" for s, c in missing)

@@ -1,0 +1,179 @@
+"""``study report``: every artifact on a micro-grid database, --finding selection, byte-identical tables,
+the missing-data policy, and the default per-study report (study/reports/, study/report.py)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from study.cli import _register, cli
+from study.grid import parse_grid
+from study.reports import data as study_data
+from study.reports.registry import load_all
+from study.store import Store
+
+MICRO = """
+study: {name}
+tasks: [cartpole_balance]
+seeds: 3
+train_frames: 2000
+eval: {{every_frames: 1000, episodes: 2}}
+agent: {{seed_frames: 1000, num_expl_steps: 500, batch_size: 32}}
+axes:
+  augmentation:
+    - none
+    - {{name: pad_crop, pad: 4}}
+"""
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def fill(store: Store, grid, returns=lambda run, frame: 100.0 + frame / 10 + run.config.seed, skip=()) -> None:
+    """Run every run of ``grid`` through the store as a job would: start, evaluate at 0/1000/2000, finish."""
+    for run in grid.runs:
+        if run.config.seed in skip:
+            continue
+        attempt = store.start_run(run.run_id, host="test", pid=1, device="cpu", job_id=None, code_version="test",
+                                  run_dir=None, log_path=None)
+        for frame in range(0, run.config.train_frames + 1, run.config.eval_every_frames):
+            value = returns(run, frame)
+            store.record_evaluation(run.run_id, attempt, frame, [value, value + 2], [500, 500])
+        store.finish_run(run.run_id, attempt, frames=run.config.train_frames, wall_seconds=1.0)
+
+
+@pytest.fixture(scope="module")
+def micro_db(tmp_path_factory) -> str:
+    """The micro grid with one failed run, one run short of its budget and one pending run."""
+    url = f"sqlite:///{tmp_path_factory.mktemp('db') / 'micro.db'}"
+    store = Store(url, migrate=True)
+    grid = parse_grid(MICRO.format(name="micro"), "micro.yaml")
+    store.register(grid)
+    fill(store, grid, skip=(2,))
+    by_seed = {(r.config.augmentation["name"], r.config.seed): r for r in grid.runs}
+    failed, short = by_seed[("none", 2)], by_seed[("pad_crop", 2)]
+    attempt = store.start_run(failed.run_id, host="t", pid=1, device="cpu", job_id=None, code_version="t",
+                              run_dir=None, log_path=None)
+    store.fail_run(failed.run_id, attempt, "boom")
+    attempt = store.start_run(short.run_id, host="t", pid=1, device="cpu", job_id=None, code_version="t",
+                              run_dir=None, log_path=None)
+    store.record_evaluation(short.run_id, attempt, 1000, [5.0, 6.0], [500, 500])
+    store.finish_run(short.run_id, attempt, frames=1000, wall_seconds=1.0)
+    store.register(parse_grid(MICRO.format(name="motivation").replace("seeds: 3", "seeds: 1"), "motivation.yaml"))
+    store.close()
+    return url
+
+
+@pytest.fixture(scope="module")
+def runner():
+    _register()
+    return CliRunner()
+
+
+def invoke(runner, *args):
+    result = runner.invoke(cli, ["report", *args], catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    return result
+
+
+def expected_files(arts) -> set[str]:
+    exts = {"figure": ("png", "pdf"), "table": ("csv", "md", "tex")}
+    return {f"{a.stem}.{e}" for a in arts for e in exts[a.kind]}
+
+
+def test_all_on_micro_db_draws_every_artifact_twice_identically(micro_db, runner, tmp_path):
+    invoke(runner, "--all", "--db", micro_db, "--out", str(tmp_path / "a"), "--reps", "200", "--jobs", "2")
+    invoke(runner, "--all", "--db", micro_db, "--out", str(tmp_path / "b"), "--reps", "200", "--jobs", "1")
+    a, b = tmp_path / "a", tmp_path / "b"
+    names = {p.name for p in a.iterdir()}
+    assert names == expected_files(load_all().values()) | {"index.md", "index.html"}
+    for p in a.iterdir():
+        if p.suffix == ".png":
+            assert p.read_bytes().startswith(PNG)
+        if p.suffix in (".csv", ".md", ".tex"):
+            assert p.read_bytes() == (b / p.name).read_bytes(), p.name
+    index = (a / "index.md").read_text()
+    assert "no runs yet" in index and micro_db in index and "Missing-data policy" in index
+    assert "| Motivation | figure | motivation |  | no runs yet | 0 | 0 | 0 | 2 |" in index  # registered, none done
+    assert "| micro | 5 | 1 | 0 |" in index  # done, failed, pending runs of a study no paper artifact uses
+    assert "no runs yet" in (a / "carla_results.md").read_text()
+
+
+def test_study_override_draws_micro_runs_into_an_artifact(micro_db, runner, tmp_path):
+    invoke(runner, "--figure", "Motivation", "--study", "micro", "--db", micro_db, "--out", str(tmp_path), "--jobs", "1")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["motivation.pdf", "motivation.png"]
+    out = invoke(runner, "--table", "table:DMC", "--study", "micro", "--db", micro_db, "--out", str(tmp_path),
+                 "--jobs", "1").output
+    assert "table:DMC [micro]: ok, 4 runs, 2 seeds" in out
+    assert "excluded 1 run(s) of micro: status failed" in out
+    assert "excluded 1 run(s) of micro: short of budget: last evaluation at 1000 of 2000 frames" in out
+    md = (tmp_path / "table_dmc.md").read_text()
+    assert "| Mini-batch size | agent.batch_size | 32 | 256 |" in md  # from runs.config, not retyped
+
+
+def test_finding_3_writes_the_spatial_figures_and_nothing_else(micro_db, runner, tmp_path):
+    invoke(runner, "--finding", "3", "--db", micro_db, "--out", str(tmp_path), "--reps", "100", "--jobs", "1")
+    stems = ["spatial_diversity", "fig_spatial_cup", "fig_spatial_finger", "fig_spatial_cheetah"]
+    assert {p.name for p in tmp_path.iterdir()} == {f"{s}.{e}" for s in stems for e in ("png", "pdf")}
+
+
+def test_default_out_is_reports_per_study(micro_db, runner, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    invoke(runner, "--figure", "spatial diversity", "--db", micro_db, "--jobs", "1")
+    assert (tmp_path / "reports" / "spatial" / "spatial_diversity.png").exists()
+
+
+def test_per_study_report_is_kept(micro_db, runner, tmp_path):
+    out = invoke(runner, "--study", "micro", "--db", micro_db, "--out", str(tmp_path), "--reps", "100").output
+    assert {p.name for p in tmp_path.iterdir()} >= {"learning_curves.png", "final_returns.csv"}
+    assert "final_returns.md" in out
+
+
+def test_list_says_what_each_artifact_needs_and_has(micro_db, runner):
+    out = invoke(runner, "--list", "--db", micro_db).output
+    assert "| Spatial Diversity | figure | 3 | spatial | 0/0 | 0/0 |" in out
+    assert "| Motivation | figure |  | motivation | 0/2 | 0/2 |" in out
+
+
+def test_unknown_names_are_errors_that_list_the_valid_ones(micro_db, runner):
+    result = runner.invoke(cli, ["report", "--figure", "Nope", "--db", micro_db])
+    assert result.exit_code != 0
+    assert "no figure 'Nope'; valid:" in str(result.exception) and "Spatial Diversity" in str(result.exception)
+
+
+def test_missing_data_policy(micro_db):
+    sd = study_data.load(Store(micro_db), "micro")
+    reasons = dict(zip(sd.excluded.seed.astype(str) + sd.excluded.cell, sd.excluded.reason, strict=True))
+    assert reasons == {"2augmentation=none": "status failed",
+                       "2augmentation=pad_crop": "short of budget: last evaluation at 1000 of 2000 frames"}
+    assert len(sd.counted) == 4 and set(sd.finals.frame) == {2000}
+    assert sd.missing_cells() == []
+    # A seed counted on one task only stays out of the (seeds x tasks) rectangle.
+    scores = sd.run_scores()
+    extra = scores.iloc[:1].assign(task="other", seed=99)
+    matrix, seeds = study_data.rectangle(scores._append(extra))
+    assert 99 not in seeds
+
+
+def test_cell_attributes_read_the_study_axes():
+    a = study_data.cell_attributes({"augmentation": {"name": "translate_hd", "strength": [4, 12], "diversity": None}})
+    assert (a["op"], a["strength"], a["strength_range"], a["diversity"]) == ("translate_hd", 8.0, 8.0, float("inf"))
+    f = study_data.cell_attributes({"augmentation": {"name": "mixing", "ops": ["pad_crop", {"name": "rotate"}]}})
+    assert (f["scheme"], f["ops"]) == ("mixing", "PC+Ro")
+    assert json.dumps(study_data.cell_attributes({"augmentation": "none"})["op"]) == '"none"'
+
+
+def test_probe_table_absent_means_no_runs_yet(micro_db):
+    from study.store import reading
+
+    store = Store(micro_db)
+    assert not reading.has_table(store, reading.PROBE_TABLE)
+    assert list(reading.probe_results(store).columns) == list(reading.PROBE_COLUMNS)
+
+
+def test_paper_data_is_packaged():
+    from study.reports.common import PAPER_DATA
+
+    assert {p.name for p in Path(PAPER_DATA).glob("*.csv")} >= {"table1_dmc.csv", "table2_carla.csv",
+                                                              "table_fusion_quadruped_run.csv"}
