@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import pandas as pd
-from sqlalchemy import and_, func, inspect, select, table, column
+from sqlalchemy import and_, column, func, inspect, select, table
 
 from study.store.models import AugScheduleRow, EvalEpisodeRow, RunRow, StudyRow, TrainMetricRow
 

@@ -107,7 +107,7 @@ def build(url: str, studies: Sequence[SyntheticStudy], seed: int = 0, probes: bo
             conn.execute(insert(RunRow.__table__), runs)
             counts["runs"] += len(runs)
 
-            def episode_rows():
+            def episode_rows(evals=evals):
                 for rid, fr, ret in evals:
                     for i, f in enumerate(fr.tolist()):
                         for e, r in enumerate(ret[i].tolist()):
