@@ -39,8 +39,10 @@ from study.store import Store
                    "rliable itself.")
 @click.option("--jobs", default=2, show_default=True, type=click.IntRange(min=1),
               help="Processes drawing artifacts at once (drawing is CPU-bound; results do not depend on it).")
+@click.option("--compare", nargs=2, default=None, metavar="CELL_A CELL_B",
+              help="With --study: IQMs, performance profiles and probability of improvement of two cells (labels).")
 def report(db_url, finding, figures, tables, everything, list_only, study_name, out_dir, reps, seed, protocol,
-           bootstrap, jobs):
+           bootstrap, jobs, compare):
     """Regenerate the paper's figures (PNG, PDF) and tables (CSV, Markdown, LaTeX) from the database.
 
     Without an artifact option: per study, learning curves and a table of final returns with IQM and
@@ -55,6 +57,16 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
     ctx = Context(store, reps=reps, seed=seed, protocol=protocol, bootstrap=bootstrap, study_override=study_name)
     if list_only:
         click.echo(to_markdown(listing(ctx, list(registry.load_all().values()))))
+        return
+    if compare:
+        from pathlib import Path
+
+        from study.reports.compare import compare as compare_cells
+
+        if not study_name:
+            raise click.UsageError("--compare needs --study NAME")
+        for path in compare_cells(ctx, study_name, *compare, Path(out_dir or f"reports/{study_name}")):
+            click.echo(str(path))
         return
     selected: list = []
     if everything:

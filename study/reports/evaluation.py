@@ -135,7 +135,7 @@ def variance(ctx, axes):
     for ax, name, title in zip(axes.flat, ("q_variance", "q_target_variance"), ("Q Variance", "Q-Target Variance"),
                                strict=True):
         ax.set_title(title)
-        c.frames_axis(ax, f"{title} (4 augmented forward passes)")
+        c.frames_axis(ax, f"{title} (log scale)")
         if m is None or m.empty:
             no_runs(ax, f"train metric {name}")
             continue
@@ -208,5 +208,6 @@ def cycaug(ctx, axes):
     ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
     from matplotlib.patches import Patch
 
-    ax.legend(handles=[Patch(color=colors[o], label=o) for o in ops], loc="upper right", ncol=len(ops))
+    ax.legend(handles=[Patch(color=colors[o], label=o) for o in ops], loc="lower right", bbox_to_anchor=(1.0, 1.0),
+              ncol=len(ops), frameon=False)
     return set(first.run_id)

@@ -177,3 +177,13 @@ def test_paper_data_is_packaged():
 
     assert {p.name for p in Path(PAPER_DATA).glob("*.csv")} >= {"table1_dmc.csv", "table2_carla.csv",
                                                               "table_fusion_quadruped_run.csv"}
+
+
+def test_compare_two_cells(micro_db, runner, tmp_path):
+    out = invoke(runner, "--study", "micro", "--compare", "augmentation=pad_crop", "augmentation=none", "--db",
+                 micro_db, "--out", str(tmp_path), "--reps", "100").output
+    assert "compare_augmentation_pad_crop_vs_augmentation_none.png" in out
+    md = (tmp_path / "compare_augmentation_pad_crop_vs_augmentation_none.md").read_text()
+    assert "| P(augmentation=pad_crop > augmentation=none) | 2 | 1 | 0.5 |" in md
+    bad = runner.invoke(cli, ["report", "--study", "micro", "--compare", "x", "augmentation=none", "--db", micro_db])
+    assert bad.exit_code != 0 and "no cell 'x' in study 'micro'" in str(bad.exception)

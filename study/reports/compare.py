@@ -1,0 +1,69 @@
+"""Any two cells of a study side by side: IQMs with intervals, performance profiles and the
+probability of improvement (``study report --study S --compare CELL_A CELL_B``)."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from agent.errors import ConfigError
+from study.analysis.stats import SCORE_SCALE, interval_estimates, performance_profile, probability_of_improvement
+from study.reports.data import rectangle
+from study.reports.render import FLOAT_FORMAT, Context, to_markdown
+
+
+def _matrix(ctx: Context, study: str, cell: str) -> np.ndarray:
+    sd = ctx.data(study)
+    cells = sorted(set(sd.runs.cell))
+    if cell not in cells:
+        raise ConfigError(f"no cell {cell!r} in study {study!r}; cells: {', '.join(cells) or '(none)'}")
+    scores = sd.run_scores()
+    m, _ = rectangle(scores[scores.cell == cell])
+    return m / SCORE_SCALE["dmc"]
+
+
+def compare(ctx: Context, study: str, a: str, b: str, out: Path) -> list[Path]:
+    """Write ``compare_<a>_vs_<b>``: a performance-profile figure (PNG, PDF) and a table (CSV, Markdown)."""
+    x, y = _matrix(ctx, study, a), _matrix(ctx, study, b)
+    stem = "compare_" + re.sub(r"[^A-Za-z0-9]+", "_", f"{a}_vs_{b}").strip("_")
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    if x.size and y.size and x.shape[1] == y.shape[1]:
+        est = interval_estimates({"a": x, "b": y}, reps=ctx.reps, seed=ctx.seed, method=ctx.bootstrap)
+        poi = probability_of_improvement(x, y, reps=ctx.reps, seed=ctx.seed)
+        for key, cell, m in (("a", a, x), ("b", b, y)):
+            rows.append({"cell": cell, "runs": m.shape[0], "tasks": m.shape[1], "iqm": est[key][0],
+                         "ci95_low": est[key][1], "ci95_high": est[key][2]})
+        rows.append({"cell": f"P({a} > {b})", "runs": x.shape[0], "tasks": x.shape[1], "iqm": poi[0],
+                     "ci95_low": poi[1], "ci95_high": poi[2]})
+    table = pd.DataFrame(rows, columns=["cell", "runs", "tasks", "iqm", "ci95_low", "ci95_high"])
+    table.to_csv(out / f"{stem}.csv", index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
+    note = ("IQM of normalised final scores (return / 1000) over seeds x tasks with 95% stratified-bootstrap "
+            "intervals, and the probability that a run of the first cell beats one of the second (averaged over "
+            "tasks). Only seeds counted on every task of a cell are used.")
+    (out / f"{stem}.md").write_text(f"# {a} vs {b} ({study})\n\n{note}\n\n"
+                                    + (to_markdown(table) if len(table) else "no runs yet\n"))
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    taus = np.linspace(0, 1, 101)
+    for cell, m in ((a, x), (b, y)):
+        if m.size:
+            ax.plot(taus, performance_profile(m, taus), label=f"{cell} (n={m.shape[0]})")
+    ax.set_xlabel("normalised score τ (return / 1000)")
+    ax.set_ylabel("fraction of runs with score > τ")
+    ax.set_title(f"Performance profiles ({study})")
+    ax.grid(alpha=0.3)
+    if x.size or y.size:
+        ax.legend()
+    else:
+        ax.text(0.5, 0.5, "no runs yet", ha="center", va="center", transform=ax.transAxes)
+    fig.tight_layout()
+    files = [out / f"{stem}.csv", out / f"{stem}.md"]
+    for ext in ("png", "pdf"):
+        fig.savefig(out / f"{stem}.{ext}", dpi=110, metadata={"CreationDate": None} if ext == "pdf" else None)
+        files.append(out / f"{stem}.{ext}")
+    plt.close(fig)
+    return files
