@@ -11,6 +11,8 @@ diversity -> better, CycAug best) only so that the figures have shape; they are 
 from __future__ import annotations
 
 import math
+import os
+import resource
 import time
 from pathlib import Path
 
@@ -101,6 +103,12 @@ def paper_studies(seeds: int = 10, scale: float = 1.0) -> list[SyntheticStudy]:
     ]
 
 
+def _cpu_seconds() -> float:
+    """User + system CPU of this process and its finished children (the drawing workers)."""
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int, reps: int, out_dir: str,
               jobs: int = 2) -> list[str]:
     """Build (if needed) and time; returns the lines to print."""
@@ -120,12 +128,22 @@ def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int, reps: in
                      + ", ".join(f"{k} {v:,}" for k, v in counts.items()))
     store = Store(f"sqlite:///{path.resolve()}")
     lines.append("database rows: " + ", ".join(f"{k} {v:,}" for k, v in store.row_counts().items()))
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), _cpu_seconds()
     ctx = Context(store, reps=reps)
     outcomes, _ = build_report(ctx, list(registry.load_all().values()), out_dir, index=True, code_version="bench",
                                  jobs=jobs)
-    total = time.perf_counter() - t
+    total, cpu = time.perf_counter() - t, _cpu_seconds() - cpu
+    load = os.getloadavg()[0]
     drawn = sum(o.has_data for o in outcomes)
     lines.append(f"study report --all: {total:.1f} s for {len(outcomes)} artifacts ({drawn} with data), "
                  f"{reps} bootstrap repetitions, {jobs} processes; target < 60 s on 2 cores")
+    per_study: dict[str, float] = {}
+    for o in outcomes:
+        per_study[o.study or "-"] = per_study.get(o.study or "-", 0.0) + o.cpu_seconds
+    busiest = max(per_study, key=per_study.get)
+    bound = max(cpu / jobs, per_study[busiest])
+    lines.append(f"CPU time of the report (all processes): {cpu:.1f} s; busiest study {busiest!r} "
+                 f"{per_study[busiest]:.1f} s; so about {bound:.1f} s wall on {jobs} idle cores "
+                 f"(load average during this run: {load:.1f} on {os.cpu_count()} cores)")
+    lines.append("CPU seconds per study: " + ", ".join(f"{k} {v:.1f}" for k, v in sorted(per_study.items())))
     return lines

@@ -31,24 +31,30 @@ def _init(options: dict) -> None:
     _worker["ctx"] = Context(Store(options.pop("url")), **options)
 
 
-def _draw(task: tuple[str, str | None]) -> Outcome:
-    label, out = task
-    ctx = _worker["ctx"]
-    outcome = render(ctx, registry.load_all()[label], out_dir_for(ctx, registry.load_all()[label], out))
-    return dataclasses.replace(outcome, artifact=label)  # functions stay in the worker; labels travel
+def _draw(task: tuple[list[str], str | None]) -> list[Outcome]:
+    labels, out = task
+    ctx, arts = _worker["ctx"], registry.load_all()
+    # Functions stay in the worker; labels travel back.
+    return [dataclasses.replace(render(ctx, arts[label], out_dir_for(ctx, arts[label], out)), artifact=label)
+            for label in labels]
 
 
 def build(ctx: Context, artifacts: list[Artifact], out: str | None, index: bool, code_version: str,
           jobs: int = 1) -> tuple[list[Outcome], list[Path]]:
-    """Render ``artifacts``; with ``jobs`` > 1 in that many forked processes (figures are CPU-bound)."""
+    """Render ``artifacts``; with ``jobs`` > 1 in that many forked processes (figures are CPU-bound).
+
+    Work is handed out a study at a time (largest first) so that each study is read by one process.
+    """
     if jobs > 1 and len(artifacts) > 1:
         options = {"url": ctx.store.url, "reps": ctx.reps, "seed": ctx.seed, "protocol": ctx.protocol,
                    "bootstrap": ctx.bootstrap, "study_override": ctx.study_override}
-        # Artifacts of one study next to each other, so each worker reads few studies.
-        order = sorted(artifacts, key=lambda a: ctx.study_name(a) or "")
+        groups: dict[str, list[str]] = {}
+        for a in artifacts:
+            groups.setdefault(ctx.study_name(a) or "", []).append(a.label)
+        tasks = [(labels, out) for labels in sorted(groups.values(), key=len, reverse=True)]
         with ProcessPoolExecutor(jobs, mp_context=mp.get_context("fork"), initializer=_init,
                                  initargs=(options,)) as pool:
-            done = {o.artifact: o for o in pool.map(_draw, [(a.label, out) for a in order])}
+            done = {o.artifact: o for batch in pool.map(_draw, tasks) for o in batch}
         outcomes = [dataclasses.replace(done[a.label], artifact=a) for a in artifacts]
     else:
         outcomes = [render(ctx, art, out_dir_for(ctx, art, out)) for art in artifacts]

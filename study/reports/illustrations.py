@@ -14,10 +14,11 @@ FRAME_TASK = "cartpole_balance"
 
 
 def _samples(spec, n: int, seed: int = 0):
+    from study.illustrate import augment_samples, render_frame  # first: fail fast where it is missing
+
     import torch
 
     from agent import augment
-    from study.illustrate import augment_samples, render_frame
 
     frame = render_frame(FRAME_TASK, seed=seed)
     op = augment.build(spec, where="illustration")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import html
+import time
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -72,6 +73,8 @@ class Outcome:
     episodes: int
     missing_cells: list[str]
     has_data: bool
+    cpu_seconds: float = 0.0
+    """CPU time this artifact took (including reading its study, when it was the first to need it)."""
 
 
 def no_runs(ax, what: str = "") -> None:
@@ -151,6 +154,7 @@ def _table(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[str
 
 
 def render(ctx: Context, art: Artifact, out_dir: Path) -> Outcome:
+    start = time.process_time()
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / art.stem
     ctx.current = art
@@ -163,7 +167,8 @@ def render(ctx: Context, art: Artifact, out_dir: Path) -> Outcome:
     behind = sd.counted[sd.counted.run_id.isin(used)]
     episodes = int(sd.curves[sd.curves.run_id.isin(used)].episodes.sum()) if len(behind) else 0
     return Outcome(art, study, files, runs=len(behind), seeds=behind.seed.nunique(), episodes=episodes,
-                   missing_cells=sd.missing_cells() if study else [], has_data=bool(used))
+                   missing_cells=sd.missing_cells() if study else [], has_data=bool(used),
+                   cpu_seconds=time.process_time() - start)
 
 
 def exclusions(ctx: Context, studies: Iterable[str]) -> pd.DataFrame:
