@@ -82,22 +82,35 @@ def expected_files(arts) -> set[str]:
     return {f"{a.stem}.{e}" for a in arts for e in exts[a.kind]}
 
 
-def test_all_on_micro_db_draws_every_artifact_twice_identically(micro_db, runner, tmp_path):
-    invoke(runner, "--all", "--db", micro_db, "--out", str(tmp_path / "a"), "--reps", "200", "--jobs", "2")
-    invoke(runner, "--all", "--db", micro_db, "--out", str(tmp_path / "b"), "--reps", "200", "--jobs", "1")
-    a, b = tmp_path / "a", tmp_path / "b"
+def test_all_on_micro_db_draws_every_artifact_and_says_no_runs_yet(micro_db, runner, tmp_path):
+    invoke(runner, "--all", "--db", micro_db, "--out", str(tmp_path), "--reps", "200", "--jobs", "2")
+    a = tmp_path
     names = {p.name for p in a.iterdir()}
     assert names == expected_files(load_all().values()) | {"index.md", "index.html"}
-    for p in a.iterdir():
-        if p.suffix == ".png":
-            assert p.read_bytes().startswith(PNG)
-        if p.suffix in (".csv", ".md", ".tex"):
-            assert p.read_bytes() == (b / p.name).read_bytes(), p.name
+    assert all(p.read_bytes().startswith(PNG) for p in a.glob("*.png"))
     index = (a / "index.md").read_text()
     assert "no runs yet" in index and micro_db in index and "Missing-data policy" in index
     assert "| Motivation | figure | motivation |  | no runs yet | 0 | 0 | 0 | 2 |" in index  # registered, none done
     assert "| micro | 5 | 1 | 0 |" in index  # done, failed, pending runs of a study no paper artifact uses
     assert "no runs yet" in (a / "carla_results.md").read_text()
+
+
+def test_synthetic_paper_db_draws_every_artifact_with_data_and_identical_tables(runner, tmp_path):
+    db = tmp_path / "paper.db"
+    bench = runner.invoke(cli, ["bench", "report", "--db", str(db), "--scale", "0.02", "--seeds", "2", "--reps", "100",
+                                "--out", str(tmp_path / "a"), "--jobs", "2"], catch_exceptions=False)
+    assert bench.exit_code == 0, bench.output
+    assert "study report --all:" in bench.output and "CPU time of the report" in bench.output
+    invoke(runner, "--all", "--db", f"sqlite:///{db}", "--out", str(tmp_path / "b"), "--reps", "100", "--jobs", "1")
+    a, b = tmp_path / "a", tmp_path / "b"
+    tables = [p for p in a.iterdir() if p.suffix in (".csv", ".md", ".tex") and p.stem != "index"]
+    assert len(tables) == 3 * sum(x.kind == "table" for x in load_all().values())
+    for p in tables:
+        assert p.read_bytes() == (b / p.name).read_bytes(), p.name
+    index = (b / "index.md").read_text()
+    without = {line.split(" | ")[0].lstrip("| ") for line in index.splitlines() if "| no runs yet |" in line}
+    illustrations = {"strength_spatial_diversity", "fig:fusion_schemes"}  # need study.illustrate (issue 3)
+    assert without - illustrations == {"CARLA Results", "CARLA Training", "table:CARLA"}
 
 
 def test_study_override_draws_micro_runs_into_an_artifact(micro_db, runner, tmp_path):
