@@ -132,13 +132,13 @@ def paper_csv(name: str) -> pd.DataFrame:
     return pd.read_csv(PAPER_DATA / name)
 
 
-def pm(mean, std, digits: int = 0) -> str:
+def pm(mean, std, digits: int = 0, std_digits: int | None = None) -> str:
     """``mean ± std`` as the paper prints it; empty when there is no mean."""
     if mean is None or (isinstance(mean, float) and math.isnan(mean)):
         return ""
     if std is None or (isinstance(std, float) and math.isnan(std)):
         return f"{mean:.{digits}f}"
-    return f"{mean:.{digits}f} ± {std:.{digits}f}"
+    return f"{mean:.{digits}f} ± {std:.{digits if std_digits is None else std_digits}f}"
 
 
 def task_title(task: str) -> str:

@@ -140,8 +140,8 @@ def strength_diversity_curves(ctx, axes):
         for col, op in enumerate(ops[:3]):
             ax = axes[row, col]
             where = (sd.runs.task == task) & (sd.runs.op == op)
-            curves = c.curves_by(sd, ["strength_lo", "strength_hi"], where)
-            for (lo, hi), g in curves.groupby(["strength_lo", "strength_hi"]):
+            curves = c.curves_by(sd, ["strength_range", "strength_lo", "strength_hi"], where)
+            for (_, lo, hi), g in curves.groupby(["strength_range", "strength_lo", "strength_hi"]):
                 c.plot_curve(ax, g, f"[{lo:g}, {hi:g}]")
             c.frames_axis(ax)
             ax.set_title(f"{c.title(op)} on {task}")
@@ -281,13 +281,17 @@ def fusion_table(ctx):
     paper = c.paper_csv("table_fusion_quadruped_run.csv")
     ours = (pairs.assign(pair=pairs.pair.map(lambda p: _canonical(p, order)))
             .groupby(["scheme", "pair"])["score"].agg(runs="count", mean="mean", std="std").reset_index())
-    frame = paper.rename(columns={"mean": "paper_mean", "std": "paper_std"}).merge(
-        ours, on=["scheme", "pair"], how="outer")
+    frame = paper.rename(columns={"mean": "paper_mean", "std": "paper_std"}).merge(ours, on=["scheme", "pair"],
+                                                                                   how="left")
+    extra = ours.merge(paper[["scheme", "pair"]], on=["scheme", "pair"], how="left", indicator=True)
+    frame = pd.concat([frame, extra[extra._merge == "left_only"].drop(columns="_merge")], ignore_index=True)
+    # (the paper's order first, then pairs or schemes it does not report)
     frame["runs"] = frame["runs"].fillna(0).astype(int)
     frame = frame[["scheme", "pair", "runs", "mean", "std", "paper_mean", "paper_std"]]
     display = pd.DataFrame({"scheme": frame.scheme, "pair": frame.pair, "runs": frame.runs,
-                            "ours (mean ± std)": [c.pm(m, s) for m, s in zip(frame["mean"], frame["std"], strict=True)],
-                            "paper (mean ± std)": [c.pm(m, s) for m, s in
+                            "ours (mean ± std)": [c.pm(m, s, 1, 0) for m, s in
+                                                  zip(frame["mean"], frame["std"], strict=True)],
+                            "paper (mean ± std)": [c.pm(m, s, 1, 0) for m, s in
                                                    zip(frame.paper_mean, frame.paper_std, strict=True)]})
     note = ("Final return on the fusion study's task(s) (paper: Quadruped Run), mean ± std over seeds "
             "of each run's mean final evaluation return.")

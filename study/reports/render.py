@@ -148,7 +148,7 @@ def _table(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[str
         head += [f"**{NO_RUNS}** (study `{ctx.study_name(art)}`): only reference values are shown.", ""]
     if table.note:
         head += [table.note, ""]
-    md.write_text("\n".join(head) + to_markdown(display, table.bold))
+    md.write_text("\n".join(head) + "\n" + to_markdown(display, table.bold))
     tex.write_text(to_latex(display, art.label, table.note or art.needs, table.bold))
     return [csv, md, tex], used, table
 
