@@ -109,6 +109,36 @@ def _cpu_seconds() -> float:
     return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
+def from_grids(studies: list[SyntheticStudy], grids_dir: str | Path = "grids") -> tuple[list[SyntheticStudy],
+                                                                                   list[str]]:
+    """Replace a study's tasks, cells and budget by those of ``grids/<study>.yaml`` where that parses."""
+    import dataclasses
+
+    from agent.errors import AugstudyError
+    from study.grid import load_grid
+
+    out, sources = [], []
+    for st in studies:
+        path = Path(grids_dir) / f"{st.name}.yaml"
+        try:
+            grid = load_grid(path) if path.exists() else None
+        except AugstudyError as e:
+            grid, why = None, f"{path} does not load ({e})"
+        else:
+            why = f"{path} missing"
+        if grid is None:
+            out.append(st)
+            sources.append(f"{st.name}: bench description ({why})")
+            continue
+        first = grid.runs[0].config
+        out.append(dataclasses.replace(st, tasks=grid.tasks, cells=tuple(c.params for c in grid.cells),
+                                       train_frames=first.train_frames, eval_episodes=first.eval_episodes,
+                                       eval_every_frames=min(max(first.eval_every_frames, st.eval_every_frames),
+                                                             first.train_frames)))
+        sources.append(f"{st.name}: {path} ({len(grid.cells)} cells x {len(grid.tasks)} tasks)")
+    return out, sources
+
+
 def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int, reps: int, out_dir: str,
               jobs: int = 2) -> list[str]:
     """Build (if needed) and time; returns the lines to print."""
@@ -123,7 +153,9 @@ def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int, reps: in
         for suffix in ("", "-wal", "-shm"):
             Path(f"{path}{suffix}").unlink(missing_ok=True)
         t = time.perf_counter()
-        counts = build(f"sqlite:///{path.resolve()}", paper_studies(seeds=seeds, scale=scale))
+        studies, sources = from_grids(paper_studies(seeds=seeds, scale=scale))
+        lines += ["cells of " + s for s in sources]
+        counts = build(f"sqlite:///{path.resolve()}", studies)
         lines.append(f"built {path} in {time.perf_counter() - t:.1f} s: "
                      + ", ".join(f"{k} {v:,}" for k, v in counts.items()))
     store = Store(f"sqlite:///{path.resolve()}")

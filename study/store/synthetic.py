@@ -70,6 +70,8 @@ def build(url: str, studies: Sequence[SyntheticStudy], seed: int = 0, probes: bo
                                                         "grid_text": "", "grid_hash": "", "created_at": now}])
             runs, evals, metrics, sched = [], [], [], []
             frames = np.arange(0, st.train_frames + 1, st.eval_every_frames)
+            if frames[-1] != st.train_frames:  # runs always evaluate at the end of their budget
+                frames = np.append(frames, st.train_frames)
             for ci, params in enumerate(st.cells):
                 cell_id = sid * 10_000 + ci
                 key = hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:12]
