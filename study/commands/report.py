@@ -114,12 +114,15 @@ def _per_study(store, study_name, out_dir, reps, seed):
               type=click.Path(file_okay=False), help="Output folder of the timed `study report --all`.")
 @click.option("--jobs", default=2, show_default=True, type=click.IntRange(min=1),
               help="Processes drawing artifacts at once.")
-def bench_report(db_path, rebuild, scale, seeds, reps, out_dir, jobs):
+@click.option("--grids", "grids_dir", default="grids", show_default=True, type=click.Path(file_okay=False),
+              help="Folder of grid files: a study's cells come from <study>.yaml there when it loads, else from "
+                   "the bench's own description of the paper's experiments.")
+def bench_report(db_path, rebuild, scale, seeds, reps, out_dir, jobs, grids_dir):
     """Build a synthetic database at paper scale and time `study report --all` on it (prints figures)."""
     from study.reports.bench import run_bench
 
     for line in run_bench(db_path, rebuild=rebuild, scale=scale, seeds=seeds, reps=reps, out_dir=out_dir,
-                          jobs=jobs):
+                          jobs=jobs, grids_dir=grids_dir):
         click.echo(line)
 
 

@@ -59,7 +59,7 @@ def quality(params: dict) -> float:
 
 
 def level(params: dict, task: str) -> float:
-    return min(1000.0, TASK_BASE[task] * 1.3 * quality(params))
+    return min(1000.0, TASK_BASE.get(task, 500) * 1.3 * quality(params))
 
 
 def _variance(params: dict, name: str, frames: np.ndarray) -> np.ndarray:
@@ -140,7 +140,7 @@ def from_grids(studies: list[SyntheticStudy], grids_dir: str | Path = "grids") -
 
 
 def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int, reps: int, out_dir: str,
-              jobs: int = 2) -> list[str]:
+              jobs: int = 2, grids_dir: str = "grids") -> list[str]:
     """Build (if needed) and time; returns the lines to print."""
     from study.reports import registry
     from study.reports.build import build as build_report
@@ -153,7 +153,7 @@ def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int, reps: in
         for suffix in ("", "-wal", "-shm"):
             Path(f"{path}{suffix}").unlink(missing_ok=True)
         t = time.perf_counter()
-        studies, sources = from_grids(paper_studies(seeds=seeds, scale=scale))
+        studies, sources = from_grids(paper_studies(seeds=seeds, scale=scale), grids_dir)
         lines += ["cells of " + s for s in sources]
         counts = build(f"sqlite:///{path.resolve()}", studies)
         lines.append(f"built {path} in {time.perf_counter() - t:.1f} s: "

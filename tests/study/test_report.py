@@ -98,7 +98,8 @@ def test_all_on_micro_db_draws_every_artifact_and_says_no_runs_yet(micro_db, run
 def test_synthetic_paper_db_draws_every_artifact_with_data_and_identical_tables(runner, tmp_path):
     db = tmp_path / "paper.db"
     bench = runner.invoke(cli, ["bench", "report", "--db", str(db), "--scale", "0.02", "--seeds", "2", "--reps", "100",
-                                "--out", str(tmp_path / "a"), "--jobs", "2"], catch_exceptions=False)
+                                "--out", str(tmp_path / "a"), "--jobs", "2", "--grids", str(tmp_path)],
+                       catch_exceptions=False)
     assert bench.exit_code == 0, bench.output
     assert "study report --all:" in bench.output and "CPU time of the report" in bench.output
     invoke(runner, "--all", "--db", f"sqlite:///{db}", "--out", str(tmp_path / "b"), "--reps", "100", "--jobs", "1")
@@ -200,3 +201,15 @@ def test_compare_two_cells(micro_db, runner, tmp_path):
     assert "| P(augmentation=pad_crop > augmentation=none) | 2 | 1 | 0.5 |" in md
     bad = runner.invoke(cli, ["report", "--study", "micro", "--compare", "x", "augmentation=none", "--db", micro_db])
     assert bad.exit_code != 0 and "no cell 'x' in study 'micro'" in str(bad.exception)
+
+
+def test_bench_takes_cells_from_grid_files_that_load(tmp_path):
+    from study.reports.bench import from_grids, paper_studies
+
+    (tmp_path / "motivation.yaml").write_text(MICRO.format(name="motivation"))
+    (tmp_path / "hardness.yaml").write_text("study: hardness\ntasks: [nope]\n")
+    studies, sources = from_grids(paper_studies(seeds=1), tmp_path)
+    motivation = studies[0]
+    assert motivation.tasks == ("cartpole_balance",) and motivation.train_frames == 2000
+    assert motivation.eval_every_frames == 2000 and len(motivation.cells) == 2
+    assert "does not load" in sources[1] and "bench description" in sources[2]
