@@ -83,12 +83,16 @@ def has_table(store, name: str) -> bool:
 def probe_results(store, run_ids: Sequence[str] | None = None) -> pd.DataFrame:
     """Hardness probes: returns of policy ``run_id`` evaluated under op ``op`` at ``strength``.
 
-    Empty (with the columns) when the database has no ``probe_results`` table yet.
+    Reads each run's current attempt when the table records attempts. Empty (with the columns) when
+    the database has no ``probe_results`` table yet.
     """
     if not has_table(store, PROBE_TABLE):
         return pd.DataFrame(columns=list(PROBE_COLUMNS))
-    t = table(PROBE_TABLE, *(column(c) for c in PROBE_COLUMNS))
-    q = select(*t.c).order_by(t.c.run_id, t.c.op, t.c.strength, t.c.episode)
+    present = {c["name"] for c in inspect(store.engine).get_columns(PROBE_TABLE)}
+    t = table(PROBE_TABLE, *(column(c) for c in (*PROBE_COLUMNS, "attempt") if c in present))
+    q = select(*(t.c[c] for c in PROBE_COLUMNS)).order_by(t.c.run_id, t.c.op, t.c.strength, t.c.episode)
+    if "attempt" in present:
+        q = q.join(RunRow, and_(RunRow.id == t.c.run_id, RunRow.attempt == t.c.attempt))
     if run_ids is not None:
         q = q.where(t.c.run_id.in_(list(run_ids)))
     with store.engine.connect() as conn:

@@ -18,10 +18,12 @@ from sqlalchemy import Column, Float, Integer, MetaData, String, Table, insert
 
 from agent.config import AgentConfig, EnvConfig
 from study.store.models import AugScheduleRow, CellRow, EvalEpisodeRow, RunRow, StudyRow, TrainMetricRow
-from study.store.reading import PROBE_TABLE
+from study.store.reading import PROBE_TABLE, has_table
 from study.store.store import Store
 
 CHUNK = 50_000
+STRENGTH_PARAM = {"pad_crop": "pad"}
+"""The strength parameter of a probed op when it is not called ``strength``."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -136,10 +138,15 @@ def build(url: str, studies: Sequence[SyntheticStudy], seed: int = 0, probes: bo
 def _probes(store: Store, rng: np.random.Generator) -> int:
     """Hardness probes of the ``hardness_probe`` study's no-DA policies (creates the table if missing)."""
     md = MetaData()
-    table = Table(PROBE_TABLE, md, Column("id", Integer, primary_key=True, autoincrement=True),
-                  Column("run_id", String(32)), Column("op", String(100)), Column("strength", Float),
-                  Column("episode", Integer), Column("return", Float))
-    md.create_all(store.engine, checkfirst=True)
+    if has_table(store, PROBE_TABLE):  # the store's own schema: fill whatever extra columns it has
+        table = Table(PROBE_TABLE, md, autoload_with=store.engine)
+    else:
+        table = Table(PROBE_TABLE, md, Column("id", Integer, primary_key=True, autoincrement=True),
+                      Column("run_id", String(32)), Column("op", String(100)), Column("strength", Float),
+                      Column("episode", Integer), Column("return", Float))
+        md.create_all(store.engine)
+    extra = {"attempt": 1, "frame": 500_000, "created_at": dt.datetime(2026, 1, 1)}
+    extra = {k: v for k, v in extra.items() if k in table.c}
     runs = store.runs_frame("hardness_probe")
     levels = {"pad_crop": (0, 2, 4, 6, 8), "rand_pr": (0, 4, 8, 12, 16), "pad_resize_hd": (0, 4, 8, 12, 16),
               "crop_shift_hd": (0, 4, 8, 12, 16), "translate_hd": (0, 4, 8, 12, 16)}
@@ -153,6 +160,10 @@ def _probes(store: Store, rng: np.random.Generator) -> int:
                 ret = clean / (1 + slopes[op] * s) * rng.normal(1, 0.02, 10)
                 rows += [{"run_id": rid, "op": op, "strength": float(s), "episode": e, "return": float(r)}
                          for e, r in enumerate(ret)]
+    for r in rows:
+        r.update(extra)
+        if "op_spec" in table.c:
+            r["op_spec"] = json.dumps({"name": r["op"], STRENGTH_PARAM.get(r["op"], "strength"): r["strength"]})
     with store.engine.begin() as conn:
         conn.execute(insert(table), rows)
     return len(rows)

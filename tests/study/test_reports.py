@@ -1,4 +1,4 @@
-"""``study report``: every artifact on a micro-grid database, --finding selection, byte-identical tables,
+"""``study report`` (study/reports/): every artifact on a micro-grid database, --finding selection, byte-identical tables,
 the missing-data policy, and the default per-study report (study/reports/, study/report.py)."""
 
 from __future__ import annotations
