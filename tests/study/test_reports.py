@@ -178,12 +178,17 @@ def test_cell_attributes_read_the_study_axes():
     assert json.dumps(study_data.cell_attributes({"augmentation": "none"})["op"]) == '"none"'
 
 
-def test_probe_table_absent_means_no_runs_yet(micro_db):
+def test_probe_table_absent_or_empty_means_no_runs_yet(tmp_path):
+    from sqlalchemy import text
+
     from study.store import reading
 
-    store = Store(micro_db)
+    store = Store(f"sqlite:///{tmp_path / 'p.db'}", migrate=True)
+    assert list(reading.probe_results(store).columns) == list(reading.PROBE_COLUMNS)  # empty, whatever the schema
+    with store.engine.begin() as conn:
+        conn.execute(text(f"DROP TABLE IF EXISTS {reading.PROBE_TABLE}"))
     assert not reading.has_table(store, reading.PROBE_TABLE)
-    assert list(reading.probe_results(store).columns) == list(reading.PROBE_COLUMNS)
+    assert reading.probe_results(store).empty
 
 
 def test_paper_data_is_packaged():
