@@ -12,6 +12,31 @@ from study.commands.common import db_option, resolve_db
 from study.grid import EXECUTORS, load_grid
 from study.store import RUN_STATUSES, Store
 
+# DrQ-v2 (Yarats et al., 2021): about 1M frames in 8 hours on one V100, i.e. ~35 frames/s; rounded up to
+# 40 for a current GPU. An estimate only: measure yours and pass --fps.
+DEFAULT_FPS = 40.0
+
+
+def print_plan(grid, fps: float, console: Console) -> None:
+    """The dry run: what launching ``grid`` would register and cost."""
+    runs_per_cell: dict[str, int] = {}
+    frames_per_cell: dict[str, int] = {}
+    for run in grid.runs:
+        runs_per_cell[run.cell_key] = runs_per_cell.get(run.cell_key, 0) + 1
+        frames_per_cell[run.cell_key] = frames_per_cell.get(run.cell_key, 0) + run.config.train_frames
+    table = Table(title=f"study {grid.name}: {grid.path}")
+    for col in ("#", "cell", "runs", "frames"):
+        table.add_column(col, justify="left" if col == "cell" else "right")
+    for i, cell in enumerate(grid.cells):
+        table.add_row(str(i + 1), cell.label, str(runs_per_cell[cell.key]), f"{frames_per_cell[cell.key]:,}")
+    console.print(table)
+    frames = sum(frames_per_cell.values())
+    hours = frames / fps / 3600
+    console.print(f"{grid.name}: {len(grid.cells)} cells x {len(grid.tasks)} tasks x {len(grid.seeds)} seeds = "
+                  f"{len(grid.runs)} runs, {frames:,} frames, ~{hours:,.1f} GPU-hours at {fps:g} frames/s"
+                  + (f"; probe: {len(grid.probe.augmentations)} augmentations x {grid.probe.episodes} episodes "
+                     f"per run" if grid.probe else "") + " (dry run: nothing written)", soft_wrap=True)
+
 
 @click.command()
 @click.argument("grid_path", metavar="GRID", type=click.Path(dir_okay=False))
@@ -26,15 +51,24 @@ from study.store import RUN_STATUSES, Store
 @click.option("--run-root", default="runs", show_default=True, type=click.Path(file_okay=False),
               help="Folder holding one directory per run (named by run id), with its logs.")
 @click.option("--no-progress", is_flag=True, help="Do not draw the progress bar.")
-def launch(grid_path, db_url, executor, max_parallel, device, run_root, no_progress):
+@click.option("--dry-run", is_flag=True,
+              help="Validate GRID and print its cells, runs, total frames and estimated GPU-hours; write nothing.")
+@click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=DEFAULT_FPS, show_default=True,
+              help="Training speed in environment frames per second per run, for the --dry-run GPU-hour "
+                   "estimate (default: DrQ-v2's reported speed on one GPU).")
+def launch(grid_path, db_url, executor, max_parallel, device, run_root, no_progress, dry_run, fps):
     """Run every run of GRID that is not finished yet, recording results in the database.
 
-    Runs already done are skipped and none is registered twice; a run whose process died is run
-    again from scratch. Exits 1 if any run failed.
+    Runs already done are skipped and none is registered twice; an interrupted run resumes from its
+    latest checkpoint. Local executors wait for the runs; slurm returns once the jobs are submitted.
+    Exits 1 if any run failed.
     """
+    grid = load_grid(grid_path)  # validated before anything is written
+    if dry_run:
+        print_plan(grid, fps, Console(width=None if sys.stdout.isatty() else 160))
+        return
     from study.launcher import launch as run_launch
 
-    grid = load_grid(grid_path)  # validated before anything is written
     report = run_launch(grid, resolve_db(db_url), executor=executor, max_parallel=max_parallel, device=device,
                         run_root=run_root, progress=not no_progress)
     click.echo(f"{grid.name}: {report.already_done + report.done}/{report.total} runs done"
