@@ -79,7 +79,21 @@ class PixelEnv:
         self.observation_shape = (3 * config.frame_stack, size, size)
         self._frames: deque[np.ndarray] = deque(maxlen=config.frame_stack)
 
+    # -- the task's RNG (numpy RandomState), for exact checkpoint/resume -----------------------------
+    def _random(self) -> np.random.RandomState:
+        composer_state = getattr(self._env, "random_state", None)  # manipulation (composer) tasks
+        return composer_state if composer_state is not None else self._env.task.random
+
+    def random_state(self) -> tuple:
+        """The task RNG's state now (``np.random.RandomState.get_state()``)."""
+        return self._random().get_state()
+
+    def set_random_state(self, state: tuple) -> None:
+        self._random().set_state(state)
+
     def reset(self) -> TimeStep:
+        # Remembered so that a checkpoint taken during this episode can replay its reset exactly.
+        self.episode_random_state = self.random_state()
         ts = self._env.reset()
         frame = self._render(ts)
         self._frames.clear()

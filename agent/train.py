@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from agent import augment, envs
+from agent.checkpoint import Checkpoint, Counters
 from agent.config import RunConfig
 from agent.drqv2 import DrQV2Agent
 from agent.replay import ReplayBuffer
@@ -58,7 +59,10 @@ def evaluate(agent: DrQV2Agent, eval_envs: Sequence[envs.PixelEnv], step: int) -
     return returns, lengths
 
 
-def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "cpu") -> Summary:
+def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "cpu",
+          checkpoint: Checkpoint | None = None) -> Summary:
+    """Train; with ``checkpoint``, resume from its latest state if any and checkpoint after each evaluation
+    that falls on an episode boundary (see :mod:`agent.checkpoint`)."""
     start = time.perf_counter()
     cfg, ac = config, config.agent
     seeds = np.random.SeedSequence(cfg.seed).generate_state(3)
@@ -87,13 +91,27 @@ def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "c
     ts = env.reset()
     replay.add(ts.frame, None, 0.0, 1.0, first=True, last=False)
     episode_return, episode_steps, episode_start = 0.0, 0, time.perf_counter()
+    # -- checkpoint/resume hook (1/2): continue from the latest checkpoint ---------------------------
+    resumed = checkpoint.restore(agent, replay, env, eval_envs) if checkpoint is not None else None
+    if resumed is not None:
+        step, updates, active_op = resumed.step, resumed.updates, resumed.active_op
+        last_eval_frame, final = resumed.last_eval_frame, resumed.final
+        start = time.perf_counter() - resumed.wall_seconds
+        ts = env.reset()  # the checkpoint's episode, replayed from the RNG state it was reset from
+    # ------------------------------------------------------------------------------------------------
     while step < cfg.train_steps:
         if ts.last:
             ts = env.reset()
             replay.add(ts.frame, None, 0.0, 1.0, first=True, last=False)
             episode_return, episode_steps, episode_start = 0.0, 0, time.perf_counter()
-        if (step * repeat) % cfg.eval_every_frames == 0:
+        if (step * repeat) % cfg.eval_every_frames == 0 and step * repeat != last_eval_frame:
             final = run_eval(step)
+            # -- checkpoint/resume hook (2/2): right after the evaluation, at an episode boundary -----
+            if checkpoint is not None and ts.first:
+                checkpoint.save(agent, replay, env, eval_envs, frame=step * repeat, counters=Counters(
+                    step=step, updates=updates, active_op=active_op, last_eval_frame=last_eval_frame,
+                    final=final, wall_seconds=time.perf_counter() - start))
+            # ---------------------------------------------------------------------------------------
         action = agent.act(ts.observation, step, eval_mode=False).cpu().numpy()
         if step >= seed_steps and step % ac.update_every_steps == 0 and len(replay) > 0:
             metrics = agent.update(replay.sample(ac.batch_size), step)

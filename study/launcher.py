@@ -1,9 +1,10 @@
 """Launch a grid: register its runs, then execute those not done through submitit.
 
 Executors differ by one setting: ``debug`` runs in this process, ``local`` in child processes
-(at most ``max_parallel`` at once), ``slurm`` as job arrays (issue 4). A run whose process died
-(launcher killed, machine rebooted) is found by its host and pid and run again from scratch as a
-new attempt; one still alive is left alone, so relaunching never runs anything twice at once.
+(at most ``max_parallel`` at once), ``slurm`` as job arrays (:mod:`study.slurm`). A run whose process
+died (launcher killed, machine rebooted) is found by its host and pid and launched again: it resumes
+its attempt from its latest checkpoint (see :mod:`agent.checkpoint`); one still alive is left alone,
+so relaunching never runs anything twice at once.
 """
 
 from __future__ import annotations
@@ -107,7 +108,8 @@ def launch(grid: Grid, db_url: str, *, executor: str | None = None, max_parallel
     threads = max(1, cpu_count() // parallel)
     version = code_version()
     jobs = [RunJob(run_id=rid, db_url=store.url, run_dir=str(root / rid), device=device, device_index=i,
-                   threads=threads, code_version=version) for i, rid in enumerate(todo)]
+                   threads=threads, code_version=version, checkpointing=settings.checkpoint)
+            for i, rid in enumerate(todo)]
     store.close()
     columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, disable=not progress) as bar:

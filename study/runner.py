@@ -71,6 +71,8 @@ class RunJob:
     device_index: int = 0
     threads: int = 1
     code_version: str = "unknown"
+    checkpointing: bool = True
+    """Checkpoint after each evaluation and resume from the latest checkpoint of the current attempt."""
 
     def __call__(self) -> dict:
         import torch
@@ -85,12 +87,10 @@ class RunJob:
         store = Store(self.db_url)
         config = RunConfig.from_dict(store.run_config(self.run_id))
         Path(self.run_dir).mkdir(parents=True, exist_ok=True)
-        job_id, log_path = _job_info()
-        attempt = store.start_run(self.run_id, host=socket.gethostname(), pid=os.getpid(), device=device,
-                                  job_id=job_id, code_version=self.code_version, run_dir=self.run_dir,
-                                  log_path=log_path)
+        attempt, checkpoint = self._start(store)
         try:
-            summary = train(config, DatabaseRecorder(store, self.run_id, attempt), device=device)
+            summary = train(config, DatabaseRecorder(store, self.run_id, attempt), device=device,
+                            checkpoint=checkpoint)
         except BaseException as e:
             status = "preempted" if isinstance(e, KeyboardInterrupt) else "failed"
             store.fail_run(self.run_id, attempt, f"{type(e).__name__}: {e}\n{traceback.format_exc()}", status)
@@ -100,6 +100,41 @@ class RunJob:
         store.finish_run(self.run_id, attempt, frames=summary.frames, wall_seconds=summary.wall_seconds)
         store.close()
         return dataclasses.asdict(summary)
+
+
+    def _start(self, store: Store):
+        """Resume the current attempt from its checkpoint if there is one, else start a new attempt."""
+        from agent.checkpoint import Checkpoint
+
+        job_id, log_path = _job_info()
+        where = dict(host=socket.gethostname(), pid=os.getpid(), device=resolve_device(self.device, self.device_index),
+                     job_id=job_id, code_version=self.code_version, run_dir=self.run_dir, log_path=log_path)
+        checkpoint = Checkpoint(Path(self.run_dir) / "checkpoint")
+        info = checkpoint.info() if self.checkpointing else None
+        state = store.run_states([self.run_id])[self.run_id]
+        if info is not None and info.get("attempt") == state["attempt"]:
+            attempt = store.resume_run(self.run_id, state["attempt"], frame=info["frame"], step=info["step"], **where)
+        else:
+            checkpoint.clear()  # another attempt's (or none): this attempt starts from scratch
+            attempt = store.start_run(self.run_id, **where)
+        checkpoint.tag = {"run_id": self.run_id, "attempt": attempt}
+        return attempt, (checkpoint if self.checkpointing else None)
+
+    def checkpoint(self, *args, **kwargs):
+        """submitit's preemption/timeout hook: requeue this same job; it resumes from its latest checkpoint.
+
+        The run's state is already on disk (checkpoints are taken after every evaluation), so nothing
+        is saved here; the run is marked preempted until the requeued job starts it again.
+        """
+        import submitit
+
+        try:
+            store = Store(self.db_url)
+            store.mark([self.run_id], "preempted", error="preempted or timed out; requeued to resume")
+            store.close()
+        except Exception:  # the requeue matters more than the status line
+            pass
+        return submitit.helpers.DelayedSubmission(self)
 
 
 def _job_info() -> tuple[str | None, str | None]:

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import pandas as pd
-from sqlalchemy import create_engine, event, func, select, update
+from sqlalchemy import create_engine, delete, event, func, select, update
 from sqlalchemy.engine import Engine, make_url
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session, sessionmaker
@@ -180,6 +180,45 @@ class Store:
             return run.attempt
 
         return self.write(work)
+
+    def resume_run(self, run_id: str, attempt: int, *, frame: int, step: int, host: str, pid: int, device: str,
+                   job_id: str | None, code_version: str, run_dir: str | None, log_path: str | None) -> int:
+        """Continue ``attempt`` of a run from its checkpoint at ``frame`` (agent step ``step``); return the attempt.
+
+        The attempt is not incremented: rows written up to the checkpoint stay the attempt's rows, and
+        the rows the interrupted process wrote after it (eval and metric rows of later frames, schedule
+        rows from ``step`` on) are deleted, because the resumed run writes them again from the same
+        state. Refuses a run that is done or whose current attempt is another.
+        """
+
+        def work(s: Session) -> int:
+            run = s.get(RunRow, run_id)
+            if run is None:
+                raise DatabaseError(f"{self.url}: no run {run_id!r}")
+            if run.status == "done":
+                raise DatabaseError(f"run {run_id} is already done; refusing to run it again")
+            if run.attempt != attempt:
+                raise DatabaseError(f"run {run_id}: checkpoint of attempt {attempt}, but the run is at attempt "
+                                    f"{run.attempt}; start it from scratch instead")
+            for model, column, bound in ((EvalEpisodeRow, EvalEpisodeRow.frame, frame + 1),
+                                         (TrainMetricRow, TrainMetricRow.frame, frame + 1),
+                                         (AugScheduleRow, AugScheduleRow.step, step)):
+                s.execute(delete(model).where(model.run_id == run_id, model.attempt == attempt, column >= bound))
+            run.status, run.host, run.pid, run.device, run.job_id = "running", host, pid, device, job_id
+            run.code_version, run.run_dir, run.log_path = code_version, run_dir, log_path
+            run.finished_at, run.error, run.frames_done = None, None, frame
+            return run.attempt
+
+        return self.write(work)
+
+    def set_job_ids(self, job_ids: Mapping[str, str]) -> None:
+        """Record the scheduler job id of each submitted run (``{run_id: job_id}``)."""
+
+        def work(s: Session) -> None:
+            for rid, jid in job_ids.items():
+                s.execute(update(RunRow).where(RunRow.id == rid).values(job_id=jid))
+
+        self.write(work)
 
     def finish_run(self, run_id: str, attempt: int, *, frames: int, wall_seconds: float) -> None:
         self._end(run_id, attempt, status="done", frames_done=frames, wall_seconds=wall_seconds, error=None)

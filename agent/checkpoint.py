@@ -1,0 +1,169 @@
+"""Exact checkpoint and resume of a training run (used by :func:`agent.train.train`).
+
+When: right after an evaluation that falls on an episode boundary (DMC episodes are 1000 frames and
+the paper's ``eval_every_frames`` is a multiple of that), so the environment needs no mid-episode
+physics state: resuming replays the episode's reset from the task RNG state it was reset from.
+What: the agent's state_dict (networks, optimisers, generators), the replay's metadata and RNG, the
+step counters, the task RNG of the training env and of every eval env, torch's and numpy's global RNGs.
+The replay's contents are written incrementally: each checkpoint adds one chunk file with the time
+steps added since the previous one, so a checkpoint costs what was collected since the last, not the
+whole buffer; chunks that fell out of the buffer are deleted.
+Files are written atomically (temporary file + ``os.replace``) and read with ``torch.load(weights_only=True)``,
+so numpy arrays and RandomState tuples are stored as tensors and plain Python values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+CHECKPOINT = "checkpoint.pt"
+REPLAY_DIR = "replay"
+
+
+@dataclasses.dataclass
+class Counters:
+    """The training loop's own state at a checkpoint (agent steps unless said otherwise)."""
+
+    step: int
+    updates: int
+    active_op: str | None
+    last_eval_frame: int
+    final: float
+    wall_seconds: float
+
+
+def _save(obj: Any, path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def _plain(value: Any) -> Any:
+    """numpy arrays -> tensors, tuples/lists/dicts recursively, so ``weights_only`` loading accepts them."""
+    if isinstance(value, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(value))
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_plain(v) for v in value)
+    return value
+
+
+def _random_state(state: tuple) -> tuple:
+    """A RandomState tuple back from its stored form (the key array as a tensor)."""
+    name, keys, pos, has_gauss, cached = state
+    return name, keys.numpy().astype(np.uint32), int(pos), int(has_gauss), float(cached)
+
+
+class Checkpoint:
+    """A run's checkpoint folder. ``tag`` (e.g. the attempt) is stored with every checkpoint."""
+
+    def __init__(self, folder: str | Path, tag: dict[str, Any] | None = None):
+        self.folder = Path(folder)
+        self.tag = dict(tag or {})
+        self._saved_total = 0  # replay time steps already in chunk files
+
+    @property
+    def path(self) -> Path:
+        return self.folder / CHECKPOINT
+
+    def info(self) -> dict[str, Any] | None:
+        """``{"frame", "step", **tag}`` of the latest checkpoint, or None."""
+        if not self.path.exists():
+            return None
+        state = torch.load(self.path, weights_only=True, map_location="cpu")
+        return {"frame": state["frame"], "step": state["counters"]["step"], **state["tag"]}
+
+    def clear(self) -> None:
+        """Forget every checkpoint (a run starting from scratch)."""
+        for chunk in (self.folder / REPLAY_DIR).glob("*.pt"):
+            chunk.unlink()
+        self.path.unlink(missing_ok=True)
+        self._saved_total = 0
+
+    # -- saving ---------------------------------------------------------------------------------------
+    def save(self, agent, replay, env, eval_envs, counters: Counters, frame: int) -> None:
+        replay_state = replay.state_dict()
+        slots, meta = self._slot_arrays(replay, replay_state)
+        total, capacity = replay.total, replay.capacity
+        chunks = self.folder / REPLAY_DIR
+        chunks.mkdir(parents=True, exist_ok=True)
+        start = max(self._saved_total, total - capacity)
+        if total > start:
+            idx = np.arange(start, total) % capacity
+            _save({k: torch.from_numpy(np.ascontiguousarray(v[idx])) for k, v in slots.items()},
+                  chunks / f"{start:012d}-{total:012d}.pt")
+        state = {
+            "frame": frame, "tag": self.tag, "counters": dataclasses.asdict(counters),
+            "agent": agent.state_dict(), "replay": _plain(meta),
+            "env": _plain(env.episode_random_state), "eval_envs": [_plain(e.random_state()) for e in eval_envs],
+            "torch_rng": torch.get_rng_state(), "numpy_rng": _plain(np.random.get_state()),
+        }
+        _save(state, self.path)  # the checkpoint is valid from here on
+        self._saved_total = total
+        for chunk in chunks.glob("*.pt"):
+            if _chunk_range(chunk)[1] <= total - capacity:  # entirely evicted from the buffer
+                chunk.unlink()
+
+    @staticmethod
+    def _slot_arrays(replay, state: dict) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Split a replay state_dict into per-slot storage (arrays of ``capacity`` rows) and the rest."""
+        slots = {k: v for k, v in state.items() if isinstance(v, np.ndarray) and v.shape[:1] == (replay.capacity,)}
+        return slots, {k: v for k, v in state.items() if k not in slots}
+
+    # -- loading --------------------------------------------------------------------------------------
+    def restore(self, agent, replay, env, eval_envs) -> Counters | None:
+        """Load the latest checkpoint into the given objects; None if there is none.
+
+        The training env's RNG is set to the state its current episode was reset from: the caller
+        resets it once more to get that episode's first time step.
+        """
+        if not self.path.exists():
+            return None
+        state = torch.load(self.path, weights_only=True, map_location="cpu")
+        agent.load_state_dict(state["agent"])
+        replay_state = replay.state_dict()
+        slots, _ = self._slot_arrays(replay, replay_state)
+        meta = state["replay"]
+        total, capacity = int(meta["total"]), replay.capacity
+        need = max(0, total - capacity)
+        covered = need
+        for chunk in sorted((self.folder / REPLAY_DIR).glob("*.pt")):
+            lo, hi = _chunk_range(chunk)
+            if hi > total:  # written after the checkpoint we resume from (the run died in between)
+                chunk.unlink()
+                continue
+            if hi <= need:
+                continue
+            if lo > covered:
+                raise RuntimeError(f"{self.folder}: replay chunks miss time steps {covered}..{lo}")
+            data = torch.load(chunk, weights_only=True)
+            keep = np.arange(max(lo, need), hi)
+            for k, array in slots.items():
+                array[keep % capacity] = data[k][keep - lo].numpy()
+            covered = max(covered, hi)
+        if covered != total:
+            raise RuntimeError(f"{self.folder}: replay chunks end at time step {covered}, checkpoint at {total}")
+        replay_state.update({k: (v.numpy() if isinstance(v, torch.Tensor) else v) for k, v in meta.items()})
+        replay.load_state_dict(replay_state)
+        env.set_random_state(_random_state(state["env"]))
+        for e, s in zip(eval_envs, state["eval_envs"], strict=True):
+            e.set_random_state(_random_state(s))
+        torch.set_rng_state(state["torch_rng"])
+        np.random.set_state(_random_state(state["numpy_rng"]))
+        self.tag = {**state["tag"], **self.tag}
+        self._saved_total = total
+        return Counters(**state["counters"])
+
+
+def _chunk_range(path: Path) -> tuple[int, int]:
+    lo, hi = path.stem.split("-")
+    return int(lo), int(hi)
