@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import shutil
 import signal
 import socket
 import time
@@ -21,7 +22,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from study.errors import LaunchError
-from study.grid import EXECUTORS, Grid
+from study.grid import EXECUTORS, Grid, LauncherSettings
 from study.runner import RunJob, code_version
 from study.store import Store
 
@@ -59,64 +60,154 @@ def _alive(pid: int | None) -> bool:
     return True
 
 
-def plan(store: Store, grid: Grid) -> tuple[list[str], list[str], int]:
-    """Split the grid's runs into (to launch, still running, done); mark dead 'running' runs preempted."""
-    states = store.run_states([r.run_id for r in grid.runs])
+def plan(store: Store, run_ids: list[str]) -> tuple[list[str], list[str], int]:
+    """Split runs into (to launch, still running, done); mark dead 'running' runs preempted.
+
+    Still running: alive on this host (pid), on another host with no scheduler to ask, or held by
+    Slurm (queued, running or requeued). Everything else not done is launched (and resumes).
+    """
+    states = store.run_states(run_ids)
     host = socket.gethostname()
+    job_ids = [s["job_id"] for s in states.values() if s["job_id"] and s["status"] != "done"]
+    scheduled = _slurm_active(job_ids)
     todo, running, done, dead = [], [], 0, []
-    for run in grid.runs:
-        state = states[run.run_id]
+    for rid in run_ids:
+        state = states[rid]
         if state["status"] == "done":
             done += 1
-        elif state["status"] == "running" and not (state["host"] == host and not _alive(state["pid"])):
-            running.append(run.run_id)
+        elif _held(state, host, scheduled):
+            running.append(rid)
         else:
             if state["status"] == "running":
-                dead.append(run.run_id)
-            todo.append(run.run_id)
+                dead.append(rid)
+            todo.append(rid)
     if dead:
         store.mark(dead, "preempted", error="its process died before it finished")
     return todo, running, done
 
 
+def _held(state: dict, host: str, scheduled: set[str] | None) -> bool:
+    """Is this unfinished run still executing (or queued) somewhere? ``job_id`` is set for Slurm jobs only."""
+    if state["job_id"]:
+        # No scheduler reachable from here: assume Slurm still holds it rather than run it twice.
+        return scheduled is None or state["job_id"] in scheduled
+    if state["status"] != "running":
+        return False
+    return not (state["host"] == host and not _alive(state["pid"]))
+
+
+def _slurm_active(job_ids: list[str]) -> set[str] | None:
+    """Job ids Slurm still holds; None when no Slurm is reachable from here (or no job id to ask about)."""
+    if not job_ids or shutil.which("squeue") is None:
+        return set() if not job_ids else None
+    from study import slurm
+
+    try:
+        return slurm.active_jobs(job_ids)
+    except LaunchError:
+        return None
+
+
+def settings_for(grid: Grid, **overrides) -> LauncherSettings:
+    """The grid's launcher settings with command-line overrides (None: keep the grid's)."""
+    values = {k: v for k, v in overrides.items() if v is not None}
+    unknown = set(values) - {f.name for f in dataclasses.fields(LauncherSettings)}
+    if unknown:
+        raise LaunchError(f"unknown launcher setting {sorted(unknown)[0]!r}")
+    settings = dataclasses.replace(grid.launcher, **values)
+    if settings.executor not in EXECUTORS:
+        raise LaunchError(f"unknown executor {settings.executor!r}; valid: {', '.join(EXECUTORS)}")
+    if settings.max_parallel < 1:
+        raise LaunchError(f"max_parallel must be >= 1; got {settings.max_parallel}")
+    return settings
+
+
 def launch(grid: Grid, db_url: str, *, executor: str | None = None, max_parallel: int | None = None,
            device: str | None = None, run_root: str | Path = "runs", console: Console | None = None,
-           progress: bool = True) -> LaunchReport:
-    settings = grid.launcher
-    executor = executor or settings.executor
-    max_parallel = max_parallel or settings.max_parallel
-    device = device or settings.device
-    if executor not in EXECUTORS:
-        raise LaunchError(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
-    if executor == "slurm":
-        raise LaunchError("the slurm executor is not available yet; valid here: debug, local")
-    if max_parallel < 1:
-        raise LaunchError(f"max_parallel must be >= 1; got {max_parallel}")
+           progress: bool = True, settings: LauncherSettings | None = None) -> LaunchReport:
+    settings = settings or settings_for(grid, executor=executor, max_parallel=max_parallel, device=device)
     console = console or Console(stderr=True)
     store = Store(db_url, migrate=True)  # the one place migrations run before jobs start
     counts = store.register(grid)
-    todo, running, done = plan(store, grid)
+    todo, running, done = plan(store, [r.run_id for r in grid.runs])
     console.print(f"study [bold]{grid.name}[/]: {counts['runs']} runs ({counts['new']} new), "
                   f"{done} done, {len(running)} running elsewhere, {len(todo)} to launch "
-                  f"[dim]({executor} executor, db {store.url})[/]")
+                  f"[dim]({settings.executor} executor, db {store.url})[/]")
     report = LaunchReport(total=counts["runs"], already_done=done, still_running=len(running),
                           launched=len(todo), done=0, failed=[])
-    if not todo:
-        return report
     root = Path(run_root).resolve() / grid.name
-    parallel = 1 if executor == "debug" else max_parallel
-    threads = max(1, cpu_count() // parallel)
+    run_dirs = {rid: str(root / rid) for rid in todo}
+    start_runs(store, todo, run_dirs, settings, report, console, progress, title=grid.name)
+    return report
+
+
+def start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings: LauncherSettings,
+               report: LaunchReport, console: Console, progress: bool, title: str) -> None:
+    """Execute (local, debug) or submit (slurm) the runs ``todo``; closes ``store``."""
+    if not todo:
+        store.close()
+        return
+    kind = settings.executor
+    parallel = 1 if kind == "debug" else settings.max_parallel
+    threads = settings.cpus_per_task or max(1, cpu_count() // parallel)
     version = code_version()
-    jobs = [RunJob(run_id=rid, db_url=store.url, run_dir=str(root / rid), device=device, device_index=i,
+    jobs = [RunJob(run_id=rid, db_url=store.url, run_dir=run_dirs[rid], device=settings.device, device_index=i,
                    threads=threads, code_version=version, checkpointing=settings.checkpoint)
             for i, rid in enumerate(todo)]
+    if kind == "slurm":
+        from study import slurm
+
+        folder = Path(run_dirs[todo[0]]).parent / "submitit" / time.strftime("%Y%m%d-%H%M%S")
+        ids = slurm.submit(jobs, settings, folder)
+        store.set_job_ids(ids)
+        store.close()
+        arrays = sorted({j.split("_")[0] for j in ids.values()})
+        console.print(f"submitted {len(ids)} runs as Slurm job array(s) {', '.join(arrays)} "
+                      f"[dim](submitit logs: {folder}); follow with: study status --watch[/]")
+        return
     store.close()
     columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, disable=not progress) as bar:
-        task = bar.add_task(f"{grid.name} runs done", total=report.total, completed=done)
-        _execute(jobs, executor, parallel, settings.timeout_min, report,
+        task = bar.add_task(f"{title} runs done", total=report.total, completed=report.already_done)
+        _execute(jobs, kind, parallel, settings.timeout_min, report,
                  on_done=lambda: bar.advance(task), console=console)
+
+
+def retry(db_url: str, *, statuses: tuple[str, ...] = ("failed",), study: str | None = None,
+          settings: LauncherSettings, console: Console | None = None, progress: bool = True,
+          run_root: str | Path = "runs") -> LaunchReport:
+    """Launch again the runs in ``statuses`` (of one study or all): each resumes from its checkpoint."""
+    console = console or Console(stderr=True)
+    store = Store(db_url, migrate=True)
+    runs = store.runs_frame(study)
+    chosen = runs[runs["status"].isin(statuses)]
+    todo, running, _ = plan(store, list(chosen["run_id"]))
+    report = LaunchReport(total=len(chosen), already_done=0, still_running=len(running), launched=len(todo),
+                          done=0, failed=[])
+    console.print(f"retrying {len(todo)} {'/'.join(statuses)} runs" + (f" of {study}" if study else "")
+                  + (f" ({len(running)} still held by the scheduler)" if running else ""))
+    by_id = chosen.set_index("run_id")
+    dirs = store.run_states(todo)
+    run_dirs = {rid: dirs[rid]["run_dir"] or str(Path(run_root).resolve() / by_id.loc[rid, "study"] / rid)
+                for rid in todo}
+    start_runs(store, todo, run_dirs, settings, report, console, progress, title=study or "retry")
     return report
+
+
+def cancel(db_url: str, study: str) -> list[str]:
+    """Cancel the Slurm jobs of a study's unfinished runs and mark those runs failed ('cancelled')."""
+    from study import slurm
+
+    store = Store(db_url)
+    runs = store.runs_frame(study)
+    if runs.empty:
+        raise LaunchError(f"no study {study!r} in {store.url}; studies: {', '.join(store.studies()) or '(none)'}")
+    open_runs = runs[(runs["status"] != "done") & runs["job_id"].notna()]
+    job_ids = sorted(set(open_runs["job_id"]))
+    slurm.cancel(job_ids)
+    store.mark(list(open_runs["run_id"]), "failed", error="cancelled with study cancel")
+    store.close()
+    return job_ids
 
 
 def _executor(kind: str, folder: Path, timeout_min: int, cpus: int) -> submitit.Executor:

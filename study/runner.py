@@ -92,7 +92,8 @@ class RunJob:
             summary = train(config, DatabaseRecorder(store, self.run_id, attempt), device=device,
                             checkpoint=checkpoint)
         except BaseException as e:
-            status = "preempted" if isinstance(e, KeyboardInterrupt) else "failed"
+            # SystemExit: submitit's preemption/timeout handler requeued the job and exits this process.
+            status = "preempted" if isinstance(e, (KeyboardInterrupt, SystemExit)) else "failed"
             store.fail_run(self.run_id, attempt, f"{type(e).__name__}: {e}\n{traceback.format_exc()}", status)
             raise
         finally:
@@ -143,6 +144,7 @@ def _job_info() -> tuple[str | None, str | None]:
 
     try:
         env = submitit.JobEnvironment()
-        return str(env.job_id), str(env.paths.stdout)
+        # Only scheduler job ids are recorded: the launcher asks Slurm about them (local ids are pids).
+        return (str(env.job_id) if env.cluster == "slurm" else None), str(env.paths.stdout)
     except RuntimeError:  # not inside a submitit job (debug executor, direct call)
         return None, None

@@ -51,12 +51,27 @@ def print_plan(grid, fps: float, console: Console) -> None:
 @click.option("--run-root", default="runs", show_default=True, type=click.Path(file_okay=False),
               help="Folder holding one directory per run (named by run id), with its logs.")
 @click.option("--no-progress", is_flag=True, help="Do not draw the progress bar.")
+@click.option("--partition", default=None, help="Slurm partition. Default: the grid's launcher.partition.")
+@click.option("--time", "timeout_min", type=click.IntRange(min=1), default=None,
+              help="Time limit of one job in minutes; longer runs requeue and resume. Default: launcher.timeout_min.")
+@click.option("--cpus", "cpus_per_task", type=click.IntRange(min=1), default=None,
+              help="CPUs per job (also the run's thread count). Default: launcher.cpus_per_task.")
+@click.option("--mem-gb", type=click.IntRange(min=1), default=None, help="Memory per Slurm job in GB.")
+@click.option("--gpus", "gpus_per_node", type=click.IntRange(min=0), default=None, help="GPUs per Slurm job.")
+@click.option("--array-parallelism", type=click.IntRange(min=1), default=None,
+              help="Jobs of one Slurm array running at once.")
+@click.option("--runs-per-job", type=click.IntRange(min=1), default=None,
+              help="Runs packed into one Slurm job (one GPU), run one after another.")
+@click.option("--sbatch", "sbatch_opts", multiple=True, metavar="KEY=VALUE",
+              help="Extra sbatch option, repeatable (e.g. --sbatch account=rl --sbatch qos=high); added to "
+                   "launcher.sbatch.")
 @click.option("--dry-run", is_flag=True,
               help="Validate GRID and print its cells, runs, total frames and estimated GPU-hours; write nothing.")
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=DEFAULT_FPS, show_default=True,
               help="Training speed in environment frames per second per run, for the --dry-run GPU-hour "
                    "estimate (default: DrQ-v2's reported speed on one GPU).")
-def launch(grid_path, db_url, executor, max_parallel, device, run_root, no_progress, dry_run, fps):
+def launch(grid_path, db_url, executor, max_parallel, device, run_root, no_progress, partition, timeout_min,
+           cpus_per_task, mem_gb, gpus_per_node, array_parallelism, runs_per_job, sbatch_opts, dry_run, fps):
     """Run every run of GRID that is not finished yet, recording results in the database.
 
     Runs already done are skipped and none is registered twice; an interrupted run resumes from its
@@ -68,9 +83,17 @@ def launch(grid_path, db_url, executor, max_parallel, device, run_root, no_progr
         print_plan(grid, fps, Console(width=None if sys.stdout.isatty() else 160))
         return
     from study.launcher import launch as run_launch
+    from study.launcher import settings_for
 
-    report = run_launch(grid, resolve_db(db_url), executor=executor, max_parallel=max_parallel, device=device,
-                        run_root=run_root, progress=not no_progress)
+    settings = settings_for(grid, executor=executor, max_parallel=max_parallel, device=device, partition=partition,
+                            timeout_min=timeout_min, cpus_per_task=cpus_per_task, mem_gb=mem_gb,
+                            gpus_per_node=gpus_per_node, array_parallelism=array_parallelism,
+                            runs_per_job=runs_per_job, sbatch={**grid.launcher.sbatch, **_pairs(sbatch_opts)})
+    report = run_launch(grid, resolve_db(db_url), run_root=run_root, progress=not no_progress, settings=settings)
+    if settings.executor == "slurm":
+        click.echo(f"{grid.name}: {report.already_done}/{report.total} runs done, {report.launched} submitted"
+                   + (f", {report.still_running} already queued or running" if report.still_running else ""))
+        return
     click.echo(f"{grid.name}: {report.already_done + report.done}/{report.total} runs done"
                + (f", {len(report.failed)} failed: {' '.join(report.failed)}" if report.failed else "")
                + (f", {report.still_running} still running elsewhere" if report.still_running else ""))
@@ -78,17 +101,51 @@ def launch(grid_path, db_url, executor, max_parallel, device, run_root, no_progr
         sys.exit(1)
 
 
+def _pairs(options: tuple[str, ...]) -> dict[str, str]:
+    out = {}
+    for opt in options:
+        key, sep, value = opt.partition("=")
+        if not sep or not key:
+            raise click.BadParameter(f"expected KEY=VALUE; got {opt!r}", param_hint="--sbatch")
+        out[key] = value
+    return out
+
+
 @click.command()
 @db_option
 @click.option("--study", "study_name", default=None, metavar="NAME", help="Only this study. Default: every study.")
-def status(db_url, study_name):
-    """Print a table of runs by state (pending, running, done, failed, preempted) per study and cell."""
+@click.option("--runs", "show_runs", type=click.IntRange(min=0), default=20, show_default=True,
+              help="List up to this many unfinished runs with their scheduler job ids (0: none).")
+@click.option("--watch", is_flag=True, help="Redraw every --interval seconds until interrupted (Ctrl-C).")
+@click.option("--interval", type=click.FloatRange(min=0.5), default=5.0, show_default=True,
+              help="Seconds between redraws with --watch.")
+def status(db_url, study_name, show_runs, watch, interval):
+    """Print runs by state (pending, running, done, failed, preempted) per study and cell, and the
+    unfinished runs with their scheduler job ids, progress and errors."""
     store = Store(resolve_db(db_url))
-    counts = store.status_counts(study_name)
     console = Console(width=None if sys.stdout.isatty() else 160)
-    if counts.empty:
-        console.print(f"no runs in {store.url}" + (f" for study {study_name!r}" if study_name else ""))
+    if not watch:
+        console.print(_status_view(store, study_name, show_runs))
         return
+    import time
+
+    from rich.live import Live
+
+    with Live(_status_view(store, study_name, show_runs), console=console, refresh_per_second=1) as live:
+        try:
+            while True:
+                time.sleep(interval)
+                live.update(_status_view(store, study_name, show_runs))
+        except KeyboardInterrupt:
+            pass
+
+
+def _status_view(store: Store, study_name: str | None, show_runs: int):
+    from rich.console import Group
+
+    counts = store.status_counts(study_name)
+    if counts.empty:
+        return f"no runs in {store.url}" + (f" for study {study_name!r}" if study_name else "")
     table = Table(title=f"runs in {store.url}")
     for col in ("study", "cell", *RUN_STATUSES, "total"):
         table.add_column(col, justify="left" if col in ("study", "cell") else "right")
@@ -96,7 +153,63 @@ def status(db_url, study_name):
     for (study, cell), row in wide.iterrows():
         values = [int(row.get(s, 0)) for s in RUN_STATUSES]
         table.add_row(study, cell, *(str(v) for v in values), str(sum(values)))
-    console.print(table)
+    if not show_runs:
+        return table
+    runs = store.runs_frame(study_name)
+    open_runs = runs[runs["status"] != "done"].sort_values(["status", "study", "run_id"])
+    if open_runs.empty:
+        return table
+    detail = Table(title=f"unfinished runs ({len(open_runs)}" + (f", first {show_runs}" if len(open_runs) > show_runs
+                                                                else "") + ")")
+    for col in ("run", "study", "cell", "task", "seed", "status", "job id", "frames", "attempt", "error"):
+        detail.add_column(col)
+    for r in open_runs.head(show_runs).itertuples():
+        error = (r.error or "").strip().splitlines()
+        detail.add_row(r.run_id, r.study, r.cell, r.task, str(r.seed), r.status, r.job_id or "-",
+                       f"{r.frames_done:,}/{r.train_frames:,}", str(r.attempt), error[0][:80] if error else "")
+    return Group(table, detail)
 
 
-COMMANDS = [launch, status]
+@click.command()
+@db_option
+@click.option("--failed", "statuses", flag_value="failed", default=True,
+              help="Retry the failed runs (the default).")
+@click.option("--preempted", "statuses", flag_value="preempted",
+              help="Retry the preempted runs (their process died and nothing requeued them).")
+@click.option("--study", "study_name", default=None, metavar="NAME", help="Only this study. Default: every study.")
+@click.option("--executor", type=click.Choice(EXECUTORS), default="local", show_default=True,
+              help="Where the retried runs execute.")
+@click.option("--max-parallel", type=click.IntRange(min=1), default=2, show_default=True,
+              help="Runs executing at once with the local executor.")
+@click.option("--device", default="auto", show_default=True, help="Torch device of each run: auto, cpu, cuda or cuda:N.")
+@click.option("--no-progress", is_flag=True, help="Do not draw the progress bar.")
+def retry(db_url, statuses, study_name, executor, max_parallel, device, no_progress):
+    """Launch the failed (or preempted) runs again; each resumes from its latest checkpoint.
+
+    With the slurm executor, resources are the defaults of study.grid.LauncherSettings; use `study launch GRID`
+    to retry with a grid's launcher settings (it launches every unfinished run of the grid).
+    """
+    from study.grid import LauncherSettings
+    from study.launcher import retry as run_retry
+
+    settings = LauncherSettings(executor=executor, max_parallel=max_parallel, device=device)
+    report = run_retry(resolve_db(db_url), statuses=(statuses,), study=study_name, settings=settings,
+                       progress=not no_progress)
+    click.echo(f"retried {report.launched}: {report.done} done"
+               + (f", {len(report.failed)} failed: {' '.join(report.failed)}" if report.failed else ""))
+    if not report.ok:
+        sys.exit(1)
+
+
+@click.command()
+@db_option
+@click.option("--study", "study_name", required=True, metavar="NAME", help="The study whose Slurm jobs to cancel.")
+def cancel(db_url, study_name):
+    """Cancel the Slurm jobs of a study's unfinished runs (scancel) and mark those runs failed."""
+    from study.launcher import cancel as run_cancel
+
+    job_ids = run_cancel(resolve_db(db_url), study_name)
+    click.echo(f"{study_name}: cancelled {len(job_ids)} jobs" + (f": {' '.join(job_ids)}" if job_ids else ""))
+
+
+COMMANDS = [launch, status, retry, cancel]

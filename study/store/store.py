@@ -146,14 +146,15 @@ class Store:
 
     # -- a run's life ---------------------------------------------------------------------------------
     def run_states(self, run_ids: Sequence[str]) -> dict[str, dict[str, Any]]:
-        """``{run_id: {status, host, pid, attempt, job_id}}`` for the given runs."""
+        """``{run_id: {status, host, pid, attempt, job_id, run_dir}}`` for the given runs."""
         out: dict[str, dict[str, Any]] = {}
         with self.session() as s:
             for chunk in _chunks(list(run_ids), 500):
                 rows = s.execute(select(RunRow.id, RunRow.status, RunRow.host, RunRow.pid, RunRow.attempt,
-                                        RunRow.job_id).where(RunRow.id.in_(chunk)))
-                for rid, status, host, pid, attempt, job_id in rows:
-                    out[rid] = {"status": status, "host": host, "pid": pid, "attempt": attempt, "job_id": job_id}
+                                        RunRow.job_id, RunRow.run_dir).where(RunRow.id.in_(chunk)))
+                for rid, status, host, pid, attempt, job_id, run_dir in rows:
+                    out[rid] = {"status": status, "host": host, "pid": pid, "attempt": attempt, "job_id": job_id,
+                                "run_dir": run_dir}
         return out
 
     def run_config(self, run_id: str) -> dict[str, Any]:

@@ -1,0 +1,125 @@
+"""The Slurm executor against a real single-node Slurm (tests/study/slurm_cluster.py): a tiny grid runs as
+a job array through submitit and lands in the database; a run sent ``scancel --signal=USR2`` mid-training
+is requeued, resumes from its checkpoint and ends with exactly the evaluation rows of an uninterrupted twin.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from agent.checkpoint import Checkpoint
+from study.grid import load_grid
+from study.store import Store
+from tests.study import slurm_cluster
+
+ROOT = Path(__file__).resolve().parents[2]
+REASON = slurm_cluster.available()
+pytestmark = pytest.mark.skipif(REASON is not None, reason=REASON or "")
+
+GRID = """\
+study: {name}
+tasks: [cartpole_balance]
+seeds: [{seed}]
+train_frames: {frames}
+eval: {{every_frames: 1000, episodes: 1}}
+env: {{action_repeat: 10, image_size: 48}}
+agent: {{seed_frames: 500, num_expl_steps: 20, batch_size: 8, hidden_dim: 32, feature_dim: 16, replay_capacity: 150}}
+axes:
+  augmentation: {augs}
+launcher: {{executor: slurm, device: cpu, cpus_per_task: 1, timeout_min: 15, signal_delay_s: 30}}
+"""
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    c = slurm_cluster.SlurmCluster(tmp_path_factory.mktemp("slurm"))
+    old = os.environ.get("SLURM_CONF")
+    try:
+        c.start()
+        os.environ["SLURM_CONF"] = str(c.conf)
+        yield c
+    finally:
+        c.stop()
+        if old is None:
+            os.environ.pop("SLURM_CONF", None)
+        else:
+            os.environ["SLURM_CONF"] = old
+
+
+def _launch(tmp_path: Path, name: str, seed: int = 0, frames: int = 1000, augs: str = "[none]") -> Path:
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(GRID.format(name=name, seed=seed, frames=frames, augs=augs))
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    out = subprocess.run([sys.executable, "-m", "study", "launch", str(path), "--db", _db(tmp_path),
+                          "--run-root", str(tmp_path / "runs"), "--no-progress"],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
+    return path
+
+
+def _db(tmp_path: Path) -> str:
+    return f"sqlite:///{tmp_path / 'study.db'}"
+
+
+def _wait_done(store: Store, cluster, timeout: float = 200) -> None:
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        runs = store.runs_frame()
+        if set(runs["status"]) == {"done"}:
+            return
+        assert "failed" not in set(runs["status"]), runs[["run_id", "status", "error", "job_id"]].to_string()
+        time.sleep(1)
+    pytest.fail("runs not done in time:\n" + store.runs_frame()[["run_id", "status", "job_id"]].to_string()
+                + "\n" + cluster.run("squeue") + cluster.log("slurmctld")[-2000:])
+
+
+def test_grid_runs_as_a_job_array_and_lands_in_the_database(cluster, tmp_path):
+    path = _launch(tmp_path, "array", augs="[none, {name: pad_crop, pad: 4}]")
+    store = Store(_db(tmp_path))
+    runs = store.runs_frame()
+    job_ids = list(runs["job_id"])
+    assert len(runs) == 2 and all(job_ids) and len({j.split("_")[0] for j in job_ids}) == 1  # one array
+    assert {j.split("_")[1] for j in job_ids} == {"0", "1"}
+    _wait_done(store, cluster)
+    evals = store.episodes_frame("array")
+    assert sorted(set(evals["frame"])) == [0, 1000] and len(evals) == 4
+    assert set(store.runs_frame()["job_id"]) == set(job_ids)
+    # Relaunching a finished grid submits nothing.
+    _launch(tmp_path, "array", augs="[none, {name: pad_crop, pad: 4}]")
+    assert len(load_grid(path).runs) == 2 and set(store.runs_frame()["job_id"]) == set(job_ids)
+
+
+def test_usr2_requeues_and_resumes_exactly(cluster, tmp_path):
+    _launch(tmp_path, "twin", seed=5, frames=2000)
+    path = _launch(tmp_path, "preempted", seed=5, frames=2000)
+    run_id = load_grid(path).runs[0].run_id
+    store = Store(_db(tmp_path))
+    job_id = store.run_states([run_id])[run_id]["job_id"]
+    ckpt = Checkpoint(tmp_path / "runs" / "preempted" / run_id / "checkpoint")
+    deadline = time.time() + 200
+    while time.time() < deadline:
+        try:
+            info = ckpt.info()
+        except (OSError, RuntimeError, EOFError):
+            info = None
+        if info and info["frame"] >= 1000:
+            break
+        time.sleep(0.3)
+    else:
+        pytest.fail("no checkpoint at frame 1000 in time\n" + cluster.run("squeue"))
+    cluster.run("scancel", "--signal=USR2", job_id)
+    _wait_done(store, cluster, timeout=240)
+    runs = store.runs_frame().set_index("study")
+    assert runs.loc["preempted", "attempt"] == 1 and runs.loc["twin", "attempt"] == 1
+    acct = cluster.run("sacct", "-n", "-X", "-D", "-P", "-o", "JobID,State", "-j", job_id)
+    assert "REQUEUED" in acct or "PREEMPTED" in acct or acct.count("\n") >= 2, acct  # it ran twice
+    cols = ["frame", "episode", "return", "length"]
+    pre = [tuple(r) for r in store.episodes_frame("preempted")[cols].itertuples(index=False)]
+    twin = [tuple(r) for r in store.episodes_frame("twin")[cols].itertuples(index=False)]
+    assert [r[0] for r in twin] == [0, 1000, 2000] and pre == twin
