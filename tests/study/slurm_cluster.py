@@ -82,6 +82,8 @@ class SlurmCluster:
         return self
 
     def stop(self) -> None:
+        if "slurmctld" in self.procs and self.procs["slurmctld"].poll() is None:
+            self._run("scancel", "--full", "--partition=debug")  # this cluster's jobs only (SLURM_CONF)
         for name in reversed(list(self.procs)):
             proc = self.procs[name]
             if proc.poll() is None:
@@ -93,12 +95,16 @@ class SlurmCluster:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
-        # slurmstepd processes of jobs still running belong to no daemon above: end them by their pid.
-        out = subprocess.run(["pgrep", "-f", f"slurmstepd.*{self.root}"], capture_output=True, text=True).stdout
-        for pid in out.split():
+        # Job steps (slurmstepd, srun, the job's python) outlive slurmd: end those of this cluster, found
+        # by the SLURM_CONF in their environment, each by its pid.
+        mark = f"SLURM_CONF={self.conf}".encode()
+        for entry in Path("/proc").iterdir():
+            if not entry.name.isdigit() or int(entry.name) == os.getpid():
+                continue
             try:
-                os.kill(int(pid), signal.SIGKILL)
-            except (ProcessLookupError, ValueError):
+                if mark in (entry / "environ").read_bytes().split(b"\0"):
+                    os.kill(int(entry.name), signal.SIGKILL)
+            except (OSError, ProcessLookupError):
                 pass
 
     # -- helpers ---------------------------------------------------------------------------------------
