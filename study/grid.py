@@ -347,6 +347,11 @@ class _Resolver:
             values = self.mapping(top.get(section), section, field_docs(cls))
             hints = typing.get_type_hints(cls)
             base[section] = {k: self.typed(v, hints[k], f"{section}.{k}") for k, v in values.items()}
+            for k in base[section]:
+                try:
+                    cls(**{k: base[section][k]})
+                except ConfigError as e:
+                    self.fail(f"{section}.{k}", str(e))
         if "augmentation" in top:
             self.augmentation(top["augmentation"], "augmentation")  # validate where it is written
             base["augmentation"] = top["augmentation"]
@@ -483,6 +488,8 @@ class _Resolver:
             where, message = key, str(e)
             if message.startswith(key):
                 where, _, message = message.partition(": ")
+                where, _, op = where.partition(" (")  # "key (op_name)" -> key, and the op into the message
+                message = f"{op[:-1]}: {message}" if op else message
             source, line = self.where(key)
             raise GridError(source, line, where, message) from None
 

@@ -61,3 +61,108 @@ def test_paper_grid_counts(name):
                                                                 "single": 6}
     if name == "hardness_probe":
         assert g.probe is not None and len(g.probe.augmentations) == 20
+
+
+# -- a catalogue of grid mistakes: each gives one clear error naming the file, line, key (and what is allowed),
+#    and nothing is written -------------------------------------------------------------------------------
+OK = """\
+study: cat
+tasks: [cartpole_balance]
+seeds: 2
+train_frames: 2000
+eval: {every_frames: 1000, episodes: 2}
+axes:
+  augmentation: [none, {name: pad_crop, pad: 4}]
+"""
+
+
+def _edit(old: str, new: str) -> str:
+    assert old in OK, old
+    return OK.replace(old, new)
+
+
+# name -> (grid text, key named in the error, fragment of the message: what is allowed or what is wrong)
+MISTAKES = {
+    "unknown top-level key": (OK + "sedes: 3\n", "sedes", "valid: agent, augmentation, axes, base"),
+    "missing required key": (_edit("tasks: [cartpole_balance]\n", ""), "tasks", "a grid needs: study, tasks"),
+    "bad study name": (_edit("study: cat", "study: my study!"), "study", "letters, digits"),
+    "tasks not a list": (_edit("[cartpole_balance]", "cartpole_balance"), "tasks", "non-empty list"),
+    "unknown task": (_edit("[cartpole_balance]", "[cartpole_balanse]"), "tasks[0]", "valid: acrobot_swingup"),
+    "task twice": (_edit("[cartpole_balance]", "[cartpole_balance, cartpole_balance]"), "tasks", "twice"),
+    "zero seeds": (_edit("seeds: 2", "seeds: 0"), "seeds", ">= 1"),
+    "negative seed": (_edit("seeds: 2", "seeds: [1, -2]"), "seeds", "integers >= 0"),
+    "seed twice": (_edit("seeds: 2", "seeds: [1, 1]"), "seeds", "twice"),
+    "frames as text": (_edit("train_frames: 2000", "train_frames: 2k"), "train_frames", "must be int"),
+    "zero frames": (_edit("train_frames: 2000", "train_frames: 0"), "train_frames", "> 0"),
+    "unknown eval key": (_edit("every_frames: 1000", "every: 1000"), "eval.every", "valid: episodes, every_frames"),
+    "zero eval episodes": (_edit("episodes: 2", "episodes: 0"), "eval.episodes", "> 0"),
+    "unknown agent field": (OK + "agent: {lr_rate: 0.1}\n", "agent.lr_rate", "valid: batch_size"),
+    "agent field of the wrong type": (OK + "agent: {batch_size: 3.5}\n", "agent.batch_size", "must be int"),
+    "negative learning rate": (OK + "agent: {lr: -0.1}\n", "agent.lr", ">= 0"),
+    "unparsable stddev schedule": (OK + "agent: {stddev_schedule: 'lin(1,0)'}\n", "agent.stddev_schedule",
+                                   "linear(init,final,duration_steps)"),
+    "unknown env field": (OK + "env: {frame_skip: 4}\n", "env.frame_skip", "valid: action_repeat"),
+    "unknown augmentation": (_edit("none, {name", "nothing, {name"), "axes.augmentation[0].name", "valid: none"),
+    "unknown augmentation parameter": (_edit("pad: 4", "padd: 4"), "axes.augmentation[1]", "valid: pad"),
+    "bad augmentation parameter": (_edit("pad: 4", "pad: -4"), "axes.augmentation[1]",
+                                   "pad_crop: pad must be an integer >= 0"),
+    "no augmentation": (_edit("axes:\n  augmentation: [none, {name: pad_crop, pad: 4}]\n", "axes: {agent.lr: [0.1]}\n"),
+                        "axes", "no augmentation"),
+    "unknown axis": (OK + "  agent.lrr: [0.1, 0.2]\n", "axes.agent.lrr", "valid: augmentation"),
+    "axis not a list": (OK + "  agent.lr: 0.1\n", "axes.agent.lr", "non-empty list"),
+    "axis value twice": (OK + "  agent.lr: [0.1, 0.1]\n", "axes.agent.lr", "twice"),
+    "zip of unequal lengths": (OK + "zip:\n  - {agent.lr: [0.1, 0.2], agent.batch_size: [8]}\n", "zip[0]",
+                               "equal lengths"),
+    "zip of one axis": (OK + "zip:\n  - {agent.lr: [0.1, 0.2]}\n", "zip[0]", "at least two axes"),
+    "axis in axes and zip": (OK + "zip:\n  - {augmentation: [none, pad_crop], agent.lr: [0.1, 0.2]}\n",
+                             "zip[0].augmentation", "given twice"),
+    "exclude names no axis": (OK + "exclude:\n  - {agent.lr: 0.1}\n", "exclude[0].agent.lr", "axes: augmentation"),
+    "exclude matches nothing": (OK + "exclude:\n  - {augmentation: rotate_not}\n", "exclude[0].augmentation.name",
+                                "valid: none"),
+    "include of an unknown axis": (OK + "include:\n  - {agent.lrr: 0.1}\n", "include[0].agent.lrr",
+                                   "valid: augmentation"),
+    "per-task override of another task": (OK + "per_task:\n  walker_walk: {agent.lr: 0.1}\n",
+                                          "per_task.walker_walk", "valid: cartpole_balance"),
+    "per-task override of a whole augmentation": (OK + "per_task:\n  cartpole_balance: {augmentation: none}\n",
+                                                  "per_task.cartpole_balance.augmentation", "augmentation.<param>"),
+    "unknown base profile": ("base: nope\n" + OK, "base", "no profile 'nope'"),
+    "unknown executor": (OK + "launcher: {executor: kubernetes}\n", "launcher.executor",
+                         "valid: debug, local, slurm"),
+    "unknown launcher key": (OK + "launcher: {gpus: 1}\n", "launcher.gpus", "valid: array_parallelism"),
+    "sbatch options not a mapping": (OK + "launcher: {sbatch: [--qos=high]}\n", "launcher.sbatch",
+                                     "mapping option -> value"),
+    "probe without episodes": (OK + "probe: {include: [{augmentation: pad_crop}]}\n", "probe.episodes",
+                               "integer > 0"),
+    "not YAML": (OK + "axes: [unclosed\n", "yaml", "not valid YAML"),
+}
+
+
+def test_the_catalogue_has_at_least_thirty_kinds():
+    assert len(MISTAKES) >= 30
+
+
+@pytest.mark.parametrize("name", sorted(MISTAKES))
+def test_mistake_gives_a_clear_error_and_writes_nothing(name, tmp_path, monkeypatch):
+    from click.testing import CliRunner
+
+    from study import cli
+    from study.errors import GridError
+
+    text, key, fragment = MISTAKES[name]
+    (tmp_path / "profiles").mkdir()
+    (tmp_path / "profiles" / "dmc_defaults.yaml").write_text("seeds: 3\n")
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    monkeypatch.chdir(tmp_path)
+    cli._register()
+    result = CliRunner().invoke(cli.cli, ["launch", str(path), "--db", f"sqlite:///{tmp_path / 'study.db'}",
+                                          "--run-root", str(tmp_path / "runs")])
+    error = result.exception
+    assert isinstance(error, GridError), (result.output, error)
+    message = str(error)
+    assert message.startswith(str(path)), message
+    assert error.key == key, message
+    assert fragment in message, message
+    if key in ("sedes", "study", "seeds", "train_frames", "agent.lr_rate", "launcher.executor", "tasks[0]"):
+        assert error.line is not None and f"{path}:{error.line}:" in message
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml", "profiles"]  # nothing written
