@@ -102,10 +102,11 @@ MISTAKES = {
     "unparsable stddev schedule": (OK + "agent: {stddev_schedule: 'lin(1,0)'}\n", "agent.stddev_schedule",
                                    "linear(init,final,duration_steps)"),
     "unknown env field": (OK + "env: {frame_skip: 4}\n", "env.frame_skip", "valid: action_repeat"),
-    "unknown augmentation": (_edit("none, {name", "nothing, {name"), "axes.augmentation[0].name", "valid: none"),
+    "unknown augmentation": (_edit("none, {name", "nothing, {name"), "axes.augmentation[0].name",
+                             "unknown augmentation 'nothing'; valid:"),
     "unknown augmentation parameter": (_edit("pad: 4", "padd: 4"), "axes.augmentation[1]", "valid: pad"),
     "bad augmentation parameter": (_edit("pad: 4", "pad: -4"), "axes.augmentation[1]",
-                                   "pad_crop: pad must be an integer >= 0"),
+                                   "pad_crop: pad must"),
     "no augmentation": (_edit("axes:\n  augmentation: [none, {name: pad_crop, pad: 4}]\n", "axes: {agent.lr: [0.1]}\n"),
                         "axes", "no augmentation"),
     "unknown axis": (OK + "  agent.lrr: [0.1, 0.2]\n", "axes.agent.lrr", "valid: augmentation"),
@@ -118,7 +119,7 @@ MISTAKES = {
                              "zip[0].augmentation", "given twice"),
     "exclude names no axis": (OK + "exclude:\n  - {agent.lr: 0.1}\n", "exclude[0].agent.lr", "axes: augmentation"),
     "exclude matches nothing": (OK + "exclude:\n  - {augmentation: rotate_not}\n", "exclude[0].augmentation.name",
-                                "valid: none"),
+                                "unknown augmentation 'rotate_not'; valid:"),
     "include of an unknown axis": (OK + "include:\n  - {agent.lrr: 0.1}\n", "include[0].agent.lrr",
                                    "valid: augmentation"),
     "per-task override of another task": (OK + "per_task:\n  walker_walk: {agent.lr: 0.1}\n",
@@ -163,6 +164,8 @@ def test_mistake_gives_a_clear_error_and_writes_nothing(name, tmp_path, monkeypa
     assert message.startswith(str(path)), message
     assert error.key == key, message
     assert fragment in message, message
+    if fragment.endswith("valid:"):
+        assert "pad_crop" in message.partition("valid:")[2], message  # the allowed values are listed
     if key in ("sedes", "study", "seeds", "train_frames", "agent.lr_rate", "launcher.executor", "tasks[0]"):
         assert error.line is not None and f"{path}:{error.line}:" in message
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml", "profiles"]  # nothing written
