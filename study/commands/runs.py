@@ -212,4 +212,53 @@ def cancel(db_url, study_name):
     click.echo(f"{study_name}: cancelled {len(job_ids)} jobs" + (f": {' '.join(job_ids)}" if job_ids else ""))
 
 
+@click.command("launch")
+@click.option("--grids", "grid_dir", default="grids", show_default=True, type=click.Path(file_okay=False),
+              help="Folder whose *.yaml grids are all registered.")
+@click.option("--repeat", type=click.IntRange(min=1), default=3, show_default=True,
+              help="Times `study status` is timed (the median is printed).")
+def bench_launch(grid_dir, repeat):
+    """Time registering every grid (the whole paper) in a fresh SQLite database, and `study status` on it."""
+    import statistics
+    import tempfile
+    import time
+    from pathlib import Path
+
+    from click.testing import CliRunner
+
+    from study import cli
+    from study.errors import GridError
+
+    paths = sorted(Path(grid_dir).glob("*.yaml"))
+    if not paths:
+        raise click.BadParameter(f"no *.yaml grid in {grid_dir}", param_hint="--grids")
+    with tempfile.TemporaryDirectory() as tmp:
+        url = f"sqlite:///{Path(tmp) / 'bench.db'}"
+        t0 = time.perf_counter()
+        grids, skipped = [], []
+        for path in paths:
+            try:
+                grids.append(load_grid(path))
+            except GridError as e:  # e.g. an operation of another branch not merged yet
+                skipped.append(f"{path.name} ({e})")
+        t1 = time.perf_counter()
+        store = Store(url, migrate=True)
+        runs = sum(store.register(g)["runs"] for g in grids)
+        t2 = time.perf_counter()
+        store.close()
+        times = []
+        for _ in range(repeat):
+            start = time.perf_counter()
+            result = CliRunner().invoke(cli.cli, ["status", "--db", url])
+            times.append(time.perf_counter() - start)
+            if result.exit_code != 0:
+                raise click.ClickException(f"study status failed: {result.output}")
+    click.echo(f"grids: {len(grids)} ({runs:,} runs, {sum(len(g.cells) for g in grids)} cells)"
+               + (f"; skipped {len(skipped)}: {'; '.join(skipped)}" if skipped else ""))
+    click.echo(f"parse + validate: {t1 - t0:.2f} s; register in a fresh DB: {t2 - t1:.2f} s "
+               f"({runs / max(t2 - t1, 1e-9):,.0f} runs/s)")
+    click.echo(f"study status on {runs:,} runs: median {statistics.median(times):.2f} s over {repeat}")
+
+
 COMMANDS = [launch, status, retry, cancel]
+BENCH_COMMANDS = [bench_launch]
