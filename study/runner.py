@@ -146,5 +146,5 @@ def _job_info() -> tuple[str | None, str | None]:
         env = submitit.JobEnvironment()
         # Only scheduler job ids are recorded: the launcher asks Slurm about them (local ids are pids).
         return (str(env.job_id) if env.cluster == "slurm" else None), str(env.paths.stdout)
-    except RuntimeError:  # not inside a submitit job (debug executor, direct call)
+    except (RuntimeError, KeyError):  # not inside a submitit job (debug executor, direct call)
         return None, None

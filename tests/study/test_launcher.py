@@ -1,0 +1,95 @@
+"""The launcher's planning (what to launch, what is still held), settings overrides, retry and cancel."""
+
+from __future__ import annotations
+
+import os
+import socket
+from pathlib import Path
+
+import pytest
+
+from study.errors import LaunchError
+from study.grid import LauncherSettings, load_grid, parse_grid
+from study.launcher import plan, retry, settings_for
+from study.store import Store
+
+MICRO = Path(__file__).resolve().parents[2] / "grids" / "micro.yaml"
+TINY = """\
+study: tiny
+tasks: [cartpole_balance]
+seeds: [1]
+train_frames: 1000
+eval: {every_frames: 1000, episodes: 1}
+augmentation: none
+env: {action_repeat: 10, image_size: 48}
+agent: {seed_frames: 500, num_expl_steps: 20, batch_size: 8, hidden_dim: 32, feature_dim: 16, replay_capacity: 150}
+launcher: {executor: debug, device: cpu}
+"""
+
+
+def _dead_pid() -> int:
+    pid = 2**22 - 7
+    while True:
+        try:
+            os.kill(pid, 0)
+            pid -= 1
+        except ProcessLookupError:
+            return pid
+        except PermissionError:
+            pid -= 1
+
+
+def _start(store: Store, run_id: str, pid: int, job_id: str | None = None) -> int:
+    return store.start_run(run_id, host=socket.gethostname(), pid=pid, device="cpu", job_id=job_id,
+                           code_version="test", run_dir=None, log_path=None)
+
+
+def test_plan_launches_dead_and_pending_runs_and_leaves_live_ones(tmp_path):
+    grid = load_grid(MICRO)
+    store = Store(f"sqlite:///{tmp_path / 'db.sqlite'}", migrate=True)
+    store.register(grid)
+    ids = [r.run_id for r in grid.runs]
+    _start(store, ids[0], os.getpid())  # alive: this process
+    _start(store, ids[1], _dead_pid())  # died without a word
+    attempt = _start(store, ids[2], os.getpid())
+    store.finish_run(ids[2], attempt, frames=2000, wall_seconds=1.0)
+    todo, running, done = plan(store, ids)
+    assert running == [ids[0]] and done == 1 and sorted(todo) == sorted([ids[1], ids[3]])
+    assert store.run_states([ids[1]])[ids[1]]["status"] == "preempted"
+
+
+def test_plan_never_resubmits_a_run_slurm_may_still_hold(tmp_path, monkeypatch):
+    grid = load_grid(MICRO)
+    store = Store(f"sqlite:///{tmp_path / 'db.sqlite'}", migrate=True)
+    store.register(grid)
+    ids = [r.run_id for r in grid.runs]
+    store.set_job_ids({ids[0]: "41_0"})  # submitted, still pending in the queue
+    monkeypatch.setenv("PATH", str(tmp_path))  # no squeue here: the scheduler cannot be asked
+    todo, running, _ = plan(store, ids)
+    assert running == [ids[0]] and ids[0] not in todo
+
+
+def test_command_line_overrides_the_grids_launcher_settings():
+    grid = parse_grid(TINY.replace("launcher: {executor: debug, device: cpu}",
+                                   "launcher: {executor: slurm, partition: gpu, sbatch: {qos: high}}"), "t.yaml")
+    settings = settings_for(grid, partition="debug", timeout_min=30, executor=None, mem_gb=None)
+    assert (settings.executor, settings.partition, settings.timeout_min, settings.sbatch) == \
+        ("slurm", "debug", 30, {"qos": "high"})
+    with pytest.raises(LaunchError, match="unknown executor 'k8s'; valid: debug, local, slurm"):
+        settings_for(grid, executor="k8s")
+
+
+def test_retry_failed_runs_a_failed_run_again(tmp_path):
+    grid = parse_grid(TINY, str(tmp_path / "tiny.yaml"))
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    store = Store(url, migrate=True)
+    store.register(grid)
+    rid = grid.runs[0].run_id
+    attempt = _start(store, rid, os.getpid())
+    store.fail_run(rid, attempt, "RuntimeError: boom")
+    report = retry(url, statuses=("failed",), settings=LauncherSettings(executor="debug", device="cpu"),
+                   progress=False, run_root=tmp_path / "runs")
+    assert report.launched == 1 and report.ok
+    runs = store.runs_frame()
+    assert list(runs["status"]) == ["done"] and list(runs["attempt"]) == [2]  # no checkpoint: a new attempt
+    assert sorted(set(store.episodes_frame()["frame"])) == [0, 1000]
