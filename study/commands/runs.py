@@ -129,6 +129,15 @@ def status(db_url, study_name, show_runs, watch, interval):
         return
     import time
 
+    if not console.is_terminal:  # a log file or a pipe: append one view per interval
+        try:
+            while True:
+                console.print(_status_view(store, study_name, show_runs))
+                sys.stdout.flush()
+                time.sleep(interval)
+        except KeyboardInterrupt:
+            return
+
     from rich.live import Live
 
     with Live(_status_view(store, study_name, show_runs), console=console, refresh_per_second=1) as live:
