@@ -22,41 +22,8 @@ from agent.config import AgentConfig, EnvConfig, RunConfig
 from agent.docs import field_docs
 from agent.errors import ConfigError
 from study.errors import GridError
+from study.settings import EXECUTORS, LauncherSettings
 from study.yamlsource import Located, load
-
-EXECUTORS = ("debug", "local", "slurm")
-
-
-@dataclasses.dataclass(frozen=True)
-class LauncherSettings:
-    """How runs are executed; never part of a run's identity."""
-
-    executor: str = "local"
-    """Where runs execute: debug (in this process), local (child processes) or slurm (job arrays)."""
-    max_parallel: int = 2
-    """Runs executing at once (local executor)."""
-    device: str = "auto"
-    """Torch device of each run: auto (cuda when available), cpu, cuda or cuda:N."""
-    timeout_min: int = 4320
-    """Wall-clock limit of one job, in minutes (Slurm --time); a run that needs longer is requeued and resumes."""
-    checkpoint: bool = True
-    """Checkpoint each run after every evaluation, so an interrupted run resumes where it stopped."""
-    partition: str = ""
-    """Slurm partition (--partition); empty: the cluster's default."""
-    cpus_per_task: int = 0
-    """CPUs of each Slurm job (--cpus-per-task); 0: the host's CPU count divided by max_parallel (local)."""
-    mem_gb: int = 0
-    """Memory of each Slurm job in GB (--mem); 0: the partition's default."""
-    gpus_per_node: int = 0
-    """GPUs of each Slurm job (--gpus-per-node); 0: none."""
-    array_parallelism: int = 256
-    """Slurm jobs of one array running at once (the %N of --array)."""
-    runs_per_job: int = 1
-    """Runs packed into one job (and one GPU), executed one after another."""
-    signal_delay_s: int = 120
-    """Seconds before the time limit at which Slurm sends USR2, so the job can requeue itself."""
-    sbatch: dict = dataclasses.field(default_factory=dict)
-    """Extra sbatch options, e.g. {account: rl, qos: high, constraint: a100}."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -9,7 +9,7 @@ from rich.console import Console
 from rich.table import Table
 
 from study.commands.common import db_option, resolve_db
-from study.grid import EXECUTORS, load_grid
+from study.settings import EXECUTORS
 from study.store import RUN_STATUSES, Store
 
 # DrQ-v2 (Yarats et al., 2021): about 1M frames in 8 hours on one V100, i.e. ~35 frames/s; rounded up to
@@ -78,6 +78,8 @@ def launch(grid_path, db_url, executor, max_parallel, device, run_root, no_progr
     latest checkpoint. Local executors wait for the runs; slurm returns once the jobs are submitted.
     Exits 1 if any run failed.
     """
+    from study.grid import load_grid
+
     grid = load_grid(grid_path)  # validated before anything is written
     if dry_run:
         print_plan(grid, fps, Console(width=None if sys.stdout.isatty() else 160))
@@ -198,8 +200,8 @@ def retry(db_url, statuses, study_name, executor, max_parallel, device, no_progr
     With the slurm executor, resources are the defaults of study.grid.LauncherSettings; use `study launch GRID`
     to retry with a grid's launcher settings (it launches every unfinished run of the grid).
     """
-    from study.grid import LauncherSettings
     from study.launcher import retry as run_retry
+    from study.settings import LauncherSettings
 
     settings = LauncherSettings(executor=executor, max_parallel=max_parallel, device=device)
     report = run_retry(resolve_db(db_url), statuses=(statuses,), study=study_name, settings=settings,
@@ -237,6 +239,7 @@ def bench_launch(grid_dir, repeat):
 
     from study import cli
     from study.errors import GridError
+    from study.grid import load_grid
 
     paths = sorted(Path(grid_dir).glob("*.yaml"))
     if not paths:
