@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 CHECKPOINT = "checkpoint.pt"
+POLICY = "final_policy.pt"
 REPLAY_DIR = "replay"
 
 
@@ -118,6 +119,17 @@ class Checkpoint:
         """Split a replay state_dict into per-slot storage (arrays of ``capacity`` rows) and the rest."""
         slots = {k: v for k, v in state.items() if isinstance(v, np.ndarray) and v.shape[:1] == (replay.capacity,)}
         return slots, {k: v for k, v in state.items() if k not in slots}
+
+    def save_policy(self, agent, step: int) -> None:
+        """The trained agent at the end of the run (what a hardness probe evaluates)."""
+        self.folder.mkdir(parents=True, exist_ok=True)
+        _save({"step": step, "tag": self.tag, "agent": agent.state_dict()}, self.folder / POLICY)
+
+    def load_policy(self, agent) -> int:
+        """Load the final policy into ``agent``; return its agent step."""
+        state = torch.load(self.folder / POLICY, weights_only=True, map_location=agent.device)
+        agent.load_state_dict(state["agent"])
+        return int(state["step"])
 
     # -- loading --------------------------------------------------------------------------------------
     def restore(self, agent, replay, env, eval_envs) -> Counters | None:

@@ -134,5 +134,7 @@ def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "c
             pending.clear()
     if last_eval_frame != step * repeat:
         final = run_eval(step)
+    if checkpoint is not None:  # checkpoint hook (3/3): the final policy, for probes (hardness)
+        checkpoint.save_policy(agent, step=step)
     return Summary(frames=step * repeat, updates=updates, final_eval_return=final,
                    wall_seconds=time.perf_counter() - start)

@@ -223,6 +223,50 @@ def cancel(db_url, study_name):
     click.echo(f"{study_name}: cancelled {len(job_ids)} jobs" + (f": {' '.join(job_ids)}" if job_ids else ""))
 
 
+@click.command()
+@click.argument("grid_path", metavar="GRID", type=click.Path(dir_okay=False))
+@db_option
+@click.option("--executor", type=click.Choice(EXECUTORS), default=None,
+              help="Where probe jobs execute. Default: the grid's launcher.executor.")
+@click.option("--max-parallel", type=click.IntRange(min=1), default=None,
+              help="Probe jobs at once with the local executor. Default: the grid's launcher.max_parallel.")
+@click.option("--device", default=None, help="Torch device of each probe job. Default: the grid's launcher.device.")
+@click.option("--no-progress", is_flag=True, help="Do not draw the progress bar.")
+def probe(grid_path, db_url, executor, max_parallel, device, no_progress):
+    """Evaluate the final policy of every finished run of GRID under each augmentation of its `probe:`
+    section (hardness = clean return / augmented return); results go to probe.json in each run directory."""
+    from rich.console import Console as RichConsole
+
+    from study.grid import load_grid
+    from study.launcher import LaunchReport, _execute, cpu_count, settings_for
+    from study.probe import ProbeJob
+
+    grid = load_grid(grid_path)
+    if grid.probe is None:
+        raise click.UsageError(f"{grid_path} has no probe: section")
+    settings = settings_for(grid, executor=executor, max_parallel=max_parallel, device=device)
+    store = Store(resolve_db(db_url))
+    states = store.run_states([r.run_id for r in grid.runs])
+    done = [rid for rid, s in states.items() if s["status"] == "done" and s["run_dir"]]
+    store.close()
+    if not done:
+        click.echo(f"{grid.name}: no finished run to probe yet (launch the grid first)")
+        return
+    parallel = 1 if settings.executor == "debug" else settings.max_parallel
+    jobs = [ProbeJob(run_id=rid, db_url=resolve_db(db_url), run_dir=states[rid]["run_dir"],
+                     augmentations=list(grid.probe.augmentations), episodes=grid.probe.episodes,
+                     device="cpu" if settings.device == "auto" else settings.device,
+                     threads=max(1, cpu_count() // parallel)) for rid in done]
+    report = LaunchReport(total=len(jobs), already_done=0, still_running=0, launched=len(jobs), done=0, failed=[])
+    console = RichConsole(stderr=True)
+    _execute(jobs, settings.executor if settings.executor != "slurm" else "local", parallel, settings.timeout_min,
+             report, on_done=lambda: None, console=console)
+    click.echo(f"{grid.name}: probed {report.done}/{len(jobs)} runs"
+               + (f", {len(report.failed)} failed" if report.failed else ""))
+    if not report.ok:
+        sys.exit(1)
+
+
 @click.command("launch")
 @click.option("--grids", "grid_dir", default="grids", show_default=True, type=click.Path(file_okay=False),
               help="Folder whose *.yaml grids are all registered.")
@@ -272,5 +316,5 @@ def bench_launch(grid_dir, repeat):
     click.echo(f"study status on {runs:,} runs: median {statistics.median(times):.2f} s over {repeat}")
 
 
-COMMANDS = [launch, status, retry, cancel]
+COMMANDS = [launch, status, retry, cancel, probe]
 BENCH_COMMANDS = [bench_launch]

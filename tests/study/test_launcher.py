@@ -93,3 +93,24 @@ def test_retry_failed_runs_a_failed_run_again(tmp_path):
     runs = store.runs_frame()
     assert list(runs["status"]) == ["done"] and list(runs["attempt"]) == [2]  # no checkpoint: a new attempt
     assert sorted(set(store.episodes_frame()["frame"])) == [0, 1000]
+
+
+def test_probe_evaluates_the_final_policy_under_each_augmentation(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from study import cli
+    from study.launcher import launch
+
+    text = TINY + "probe:\n  episodes: 1\n  include:\n    - {augmentation: {name: pad_crop, pad: 4}}\n"
+    path = tmp_path / "tiny.yaml"
+    path.write_text(text)
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    assert launch(load_grid(path), url, run_root=tmp_path / "runs", progress=False).ok
+    cli._register()
+    result = CliRunner().invoke(cli.cli, ["probe", str(path), "--db", url, "--no-progress"])
+    assert result.exit_code == 0, (result.output, result.exception)
+    out = json.loads(next((tmp_path / "runs").rglob("probe.json")).read_text())
+    assert [r["augmentation"]["name"] for r in out["results"]] == ["none", "pad_crop"]
+    assert out["results"][0]["hardness"] == 1.0 and out["step"] == 100

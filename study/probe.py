@@ -1,0 +1,78 @@
+"""The hardness probe (the paper's Hardness = R(pi, M) / R(pi, M_aug)): a second kind of job that
+evaluates a finished run's final policy on clean observations and under each augmentation of the
+grid's ``probe:`` section, ``episodes`` episodes each, with the same eval-env seeds for every
+augmentation (so the ratio compares like with like).
+
+Results are written to ``probe.json`` in the run directory (atomically); the database's probe table
+(issue 5) ingests them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+PROBE_FILE = "probe.json"
+
+
+class AugmentedPolicy:
+    """The agent's mean policy acting on augmented observations (what ``evaluate`` calls)."""
+
+    def __init__(self, agent, aug, generator):
+        self.agent, self.aug, self.generator = agent, aug, generator
+
+    def act_batch(self, obs, step: int):
+        obs = obs.to(self.agent.device)
+        return self.agent.act_batch(self.aug(obs, self.generator), step)
+
+
+@dataclasses.dataclass
+class ProbeJob:
+    run_id: str
+    db_url: str
+    run_dir: str
+    augmentations: list[dict[str, Any]]
+    episodes: int
+    device: str = "cpu"
+    threads: int = 1
+
+    def __call__(self) -> dict[str, Any]:
+        import numpy as np
+        import torch
+
+        from agent import augment, envs
+        from agent.checkpoint import Checkpoint
+        from agent.config import RunConfig
+        from agent.drqv2 import DrQV2Agent
+        from agent.train import evaluate
+        from study.store import Store
+
+        torch.set_num_threads(self.threads)
+        store = Store(self.db_url)
+        config = RunConfig.from_dict(store.run_config(self.run_id))
+        store.close()
+        seeds = np.random.SeedSequence([config.seed, 2]).generate_state(self.episodes)  # not the training evals'
+        probe_envs = lambda: [envs.make(config.task, int(s), config.env) for s in seeds]  # noqa: E731
+        env = probe_envs()
+        agent = DrQV2Agent(env[0].observation_shape, env[0].action_shape, augment.build("none"), config.agent,
+                           device=self.device, seed=config.seed)
+        step = Checkpoint(Path(self.run_dir) / "checkpoint").load_policy(agent)
+        agent.train(False)
+        results = []
+        for spec in [{"name": "none"}, *self.augmentations]:
+            policy = AugmentedPolicy(agent, augment.build(spec), torch.Generator(agent.device).manual_seed(config.seed))
+            returns, lengths = evaluate(policy, probe_envs(), step)
+            results.append({"augmentation": augment.build(spec).spec(), "returns": returns, "lengths": lengths,
+                            "mean_return": float(np.mean(returns))})
+        clean = results[0]["mean_return"]
+        for r in results:
+            r["hardness"] = clean / r["mean_return"] if r["mean_return"] else float("inf")
+        out = {"run_id": self.run_id, "step": step, "episodes": self.episodes, "results": results}
+        path = Path(self.run_dir) / PROBE_FILE
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(out, indent=1))
+        os.replace(tmp, path)
+        return out
