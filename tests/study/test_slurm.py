@@ -12,11 +12,11 @@ import time
 from pathlib import Path
 
 import pytest
+import slurm_cluster  # tests/study/slurm_cluster.py (pytest puts this folder on sys.path)
 
 from agent.checkpoint import Checkpoint
 from study.grid import load_grid
 from study.store import Store
-from tests.study import slurm_cluster
 
 ROOT = Path(__file__).resolve().parents[2]
 REASON = slurm_cluster.available()
