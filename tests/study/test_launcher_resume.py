@@ -1,4 +1,4 @@
-"""The launcher's planning (what to launch, what is still held), settings overrides, retry and cancel."""
+"""The launcher (issue 4): planning (what to launch, what is still held), settings overrides, retry and cancel."""
 
 from __future__ import annotations
 
