@@ -115,6 +115,8 @@ class RunJob:
         state = store.run_states([self.run_id])[self.run_id]
         if info is not None and info.get("attempt") == state["attempt"]:
             attempt = store.resume_run(self.run_id, state["attempt"], frame=info["frame"], step=info["step"], **where)
+            print(f"augstudy: run {self.run_id} resumes attempt {attempt} from its checkpoint at frame "
+                  f"{info['frame']}", flush=True)
         else:
             checkpoint.clear()  # another attempt's (or none): this attempt starts from scratch
             attempt = store.start_run(self.run_id, **where)

@@ -84,6 +84,8 @@ def test_sigkill_then_relaunch_matches_uninterrupted_twin(tmp_path):
     assert [r[0] for r in twin_rows] == [0, 1000, 2000]
     assert killed_rows == twin_rows
     assert store.row_counts()["eval_episodes"] == 6  # no row of the interrupted process left over
+    logs = "".join(p.read_text() for p in (tmp_path / "runs" / "killed").rglob("*_log.out"))
+    assert f"run {run_id} resumes attempt 1 from its checkpoint at frame 1000" in logs, logs[-3000:]
 
 
 def load_grid_run_id(tmp_path: Path, name: str) -> str:

@@ -117,8 +117,8 @@ def test_usr2_requeues_and_resumes_exactly(cluster, tmp_path):
     _wait_done(store, cluster, timeout=240)
     runs = store.runs_frame().set_index("study")
     assert runs.loc["preempted", "attempt"] == 1 and runs.loc["twin", "attempt"] == 1
-    acct = cluster.run("sacct", "-n", "-X", "-D", "-P", "-o", "JobID,State", "-j", job_id)
-    assert "REQUEUED" in acct or "PREEMPTED" in acct or acct.count("\n") >= 2, acct  # it ran twice
+    logs = "".join(p.read_text() for p in (tmp_path / "runs" / "preempted").rglob("*_log.out"))
+    assert f"run {run_id} resumes attempt 1 from its checkpoint at frame 1000" in logs, logs[-3000:]
     cols = ["frame", "episode", "return", "length"]
     pre = [tuple(r) for r in store.episodes_frame("preempted")[cols].itertuples(index=False)]
     twin = [tuple(r) for r in store.episodes_frame("twin")[cols].itertuples(index=False)]
