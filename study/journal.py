@@ -21,7 +21,7 @@ from typing import Any
 from study.errors import JournalError
 
 JOURNAL_NAME = "journal.jsonl"
-KINDS = ("start", "eval", "metrics", "schedule", "checkpoint", "probe", "finish", "fail")
+KINDS = ("start", "resume", "eval", "metrics", "schedule", "checkpoint", "probe", "finish", "fail")
 """Record kinds, each with its key: start/finish/fail '' , eval/metrics/checkpoint the env frame,
 schedule the agent step, probe '<frame>:<op spec JSON>:<strength>'."""
 

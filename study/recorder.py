@@ -78,6 +78,28 @@ class JournaledRecorder:
         self._record("start", "", value, conflicts_raise=True)
         return self.attempt
 
+    def resume(self, attempt: int, *, frame: int, step: int, host: str, pid: int, device: str,
+               job_id: str | None, code_version: str, log_path: str | None) -> int:
+        """Continue ``attempt`` from its checkpoint at ``frame`` (agent step ``step``); return the attempt.
+
+        The attempt's results past the checkpoint are superseded (see ``study.store.ingest._resume``):
+        the resumed run writes them again from the same state.
+        """
+        self.attempt = attempt
+        self._record("resume", frame, {"frame": int(frame), "step": int(step), "host": host, "pid": pid,
+                                       "device": device, "job_id": job_id, "code_version": code_version,
+                                       "run_dir": self.run_dir, "log_path": log_path, "resumed_at": _now()},
+                     conflicts_raise=True)
+        return attempt
+
+    def last_attempt(self) -> int:
+        """The highest attempt of this run in the journal or the database."""
+        attempt = journal.last_attempt(self.journal.path, self.run_id)
+        if self.store is not None:
+            state = self.store.run_states([self.run_id]).get(self.run_id)
+            attempt = max(attempt, state["attempt"] if state else 0)
+        return attempt
+
     def finish(self, *, frames: int, wall_seconds: float) -> None:
         self._record("finish", "", {"frames": int(frames), "wall_seconds": float(wall_seconds),
                                     "finished_at": _now()})

@@ -58,6 +58,8 @@ class RunJob:
     """The run's resolved RunConfig (to_dict); None: read it from the database."""
     direct_db: bool = True
     """Write results to the database as they come (one machine); False: journal only, ``study sync`` lands them."""
+    checkpointing: bool = True
+    """Checkpoint after each evaluation and resume from the latest checkpoint of the current attempt."""
 
     def __call__(self) -> dict:
         import torch
@@ -74,19 +76,56 @@ class RunJob:
         try:
             config_dict = self.config or recorder.run_config()
             config = RunConfig.from_dict(config_dict)
-            job_id, log_path = _job_info()
-            recorder.start(host=socket.gethostname(), pid=os.getpid(), device=device, job_id=job_id,
-                             code_version=self.code_version, log_path=log_path, config=config_dict)
+            Path(self.run_dir).mkdir(parents=True, exist_ok=True)
+            checkpoint = self._start(recorder, device, config_dict)
             try:
-                summary = train(config, recorder, device=device)
+                summary = train(config, recorder, device=device, checkpoint=checkpoint)
                 recorder.finish(frames=summary.frames, wall_seconds=summary.wall_seconds)
             except BaseException as e:
-                status = "preempted" if isinstance(e, KeyboardInterrupt) else "failed"
+                # SystemExit: submitit's preemption/timeout handler requeued the job and exits this process.
+                status = "preempted" if isinstance(e, (KeyboardInterrupt, SystemExit)) else "failed"
                 recorder.fail(f"{type(e).__name__}: {e}\n{traceback.format_exc()}", status)
                 raise
         finally:
             recorder.close()
         return dataclasses.asdict(summary)
+
+    def _start(self, recorder: JournaledRecorder, device: str, config: dict):
+        """Resume the current attempt from its checkpoint if there is one, else start a new attempt."""
+        from agent.checkpoint import Checkpoint
+
+        job_id, log_path = _job_info()
+        where = dict(host=socket.gethostname(), pid=os.getpid(), device=device, job_id=job_id,
+                     code_version=self.code_version, log_path=log_path)
+        checkpoint = Checkpoint(Path(self.run_dir) / "checkpoint")
+        info = checkpoint.info() if self.checkpointing else None
+        if info is not None and info.get("attempt") == recorder.last_attempt():
+            attempt = recorder.resume(info["attempt"], frame=info["frame"], step=info["step"], **where)
+            print(f"augstudy: run {self.run_id} resumes attempt {attempt} from its checkpoint at frame "
+                  f"{info['frame']}", flush=True)
+        else:
+            checkpoint.clear()  # another attempt's (or none): this attempt starts from scratch
+            attempt = recorder.start(**where, config=config)
+        checkpoint.tag = {"run_id": self.run_id, "attempt": attempt}
+        return checkpoint if self.checkpointing else None
+
+    def checkpoint(self, *args, **kwargs):
+        """submitit's preemption/timeout hook: requeue this same job; it resumes from its latest checkpoint.
+
+        The run's state is already on disk (checkpoints are taken after every evaluation), so nothing
+        is saved here; the run is marked preempted until the requeued job starts it again.
+        """
+        import submitit
+
+        from study.store import Store
+
+        try:
+            store = Store(self.db_url)
+            store.mark([self.run_id], "preempted", error="preempted or timed out; requeued to resume")
+            store.close()
+        except Exception:  # the requeue matters more than the status line
+            pass
+        return submitit.helpers.DelayedSubmission(self)
 
 
 def _job_info() -> tuple[str | None, str | None]:
@@ -95,6 +134,7 @@ def _job_info() -> tuple[str | None, str | None]:
 
     try:
         env = submitit.JobEnvironment()
-        return str(env.job_id), str(env.paths.stdout)
-    except (RuntimeError, KeyError):  # not inside a scheduled submitit job (debug executor, direct call)
+        # Only scheduler job ids are recorded: the launcher asks Slurm about them (local ids are pids).
+        return (str(env.job_id) if env.cluster == "slurm" else None), str(env.paths.stdout)
+    except (RuntimeError, KeyError):  # not inside a submitit job (debug executor, direct call)
         return None, None

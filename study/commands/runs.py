@@ -9,8 +9,33 @@ from rich.console import Console
 from rich.table import Table
 
 from study.commands.common import db_option, resolve_db, run_root_option, sync_first
-from study.grid import EXECUTORS, load_grid
+from study.settings import EXECUTORS
 from study.store import RUN_STATUSES, Store
+
+# DrQ-v2 (Yarats et al., 2021): about 1M frames in 8 hours on one V100, i.e. ~35 frames/s; rounded up to
+# 40 for a current GPU. An estimate only: measure yours and pass --fps.
+DEFAULT_FPS = 40.0
+
+
+def print_plan(grid, fps: float, console: Console) -> None:
+    """The dry run: what launching ``grid`` would register and cost."""
+    runs_per_cell: dict[str, int] = {}
+    frames_per_cell: dict[str, int] = {}
+    for run in grid.runs:
+        runs_per_cell[run.cell_key] = runs_per_cell.get(run.cell_key, 0) + 1
+        frames_per_cell[run.cell_key] = frames_per_cell.get(run.cell_key, 0) + run.config.train_frames
+    table = Table(title=f"study {grid.name}: {grid.path}")
+    for col in ("#", "cell", "runs", "frames"):
+        table.add_column(col, justify="left" if col == "cell" else "right")
+    for i, cell in enumerate(grid.cells):
+        table.add_row(str(i + 1), cell.label, str(runs_per_cell[cell.key]), f"{frames_per_cell[cell.key]:,}")
+    console.print(table)
+    frames = sum(frames_per_cell.values())
+    hours = frames / fps / 3600
+    console.print(f"{grid.name}: {len(grid.cells)} cells x {len(grid.tasks)} tasks x {len(grid.seeds)} seeds = "
+                  f"{len(grid.runs)} runs, {frames:,} frames, ~{hours:,.1f} GPU-hours at {fps:g} frames/s"
+                  + (f"; probe: {len(grid.probe.augmentations)} augmentations x {grid.probe.episodes} episodes "
+                     f"per run" if grid.probe else "") + " (dry run: nothing written)", soft_wrap=True)
 
 
 @click.command()
@@ -26,17 +51,51 @@ from study.store import RUN_STATUSES, Store
 @click.option("--run-root", default="runs", show_default=True, type=click.Path(file_okay=False),
               help="Folder holding one directory per run (named by run id), with its logs.")
 @click.option("--no-progress", is_flag=True, help="Do not draw the progress bar.")
-def launch(grid_path, db_url, executor, max_parallel, device, run_root, no_progress):
+@click.option("--partition", default=None, help="Slurm partition. Default: the grid's launcher.partition.")
+@click.option("--time", "timeout_min", type=click.IntRange(min=1), default=None,
+              help="Time limit of one job in minutes; longer runs requeue and resume. Default: launcher.timeout_min.")
+@click.option("--cpus", "cpus_per_task", type=click.IntRange(min=1), default=None,
+              help="CPUs per job (also the run's thread count). Default: launcher.cpus_per_task.")
+@click.option("--mem-gb", type=click.IntRange(min=1), default=None, help="Memory per Slurm job in GB.")
+@click.option("--gpus", "gpus_per_node", type=click.IntRange(min=0), default=None, help="GPUs per Slurm job.")
+@click.option("--array-parallelism", type=click.IntRange(min=1), default=None,
+              help="Jobs of one Slurm array running at once.")
+@click.option("--runs-per-job", type=click.IntRange(min=1), default=None,
+              help="Runs packed into one Slurm job (one GPU), run one after another.")
+@click.option("--sbatch", "sbatch_opts", multiple=True, metavar="KEY=VALUE",
+              help="Extra sbatch option, repeatable (e.g. --sbatch account=rl --sbatch qos=high); added to "
+                   "launcher.sbatch.")
+@click.option("--dry-run", is_flag=True,
+              help="Validate GRID and print its cells, runs, total frames and estimated GPU-hours; write nothing.")
+@click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=DEFAULT_FPS, show_default=True,
+              help="Training speed in environment frames per second per run, for the --dry-run GPU-hour "
+                   "estimate (default: DrQ-v2's reported speed on one GPU).")
+def launch(grid_path, db_url, executor, max_parallel, device, run_root, no_progress, partition, timeout_min,
+           cpus_per_task, mem_gb, gpus_per_node, array_parallelism, runs_per_job, sbatch_opts, dry_run, fps):
     """Run every run of GRID that is not finished yet, recording results in the database.
 
-    Runs already done are skipped and none is registered twice; a run whose process died is run
-    again from scratch. Exits 1 if any run failed.
+    Runs already done are skipped and none is registered twice; an interrupted run resumes from its
+    latest checkpoint. Local executors wait for the runs; slurm returns once the jobs are submitted.
+    Exits 1 if any run failed.
     """
-    from study.launcher import launch as run_launch
+    from study.grid import load_grid
 
     grid = load_grid(grid_path)  # validated before anything is written
-    report = run_launch(grid, resolve_db(db_url), executor=executor, max_parallel=max_parallel, device=device,
-                        run_root=run_root, progress=not no_progress)
+    if dry_run:
+        print_plan(grid, fps, Console(width=None if sys.stdout.isatty() else 160))
+        return
+    from study.launcher import launch as run_launch
+    from study.launcher import settings_for
+
+    settings = settings_for(grid, executor=executor, max_parallel=max_parallel, device=device, partition=partition,
+                            timeout_min=timeout_min, cpus_per_task=cpus_per_task, mem_gb=mem_gb,
+                            gpus_per_node=gpus_per_node, array_parallelism=array_parallelism,
+                            runs_per_job=runs_per_job, sbatch={**grid.launcher.sbatch, **_pairs(sbatch_opts)})
+    report = run_launch(grid, resolve_db(db_url), run_root=run_root, progress=not no_progress, settings=settings)
+    if settings.executor == "slurm":
+        click.echo(f"{grid.name}: {report.already_done}/{report.total} runs done, {report.launched} submitted"
+                   + (f", {report.still_running} already queued or running" if report.still_running else ""))
+        return
     click.echo(f"{grid.name}: {report.already_done + report.done}/{report.total} runs done"
                + (f", {len(report.failed)} failed: {' '.join(report.failed)}" if report.failed else "")
                + (f", {report.still_running} still running elsewhere" if report.still_running else ""))
@@ -44,19 +103,62 @@ def launch(grid_path, db_url, executor, max_parallel, device, run_root, no_progr
         sys.exit(1)
 
 
+def _pairs(options: tuple[str, ...]) -> dict[str, str]:
+    out = {}
+    for opt in options:
+        key, sep, value = opt.partition("=")
+        if not sep or not key:
+            raise click.BadParameter(f"expected KEY=VALUE; got {opt!r}", param_hint="--sbatch")
+        out[key] = value
+    return out
+
+
 @click.command()
 @db_option
 @click.option("--study", "study_name", default=None, metavar="NAME", help="Only this study. Default: every study.")
+@click.option("--runs", "show_runs", type=click.IntRange(min=0), default=20, show_default=True,
+              help="List up to this many unfinished runs with their scheduler job ids (0: none).")
+@click.option("--watch", is_flag=True, help="Redraw every --interval seconds until interrupted (Ctrl-C).")
+@click.option("--interval", type=click.FloatRange(min=0.5), default=5.0, show_default=True,
+              help="Seconds between redraws with --watch.")
 @run_root_option
-def status(db_url, study_name, run_root):
-    """Print a table of runs by state (pending, running, done, failed, preempted) per study and cell."""
+def status(db_url, study_name, show_runs, watch, interval, run_root):
+    """Print runs by state (pending, running, done, failed, preempted) per study and cell, and the
+    unfinished runs with their scheduler job ids, progress and errors."""
     store = Store(resolve_db(db_url))
     sync_first(store, run_root)
-    counts = store.status_counts(study_name)
     console = Console(width=None if sys.stdout.isatty() else 160)
-    if counts.empty:
-        console.print(f"no runs in {store.url}" + (f" for study {study_name!r}" if study_name else ""))
+    if not watch:
+        console.print(_status_view(store, study_name, show_runs))
         return
+    import time
+
+    if not console.is_terminal:  # a log file or a pipe: append one view per interval
+        try:
+            while True:
+                console.print(_status_view(store, study_name, show_runs))
+                sys.stdout.flush()
+                time.sleep(interval)
+        except KeyboardInterrupt:
+            return
+
+    from rich.live import Live
+
+    with Live(_status_view(store, study_name, show_runs), console=console, refresh_per_second=1) as live:
+        try:
+            while True:
+                time.sleep(interval)
+                live.update(_status_view(store, study_name, show_runs))
+        except KeyboardInterrupt:
+            pass
+
+
+def _status_view(store: Store, study_name: str | None, show_runs: int):
+    from rich.console import Group
+
+    counts = store.status_counts(study_name)
+    if counts.empty:
+        return f"no runs in {store.url}" + (f" for study {study_name!r}" if study_name else "")
     table = Table(title=f"runs in {store.url}")
     for col in ("study", "cell", *RUN_STATUSES, "total"):
         table.add_column(col, justify="left" if col in ("study", "cell") else "right")
@@ -64,7 +166,157 @@ def status(db_url, study_name, run_root):
     for (study, cell), row in wide.iterrows():
         values = [int(row.get(s, 0)) for s in RUN_STATUSES]
         table.add_row(study, cell, *(str(v) for v in values), str(sum(values)))
-    console.print(table)
+    if not show_runs:
+        return table
+    runs = store.runs_frame(study_name)
+    open_runs = runs[runs["status"] != "done"].sort_values(["status", "study", "run_id"])
+    if open_runs.empty:
+        return table
+    detail = Table(title=f"unfinished runs ({len(open_runs)}" + (f", first {show_runs}" if len(open_runs) > show_runs
+                                                                else "") + ")")
+    for col in ("run", "study", "cell", "task", "seed", "status", "job id", "frames", "attempt", "error"):
+        detail.add_column(col)
+    for r in open_runs.head(show_runs).itertuples():
+        error = (r.error or "").strip().splitlines()
+        detail.add_row(r.run_id, r.study, r.cell, r.task, str(r.seed), r.status, r.job_id or "-",
+                       f"{r.frames_done:,}/{r.train_frames:,}", str(r.attempt), error[0][:80] if error else "")
+    return Group(table, detail)
 
 
-COMMANDS = [launch, status]
+@click.command()
+@db_option
+@click.option("--failed", "statuses", flag_value="failed", default=True,
+              help="Retry the failed runs (the default).")
+@click.option("--preempted", "statuses", flag_value="preempted",
+              help="Retry the preempted runs (their process died and nothing requeued them).")
+@click.option("--study", "study_name", default=None, metavar="NAME", help="Only this study. Default: every study.")
+@click.option("--executor", type=click.Choice(EXECUTORS), default="local", show_default=True,
+              help="Where the retried runs execute.")
+@click.option("--max-parallel", type=click.IntRange(min=1), default=2, show_default=True,
+              help="Runs executing at once with the local executor.")
+@click.option("--device", default="auto", show_default=True, help="Torch device of each run: auto, cpu, cuda or cuda:N.")
+@click.option("--no-progress", is_flag=True, help="Do not draw the progress bar.")
+def retry(db_url, statuses, study_name, executor, max_parallel, device, no_progress):
+    """Launch the failed (or preempted) runs again; each resumes from its latest checkpoint.
+
+    With the slurm executor, resources are the defaults of study.grid.LauncherSettings; use `study launch GRID`
+    to retry with a grid's launcher settings (it launches every unfinished run of the grid).
+    """
+    from study.launcher import retry as run_retry
+    from study.settings import LauncherSettings
+
+    settings = LauncherSettings(executor=executor, max_parallel=max_parallel, device=device)
+    report = run_retry(resolve_db(db_url), statuses=(statuses,), study=study_name, settings=settings,
+                       progress=not no_progress)
+    click.echo(f"retried {report.launched}: {report.done} done"
+               + (f", {len(report.failed)} failed: {' '.join(report.failed)}" if report.failed else ""))
+    if not report.ok:
+        sys.exit(1)
+
+
+@click.command()
+@db_option
+@click.option("--study", "study_name", required=True, metavar="NAME", help="The study whose Slurm jobs to cancel.")
+def cancel(db_url, study_name):
+    """Cancel the Slurm jobs of a study's unfinished runs (scancel) and mark those runs failed."""
+    from study.launcher import cancel as run_cancel
+
+    job_ids = run_cancel(resolve_db(db_url), study_name)
+    click.echo(f"{study_name}: cancelled {len(job_ids)} jobs" + (f": {' '.join(job_ids)}" if job_ids else ""))
+
+
+@click.command()
+@click.argument("grid_path", metavar="GRID", type=click.Path(dir_okay=False))
+@db_option
+@click.option("--executor", type=click.Choice(EXECUTORS), default=None,
+              help="Where probe jobs execute. Default: the grid's launcher.executor.")
+@click.option("--max-parallel", type=click.IntRange(min=1), default=None,
+              help="Probe jobs at once with the local executor. Default: the grid's launcher.max_parallel.")
+@click.option("--device", default=None, help="Torch device of each probe job. Default: the grid's launcher.device.")
+@click.option("--no-progress", is_flag=True, help="Do not draw the progress bar.")
+def probe(grid_path, db_url, executor, max_parallel, device, no_progress):
+    """Evaluate the final policy of every finished run of GRID under each augmentation of its `probe:`
+    section (hardness = clean return / augmented return); results go to probe.json in each run directory."""
+    from rich.console import Console as RichConsole
+
+    from study.grid import load_grid
+    from study.launcher import LaunchReport, _execute, cpu_count, settings_for
+    from study.probe import ProbeJob
+
+    grid = load_grid(grid_path)
+    if grid.probe is None:
+        raise click.UsageError(f"{grid_path} has no probe: section")
+    settings = settings_for(grid, executor=executor, max_parallel=max_parallel, device=device)
+    store = Store(resolve_db(db_url))
+    states = store.run_states([r.run_id for r in grid.runs])
+    done = [rid for rid, s in states.items() if s["status"] == "done" and s["run_dir"]]
+    store.close()
+    if not done:
+        click.echo(f"{grid.name}: no finished run to probe yet (launch the grid first)")
+        return
+    parallel = 1 if settings.executor == "debug" else settings.max_parallel
+    jobs = [ProbeJob(run_id=rid, db_url=resolve_db(db_url), run_dir=states[rid]["run_dir"],
+                     augmentations=list(grid.probe.augmentations), episodes=grid.probe.episodes,
+                     device="cpu" if settings.device == "auto" else settings.device,
+                     threads=max(1, cpu_count() // parallel)) for rid in done]
+    report = LaunchReport(total=len(jobs), already_done=0, still_running=0, launched=len(jobs), done=0, failed=[])
+    console = RichConsole(stderr=True)
+    _execute(jobs, settings.executor if settings.executor != "slurm" else "local", parallel, settings.timeout_min,
+             report, on_done=lambda: None, console=console)
+    click.echo(f"{grid.name}: probed {report.done}/{len(jobs)} runs"
+               + (f", {len(report.failed)} failed" if report.failed else ""))
+    if not report.ok:
+        sys.exit(1)
+
+
+@click.command("launch")
+@click.option("--grids", "grid_dir", default="grids", show_default=True, type=click.Path(file_okay=False),
+              help="Folder whose *.yaml grids are all registered.")
+@click.option("--repeat", type=click.IntRange(min=1), default=3, show_default=True,
+              help="Times `study status` is timed (the median is printed).")
+def bench_launch(grid_dir, repeat):
+    """Time registering every grid (the whole paper) in a fresh SQLite database, and `study status` on it."""
+    import statistics
+    import tempfile
+    import time
+    from pathlib import Path
+
+    from click.testing import CliRunner
+
+    from study import cli
+    from study.errors import GridError
+    from study.grid import load_grid
+
+    paths = sorted(Path(grid_dir).glob("*.yaml"))
+    if not paths:
+        raise click.BadParameter(f"no *.yaml grid in {grid_dir}", param_hint="--grids")
+    with tempfile.TemporaryDirectory() as tmp:
+        url = f"sqlite:///{Path(tmp) / 'bench.db'}"
+        t0 = time.perf_counter()
+        grids, skipped = [], []
+        for path in paths:
+            try:
+                grids.append(load_grid(path))
+            except GridError as e:  # e.g. an operation of another branch not merged yet
+                skipped.append(f"{path.name} ({e})")
+        t1 = time.perf_counter()
+        store = Store(url, migrate=True)
+        runs = sum(store.register(g)["runs"] for g in grids)
+        t2 = time.perf_counter()
+        store.close()
+        times = []
+        for _ in range(repeat):
+            start = time.perf_counter()
+            result = CliRunner().invoke(cli.cli, ["status", "--db", url])
+            times.append(time.perf_counter() - start)
+            if result.exit_code != 0:
+                raise click.ClickException(f"study status failed: {result.output}")
+    click.echo(f"grids: {len(grids)} ({runs:,} runs, {sum(len(g.cells) for g in grids)} cells)"
+               + (f"; skipped {len(skipped)}: {'; '.join(skipped)}" if skipped else ""))
+    click.echo(f"parse + validate: {t1 - t0:.2f} s; register in a fresh DB: {t2 - t1:.2f} s "
+               f"({runs / max(t2 - t1, 1e-9):,.0f} runs/s)")
+    click.echo(f"study status on {runs:,} runs: median {statistics.median(times):.2f} s over {repeat}")
+
+
+COMMANDS = [launch, status, retry, cancel, probe]
+BENCH_COMMANDS = [bench_launch]

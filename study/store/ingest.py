@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import insert, select
+from sqlalchemy import delete, insert, select
 from sqlalchemy.orm import Session
 
 from study import journal
@@ -118,10 +118,35 @@ PRELOAD_ABOVE = 20
 """Batches of more records than this load each run's existing rows at once instead of one query per record."""
 
 
+def _superseded(records: Sequence[Located]) -> set[int]:
+    """Indices of records that a later ``resume`` of the same attempt replaces (results past its checkpoint)."""
+    out: set[int] = set()
+    resumes: dict[tuple[str, int], tuple[int, int]] = {}  # (run, attempt) -> (frame, step) of the latest resume
+    for i in range(len(records) - 1, -1, -1):
+        rec = records[i][1]
+        scope = (rec["run_id"], rec["attempt"])
+        if rec["kind"] == "resume":
+            frame, step = resumes.get(scope, (rec["value"]["frame"], rec["value"]["step"]))
+            resumes[scope] = (min(frame, rec["value"]["frame"]), min(step, rec["value"]["step"]))
+        elif scope in resumes and _after(rec["kind"], rec["key"], *resumes[scope]):
+            out.add(i)
+    return out
+
+
+def _after(kind: str, key: Any, frame: int, step: int) -> bool:
+    if kind in ("eval", "metrics", "checkpoint"):
+        return int(key) > frame
+    return kind == "schedule" and int(key) >= step
+
+
 def _apply_all(s: Session, records: Sequence[Located]) -> IngestCounts:
     counts = IngestCounts()
     batch = _Batch(s, preload=len(records) > PRELOAD_ABOVE)
-    for where, rec in records:
+    superseded = _superseded(records)
+    for i, (where, rec) in enumerate(records):
+        if i in superseded:  # written by a process that died after its checkpoint; rewritten after the resume
+            counts.present += 1
+            continue
         if rec["kind"] not in _APPLY:
             raise JournalError(f"{where}: unknown record kind {rec['kind']!r} (this code knows "
                                f"{', '.join(_APPLY)}): is the journal from a newer augstudy?")
@@ -176,6 +201,12 @@ class _Batch:
     def insert(self, kind: str, entry: dict, sub: Any, values: dict[str, Any]) -> None:
         entry[sub] = tuple(values[c] for c in _TABLES[kind][3])
         self.inserts.setdefault(kind, []).append(values)
+
+    def forget(self, run_id: str) -> None:
+        """Drop cached rows of ``run_id`` (after rows were deleted), so they are read again."""
+        self.flush()
+        self.rows = {k: v for k, v in self.rows.items() if k[1] != run_id}
+        self.loaded = {k for k in self.loaded if k[1] != run_id}
 
     def flush(self) -> None:
         for kind, rows in self.inserts.items():
@@ -233,9 +264,7 @@ def _start(s: Session, c: _Ctx) -> bool:
         c.check("config", json.loads(run.config), v["config"])
     if run.attempt > c.attempt:
         return False  # a later attempt exists: this start was applied before it
-    if run.attempt == c.attempt:
-        c.check("host", run.host, v["host"])
-        c.check("pid", run.pid, v["pid"])
+    if run.attempt == c.attempt:  # host and pid may since have changed with a resume; the start time not
         c.check("started_at", run.started_at, _time(v["started_at"]))
         return False
     run.attempt, run.status = c.attempt, "running"
@@ -243,6 +272,31 @@ def _start(s: Session, c: _Ctx) -> bool:
     run.code_version, run.run_dir, run.log_path = v["code_version"], v.get("run_dir"), v.get("log_path")
     run.started_at, run.finished_at, run.error, run.frames_done = _time(v["started_at"]), None, None, 0
     run.wall_seconds = None
+    return True
+
+
+def _resume(s: Session, c: _Ctx) -> bool:
+    """The attempt continues from its checkpoint at ``frame`` (agent step ``step``).
+
+    Results of this attempt past the checkpoint came from the process that died; the resumed process
+    writes them again from the checkpoint's state, so they are deleted here and re-ingested after.
+    """
+    v, run = c.value, c.run
+    if run.attempt > c.attempt:
+        return False  # a later attempt exists
+    if run.attempt < c.attempt:
+        raise DatabaseError(f"{c.where}: resume of attempt {c.attempt} of run {c.run_id} before its start")
+    if run.status == "done":
+        raise c.conflict("status", "done", "resumed")
+    c.batch.forget(c.run_id)
+    for model, column, bound in ((EvalEpisodeRow, EvalEpisodeRow.frame, v["frame"] + 1),
+                                 (TrainMetricRow, TrainMetricRow.frame, v["frame"] + 1),
+                                 (CheckpointRow, CheckpointRow.frame, v["frame"] + 1),
+                                 (AugScheduleRow, AugScheduleRow.step, v["step"])):
+        s.execute(delete(model).where(model.run_id == c.run_id, model.attempt == c.attempt, column >= bound))
+    run.status, run.host, run.pid, run.device, run.job_id = "running", v["host"], v["pid"], v["device"], v.get("job_id")
+    run.code_version, run.run_dir, run.log_path = v["code_version"], v.get("run_dir"), v.get("log_path")
+    run.finished_at, run.error, run.frames_done = None, None, v["frame"]
     return True
 
 
@@ -360,6 +414,6 @@ def _probe(s: Session, c: _Ctx) -> bool:
     return changed
 
 
-_APPLY = {"start": _start, "finish": _finish, "fail": _fail, "eval": _eval, "metrics": _metrics,
+_APPLY = {"start": _start, "resume": _resume, "finish": _finish, "fail": _fail, "eval": _eval, "metrics": _metrics,
           "schedule": _schedule, "checkpoint": _checkpoint, "probe": _probe}
 assert set(_APPLY) == set(journal.KINDS)

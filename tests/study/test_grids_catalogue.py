@@ -1,0 +1,171 @@
+"""Every grid in grids/ loads and has the paper's counts; a catalogue of grid mistakes, each a clear error."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from agent import augment
+from study.grid import load_grid
+
+GRIDS = Path(__file__).resolve().parents[2] / "grids"
+PAPER_OPS = ("none", "pad_crop", "rand_pr", "pad_resize_hd", "crop_shift_hd", "translate_hd", "rotate", "cutout",
+             "color_jitter", "composing", "sampling", "mixing", "cycling")
+ALL_OPS = all(op in augment.AUGMENTATIONS for op in PAPER_OPS)
+
+# grid -> (cells, tasks, seeds, runs, train frames per run)
+PAPER_COUNTS = {
+    "micro": (2, 1, 2, 4, 2000),
+    "motivation": (2, 4, 10, 80, 1_500_000),
+    "hardness": (30, 3, 10, 900, 500_000),
+    "strength": (15, 3, 10, 450, 500_000),
+    "spatial": (42, 3, 10, 1260, 500_000),
+    "fusion": (51, 1, 10, 510, 1_500_000),
+    "dmc": (4, 12, 10, 480, 1_500_000),
+    "stability": (4, 1, 10, 40, 1_500_000),
+    "scalability": (9, 1, 10, 90, 1_500_000),
+    "hardness_probe": (1, 1, 10, 10, 500_000),
+}
+
+
+def test_every_grid_file_is_in_the_table():
+    assert sorted(p.stem for p in GRIDS.glob("*.yaml")) == sorted(PAPER_COUNTS)
+
+
+@pytest.mark.parametrize("name", ["micro", "motivation"])
+def test_grids_of_the_base_operations(name):
+    cells, tasks, seeds, runs, frames = PAPER_COUNTS[name]
+    g = load_grid(GRIDS / f"{name}.yaml")
+    assert (len(g.cells), len(g.tasks), len(g.seeds), len(g.runs)) == (cells, tasks, seeds, runs)
+    assert {r.config.train_frames for r in g.runs} == {frames}
+
+
+@pytest.mark.skipif(not ALL_OPS, reason="needs every operation of the augmentation library (branch issue3-augment): "
+                                        f"missing {[op for op in PAPER_OPS if op not in augment.AUGMENTATIONS]}")
+@pytest.mark.parametrize("name", sorted(PAPER_COUNTS))
+def test_paper_grid_counts(name):
+    cells, tasks, seeds, runs, frames = PAPER_COUNTS[name]
+    g = load_grid(GRIDS / f"{name}.yaml")
+    assert (len(g.cells), len(g.tasks), len(g.seeds), len(g.runs)) == (cells, tasks, seeds, runs)
+    assert {r.config.train_frames for r in g.runs} == {frames}
+    assert len({r.run_id for r in g.runs}) == runs
+    if name == "dmc":
+        intervals = {r.config.task: r.config.augmentation["interval_steps"] for r in g.runs
+                     if r.config.augmentation["name"] == "cycling"}
+        assert {t for t, v in intervals.items() if v == 200_000} == {"quadruped_walk", "quadruped_run", "hopper_hop"}
+        assert {v for t, v in intervals.items()} == {100_000, 200_000}
+    if name == "fusion":
+        schemes = [c.params.get("augmentation.name", "single") for c in g.cells]
+        assert {s: schemes.count(s) for s in set(schemes)} == {"composing": 15, "sampling": 15, "mixing": 15,
+                                                                "single": 6}
+    if name == "hardness_probe":
+        assert g.probe is not None and len(g.probe.augmentations) == 20
+
+
+# -- a catalogue of grid mistakes: each gives one clear error naming the file, line, key (and what is allowed),
+#    and nothing is written -------------------------------------------------------------------------------
+OK = """\
+study: cat
+tasks: [cartpole_balance]
+seeds: 2
+train_frames: 2000
+eval: {every_frames: 1000, episodes: 2}
+axes:
+  augmentation: [none, {name: pad_crop, pad: 4}]
+"""
+
+
+def _edit(old: str, new: str) -> str:
+    assert old in OK, old
+    return OK.replace(old, new)
+
+
+# name -> (grid text, key named in the error, fragment of the message: what is allowed or what is wrong)
+MISTAKES = {
+    "unknown top-level key": (OK + "sedes: 3\n", "sedes", "valid: agent, augmentation, axes, base"),
+    "missing required key": (_edit("tasks: [cartpole_balance]\n", ""), "tasks", "a grid needs: study, tasks"),
+    "bad study name": (_edit("study: cat", "study: my study!"), "study", "letters, digits"),
+    "tasks not a list": (_edit("[cartpole_balance]", "cartpole_balance"), "tasks", "non-empty list"),
+    "unknown task": (_edit("[cartpole_balance]", "[cartpole_balanse]"), "tasks[0]", "valid: acrobot_swingup"),
+    "task twice": (_edit("[cartpole_balance]", "[cartpole_balance, cartpole_balance]"), "tasks", "twice"),
+    "zero seeds": (_edit("seeds: 2", "seeds: 0"), "seeds", ">= 1"),
+    "negative seed": (_edit("seeds: 2", "seeds: [1, -2]"), "seeds", "integers >= 0"),
+    "seed twice": (_edit("seeds: 2", "seeds: [1, 1]"), "seeds", "twice"),
+    "frames as text": (_edit("train_frames: 2000", "train_frames: 2k"), "train_frames", "must be int"),
+    "zero frames": (_edit("train_frames: 2000", "train_frames: 0"), "train_frames", "> 0"),
+    "unknown eval key": (_edit("every_frames: 1000", "every: 1000"), "eval.every", "valid: episodes, every_frames"),
+    "zero eval episodes": (_edit("episodes: 2", "episodes: 0"), "eval.episodes", "> 0"),
+    "unknown agent field": (OK + "agent: {lr_rate: 0.1}\n", "agent.lr_rate", "valid: batch_size"),
+    "agent field of the wrong type": (OK + "agent: {batch_size: 3.5}\n", "agent.batch_size", "must be int"),
+    "negative learning rate": (OK + "agent: {lr: -0.1}\n", "agent.lr", ">= 0"),
+    "unparsable stddev schedule": (OK + "agent: {stddev_schedule: 'lin(1,0)'}\n", "agent.stddev_schedule",
+                                   "linear(init,final,duration_steps)"),
+    "unknown env field": (OK + "env: {frame_skip: 4}\n", "env.frame_skip", "valid: action_repeat"),
+    "unknown augmentation": (_edit("none, {name", "nothing, {name"), "axes.augmentation[0].name",
+                             "unknown augmentation 'nothing'; valid:"),
+    "unknown augmentation parameter": (_edit("pad: 4", "padd: 4"), "axes.augmentation[1]", "valid: pad"),
+    "bad augmentation parameter": (_edit("pad: 4", "pad: -4"), "axes.augmentation[1]",
+                                   "pad_crop: pad must"),
+    "no augmentation": (_edit("axes:\n  augmentation: [none, {name: pad_crop, pad: 4}]\n", "axes: {agent.lr: [0.1]}\n"),
+                        "axes", "no augmentation"),
+    "unknown axis": (OK + "  agent.lrr: [0.1, 0.2]\n", "axes.agent.lrr", "valid: augmentation"),
+    "axis not a list": (OK + "  agent.lr: 0.1\n", "axes.agent.lr", "non-empty list"),
+    "axis value twice": (OK + "  agent.lr: [0.1, 0.1]\n", "axes.agent.lr", "twice"),
+    "zip of unequal lengths": (OK + "zip:\n  - {agent.lr: [0.1, 0.2], agent.batch_size: [8]}\n", "zip[0]",
+                               "equal lengths"),
+    "zip of one axis": (OK + "zip:\n  - {agent.lr: [0.1, 0.2]}\n", "zip[0]", "at least two axes"),
+    "axis in axes and zip": (OK + "zip:\n  - {augmentation: [none, pad_crop], agent.lr: [0.1, 0.2]}\n",
+                             "zip[0].augmentation", "given twice"),
+    "exclude names no axis": (OK + "exclude:\n  - {agent.lr: 0.1}\n", "exclude[0].agent.lr", "axes: augmentation"),
+    "exclude matches nothing": (OK + "exclude:\n  - {augmentation: rotate_not}\n", "exclude[0].augmentation.name",
+                                "unknown augmentation 'rotate_not'; valid:"),
+    "include of an unknown axis": (OK + "include:\n  - {agent.lrr: 0.1}\n", "include[0].agent.lrr",
+                                   "valid: augmentation"),
+    "per-task override of another task": (OK + "per_task:\n  walker_walk: {agent.lr: 0.1}\n",
+                                          "per_task.walker_walk", "valid: cartpole_balance"),
+    "per-task override of a whole augmentation": (OK + "per_task:\n  cartpole_balance: {augmentation: none}\n",
+                                                  "per_task.cartpole_balance.augmentation", "augmentation.<param>"),
+    "unknown base profile": ("base: nope\n" + OK, "base", "no profile 'nope'"),
+    "unknown executor": (OK + "launcher: {executor: kubernetes}\n", "launcher.executor",
+                         "valid: debug, local, slurm"),
+    "unknown launcher key": (OK + "launcher: {gpus: 1}\n", "launcher.gpus", "valid: array_parallelism"),
+    "sbatch options not a mapping": (OK + "launcher: {sbatch: [--qos=high]}\n", "launcher.sbatch",
+                                     "mapping option -> value"),
+    "probe without episodes": (OK + "probe: {include: [{augmentation: pad_crop}]}\n", "probe.episodes",
+                               "integer > 0"),
+    "not YAML": (OK + "axes: [unclosed\n", "yaml", "not valid YAML"),
+}
+
+
+def test_the_catalogue_has_at_least_thirty_kinds():
+    assert len(MISTAKES) >= 30
+
+
+@pytest.mark.parametrize("name", sorted(MISTAKES))
+def test_mistake_gives_a_clear_error_and_writes_nothing(name, tmp_path, monkeypatch):
+    from click.testing import CliRunner
+
+    from study import cli
+    from study.errors import GridError
+
+    text, key, fragment = MISTAKES[name]
+    (tmp_path / "profiles").mkdir()
+    (tmp_path / "profiles" / "dmc_defaults.yaml").write_text("seeds: 3\n")
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    monkeypatch.chdir(tmp_path)
+    cli._register()
+    result = CliRunner().invoke(cli.cli, ["launch", str(path), "--db", f"sqlite:///{tmp_path / 'study.db'}",
+                                          "--run-root", str(tmp_path / "runs")])
+    error = result.exception
+    assert isinstance(error, GridError), (result.output, error)
+    message = str(error)
+    assert message.startswith(str(path)), message
+    assert error.key == key, message
+    assert fragment in message, message
+    if fragment.endswith("valid:"):
+        assert "pad_crop" in message.partition("valid:")[2], message  # the allowed values are listed
+    if key in ("sedes", "study", "seeds", "train_frames", "agent.lr_rate", "launcher.executor", "tasks[0]"):
+        assert error.line is not None and f"{path}:{error.line}:" in message
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml", "profiles"]  # nothing written
