@@ -3,8 +3,8 @@ evaluates a finished run's final policy on clean observations and under each aug
 grid's ``probe:`` section, ``episodes`` episodes each, with the same eval-env seeds for every
 augmentation (so the ratio compares like with like).
 
-Results are written to ``probe.json`` in the run directory (atomically); the database's probe table
-(issue 5) ingests them.
+Results go to the database's ``probe_results`` table through the run's journal (so an unreachable
+database loses nothing: ``study sync`` lands them), and to ``probe.json`` in the run directory.
 """
 
 from __future__ import annotations
@@ -70,9 +70,29 @@ class ProbeJob:
         clean = results[0]["mean_return"]
         for r in results:
             r["hardness"] = clean / r["mean_return"] if r["mean_return"] else float("inf")
+        self._record(step * config.env.action_repeat, results)
         out = {"run_id": self.run_id, "step": step, "episodes": self.episodes, "results": results}
         path = Path(self.run_dir) / PROBE_FILE
         tmp = path.with_name(path.name + ".tmp")
         tmp.write_text(json.dumps(out, indent=1))
         os.replace(tmp, path)
         return out
+
+    def _record(self, frame: int, results: list[dict[str, Any]]) -> None:
+        from study.recorder import JournaledRecorder
+
+        recorder = JournaledRecorder(self.run_id, self.run_dir, self.db_url)
+        try:
+            recorder.attempt = recorder.last_attempt()  # the probed policy's attempt
+            for r in results:
+                recorder.probe(frame, r["augmentation"], strength_of(r["augmentation"]), r["returns"])
+        finally:
+            recorder.close()
+
+
+def strength_of(spec: dict[str, Any]) -> float:
+    """The strength a probe reports for an op: its ``strength`` (a range's mean), PadCrop's ``pad``, else 0."""
+    value = spec.get("strength", spec.get("pad", 0.0))
+    if isinstance(value, (list, tuple)):
+        return float(sum(value)) / len(value)
+    return float(value or 0.0)

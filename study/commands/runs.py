@@ -236,7 +236,7 @@ def cancel(db_url, study_name):
 @click.option("--no-progress", is_flag=True, help="Do not draw the progress bar.")
 def probe(grid_path, db_url, executor, max_parallel, device, no_progress):
     """Evaluate the final policy of every finished run of GRID under each augmentation of its `probe:`
-    section (hardness = clean return / augmented return); results go to probe.json in each run directory."""
+    section (hardness = clean return / augmented return); results go to the database (probe_results) and probe.json."""
     from rich.console import Console as RichConsole
 
     from study.grid import load_grid

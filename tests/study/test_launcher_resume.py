@@ -114,3 +114,10 @@ def test_probe_evaluates_the_final_policy_under_each_augmentation(tmp_path):
     out = json.loads(next((tmp_path / "runs").rglob("probe.json")).read_text())
     assert [r["augmentation"]["name"] for r in out["results"]] == ["none", "pad_crop"]
     assert out["results"][0]["hardness"] == 1.0 and out["step"] == 100
+    from study.store import Store
+
+    probes = Store(url).probes_frame()
+    assert sorted(probes.op.unique()) == ["none", "pad_crop"]
+    assert len(probes) == 2 and set(probes.strength) == {0.0, 4.0}  # one episode per augmentation
+    clean = probes[probes.op == "none"]["return"].iloc[0]
+    assert clean == out["results"][0]["returns"][0]
