@@ -61,6 +61,41 @@ class AgentConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class SpeedConfig:
+    """How fast a run computes, never what: not part of :class:`RunConfig`, so not of the run id.
+
+    The defaults are exact (the same maths as DrQ-v2 up to the float reordering that
+    ``tests/agent/test_drqv2.py`` bounds). ``amp`` is the one switch that changes floating-point
+    results (bf16 matmuls and convolutions); a run records its SpeedConfig with its device info.
+    See docs/performance.md for measured effects.
+    """
+
+    channels_last: bool = True
+    """Run the encoder's convolutions in channels-last (NHWC) memory format (faster on CPU and GPU)."""
+    fused_optim: bool = True
+    """Adam as one fused (CUDA, CPU) or multi-tensor kernel instead of one loop per parameter."""
+    compile: bool = False
+    """``torch.compile`` the encoder, actor and critic (first updates are slow while it compiles)."""
+    cuda_graphs: bool = False
+    """With ``compile`` on CUDA: capture the networks as CUDA graphs (``mode='reduce-overhead'``)."""
+    amp: str = "off"
+    """Mixed precision of the network forwards: off or bf16 (autocast; changes floating-point results)."""
+    replay_on_device: bool = False
+    """Keep the replay's frames on the run's device and gather batches there (GPU runs with memory to spare)."""
+    eval_workers: int = 0
+    """Environment worker processes for evaluation episodes (0: step them in this process, in lockstep)."""
+
+    def __post_init__(self):
+        if self.amp not in AMP_MODES:
+            raise ConfigError(f"SpeedConfig.amp: unknown mode {self.amp!r}; valid: {', '.join(AMP_MODES)}")
+        if self.eval_workers < 0:
+            raise ConfigError(f"SpeedConfig.eval_workers must be >= 0; got {self.eval_workers}")
+
+
+AMP_MODES = ("off", "bf16")
+
+
+@dataclasses.dataclass(frozen=True)
 class RunConfig:
     """Everything that determines one run's results. Its hash is the run id."""
 

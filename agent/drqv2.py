@@ -2,17 +2,24 @@
 
 The augmentation is an object passed in; the agent never builds one. ``obs`` and ``next_obs`` are
 augmented with independently drawn parameters of the same operation, as in DrQ-v2.
+
+Speed without changing the maths (see :class:`agent.config.SpeedConfig` and docs/performance.md):
+channels-last convolutions, pixel scaling written straight into that layout, fused Adam, one
+foreach soft update, no gradients for the critic's weights in the actor step (DrQ-v2 computes and
+discards them), metrics as 0-d tensors (no host sync). :mod:`agent.plain` is the reference it is
+tested against.
 """
 
 from __future__ import annotations
 
+import contextlib
 import copy
 
 import torch
 import torch.nn.functional as F
 
 from agent.augment import Augmentation
-from agent.config import AgentConfig, stddev_at
+from agent.config import AgentConfig, SpeedConfig, stddev_at
 from agent.networks import Actor, Critic, Encoder, init_weights
 
 Batch = tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]
@@ -21,8 +28,8 @@ Batch = tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tens
 class DrQV2Agent:
     def __init__(self, obs_shape: tuple[int, int, int], action_shape: tuple[int, ...],
                  augmentation: Augmentation, config: AgentConfig = AgentConfig(),
-                 device: str | torch.device = "cpu", seed: int = 0):
-        self.config, self.device, self.aug = config, torch.device(device), augmentation
+                 device: str | torch.device = "cpu", seed: int = 0, speed: SpeedConfig = SpeedConfig()):
+        self.config, self.device, self.aug, self.speed = config, torch.device(device), augmentation, speed
         # One generator per purpose, all from the run seed: changing one use never shifts another's stream.
         init_gen = torch.Generator().manual_seed(seed)
         self.noise_gen = torch.Generator(self.device).manual_seed(seed + 1)
@@ -37,12 +44,27 @@ class DrQV2Agent:
             init_weights(net, init_gen)
             net.to(self.device)
         self.critic_target = copy.deepcopy(self.critic)
+        if speed.channels_last:
+            self.encoder.to(memory_format=torch.channels_last)
+            self.encoder.memory_format = torch.channels_last
+        self._critic_params = list(self.critic.parameters())
+        self._target_params = list(self.critic_target.parameters())
 
-        self.encoder_opt = torch.optim.Adam(self.encoder.parameters(), lr=config.lr)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr)
+        adam = {"fused": True} if speed.fused_optim else {"foreach": False}
+        self.encoder_opt = torch.optim.Adam(self.encoder.parameters(), lr=config.lr, **adam)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr, **adam)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr, **adam)
         self.train(True)
         self.critic_target.train()
+        if speed.compile:
+            mode = "reduce-overhead" if speed.cuda_graphs and self.device.type == "cuda" else None
+            for net in (self.encoder, self.actor, self.critic, self.critic_target):
+                net.compile(mode=mode)  # in place: state_dict keys stay the same
+
+    def _autocast(self):
+        if self.speed.amp == "bf16":
+            return torch.autocast(device_type=self.device.type, dtype=torch.bfloat16)
+        return contextlib.nullcontext()
 
     def train(self, training: bool = True) -> None:
         for net in (self.encoder, self.actor, self.critic):
@@ -71,11 +93,15 @@ class DrQV2Agent:
         """One DrQ-v2 update from a replay batch; returns its metrics as 0-d tensors (no host sync)."""
         obs, action, reward, discount, next_obs = batch
         self.aug.set_step(step)
-        obs = self.encoder(self.aug(obs.float(), self.aug_gen))
-        with torch.no_grad():
-            next_obs = self.encoder(self.aug(next_obs.float(), self.aug_gen))
-        metrics = self.update_critic(obs, action, reward, discount, next_obs, step)
-        metrics.update(self.update_actor(obs.detach(), step))
+        # Augmented as floats, like DrQ-v2: an op that interpolates must not round to uint8 first.
+        obs = self.aug(obs.float(), self.aug_gen)
+        next_obs = self.aug(next_obs.float(), self.aug_gen)
+        with self._autocast():
+            h = self.encoder(obs)
+            with torch.no_grad():
+                next_h = self.encoder(next_obs)
+            metrics = self.update_critic(h, action, reward, discount, next_h, step)
+            metrics.update(self.update_actor(h.detach(), step))
         self.soft_update_target()
         return metrics
 
@@ -89,7 +115,7 @@ class DrQV2Agent:
         with torch.no_grad():
             target_q = self.target_q(reward, discount, next_h, step)
         q1, q2 = self.critic(h, action)
-        critic_loss = F.mse_loss(q1, target_q) + F.mse_loss(q2, target_q)
+        critic_loss = F.mse_loss(q1.float(), target_q.float()) + F.mse_loss(q2.float(), target_q.float())
         self.encoder_opt.zero_grad(set_to_none=True)
         self.critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
@@ -102,8 +128,16 @@ class DrQV2Agent:
         std = stddev_at(self.config.stddev_schedule, step)
         dist = self.actor(h, std)
         action = dist.sample(self.noise_gen, clip=self.config.stddev_clip)
-        q1, q2 = self.critic(h, action)
-        actor_loss = -torch.min(q1, q2).mean()
+        # The actor step needs d(Q)/d(action) only: freezing the critic skips its weight gradients
+        # (and the whole trunk backward), which DrQ-v2 computes and throws away at the next zero_grad.
+        for p in self._critic_params:
+            p.requires_grad_(False)
+        try:
+            q1, q2 = self.critic(h, action)
+        finally:
+            for p in self._critic_params:
+                p.requires_grad_(True)
+        actor_loss = -torch.min(q1, q2).float().mean()
         self.actor_opt.zero_grad(set_to_none=True)
         actor_loss.backward()
         self.actor_opt.step()
@@ -111,9 +145,8 @@ class DrQV2Agent:
 
     @torch.no_grad()
     def soft_update_target(self) -> None:
-        tau = self.config.critic_target_tau
-        for p, tp in zip(self.critic.parameters(), self.critic_target.parameters(), strict=True):
-            tp.data.lerp_(p.data, tau)
+        # One multi-tensor kernel: tp + tau * (p - tp), DrQ-v2's tau * p + (1 - tau) * tp up to rounding.
+        torch._foreach_lerp_(self._target_params, self._critic_params, self.config.critic_target_tau)
 
     # -- checkpointing --------------------------------------------------------------------------------
     def state_dict(self) -> dict:

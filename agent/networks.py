@@ -24,6 +24,9 @@ class Encoder(nn.Module):
 
     def __init__(self, obs_shape: tuple[int, int, int]):
         super().__init__()
+        # Layout the pixels are scaled into; channels_last is set by DrQV2Agent (SpeedConfig), the
+        # plain path keeps NCHW. The same arithmetic either way, only the strides differ.
+        self.memory_format = torch.contiguous_format
         self.convnet = nn.Sequential(
             nn.Conv2d(obs_shape[0], 32, 3, stride=2), nn.ReLU(),
             nn.Conv2d(32, 32, 3, stride=1), nn.ReLU(),
@@ -34,7 +37,11 @@ class Encoder(nn.Module):
             self.repr_dim = math.prod(self.convnet(torch.zeros(1, *obs_shape)).shape[1:])
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        h = self.convnet(obs / 255.0 - 0.5)
+        # obs / 255 - 0.5, written into a tensor of the chosen layout: the layout change costs no extra pass.
+        x = torch.empty_like(obs, dtype=torch.get_default_dtype() if not obs.is_floating_point() else None,
+                             memory_format=self.memory_format)
+        torch.div(obs, 255.0, out=x)
+        h = self.convnet(x.sub_(0.5))
         return h.flatten(1)
 
 

@@ -1,0 +1,109 @@
+"""The plain DrQ-v2 update, written as the original repository writes it: the yardstick.
+
+Kept for two jobs only: the equivalence test (the optimised :class:`agent.drqv2.DrQV2Agent` must
+compute the same losses from the same seed) and ``study bench agent`` (speed-ups are ratios to this
+path measured in the same run). float32, channels-first, DrQ-v2's ``grid_sample`` random shift,
+default (single-tensor) Adam, and the soft update as ``tau * p + (1 - tau) * tp``. Training never
+uses it.
+
+Randomness is drawn in the optimised agent's order from generators seeded the same way (shift of
+``obs``, shift of ``next_obs``, target-action noise, actor-action noise), so both paths see the same
+numbers.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+import torch.nn.functional as F
+
+from agent.config import AgentConfig, stddev_at
+from agent.networks import Actor, Critic, Encoder, init_weights
+
+
+class RandomShiftsAug:
+    """DrQ-v2's ``RandomShiftsAug``: replicate-pad, then a bilinear ``grid_sample`` at an integer shift."""
+
+    def __init__(self, pad: int = 4):
+        self.pad = pad
+
+    def __call__(self, x: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+        n, _, h, w = x.size()
+        assert h == w
+        x = F.pad(x, (self.pad,) * 4, "replicate")
+        eps = 1.0 / (h + 2 * self.pad)
+        arange = torch.linspace(-1.0 + eps, 1.0 - eps, h + 2 * self.pad, device=x.device, dtype=x.dtype)[:h]
+        arange = arange.unsqueeze(0).repeat(h, 1).unsqueeze(2)
+        base_grid = torch.cat([arange, arange.transpose(1, 0)], dim=2)
+        base_grid = base_grid.unsqueeze(0).repeat(n, 1, 1, 1)
+        shift = torch.randint(0, 2 * self.pad + 1, size=(n, 1, 1, 2), device=x.device, dtype=x.dtype,
+                              generator=generator)
+        shift *= 2.0 / (h + 2 * self.pad)
+        grid = base_grid + shift
+        return F.grid_sample(x, grid, padding_mode="zeros", align_corners=False)
+
+
+class PlainDrQV2:
+    """DrQ-v2's agent, update only. Same constructor arguments and seeding as ``DrQV2Agent``."""
+
+    def __init__(self, obs_shape: tuple[int, int, int], action_shape: tuple[int, ...], augmentation=None,
+                 config: AgentConfig = AgentConfig(), device: str | torch.device = "cpu", seed: int = 0):
+        self.config, self.device = config, torch.device(device)
+        self.aug = augmentation if augmentation is not None else RandomShiftsAug(4)
+        init_gen = torch.Generator().manual_seed(seed)
+        self.noise_gen = torch.Generator(self.device).manual_seed(seed + 1)
+        self.aug_gen = torch.Generator(self.device).manual_seed(seed + 2)
+        action_dim = action_shape[0]
+        self.encoder = Encoder(obs_shape)
+        self.actor = Actor(self.encoder.repr_dim, action_dim, config.feature_dim, config.hidden_dim)
+        self.critic = Critic(self.encoder.repr_dim, action_dim, config.feature_dim, config.hidden_dim)
+        for net in (self.encoder, self.actor, self.critic):
+            init_weights(net, init_gen)
+            net.to(self.device)
+        self.critic_target = copy.deepcopy(self.critic)
+        self.encoder_opt = torch.optim.Adam(self.encoder.parameters(), lr=config.lr, foreach=False)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr, foreach=False)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr, foreach=False)
+
+    def update(self, batch, step: int) -> dict[str, float]:
+        obs, action, reward, discount, next_obs = (t.to(self.device) for t in batch)
+        obs = self.aug(obs.float(), self.aug_gen)
+        next_obs = self.aug(next_obs.float(), self.aug_gen)
+        obs = self.encoder(obs)
+        with torch.no_grad():
+            next_obs = self.encoder(next_obs)
+        metrics = self.update_critic(obs, action, reward, discount, next_obs, step)
+        metrics.update(self.update_actor(obs.detach(), step))
+        tau = self.config.critic_target_tau
+        for p, tp in zip(self.critic.parameters(), self.critic_target.parameters(), strict=True):
+            tp.data.copy_(tau * p.data + (1 - tau) * tp.data)
+        return metrics
+
+    def update_critic(self, obs, action, reward, discount, next_obs, step):
+        with torch.no_grad():
+            stddev = stddev_at(self.config.stddev_schedule, step)
+            dist = self.actor(next_obs, stddev)
+            next_action = dist.sample(self.noise_gen, clip=self.config.stddev_clip)
+            target_q1, target_q2 = self.critic_target(next_obs, next_action)
+            target_q = reward + (discount * torch.min(target_q1, target_q2))
+        q1, q2 = self.critic(obs, action)
+        critic_loss = F.mse_loss(q1, target_q) + F.mse_loss(q2, target_q)
+        self.encoder_opt.zero_grad(set_to_none=True)
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        self.encoder_opt.step()
+        return {"critic_loss": critic_loss.item(), "critic_q1": q1.mean().item(),
+                "critic_q2": q2.mean().item(), "critic_target_q": target_q.mean().item()}
+
+    def update_actor(self, obs, step):
+        stddev = stddev_at(self.config.stddev_schedule, step)
+        dist = self.actor(obs, stddev)
+        action = dist.sample(self.noise_gen, clip=self.config.stddev_clip)
+        q1, q2 = self.critic(obs, action)
+        actor_loss = -torch.min(q1, q2).mean()
+        self.actor_opt.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.actor_opt.step()
+        return {"actor_loss": actor_loss.item(), "actor_ent": dist.entropy().sum(dim=-1).mean().item()}
