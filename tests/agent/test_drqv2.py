@@ -24,6 +24,15 @@ OBS, ACTION = (9, SIZE, SIZE), (2,)
 RTOL, ATOL = 2e-3, 1e-5
 
 
+@pytest.fixture(autouse=True)
+def one_thread():
+    # Two OpenMP threads on a CPU shared with other jobs wait on each other at every barrier (10x slower).
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 def filled_replay(seed: int = 0, episodes: int = 3, length: int = 40) -> ReplayBuffer:
     rng = np.random.default_rng(seed)
     replay = ReplayBuffer(1000, (3, SIZE, SIZE), ACTION, frame_stack=3, nstep=3, discount=0.99, seed=seed)
@@ -85,7 +94,11 @@ def test_state_dict_round_trip_continues_identically():
     assert run_updates(a, batches[2:]) == run_updates(b, batches[2:])
 
 
-@pytest.mark.parametrize("speed", [SpeedConfig(amp="bf16"), SpeedConfig(compile=True)], ids=["bf16", "compile"])
+@pytest.mark.parametrize("speed", [
+    SpeedConfig(amp="bf16"),
+    # torch.compile takes about a minute of CPU to compile the four networks and their backward.
+    pytest.param(SpeedConfig(compile=True), marks=pytest.mark.slow),
+], ids=["bf16", "compile"])
 def test_speed_flags_run_on_cpu(speed):
     config = AgentConfig(batch_size=4, hidden_dim=32, feature_dim=8)
     obs = (9, 16, 16)
