@@ -107,3 +107,51 @@ class PlainDrQV2:
         actor_loss.backward()
         self.actor_opt.step()
         return {"actor_loss": actor_loss.item(), "actor_ent": dist.entropy().sum(dim=-1).mean().item()}
+
+
+class StackedReplay:
+    """DrQ-v2's storage: the stacked ``(3k, H, W)`` observation of every time step, n-step law at sampling.
+
+    The reference :class:`agent.replay.ReplayBuffer` is tested against (same indices, same batches) and
+    measured next to (bytes per transition). Episodes are kept whole, as DrQ-v2's episode files are.
+    """
+
+    def __init__(self, obs_shape: tuple[int, int, int], action_shape: tuple[int, ...], nstep: int,
+                 discount: float):
+        self.obs_shape, self.action_shape, self.nstep, self.gamma = obs_shape, action_shape, nstep, discount
+        self.obs: list = []
+        self.actions: list = []
+        self.rewards: list = []
+        self.discounts: list = []
+
+    @staticmethod
+    def bytes_per_transition(obs_shape, action_shape) -> int:
+        """uint8 observation + float32 action, reward and discount, as DrQ-v2's episode arrays hold them."""
+        import math
+
+        return math.prod(obs_shape) + 4 * (math.prod(action_shape) + 2)
+
+    def add(self, obs, action, reward: float, discount: float, first: bool) -> None:
+        """The stacked observation of one time step (global indices count from 0, like ReplayBuffer's)."""
+        import numpy as np
+
+        self.obs.append(np.array(obs, dtype=np.uint8))
+        self.actions.append(np.zeros(self.action_shape, np.float32) if first else np.asarray(action, np.float32))
+        self.rewards.append(0.0 if first else reward)
+        self.discounts.append(1.0 if first else discount)
+
+    def gather(self, idx):
+        import numpy as np
+
+        obs = np.stack([self.obs[i - 1] for i in idx])
+        next_obs = np.stack([self.obs[i + self.nstep - 1] for i in idx])
+        reward, disc = [], []
+        for i in idx:
+            r, d = 0.0, 1.0
+            for j in range(self.nstep):
+                r += d * self.rewards[i + j]
+                d *= self.discounts[i + j] * self.gamma
+            reward.append(r)
+            disc.append(d)
+        action = np.stack([self.actions[i] for i in idx])
+        return obs, action, np.array(reward)[:, None], np.array(disc)[:, None], next_obs

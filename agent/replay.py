@@ -11,7 +11,12 @@ the buffer. For a draw at time step ``i`` of an episode (1 <= i <= len - nstep):
 
 Storage is one ring of time steps (frame uint8 (3, H, W), action, reward, discount); the oldest
 episode is dropped whole as soon as its first time step is overwritten. Capacity is counted in
-time steps (transitions).
+time steps (transitions): 21,168 bytes of frame + 4 x (action_dim + 2) per transition, a third of
+DrQ-v2's stacked storage (:class:`agent.plain.StackedReplay`).
+
+Frames live on ``storage_device``: the CPU (default; batches are copied to ``device`` through pinned
+memory) or the run's GPU (``SpeedConfig.replay_on_device``; the gather runs there). Indices,
+rewards and discounts stay on the host, where the bookkeeping is; sampling needs no worker processes.
 """
 
 from __future__ import annotations
@@ -25,13 +30,14 @@ from agent.errors import ConfigError
 class ReplayBuffer:
     def __init__(self, capacity: int, frame_shape: tuple[int, int, int], action_shape: tuple[int, ...],
                  frame_stack: int, nstep: int, discount: float, seed: int,
-                 device: str | torch.device = "cpu"):
+                 device: str | torch.device = "cpu", on_device: bool = False):
         if capacity < 2:
             raise ConfigError(f"replay_capacity must be >= 2; got {capacity}")
         self.capacity, self.frame_stack, self.nstep, self.gamma = capacity, frame_stack, nstep, discount
         self.device = torch.device(device)
+        self.storage_device = self.device if on_device else torch.device("cpu")
         self.rng = np.random.Generator(np.random.PCG64(seed))
-        self.frames = np.zeros((capacity, *frame_shape), dtype=np.uint8)
+        self.frames = torch.zeros((capacity, *frame_shape), dtype=torch.uint8, device=self.storage_device)
         self.actions = np.zeros((capacity, *action_shape), dtype=np.float32)
         self.rewards = np.zeros((capacity,), dtype=np.float32)
         self.discounts = np.zeros((capacity,), dtype=np.float32)
@@ -39,6 +45,8 @@ class ReplayBuffer:
         self._open_start: int | None = None  # global index of the running episode's first time step
         self._episodes: list[tuple[int, int]] = []  # completed episodes: (first, last) global indices
         self._counts = np.zeros(0, dtype=np.int64)
+        self._cum = np.zeros(0, dtype=np.int64)
+        self._firsts = np.zeros(0, dtype=np.int64)
 
     # -- writing --------------------------------------------------------------------------------------
     def add(self, frame: np.ndarray, action: np.ndarray | None, reward: float, discount: float,
@@ -49,7 +57,7 @@ class ReplayBuffer:
         elif self._open_start is None:
             raise ValueError("replay: the first time step of an episode must have first=True")
         slot = self.total % self.capacity
-        self.frames[slot] = frame
+        self.frames[slot] = torch.as_tensor(frame)
         self.actions[slot] = 0.0 if first else action
         self.rewards[slot] = 0.0 if first else reward
         self.discounts[slot] = 1.0 if first else discount
@@ -74,6 +82,14 @@ class ReplayBuffer:
     def _recount(self) -> None:
         self._counts = np.array([max(last - first - self.nstep + 1, 0) for first, last in self._episodes],
                                 dtype=np.int64)
+        self._cum = np.cumsum(self._counts)
+        self._firsts = np.array([f for f, _ in self._episodes], dtype=np.int64)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the stored arrays (all of them, allocated at construction)."""
+        return (self.frames.numel() * self.frames.element_size() + self.actions.nbytes
+                + self.rewards.nbytes + self.discounts.nbytes)
 
     def __len__(self) -> int:
         """Number of transitions that can be sampled."""
@@ -86,11 +102,9 @@ class ReplayBuffer:
         if n == 0:
             raise RuntimeError("replay: no completed episode long enough to sample from yet")
         flat = self.rng.integers(0, n, size=batch_size)
-        cum = np.cumsum(self._counts)
-        ep = np.searchsorted(cum, flat, side="right")
-        offset = flat - (cum[ep] - self._counts[ep])
-        firsts = np.array([f for f, _ in self._episodes], dtype=np.int64)
-        return firsts[ep] + 1 + offset
+        ep = np.searchsorted(self._cum, flat, side="right")
+        offset = flat - (self._cum[ep] - self._counts[ep])
+        return self._firsts[ep] + 1 + offset
 
     def sample(self, batch_size: int) -> tuple[torch.Tensor, ...]:
         idx = self.sample_indices(batch_size)
@@ -99,8 +113,11 @@ class ReplayBuffer:
     def gather(self, idx: np.ndarray) -> tuple[torch.Tensor, ...]:
         """The batch (obs, action, reward, discount, next_obs) for global indices ``idx``."""
         starts = self._episode_starts(idx)
-        obs = self._stack(idx - 1, starts)
-        next_obs = self._stack(idx + self.nstep - 1, starts)
+        # obs and next_obs in one gather: (2, B, k) slots -> (2, B, k, 3, H, W) frames.
+        slots = np.stack([self._stack_slots(idx - 1, starts), self._stack_slots(idx + self.nstep - 1, starts)])
+        frames = self.frames[torch.from_numpy(slots).to(self.storage_device, non_blocking=True)]
+        two, b, k, c, h, w = frames.shape
+        frames = frames.reshape(two, b, k * c, h, w)
         reward = np.zeros(len(idx), dtype=np.float32)
         disc = np.ones(len(idx), dtype=np.float32)
         for j in range(self.nstep):
@@ -109,34 +126,34 @@ class ReplayBuffer:
             disc *= self.discounts[slot] * self.gamma
         action = self.actions[idx % self.capacity]
         to = self._to_device
-        return to(obs), to(action), to(reward[:, None]), to(disc[:, None]), to(next_obs)
+        obs, next_obs = to(frames)
+        return obs, to(torch.from_numpy(action)), to(torch.from_numpy(reward[:, None])), \
+            to(torch.from_numpy(disc[:, None])), next_obs
 
     def _episode_starts(self, idx: np.ndarray) -> np.ndarray:
-        firsts = np.array([f for f, _ in self._episodes], dtype=np.int64)
-        return firsts[np.searchsorted(firsts, idx, side="right") - 1]
+        return self._firsts[np.searchsorted(self._firsts, idx, side="right") - 1]
 
-    def _stack(self, end: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    def _stack_slots(self, end: np.ndarray, starts: np.ndarray) -> np.ndarray:
+        """Ring slots (B, k) of the frames stacked into the observation at global step ``end``, oldest first."""
         k = self.frame_stack
-        steps = end[:, None] + np.arange(1 - k, 1)[None, :]  # (B, k), oldest first
-        steps = np.maximum(steps, starts[:, None]) % self.capacity
-        frames = self.frames[steps]  # (B, k, 3, H, W)
-        b, _, c, h, w = frames.shape
-        return frames.reshape(b, k * c, h, w)
+        steps = end[:, None] + np.arange(1 - k, 1)[None, :]
+        return np.maximum(steps, starts[:, None]) % self.capacity
 
-    def _to_device(self, array: np.ndarray) -> torch.Tensor:
-        tensor = torch.from_numpy(array)
+    def _to_device(self, tensor: torch.Tensor) -> torch.Tensor:
+        if tensor.device == self.device:
+            return tensor
         if self.device.type == "cuda":
             return tensor.pin_memory().to(self.device, non_blocking=True)
-        return tensor
+        return tensor.to(self.device)
 
     # -- checkpointing --------------------------------------------------------------------------------
     def state_dict(self) -> dict:
-        return {"frames": self.frames, "actions": self.actions, "rewards": self.rewards,
+        return {"frames": self.frames.cpu(), "actions": self.actions, "rewards": self.rewards,
                 "discounts": self.discounts, "total": self.total, "open_start": self._open_start,
                 "episodes": list(self._episodes), "rng": self.rng.bit_generator.state}
 
     def load_state_dict(self, state: dict) -> None:
-        self.frames[...] = state["frames"]
+        self.frames.copy_(torch.as_tensor(state["frames"]))
         self.actions[...] = state["actions"]
         self.rewards[...] = state["rewards"]
         self.discounts[...] = state["discounts"]
