@@ -7,12 +7,16 @@ before that: every import of dm_control in ``agent`` goes through :func:`configu
 from __future__ import annotations
 
 import os
+import subprocess
 import sys
 
 from agent.errors import ConfigError, EnvironmentSetupError
 
 BACKENDS = ("egl", "osmesa", "glfw")
 DEFAULT_BACKEND = "egl"
+FALLBACKS = ("egl", "osmesa")
+"""Headless backends :func:`select` tries in order when ``MUJOCO_GL`` is not set."""
+PROBE_TIMEOUT_S = 120
 
 
 def configure(backend: str | None = None, gpu: int | None = None) -> str:
@@ -64,3 +68,48 @@ def _gl_renderer(physics) -> str:
         return value.decode() if isinstance(value, bytes) else str(value)
     except Exception:  # the renderer string is informative only
         return "unknown"
+
+
+def select(gpu: int | None = None, candidates: tuple[str, ...] = FALLBACKS) -> str:
+    """Choose the backend for this process: ``MUJOCO_GL`` if set (checked), else the first of
+    ``candidates`` that renders a frame in a child process (egl, then osmesa), and configure it.
+
+    A child process because dm_control fixes its backend at import: a failed try in this process
+    could not be undone. ``gpu`` as in :func:`configure`. Raises with advice if none renders.
+    """
+    if os.environ.get("MUJOCO_GL") or "dm_control._render" in sys.modules:
+        return configure(gpu=gpu)
+    errors = []
+    for backend in candidates:
+        ok, detail = probe(backend, gpu)
+        if ok:
+            return configure(backend, gpu=gpu)
+        errors.append(f"{backend}: {detail}")
+    raise EnvironmentSetupError("no headless MuJoCo backend renders here (" + "; ".join(errors) + "). Install "
+                                "an EGL driver (Debian: libegl1 libgl1 libglvnd0 libopengl0; NVIDIA: the "
+                                "driver's EGL vendor library) or OSMesa (libosmesa6), or set MUJOCO_GL.")
+
+
+def probe(backend: str, gpu: int | None = None) -> tuple[bool, str]:
+    """Whether ``backend`` renders a frame, tried in a fresh interpreter; (ok, renderer or error)."""
+    env = {**os.environ, "MUJOCO_GL": backend}
+    env.pop("PYOPENGL_PLATFORM", None)
+    if gpu is not None and backend == "egl":
+        env["MUJOCO_EGL_DEVICE_ID"] = str(gpu)
+    code = "from agent import rendering; print(rendering.check()['renderer'])"
+    try:
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                             timeout=PROBE_TIMEOUT_S, cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    except subprocess.TimeoutExpired:
+        return False, f"no frame within {PROBE_TIMEOUT_S} s"
+    if out.returncode == 0:
+        return True, out.stdout.strip().splitlines()[-1] if out.stdout.strip() else "unknown"
+    lines = (out.stderr or out.stdout).strip().splitlines()
+    return False, lines[-1] if lines else f"exit {out.returncode}"
+
+
+def info() -> dict[str, str]:
+    """What to record with a run: ``{backend, renderer, egl_device}`` of this process (renders one frame)."""
+    result = check()
+    result["egl_device"] = os.environ.get("MUJOCO_EGL_DEVICE_ID", "")
+    return result

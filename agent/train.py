@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from agent import augment, envs
-from agent.config import RunConfig
+from agent.config import RunConfig, SpeedConfig
 from agent.drqv2 import DrQV2Agent
 from agent.replay import ReplayBuffer
 
@@ -58,7 +58,9 @@ def evaluate(agent: DrQV2Agent, eval_envs: Sequence[envs.PixelEnv], step: int) -
     return returns, lengths
 
 
-def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "cpu") -> Summary:
+def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "cpu",
+          speed: SpeedConfig = SpeedConfig()) -> Summary:
+    """``speed`` changes how fast, not what (see SpeedConfig); it is not part of the run id."""
     start = time.perf_counter()
     cfg, ac = config, config.agent
     seeds = np.random.SeedSequence(cfg.seed).generate_state(3)
@@ -66,9 +68,11 @@ def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "c
     eval_envs = [envs.make(cfg.task, int(s), cfg.env)
                  for s in np.random.SeedSequence([cfg.seed, 1]).generate_state(cfg.eval_episodes)]
     aug = augment.build(cfg.augmentation)
-    agent = DrQV2Agent(env.observation_shape, env.action_shape, aug, ac, device=device, seed=cfg.seed)
+    agent = DrQV2Agent(env.observation_shape, env.action_shape, aug, ac, device=device, seed=cfg.seed,
+                       speed=speed)
     replay = ReplayBuffer(ac.replay_capacity, env.frame_shape, env.action_shape, cfg.env.frame_stack,
-                          ac.nstep, ac.discount, seed=int(seeds[1]), device=device)
+                          ac.nstep, ac.discount, seed=int(seeds[1]), device=device,
+                          on_device=speed.replay_on_device)
     repeat = cfg.env.action_repeat
     seed_steps = ac.seed_frames // repeat
     last_eval_frame, updates, active_op = -1, 0, None
