@@ -82,14 +82,10 @@ class SpeedConfig:
     """Mixed precision of the network forwards: off or bf16 (autocast; changes floating-point results)."""
     replay_on_device: bool = False
     """Keep the replay's frames on the run's device and gather batches there (GPU runs with memory to spare)."""
-    eval_workers: int = 0
-    """Environment worker processes for evaluation episodes (0: step them in this process, in lockstep)."""
 
     def __post_init__(self):
         if self.amp not in AMP_MODES:
             raise ConfigError(f"SpeedConfig.amp: unknown mode {self.amp!r}; valid: {', '.join(AMP_MODES)}")
-        if self.eval_workers < 0:
-            raise ConfigError(f"SpeedConfig.eval_workers must be >= 0; got {self.eval_workers}")
 
 
 AMP_MODES = ("off", "bf16")

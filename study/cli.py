@@ -23,10 +23,12 @@ def bench() -> None:
 def _register() -> None:
     # Imported here so that `study --help` stays cheap and each module stays independent.
     from study.commands import augment as augment_cmds
+    from study.commands import bench_agent as bench_agent_cmds
+    from study.commands import doctor as doctor_cmds
     from study.commands import report as report_cmds
     from study.commands import runs as run_cmds
 
-    for module in (run_cmds, report_cmds, augment_cmds):
+    for module in (run_cmds, report_cmds, augment_cmds, bench_agent_cmds, doctor_cmds):
         for command in getattr(module, "COMMANDS", ()):
             cli.add_command(command)
         for command in getattr(module, "BENCH_COMMANDS", ()):
