@@ -8,8 +8,6 @@ import json
 import click
 
 
-
-
 def _fmt(value) -> str:
     if isinstance(value, float):
         return f"{value:.4g}"
@@ -57,7 +55,7 @@ def bench_agent(device, batch, tiny, task, threads, channels_last, compile_, cud
                         f"{result['threads']} threads, load {result['load_1min_before']})")
     for col in ("figure", "ours", "plain", "ratio"):
         table.add_column(col, justify="left" if col == "figure" else "right")
-    pairs = [("update at batch %d, s" % result["batch"], "update_s", "update_speedup"),
+    pairs = [(f"update at batch {result['batch']}, s", "update_s", "update_speedup"),
              ("updates/s", "updates_per_s", None),
              ("act forward, s", "act_s", None),
              ("train frames/s (no eval)", "train_frames_per_s", None),
@@ -67,10 +65,10 @@ def bench_agent(device, batch, tiny, task, threads, channels_last, compile_, cud
         table.add_row(label, _fmt(result[f"{key}_ours"]), _fmt(result[f"{key}_plain"]),
                       _fmt(result[ratio]) if ratio else "")
     for label, key in [("env steps/s (84x84 render)", "env_steps_per_s"),
-                       ("eval lockstep step of %d envs, s" % result["eval_envs"], "eval_lockstep_s"),
+                       (f"eval lockstep step of {result['eval_envs']} envs, s", "eval_lockstep_s"),
                        ("replay sample (batch), s", "replay_sample_s"),
                        ("replay sample / update", "replay_sample_fraction_of_update"),
-                       ("replay nbytes, %d transitions" % result["replay_transitions"], "replay_nbytes"),
+                       (f"replay nbytes, {result['replay_transitions']} transitions", "replay_nbytes"),
                        ("replay RSS delta, same", "replay_rss_delta_bytes"),
                        ("max relative loss gap ours vs plain", "max_relative_loss_gap"),
                        ("peak RSS, bytes", "peak_rss_bytes")]:

@@ -1,0 +1,128 @@
+"""``study doctor``: is this machine ready to run a study? One table; non-zero exit on a failure."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import click
+
+from study.commands.common import db_option, resolve_db
+
+OK, WARN, FAIL, SKIP = "ok", "warn", "FAIL", "skip"
+
+
+def check_render(gpu: int | None) -> tuple[str, str, str]:
+    from agent import rendering
+    from agent.errors import AugstudyError
+
+    try:
+        rendering.select(gpu=gpu)
+        info = rendering.info()
+    except AugstudyError as e:
+        return FAIL, str(e), "install the EGL (or OSMesa) libraries named above, or set MUJOCO_GL"
+    device = f", EGL device {info['egl_device']}" if info["egl_device"] else ""
+    return OK, f"MUJOCO_GL={info['backend']}, renderer: {info['renderer']}{device}", ""
+
+
+def check_torch(device: str) -> tuple[str, str, str]:
+    import torch
+
+    cuda = torch.cuda.is_available()
+    detail = f"torch {torch.__version__}, CUDA build {torch.version.cuda or 'none'}"
+    if cuda:
+        names = ", ".join(torch.cuda.get_device_name(i) for i in range(torch.cuda.device_count()))
+        detail += f", {torch.cuda.device_count()} GPU(s): {names}"
+    else:
+        detail += f", CPU only ({torch.get_num_threads()} threads)"
+    if device.startswith("cuda") and not cuda:
+        return FAIL, detail, "--device cuda asked for, but torch sees no GPU: install a CUDA build of torch " \
+                             "matching the driver (nvidia-smi), or run inside docker/ with --gpus all / --nv"
+    return OK, detail, ""
+
+
+def check_db(db_url: str) -> tuple[str, str, str]:
+    from sqlalchemy import text
+
+    from agent.errors import AugstudyError
+    from study.store import Store
+
+    try:
+        store = Store(db_url, migrate=True)
+        try:  # a no-op write (DML, since SQLite's driver commits DDL at once), rolled back all the same
+            with store.engine.connect() as conn:
+                trans = conn.begin()
+                conn.execute(text("UPDATE schema_version SET version = version"))
+                trans.rollback()
+        finally:
+            store.close()
+    except (AugstudyError, Exception) as e:  # any driver error means the same advice
+        return FAIL, f"{db_url}: {e}", "check the --db URL / $AUGSTUDY_DB, the file's folder permissions, " \
+                                      "or that the database server is up"
+    return OK, f"{db_url} takes writes (schema migrated)", ""
+
+
+def check_slurm() -> tuple[str, str, str]:
+    if shutil.which("sinfo") is None:
+        return SKIP, "sinfo not installed (only the debug and local executors can run here)", ""
+    try:
+        out = subprocess.run(["sinfo", "-h", "-o", "%P %a %D %T"], capture_output=True, text=True, timeout=20)
+    except subprocess.TimeoutExpired:
+        return WARN, "sinfo did not answer within 20 s", "is slurmctld up? (scontrol ping)"
+    if out.returncode != 0:
+        err = "; ".join(line.strip() for line in out.stderr.splitlines() if line.strip())
+        return WARN, f"sinfo failed: {err[:160]}", "is slurmctld up? (scontrol ping)"
+    parts = sorted({line.split()[0] for line in out.stdout.splitlines() if line.strip()})
+    return OK, f"Slurm answers; partitions: {', '.join(parts) or '(none)'}", ""
+
+
+def check_disk(run_root: str, min_free_gb: float) -> tuple[str, str, str]:
+    path = Path(run_root).resolve()
+    while not path.exists():
+        path = path.parent
+    free = shutil.disk_usage(path).free / 2**30
+    detail = f"{free:.1f} GiB free under {path}"
+    if free < min_free_gb:
+        return FAIL, detail, f"free space below --min-free-gb {min_free_gb}: clean old run directories or use " \
+                             "--run-root on a larger disk"
+    return OK, detail, ""
+
+
+@click.command()
+@db_option
+@click.option("--device", default="auto", show_default=True, metavar="DEVICE",
+              help="Device runs will use (auto, cpu, cuda, cuda:N); cuda fails the check if no GPU is visible.")
+@click.option("--run-root", default="runs", show_default=True, type=click.Path(file_okay=False),
+              help="Folder that will hold run directories (its free disk is checked).")
+@click.option("--min-free-gb", default=5.0, show_default=True, type=click.FloatRange(min=0),
+              help="Free disk under --run-root below which the disk check fails, in GiB.")
+def doctor(db_url, device, run_root, min_free_gb):
+    """Check rendering (backend, renderer), torch and CUDA, the database, Slurm and free disk; print a table.
+
+    Exits 1 if any check fails; the last column says what to do about it.
+    """
+    from rich.console import Console
+    from rich.table import Table
+
+    gpu = None
+    if device.startswith("cuda"):
+        gpu = int(device.split(":")[1]) if ":" in device else 0
+    checks = [("render a frame", lambda: check_render(gpu)), ("torch device", lambda: check_torch(device)),
+              ("database", lambda: check_db(resolve_db(db_url))), ("slurm", check_slurm),
+              ("disk for runs", lambda: check_disk(run_root, min_free_gb))]
+    table = Table(title="study doctor")
+    for col in ("check", "status", "detail", "what to do"):
+        table.add_column(col, overflow="fold")
+    failed = False
+    for name, fn in checks:
+        status, detail, advice = fn()
+        failed |= status == FAIL
+        table.add_row(name, status, detail, advice)
+    Console(width=None if sys.stdout.isatty() else 160).print(table)
+    if failed:
+        sys.exit(1)
+
+
+COMMANDS = [doctor]
