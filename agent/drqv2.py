@@ -4,7 +4,7 @@ The augmentation is an object passed in; the agent never builds one. ``obs`` and
 augmented with independently drawn parameters of the same operation, as in DrQ-v2.
 
 Speed without changing the maths (see :class:`agent.config.SpeedConfig` and docs/performance.md):
-channels-last convolutions, pixel scaling written straight into that layout, fused Adam, one
+channels-last convolutions with in-place ReLUs, pixel scaling written straight into that layout, fused Adam, one
 foreach soft update, no gradients for the critic's weights in the actor step (DrQ-v2 computes and
 discards them), metrics as 0-d tensors (no host sync). :mod:`agent.plain` is the reference it is
 tested against.
@@ -36,7 +36,7 @@ class DrQV2Agent:
         self.aug_gen = torch.Generator(self.device).manual_seed(seed + 2)
         self.action_dim = action_dim = action_shape[0]
 
-        self.encoder = Encoder(obs_shape)
+        self.encoder = Encoder(obs_shape, inplace=True)
         repr_dim = self.encoder.repr_dim
         self.actor = Actor(repr_dim, action_dim, config.feature_dim, config.hidden_dim)
         self.critic = Critic(repr_dim, action_dim, config.feature_dim, config.hidden_dim)

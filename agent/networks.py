@@ -22,16 +22,18 @@ def init_weights(module: nn.Module, generator: torch.Generator) -> None:
 class Encoder(nn.Module):
     """Four 3x3 convs with 32 channels (the first with stride 2); pixels scaled to [-0.5, 0.5]."""
 
-    def __init__(self, obs_shape: tuple[int, int, int]):
+    def __init__(self, obs_shape: tuple[int, int, int], inplace: bool = False):
+        """``inplace``: ReLUs overwrite the conv outputs (same values, a third less memory traffic);
+        DrQ-v2 allocates new tensors, which the plain reference keeps."""
         super().__init__()
         # Layout the pixels are scaled into; channels_last is set by DrQV2Agent (SpeedConfig), the
         # plain path keeps NCHW. The same arithmetic either way, only the strides differ.
         self.memory_format = torch.contiguous_format
         self.convnet = nn.Sequential(
-            nn.Conv2d(obs_shape[0], 32, 3, stride=2), nn.ReLU(),
-            nn.Conv2d(32, 32, 3, stride=1), nn.ReLU(),
-            nn.Conv2d(32, 32, 3, stride=1), nn.ReLU(),
-            nn.Conv2d(32, 32, 3, stride=1), nn.ReLU(),
+            nn.Conv2d(obs_shape[0], 32, 3, stride=2), nn.ReLU(inplace),
+            nn.Conv2d(32, 32, 3, stride=1), nn.ReLU(inplace),
+            nn.Conv2d(32, 32, 3, stride=1), nn.ReLU(inplace),
+            nn.Conv2d(32, 32, 3, stride=1), nn.ReLU(inplace),
         )
         with torch.no_grad():  # computed, not hard-coded: 32 x 35 x 35 for 84x84 inputs
             self.repr_dim = math.prod(self.convnet(torch.zeros(1, *obs_shape)).shape[1:])
