@@ -115,7 +115,10 @@ class ReplayBuffer:
         starts = self._episode_starts(idx)
         # obs and next_obs in one gather: (2, B, k) slots -> (2, B, k, 3, H, W) frames.
         slots = np.stack([self._stack_slots(idx - 1, starts), self._stack_slots(idx + self.nstep - 1, starts)])
-        frames = self.frames[torch.from_numpy(slots).to(self.storage_device, non_blocking=True)]
+        slots = torch.from_numpy(slots)
+        if self.storage_device.type == "cuda":  # pinned, so the copy does not wait for the stream (no sync)
+            slots = slots.pin_memory().to(self.storage_device, non_blocking=True)
+        frames = self.frames[slots]
         two, b, k, c, h, w = frames.shape
         frames = frames.reshape(two, b, k * c, h, w)
         reward = np.zeros(len(idx), dtype=np.float32)
