@@ -33,8 +33,8 @@ from agent.replay import ReplayBuffer
 class BenchSize:
     batch: int = 256
     """Update batch (the paper's: 256)."""
-    updates: int = 3
-    """Timed updates per agent (after one warm-up each)."""
+    updates: int = 4
+    """Timed updates per agent (after one warm-up each); the fastest is reported, and the median."""
     env_steps: int = 100
     """Timed environment steps (agent steps, 2 frames each)."""
     eval_envs: int = 10
@@ -114,8 +114,11 @@ def bench_updates(size: BenchSize, device: torch.device, speed: SpeedConfig, see
     for _ in range(5):
         replay.sample(size.batch)
     sample_s = (clock() - t0) / 5
-    ours_s, plain_s = statistics.median(times["ours"]), statistics.median(times["plain"])
+    # The fastest of the timed updates: other processes on a shared machine only ever add time.
+    ours_s, plain_s = min(times["ours"]), min(times["plain"])
     return {"batch": size.batch, "update_s_ours": ours_s, "update_s_plain": plain_s,
+            "update_s_median_ours": statistics.median(times["ours"]),
+            "update_s_median_plain": statistics.median(times["plain"]),
             "updates_per_s_ours": 1 / ours_s, "updates_per_s_plain": 1 / plain_s,
             "update_speedup": plain_s / ours_s, "max_relative_loss_gap": gap,
             "replay_sample_s": sample_s, "replay_sample_fraction_of_update": sample_s / ours_s,
