@@ -63,8 +63,13 @@ def test_every_package_and_file_the_install_needs_is_copied():
     apptainer_copied = set(re.findall(r"^\s+(\S+)\s+/opt/augstudy/", APPTAINER.split("%files")[1].split("%")[0], re.M))
     assert needed <= docker_copied, needed - docker_copied
     assert needed <= apptainer_copied, needed - apptainer_copied
-    for path in needed:
+    for path in needed - {PYPROJECT["project"]["readme"]}:
         assert (ROOT / path).exists(), path
+
+
+def test_readme_that_pyproject_names_exists():
+    # `pip install .` (both images, and any user install) fails if pyproject's readme is missing.
+    assert (ROOT / PYPROJECT["project"]["readme"]).exists(), "pyproject.toml names a readme that is not there"
 
 
 def test_base_image_python_satisfies_requires_python():
