@@ -37,7 +37,10 @@ class ReplayBuffer:
         self.device = torch.device(device)
         self.storage_device = self.device if on_device else torch.device("cpu")
         self.rng = np.random.Generator(np.random.PCG64(seed))
-        self.frames = torch.zeros((capacity, *frame_shape), dtype=torch.uint8, device=self.storage_device)
+        if self.storage_device.type == "cpu":  # numpy's zeros are calloc'd: pages are committed as they fill
+            self.frames = torch.from_numpy(np.zeros((capacity, *frame_shape), dtype=np.uint8))
+        else:
+            self.frames = torch.zeros((capacity, *frame_shape), dtype=torch.uint8, device=self.storage_device)
         self.actions = np.zeros((capacity, *action_shape), dtype=np.float32)
         self.rewards = np.zeros((capacity,), dtype=np.float32)
         self.discounts = np.zeros((capacity,), dtype=np.float32)
