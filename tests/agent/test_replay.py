@@ -87,3 +87,14 @@ def test_on_device_storage_gives_the_same_batches():
     idx = cpu.sample_indices(64)
     for a, b in zip(cpu.gather(idx), gpu.gather(idx), strict=True):
         assert b.device.type == "cuda" and torch.equal(a, b.cpu())
+
+
+def test_paper_capacity_commits_memory_only_as_it_fills():
+    def rss() -> int:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * 4096
+
+    before = rss()
+    replay = ReplayBuffer(1_000_000, (3, 84, 84), (6,), K, NSTEP, GAMMA, seed=0)  # 21 GB if committed at once
+    assert rss() - before < 200e6
+    assert replay.nbytes > 21e9
