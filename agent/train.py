@@ -19,7 +19,7 @@ import torch
 
 from agent import augment, envs
 from agent.checkpoint import Checkpoint, Counters
-from agent.config import RunConfig
+from agent.config import RunConfig, SpeedConfig
 from agent.drqv2 import DrQV2Agent
 from agent.replay import ReplayBuffer
 
@@ -62,9 +62,10 @@ def evaluate(agent: DrQV2Agent, eval_envs: Sequence[envs.PixelEnv], step: int) -
 
 
 def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "cpu",
-          checkpoint: Checkpoint | None = None) -> Summary:
+          checkpoint: Checkpoint | None = None, speed: SpeedConfig = SpeedConfig()) -> Summary:
     """Train; with ``checkpoint``, resume from its latest state if any and checkpoint after each evaluation
-    that falls on an episode boundary (see :mod:`agent.checkpoint`)."""
+    that falls on an episode boundary (see :mod:`agent.checkpoint`). ``speed`` changes how fast, not
+    what (see SpeedConfig); it is not part of the run id."""
     start = time.perf_counter()
     cfg, ac = config, config.agent
     seeds = np.random.SeedSequence(cfg.seed).generate_state(3)
@@ -72,9 +73,11 @@ def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "c
     eval_envs = [envs.make(cfg.task, int(s), cfg.env)
                  for s in np.random.SeedSequence([cfg.seed, 1]).generate_state(cfg.eval_episodes)]
     aug = augment.build(cfg.augmentation)
-    agent = DrQV2Agent(env.observation_shape, env.action_shape, aug, ac, device=device, seed=cfg.seed)
+    agent = DrQV2Agent(env.observation_shape, env.action_shape, aug, ac, device=device, seed=cfg.seed,
+                       speed=speed)
     replay = ReplayBuffer(ac.replay_capacity, env.frame_shape, env.action_shape, cfg.env.frame_stack,
-                          ac.nstep, ac.discount, seed=int(seeds[1]), device=device)
+                          ac.nstep, ac.discount, seed=int(seeds[1]), device=device,
+                          on_device=speed.replay_on_device)
     repeat = cfg.env.action_repeat
     seed_steps = ac.seed_frames // repeat
     last_eval_frame, updates, active_op = -1, 0, None
@@ -116,8 +119,11 @@ def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "c
             # ---------------------------------------------------------------------------------------
         action = agent.act(ts.observation, step, eval_mode=False).cpu().numpy()
         if step >= seed_steps and step % ac.update_every_steps == 0 and len(replay) > 0:
-            metrics = agent.update(replay.sample(ac.batch_size), step)
+            batch = replay.sample(ac.batch_size)
+            metrics = agent.update(batch, step)
             updates += 1
+            if cfg.stability_every_updates and updates % cfg.stability_every_updates == 0:
+                recorder.metrics(step * repeat, agent.stability(batch, step))
             for k, v in metrics.items():
                 pending.setdefault(k, []).append(v)
             if aug.active != active_op:

@@ -26,6 +26,7 @@ class ListRecorder:
 def test_tiny_training_run_reports_everything():
     cfg = RunConfig("cartpole_balance", seed=0, augmentation=build("pad_crop").spec(), train_frames=1500,
                     eval_every_frames=1000, eval_episodes=1,
+                    stability_every_updates=100,
                     agent=AgentConfig(seed_frames=1000, num_expl_steps=300, batch_size=8))
     rec = ListRecorder()
     summary = train(cfg, rec)
@@ -33,8 +34,11 @@ def test_tiny_training_run_reports_everything():
     assert all(len(r) == 1 and lengths == [500] for _, r, lengths in rec.evals)
     # Updates start after the 1000 seed frames (agent step 500), one every 2 agent steps.
     assert summary.frames == 1500 and summary.updates == (750 - 500) // 2
-    (frame, values), = rec.metrics_rows  # the seed episode ended at frame 1000; the next one is unfinished
+    # The seed episode ended at frame 1000 (the next one is unfinished); Q variance at the 100th update.
+    (frame, values), (q_frame, q_values) = rec.metrics_rows
     assert frame == 1000 and values["episode_length_frames"] == 1000
+    assert q_frame == (500 + 2 * 99) * 2 and set(q_values) == {"q_variance", "q_target_variance"}
+    assert all(v >= 0 and math.isfinite(v) for v in q_values.values())
     assert {"episode_return", "fps"} <= set(values)
     assert all(math.isfinite(v) for v in values.values())
     assert rec.schedule_rows == [(500, "pad_crop")]
