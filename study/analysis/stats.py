@@ -18,10 +18,10 @@ import numpy as np
 from rliable import library as rly
 from rliable import metrics
 
+from study.analysis import DEFAULT_REPS
+
 SCORE_SCALE = {"dmc": 1000.0}
 """Per-suite normalisation constant: a DMC episode's return is at most 1000."""
-DEFAULT_REPS = 2000
-"""Bootstrap repetitions by default (rliable's own default, 50,000, is slower and changes little)."""
 
 
 @contextlib.contextmanager

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from study.analysis.stats import DEFAULT_REPS
+from study.analysis import DEFAULT_REPS
 from study.commands.common import db_option, resolve_db, run_root_option, sync_first
 from study.store import Store
 
