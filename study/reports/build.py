@@ -41,7 +41,7 @@ def _draw(task: tuple[list[str], str | None]) -> list[Outcome]:
 
 def build(ctx: Context, artifacts: list[Artifact], out: str | None, index: bool, code_version: str,
           jobs: int = 1) -> tuple[list[Outcome], list[Path]]:
-    """Render ``artifacts``; with ``jobs`` > 1 in that many forked processes (figures are CPU-bound).
+    """Render ``artifacts``; with ``jobs`` > 1 in that many spawned processes (figures are CPU-bound; fork could deadlock on threads the parent holds).
 
     Work is handed out a study at a time (largest first) so that each study is read by one process.
     """
@@ -52,7 +52,7 @@ def build(ctx: Context, artifacts: list[Artifact], out: str | None, index: bool,
         for a in artifacts:
             groups.setdefault(ctx.study_name(a) or "", []).append(a.label)
         tasks = [(labels, out) for labels in sorted(groups.values(), key=len, reverse=True)]
-        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("fork"), initializer=_init,
+        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_init,
                                  initargs=(options,)) as pool:
             done = {o.artifact: o for batch in pool.map(_draw, tasks) for o in batch}
         outcomes = [dataclasses.replace(done[a.label], artifact=a) for a in artifacts]
