@@ -23,7 +23,11 @@ from agent.networks import Actor, Critic, Encoder, init_weights
 
 
 class RandomShiftsAug:
-    """DrQ-v2's ``RandomShiftsAug``: replicate-pad, then a bilinear ``grid_sample`` at an integer shift."""
+    """DrQ-v2's ``RandomShiftsAug``: replicate-pad, then a bilinear ``grid_sample`` at an integer shift.
+
+    The shifts are drawn as our ``pad_crop`` draws them (uniform integers in [0, 2*pad] per sample and
+    axis, same generator stream), so that comparing the two paths compares the maths, not two RNG laws.
+    """
 
     def __init__(self, pad: int = 4):
         self.pad = pad
@@ -37,8 +41,10 @@ class RandomShiftsAug:
         arange = arange.unsqueeze(0).repeat(h, 1).unsqueeze(2)
         base_grid = torch.cat([arange, arange.transpose(1, 0)], dim=2)
         base_grid = base_grid.unsqueeze(0).repeat(n, 1, 1, 1)
-        shift = torch.randint(0, 2 * self.pad + 1, size=(n, 1, 1, 2), device=x.device, dtype=x.dtype,
-                              generator=generator)
+        from agent.augment.ops import PadCrop
+
+        shift = PadCrop(self.pad).sample(x.shape, generator=generator, device=x.device)["shift"]
+        shift = shift.to(x.dtype).view(n, 1, 1, 2)  # (dx, dy), as grid_sample's (x, y)
         shift *= 2.0 / (h + 2 * self.pad)
         grid = base_grid + shift
         return F.grid_sample(x, grid, padding_mode="zeros", align_corners=False)

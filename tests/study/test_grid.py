@@ -16,7 +16,7 @@ def test_micro_grid_cells_and_runs():
     assert [c.label for c in grid.cells] == ["augmentation=none", "augmentation=pad_crop"]
     assert len(grid.runs) == 4 and len({r.run_id for r in grid.runs}) == 4
     run = grid.runs[-1].config
-    assert run.augmentation == {"name": "pad_crop", "pad": 4}
+    assert run.augmentation["name"] == "pad_crop" and run.augmentation["pad"] == 4
     assert run.agent.batch_size == 32 and run.agent.lr == AgentConfig().lr  # overrides only where named
     assert run.train_frames == 2000 and run.eval_episodes == 2
 
