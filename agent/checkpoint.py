@@ -100,8 +100,7 @@ class Checkpoint:
         start = max(self._saved_total, total - capacity)
         if total > start:
             idx = np.arange(start, total) % capacity
-            _save({k: torch.from_numpy(np.ascontiguousarray(v[idx])) for k, v in slots.items()},
-                  chunks / f"{start:012d}-{total:012d}.pt")
+            _save({k: _rows(v, idx) for k, v in slots.items()}, chunks / f"{start:012d}-{total:012d}.pt")
         state = {
             "frame": frame, "tag": self.tag, "counters": dataclasses.asdict(counters),
             "agent": agent.state_dict(), "replay": _plain(meta),
@@ -117,7 +116,8 @@ class Checkpoint:
     @staticmethod
     def _slot_arrays(replay, state: dict) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Split a replay state_dict into per-slot storage (arrays of ``capacity`` rows) and the rest."""
-        slots = {k: v for k, v in state.items() if isinstance(v, np.ndarray) and v.shape[:1] == (replay.capacity,)}
+        slots = {k: v for k, v in state.items()
+                 if isinstance(v, (np.ndarray, torch.Tensor)) and tuple(v.shape[:1]) == (replay.capacity,)}
         return slots, {k: v for k, v in state.items() if k not in slots}
 
     def save_policy(self, agent, step: int) -> None:
@@ -160,7 +160,11 @@ class Checkpoint:
             data = torch.load(chunk, weights_only=True)
             keep = np.arange(max(lo, need), hi)
             for k, array in slots.items():
-                array[keep % capacity] = data[k][keep - lo].numpy()
+                rows = data[k][torch.from_numpy(keep - lo)]
+                if isinstance(array, torch.Tensor):
+                    array[torch.from_numpy(keep % capacity)] = rows.to(array.dtype)
+                else:
+                    array[keep % capacity] = rows.numpy()
             covered = max(covered, hi)
         if covered != total:
             raise RuntimeError(f"{self.folder}: replay chunks end at time step {covered}, checkpoint at {total}")
@@ -174,6 +178,13 @@ class Checkpoint:
         self.tag = {**state["tag"], **self.tag}
         self._saved_total = total
         return Counters(**state["counters"])
+
+
+def _rows(storage: np.ndarray | torch.Tensor, idx: np.ndarray) -> torch.Tensor:
+    """Rows ``idx`` of a replay's per-slot storage, as a contiguous CPU tensor (what a chunk holds)."""
+    if isinstance(storage, torch.Tensor):
+        return storage[torch.from_numpy(idx).to(storage.device)].cpu().contiguous()
+    return torch.from_numpy(np.ascontiguousarray(storage[idx]))
 
 
 def _chunk_range(path: Path) -> tuple[int, int]:

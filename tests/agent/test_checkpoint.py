@@ -1,0 +1,35 @@
+"""A checkpoint holds the replay's collected time steps, never its whole (paper-sized) storage."""
+
+import numpy as np
+
+from agent import augment, envs
+from agent.checkpoint import Checkpoint, Counters
+from agent.config import AgentConfig, EnvConfig
+from agent.drqv2 import DrQV2Agent
+from agent.replay import ReplayBuffer
+
+
+def test_checkpoint_at_paper_capacity_is_small_and_restores(tmp_path):
+    cfg = EnvConfig(image_size=16)
+    env, eval_env = envs.make("cartpole_balance", 0, cfg), envs.make("cartpole_balance", 1, cfg)
+    agent = DrQV2Agent(env.observation_shape, env.action_shape, augment.build("none"),
+                       AgentConfig(hidden_dim=16, feature_dim=8), seed=0)
+    replay = ReplayBuffer(1_000_000, env.frame_shape, env.action_shape, 3, 3, 0.99, seed=0)  # the paper's capacity
+    ts = env.reset()
+    eval_env.reset()
+    replay.add(ts.frame, None, 0.0, 1.0, first=True, last=False)
+    for t in range(40):
+        ts = env.step(np.zeros(env.action_shape, dtype=np.float32))
+        replay.add(ts.frame, np.zeros(env.action_shape, np.float32), ts.reward, ts.discount, False, t == 39)
+    ckpt = Checkpoint(tmp_path / "ck", tag={"attempt": 1})
+    ckpt.save(agent, replay, env, [eval_env], Counters(step=40, updates=0, active_op=None, last_eval_frame=0,
+                                                     final=0.0, wall_seconds=1.0), frame=80)
+    size = sum(p.stat().st_size for p in (tmp_path / "ck").rglob("*") if p.is_file())
+    assert size < 5_000_000, f"{size} bytes: the checkpoint holds more than the 41 collected time steps"
+
+    other = ReplayBuffer(1_000_000, env.frame_shape, env.action_shape, 3, 3, 0.99, seed=5)
+    restored = Checkpoint(tmp_path / "ck").restore(agent, other, env, [eval_env])
+    assert restored.step == 40 and other.total == replay.total == 41
+    idx = np.array([1, 5, 20])
+    for a, b in zip(replay.gather(idx), other.gather(idx), strict=True):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
