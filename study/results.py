@@ -106,4 +106,12 @@ def _values(value) -> list | None:
 
 
 def _matches(actual: Any, wanted: Any) -> bool:
-    return any(actual == w or (isinstance(actual, dict) and actual.get("name") == w) for w in _values(wanted))
+    """``wanted`` equals ``actual``, or names it, or (mappings) gives some of its entries with equal values:
+    a filter need not spell the defaults a resolved augmentation spec carries."""
+    return any(_sub(actual, w) or (isinstance(actual, dict) and actual.get("name") == w) for w in _values(wanted))
+
+
+def _sub(actual: Any, wanted: Any) -> bool:
+    if isinstance(actual, dict) and isinstance(wanted, dict):
+        return all(k in actual and _sub(actual[k], v) for k, v in wanted.items())
+    return actual == wanted
