@@ -35,7 +35,7 @@ def test_micro_grid_end_to_end(tmp_path, subprocess_env):
     host, device, version, config = con.execute("SELECT host, device, code_version, config FROM runs").fetchone()
     assert host and device == "cpu" and version and '"pad_crop"' in "".join(
         r[0] for r in con.execute("SELECT config FROM runs"))
-    assert con.execute("SELECT count(*) FROM train_metrics WHERE name = 'critic_loss'").fetchone()[0] == 2
+    assert con.execute("SELECT count(*) FROM train_metrics WHERE name = 'critic_loss'").fetchone()[0] == 4  # once per run: its second episode updates
     con.close()
 
     before = table_digest(db)
