@@ -1,5 +1,5 @@
 # Finding 4 (figure "The impact of combining two distinct DA operations using three widely employed fusion
-# schemes", appendix table of fusion results on Quadruped Run, /work/shared/paper/table_fusion_quadruped_run.csv).
+# schemes", appendix table of fusion results on Quadruped Run, ../shared/paper/table_fusion_quadruped_run.csv).
 # Six operations, abbreviated as in the table: PC PadCrop (pad 4), PR Rand PR ([0, 16]), CS CropShift, Tr
 # Translate, Ro Rotate, Co. "Co" is not spelled out in the paper; we read it as Cutout (Color jitter
 # would be "CJ"). CS and Tr are the -HD operations at unlimited spatial diversity and default strength 8.
