@@ -132,8 +132,3 @@ def round_for(y: torch.Tensor, x: torch.Tensor, *, clamp: bool = True) -> torch.
         info = torch.iinfo(x.dtype)
         y = y.clamp_(info.min, info.max)
     return y
-
-
-def like_input(y: torch.Tensor, x: torch.Tensor, *, clamp: bool = True) -> torch.Tensor:
-    """Bring an arithmetic result back to ``x``'s dtype (see :func:`round_for`)."""
-    return y if y.dtype == x.dtype else round_for(y, x, clamp=clamp).to(x.dtype)

@@ -240,10 +240,12 @@ class Store:
         self.write(work)
 
     def finish_run(self, run_id: str, attempt: int, *, frames: int, wall_seconds: float) -> None:
-        self._end(run_id, attempt, status="done", frames_done=frames, wall_seconds=wall_seconds, error=None)
+        self._apply(run_id, attempt, "finish", "", {"frames": int(frames), "wall_seconds": float(wall_seconds),
+                                                    "finished_at": _now().isoformat()})
 
     def fail_run(self, run_id: str, attempt: int, error: str, status: str = "failed") -> None:
-        self._end(run_id, attempt, status=status, error=error)
+        self._apply(run_id, attempt, "fail", "", {"status": status, "error": error,
+                                                  "finished_at": _now().isoformat()})
 
     def mark(self, run_ids: Iterable[str], status: str, error: str | None = None) -> None:
         """Set the status of runs that are not done (e.g. preempted after their process died)."""
@@ -256,44 +258,36 @@ class Store:
 
         self.write(work)
 
-    def _end(self, run_id: str, attempt: int, **values: Any) -> None:
-        def work(s: Session) -> None:
-            s.execute(update(RunRow).where(RunRow.id == run_id, RunRow.attempt == attempt)
-                      .values(finished_at=_now(), **values))
+    # -- results: the journal's records, ingested (one write path for runs, sync and these calls) -------
+    def _apply(self, run_id: str, attempt: int, kind: str, key: str | int, value: dict[str, Any]) -> None:
+        from study import journal
 
-        self.write(work)
+        self.ingest([(f"run {run_id} (direct call)", journal.record(run_id, attempt, kind, key, value))])
 
-    # -- results --------------------------------------------------------------------------------------
     def record_evaluation(self, run_id: str, attempt: int, frame: int, returns: Sequence[float],
                           lengths: Sequence[int]) -> None:
-        def work(s: Session) -> None:
-            s.add_all(EvalEpisodeRow(run_id=run_id, attempt=attempt, frame=frame, episode=i,
-                                     episode_return=float(r), length=int(n))
-                      for i, (r, n) in enumerate(zip(returns, lengths, strict=True)))
-            s.execute(update(RunRow).where(RunRow.id == run_id, RunRow.attempt == attempt)
-                      .values(frames_done=frame))
-
-        self.write(work)
+        self._apply(run_id, attempt, "eval", frame, {"returns": [float(r) for r in returns],
+                                                     "lengths": [int(n) for n in lengths]})
 
     def record_metrics(self, run_id: str, attempt: int, frame: int, values: Mapping[str, float]) -> None:
-        self.write(lambda s: s.add_all(TrainMetricRow(run_id=run_id, attempt=attempt, frame=frame, name=k,
-                                                      value=float(v)) for k, v in values.items()))
+        self._apply(run_id, attempt, "metrics", frame, {k: float(v) for k, v in values.items()})
 
     def record_schedule(self, run_id: str, attempt: int, step: int, op: str) -> None:
-        self.write(lambda s: s.add(AugScheduleRow(run_id=run_id, attempt=attempt, step=step, op=op)))
+        self._apply(run_id, attempt, "schedule", step, {"op": op})
 
     def record_probe(self, run_id: str, attempt: int, frame: int, op_spec: Mapping[str, Any], strength: float,
                      returns: Sequence[float]) -> None:
         """Episode returns of run ``run_id``'s policy (trained ``frame`` env frames) under augmentation ``op_spec``."""
-        spec = json.dumps(dict(op_spec), sort_keys=True)
-        self.write(lambda s: s.add_all(
-            ProbeResultRow(run_id=run_id, attempt=attempt, frame=frame, op=str(op_spec["name"]), op_spec=spec,
-                           strength=float(strength), episode=i, episode_return=float(r), created_at=_now())
-            for i, r in enumerate(returns)))
+        from study.store.ingest import probe_key
+
+        spec = dict(op_spec)
+        self._apply(run_id, attempt, "probe", probe_key(frame, spec, strength),
+                    {"frame": int(frame), "op_spec": spec, "strength": float(strength),
+                     "returns": [float(r) for r in returns], "created_at": _now().isoformat()})
 
     def record_checkpoint(self, run_id: str, attempt: int, frame: int, step: int, path: str) -> None:
-        self.write(lambda s: s.add(CheckpointRow(run_id=run_id, attempt=attempt, frame=frame, step=step,
-                                                 path=path, created_at=_now())))
+        self._apply(run_id, attempt, "checkpoint", frame, {"step": int(step), "path": str(path),
+                                                           "created_at": _now().isoformat()})
 
     # -- reading --------------------------------------------------------------------------------------
     def checkpoints(self, run_id: str, attempt: int | None = None) -> pd.DataFrame:
