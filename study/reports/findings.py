@@ -112,22 +112,30 @@ for _key in c.PAPER_TASKS:
 @artifact("Strength Diversity", "figure", "strength", "done runs per op and strength range (constant mean)",
           finding=2, grid=(1, 3))
 def strength_diversity(ctx, axes):
+    results, drawn = _iqm_panels(ctx, axes, ["strength_range"], "strength range hi - lo (strength diversity)")
+    for ax, res in drawn:
+        ax.plot(res.strength_range, res.iqm, marker="o")
+        ax.fill_between(res.strength_range.astype(float), res.low.astype(float), res.high.astype(float), alpha=0.2)
+    return c.used(*results)
+
+
+def _iqm_panels(ctx, axes, by: list[str], xlabel: str):
+    """One IQM panel per HD op of the current study, grouped ``by``: (every op's result, [(ax, result)] with data)."""
     sd = ctx.data(ctx.study_name(ctx.current))
     ops = c.ops_of(sd, HD_OPS, limit=3) or list(HD_OPS)
-    results = []
+    results, drawn = [], []
     for ax, op in zip(axes.flat, ops, strict=False):
-        res = c.iqm_by(ctx, sd, ["strength_range"], sd.runs.op == op)
+        res = c.iqm_by(ctx, sd, by, sd.runs.op == op)
         results.append(res)
         ax.set_title(c.title(op))
-        ax.set_xlabel("strength range hi - lo (strength diversity)")
+        ax.set_xlabel(xlabel)
         ax.set_ylabel(c.IQM_LABEL)
         ax.grid(alpha=0.3)
         if res.empty:
             no_runs(ax)
-            continue
-        ax.plot(res.strength_range, res.iqm, marker="o")
-        ax.fill_between(res.strength_range.astype(float), res.low.astype(float), res.high.astype(float), alpha=0.2)
-    return c.used(*results)
+        else:
+            drawn.append((ax, res))
+    return results, drawn
 
 
 @artifact("fig:strength_diversity", "figure", "strength", "done runs per op, task and strength range",
@@ -156,19 +164,8 @@ def strength_diversity_curves(ctx, axes):
 @artifact("Spatial Diversity", "figure", "spatial", "done runs per op, strength (hardness) and D", finding=3,
           grid=(1, 3))
 def spatial_diversity(ctx, axes):
-    sd = ctx.data(ctx.study_name(ctx.current))
-    ops = c.ops_of(sd, HD_OPS, limit=3) or list(HD_OPS)
-    results = []
-    for ax, op in zip(axes.flat, ops, strict=False):
-        res = c.iqm_by(ctx, sd, ["strength", "diversity"], sd.runs.op == op)
-        results.append(res)
-        ax.set_title(c.title(op))
-        ax.set_xlabel("spatial diversity D (parameter sets)")
-        ax.set_ylabel(c.IQM_LABEL)
-        ax.grid(alpha=0.3)
-        if res.empty:
-            no_runs(ax)
-            continue
+    results, drawn = _iqm_panels(ctx, axes, ["strength", "diversity"], "spatial diversity D (parameter sets)")
+    for ax, res in drawn:
         for strength, g in res.groupby("strength"):
             x = c.d_positions(g.diversity.astype(float))
             ax.plot(x, g.iqm, marker="o", label=f"hardness {strength:g}")
