@@ -6,7 +6,9 @@ convention of ``F.grid_sample`` / ``F.interpolate``), so a shift by whole pixels
 
 from __future__ import annotations
 
+import ctypes
 import os
+import sys
 import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -38,6 +40,30 @@ def _block_pool() -> ThreadPoolExecutor:
     return _POOL[2]
 
 
+HUGE_PAGE = 2 << 20  # bytes of an x86-64 / arm64 transparent huge page
+_MADV_HUGEPAGE = 14
+_LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
+
+
+def fresh(shape: tuple[int, ...], like: torch.Tensor) -> torch.Tensor:
+    """An uninitialised contiguous tensor of ``shape`` with ``like``'s dtype and device.
+
+    A big CPU output is fresh memory (glibc maps anything over 32 MiB anew each time), and writing
+    it first faults in every 4 KiB page: for a (256, 9, 84, 84) float32 batch that cost 21 ms of a
+    copy into it here, more than the ops themselves, against 6 ms once the kernel is advised to back
+    it with 2 MiB transparent huge pages (``madvise`` mode, the common default). The advice covers
+    only the huge-page-aligned interior of this tensor's own memory, and where it is not honoured
+    (another OS, THP off) nothing changes but the speed.
+    """
+    out = torch.empty(shape, dtype=like.dtype, device=like.device)
+    nbytes = out.numel() * out.element_size()
+    if _LIBC is not None and out.device.type == "cpu" and nbytes >= 2 * HUGE_PAGE:
+        start = -(-out.data_ptr() // HUGE_PAGE) * HUGE_PAGE
+        stop = (out.data_ptr() + nbytes) // HUGE_PAGE * HUGE_PAGE
+        _LIBC.madvise(ctypes.c_void_p(start), ctypes.c_size_t(stop - start), _MADV_HUGEPAGE)
+    return out
+
+
 def blockwise(x: torch.Tensor, fn: Callable[[int, int], torch.Tensor]) -> torch.Tensor:
     """``fn(start, stop)`` on batch blocks written into one output shaped and typed like ``x``.
 
@@ -49,11 +75,15 @@ def blockwise(x: torch.Tensor, fn: Callable[[int, int], torch.Tensor]) -> torch.
     nested = threading.current_thread().name.startswith(_WORKER_PREFIX)  # a block may not wait on its own pool
     if x.device.type != "cpu" or n <= CPU_BLOCK or nested:
         return fn(0, n).to(x.dtype)
-    out = torch.empty_like(x)
+    out = fresh(x.shape, x)
+    # float -> uint8 converts about 3x slower on CPU than float -> int32 -> uint8 (measured), and
+    # the values are already whole and in range (see round_for), so the hop is exact
+    hop = torch.int32 if not x.is_floating_point() else None
 
     def run(start: int) -> None:
         stop = min(start + CPU_BLOCK, n)
-        out[start:stop] = fn(start, stop)
+        y = fn(start, stop)
+        out[start:stop] = y.to(hop) if hop is not None and y.is_floating_point() else y
 
     for future in [_block_pool().submit(run, start) for start in range(0, n, CPU_BLOCK)]:
         future.result()
@@ -71,7 +101,10 @@ def gather_shifted(x: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor,
     n, c, h, w = x.shape
     ho, wo = rows.shape[1], cols.shape[1]
     flat = (rows[:, :, None] * w + cols[:, None, :]).reshape(n, 1, ho * wo).expand(n, c, ho * wo)
-    out = x.reshape(n, c, h * w).gather(2, flat).view(n, c, ho, wo)
+    source = x.reshape(n, c, h * w)
+    # out= has no autograd; the gradient checks of the ops take the allocating form
+    out = (source.gather(2, flat) if x.requires_grad else torch.gather(source, 2, flat, out=fresh((n, c, ho * wo), x)))
+    out = out.view(n, c, ho, wo)
     if row_valid is not None or col_valid is not None:
         rv = row_valid if row_valid is not None else torch.ones_like(rows, dtype=torch.bool)
         cv = col_valid if col_valid is not None else torch.ones_like(cols, dtype=torch.bool)
@@ -135,18 +168,29 @@ def _shared(v: torch.Tensor) -> bool:
 
 def place_on_canvas(x: torch.Tensor, top: torch.Tensor, left: torch.Tensor, height: int, width: int,
                     dtype: torch.dtype | None = None) -> torch.Tensor:
-    """Zero canvases ``(N, C, height, width)`` of ``dtype`` (default ``x``'s) with sample n copied at row ``top[n]``, column ``left[n]``.
+    """Zero canvases ``(N, C, height, width)`` of ``dtype`` (default ``x``'s) with sample n copied at row ``top[n]``, column ``left[n]``."""
+    canvas = x.new_zeros(x.shape[0], x.shape[1], height, width, dtype=dtype or x.dtype)
+    # on CPU a sliced copy per sample converts as it copies: 2x cheaper here than converting x first
+    place = _place_by_sample if x.device.type == "cpu" else _place_at_once
+    place(canvas, x, top, left)
+    return canvas
 
-    One vectorised copy: a strided view of the canvas storage holds, for each sample, every possible
-    top-left offset ``top * width + left`` as an index, so indexing it by (sample, offset) selects
-    that sample's window.
-    """
+
+def _place_by_sample(canvas: torch.Tensor, x: torch.Tensor, top: torch.Tensor, left: torch.Tensor) -> None:
+    h, w = x.shape[-2:]
+    for i, (row, col) in enumerate(zip(top.tolist(), left.tolist(), strict=True)):
+        canvas[i, :, row:row + h, col:col + w] = x[i]
+
+
+def _place_at_once(canvas: torch.Tensor, x: torch.Tensor, top: torch.Tensor, left: torch.Tensor) -> None:
+    """One vectorised copy (no per-sample kernel launches): a strided view of the canvas storage holds,
+    for each sample, every possible top-left offset ``top * width + left`` as an index, so indexing
+    it by (sample, offset) selects that sample's window."""
     n, c, h, w = x.shape
-    canvas = x.new_zeros(n, c, height, width, dtype=dtype or x.dtype)
+    height, width = canvas.shape[-2:]
     offset = top * width + left
     windows = canvas.as_strided((n, int(offset.max()) + 1, c, h, w), (c * height * width, 1, height * width, width, 1))
     windows[torch.arange(n, device=x.device), offset] = x.to(canvas.dtype)
-    return canvas
 
 
 def _canvas_resize(x: torch.Tensor, top: torch.Tensor, left: torch.Tensor, pad_v: int, pad_h: int) -> torch.Tensor:
@@ -155,7 +199,25 @@ def _canvas_resize(x: torch.Tensor, top: torch.Tensor, left: torch.Tensor, pad_v
     def block(a: int, b: int) -> torch.Tensor:
         # integer images go onto a float canvas: converting the source is cheaper than the canvas
         canvas = place_on_canvas(x[a:b], top[a:b], left[a:b], h + pad_v, w + pad_h, dtype=work_dtype(x))
-        out = F.interpolate(canvas, size=(h, w), mode="bilinear", align_corners=False)
-        return round_for(out, x, clamp=False)  # bilinear blends stay in range
+        return round_for(resize_bilinear(canvas, h, w), x, clamp=False)  # bilinear blends stay in range
 
     return blockwise(x, block)
+
+
+def resize_bilinear(x: torch.Tensor, h: int, w: int) -> torch.Tensor:
+    """``F.interpolate(x, (h, w), mode="bilinear", align_corners=False)``, faster when one axis keeps its size.
+
+    A third of Rand PR's batches pad one axis only. Resizing only the rows, with each row's pixels
+    laid out as channels (a channels-last view, no copy), lets the kernel vectorise over them: 4x
+    faster on CPU than the 2-D kernel; resizing only the columns is a 1-D linear kernel, 1.7x
+    faster. Along the kept axis the 2-D kernel's weights are exactly 1 and 0, so the three agree up to
+    float rounding (1.5e-5 on 0..255 pixels).
+    """
+    n, c, hi, wi = x.shape
+    if wi == w and hi != h:
+        rows_as_channels = x.reshape(n * c, hi, 1, wi).permute(0, 3, 1, 2)
+        out = F.interpolate(rows_as_channels, size=(h, 1), mode="bilinear", align_corners=False)
+        return out.permute(0, 2, 3, 1).reshape(n, c, h, w)
+    if hi == h and wi != w:
+        return F.interpolate(x.reshape(n * c, hi, wi), size=w, mode="linear", align_corners=False).view(n, c, h, w)
+    return F.interpolate(x, size=(h, w), mode="bilinear", align_corners=False)

@@ -412,3 +412,37 @@ def test_color_jitter_equals_sequential_brightness_contrast_saturation_hue():
         expected.append(torch.cat(frames))
     # the op keeps its colour constants in float32: equal to ~1e-7 of the range
     torch.testing.assert_close(op.apply(x, p), torch.stack(expected), rtol=0, atol=1e-3)
+
+
+@pytest.mark.parametrize("shape", [(3, 9, 30, 21), (3, 9, 21, 30), (3, 9, 30, 30), (3, 9, 21, 21)])
+def test_resize_bilinear_fast_paths_equal_the_2d_kernel(shape):
+    from agent.augment.resample import resize_bilinear
+
+    x = 255 * torch.rand(*shape, generator=gen())
+    want = F.interpolate(x, size=(21, 21), mode="bilinear", align_corners=False)
+    got = resize_bilinear(x, 21, 21)
+    assert got.is_contiguous()
+    torch.testing.assert_close(got, want, rtol=0, atol=1e-4)
+
+
+def test_canvas_per_sample_copy_equals_the_vectorised_copy():
+    from agent.augment import resample
+
+    x = frames(n=7, h=12, w=12)
+    top, left = torch.randint(0, 5, (7,), generator=gen()), torch.randint(0, 3, (7,), generator=gen(2))
+    by_sample, at_once = torch.zeros(7, 9, 16, 14), torch.zeros(7, 9, 16, 14)
+    resample._place_by_sample(by_sample, x, top, left)
+    resample._place_at_once(at_once, x, top, left)
+    assert torch.equal(by_sample, at_once) and torch.equal(by_sample[0, :, top[0]:top[0] + 12, left[0]:left[0] + 12], x[0].float())
+
+
+@pytest.mark.parametrize("dtype", [torch.uint8, torch.float32])
+def test_fresh_outputs_are_plain_tensors_even_when_huge_page_advised(dtype):
+    from agent.augment.resample import HUGE_PAGE, fresh
+
+    like = torch.zeros(1, dtype=dtype)
+    for numel in (10, 3 * HUGE_PAGE):  # below and above the advice threshold
+        out = fresh((numel,), like)
+        assert out.dtype == dtype and out.is_contiguous() and out.numel() == numel
+        out.fill_(7)
+        assert int(out[-1]) == 7
