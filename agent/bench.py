@@ -3,7 +3,9 @@
 Every figure comes from timing real components: the update of both agents on the same replay
 batches (interleaved, so that load from other processes hits both alike), replay sampling, real
 DMC environment steps with 84x84 rendering, the acting forward, and a lockstep batched evaluation.
-Frames/s end to end is composed from those parts on the paper's schedule (one update every 2 agent
+On CPU the updates are timed twice: with glibc's allocator as it comes (how DrQ-v2 runs), then
+with freed memory kept for reuse (``SpeedConfig.reuse_cpu_memory``, how our CPU runs allocate):
+keys ending ``_reused_memory``. Frames/s end to end is composed from those parts on the paper's schedule (one update every 2 agent
 steps, 10 evaluation episodes every 10k frames): per 10k training frames, 5k env steps + acts +
 2.5k updates, plus 10 episodes of evaluation. The plain side steps its evaluation episodes one at a
 time (DrQ-v2's loop); ours steps them in lockstep with one batched forward.
@@ -22,7 +24,7 @@ import time
 import numpy as np
 import torch
 
-from agent import augment, envs
+from agent import augment, envs, memory
 from agent.config import AgentConfig, EnvConfig, SpeedConfig
 from agent.drqv2 import DrQV2Agent
 from agent.plain import PlainDrQV2, RandomShiftsAug, StackedReplay
@@ -221,9 +223,15 @@ def run(device: str = "cpu", size: BenchSize = FULL, task: str = "cartpole_balan
     if dev.type == "cuda":
         result["gpu"] = torch.cuda.get_device_name(dev)
     result.update(bench_memory(size, dev, speed))
+    # glibc's own allocator behaviour first (how DrQ-v2 runs), then memory reuse as our CPU runs use it
+    memory.reuse_freed_cpu_memory(False)
     updates = bench_updates(size, dev, speed, seed)
     ours, plain = updates.pop("_agents")
     result.update(updates)
+    if speed.reuse_cpu_memory and dev.type == "cpu" and memory.reuse_freed_cpu_memory():
+        reused = bench_updates(size, dev, speed, seed)
+        reused.pop("_agents")
+        result.update({f"{k}_reused_memory": reused[k] for k in ("update_s_ours", "update_s_plain", "update_speedup")})
     result.update(bench_env(size, dev, ours, plain, task, seed))
     result.update(compose_fps(result, result))
     result["peak_rss_bytes"] = _peak_rss_bytes()

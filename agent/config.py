@@ -82,6 +82,8 @@ class SpeedConfig:
     """Mixed precision of the network forwards: off or bf16 (autocast; changes floating-point results)."""
     replay_on_device: bool = False
     """Keep the replay's frames on the run's device and gather batches there (GPU runs with memory to spare)."""
+    reuse_cpu_memory: bool = True
+    """On a CPU run (Linux, glibc): keep freed memory for reuse instead of mapping big blocks anew each update (agent.memory): about 1.3x faster updates; the process keeps its peak heap."""
 
     def __post_init__(self):
         if self.amp not in AMP_MODES:

@@ -22,7 +22,7 @@ PROBE_TIMEOUT_S = 120
 def configure(backend: str | None = None, gpu: int | None = None) -> str:
     """Set ``MUJOCO_GL`` (default: the environment's value, else egl) and return it.
 
-    ``gpu``: CUDA device index the run uses, so EGL renders on the same GPU.
+    ``gpu``: CUDA device index the run uses, so EGL renders on the same GPU (see :func:`egl_device_for`).
     """
     chosen = backend or os.environ.get("MUJOCO_GL") or DEFAULT_BACKEND
     if chosen not in BACKENDS:
@@ -36,9 +36,32 @@ def configure(backend: str | None = None, gpu: int | None = None) -> str:
     os.environ["MUJOCO_GL"] = chosen
     if chosen == "egl":
         os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-        if gpu is not None:
-            os.environ["MUJOCO_EGL_DEVICE_ID"] = str(gpu)
+        egl = egl_device_for(gpu, os.environ) if gpu is not None else None
+        if egl is not None:
+            os.environ["MUJOCO_EGL_DEVICE_ID"] = egl
     return chosen
+
+
+def egl_device_for(cuda_index: int, environ) -> str | None:
+    """The EGL device number of the GPU that CUDA calls ``cuda_index``; None where it cannot be known.
+
+    dm_control's ``MUJOCO_EGL_DEVICE_ID`` counts every GPU of the machine, while CUDA counts only
+    those in ``CUDA_VISIBLE_DEVICES`` (set by Slurm and by users), so ``cuda:0`` of a job given
+    GPU 3 is EGL device 3, not 0. Integer entries name the machine's GPUs in PCI order, which is
+    the order the NVIDIA EGL driver lists them in on a node of identical GPUs (CUDA's default
+    "fastest first" order ties on PCI bus). UUIDs or MIG slices name no number: None, and EGL uses
+    the first device that initialises. A ``MUJOCO_EGL_DEVICE_ID`` already set is the user's
+    choice and wins. What each run used is recorded with it (``runs.runtime``).
+    """
+    if environ.get("MUJOCO_EGL_DEVICE_ID"):
+        return environ["MUJOCO_EGL_DEVICE_ID"]
+    visible = environ.get("CUDA_VISIBLE_DEVICES")
+    if visible is None:
+        return str(cuda_index)
+    ids = [v.strip() for v in visible.split(",") if v.strip()]
+    if cuda_index < len(ids) and ids[cuda_index].isdigit():
+        return ids[cuda_index]
+    return None
 
 
 def check(backend: str | None = None) -> dict[str, str]:
@@ -94,8 +117,9 @@ def probe(backend: str, gpu: int | None = None) -> tuple[bool, str]:
     """Whether ``backend`` renders a frame, tried in a fresh interpreter; (ok, renderer or error)."""
     env = {**os.environ, "MUJOCO_GL": backend}
     env.pop("PYOPENGL_PLATFORM", None)
-    if gpu is not None and backend == "egl":
-        env["MUJOCO_EGL_DEVICE_ID"] = str(gpu)
+    egl = egl_device_for(gpu, os.environ) if gpu is not None and backend == "egl" else None
+    if egl is not None:
+        env["MUJOCO_EGL_DEVICE_ID"] = egl
     code = "from agent import rendering; print(rendering.check()['renderer'])"
     try:
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
@@ -109,7 +133,9 @@ def probe(backend: str, gpu: int | None = None) -> tuple[bool, str]:
 
 
 def info() -> dict[str, str]:
-    """What to record with a run: ``{backend, renderer, egl_device}`` of this process (renders one frame)."""
+    """What to record with a run: ``{backend, renderer, egl_device, cuda_visible_devices}`` of this
+    process (renders one frame)."""
     result = check()
     result["egl_device"] = os.environ.get("MUJOCO_EGL_DEVICE_ID", "")
+    result["cuda_visible_devices"] = os.environ.get("CUDA_VISIBLE_DEVICES", "")
     return result

@@ -17,7 +17,7 @@ from typing import Protocol
 import numpy as np
 import torch
 
-from agent import augment, envs
+from agent import augment, envs, memory
 from agent.checkpoint import Checkpoint, Counters
 from agent.config import RunConfig, SpeedConfig
 from agent.drqv2 import DrQV2Agent
@@ -68,6 +68,8 @@ def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "c
     what (see SpeedConfig); it is not part of the run id."""
     start = time.perf_counter()
     cfg, ac = config, config.agent
+    if speed.reuse_cpu_memory and torch.device(device).type == "cpu":
+        memory.reuse_freed_cpu_memory()
     seeds = np.random.SeedSequence(cfg.seed).generate_state(3)
     env = envs.make(cfg.task, int(seeds[0]), cfg.env)
     eval_envs = [envs.make(cfg.task, int(s), cfg.env)

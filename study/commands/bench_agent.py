@@ -31,8 +31,11 @@ def _fmt(value) -> str:
 @click.option("--amp", type=click.Choice(["off", "bf16"]), default="off", show_default=True,
               help="SpeedConfig.amp: mixed precision of our agent's forwards (changes results slightly).")
 @click.option("--replay-on-device", is_flag=True, help="SpeedConfig.replay_on_device: frames stored on --device.")
+@click.option("--reuse-cpu-memory/--no-reuse-cpu-memory", default=True, show_default=True,
+              help="SpeedConfig.reuse_cpu_memory: on CPU, also time the updates with freed memory kept for reuse.")
 @click.option("--json", "as_json", is_flag=True, help="Print the figures as one JSON object.")
 def bench_agent(device, batch, tiny, task, threads, channels_last, compile_, cuda_graphs, amp, replay_on_device,
+                reuse_cpu_memory,
                 as_json):
     """Updates/s at the paper's batch, env steps/s, frames/s end to end, replay bytes per transition and peak
     RSS, for our agent and the plain DrQ-v2 implementation measured in the same run."""
@@ -43,7 +46,7 @@ def bench_agent(device, batch, tiny, task, threads, channels_last, compile_, cud
     if batch is not None:
         size = dataclasses.replace(size, batch=batch)
     speed = SpeedConfig(channels_last=channels_last, compile=compile_, cuda_graphs=cuda_graphs, amp=amp,
-                        replay_on_device=replay_on_device)
+                        replay_on_device=replay_on_device, reuse_cpu_memory=reuse_cpu_memory)
     result = bench.run(device=device, size=size, task=task, speed=speed, threads=threads)
     if as_json:
         click.echo(json.dumps(result, indent=1))
@@ -61,9 +64,12 @@ def bench_agent(device, batch, tiny, task, threads, channels_last, compile_, cud
              ("train frames/s (no eval)", "train_frames_per_s", None),
              ("frames/s end to end", "end_to_end_frames_per_s", "end_to_end_speedup"),
              ("replay bytes/transition", "replay_bytes_per_transition", "replay_memory_ratio")]
-    for label, key, ratio in pairs:
-        table.add_row(label, _fmt(result[f"{key}_ours"]), _fmt(result[f"{key}_plain"]),
-                      _fmt(result[ratio]) if ratio else "")
+    if "update_s_ours_reused_memory" in result:
+        pairs.insert(1, ("same, freed CPU memory reused, s", "update_s", "update_speedup", "_reused_memory"))
+    for label, key, ratio, *suffix in pairs:
+        end = suffix[0] if suffix else ""
+        table.add_row(label, _fmt(result[f"{key}_ours{end}"]), _fmt(result[f"{key}_plain{end}"]),
+                      _fmt(result[ratio + end]) if ratio else "")
     for label, key in [("env steps/s (84x84 render)", "env_steps_per_s"),
                        (f"eval lockstep step of {result['eval_envs']} envs, s", "eval_lockstep_s"),
                        ("replay sample (batch), s", "replay_sample_s"),
