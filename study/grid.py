@@ -18,7 +18,7 @@ from typing import Any
 import yaml
 
 from agent import augment, envs
-from agent.config import AgentConfig, EnvConfig, RunConfig
+from agent.config import AgentConfig, EnvConfig, RunConfig, SpeedConfig
 from agent.docs import field_docs
 from agent.errors import ConfigError
 from study.errors import GridError
@@ -480,11 +480,23 @@ class _Resolver:
         for k in ("max_parallel", "timeout_min", "array_parallelism", "runs_per_job"):
             if values.get(k, 1) < 1:
                 self.fail(f"launcher.{k}", f"must be >= 1; got {values[k]}")
+        if "speed" in values:
+            values["speed"] = self.speed(values["speed"])
         sbatch = values.get("sbatch", {})
         if not isinstance(sbatch, dict) or not all(isinstance(k, str) and isinstance(v, (str, int, float, bool))
                                                    for k, v in sbatch.items()):
             self.fail("launcher.sbatch", f"must be a mapping option -> value (e.g. account: rl); got {sbatch!r}")
         return LauncherSettings(**values)
+
+    def speed(self, value: Any) -> dict[str, Any]:
+        values = self.mapping(value, "launcher.speed", field_docs(SpeedConfig))
+        hints = typing.get_type_hints(SpeedConfig)
+        values = {k: self.typed(v, hints[k], f"launcher.speed.{k}") for k, v in values.items()}
+        try:
+            SpeedConfig(**values)
+        except ConfigError as e:
+            self.fail("launcher.speed", str(e))
+        return values
 
     # -- one run --------------------------------------------------------------------------------------
     def run_base(self, base: dict[str, Any], params: dict[str, Any], overrides: dict[str, Any], task: str,

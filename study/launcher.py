@@ -156,7 +156,7 @@ def start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings
     configs = {rid: store.run_config(rid) for rid in todo} if not settings.direct_db else {}
     jobs = [RunJob(run_id=rid, db_url=store.url, run_dir=run_dirs[rid], device=settings.device, device_index=i,
                    threads=threads, code_version=version, checkpointing=settings.checkpoint,
-                   direct_db=settings.direct_db, config=configs.get(rid))
+                   direct_db=settings.direct_db, config=configs.get(rid), speed=dict(settings.speed))
             for i, rid in enumerate(todo)]
     if kind == "slurm":
         from study import slurm

@@ -53,7 +53,8 @@ class JournaledRecorder:
         return self.store.run_config(self.run_id)
 
     def start(self, *, host: str, pid: int, device: str, job_id: str | None, code_version: str,
-              log_path: str | None, config: Mapping[str, Any] | None = None) -> int:
+              log_path: str | None, config: Mapping[str, Any] | None = None,
+              runtime: Mapping[str, Any] | None = None) -> int:
         """Begin a new attempt (one more than any in the journal or the database); return its number."""
         attempt = journal.last_attempt(self.journal.path, self.run_id)
         if self.store is not None:
@@ -75,11 +76,14 @@ class JournaledRecorder:
                  "run_dir": self.run_dir, "log_path": log_path, "started_at": _now()}
         if config is not None:
             value["config"] = dict(config)
+        if runtime is not None:
+            value["runtime"] = dict(runtime)
         self._record("start", "", value, conflicts_raise=True)
         return self.attempt
 
     def resume(self, attempt: int, *, frame: int, step: int, host: str, pid: int, device: str,
-               job_id: str | None, code_version: str, log_path: str | None) -> int:
+               job_id: str | None, code_version: str, log_path: str | None,
+               runtime: Mapping[str, Any] | None = None) -> int:
         """Continue ``attempt`` from its checkpoint at ``frame`` (agent step ``step``); return the attempt.
 
         The attempt's results past the checkpoint are superseded (see ``study.store.ingest._resume``):
@@ -88,7 +92,8 @@ class JournaledRecorder:
         self.attempt = attempt
         self._record("resume", frame, {"frame": int(frame), "step": int(step), "host": host, "pid": pid,
                                        "device": device, "job_id": job_id, "code_version": code_version,
-                                       "run_dir": self.run_dir, "log_path": log_path, "resumed_at": _now()},
+                                       "run_dir": self.run_dir, "log_path": log_path, "resumed_at": _now(),
+                                       **({"runtime": dict(runtime)} if runtime is not None else {})},
                      conflicts_raise=True)
         return attempt
 

@@ -60,12 +60,14 @@ class RunJob:
     """Write results to the database as they come (one machine); False: journal only, ``study sync`` lands them."""
     checkpointing: bool = True
     """Checkpoint after each evaluation and resume from the latest checkpoint of the current attempt."""
+    speed: dict = dataclasses.field(default_factory=dict)
+    """SpeedConfig settings (the launcher's ``speed``); the defaults for the rest."""
 
     def __call__(self) -> dict:
         import torch
 
         from agent import rendering
-        from agent.config import RunConfig
+        from agent.config import RunConfig, SpeedConfig
         from agent.train import train
 
         torch.set_num_threads(self.threads)
@@ -77,9 +79,10 @@ class RunJob:
             config_dict = self.config or recorder.run_config()
             config = RunConfig.from_dict(config_dict)
             Path(self.run_dir).mkdir(parents=True, exist_ok=True)
-            checkpoint = self._start(recorder, device, config_dict)
+            speed = SpeedConfig(**self.speed)
+            checkpoint = self._start(recorder, device, config_dict, runtime_info(device, speed))
             try:
-                summary = train(config, recorder, device=device, checkpoint=checkpoint)
+                summary = train(config, recorder, device=device, checkpoint=checkpoint, speed=speed)
                 recorder.finish(frames=summary.frames, wall_seconds=summary.wall_seconds)
             except BaseException as e:
                 # SystemExit: submitit's preemption/timeout handler requeued the job and exits this process.
@@ -90,13 +93,13 @@ class RunJob:
             recorder.close()
         return dataclasses.asdict(summary)
 
-    def _start(self, recorder: JournaledRecorder, device: str, config: dict):
+    def _start(self, recorder: JournaledRecorder, device: str, config: dict, runtime: dict):
         """Resume the current attempt from its checkpoint if there is one, else start a new attempt."""
         from agent.checkpoint import Checkpoint
 
         job_id, log_path = _job_info()
         where = dict(host=socket.gethostname(), pid=os.getpid(), device=device, job_id=job_id,
-                     code_version=self.code_version, log_path=log_path)
+                     code_version=self.code_version, log_path=log_path, runtime=runtime)
         checkpoint = Checkpoint(Path(self.run_dir) / "checkpoint")
         info = checkpoint.info() if self.checkpointing else None
         if info is not None and info.get("attempt") == recorder.last_attempt():
@@ -126,6 +129,24 @@ class RunJob:
         except Exception:  # the requeue matters more than the status line
             pass
         return submitit.helpers.DelayedSubmission(self)
+
+
+def runtime_info(device: str, speed) -> dict:
+    """What this attempt computes with, stored as ``runs.runtime``: the rendering backend (checked by
+    rendering a frame, so a broken one fails the run before it trains), GL renderer and EGL device,
+    torch and CUDA versions, the GPU, torch threads and the SpeedConfig."""
+    import platform
+
+    import torch
+
+    from agent import rendering
+
+    info = {"rendering": rendering.info(), "torch": torch.__version__, "cuda": torch.version.cuda,
+            "python": platform.python_version(), "threads": torch.get_num_threads(),
+            "speed": dataclasses.asdict(speed)}
+    if device.startswith("cuda"):
+        info["gpu"] = torch.cuda.get_device_name(torch.device(device))
+    return info
 
 
 def _job_info() -> tuple[str | None, str | None]:

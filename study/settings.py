@@ -38,5 +38,8 @@ class LauncherSettings:
     """Runs packed into one job (and one GPU), executed one after another."""
     signal_delay_s: int = 120
     """Seconds before the time limit at which Slurm sends USR2, so the job can requeue itself."""
+    speed: dict = dataclasses.field(default_factory=dict)
+    """SpeedConfig settings of every run (see agent.config.SpeedConfig), e.g. {compile: true, amp: bf16}:
+    how fast a run computes, not part of its identity; each run records the ones it used."""
     sbatch: dict = dataclasses.field(default_factory=dict)
     """Extra sbatch options, e.g. {account: rl, qos: high, constraint: a100}."""

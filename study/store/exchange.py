@@ -78,7 +78,7 @@ def _run_records(s, r: RunRow) -> list[dict[str, Any]]:
         out.append(journal.record(rid, r.attempt, "start", "", {
             "host": r.host, "pid": r.pid, "device": r.device, "job_id": r.job_id, "code_version": r.code_version,
             "run_dir": r.run_dir, "log_path": r.log_path, "started_at": _iso(r.started_at),
-            "config": json.loads(r.config)}))
+            "config": json.loads(r.config), **({"runtime": json.loads(r.runtime)} if r.runtime else {})}))
     evals: dict[tuple[int, int], list[EvalEpisodeRow]] = {}
     for e in s.scalars(select(EvalEpisodeRow).where(EvalEpisodeRow.run_id == rid)
                        .order_by(EvalEpisodeRow.attempt, EvalEpisodeRow.frame, EvalEpisodeRow.episode)):

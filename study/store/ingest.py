@@ -254,6 +254,10 @@ def _now() -> dt.datetime:
     return dt.datetime.now(dt.timezone.utc).replace(tzinfo=None)
 
 
+def _json_or_none(value: Any) -> str | None:
+    return None if value is None else json.dumps(value, sort_keys=True)
+
+
 def _time(value: str | None) -> dt.datetime | None:
     return dt.datetime.fromisoformat(value) if value else None
 
@@ -270,6 +274,7 @@ def _start(s: Session, c: _Ctx) -> bool:
     run.attempt, run.status = c.attempt, "running"
     run.host, run.pid, run.device, run.job_id = v["host"], v["pid"], v["device"], v.get("job_id")
     run.code_version, run.run_dir, run.log_path = v["code_version"], v.get("run_dir"), v.get("log_path")
+    run.runtime = _json_or_none(v.get("runtime"))
     run.started_at, run.finished_at, run.error, run.frames_done = _time(v["started_at"]), None, None, 0
     run.wall_seconds = None
     return True
@@ -296,6 +301,7 @@ def _resume(s: Session, c: _Ctx) -> bool:
         s.execute(delete(model).where(model.run_id == c.run_id, model.attempt == c.attempt, column >= bound))
     run.status, run.host, run.pid, run.device, run.job_id = "running", v["host"], v["pid"], v["device"], v.get("job_id")
     run.code_version, run.run_dir, run.log_path = v["code_version"], v.get("run_dir"), v.get("log_path")
+    run.runtime = _json_or_none(v.get("runtime"))
     run.finished_at, run.error, run.frames_done = None, None, v["frame"]
     return True
 

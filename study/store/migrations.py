@@ -144,9 +144,24 @@ def _v2(conn: Connection) -> None:
         conn.execute(text(f"CREATE VIEW {name} AS {sql}"))
 
 
+V3_V_RUNS = """
+        SELECT r.id AS run_id, s.name AS study, c.label AS cell, c.key AS cell_key, c.params AS params,
+               r.task, r.seed, r.status, r.attempt, r.train_frames, r.frames_done, r.host, r.device,
+               r.job_id, r.code_version, r.run_dir, r.log_path, r.created_at, r.started_at,
+               r.finished_at, r.wall_seconds, r.error, r.config, r.runtime
+        FROM runs r JOIN studies s ON s.id = r.study_id JOIN cells c ON c.id = r.cell_id"""
+
+
+def _v3(conn: Connection) -> None:
+    conn.execute(text("ALTER TABLE runs ADD COLUMN runtime TEXT"))
+    conn.execute(text("DROP VIEW v_runs"))  # a view lists its columns when created: v_runs gains runtime
+    conn.execute(text(f"CREATE VIEW v_runs AS {V3_V_RUNS}"))
+
+
 MIGRATIONS: tuple[Migration, ...] = (
     Migration(1, "initial schema: studies, cells, runs, eval_episodes, train_metrics, aug_schedule", _v1),
     Migration(2, "probe_results, checkpoints, journal_progress, index runs(study, task, seed), SQL views", _v2),
+    Migration(3, "runs.runtime: what the current attempt ran with (rendering backend, torch/CUDA, threads, speed)", _v3),
 )
 VIEWS = tuple(V2_VIEWS)
 """Names of the SQL views of the current schema."""

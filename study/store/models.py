@@ -25,7 +25,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 RUN_STATUSES = ("pending", "running", "done", "failed", "preempted")
 
 NAMING = {
@@ -107,6 +107,7 @@ class RunRow(Base):
     device: Mapped[str | None] = mapped_column(String(100))
     job_id: Mapped[str | None] = mapped_column(String(100))
     code_version: Mapped[str | None] = mapped_column(String(100))
+    runtime: Mapped[str | None] = mapped_column(Text)  # JSON: rendering backend, torch/CUDA, threads, SpeedConfig
     run_dir: Mapped[str | None] = mapped_column(Text)
     log_path: Mapped[str | None] = mapped_column(Text)
     created_at: Mapped[dt.datetime] = mapped_column(default=_now)

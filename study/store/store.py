@@ -213,7 +213,8 @@ class Store:
             return s.scalar(select(RunRow.error).where(RunRow.id == run_id))
 
     def start_run(self, run_id: str, *, host: str, pid: int, device: str, job_id: str | None,
-                  code_version: str, run_dir: str | None, log_path: str | None) -> int:
+                  code_version: str, run_dir: str | None, log_path: str | None,
+                  runtime: dict | None = None) -> int:
         """Mark a run running as a new attempt; return the attempt number."""
 
         def work(s: Session) -> int:
@@ -225,6 +226,7 @@ class Store:
             run.attempt += 1
             run.status, run.host, run.pid, run.device, run.job_id = "running", host, pid, device, job_id
             run.code_version, run.run_dir, run.log_path = code_version, run_dir, log_path
+            run.runtime = None if runtime is None else json.dumps(runtime, sort_keys=True)
             run.started_at, run.finished_at, run.error, run.frames_done = _now(), None, None, 0
             return run.attempt
 
@@ -339,11 +341,11 @@ class Store:
     def runs_frame(self, study: str | None = None) -> pd.DataFrame:
         """One row per run. Columns: run_id, study, cell, cell_key, params (dict), task, seed, status,
         attempt, train_frames, frames_done, host, device, job_id, code_version, started_at, finished_at,
-        wall_seconds, error, config (dict)."""
+        wall_seconds, error, config (dict), runtime (dict, or None before the run started or before schema 3)."""
         q = (select(RunRow.id, StudyRow.name, CellRow.label, CellRow.key, CellRow.params, RunRow.task,
                     RunRow.seed, RunRow.status, RunRow.attempt, RunRow.train_frames, RunRow.frames_done,
                     RunRow.host, RunRow.device, RunRow.job_id, RunRow.code_version, RunRow.started_at,
-                    RunRow.finished_at, RunRow.wall_seconds, RunRow.error, RunRow.config)
+                    RunRow.finished_at, RunRow.wall_seconds, RunRow.error, RunRow.config, RunRow.runtime)
              .join(StudyRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
              .order_by(StudyRow.name, CellRow.key, RunRow.task, RunRow.seed))
         if study:
@@ -353,9 +355,10 @@ class Store:
         df = pd.DataFrame(rows, columns=["run_id", "study", "cell", "cell_key", "params", "task", "seed",
                                          "status", "attempt", "train_frames", "frames_done", "host", "device",
                                          "job_id", "code_version", "started_at", "finished_at",
-                                         "wall_seconds", "error", "config"])
+                                         "wall_seconds", "error", "config", "runtime"])
         df["params"] = df["params"].map(json.loads)
         df["config"] = df["config"].map(json.loads)
+        df["runtime"] = df["runtime"].map(lambda v: None if v is None else json.loads(v))
         return df
 
     def episodes_frame(self, study: str | None = None) -> pd.DataFrame:

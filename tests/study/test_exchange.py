@@ -13,6 +13,7 @@ from study.cli import _register, cli
 from study.errors import ConfigError, DatabaseError
 from study.recorder import JournaledRecorder
 from study.store import Store
+from study.store.models import SCHEMA_VERSION
 
 
 def _cli(*args: str) -> str:
@@ -78,7 +79,7 @@ def test_export_of_an_unknown_study_names_the_known_ones(source):
 
 def test_db_info_counts_per_table_and_study(source):
     out = _cli("db", "info", "--db", source)
-    assert f"url: {source}" in out and "schema version: 2" in out
+    assert f"url: {source}" in out and f"schema version: {SCHEMA_VERSION}" in out
     assert "eval_episodes      70" in out and "probe_results      2" in out
     assert "small" in out.splitlines()[-1]
 

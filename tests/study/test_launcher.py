@@ -35,7 +35,8 @@ def tiny(tmp_path, seeds=1, executor="debug", capacity=1000):
 
 def test_debug_executor_runs_and_records(tmp_path):
     url = f"sqlite:///{tmp_path / 'db.sqlite'}"
-    grid = parse_grid(tiny(tmp_path).read_text(), "tiny.yaml")
+    text = tiny(tmp_path).read_text().replace("device: cpu}", "device: cpu, speed: {channels_last: false}}")
+    grid = parse_grid(text, "tiny.yaml")
     report = launch(grid, url, run_root=tmp_path / "runs", progress=False)
     assert report.ok and report.done == 1
     store = Store(url)
@@ -44,6 +45,10 @@ def test_debug_executor_runs_and_records(tmp_path):
     assert run.status == "done" and run.attempt == 1 and run.frames_done == 200
     assert run.host and run.device == "cpu" and run.code_version and run.started_at <= run.finished_at
     assert run.config["env"]["image_size"] == 32
+    # what the attempt ran with: the checked rendering backend, torch, and the grid's speed settings
+    assert run.runtime["rendering"]["backend"] == os.environ.get("MUJOCO_GL", "egl")
+    assert run.runtime["torch"] and run.runtime["threads"] >= 1
+    assert run.runtime["speed"]["channels_last"] is False and run.runtime["speed"]["fused_optim"] is True
     eps = store.episodes_frame("tiny")
     assert eps.frame.tolist() == [0, 200] and (eps.length == 500).all()
     again = launch(grid, url, run_root=tmp_path / "runs", progress=False)

@@ -48,8 +48,9 @@ def test_v1_fixture_upgrades_and_keeps_its_rows(tmp_path):
     db = tmp_path / "v1.db"
     shutil.copy(FIXTURE_V1, db)
     before = sqlite3.connect(db)
-    rows_before = {t: before.execute(f"SELECT * FROM {t} ORDER BY 1").fetchall()
-                   for t in ("studies", "cells", "runs", "eval_episodes", "train_metrics", "aug_schedule")}
+    tables = ("studies", "cells", "runs", "eval_episodes", "train_metrics", "aug_schedule")
+    columns = {t: ", ".join(f'"{r[1]}"' for r in before.execute(f"PRAGMA table_info({t})")) for t in tables}
+    rows_before = {t: before.execute(f"SELECT {columns[t]} FROM {t} ORDER BY 1").fetchall() for t in tables}
     before.close()
     url = f"sqlite:///{db}"
     with pytest.raises(SchemaVersionError, match="study db upgrade"):
@@ -58,10 +59,12 @@ def test_v1_fixture_upgrades_and_keeps_its_rows(tmp_path):
     assert store.schema_version() == SCHEMA_VERSION
     after = sqlite3.connect(db)
     for table, rows in rows_before.items():
-        assert after.execute(f"SELECT * FROM {table} ORDER BY 1").fetchall() == rows, table
+        assert after.execute(f"SELECT {columns[table]} FROM {table} ORDER BY 1").fetchall() == rows, table
+    assert after.execute("SELECT COUNT(*) FROM runs WHERE runtime IS NOT NULL").fetchone() == (0,)  # v3: unknown
     assert after.execute("PRAGMA integrity_check").fetchone() == ("ok",)
     views = {r[0] for r in after.execute("SELECT name FROM sqlite_master WHERE type = 'view'")}
     assert views == set(VIEWS)
+    assert "runtime" in [d[0] for d in after.execute("SELECT * FROM v_runs").description]
     curve = after.execute("SELECT frame, mean_return, episodes FROM v_curves ORDER BY frame").fetchall()
     assert curve == [(0, 11.0, 2), (2000, None, 2)]  # NaN episode -> NULL mean, not the mean of the rest
     after.close()
@@ -106,7 +109,8 @@ def test_db_upgrade_and_info_commands(tmp_path):
     old = CliRunner().invoke(cli, ["db", "info", "--db", url])
     assert "schema version: 1" in old.output and isinstance(old.exception, SchemaVersionError)
     out = CliRunner().invoke(cli, ["db", "upgrade", "--db", url], catch_exceptions=False).output
-    assert f"schema version {SCHEMA_VERSION} (applied 2)" in out
+    applied = ", ".join(str(v) for v in range(2, SCHEMA_VERSION + 1))
+    assert f"schema version {SCHEMA_VERSION} (applied {applied})" in out
     assert "(already current)" in CliRunner().invoke(cli, ["db", "upgrade", "--db", url]).output
     info = CliRunner().invoke(cli, ["db", "info", "--db", url], catch_exceptions=False).output
     assert f"schema version: {SCHEMA_VERSION}" in info and "eval_episodes      4" in info
