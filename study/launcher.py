@@ -23,6 +23,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from study.errors import LaunchError
 from study.grid import EXECUTORS, Grid, LauncherSettings
+from study.packing import PackedJob
 from study.runner import RunJob, code_version
 from study.store import Store
 
@@ -150,12 +151,13 @@ def start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings
         return
     kind = settings.executor
     parallel = 1 if kind == "debug" else settings.max_parallel
+    per_job = 1 if kind == "debug" else settings.runs_per_job  # a pack shares its job's GPU and CPUs
     threads = settings.cpus_per_task or max(1, cpu_count() // parallel)
     version = code_version()
     # Journal-only runs cannot read their config from the database: it travels with the job.
     configs = {rid: store.run_config(rid) for rid in todo} if not settings.direct_db else {}
-    jobs = [RunJob(run_id=rid, db_url=store.url, run_dir=run_dirs[rid], device=settings.device, device_index=i,
-                   threads=threads, code_version=version, checkpointing=settings.checkpoint,
+    jobs = [RunJob(run_id=rid, db_url=store.url, run_dir=run_dirs[rid], device=settings.device,
+                   device_index=i // per_job, threads=threads, code_version=version, checkpointing=settings.checkpoint,
                    direct_db=settings.direct_db, config=configs.get(rid), speed=dict(settings.speed))
             for i, rid in enumerate(todo)]
     if kind == "slurm":
@@ -173,7 +175,8 @@ def start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings
     columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, disable=not progress) as bar:
         task = bar.add_task(f"{title} runs done", total=report.total, completed=report.already_done)
-        _execute(jobs, kind, parallel, settings.timeout_min, report,
+        units = [jobs[i:i + per_job] for i in range(0, len(jobs), per_job)]
+        _execute(units, kind, parallel, settings.timeout_min, report,
                  on_done=lambda: bar.advance(task), console=console)
 
 
@@ -220,23 +223,30 @@ def _executor(kind: str, folder: Path, timeout_min: int, cpus: int) -> submitit.
     return ex
 
 
-def _execute(jobs: list[RunJob], kind: str, parallel: int, timeout_min: int, report: LaunchReport,
+def _execute(units: list[list[RunJob]], kind: str, parallel: int, timeout_min: int, report: LaunchReport,
              on_done, console: Console) -> None:
-    queue = list(jobs)
-    in_flight: list[tuple[RunJob, submitit.Job]] = []
+    """Run each unit (one RunJob, or several packed into one job: study.packing) as one submitit job,
+    ``parallel`` jobs at a time."""
+    queue = list(units)
+    in_flight: list[tuple[list[RunJob], submitit.Job]] = []
 
-    def collect(job: RunJob, handle: submitit.Job) -> None:
+    def collect(unit: list[RunJob], handle: submitit.Job) -> None:
         try:
             handle.result()
-            report.done += 1
-        except Exception as e:  # the run marked itself failed in the database; say why and go on
-            report.failed.append(job.run_id)
-            store = Store(job.db_url)
-            error = store.run_error(job.run_id) or f"{type(e).__name__}: {e}"
-            store.close()
-            console.print(f"[red]run {job.run_id} failed[/]: {error.strip().splitlines()[0]}"
-                          f"  [dim](log: {_log_of(handle)})[/]")
-        on_done()
+            failed: set[str] = set()
+        except Exception as e:  # the runs marked themselves failed in the database; say why and go on
+            failed, fallback = _failed_runs(unit), f"{type(e).__name__}: {e}"
+        for job in unit:
+            if job.run_id not in failed:
+                report.done += 1
+            else:
+                report.failed.append(job.run_id)
+                store = Store(job.db_url)
+                error = store.run_error(job.run_id) or fallback
+                store.close()
+                console.print(f"[red]run {job.run_id} failed[/]: {error.strip().splitlines()[0]}"
+                              f"  [dim](log: {_log_of(handle)})[/]")
+            on_done()
 
     interrupted = False
 
@@ -247,9 +257,10 @@ def _execute(jobs: list[RunJob], kind: str, parallel: int, timeout_min: int, rep
     try:
         while queue or in_flight:
             while queue and len(in_flight) < parallel:
-                job = queue.pop(0)
-                ex = _executor(kind, Path(job.run_dir) / "submitit", timeout_min, job.threads)
-                in_flight.append((job, ex.submit(job)))
+                unit = queue.pop(0)
+                call = unit[0] if len(unit) == 1 else PackedJob(unit, threads=unit[0].threads)
+                ex = _executor(kind, Path(unit[0].run_dir) / "submitit", timeout_min, unit[0].threads)
+                in_flight.append((unit, ex.submit(call)))
                 if kind == "debug":
                     collect(*in_flight.pop())
             for pair in [p for p in in_flight if p[1].done()]:
@@ -259,16 +270,31 @@ def _execute(jobs: list[RunJob], kind: str, parallel: int, timeout_min: int, rep
                 time.sleep(0.5)
     except KeyboardInterrupt:
         interrupted = True
-        for _job, handle in in_flight:
+        for _unit, handle in in_flight:
             handle.cancel(check=False)
         raise
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
         if interrupted and in_flight:
-            store = Store(jobs[0].db_url)
-            store.mark([j.run_id for j, _ in in_flight], "preempted", error="launch interrupted")
+            store = Store(in_flight[0][0][0].db_url)
+            store.mark([j.run_id for unit, _ in in_flight for j in unit], "preempted", error="launch interrupted")
             store.close()
+
+
+def _failed_runs(unit: list[RunJob]) -> set[str]:
+    """Which runs of a job that raised did not finish: all of a single run; of a pack, those the
+    database does not call done (all, if it cannot say)."""
+    ids = [j.run_id for j in unit]
+    if len(ids) == 1:
+        return set(ids)
+    try:
+        store = Store(unit[0].db_url)
+        states = store.run_states(ids)
+        store.close()
+    except Exception:  # noqa: BLE001 - unknown: report every run of the pack
+        return set(ids)
+    return {rid for rid in ids if (states.get(rid) or {}).get("status") != "done"}
 
 
 def _log_of(handle: submitit.Job) -> str:

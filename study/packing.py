@@ -1,5 +1,7 @@
 """Several runs per GPU: k jobs in k processes of one scheduler job, the CPU threads split between them.
 
+Used by the local and Slurm executors when ``runs_per_job`` is above 1.
+
 One DrQ-v2 run leaves most of an H100 idle (the environment and rendering are on the CPU), so the
 local and Slurm executors can submit a :class:`PackedJob` of k :class:`study.runner.RunJob` s instead
 of k jobs. Each run gets its own process (own torch thread pool, own EGL context, own crash) with
@@ -46,28 +48,61 @@ def _run_one(job: Any, threads: int) -> Any:
 
 @dataclasses.dataclass
 class PackedJob:
-    """Run ``jobs`` (picklable callables, e.g. RunJobs on one GPU) at once, one process each."""
+    """Run ``jobs`` (RunJobs sharing one GPU, or any picklable callables) at once, one process each.
+
+    A requeued pack (Slurm preemption or time limit) starts again: runs already done are skipped and
+    the others resume from their checkpoints.
+    """
 
     jobs: Sequence[Any]
     threads: int = 0
     """CPU threads of the whole pack (0: every CPU this process may use)."""
 
     def __call__(self) -> list[Any]:
-        """Results in job order; raises LaunchError naming every job that failed, after all have ended."""
-        k = len(self.jobs)
-        per_job = split_threads(self.threads or available_cpus(), k)
-        ctx = multiprocessing.get_context("spawn")  # fresh interpreters: no forked CUDA or GL state
-        with ProcessPoolExecutor(max_workers=k, mp_context=ctx, max_tasks_per_child=1) as pool:
-            futures = [pool.submit(_run_one, job, t) for job, t in zip(self.jobs, per_job, strict=True)]
-            outcomes = []
-            for future in futures:
-                try:
-                    outcomes.append((True, future.result()))
-                except BaseException as e:  # noqa: BLE001 - every failure is reported below
-                    outcomes.append((False, e))
-        failed = [(i, e) for i, (ok, e) in enumerate(outcomes) if not ok]
+        """Results in job order (None for a run already done); raises LaunchError naming every job
+        that failed, after all have ended."""
+        todo = [i for i, job in enumerate(self.jobs) if not _already_done(job)]
+        outcomes: dict[int, tuple[bool, Any]] = {i: (True, None) for i in range(len(self.jobs)) if i not in todo}
+        if todo:
+            per_job = split_threads(self.threads or available_cpus(), len(todo))
+            ctx = multiprocessing.get_context("spawn")  # fresh interpreters: no forked CUDA or GL state
+            with ProcessPoolExecutor(max_workers=len(todo), mp_context=ctx, max_tasks_per_child=1) as pool:
+                futures = {i: pool.submit(_run_one, self.jobs[i], t) for i, t in zip(todo, per_job, strict=True)}
+                for i, future in futures.items():
+                    try:
+                        outcomes[i] = (True, future.result())
+                    except BaseException as e:  # noqa: BLE001 - every failure is reported below
+                        outcomes[i] = (False, e)
+        failed = [(i, outcomes[i][1]) for i in sorted(outcomes) if not outcomes[i][0]]
         if failed:
             names = "; ".join(f"job {i} ({getattr(self.jobs[i], 'run_id', type(self.jobs[i]).__name__)}): "
                               f"{type(e).__name__}: {e}" for i, e in failed)
-            raise LaunchError(f"{len(failed)} of {k} packed runs failed: {names}")
-        return [value for _, value in outcomes]
+            raise LaunchError(f"{len(failed)} of {len(self.jobs)} packed runs failed: {names}")
+        return [outcomes[i][1] for i in range(len(self.jobs))]
+
+    def checkpoint(self, *args, **kwargs):
+        """submitit's preemption/timeout hook: mark the runs preempted and requeue the whole pack."""
+        import submitit
+
+        for job in self.jobs:
+            if hasattr(job, "checkpoint"):
+                job.checkpoint()
+        return submitit.helpers.DelayedSubmission(self)
+
+
+def _already_done(job: Any) -> bool:
+    """Whether the database says ``job``'s run is done (a requeued pack skips it); False when unknown."""
+    run_id, db_url = getattr(job, "run_id", None), getattr(job, "db_url", None)
+    if run_id is None or db_url is None:
+        return False
+    from study.store import Store
+
+    try:
+        store = Store(db_url)
+        try:
+            state = store.run_states([run_id]).get(run_id)
+        finally:
+            store.close()
+    except Exception:  # noqa: BLE001 - a journal-only cluster: the run's own start decides
+        return False
+    return bool(state) and state["status"] == "done"

@@ -35,7 +35,7 @@ class LauncherSettings:
     array_parallelism: int = 256
     """Slurm jobs of one array running at once (the %N of --array)."""
     runs_per_job: int = 1
-    """Runs packed into one job (and one GPU), executed one after another."""
+    """Runs packed into one job (local or Slurm; one GPU): they run at once, one process each, the job's CPU threads split between them."""
     signal_delay_s: int = 120
     """Seconds before the time limit at which Slurm sends USR2, so the job can requeue itself."""
     speed: dict = dataclasses.field(default_factory=dict)

@@ -10,7 +10,6 @@ an argument list.
 
 from __future__ import annotations
 
-import dataclasses
 import re
 import subprocess
 from collections.abc import Sequence
@@ -20,6 +19,7 @@ import submitit
 
 from study.errors import LaunchError
 from study.grid import LauncherSettings
+from study.packing import PackedJob
 from study.runner import RunJob
 
 ACTIVE_STATES = ("PENDING", "RUNNING", "REQUEUED", "REQUEUE_HOLD", "REQUEUE_FED", "SUSPENDED", "CONFIGURING",
@@ -43,29 +43,6 @@ def max_array_size() -> int:
     text = _run(["scontrol", "show", "config"], "reading the cluster's MaxArraySize")
     m = re.search(r"^MaxArraySize\s*=\s*(\d+)", text, re.MULTILINE)
     return int(m.group(1)) if m else 1001  # Slurm's default
-
-
-@dataclasses.dataclass
-class PackedJob:
-    """Several runs in one job (and one GPU), one after another; requeues resume the unfinished ones."""
-
-    jobs: list[RunJob]
-
-    def __call__(self) -> list[dict]:
-        from study.store import Store
-
-        results = []
-        for job in self.jobs:
-            store = Store(job.db_url)
-            done = store.run_states([job.run_id])[job.run_id]["status"] == "done"
-            store.close()
-            results.append({} if done else job())
-        return results
-
-    def checkpoint(self, *args, **kwargs):
-        for job in self.jobs:
-            job.checkpoint()
-        return submitit.helpers.DelayedSubmission(self)
 
 
 def executor(settings: LauncherSettings, folder: Path) -> submitit.AutoExecutor:
@@ -93,7 +70,7 @@ def submit(jobs: Sequence[RunJob], settings: LauncherSettings, folder: Path) -> 
     """Submit ``jobs`` as job arrays; return ``{run_id: scheduler job id}``. Does not wait."""
     per = settings.runs_per_job
     units = [jobs[i:i + per] for i in range(0, len(jobs), per)]
-    calls = [u[0] if len(u) == 1 else PackedJob(list(u)) for u in units]
+    calls = [u[0] if len(u) == 1 else PackedJob(list(u)) for u in units]  # the pack takes the job's CPUs
     ex = executor(settings, folder)
     size = max_array_size()
     ids: dict[str, str] = {}

@@ -61,7 +61,7 @@ def print_plan(grid, fps: float, console: Console) -> None:
 @click.option("--array-parallelism", type=click.IntRange(min=1), default=None,
               help="Jobs of one Slurm array running at once.")
 @click.option("--runs-per-job", type=click.IntRange(min=1), default=None,
-              help="Runs packed into one Slurm job (one GPU), run one after another.")
+              help="Runs packed into one job (one GPU), run at once with the job's CPUs split between them.")
 @click.option("--sbatch", "sbatch_opts", multiple=True, metavar="KEY=VALUE",
               help="Extra sbatch option, repeatable (e.g. --sbatch account=rl --sbatch qos=high); added to "
                    "launcher.sbatch.")
@@ -261,7 +261,8 @@ def probe(grid_path, db_url, executor, max_parallel, device, no_progress):
                      threads=max(1, cpu_count() // parallel)) for rid in done]
     report = LaunchReport(total=len(jobs), already_done=0, still_running=0, launched=len(jobs), done=0, failed=[])
     console = RichConsole(stderr=True)
-    _execute(jobs, settings.executor if settings.executor != "slurm" else "local", parallel, settings.timeout_min,
+    _execute([[job] for job in jobs], settings.executor if settings.executor != "slurm" else "local", parallel,
+             settings.timeout_min,
              report, on_done=lambda: None, console=console)
     click.echo(f"{grid.name}: probed {report.done}/{len(jobs)} runs"
                + (f", {len(report.failed)} failed" if report.failed else ""))

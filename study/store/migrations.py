@@ -179,25 +179,42 @@ def current_version(conn: Connection) -> int | None:
 
 
 def upgrade(engine: Engine, url_for_messages: str) -> list[int]:
-    """Apply pending migrations, each in its own transaction; return the versions applied."""
+    """Apply pending migrations, each in its own transaction; return the versions applied.
+
+    Two launchers may open a new database at once: each migration holds the database's write lock
+    and re-reads the version inside it, so the second one waits and then finds nothing left to do.
+    """
     applied = []
-    with engine.begin() as conn:
-        version = current_version(conn)
-    if version is None:
-        raise SchemaVersionError(f"{url_for_messages} holds tables that are not an augstudy database")
-    if version > SCHEMA_VERSION:
-        raise SchemaVersionError(_newer(version, url_for_messages))
-    for migration in MIGRATIONS:
-        if migration.version <= version:
-            continue
+    while True:
         with engine.begin() as conn:
+            _hold_write_lock(conn)
+            version = current_version(conn)
+            if version is None:
+                raise SchemaVersionError(f"{url_for_messages} holds tables that are not an augstudy database")
+            if version > SCHEMA_VERSION:
+                raise SchemaVersionError(_newer(version, url_for_messages))
+            pending = [m for m in MIGRATIONS if m.version > version]
+            if not pending:
+                return applied
+            migration = pending[0]
             migration.upgrade(conn)
             md = MetaData()
             table = Table("schema_version", md, autoload_with=conn)
             conn.execute(table.insert().values(version=migration.version, description=migration.description,
                                                applied_at=dt.datetime.now(dt.timezone.utc).replace(tzinfo=None)))
         applied.append(migration.version)
-    return applied
+
+
+_MIGRATION_LOCK_KEY = 0x61756773  # "augs": PostgreSQL advisory-lock key, held only while migrating
+
+
+def _hold_write_lock(conn: Connection) -> None:
+    """Take the lock that serialises migrations, released when the transaction ends."""
+    dialect = conn.dialect.name
+    if dialect == "sqlite":
+        conn.exec_driver_sql("BEGIN IMMEDIATE")  # waits up to busy_timeout for another writer
+    elif dialect == "postgresql":
+        conn.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": _MIGRATION_LOCK_KEY})
 
 
 def check(engine: Engine, url_for_messages: str) -> None:

@@ -2,7 +2,7 @@
 
 One session scope commits or rolls back; writes retry with backoff while SQLite is locked.
 Jobs open the store with ``migrate=False`` and refuse a database of another schema version:
-migrations run once, from the launcher or ``study db upgrade``, never from many jobs at once.
+migrations run from the launcher or ``study db upgrade`` (serialised by a lock), never from jobs.
 """
 
 from __future__ import annotations

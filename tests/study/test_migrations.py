@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import multiprocessing
 import shutil
 import sqlite3
 from pathlib import Path
@@ -31,6 +32,37 @@ def _schema(url: str) -> dict:
             "checks": sorted(c["name"] for c in insp.get_check_constraints(table)),
         }
     return out
+
+
+def _open_migrating(url: str, barrier, results) -> None:
+    barrier.wait()  # every process opens the new database at the same moment
+    try:
+        store = Store(url, migrate=True)
+        results.put(("ok", store.applied))
+        store.close()
+    except Exception as e:  # noqa: BLE001 - the parent reports it
+        results.put(("error", repr(e)))
+
+
+def open_concurrently(url: str, processes: int = 3) -> list:
+    """Open ``url`` with ``migrate=True`` from several processes at once; return what each one reported."""
+    ctx = multiprocessing.get_context("spawn")
+    barrier, results = ctx.Barrier(processes), ctx.Queue()
+    workers = [ctx.Process(target=_open_migrating, args=(url, barrier, results)) for _ in range(processes)]
+    for w in workers:
+        w.start()
+    outcomes = [results.get(timeout=120) for _ in workers]
+    for w in workers:
+        w.join(timeout=60)
+    return outcomes
+
+
+def test_concurrent_first_opens_migrate_once(tmp_path):
+    # launchers started together on a new database: each migration is applied once, by whichever holds the lock
+    for i in range(3):
+        outcomes = open_concurrently(f"sqlite:///{tmp_path / f'race{i}.db'}")
+        assert all(kind == "ok" for kind, _ in outcomes), outcomes
+        assert sorted(v for _, applied in outcomes for v in applied) == list(range(1, SCHEMA_VERSION + 1))
 
 
 def test_ladder_builds_the_models(tmp_path):

@@ -46,3 +46,42 @@ def test_packed_jobs_run_in_separate_processes_with_split_threads():
 def test_one_failure_is_named_after_the_others_finish():
     with pytest.raises(LaunchError, match=r"1 of 2 packed runs failed: job 1 \(Probe\): RuntimeError: y broke"):
         PackedJob([Probe("x"), Probe("y", fail=True)], threads=2)()
+
+
+def test_local_executor_packs_real_runs_into_one_job_with_split_threads(tmp_path):
+    """Two real (tiny) runs packed into one local submitit job: both finish, each in its own process,
+    each with half the job's threads, and a second launch starts nothing."""
+    from test_launcher import tiny  # tests/study is on sys.path
+
+    from study.grid import parse_grid
+    from study.launcher import launch
+    from study.store import Store
+
+    text = tiny(tmp_path, seeds=2, executor="local").read_text().replace(
+        "max_parallel: 1, device: cpu}", "max_parallel: 1, device: cpu, runs_per_job: 2, cpus_per_task: 2}")
+    grid = parse_grid(text, "tiny.yaml")
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    report = launch(grid, url, run_root=tmp_path / "runs", progress=False)
+    assert report.ok and report.done == 2
+    store = Store(url)
+    runs = store.runs_frame("tiny")
+    assert list(runs.status) == ["done", "done"]
+    pids = {state["pid"] for state in store.run_states(list(runs.run_id)).values()}
+    assert len(pids) == 2 and os.getpid() not in pids
+    assert [r["threads"] for r in runs.runtime] == [1, 1]  # the job's 2 CPUs split between its 2 runs
+    assert launch(grid, url, run_root=tmp_path / "runs", progress=False).launched == 0
+
+
+def test_a_requeued_pack_skips_its_done_runs(tmp_path):
+    from test_results import build_small_db
+
+    from study.packing import _already_done
+    from study.store import Store
+
+    url = f"sqlite:///{tmp_path / 'small.db'}"
+    build_small_db(url)
+    runs = Store(url).runs_frame()
+    done, other = runs[runs.status == "done"].run_id.iloc[0], runs[runs.status != "done"].run_id.iloc[0]
+    job = dataclasses.make_dataclass("Job", ["run_id", "db_url"])
+    assert _already_done(job(done, url)) and not _already_done(job(other, url))
+    assert not _already_done(job(done, f"sqlite:///{tmp_path / 'missing' / 'x.db'}"))  # unknown: run it

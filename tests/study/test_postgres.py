@@ -110,6 +110,20 @@ def test_newer_schema_refused_on_postgres(pg_url):
         engine.dispose()
 
 
+def test_concurrent_first_opens_migrate_once_on_postgres(pg_url):
+    from test_migrations import open_concurrently
+
+    from study.store.models import SCHEMA_VERSION
+
+    url = pg_url.rsplit("/", 1)[0] + "/race"
+    with psycopg.connect(pg_url.replace("postgresql+psycopg", "postgresql").rsplit("/", 1)[0] + "/postgres",
+                         autocommit=True) as c:
+        c.execute("CREATE DATABASE race")
+    outcomes = open_concurrently(url)
+    assert all(kind == "ok" for kind, _ in outcomes), outcomes
+    assert sorted(v for _, applied in outcomes for v in applied) == list(range(1, SCHEMA_VERSION + 1))
+
+
 def test_ladder_builds_the_models_on_postgres(pg_url):
     from test_migrations import _schema
 
