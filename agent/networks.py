@@ -44,7 +44,30 @@ class Encoder(nn.Module):
                              memory_format=self.memory_format)
         torch.div(obs, 255.0, out=x)
         h = self.convnet(x.sub_(0.5))
+        if self.memory_format == torch.channels_last:
+            return _FlattenChannelsLast.apply(h)
         return h.flatten(1)
+
+
+class _FlattenChannelsLast(torch.autograd.Function):
+    """``h.flatten(1)`` of a channels-last map, whose gradient goes back channels-last.
+
+    Flattening copies into NCHW order (the trunk's weights expect it), so autograd's gradient
+    would come back NCHW: every ReLU backward then mixes an NCHW gradient with its channels-last
+    output, and every convolution backward an NCHW gradient with its channels-last input. Mixed
+    strides run a ReLU backward 7x slower on CPU in isolation (36 ms against 5 ms for a 256x32x41x41
+    map, measured). One layout copy of the gradient here keeps the whole backward in one layout
+    (on 2 CPU cores the whole update's median went from 0.645 to 0.610 s).
+    """
+
+    @staticmethod
+    def forward(ctx, h: torch.Tensor) -> torch.Tensor:
+        ctx.map_shape = h.shape
+        return h.flatten(1)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        return grad.view(ctx.map_shape).contiguous(memory_format=torch.channels_last)
 
 
 def _mlp(inp: int, hidden: int, out: int) -> nn.Sequential:

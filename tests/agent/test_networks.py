@@ -30,3 +30,23 @@ def test_actor_and_critic_shapes():
     assert dist.mean.shape == (5, 3) and dist.mean.abs().max() <= 1
     q1, q2 = critic(h, dist.mean)
     assert q1.shape == q2.shape == (5, 1)
+
+
+def test_channels_last_encoder_keeps_its_backward_channels_last():
+    obs = torch.randint(0, 256, (4, 9, 84, 84), generator=torch.Generator().manual_seed(0), dtype=torch.uint8)
+    weights = torch.randn(4, Encoder((9, 84, 84)).repr_dim, generator=torch.Generator().manual_seed(2))
+    grads = {}
+    for layout in (torch.contiguous_format, torch.channels_last):
+        enc = Encoder((9, 84, 84))
+        init_weights(enc, torch.Generator().manual_seed(1))
+        enc.to(memory_format=layout)
+        enc.memory_format = layout
+        seen = []
+        enc.convnet[-1].register_full_backward_hook(lambda m, gin, gout, seen=seen: seen.append(gout[0]))
+        h = enc(obs)
+        assert h.shape == (4, enc.repr_dim) and h.is_contiguous()
+        (h * weights).sum().backward()
+        assert seen[0].is_contiguous(memory_format=layout)
+        grads[layout] = [p.grad for p in enc.parameters()]
+    for a, b in zip(grads[torch.contiguous_format], grads[torch.channels_last], strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-3, atol=1e-4 * float(a.abs().max()))  # only sums reordered
