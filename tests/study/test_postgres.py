@@ -110,16 +110,20 @@ def test_newer_schema_refused_on_postgres(pg_url):
         engine.dispose()
 
 
+def _new_database(pg_url: str, name: str) -> str:
+    """Create an empty database ``name`` on the test server; return its SQLAlchemy URL."""
+    server = pg_url.rsplit("/", 1)[0]
+    with psycopg.connect(server.replace("postgresql+psycopg", "postgresql") + "/postgres", autocommit=True) as c:
+        c.execute(f"CREATE DATABASE {name}")  # a test's own constant, not input
+    return f"{server}/{name}"
+
+
 def test_concurrent_first_opens_migrate_once_on_postgres(pg_url):
     from test_migrations import open_concurrently
 
     from study.store.models import SCHEMA_VERSION
 
-    url = pg_url.rsplit("/", 1)[0] + "/race"
-    with psycopg.connect(pg_url.replace("postgresql+psycopg", "postgresql").rsplit("/", 1)[0] + "/postgres",
-                         autocommit=True) as c:
-        c.execute("CREATE DATABASE race")
-    outcomes = open_concurrently(url)
+    outcomes = open_concurrently(_new_database(pg_url, "race"))
     assert all(kind == "ok" for kind, _ in outcomes), outcomes
     assert sorted(v for _, applied in outcomes for v in applied) == list(range(1, SCHEMA_VERSION + 1))
 
@@ -129,10 +133,7 @@ def test_ladder_builds_the_models_on_postgres(pg_url):
 
     from study.store.models import Base
 
-    models_url = pg_url.rsplit("/", 1)[0] + "/models"
-    with psycopg.connect(pg_url.replace("postgresql+psycopg", "postgresql").rsplit("/", 1)[0] + "/postgres",
-                         autocommit=True) as c:
-        c.execute("CREATE DATABASE models")
+    models_url = _new_database(pg_url, "models")
     engine = create_engine(models_url)
     Base.metadata.create_all(engine)
     engine.dispose()

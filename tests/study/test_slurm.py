@@ -32,7 +32,7 @@ env: {{action_repeat: 10, image_size: 48}}
 agent: {{seed_frames: 500, num_expl_steps: 20, batch_size: 8, hidden_dim: 32, feature_dim: 16, replay_capacity: 150}}
 axes:
   augmentation: {augs}
-launcher: {{executor: slurm, device: cpu, cpus_per_task: 1, timeout_min: 15, signal_delay_s: 30}}
+launcher: {{executor: slurm, device: cpu, timeout_min: 15, signal_delay_s: 30, {launcher}}}
 """
 
 
@@ -52,9 +52,10 @@ def cluster(tmp_path_factory):
             os.environ["SLURM_CONF"] = old
 
 
-def _launch(tmp_path: Path, name: str, seed: int = 0, frames: int = 1000, augs: str = "[none]") -> Path:
+def _launch(tmp_path: Path, name: str, seed: int = 0, frames: int = 1000, augs: str = "[none]",
+            launcher: str = "cpus_per_task: 1") -> Path:
     path = tmp_path / f"{name}.yaml"
-    path.write_text(GRID.format(name=name, seed=seed, frames=frames, augs=augs))
+    path.write_text(GRID.format(name=name, seed=seed, frames=frames, augs=augs, launcher=launcher))
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     out = subprocess.run([sys.executable, "-m", "study", "launch", str(path), "--db", _db(tmp_path),
                           "--run-root", str(tmp_path / "runs"), "--no-progress"],
@@ -93,6 +94,17 @@ def test_grid_runs_as_a_job_array_and_lands_in_the_database(cluster, tmp_path):
     # Relaunching a finished grid submits nothing.
     _launch(tmp_path, "array", augs="[none, {name: pad_crop, pad: 4}]")
     assert len(load_grid(path).runs) == 2 and set(store.runs_frame()["job_id"]) == set(job_ids)
+
+
+def test_packed_runs_share_one_job(cluster, tmp_path):
+    # runs_per_job: 2 -> one array task holding both runs, each in its own process with one of the two CPUs
+    _launch(tmp_path, "packed", augs="[none, {name: pad_crop, pad: 4}]", launcher="cpus_per_task: 2, runs_per_job: 2")
+    store = Store(_db(tmp_path))
+    _wait_done(store, cluster)
+    runs = store.runs_frame()
+    assert len(runs) == 2 and len(set(runs["job_id"])) == 1, runs[["run_id", "job_id"]]
+    assert [r["threads"] for r in runs["runtime"]] == [1, 1]
+    assert len(store.episodes_frame("packed")) == 4
 
 
 def test_usr2_requeues_and_resumes_exactly(cluster, tmp_path):
