@@ -96,8 +96,12 @@ class DrQV2Agent:
         obs, action, reward, discount, next_obs = batch
         self.aug.set_step(step)
         # Augmented as floats, like DrQ-v2: an op that interpolates must not round to uint8 first.
-        obs = self.aug(obs.float(), self.aug_gen)
-        next_obs = self.aug(next_obs.float(), self.aug_gen)
+        # An op that only moves or zeroes pixels gives those same floats on the uint8 batch, with
+        # 4x fewer bytes moved, and the encoder converts while it scales.
+        if not self.aug.exact_on_integers:
+            obs, next_obs = obs.float(), next_obs.float()
+        obs = self.aug(obs, self.aug_gen)
+        next_obs = self.aug(next_obs, self.aug_gen)
         with self._autocast():
             h = self.encoder(obs)
             with torch.no_grad():

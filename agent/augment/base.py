@@ -49,6 +49,9 @@ class Augmentation:
     """Base class. Subclasses are dataclasses whose fields are their parameters."""
 
     name: ClassVar[str] = "base"
+    moves_pixels_only: ClassVar[bool] = False
+    """``apply`` only copies pixels or sets them to zero (no arithmetic on them), so on a uint8 batch it
+    gives exactly the values it gives on that batch converted to float, for 4x fewer bytes moved."""
 
     def sample(self, shape: torch.Size | tuple[int, ...], *, generator: torch.Generator,
                device: torch.device | str) -> Params:
@@ -69,6 +72,11 @@ class Augmentation:
     def active(self) -> str:
         """Name of the operation in use now (a schedule's current member)."""
         return self.name
+
+    @property
+    def exact_on_integers(self) -> bool:
+        """Whether the op in use now only moves or zeroes pixels (see ``moves_pixels_only``)."""
+        return self.moves_pixels_only
 
     def spec(self) -> dict[str, Any]:
         """The fully resolved spec: ``build(op.spec())`` rebuilds an equal op."""

@@ -33,6 +33,10 @@ class Fusion(Augmentation):
         for op in self.ops:
             op.set_step(step)
 
+    @property
+    def exact_on_integers(self) -> bool:
+        return all(op.exact_on_integers for op in self.ops)
+
 
 @register("composing")
 @dataclasses.dataclass
@@ -114,6 +118,10 @@ class Mixing(Fusion):
         check_number(self.alpha, "alpha", above=0)
         check_bool(self.keep_original, "keep_original")
 
+    @property
+    def exact_on_integers(self) -> bool:
+        return False  # a weighted blend makes new values, whatever its members do
+
     def sample(self, shape, *, generator, device) -> Params:
         n, k = shape[0], len(self.ops)
         concentration = torch.full((n, k + 1), float(self.alpha), device=device)
@@ -174,6 +182,10 @@ class Cycling(Fusion):
     def active(self) -> str:
         return self.current.active
 
+    @property
+    def exact_on_integers(self) -> bool:
+        return self.current.exact_on_integers
+
     def sample(self, shape, *, generator, device) -> Params:
         i = self.index_at(self._step)  # fixed here so that apply replays the same op
         return {"index": i, "member": self.ops[i].sample(shape, generator=generator, device=device)}
@@ -223,3 +235,7 @@ class MultiView(Augmentation):
     @property
     def active(self) -> str:
         return self.op.active
+
+    @property
+    def exact_on_integers(self) -> bool:
+        return self.op.exact_on_integers

@@ -134,6 +134,8 @@ class CropShiftHD(ControlledOperation):
     region's offset from the top-left corner, uniform in [0, top+bottom] x [0, left+right].
     """
 
+    moves_pixels_only = True
+
     def draw_sets(self, total, generator):
         crop = split_pads(total, generator)
         dy = uniform_upto(crop[:, 0] + crop[:, 1], generator)
@@ -163,6 +165,8 @@ class TranslateHD(ControlledOperation):
     directions are the same for every strength; unlimited D allows all eight.
     A parameter set is (dx, dy) in pixels.
     """
+
+    moves_pixels_only = True
 
     def __post_init__(self):
         if self.diversity is not None:

@@ -16,6 +16,8 @@ from agent.augment.resample import gather_shifted
 class NoAugmentation(Augmentation):
     """The identity: the agent trains on raw observations."""
 
+    moves_pixels_only = True
+
     def apply(self, x: torch.Tensor, params: Params) -> torch.Tensor:
         return x
 
@@ -29,6 +31,8 @@ class PadCrop(Augmentation):
     exactly; replicate padding is index clamping, so one integer gather of clamped indices gives the
     identical output with no padding copy and no interpolation.
     """
+
+    moves_pixels_only = True
 
     pad: StrengthSpec = 4
     """Pixels of replicate padding on each side (the strength), fixed or a range [lo, hi]; the shift per axis is uniform in [0, 2*pad]."""

@@ -35,6 +35,8 @@ from agent.errors import ConfigError
 class Cutout(Augmentation):
     """Cutout (Co): fill one square of side ``size`` with zeros, placed uniformly inside the frame, in every channel."""
 
+    moves_pixels_only = True
+
     size: StrengthSpec = 16
     """Side of the erased square in pixels (the strength), fixed or a range [lo, hi]."""
     strength_per_sample: bool = False

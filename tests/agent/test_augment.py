@@ -70,6 +70,30 @@ def test_same_seed_same_output_and_replay(key):
     assert torch.equal(op.apply(x, params), a)
 
 
+EXACT_ON_INTEGERS = {"none", "pad_crop", "crop_shift_hd", "translate_hd", "translate_hd_d3", "cutout", "sampling_exact",
+                     "cycling"}  # cycling: at step 0 its op is pad_crop
+
+
+@pytest.mark.parametrize("key", list(SPECS) + ["sampling_exact"])
+def test_ops_that_only_move_pixels_are_exact_on_uint8(key):
+    # the agent augments uint8 batches with these (4x fewer bytes): the floats must be the same
+    spec = SPECS.get(key, {"name": "sampling", "ops": ["pad_crop", "cutout"]})
+    op = build(spec)
+    assert op.exact_on_integers == (key in EXACT_ON_INTEGERS)
+    if op.exact_on_integers:
+        x = frames(n=8, h=24, w=24)
+        params = op.sample(x.shape, generator=gen(3), device=x.device)
+        assert torch.equal(op.apply(x, params).float(), op.apply(x.float(), params))
+
+
+def test_cycling_is_exact_on_integers_while_its_current_op_is():
+    op = build(SPECS["cycling"])  # pad_crop for steps 0-9, rand_pr for 10-19
+    op.set_step(9)
+    assert op.exact_on_integers
+    op.set_step(10)
+    assert not op.exact_on_integers
+
+
 @pytest.mark.parametrize("key", ["pad_crop", "rand_pr", "crop_shift_hd", "translate_hd", "rotate", "cutout"])
 def test_different_seeds_differ(key):
     x = frames(dtype=torch.float32, n=16)
