@@ -21,9 +21,9 @@ import submitit
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from study import packing
 from study.errors import LaunchError
 from study.grid import EXECUTORS, Grid, LauncherSettings
-from study.packing import PackedJob
 from study.runner import RunJob, code_version
 from study.store import Store
 
@@ -175,8 +175,7 @@ def start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings
     columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, disable=not progress) as bar:
         task = bar.add_task(f"{title} runs done", total=report.total, completed=report.already_done)
-        units = [jobs[i:i + per_job] for i in range(0, len(jobs), per_job)]
-        _execute(units, kind, parallel, settings.timeout_min, report,
+        _execute(packing.units(jobs, per_job), kind, parallel, settings.timeout_min, report,
                  on_done=lambda: bar.advance(task), console=console)
 
 
@@ -258,7 +257,7 @@ def _execute(units: list[list[RunJob]], kind: str, parallel: int, timeout_min: i
         while queue or in_flight:
             while queue and len(in_flight) < parallel:
                 unit = queue.pop(0)
-                call = unit[0] if len(unit) == 1 else PackedJob(unit, threads=unit[0].threads)
+                call = packing.submission(unit, threads=unit[0].threads)
                 ex = _executor(kind, Path(unit[0].run_dir) / "submitit", timeout_min, unit[0].threads)
                 in_flight.append((unit, ex.submit(call)))
                 if kind == "debug":
@@ -288,13 +287,7 @@ def _failed_runs(unit: list[RunJob]) -> set[str]:
     ids = [j.run_id for j in unit]
     if len(ids) == 1:
         return set(ids)
-    try:
-        store = Store(unit[0].db_url)
-        states = store.run_states(ids)
-        store.close()
-    except Exception:  # noqa: BLE001 - unknown: report every run of the pack
-        return set(ids)
-    return {rid for rid in ids if (states.get(rid) or {}).get("status") != "done"}
+    return set(ids) - (packing.done_runs(unit[0].db_url, ids) or set())
 
 
 def _log_of(handle: submitit.Job) -> str:

@@ -36,6 +36,31 @@ def available_cpus() -> int:
         return os.cpu_count() or 1
 
 
+def units(jobs: Sequence[Any], per_job: int) -> list[list[Any]]:
+    """``jobs`` in consecutive groups of ``per_job``: the runs each scheduler job holds."""
+    return [list(jobs[i:i + per_job]) for i in range(0, len(jobs), per_job)]
+
+
+def submission(unit: Sequence[Any], threads: int = 0) -> Any:
+    """What one scheduler job runs for ``unit``: its only run, or a PackedJob of its runs."""
+    return unit[0] if len(unit) == 1 else PackedJob(list(unit), threads=threads)
+
+
+def done_runs(db_url: str, run_ids: Sequence[str]) -> set[str] | None:
+    """Which of ``run_ids`` the database calls done; None when it cannot say (e.g. a journal-only cluster)."""
+    from study.store import Store
+
+    try:
+        store = Store(db_url)
+        try:
+            states = store.run_states(list(run_ids))
+        finally:
+            store.close()
+    except Exception:  # noqa: BLE001 - the caller decides what "unknown" means
+        return None
+    return {rid for rid in run_ids if (states.get(rid) or {}).get("status") == "done"}
+
+
 def _run_one(job: Any, threads: int) -> Any:
     os.environ["OMP_NUM_THREADS"] = str(threads)  # for libraries that read it after this point
     import torch
@@ -91,18 +116,9 @@ class PackedJob:
 
 
 def _already_done(job: Any) -> bool:
-    """Whether the database says ``job``'s run is done (a requeued pack skips it); False when unknown."""
+    """Whether the database says ``job``'s run is done (a requeued pack skips it); False when unknown:
+    the run's own start then decides."""
     run_id, db_url = getattr(job, "run_id", None), getattr(job, "db_url", None)
     if run_id is None or db_url is None:
         return False
-    from study.store import Store
-
-    try:
-        store = Store(db_url)
-        try:
-            state = store.run_states([run_id]).get(run_id)
-        finally:
-            store.close()
-    except Exception:  # noqa: BLE001 - a journal-only cluster: the run's own start decides
-        return False
-    return bool(state) and state["status"] == "done"
+    return run_id in (done_runs(db_url, [run_id]) or set())

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import submitit
 
+from study import packing
 from study.errors import LaunchError
 from study.grid import LauncherSettings
-from study.packing import PackedJob
 from study.runner import RunJob
 
 ACTIVE_STATES = ("PENDING", "RUNNING", "REQUEUED", "REQUEUE_HOLD", "REQUEUE_FED", "SUSPENDED", "CONFIGURING",
@@ -68,9 +68,8 @@ def executor(settings: LauncherSettings, folder: Path) -> submitit.AutoExecutor:
 
 def submit(jobs: Sequence[RunJob], settings: LauncherSettings, folder: Path) -> dict[str, str]:
     """Submit ``jobs`` as job arrays; return ``{run_id: scheduler job id}``. Does not wait."""
-    per = settings.runs_per_job
-    units = [jobs[i:i + per] for i in range(0, len(jobs), per)]
-    calls = [u[0] if len(u) == 1 else PackedJob(list(u)) for u in units]  # the pack takes the job's CPUs
+    units = packing.units(jobs, settings.runs_per_job)
+    calls = [packing.submission(u) for u in units]  # a pack takes the job's CPUs
     ex = executor(settings, folder)
     size = max_array_size()
     ids: dict[str, str] = {}

@@ -75,7 +75,7 @@ def test_local_executor_packs_real_runs_into_one_job_with_split_threads(tmp_path
 def test_a_requeued_pack_skips_its_done_runs(tmp_path):
     from test_results import build_small_db
 
-    from study.packing import _already_done
+    from study.packing import _already_done, done_runs
     from study.store import Store
 
     url = f"sqlite:///{tmp_path / 'small.db'}"
@@ -85,3 +85,5 @@ def test_a_requeued_pack_skips_its_done_runs(tmp_path):
     job = dataclasses.make_dataclass("Job", ["run_id", "db_url"])
     assert _already_done(job(done, url)) and not _already_done(job(other, url))
     assert not _already_done(job(done, f"sqlite:///{tmp_path / 'missing' / 'x.db'}"))  # unknown: run it
+    assert done_runs(url, [done, other]) == {done}
+    assert done_runs(f"sqlite:///{tmp_path / 'missing' / 'x.db'}", [done]) is None
