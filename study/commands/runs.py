@@ -239,6 +239,7 @@ def probe(grid_path, db_url, executor, max_parallel, device, no_progress):
     section (hardness = clean return / augmented return); results go to the database (probe_results) and probe.json."""
     from rich.console import Console as RichConsole
 
+    from study import packing
     from study.grid import load_grid
     from study.launcher import LaunchReport, _execute, cpu_count, settings_for
     from study.probe import ProbeJob
@@ -261,9 +262,8 @@ def probe(grid_path, db_url, executor, max_parallel, device, no_progress):
                      threads=max(1, cpu_count() // parallel)) for rid in done]
     report = LaunchReport(total=len(jobs), already_done=0, still_running=0, launched=len(jobs), done=0, failed=[])
     console = RichConsole(stderr=True)
-    _execute([[job] for job in jobs], settings.executor if settings.executor != "slurm" else "local", parallel,
-             settings.timeout_min,
-             report, on_done=lambda: None, console=console)
+    _execute(packing.units(jobs, 1), settings.executor if settings.executor != "slurm" else "local", parallel,
+             settings.timeout_min, report, on_done=lambda: None, console=console)
     click.echo(f"{grid.name}: probed {report.done}/{len(jobs)} runs"
                + (f", {len(report.failed)} failed" if report.failed else ""))
     if not report.ok:

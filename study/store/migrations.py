@@ -188,11 +188,7 @@ def upgrade(engine: Engine, url_for_messages: str) -> list[int]:
     while True:
         with engine.begin() as conn:
             _hold_write_lock(conn)
-            version = current_version(conn)
-            if version is None:
-                raise SchemaVersionError(f"{url_for_messages} holds tables that are not an augstudy database")
-            if version > SCHEMA_VERSION:
-                raise SchemaVersionError(_newer(version, url_for_messages))
+            version = _ours_and_not_newer(current_version(conn), url_for_messages)
             pending = [m for m in MIGRATIONS if m.version > version]
             if not pending:
                 return applied
@@ -221,17 +217,18 @@ def check(engine: Engine, url_for_messages: str) -> None:
     """Refuse a database whose version is not this code's, saying what to do."""
     with engine.connect() as conn:
         version = current_version(conn)
-    if version == SCHEMA_VERSION:
+    if _ours_and_not_newer(version, url_for_messages) == SCHEMA_VERSION:
         return
-    if version is None:
-        raise SchemaVersionError(f"{url_for_messages} holds tables that are not an augstudy database")
-    if version > SCHEMA_VERSION:
-        raise SchemaVersionError(_newer(version, url_for_messages))
     raise SchemaVersionError(
         f"{url_for_messages} has schema version {version}; this code needs {SCHEMA_VERSION}. "
         f"Run: study db upgrade --db {url_for_messages}")
 
 
-def _newer(version: int, url: str) -> str:
-    return (f"{url} has schema version {version}, newer than this code's {SCHEMA_VERSION}: "
-            "upgrade augstudy (pip install -U augstudy) before using this database")
+def _ours_and_not_newer(version: int | None, url: str) -> int:
+    """``version`` of a database this code can use or upgrade; refuse another program's or a newer one."""
+    if version is None:
+        raise SchemaVersionError(f"{url} holds tables that are not an augstudy database")
+    if version > SCHEMA_VERSION:
+        raise SchemaVersionError(f"{url} has schema version {version}, newer than this code's {SCHEMA_VERSION}: "
+                                 "upgrade augstudy (pip install -U augstudy) before using this database")
+    return version

@@ -44,8 +44,9 @@ def _open_migrating(url: str, barrier, results) -> None:
         results.put(("error", repr(e)))
 
 
-def open_concurrently(url: str, processes: int = 3) -> list:
-    """Open ``url`` with ``migrate=True`` from several processes at once; return what each one reported."""
+def assert_concurrent_opens_migrate_once(url: str, processes: int = 3) -> None:
+    """Open ``url`` with ``migrate=True`` from several processes at once: none fails, and each migration
+    is applied once, by whichever holds the lock."""
     ctx = multiprocessing.get_context("spawn")
     barrier, results = ctx.Barrier(processes), ctx.Queue()
     workers = [ctx.Process(target=_open_migrating, args=(url, barrier, results)) for _ in range(processes)]
@@ -54,15 +55,14 @@ def open_concurrently(url: str, processes: int = 3) -> list:
     outcomes = [results.get(timeout=120) for _ in workers]
     for w in workers:
         w.join(timeout=60)
-    return outcomes
+    assert all(kind == "ok" for kind, _ in outcomes), outcomes
+    assert sorted(v for _, applied in outcomes for v in applied) == list(range(1, SCHEMA_VERSION + 1))
 
 
 def test_concurrent_first_opens_migrate_once(tmp_path):
-    # launchers started together on a new database: each migration is applied once, by whichever holds the lock
+    # launchers started together on a new database (three rounds: the race does not always bite)
     for i in range(3):
-        outcomes = open_concurrently(f"sqlite:///{tmp_path / f'race{i}.db'}")
-        assert all(kind == "ok" for kind, _ in outcomes), outcomes
-        assert sorted(v for _, applied in outcomes for v in applied) == list(range(1, SCHEMA_VERSION + 1))
+        assert_concurrent_opens_migrate_once(f"sqlite:///{tmp_path / f'race{i}.db'}")
 
 
 def test_ladder_builds_the_models(tmp_path):

@@ -119,13 +119,9 @@ def _new_database(pg_url: str, name: str) -> str:
 
 
 def test_concurrent_first_opens_migrate_once_on_postgres(pg_url):
-    from test_migrations import open_concurrently
+    from test_migrations import assert_concurrent_opens_migrate_once
 
-    from study.store.models import SCHEMA_VERSION
-
-    outcomes = open_concurrently(_new_database(pg_url, "race"))
-    assert all(kind == "ok" for kind, _ in outcomes), outcomes
-    assert sorted(v for _, applied in outcomes for v in applied) == list(range(1, SCHEMA_VERSION + 1))
+    assert_concurrent_opens_migrate_once(_new_database(pg_url, "race"))
 
 
 def test_ladder_builds_the_models_on_postgres(pg_url):
