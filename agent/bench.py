@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from agent import augment, envs, memory
+from agent.augment import native
 from agent.config import AgentConfig, EnvConfig, SpeedConfig
 from agent.drqv2 import DrQV2Agent
 from agent.plain import PlainDrQV2, RandomShiftsAug, StackedReplay
@@ -216,6 +217,7 @@ def run(device: str = "cpu", size: BenchSize = FULL, task: str = "cartpole_balan
     if threads:
         torch.set_num_threads(threads)
     dev = torch.device(device)
+    native.set_enabled(speed.native_augment)
     load = os.getloadavg()[0]
     result: dict = {"device": str(dev), "torch": torch.__version__, "threads": torch.get_num_threads(),
                     "cuda": torch.version.cuda, "load_1min_before": round(load, 2), "task": task,

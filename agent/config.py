@@ -84,6 +84,8 @@ class SpeedConfig:
     """Keep the replay's frames on the run's device and gather batches there (GPU runs with memory to spare)."""
     reuse_cpu_memory: bool = True
     """On a CPU run (Linux, glibc): keep freed memory for reuse instead of mapping big blocks anew each update (agent.memory): about 1.3x faster updates; the process keeps its peak heap."""
+    native_augment: bool = True
+    """On CPU, resample the geometric augmentations in C kernels compiled once per machine with its C compiler (agent/augment/native.py; torch's kernels where none works): 2-4x faster, the same values up to float rounding."""
 
     def __post_init__(self):
         if self.amp not in AMP_MODES:

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from agent import augment, envs, memory
+from agent.augment import native
 from agent.checkpoint import Checkpoint, Counters
 from agent.config import RunConfig, SpeedConfig
 from agent.drqv2 import DrQV2Agent
@@ -70,6 +71,7 @@ def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "c
     cfg, ac = config, config.agent
     if speed.reuse_cpu_memory and torch.device(device).type == "cpu":
         memory.reuse_freed_cpu_memory()
+    native.set_enabled(speed.native_augment)
     seeds = np.random.SeedSequence(cfg.seed).generate_state(3)
     env = envs.make(cfg.task, int(seeds[0]), cfg.env)
     eval_envs = [envs.make(cfg.task, int(s), cfg.env)

@@ -134,18 +134,23 @@ class RunJob:
 def runtime_info(device: str, speed) -> dict:
     """What this attempt computes with, stored as ``runs.runtime``: the rendering backend (checked by
     rendering a frame, so a broken one fails the run before it trains), GL renderer and EGL device,
-    torch and CUDA versions, the GPU, torch threads and the SpeedConfig."""
+    torch and CUDA versions, the GPU, torch threads, the SpeedConfig and, on CPU, which kernels
+    resample the augmentations (:func:`agent.augment.native.status`)."""
     import platform
 
     import torch
 
     from agent import rendering
+    from agent.augment import native
 
     info = {"rendering": rendering.info(), "torch": torch.__version__, "cuda": torch.version.cuda,
             "python": platform.python_version(), "threads": torch.get_num_threads(),
             "speed": dataclasses.asdict(speed)}
     if device.startswith("cuda"):
         info["gpu"] = torch.cuda.get_device_name(torch.device(device))
+    else:  # which kernels resample the augmentations (CUDA batches always take torch's)
+        native.set_enabled(speed.native_augment)
+        info["augment_kernels"] = native.status()
     return info
 
 

@@ -9,6 +9,15 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
 
 
+@pytest.fixture(autouse=True)
+def _native_kernels_back_on():
+    """A test that switches the compiled augmentation kernels off (in-process runs do, from their
+    SpeedConfig) must not leave them off for the next one."""
+    yield
+    if "agent.augment.native" in sys.modules:
+        sys.modules["agent.augment.native"].set_enabled(True)
+
+
 def study_cmd(*args: str) -> list[str]:
     """The `study` command as a subprocess argv, run from this checkout."""
     return [sys.executable, "-m", "study", *args]

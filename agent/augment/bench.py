@@ -16,6 +16,8 @@ from collections.abc import Callable, Sequence
 import torch
 import torch.nn.functional as F
 
+from agent import memory
+from agent.augment import native
 from agent.augment.base import Augmentation, build
 
 # What is timed: each op at its paper-default strength, and each scheme over PC + PR.
@@ -97,6 +99,7 @@ def interleaved_ms(fns: Sequence[Callable[[], object]], repeats: int, sync: Call
 def run_bench(batches: Sequence[int] = (256, 512), *, device: str = "cpu", repeats: int = 5,
               dtypes: Sequence[str] = ("uint8", "float32"), specs: dict[str, dict] | None = None,
               naive: bool = True, frame: tuple[int, int, int] = (9, 84, 84), seed: int = 0,
+              kernels: str = "native", reuse_memory: bool = False,
               progress: Callable[[dict], None] | None = None) -> list[dict]:
     """Median milliseconds per call, one row per (batch, dtype, op): ``ms``, ``naive_ms``, ``yardstick_ms``
     and the ratios ``naive_ms / ms`` (speed-up) and ``ms / yardstick_ms``.
@@ -106,8 +109,29 @@ def run_bench(batches: Sequence[int] = (256, 512), *, device: str = "cpu", repea
     calls made under the same load. Each row also records the intra-op threads and the 1-minute load
     average, because CPU figures are only comparable on an otherwise idle machine. ``progress``
     is called with each row as soon as it is measured.
+
+    ``kernels``: "native" (the compiled CPU kernels where they apply, see :mod:`native`; each row
+    says which ran) or "torch" (torch's kernels only). ``reuse_memory``: time with freed memory kept
+    for reuse, as CPU training runs allocate (``SpeedConfig.reuse_cpu_memory``); by default glibc's
+    behaviour, under which every big output is new memory (the conditions of DrQ-v2's own runs).
     """
-    specs = BENCH_SPECS if specs is None else specs
+    if kernels not in ("native", "torch"):
+        raise ValueError(f"kernels must be native or torch; got {kernels!r}")
+    was_enabled = native.is_enabled()
+    native.set_enabled(kernels == "native")
+    if reuse_memory:
+        memory.reuse_freed_cpu_memory(True)
+    try:
+        return _run_bench(batches, device, repeats, dtypes, BENCH_SPECS if specs is None else specs, naive, frame,
+                          seed, reuse_memory, progress)
+    finally:
+        native.set_enabled(was_enabled)
+        if reuse_memory:
+            memory.reuse_freed_cpu_memory(False)
+
+
+def _run_bench(batches, device, repeats, dtypes, specs, naive, frame, seed, reuse_memory, progress) -> list[dict]:
+    in_use = native.status()["kernels"] if torch.device(device).type == "cpu" else "torch"
     sync = torch.cuda.synchronize if device.startswith("cuda") else (lambda: None)
     g = torch.Generator(device=device).manual_seed(seed)
     rows = []
@@ -135,6 +159,7 @@ def run_bench(batches: Sequence[int] = (256, 512), *, device: str = "cpu", repea
                     "naive_ms": naive_ms, "speedup": None if naive_ms is None else naive_ms / ms,
                     "yardstick_ms": yard_ms, "vs_yardstick": ms / yard_ms,
                     "threads": torch.get_num_threads(), "loadavg_1min": os.getloadavg()[0],
+                    "kernels": in_use, "memory": "reused" if reuse_memory else "glibc",
                 })
                 if progress is not None:
                     progress(rows[-1])

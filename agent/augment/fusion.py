@@ -11,8 +11,9 @@ from typing import Any
 import torch
 
 from agent.augment.base import Augmentation, Params, build, register
-from agent.augment.common import as_float, check_bool, check_choice, check_int, check_number, round_for
-from agent.augment.resample import blockwise
+from agent.augment.common import check_bool, check_choice, check_int, check_number, round_for, work_dtype
+from agent.augment.outputs import new_batch
+from agent.augment.resample import blockwise, in_blocks
 from agent.errors import ConfigError
 
 
@@ -90,10 +91,12 @@ class Sampling(Fusion):
         return {"choice": choice, "index": index, "members": members}
 
     def apply(self, x: torch.Tensor, params: Params) -> torch.Tensor:
-        out = torch.empty_like(x)
+        out = new_batch(x.shape, x)
         for op, i, p in zip(self.ops, params["index"], params["members"], strict=True):
             if len(i):
-                out[i] = op.apply(x[i], p)
+                share = (x[i] if x.requires_grad  # out= has no autograd
+                         else torch.index_select(x, 0, i, out=new_batch((len(i), *x.shape[1:]), x)))
+                out.index_copy_(0, i, op.apply(share, p))
         return out
 
 
@@ -135,18 +138,35 @@ class Mixing(Fusion):
 
     def apply(self, x: torch.Tensor, params: Params) -> torch.Tensor:
         members = [op.apply(x, p) for op, p in zip(self.ops, params["members"], strict=True)]
-        w, m = params["weights"], params["original"][:, None, None, None]
-
+        m = params["original"][:, None, None, None]
+        weight = ((1 - m[:, None]) * params["weights"][:, :, None, None, None]).to(work_dtype(x))  # (N, K, 1, 1, 1)
+        # the blend overwrites the first member's output, a new batch no one else sees, which saves
+        # mapping another one and, on float batches, every temporary; not when an op returned x itself
+        first = members[0]
+        if not first.is_contiguous() or first.untyped_storage().data_ptr() == x.untyped_storage().data_ptr():
+            first = first.clone(memory_format=torch.contiguous_format)
         keep = self.keep_original
 
-        def block(a: int, b: int) -> torch.Tensor:
-            weight = (1 - m[a:b, None]) * w[a:b, :, None, None, None]  # (block, K, 1, 1, 1)
-            mix = m[a:b] * as_float(x[a:b]) if keep else weight[:, 0] * as_float(members[0][a:b])
-            for k in range(0 if keep else 1, len(members)):
-                mix += weight[:, k] * as_float(members[k][a:b])
+        if x.is_floating_point():
+            def blend(a: int, b: int) -> None:
+                mix = first[a:b].mul_(weight[a:b, 0])
+                for k in range(1, len(members)):
+                    mix.addcmul_(members[k][a:b], weight[a:b, k])
+                if keep:
+                    mix.addcmul_(x[a:b], m[a:b].to(x.dtype))
+
+            in_blocks(x, blend)
+            return first
+
+        def block(a: int, b: int) -> torch.Tensor:  # integer images: blend in float32, round back
+            mix = weight[a:b, 0] * first[a:b].float()
+            for k in range(1, len(members)):
+                mix.addcmul_(members[k][a:b].float(), weight[a:b, k])
+            if keep:
+                mix.addcmul_(x[a:b].float(), m[a:b].float())
             return round_for(mix, x, clamp=False)  # a convex blend stays in range
 
-        return blockwise(x, block)
+        return blockwise(x, block, out=first)
 
 
 @register("cycling")

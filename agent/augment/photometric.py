@@ -26,6 +26,7 @@ from agent.augment.common import (
     uniform_upto,
     work_dtype,
 )
+from agent.augment.outputs import new_batch
 from agent.augment.resample import blockwise
 from agent.errors import ConfigError
 
@@ -62,7 +63,8 @@ class Cutout(Augmentation):
         i = torch.arange(h, device=x.device)[None]
         j = torch.arange(w, device=x.device)[None]
         inside = ((i >= top) & (i < top + side))[:, :, None] & ((j >= left) & (j < left + side))[:, None, :]
-        return x * (~inside)[:, None].to(x.dtype)
+        keep = (~inside)[:, None].to(x.dtype)
+        return x * keep if x.requires_grad else torch.mul(x, keep, out=new_batch(x.shape, x))  # out= has no autograd
 
 
 # ITU-R 601 luma weights (torchvision's grayscale), and the YIQ basis used for the hue rotation.

@@ -6,9 +6,7 @@ convention of ``F.grid_sample`` / ``F.interpolate``), so a shift by whole pixels
 
 from __future__ import annotations
 
-import ctypes
 import os
-import sys
 import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -16,7 +14,9 @@ from concurrent.futures import ThreadPoolExecutor
 import torch
 import torch.nn.functional as F
 
+from agent.augment import native
 from agent.augment.common import as_float, round_for, work_dtype
+from agent.augment.outputs import new_batch
 
 # On CPU a big batch is processed in blocks of this many samples: a (256, 9, 84, 84) float
 # temporary is 65 MB, above glibc's mmap threshold (32 MB), so every temporary would be fresh
@@ -40,53 +40,55 @@ def _block_pool() -> ThreadPoolExecutor:
     return _POOL[2]
 
 
-HUGE_PAGE = 2 << 20  # bytes of an x86-64 / arm64 transparent huge page
-_MADV_HUGEPAGE = 14
-_LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
+def _on_one_call(x: torch.Tensor) -> bool:
+    """Whether ``x`` is computed in one call rather than in blocks on the pool: accelerators, small
+    batches, and calls made from a block already (a block may not wait on its own pool)."""
+    nested = threading.current_thread().name.startswith(_WORKER_PREFIX)
+    return x.device.type != "cpu" or x.shape[0] <= CPU_BLOCK or nested
 
 
-def fresh(shape: tuple[int, ...], like: torch.Tensor) -> torch.Tensor:
-    """An uninitialised contiguous tensor of ``shape`` with ``like``'s dtype and device.
-
-    A big CPU output is fresh memory (glibc maps anything over 32 MiB anew each time), and writing
-    it first faults in every 4 KiB page: for a (256, 9, 84, 84) float32 batch that cost 21 ms of a
-    copy into it here, more than the ops themselves, against 6 ms once the kernel is advised to back
-    it with 2 MiB transparent huge pages (``madvise`` mode, the common default). The advice covers
-    only the huge-page-aligned interior of this tensor's own memory, and where it is not honoured
-    (another OS, THP off) nothing changes but the speed.
-    """
-    out = torch.empty(shape, dtype=like.dtype, device=like.device)
-    nbytes = out.numel() * out.element_size()
-    if _LIBC is not None and out.device.type == "cpu" and nbytes >= 2 * HUGE_PAGE:
-        start = -(-out.data_ptr() // HUGE_PAGE) * HUGE_PAGE
-        stop = (out.data_ptr() + nbytes) // HUGE_PAGE * HUGE_PAGE
-        _LIBC.madvise(ctypes.c_void_p(start), ctypes.c_size_t(stop - start), _MADV_HUGEPAGE)
-    return out
+def in_blocks(x: torch.Tensor, run: Callable[[int, int], None]) -> None:
+    """``run(start, stop)`` over the batch ``x``: for each block of ``CPU_BLOCK`` samples on the block
+    pool, or once for all on accelerators and small batches."""
+    n = x.shape[0]
+    if _on_one_call(x):
+        run(0, n)
+        return
+    for future in [_block_pool().submit(run, start, min(start + CPU_BLOCK, n)) for start in range(0, n, CPU_BLOCK)]:
+        future.result()
 
 
-def blockwise(x: torch.Tensor, fn: Callable[[int, int], torch.Tensor]) -> torch.Tensor:
+def blockwise(x: torch.Tensor, fn: Callable[[int, int], torch.Tensor], out: torch.Tensor | None = None) -> torch.Tensor:
     """``fn(start, stop)`` on batch blocks written into one output shaped and typed like ``x``.
 
     ``fn`` returns a tensor shaped like ``x[start:stop]``, in ``x``'s dtype or already rounded for it
     (:func:`round_for`: the copy into the output converts it), and draws no random numbers
     (parameters are sampled before). On accelerators, or for small batches, it is one call.
+    ``out``: a contiguous tensor like ``x`` to write the blocks into instead of a new one (block
+    ``[start, stop)`` of it is written after ``fn(start, stop)`` returns, so ``fn`` may read it).
     """
-    n = x.shape[0]
-    nested = threading.current_thread().name.startswith(_WORKER_PREFIX)  # a block may not wait on its own pool
-    if x.device.type != "cpu" or n <= CPU_BLOCK or nested:
-        return fn(0, n).to(x.dtype)
-    out = fresh(x.shape, x)
+    if _on_one_call(x):
+        return fn(0, x.shape[0]).to(x.dtype)
+    out = new_batch(x.shape, x) if out is None else out
     # float -> uint8 converts about 3x slower on CPU than float -> int32 -> uint8 (measured), and
     # the values are already whole and in range (see round_for), so the hop is exact
     hop = torch.int32 if not x.is_floating_point() else None
 
-    def run(start: int) -> None:
-        stop = min(start + CPU_BLOCK, n)
+    def run(start: int, stop: int) -> None:
         y = fn(start, stop)
         out[start:stop] = y.to(hop) if hop is not None and y.is_floating_point() else y
 
-    for future in [_block_pool().submit(run, start) for start in range(0, n, CPU_BLOCK)]:
-        future.result()
+    in_blocks(x, run)
+    return out
+
+
+def natively(x: torch.Tensor, size: tuple[int, int],
+             kernel: Callable[[torch.Tensor, torch.Tensor, int, int], None]) -> torch.Tensor:
+    """A new ``(N, C, *size)`` batch of ``x``'s dtype filled by ``kernel(x[a:b], out[a:b], a, b)``
+    (a :mod:`native` kernel) over batch blocks on the pool."""
+    x = x.contiguous()
+    out = new_batch((*x.shape[:2], *size), x)
+    in_blocks(x, lambda a, b: kernel(x[a:b], out[a:b], a, b))
     return out
 
 
@@ -100,10 +102,15 @@ def gather_shifted(x: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor,
     """
     n, c, h, w = x.shape
     ho, wo = rows.shape[1], cols.shape[1]
+    if native.usable(x):
+        rows = rows if row_valid is None else torch.where(row_valid, rows, -1)
+        cols = cols if col_valid is None else torch.where(col_valid, cols, -1)
+        rows, cols = rows.to(torch.int32).contiguous(), cols.to(torch.int32).contiguous()
+        return natively(x, (ho, wo), lambda xs, out, a, b: native.gather(xs, out, rows[a:b], cols[a:b]))
     flat = (rows[:, :, None] * w + cols[:, None, :]).reshape(n, 1, ho * wo).expand(n, c, ho * wo)
     source = x.reshape(n, c, h * w)
     # out= has no autograd; the gradient checks of the ops take the allocating form
-    out = (source.gather(2, flat) if x.requires_grad else torch.gather(source, 2, flat, out=fresh((n, c, ho * wo), x)))
+    out = (source.gather(2, flat) if x.requires_grad else torch.gather(source, 2, flat, out=new_batch((n, c, ho * wo), x)))
     out = out.view(n, c, ho, wo)
     if row_valid is not None or col_valid is not None:
         rv = row_valid if row_valid is not None else torch.ones_like(rows, dtype=torch.bool)
@@ -137,7 +144,18 @@ def resize_source(pad_lo: torch.Tensor, pad_hi: torch.Tensor, size: int) -> torc
     """
     i = torch.arange(size, device=pad_lo.device, dtype=torch.float64)
     total = (size + pad_lo + pad_hi).to(torch.float64)
-    return ((i[None] + 0.5) * (total[:, None] / size) - 0.5 - pad_lo[:, None].to(torch.float64)).float()
+    return (i[None] + 0.5) * (total[:, None] / size) - 0.5 - pad_lo[:, None].to(torch.float64)
+
+
+def bilinear_taps(coord: torch.Tensor, size: int) -> tuple[torch.Tensor, ...]:
+    """The two taps of bilinear sampling at source coordinates ``coord (N, S)`` along an axis of ``size`` pixels,
+    as :func:`native.bilinear` takes them: int32 ``first, second`` and float32 ``first_weight,
+    second_weight``, each ``(N, S)``. A tap outside the image reads zero: it is -1 left of it and
+    ``size`` right of it, so that the taps of neighbouring output pixels stay neighbours."""
+    first = coord.floor()
+    frac = coord - first
+    taps = [k.clamp(-1, size).to(torch.int32) for k in (first.long(), first.long() + 1)]
+    return (*taps, (1 - frac).float(), frac.float())
 
 
 def pad_resize(x: torch.Tensor, pads: torch.Tensor) -> torch.Tensor:
@@ -152,6 +170,11 @@ def pad_resize(x: torch.Tensor, pads: torch.Tensor) -> torch.Tensor:
     if not bool(pads.any()):
         return x  # strength 0 is the identity, exactly
     top, bottom, left, right = pads.unbind(1)
+    if native.usable(x, native.BILINEAR_DTYPES):
+        row_taps = bilinear_taps(resize_source(top, bottom, h), h)
+        col_taps = bilinear_taps(resize_source(left, right, w), w)
+        return natively(x, (h, w), lambda xs, out, a, b: native.bilinear(
+            xs, out, [t[a:b] for t in row_taps], [t[a:b] for t in col_taps]))
     if _shared(top + bottom) and _shared(left + right):
         return _canvas_resize(x, top, left, int(top[0] + bottom[0]), int(left[0] + right[0]))
     src_y, src_x = resize_source(top, bottom, h), resize_source(left, right, w)

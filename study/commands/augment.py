@@ -119,8 +119,13 @@ def augment_command(op_name, params, strength, diversity, task, n, seed, size, o
 @click.option("--op", "only", multiple=True, help="Time only this bench entry (see the table's op column); repeatable.")
 @click.option("--no-naive", is_flag=True, help="Skip the naive per-sample versions (much faster).")
 @click.option("--frame", default="9,84,84", show_default=True, help="Observation shape C,H,W (H = W).")
+@click.option("--kernels", type=click.Choice(["native", "torch"]), default="native", show_default=True,
+              help="CPU resampling kernels: the compiled ones where they apply (agent/augment/native.py), or torch's only.")
+@click.option("--reuse-memory", is_flag=True,
+              help="Keep freed memory for reuse, as CPU training runs do (SpeedConfig.reuse_cpu_memory); "
+                   "default: glibc's behaviour, every big output new memory.")
 @click.option("--json", "as_json", is_flag=True, help="Print the rows as JSON instead of a table.")
-def bench_augment_command(device, batches, repeats, dtypes, only, no_naive, frame, as_json):
+def bench_augment_command(device, batches, repeats, dtypes, only, no_naive, frame, kernels, reuse_memory, as_json):
     """Median time per call of every op and scheme next to a naive version and DrQ-v2's random shift (yardstick)."""
     from agent.augment.bench import BENCH_SPECS, run_bench
 
@@ -140,7 +145,7 @@ def bench_augment_command(device, batches, repeats, dtypes, only, no_naive, fram
                    f"({r['vs_yardstick']:.2f} x yardstick {r['yardstick_ms']:.1f} ms)", err=True)
 
     rows = run_bench(batches, device=device, repeats=repeats, dtypes=dtypes, specs=specs, naive=not no_naive,
-                     frame=shape, progress=progress)
+                     frame=shape, kernels=kernels, reuse_memory=reuse_memory, progress=progress)
     if as_json:
         click.echo(json.dumps(rows, indent=1))
         return
@@ -149,8 +154,8 @@ def bench_augment_command(device, batches, repeats, dtypes, only, no_naive, fram
 
     load = max(r["loadavg_1min"] for r in rows)
     table = Table(title=f"augmentation time per call (median of {repeats}), ({frame}) frames, {device}, "
-                        f"{rows[0]['threads']} threads, load average up to {load:.1f}; "
-                        "yardstick = DrQ-v2 grid-sample random shift on float32")
+                        f"{rows[0]['threads']} threads, load average up to {load:.1f}, {rows[0]['kernels']} kernels, "
+                        f"{rows[0]['memory']} memory; yardstick = DrQ-v2 grid-sample random shift on float32")
     for col in ("batch", "dtype", "op", "ms", "naive ms", "naive/ms", "yardstick ms", "ms/yardstick"):
         table.add_column(col, justify="left" if col in ("dtype", "op") else "right")
 

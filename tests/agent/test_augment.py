@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import pytest
@@ -10,7 +11,7 @@ import torch.nn.functional as F
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agent.augment import AUGMENTATIONS, PAPER_ABBREVIATIONS, build, describe
+from agent.augment import AUGMENTATIONS, PAPER_ABBREVIATIONS, build, describe, native
 from agent.augment.bench import drqv2_random_shift
 from agent.augment.hd import DIRECTIONS
 from agent.errors import ConfigError
@@ -29,6 +30,27 @@ SPECS = {name: {"name": name} for name in OPS} | {
     "cycling": {"name": "cycling", "ops": ["pad_crop", "rand_pr"], "interval_steps": 10},
     "multi_view": {"name": "multi_view", "op": "rand_pr", "views": 1},
 }
+
+
+# CPU batches take the compiled kernels (agent/augment/native.py) where a C compiler works, torch's
+# otherwise: the tests that pin an op's values run under both.
+KERNELS = ["native", "torch"]
+
+
+@contextlib.contextmanager
+def using(kernel: str):
+    before = native.is_enabled()
+    native.set_enabled(kernel == "native")
+    try:
+        yield
+    finally:
+        native.set_enabled(before)
+
+
+@pytest.fixture(params=KERNELS)
+def kernels(request):
+    with using(request.param):
+        yield request.param
 
 
 def gen(seed: int = 0, device: str = "cpu") -> torch.Generator:
@@ -52,7 +74,7 @@ def test_every_registered_name_is_covered():
 @pytest.mark.parametrize("device", DEVICES)
 @pytest.mark.parametrize("dtype", [torch.uint8, torch.float32, torch.float64])
 @pytest.mark.parametrize("key", list(SPECS))
-def test_shape_dtype_device_preserved(key, dtype, device):
+def test_shape_dtype_device_preserved(key, dtype, device, kernels):
     op = build(SPECS[key])
     x = frames(dtype=dtype, device=device)
     y = op(x, gen(device=device))
@@ -60,7 +82,7 @@ def test_shape_dtype_device_preserved(key, dtype, device):
 
 
 @pytest.mark.parametrize("key", list(SPECS))
-def test_same_seed_same_output_and_replay(key):
+def test_same_seed_same_output_and_replay(key, kernels):
     x = frames(dtype=torch.float32)
     a = build(SPECS[key])(x, gen(7))
     b = build(SPECS[key])(x, gen(7))
@@ -70,12 +92,20 @@ def test_same_seed_same_output_and_replay(key):
     assert torch.equal(op.apply(x, params), a)
 
 
+@pytest.mark.parametrize("key", list(SPECS))
+def test_gradients_reach_the_input_through_every_op(key):
+    # autograd takes torch's kernels (the compiled ones and pooled outputs have none); in blocks too
+    x = frames(n=20, dtype=torch.float32).requires_grad_(True)
+    build(SPECS[key])(x, gen()).sum().backward()
+    assert x.grad is not None and torch.isfinite(x.grad).all() and x.grad.abs().sum() > 0
+
+
 EXACT_ON_INTEGERS = {"none", "pad_crop", "crop_shift_hd", "translate_hd", "translate_hd_d3", "cutout", "sampling_exact",
                      "cycling"}  # cycling: at step 0 its op is pad_crop
 
 
 @pytest.mark.parametrize("key", list(SPECS) + ["sampling_exact"])
-def test_ops_that_only_move_pixels_are_exact_on_uint8(key):
+def test_ops_that_only_move_pixels_are_exact_on_uint8(key, kernels):
     # the agent augments uint8 batches with these (4x fewer bytes): the floats must be the same
     spec = SPECS.get(key, {"name": "sampling", "ops": ["pad_crop", "cutout"]})
     op = build(spec)
@@ -107,7 +137,7 @@ def test_different_seeds_differ(key):
     {"name": "rand_pr", "strength": 0, "strength_per_sample": True},
 ])
 @pytest.mark.parametrize("dtype", [torch.uint8, torch.float32])
-def test_strength_zero_is_identity(spec, dtype):
+def test_strength_zero_is_identity(spec, dtype, kernels):
     x = frames(dtype=dtype)
     assert torch.equal(build(spec)(x, gen()), x)
 
@@ -120,19 +150,21 @@ def reference_pad_crop(x, pad, shift):
     return torch.stack([padded[i, :, dy:dy + h, dx:dx + w] for i, (dx, dy) in enumerate(shift.tolist())])
 
 
+@pytest.mark.parametrize("kernel", KERNELS)
 @settings(max_examples=25, deadline=None)
 @given(pad=st.integers(0, 6), seed=st.integers(0, 10_000), size=st.integers(8, 24))
-def test_pad_crop_equals_pad_and_integer_crop_exactly(pad, seed, size):
+def test_pad_crop_equals_pad_and_integer_crop_exactly(kernel, pad, seed, size):
     op = build({"name": "pad_crop", "pad": pad})
     for dtype in (torch.uint8, torch.float32):
         x = frames(n=5, c=3, h=size, w=size, dtype=dtype, seed=seed)
         p = op.sample(x.shape, generator=gen(seed), device="cpu")
         assert p["shift"].min() >= 0 and p["shift"].max() <= 2 * pad
-        assert torch.equal(op.apply(x, p), reference_pad_crop(x, pad, p["shift"]))  # max abs difference 0
+        with using(kernel):
+            assert torch.equal(op.apply(x, p), reference_pad_crop(x, pad, p["shift"]))  # max abs difference 0
 
 
 @pytest.mark.parametrize("pad", [1, 4, 8])
-def test_pad_crop_equals_drqv2_grid_sample_for_the_same_shifts(pad):
+def test_pad_crop_equals_drqv2_grid_sample_for_the_same_shifts(pad, kernels):
     op = build({"name": "pad_crop", "pad": pad})
     x = frames(n=32, h=84, w=84, dtype=torch.float32)
     p = op.sample(x.shape, generator=gen(3), device="cpu")
@@ -166,10 +198,11 @@ def reference_pad_resize(x, pads):
     return torch.cat(out)
 
 
+@pytest.mark.parametrize("kernel", KERNELS)
 @settings(max_examples=20, deadline=None)
 @given(lo=st.integers(0, 16), extra=st.integers(0, 16), seed=st.integers(0, 10_000),
        per_sample=st.booleans(), split_per_sample=st.booleans())
-def test_rand_pr_equals_per_sample_pad_then_resize(lo, extra, seed, per_sample, split_per_sample):
+def test_rand_pr_equals_per_sample_pad_then_resize(kernel, lo, extra, seed, per_sample, split_per_sample):
     op = build({"name": "rand_pr", "strength": [lo, lo + extra], "strength_per_sample": per_sample,
                 "split_per_sample": split_per_sample})
     x = torch.rand(6, 3, 21, 21, generator=gen(seed))
@@ -178,7 +211,8 @@ def test_rand_pr_equals_per_sample_pad_then_resize(lo, extra, seed, per_sample, 
     assert (p["pads"] >= 0).all() and (total >= lo).all() and (total <= lo + extra).all()
     if not per_sample:
         assert total.unique().numel() == 1  # the paper: one strength per batch
-    torch.testing.assert_close(op.apply(x, p), reference_pad_resize(x, p["pads"]), rtol=0, atol=1e-4)
+    with using(kernel):
+        torch.testing.assert_close(op.apply(x, p), reference_pad_resize(x, p["pads"]), rtol=0, atol=1e-4)
 
 
 def test_rand_pr_default_shares_the_scaling_and_varies_the_placement():
@@ -205,7 +239,20 @@ def test_rand_pr_keeps_every_source_pixel(spec):
     assert (x.grad == 0).any()
 
 
-def test_rand_pr_uint8_is_the_rounded_float_result():
+@pytest.mark.parametrize("seed", range(4))
+def test_every_source_pixel_reaches_the_output_without_autograd(seed, kernels):
+    # the gradient check above runs torch's kernels (the compiled ones have no autograd); this one
+    # feeds one unit impulse per sample, all padded alike, so that sample p's output is Rand PR's
+    # response to source pixel p: none may vanish
+    h = w = 24
+    op = build({"name": "rand_pr", "strength": 16})
+    pads = op.sample((1, 1, h, w), generator=gen(seed), device="cpu")["pads"]
+    x = torch.eye(h * w).reshape(h * w, 1, h, w)
+    out = op.apply(x, {"pads": pads.expand(h * w, 4)})
+    assert pads.sum() == 16 and (out.flatten(1).sum(1) > 0).all()
+
+
+def test_rand_pr_uint8_is_the_rounded_float_result(kernels):
     x = frames(n=16, h=84, w=84)
     op = build("rand_pr")
     p = op.sample(x.shape, generator=gen(), device="cpu")
@@ -289,7 +336,7 @@ def test_translate_hd_moves_only_in_allowed_directions(strength, diversity, seed
         assert (int(torch.tensor(dx).sign()), int(torch.tensor(dy).sign())) in allowed
 
 
-def test_crop_shift_hd_equals_crop_and_place_reference():
+def test_crop_shift_hd_equals_crop_and_place_reference(kernels):
     op = build({"name": "crop_shift_hd", "strength": 12, "diversity": None})
     x = distinct_image(n=16, c=2, h=20, w=20)
     p = op.sample(x.shape, generator=gen(2), device="cpu")
@@ -394,7 +441,7 @@ def test_every_parameter_has_help_text_and_spec_round_trips(name):
 
 @pytest.mark.parametrize("key", ["rand_pr", "rand_pr_per_sample", "rotate", "color_jitter", "mixing", "translate_hd_d3"])
 @pytest.mark.parametrize("dtype", [torch.uint8, torch.float32])
-def test_cpu_blocks_give_the_one_call_result(key, dtype, monkeypatch):
+def test_cpu_blocks_give_the_one_call_result(key, dtype, monkeypatch, kernels):
     from agent.augment import resample
 
     op = build(SPECS[key])
@@ -405,7 +452,7 @@ def test_cpu_blocks_give_the_one_call_result(key, dtype, monkeypatch):
     torch.testing.assert_close(blocked, op.apply(x, p), rtol=0, atol=0)
 
 
-def test_rand_pr_in_blocks_equals_the_reference():
+def test_rand_pr_in_blocks_equals_the_reference(kernels):
     op = build("rand_pr")
     x = torch.rand(70, 3, 30, 30, generator=gen())
     p = op.sample(x.shape, generator=gen(4), device="cpu")
@@ -458,15 +505,3 @@ def test_canvas_per_sample_copy_equals_the_vectorised_copy():
     resample._place_by_sample(by_sample, x, top, left)
     resample._place_at_once(at_once, x, top, left)
     assert torch.equal(by_sample, at_once) and torch.equal(by_sample[0, :, top[0]:top[0] + 12, left[0]:left[0] + 12], x[0].float())
-
-
-@pytest.mark.parametrize("dtype", [torch.uint8, torch.float32])
-def test_fresh_outputs_are_plain_tensors_even_when_huge_page_advised(dtype):
-    from agent.augment.resample import HUGE_PAGE, fresh
-
-    like = torch.zeros(1, dtype=dtype)
-    for numel in (10, 3 * HUGE_PAGE):  # below and above the advice threshold
-        out = fresh((numel,), like)
-        assert out.dtype == dtype and out.is_contiguous() and out.numel() == numel
-        out.fill_(7)
-        assert int(out[-1]) == 7

@@ -111,6 +111,19 @@ def test_bench_json_at_tiny_sizes(runner):
         assert r["speedup"] == pytest.approx(r["naive_ms"] / r["ms"])
 
 
+def test_bench_says_which_kernels_and_memory_it_timed(runner):
+    from agent import memory
+    from agent.augment import native
+
+    args = ["bench", "augment", "--batch", "20", "--repeats", "1", "--frame", "3,12,12", "--op", "rand_pr", "--no-naive",
+            "--dtype", "uint8", "--json"]
+    torch_rows = json.loads(runner.invoke(cli, [*args, "--kernels", "torch", "--reuse-memory"]).stdout)
+    assert [(r["kernels"], r["memory"]) for r in torch_rows] == [("torch", "reused")]
+    rows = json.loads(runner.invoke(cli, args).stdout)
+    assert [(r["kernels"], r["memory"]) for r in rows] == [(native.status()["kernels"], "glibc")]
+    assert native.is_enabled() and memory.reuse_freed_cpu_memory(False)  # both put back
+
+
 def test_bench_table_and_every_entry_runs(runner):
     rows = run_bench((3,), repeats=1, dtypes=("uint8",), frame=(3, 10, 10))
     assert [r["op"] for r in rows] == list(BENCH_SPECS)

@@ -35,7 +35,7 @@ def tiny(tmp_path, seeds=1, executor="debug", capacity=1000):
 
 def test_debug_executor_runs_and_records(tmp_path):
     url = f"sqlite:///{tmp_path / 'db.sqlite'}"
-    text = tiny(tmp_path).read_text().replace("device: cpu}", "device: cpu, speed: {channels_last: false}}")
+    text = tiny(tmp_path).read_text().replace("device: cpu}", "device: cpu, speed: {channels_last: false, native_augment: false}}")
     grid = parse_grid(text, "tiny.yaml")
     report = launch(grid, url, run_root=tmp_path / "runs", progress=False)
     assert report.ok and report.done == 1
@@ -49,6 +49,7 @@ def test_debug_executor_runs_and_records(tmp_path):
     assert run.runtime["rendering"]["backend"] == os.environ.get("MUJOCO_GL", "egl")
     assert run.runtime["torch"] and run.runtime["threads"] >= 1
     assert run.runtime["speed"]["channels_last"] is False and run.runtime["speed"]["fused_optim"] is True
+    assert run.runtime["augment_kernels"]["kernels"] == "torch"  # the grid switched the compiled ones off
     eps = store.episodes_frame("tiny")
     assert eps.frame.tolist() == [0, 200] and (eps.length == 500).all()
     again = launch(grid, url, run_root=tmp_path / "runs", progress=False)
