@@ -2,6 +2,8 @@
 
 Pixel coordinates put source pixel centres at the integers ``0..H-1`` (the ``align_corners=False``
 convention of ``F.grid_sample`` / ``F.interpolate``), so a shift by whole pixels reads pixels exactly.
+On CPU the gather and the pad-resize run in the compiled loops of :mod:`agent.augment.native` where
+they can (see :func:`native.usable`), and torch's ops otherwise: the same values up to float rounding.
 """
 
 from __future__ import annotations
@@ -97,8 +99,8 @@ def gather_shifted(x: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor,
     """``out[n, c, i, j] = x[n, c, rows[n, i], cols[n, j]]``, zero where a row or column is not valid.
 
     ``rows (N, Ho)`` and ``cols (N, Wo)`` are int64 source indices inside the image (clamp them
-    first); one flat gather over ``H*W`` copies in any dtype with no arithmetic, so integer
-    shifts and crops stay exact.
+    first). Copies with no arithmetic in any dtype, so integer shifts and crops stay exact: the
+    compiled gather, or one flat torch gather over ``H*W``.
     """
     n, c, h, w = x.shape
     ho, wo = rows.shape[1], cols.shape[1]
@@ -162,9 +164,10 @@ def pad_resize(x: torch.Tensor, pads: torch.Tensor) -> torch.Tensor:
     """Zero-pad each sample by ``pads (N, 4) = (top, bottom, left, right)`` and resize back to ``H x W``.
 
     One bilinear resampling (no antialiasing, as ``T.Resize`` on tensors in the authors' code era),
-    and no source pixel is cropped. When the batch shares its total vertical and horizontal pads
-    (Rand PR's default), it places each sample on a shared zero canvas by an exact copy and
-    resizes all at once with ``F.interpolate``; otherwise one ``grid_sample`` with per-sample scales.
+    and no source pixel is cropped. The compiled separable bilinear takes any per-sample pads. With
+    torch's ops: when the batch shares its total vertical and horizontal pads (Rand PR's default),
+    each sample goes onto a shared zero canvas by an exact copy and all are resized at once with
+    ``F.interpolate``; otherwise one ``grid_sample`` with per-sample scales.
     """
     h, w = x.shape[-2:]
     if not bool(pads.any()):
