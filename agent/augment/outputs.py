@@ -80,16 +80,16 @@ def size_class(nbytes: int) -> int:
 def _make_room(nbytes: int) -> bool:
     """Let free buffers go, least recently used first, until a new one of ``nbytes`` fits in
     :data:`POOL_BYTES`; whether it fits."""
-    i = 0
-    while i < len(_pool) and pooled_bytes_locked() + nbytes > POOL_BYTES:
+    held, i = _held_bytes(), 0
+    while held + nbytes > POOL_BYTES and i < len(_pool):
         if _unused(i):
-            del _pool[i]
+            held -= _pool.pop(i).nbytes
         else:
             i += 1
-    return pooled_bytes_locked() + nbytes <= POOL_BYTES
+    return held + nbytes <= POOL_BYTES
 
 
-def pooled_bytes_locked() -> int:
+def _held_bytes() -> int:
     return sum(b.nbytes for b in _pool)
 
 
@@ -97,17 +97,17 @@ def release() -> int:
     """Let go of every free buffer (buffers in use stay until their tensors die and the pool needs
     room); returns the bytes let go."""
     with _lock:
-        before = pooled_bytes_locked()
+        before = _held_bytes()
         for i in reversed(range(len(_pool))):
             if _unused(i):
                 del _pool[i]
-        return before - pooled_bytes_locked()
+        return before - _held_bytes()
 
 
 def pooled_bytes() -> int:
     """Memory the pool holds now, free or in use."""
     with _lock:
-        return pooled_bytes_locked()
+        return _held_bytes()
 
 
 def advise_huge_pages(address: int, nbytes: int) -> None:

@@ -171,8 +171,8 @@ def test_disabled_kernels_say_so():
         native.set_enabled(True)
 
 
-def _build_in(directory: str, queue) -> None:
-    lib, where = native.build(shutil.which("cc") or shutil.which("gcc") or shutil.which("clang"), native.Path(directory))
+def _build_in(directory: str, compiler: str, queue) -> None:
+    lib, where = native.build(compiler, native.Path(directory))
     queue.put(where if lib is not None else f"failed: {where}")
 
 
@@ -180,7 +180,7 @@ def _build_in(directory: str, queue) -> None:
 def test_processes_building_at_once_share_one_build(tmp_path):
     ctx = multiprocessing.get_context("spawn")
     queue = ctx.Queue()
-    procs = [ctx.Process(target=_build_in, args=(str(tmp_path), queue)) for _ in range(3)]
+    procs = [ctx.Process(target=_build_in, args=(str(tmp_path), COMPILER, queue)) for _ in range(3)]
     for p in procs:
         p.start()
     paths = {queue.get(timeout=120) for _ in procs}
