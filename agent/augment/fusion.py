@@ -11,9 +11,17 @@ from typing import Any
 import torch
 
 from agent.augment.base import Augmentation, Params, build, register
-from agent.augment.common import check_bool, check_choice, check_int, check_number, round_for, work_dtype
-from agent.augment.outputs import new_batch
-from agent.augment.resample import blockwise, in_blocks
+from agent.augment.common import (
+    as_float,
+    check_bool,
+    check_choice,
+    check_int,
+    check_number,
+    round_for,
+    work_dtype,
+)
+from agent.augment.outputs import computed_into_new_batch, new_batch
+from agent.augment.resample import in_blocks, write_block
 from agent.errors import ConfigError
 
 
@@ -94,8 +102,7 @@ class Sampling(Fusion):
         out = new_batch(x.shape, x)
         for op, i, p in zip(self.ops, params["index"], params["members"], strict=True):
             if len(i):
-                share = (x[i] if x.requires_grad  # out= has no autograd
-                         else torch.index_select(x, 0, i, out=new_batch((len(i), *x.shape[1:]), x)))
+                share = computed_into_new_batch(torch.index_select, x, 0, i, like=x, shape=(len(i), *x.shape[1:]))
                 out.index_copy_(0, i, op.apply(share, p))
         return out
 
@@ -145,28 +152,20 @@ class Mixing(Fusion):
         first = members[0]
         if not first.is_contiguous() or first.untyped_storage().data_ptr() == x.untyped_storage().data_ptr():
             first = first.clone(memory_format=torch.contiguous_format)
-        keep = self.keep_original
+        keep, floating = self.keep_original, x.is_floating_point()
 
-        if x.is_floating_point():
-            def blend(a: int, b: int) -> None:
-                mix = first[a:b].mul_(weight[a:b, 0])
-                for k in range(1, len(members)):
-                    mix.addcmul_(members[k][a:b], weight[a:b, k])
-                if keep:
-                    mix.addcmul_(x[a:b], m[a:b].to(x.dtype))
-
-            in_blocks(x, blend)
-            return first
-
-        def block(a: int, b: int) -> torch.Tensor:  # integer images: blend in float32, round back
-            mix = weight[a:b, 0] * first[a:b].float()
+        def blend(a: int, b: int) -> None:  # float batches in place; integer images in float32, rounded back
+            mix = first[a:b] if floating else first[a:b].float()
+            mix.mul_(weight[a:b, 0])
             for k in range(1, len(members)):
-                mix.addcmul_(members[k][a:b].float(), weight[a:b, k])
+                mix.addcmul_(as_float(members[k][a:b]), weight[a:b, k])
             if keep:
-                mix.addcmul_(x[a:b].float(), m[a:b].float())
-            return round_for(mix, x, clamp=False)  # a convex blend stays in range
+                mix.addcmul_(as_float(x[a:b]), m[a:b].to(mix.dtype))
+            if not floating:
+                write_block(first, a, b, round_for(mix, x, clamp=False))  # a convex blend stays in range
 
-        return blockwise(x, block, out=first)
+        in_blocks(x, blend)
+        return first
 
 
 @register("cycling")

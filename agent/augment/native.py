@@ -34,7 +34,7 @@ BILINEAR_DTYPES = (torch.uint8, torch.float32)
 
 _P, _I64, _INT = ctypes.c_void_p, ctypes.c_int64, ctypes.c_int
 _lock = threading.Lock()
-_state: dict = {"enabled": True, "loaded": False, "lib": None, "reason": None, "path": None}
+_state: dict = {"enabled": True, "loaded": False, "lib": None, "reason": None, "path": None, "max_width": 0}
 
 
 def cache_dir() -> Path:
@@ -122,6 +122,7 @@ def _load() -> ctypes.CDLL | None:
                 if lib is None:  # an unwritable cache, say: a private temporary directory
                     lib, where = build(compiler, Path(tempfile.gettempdir()) / f"augstudy-{getattr(os, 'getuid', lambda: 0)()}")
                 _state["lib"], _state["path" if lib else "reason"] = lib, where
+                _state["max_width"] = lib.augment_max_width() if lib else 0
         return _state["lib"]
 
 
@@ -145,15 +146,16 @@ def status() -> dict:
 
 
 def usable(x: torch.Tensor, dtypes: tuple[torch.dtype, ...] | None = None) -> bool:
-    """Whether a native kernel can compute on ``x``: enabled and built, a CPU tensor without autograd,
-    of one of ``dtypes`` (default: any whose element size the gather copies)."""
+    """Whether a native kernel can compute on ``x`` (and an output of its size): enabled and built, a
+    4-d CPU tensor without autograd, no wider than the kernels' line buffers, of one of ``dtypes``
+    (default: any whose element size the gather copies)."""
     if not _state["enabled"] or x.device.type != "cpu" or x.requires_grad or x.dim() != 4:
         return False
     if dtypes is not None and x.dtype not in dtypes:
         return False
     if dtypes is None and (x.element_size() not in ELEMENT_SIZES or x.is_complex()):
         return False
-    return _load() is not None
+    return _load() is not None and x.shape[-1] <= _state["max_width"]
 
 
 def _int32(t: torch.Tensor) -> torch.Tensor:
@@ -186,8 +188,6 @@ def bilinear(x: torch.Tensor, out: torch.Tensor, row_taps: tuple[torch.Tensor, .
     n, c, h, w = x.shape
     ho, wo = out.shape[-2:]
     lib = _load()
-    if w > lib.augment_max_width():
-        raise RuntimeError(f"frames wider than {lib.augment_max_width()} pixels: {tuple(x.shape)}")
     r0, r1 = (_int32(t) for t in row_taps[:2])
     c0, c1 = (_int32(t) for t in col_taps[:2])
     rw0, rw1, cw0, cw1 = (t.to(torch.float32).contiguous() for t in (*row_taps[2:], *col_taps[2:]))

@@ -70,6 +70,14 @@ def new_batch(shape: tuple[int, ...], like: torch.Tensor) -> torch.Tensor:
         return torch.from_numpy(_pool[-1])[:nbytes].view(like.dtype).view(shape)
 
 
+def computed_into_new_batch(fn, *args, like: torch.Tensor, shape: tuple[int, ...] | None = None) -> torch.Tensor:
+    """``fn(*args, out=new_batch(shape, like))`` (``shape`` defaults to ``like``'s), or ``fn(*args)`` when
+    an argument needs autograd: torch's ``out=`` forms have none."""
+    if any(isinstance(a, torch.Tensor) and a.requires_grad for a in args):
+        return fn(*args)
+    return fn(*args, out=new_batch(like.shape if shape is None else shape, like))
+
+
 def size_class(nbytes: int) -> int:
     """``nbytes`` rounded up to one of 8 sizes per power of two (at most 1/8 more), so that batches
     of similar sizes (a scheme's per-op shares of a batch, which vary per call) share buffers."""

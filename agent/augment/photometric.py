@@ -26,7 +26,7 @@ from agent.augment.common import (
     uniform_upto,
     work_dtype,
 )
-from agent.augment.outputs import new_batch
+from agent.augment.outputs import computed_into_new_batch
 from agent.augment.resample import blockwise
 from agent.errors import ConfigError
 
@@ -63,8 +63,7 @@ class Cutout(Augmentation):
         i = torch.arange(h, device=x.device)[None]
         j = torch.arange(w, device=x.device)[None]
         inside = ((i >= top) & (i < top + side))[:, :, None] & ((j >= left) & (j < left + side))[:, None, :]
-        keep = (~inside)[:, None].to(x.dtype)
-        return x * keep if x.requires_grad else torch.mul(x, keep, out=new_batch(x.shape, x))  # out= has no autograd
+        return computed_into_new_batch(torch.mul, x, (~inside)[:, None].to(x.dtype), like=x)
 
 
 # ITU-R 601 luma weights (torchvision's grayscale), and the YIQ basis used for the hue rotation.

@@ -18,7 +18,7 @@ import torch.nn.functional as F
 
 from agent.augment import native
 from agent.augment.common import as_float, round_for, work_dtype
-from agent.augment.outputs import new_batch
+from agent.augment.outputs import computed_into_new_batch, new_batch
 
 # On CPU a big batch is processed in blocks of this many samples: a (256, 9, 84, 84) float
 # temporary is 65 MB, above glibc's mmap threshold (32 MB), so every temporary would be fresh
@@ -60,27 +60,25 @@ def in_blocks(x: torch.Tensor, run: Callable[[int, int], None]) -> None:
         future.result()
 
 
-def blockwise(x: torch.Tensor, fn: Callable[[int, int], torch.Tensor], out: torch.Tensor | None = None) -> torch.Tensor:
+def write_block(out: torch.Tensor, start: int, stop: int, y: torch.Tensor) -> None:
+    """``out[start:stop] = y``, with ``y`` in ``out``'s dtype or already rounded for it (:func:`round_for`)."""
+    # float -> uint8 converts about 3x slower on CPU than float -> int32 -> uint8 (measured), and
+    # the values are already whole and in range, so the hop is exact
+    hop = not out.is_floating_point() and y.is_floating_point()
+    out[start:stop] = y.to(torch.int32) if hop else y
+
+
+def blockwise(x: torch.Tensor, fn: Callable[[int, int], torch.Tensor]) -> torch.Tensor:
     """``fn(start, stop)`` on batch blocks written into one output shaped and typed like ``x``.
 
     ``fn`` returns a tensor shaped like ``x[start:stop]``, in ``x``'s dtype or already rounded for it
     (:func:`round_for`: the copy into the output converts it), and draws no random numbers
     (parameters are sampled before). On accelerators, or for small batches, it is one call.
-    ``out``: a contiguous tensor like ``x`` to write the blocks into instead of a new one (block
-    ``[start, stop)`` of it is written after ``fn(start, stop)`` returns, so ``fn`` may read it).
     """
     if _on_one_call(x):
         return fn(0, x.shape[0]).to(x.dtype)
-    out = new_batch(x.shape, x) if out is None else out
-    # float -> uint8 converts about 3x slower on CPU than float -> int32 -> uint8 (measured), and
-    # the values are already whole and in range (see round_for), so the hop is exact
-    hop = torch.int32 if not x.is_floating_point() else None
-
-    def run(start: int, stop: int) -> None:
-        y = fn(start, stop)
-        out[start:stop] = y.to(hop) if hop is not None and y.is_floating_point() else y
-
-    in_blocks(x, run)
+    out = new_batch(x.shape, x)
+    in_blocks(x, lambda start, stop: write_block(out, start, stop, fn(start, stop)))
     return out
 
 
@@ -111,9 +109,7 @@ def gather_shifted(x: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor,
         return natively(x, (ho, wo), lambda xs, out, a, b: native.gather(xs, out, rows[a:b], cols[a:b]))
     flat = (rows[:, :, None] * w + cols[:, None, :]).reshape(n, 1, ho * wo).expand(n, c, ho * wo)
     source = x.reshape(n, c, h * w)
-    # out= has no autograd; the gradient checks of the ops take the allocating form
-    out = (source.gather(2, flat) if x.requires_grad else torch.gather(source, 2, flat, out=new_batch((n, c, ho * wo), x)))
-    out = out.view(n, c, ho, wo)
+    out = computed_into_new_batch(torch.gather, source, 2, flat, like=x, shape=(n, c, ho * wo)).view(n, c, ho, wo)
     if row_valid is not None or col_valid is not None:
         rv = row_valid if row_valid is not None else torch.ones_like(rows, dtype=torch.bool)
         cv = col_valid if col_valid is not None else torch.ones_like(cols, dtype=torch.bool)

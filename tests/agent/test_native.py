@@ -58,6 +58,9 @@ def test_a_machine_with_a_compiler_builds_and_uses_the_kernels():
     assert native.usable(torch.zeros(2, 3, 4, 4, dtype=torch.uint8))
     assert not native.usable(torch.zeros(2, 3, 4, 4, requires_grad=True))  # autograd takes torch's kernels
     assert not native.usable(torch.zeros(2, 3, 4, 4, dtype=torch.float16), native.BILINEAR_DTYPES)
+    wide = torch.randint(0, 256, (2, 1, 3, 4097), generator=gen(), dtype=torch.uint8)
+    assert not native.usable(wide)  # wider than the line buffers: torch's kernels
+    assert build({"name": "rand_pr", "strength": 4})(wide, gen()).shape == wide.shape
 
 
 @needs_compiler
