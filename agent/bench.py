@@ -167,11 +167,10 @@ def bench_env(size: BenchSize, device: torch.device, ours: DrQV2Agent, plain: Pl
             ts = self.inner.step(action)
             return dataclasses.replace(ts, last=ts.last or self.n >= size.eval_steps)
 
-    t0 = clock()
-    evaluate(ours, [Truncated(e) for e in eval_envs], 10_000)
-    lockstep_s = (clock() - t0) / size.eval_steps  # one step of all eval_envs episodes
-    for e in (env, *eval_envs):
-        e.close()
+    with envs.closing_all([env, *eval_envs]):
+        t0 = clock()
+        evaluate(ours, [Truncated(e) for e in eval_envs], 10_000)
+        lockstep_s = (clock() - t0) / size.eval_steps  # one step of all eval_envs episodes
     return {"env_step_s": statistics.median(env_s), "env_steps_per_s": 1 / statistics.median(env_s),
             "act_s_ours": statistics.median(act_ours), "act_s_plain": statistics.median(act_plain),
             "eval_lockstep_s": lockstep_s, "eval_envs": size.eval_envs}

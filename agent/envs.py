@@ -7,9 +7,11 @@ along channels (the first frame of an episode repeated to fill the stack).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 from collections import deque
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 
@@ -127,8 +129,27 @@ class PixelEnv:
         return np.concatenate(list(self._frames), axis=0)
 
     def close(self) -> None:
+        """Free the MuJoCo data and GL contexts now: the suite's environments leave them to the garbage
+        collector, which may reach them at any moment (a composer environment frees its own)."""
         self._env.close()
+        if self._pixel_key is None:
+            self._env.physics.free()
 
 
 def make(task: str, seed: int, config: EnvConfig = EnvConfig()) -> PixelEnv:
     return PixelEnv(task, seed, config)
+
+
+@contextlib.contextmanager
+def closing_all(environments: Sequence[PixelEnv]) -> Iterator[Sequence[PixelEnv]]:
+    """Close every one of ``environments`` on leaving the block, however it is left.
+
+    Why not leave it to the collector: it frees a GL context at whatever moment it reaches the
+    physics' reference cycle, possibly while another environment's context is current, and EGL
+    drivers are not all safe against that.
+    """
+    try:
+        yield environments
+    finally:
+        for env in environments:
+            env.close()

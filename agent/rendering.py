@@ -70,10 +70,12 @@ def check(backend: str | None = None) -> dict[str, str]:
     try:
         from dm_control import suite
 
-        env = suite.load("cartpole", "balance", task_kwargs={"random": 0})
-        env.reset()
-        env.physics.render(16, 16, camera_id=0)
-        renderer = _gl_renderer(env.physics)
+        physics = suite.load("cartpole", "balance", task_kwargs={"random": 0}).physics
+        try:
+            physics.render(16, 16, camera_id=0)
+            renderer = _gl_renderer(physics)
+        finally:  # now, not when the collector gets to it (see envs.closing_all)
+            physics.free()
     except Exception as e:  # any GL failure means the same advice
         raise EnvironmentSetupError(
             f"MuJoCo cannot render with MUJOCO_GL={chosen!r}: {e}. On a headless Linux machine install "

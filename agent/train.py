@@ -76,77 +76,78 @@ def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "c
     env = envs.make(cfg.task, int(seeds[0]), cfg.env)
     eval_envs = [envs.make(cfg.task, int(s), cfg.env)
                  for s in np.random.SeedSequence([cfg.seed, 1]).generate_state(cfg.eval_episodes)]
-    aug = augment.build(cfg.augmentation)
-    agent = DrQV2Agent(env.observation_shape, env.action_shape, aug, ac, device=device, seed=cfg.seed,
-                       speed=speed)
-    replay = ReplayBuffer(ac.replay_capacity, env.frame_shape, env.action_shape, cfg.env.frame_stack,
-                          ac.nstep, ac.discount, seed=int(seeds[1]), device=device,
-                          on_device=speed.replay_on_device)
-    repeat = cfg.env.action_repeat
-    seed_steps = ac.seed_frames // repeat
-    last_eval_frame, updates, active_op = -1, 0, None
-    pending: dict[str, list[torch.Tensor]] = {}
+    with envs.closing_all([env, *eval_envs]):
+        aug = augment.build(cfg.augmentation)
+        agent = DrQV2Agent(env.observation_shape, env.action_shape, aug, ac, device=device, seed=cfg.seed,
+                           speed=speed)
+        replay = ReplayBuffer(ac.replay_capacity, env.frame_shape, env.action_shape, cfg.env.frame_stack,
+                              ac.nstep, ac.discount, seed=int(seeds[1]), device=device,
+                              on_device=speed.replay_on_device)
+        repeat = cfg.env.action_repeat
+        seed_steps = ac.seed_frames // repeat
+        last_eval_frame, updates, active_op = -1, 0, None
+        pending: dict[str, list[torch.Tensor]] = {}
 
-    def run_eval(step: int) -> float:
-        nonlocal last_eval_frame
-        agent.train(False)
-        returns, lengths = evaluate(agent, eval_envs, step)
-        agent.train(True)
-        last_eval_frame = step * repeat
-        recorder.evaluation(last_eval_frame, returns, lengths)
-        return float(np.mean(returns))
+        def run_eval(step: int) -> float:
+            nonlocal last_eval_frame
+            agent.train(False)
+            returns, lengths = evaluate(agent, eval_envs, step)
+            agent.train(True)
+            last_eval_frame = step * repeat
+            recorder.evaluation(last_eval_frame, returns, lengths)
+            return float(np.mean(returns))
 
-    step, final = 0, float("nan")
-    ts = env.reset()
-    replay.add(ts.frame, None, 0.0, 1.0, first=True, last=False)
-    episode_return, episode_steps, episode_start = 0.0, 0, time.perf_counter()
-    # -- checkpoint/resume hook (1/2): continue from the latest checkpoint ---------------------------
-    resumed = checkpoint.restore(agent, replay, env, eval_envs) if checkpoint is not None else None
-    if resumed is not None:
-        step, updates, active_op = resumed.step, resumed.updates, resumed.active_op
-        last_eval_frame, final = resumed.last_eval_frame, resumed.final
-        start = time.perf_counter() - resumed.wall_seconds
-        ts = env.reset()  # the checkpoint's episode, replayed from the RNG state it was reset from
-    # ------------------------------------------------------------------------------------------------
-    while step < cfg.train_steps:
-        if ts.last:
-            ts = env.reset()
-            replay.add(ts.frame, None, 0.0, 1.0, first=True, last=False)
-            episode_return, episode_steps, episode_start = 0.0, 0, time.perf_counter()
-        if (step * repeat) % cfg.eval_every_frames == 0 and step * repeat != last_eval_frame:
+        step, final = 0, float("nan")
+        ts = env.reset()
+        replay.add(ts.frame, None, 0.0, 1.0, first=True, last=False)
+        episode_return, episode_steps, episode_start = 0.0, 0, time.perf_counter()
+        # -- checkpoint/resume hook (1/2): continue from the latest checkpoint ---------------------------
+        resumed = checkpoint.restore(agent, replay, env, eval_envs) if checkpoint is not None else None
+        if resumed is not None:
+            step, updates, active_op = resumed.step, resumed.updates, resumed.active_op
+            last_eval_frame, final = resumed.last_eval_frame, resumed.final
+            start = time.perf_counter() - resumed.wall_seconds
+            ts = env.reset()  # the checkpoint's episode, replayed from the RNG state it was reset from
+        # ------------------------------------------------------------------------------------------------
+        while step < cfg.train_steps:
+            if ts.last:
+                ts = env.reset()
+                replay.add(ts.frame, None, 0.0, 1.0, first=True, last=False)
+                episode_return, episode_steps, episode_start = 0.0, 0, time.perf_counter()
+            if (step * repeat) % cfg.eval_every_frames == 0 and step * repeat != last_eval_frame:
+                final = run_eval(step)
+                # -- checkpoint/resume hook (2/2): right after the evaluation, at an episode boundary -----
+                if checkpoint is not None and ts.first:
+                    checkpoint.save(agent, replay, env, eval_envs, frame=step * repeat, counters=Counters(
+                        step=step, updates=updates, active_op=active_op, last_eval_frame=last_eval_frame,
+                        final=final, wall_seconds=time.perf_counter() - start))
+                # ---------------------------------------------------------------------------------------
+            action = agent.act(ts.observation, step, eval_mode=False).cpu().numpy()
+            if step >= seed_steps and step % ac.update_every_steps == 0 and len(replay) > 0:
+                batch = replay.sample(ac.batch_size)
+                metrics = agent.update(batch, step)
+                updates += 1
+                if cfg.stability_every_updates and updates % cfg.stability_every_updates == 0:
+                    recorder.metrics(step * repeat, agent.stability(batch, step))
+                for k, v in metrics.items():
+                    pending.setdefault(k, []).append(v)
+                if aug.active != active_op:
+                    active_op = aug.active
+                    recorder.schedule(step, active_op)
+            ts = env.step(action)
+            replay.add(ts.frame, action, ts.reward, ts.discount, first=False, last=ts.last)
+            episode_return += ts.reward
+            episode_steps += 1
+            step += 1
+            if ts.last:  # one host sync per episode for the averaged update metrics
+                values = {"episode_return": episode_return, "episode_length_frames": episode_steps * repeat,
+                          "fps": episode_steps * repeat / max(time.perf_counter() - episode_start, 1e-9)}
+                values.update({k: torch.stack(v).mean().item() for k, v in pending.items()})
+                recorder.metrics(step * repeat, values)
+                pending.clear()
+        if last_eval_frame != step * repeat:
             final = run_eval(step)
-            # -- checkpoint/resume hook (2/2): right after the evaluation, at an episode boundary -----
-            if checkpoint is not None and ts.first:
-                checkpoint.save(agent, replay, env, eval_envs, frame=step * repeat, counters=Counters(
-                    step=step, updates=updates, active_op=active_op, last_eval_frame=last_eval_frame,
-                    final=final, wall_seconds=time.perf_counter() - start))
-            # ---------------------------------------------------------------------------------------
-        action = agent.act(ts.observation, step, eval_mode=False).cpu().numpy()
-        if step >= seed_steps and step % ac.update_every_steps == 0 and len(replay) > 0:
-            batch = replay.sample(ac.batch_size)
-            metrics = agent.update(batch, step)
-            updates += 1
-            if cfg.stability_every_updates and updates % cfg.stability_every_updates == 0:
-                recorder.metrics(step * repeat, agent.stability(batch, step))
-            for k, v in metrics.items():
-                pending.setdefault(k, []).append(v)
-            if aug.active != active_op:
-                active_op = aug.active
-                recorder.schedule(step, active_op)
-        ts = env.step(action)
-        replay.add(ts.frame, action, ts.reward, ts.discount, first=False, last=ts.last)
-        episode_return += ts.reward
-        episode_steps += 1
-        step += 1
-        if ts.last:  # one host sync per episode for the averaged update metrics
-            values = {"episode_return": episode_return, "episode_length_frames": episode_steps * repeat,
-                      "fps": episode_steps * repeat / max(time.perf_counter() - episode_start, 1e-9)}
-            values.update({k: torch.stack(v).mean().item() for k, v in pending.items()})
-            recorder.metrics(step * repeat, values)
-            pending.clear()
-    if last_eval_frame != step * repeat:
-        final = run_eval(step)
-    if checkpoint is not None:  # checkpoint hook (3/3): the final policy, for probes (hardness)
-        checkpoint.save_policy(agent, step=step)
-    return Summary(frames=step * repeat, updates=updates, final_eval_return=final,
-                   wall_seconds=time.perf_counter() - start)
+        if checkpoint is not None:  # checkpoint hook (3/3): the final policy, for probes (hardness)
+            checkpoint.save_policy(agent, step=step)
+        return Summary(frames=step * repeat, updates=updates, final_eval_return=final,
+                       wall_seconds=time.perf_counter() - start)

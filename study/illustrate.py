@@ -40,7 +40,10 @@ def render_frame(task: str = "cartpole_balance", *, seed: int = 0, size: int = 8
         time_step = env.step(np.zeros(spec.shape, dtype=spec.dtype))
     # quadruped looks at its body from camera 2, as in DrQ-v2
     camera = 2 if domain == "quadruped" and camera_id == 0 else camera_id
-    return env.physics.render(size, size, camera_id=camera)
+    try:
+        return env.physics.render(size, size, camera_id=camera)
+    finally:  # now, not when the collector gets to it (see agent.envs.closing_all)
+        env.physics.free()
 
 
 def augment_samples(frame: np.ndarray, op: Augmentation, n: int, generator: torch.Generator,

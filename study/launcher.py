@@ -27,6 +27,10 @@ from study.grid import EXECUTORS, Grid, LauncherSettings
 from study.runner import RunJob, code_version
 from study.store import Store
 
+JOB_LOG_LINES, JOB_LOG_WIDTH = 40, 300
+"""How much of a dead job's error log its failure message keeps: the last lines, each cut to a width
+(faulthandler's list of extension modules is one line of thousands of characters)."""
+
 
 @dataclasses.dataclass
 class LaunchReport:
@@ -234,17 +238,20 @@ def _execute(units: list[list[RunJob]], kind: str, parallel: int, timeout_min: i
             handle.result()
             failed: set[str] = set()
         except Exception as e:  # the runs marked themselves failed in the database; say why and go on
-            failed, fallback = _failed_runs(unit), f"{type(e).__name__}: {e}"
+            failed, job_error = _failed_runs(unit), _job_error(e)
+            if not failed:  # e.g. a crash while the process tore down, after every result had landed
+                console.print(f"[yellow]job of {', '.join(j.run_id for j in unit)} ended badly after its runs "
+                              f"finished[/]: {job_error.splitlines()[0]}  [dim](log: {_log_of(handle)})[/]")
         for job in unit:
             if job.run_id not in failed:
                 report.done += 1
             else:
                 report.failed.append(job.run_id)
-                store = Store(job.db_url)
-                error = store.run_error(job.run_id) or fallback
-                store.close()
-                console.print(f"[red]run {job.run_id} failed[/]: {error.strip().splitlines()[0]}"
-                              f"  [dim](log: {_log_of(handle)})[/]")
+                own, error = _run_error(job, job_error)
+                # A run's own error keeps its traceback in the database; a job that died without a
+                # result left only the end of its log, which is worth seeing here.
+                shown = error.strip().splitlines()[0] if own else error.replace("\n", "\n  ")
+                console.print(f"[red]run {job.run_id} failed[/]: {shown}  [dim](log: {_log_of(handle)})[/]")
             on_done()
 
     interrupted = False
@@ -282,12 +289,33 @@ def _execute(units: list[list[RunJob]], kind: str, parallel: int, timeout_min: i
 
 
 def _failed_runs(unit: list[RunJob]) -> set[str]:
-    """Which runs of a job that raised did not finish: all of a single run; of a pack, those the
-    database does not call done (all, if it cannot say)."""
+    """Which runs of a job that raised did not finish: those the database does not call done (all, if
+    it cannot say). A job can fail after its runs finished, e.g. a crash while its process exits."""
     ids = [j.run_id for j in unit]
-    if len(ids) == 1:
-        return set(ids)
     return set(ids) - (packing.done_runs(unit[0].db_url, ids) or set())
+
+
+def _job_error(e: Exception) -> str:
+    """What a job's failure says: the run's exception, or for a process that died without a result
+    (killed, or a crash in native code) submitit's account with the end of the job's error log."""
+    lines = f"{type(e).__name__}: {e}".strip().splitlines()
+    kept = lines[:2] + lines[2:][-JOB_LOG_LINES:]
+    return "\n".join(line if len(line) <= JOB_LOG_WIDTH else line[:JOB_LOG_WIDTH] + " ..." for line in kept)
+
+
+def _run_error(job: RunJob, job_error: str) -> tuple[bool, str]:
+    """``(True, the error the run recorded)``, or when its process died before it could record one,
+    ``(False, job_error)``, which becomes the run's error so that ``study status`` says why, not 'running'."""
+    store = Store(job.db_url)
+    try:
+        error = store.run_error(job.run_id)
+        if error:
+            return True, error
+        if store.run_states([job.run_id])[job.run_id]["status"] == "running":
+            store.mark([job.run_id], "failed", error=job_error)
+        return False, job_error
+    finally:
+        store.close()
 
 
 def _log_of(handle: submitit.Job) -> str:

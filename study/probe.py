@@ -56,15 +56,16 @@ class ProbeJob:
         store.close()
         seeds = np.random.SeedSequence([config.seed, 2]).generate_state(self.episodes)  # not the training evals'
         probe_envs = lambda: [envs.make(config.task, int(s), config.env) for s in seeds]  # noqa: E731
-        env = probe_envs()
-        agent = DrQV2Agent(env[0].observation_shape, env[0].action_shape, augment.build("none"), config.agent,
-                           device=self.device, seed=config.seed)
+        with envs.closing_all(probe_envs()) as shapes:
+            agent = DrQV2Agent(shapes[0].observation_shape, shapes[0].action_shape, augment.build("none"),
+                               config.agent, device=self.device, seed=config.seed)
         step = Checkpoint(Path(self.run_dir) / "checkpoint").load_policy(agent)
         agent.train(False)
         results = []
         for spec in [{"name": "none"}, *self.augmentations]:
             policy = AugmentedPolicy(agent, augment.build(spec), torch.Generator(agent.device).manual_seed(config.seed))
-            returns, lengths = evaluate(policy, probe_envs(), step)
+            with envs.closing_all(probe_envs()) as episodes:
+                returns, lengths = evaluate(policy, episodes, step)
             results.append({"augmentation": augment.build(spec).spec(), "returns": returns, "lengths": lengths,
                             "mean_return": float(np.mean(returns))})
         clean = results[0]["mean_return"]

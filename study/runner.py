@@ -64,12 +64,17 @@ class RunJob:
     """SpeedConfig settings (the launcher's ``speed``); the defaults for the rest."""
 
     def __call__(self) -> dict:
+        import faulthandler
+
         import torch
 
         from agent import rendering
         from agent.config import RunConfig, SpeedConfig
         from agent.train import train
 
+        # A crash in native code (MuJoCo, GL, torch) then leaves the Python stack in the job's error log,
+        # which the launcher shows for a job that died without a result.
+        faulthandler.enable()
         torch.set_num_threads(self.threads)
         device = resolve_device(self.device, self.device_index)
         rendering.configure(gpu=torch.device(device).index if device.startswith("cuda") else None)

@@ -55,3 +55,15 @@ def test_reach_duplo_loads_as_drqv2_does():
     assert env.action_shape == (9,)
     ts = env.step(np.zeros(env.action_shape, dtype=np.float32))
     assert ts.frame.dtype == np.uint8
+
+
+def test_closing_all_frees_every_environment_even_when_the_block_fails():
+    pair = [envs.make("cartpole_balance", seed) for seed in (0, 1)]
+    with pytest.raises(RuntimeError, match="inside"), envs.closing_all(pair):
+        pair[0].reset()
+        pair[1].reset()
+        raise RuntimeError("inside")
+    for env in pair:
+        assert env._env.physics._contexts is None  # its GL context is gone now, not when the collector gets to it
+        with pytest.raises(AttributeError):  # and its MuJoCo data
+            env.reset()

@@ -1,17 +1,23 @@
 """The launcher with real submitit executors and real (tiny) runs: 32x32 frames, no updates."""
 
+import dataclasses
+import io
 import os
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
+from rich.console import Console
 
+from study import launcher
 from study.grid import parse_grid
-from study.launcher import launch
+from study.launcher import LaunchReport, launch
+from study.runner import RunJob
 from study.store import Store
-from tests.conftest import study_cmd
+from tests.conftest import ROOT, study_cmd
 
 TINY = """
 study: tiny
@@ -66,6 +72,63 @@ def test_a_failing_run_is_marked_failed_with_its_error(tmp_path):
     run = Store(url).runs_frame("tiny").iloc[0]
     assert run.status == "failed" and "smaller than one episode" in run.error
     assert "Traceback" in run.error
+
+
+@dataclasses.dataclass
+class SegfaultingRunJob(RunJob):
+    """A real run whose process dies of SIGSEGV, as a crash in native code would: just after it starts
+    (``when="start"``), or once its results have landed (``when="exit"``)."""
+
+    when: str = "start"
+
+    def _start(self, *args, **kwargs):
+        checkpoint = super()._start(*args, **kwargs)
+        if self.when == "start":
+            os.kill(os.getpid(), signal.SIGSEGV)
+        return checkpoint
+
+    def __call__(self) -> dict:
+        summary = super().__call__()
+        os.kill(os.getpid(), signal.SIGSEGV)
+        return summary
+
+
+def _run_segfaulting(tmp_path, monkeypatch, when: str) -> tuple[LaunchReport, str, str]:
+    """Execute one tiny run through the local executor as a SegfaultingRunJob; (report, run id, console)."""
+    # The job's process unpickles SegfaultingRunJob from this module, which pytest imports by its basename.
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(ROOT), str(Path(__file__).parent)]))
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    grid = parse_grid(tiny(tmp_path, executor="local").read_text(), "tiny.yaml")
+    store = Store(url, migrate=True)
+    store.register(grid)
+    store.close()
+    rid = grid.runs[0].run_id
+    job = SegfaultingRunJob(run_id=rid, db_url=url, run_dir=str(tmp_path / "runs" / rid), device="cpu", when=when)
+    report = LaunchReport(total=1, already_done=0, still_running=0, launched=1, done=0, failed=[])
+    out = io.StringIO()
+    launcher._execute([[job]], "local", 1, 30, report, on_done=lambda: None, console=Console(file=out, width=200))
+    return report, rid, out.getvalue()
+
+
+def test_a_run_whose_process_dies_is_marked_failed_with_the_end_of_its_log(tmp_path, monkeypatch):
+    report, rid, said = _run_segfaulting(tmp_path, monkeypatch, when="start")
+    assert report.failed == [rid] and report.done == 0
+    run = Store(f"sqlite:///{tmp_path / 'db.sqlite'}").runs_frame("tiny").iloc[0]
+    assert run.status == "failed"  # not left 'running' by a process that cannot say so any more
+    # submitit's account of the dead job, and the Python stack that faulthandler wrote to the job's log
+    for text in (run.error, said):
+        assert "has not produced any output" in text and "Segmentation fault" in text and "_start" in text
+    assert len(run.error.splitlines()) <= 2 + launcher.JOB_LOG_LINES
+
+
+def test_a_job_that_dies_after_its_run_finished_counts_the_run_done(tmp_path, monkeypatch):
+    report, rid, said = _run_segfaulting(tmp_path, monkeypatch, when="exit")
+    assert report.failed == [] and report.done == 1
+    store = Store(f"sqlite:///{tmp_path / 'db.sqlite'}")
+    run = store.runs_frame("tiny").iloc[0]
+    assert run.status == "done" and run.error is None and run.frames_done == 200
+    assert store.episodes_frame("tiny").frame.tolist() == [0, 200]
+    assert "ended badly after its runs finished" in said and rid in said
 
 
 def _counts(url):
