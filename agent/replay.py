@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from agent.errors import ConfigError
+from agent.memory import lazy_zeros
 
 
 class ReplayBuffer:
@@ -37,13 +38,14 @@ class ReplayBuffer:
         self.device = torch.device(device)
         self.storage_device = self.device if on_device else torch.device("cpu")
         self.rng = np.random.Generator(np.random.PCG64(seed))
-        if self.storage_device.type == "cpu":  # numpy's zeros are calloc'd: pages are committed as they fill
-            self.frames = torch.from_numpy(np.zeros((capacity, *frame_shape), dtype=np.uint8))
+        # Host storage is committed as it fills (memory.lazy_zeros): 21 GB of frames at the paper's capacity.
+        if self.storage_device.type == "cpu":
+            self.frames = torch.from_numpy(lazy_zeros((capacity, *frame_shape), np.uint8))
         else:
             self.frames = torch.zeros((capacity, *frame_shape), dtype=torch.uint8, device=self.storage_device)
-        self.actions = np.zeros((capacity, *action_shape), dtype=np.float32)
-        self.rewards = np.zeros((capacity,), dtype=np.float32)
-        self.discounts = np.zeros((capacity,), dtype=np.float32)
+        self.actions = lazy_zeros((capacity, *action_shape), np.float32)
+        self.rewards = lazy_zeros((capacity,), np.float32)
+        self.discounts = lazy_zeros((capacity,), np.float32)
         self.total = 0  # time steps ever added; the next one goes to slot total % capacity
         self._open_start: int | None = None  # global index of the running episode's first time step
         self._episodes: list[tuple[int, int]] = []  # completed episodes: (first, last) global indices

@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import socket
@@ -74,7 +75,9 @@ class RunJob:
 
         # A crash in native code (MuJoCo, GL, torch) then leaves the Python stack in the job's error log,
         # which the launcher shows for a job that died without a result.
-        faulthandler.enable()
+        if not faulthandler.is_enabled():
+            with contextlib.suppress(OSError, ValueError):  # a stderr without a file descriptor (a notebook's)
+                faulthandler.enable()
         torch.set_num_threads(self.threads)
         device = resolve_device(self.device, self.device_index)
         rendering.configure(gpu=torch.device(device).index if device.startswith("cuda") else None)
