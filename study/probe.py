@@ -56,8 +56,8 @@ class ProbeJob:
         store.close()
         seeds = np.random.SeedSequence([config.seed, 2]).generate_state(self.episodes)  # not the training evals'
         probe_envs = lambda: [envs.make(config.task, int(s), config.env) for s in seeds]  # noqa: E731
-        with envs.closing_all(probe_envs()) as shapes:
-            agent = DrQV2Agent(shapes[0].observation_shape, shapes[0].action_shape, augment.build("none"),
+        with envs.closing_all([envs.make(config.task, int(seeds[0]), config.env)]) as (shape,):
+            agent = DrQV2Agent(shape.observation_shape, shape.action_shape, augment.build("none"),
                                config.agent, device=self.device, seed=config.seed)
         step = Checkpoint(Path(self.run_dir) / "checkpoint").load_policy(agent)
         agent.train(False)
