@@ -133,6 +133,18 @@ class RunConfig:
         """Training budget in agent steps."""
         return self.train_frames // self.env.action_repeat
 
+    @property
+    def final_frame(self) -> int:
+        """The frame of the run's last evaluation: its budget, in whole agent steps (environment frames)."""
+        return self.train_steps * self.env.action_repeat
+
+    def eval_frames(self) -> list[int]:
+        """Every frame the run evaluates at (environment frames): 0, each multiple of ``eval_every_frames``
+        reached at an agent step, and :attr:`final_frame`. The training loop and the simulator both use it."""
+        repeat = self.env.action_repeat
+        frames = [f for f in range(0, self.final_frame, self.eval_every_frames) if f % repeat == 0]
+        return frames + [self.final_frame] if not frames or frames[-1] != self.final_frame else frames
+
 
 _LINEAR = re.compile(r"^linear\(\s*([-+\d.eE]+)\s*,\s*([-+\d.eE]+)\s*,\s*([-+\d.eE]+)\s*\)$")
 

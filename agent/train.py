@@ -84,6 +84,7 @@ def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "c
                               ac.nstep, ac.discount, seed=int(seeds[1]), device=device,
                               on_device=speed.replay_on_device)
         repeat = cfg.env.action_repeat
+        eval_at = set(cfg.eval_frames())
         seed_steps = ac.seed_frames // repeat
         last_eval_frame, updates, active_op = -1, 0, None
         pending: dict[str, list[torch.Tensor]] = {}
@@ -114,7 +115,7 @@ def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "c
                 ts = env.reset()
                 replay.add(ts.frame, None, 0.0, 1.0, first=True, last=False)
                 episode_return, episode_steps, episode_start = 0.0, 0, time.perf_counter()
-            if (step * repeat) % cfg.eval_every_frames == 0 and step * repeat != last_eval_frame:
+            if step * repeat in eval_at and step * repeat != last_eval_frame:
                 final = run_eval(step)
                 # -- checkpoint/resume hook (2/2): right after the evaluation, at an episode boundary -----
                 if checkpoint is not None and ts.first:
@@ -145,7 +146,7 @@ def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "c
                 values.update({k: torch.stack(v).mean().item() for k, v in pending.items()})
                 recorder.metrics(step * repeat, values)
                 pending.clear()
-        if last_eval_frame != step * repeat:
+        if last_eval_frame != step * repeat:  # the final evaluation (cfg.final_frame)
             final = run_eval(step)
         if checkpoint is not None:  # checkpoint hook (3/3): the final policy, for probes (hardness)
             checkpoint.save_policy(agent, step=step)

@@ -115,13 +115,16 @@ def axis_names() -> list[str]:
     return names
 
 
-def load_grid(path: str | Path) -> Grid:
+def load_grid(path: str | Path, overrides: dict[str, Any] | None = None) -> Grid:
+    """The grid in ``path``; ``overrides`` replace top-level keys after its profiles are merged (sections
+    such as ``eval`` key by key), e.g. ``{"seeds": 2, "eval": {"every_frames": 250000}}`` for a rehearsal
+    at fewer seeds and evaluations. Overridden values are validated like the file's."""
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as e:
         raise GridError(str(path), None, "file", f"cannot read: {e.strerror}") from None
-    return parse_grid(text, str(path))
+    return parse_grid(text, str(path), overrides)
 
 
 def _parse_yaml(text: str, source: str) -> Located:
@@ -132,8 +135,8 @@ def _parse_yaml(text: str, source: str) -> Located:
         raise GridError(source, mark.line + 1 if mark else None, "yaml", f"not valid YAML: {e}") from None
 
 
-def parse_grid(text: str, source: str) -> Grid:
-    return _Resolver(_parse_yaml(text, source), source).grid(text)
+def parse_grid(text: str, source: str, overrides: dict[str, Any] | None = None) -> Grid:
+    return _Resolver(_parse_yaml(text, source), source).grid(text, overrides)
 
 
 class _Resolver:
@@ -207,8 +210,10 @@ class _Resolver:
         return doc.data
 
     # -- the grid -------------------------------------------------------------------------------------
-    def grid(self, text: str) -> Grid:
+    def grid(self, text: str, overrides: dict[str, Any] | None = None) -> Grid:
         top = self.merged_top()
+        for k, v in self.mapping(overrides, "", TOP_KEYS).items():
+            top[k] = {**top[k], **v} if k in MERGED and isinstance(v, dict) and isinstance(top.get(k), dict) else v
         for k in REQUIRED:
             if k not in top:
                 self.fail(k, f"missing required key; a grid needs: {', '.join(REQUIRED)}")

@@ -37,10 +37,14 @@ def record(run_id: str, attempt: int, kind: str, key: str | int, value: dict[str
 
 
 class Journal:
-    """Appends records to one run's journal; the run is its only writer."""
+    """Appends records to one run's journal; the run is its only writer.
 
-    def __init__(self, path: str | Path):
-        self.path = Path(path)
+    ``durable`` (the default) fsyncs every record as it is written; without it (simulated runs, which
+    can be simulated again) the journal is fsync'd once, when it is closed.
+    """
+
+    def __init__(self, path: str | Path, durable: bool = True):
+        self.path, self.durable = Path(path), durable
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._cut_torn_tail()
         self._file = open(self.path, "ab")  # noqa: SIM115 - kept open for the run's life
@@ -56,10 +60,14 @@ class Journal:
 
     def append(self, rec: dict[str, Any]) -> None:
         self._file.write((json.dumps(rec, sort_keys=True, separators=(",", ":")) + "\n").encode())
-        self._file.flush()
-        os.fsync(self._file.fileno())
+        if self.durable:
+            self._file.flush()
+            os.fsync(self._file.fileno())
 
     def close(self) -> None:
+        if not self._file.closed and not self.durable:
+            self._file.flush()
+            os.fsync(self._file.fileno())
         self._file.close()
 
 

@@ -154,6 +154,9 @@ def start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings
         store.close()
         return
     kind = settings.executor
+    if kind == "simulate":
+        simulate_runs(store, todo, run_dirs, settings, report, console, progress, title)
+        return
     parallel = 1 if kind == "debug" else settings.max_parallel
     per_job = 1 if kind == "debug" else settings.runs_per_job  # a pack shares its job's GPU and CPUs
     threads = settings.cpus_per_task or max(1, cpu_count() // parallel)
@@ -181,6 +184,34 @@ def start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings
         task = bar.add_task(f"{title} runs done", total=report.total, completed=report.already_done)
         _execute(packing.units(jobs, per_job), kind, parallel, settings.timeout_min, report,
                  on_done=lambda: bar.advance(task), console=console)
+
+
+def simulate_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings: LauncherSettings,
+                  report: LaunchReport, console: Console, progress: bool, title: str) -> None:
+    """The simulate executor (:mod:`study.simulate`): each run in this process, journal only, then one sync
+    lands every journal through the ingest path, as ``study sync`` would. Closes ``store``."""
+    from study.simulate import SimulatedRunJob
+
+    version = code_version()
+    columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    try:
+        with Progress(*columns, console=console, disable=not progress) as bar:
+            task = bar.add_task(f"{title} runs simulated", total=report.total, completed=report.already_done)
+            for rid in todo:
+                job = SimulatedRunJob(run_id=rid, db_url=store.url, run_dir=run_dirs[rid], code_version=version,
+                                      config=store.run_config(rid), direct_db=False, checkpointing=False,
+                                      speed=dict(settings.speed))
+                try:
+                    job()
+                    report.done += 1
+                except Exception as e:  # noqa: BLE001 - one bad run must not stop the others; its journal says why
+                    report.failed.append(rid)
+                    console.print(f"[red]run {rid} failed[/]: {type(e).__name__}: {e}")
+                bar.advance(task)
+        counts = store.sync(Path(run_dirs[todo[0]]).parent)
+        console.print(f"simulated {report.done} runs; landed {counts.inserted} records")
+    finally:
+        store.close()
 
 
 def retry(db_url: str, *, statuses: tuple[str, ...] = ("failed",), study: str | None = None,

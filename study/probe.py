@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -41,19 +42,37 @@ class ProbeJob:
 
     def __call__(self) -> dict[str, Any]:
         import numpy as np
+
+        from agent.config import RunConfig
+        from study.store import Store
+
+        store = Store(self.db_url)
+        config = RunConfig.from_dict(store.run_config(self.run_id))
+        store.close()
+        step, results = self._evaluate(config)
+        clean = results[0]["mean_return"]
+        for r in results:
+            r["hardness"] = clean / r["mean_return"] if r["mean_return"] else float("inf")
+        self._record(step * config.env.action_repeat, results)
+        out = {"run_id": self.run_id, "step": step, "episodes": self.episodes, "results": results}
+        path = Path(self.run_dir) / PROBE_FILE
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(out, indent=1, default=lambda v: float(v) if isinstance(v, np.floating) else v))
+        os.replace(tmp, path)
+        return out
+
+    def _evaluate(self, config) -> tuple[int, list[dict[str, Any]]]:
+        """The policy's agent step and, for clean observations then each augmentation: its resolved spec,
+        returns, lengths and mean return. (The simulate executor replaces this step.)"""
+        import numpy as np
         import torch
 
         from agent import augment, envs
         from agent.checkpoint import Checkpoint
-        from agent.config import RunConfig
         from agent.drqv2 import DrQV2Agent
         from agent.train import evaluate
-        from study.store import Store
 
         torch.set_num_threads(self.threads)
-        store = Store(self.db_url)
-        config = RunConfig.from_dict(store.run_config(self.run_id))
-        store.close()
         seeds = np.random.SeedSequence([config.seed, 2]).generate_state(self.episodes)  # not the training evals'
         probe_envs = lambda: [envs.make(config.task, int(s), config.env) for s in seeds]  # noqa: E731
         with envs.closing_all([envs.make(config.task, int(seeds[0]), config.env)]) as (shape,):
@@ -68,16 +87,7 @@ class ProbeJob:
                 returns, lengths = evaluate(policy, episodes, step)
             results.append({"augmentation": augment.build(spec).spec(), "returns": returns, "lengths": lengths,
                             "mean_return": float(np.mean(returns))})
-        clean = results[0]["mean_return"]
-        for r in results:
-            r["hardness"] = clean / r["mean_return"] if r["mean_return"] else float("inf")
-        self._record(step * config.env.action_repeat, results)
-        out = {"run_id": self.run_id, "step": step, "episodes": self.episodes, "results": results}
-        path = Path(self.run_dir) / PROBE_FILE
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(out, indent=1))
-        os.replace(tmp, path)
-        return out
+        return step, results
 
     def _record(self, frame: int, results: list[dict[str, Any]]) -> None:
         from study.recorder import JournaledRecorder
@@ -92,8 +102,41 @@ class ProbeJob:
 
 
 def strength_of(spec: dict[str, Any]) -> float:
-    """The strength a probe reports for an op: its ``strength`` (a range's mean), PadCrop's ``pad``, else 0."""
-    value = spec.get("strength", spec.get("pad", 0.0))
-    if isinstance(value, (list, tuple)):
-        return float(sum(value)) / len(value)
-    return float(value or 0.0)
+    """The strength a probe is filed under: the op's own strength parameter (``Augmentation.strength_param``;
+    a range's midpoint), 0 for an op without one (none)."""
+    from agent.augment import strength_of as op_strength
+
+    value = op_strength(spec)
+    return 0.0 if math.isnan(value) else value
+
+
+def probe_grid(grid, db_url: str, settings, console):
+    """Probe every finished run of ``grid`` under its ``probe:`` augmentations with the executor of
+    ``settings`` (``simulate``: :class:`study.simulate.SimulatedProbeJob`, in this process); returns the
+    launch report, or None when no run of the grid is finished yet."""
+    from study import packing
+    from study.launcher import LaunchReport, _execute, cpu_count
+    from study.simulate import SimulatedProbeJob
+    from study.store import Store
+
+    store = Store(db_url)
+    states = store.run_states([r.run_id for r in grid.runs])
+    store.close()
+    done = [rid for rid, s in states.items() if s["status"] == "done" and s["run_dir"]]
+    if not done:
+        return None
+    parallel = 1 if settings.executor in ("debug", "simulate") else settings.max_parallel
+    kind = SimulatedProbeJob if settings.executor == "simulate" else ProbeJob
+    jobs = [kind(run_id=rid, db_url=db_url, run_dir=states[rid]["run_dir"],
+                 augmentations=list(grid.probe.augmentations), episodes=grid.probe.episodes,
+                 device="cpu" if settings.device == "auto" else settings.device,
+                 threads=max(1, cpu_count() // parallel)) for rid in done]
+    report = LaunchReport(total=len(jobs), already_done=0, still_running=0, launched=len(jobs), done=0, failed=[])
+    if settings.executor == "simulate":  # in this process: no environment, network or checkpoint is read
+        for job in jobs:
+            job()
+            report.done += 1
+    else:
+        _execute(packing.units(jobs, 1), settings.executor if settings.executor != "slurm" else "local", parallel,
+                 settings.timeout_min, report, on_done=lambda: None, console=console)
+    return report

@@ -32,9 +32,10 @@ def _now() -> str:
 class JournaledRecorder:
     """:class:`agent.train.Recorder` of one run attempt; call :meth:`start` first, then finish or fail, close."""
 
-    def __init__(self, run_id: str, run_dir: str | Path, db_url: str | None = None, *, direct: bool = True):
+    def __init__(self, run_id: str, run_dir: str | Path, db_url: str | None = None, *, direct: bool = True,
+                 durable: bool = True):
         self.run_id, self.run_dir, self.db_url = run_id, str(run_dir), db_url
-        self.journal = journal.Journal(journal.journal_path(run_dir))
+        self.journal = journal.Journal(journal.journal_path(run_dir), durable=durable)
         self.attempt = 0
         self.store: Store | None = None
         self.fell_back = False

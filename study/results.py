@@ -2,15 +2,22 @@
 
 Every function takes ``db``: a :class:`study.store.Store`, an SQLAlchemy URL, a path to an SQLite
 file, or None for ``$AUGSTUDY_DB`` (else ``study.db`` in the current directory). Filters take one
-value or a list of accepted values; cell parameters filter by name, e.g. ``runs(db, augmentation="none")``
-(an augmentation also matches by its name alone) or ``params={"agent.lr": 1e-4}`` for dotted names.
+value or a list of accepted values and match each run's *resolved* configuration, whatever syntax its
+grid used: ``augmentation="pad_resize_hd"`` (a name), ``augmentation={"name": "pad_crop", "pad": 4}``
+(some of its parameters), ``params={"augmentation.strength": 8, "agent.lr": 1e-4}`` (dotted paths
+into the config), ``train_frames=500_000``.
 
-Only each run's current attempt counts. NaN returns stay NaN: a mean over episodes that include a
-NaN is NaN, never the mean of the others. Frames are environment frames.
+The numbers are the reports' (:mod:`study.reports.data`: one reader, one rule of what counts): final
+scores are each counted run's evaluation at its frame budget, no counted run is dropped (a cell with
+unequal runs per task gives a NaN-padded matrix, which :mod:`study.analysis.stats` bootstraps per
+task), and whatever is left out is listed by :func:`excluded` and announced by an
+:class:`ExcludedRunsWarning`. Only each run's current attempt counts. NaN returns stay NaN. Frames
+are environment frames.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -18,10 +25,15 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from study.store import Store, default_url
+from study.store import Store, default_url, reading
 
 _STORES: dict[str, Store] = {}
-__all__ = ["open_store", "runs", "episodes", "curves", "final_returns", "final_scores", "probes"]
+__all__ = ["open_store", "runs", "episodes", "curves", "final_returns", "final_scores", "excluded", "probes",
+           "ExcludedRunsWarning"]
+
+
+class ExcludedRunsWarning(UserWarning):
+    """Some selected runs do not count (unfinished, or no complete evaluation at their budget)."""
 
 
 def open_store(db: Store | str | Path | None = None) -> Store:
@@ -36,18 +48,18 @@ def open_store(db: Store | str | Path | None = None) -> Store:
 
 
 def runs(db=None, *, study=None, task=None, seed=None, status=None, params: Mapping[str, Any] | None = None,
-         **cell_params) -> pd.DataFrame:
-    """One row per run. Columns: run_id, study, cell (label), cell_key, params (dict), task, seed, status,
-    attempt, train_frames, frames_done, host, device, job_id, code_version, started_at, finished_at,
-    wall_seconds, error, config (dict of the resolved RunConfig)."""
+         **config_filters) -> pd.DataFrame:
+    """One row per run. Columns: run_id, study, cell (label), cell_key, params (the cell's axis values as
+    its grid wrote them), task, seed, status, attempt, train_frames, frames_done, host, device, job_id,
+    code_version, started_at, finished_at, wall_seconds, error, config (the resolved RunConfig), runtime."""
     store = open_store(db)
     studies = _values(study)
-    frame = store.runs_frame(studies[0] if studies and len(studies) == 1 else None)
+    frame = reading.runs(store, studies[0] if studies and len(studies) == 1 else None)
     for column, wanted in (("study", study), ("task", task), ("seed", seed), ("status", status)):
         if wanted is not None:
             frame = frame[frame[column].isin(_values(wanted))]
-    for name, wanted in {**(params or {}), **cell_params}.items():
-        frame = frame[frame["params"].map(lambda p, n=name, w=wanted: n in p and _matches(p[n], w))]
+    for path, wanted in {**(params or {}), **config_filters}.items():
+        frame = frame[frame["config"].map(lambda c, p=path, w=wanted: _matches(_lookup(c, p), w))]
     return frame.reset_index(drop=True)
 
 
@@ -57,37 +69,67 @@ def episodes(db=None, **filters) -> pd.DataFrame:
     store = open_store(db)
     selected = runs(store, **filters)
     studies = _values(filters.get("study"))
-    frame = store.episodes_frame(studies[0] if studies and len(studies) == 1 else None)
+    frame = reading.episodes(store, studies[0] if studies and len(studies) == 1 else None)
     return frame[frame.run_id.isin(selected.run_id)].reset_index(drop=True)
 
 
 def curves(db=None, **filters) -> pd.DataFrame:
-    """Learning curves: the mean return over each evaluation's episodes. Columns: run_id, study, cell, task,
-    seed, status, frame, mean_return, episodes."""
+    """Learning curves: the mean return over each evaluation's episodes (NaN if any episode's is). Columns:
+    run_id, study, cell, task, seed, status, frame, mean_return, episodes."""
     eps = episodes(db, **filters)
     keys = ["run_id", "study", "cell", "task", "seed", "status", "frame"]
     return (eps.groupby(keys, sort=True)["return"]
             .agg(mean_return=lambda r: r.mean(skipna=False), episodes="size").reset_index())
 
 
-def final_returns(db=None, *, status="done", **filters) -> pd.DataFrame:
-    """One row per run: its mean return at its last evaluated frame. Columns: cell, task, seed, run_id,
-    frame, score, episodes. Only runs whose status is ``status`` (default: done) count."""
-    from study import report  # lazily: it selects matplotlib's Agg backend
+def final_returns(db=None, **filters) -> pd.DataFrame:
+    """One row per counted run: its mean return at its frame budget. Columns: study, cell, task, seed,
+    run_id, frame, score, episodes. Runs that do not count are left out with an ExcludedRunsWarning
+    (:func:`excluded` lists them and why)."""
+    per_study = _studies(db, filters)
+    frames = [sd.run_scores().assign(study=sd.name)[lambda d, ids=ids: d.run_id.isin(ids)]
+              for sd, ids in per_study]
+    _warn_excluded(per_study)
+    cols = ["study", "cell", "task", "seed", "run_id", "frame", "score", "episodes"]
+    out = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=cols)
+    return out[cols].sort_values(["study", "cell", "task", "seed"]).reset_index(drop=True)
 
-    return report.final_scores(episodes(db, status=status, **filters))
 
-
-def final_scores(db=None, *, scale: float | None = None, status="done", **filters) -> dict[str, np.ndarray]:
-    """``{cell: (runs x tasks) array}`` of final returns divided by ``scale`` (default: the DMC constant 1000,
-    as :mod:`study.analysis.stats` expects), tasks in sorted order, keeping the seeds done on every task of
-    the cell: ready for ``stats.iqm_intervals`` or rliable."""
-    from study import report
+def final_scores(db=None, *, scale: float | None = None, protocol: str = "runs", **filters) -> dict[str, np.ndarray]:
+    """``{cell: (runs, tasks) array}`` of final returns divided by ``scale`` (default: the DMC constant 1000,
+    as :mod:`study.analysis.stats` expects), tasks in sorted order: ready for ``stats.interval_estimates``
+    (or rliable, where every task has the same number of runs). A task with fewer counted runs than the
+    others has NaN below its last one; no run is dropped. ``protocol="episodes"`` gives one row per final
+    episode instead of per run (the reports' default). Keys are cell labels, ``study: cell`` when the
+    filters select several studies."""
     from study.analysis.stats import SCORE_SCALE
+    from study.reports.data import matrix
 
-    matrices, _ = report.score_matrices(final_returns(db, status=status, **filters),
-                                        SCORE_SCALE["dmc"] if scale is None else scale)
-    return matrices
+    per_study = _studies(db, filters)
+    _warn_excluded(per_study)
+    out = {}
+    for sd, ids in per_study:
+        finals = sd.finals[sd.finals.run_id.isin(ids)]
+        for cell, group in finals.groupby("cell"):
+            key = cell if len(per_study) == 1 else f"{sd.name}: {cell}"
+            out[key] = matrix(group, protocol) / (SCORE_SCALE["dmc"] if scale is None else scale)
+    return out
+
+
+def excluded(db=None, _studies=None, **filters) -> pd.DataFrame:
+    """The selected runs that do not count, and why. Columns: study, cell, task, seed, run_id, reason."""
+    per_study = _studies if _studies is not None else _studies_of(db, filters)
+    frames = [sd.excluded.assign(study=sd.name)[lambda d, ids=ids: d.run_id.isin(ids)] for sd, ids in per_study]
+    cols = ["study", "cell", "task", "seed", "run_id", "reason"]
+    return pd.concat(frames, ignore_index=True)[cols] if frames else pd.DataFrame(columns=cols)
+
+
+def _warn_excluded(per_study: list) -> None:
+    left_out = excluded(_studies=per_study)
+    if len(left_out):
+        reasons = "; ".join(f"{n} {r}" for r, n in left_out.groupby("reason").size().items())
+        warnings.warn(f"{len(left_out)} selected run(s) do not count ({reasons}): results.excluded() lists them",
+                      ExcludedRunsWarning, stacklevel=3)
 
 
 def probes(db=None, **filters) -> pd.DataFrame:
@@ -95,8 +137,35 @@ def probes(db=None, **filters) -> pd.DataFrame:
     strength, episode, return."""
     store = open_store(db)
     selected = runs(store, **filters)
-    frame = store.probes_frame()
+    frame = reading.probes(store)
     return frame[frame.run_id.isin(selected.run_id)].reset_index(drop=True)
+
+
+def _studies_of(db, filters: Mapping[str, Any]) -> list:
+    """``[(StudyData, selected run ids)]`` for each study with a selected run."""
+    from study.reports import data as study_data
+
+    store = open_store(db)
+    selected = runs(store, **filters)
+    return [(study_data.load(store, name), set(group.run_id)) for name, group in selected.groupby("study")]
+
+
+def _studies(db, filters: dict[str, Any]) -> list:
+    return filters.pop("_studies", None) or _studies_of(db, filters)
+
+
+def _lookup(config: Mapping[str, Any], path: str) -> Any:
+    """``config`` at a dotted ``path`` (``augmentation.strength``, ``agent.lr``); a missing key gives a
+    sentinel that matches nothing."""
+    value: Any = config
+    for part in path.split("."):
+        if not isinstance(value, Mapping) or part not in value:
+            return _MISSING
+        value = value[part]
+    return value
+
+
+_MISSING = object()
 
 
 def _values(value) -> list | None:
@@ -105,13 +174,22 @@ def _values(value) -> list | None:
     return list(value) if isinstance(value, list | tuple | set) else [value]
 
 
+def _accepted(wanted: Any) -> list:
+    """A filter's accepted values: a list or tuple of them, else the one value (None included)."""
+    return list(wanted) if isinstance(wanted, list | tuple | set) else [wanted]
+
+
 def _matches(actual: Any, wanted: Any) -> bool:
-    """``wanted`` equals ``actual``, or names it, or (mappings) gives some of its entries with equal values:
-    a filter need not spell the defaults a resolved augmentation spec carries."""
-    return any(_sub(actual, w) or (isinstance(actual, dict) and actual.get("name") == w) for w in _values(wanted))
+    """``wanted`` equals ``actual``, or names it (an augmentation by its name), or (mappings) gives some of
+    its entries with equal values: a filter need not spell the defaults a resolved spec carries."""
+    if actual is _MISSING:
+        return False
+    return any(_sub(actual, w) or (isinstance(actual, dict) and actual.get("name") == w) for w in _accepted(wanted))
 
 
 def _sub(actual: Any, wanted: Any) -> bool:
     if isinstance(actual, dict) and isinstance(wanted, dict):
         return all(k in actual and _sub(actual[k], v) for k, v in wanted.items())
+    if isinstance(actual, list) and isinstance(wanted, (list, tuple)):
+        return len(actual) == len(wanted) and all(_sub(a, w) for a, w in zip(actual, wanted, strict=True))
     return actual == wanted

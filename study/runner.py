@@ -65,32 +65,19 @@ class RunJob:
     """SpeedConfig settings (the launcher's ``speed``); the defaults for the rest."""
 
     def __call__(self) -> dict:
-        import faulthandler
-
-        import torch
-
-        from agent import rendering
         from agent.config import RunConfig, SpeedConfig
-        from agent.train import train
 
-        # A crash in native code (MuJoCo, GL, torch) then leaves the Python stack in the job's error log,
-        # which the launcher shows for a job that died without a result.
-        if not faulthandler.is_enabled():
-            with contextlib.suppress(OSError, ValueError):  # a stderr without a file descriptor (a notebook's)
-                faulthandler.enable()
-        torch.set_num_threads(self.threads)
-        device = resolve_device(self.device, self.device_index)
-        rendering.configure(gpu=torch.device(device).index if device.startswith("cuda") else None)
+        device = self._setup()
         # Journal first, database directly when it can: a locked or unreachable database loses nothing.
-        recorder = JournaledRecorder(self.run_id, self.run_dir, self.db_url, direct=self.direct_db)
+        recorder = self._recorder()
         try:
             config_dict = self.config or recorder.run_config()
             config = RunConfig.from_dict(config_dict)
             Path(self.run_dir).mkdir(parents=True, exist_ok=True)
             speed = SpeedConfig(**self.speed)
-            checkpoint = self._start(recorder, device, config_dict, runtime_info(device, speed))
+            checkpoint = self._start(recorder, device, config_dict, self._runtime(device, speed))
             try:
-                summary = train(config, recorder, device=device, checkpoint=checkpoint, speed=speed)
+                summary = self._train(config, recorder, device, checkpoint, speed)
                 recorder.finish(frames=summary.frames, wall_seconds=summary.wall_seconds)
             except BaseException as e:
                 # SystemExit: submitit's preemption/timeout handler requeued the job and exits this process.
@@ -100,6 +87,36 @@ class RunJob:
         finally:
             recorder.close()
         return dataclasses.asdict(summary)
+
+    # -- the steps a simulated run (study.simulate) replaces ------------------------------------------
+    def _setup(self) -> str:
+        """Prepare this process (crash stacks, threads, the EGL device); return the torch device."""
+        import faulthandler
+
+        import torch
+
+        from agent import rendering
+
+        # A crash in native code (MuJoCo, GL, torch) then leaves the Python stack in the job's error log,
+        # which the launcher shows for a job that died without a result.
+        if not faulthandler.is_enabled():
+            with contextlib.suppress(OSError, ValueError):  # a stderr without a file descriptor (a notebook's)
+                faulthandler.enable()
+        torch.set_num_threads(self.threads)
+        device = resolve_device(self.device, self.device_index)
+        rendering.configure(gpu=torch.device(device).index if device.startswith("cuda") else None)
+        return device
+
+    def _recorder(self) -> JournaledRecorder:
+        return JournaledRecorder(self.run_id, self.run_dir, self.db_url, direct=self.direct_db)
+
+    def _runtime(self, device: str, speed) -> dict:
+        return runtime_info(device, speed)
+
+    def _train(self, config, recorder: JournaledRecorder, device: str, checkpoint, speed):
+        from agent.train import train
+
+        return train(config, recorder, device=device, checkpoint=checkpoint, speed=speed)
 
     def _start(self, recorder: JournaledRecorder, device: str, config: dict, runtime: dict):
         """Resume the current attempt from its checkpoint if there is one, else start a new attempt."""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
-EXECUTORS = ("debug", "local", "slurm")
+EXECUTORS = ("debug", "local", "slurm", "simulate")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -12,7 +12,8 @@ class LauncherSettings:
     """How runs are executed; never part of a run's identity."""
 
     executor: str = "local"
-    """Where runs execute: debug (in this process), local (child processes) or slurm (job arrays)."""
+    """Where runs execute: debug (in this process), local (child processes), slurm (job arrays), or simulate
+    (planted, seeded results in seconds, marked simulated; for rehearsing a study's reports: study.simulate)."""
     max_parallel: int = 2
     """Runs executing at once (local executor)."""
     device: str = "auto"

@@ -7,12 +7,17 @@ too; :data:`PAPER_ABBREVIATIONS` says which op each one means.
 from agent.augment import fusion, geometric, hd, ops, photometric  # noqa: F401  (register the operations)
 from agent.augment.base import (
                                 AUGMENTATIONS,
-                                PAPER_ABBREVIATIONS,
                                 Augmentation,
                                 Params,
                                 build,
                                 describe,
+                                paper_abbreviations,
                                 register,
+                                strength_of,
 )
 
-__all__ = ["AUGMENTATIONS", "PAPER_ABBREVIATIONS", "Augmentation", "Params", "build", "describe", "register"]
+PAPER_ABBREVIATIONS: dict[str, str] = paper_abbreviations()
+"""The paper's six abbreviations -> op names, as the ops declare them."""
+
+__all__ = ["AUGMENTATIONS", "PAPER_ABBREVIATIONS", "Augmentation", "Params", "build", "describe", "paper_abbreviations",
+           "register", "strength_of"]

@@ -25,13 +25,10 @@ Params = dict[str, Any]
 
 AUGMENTATIONS: Registry[type[Augmentation]] = Registry("augmentation")
 
-# The paper's abbreviations (fusion table, CycAug scalability figure) -> spec names. PR is the
-# paper's Random PadResize (its CycAug member); CS and Tr are its controlled -HD operations; Co is
-# cutout (see agent.augment.photometric for why). Lower-case spellings are accepted as well.
-PAPER_ABBREVIATIONS: dict[str, str] = {
-    "PC": "pad_crop", "PR": "rand_pr", "CS": "crop_shift_hd", "Tr": "translate_hd", "Ro": "rotate", "Co": "cutout",
-}
-_ABBREVIATION_LOOKUP = {**PAPER_ABBREVIATIONS, **{k.lower(): v for k, v in PAPER_ABBREVIATIONS.items()}}
+def paper_abbreviations() -> dict[str, str]:
+    """The paper's abbreviations (fusion table, CycAug scalability figure) -> spec names, read off the ops'
+    ``abbreviation`` (PC, PR, CS, Tr, Ro, Co; see each op for why). Lower-case spellings build too."""
+    return {AUGMENTATIONS[n].abbreviation: n for n in AUGMENTATIONS if AUGMENTATIONS[n].in_paper_tables}
 
 
 def register(name: str):
@@ -49,6 +46,19 @@ class Augmentation:
     """Base class. Subclasses are dataclasses whose fields are their parameters."""
 
     name: ClassVar[str] = "base"
+    # -- the paper's vocabulary, declared once per op (reports, probes and the grid docs ask the op) ----
+    title: ClassVar[str] = ""
+    """The op's name as the paper prints it (figure legends, table headers), e.g. "Rand PR"."""
+    abbreviation: ClassVar[str] = ""
+    """The paper's abbreviation (fusion table, scalability figure), e.g. "PR"; "" where the paper has none."""
+    in_paper_tables: ClassVar[bool] = False
+    """The abbreviation is one of the six the paper's fusion table uses (and so builds from a grid)."""
+    strength_param: ClassVar[str | None] = None
+    """The parameter that is the op's strength (the knob that sets its hardness); None: it has none."""
+    strength_unit: ClassVar[str] = ""
+    """Unit of the strength parameter in words: pixels, degrees or fraction."""
+    is_fusion: ClassVar[bool] = False
+    """A multi-type fusion scheme (its ``ops`` are the members), not an individual operation."""
     moves_pixels_only: ClassVar[bool] = False
     """``apply`` only copies pixels or sets them to zero (no arithmetic on them), so on a uint8 batch it
     gives exactly the values it gives on that batch converted to float, for 4x fewer bytes moved."""
@@ -107,11 +117,12 @@ def build(spec: str | Mapping[str, Any], where: str = "augmentation") -> Augment
     if not isinstance(name, str):
         raise ConfigError(f"{where}.name: expected an augmentation name; got {name!r}; "
                           f"valid: {', '.join(AUGMENTATIONS.names())}")
-    if name not in AUGMENTATIONS and name in _ABBREVIATION_LOOKUP:
-        name = _ABBREVIATION_LOOKUP[name]
+    lookup = {**{k.lower(): v for k, v in paper_abbreviations().items()}, **paper_abbreviations()}
+    if name not in AUGMENTATIONS and name in lookup:
+        name = lookup[name]
     if name not in AUGMENTATIONS:
         raise ConfigError(f"{where}.name: unknown augmentation {name!r}; valid: {', '.join(AUGMENTATIONS.names())} "
-                          f"(or a paper abbreviation: {', '.join(PAPER_ABBREVIATIONS)})")
+                          f"(or a paper abbreviation: {', '.join(paper_abbreviations())})")
     cls = AUGMENTATIONS[name]
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     params = {k: v for k, v in spec.items() if k != "name"}
@@ -151,3 +162,13 @@ def describe(cls: type[Augmentation]) -> list[tuple[str, Any, str]]:
             f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
         out.append((f.name, default, docs.get(f.name, "")))
     return out
+
+
+def strength_of(spec: Mapping[str, Any]) -> float:
+    """An op spec's strength as one number: its strength parameter's value (a range's midpoint), nan
+    for an op without one (none, fusion schemes). Units: the op's ``strength_unit``."""
+    cls = AUGMENTATIONS[spec["name"]]
+    value = spec.get(cls.strength_param) if cls.strength_param else None
+    if isinstance(value, (list, tuple)):
+        return (float(value[0]) + float(value[-1])) / 2
+    return float("nan") if value is None else float(value)

@@ -29,6 +29,8 @@ from agent.errors import ConfigError
 class Fusion(Augmentation):
     """Shared part: build the member ops and pass the training clock on to them."""
 
+    is_fusion = True
+
     ops: list[Any] = dataclasses.field(default_factory=lambda: ["pad_crop", "rand_pr"])
     """The operations to fuse: a list of augmentation specs (a name, or a mapping with 'name' and parameters)."""
 
@@ -51,6 +53,8 @@ class Fusion(Augmentation):
 @dataclasses.dataclass
 class Composing(Fusion):
     """Composing-based fusion: apply every op in sequence, in list order or in a random order drawn per batch."""
+
+    title = "Composing"
 
     order: str = "fixed"
     """'fixed' applies the ops in list order; 'random' draws a permutation per batch."""
@@ -79,6 +83,8 @@ class Sampling(Fusion):
     The paper: "a single augmentation to each image, with the DA operation and strength (uniformly)
     sampled from the corresponding spaces", so members draw their strength per sample here.
     """
+
+    title = "Sampling"
 
     strength_per_sample: bool = True
     """Run the members with strength_per_sample: true (the paper's per-image strength); false keeps each member's own setting."""
@@ -117,6 +123,8 @@ class Mixing(Fusion):
     in AugMix, the mix is blended with the input: ``out = m * x + (1 - m) * mix``, ``m ~ Beta(alpha, alpha)``.
     AugMix's chains of several ops per branch are not used: each branch is one op.
     """
+
+    title = "Mixing"
 
     alpha: float = 1.0
     """Concentration of the Dirichlet (and Beta) weights, > 0."""
@@ -178,6 +186,8 @@ class Cycling(Fusion):
     2e5 for quadruped_walk, quadruped_run and hopper_hop; 2e4 on CARLA.
     """
 
+    title = "CycAug"
+
     interval_steps: int = 100_000
     """Agent steps (not frames) between switches."""
 
@@ -222,6 +232,8 @@ class MultiView(Augmentation):
     of its own (so even per-batch draws such as Rand PR's strength are independent between views),
     and the views are joined back.
     """
+
+    title = "Multi-view"
 
     op: Any = "rand_pr"
     """The augmentation applied to each view (a spec)."""

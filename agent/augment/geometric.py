@@ -27,6 +27,12 @@ class RandPadResize(Augmentation):
     inside a batch, and a slower per-sample-scale resampling).
     """
 
+    title = "Rand PR"
+    abbreviation = "PR"
+    in_paper_tables = True
+    strength_param = "strength"
+    strength_unit = "pixels"
+
     strength: StrengthSpec = dataclasses.field(default_factory=lambda: [0, 16])
     """Total pixels padded (top+bottom+left+right), fixed or a range [lo, hi]; the paper uses [0, 16]."""
     strength_per_sample: bool = False
@@ -55,6 +61,12 @@ class RandPadResize(Augmentation):
 @dataclasses.dataclass
 class Rotate(Augmentation):
     """Rotate (Ro) about the image centre by +-``degrees`` (sign uniform per sample), bilinear, zero fill."""
+
+    title = "Rotate"
+    abbreviation = "Ro"
+    in_paper_tables = True
+    strength_param = "degrees"
+    strength_unit = "degrees"
 
     degrees: StrengthSpec = 5.0
     """Rotation angle magnitude in degrees (the strength), fixed or a range [lo, hi] with 0 <= lo <= hi <= 180."""

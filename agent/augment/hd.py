@@ -38,6 +38,9 @@ DIRECTIONS = {
 class ControlledOperation(Augmentation):
     """Shared machinery of the -HD operations: strength range, D pre-sampled parameter sets, seed."""
 
+    strength_param = "strength"
+    strength_unit = "pixels"
+
     strength: StrengthSpec = 8
     """Strength H in pixels (the op's hardness), fixed or a range [lo, hi] (strength diversity)."""
     diversity: int | None = None
@@ -118,6 +121,9 @@ class ControlledOperation(Augmentation):
 class PadResizeHD(ControlledOperation):
     """PadResize-HD: zero-pad H pixels split over the four sides, resize back. A parameter set is (top, bottom, left, right)."""
 
+    title = "PadResize-HD"
+    abbreviation = "PR-HD"
+
     def draw_sets(self, total, generator):
         return split_pads(total, generator)
 
@@ -133,6 +139,10 @@ class CropShiftHD(ControlledOperation):
     A parameter set is (top, bottom, left, right, dy, dx): lines removed per border, and the kept
     region's offset from the top-left corner, uniform in [0, top+bottom] x [0, left+right].
     """
+
+    title = "CropShift-HD"
+    abbreviation = "CS"
+    in_paper_tables = True
 
     moves_pixels_only = True
 
@@ -165,6 +175,10 @@ class TranslateHD(ControlledOperation):
     directions are the same for every strength; unlimited D allows all eight.
     A parameter set is (dx, dy) in pixels.
     """
+
+    title = "Translate-HD"
+    abbreviation = "Tr"
+    in_paper_tables = True
 
     moves_pixels_only = True
 

@@ -16,6 +16,8 @@ from agent.augment.resample import gather_shifted
 class NoAugmentation(Augmentation):
     """The identity: the agent trains on raw observations."""
 
+    title = "w/o DA"
+
     moves_pixels_only = True
 
     def apply(self, x: torch.Tensor, params: Params) -> torch.Tensor:
@@ -31,6 +33,12 @@ class PadCrop(Augmentation):
     exactly; replicate padding is index clamping, so one integer gather of clamped indices gives the
     identical output with no padding copy and no interpolation.
     """
+
+    title = "PadCrop"
+    abbreviation = "PC"
+    in_paper_tables = True
+    strength_param = "pad"
+    strength_unit = "pixels"
 
     moves_pixels_only = True
 

@@ -36,6 +36,12 @@ from agent.errors import ConfigError
 class Cutout(Augmentation):
     """Cutout (Co): fill one square of side ``size`` with zeros, placed uniformly inside the frame, in every channel."""
 
+    title = "Cutout"
+    abbreviation = "Co"
+    in_paper_tables = True
+    strength_param = "size"
+    strength_unit = "pixels"
+
     moves_pixels_only = True
 
     size: StrengthSpec = 16
@@ -83,6 +89,11 @@ class ColorJitter(Augmentation):
     unlike torchvision's random order with a clamp after each step. Channels are RGB triplets
     (a stack of frames), so the channel count must be a multiple of 3.
     """
+
+    title = "Color Jitter"
+    abbreviation = "CJ"
+    strength_param = "strength"
+    strength_unit = "fraction"
 
     strength: StrengthSpec = 0.2
     """Jitter strength s (fraction), fixed or a range [lo, hi] with 0 <= lo <= hi <= 1."""

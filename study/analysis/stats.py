@@ -1,7 +1,11 @@
 """Aggregate scores with rliable: IQM and stratified-bootstrap confidence intervals.
 
 ``scores`` arrays are ``(runs, tasks)``: one row per seed, one column per task, each entry a
-run's final score normalised by its suite's constant (:data:`SCORE_SCALE`).
+run's final score normalised by its suite's constant (:data:`SCORE_SCALE`). A task with fewer runs
+than the others has NaN below its last run: NaN means "no run", and the stratified bootstrap
+resamples each task's own runs (so no seed is dropped to make a rectangle). rliable needs equal runs
+per task; :func:`interval_estimates` with ``method="rliable"`` uses the vectorised estimator for a
+NaN-padded matrix (the same estimator).
 
 rliable's bootstrap draws from numpy's *global* RNG even when given ``random_state``; every call
 here seeds it for the duration of the call and restores it afterwards, so the same scores give
@@ -35,8 +39,14 @@ def seeded_global_numpy(seed: int) -> Iterator[None]:
 
 
 def iqm(scores: np.ndarray) -> float:
-    """Interquartile mean of all entries of ``scores`` (any shape)."""
-    return float(metrics.aggregate_iqm(np.asarray(scores, dtype=float)))
+    """Interquartile mean of all entries of ``scores`` (any shape; NaN entries are absent runs)."""
+    scores = np.asarray(scores, dtype=float)
+    return float(metrics.aggregate_iqm(scores[~np.isnan(scores)]))
+
+
+def is_ragged(scores: np.ndarray) -> bool:
+    """Whether a ``(runs, tasks)`` matrix is NaN-padded (tasks with unequal numbers of runs)."""
+    return bool(np.isnan(np.asarray(scores, dtype=float)).any())
 
 
 def iqm_intervals(score_dict: Mapping[str, np.ndarray], reps: int = DEFAULT_REPS, seed: int = 0,
@@ -47,6 +57,9 @@ def iqm_intervals(score_dict: Mapping[str, np.ndarray], reps: int = DEFAULT_REPS
         scores = np.asarray(score_dict[name], dtype=float)
         if scores.ndim != 2 or scores.shape[0] == 0:
             raise ValueError(f"scores for {name!r} must be (runs, tasks) with runs >= 1; got {scores.shape}")
+        if is_ragged(scores):  # rliable cannot take unequal runs per task: the same estimator, vectorised
+            out[name] = bootstrap_iqm(scores, reps=reps, seed=seed, confidence=confidence)
+            continue
         if scores.shape[0] == 1:
             value = iqm(scores)
             out[name] = (value, value, value)
@@ -77,10 +90,13 @@ def iqm_rows(x: np.ndarray) -> np.ndarray:
 
 def bootstrap_iqm(scores: np.ndarray, reps: int = DEFAULT_REPS, seed: int = 0,
                   confidence: float = 0.95) -> tuple[float, float, float]:
-    """``(iqm, low, high)`` of ``scores: (runs, tasks)`` with a stratified (per-task) bootstrap."""
+    """``(iqm, low, high)`` of ``scores: (runs, tasks)`` with a stratified (per-task) bootstrap; a NaN-padded
+    matrix resamples each task's own runs."""
     scores = np.asarray(scores, dtype=float)
     if scores.ndim != 2 or scores.shape[0] == 0:
         raise ValueError(f"scores must be (runs, tasks) with runs >= 1; got {scores.shape}")
+    if is_ragged(scores):
+        return _bootstrap_ragged([c[~np.isnan(c)] for c in scores.T], reps, seed, confidence)
     point = float(iqm_rows(scores.ravel()))
     runs, tasks = scores.shape
     if runs == 1:
@@ -88,10 +104,27 @@ def bootstrap_iqm(scores: np.ndarray, reps: int = DEFAULT_REPS, seed: int = 0,
     rng = np.random.default_rng(seed)
     idx = rng.integers(0, runs, size=(reps, runs, tasks))
     samples = scores[idx, np.arange(tasks)].reshape(reps, -1)  # (reps, runs, tasks): rows drawn per task
-    stats = iqm_rows(samples)
+    return (point, *_percentiles(iqm_rows(samples), confidence))
+
+
+def _bootstrap_ragged(columns: list[np.ndarray], reps: int, seed: int, confidence: float
+                      ) -> tuple[float, float, float]:
+    """The stratified bootstrap over tasks with their own numbers of runs: each task's runs are
+    resampled with replacement among themselves, the IQM is taken over all of them together."""
+    columns = [c for c in columns if len(c)]
+    pooled = np.concatenate(columns)
+    point = float(iqm_rows(pooled))
+    if all(len(c) == 1 for c in columns):
+        return point, point, point
+    rng = np.random.default_rng(seed)
+    samples = np.concatenate([c[rng.integers(0, len(c), size=(reps, len(c)))] for c in columns], axis=1)
+    return (point, *_percentiles(iqm_rows(samples), confidence))
+
+
+def _percentiles(stats: np.ndarray, confidence: float) -> tuple[float, float]:
     alpha = (1 - confidence) / 2
     low, high = np.percentile(stats, [100 * alpha, 100 * (1 - alpha)])
-    return point, float(low), float(high)
+    return float(low), float(high)
 
 
 def interval_estimates(score_dict: Mapping[str, np.ndarray], reps: int = DEFAULT_REPS, seed: int = 0,
@@ -107,6 +140,7 @@ def interval_estimates(score_dict: Mapping[str, np.ndarray], reps: int = DEFAULT
 def performance_profile(scores: np.ndarray, taus: np.ndarray) -> np.ndarray:
     """Fraction of (runs x tasks) scores above each threshold in ``taus`` (rliable's run-score profile)."""
     flat = np.asarray(scores, dtype=float).ravel()
+    flat = flat[~np.isnan(flat)]  # NaN padding: no run
     return (flat[None, :] > np.asarray(taus, dtype=float)[:, None]).mean(axis=1)
 
 

@@ -77,7 +77,7 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
         selected += registry.finding(finding)
     selected += [registry.lookup(n, "figure") for n in figures] + [registry.lookup(n, "table") for n in tables]
     if not selected:
-        _per_study(store, study_name, out_dir, reps, seed)
+        _per_study(ctx, study_name, out_dir)
         return
     selected = list({a.label: a for a in selected}.values())
     outcomes, extra = build(ctx, selected, out_dir, index=everything, code_version=code_version(),
@@ -91,25 +91,31 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
         click.echo(str(path))
 
 
-def _per_study(store, study_name, out_dir, reps, seed):
-    from study.report import write_report
+def _per_study(ctx, study_name, out_dir):
+    from study.reports import data as study_data
+    from study.reports.studies import excluded_counts, write_study_report
 
-    studies = [study_name] if study_name else store.studies()
+    studies = [study_name] if study_name else ctx.store.studies()
     if not studies:
-        raise click.ClickException(f"no studies in {store.url}: run `study launch GRID` first")
+        raise click.ClickException(f"no studies in {ctx.store.url}: run `study launch GRID` first")
+    click.echo("what counts: " + "; ".join(study_data.POLICY))
     for name in studies:
-        for path in write_report(store, name, out_dir or f"reports/{name}", reps=reps, seed=seed):
+        paths = write_study_report(ctx, name, out_dir or f"reports/{name}")
+        for line in excluded_counts(ctx.data(name)) or [f"excluded: none of {name}"]:
+            click.echo(line)
+        for path in paths:
             click.echo(str(path))
 
 
 @click.command("report")
 @click.option("--db", "db_path", default="bench/report_paper_scale.db", show_default=True,
               type=click.Path(dir_okay=False),
-              help="SQLite file of the synthetic paper-scale database (built when missing or with --rebuild).")
-@click.option("--rebuild", is_flag=True, help="Rebuild the synthetic database even if it exists.")
+              help="SQLite file of the simulated paper-scale database (built when missing or with --rebuild).")
+@click.option("--rebuild", is_flag=True, help="Rebuild the simulated database even if it exists.")
 @click.option("--scale", default=1.0, show_default=True, type=click.FloatRange(min=0.0, min_open=True, max=1.0),
-              help="Fraction of the paper's evaluations per run to store (1 = every 10k frames; smaller is quicker).")
-@click.option("--seeds", default=10, show_default=True, type=click.IntRange(min=1), help="Seeds per cell and task.")
+              help="Fraction of the grids' evaluations per run to simulate (1 = every 10k frames; smaller is quicker).")
+@click.option("--seeds", default=None, type=click.IntRange(min=1),
+              help="Seeds per cell and task. Default: the grids' own (10).")
 @click.option("--reps", default=DEFAULT_REPS, show_default=True, type=click.IntRange(min=100),
               help="Bootstrap repetitions of the timed report.")
 @click.option("--out", "out_dir", default="bench/report_paper_scale", show_default=True,
@@ -117,10 +123,9 @@ def _per_study(store, study_name, out_dir, reps, seed):
 @click.option("--jobs", default=2, show_default=True, type=click.IntRange(min=1),
               help="Processes drawing artifacts at once.")
 @click.option("--grids", "grids_dir", default="grids", show_default=True, type=click.Path(file_okay=False),
-              help="Folder of grid files: a study's cells come from <study>.yaml there when it loads, else from "
-                   "the bench's own description of the paper's experiments.")
+              help="Folder of grid files: every *.yaml there is simulated into the database.")
 def bench_report(db_path, rebuild, scale, seeds, reps, out_dir, jobs, grids_dir):
-    """Build a synthetic database at paper scale and time `study report --all` on it (prints figures)."""
+    """Simulate every grid at paper scale (study.simulate) and time `study report --all` on it (prints figures)."""
     from study.reports.bench import run_bench
 
     for line in run_bench(db_path, rebuild=rebuild, scale=scale, seeds=seeds, reps=reps, out_dir=out_dir,

@@ -42,7 +42,8 @@ def print_plan(grid, fps: float, console: Console) -> None:
 @click.argument("grid_path", metavar="GRID", type=click.Path(dir_okay=False))
 @db_option
 @click.option("--executor", type=click.Choice(EXECUTORS), default=None,
-              help="Where runs execute: debug (in this process), local (child processes), slurm. "
+              help="Where runs execute: debug (in this process), local (child processes), slurm, or simulate "
+                   "(planted, seeded results in seconds, marked simulated: for rehearsing the reports). "
                    "Default: the grid's launcher.executor.")
 @click.option("--max-parallel", type=click.IntRange(min=1), default=None,
               help="Runs executing at once with the local executor. Default: the grid's launcher.max_parallel.")
@@ -239,31 +240,19 @@ def probe(grid_path, db_url, executor, max_parallel, device, no_progress):
     section (hardness = clean return / augmented return); results go to the database (probe_results) and probe.json."""
     from rich.console import Console as RichConsole
 
-    from study import packing
     from study.grid import load_grid
-    from study.launcher import LaunchReport, _execute, cpu_count, settings_for
-    from study.probe import ProbeJob
+    from study.launcher import settings_for
+    from study.probe import probe_grid
 
     grid = load_grid(grid_path)
     if grid.probe is None:
         raise click.UsageError(f"{grid_path} has no probe: section")
     settings = settings_for(grid, executor=executor, max_parallel=max_parallel, device=device)
-    store = Store(resolve_db(db_url))
-    states = store.run_states([r.run_id for r in grid.runs])
-    done = [rid for rid, s in states.items() if s["status"] == "done" and s["run_dir"]]
-    store.close()
-    if not done:
+    report = probe_grid(grid, resolve_db(db_url), settings, RichConsole(stderr=True))
+    if report is None:
         click.echo(f"{grid.name}: no finished run to probe yet (launch the grid first)")
         return
-    parallel = 1 if settings.executor == "debug" else settings.max_parallel
-    jobs = [ProbeJob(run_id=rid, db_url=resolve_db(db_url), run_dir=states[rid]["run_dir"],
-                     augmentations=list(grid.probe.augmentations), episodes=grid.probe.episodes,
-                     device="cpu" if settings.device == "auto" else settings.device,
-                     threads=max(1, cpu_count() // parallel)) for rid in done]
-    report = LaunchReport(total=len(jobs), already_done=0, still_running=0, launched=len(jobs), done=0, failed=[])
-    console = RichConsole(stderr=True)
-    _execute(packing.units(jobs, 1), settings.executor if settings.executor != "slurm" else "local", parallel,
-             settings.timeout_min, report, on_done=lambda: None, console=console)
+    jobs = range(report.total)
     click.echo(f"{grid.name}: probed {report.done}/{len(jobs)} runs"
                + (f", {len(report.failed)} failed" if report.failed else ""))
     if not report.ok:

@@ -12,7 +12,7 @@ import pandas as pd
 from study.reports import data as study_data
 from study.reports import registry
 from study.reports.registry import Artifact
-from study.reports.render import Context, Outcome, exclusions, render, write_index
+from study.reports.render import SIMULATED, Context, Outcome, exclusions, render, write_index
 
 
 def out_dir_for(ctx: Context, art: Artifact, out: str | None) -> Path:
@@ -64,7 +64,9 @@ def build(ctx: Context, artifacts: list[Artifact], out: str | None, index: bool,
 
 def summary(ctx: Context, outcomes: list[Outcome]) -> list[str]:
     """What the report printed on the terminal: the policy, then what was excluded and why."""
-    lines = ["missing-data policy: " + "; ".join(study_data.POLICY)]
+    lines = ["what counts: " + "; ".join(study_data.POLICY)]
+    if any(o.simulated for o in outcomes):
+        lines.append(SIMULATED + ": the artifacts marked simulated are drawn from simulated runs")
     excluded = exclusions(ctx, [o.study for o in outcomes if o.study])
     if len(excluded):
         counts = excluded.groupby(["study", "reason"]).size().reset_index(name="runs")
@@ -72,19 +74,25 @@ def summary(ctx: Context, outcomes: list[Outcome]) -> list[str]:
     else:
         lines.append("excluded: none")
     for o in outcomes:
-        state = "ok" if o.has_data else "no runs yet"
+        state = ("ok" if o.has_data else "no runs yet") + (" (simulated)" if o.simulated else "")
         lines.append(f"{o.artifact.label} [{o.study or '-'}]: {state}, {o.runs} runs, {o.seeds} seeds, "
                      f"{o.episodes} eval episodes, {len(o.missing_cells)} missing cells")
     return lines
 
 
 def listing(ctx: Context, artifacts: list[Artifact]) -> pd.DataFrame:
+    """Per artifact: its study and, among the runs its declaration selects, how many count and how many cells
+    have data (the numbers behind the figure once it is drawn)."""
+    from study.reports.common import declared
+
     rows = []
     for a in artifacts:
         study = ctx.study_name(a)
         sd = ctx.data(study)
+        mine = sd.runs[declared(a, sd)] if study else sd.runs
+        counted = mine[mine.counted]
         rows.append({"artifact": a.label, "kind": a.kind, "finding": a.finding or "", "study": study or "-",
-                     "runs (counted/all)": f"{len(sd.counted)}/{len(sd.runs)}" if study else "-",
-                     "cells (with data/all)": f"{sd.counted.cell.nunique()}/{sd.runs.cell.nunique()}" if study else "-",
+                     "runs (counted/all)": f"{len(counted)}/{len(mine)}" if study else "-",
+                     "cells (with data/all)": f"{counted.cell.nunique()}/{mine.cell.nunique()}" if study else "-",
                      "needs": a.needs})
     return pd.DataFrame(rows)

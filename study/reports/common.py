@@ -9,7 +9,8 @@ import numpy as np
 import pandas as pd
 
 from study.analysis.stats import SCORE_SCALE, interval_estimates
-from study.reports.data import OP_TITLES, StudyData, episode_rectangle, rectangle
+from study.reports.data import StudyData, matrix
+from study.reports.data import title as title
 
 FRAMES = "environment frames"
 IQM_LABEL = "IQM normalised return (return / 1000)"
@@ -17,8 +18,25 @@ PAPER_TASKS = {"cup": "cup_catch", "finger": "finger_spin", "cheetah": "cheetah_
 """Tasks of the appendix figures fig:*_cup, fig:*_finger, fig:*_cheetah."""
 
 
-def title(op: str) -> str:
-    return OP_TITLES.get(op, op)
+def drawn_by(sd: StudyData, *cells) -> pd.Series:
+    """Which runs of ``sd`` any of ``cells`` (:class:`study.reports.registry.Cells`) selects."""
+    keep = pd.Series(False, index=sd.runs.index)
+    for sel in cells:
+        keep |= sel.mask(sd.runs)
+    return keep
+
+
+def drawn(ctx, sd: StudyData, *which: int) -> pd.Series:
+    """Which runs of ``sd`` the current artifact declares it draws: its ``draws`` (those numbered ``which``,
+    default all of them; an artifact that declares none draws every run)."""
+    return declared(ctx.current, sd, *which)
+
+
+def declared(art, sd: StudyData, *which: int) -> pd.Series:
+    """Which runs of ``sd`` artifact ``art`` declares it draws (see :func:`drawn`)."""
+    if not art.draws:
+        return pd.Series(True, index=sd.runs.index)
+    return drawn_by(sd, *[art.draws[i] for i in which] if which else art.draws)
 
 
 def iqm_by(ctx, sd: StudyData, by: list[str], where: pd.Series | None = None,
@@ -38,12 +56,7 @@ def iqm_by(ctx, sd: StudyData, by: list[str], where: pd.Series | None = None,
         finals = sd.finals[sd.finals.run_id.isin(group.run_id)]
         if finals.empty:
             continue
-        if ctx.protocol == "episodes":
-            m = episode_rectangle(finals)
-        else:
-            scores = finals.groupby(["task", "seed"], as_index=False)["return"].mean().rename(
-                columns={"return": "score"})
-            m, _ = rectangle(scores)
+        m = matrix(finals, ctx.protocol)
         if m.size == 0:
             continue
         name = repr(key)
@@ -99,13 +112,6 @@ def used(*frames: pd.DataFrame) -> set[str]:
         elif "run_id" in f:
             out.update(f.run_id)
     return out
-
-
-def ops_of(sd: StudyData, prefer: tuple[str, ...] = (), limit: int = 6) -> list[str]:
-    """The study's single ops (not none, not fusion): ``prefer`` first, then the rest by name."""
-    have = [o for o in sd.runs.op.dropna().unique() if o != "none" and sd.runs.loc[sd.runs.op == o, "scheme"].isna().all()]
-    ordered = [o for o in prefer if o in have] + sorted(o for o in have if o not in prefer)
-    return ordered[:limit]
 
 
 def d_ticks(ax, values) -> None:

@@ -11,8 +11,14 @@ import numpy as np
 import pandas as pd
 
 from agent.errors import ConfigError
-from study.analysis.stats import SCORE_SCALE, interval_estimates, performance_profile, probability_of_improvement
-from study.reports.data import rectangle
+from study.analysis.stats import (
+    SCORE_SCALE,
+    interval_estimates,
+    is_ragged,
+    performance_profile,
+    probability_of_improvement,
+)
+from study.reports.data import matrix
 from study.reports.render import FLOAT_FORMAT, Context, to_markdown
 
 
@@ -21,9 +27,7 @@ def _matrix(ctx: Context, study: str, cell: str) -> np.ndarray:
     cells = sorted(set(sd.runs.cell))
     if cell not in cells:
         raise ConfigError(f"no cell {cell!r} in study {study!r}; cells: {', '.join(cells) or '(none)'}")
-    scores = sd.run_scores()
-    m, _ = rectangle(scores[scores.cell == cell])
-    return m / SCORE_SCALE["dmc"]
+    return matrix(sd.finals[sd.finals.cell == cell], ctx.protocol) / SCORE_SCALE["dmc"]
 
 
 def compare(ctx: Context, study: str, a: str, b: str, out: Path) -> list[Path]:
@@ -34,17 +38,18 @@ def compare(ctx: Context, study: str, a: str, b: str, out: Path) -> list[Path]:
     rows = []
     if x.size and y.size and x.shape[1] == y.shape[1]:
         est = interval_estimates({"a": x, "b": y}, reps=ctx.reps, seed=ctx.seed, method=ctx.bootstrap)
-        poi = probability_of_improvement(x, y, reps=ctx.reps, seed=ctx.seed)
         for key, cell, m in (("a", a, x), ("b", b, y)):
-            rows.append({"cell": cell, "runs": m.shape[0], "tasks": m.shape[1], "iqm": est[key][0],
+            rows.append({"cell": cell, "runs": int(np.isfinite(m).sum()), "tasks": m.shape[1], "iqm": est[key][0],
                          "ci95_low": est[key][1], "ci95_high": est[key][2]})
-        rows.append({"cell": f"P({a} > {b})", "runs": x.shape[0], "tasks": x.shape[1], "iqm": poi[0],
-                     "ci95_low": poi[1], "ci95_high": poi[2]})
+        if not (is_ragged(x) or is_ragged(y)):  # rliable's estimator needs equal runs per task
+            poi = probability_of_improvement(x, y, reps=ctx.reps, seed=ctx.seed)
+            rows.append({"cell": f"P({a} > {b})", "runs": x.shape[0], "tasks": x.shape[1], "iqm": poi[0],
+                         "ci95_low": poi[1], "ci95_high": poi[2]})
     table = pd.DataFrame(rows, columns=["cell", "runs", "tasks", "iqm", "ci95_low", "ci95_high"])
     table.to_csv(out / f"{stem}.csv", index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
     note = ("IQM of normalised final scores (return / 1000) over seeds x tasks with 95% stratified-bootstrap "
             "intervals, and the probability that a run of the first cell beats one of the second (averaged over "
-            "tasks). Only seeds counted on every task of a cell are used.")
+            "tasks). Every counted run is used; tasks with fewer runs are resampled on their own (the probability of improvement needs equal runs per task and is left out otherwise).")
     (out / f"{stem}.md").write_text(f"# {a} vs {b} ({study})\n\n{note}\n\n"
                                     + (to_markdown(table) if len(table) else "no runs yet\n"))
     fig, ax = plt.subplots(figsize=(5, 3.6))

@@ -1,17 +1,22 @@
-"""What the reports know about one study: its runs, which of them count, their curves and final scores.
+"""What is known about one study: its runs, which of them count, their curves and final scores.
 
-Missing-data policy (one for every artifact, printed in every report and in docs/reports.md):
+The one reader behind every report artifact, the per-study report, the notebook API
+(:mod:`study.results`) and ``study status``. Cells are described by each run's *resolved*
+augmentation (``runs.config``), never by the grid's axis syntax, so ``augmentation: [...]``,
+``augmentation.name``, ``zip`` and ``include`` all give the same attributes.
+
+What counts (one rule, printed in every report and in docs/reports.md):
 
 1. Only runs with status ``done`` count. Pending, running, failed and preempted runs are excluded
    ("status failed", ...), so a partial study reports on what has finished.
-2. A done run counts only if its last evaluation reached its own training budget
-   (``train_frames`` of the config it ran) and that evaluation has every episode the config asked for
-   (``eval_episodes``); otherwise it is excluded as "short of budget" or "incomplete final evaluation".
-3. Aggregates over runs x tasks (IQM and its interval) need a rectangle: a cell keeps the seeds that
-   count on *every* task of the cell; the others are listed as "seed not on every task of the cell"
-   and still appear in per-task numbers (mean +- std, curves).
+2. A run's final score is its evaluation at its frame budget (``RunConfig.final_frame``). A done run
+   without that evaluation, with fewer episodes there than its config asked for, or with a non-finite
+   return there is excluded as incomplete, with the reason.
+3. No counted run is dropped: where a cell has unequal numbers of runs per task, the stratified
+   bootstrap resamples each task's runs on their own (score matrices are NaN-padded, NaN = no run).
 4. A cell with no counted run is a *missing cell*: artifacts draw nothing for it and the index lists it.
 Nothing is imputed and nothing raises on a partial study: an artifact without data says "no runs yet".
+Means over episodes propagate NaN (a curve point with a NaN episode is NaN).
 """
 
 from __future__ import annotations
@@ -23,62 +28,61 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from agent.augment import AUGMENTATIONS
+from agent.config import RunConfig
 from study.store import reading
 
 POLICY = [
     "only runs with status done count (pending, running, failed, preempted are excluded)",
-    "a done run counts only if its last evaluation reached its training budget (train_frames, environment frames) "
-    "with every evaluation episode its config asked for",
-    "IQM over runs x tasks keeps, per cell, the seeds that count on every task of the cell",
+    "a run's final score is its evaluation at its frame budget; a done run without it, with fewer episodes there "
+    "than its config asked for, or with a non-finite return there is excluded as incomplete",
+    "no counted run is dropped: cells with unequal runs per task are bootstrapped per task (stratified)",
     "cells without a counted run are missing: drawn as absent, listed in the index; nothing is imputed",
 ]
-
-STRENGTH_KEYS = {"pad_crop": "pad", "rand_pr": "strength", "pad_resize_hd": "strength",
-                 "crop_shift_hd": "strength", "translate_hd": "strength", "rotate": "degrees",
-                 "cutout": "size", "color_jitter": "strength"}
-"""Which parameter of each op is its strength (the knob that sets its hardness)."""
-FUSION_SCHEMES = ("composing", "sampling", "mixing", "cycling")
-ABBREV = {"pad_crop": "PC", "rand_pr": "PR", "pad_resize_hd": "PR", "crop_shift_hd": "CS",
-          "translate_hd": "Tr", "rotate": "Ro", "cutout": "Co", "color_jitter": "CJ", "none": "none"}
-"""The paper's abbreviations (table:fusion). 'Co' is not spelled out in the paper; we read it as Cutout."""
-OP_TITLES = {"none": "w/o DA", "pad_crop": "PadCrop", "rand_pr": "Rand PR", "pad_resize_hd": "PadResize-HD",
-             "crop_shift_hd": "CropShift-HD", "translate_hd": "Translate-HD", "rotate": "Rotate",
-             "cutout": "Cutout", "color_jitter": "Color Jitter", "composing": "Composing",
-             "sampling": "Sampling", "mixing": "Mixing", "cycling": "CycAug"}
+FUSION_SCHEMES = tuple(n for n in AUGMENTATIONS if AUGMENTATIONS[n].is_fusion)
+"""composing, cycling, mixing, sampling: the schemes whose ``ops`` are members (the ops declare it)."""
+ATTRIBUTES = ("op", "strength", "strength_lo", "strength_hi", "strength_range", "diversity", "scheme", "ops",
+              "interval_steps")
 
 
-def aug_name(spec: Any) -> str:
-    return spec if isinstance(spec, str) else (spec or {}).get("name", "none")
+def title(name: str) -> str:
+    """An op's or scheme's name as the paper prints it (the op declares it)."""
+    return AUGMENTATIONS[name].title if name in AUGMENTATIONS and AUGMENTATIONS[name].title else name
 
 
-def cell_attributes(params: dict[str, Any]) -> dict[str, Any]:
-    """The study axes an artifact plots against, read from a cell's resolved augmentation spec.
+def abbreviation(spec: Any) -> str:
+    """The paper's abbreviation of an op spec (its name when the paper has none)."""
+    name = spec if isinstance(spec, str) else spec["name"]
+    return (AUGMENTATIONS[name].abbreviation if name in AUGMENTATIONS else "") or name
 
-    op, strength (mean of a range), strength_lo/hi, strength_range (hi - lo), diversity (D; inf for
-    unlimited), scheme (fusion), ops (member abbreviations, sorted), interval_steps (CycAug).
+
+def cell_attributes(aug: Any) -> dict[str, Any]:
+    """The study axes an artifact plots against, read from a run's resolved augmentation spec.
+
+    op (name), strength (the op's strength parameter; a range's midpoint), strength_lo/hi,
+    strength_range (hi - lo), diversity (spatial D; inf for unlimited), scheme (fusion scheme), ops
+    (member abbreviations in order, '+'-joined), interval_steps (CycAug, agent steps).
     """
-    aug = params.get("augmentation", "none")
-    aug = {"name": aug} if isinstance(aug, str) else dict(aug or {})
+    aug = {"name": aug} if isinstance(aug, str) else dict(aug or {"name": "none"})
     name = aug.get("name", "none")
+    cls = AUGMENTATIONS[name] if name in AUGMENTATIONS else None
     out: dict[str, Any] = {"op": name, "strength": math.nan, "strength_lo": math.nan, "strength_hi": math.nan,
                            "strength_range": math.nan, "diversity": math.nan, "scheme": None, "ops": None,
                            "interval_steps": math.nan}
-    if name in FUSION_SCHEMES:
-        members = [aug_name(m) for m in aug.get("ops", [])]
-        out.update(scheme=name, ops="+".join(ABBREV.get(m, m) for m in members),
-                   interval_steps=aug.get("interval_steps", math.nan))
+    if cls is not None and cls.is_fusion:
+        out.update(scheme=name, ops="+".join(abbreviation(m) for m in aug.get("ops", [])),
+                   interval_steps=float(aug.get("interval_steps", math.nan)))
         return out
-    value = aug.get(STRENGTH_KEYS.get(name, ""))
+    value = aug.get(cls.strength_param) if cls is not None and cls.strength_param else None
     if isinstance(value, (list, tuple)) and len(value) == 2:
         lo, hi = float(value[0]), float(value[1])
-    elif isinstance(value, (int, float)):
+    elif isinstance(value, (int, float)) and not isinstance(value, bool):
         lo = hi = float(value)
     else:
         lo = hi = math.nan
     out.update(strength=(lo + hi) / 2, strength_lo=lo, strength_hi=hi, strength_range=hi - lo)
-    if name in STRENGTH_KEYS:
-        d = aug.get("diversity")
-        out["diversity"] = math.inf if d is None and name.endswith("_hd") else (math.nan if d is None else float(d))
+    if "diversity" in aug:
+        out["diversity"] = math.inf if aug["diversity"] is None else float(aug["diversity"])
     return out
 
 
@@ -86,7 +90,7 @@ def cell_attributes(params: dict[str, Any]) -> dict[str, Any]:
 class StudyData:
     name: str
     runs: pd.DataFrame
-    """Every run of the study (Store.runs_frame) plus cell attributes, ``counted`` and ``reason``."""
+    """Every run of the study (``reading.runs``) plus cell attributes, ``final_frame``, ``counted``, ``reason``."""
     curves: pd.DataFrame
     """Counted runs, per evaluated frame: run_id, cell, task, seed, frame, mean_return, episodes."""
     finals: pd.DataFrame
@@ -100,50 +104,83 @@ class StudyData:
     def excluded(self) -> pd.DataFrame:
         return self.runs.loc[~self.runs.counted, ["run_id", "cell", "task", "seed", "reason"]]
 
+    @property
+    def simulated(self) -> bool:
+        """Whether any counted run's results came from the simulate executor (not from training)."""
+        return bool(self.counted.runtime.map(is_simulated).any()) if len(self.counted) else False
+
     def missing_cells(self) -> list[str]:
-        have = set(self.counted.cell)
-        return sorted(set(self.runs.cell) - have)
+        return sorted(set(self.runs.cell) - set(self.counted.cell))
 
     def run_scores(self) -> pd.DataFrame:
-        """One row per counted run: cell, task, seed, run_id, frame, score (mean final return), episodes."""
+        """One row per counted run: run_id, cell, task, seed, frame, score (mean final return), episodes."""
         if self.finals.empty:
             return pd.DataFrame(columns=["run_id", "cell", "task", "seed", "frame", "score", "episodes"])
         return (self.finals.groupby(["run_id", "cell", "task", "seed", "frame"], as_index=False)["return"]
                 .agg(score="mean", episodes="count"))
 
 
+def is_simulated(runtime: Any) -> bool:
+    return isinstance(runtime, dict) and bool(runtime.get("simulated"))
+
+
 def empty(name: str) -> StudyData:
     runs = pd.DataFrame(columns=["run_id", "study", "cell", "cell_key", "params", "task", "seed", "status",
-                                 "train_frames", "config", *cell_attributes({}), "eval_episodes", "last_frame",
-                                 "last_episodes", "counted", "reason"])
+                                 "train_frames", "config", "runtime", *ATTRIBUTES, "final_frame", "eval_episodes",
+                                 "last_frame", "last_episodes", "counted", "reason"])
     return StudyData(name, runs.astype({"counted": bool}),
                      pd.DataFrame(columns=["run_id", "cell", "task", "seed", "frame", "mean_return", "episodes"]),
                      pd.DataFrame(columns=["run_id", "cell", "task", "seed", "frame", "episode", "return"]))
 
 
+def _final_frame(config: dict) -> float:
+    try:
+        return float(RunConfig.from_dict(config).final_frame)
+    except Exception:  # noqa: BLE001 - an unreadable stored config: the run cannot be judged, so it is excluded
+        return math.nan
+
+
+def reasons(runs: pd.DataFrame, finals: pd.DataFrame) -> pd.Series:
+    """Why each run does not count ('' if it counts); ``runs`` has status, final_frame, eval_episodes."""
+    last = finals.groupby("run_id").agg(last_frame=("frame", "max"), last_episodes=("episode", "count"),
+                                        finite=("return", lambda r: bool(np.isfinite(r.to_numpy(float)).all())))
+    j = runs[["run_id", "status", "final_frame", "eval_episodes"]].join(last, on="run_id")
+    out = []
+    for r in j.itertuples():
+        if r.status != "done":
+            out.append(f"status {r.status}")
+        elif math.isnan(r.final_frame):
+            out.append("unreadable config")
+        elif pd.isna(r.last_frame):
+            out.append("incomplete: no evaluation")
+        elif r.last_frame != r.final_frame:
+            out.append(f"incomplete: no evaluation at its budget (last at {int(r.last_frame)} of "
+                       f"{int(r.final_frame)} frames)")
+        elif r.last_episodes < r.eval_episodes:
+            out.append(f"incomplete: {int(r.last_episodes)} of {int(r.eval_episodes)} final evaluation episodes")
+        elif not r.finite:
+            out.append("incomplete: a non-finite return in its final evaluation")
+        else:
+            out.append("")
+    return pd.Series(out, index=runs.index, dtype=object)
+
+
 def load(store, study: str) -> StudyData:
-    """Read one study and apply the missing-data policy. A study absent from the database is empty."""
-    runs = store.runs_frame(study)
+    """Read one study and apply the rule of what counts. A study absent from the database is empty."""
+    runs = reading.runs(store, study)
     if runs.empty:
         return empty(study)
-    attrs = pd.DataFrame([cell_attributes(p) for p in runs.params], index=runs.index)
+    attrs = pd.DataFrame([cell_attributes(c.get("augmentation")) for c in runs.config], index=runs.index,
+                         columns=list(ATTRIBUTES))
     runs = pd.concat([runs, attrs], axis=1)
-    runs["eval_episodes"] = [c.get("eval_episodes", 0) for c in runs.config]
+    runs["final_frame"] = [_final_frame(c) for c in runs.config]
+    runs["eval_episodes"] = [int(c.get("eval_episodes", 0) or 0) for c in runs.config]
     finals = reading.final_episodes(store, study)
     last = finals.groupby("run_id").agg(last_frame=("frame", "max"), last_episodes=("episode", "count"))
     runs = runs.join(last, on="run_id")
     runs["last_frame"] = pd.to_numeric(runs.last_frame).astype(float)
     runs["last_episodes"] = pd.to_numeric(runs.last_episodes).astype(float)
-    reason = np.where(runs.status != "done", "status " + runs.status.astype(str), "")
-    short = (runs.status == "done") & ~(runs.last_frame.fillna(-1) >= runs.train_frames)
-    reason = np.where((reason == "") & short, "short of budget: last evaluation at "
-                      + runs.last_frame.fillna(0).astype(int).astype(str) + " of "
-                      + runs.train_frames.astype(str) + " frames", reason)
-    partial = runs.last_episodes.fillna(0) < runs.eval_episodes
-    reason = np.where((reason == "") & partial, "incomplete final evaluation: "
-                      + runs.last_episodes.fillna(0).astype(int).astype(str) + " of "
-                      + runs.eval_episodes.astype(str) + " episodes", reason)
-    runs["reason"] = reason
+    runs["reason"] = reasons(runs, finals)
     runs["counted"] = runs.reason == ""
     keys = runs.loc[runs.counted, ["run_id", "cell", "task", "seed"]]
     curves = reading.eval_curve_points(store, study).merge(keys, on="run_id")
@@ -151,25 +188,29 @@ def load(store, study: str) -> StudyData:
     return StudyData(study, runs.reset_index(drop=True), curves, finals)
 
 
-def rectangle(scores: pd.DataFrame, value: str = "score") -> tuple[np.ndarray, list[int]]:
-    """``(seeds x tasks)`` matrix of ``value`` for one cell, keeping seeds present on every task."""
-    table = scores.pivot_table(index="seed", columns="task", values=value, aggfunc="mean")
-    table = table.sort_index(axis=0).sort_index(axis=1).dropna()
-    return table.to_numpy(dtype=float), [int(s) for s in table.index]
+def score_matrix(values: pd.DataFrame, value: str) -> np.ndarray:
+    """``(runs, tasks)`` of ``value`` per task (tasks sorted, rows in seed order), NaN-padded where a
+    task has fewer entries than the longest: the stratified bootstrap treats NaN as no run."""
+    columns = [g.sort_values([c for c in ("seed", "episode") if c in g])[value].to_numpy(float)
+               for _, g in values.groupby("task", sort=True)]
+    if not columns:
+        return np.empty((0, 0))
+    out = np.full((max(len(c) for c in columns), len(columns)), np.nan)
+    for j, c in enumerate(columns):
+        out[:len(c), j] = c
+    return out
 
 
-def episode_rectangle(finals: pd.DataFrame) -> np.ndarray:
-    """The paper's protocol: every final-evaluation episode of every seed is one row, per task.
+def matrix(finals: pd.DataFrame, protocol: str) -> np.ndarray:
+    """The final scores of some counted runs as a NaN-padded ``(rows, tasks)`` matrix.
 
-    Rows are (seed, episode) pairs of the seeds present on every task of the cell; tasks are
-    columns. IQM over this matrix is "the IQM of the 10 evaluation episode returns" of 10 seeds.
+    ``runs``: a row is a run, its score the mean of its final episodes. ``episodes`` (the paper's
+    protocol, "the IQM of the 10 evaluation episode returns" of 10 seeds): a row is one
+    final-evaluation episode of one run.
     """
-    seeds_per_task = finals.groupby("task")["seed"].apply(lambda s: set(s.unique()))
-    common = set.intersection(*seeds_per_task) if len(seeds_per_task) else set()
-    sub = finals[finals.seed.isin(common)]
-    n = sub.groupby("task").size()
-    if sub.empty or n.nunique() != 1:  # unequal episode counts per task: fall back to the shortest
-        k = int(sub.groupby(["task", "seed"]).size().min()) if not sub.empty else 0
-        sub = sub[sub.episode < k]
-    cols = [g.sort_values(["seed", "episode"])["return"].to_numpy(float) for _, g in sub.groupby("task")]
-    return np.stack(cols, axis=1) if cols else np.empty((0, 0))
+    if protocol == "episodes":
+        return score_matrix(finals, "return")
+    if protocol != "runs":
+        raise ValueError(f"unknown protocol {protocol!r}; valid: episodes, runs")
+    scores = finals.groupby(["task", "seed", "run_id"], as_index=False)["return"].mean()
+    return score_matrix(scores, "return")

@@ -6,13 +6,21 @@ import numpy as np
 import pandas as pd
 
 from study.reports import common as c
-from study.reports.registry import artifact
+from study.reports.data import FUSION_SCHEMES
+from study.reports.registry import Cells, artifact
 from study.reports.render import Table, no_runs
 from study.store import reading
 
 OURS = {"none": "w/o DA", "pad_crop": "DrQ-V2", "rand_pr": "Rand PR", "cycling": "CycAug"}
 """How our DMC cells map onto the paper's methods (DrQ-V2 = DrQ-v2 with its PadCrop)."""
 TRAINING_TASKS = ("finger_turn_hard", "hopper_hop", "quadruped_run", "walker_run")
+
+
+def _methods(tasks: tuple[str, ...] = ()) -> tuple[Cells, ...]:
+    """The four methods of Table 1 (CycAug: PadCrop + Rand PR cycled)."""
+    return (Cells("w/o DA", {"op": "none"}, tasks=tasks), Cells("DrQ-V2 (PadCrop)", {"op": "pad_crop"}, tasks=tasks),
+            Cells("Rand PR", {"op": "rand_pr"}, tasks=tasks),
+            Cells("CycAug (PC+PR)", {"scheme": "cycling", "ops": "PC+PR"}, tasks=tasks))
 
 
 def method(op: str, scheme) -> str:
@@ -22,7 +30,7 @@ def method(op: str, scheme) -> str:
 def _ours(ctx, study: str) -> tuple[pd.DataFrame, set[str]]:
     """Per task and method: runs, frame, mean and std over seeds of each run's mean final return."""
     sd = ctx.data(study)
-    scores = sd.run_scores().merge(sd.runs[["run_id", "op", "scheme"]], on="run_id")
+    scores = sd.run_scores().merge(sd.runs.loc[c.drawn(ctx, sd), ["run_id", "op", "scheme"]], on="run_id")
     if scores.empty:
         return pd.DataFrame(columns=["task", "method", "runs", "frame", "mean", "std"]), set()
     scores["method"] = [method(o, s) for o, s in zip(scores.op, scores.scheme, strict=True)]
@@ -33,7 +41,8 @@ def _ours(ctx, study: str) -> tuple[pd.DataFrame, set[str]]:
 
 
 @artifact("DM Control Results", "table", "dmc",
-          "done runs of w/o DA, DrQ-V2 (pad_crop), Rand PR and CycAug on the 12 DMC tasks at 1.5M frames")
+          "done runs of w/o DA, DrQ-V2 (pad_crop), Rand PR and CycAug on the 12 DMC tasks at 1.5M frames",
+          draws=_methods())
 def table1(ctx):
     paper = c.paper_csv("table1_dmc.csv").assign(source="paper", runs=np.nan, frame=1_500_000)
     ours, used = _ours(ctx, ctx.study_name(ctx.current))
@@ -75,11 +84,12 @@ def table1(ctx):
 
 
 @artifact("DMC Training", "figure", "dmc", "evaluation curves of the DMC runs on the four representative tasks",
-          grid=(1, 4), panel=(4.0, 3.2))
+          grid=(1, 4), panel=(4.0, 3.2), draws=_methods(TRAINING_TASKS))
 def dmc_training(ctx, axes):
     sd = ctx.data(ctx.study_name(ctx.current))
     sd.runs["method"] = [method(o, s) for o, s in zip(sd.runs.op, sd.runs.scheme, strict=True)]
-    curves = c.curves_by(sd, ["task", "method"])
+    where = c.drawn(ctx, sd)
+    curves = c.curves_by(sd, ["task", "method"], where)
     for ax, task in zip(axes.flat, TRAINING_TASKS, strict=True):
         sub = curves[curves.task == task]
         for m, g in sub.groupby("method"):
@@ -90,10 +100,11 @@ def dmc_training(ctx, axes):
             no_runs(ax)
         else:
             ax.legend()
-    return set(sd.counted.loc[sd.counted.task.isin(TRAINING_TASKS), "run_id"])
+    return set(sd.counted.run_id[where.reindex(sd.counted.index, fill_value=False)])
 
 
-@artifact("CARLA Results", "table", "carla", "CARLA runs (4 weathers x 4 methods); none exist in this project yet")
+@artifact("CARLA Results", "table", "carla", "CARLA runs (4 weathers x 4 methods); none exist in this project yet",
+          draws=_methods())
 def carla_table(ctx):
     paper = c.paper_csv("table2_carla.csv")
     ours, used = _ours(ctx, ctx.study_name(ctx.current))
@@ -107,7 +118,7 @@ def carla_table(ctx):
 
 
 @artifact("CARLA Training", "figure", "carla", "evaluation curves of CARLA runs; none exist in this project yet",
-          grid=(1, 4), panel=(4.0, 3.2))
+          grid=(1, 4), panel=(4.0, 3.2), draws=_methods())
 def carla_training(ctx, axes):
     sd = ctx.data(ctx.study_name(ctx.current))
     weathers = sorted(sd.counted.task.unique())[:4] or ["Default", "WetNoon", "SoftRainNoon", "HardRainSunset"]
@@ -127,7 +138,9 @@ def carla_training(ctx, axes):
 
 @artifact("Variance", "figure", "stability",
           "train metrics q_variance and q_target_variance of runs with CycAug and the other fusion schemes",
-          grid=(1, 2), panel=(5.0, 3.5))
+          grid=(1, 2), panel=(5.0, 3.5),
+          draws=(Cells("PC+PR under CycAug, composing, sampling and mixing", {"scheme": FUSION_SCHEMES, "ops": "PC+PR"},
+                       groups=4),))
 def variance(ctx, axes):
     sd = ctx.data(ctx.study_name(ctx.current))
     m = reading.train_metrics(ctx.store, sd.name, ["q_variance", "q_target_variance"]) if sd.name else None
@@ -139,8 +152,8 @@ def variance(ctx, axes):
         if m is None or m.empty:
             no_runs(ax, f"train metric {name}")
             continue
-        sub = m[(m.name == name) & m.run_id.isin(sd.counted.run_id)].merge(
-            sd.counted[["run_id", "op", "scheme"]], on="run_id")
+        mine = sd.counted[c.drawn(ctx, sd).reindex(sd.counted.index, fill_value=False)]
+        sub = m[(m.name == name) & m.run_id.isin(mine.run_id)].merge(mine[["run_id", "op", "scheme"]], on="run_id")
         sub["method"] = [c.title(s or o) for o, s in zip(sub.op, sub.scheme, strict=True)]
         agg = sub.groupby(["method", "frame"])["value"].agg(mean="mean", std="std", runs="count").reset_index()
         for meth, g in agg.groupby("method"):
@@ -166,35 +179,40 @@ def _bars(ctx, ax, res: pd.DataFrame, labels: list[str], title: str) -> None:
     ax.tick_params(axis="x", rotation=30)
 
 
+MORE_TYPES = Cells("CycAug of PadCrop and one other op", {"scheme": "cycling",
+                   "ops": lambda v: isinstance(v, str) and v.startswith("PC+") and v.count("+") == 1}, groups=2)
+MORE_QUANTITIES = Cells("CycAug of PC+PR and a third op", {"scheme": "cycling",
+                        "ops": lambda v: isinstance(v, str) and v.startswith("PC+PR+")}, groups=1)
+
+
 @artifact("scalability", "figure", "scalability",
           "done runs of CycAug over PC + one other op (more types) and PC+PR + a third op (more quantities)",
-          grid=(1, 2), panel=(5.0, 3.6))
+          grid=(1, 2), panel=(5.0, 3.6), draws=(MORE_TYPES, MORE_QUANTITIES))
 def scalability(ctx, axes):
     sd = ctx.data(ctx.study_name(ctx.current))
-    cyc = sd.runs.scheme == "cycling"
-    n_ops = sd.runs.ops.fillna("").str.count(r"\+") + 1
-    types = c.iqm_by(ctx, sd, ["ops"], cyc & (n_ops == 2) & sd.runs.ops.fillna("").str.startswith("PC+"))
+    types = c.iqm_by(ctx, sd, ["ops"], c.drawn(ctx, sd, 0))
     _bars(ctx, axes[0, 0], types, [f"CycAug({o})" for o in types.ops], "More types: CycAug(PC + X)")
-    more = cyc & sd.runs.ops.fillna("").str.startswith("PC+PR")
+    more = c.drawn(ctx, sd, 1) | (c.drawn(ctx, sd, 0) & (sd.runs.ops == "PC+PR"))  # PC+PR is where both start
     quantities = c.iqm_by(ctx, sd, ["ops"], more)
     _bars(ctx, axes[0, 1], quantities, [f"CycAug({o})" for o in quantities.ops], "More quantities: CycAug(PC+PR + X)")
     return c.used(types, quantities)
 
 
 @artifact("CycAug", "figure", "dmc", "aug_schedule rows of CycAug runs (which op is active from which step)",
-          panel=(9.0, 3.4))
+          panel=(9.0, 4.4), draws=(Cells("CycAug runs", {"scheme": "cycling"}),))
 def cycaug(ctx, axes):
     sd = ctx.data(ctx.study_name(ctx.current))
     ax = axes[0, 0]
-    ax.set_title("CycAug: the operation active over training (one run per task)")
+    ax.set_title("CycAug: the operation active over training (first seed of each task)")
     ax.set_xlabel(c.FRAMES)
-    runs = sd.runs[sd.runs.scheme == "cycling"]
+    runs = sd.counted[c.drawn(ctx, sd).reindex(sd.counted.index, fill_value=False)]
     sched = reading.aug_schedule(ctx.store, sd.name) if sd.name and len(runs) else pd.DataFrame()
     if sched.empty:
         no_runs(ax, "aug_schedule of cycling runs")
         return set()
     sched = sched[sched.run_id.isin(runs.run_id)]
-    first = runs[runs.run_id.isin(sched.run_id)].sort_values(["task", "seed"]).groupby("task").head(1).head(8)
+    runs = runs[runs.run_id.isin(sched.run_id)]
+    first = runs.sort_values(["task", "seed"]).groupby("task").head(1)
     ops = sorted(sched.op.unique())
     colors = {op: f"C{i}" for i, op in enumerate(ops)}
     for row, r in enumerate(first.itertuples()):
@@ -204,10 +222,11 @@ def cycaug(ctx, axes):
         ends = np.append(starts[1:], r.train_frames)
         ax.broken_barh([(a, b - a) for a, b in zip(starts, ends, strict=True)], (row - 0.4, 0.8),
                        facecolors=[colors[o] for o in s.op])
-    ax.set_yticks(range(len(first)), [f"{r.task} (seed {r.seed})" for r in first.itertuples()])
+    per_task = runs.groupby("task").size()
+    ax.set_yticks(range(len(first)), [f"{r.task} (seed {r.seed} of {per_task[r.task]})" for r in first.itertuples()])
     ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
     from matplotlib.patches import Patch
 
     ax.legend(handles=[Patch(color=colors[o], label=o) for o in ops], loc="lower right", bbox_to_anchor=(1.0, 1.0),
               ncol=len(ops), frameon=False)
-    return set(first.run_id)
+    return set(runs.run_id)

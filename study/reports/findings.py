@@ -3,27 +3,36 @@ with their appendix figures, PadResize's hardness and the hardness-strength rela
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
 import pandas as pd
 
 from study.reports import common as c
-from study.reports.data import ABBREV
-from study.reports.registry import artifact
+from study.reports.data import abbreviation, cell_attributes
+from study.reports.registry import Cells, artifact
 from study.reports.render import Table, no_runs
 from study.store import reading
 
 HD_OPS = ("pad_resize_hd", "crop_shift_hd", "translate_hd")
-SIX_OPS = ("pad_resize_hd", "crop_shift_hd", "translate_hd", "rotate", "cutout", "color_jitter")
 FUSION_OPS = ("pad_crop", "rand_pr", "crop_shift_hd", "translate_hd", "rotate", "cutout")
+FIXED_STRENGTH = 0.0
+"""strength_range of a cell whose strength is one value (no strength diversity)."""
+WITHOUT_DA = Cells("w/o DA (the gray line)", {"op": "none"})
+
+
+def _fixed_hd(tasks: tuple[str, ...] = ()) -> Cells:
+    return Cells("the three -HD ops, each at two fixed diversities (six operations), at 2+ strengths",
+                 {"op": HD_OPS, "strength_range": FIXED_STRENGTH}, tasks=tasks, per=("op", "diversity"),
+                 groups=6, levels=2)
 
 
 @artifact("Motivation", "figure", "motivation", "done runs with and without augmentation (any tasks)",
-          panel=(4.6, 3.4))
+          panel=(4.6, 3.4), draws=(WITHOUT_DA, Cells("PadCrop (DrQ-v2's DA)", {"op": "pad_crop"})))
 def motivation(ctx, axes):
     sd = ctx.data(ctx.study_name(ctx.current))
-    curves = c.curves_by(sd, ["op"], normalise=True)
+    curves = c.curves_by(sd, ["op"], c.drawn(ctx, sd), normalise=True)
     ax = axes[0, 0]
     for op, g in curves.groupby("op"):
         c.plot_curve(ax, g, f"{c.title(op)} (n={g.runs.max()})", color="0.5" if op == "none" else None)
@@ -31,86 +40,98 @@ def motivation(ctx, axes):
     if len(curves):
         ax.legend()
     ax.set_title("Benefit of DA in visual RL")
-    return c.used(sd.counted)
+    return set(sd.counted.run_id[c.drawn(ctx, sd).reindex(sd.counted.index, fill_value=False)])
 
 
-def _vs_strength(ctx, ax, sd, op, baseline):
-    res = c.iqm_by(ctx, sd, ["strength"], sd.runs.op == op)
-    if res.empty:
-        no_runs(ax, c.title(op))
-    else:
-        ax.plot(res.strength, res.iqm, marker="o", label=c.title(op))
-        ax.fill_between(res.strength.astype(float), res.low.astype(float), res.high.astype(float), alpha=0.2)
-    if len(baseline):
-        ax.axhline(baseline.iqm.iloc[0], color="0.6", lw=1.5, label="w/o DA")
-    ax.set_title(c.title(op))
-    ax.set_xlabel("strength (sets hardness), pixels or degrees")
-    ax.set_ylabel(c.IQM_LABEL)
-    ax.grid(alpha=0.3)
-    if len(res) or len(baseline):
-        ax.legend()
-    return res
+def _diversity_label(d: float) -> str:
+    return "∞" if math.isinf(d) else f"{d:g}"
 
 
-@artifact("Hardness", "figure", "hardness", "done runs per op and strength level, plus w/o DA runs", finding=1,
-          grid=(2, 3))
+def _fixed_groups(sd, where) -> list[tuple[str, float]]:
+    """(op, diversity) of the fixed-diversity -HD cells, ops in the paper's order, unlimited D first."""
+    groups = sd.runs.loc[where, ["op", "diversity"]].drop_duplicates()
+    order = {op: i for i, op in enumerate(HD_OPS)}
+    return sorted(((r.op, float(r.diversity)) for r in groups.itertuples()),
+                  key=lambda g: (order.get(g[0], len(order)), -g[1] if not math.isnan(g[1]) else 0))
+
+
+def _operation_title(op: str, diversity: float) -> str:
+    """One of the Hardness figure's six operations: an op at fixed strength diversity and spatial D."""
+    return f"{c.title(op)} (Strength D 0, Spatial D {_diversity_label(diversity)})"
+
+
+@artifact("Hardness", "figure", "hardness", "done runs per -HD op, fixed diversity and strength, plus w/o DA runs",
+          finding=1, grid=(2, 3), draws=(WITHOUT_DA, _fixed_hd()))
 def hardness(ctx, axes):
     sd = ctx.data(ctx.study_name(ctx.current))
-    baseline = c.iqm_by(ctx, sd, ["op"], sd.runs.op == "none")
-    ops = c.ops_of(sd, SIX_OPS) or list(SIX_OPS)
+    baseline = c.iqm_by(ctx, sd, ["op"], c.drawn(ctx, sd, 0))
+    where = c.drawn(ctx, sd, 1)
+    groups = _fixed_groups(sd, where)
     results = [baseline]
-    for ax, op in zip(axes.flat, ops[:6], strict=False):
-        results.append(_vs_strength(ctx, ax, sd, op, baseline))
-    for ax in list(axes.flat)[len(ops):]:
-        ax.set_visible(False)
+    for ax, (op, d) in zip(axes.T.flat, groups, strict=False):  # columns: ops; rows: diversities
+        res = c.iqm_by(ctx, sd, ["strength"], where & (sd.runs.op == op) & (sd.runs.diversity == d))
+        results.append(res)
+        ax.plot(res.strength, res.iqm, marker="o", label=c.title(op))
+        ax.fill_between(res.strength.astype(float), res.low.astype(float), res.high.astype(float), alpha=0.2)
+        if len(baseline):
+            ax.axhline(baseline.iqm.iloc[0], color="0.6", lw=1.5, label="w/o DA")
+        ax.set_title(_operation_title(op, d))
+        ax.set_xlabel("strength (hardness), pixels")
+        ax.set_ylabel(c.IQM_LABEL)
+        ax.grid(alpha=0.3)
+        ax.legend()
+    for ax in list(axes.T.flat)[len(groups):]:
+        no_runs(ax, "an -HD op at fixed diversity")
     return c.used(*results)
 
 
-def _appendix(ctx, axes, attr: str, task_key: str, xlabel: str, positions=None):
-    """Rows: three ops. Left panels: training curves per level of ``attr``; right: final return vs level."""
+def _appendix_hardness(ctx, axes, task: str):
+    """One row per operation (op x fixed diversity): training curves per strength, final return vs strength."""
     sd = ctx.data(ctx.study_name(ctx.current))
-    task = c.PAPER_TASKS[task_key]
-    on_task = sd.runs.task == task
-    ops = c.ops_of(sd, HD_OPS, limit=3) or list(HD_OPS)
+    where = c.drawn(ctx, sd)
+    scores = sd.run_scores()
     used = set()
-    for row, op in enumerate(ops[:3]):
+    groups = _fixed_groups(sd, where)
+    for row, (op, d) in enumerate(groups[:axes.shape[0]]):
         left, right = axes[row, 0], axes[row, 1]
-        where = on_task & (sd.runs.op == op)
-        curves = c.curves_by(sd, [attr], where)
-        for level, g in curves.groupby(attr):
-            c.plot_curve(left, g, f"{attr} {level:g}")
+        sel = where & (sd.runs.op == op) & (sd.runs.diversity == d)
+        curves = c.curves_by(sd, ["strength"], sel)
+        for level, g in curves.groupby("strength"):
+            c.plot_curve(left, g, f"strength {level:g}")
         c.frames_axis(left)
-        left.set_title(f"{c.title(op)} on {task}: training curves")
-        scores = sd.run_scores()
-        scores = scores.merge(sd.runs.loc[where, ["run_id", attr]], on="run_id")
-        if curves.empty or scores.empty:
+        left.set_title(f"{_operation_title(op, d)} on {task}: training curves")
+        mine = scores.merge(sd.runs.loc[sel, ["run_id", "strength"]], on="run_id")
+        if mine.empty:
             no_runs(left)
             no_runs(right)
             continue
         left.legend(ncol=2)
-        agg = scores.groupby(attr)["score"].agg(["mean", "std"]).reset_index()
-        x = positions(agg[attr]) if positions else agg[attr]
-        right.errorbar(x, agg["mean"], yerr=agg["std"].fillna(0), marker="o", capsize=3)
-        right.set_xlabel(xlabel)
+        agg = mine.groupby("strength")["score"].agg(["mean", "std"]).reset_index()
+        right.errorbar(agg["strength"], agg["mean"], yerr=agg["std"].fillna(0), marker="o", capsize=3)
+        right.set_xlabel("strength (hardness), pixels")
         right.set_ylabel("final return (mean ± std over seeds)")
-        right.set_title(f"{c.title(op)} on {task}: final performance")
+        right.set_title(f"{_operation_title(op, d)} on {task}: final performance")
         right.grid(alpha=0.3)
-        if positions:
-            c.d_ticks(right, list(agg[attr]))
-        used |= set(scores.run_id)
+        used |= set(mine.run_id)
+    for row in range(len(groups), axes.shape[0]):
+        no_runs(axes[row, 0])
+        no_runs(axes[row, 1])
     return used
 
 
-for _key in c.PAPER_TASKS:
-    def _hardness_task(ctx, axes, _key=_key):
-        return _appendix(ctx, axes, "strength", _key, "strength (sets hardness)")
+for _key, _task in c.PAPER_TASKS.items():
+    artifact(f"fig:hardness_{_key}", "figure", "hardness", f"done runs of the HD ops on {_task}",
+             finding=1, grid=(6, 2), panel=(5.0, 2.6), draws=(_fixed_hd((_task,)),))(
+        lambda ctx, axes, _task=_task: _appendix_hardness(ctx, axes, _task))
 
-    artifact(f"fig:hardness_{_key}", "figure", "hardness", f"done runs of the HD ops on {c.PAPER_TASKS[_key]}",
-             finding=1, grid=(3, 2), panel=(5.0, 3.0))(_hardness_task)
+
+def _ranges(tasks: tuple[str, ...] = ()) -> Cells:
+    return Cells("the three -HD ops at 2+ strength ranges", {"op": HD_OPS}, tasks=tasks, per=("op",), groups=3,
+                 levels=2)
 
 
 @artifact("Strength Diversity", "figure", "strength", "done runs per op and strength range (constant mean)",
-          finding=2, grid=(1, 3))
+          finding=2, grid=(1, 3), draws=(_ranges(),))
 def strength_diversity(ctx, axes):
     results, drawn = _iqm_panels(ctx, axes, ["strength_range"], "strength range hi - lo (strength diversity)")
     for ax, res in drawn:
@@ -122,10 +143,10 @@ def strength_diversity(ctx, axes):
 def _iqm_panels(ctx, axes, by: list[str], xlabel: str):
     """One IQM panel per HD op of the current study, grouped ``by``: (every op's result, [(ax, result)] with data)."""
     sd = ctx.data(ctx.study_name(ctx.current))
-    ops = c.ops_of(sd, HD_OPS, limit=3) or list(HD_OPS)
+    where = c.drawn(ctx, sd)
     results, drawn = [], []
-    for ax, op in zip(axes.flat, ops, strict=False):
-        res = c.iqm_by(ctx, sd, by, sd.runs.op == op)
+    for ax, op in zip(axes.flat, HD_OPS, strict=True):
+        res = c.iqm_by(ctx, sd, by, where & (sd.runs.op == op))
         results.append(res)
         ax.set_title(c.title(op))
         ax.set_xlabel(xlabel)
@@ -139,15 +160,15 @@ def _iqm_panels(ctx, axes, by: list[str], xlabel: str):
 
 
 @artifact("fig:strength_diversity", "figure", "strength", "done runs per op, task and strength range",
-          finding=2, grid=(3, 3), panel=(4.2, 2.9))
+          finding=2, grid=(3, 3), panel=(4.2, 2.9), draws=(_ranges(tuple(c.PAPER_TASKS.values())),))
 def strength_diversity_curves(ctx, axes):
     sd = ctx.data(ctx.study_name(ctx.current))
-    ops = c.ops_of(sd, HD_OPS, limit=3) or list(HD_OPS)
+    drawn = c.drawn(ctx, sd)
     used = set()
     for row, task in enumerate(c.PAPER_TASKS.values()):
-        for col, op in enumerate(ops[:3]):
+        for col, op in enumerate(HD_OPS):
             ax = axes[row, col]
-            where = (sd.runs.task == task) & (sd.runs.op == op)
+            where = drawn & (sd.runs.task == task) & (sd.runs.op == op)
             curves = c.curves_by(sd, ["strength_range", "strength_lo", "strength_hi"], where)
             for (_, lo, hi), g in curves.groupby(["strength_range", "strength_lo", "strength_hi"]):
                 c.plot_curve(ax, g, f"[{lo:g}, {hi:g}]")
@@ -161,8 +182,13 @@ def strength_diversity_curves(ctx, axes):
     return used
 
 
+def _spatial(tasks: tuple[str, ...] = ()) -> Cells:
+    return Cells("the three -HD ops at 2+ spatial diversities D, at each strength", {"op": HD_OPS}, tasks=tasks,
+                 per=("op", "strength"), groups=3, levels=2)
+
+
 @artifact("Spatial Diversity", "figure", "spatial", "done runs per op, strength (hardness) and D", finding=3,
-          grid=(1, 3))
+          grid=(1, 3), draws=(_spatial(),))
 def spatial_diversity(ctx, axes):
     results, drawn = _iqm_panels(ctx, axes, ["strength", "diversity"], "spatial diversity D (parameter sets)")
     for ax, res in drawn:
@@ -179,11 +205,11 @@ def _spatial_task(ctx, axes, key):
     """Rows: three ops; columns: curves per D at each of up to three strengths, then final return vs D."""
     sd = ctx.data(ctx.study_name(ctx.current))
     task = c.PAPER_TASKS[key]
-    ops = c.ops_of(sd, HD_OPS, limit=3) or list(HD_OPS)
+    drawn = c.drawn(ctx, sd)
     used = set()
-    scores = sd.run_scores().merge(sd.runs[["run_id", "op", "strength", "diversity"]], on="run_id")
-    for row, op in enumerate(ops[:3]):
-        where = (sd.runs.task == task) & (sd.runs.op == op)
+    scores = sd.run_scores().merge(sd.runs.loc[drawn, ["run_id", "op", "strength", "diversity"]], on="run_id")
+    for row, op in enumerate(HD_OPS):
+        where = drawn & (sd.runs.task == task) & (sd.runs.op == op)
         strengths = sorted(sd.runs.loc[where, "strength"].dropna().unique())[:3]
         for col in range(3):
             ax = axes[row, col]
@@ -221,14 +247,21 @@ def _spatial_task(ctx, axes, key):
 
 for _key in c.PAPER_TASKS:
     artifact(f"fig:spatial_{_key}", "figure", "spatial", f"done runs per op, strength and D on {c.PAPER_TASKS[_key]}",
-             finding=3, grid=(3, 4), panel=(4.0, 2.9))(lambda ctx, axes, _key=_key: _spatial_task(ctx, axes, _key))
+             finding=3, grid=(3, 4), panel=(4.0, 2.9), draws=(_spatial((c.PAPER_TASKS[_key],)),))(lambda ctx, axes, _key=_key: _spatial_task(ctx, axes, _key))
+
+
+SINGLES = Cells("the six operations alone", {"scheme": None, "op": FUSION_OPS}, groups=6)
+PAIRS = Cells("pairs of the six under composing, sampling and mixing",
+              {"scheme": ("composing", "sampling", "mixing"), "ops": lambda v: isinstance(v, str) and v.count("+") == 1},
+              per=("scheme",), groups=3, levels=2)
 
 
 def _fusion_scores(ctx):
     sd = ctx.data(ctx.study_name(ctx.current))
     scores = sd.run_scores().merge(sd.runs[["run_id", "op", "scheme", "ops"]], on="run_id")
-    singles = scores[scores.scheme.isna() & (scores.op != "none")].assign(pair=lambda d: d.op.map(ABBREV))
-    pairs = scores[scores.scheme.notna()].assign(pair=lambda d: d.ops)
+    singles = scores[scores.run_id.isin(sd.runs.run_id[c.drawn_by(sd, SINGLES)])]
+    singles = singles.assign(pair=singles.op.map(abbreviation))
+    pairs = scores[scores.run_id.isin(sd.runs.run_id[c.drawn_by(sd, PAIRS)])].assign(pair=lambda d: d.ops)
     return sd, singles, pairs
 
 
@@ -239,10 +272,10 @@ def _canonical(pair: str, order: list[str]) -> str:
 
 @artifact("Results of Type Diversity", "figure", "fusion",
           "done runs of single ops and of every pair under composing, sampling and mixing fusion", finding=4,
-          grid=(1, 3), panel=(4.4, 3.9))
+          grid=(1, 3), panel=(4.4, 3.9), draws=(SINGLES, PAIRS))
 def type_diversity(ctx, axes):
     sd, singles, pairs = _fusion_scores(ctx)
-    order = [ABBREV[o] for o in FUSION_OPS]
+    order = [abbreviation(o) for o in FUSION_OPS]
     diag = singles.groupby("pair")["score"].mean()
     used = set(singles.run_id)
     for ax, scheme in zip(axes.flat, ("composing", "sampling", "mixing"), strict=True):
@@ -264,17 +297,18 @@ def type_diversity(ctx, axes):
             for j in range(len(order)):
                 if np.isfinite(grid[i, j]):
                     ax.text(j, i, f"{grid[i, j]:.0f}", ha="center", va="center", fontsize=7, color="w")
-        ax.set_title(f"{scheme.capitalize()}-based fusion")
+        ax.set_title(f"{c.title(scheme)}-based fusion")
         ax.figure.colorbar(im, ax=ax, fraction=0.046, label="final return (mean over seeds)")
         if not np.isfinite(grid).any():
             no_runs(ax)
     return used
 
 
-@artifact("table:fusion", "table", "fusion", "done runs of every pair under each fusion scheme", finding=4)
+@artifact("table:fusion", "table", "fusion", "done runs of every pair under each fusion scheme", finding=4,
+          draws=(PAIRS,))
 def fusion_table(ctx):
     sd, _, pairs = _fusion_scores(ctx)
-    order = [ABBREV[o] for o in FUSION_OPS]
+    order = [abbreviation(o) for o in FUSION_OPS]
     paper = c.paper_csv("table_fusion_quadruped_run.csv")
     ours = (pairs.assign(pair=pairs.pair.map(lambda p: _canonical(p, order)))
             .groupby(["scheme", "pair"])["score"].agg(runs="count", mean="mean", std="std").reset_index())
@@ -296,36 +330,46 @@ def fusion_table(ctx):
 
 
 def probe_hardness(ctx, study: str) -> pd.DataFrame:
-    """Per policy run, op and strength: hardness = R(pi, M) / R(pi, M_aug) from ``probe_results``.
+    """Per probed policy run and probe augmentation: hardness = R(pi, M) / R(pi, M_aug).
 
-    R(pi, M) is the run's probe return under op ``none`` when probed, else its own final evaluation.
-    Columns: run_id, op, strength, hardness.
+    R(pi, M) is the run's probe return under ``none`` when probed, else its own final evaluation.
+    Only the policies the current artifact draws (its ``draws``, e.g. w/o DA) and the probe augmentations
+    it declares (its ``probes``) are kept. Columns: run_id, op, strength, hardness, and the probe
+    augmentation's cell attributes.
     """
     sd = ctx.data(study)
-    probes = reading.probe_results(ctx.store, list(sd.counted.run_id)) if len(sd.counted) else reading.probe_results(
-        ctx.store, [])
+    policies = sd.counted.run_id[c.drawn(ctx, sd).reindex(sd.counted.index, fill_value=False)]
+    probes = reading.probes(ctx.store, study, list(policies))
+    cols = ["run_id", "op", "strength", "hardness"]
     if probes.empty:
-        return pd.DataFrame(columns=["run_id", "op", "strength", "hardness"])
-    mean = probes.groupby(["run_id", "op", "strength"], as_index=False)["return"].mean()
+        return pd.DataFrame(columns=cols)
+    probes["spec"] = probes.op_spec.map(lambda v: json.dumps(v, sort_keys=True))
+    mean = probes.groupby(["run_id", "spec"], as_index=False)["return"].mean()
+    specs = {k: json.loads(k) for k in mean.spec.unique()}
+    attrs = pd.DataFrame([cell_attributes(specs[k]) for k in mean.spec], index=mean.index)
+    mean = pd.concat([mean, attrs], axis=1)
     clean = mean[mean.op == "none"].groupby("run_id")["return"].mean()
-    own = sd.run_scores().set_index("run_id")["score"]
-    clean = clean.combine_first(own)
-    aug = mean[mean.op != "none"].copy()
+    clean = clean.combine_first(sd.run_scores().set_index("run_id")["score"])
+    declared = pd.Series(False, index=mean.index)
+    for cells in ctx.current.probes:
+        declared |= cells.mask(mean)
+    aug = mean[declared & (mean.op != "none")].copy()
     aug["hardness"] = aug.run_id.map(clean) / aug["return"].replace(0, np.nan)
-    return aug.dropna(subset=["hardness"])[["run_id", "op", "strength", "hardness"]]
+    return aug.dropna(subset=["hardness"]).drop(columns=["spec", "return"])
 
 
 @artifact("PadResize", "figure", "hardness_probe",
           "left: the augmentation library; right: probe_results of no-DA policies under pad_crop and rand_pr",
-          grid=(1, 2), panel=(5.0, 3.6))
+          grid=(1, 2), panel=(5.0, 3.6), draws=(Cells("w/o DA policies (probed)", {"op": "none"}),),
+          probes=(Cells("PadCrop, pad 4", {"op": "pad_crop", "strength": 4.0}),
+                  Cells("PadResize, strength 16", {"op": ("rand_pr", "pad_resize_hd"), "strength": 16.0})))
 def pad_resize(ctx, axes):
     from study.reports.illustrations import draw_op_samples
 
     draw_op_samples(axes[0, 0], {"name": "rand_pr", "strength": 16}, n=4,
                     title="Random PadResize (strength 16): 4 samples")
     ax = axes[0, 1]
-    h = probe_hardness(ctx, ctx.study_name(ctx.current))
-    sel = h[((h.op == "pad_crop") & (h.strength == 4)) | (h.op.isin(["rand_pr", "pad_resize_hd"]) & (h.strength == 16))]
+    sel = probe_hardness(ctx, ctx.study_name(ctx.current))
     ax.set_title("Hardness on cartpole_balance (lower is better)")
     ax.set_ylabel("hardness R(π, M) / R(π, M_aug)")
     if sel.empty:
@@ -333,20 +377,21 @@ def pad_resize(ctx, axes):
         return set()
     agg = sel.groupby("op")["hardness"].agg(["mean", "std", "count"]).reset_index()
     labels = [f"{c.title(o)}\n(n={n})" for o, n in zip(agg.op, agg["count"], strict=True)]
-    ax.bar(labels, agg["mean"], yerr=agg["std"].fillna(0), capsize=4, color=["C0", "C1"][:len(agg)])
+    ax.bar(labels, agg["mean"], yerr=agg["std"].fillna(0), capsize=4, color=[f"C{i}" for i in range(len(agg))])
     ax.axhline(1.0, color="0.6", lw=1, ls="--")
     return set(sel.run_id)
 
 
 @artifact("Hardness and Strength", "figure", "hardness_probe",
-          "probe_results of no-DA policies over a range of strengths per op", grid=(1, 3))
+          "probe_results of no-DA policies over a range of strengths per op", grid=(1, 3),
+          draws=(Cells("w/o DA policies (probed)", {"op": "none"}),),
+          probes=(Cells("the three -HD ops at 2+ strengths", {"op": HD_OPS}, per=("op",), groups=3, levels=2),))
 def hardness_and_strength(ctx, axes):
     h = probe_hardness(ctx, ctx.study_name(ctx.current))
-    ops = [o for o in SIX_OPS if o in set(h.op)] + sorted(set(h.op) - set(SIX_OPS))
-    for ax, op in zip(axes.flat, (ops or list(HD_OPS))[:3], strict=False):
+    for ax, op in zip(axes.flat, HD_OPS, strict=True):
         g = h[h.op == op]
         ax.set_title(c.title(op))
-        ax.set_xlabel("strength")
+        ax.set_xlabel("strength, pixels")
         ax.set_ylabel("hardness R(π, M) / R(π, M_aug)")
         ax.grid(alpha=0.3)
         if g.empty:

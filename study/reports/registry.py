@@ -4,16 +4,79 @@ A figure artifact is a function ``draw(ctx, axes) -> run_ids`` drawing on the ax
 (a 2-D array of the artifact's declared ``grid``) and returning the ids of the runs behind it; a
 table artifact is ``table(ctx) -> (DataFrame, run_ids)``. An empty ``run_ids`` means no data: the
 renderer then writes "no runs yet" on the figure (or table) and in the index.
+
+Each artifact declares the cells it draws (:class:`Cells`, matched on the runs' resolved
+augmentation) and, for hardness probes, the probe augmentations it needs. The artifact's code
+selects its runs through the declaration (:meth:`Cells.mask`), and the tests hold every grid in
+``grids/`` to it: each artifact's needs are met by its study's grid, and after a simulated study
+the runs behind each artifact are exactly the grid's runs that the declaration selects.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import pandas as pd
 
 from agent.errors import ConfigError
 
 KINDS = ("figure", "table")
+
+
+@dataclasses.dataclass(frozen=True)
+class Cells:
+    """Cells of a study an artifact draws, by the attributes of the runs' resolved augmentation
+    (:func:`study.reports.data.cell_attributes`: op, strength, diversity, scheme, ops, ...)."""
+
+    what: str
+    """In words, for ``--list`` and the error when a grid does not provide it."""
+    where: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    """attribute -> accepted value, tuple of accepted values, None (the attribute is absent: nan or None),
+    or a predicate on the value."""
+    tasks: tuple[str, ...] = ()
+    """Only runs of these tasks (empty: every task)."""
+    per: tuple[str, ...] = ()
+    """Group the matching cells by these attributes; each group needs ``levels`` distinct cells."""
+    groups: int = 1
+    """Groups (or, without ``per``, matching cells) needed at least."""
+    levels: int = 1
+    """Distinct cells needed in each group."""
+
+    def mask(self, attrs: pd.DataFrame) -> pd.Series:
+        """Which rows of ``attrs`` (runs, or probe augmentations, with attribute columns) are drawn."""
+        keep = pd.Series(True, index=attrs.index)
+        for name, wanted in self.where.items():
+            keep &= attrs[name].map(lambda v, w=wanted: _accepts(w, v))
+        if self.tasks and "task" in attrs:
+            keep &= attrs["task"].isin(self.tasks)
+        return keep
+
+    def unmet(self, attrs: pd.DataFrame, cell: str = "cell") -> str | None:
+        """What is missing for this selection among ``attrs`` (grouped by column ``cell``), or None."""
+        drawn = attrs[self.mask(attrs)]
+        if self.tasks and "task" in attrs and set(self.tasks) - set(drawn.task):
+            return f"{self.what}: no cell on {', '.join(sorted(set(self.tasks) - set(drawn.task)))}"
+        if not self.per:
+            n = drawn[cell].nunique()
+            return None if n >= self.groups else f"{self.what}: {n} cells, needs {self.groups}"
+        sizes = drawn.groupby(list(self.per), dropna=False)[cell].nunique() if len(drawn) else pd.Series(dtype=int)
+        full = int((sizes >= self.levels).sum())
+        if full >= self.groups:
+            return None
+        return f"{self.what}: {full} groups of {self.levels}+ cells by {'/'.join(self.per)}, needs {self.groups}"
+
+
+def _accepts(wanted: Any, value: Any) -> bool:
+    if wanted is None:
+        return value is None or (isinstance(value, float) and math.isnan(value))
+    if callable(wanted):
+        return bool(wanted(value))
+    if isinstance(wanted, tuple):
+        return value in wanted
+    return value == wanted
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,6 +95,12 @@ class Artifact:
     """Rows and columns of axes the figure function is given."""
     panel: tuple[float, float] = (4.2, 3.2)
     """Size of one panel in inches."""
+    draws: tuple[Cells, ...] = ()
+    """The cells of ``study`` it draws (empty: none, e.g. an illustration, or every run of the study)."""
+    probes: tuple[Cells, ...] = ()
+    """The probe augmentations (the grid's ``probe:``) it needs, for hardness artifacts."""
+    every_run: bool = False
+    """It draws every run of its study (e.g. the hyper-parameter tables), whatever the cells."""
 
     @property
     def stem(self) -> str:

@@ -21,6 +21,7 @@ from study.reports.registry import Artifact  # noqa: E402
 
 FLOAT_FORMAT = "%.6g"
 NO_RUNS = "no runs yet"
+SIMULATED = "SIMULATED DATA (study.simulate): not results of training"
 ILLUSTRATION = "<drawn without runs>"
 """What an artifact that needs no runs (an illustration) returns instead of run ids: ``True``."""
 plt.rcParams.update({"font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9, "legend.fontsize": 7,
@@ -73,8 +74,25 @@ class Outcome:
     episodes: int
     missing_cells: list[str]
     has_data: bool
+    run_ids: frozenset = frozenset()
+    """The counted runs behind it."""
+    simulated: bool = False
+    """Some of those runs have simulated results."""
     cpu_seconds: float = 0.0
     """CPU time this artifact took (including reading its study, when it was the first to need it)."""
+
+
+def mark_simulated(fig) -> None:
+    """Say in a corner of ``fig`` that what it shows was simulated."""
+    fig.text(0.995, 0.995, SIMULATED, ha="right", va="top", fontsize=7, color="#b00020", alpha=0.9)
+
+
+def simulated_runs(ctx: Context, study: str | None, run_ids) -> bool:
+    """Whether any of ``run_ids`` (runs of ``study``) has simulated results."""
+    if not study:
+        return False
+    runs = ctx.data(study).runs
+    return bool(runs.runtime[runs.run_id.isin(set(run_ids))].map(study_data.is_simulated).any())
 
 
 def no_runs(ax, what: str = "") -> None:
@@ -94,6 +112,8 @@ def _figure(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[st
                 no_runs(ax, ctx.study_name(art) and f"study {ctx.study_name(art)!r}")
     fig.suptitle(art.label, fontsize=11)
     fig.tight_layout()
+    if simulated_runs(ctx, ctx.study_name(art), used):
+        mark_simulated(fig)
     files = []
     for ext in ("png", "pdf"):
         p = path.with_suffix(f".{ext}")
@@ -144,6 +164,8 @@ def _table(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[str
     csv, md, tex = path.with_suffix(".csv"), path.with_suffix(".md"), path.with_suffix(".tex")
     table.frame.to_csv(csv, index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
     head = [f"# {art.label}", ""]
+    if simulated_runs(ctx, ctx.study_name(art), used):
+        head += [f"**{SIMULATED}**", ""]
     if not used and art.study:
         head += [f"**{NO_RUNS}** (study `{ctx.study_name(art)}`): only reference values are shown.", ""]
     if table.note:
@@ -168,6 +190,7 @@ def render(ctx: Context, art: Artifact, out_dir: Path) -> Outcome:
     episodes = int(sd.curves[sd.curves.run_id.isin(used)].episodes.sum()) if len(behind) else 0
     return Outcome(art, study, files, runs=len(behind), seeds=behind.seed.nunique(), episodes=episodes,
                    missing_cells=sd.missing_cells() if study else [], has_data=bool(used),
+                   run_ids=frozenset(behind.run_id), simulated=simulated_runs(ctx, study, behind.run_id),
                    cpu_seconds=time.process_time() - start)
 
 
@@ -190,7 +213,11 @@ def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_versi
     settings = (f"Code version: `{code_version}`. Database: `{ctx.store.url}`. Statistics: IQM of scores "
                 f"normalised by 1000 (DMC), 95% stratified-bootstrap interval ({ctx.bootstrap}, {ctx.reps} "
                 f"repetitions, seed {ctx.seed}); protocol: {ctx.protocol}.")
-    md = ["# Report index", "", settings, "", "## Artifacts", "", to_markdown(index), "## Missing-data policy", ""]
+    simulated = any(o.simulated for o in outcomes)
+    banner = [f"**{SIMULATED}**: artifacts marked simulated below are drawn from simulated runs.", ""] \
+        if simulated else []
+    index.insert(5, "data", ["simulated" if o.simulated else ("real" if o.has_data else "") for o in outcomes])
+    md = ["# Report index", "", *banner, settings, "", "## Artifacts", "", to_markdown(index), "## What counts", ""]
     md += [f"{i}. {p}" for i, p in enumerate(study_data.POLICY, 1)]
     studies = ctx.store.status_counts().pivot_table(index="study", columns="status", values="runs", aggfunc="sum",
                                                     fill_value=0)
@@ -212,8 +239,11 @@ def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_versi
                      for o in outcomes for f in o.files if f.suffix == ".png")
     page = ("<!doctype html><html><head><meta charset='utf-8'><title>augstudy report</title><style>"
             "body{font-family:sans-serif;margin:2em}td,th{padding:2px 8px;text-align:left}"
-            "figure{display:inline-block;margin:6px}</style></head><body><h1>Report index</h1>"
-            f"<p>{html.escape(settings)}</p>{table}<h2>Missing-data policy</h2><ol>"
+            "figure{display:inline-block;margin:6px}.banner{background:#fde7ea;color:#b00020;padding:8px;"
+            "border:1px solid #b00020}</style></head><body><h1>Report index</h1>"
+            + (f"<p class='banner'><b>{html.escape(SIMULATED)}</b>: artifacts marked simulated below are drawn "
+               "from simulated runs.</p>" if banner else "")
+            + f"<p>{html.escape(settings)}</p>{table}<h2>What counts</h2><ol>"
             + "".join(f"<li>{html.escape(p)}</li>" for p in study_data.POLICY)
             + "</ol><h2>Studies in the database (runs by status)</h2>"
             + (studies.reset_index().to_html(index=False, border=0) if len(studies) else "<p>none</p>")

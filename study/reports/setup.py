@@ -11,7 +11,8 @@ from study.reports.registry import artifact
 from study.reports.render import Table
 
 
-@artifact("DMC_descriptions", "table", "dmc", "the DMC study's tasks (traits and dimensions from the paper)")
+@artifact("DMC_descriptions", "table", "dmc", "the DMC study's tasks (traits and dimensions from the paper)",
+          every_run=True)
 def dmc_descriptions(ctx):
     desc = c.paper_csv("dmc_descriptions.csv")
     sd = ctx.data(ctx.study_name(ctx.current))
@@ -53,11 +54,12 @@ def hyperparameters(ctx, suite: str):
     return Table(frame, note=note), set(sd.counted.run_id)
 
 
-@artifact("table:DMC", "table", "dmc", "the resolved configs (runs.config) of the DMC study's runs")
+@artifact("table:DMC", "table", "dmc", "the resolved configs (runs.config) of the DMC study's runs", every_run=True)
 def table_dmc(ctx):
     return hyperparameters(ctx, "dmc")
 
 
-@artifact("table:CARLA", "table", "carla", "the resolved configs of CARLA runs; none exist in this project yet")
+@artifact("table:CARLA", "table", "carla", "the resolved configs of CARLA runs; none exist in this project yet",
+          every_run=True)
 def table_carla(ctx):
     return hyperparameters(ctx, "carla")

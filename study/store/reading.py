@@ -1,22 +1,35 @@
-"""Bulk reads for the reports: Core selects straight into DataFrames (ORM rows never leave here).
+"""The read layer: every bulk read of results, as Core selects straight into DataFrames (ORM rows never
+leave the store layer). One reader per kind of data; reports, the notebook API and ``study status``
+all read through these (``Store.runs_frame`` and friends are the same functions).
 
 Everything reads each run's *current* attempt only. These are the hot paths of ``study report`` at
 paper scale (millions of evaluation episodes), so per-frame means are computed by the database and
-only the final evaluation's episodes are fetched one by one.
+only the final evaluation's episodes are fetched one by one. NaN returns are stored as NULL; a mean
+over episodes that include one is NaN, never the mean of the others.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 
+import numpy as np
 import pandas as pd
-from sqlalchemy import and_, column, func, inspect, select, table
+from sqlalchemy import and_, case, func, select
 
-from study.store.models import AugScheduleRow, EvalEpisodeRow, RunRow, StudyRow, TrainMetricRow
+from study.store.models import (
+    AugScheduleRow,
+    CellRow,
+    EvalEpisodeRow,
+    ProbeResultRow,
+    RunRow,
+    StudyRow,
+    TrainMetricRow,
+)
 
-PROBE_TABLE = "probe_results"
-PROBE_COLUMNS = ("run_id", "op", "strength", "episode", "return")
-"""Columns the reports read from ``probe_results`` (owned by the store's schema; see docs/reports.md)."""
+RUN_COLUMNS = ["run_id", "study", "cell", "cell_key", "params", "task", "seed", "status", "attempt", "train_frames",
+               "frames_done", "host", "device", "job_id", "code_version", "started_at", "finished_at",
+               "wall_seconds", "error", "config", "runtime"]
 
 
 def _frame(store, query, columns: Sequence[str]) -> pd.DataFrame:
@@ -26,23 +39,59 @@ def _frame(store, query, columns: Sequence[str]) -> pd.DataFrame:
 
 
 def _current(model):
-    """Rows of ``model`` belonging to the current attempt of runs of one study (joined to runs)."""
+    """Rows of ``model`` belonging to the current attempt of their run (joined to runs)."""
     return and_(model.run_id == RunRow.id, model.attempt == RunRow.attempt)
 
 
+def _of_study(query, study: str | None):
+    return query.where(StudyRow.name == study) if study else query
+
+
+def runs(store, study: str | None = None) -> pd.DataFrame:
+    """One row per run. Columns: run_id, study, cell (label), cell_key, params (the cell's axis values, as
+    the grid wrote them), task, seed, status, attempt, train_frames, frames_done, host, device, job_id,
+    code_version, started_at, finished_at, wall_seconds, error, config (the resolved RunConfig as a
+    dict), runtime (dict, or None before the run started or before schema 3)."""
+    q = (select(RunRow.id, StudyRow.name, CellRow.label, CellRow.key, CellRow.params, RunRow.task,
+                RunRow.seed, RunRow.status, RunRow.attempt, RunRow.train_frames, RunRow.frames_done,
+                RunRow.host, RunRow.device, RunRow.job_id, RunRow.code_version, RunRow.started_at,
+                RunRow.finished_at, RunRow.wall_seconds, RunRow.error, RunRow.config, RunRow.runtime)
+         .join(StudyRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
+         .order_by(StudyRow.name, CellRow.key, RunRow.task, RunRow.seed))
+    df = _frame(store, _of_study(q, study), RUN_COLUMNS)
+    df["params"] = df["params"].map(json.loads)
+    df["config"] = df["config"].map(json.loads)
+    df["runtime"] = df["runtime"].map(lambda v: None if v is None else json.loads(v))
+    return df
+
+
+def episodes(store, study: str | None = None) -> pd.DataFrame:
+    """Every evaluation episode. Columns: run_id, study, cell, task, seed, status, frame, episode, return,
+    length (agent steps)."""
+    q = (select(RunRow.id, StudyRow.name, CellRow.label, RunRow.task, RunRow.seed, RunRow.status,
+                EvalEpisodeRow.frame, EvalEpisodeRow.episode, EvalEpisodeRow.episode_return, EvalEpisodeRow.length)
+         .join(RunRow, _current(EvalEpisodeRow))
+         .join(StudyRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
+         .order_by(RunRow.id, EvalEpisodeRow.frame, EvalEpisodeRow.episode))
+    return _frame(store, _of_study(q, study), ["run_id", "study", "cell", "task", "seed", "status", "frame",
+                                                "episode", "return", "length"])
+
+
 def eval_curve_points(store, study: str) -> pd.DataFrame:
-    """Per run and evaluated frame: the mean return and the number of episodes.
+    """Per run and evaluated frame: the mean return (NaN if any episode's is) and the number of episodes.
 
     Columns: run_id, frame (environment frames), mean_return, episodes.
     """
-    q = (select(EvalEpisodeRow.run_id, EvalEpisodeRow.frame, func.avg(EvalEpisodeRow.episode_return),
-                func.count())
+    nans = func.sum(case((EvalEpisodeRow.episode_return.is_(None), 1), else_=0))
+    q = (select(EvalEpisodeRow.run_id, EvalEpisodeRow.frame, func.avg(EvalEpisodeRow.episode_return), func.count(),
+                nans)
          .join(RunRow, _current(EvalEpisodeRow)).join(StudyRow, RunRow.study_id == StudyRow.id)
          .where(StudyRow.name == study)
          .group_by(EvalEpisodeRow.run_id, EvalEpisodeRow.frame)
          .order_by(EvalEpisodeRow.run_id, EvalEpisodeRow.frame))
-    df = _frame(store, q, ["run_id", "frame", "mean_return", "episodes"])
-    df["mean_return"] = df["mean_return"].astype(float)
+    df = _frame(store, q, ["run_id", "frame", "mean_return", "episodes", "nans"])
+    mean = pd.to_numeric(df["mean_return"], errors="coerce").astype(float)
+    df["mean_return"] = np.where(df.pop("nans").astype(int) > 0, np.nan, mean)
     return df
 
 
@@ -56,7 +105,9 @@ def final_episodes(store, study: str) -> pd.DataFrame:
          .join(RunRow, _current(EvalEpisodeRow))
          .join(last, and_(last.c.rid == EvalEpisodeRow.run_id, last.c.last == EvalEpisodeRow.frame))
          .order_by(EvalEpisodeRow.run_id, EvalEpisodeRow.episode))
-    return _frame(store, q, ["run_id", "frame", "episode", "return"])
+    df = _frame(store, q, ["run_id", "frame", "episode", "return"])
+    df["return"] = df["return"].astype(float)
+    return df
 
 
 def train_metrics(store, study: str, names: Sequence[str]) -> pd.DataFrame:
@@ -76,26 +127,26 @@ def aug_schedule(store, study: str) -> pd.DataFrame:
     return _frame(store, q, ["run_id", "step", "op"])
 
 
-def has_table(store, name: str) -> bool:
-    return inspect(store.engine).has_table(name)
-
-
-def probe_results(store, run_ids: Sequence[str] | None = None) -> pd.DataFrame:
-    """Hardness probes: returns of policy ``run_id`` evaluated under op ``op`` at ``strength``.
-
-    Reads each run's current attempt when the table records attempts. Empty (with the columns) when
-    the database has no ``probe_results`` table yet.
-    """
-    if not has_table(store, PROBE_TABLE):
-        return pd.DataFrame(columns=list(PROBE_COLUMNS))
-    present = {c["name"] for c in inspect(store.engine).get_columns(PROBE_TABLE)}
-    t = table(PROBE_TABLE, *(column(c) for c in (*PROBE_COLUMNS, "attempt") if c in present))
-    q = select(*(t.c[c] for c in PROBE_COLUMNS)).order_by(t.c.run_id, t.c.op, t.c.strength, t.c.episode)
-    if "attempt" in present:
-        q = q.join(RunRow, and_(RunRow.id == t.c.run_id, RunRow.attempt == t.c.attempt))
+def probes(store, study: str | None = None, run_ids: Sequence[str] | None = None) -> pd.DataFrame:
+    """Hardness-probe episodes: policy ``run_id`` evaluated under ``op_spec``. Columns: run_id, study, cell,
+    task, seed, frame, op, op_spec (dict), strength (the op's strength, nan for none), episode, return."""
+    q = (select(RunRow.id, StudyRow.name, CellRow.label, RunRow.task, RunRow.seed, ProbeResultRow.frame,
+                ProbeResultRow.op, ProbeResultRow.op_spec, ProbeResultRow.strength, ProbeResultRow.episode,
+                ProbeResultRow.episode_return)
+         .join(RunRow, _current(ProbeResultRow))
+         .join(StudyRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
+         .order_by(RunRow.id, ProbeResultRow.op_spec, ProbeResultRow.strength, ProbeResultRow.episode))
     if run_ids is not None:
-        q = q.where(t.c.run_id.in_(list(run_ids)))
-    with store.engine.connect() as conn:
-        rows = conn.execute(q).all()
-    df = pd.DataFrame(rows, columns=list(PROBE_COLUMNS))
+        q = q.where(RunRow.id.in_(list(run_ids)))
+    df = _frame(store, _of_study(q, study), ["run_id", "study", "cell", "task", "seed", "frame", "op", "op_spec",
+                                              "strength", "episode", "return"])
+    df["op_spec"] = df["op_spec"].map(json.loads)
     return df.astype({"strength": float, "return": float})
+
+
+def status_counts(store, study: str | None = None) -> pd.DataFrame:
+    """Runs per study, cell and status. Columns: study, cell, status, runs."""
+    q = (select(StudyRow.name, CellRow.label, RunRow.status, func.count())
+         .join(RunRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
+         .group_by(StudyRow.name, CellRow.label, RunRow.status))
+    return _frame(store, _of_study(q, study), ["study", "cell", "status", "runs"])

@@ -24,7 +24,7 @@ from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
 from study.errors import DatabaseError
-from study.store import migrations
+from study.store import migrations, reading
 from study.store.models import (
     RUN_STATUSES,
     AugScheduleRow,
@@ -304,79 +304,26 @@ class Store:
                              .order_by(CheckpointRow.frame)).all()
         return pd.DataFrame(rows, columns=["run_id", "attempt", "frame", "step", "path", "created_at"])
 
+    # One reader per kind of data: these are the read layer's (study.store.reading), for callers holding a Store.
     def probes_frame(self, study: str | None = None) -> pd.DataFrame:
-        """Probe episodes of each run's current attempt. Columns: run_id, study, cell, task, seed, frame, op,
-        op_spec (dict), strength, episode, return."""
-        q = (select(RunRow.id, StudyRow.name, CellRow.label, RunRow.task, RunRow.seed, ProbeResultRow.frame,
-                    ProbeResultRow.op, ProbeResultRow.op_spec, ProbeResultRow.strength, ProbeResultRow.episode,
-                    ProbeResultRow.episode_return)
-             .join(RunRow, ProbeResultRow.run_id == RunRow.id)
-             .join(StudyRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
-             .where(ProbeResultRow.attempt == RunRow.attempt)
-             .order_by(RunRow.id, ProbeResultRow.op_spec, ProbeResultRow.strength, ProbeResultRow.episode))
-        if study:
-            q = q.where(StudyRow.name == study)
-        with self.session() as s:
-            rows = s.execute(q).all()
-        df = pd.DataFrame(rows, columns=["run_id", "study", "cell", "task", "seed", "frame", "op", "op_spec",
-                                         "strength", "episode", "return"])
-        df["op_spec"] = df["op_spec"].map(json.loads)
-        return df
+        """See :func:`study.store.reading.probes`."""
+        return reading.probes(self, study)
 
     def studies(self) -> list[str]:
         with self.session() as s:
             return list(s.scalars(select(StudyRow.name).order_by(StudyRow.name)))
 
     def status_counts(self, study: str | None = None) -> pd.DataFrame:
-        """Columns: study, cell, status, runs."""
-        q = (select(StudyRow.name, CellRow.label, RunRow.status, func.count())
-             .join(RunRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
-             .group_by(StudyRow.name, CellRow.label, RunRow.status))
-        if study:
-            q = q.where(StudyRow.name == study)
-        with self.session() as s:
-            rows = s.execute(q).all()
-        return pd.DataFrame(rows, columns=["study", "cell", "status", "runs"])
+        """See :func:`study.store.reading.status_counts`."""
+        return reading.status_counts(self, study)
 
     def runs_frame(self, study: str | None = None) -> pd.DataFrame:
-        """One row per run. Columns: run_id, study, cell, cell_key, params (dict), task, seed, status,
-        attempt, train_frames, frames_done, host, device, job_id, code_version, started_at, finished_at,
-        wall_seconds, error, config (dict), runtime (dict, or None before the run started or before schema 3)."""
-        q = (select(RunRow.id, StudyRow.name, CellRow.label, CellRow.key, CellRow.params, RunRow.task,
-                    RunRow.seed, RunRow.status, RunRow.attempt, RunRow.train_frames, RunRow.frames_done,
-                    RunRow.host, RunRow.device, RunRow.job_id, RunRow.code_version, RunRow.started_at,
-                    RunRow.finished_at, RunRow.wall_seconds, RunRow.error, RunRow.config, RunRow.runtime)
-             .join(StudyRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
-             .order_by(StudyRow.name, CellRow.key, RunRow.task, RunRow.seed))
-        if study:
-            q = q.where(StudyRow.name == study)
-        with self.session() as s:
-            rows = s.execute(q).all()
-        df = pd.DataFrame(rows, columns=["run_id", "study", "cell", "cell_key", "params", "task", "seed",
-                                         "status", "attempt", "train_frames", "frames_done", "host", "device",
-                                         "job_id", "code_version", "started_at", "finished_at",
-                                         "wall_seconds", "error", "config", "runtime"])
-        df["params"] = df["params"].map(json.loads)
-        df["config"] = df["config"].map(json.loads)
-        df["runtime"] = df["runtime"].map(lambda v: None if v is None else json.loads(v))
-        return df
+        """See :func:`study.store.reading.runs`."""
+        return reading.runs(self, study)
 
     def episodes_frame(self, study: str | None = None) -> pd.DataFrame:
-        """Evaluation episodes of each run's current attempt. Columns: run_id, study, cell, task, seed,
-        status, frame, episode, return, length."""
-        q = (select(RunRow.id, StudyRow.name, CellRow.label, RunRow.task, RunRow.seed, RunRow.status,
-                    EvalEpisodeRow.frame, EvalEpisodeRow.episode, EvalEpisodeRow.episode_return,
-                    EvalEpisodeRow.length)
-             .join(RunRow, EvalEpisodeRow.run_id == RunRow.id)
-             .join(StudyRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
-             .where(EvalEpisodeRow.attempt == RunRow.attempt)
-             .order_by(RunRow.id, EvalEpisodeRow.frame, EvalEpisodeRow.episode))
-        if study:
-            q = q.where(StudyRow.name == study)
-        with self.session() as s:
-            rows = s.execute(q).all()
-        return pd.DataFrame(rows, columns=["run_id", "study", "cell", "task", "seed", "status", "frame",
-                                           "episode", "return", "length"])
+        """See :func:`study.store.reading.episodes`."""
+        return reading.episodes(self, study)
 
     def row_counts(self) -> dict[str, int]:
         """Rows per table."""

@@ -407,6 +407,21 @@ def test_paper_abbreviations_build_their_ops():
     assert build("Co").name == "cutout"
 
 
+def test_every_op_declares_the_papers_vocabulary():
+    """Title, abbreviation and strength parameter live on the op: every reader (reports, probes) asks it."""
+    import dataclasses
+
+    for name in AUGMENTATIONS:
+        cls = AUGMENTATIONS[name]
+        assert cls.title, name
+        fields = {f.name for f in dataclasses.fields(cls)}
+        if cls.strength_param is not None:
+            assert cls.strength_param in fields and cls.strength_unit in ("pixels", "degrees", "fraction"), name
+        assert not (cls.is_fusion and cls.strength_param), name
+    assert {AUGMENTATIONS[n].strength_param for n in ("pad_crop", "rotate", "cutout", "translate_hd")} == {
+        "pad", "degrees", "size", "strength"}
+
+
 @pytest.mark.parametrize("spec, words", [
     ("rand_prr", ["rand_prr", "valid", "rand_pr", "pad_crop"]),
     ({"name": "rand_pr", "strenght": 3}, ["strenght", "strength", "split_per_sample"]),

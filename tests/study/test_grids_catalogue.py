@@ -18,7 +18,7 @@ ALL_OPS = all(op in augment.AUGMENTATIONS for op in PAPER_OPS)
 PAPER_COUNTS = {
     "micro": (2, 1, 2, 4, 2000),
     "motivation": (2, 4, 10, 80, 1_500_000),
-    "hardness": (30, 3, 10, 900, 500_000),
+    "hardness": (31, 3, 10, 930, 500_000),  # 3 ops x 2 fixed diversities x 5 strengths + w/o DA
     "strength": (15, 3, 10, 450, 500_000),
     "spatial": (42, 3, 10, 1260, 500_000),
     "fusion": (51, 1, 10, 510, 1_500_000),

@@ -23,5 +23,7 @@ def test_example_notebook_executes(tmp_path, monkeypatch):
     outputs = [o for cell in nb.cells if cell.cell_type == "code" for o in cell.outputs]
     assert not [o for o in outputs if o.output_type == "error"]
     assert any("image/png" in o.get("data", {}) for o in outputs)  # the curve was drawn
-    iqm_html = nb.cells[6].outputs[0]["data"]["text/plain"]
-    assert "augmentation=none" in iqm_html and "augmentation=pad_crop" in iqm_html
+    excluded, iqm = [o["data"]["text/plain"] for o in nb.cells[6].outputs if "data" in o]
+    assert "augmentation=none" in iqm and "augmentation=pad_crop" in iqm
+    assert "status failed" in excluded  # what does not count is shown, with why
+    assert any("ExcludedRunsWarning" in o.get("text", "") for o in nb.cells[6].outputs)

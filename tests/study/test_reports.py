@@ -1,19 +1,22 @@
 """``study report`` (study/reports/): every artifact on a micro-grid database, --finding selection, byte-identical tables,
-the missing-data policy, and the default per-study report (study/reports/, study/report.py)."""
+the rule of what counts, and the default per-study report (study/reports/studies.py)."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
+import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under, not a CliRunner's
 from study.cli import _register, cli
 from study.grid import parse_grid
 from study.reports import data as study_data
 from study.reports.registry import load_all
 from study.store import Store
+from tests.conftest import ROOT
 
 MICRO = """
 study: {name}
@@ -89,18 +92,24 @@ def test_all_on_micro_db_draws_every_artifact_and_says_no_runs_yet(micro_db, run
     assert names == expected_files(load_all().values()) | {"index.md", "index.html"}
     assert all(p.read_bytes().startswith(PNG) for p in a.glob("*.png"))
     index = (a / "index.md").read_text()
-    assert "no runs yet" in index and micro_db in index and "Missing-data policy" in index
-    assert "| Motivation | figure | motivation |  | no runs yet | 0 | 0 | 0 | 2 |" in index  # registered, none done
+    assert "no runs yet" in index and micro_db in index and "What counts" in index
+    assert "| Motivation | figure | motivation |  | no runs yet |  | 0 | 0 | 0 | 2 |" in index  # registered, none done
     assert "| micro | 5 | 1 | 0 |" in index  # done, failed, pending runs of a study no paper artifact uses
     assert "no runs yet" in (a / "carla_results.md").read_text()
 
 
-def test_synthetic_paper_db_draws_every_artifact_with_data_and_identical_tables(runner, tmp_path):
+def test_bench_simulates_the_grids_it_is_given_and_tables_are_identical(runner, tmp_path):
+    grids = tmp_path / "grids"
+    grids.mkdir()
+    for name in ("motivation", "hardness_probe"):  # real grids, loaded where they are (no copy)
+        (grids / f"{name}.yaml").symlink_to(ROOT / "grids" / f"{name}.yaml")
+    (grids / "profiles").symlink_to(ROOT / "grids" / "profiles")
     db = tmp_path / "paper.db"
     bench = runner.invoke(cli, ["bench", "report", "--db", str(db), "--scale", "0.02", "--seeds", "2", "--reps", "100",
-                                "--out", str(tmp_path / "a"), "--jobs", "2", "--grids", str(tmp_path)],
-                       catch_exceptions=False)
+                                "--out", str(tmp_path / "a"), "--jobs", "2", "--grids", str(grids)],
+                          catch_exceptions=False)
     assert bench.exit_code == 0, bench.output
+    assert "simulated 2 grids" in bench.output and "(18 runs, 3 cells)" in bench.output
     assert "study report --all:" in bench.output and "CPU time of the report" in bench.output
     invoke(runner, "--all", "--db", f"sqlite:///{db}", "--out", str(tmp_path / "b"), "--reps", "100", "--jobs", "1")
     a, b = tmp_path / "a", tmp_path / "b"
@@ -109,9 +118,8 @@ def test_synthetic_paper_db_draws_every_artifact_with_data_and_identical_tables(
     for p in tables:
         assert p.read_bytes() == (b / p.name).read_bytes(), p.name
     index = (b / "index.md").read_text()
-    without = {line.split(" | ")[0].lstrip("| ") for line in index.splitlines() if "| no runs yet |" in line}
-    illustrations = {"strength_spatial_diversity", "fig:fusion_schemes"}  # need study.illustrate (issue 3)
-    assert without - illustrations == {"CARLA Results", "CARLA Training", "table:CARLA"}
+    with_data = {line.split(" | ")[0].lstrip("| ") for line in index.splitlines() if "| ok | simulated |" in line}
+    assert with_data == {"Motivation", "PadResize", "Hardness and Strength"}
 
 
 def test_study_override_draws_micro_runs_into_an_artifact(micro_db, runner, tmp_path):
@@ -121,7 +129,7 @@ def test_study_override_draws_micro_runs_into_an_artifact(micro_db, runner, tmp_
                  "--jobs", "1").output
     assert "table:DMC [micro]: ok, 4 runs, 2 seeds" in out
     assert "excluded 1 run(s) of micro: status failed" in out
-    assert "excluded 1 run(s) of micro: short of budget: last evaluation at 1000 of 2000 frames" in out
+    assert "excluded 1 run(s) of micro: incomplete: no evaluation at its budget (last at 1000 of 2000 frames)" in out
     md = (tmp_path / "table_dmc.md").read_text()
     assert "| Mini-batch size | agent.batch_size | 32 | 256 |" in md  # from runs.config, not retyped
 
@@ -160,35 +168,37 @@ def test_missing_data_policy(micro_db):
     sd = study_data.load(Store(micro_db), "micro")
     reasons = dict(zip(sd.excluded.seed.astype(str) + sd.excluded.cell, sd.excluded.reason, strict=True))
     assert reasons == {"2augmentation=none": "status failed",
-                       "2augmentation=pad_crop": "short of budget: last evaluation at 1000 of 2000 frames"}
+                       "2augmentation=pad_crop": "incomplete: no evaluation at its budget (last at 1000 of 2000 frames)"}
     assert len(sd.counted) == 4 and set(sd.finals.frame) == {2000}
     assert sd.missing_cells() == []
-    # A seed counted on one task only stays out of the (seeds x tasks) rectangle.
-    scores = sd.run_scores()
-    extra = scores.iloc[:1].assign(task="other", seed=99)
-    matrix, seeds = study_data.rectangle(scores._append(extra))
-    assert 99 not in seeds
+    # A run on a task where the others have fewer runs is kept: the matrix is NaN-padded, no seed dropped.
+    finals = sd.finals._append(sd.finals.iloc[:2].assign(task="other", seed=99, run_id="x"))
+    m = study_data.matrix(finals, "runs")
+    assert m.shape == (4, 2) and np.isfinite(m).sum() == 5  # cartpole_balance: 4 runs; other: 1
 
 
-def test_cell_attributes_read_the_study_axes():
-    a = study_data.cell_attributes({"augmentation": {"name": "translate_hd", "strength": [4, 12], "diversity": None}})
+def test_a_nan_in_the_final_evaluation_excludes_the_run_and_curves_keep_nan(tmp_path):
+    store = Store(f"sqlite:///{tmp_path / 'nan.db'}", migrate=True)
+    grid = parse_grid(MICRO.format(name="nan").replace("seeds: 3", "seeds: 2"), "nan.yaml")
+    store.register(grid)
+    nan = float("nan")
+    fill(store, grid, returns=lambda run, frame: nan if frame == 1000 or (frame == 2000 and run.config.seed) else 1.0)
+    sd = study_data.load(store, "nan")
+    assert set(sd.excluded.reason) == {"incomplete: a non-finite return in its final evaluation"}
+    assert set(sd.excluded.seed) == {1} and set(sd.counted.seed) == {0}
+    points = sd.curves.set_index("frame").mean_return
+    assert points[1000].isna().all() and (points[2000] == 2.0).all()  # a NaN episode makes its point NaN
+
+
+def test_cell_attributes_read_a_resolved_augmentation_through_the_ops_vocabulary():
+    a = study_data.cell_attributes({"name": "translate_hd", "strength": [4, 12], "diversity": None})
     assert (a["op"], a["strength"], a["strength_range"], a["diversity"]) == ("translate_hd", 8.0, 8.0, float("inf"))
-    f = study_data.cell_attributes({"augmentation": {"name": "mixing", "ops": ["pad_crop", {"name": "rotate"}]}})
+    f = study_data.cell_attributes({"name": "mixing", "ops": ["pad_crop", {"name": "rotate"}]})
     assert (f["scheme"], f["ops"]) == ("mixing", "PC+Ro")
-    assert json.dumps(study_data.cell_attributes({"augmentation": "none"})["op"]) == '"none"'
-
-
-def test_probe_table_absent_or_empty_means_no_runs_yet(tmp_path):
-    from sqlalchemy import text
-
-    from study.store import reading
-
-    store = Store(f"sqlite:///{tmp_path / 'p.db'}", migrate=True)
-    assert list(reading.probe_results(store).columns) == list(reading.PROBE_COLUMNS)  # empty, whatever the schema
-    with store.engine.begin() as conn:
-        conn.execute(text(f"DROP TABLE IF EXISTS {reading.PROBE_TABLE}"))
-    assert not reading.has_table(store, reading.PROBE_TABLE)
-    assert reading.probe_results(store).empty
+    assert json.dumps(study_data.cell_attributes("none")["op"]) == '"none"'
+    for spec, strength in (({"name": "rotate", "degrees": 10.0}, 10.0), ({"name": "cutout", "size": [8, 24]}, 16.0),
+                           ({"name": "pad_crop", "pad": 4}, 4.0), ({"name": "color_jitter", "strength": 0.3}, 0.3)):
+        assert study_data.cell_attributes(spec)["strength"] == strength, spec
 
 
 def test_paper_data_is_packaged():
@@ -203,18 +213,6 @@ def test_compare_two_cells(micro_db, runner, tmp_path):
                  micro_db, "--out", str(tmp_path), "--reps", "100").output
     assert "compare_augmentation_pad_crop_vs_augmentation_none.png" in out
     md = (tmp_path / "compare_augmentation_pad_crop_vs_augmentation_none.md").read_text()
-    assert "| P(augmentation=pad_crop > augmentation=none) | 2 | 1 | 0.5 |" in md
+    assert "| P(augmentation=pad_crop > augmentation=none) | 4 | 1 | 0.5 |" in md  # --protocol episodes: a row per episode
     bad = runner.invoke(cli, ["report", "--study", "micro", "--compare", "x", "augmentation=none", "--db", micro_db])
     assert bad.exit_code != 0 and "no cell 'x' in study 'micro'" in str(bad.exception)
-
-
-def test_bench_takes_cells_from_grid_files_that_load(tmp_path):
-    from study.reports.bench import from_grids, paper_studies
-
-    (tmp_path / "motivation.yaml").write_text(MICRO.format(name="motivation"))
-    (tmp_path / "hardness.yaml").write_text("study: hardness\ntasks: [nope]\n")
-    studies, sources = from_grids(paper_studies(seeds=1), tmp_path)
-    motivation = studies[0]
-    assert motivation.tasks == ("cartpole_balance",) and motivation.train_frames == 2000
-    assert motivation.eval_every_frames == 2000 and len(motivation.cells) == 2
-    assert "does not load" in sources[1] and "bench description" in sources[2]

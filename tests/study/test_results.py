@@ -17,6 +17,7 @@ study: small
 tasks: [cartpole_balance, walker_walk]
 seeds: 3
 train_frames: 2000
+eval: {every_frames: 1000, episodes: 2}
 axes:
   augmentation:
     - none
@@ -92,9 +93,31 @@ def test_final_scores_ready_for_rliable(db):
     expected = np.array([[(episode_return(0, t, s, 2000, 0) + episode_return(0, t, s, 2000, 1)) / 2 / 1000
                           for t in range(2)] for s in range(3)])
     assert np.allclose(none, expected)
-    assert scores["augmentation=pad_crop"].shape[0] == 2  # the failed run's seed is not done on every task
+    pad = scores["augmentation=pad_crop"]  # no seed is dropped: the task whose seed 2 failed is NaN-padded
+    assert pad.shape == (3, 2) and np.isnan(pad[2, 1]) and np.isfinite(pad).sum() == 5
     finals = results.final_returns(db)
     assert len(finals) == 11 and set(finals.frame) == {2000}
+
+
+def test_what_does_not_count_is_listed_and_announced(db):
+    with pytest.warns(results.ExcludedRunsWarning, match="1 selected run.* do not count .*1 status failed"):
+        results.final_returns(db)
+    left_out = results.excluded(db)
+    assert len(left_out) == 1 and left_out.reason.item() == "status failed" and left_out.seed.item() == 2
+
+
+def test_filters_match_the_resolved_config_whatever_the_grid_syntax(tmp_path):
+    """One cell written three ways (an augmentation axis, augmentation.name, include): the same filters
+    find it, since they read the run's resolved augmentation, not the cell's axis values."""
+    store = Store(f"sqlite:///{tmp_path / 'syntax.db'}", migrate=True)
+    for name, axes in (("axis", "axes: {augmentation: [{name: translate_hd, strength: 8}]}"),
+                       ("dotted", "axes: {augmentation.name: [translate_hd], augmentation.strength: [8]}"),
+                       ("include", "augmentation: none\ninclude: [{augmentation: {name: translate_hd, strength: 8}}]")):
+        text = f"study: {name}\ntasks: [cartpole_balance]\nseeds: 1\ntrain_frames: 2000\n{axes}\n"
+        store.register(parse_grid(text, f"{name}.yaml"))
+    for wanted in ({"augmentation": "translate_hd"}, {"augmentation": {"name": "translate_hd", "strength": 8}},
+                   {"params": {"augmentation.strength": 8, "augmentation.diversity": None}}):
+        assert sorted(results.runs(store, **wanted).study) == ["axis", "dotted", "include"], wanted
 
 
 def test_sql_views_match_the_api(db):

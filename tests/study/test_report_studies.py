@@ -1,11 +1,18 @@
+"""The per-study report (study/reports/studies.py): files, numbers, exclusions, byte-identical tables."""
+
 import numpy as np
 import pytest
 
 from study.analysis.stats import iqm, iqm_intervals
 from study.grid import parse_grid
-from study.report import write_report
+from study.reports.render import Context
+from study.reports.studies import write_study_report
 from study.store import Store
 from tests.study.test_grid import MICRO
+
+
+def write_report(store, study, out, reps=200, protocol="episodes"):
+    return write_study_report(Context(store, reps=reps, protocol=protocol), study, out)
 
 
 @pytest.fixture

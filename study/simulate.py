@@ -1,0 +1,212 @@
+"""The simulate executor: plausible, seeded results for every run of a real grid, in seconds, through the
+real recorder, journal and ingest path (``study launch GRID --executor simulate``, ``study probe GRID
+--executor simulate``, and ``study bench report``'s paper-scale database).
+
+Nothing is trained: a run's results follow the model below, whose effects are planted so that a reader
+of a simulated report can check that every figure shows what its grid varies. Simulated runs say so
+where results are kept: ``runs.device`` is ``simulated``, ``runs.code_version`` starts with
+``simulated``, and ``runs.runtime`` has ``simulated: true`` and the model's name; every report drawn
+from them says so on its index page and in a corner of every figure.
+
+The planted effects (:data:`MODEL`):
+
+- A run's level is its task's base return (200-800, fixed per task) times the quality of its
+  augmentation, at most 1000; its evaluation returns rise towards that level as ``1 - exp(-4 f / B)``
+  over its budget ``B`` frames.
+- Quality of an op: a base (:data:`BASE`; w/o DA 0.40), times ``exp(-k * strength)`` (hardness: it
+  falls with strength, ``k`` per op in :data:`HARDNESS` per unit of the op's strength), times
+  ``exp(-k * (hi - lo) / 4)`` for a strength range (strength diversity lowers it, since it raises the
+  highest hardness), times ``1 - 0.4 / D**0.8`` for a spatial diversity D (it rises with D; unlimited: 1).
+- A fusion scheme: :data:`SCHEMES` times the mean quality of its members; CycAug is best, so the planted
+  best method of Table 1 on every task is CycAug, then Rand PR, DrQ-V2 (PadCrop) and w/o DA.
+- Q variance and Q-target variance (stability grids): :data:`VARIANCE` per scheme, growing over training.
+- A probe (hardness): the return under an augmentation is the clean return divided by
+  ``1 + k * strength``, so hardness is linear in strength with slope ``k``.
+- Noise: a run's level varies by 2% (seeded by its run id), each episode by 2% of the level.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import socket
+from typing import Any
+
+import numpy as np
+
+from study.probe import ProbeJob
+from study.runner import RunJob
+
+MODEL = "planted-effects-1"
+DEVICE = "simulated"
+BASE = {"none": 0.40, "pad_crop": 1.0, "rand_pr": 1.0, "pad_resize_hd": 1.0, "crop_shift_hd": 0.95,
+        "translate_hd": 0.92, "rotate": 0.75, "cutout": 0.72, "color_jitter": 0.65}
+"""Quality of an op at strength 0 (before hardness); ops not listed: 0.7."""
+HARDNESS = {"pad_crop": 1 / 20, "rand_pr": 1 / 100, "pad_resize_hd": 1 / 80, "crop_shift_hd": 1 / 50,
+            "translate_hd": 1 / 35, "rotate": 1 / 40, "cutout": 1 / 60, "color_jitter": 1 / 0.8}
+"""Hardness per unit of an op's strength (per pixel, degree or fraction, the op's ``strength_unit``)."""
+SCHEMES = {"composing": 0.85, "sampling": 0.9, "mixing": 0.8, "cycling": 1.1}
+VARIANCE = {"cycling": 0.5, "sampling": 2.5, "composing": 1.8, "mixing": 1.5}
+RUN_NOISE, EPISODE_NOISE = 0.02, 0.02
+
+
+def quality(spec: dict[str, Any]) -> float:
+    """The planted quality of a resolved augmentation spec (see the module doc)."""
+    from study.reports.data import cell_attributes
+
+    a = cell_attributes(spec)
+    if a["scheme"]:
+        return SCHEMES.get(a["scheme"], 0.8) * float(np.mean([quality(_spec(m)) for m in spec.get("ops", [])]))
+    k = HARDNESS.get(a["op"], 1 / 40)
+    q = BASE.get(a["op"], 0.7)
+    if not math.isnan(a["strength"]):
+        q *= math.exp(-k * a["strength"]) * math.exp(-k * a["strength_range"] / 4)
+    if not math.isnan(a["diversity"]) and math.isfinite(a["diversity"]):
+        q *= 1 - 0.4 / a["diversity"] ** 0.8
+    return q
+
+
+def task_base(task: str) -> float:
+    """A task's planted base return, 200 to 800, the same in every study."""
+    return 200.0 + int(hashlib.sha256(task.encode()).hexdigest()[:6], 16) % 601
+
+
+def level(config) -> float:
+    return min(1000.0, task_base(config.task) * quality(config.augmentation))
+
+
+def _spec(member: Any) -> dict[str, Any]:
+    from agent import augment
+
+    return augment.build(member).spec()
+
+
+def _rng(*parts: Any) -> np.random.Generator:
+    return np.random.default_rng(int(hashlib.sha256(repr(parts).encode()).hexdigest()[:16], 16))
+
+
+def schedule(config) -> list[tuple[int, str]]:
+    """``[(agent step, op)]``: when the active op changes at an update step, as the training loop records it."""
+    from agent import augment
+
+    aug = augment.build(config.augmentation)
+    every = config.agent.update_every_steps
+    first = -(-(config.agent.seed_frames // config.env.action_repeat) // every) * every
+    interval = getattr(aug, "interval_steps", None)
+    candidates = [first] + ([-(-t // every) * every for t in range(interval, config.train_steps, interval)]
+                            if interval else [])
+    out, active = [], None
+    for step in sorted(set(c for c in candidates if first <= c < config.train_steps)):
+        aug.set_step(step)
+        if aug.active != active:
+            active = aug.active
+            out.append((step, active))
+    return out
+
+
+@dataclasses.dataclass
+class SimulatedRunJob(RunJob):
+    """A :class:`RunJob` whose training is the model above: same journal records, no environment or network."""
+
+    def _setup(self) -> str:
+        return DEVICE
+
+    def _recorder(self):
+        from study.recorder import JournaledRecorder
+
+        # Journal only, fsync'd once: the launcher lands every simulated journal in one sync.
+        return JournaledRecorder(self.run_id, self.run_dir, self.db_url, direct=False, durable=False)
+
+    def _start(self, recorder, device: str, config: dict, runtime: dict):
+        recorder.start(host=socket.gethostname(), pid=0, device=device, job_id=None,
+                       code_version=f"simulated ({MODEL}) {self.code_version}", log_path=None, config=config,
+                       runtime=runtime)
+        return None
+
+    def _runtime(self, device: str, speed) -> dict:
+        return {"simulated": True, "model": MODEL, "speed": dataclasses.asdict(speed)}
+
+    def _train(self, config, recorder, device: str, checkpoint, speed):
+        from agent.train import Summary
+
+        rng = _rng(self.run_id, MODEL)
+        target = level(config) * rng.normal(1.0, RUN_NOISE)
+        scheme = config.augmentation.get("name")
+        for step, op in schedule(config):
+            recorder.schedule(step, op)
+        final = math.nan
+        for frame in config.eval_frames():
+            mean = target * (1 - math.exp(-4.0 * frame / config.final_frame))
+            returns = np.clip(mean + rng.normal(0, EPISODE_NOISE * max(target, 1.0), config.eval_episodes), 0, 1000)
+            if frame:
+                values = {"episode_return": float(returns[0]), "critic_loss": float(1.0 / (1 + frame / 1e5))}
+                if config.stability_every_updates:
+                    growth = 0.2 + frame / config.final_frame
+                    base = VARIANCE.get(scheme, 1.0) * growth * rng.lognormal(0, 0.1)
+                    values.update(q_variance=base, q_target_variance=1.3 * base)
+                recorder.metrics(frame, values)
+            recorder.evaluation(frame, [float(r) for r in returns], [500] * config.eval_episodes)
+            final = float(np.mean(returns))
+        updates = max(0, (config.train_steps - config.agent.seed_frames // config.env.action_repeat)
+                      // config.agent.update_every_steps)
+        return Summary(frames=config.final_frame, updates=updates, final_eval_return=final, wall_seconds=0.0)
+
+
+@dataclasses.dataclass
+class SimulatedProbeJob(ProbeJob):
+    """A :class:`ProbeJob` whose evaluations follow the model above (hardness linear in strength)."""
+
+    def _evaluate(self, config) -> tuple[int, list[dict[str, Any]]]:
+        from agent import augment
+
+        rng = _rng(self.run_id, MODEL, "probe")
+        clean = level(config) * rng.normal(1.0, RUN_NOISE)
+        results = []
+        for spec in [{"name": "none"}, *self.augmentations]:
+            spec = augment.build(spec).spec()
+            strength = augment.strength_of(spec)
+            k = HARDNESS.get(spec["name"], 1 / 40)
+            mean = clean / (1 + (0.0 if math.isnan(strength) else k * strength))
+            returns = [float(r) for r in np.clip(mean + rng.normal(0, EPISODE_NOISE * clean, self.episodes), 0, 1000)]
+            results.append({"augmentation": spec, "returns": returns, "lengths": [500] * self.episodes,
+                            "mean_return": float(np.mean(returns))})
+        return config.train_steps, results
+
+
+def rehearsal_overrides(path, seeds: int | None = None, evaluations: int | None = None) -> dict[str, Any]:
+    """Grid overrides for a rehearsal: ``seeds`` seeds, and about ``evaluations`` evaluations per run (the
+    grid's own schedule where it has fewer)."""
+    from study.grid import load_grid
+
+    out: dict[str, Any] = {} if seeds is None else {"seeds": seeds}
+    if evaluations:
+        config = load_grid(path, out).runs[0].config
+        every = max(config.eval_every_frames, config.final_frame // evaluations)
+        out["eval"] = {"every_frames": -(-every // 1000) * 1000}
+    return out
+
+
+def simulate_grids(paths, db_url: str, run_root, *, seeds: int | None = None, evaluations: int | None = None,
+                   console=None) -> list:
+    """Register and simulate every grid of ``paths`` (probes included, for grids with a ``probe:``) into
+    ``db_url``, as ``study launch GRID --executor simulate`` and ``study probe GRID --executor simulate``
+    do, optionally at ``seeds`` seeds and about ``evaluations`` evaluations per run. Returns the grids."""
+    from rich.console import Console
+
+    from study.grid import load_grid
+    from study.launcher import launch
+    from study.probe import probe_grid
+
+    console = console or Console(stderr=True, quiet=True)
+    grids = []
+    for path in paths:
+        grid = load_grid(path, rehearsal_overrides(path, seeds, evaluations))
+        settings = dataclasses.replace(grid.launcher, executor="simulate")
+        report = launch(grid, db_url, run_root=run_root, console=console, progress=False, settings=settings)
+        if report.failed:
+            raise RuntimeError(f"{path}: {len(report.failed)} simulated runs failed: {report.failed[:3]}")
+        if grid.probe is not None:
+            probe_grid(grid, db_url, settings, console)
+        grids.append(grid)
+    return grids

@@ -1,0 +1,151 @@
+"""The dress rehearsal: every grid in grids/, simulated (study.simulate) through the real recorder, journal and
+ingest path, then every artifact of the paper drawn from it. The grids are the one source of truth: each
+artifact's declared cells must be met by its study's grid, the runs behind each artifact must be exactly the
+grid's runs those cells select, and the planted effects must come out in the numbers the reports print."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from study import results
+from study.grid import load_grid
+from study.reports import common as c
+from study.reports.build import build
+from study.reports.data import cell_attributes
+from study.reports.registry import load_all
+from study.reports.render import SIMULATED, Context
+from study.simulate import rehearsal_overrides, simulate_grids
+from study.store import Store
+from tests.conftest import ROOT
+
+GRIDS = sorted((ROOT / "grids").glob("*.yaml"))
+NOT_BUILT = {"carla"}  # the CARLA benchmark has no grid yet (its artifacts say "no runs yet")
+
+
+def grid_attrs(grid) -> pd.DataFrame:
+    """The grid's runs as the reports see them: cell attributes of each run's resolved augmentation."""
+    rows = [{"run_id": r.run_id, "cell": r.cell_key, "task": r.config.task, **cell_attributes(r.config.augmentation)}
+            for r in grid.runs]
+    return pd.DataFrame(rows)
+
+
+def probe_attrs(grid) -> pd.DataFrame:
+    specs = grid.probe.augmentations if grid.probe else ()
+    return pd.DataFrame([{"cell": json.dumps(s, sort_keys=True), **cell_attributes(s)} for s in specs])
+
+
+def expected_runs(art, grid) -> set[str]:
+    """The grid's runs that an artifact's declaration selects."""
+    attrs = grid_attrs(grid)
+    if art.every_run or not art.draws:
+        return set(attrs.run_id)
+    keep = pd.Series(False, index=attrs.index)
+    for cells in art.draws:
+        keep |= cells.mask(attrs)
+    return set(attrs.run_id[keep])
+
+
+@pytest.fixture(scope="module")
+def grids():
+    return {g.name: g for g in (load_grid(p) for p in GRIDS)}
+
+
+def test_every_artifact_declares_cells_its_grid_provides(grids):
+    """A grid and a figure cannot disagree: each artifact's study has a grid, and the grid has every cell
+    (and probe augmentation) the artifact declares, as many as it needs."""
+    for art in load_all().values():
+        if art.study is None or art.study in NOT_BUILT:
+            continue
+        assert art.study in grids, f"{art.label}: no grid for study {art.study!r}"
+        grid = grids[art.study]
+        assert art.draws or art.every_run, f"{art.label}: declares no cells"
+        problems = [p for cells in art.draws if (p := cells.unmet(grid_attrs(grid)))]
+        problems += [p for cells in art.probes if (p := cells.unmet(probe_attrs(grid)))]
+        assert not problems, f"{art.label} vs {grid.path}: " + "; ".join(problems)
+
+
+@pytest.fixture(scope="module")
+def rehearsal(tmp_path_factory, grids):
+    """Every grid simulated (2 seeds, about 2 evaluations per run) and every artifact drawn."""
+    root = tmp_path_factory.mktemp("rehearsal")
+    url = f"sqlite:///{root / 'study.db'}"
+    simulate_grids(GRIDS, url, root / "runs", seeds=2, evaluations=2)
+    ctx = Context(Store(url), reps=200)
+    outcomes, _ = build(ctx, list(load_all().values()), str(root / "reports"), index=True, code_version="test",
+                        jobs=2)
+    small = {p.stem: load_grid(p, rehearsal_overrides(p, 2, 2)) for p in GRIDS}  # the grids as simulated
+    return url, ctx, {o.artifact.label: o for o in outcomes}, small, root / "reports"
+
+
+def test_every_artifact_has_exactly_the_runs_its_grid_defines(rehearsal):
+    _, _, outcomes, small, _ = rehearsal
+    for label, o in outcomes.items():
+        art = o.artifact
+        if art.study is None or art.study in NOT_BUILT:
+            assert art.study is None or not o.has_data, label
+            continue
+        assert o.has_data and o.simulated, f"{label}: no data"
+        assert set(o.run_ids) == expected_runs(art, small[art.study]), label
+
+
+def test_the_index_says_the_data_are_simulated(rehearsal):
+    *_, out = rehearsal
+    index = (out / "index.md").read_text()
+    assert SIMULATED in index and SIMULATED in (out / "index.html").read_text()
+    assert "| Hardness | figure | hardness | 1 | ok | simulated | 186 | 2 |" in index
+
+
+def _iqm(ctx, study: str, by: list[str]) -> pd.DataFrame:
+    sd = ctx.data(study)
+    return c.iqm_by(ctx, sd, by, sd.runs.op != "none")
+
+
+def test_planted_hardness_lowers_every_operation(rehearsal):
+    _, ctx, *_ = rehearsal
+    res = _iqm(ctx, "hardness", ["op", "diversity", "strength"])
+    assert res.groupby(["op", "diversity"]).size().eq(5).all() and len(res) == 30
+    for key, g in res.groupby(["op", "diversity"]):
+        assert g.sort_values("strength").iqm.is_monotonic_decreasing, key
+    baseline = c.iqm_by(ctx, ctx.data("hardness"), ["op"], ctx.data("hardness").runs.op == "none")
+    assert baseline.iqm.item() < res.iqm.min()  # the gray line: w/o DA, below every DA at this budget
+
+
+def test_planted_spatial_diversity_raises_every_operation(rehearsal):
+    _, ctx, *_ = rehearsal
+    res = _iqm(ctx, "spatial", ["op", "strength", "diversity"])
+    for key, g in res.groupby(["op", "strength"]):
+        assert g.sort_values("diversity").iqm.is_monotonic_increasing, key
+
+
+def test_planted_best_method_wins_table1_and_the_api_agrees(rehearsal):
+    url, _, outcomes, _, out = rehearsal
+    table = pd.read_csv(out / "dm_control_results.csv")
+    ours = table[(table.source == "ours") & (table.task != "Average score")]
+    assert ours.task.nunique() == 12
+    best = ours.loc[ours.groupby("task")["mean"].idxmax()]
+    assert set(best.method) == {"CycAug"}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # every simulated run counts: nothing to announce
+        finals = results.final_returns(url, study="dmc")
+    finals["method"] = finals.cell.map({"augmentation=none": "w/o DA", "augmentation=pad_crop": "DrQ-V2",
+                                        "augmentation=rand_pr": "Rand PR"}).fillna("CycAug")
+    api = finals.assign(task=finals.task.map(c.task_title)).groupby(["task", "method"])["score"].mean()
+    report = ours.set_index(["task", "method"])["mean"]
+    assert np.allclose(api.sort_index().to_numpy(), report.sort_index().to_numpy())
+    scores = results.final_scores(url, study="dmc")
+    assert all(m.shape == (2, 12) and np.isfinite(m).all() for m in scores.values())
+
+
+def test_list_and_the_figures_agree_on_the_runs_behind_each_artifact(rehearsal):
+    from study.reports.build import listing
+
+    _, ctx, outcomes, _, _ = rehearsal
+    table = listing(ctx, [o.artifact for o in outcomes.values()]).set_index("artifact")
+    for label, o in outcomes.items():
+        if o.study:
+            assert table.loc[label, "runs (counted/all)"] == f"{o.runs}/{o.runs}", label
