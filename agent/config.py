@@ -60,6 +60,34 @@ class AgentConfig:
         stddev_at(self.stddev_schedule, 0)  # validate early, with the field's name in the message
 
 
+# DrQ-v2's per-task settings (its cfgs/task/*.yaml; the CycAug code sets the same), which the paper keeps
+# ("we keep all environment-specific hyperparameters from DrQ-V2 unchanged"). AgentConfig's defaults
+# are DrQ-v2's medium tasks (table:DMC). The budgets are the paper's own, not DrQ-v2's per-difficulty ones.
+EXPLORATION_BY_DIFFICULTY = {"easy": "linear(1.0,0.1,100000)", "medium": "linear(1.0,0.1,500000)",
+                             "hard": "linear(1.0,0.1,2000000)"}
+"""Exploration stddev schedule (agent steps) by DrQ-v2's task difficulty."""
+EASY_TASKS = frozenset({"cartpole_balance", "cartpole_balance_sparse", "cartpole_swingup", "cup_catch", "finger_spin",
+                        "hopper_stand", "pendulum_swingup", "walker_stand", "walker_walk"})
+HARD_TASKS = frozenset({"humanoid_stand", "humanoid_walk", "humanoid_run"})
+TASK_OVERRIDES: dict[str, dict[str, Any]] = {
+    **{t: {"nstep": 1, "batch_size": 512} for t in ("walker_stand", "walker_walk", "walker_run")},
+    "quadruped_run": {"replay_capacity": 100_000},
+    **{t: {"lr": 8e-5, "feature_dim": 100} for t in HARD_TASKS},
+}
+"""DrQ-v2's settings of single tasks, beyond the difficulty's schedule."""
+
+
+def difficulty(task: str) -> str:
+    """DrQ-v2's difficulty of a task: easy, hard, or medium (every other task, reach_duplo included)."""
+    return "easy" if task in EASY_TASKS else "hard" if task in HARD_TASKS else "medium"
+
+
+def task_defaults(task: str) -> dict[str, Any]:
+    """DrQ-v2's agent settings for ``task`` (AgentConfig fields): its difficulty's exploration schedule and
+    the task's own overrides. A grid applies them under whatever it sets itself."""
+    return {"stddev_schedule": EXPLORATION_BY_DIFFICULTY[difficulty(task)], **TASK_OVERRIDES.get(task, {})}
+
+
 @dataclasses.dataclass(frozen=True)
 class SpeedConfig:
     """How fast a run computes, never what: not part of :class:`RunConfig`, so not of the run id.

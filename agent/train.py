@@ -36,6 +36,10 @@ class Recorder(Protocol):
         """The augmentation ``op`` is active from agent step ``step`` on."""
         ...
 
+    def checkpoint(self, frame: int, step: int, path: str) -> None:
+        """A checkpoint of the run at ``frame`` (agent step ``step``) was written to ``path``."""
+        ...
+
 
 @dataclasses.dataclass
 class Summary:
@@ -122,6 +126,7 @@ def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "c
                     checkpoint.save(agent, replay, env, eval_envs, frame=step * repeat, counters=Counters(
                         step=step, updates=updates, active_op=active_op, last_eval_frame=last_eval_frame,
                         final=final, wall_seconds=time.perf_counter() - start))
+                    recorder.checkpoint(step * repeat, step, str(checkpoint.path))
                 # ---------------------------------------------------------------------------------------
             action = agent.act(ts.observation, step, eval_mode=False).cpu().numpy()
             if step >= seed_steps and step % ac.update_every_steps == 0 and len(replay) > 0:

@@ -18,7 +18,7 @@ from typing import Any
 import yaml
 
 from agent import augment, envs
-from agent.config import AgentConfig, EnvConfig, RunConfig, SpeedConfig
+from agent.config import AgentConfig, EnvConfig, RunConfig, SpeedConfig, task_defaults
 from agent.docs import field_docs
 from agent.errors import ConfigError
 from study.errors import GridError
@@ -506,8 +506,11 @@ class _Resolver:
     # -- one run --------------------------------------------------------------------------------------
     def run_base(self, base: dict[str, Any], params: dict[str, Any], overrides: dict[str, Any], task: str,
                  label: str) -> dict[str, Any]:
-        """The run's settings: base, then the cell's axis values, then the task's overrides."""
+        """The run's settings: DrQ-v2's settings for the task, then base, the cell's axis values and the task's
+        overrides (``per_task``), each over the one before."""
         data = json.loads(json.dumps(base))  # deep copy
+        if task in envs.task_names():  # (the probe's sub-grid resolves augmentations only)
+            data["agent"] = {**task_defaults(task), **data.get("agent", {})}
         aug = data.pop("augmentation", None)
         aug = {"name": aug} if isinstance(aug, str) else dict(aug or {})
         aug_params: dict[str, Any] = {}

@@ -1,5 +1,7 @@
 # The paper's DMC evaluation setting (section "Evaluation on DeepMind Control Suite", appendix table:DMC).
-# The agent's hyper-parameters are the code defaults (agent/config.py = table:DMC), so none is repeated here.
+# The agent's hyper-parameters are the code defaults (agent/config.py = table:DMC), so none is repeated here;
+# every run also gets DrQ-v2's per-task settings (exploration schedule by difficulty, walker nstep 1 and
+# batch 512, quadruped_run replay 1e5, humanoid lr 8e-5 and feature_dim 100: agent.config.task_defaults).
 #   train_frames 1.5e6: "we limit the maximum number of training frames to 1.5 x 10^6" (environment frames).
 #   eval every 10k frames, 10 episodes: "10 random seeds and 10 evaluation runs" (DrQ-v2's eval cadence).
 #   seeds 10: every figure and table of the paper reports 10 seeds (CARLA: 5; not in this study).

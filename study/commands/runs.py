@@ -30,12 +30,29 @@ def print_plan(grid, fps: float, console: Console) -> None:
     for i, cell in enumerate(grid.cells):
         table.add_row(str(i + 1), cell.label, str(runs_per_cell[cell.key]), f"{frames_per_cell[cell.key]:,}")
     console.print(table)
+    console.print(_task_settings(grid), soft_wrap=True)
     frames = sum(frames_per_cell.values())
     hours = frames / fps / 3600
     console.print(f"{grid.name}: {len(grid.cells)} cells x {len(grid.tasks)} tasks x {len(grid.seeds)} seeds = "
                   f"{len(grid.runs)} runs, {frames:,} frames, ~{hours:,.1f} GPU-hours at {fps:g} frames/s"
                   + (f"; probe: {len(grid.probe.augmentations)} augmentations x {grid.probe.episodes} episodes "
                      f"per run" if grid.probe else "") + " (dry run: nothing written)", soft_wrap=True)
+
+
+def _task_settings(grid) -> str:
+    """Per task, the agent settings its runs use that differ from AgentConfig's (DrQ-v2's per-task settings,
+    then the grid's): one line each, with DrQ-v2's difficulty of the task."""
+    import dataclasses
+
+    from agent.config import AgentConfig, difficulty
+
+    defaults = dataclasses.asdict(AgentConfig())
+    lines = []
+    for task in grid.tasks:
+        agent = next(dataclasses.asdict(r.config.agent) for r in grid.runs if r.config.task == task)
+        changed = ", ".join(f"{k} {v}" for k, v in agent.items() if v != defaults[k])
+        lines.append(f"  {task} (DrQ-v2: {difficulty(task)}): {changed or 'the defaults (table:DMC)'}")
+    return "agent settings per task (DrQ-v2's per-task settings under the grid's own):\n" + "\n".join(lines)
 
 
 @click.command()

@@ -73,3 +73,29 @@ def test_every_field_has_help_text():
 def test_round_trip():
     cfg = RunConfig("cup_catch", 3, {"name": "pad_crop", "pad": 4}, agent=AgentConfig(batch_size=64))
     assert RunConfig.from_dict(cfg.to_dict()) == cfg
+
+
+# DrQ-v2's per-task settings, as facts (its cfgs/task/*.yaml), against which agent.config.task_defaults is held.
+DRQV2_EASY = {"cartpole_balance", "cartpole_balance_sparse", "cartpole_swingup", "cup_catch", "finger_spin",
+              "hopper_stand", "pendulum_swingup", "walker_stand", "walker_walk"}
+DRQV2_HARD = {"humanoid_stand", "humanoid_walk", "humanoid_run"}
+DRQV2_SCHEDULE = {"easy": "linear(1.0,0.1,100000)", "medium": "linear(1.0,0.1,500000)",
+                  "hard": "linear(1.0,0.1,2000000)"}
+
+
+def test_every_task_gets_drqv2s_own_settings():
+    from agent import envs
+    from agent.config import task_defaults
+
+    for task in envs.task_names():
+        level = "easy" if task in DRQV2_EASY else "hard" if task in DRQV2_HARD else "medium"
+        expected = {"stddev_schedule": DRQV2_SCHEDULE[level]}
+        if task.startswith("walker_"):
+            expected.update(nstep=1, batch_size=512)
+        if task == "quadruped_run":
+            expected.update(replay_capacity=100_000)
+        if task in DRQV2_HARD:
+            expected.update(lr=8e-5, feature_dim=100)
+        assert task_defaults(task) == expected, task
+        AgentConfig(**task_defaults(task))  # valid settings
+    assert task_defaults("reach_duplo") == {"stddev_schedule": DRQV2_SCHEDULE["medium"]}

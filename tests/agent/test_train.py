@@ -4,14 +4,14 @@ import numpy as np
 import torch
 
 from agent.augment import build
-from agent.config import AgentConfig, RunConfig
+from agent.config import AgentConfig, EnvConfig, RunConfig
 from agent.drqv2 import DrQV2Agent
 from agent.train import train
 
 
 class ListRecorder:
     def __init__(self):
-        self.evals, self.metrics_rows, self.schedule_rows = [], [], []
+        self.evals, self.metrics_rows, self.schedule_rows, self.checkpoints = [], [], [], []
 
     def evaluation(self, frame, returns, lengths):
         self.evals.append((frame, list(returns), list(lengths)))
@@ -22,26 +22,30 @@ class ListRecorder:
     def schedule(self, step, op):
         self.schedule_rows.append((step, op))
 
+    def checkpoint(self, frame, step, path):
+        self.checkpoints.append((frame, step, path))
+
 
 def test_tiny_training_run_reports_everything():
+    # Action repeat 4 (not the paper's 2) halves the rendered steps of this test; the loop is the same.
     cfg = RunConfig("cartpole_balance", seed=0, augmentation=build("pad_crop").spec(), train_frames=1500,
                     eval_every_frames=1000, eval_episodes=1,
-                    stability_every_updates=100,
-                    agent=AgentConfig(seed_frames=1000, num_expl_steps=300, batch_size=8))
+                    stability_every_updates=50, env=EnvConfig(action_repeat=4),
+                    agent=AgentConfig(seed_frames=1000, num_expl_steps=150, batch_size=8))
     rec = ListRecorder()
     summary = train(cfg, rec)
-    assert [e[0] for e in rec.evals] == [0, 1000, 1500]  # frame 0, every 1000 frames, the end
-    assert all(len(r) == 1 and lengths == [500] for _, r, lengths in rec.evals)
-    # Updates start after the 1000 seed frames (agent step 500), one every 2 agent steps.
-    assert summary.frames == 1500 and summary.updates == (750 - 500) // 2
-    # The seed episode ended at frame 1000 (the next one is unfinished); Q variance at the 100th update.
+    assert [e[0] for e in rec.evals] == [0, 1000, 1500] == cfg.eval_frames()  # frame 0, every 1000 frames, the end
+    assert all(len(r) == 1 and lengths == [250] for _, r, lengths in rec.evals)
+    # Updates start after the 1000 seed frames (agent step 250), one every 2 agent steps.
+    assert summary.frames == 1500 and summary.updates == len(range(250, 375, 2))
+    # The seed episode ended at frame 1000 (the next one is unfinished); Q variance at the 50th update.
     (frame, values), (q_frame, q_values) = rec.metrics_rows
     assert frame == 1000 and values["episode_length_frames"] == 1000
-    assert q_frame == (500 + 2 * 99) * 2 and set(q_values) == {"q_variance", "q_target_variance"}
+    assert q_frame == (250 + 2 * 49) * 4 and set(q_values) == {"q_variance", "q_target_variance"}
     assert all(v >= 0 and math.isfinite(v) for v in q_values.values())
     assert {"episode_return", "fps"} <= set(values)
     assert all(math.isfinite(v) for v in values.values())
-    assert rec.schedule_rows == [(500, "pad_crop")]
+    assert rec.schedule_rows == [(250, "pad_crop")]
     assert summary.final_eval_return == rec.evals[-1][1][0]
 
 

@@ -144,9 +144,20 @@ def test_seeds_as_list():
 
 
 def test_micro_grid_ids_are_stable():
-    # Run ids are part of every database; the language's extensions must not change them.
+    # Run ids are part of every database; the language's extensions must not change them. (It changed once, on
+    # purpose, when runs got DrQ-v2's per-task settings: cartpole_balance's easy exploration schedule.)
     g = load_grid(Path(__file__).resolve().parents[2] / "grids" / "micro.yaml")
-    assert len(g.runs) == 4 and g.runs[0].run_id == "ad1e9f9debbcd4f7"
+    assert len(g.runs) == 4 and g.runs[0].run_id == "b04e406e5f3cf062"
+    assert g.runs[0].config.agent.stddev_schedule == "linear(1.0,0.1,100000)"
+
+
+def test_drqv2_task_settings_lie_under_the_grids_own():
+    text = ("study: t\ntasks: [walker_walk, cheetah_run]\nseeds: 1\ntrain_frames: 2000\naugmentation: none\n"
+            "agent: {batch_size: 64}\nper_task: {cheetah_run: {agent.nstep: 5}}\n")
+    agents = {r.config.task: r.config.agent for r in parse_grid(text, "t.yaml").runs}
+    walker, cheetah = agents["walker_walk"], agents["cheetah_run"]
+    assert (walker.nstep, walker.batch_size, walker.stddev_schedule) == (1, 64, "linear(1.0,0.1,100000)")
+    assert (cheetah.nstep, cheetah.batch_size, cheetah.stddev_schedule) == (5, 64, "linear(1.0,0.1,500000)")
 
 
 def test_dry_run_prints_counts_and_writes_nothing(tmp_path, monkeypatch):

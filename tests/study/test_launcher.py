@@ -1,4 +1,5 @@
-"""The launcher with real submitit executors and real (tiny) runs: 32x32 frames, no updates."""
+"""The launcher with real submitit executors and real (tiny) runs: 32x32 frames, no updates, action repeat 10
+(an evaluation episode is 100 rendered steps, not 500: these tests are about launching, not learning)."""
 
 import dataclasses
 import io
@@ -25,7 +26,7 @@ tasks: [cartpole_balance]
 seeds: {seeds}
 train_frames: 200
 eval: {{every_frames: 200, episodes: 1}}
-env: {{image_size: 32}}
+env: {{image_size: 32, action_repeat: 10}}
 agent: {{replay_capacity: {capacity}}}
 axes:
   augmentation: [none]
@@ -57,7 +58,9 @@ def test_debug_executor_runs_and_records(tmp_path):
     assert run.runtime["speed"]["channels_last"] is False and run.runtime["speed"]["fused_optim"] is True
     assert run.runtime["augment_kernels"]["kernels"] == "torch"  # the grid switched the compiled ones off
     eps = store.episodes_frame("tiny")
-    assert eps.frame.tolist() == [0, 200] and (eps.length == 500).all()
+    assert eps.frame.tolist() == [0, 200] and (eps.length == 100).all()  # agent steps: 1000 frames / repeat 10
+    ckpts = store.checkpoints(run.run_id)  # recorded through the journal as the run writes them
+    assert ckpts.frame.tolist() == [0] and ckpts.path.item().endswith("checkpoint/checkpoint.pt")
     again = launch(grid, url, run_root=tmp_path / "runs", progress=False)
     assert again.launched == 0 and again.already_done == 1
     assert store.runs_frame("tiny").equals(runs) and store.episodes_frame("tiny").equals(eps)
@@ -65,8 +68,8 @@ def test_debug_executor_runs_and_records(tmp_path):
 
 def test_a_failing_run_is_marked_failed_with_its_error(tmp_path):
     url = f"sqlite:///{tmp_path / 'db.sqlite'}"
-    # A replay smaller than one episode fails at agent step 100, after the first evaluation.
-    grid = parse_grid(tiny(tmp_path, capacity=50).read_text(), "tiny.yaml")
+    # A replay smaller than one episode fails at agent step 10, after the first evaluation.
+    grid = parse_grid(tiny(tmp_path, capacity=10).read_text(), "tiny.yaml")
     report = launch(grid, url, run_root=tmp_path / "runs", progress=False)
     assert not report.ok and report.failed == [grid.runs[0].run_id]
     run = Store(url).runs_frame("tiny").iloc[0]
