@@ -2,10 +2,11 @@
 
 ``drqv2_curves``: the evaluation curves released with DrQ-v2 (facebookresearch/drqv2, folder
 ``curves/``): CSV files with columns agent, task, seed, frame (environment frames), episode_reward
-(mean evaluation return at that frame) and hour. Each file becomes, in one study: one cell per
+(mean evaluation return at that frame) and hour, with or without pandas' leading index column. Each
+file becomes, in one study: one cell per
 agent, one done run per (agent, task, seed), and one evaluation "episode" per row holding the mean
 return (episode 0, length 0 = not recorded). host and device are ``imported`` and code_version names
-the file and its SHA-256, so imported runs never pass for ours. Importing goes through the journal
+the file and the SHA-256 of its curves, so imported runs never pass for ours. Importing goes through the journal
 ingestion (:mod:`study.store.ingest`): importing twice adds nothing, and a file that disagrees with
 what an earlier import stored is an error naming the record.
 """
@@ -40,9 +41,11 @@ def drqv2_curves(store: Store, files: Sequence[str | Path], study: str = DRQV2_S
 
 def _read(path: Path) -> pd.DataFrame:
     try:
-        table = pd.read_csv(path, index_col=0)
+        table = pd.read_csv(path)
     except (OSError, ValueError) as e:
         raise ConfigError(f"{path}: cannot read as a DrQ-v2 curve CSV: {e}") from None
+    if len(table.columns) and (table.columns[0] == "" or str(table.columns[0]).startswith("Unnamed")):
+        table = table.drop(columns=table.columns[0])  # the row index pandas writes: not data
     missing = [c for c in DRQV2_COLUMNS if c not in table.columns]
     if missing:
         raise ConfigError(f"{path}: missing columns {', '.join(missing)}; a DrQ-v2 curve file has "
@@ -55,7 +58,8 @@ def _read(path: Path) -> pd.DataFrame:
 
 
 def _import_one(store: Store, path: Path, table: pd.DataFrame, study: str) -> IngestCounts:
-    sha = hashlib.sha256(path.read_bytes()).hexdigest()
+    # The content's hash, not the file's: the same curves with or without pandas' index column are one import.
+    sha = hashlib.sha256(table[list(DRQV2_COLUMNS)].to_csv(index=False).encode()).hexdigest()
     cells, runs, records = {}, [], []
     for (agent, task, seed), group in table.groupby(["agent", "task", "seed"], sort=True):
         params = {"agent": str(agent), "source": DRQV2_SOURCE}
@@ -67,7 +71,7 @@ def _import_one(store: Store, path: Path, table: pd.DataFrame, study: str) -> In
         runs.append({"run_id": run_id, "cell_key": cell_key, "task": str(task), "seed": int(seed),
                      "train_frames": last_frame,
                      "config": {"imported": True, "source": DRQV2_SOURCE, "agent": str(agent), "task": str(task),
-                                "seed": int(seed)}})
+                                "seed": int(seed), "train_frames": last_frame, "eval_episodes": 1}})
         where = f"{path} ({agent} {task} seed {seed})"
         records.append((where, journal.record(run_id, 1, "start", "", {
             "host": "imported", "pid": 0, "device": "imported", "job_id": None,

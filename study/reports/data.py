@@ -42,7 +42,7 @@ POLICY = [
 FUSION_SCHEMES = tuple(n for n in AUGMENTATIONS if AUGMENTATIONS[n].is_fusion)
 """composing, cycling, mixing, sampling: the schemes whose ``ops`` are members (the ops declare it)."""
 ATTRIBUTES = ("op", "strength", "strength_lo", "strength_hi", "strength_range", "diversity", "scheme", "ops",
-              "interval_steps")
+              "interval_steps", "published")
 
 
 def title(name: str) -> str:
@@ -68,7 +68,7 @@ def cell_attributes(aug: Any) -> dict[str, Any]:
     cls = AUGMENTATIONS[name] if name in AUGMENTATIONS else None
     out: dict[str, Any] = {"op": name, "strength": math.nan, "strength_lo": math.nan, "strength_hi": math.nan,
                            "strength_range": math.nan, "diversity": math.nan, "scheme": None, "ops": None,
-                           "interval_steps": math.nan}
+                           "interval_steps": math.nan, "published": None}
     if cls is not None and cls.is_fusion:
         out.update(scheme=name, ops="+".join(abbreviation(m) for m in aug.get("ops", [])),
                    interval_steps=float(aug.get("interval_steps", math.nan)))
@@ -133,7 +133,17 @@ def empty(name: str) -> StudyData:
                      pd.DataFrame(columns=["run_id", "cell", "task", "seed", "frame", "episode", "return"]))
 
 
+def run_attributes(config: dict) -> dict[str, Any]:
+    """Cell attributes of a run: of its resolved augmentation, or for an imported run (``study import``) no op
+    and ``published`` naming the agent whose published results it holds."""
+    if config.get("imported"):
+        return {**cell_attributes("none"), "op": None, "published": str(config.get("agent", "imported"))}
+    return cell_attributes(config.get("augmentation"))
+
+
 def _final_frame(config: dict) -> float:
+    if config.get("imported"):  # a published curve's budget is its last published frame
+        return float(config.get("train_frames", math.nan))
     try:
         return float(RunConfig.from_dict(config).final_frame)
     except Exception:  # noqa: BLE001 - an unreadable stored config: the run cannot be judged, so it is excluded
@@ -170,8 +180,7 @@ def load(store, study: str) -> StudyData:
     runs = reading.runs(store, study)
     if runs.empty:
         return empty(study)
-    attrs = pd.DataFrame([cell_attributes(c.get("augmentation")) for c in runs.config], index=runs.index,
-                         columns=list(ATTRIBUTES))
+    attrs = pd.DataFrame([run_attributes(c) for c in runs.config], index=runs.index, columns=list(ATTRIBUTES))
     runs = pd.concat([runs, attrs], axis=1)
     runs["final_frame"] = [_final_frame(c) for c in runs.config]
     runs["eval_episodes"] = [int(c.get("eval_episodes", 0) or 0) for c in runs.config]

@@ -23,8 +23,42 @@ def _methods(tasks: tuple[str, ...] = ()) -> tuple[Cells, ...]:
             Cells("CycAug (PC+PR)", {"scheme": "cycling", "ops": "PC+PR"}, tasks=tasks))
 
 
-def method(op: str, scheme) -> str:
+PAPER_BUDGET = 1_500_000
+"""Table 1's budget (environment frames): where the published curves are read for the reference row."""
+
+
+def method(op: str | None, scheme, published=None) -> str:
+    """The paper's name of a run's method; an imported run is its agent's published results."""
+    if isinstance(published, str):
+        return f"{published} (published)"
     return OURS.get(scheme or op, c.title(scheme or op))
+
+
+def methods(runs: pd.DataFrame) -> list[str]:
+    return [method(o, s, p) for o, s, p in zip(runs.op, runs.scheme, runs.published, strict=True)]
+
+
+def published_study(ctx, study: str | None):
+    """The imported DrQ-v2 curves (``study import drqv2-curves``), to draw beside ``study``: None when the
+    database holds none, or when ``study`` is that study itself."""
+    from study.importers import DRQV2_STUDY
+
+    if study == DRQV2_STUDY or DRQV2_STUDY not in ctx.store.studies():
+        return None
+    sd = ctx.data(DRQV2_STUDY)
+    return sd if len(sd.counted) else None
+
+
+def _published_at(sd, frame: int) -> pd.DataFrame:
+    """Per task: runs, mean and std over seeds of the published return at ``frame``."""
+    points = sd.curves[sd.curves.frame == frame]
+    if points.empty:
+        return pd.DataFrame(columns=["task", "method", "runs", "frame", "mean", "std"])
+    agents = sd.runs.set_index("run_id").published
+    points = points.assign(method=points.run_id.map(agents).astype(str), task=points.task.map(c.task_title))
+    return (points.groupby(["task", "method"]).agg(runs=("mean_return", "size"), frame=("frame", "max"),
+                                                   mean=("mean_return", "mean"), std=("mean_return", "std"))
+            .reset_index())
 
 
 def _ours(ctx, study: str) -> tuple[pd.DataFrame, set[str]]:
@@ -33,7 +67,8 @@ def _ours(ctx, study: str) -> tuple[pd.DataFrame, set[str]]:
     scores = sd.run_scores().merge(sd.runs.loc[c.drawn(ctx, sd), ["run_id", "op", "scheme"]], on="run_id")
     if scores.empty:
         return pd.DataFrame(columns=["task", "method", "runs", "frame", "mean", "std"]), set()
-    scores["method"] = [method(o, s) for o, s in zip(scores.op, scores.scheme, strict=True)]
+    scores = scores.merge(sd.runs[["run_id", "published"]], on="run_id")
+    scores["method"] = methods(scores)
     scores["task"] = scores.task.map(c.task_title)
     agg = (scores.groupby(["task", "method"]).agg(runs=("score", "size"), frame=("frame", "max"),
                                                   mean=("score", "mean"), std=("score", "std")).reset_index())
@@ -47,16 +82,22 @@ def table1(ctx):
     paper = c.paper_csv("table1_dmc.csv").assign(source="paper", runs=np.nan, frame=1_500_000)
     ours, used = _ours(ctx, ctx.study_name(ctx.current))
     ours = ours.assign(source="ours")
-    frame = pd.concat([paper, ours], ignore_index=True)[["task", "method", "source", "runs", "frame", "mean", "std"]]
+    pub = published_study(ctx, ctx.study_name(ctx.current))
+    reference = _published_at(pub, PAPER_BUDGET) if pub is not None else ours.iloc[:0]
+    reference = reference[reference.task.isin(set(paper.task))].assign(source="published")  # Table 1's tasks
+    parts = [p for p in (paper, reference, ours) if len(p)]
+    frame = pd.concat(parts, ignore_index=True)[["task", "method", "source", "runs", "frame", "mean", "std"]]
     frame = frame.sort_values(["task", "source", "method"], kind="stable").reset_index(drop=True)
     frame["runs"] = frame.runs.astype("Int64")
-    columns = [f"{m} (paper)" for m in paper.method.unique()] + [f"{m} (ours)" for m in sorted(ours.method.unique())]
+    columns = ([f"{m} (paper)" for m in paper.method.unique()]
+               + [f"{m} (published)" for m in sorted(reference.method.unique())]
+               + [f"{m} (ours)" for m in sorted(ours.method.unique())])
     tasks = list(dict.fromkeys([*paper.task, *sorted(ours.task)]))
     wide = pd.DataFrame(index=tasks, columns=columns, dtype=object)
     means = pd.DataFrame(index=tasks + ["Average score"], columns=columns, dtype=float)
     for r in frame.itertuples():
         col = f"{r.method} ({r.source})"
-        wide.loc[r.task, col] = c.pm(r.mean, r.std) + (f" (n={r.runs})" if r.source == "ours" else "")
+        wide.loc[r.task, col] = c.pm(r.mean, r.std) + (f" (n={r.runs})" if r.source != "paper" else "")
         means.loc[r.task, col] = r.mean
     average = means.loc[tasks].mean(axis=0, skipna=True)
     # The paper prints its own averages (computed before rounding the per-task numbers): show those.
@@ -78,25 +119,37 @@ def table1(ctx):
                                                                                           "frame": object})],
                       ignore_index=True)
     note = ("Mean ± std over seeds of each run's mean return over its final evaluation (paper: 10 seeds x 10 "
-            "episodes after 1.5M frames); (n=...) counts our runs; best mean per row in bold. Paper numbers of "
-            "previous methods are from the A-LIX report, as in the paper.")
+            "episodes after 1.5M frames); (n=...) counts runs: ours, and DrQ-v2's published curves (study import "
+            "drqv2-curves) read at 1.5M frames where the database holds them; best mean per row in bold. Paper "
+            "numbers of previous methods are from the A-LIX report, as in the paper.")
     return Table(frame, display, bold, note), used
 
 
 @artifact("DMC Training", "figure", "dmc", "evaluation curves of the DMC runs on the four representative tasks",
           grid=(1, 4), panel=(4.0, 3.2), draws=_methods(TRAINING_TASKS))
 def dmc_training(ctx, axes):
+    """Our methods' curves on the four tasks and, where the database holds them (``study import drqv2-curves``),
+    DrQ-v2's published curves up to the same budget, dashed."""
     sd = ctx.data(ctx.study_name(ctx.current))
-    sd.runs["method"] = [method(o, s) for o, s in zip(sd.runs.op, sd.runs.scheme, strict=True)]
-    where = c.drawn(ctx, sd)
+    sd.runs["method"] = methods(sd.runs)
+    where = c.drawn(ctx, sd) | (sd.runs.published.notna() & sd.runs.task.isin(TRAINING_TASKS))
     curves = c.curves_by(sd, ["task", "method"], where)
+    pub = published_study(ctx, sd.name)
+    budget = sd.counted.final_frame.max() if len(sd.counted) else PAPER_BUDGET
+    reference = pd.DataFrame(columns=["task", "method", "frame", "mean", "std", "runs"])
+    if pub is not None:
+        pub.runs["method"] = methods(pub.runs)
+        reference = c.curves_by(pub, ["task", "method"], pub.runs.task.isin(TRAINING_TASKS))
+        reference = reference[reference.frame <= budget]
     for ax, task in zip(axes.flat, TRAINING_TASKS, strict=True):
         sub = curves[curves.task == task]
         for m, g in sub.groupby("method"):
             c.plot_curve(ax, g, f"{m} (n={g.runs.max()})")
+        for m, g in reference[reference.task == task].groupby("method"):
+            ax.plot(g.frame, g["mean"], ls="--", color="0.25", lw=1.2, label=f"{m} (n={g.runs.max()})")
         c.frames_axis(ax)
         ax.set_title(c.task_title(task))
-        if sub.empty:
+        if sub.empty and not (reference.task == task).any():
             no_runs(ax)
         else:
             ax.legend()
@@ -127,7 +180,7 @@ def carla_training(ctx, axes):
         ax.set_title(w)
     if sd.counted.empty:
         return set()
-    sd.runs["method"] = [method(o, s) for o, s in zip(sd.runs.op, sd.runs.scheme, strict=True)]
+    sd.runs["method"] = methods(sd.runs)
     curves = c.curves_by(sd, ["task", "method"])
     for ax, w in zip(axes.flat, weathers, strict=False):
         for m, g in curves[curves.task == w].groupby("method"):

@@ -99,7 +99,8 @@ def _appendix_hardness(ctx, axes, task: str):
         for level, g in curves.groupby("strength"):
             c.plot_curve(left, g, f"strength {level:g}")
         c.frames_axis(left)
-        left.set_title(f"{_operation_title(op, d)} on {task}: training curves")
+        short = f"{c.title(op)}, Spatial D {_diversity_label(d)}"  # (the task is the figure's; Strength D is 0)
+        left.set_title(f"{short}: training curves")
         mine = scores.merge(sd.runs.loc[sel, ["run_id", "strength"]], on="run_id")
         if mine.empty:
             no_runs(left)
@@ -110,7 +111,7 @@ def _appendix_hardness(ctx, axes, task: str):
         right.errorbar(agg["strength"], agg["mean"], yerr=agg["std"].fillna(0), marker="o", capsize=3)
         right.set_xlabel("strength (hardness), pixels")
         right.set_ylabel("final return (mean ± std over seeds)")
-        right.set_title(f"{_operation_title(op, d)} on {task}: final performance")
+        right.set_title(f"{short}: final performance")
         right.grid(alpha=0.3)
         used |= set(mine.run_id)
     for row in range(len(groups), axes.shape[0]):

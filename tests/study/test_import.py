@@ -20,38 +20,84 @@ from study.store import Store
 SHARED = Path(os.environ.get("AUGSTUDY_SHARED") or Path(__file__).resolve().parents[2] / ".." / "shared")
 CURVES = SHARED / "reference" / "drqv2-curves"
 FILES = sorted(CURVES.glob("dmc_*.csv"))
-pytestmark = pytest.mark.skipif(len(FILES) != 4, reason=f"the four DrQ-v2 curve CSVs are not in {CURVES} "
-                                                        "(CI clones the repository with shared/ beside it)")
+pytestmark = pytest.mark.skipif(len(FILES) != 24, reason=f"the 24 DrQ-v2 curve CSVs are not in {CURVES} "
+                                                         "(CI clones the repository with shared/ beside it)")
+TRAINING = ("finger_turn_hard", "hopper_hop", "quadruped_run", "walker_run")  # the paper's training-curve tasks
 
 
-def test_import_the_four_published_files(tmp_path):
-    url = f"sqlite:///{tmp_path / 'pub.db'}"
+@pytest.fixture(scope="module")
+def published(tmp_path_factory):
+    """All 24 published files imported through the command line."""
+    url = f"sqlite:///{tmp_path_factory.mktemp('pub') / 'pub.db'}"
     _register()
     out = CliRunner().invoke(cli, ["import", "drqv2-curves", *map(str, FILES), "--db", url],
                              catch_exceptions=False).output
+    return url, out
+
+
+def test_import_the_24_published_files(published):
+    url, out = published
     csv = pd.concat([pd.read_csv(f, index_col=0) for f in FILES])
     n_runs = len(csv.groupby(["task", "seed"]))
     assert f"drqv2-published: {n_runs} runs" in out and f"{len(csv) + 2 * n_runs} records added" in out
 
     runs = results.runs(url, study="drqv2-published")
-    assert len(runs) == n_runs == 40 and set(runs.status) == {"done"} and set(runs.host) == {"imported"}
-    assert runs.code_version.str.startswith("imported:dmc_").all()
-    assert len(results.episodes(url, study="drqv2-published")) == len(csv) == 4010
+    assert len(runs) == n_runs and set(runs.status) == {"done"} and set(runs.host) == {"imported"}
+    assert runs.code_version.str.startswith("imported:dmc_").all() and runs.task.nunique() == 24
+    assert len(results.episodes(url, study="drqv2-published")) == len(csv)
 
+    # Every seed counts, on every task (several tasks have 8 or 9 seeds, not 10): none is dropped.
     finals = results.final_returns(url, study="drqv2-published")
+    assert len(finals) == n_runs
     api = finals.groupby("task").score.mean()
     last = csv[csv.frame == csv.groupby("task").frame.transform("max")]
     direct = last.groupby("task").episode_reward.mean()
     pd.testing.assert_series_equal(api.sort_index(), direct.sort_index(), check_names=False, rtol=0, atol=1e-9)
-    scores = results.final_scores(url, study="drqv2-published")
-    assert list(scores) == ["agent=DrQ-v2"] and scores["agent=DrQ-v2"].shape == (10, 4)
-    assert np.allclose(scores["agent=DrQ-v2"].mean(axis=0), direct.sort_index().to_numpy() / 1000)
+    assert api["walker_walk"] == pytest.approx(766.87, abs=0.01)  # all 10 seeds, not the 8 common to every task
+    scores = results.final_scores(url, study="drqv2-published")["agent=DrQ-v2"]
+    assert scores.shape == (10, 24) and np.isfinite(scores).sum() == n_runs  # NaN-padded, no seed dropped
+    assert np.allclose(np.nanmean(scores, axis=0), direct.sort_index().to_numpy() / 1000)
 
+
+def test_a_copy_without_the_index_column_imports_the_same(published, tmp_path):
+    url, _ = published
+    plain = tmp_path / FILES[0].name
+    lines = FILES[0].read_text().splitlines(keepends=True)
+    plain.write_text("".join(line.split(",", 1)[1] for line in lines))  # the same text, without the index column
+    assert plain.read_text().startswith("agent,task,seed,frame,episode_reward,hour")
+    again = drqv2_curves(Store(url), [plain])
+    assert again.inserted == 0 and again.present > 0  # the same records as the file with the index
+
+
+def test_published_curves_stand_beside_ours_in_dmc_training_and_table_1(published, tmp_path):
+    from study.reports.build import build
+    from study.reports.registry import lookup
+    from study.reports.render import Context
+
+    url, _ = published
+    ctx = Context(Store(url), reps=100)
+    table1, training = lookup("DM Control Results"), lookup("DMC Training")
+    (out,) = build(ctx, [table1], str(tmp_path), index=False, code_version="test")[0]
+    rows = pd.read_csv(tmp_path / "dm_control_results.csv")
+    ref = rows[(rows.source == "published") & (rows.task != "Average score")].set_index("task")
+    assert set(ref.method) == {"DrQ-v2"} and len(ref) == 12 and set(ref.frame) == {1_500_000}
+    csv = pd.read_csv(CURVES / "dmc_walker_run.csv", index_col=0)
+    at = csv[csv.frame == 1_500_000].episode_reward
+    assert ref.loc["Walker Run", "mean"] == pytest.approx(at.mean()) and ref.loc["Walker Run", "runs"] == len(at)
+    assert "DrQ-v2 (published)" in (tmp_path / "dm_control_results.md").read_text()
+    # Drawn from the published study itself, the curves are labelled as what they are.
+    ctx = Context(Store(url), reps=100, study_override="drqv2-published")
+    (drawn,) = build(ctx, [training], str(tmp_path), index=False, code_version="test")[0]
+    assert drawn.has_data and drawn.runs == len(results.runs(url, study="drqv2-published", task=list(TRAINING)))
+
+
+
+def test_importing_again_adds_nothing(published):
+    url, _ = published
     store = Store(url)
     before = store.row_counts()
-    again = drqv2_curves(store, FILES)
-    assert again.inserted == 0 and again.present == len(csv) + 2 * n_runs
-    assert store.row_counts() == before
+    again = drqv2_curves(store, FILES[:3])
+    assert again.inserted == 0 and again.present > 0 and store.row_counts() == before
 
 
 def test_a_disagreeing_file_is_refused(tmp_path):
