@@ -208,8 +208,8 @@ def simulate_runs(store: Store, todo: list[str], run_dirs: dict[str, str], setti
                     report.failed.append(rid)
                     console.print(f"[red]run {rid} failed[/]: {type(e).__name__}: {e}")
                 bar.advance(task)
-        counts = store.sync(Path(run_dirs[todo[0]]).parent)
-        console.print(f"simulated {report.done} runs; landed {counts.inserted} records")
+        landed = sum(store.sync(folder).inserted for folder in sorted({Path(run_dirs[r]).parent for r in todo}))
+        console.print(f"simulated {report.done} runs; landed {landed} records")
     finally:
         store.close()
 

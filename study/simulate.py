@@ -49,6 +49,8 @@ HARDNESS = {"pad_crop": 1 / 20, "rand_pr": 1 / 100, "pad_resize_hd": 1 / 80, "cr
 SCHEMES = {"composing": 0.85, "sampling": 0.9, "mixing": 0.8, "cycling": 1.1}
 VARIANCE = {"cycling": 0.5, "sampling": 2.5, "composing": 1.8, "mixing": 1.5}
 RUN_NOISE, EPISODE_NOISE = 0.02, 0.02
+EPISODE_FRAMES = 1000
+"""Frames of one DMC episode (the suite's time limit): updates wait for the first finished episode."""
 
 
 def quality(spec: dict[str, Any]) -> float:
@@ -92,7 +94,9 @@ def schedule(config) -> list[tuple[int, str]]:
 
     aug = augment.build(config.augmentation)
     every = config.agent.update_every_steps
-    first = -(-(config.agent.seed_frames // config.env.action_repeat) // every) * every
+    # The first update: past the seed frames, once an episode has finished (the replay samples finished ones).
+    start = max(config.agent.seed_frames // config.env.action_repeat, EPISODE_FRAMES // config.env.action_repeat)
+    first = -(-start // every) * every
     interval = getattr(aug, "interval_steps", None)
     candidates = [first] + ([-(-t // every) * every for t in range(interval, config.train_steps, interval)]
                             if interval else [])
