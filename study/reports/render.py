@@ -216,7 +216,8 @@ def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_versi
     simulated = any(o.simulated for o in outcomes)
     banner = [f"**{SIMULATED}**: artifacts marked simulated below are drawn from simulated runs.", ""] \
         if simulated else []
-    index.insert(5, "data", ["simulated" if o.simulated else ("real" if o.has_data else "") for o in outcomes])
+    index.insert(5, "data", ["simulated" if o.simulated else ("trained" if o.has_data and o.study else "")
+                             for o in outcomes])
     md = ["# Report index", "", *banner, settings, "", "## Artifacts", "", to_markdown(index), "## What counts", ""]
     md += [f"{i}. {p}" for i, p in enumerate(study_data.POLICY, 1)]
     studies = ctx.store.status_counts().pivot_table(index="study", columns="status", values="runs", aggfunc="sum",
