@@ -44,9 +44,13 @@ def _block_pool() -> ThreadPoolExecutor:
 
 def _on_one_call(x: torch.Tensor) -> bool:
     """Whether ``x`` is computed in one call rather than in blocks on the pool: accelerators, small
-    batches, and calls made from a block already (a block may not wait on its own pool)."""
+    batches, calls made from a block already (a block may not wait on its own pool), and inputs that
+    autograd records: blocks write into one shared batch in place from several threads, and those
+    writes race in autograd's bookkeeping ("a leaf Variable that requires grad is being used in an
+    in-place operation", seen once in CI on a mixing of color jitter)."""
     nested = threading.current_thread().name.startswith(_WORKER_PREFIX)
-    return x.device.type != "cpu" or x.shape[0] <= CPU_BLOCK or nested
+    recorded = x.requires_grad and torch.is_grad_enabled()
+    return x.device.type != "cpu" or x.shape[0] <= CPU_BLOCK or nested or recorded
 
 
 def in_blocks(x: torch.Tensor, run: Callable[[int, int], None]) -> None:

@@ -94,10 +94,26 @@ def test_same_seed_same_output_and_replay(key, kernels):
 
 @pytest.mark.parametrize("key", list(SPECS))
 def test_gradients_reach_the_input_through_every_op(key):
-    # autograd takes torch's kernels (the compiled ones and pooled outputs have none); in blocks too
+    # autograd takes torch's kernels (the compiled ones and pooled outputs have none), in one call
     x = frames(n=20, dtype=torch.float32).requires_grad_(True)
     build(SPECS[key])(x, gen()).sum().backward()
     assert x.grad is not None and torch.isfinite(x.grad).all() and x.grad.abs().sum() > 0
+
+
+@pytest.mark.parametrize("key", ["mixing", "color_jitter", "rand_pr"])
+def test_autograd_inputs_are_never_split_over_the_block_threads(key, monkeypatch):
+    """Blocks write one shared batch in place from several threads; with autograd recording, those writes
+    race in its bookkeeping (CI once failed on mixing: "a leaf Variable that requires grad is being used
+    in an in-place operation"). A batch autograd records is computed in one call."""
+    from agent.augment import resample
+
+    def no_pool():
+        raise AssertionError("an autograd input went to the block pool")
+
+    monkeypatch.setattr(resample, "_block_pool", no_pool)
+    x = frames(n=4 * resample.CPU_BLOCK, dtype=torch.float32).requires_grad_(True)
+    build(SPECS[key])(x, gen()).sum().backward()
+    assert x.grad is not None and torch.isfinite(x.grad).all()
 
 
 EXACT_ON_INTEGERS = {"none", "pad_crop", "crop_shift_hd", "translate_hd", "translate_hd_d3", "cutout", "sampling_exact",
