@@ -86,7 +86,7 @@ def final_returns(db=None, **filters) -> pd.DataFrame:
     """One row per counted run: its mean return at its frame budget. Columns: study, cell, task, seed,
     run_id, frame, score, episodes. Runs that do not count are left out with an ExcludedRunsWarning
     (:func:`excluded` lists them and why)."""
-    per_study = _studies(db, filters)
+    per_study = _studies_of(db, filters)
     frames = [sd.run_scores().assign(study=sd.name)[lambda d, ids=ids: d.run_id.isin(ids)]
               for sd, ids in per_study]
     _warn_excluded(per_study)
@@ -105,7 +105,7 @@ def final_scores(db=None, *, scale: float | None = None, protocol: str = "runs",
     from study.analysis.stats import SCORE_SCALE
     from study.reports.data import matrix
 
-    per_study = _studies(db, filters)
+    per_study = _studies_of(db, filters)
     _warn_excluded(per_study)
     out = {}
     for sd, ids in per_study:
@@ -116,16 +116,19 @@ def final_scores(db=None, *, scale: float | None = None, protocol: str = "runs",
     return out
 
 
-def excluded(db=None, _studies=None, **filters) -> pd.DataFrame:
+def excluded(db=None, **filters) -> pd.DataFrame:
     """The selected runs that do not count, and why. Columns: study, cell, task, seed, run_id, reason."""
-    per_study = _studies if _studies is not None else _studies_of(db, filters)
+    return _excluded(_studies_of(db, filters))
+
+
+def _excluded(per_study: list) -> pd.DataFrame:
     frames = [sd.excluded.assign(study=sd.name)[lambda d, ids=ids: d.run_id.isin(ids)] for sd, ids in per_study]
     cols = ["study", "cell", "task", "seed", "run_id", "reason"]
     return pd.concat(frames, ignore_index=True)[cols] if frames else pd.DataFrame(columns=cols)
 
 
 def _warn_excluded(per_study: list) -> None:
-    left_out = excluded(_studies=per_study)
+    left_out = _excluded(per_study)
     if len(left_out):
         reasons = "; ".join(f"{n} {r}" for r, n in left_out.groupby("reason").size().items())
         warnings.warn(f"{len(left_out)} selected run(s) do not count ({reasons}): results.excluded() lists them",
@@ -148,10 +151,6 @@ def _studies_of(db, filters: Mapping[str, Any]) -> list:
     store = open_store(db)
     selected = runs(store, **filters)
     return [(study_data.load(store, name), set(group.run_id)) for name, group in selected.groupby("study")]
-
-
-def _studies(db, filters: dict[str, Any]) -> list:
-    return filters.pop("_studies", None) or _studies_of(db, filters)
 
 
 def _lookup(config: Mapping[str, Any], path: str) -> Any:
