@@ -151,10 +151,11 @@ def _final_frame(config: dict) -> float:
 
 
 def reasons(runs: pd.DataFrame, finals: pd.DataFrame) -> pd.Series:
-    """Why each run does not count ('' if it counts); ``runs`` has status, final_frame, eval_episodes."""
-    last = finals.groupby("run_id").agg(last_frame=("frame", "max"), last_episodes=("episode", "count"),
-                                        finite=("return", lambda r: bool(np.isfinite(r.to_numpy(float)).all())))
-    j = runs[["run_id", "status", "final_frame", "eval_episodes"]].join(last, on="run_id")
+    """Why each run does not count ('' if it counts); ``runs`` has status, final_frame, eval_episodes,
+    last_frame and last_episodes (its last evaluation, whose episodes are ``finals``)."""
+    finite = finals.groupby("run_id")["return"].agg(lambda r: bool(np.isfinite(r.to_numpy(float)).all()))
+    j = runs[["run_id", "status", "final_frame", "eval_episodes", "last_frame", "last_episodes"]].join(
+        finite.rename("finite"), on="run_id")
     out = []
     for r in j.itertuples():
         if r.status != "done":

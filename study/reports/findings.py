@@ -85,8 +85,9 @@ def hardness(ctx, axes):
     return c.used(*results)
 
 
-def _appendix_hardness(ctx, axes, task: str):
-    """One row per operation (op x fixed diversity): training curves per strength, final return vs strength."""
+def _appendix_hardness(ctx, axes):
+    """One row per operation (op x fixed diversity): training curves per strength, final return vs strength,
+    on the task the artifact declares (its ``draws``)."""
     sd = ctx.data(ctx.study_name(ctx.current))
     where = c.drawn(ctx, sd)
     scores = sd.run_scores()
@@ -122,8 +123,7 @@ def _appendix_hardness(ctx, axes, task: str):
 
 for _key, _task in c.PAPER_TASKS.items():
     artifact(f"fig:hardness_{_key}", "figure", "hardness", f"done runs of the HD ops on {_task}",
-             finding=1, grid=(6, 2), panel=(5.0, 2.6), draws=(_fixed_hd((_task,)),))(
-        lambda ctx, axes, _task=_task: _appendix_hardness(ctx, axes, _task))
+             finding=1, grid=(6, 2), panel=(5.0, 2.6), draws=(_fixed_hd((_task,)),))(_appendix_hardness)
 
 
 def _ranges(tasks: tuple[str, ...] = ()) -> Cells:
