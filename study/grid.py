@@ -22,6 +22,7 @@ from agent.config import AgentConfig, EnvConfig, RunConfig, SpeedConfig, task_de
 from agent.docs import field_docs
 from agent.errors import ConfigError
 from study.errors import GridError
+from study.names import study_name_problem
 from study.settings import EXECUTORS, LauncherSettings
 from study.yamlsource import Located, load
 
@@ -218,8 +219,9 @@ class _Resolver:
             if k not in top:
                 self.fail(k, f"missing required key; a grid needs: {', '.join(REQUIRED)}")
         name = top["study"]
-        if not isinstance(name, str) or not name or not all(c.isalnum() or c in "_-" for c in name):
-            self.fail("study", f"must be a name of letters, digits, '_' and '-'; got {name!r}")
+        problem = study_name_problem(name)
+        if problem:
+            self.fail("study", problem)
         tasks = self.tasks(top["tasks"])
         seeds = self.seeds(top["seeds"])
         base = self.base_config(top)
@@ -236,7 +238,7 @@ class _Resolver:
         overrides = self.per_task(top.get("per_task"), tasks)
         launcher = self.launcher(top.get("launcher"))
         probe = self.probe(top.get("probe"))
-        cells, runs, seen = [], [], {}
+        cells, runs, seen, cell_of_run = [], [], {}, {}
         for i, params in enumerate(cell_params):
             cell = Cell(key=_digest(params)[:12], label=_label(params), params=params)
             if cell.key in seen:
@@ -247,7 +249,12 @@ class _Resolver:
                 config_base = self.run_base(base, params, overrides.get(task, {}), task, cell.label)
                 for seed in seeds:
                     config = self.run_config(config_base, task, seed, cell.label)
-                    runs.append(RunSpec(run_id=run_id(name, config), cell_key=cell.key, config=config))
+                    rid = run_id(config)
+                    if rid in cell_of_run:
+                        self.fail("axes", f"cells {cell_of_run[rid]} and {cell.label} resolve to the same run "
+                                          f"({task}, seed {seed}); drop one of them")
+                    cell_of_run[rid] = cell.label
+                    runs.append(RunSpec(run_id=rid, cell_key=cell.key, config=config))
         return Grid(name=name, path=self.source, text=text, description=str(top.get("description", "")),
                     tasks=tuple(tasks), seeds=tuple(seeds), cells=tuple(cells), runs=tuple(runs),
                     launcher=launcher, probe=probe)
@@ -562,8 +569,10 @@ def _has_param(name: Any, field: str) -> bool:
     return any(f.name == field for f in dataclasses.fields(augment.AUGMENTATIONS[name]))
 
 
-def run_id(study: str, config: RunConfig) -> str:
-    return _digest({"study": study, "config": config.to_dict()})[:16]
+def run_id(config: RunConfig) -> str:
+    """A run's identity is its resolved configuration alone (not the study that asks for it): a run two
+    studies describe alike is one run, trained once and read by both."""
+    return _digest({"config": config.to_dict()})[:16]
 
 
 def _digest(value: Any) -> str:

@@ -21,7 +21,7 @@ import submitit
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from study import packing
+from study import names, packing
 from study.errors import LaunchError
 from study.grid import EXECUTORS, Grid, LauncherSettings
 from study.runner import RunJob, code_version
@@ -136,7 +136,8 @@ def launch(grid: Grid, db_url: str, *, executor: str | None = None, max_parallel
     counts = store.register(grid)
     store.sync(run_root)  # land journal-only results first, so finished runs are not run again
     todo, running, done = plan(store, [r.run_id for r in grid.runs])
-    console.print(f"study [bold]{grid.name}[/]: {counts['runs']} runs ({counts['new']} new), "
+    joined = f", {counts['shared']} registered by other studies" if counts["shared"] else ""
+    console.print(f"study [bold]{grid.name}[/]: {counts['runs']} runs ({counts['new']} new{joined}), "
                   f"{done} done, {len(running)} running elsewhere, {len(todo)} to launch "
                   f"[dim]({settings.executor} executor, db {store.url})[/]")
     report = LaunchReport(total=counts["runs"], already_done=done, still_running=len(running),
@@ -221,18 +222,29 @@ def retry(db_url: str, *, statuses: tuple[str, ...] = ("failed",), study: str | 
     console = console or Console(stderr=True)
     store = Store(db_url, migrate=True)
     runs = store.runs_frame(study)
-    chosen = runs[runs["status"].isin(statuses)]
+    chosen = runs[runs["status"].isin(statuses)].drop_duplicates("run_id")  # a shared run is one run
     todo, running, _ = plan(store, list(chosen["run_id"]))
     report = LaunchReport(total=len(chosen), already_done=0, still_running=len(running), launched=len(todo),
                           done=0, failed=[])
     console.print(f"retrying {len(todo)} {'/'.join(statuses)} runs" + (f" of {study}" if study else "")
                   + (f" ({len(running)} still held by the scheduler)" if running else ""))
-    by_id = chosen.set_index("run_id")
-    dirs = store.run_states(todo)
-    run_dirs = {rid: dirs[rid]["run_dir"] or str(Path(run_root).resolve() / by_id.loc[rid, "study"] / rid)
-                for rid in todo}
+    run_dirs = _retry_dirs(store, chosen.set_index("run_id"), todo, run_root, console)
     start_runs(store, todo, run_dirs, settings, report, console, progress, title=study or "retry")
     return report
+
+
+def _retry_dirs(store: Store, runs, todo: list[str], run_root: str | Path, console: Console) -> dict[str, str]:
+    """Where each retried run resumes: its recorded directory if that lies inside ``run_root`` (a path from
+    the database or an export is never followed outside it), else a fresh one there."""
+    root, states, out = Path(run_root).resolve(), store.run_states(todo), {}
+    for rid in todo:
+        recorded = states[rid]["run_dir"]
+        here = names.inside(root, recorded)
+        if recorded and here is None:
+            console.print(f"[yellow]run {rid}: its recorded directory {recorded} is outside the run root {root}; "
+                          f"not followed, the run starts in a directory of its own there[/]")
+        out[rid] = str(here or root / names.check_study_name(runs.loc[rid, "study"], f"run {rid}") / rid)
+    return out
 
 
 def cancel(db_url: str, study: str) -> list[str]:

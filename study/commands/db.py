@@ -76,10 +76,11 @@ def load(file, db_url):
 
     What is already there is checked, never duplicated; loading twice adds nothing."""
     from study.store import Store
-    from study.store.exchange import load_study
+    from study.store.exchange import load_export, read_export
 
+    export = read_export(file)  # checked before the database is opened (or created)
     store = Store(resolve_db(db_url), migrate=True)
-    name, counts = load_study(store, file)
+    name, counts = load_export(store, export)
     click.echo(f"{file}: study {name} into {store.url}: {counts.inserted} records added, "
                f"{counts.present} already there")
 
@@ -116,8 +117,10 @@ def drqv2_curves(files, db_url, study_name):
 
     Importing the same files again adds nothing; a file disagreeing with an earlier import is an error."""
     from study.importers import drqv2_curves as run_import
+    from study.names import check_study_name
     from study.store import Store
 
+    check_study_name(study_name, "--study")
     store = Store(resolve_db(db_url), migrate=True)
     counts = run_import(store, files, study=study_name)
     runs = store.runs_frame(study_name)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
 from study.analysis import DEFAULT_REPS
@@ -26,7 +28,7 @@ from study.store import Store
                    "to; without an artifact option, the per-study report of every study.")
 @click.option("--out", "out_dir", default=None, type=click.Path(file_okay=False),
               help="Output folder for every file. Default: reports/<study>/ (per artifact's study; the index "
-                   "goes to reports/).")
+                   "goes to reports/). The per-study report of every study writes OUT/<study>/ for each.")
 @click.option("--reps", default=DEFAULT_REPS, show_default=True, type=click.IntRange(min=100),
               help="Bootstrap repetitions for the 95% confidence intervals.")
 @click.option("--seed", default=0, show_default=True, type=int,
@@ -61,8 +63,6 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
         click.echo(to_markdown(listing(ctx, list(registry.load_all().values()))))
         return
     if compare:
-        from pathlib import Path
-
         from study.reports.compare import compare as compare_cells
 
         if not study_name:
@@ -92,6 +92,7 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
 
 
 def _per_study(ctx, study_name, out_dir):
+    from study.names import study_name_problem
     from study.reports import data as study_data
     from study.reports.studies import excluded_counts, write_study_report
 
@@ -100,7 +101,13 @@ def _per_study(ctx, study_name, out_dir):
         raise click.ClickException(f"no studies in {ctx.store.url}: run `study launch GRID` first")
     click.echo("what counts: " + "; ".join(study_data.POLICY))
     for name in studies:
-        paths = write_study_report(ctx, name, out_dir or f"reports/{name}")
+        problem = study_name_problem(name)
+        if problem:  # a name from the database becomes a folder: the one rule, wherever it came from
+            click.echo(f"warning: study {name!r} in {ctx.store.url} not reported: {problem}", err=True)
+            continue
+        # one study: into --out itself; every study: each into a folder of its own, never over another's
+        out = out_dir if study_name and out_dir else Path(out_dir or "reports") / name
+        paths = write_study_report(ctx, name, out)
         for line in excluded_counts(ctx.data(name)) or [f"excluded: none of {name}"]:
             click.echo(line)
         for path in paths:

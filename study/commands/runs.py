@@ -17,8 +17,9 @@ from study.store import RUN_STATUSES, Store
 DEFAULT_FPS = 40.0
 
 
-def print_plan(grid, fps: float, console: Console) -> None:
-    """The dry run: what launching ``grid`` would register and cost."""
+def print_plan(grid, fps: float, console: Console, db_url: str | None = None) -> None:
+    """The dry run: what launching ``grid`` would register and cost, and which of its runs other studies
+    already registered in ``db_url`` (those are trained once, not again)."""
     runs_per_cell: dict[str, int] = {}
     frames_per_cell: dict[str, int] = {}
     for run in grid.runs:
@@ -37,6 +38,31 @@ def print_plan(grid, fps: float, console: Console) -> None:
                   f"{len(grid.runs)} runs, {frames:,} frames, ~{hours:,.1f} GPU-hours at {fps:g} frames/s"
                   + (f"; probe: {len(grid.probe.augmentations)} augmentations x {grid.probe.episodes} episodes "
                      f"per run" if grid.probe else "") + " (dry run: nothing written)", soft_wrap=True)
+    console.print(_shared(grid, fps, resolve_db(db_url)), soft_wrap=True)
+
+
+def _shared(grid, fps: float, db_url: str) -> str:
+    """One line: how many of ``grid``'s runs other studies in the database hold, and the GPU-hours that
+    saves (a run's identity is its resolved configuration: it is trained once, for every study)."""
+    from study.errors import DatabaseError
+
+    try:
+        store = Store(db_url)
+    except DatabaseError as e:
+        return f"shared runs: none counted ({e})"
+    try:
+        held = store.run_studies([r.run_id for r in grid.runs])
+    finally:
+        store.close()
+    held = held[held.study != grid.name]
+    if held.empty:
+        return f"shared runs: none of these runs is registered by another study in {store.url}"
+    frames = {r.run_id: r.config.train_frames for r in grid.runs}
+    per_study = ", ".join(f"{name} {len(group)}" for name, group in held.groupby("study"))
+    shared = held.run_id.unique()
+    hours = sum(frames[rid] for rid in shared) / fps / 3600
+    return (f"shared runs: {len(shared)} of {len(grid.runs)} are already registered by other studies in "
+            f"{store.url} ({per_study}): trained once, saving ~{hours:,.1f} GPU-hours")
 
 
 def _task_settings(grid) -> str:
@@ -84,7 +110,8 @@ def _task_settings(grid) -> str:
               help="Extra sbatch option, repeatable (e.g. --sbatch account=rl --sbatch qos=high); added to "
                    "launcher.sbatch.")
 @click.option("--dry-run", is_flag=True,
-              help="Validate GRID and print its cells, runs, total frames and estimated GPU-hours; write nothing.")
+              help="Validate GRID and print its cells, runs, total frames, estimated GPU-hours and the runs other "
+                   "studies in the database already hold (trained once for all); write nothing.")
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=DEFAULT_FPS, show_default=True,
               help="Training speed in environment frames per second per run, for the --dry-run GPU-hour "
                    "estimate (default: DrQ-v2's reported speed on one GPU).")
@@ -100,7 +127,7 @@ def launch(grid_path, db_url, executor, max_parallel, device, run_root, no_progr
 
     grid = load_grid(grid_path)  # validated before anything is written
     if dry_run:
-        print_plan(grid, fps, Console(width=None if sys.stdout.isatty() else 160))
+        print_plan(grid, fps, Console(width=None if sys.stdout.isatty() else 160), db_url)
         return
     from study.launcher import launch as run_launch
     from study.launcher import settings_for

@@ -8,6 +8,7 @@ disagrees with the database is an error naming the record. Floats are Python jso
 
 from __future__ import annotations
 
+import dataclasses
 import gzip
 import json
 from pathlib import Path
@@ -15,7 +16,8 @@ from typing import IO, Any
 
 from sqlalchemy import select
 
-from study import journal
+from agent.config import RunConfig
+from study import journal, names
 from study.errors import ConfigError, DatabaseError
 from study.store.ingest import IngestCounts, probe_key
 from study.store.models import (
@@ -27,6 +29,7 @@ from study.store.models import (
     ProbeResultRow,
     RunRow,
     StudyRow,
+    StudyRunRow,
     TrainMetricRow,
 )
 
@@ -52,7 +55,10 @@ def export_study(store, name: str, out: str | Path) -> dict[str, int]:
                   "study": {"name": study.name, "grid_path": study.grid_path, "grid_text": study.grid_text,
                             "grid_hash": study.grid_hash}}
         cells = list(s.scalars(select(CellRow).where(CellRow.study_id == study.id).order_by(CellRow.key)))
-        runs = list(s.scalars(select(RunRow).where(RunRow.study_id == study.id).order_by(RunRow.id)))
+        key_of = {c.id: c.key for c in cells}
+        members = s.execute(select(RunRow, StudyRunRow.cell_id).join(StudyRunRow, StudyRunRow.run_id == RunRow.id)
+                            .where(StudyRunRow.study_id == study.id).order_by(RunRow.id)).all()
+        runs, cell_keys = [r for r, _ in members], {r.id: key_of[cell_id] for r, cell_id in members}
         counts = {"cells": len(cells), "runs": len(runs), "records": 0}
         out.parent.mkdir(parents=True, exist_ok=True)
         with _open(out, "w") as f:
@@ -63,7 +69,7 @@ def export_study(store, name: str, out: str | Path) -> dict[str, int]:
             for c in cells:
                 put({"type": "cell", "key": c.key, "label": c.label, "params": json.loads(c.params)})
             for r in runs:
-                put({"type": "run", "run_id": r.id, "cell_key": next(c.key for c in cells if c.id == r.cell_id),
+                put({"type": "run", "run_id": r.id, "cell_key": cell_keys[r.id],
                      "task": r.task, "seed": r.seed, "config": json.loads(r.config), "train_frames": r.train_frames})
             for r in runs:
                 for rec in _run_records(s, r):
@@ -118,8 +124,21 @@ def _run_records(s, r: RunRow) -> list[dict[str, Any]]:
     return out
 
 
-def load_study(store, path: str | Path) -> tuple[str, IngestCounts]:
-    """Load an export file into ``store``; returns the study name and what was inserted or already there."""
+@dataclasses.dataclass(frozen=True)
+class Export:
+    """An export file read and checked (:func:`read_export`), nothing written yet."""
+
+    path: Path
+    study: dict[str, str]
+    cells: list[dict[str, Any]]
+    runs: list[dict[str, Any]]
+    records: list[tuple[str, dict[str, Any]]]
+
+
+def read_export(path: str | Path) -> Export:
+    """Read and check an export file without touching any database: its study name and run ids follow
+    :mod:`study.names`, and each run id is the one its configuration gives (exports of schema 4 on, where a
+    run's id is its configuration's hash; imported runs are named by their source instead)."""
     path = Path(path)
     cells, runs, records = [], [], []
     try:
@@ -130,18 +149,50 @@ def load_study(store, path: str | Path) -> tuple[str, IngestCounts]:
             if header["version"] > VERSION:
                 raise ConfigError(f"{path}: export format version {header['version']} is newer than this "
                                   f"code's {VERSION}: upgrade augstudy")
+            study = dict(header["study"])
+            names.check_study_name(study.get("name"), f"{path}:1: study.name")
             for n, line in enumerate(f, start=2):
                 obj = json.loads(line)
                 kind = obj.pop("type")
                 if kind == "cell":
                     cells.append(obj)
                 elif kind == "run":
+                    _check_run(obj, f"{path}:{n}", header.get("schema_version", 0))
                     runs.append(obj)
                 elif kind == "record":
                     records.append((f"{path}:{n}", obj))
                 else:
                     raise ConfigError(f"{path}:{n}: unknown line type {kind!r} (cell, run, record)")
-    except (OSError, ValueError, KeyError) as e:
+    except ConfigError:
+        raise
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError) as e:
         raise ConfigError(f"{path}: cannot read the export: {e}") from None
-    store.register_rows(header["study"], cells, runs)
-    return header["study"]["name"], store.ingest(records)
+    return Export(path, study, cells, runs, records)
+
+
+def _check_run(run: dict[str, Any], where: str, schema_version: int) -> None:
+    from study.grid import run_id
+
+    rid = names.check_run_id(run.get("run_id"), f"{where}: run_id")
+    config = run.get("config")
+    if not isinstance(config, dict):
+        raise ConfigError(f"{where}: run {rid}: config must be a mapping; got {config!r}")
+    if schema_version >= 4 and not config.get("imported"):
+        try:
+            expected = run_id(RunConfig.from_dict(config))
+        except ConfigError as e:
+            raise ConfigError(f"{where}: run {rid}: {e}") from None
+        if expected != rid:
+            raise ConfigError(f"{where}: run {rid}: its configuration is run {expected}'s (edited?); "
+                              "a run id names one configuration")
+
+
+def load_study(store, path: str | Path) -> tuple[str, IngestCounts]:
+    """Load an export file into ``store``; returns the study name and what was inserted or already there."""
+    return load_export(store, read_export(path))
+
+
+def load_export(store, export: Export) -> tuple[str, IngestCounts]:
+    """Register an export's study, cells and runs (what is missing) and ingest its records."""
+    store.register_rows(export.study, export.cells, export.runs)
+    return export.study["name"], store.ingest(export.records)

@@ -276,7 +276,7 @@ def _start(s: Session, c: _Ctx) -> bool:
     run.code_version, run.run_dir, run.log_path = v["code_version"], v.get("run_dir"), v.get("log_path")
     run.runtime = _json_or_none(v.get("runtime"))
     run.started_at, run.finished_at, run.error, run.frames_done = _time(v["started_at"]), None, None, 0
-    run.wall_seconds = None
+    run.wall_seconds, run.resumed_at = None, None
     return True
 
 
@@ -285,12 +285,18 @@ def _resume(s: Session, c: _Ctx) -> bool:
 
     Results of this attempt past the checkpoint came from the process that died; the resumed process
     writes them again from the checkpoint's state, so they are deleted here and re-ingested after.
+    A resume is applied once: ``runs.resumed_at`` holds the time of the last one applied to the attempt,
+    and one no later than it (read again by a sync while the resumed run writes on) deletes nothing,
+    for the rows past its checkpoint may be the live run's, written after the sync read the journal.
     """
     v, run = c.value, c.run
     if run.attempt > c.attempt:
         return False  # a later attempt exists
     if run.attempt < c.attempt:
         raise DatabaseError(f"{c.where}: resume of attempt {c.attempt} of run {c.run_id} before its start")
+    resumed = _time(v.get("resumed_at"))
+    if resumed is not None and run.resumed_at is not None and resumed <= run.resumed_at:
+        return False  # applied before (or superseded by a later resume of the attempt)
     if run.status == "done":
         raise c.conflict("status", "done", "resumed")
     c.batch.forget(c.run_id)
@@ -302,7 +308,7 @@ def _resume(s: Session, c: _Ctx) -> bool:
     run.status, run.host, run.pid, run.device, run.job_id = "running", v["host"], v["pid"], v["device"], v.get("job_id")
     run.code_version, run.run_dir, run.log_path = v["code_version"], v.get("run_dir"), v.get("log_path")
     run.runtime = _json_or_none(v.get("runtime"))
-    run.finished_at, run.error, run.frames_done = None, None, v["frame"]
+    run.finished_at, run.error, run.frames_done, run.resumed_at = None, None, v["frame"], resumed
     return True
 
 

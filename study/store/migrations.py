@@ -158,10 +158,44 @@ def _v3(conn: Connection) -> None:
     conn.execute(text(f"CREATE VIEW v_runs AS {V3_V_RUNS}"))
 
 
+# Schema 4: every view reads a run's studies through study_runs (a run shared by two studies is listed under
+# each, with that study's cell).
+_MEMBERSHIP = ("JOIN study_runs sr ON sr.run_id = r.id JOIN studies s ON s.id = sr.study_id "
+               "JOIN cells c ON c.id = sr.cell_id")
+V4_VIEWS = {
+    "v_runs": V3_V_RUNS.replace("JOIN studies s ON s.id = r.study_id JOIN cells c ON c.id = r.cell_id", _MEMBERSHIP),
+    **{name: sql.replace("JOIN studies s ON s.id = r.study_id JOIN cells c ON c.id = r.cell_id", _MEMBERSHIP)
+       for name, sql in V2_VIEWS.items() if name != "v_runs"},
+}
+
+
+def _v4(conn: Connection) -> None:
+    md = MetaData(naming_convention=NAMING)
+    Table("studies", md, Column("id", Integer, primary_key=True))  # the existing tables, for FKs
+    Table("runs", md, Column("id", String(32), primary_key=True))
+    Table("cells", md, Column("id", Integer, primary_key=True))
+    members = Table(
+        "study_runs", md,
+        Column("study_id", Integer, ForeignKey("studies.id", ondelete="CASCADE"), primary_key=True),
+        Column("run_id", String(32), ForeignKey("runs.id", ondelete="CASCADE"), primary_key=True),
+        Column("cell_id", Integer, ForeignKey("cells.id", ondelete="CASCADE"), nullable=False))
+    Index(None, members.c.run_id)
+    Index(None, members.c.cell_id)
+    md.create_all(conn, tables=[members])
+    conn.execute(text(f"ALTER TABLE runs ADD COLUMN resumed_at {DateTime().compile(dialect=conn.dialect)}"))
+    conn.execute(text("INSERT INTO study_runs (study_id, run_id, cell_id) SELECT study_id, id, cell_id FROM runs"))
+    for name in reversed(VIEWS):  # v_curves reads v_eval_episodes: drop it first, create it last
+        conn.execute(text(f"DROP VIEW {name}"))
+    for name in VIEWS:
+        conn.execute(text(f"CREATE VIEW {name} AS {V4_VIEWS[name]}"))
+
+
 MIGRATIONS: tuple[Migration, ...] = (
     Migration(1, "initial schema: studies, cells, runs, eval_episodes, train_metrics, aug_schedule", _v1),
     Migration(2, "probe_results, checkpoints, journal_progress, index runs(study, task, seed), SQL views", _v2),
     Migration(3, "runs.runtime: what the current attempt ran with (rendering backend, torch/CUDA, threads, speed)", _v3),
+    Migration(4, "study_runs: a run (identified by its configuration) belongs to every study that needs it; "
+                 "runs.resumed_at: a resume is applied once", _v4),
 )
 VIEWS = tuple(V2_VIEWS)
 """Names of the SQL views of the current schema."""

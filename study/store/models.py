@@ -1,6 +1,9 @@
 """SQLAlchemy 2 models of the results database (schema version :data:`SCHEMA_VERSION`).
 
-Conventions: run ids are the grid's 16-hex hashes; ``frame`` columns count environment frames and
+Conventions: run ids are the grid's 16-hex hashes of a run's resolved configuration (schema 4; before, of
+the study name too), so a run that two studies describe alike is one row of ``runs``, trained once. Which
+studies a run belongs to, and under which of each study's cells, is ``study_runs``; ``runs.study_id`` and
+``runs.cell_id`` name the study that registered it first (its folder holds the run's directory). ``frame`` columns count environment frames and
 ``step`` columns agent steps. A rerun of a run from scratch increments ``runs.attempt``; rows of
 earlier attempts are kept, tagged with their attempt, and the analysis reads the current attempt only.
 Float result columns map NaN to NULL and back (SQLite cannot store NaN), so NULL there means NaN.
@@ -25,7 +28,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 RUN_STATUSES = ("pending", "running", "done", "failed", "preempted")
 
 NAMING = {
@@ -116,6 +119,17 @@ class RunRow(Base):
     wall_seconds: Mapped[float | None] = mapped_column(Float)
     frames_done: Mapped[int] = mapped_column(Integer, default=0)
     error: Mapped[str | None] = mapped_column(Text)
+    resumed_at: Mapped[dt.datetime | None]  # the last resume applied to the current attempt (applied once)
+
+
+class StudyRunRow(Base):
+    """A run's membership of a study, under one of that study's cells (every reader joins through this)."""
+
+    __tablename__ = "study_runs"
+    __table_args__ = (Index(None, "run_id"), Index(None, "cell_id"))
+    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), primary_key=True)
+    run_id: Mapped[str] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), primary_key=True)
+    cell_id: Mapped[int] = mapped_column(ForeignKey("cells.id", ondelete="CASCADE"))
 
 
 class EvalEpisodeRow(Base):

@@ -2,7 +2,9 @@
 leave the store layer). One reader per kind of data; reports, the notebook API and ``study status``
 all read through these (``Store.runs_frame`` and friends are the same functions).
 
-Everything reads each run's *current* attempt only. These are the hot paths of ``study report`` at
+A run belongs to every study that needs it (``study_runs``): readers of one study see its runs under that
+study's cells; a reader of every study lists a shared run once per study it belongs to (the ``study``
+column tells them apart). Everything reads each run's *current* attempt only. These are the hot paths of ``study report`` at
 paper scale (millions of evaluation episodes), so per-frame means are computed by the database and
 only the final evaluation's episodes are fetched one by one. NaN returns are stored as NULL; a mean
 over episodes that include one is NaN, never the mean of the others.
@@ -24,6 +26,7 @@ from study.store.models import (
     ProbeResultRow,
     RunRow,
     StudyRow,
+    StudyRunRow,
     TrainMetricRow,
 )
 
@@ -47,6 +50,12 @@ def _of_study(query, study: str | None):
     return query.where(StudyRow.name == study) if study else query
 
 
+def _studies(query, cells: bool = True):
+    """``query`` (which reads ``runs``) joined to the studies each run belongs to, and their cells."""
+    query = query.join(StudyRunRow, StudyRunRow.run_id == RunRow.id).join(StudyRow, StudyRow.id == StudyRunRow.study_id)
+    return query.join(CellRow, CellRow.id == StudyRunRow.cell_id) if cells else query
+
+
 def runs(store, study: str | None = None) -> pd.DataFrame:
     """One row per run. Columns: run_id, study, cell (label), cell_key, params (the cell's axis values, as
     the grid wrote them), task, seed, status, attempt, train_frames, frames_done, host, device, job_id,
@@ -56,13 +65,20 @@ def runs(store, study: str | None = None) -> pd.DataFrame:
                 RunRow.seed, RunRow.status, RunRow.attempt, RunRow.train_frames, RunRow.frames_done,
                 RunRow.host, RunRow.device, RunRow.job_id, RunRow.code_version, RunRow.started_at,
                 RunRow.finished_at, RunRow.wall_seconds, RunRow.error, RunRow.config, RunRow.runtime)
-         .join(StudyRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
          .order_by(StudyRow.name, CellRow.key, RunRow.task, RunRow.seed))
-    df = _frame(store, _of_study(q, study), RUN_COLUMNS)
+    df = _frame(store, _of_study(_studies(q.select_from(RunRow)), study), RUN_COLUMNS)
     df["params"] = df["params"].map(json.loads)
     df["config"] = df["config"].map(json.loads)
     df["runtime"] = df["runtime"].map(lambda v: None if v is None else json.loads(v))
     return df
+
+
+def run_studies(store, run_ids: Sequence[str]) -> pd.DataFrame:
+    """Which studies hold each of ``run_ids`` (those registered). Columns: run_id, study, status."""
+    frames = [_frame(store, _studies(select(RunRow.id, StudyRow.name, RunRow.status).select_from(RunRow),
+                                     cells=False).where(RunRow.id.in_(chunk)), ["run_id", "study", "status"])
+              for chunk in (list(run_ids)[i:i + 500] for i in range(0, len(run_ids), 500))]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=["run_id", "study", "status"])
 
 
 def episodes(store, study: str | None = None) -> pd.DataFrame:
@@ -71,9 +87,8 @@ def episodes(store, study: str | None = None) -> pd.DataFrame:
     q = (select(RunRow.id, StudyRow.name, CellRow.label, RunRow.task, RunRow.seed, RunRow.status,
                 EvalEpisodeRow.frame, EvalEpisodeRow.episode, EvalEpisodeRow.episode_return, EvalEpisodeRow.length)
          .join(RunRow, _current(EvalEpisodeRow))
-         .join(StudyRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
-         .order_by(RunRow.id, EvalEpisodeRow.frame, EvalEpisodeRow.episode))
-    return _frame(store, _of_study(q, study), ["run_id", "study", "cell", "task", "seed", "status", "frame",
+         .order_by(StudyRow.name, RunRow.id, EvalEpisodeRow.frame, EvalEpisodeRow.episode))
+    return _frame(store, _of_study(_studies(q), study), ["run_id", "study", "cell", "task", "seed", "status", "frame",
                                                 "episode", "return", "length"])
 
 
@@ -85,11 +100,10 @@ def eval_curve_points(store, study: str) -> pd.DataFrame:
     nans = func.sum(case((EvalEpisodeRow.episode_return.is_(None), 1), else_=0))
     q = (select(EvalEpisodeRow.run_id, EvalEpisodeRow.frame, func.avg(EvalEpisodeRow.episode_return), func.count(),
                 nans)
-         .join(RunRow, _current(EvalEpisodeRow)).join(StudyRow, RunRow.study_id == StudyRow.id)
-         .where(StudyRow.name == study)
+         .join(RunRow, _current(EvalEpisodeRow))
          .group_by(EvalEpisodeRow.run_id, EvalEpisodeRow.frame)
          .order_by(EvalEpisodeRow.run_id, EvalEpisodeRow.frame))
-    df = _frame(store, q, ["run_id", "frame", "mean_return", "episodes", "nans"])
+    df = _frame(store, _studies(q, cells=False).where(StudyRow.name == study), ["run_id", "frame", "mean_return", "episodes", "nans"])
     mean = pd.to_numeric(df["mean_return"], errors="coerce").astype(float)
     df["mean_return"] = np.where(df.pop("nans").astype(int) > 0, np.nan, mean)
     return df
@@ -97,8 +111,8 @@ def eval_curve_points(store, study: str) -> pd.DataFrame:
 
 def final_episodes(store, study: str) -> pd.DataFrame:
     """The episodes of each run's last evaluation. Columns: run_id, frame, episode, return."""
-    last = (select(EvalEpisodeRow.run_id.label("rid"), func.max(EvalEpisodeRow.frame).label("last"))
-            .join(RunRow, _current(EvalEpisodeRow)).join(StudyRow, RunRow.study_id == StudyRow.id)
+    last = (_studies(select(EvalEpisodeRow.run_id.label("rid"), func.max(EvalEpisodeRow.frame).label("last"))
+                     .join(RunRow, _current(EvalEpisodeRow)), cells=False)
             .where(StudyRow.name == study).group_by(EvalEpisodeRow.run_id).subquery())
     q = (select(EvalEpisodeRow.run_id, EvalEpisodeRow.frame, EvalEpisodeRow.episode,
                 EvalEpisodeRow.episode_return)
@@ -113,18 +127,17 @@ def final_episodes(store, study: str) -> pd.DataFrame:
 def train_metrics(store, study: str, names: Sequence[str]) -> pd.DataFrame:
     """Training metrics ``names`` (e.g. q_variance, q_target_variance). Columns: run_id, frame, name, value."""
     q = (select(TrainMetricRow.run_id, TrainMetricRow.frame, TrainMetricRow.name, TrainMetricRow.value)
-         .join(RunRow, _current(TrainMetricRow)).join(StudyRow, RunRow.study_id == StudyRow.id)
-         .where(StudyRow.name == study, TrainMetricRow.name.in_(list(names)))
+         .join(RunRow, _current(TrainMetricRow))
          .order_by(TrainMetricRow.run_id, TrainMetricRow.name, TrainMetricRow.frame))
+    q = _studies(q, cells=False).where(StudyRow.name == study, TrainMetricRow.name.in_(list(names)))
     return _frame(store, q, ["run_id", "frame", "name", "value"])
 
 
 def aug_schedule(store, study: str) -> pd.DataFrame:
     """Which op is active from which agent step. Columns: run_id, step (agent steps), op."""
     q = (select(AugScheduleRow.run_id, AugScheduleRow.step, AugScheduleRow.op)
-         .join(RunRow, _current(AugScheduleRow)).join(StudyRow, RunRow.study_id == StudyRow.id)
-         .where(StudyRow.name == study).order_by(AugScheduleRow.run_id, AugScheduleRow.step))
-    return _frame(store, q, ["run_id", "step", "op"])
+         .join(RunRow, _current(AugScheduleRow)).order_by(AugScheduleRow.run_id, AugScheduleRow.step))
+    return _frame(store, _studies(q, cells=False).where(StudyRow.name == study), ["run_id", "step", "op"])
 
 
 def probes(store, study: str | None = None, run_ids: Sequence[str] | None = None) -> pd.DataFrame:
@@ -134,8 +147,8 @@ def probes(store, study: str | None = None, run_ids: Sequence[str] | None = None
                 ProbeResultRow.op, ProbeResultRow.op_spec, ProbeResultRow.strength, ProbeResultRow.episode,
                 ProbeResultRow.episode_return)
          .join(RunRow, _current(ProbeResultRow))
-         .join(StudyRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
-         .order_by(RunRow.id, ProbeResultRow.op_spec, ProbeResultRow.strength, ProbeResultRow.episode))
+         .order_by(StudyRow.name, RunRow.id, ProbeResultRow.op_spec, ProbeResultRow.strength, ProbeResultRow.episode))
+    q = _studies(q)
     if run_ids is not None:
         q = q.where(RunRow.id.in_(list(run_ids)))
     df = _frame(store, _of_study(q, study), ["run_id", "study", "cell", "task", "seed", "frame", "op", "op_spec",
@@ -146,7 +159,6 @@ def probes(store, study: str | None = None, run_ids: Sequence[str] | None = None
 
 def status_counts(store, study: str | None = None) -> pd.DataFrame:
     """Runs per study, cell and status. Columns: study, cell, status, runs."""
-    q = (select(StudyRow.name, CellRow.label, RunRow.status, func.count())
-         .join(RunRow, RunRow.study_id == StudyRow.id).join(CellRow, RunRow.cell_id == CellRow.id)
-         .group_by(StudyRow.name, CellRow.label, RunRow.status))
+    q = _studies(select(StudyRow.name, CellRow.label, RunRow.status, func.count()).select_from(RunRow))
+    q = q.group_by(StudyRow.name, CellRow.label, RunRow.status)
     return _frame(store, _of_study(q, study), ["study", "cell", "status", "runs"])

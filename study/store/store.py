@@ -23,6 +23,7 @@ from sqlalchemy.engine import Engine, make_url
 from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
+from study import names
 from study.errors import DatabaseError
 from study.store import migrations, reading
 from study.store.models import (
@@ -35,6 +36,7 @@ from study.store.models import (
     ProbeResultRow,
     RunRow,
     StudyRow,
+    StudyRunRow,
     TrainMetricRow,
 )
 
@@ -144,7 +146,8 @@ class Store:
     def register(self, grid) -> dict[str, int]:
         """Insert the grid's study, cells and runs that are missing; never touches existing rows.
 
-        Returns counts ``{"runs": total, "new": inserted}``.
+        Returns counts ``{"runs": total, "new": inserted, "shared": joined}``: ``joined`` runs were
+        registered by another study and now belong to this one too (they are trained once).
         """
         return self.register_rows(
             {"name": grid.name, "grid_path": grid.path, "grid_text": grid.text, "grid_hash": grid.text_hash},
@@ -156,7 +159,13 @@ class Store:
                       runs: Sequence[Mapping[str, Any]]) -> dict[str, int]:
         """:meth:`register` from plain values (imported or loaded studies): study {name, grid_path, grid_text,
         grid_hash}, cells [{key, label, params}], runs [{run_id, cell_key, task, seed, config, train_frames}].
-        Missing rows are inserted as pending runs; a run id already there under another study is an error."""
+        Missing runs are inserted as pending; a run another study registered joins this study under its
+        cell. A run id already there with another configuration is an error, and so is a study registered
+        under the run identity before schema 4 (its runs would be held twice); nothing is written then."""
+
+        names.check_study_name(study["name"], "study")
+        for r in runs:
+            names.check_run_id(r["run_id"], f"study {study['name']}")
 
         def work(s: Session) -> dict[str, int]:
             row = s.scalar(select(StudyRow).where(StudyRow.name == study["name"]))
@@ -171,20 +180,26 @@ class Store:
                                                  params=json.dumps(cell["params"], sort_keys=True))
                     s.add(known[cell["key"]])
             s.flush()
-            ids = [r["run_id"] for r in runs]
-            existing: dict[str, int] = {}
-            for chunk in _chunks(ids, 500):
-                existing.update(s.execute(select(RunRow.id, RunRow.study_id).where(RunRow.id.in_(chunk))).all())
-            elsewhere = sorted(rid for rid, sid in existing.items() if sid != row.id)
-            if elsewhere:
-                raise DatabaseError(f"{self.url}: runs {', '.join(elsewhere[:5])} already belong to another study")
+            configs = {r["run_id"]: json.dumps(r["config"], sort_keys=True) for r in runs}
+            existing: dict[str, str] = {}
+            for chunk in _chunks(list(configs), 500):
+                existing.update(s.execute(select(RunRow.id, RunRow.config).where(RunRow.id.in_(chunk))).all())
+            differing = sorted(rid for rid, text in existing.items() if text != configs[rid])
+            if differing:
+                raise DatabaseError(f"{self.url}: run {differing[0]} is already there with another configuration "
+                                    f"({len(differing)} such runs); a run id names one configuration")
+            members = set(s.scalars(select(StudyRunRow.run_id).where(StudyRunRow.study_id == row.id)))
+            _refuse_old_identity(s, self.url, study["name"], members - set(configs), set(configs.values()))
             new = [RunRow(id=r["run_id"], study_id=row.id, cell_id=known[r["cell_key"]].id, task=r["task"],
-                          seed=r["seed"], config=json.dumps(r["config"], sort_keys=True),
-                          train_frames=r["train_frames"], status="pending", attempt=0, frames_done=0,
-                          created_at=_now())
+                          seed=r["seed"], config=configs[r["run_id"]], train_frames=r["train_frames"],
+                          status="pending", attempt=0, frames_done=0, created_at=_now())
                    for r in runs if r["run_id"] not in existing]
             s.add_all(new)
-            return {"runs": len(ids), "new": len(new)}
+            s.flush()
+            joined = [StudyRunRow(study_id=row.id, run_id=r["run_id"], cell_id=known[r["cell_key"]].id)
+                      for r in runs if r["run_id"] not in members]
+            s.add_all(joined)
+            return {"runs": len(configs), "new": len(new), "shared": len(joined) - len(new)}
 
         return self.write(work)
 
@@ -228,6 +243,7 @@ class Store:
             run.code_version, run.run_dir, run.log_path = code_version, run_dir, log_path
             run.runtime = None if runtime is None else json.dumps(runtime, sort_keys=True)
             run.started_at, run.finished_at, run.error, run.frames_done = _now(), None, None, 0
+            run.resumed_at = None
             return run.attempt
 
         return self.write(work)
@@ -321,6 +337,10 @@ class Store:
         """See :func:`study.store.reading.runs`."""
         return reading.runs(self, study)
 
+    def run_studies(self, run_ids: Sequence[str]) -> pd.DataFrame:
+        """See :func:`study.store.reading.run_studies`."""
+        return reading.run_studies(self, run_ids)
+
     def episodes_frame(self, study: str | None = None) -> pd.DataFrame:
         """See :func:`study.store.reading.episodes`."""
         return reading.episodes(self, study)
@@ -331,15 +351,17 @@ class Store:
             return {model.__tablename__: s.scalar(select(func.count()).select_from(model)) for model in TABLES}
 
     def study_row_counts(self) -> pd.DataFrame:
-        """Rows per study of each per-run table (every attempt). Columns: study, runs, and one per result table."""
+        """Rows per study of each per-run table (every attempt; a run shared by studies counts in each).
+        Columns: study, runs, and one per result table."""
         with self.session() as s:
-            frame = pd.DataFrame(s.execute(select(StudyRow.name, func.count(RunRow.id))
-                                           .join(RunRow, RunRow.study_id == StudyRow.id, isouter=True)
+            frame = pd.DataFrame(s.execute(select(StudyRow.name, func.count(StudyRunRow.run_id))
+                                           .join(StudyRunRow, StudyRunRow.study_id == StudyRow.id, isouter=True)
                                            .group_by(StudyRow.name)).all(), columns=["study", "runs"])
             for model in RESULT_TABLES:
                 counts = dict(s.execute(select(StudyRow.name, func.count(model.id))
-                                        .join(RunRow, RunRow.study_id == StudyRow.id)
-                                        .join(model, model.run_id == RunRow.id).group_by(StudyRow.name)).all())
+                                        .join(StudyRunRow, StudyRunRow.study_id == StudyRow.id)
+                                        .join(model, model.run_id == StudyRunRow.run_id)
+                                        .group_by(StudyRow.name)).all())
                 frame[model.__tablename__] = [int(counts.get(n, 0)) for n in frame.study]
         return frame.sort_values("study").reset_index(drop=True)
 
@@ -348,8 +370,20 @@ class Store:
             return migrations.current_version(conn)
 
 
+def _refuse_old_identity(s: Session, url: str, study: str, others: set[str], configs: set[str]) -> None:
+    """Raise if runs of ``study`` that this registration does not name (``others``) have one of its
+    ``configs``: the study was registered when a run id hashed the study name too (before schema 4)."""
+    same = 0
+    for chunk in _chunks(sorted(others), 500):
+        same += sum(text in configs for text in s.scalars(select(RunRow.config).where(RunRow.id.in_(chunk))))
+    if same:
+        raise DatabaseError(f"{url}: study {study!r} holds {same} runs registered under the older run identity "
+                            "(before schema 4 a run id hashed the study name); finish or export it with the "
+                            "augstudy version that registered it, or register this grid under a new study name")
+
+
 RESULT_TABLES = (EvalEpisodeRow, TrainMetricRow, AugScheduleRow, ProbeResultRow, CheckpointRow)
-TABLES = (StudyRow, CellRow, RunRow, *RESULT_TABLES, JournalProgressRow)
+TABLES = (StudyRow, CellRow, RunRow, StudyRunRow, *RESULT_TABLES, JournalProgressRow)
 
 
 def _chunks(items: list[T], size: int) -> Iterator[list[T]]:

@@ -63,6 +63,24 @@ def test_paper_grid_counts(name):
         assert g.probe is not None and len(g.probe.augmentations) == 20
 
 
+# Runs the paper's studies share: a run's identity is its resolved configuration, so a run two grids
+# describe alike is one run, trained once (the motivation figure's 80 runs are all dmc runs).
+SHARED = {("motivation", "dmc"): 80, ("fusion", "dmc"): 20, ("scalability", "dmc"): 10, ("hardness", "spatial"): 450,
+          ("motivation", "fusion"): 10}
+
+
+def test_the_paper_grids_hold_3294_distinct_runs():
+    ids = [r.run_id for path in sorted(GRIDS.glob("*.yaml")) for r in load_grid(path).runs]
+    assert (len(ids), len(set(ids))) == (3854, 3294)
+
+
+@pytest.mark.skipif(not ALL_OPS, reason="needs every operation of the augmentation library")
+@pytest.mark.parametrize("pair", sorted(SHARED))
+def test_runs_shared_across_the_paper_grids(pair):
+    a, b = (load_grid(GRIDS / f"{name}.yaml") for name in pair)
+    assert len({r.run_id for r in a.runs} & {r.run_id for r in b.runs}) == SHARED[pair]
+
+
 # -- a catalogue of grid mistakes: each gives one clear error naming the file, line, key (and what is allowed),
 #    and nothing is written -------------------------------------------------------------------------------
 OK = """\

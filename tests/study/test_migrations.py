@@ -93,6 +93,9 @@ def test_v1_fixture_upgrades_and_keeps_its_rows(tmp_path):
     for table, rows in rows_before.items():
         assert after.execute(f"SELECT {columns[table]} FROM {table} ORDER BY 1").fetchall() == rows, table
     assert after.execute("SELECT COUNT(*) FROM runs WHERE runtime IS NOT NULL").fetchone() == (0,)  # v3: unknown
+    # v4: each run belongs to the study that registered it, under its cell
+    assert after.execute("SELECT COUNT(*) FROM study_runs m JOIN runs r ON r.id = m.run_id "
+                         "AND r.study_id = m.study_id AND r.cell_id = m.cell_id").fetchone() == (4,)
     assert after.execute("PRAGMA integrity_check").fetchone() == ("ok",)
     views = {r[0] for r in after.execute("SELECT name FROM sqlite_master WHERE type = 'view'")}
     assert views == set(VIEWS)

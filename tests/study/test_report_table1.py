@@ -37,7 +37,7 @@ def test_table1_from_paper_valued_runs_reproduces_the_paper(tmp_path):
             row = paper[(paper.task == title) & (paper.method == method)].iloc[0]
             for seed in range(SEEDS):
                 config = RunConfig(task=task, seed=seed, augmentation=cell.params["augmentation"], train_frames=FRAMES)
-                spec = RunSpec(run_id=run_id("t1", config), cell_key=cell.key, config=config)
+                spec = RunSpec(run_id=run_id(config), cell_key=cell.key, config=config)
                 runs.append(spec)
                 values[spec.run_id] = row["mean"] + row["std"] * z(seed)
     grid = Grid(name="t1", path="inline", text="", description="", tasks=tuple(tasks.values()),

@@ -63,7 +63,8 @@ def micro_db(tmp_path_factory) -> str:
                               run_dir=None, log_path=None)
     store.record_evaluation(short.run_id, attempt, 1000, [5.0, 6.0], [500, 500])
     store.finish_run(short.run_id, attempt, frames=1000, wall_seconds=1.0)
-    store.register(parse_grid(MICRO.format(name="motivation").replace("seeds: 3", "seeds: 1"), "motivation.yaml"))
+    # a registered study with no run done (seed 7: runs of its own, not micro's, which it would share)
+    store.register(parse_grid(MICRO.format(name="motivation").replace("seeds: 3", "seeds: [7]"), "motivation.yaml"))
     store.close()
     return url
 

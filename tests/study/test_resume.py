@@ -41,14 +41,16 @@ def _launch(tmp_path: Path, name: str) -> subprocess.Popen:
     path = tmp_path / f"{name}.yaml"
     path.write_text(GRID.format(name=name))
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    return subprocess.Popen([sys.executable, "-m", "study", "launch", str(path), "--db", _db(tmp_path),
-                             "--run-root", str(tmp_path / "runs"), "--no-progress"],
+    return subprocess.Popen([sys.executable, "-m", "study", "launch", str(path), "--db", _db(tmp_path, name),
+                             "--run-root", str(tmp_path / f"runs_{name}"), "--no-progress"],
                             cwd=tmp_path, env=env, start_new_session=True,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-def _db(tmp_path: Path) -> str:
-    return f"sqlite:///{tmp_path / 'study.db'}"
+def _db(tmp_path: Path, name: str = "killed") -> str:
+    # One database (and run root) per study: the twin is the same run (same resolved configuration, so the
+    # same run id), trained uninterrupted beside the killed one.
+    return f"sqlite:///{tmp_path / f'{name}.db'}"
 
 
 def _evals(store: Store, study: str) -> list[tuple]:
@@ -60,7 +62,7 @@ def test_sigkill_then_relaunch_matches_uninterrupted_twin(tmp_path):
     twin = _launch(tmp_path, "twin")
     killed = _launch(tmp_path, "killed")
     run_id = load_grid_run_id(tmp_path, "killed")
-    ckpt = Checkpoint(tmp_path / "runs" / "killed" / run_id / "checkpoint")
+    ckpt = Checkpoint(tmp_path / "runs_killed" / "killed" / run_id / "checkpoint")
     deadline = time.time() + 240
     while time.time() < deadline:  # wait for the checkpoint after the evaluation at frame 1000
         info = _info(ckpt)
@@ -78,13 +80,15 @@ def test_sigkill_then_relaunch_matches_uninterrupted_twin(tmp_path):
     out = relaunch.communicate(timeout=300)[0]
     assert relaunch.returncode == 0, out
     assert twin.wait(timeout=300) == 0, twin.communicate()[0]
-    runs = store.runs_frame()
-    assert set(runs["status"]) == {"done"} and set(runs["attempt"]) == {1}, runs[["study", "status", "attempt"]]
-    killed_rows, twin_rows = _evals(store, "killed"), _evals(store, "twin")
+    twin_store = Store(_db(tmp_path, "twin"))
+    for s in (store, twin_store):
+        runs = s.runs_frame()
+        assert set(runs["status"]) == {"done"} and set(runs["attempt"]) == {1}, runs[["study", "status", "attempt"]]
+    killed_rows, twin_rows = _evals(store, "killed"), _evals(twin_store, "twin")
     assert [r[0] for r in twin_rows] == [0, 1000, 2000]
     assert killed_rows == twin_rows
-    assert store.row_counts()["eval_episodes"] == 6  # no row of the interrupted process left over
-    logs = "".join(p.read_text() for p in (tmp_path / "runs" / "killed").rglob("*_log.out"))
+    assert store.row_counts()["eval_episodes"] == 3  # no row of the interrupted process left over
+    logs = "".join(p.read_text() for p in (tmp_path / "runs_killed" / "killed").rglob("*_log.out"))
     assert f"run {run_id} resumes attempt 1 from its checkpoint at frame 1000" in logs, logs[-3000:]
 
 

@@ -108,10 +108,15 @@ def test_packed_runs_share_one_job(cluster, tmp_path):
 
 
 def test_usr2_requeues_and_resumes_exactly(cluster, tmp_path):
-    _launch(tmp_path, "twin", seed=5, frames=2000)
+    # The twin is the same run (same resolved configuration, same run id): it trains in a database and run
+    # root of its own, uninterrupted, while the other is preempted.
+    twin_root, tmp_path = tmp_path / "twin", tmp_path / "preempted"
+    twin_root.mkdir()
+    tmp_path.mkdir()
+    _launch(twin_root, "twin", seed=5, frames=2000)
     path = _launch(tmp_path, "preempted", seed=5, frames=2000)
     run_id = load_grid(path).runs[0].run_id
-    store = Store(_db(tmp_path))
+    store, twin_store = Store(_db(tmp_path)), Store(_db(twin_root))
     job_id = store.run_states([run_id])[run_id]["job_id"]
     ckpt = Checkpoint(tmp_path / "runs" / "preempted" / run_id / "checkpoint")
     deadline = time.time() + 200
@@ -127,11 +132,11 @@ def test_usr2_requeues_and_resumes_exactly(cluster, tmp_path):
         pytest.fail("no checkpoint at frame 1000 in time\n" + cluster.run("squeue"))
     cluster.run("scancel", "--signal=USR2", job_id)
     _wait_done(store, cluster, timeout=240)
-    runs = store.runs_frame().set_index("study")
-    assert runs.loc["preempted", "attempt"] == 1 and runs.loc["twin", "attempt"] == 1
+    _wait_done(twin_store, cluster, timeout=120)
+    assert store.runs_frame().attempt.tolist() == [1] and twin_store.runs_frame().attempt.tolist() == [1]
     logs = "".join(p.read_text() for p in (tmp_path / "runs" / "preempted").rglob("*_log.out"))
     assert f"run {run_id} resumes attempt 1 from its checkpoint at frame 1000" in logs, logs[-3000:]
     cols = ["frame", "episode", "return", "length"]
     pre = [tuple(r) for r in store.episodes_frame("preempted")[cols].itertuples(index=False)]
-    twin = [tuple(r) for r in store.episodes_frame("twin")[cols].itertuples(index=False)]
+    twin = [tuple(r) for r in twin_store.episodes_frame("twin")[cols].itertuples(index=False)]
     assert [r[0] for r in twin] == [0, 1000, 2000] and pre == twin

@@ -19,10 +19,65 @@ def store(tmp_path):
 
 def test_register_is_idempotent(store):
     grid = parse_grid(MICRO, "micro.yaml")
-    assert store.register(grid) == {"runs": 4, "new": 4}
+    assert store.register(grid) == {"runs": 4, "new": 4, "shared": 0}
     before = store.runs_frame("micro")
-    assert store.register(grid) == {"runs": 4, "new": 0}
+    assert store.register(grid) == {"runs": 4, "new": 0, "shared": 0}
     assert store.runs_frame("micro").equals(before)
+    assert store.row_counts()["runs"] == 4
+
+
+def test_a_run_two_studies_describe_alike_is_one_run(store):
+    micro = parse_grid(MICRO, "micro.yaml")
+    # another study: the same pad_crop runs under another cell label, plus runs of its own
+    other_text = MICRO.replace("study: micro", "study: other").replace(
+        "    - none\n    - {name: pad_crop, pad: 4}", "    - {name: pad_crop, pad: 4}\n    - {name: pad_crop, pad: 2}")
+    other = parse_grid(other_text, "other.yaml")
+    assert store.register(micro) == {"runs": 4, "new": 4, "shared": 0}
+    assert store.register(other) == {"runs": 4, "new": 2, "shared": 2}
+    assert store.register(other) == {"runs": 4, "new": 0, "shared": 0}  # idempotent
+    assert store.row_counts()["runs"] == 6
+    shared = sorted({r.run_id for r in micro.runs} & {r.run_id for r in other.runs})
+    assert len(shared) == 2
+    rid = shared[0]
+    store.finish_run(rid, store.start_run(rid, host="h", pid=1, device="cpu", job_id=None, code_version="v",
+                                          run_dir=None, log_path=None), frames=2000, wall_seconds=1.0)
+    for name, label in (("micro", "augmentation=pad_crop"), ("other", "augmentation=pad_crop")):
+        runs = store.runs_frame(name)
+        assert len(runs) == 4 and set(shared) <= set(runs.run_id)
+        row = runs.set_index("run_id").loc[rid]
+        assert row.status == "done" and row.cell == label and row.study == name  # each study's own cell
+    everything = store.runs_frame()
+    assert len(everything) == 8 and everything.groupby("study").size().to_dict() == {"micro": 4, "other": 4}
+    counts = store.study_row_counts().set_index("study")["runs"].to_dict()
+    assert counts == {"micro": 4, "other": 4}
+
+
+def test_a_run_id_with_another_config_is_refused(store):
+    from study.errors import DatabaseError
+
+    grid = parse_grid(MICRO, "micro.yaml")
+    store.register(grid)
+    run = grid.runs[0]
+    forged = {"run_id": run.run_id, "cell_key": "c", "task": run.config.task, "seed": run.config.seed,
+              "config": {**run.config.to_dict(), "seed": 99}, "train_frames": run.config.train_frames}
+    with pytest.raises(DatabaseError, match=f"run {run.run_id}.*another configuration"):
+        store.register_rows({"name": "forged", "grid_path": "", "grid_text": "", "grid_hash": ""},
+                            [{"key": "c", "label": "c", "params": {}}], [forged])
+    assert "forged" not in store.studies()  # nothing written
+
+
+def test_a_study_registered_under_the_old_run_identity_is_refused(store):
+    """Before schema 4 a run id hashed the study name too: registering such a study again under the new ids
+    would hold every run twice, so it is refused with what to do."""
+    from study.errors import DatabaseError
+
+    grid = parse_grid(MICRO, "micro.yaml")
+    old = [{"run_id": f"{i:016x}", "cell_key": r.cell_key, "task": r.config.task, "seed": r.config.seed,
+            "config": r.config.to_dict(), "train_frames": r.config.train_frames} for i, r in enumerate(grid.runs)]
+    store.register_rows({"name": "micro", "grid_path": "", "grid_text": "", "grid_hash": ""},
+                        [{"key": c.key, "label": c.label, "params": c.params} for c in grid.cells], old)
+    with pytest.raises(DatabaseError, match="older run identity"):
+        store.register(grid)
     assert store.row_counts()["runs"] == 4
 
 
