@@ -12,6 +12,47 @@ from typing import Any
 
 from agent.errors import ConfigError
 
+# The bounds of every numeric setting of a run, in one place: each config checks its own fields when built,
+# and a grid checks every value where it is written (top level, axes, per task) with the same table.
+BOUNDS: dict[str, tuple[float, float]] = {
+    "seed": (0, 2**31 - 1),  # every RNG of the run takes it; databases store 32-bit integers
+    "train_frames": (1, 10**9),  # environment frames
+    "eval_every_frames": (1, 10**9),  # environment frames
+    "eval_episodes": (1, 100),  # each evaluation builds its episodes' environments
+    "stability_every_updates": (0, 10**9),
+    "env.image_size": (16, 512),  # pixels; DrQ-v2's encoder needs 16 or more
+    "env.frame_stack": (1, 16),
+    "env.action_repeat": (1, 100),
+    "agent.replay_capacity": (1, 10**8),  # transitions
+    "agent.seed_frames": (0, 10**9),
+    "agent.num_expl_steps": (0, 10**9),
+    "agent.nstep": (1, 100),
+    "agent.batch_size": (1, 65_536),
+    "agent.discount": (0, 1),
+    "agent.lr": (0, 1),
+    "agent.update_every_steps": (1, 10**6),  # agent steps
+    "agent.critic_target_tau": (0, 1),
+    "agent.feature_dim": (1, 65_536),
+    "agent.hidden_dim": (1, 65_536),
+    "agent.stddev_clip": (0, 10),
+}
+"""``field -> (lowest, highest)`` allowed, both included; dotted names for the env and agent sections."""
+
+
+def bound_problem(field: str, value: Any) -> str | None:
+    """Why ``value`` is out of ``field``'s bounds (see :data:`BOUNDS`), or None."""
+    if field not in BOUNDS or isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    low, high = BOUNDS[field]
+    return None if low <= value <= high else f"must be in [{low}, {high}]; got {value!r}"
+
+
+def _check_bounds(config: Any, prefix: str) -> None:
+    for f in dataclasses.fields(config):
+        problem = bound_problem(prefix + f.name, getattr(config, f.name))
+        if problem:
+            raise ConfigError(f"{prefix}{f.name}: {problem}")
+
 
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
@@ -23,6 +64,9 @@ class EnvConfig:
     """Consecutive frames stacked along channels to form one observation."""
     action_repeat: int = 2
     """Environment frames per agent step (the action is repeated, rewards summed)."""
+
+    def __post_init__(self):
+        _check_bounds(self, "env.")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,6 +101,7 @@ class AgentConfig:
     """Exploration stddev schedule over agent steps: a constant, or linear(init,final,duration_steps)."""
 
     def __post_init__(self):
+        _check_bounds(self, "agent.")
         stddev_at(self.stddev_schedule, 0)  # validate early, with the field's name in the message
 
 
@@ -145,6 +190,9 @@ class RunConfig:
     """Agent hyper-parameters."""
     stability_every_updates: int = 0
     """Log Q variance and Q-target variance every this many updates (0: off)."""
+
+    def __post_init__(self):
+        _check_bounds(self, "")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -51,3 +51,7 @@ def main() -> None:
     except AugstudyError as e:
         click.echo(f"error: {e}", err=True)
         sys.exit(2)
+    except OSError as e:  # a folder that cannot be written, a disk full: the path and why, in one line
+        where = f"{e.filename}: " if e.filename else ""
+        click.echo(f"error: {where}{e.strerror or e}", err=True)
+        sys.exit(2)

@@ -11,6 +11,8 @@ import dataclasses
 import hashlib
 import itertools
 import json
+import math
+import re
 import typing
 from pathlib import Path
 from typing import Any
@@ -18,13 +20,13 @@ from typing import Any
 import yaml
 
 from agent import augment, envs
-from agent.config import AgentConfig, EnvConfig, RunConfig, SpeedConfig, task_defaults
+from agent.config import AgentConfig, EnvConfig, RunConfig, SpeedConfig, bound_problem, task_defaults
 from agent.docs import field_docs
 from agent.errors import ConfigError
 from study.errors import GridError
 from study.names import study_name_problem
 from study.settings import EXECUTORS, LauncherSettings
-from study.yamlsource import Located, load
+from study.yamlsource import MAX_BYTES, Located, SourceError, load
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,6 +106,9 @@ PROBE_KEYS = {"episodes": "evaluation episodes per probe augmentation (integer >
 
 
 AUG_PREFIX = "augmentation."
+MAX_RUNS = 100_000
+"""Most runs (and cells) one grid may list (the paper's biggest has 1,260), counted before any is built."""
+_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 
 
 def axis_names() -> list[str]:
@@ -121,19 +126,35 @@ def load_grid(path: str | Path, overrides: dict[str, Any] | None = None) -> Grid
     such as ``eval`` key by key), e.g. ``{"seeds": 2, "eval": {"every_frames": 250000}}`` for a rehearsal
     at fewer seeds and evaluations. Overridden values are validated like the file's."""
     path = Path(path)
+    return parse_grid(_read_text(path), str(path), overrides)
+
+
+def _read_text(path: Path) -> str:
+    """A grid or profile file's text: a regular file of at most MAX_BYTES, in UTF-8."""
     try:
-        text = path.read_text()
+        if not path.is_file():
+            raise GridError(str(path), None, "file", "not a regular file" if path.exists() else "no such file")
+        if path.stat().st_size > MAX_BYTES:
+            raise GridError(str(path), None, "file", f"larger than {MAX_BYTES:,} bytes: not a grid")
+        return path.read_bytes().decode("utf-8")
     except OSError as e:
         raise GridError(str(path), None, "file", f"cannot read: {e.strerror}") from None
-    return parse_grid(text, str(path), overrides)
+    except UnicodeDecodeError as e:
+        raise GridError(str(path), None, "file", f"not UTF-8 text (byte {e.start}): a grid is a YAML text file") from None
 
 
 def _parse_yaml(text: str, source: str) -> Located:
+    if len(text.encode()) > MAX_BYTES:
+        raise GridError(source, None, "file", f"larger than {MAX_BYTES:,} bytes: not a grid")
     try:
         return load(text, source)
+    except SourceError as e:
+        raise GridError(source, e.line, e.key, str(e)) from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         raise GridError(source, mark.line + 1 if mark else None, "yaml", f"not valid YAML: {e}") from None
+    except RecursionError:
+        raise GridError(source, None, "yaml", "nested too deeply") from None
 
 
 def parse_grid(text: str, source: str, overrides: dict[str, Any] | None = None) -> Grid:
@@ -194,11 +215,10 @@ class _Resolver:
     def profile(self, name: str, key: str) -> dict[str, Any]:
         here = Path(self.source).parent
         path = here / name if name.endswith((".yaml", ".yml")) else here / PROFILE_DIR / f"{name}.yaml"
-        try:
-            text = path.read_text()
-        except OSError:
+        if not path.is_file():
             known = sorted(p.stem for p in (here / PROFILE_DIR).glob("*.yaml"))
             self.fail(key, f"no profile {name!r} (looked for {path}); valid: {', '.join(known) or '(none)'}")
+        text = _read_text(path)
         doc = _parse_yaml(text, str(path))
         self.docs.append((str(path), doc))
         allowed = {k: v for k, v in TOP_KEYS.items() if k not in ("study", "base")}
@@ -235,6 +255,9 @@ class _Resolver:
         if all(not p.get("augmentation") and not any(k.startswith(AUG_PREFIX) for k in p) for p in cell_params) \
                 and "augmentation" not in base:
             self.fail("axes", "no augmentation: give an 'augmentation' axis or a top-level 'augmentation'")
+        if len(cell_params) * len(tasks) * len(seeds) > MAX_RUNS:
+            self.fail("seeds", f"{len(cell_params):,} cells x {len(tasks)} tasks x {len(seeds):,} seeds is more "
+                               f"than the {MAX_RUNS:,} runs a grid may hold")
         overrides = self.per_task(top.get("per_task"), tasks)
         launcher = self.launcher(top.get("launcher"))
         probe = self.probe(top.get("probe"))
@@ -302,10 +325,16 @@ class _Resolver:
         if _is_int(value):
             if value < 1:
                 self.fail("seeds", f"a seed count must be >= 1; got {value}")
+            if value > MAX_RUNS:  # counted before a list of them is made
+                self.fail("seeds", f"at most {MAX_RUNS:,} seeds (and runs) in a grid; got {value:,}")
             return list(range(value))
         if isinstance(value, list) and value and all(_is_int(s) and s >= 0 for s in value):
             if len(set(value)) != len(value):
                 self.fail("seeds", "lists a seed twice")
+            for seed in value:
+                problem = bound_problem("seed", seed)
+                if problem:
+                    self.fail("seeds", f"each seed {problem}")
             return value
         self.fail("seeds", f"must be a count n (seeds 0..n-1) or a non-empty list of integers >= 0; got {value!r}")
 
@@ -313,19 +342,16 @@ class _Resolver:
         base: dict[str, Any] = {}
         for key in ("train_frames", "stability_every_updates"):
             if key in top:
-                base[key] = self.typed(top[key], int, key)
-        if base.get("train_frames") == 0:
-            self.fail("train_frames", "must be > 0 frames")
+                base[key] = self.typed(top[key], int, key, key)
         ev = self.mapping(top.get("eval"), "eval", EVAL_KEYS)
         for k, field in EVAL_KEYS.items():
             if k in ev:
-                base[field] = self.typed(ev[k], int, f"eval.{k}")
-                if base[field] == 0:
-                    self.fail(f"eval.{k}", "must be > 0")
+                base[field] = self.typed(ev[k], int, f"eval.{k}", field)
         for section, cls in (("agent", AgentConfig), ("env", EnvConfig)):
             values = self.mapping(top.get(section), section, field_docs(cls))
             hints = typing.get_type_hints(cls)
-            base[section] = {k: self.typed(v, hints[k], f"{section}.{k}") for k, v in values.items()}
+            base[section] = {k: self.typed(v, hints[k], f"{section}.{k}", f"{section}.{k}")
+                             for k, v in values.items()}
             for k in base[section]:
                 try:
                     cls(**{k: base[section][k]})
@@ -388,6 +414,9 @@ class _Resolver:
         return factors
 
     def excluded_filter(self, excludes: Any, names: list[str], factors) -> list[dict[str, Any]]:
+        cells = math.prod(len(rows) for _, rows in factors)
+        if cells > MAX_RUNS:
+            self.fail("axes", f"the axes make {cells:,} cells; a grid holds at most {MAX_RUNS:,} runs")
         combos = [dict(zip(names, [v for part in combo for v in part], strict=True))
                   for combo in itertools.product(*(rows for _, rows in factors))]
         if excludes is None:
@@ -435,10 +464,10 @@ class _Resolver:
                 self.fail(key, f"must be an augmentation name; got {value!r}")
             return value  # validated when the cell's augmentation is built
         if name in ("train_frames", "stability_every_updates"):
-            return self.typed(value, int, key)
+            return self.typed(value, int, key, name)
         section, field = name.split(".", 1)
         cls = AgentConfig if section == "agent" else EnvConfig
-        return self.typed(value, typing.get_type_hints(cls)[field], key)
+        return self.typed(value, typing.get_type_hints(cls)[field], key, name)
 
     def per_task(self, value: Any, tasks: list[str]) -> dict[str, dict[str, Any]]:
         value = self.mapping(value, "per_task", None)
@@ -472,7 +501,11 @@ class _Resolver:
             source, line = self.where(key)
             raise GridError(source, line, where, message) from None
 
-    def typed(self, value: Any, kind: Any, key: str) -> Any:
+    def typed(self, value: Any, kind: Any, key: str, field: str | None = None) -> Any:
+        """``value`` checked as ``kind`` and, for a run setting ``field``, against its bounds
+        (``agent.config.BOUNDS``). A float may be written as YAML 1.1 reads ``1e-4``: a string."""
+        if kind is float and isinstance(value, str) and _NUMBER.fullmatch(value.strip()):
+            value = float(value)
         ok = {int: _is_int(value), float: _is_int(value) or isinstance(value, float),
               str: isinstance(value, str), bool: isinstance(value, bool)}.get(kind, True)
         if not ok:
@@ -481,6 +514,9 @@ class _Resolver:
             value = float(value)
         if kind in (int, float) and value < 0:
             self.fail(key, f"must be >= 0; got {value!r}")
+        problem = bound_problem(field, value) if field else None
+        if problem:
+            self.fail(key, problem)
         return value
 
     def launcher(self, value: Any) -> LauncherSettings:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -47,10 +48,11 @@ def check_db(db_url: str) -> tuple[str, str, str]:
     from sqlalchemy import text
 
     from agent.errors import AugstudyError
+    from study.errors import DatabaseError, SchemaVersionError
     from study.store import Store
 
     try:
-        store = Store(db_url, migrate=True)
+        store = Store(db_url)  # never created nor migrated here: the doctor changes nothing
         try:  # a no-op write (DML, since SQLite's driver commits DDL at once), rolled back all the same
             with store.engine.connect() as conn:
                 trans = conn.begin()
@@ -58,10 +60,31 @@ def check_db(db_url: str) -> tuple[str, str, str]:
                 trans.rollback()
         finally:
             store.close()
+    except SchemaVersionError as e:
+        return FAIL, f"{db_url}: {e}", "run the command it names (study db upgrade) before launching jobs"
+    except DatabaseError as e:
+        if "no results database" in str(e):
+            return _creatable(db_url)
+        return FAIL, f"{db_url}: {e}", "check the --db URL / $AUGSTUDY_DB, the file's folder permissions, " \
+                                      "or that the database server is up"
     except (AugstudyError, Exception) as e:  # any driver error means the same advice
         return FAIL, f"{db_url}: {e}", "check the --db URL / $AUGSTUDY_DB, the file's folder permissions, " \
                                       "or that the database server is up"
     return OK, f"{db_url} takes writes (schema migrated)", ""
+
+
+def _creatable(db_url: str) -> tuple[str, str, str]:
+    """A missing SQLite file: whether `study launch` could create it (its folder, or the nearest existing
+    folder above, is a writable directory). Nothing is created."""
+    from sqlalchemy.engine import make_url
+
+    folder = Path(make_url(db_url).database).resolve().parent
+    while not folder.exists():
+        folder = folder.parent
+    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+        return FAIL, f"{db_url}: cannot be created: {folder} is not a writable folder", \
+            "give --db a path in a folder you can write, or fix the folder's permissions"
+    return OK, f"no database yet at {db_url}: `study launch` creates it ({folder} is writable)", ""
 
 
 def check_slurm() -> tuple[str, str, str]:

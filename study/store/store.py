@@ -20,7 +20,8 @@ from typing import Any, TypeVar
 import pandas as pd
 from sqlalchemy import create_engine, event, func, select, update
 from sqlalchemy.engine import Engine, make_url
-from sqlalchemy.exc import IntegrityError, OperationalError
+from sqlalchemy.exc import ArgumentError, IntegrityError, NoSuchModuleError, OperationalError
+from sqlalchemy.exc import DatabaseError as SQLAlchemyDatabaseError
 from sqlalchemy.orm import Session, sessionmaker
 
 from study import names
@@ -75,23 +76,42 @@ def make_engine(url: str) -> Engine:
     return engine
 
 
+# What to install for each database backend's default driver (pip extras of augstudy where there is one).
+DRIVERS = {"postgresql": "pip install 'augstudy[postgres]' (psycopg)", "mysql": "pip install mysqlclient",
+           "mariadb": "pip install mariadb"}
+
+
+def _engine_or_error(url: str, parsed) -> Engine:
+    """:func:`make_engine`, with a missing database driver said in one line (which package to install)."""
+    try:
+        return make_engine(url)
+    except (NoSuchModuleError, ImportError) as e:
+        backend = parsed.get_backend_name()
+        hint = DRIVERS.get(backend, f"install the driver for {parsed.drivername}")
+        raise DatabaseError(f"{url}: no driver for {parsed.drivername} ({e}); {hint}") from None
+
+
 class Store:
     def __init__(self, url: str | None = None, *, migrate: bool = False):
         self.url = url or default_url()
-        parsed = make_url(self.url)
+        try:
+            parsed = make_url(self.url)
+        except ArgumentError:
+            raise DatabaseError(f"{self.url!r} is not a database URL; give an SQLAlchemy URL such as "
+                                "sqlite:///study.db or postgresql+psycopg://user@host/db") from None
         if (not migrate and parsed.get_backend_name() == "sqlite" and parsed.database not in (None, "", ":memory:")
                 and not Path(parsed.database).exists()):
             raise DatabaseError(f"no results database at {self.url}: run `study launch GRID` (or "
                                 f"`study db upgrade --db {self.url}`) to create it")
         try:
-            self.engine = make_engine(self.url)
+            self.engine = _engine_or_error(self.url, parsed)
             self.applied: list[int] = []
             """Schema versions this open applied (``migrate=True``)."""
             if migrate:
                 self.applied = migrations.upgrade(self.engine, self.url)
             else:
                 migrations.check(self.engine, self.url)
-        except OperationalError as e:
+        except SQLAlchemyDatabaseError as e:  # OperationalError, or "file is not a database"
             raise DatabaseError(f"cannot open the results database {self.url}: {e.orig}") from None
         except OSError as e:  # e.g. the SQLite file's folder cannot be created
             raise DatabaseError(f"cannot open the results database {self.url}: {e}") from None

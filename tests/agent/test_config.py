@@ -99,3 +99,24 @@ def test_every_task_gets_drqv2s_own_settings():
         assert task_defaults(task) == expected, task
         AgentConfig(**task_defaults(task))  # valid settings
     assert task_defaults("reach_duplo") == {"stddev_schedule": DRQV2_SCHEDULE["medium"]}
+
+
+def test_every_bound_names_a_field_and_each_config_checks_its_own():
+    import dataclasses
+
+    import pytest
+
+    from agent.config import BOUNDS, AgentConfig, EnvConfig, RunConfig
+    from agent.errors import ConfigError
+
+    fields = {f.name for f in dataclasses.fields(RunConfig)}
+    fields |= {f"env.{f.name}" for f in dataclasses.fields(EnvConfig)}
+    fields |= {f"agent.{f.name}" for f in dataclasses.fields(AgentConfig)}
+    assert set(BOUNDS) <= fields
+    for cls, field in ((AgentConfig, "batch_size"), (EnvConfig, "image_size")):
+        with pytest.raises(ConfigError, match=f"{field}: must be in"):
+            cls(**{field: 0})
+    with pytest.raises(ConfigError, match=r"seed: must be in \[0, 2147483647\]"):
+        RunConfig(task="cartpole_balance", seed=2**40, augmentation={"name": "none"})
+    defaults = RunConfig(task="cartpole_balance", seed=0, augmentation={"name": "none"})  # the paper's: in bounds
+    assert defaults.train_frames == 1_500_000

@@ -28,8 +28,14 @@ def test_database_check_fails_on_an_unwritable_location(tmp_path):
 
 def test_database_check_leaves_nothing_behind(tmp_path):
     url = f"sqlite:///{tmp_path / 'x.db'}"
-    assert doctor.check_db(url)[0] == doctor.OK
+    status, detail, _ = doctor.check_db(url)
+    assert status == doctor.OK and "no database yet" in detail and not (tmp_path / "x.db").exists()  # not created
     import sqlalchemy
+
+    from study.store import Store
+
+    Store(url, migrate=True).close()
+    assert doctor.check_db(url)[0] == doctor.OK
 
     engine = sqlalchemy.create_engine(url)
     with engine.connect() as conn:

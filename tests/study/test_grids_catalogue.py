@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from agent import augment
-from study.grid import load_grid
+from study.grid import load_grid, parse_grid
 
 GRIDS = Path(__file__).resolve().parents[2] / "grids"
 PAPER_OPS = ("none", "pad_crop", "rand_pr", "pad_resize_hd", "crop_shift_hd", "translate_hd", "rotate", "cutout",
@@ -111,9 +111,9 @@ MISTAKES = {
     "negative seed": (_edit("seeds: 2", "seeds: [1, -2]"), "seeds", "integers >= 0"),
     "seed twice": (_edit("seeds: 2", "seeds: [1, 1]"), "seeds", "twice"),
     "frames as text": (_edit("train_frames: 2000", "train_frames: 2k"), "train_frames", "must be int"),
-    "zero frames": (_edit("train_frames: 2000", "train_frames: 0"), "train_frames", "> 0"),
+    "zero frames": (_edit("train_frames: 2000", "train_frames: 0"), "train_frames", "must be in [1, "),
     "unknown eval key": (_edit("every_frames: 1000", "every: 1000"), "eval.every", "valid: episodes, every_frames"),
-    "zero eval episodes": (_edit("episodes: 2", "episodes: 0"), "eval.episodes", "> 0"),
+    "zero eval episodes": (_edit("episodes: 2", "episodes: 0"), "eval.episodes", "must be in [1, 100]"),
     "unknown agent field": (OK + "agent: {lr_rate: 0.1}\n", "agent.lr_rate", "valid: batch_size"),
     "agent field of the wrong type": (OK + "agent: {batch_size: 3.5}\n", "agent.batch_size", "must be int"),
     "negative learning rate": (OK + "agent: {lr: -0.1}\n", "agent.lr", ">= 0"),
@@ -159,7 +159,37 @@ MISTAKES = {
     "probe without episodes": (OK + "probe: {include: [{augmentation: pad_crop}]}\n", "probe.episodes",
                                "integer > 0"),
     "not YAML": (OK + "axes: [unclosed\n", "yaml", "not valid YAML"),
+    # issue 14, part 5: degenerate values are refused where they are written, before anything is registered
+    "zero batch size": (OK + "agent: {batch_size: 0}\n", "agent.batch_size", "must be in [1, "),
+    "zero action repeat": (OK + "env: {action_repeat: 0}\n", "env.action_repeat", "must be in [1, "),
+    "tiny frames": (OK + "env: {image_size: 0}\n", "env.image_size", "must be in [16, "),
+    "zero replay": (OK + "agent: {replay_capacity: 0}\n", "agent.replay_capacity", "must be in [1, "),
+    "zero update interval": (OK + "agent: {update_every_steps: 0}\n", "agent.update_every_steps", "must be in [1, "),
+    "zero n-step": (OK + "agent: {nstep: 0}\n", "agent.nstep", "must be in [1, "),
+    "zero hidden width": (OK + "agent: {hidden_dim: 0}\n", "agent.hidden_dim", "must be in [1, "),
+    "zero frame stack": (OK + "env: {frame_stack: 0}\n", "env.frame_stack", "must be in [1, "),
+    "discount above one": (OK + "agent: {discount: 1.5}\n", "agent.discount", "must be in [0, 1]"),
+    "axis of zero frames": (OK + "  train_frames: [0, 1000]\n", "axes.train_frames[0]", "must be in [1, "),
+    "per-task zero batch": (OK + "per_task:\n  cartpole_balance: {agent.batch_size: 0}\n",
+                            "per_task.cartpole_balance.agent.batch_size", "must be in [1, "),
+    "too many evaluation episodes": (_edit("episodes: 2", "episodes: 100000"), "eval.episodes", "must be in [1, 100]"),
+    "seed too large for the database": (_edit("seeds: 2", "seeds: [99999999999999999999]"), "seeds", "2147483647"),
+    "a billion seeds": (_edit("seeds: 2", "seeds: 1000000000"), "seeds", "at most"),
+    "study name too long": (_edit("study: cat", "study: " + "c" * 300), "study", "1 to 100 ASCII letters"),
+    # part 6: small inputs, big costs
+    "duplicate key": (OK + "train_frames: 3000\n", "train_frames", "given twice (lines 4 and 8)"),
+    "alias": ("x: &a [1, 2]\n" + OK + "seeds: *a\n", "yaml", "aliases"),
+    "alias bomb": ('a: &a ["x","x","x","x","x","x","x","x","x"]\nb: &b [*a,*a,*a,*a,*a,*a,*a,*a,*a]\n'
+                   'c: &c [*b,*b,*b,*b,*b,*b,*b,*b,*b]\nd: &d [*c,*c,*c,*c,*c,*c,*c,*c,*c]\n' + OK, "yaml", "aliases"),
+    "self-referencing alias": ("x: &a [*a]\n" + OK, "yaml", "aliases"),
+    "huge file": (OK + "# " + "x" * 1_100_000 + "\n", "file", "larger than"),
 }
+
+
+def test_numbers_written_as_people_write_them_are_accepted():
+    # YAML 1.1 reads 1e-4 (no dot) as a string; a grid means the number
+    g = parse_grid(OK + "agent: {lr: 1e-4, discount: 9.9e-1}\n", "ok.yaml")
+    assert {r.config.agent.lr for r in g.runs} == {1e-4} and {r.config.agent.discount for r in g.runs} == {0.99}
 
 
 def test_the_catalogue_has_at_least_thirty_kinds():

@@ -196,3 +196,37 @@ def test_a_sync_racing_a_live_resumed_run_deletes_nothing_it_did_not_read(tmp_pa
     assert store.episodes_frame("tiny").frame.tolist() == [0, 1000, 2000, 3000]
     assert store.sync(tmp_path / "runs").inserted == 0  # and it is all there: nothing left to land
     assert store.episodes_frame("tiny")["return"].tolist() == [0.0, 1000.0, 2000.0, 3000.0]
+
+
+@pytest.mark.parametrize("url, fragment", [
+    ("garbage", "not a database URL"),
+    ("mysql://u@localhost/x", "no driver"),
+    ("postgresql+nosuchdriver://u@localhost/x", "no driver"),
+])
+def test_an_unusable_database_url_is_one_line(tmp_path, monkeypatch, capsys, url, fragment):
+    monkeypatch.chdir(tmp_path)
+    code, out = study_main(monkeypatch, capsys, "status", "--db", url)
+    one_line_error(code, out, fragment)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_text_file_named_db_is_one_line(tmp_path, monkeypatch, capsys):
+    (tmp_path / "notes.db").write_text("not a database\n" * 100)
+    code, out = study_main(monkeypatch, capsys, "status", "--db", f"sqlite:///{tmp_path / 'notes.db'}")
+    one_line_error(code, out, "notes.db", "not a database")
+    assert (tmp_path / "notes.db").read_text() == "not a database\n" * 100
+
+
+def test_report_into_an_unwritable_place_is_one_line(tmp_path, monkeypatch, capsys):
+    url = build_small_db(tmp_path / "r.db")
+    (tmp_path / "file").write_text("a file, not a folder")
+    code, out = study_main(monkeypatch, capsys, "report", "--db", url, "--study", "small", "--out",
+                           str(tmp_path / "file" / "reports"), "--reps", "100", "--run-root", str(tmp_path / "runs"))
+    one_line_error(code, out, str(tmp_path / "file"))
+
+
+def test_a_grid_that_is_not_utf8_is_one_line(tmp_path, monkeypatch, capsys):
+    path = tmp_path / "latin1.yaml"
+    path.write_bytes(TINY.replace("study: tiny", "study: tiny # caf\u00e9").encode("latin-1"))
+    code, out = study_main(monkeypatch, capsys, "launch", str(path), "--dry-run")
+    one_line_error(code, out, str(path), "not UTF-8")
