@@ -5,7 +5,7 @@ from __future__ import annotations
 from agent.errors import AugstudyError, ConfigError, UnknownKeyError
 
 __all__ = ["AugstudyError", "ConfigError", "UnknownKeyError", "GridError", "DatabaseError",
-           "SchemaVersionError", "LaunchError", "JournalError", "JournalConflictError"]
+           "SchemaVersionError", "LaunchError", "RunClaimedError", "JournalError", "JournalConflictError"]
 
 
 class GridError(ConfigError):
@@ -27,6 +27,10 @@ class SchemaVersionError(DatabaseError):
 
 class LaunchError(AugstudyError):
     """Runs cannot be submitted (executor settings, scheduler refusal)."""
+
+
+class RunClaimedError(LaunchError):
+    """A job's run is claimed by another launcher (its lease holds): the job does not run it a second time."""
 
 
 class JournalError(DatabaseError):

@@ -71,6 +71,10 @@ class Journal:
         self._file.close()
 
 
+MAX_LINE_BYTES = 1 << 20
+"""Longest journal line read (a record is a few hundred bytes; an evaluation of 100 episodes a few KB)."""
+
+
 def read(path: str | Path, offset: int = 0) -> tuple[list[tuple[str, dict[str, Any]]], int]:
     """Complete records from byte ``offset`` on, as ``(where, record)``, and the offset after the last one."""
     path = Path(path)
@@ -81,6 +85,9 @@ def read(path: str | Path, offset: int = 0) -> tuple[list[tuple[str, dict[str, A
     out, pos = [], offset
     for line in data[:end].splitlines(keepends=True):
         where = f"{path} (byte {pos})"
+        if len(line) > MAX_LINE_BYTES:
+            raise JournalError(f"{where}: a line of {len(line):,} bytes, over the {MAX_LINE_BYTES:,} a record may "
+                               "take: not a journal")
         try:
             rec = json.loads(line)
             if not isinstance(rec, dict) or not {"run_id", "attempt", "kind", "key", "value"} <= rec.keys():

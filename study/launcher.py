@@ -9,12 +9,14 @@ so relaunching never runs anything twice at once.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import shutil
 import signal
 import socket
 import time
+import uuid
 from pathlib import Path
 
 import submitit
@@ -68,14 +70,20 @@ def _alive(pid: int | None) -> bool:
 def plan(store: Store, run_ids: list[str]) -> tuple[list[str], list[str], int]:
     """Split runs into (to launch, still running, done); mark dead 'running' runs preempted.
 
-    Still running: alive on this host (pid), on another host with no scheduler to ask, or held by
-    Slurm (queued, running or requeued). Everything else not done is launched (and resumes).
+    Still running: claimed by a launcher whose lease holds (renewed by its jobs' heartbeats), held by
+    Slurm (queued, running or requeued), or, for a run that was never claimed (an older launcher's),
+    alive on this host (pid) or on another host with no scheduler to ask. A claimed run whose lease
+    lapsed is dead whatever its pid says (the pid may be another process's now). Everything else not
+    done is launched (and resumes); :func:`claim` then takes it.
     """
     states = store.run_states(run_ids)
     host = socket.gethostname()
     job_ids = [s["job_id"] for s in states.values() if s["job_id"] and s["status"] != "done"]
     scheduled = _slurm_active(job_ids)
     todo, running, done, dead = [], [], 0, []
+    gone = {s["leased"] for s in states.values() if s["leased"] and _owner_gone(s["leased"], host)}
+    for owner in gone:  # a killed launcher's claims lapse now, so that this launch can claim them
+        store.release(owner)
     for rid in run_ids:
         state = states[rid]
         if state["status"] == "done":
@@ -93,12 +101,39 @@ def plan(store: Store, run_ids: list[str]) -> tuple[list[str], list[str], int]:
 
 def _held(state: dict, host: str, scheduled: set[str] | None) -> bool:
     """Is this unfinished run still executing (or queued) somewhere? ``job_id`` is set for Slurm jobs only."""
+    dead_here = state["status"] == "running" and state["host"] == host and not _alive(state["pid"])
+    if state["leased"] and not _owner_gone(state["leased"], host) and not dead_here:
+        return True
     if state["job_id"]:
         # No scheduler reachable from here: assume Slurm still holds it rather than run it twice.
         return scheduled is None or state["job_id"] in scheduled
     if state["status"] != "running":
         return False
+    if state["claimed"]:
+        return False  # claimed, and no heartbeat for a lease's length: its process is gone
     return not (state["host"] == host and not _alive(state["pid"]))
+
+
+def _owner_gone(owner: str, host: str) -> bool:
+    """Whether the launcher that took a lease (token ``host:pid:random``) is known to be gone: it ran on
+    this host and its process is dead. Its claims lapse at once instead of after LEASE_SECONDS."""
+    parts = owner.rsplit(":", 2)
+    if len(parts) != 3 or not parts[1].isdigit():
+        return False
+    return parts[0] == host[:40] and not _alive(int(parts[1]))
+
+
+def claim(store: Store, todo: list[str], running: list[str], console: Console) -> tuple[list[str], str]:
+    """Claim the runs ``todo`` for this launcher (a lease in the database, see ``Store.claim``); the runs
+    another launcher claimed first join ``running``. Returns the claimed runs and this launcher's token,
+    ``host:pid:random`` (so that a relaunch on the same host knows a killed launcher's claims lapsed)."""
+    owner = f"{socket.gethostname()[:40]}:{os.getpid()}:{uuid.uuid4().hex[:16]}"
+    claimed = store.claim(todo, owner)
+    lost = [rid for rid in todo if rid not in set(claimed)]
+    if lost:
+        console.print(f"{len(lost)} runs were claimed by another launcher meanwhile: not run twice")
+        running.extend(lost)
+    return claimed, owner
 
 
 def _slurm_active(job_ids: list[str]) -> set[str] | None:
@@ -136,6 +171,7 @@ def launch(grid: Grid, db_url: str, *, executor: str | None = None, max_parallel
     counts = store.register(grid)
     store.sync(run_root)  # land journal-only results first, so finished runs are not run again
     todo, running, done = plan(store, [r.run_id for r in grid.runs])
+    todo, owner = claim(store, todo, running, console)
     joined = f", {counts['shared']} registered by other studies" if counts["shared"] else ""
     console.print(f"study [bold]{grid.name}[/]: {counts['runs']} runs ({counts['new']} new{joined}), "
                   f"{done} done, {len(running)} running elsewhere, {len(todo)} to launch "
@@ -144,19 +180,35 @@ def launch(grid: Grid, db_url: str, *, executor: str | None = None, max_parallel
                           launched=len(todo), done=0, failed=[])
     root = Path(run_root).resolve() / grid.name
     run_dirs = {rid: str(root / rid) for rid in todo}
-    start_runs(store, todo, run_dirs, settings, report, console, progress, title=grid.name)
+    start_runs(store, todo, run_dirs, settings, report, console, progress, title=grid.name, owner=owner)
     return report
 
 
 def start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings: LauncherSettings,
-               report: LaunchReport, console: Console, progress: bool, title: str) -> None:
-    """Execute (local, debug) or submit (slurm) the runs ``todo``; closes ``store``."""
+               report: LaunchReport, console: Console, progress: bool, title: str, owner: str) -> None:
+    """Execute (local, debug) or submit (slurm) the runs ``todo``, claimed by ``owner`` (:func:`claim`);
+    closes ``store``. Local executions drop their claims when they end; Slurm jobs hold theirs (each job
+    renews its run's lease while it trains, and Slurm's queue holds the rest)."""
     if not todo:
         store.close()
         return
+    if settings.executor == "slurm":
+        _start_runs(store, todo, run_dirs, settings, report, console, progress, title, owner)
+        return
+    try:
+        _start_runs(store, todo, run_dirs, settings, report, console, progress, title, owner)
+    finally:
+        with contextlib.suppress(Exception):  # a lapsed lease frees the runs all the same
+            ending = Store(store.url)
+            ending.release(owner)
+            ending.close()
+
+
+def _start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings: LauncherSettings,
+                report: LaunchReport, console: Console, progress: bool, title: str, owner: str) -> None:
     kind = settings.executor
     if kind == "simulate":
-        simulate_runs(store, todo, run_dirs, settings, report, console, progress, title)
+        simulate_runs(store, todo, run_dirs, settings, report, console, progress, title, owner)
         return
     parallel = 1 if kind == "debug" else settings.max_parallel
     per_job = 1 if kind == "debug" else settings.runs_per_job  # a pack shares its job's GPU and CPUs
@@ -166,7 +218,7 @@ def start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings
     configs = {rid: store.run_config(rid) for rid in todo} if not settings.direct_db else {}
     jobs = [RunJob(run_id=rid, db_url=store.url, run_dir=run_dirs[rid], device=settings.device,
                    device_index=i // per_job, threads=threads, code_version=version, checkpointing=settings.checkpoint,
-                   direct_db=settings.direct_db, config=configs.get(rid), speed=dict(settings.speed))
+                   direct_db=settings.direct_db, config=configs.get(rid), speed=dict(settings.speed), lease=owner)
             for i, rid in enumerate(todo)]
     if kind == "slurm":
         from study import slurm
@@ -188,7 +240,7 @@ def start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings
 
 
 def simulate_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings: LauncherSettings,
-                  report: LaunchReport, console: Console, progress: bool, title: str) -> None:
+                  report: LaunchReport, console: Console, progress: bool, title: str, owner: str) -> None:
     """The simulate executor (:mod:`study.simulate`): each run in this process, journal only, then one sync
     lands every journal through the ingest path, as ``study sync`` would. Closes ``store``."""
     from study.simulate import SimulatedRunJob
@@ -224,12 +276,13 @@ def retry(db_url: str, *, statuses: tuple[str, ...] = ("failed",), study: str | 
     runs = store.runs_frame(study)
     chosen = runs[runs["status"].isin(statuses)].drop_duplicates("run_id")  # a shared run is one run
     todo, running, _ = plan(store, list(chosen["run_id"]))
+    todo, owner = claim(store, todo, running, console)
     report = LaunchReport(total=len(chosen), already_done=0, still_running=len(running), launched=len(todo),
                           done=0, failed=[])
     console.print(f"retrying {len(todo)} {'/'.join(statuses)} runs" + (f" of {study}" if study else "")
                   + (f" ({len(running)} still held by the scheduler)" if running else ""))
     run_dirs = _retry_dirs(store, chosen.set_index("run_id"), todo, run_root, console)
-    start_runs(store, todo, run_dirs, settings, report, console, progress, title=study or "retry")
+    start_runs(store, todo, run_dirs, settings, report, console, progress, title=study or "retry", owner=owner)
     return report
 
 
@@ -282,6 +335,14 @@ def _execute(units: list[list[RunJob]], kind: str, parallel: int, timeout_min: i
             failed: set[str] = set()
         except Exception as e:  # the runs marked themselves failed in the database; say why and go on
             failed, job_error = _failed_runs(unit), _job_error(e)
+            if "is claimed by another launcher" in job_error:  # RunClaimedError: the job did not run it
+                claimed = {j.run_id for j in unit if j.run_id in failed}
+                console.print(f"[yellow]{', '.join(sorted(claimed))}: claimed by another launcher before the "
+                              "job started; not run twice[/]")
+                report.still_running += len(claimed)
+                report.launched -= len(claimed)
+                failed -= claimed
+                unit = [j for j in unit if j.run_id not in claimed]
             if not failed:  # e.g. a crash while the process tore down, after every result had landed
                 console.print(f"[yellow]job of {', '.join(j.run_id for j in unit)} ended badly after its runs "
                               f"finished[/]: {job_error.splitlines()[0]}  [dim](log: {_log_of(handle)})[/]")

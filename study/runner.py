@@ -10,11 +10,15 @@ import dataclasses
 import os
 import socket
 import subprocess
+import threading
 import traceback
 from functools import cache
 from pathlib import Path
 
+from study.errors import RunClaimedError
 from study.recorder import JournaledRecorder
+from study.store import Store
+from study.store.store import LEASE_SECONDS
 
 
 @cache
@@ -46,6 +50,29 @@ def resolve_device(device: str, index: int = 0) -> str:
     return "cpu"
 
 
+class Heartbeat:
+    """Renews a launcher's claims every ``LEASE_SECONDS / 5`` from a daemon thread, until :meth:`stop`,
+    which drops the claim on the job's own run (done, failed or preempted: it is free to be run again)."""
+
+    def __init__(self, store: Store, owner: str, run_id: str):
+        self.store, self.owner, self.run_id = store, owner, run_id
+        self._stopped = threading.Event()
+        self._thread = threading.Thread(target=self._beat, name="augstudy-lease", daemon=True)
+        self._thread.start()
+
+    def _beat(self) -> None:
+        while not self._stopped.wait(LEASE_SECONDS / 5):
+            with contextlib.suppress(Exception):  # a missed beat is retried; a lapsed lease is recovered later
+                self.store.renew_leases(self.owner)
+
+    def stop(self) -> None:
+        self._stopped.set()
+        self._thread.join(timeout=5)
+        with contextlib.suppress(Exception):  # a lapsed lease frees the run all the same
+            self.store.release(self.owner, [self.run_id])
+        self.store.close()
+
+
 @dataclasses.dataclass
 class RunJob:
     run_id: str
@@ -63,11 +90,15 @@ class RunJob:
     """Checkpoint after each evaluation and resume from the latest checkpoint of the current attempt."""
     speed: dict = dataclasses.field(default_factory=dict)
     """SpeedConfig settings (the launcher's ``speed``); the defaults for the rest."""
+    lease: str | None = None
+    """The token of the launcher that claimed this run (``Store.claim``): the job takes the claim again
+    before it trains, and stops without running if another launcher holds it; None: no claim to check."""
 
     def __call__(self) -> dict:
         from agent.config import RunConfig, SpeedConfig
 
         device = self._setup()
+        heartbeat = self._claim()
         # Journal first, database directly when it can: a locked or unreachable database loses nothing.
         recorder = self._recorder()
         try:
@@ -86,7 +117,20 @@ class RunJob:
                 raise
         finally:
             recorder.close()
+            if heartbeat is not None:
+                heartbeat.stop()
         return dataclasses.asdict(summary)
+
+    def _claim(self) -> Heartbeat | None:
+        """Take this run's claim again (it may have lapsed while the job was queued) and keep it alive while
+        the job runs; raise RunClaimedError if another launcher holds it. Journal-only jobs cannot: None."""
+        if not self.lease or not self.direct_db:
+            return None
+        store = Store(self.db_url)
+        if not store.claim([self.run_id], self.lease):
+            store.close()
+            raise RunClaimedError(f"run {self.run_id} is claimed by another launcher: not run twice")
+        return Heartbeat(store, self.lease, self.run_id)
 
     # -- the steps a simulated run (study.simulate) replaces ------------------------------------------
     def _setup(self) -> str:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import click
 
 from study.commands.common import db_option, resolve_db, run_root_option
@@ -100,6 +102,10 @@ def sync(db_url, run_root):
     if counts.unknown:
         click.echo(f"left alone: journals of {len(counts.unknown)} runs this database does not hold: "
                    f"{' '.join(counts.unknown[:10])}{' ...' if len(counts.unknown) > 10 else ''}", err=True)
+    for line in counts.set_aside:
+        click.echo(f"set aside: {line}", err=True)
+    if counts.set_aside:
+        sys.exit(1)
 
 
 @click.group(name="import")

@@ -12,6 +12,7 @@ import dataclasses
 import datetime as dt
 import json
 import math
+import stat
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -45,6 +46,9 @@ class IngestCounts:
     """Journals unchanged since the last sync."""
     unknown: list[str] = dataclasses.field(default_factory=list)
     """Runs whose journals were left alone because the database does not hold them (another database's)."""
+    set_aside: list[str] = dataclasses.field(default_factory=list)
+    """Journals not ingested, each with where and why (malformed, disagreeing, not a regular file): the
+    other journals land all the same; the journal stays where it is for a person to look at."""
 
     def add(self, other: IngestCounts) -> None:
         for f in dataclasses.fields(self):
@@ -61,12 +65,28 @@ def sync(store, run_root: str | Path) -> IngestCounts:
     total = IngestCounts()
     with store.session() as s:
         done = dict(s.execute(select(JournalProgressRow.path, JournalProgressRow.bytes_done)).all())
+    root = Path(run_root).resolve()
     for path in journal.find(run_root):
+        if not _regular_inside(path, root):  # a FIFO would hang the read, a link could lead anywhere
+            total.set_aside.append(f"{path}: not a regular file inside the run root {root}")
+            continue
         if done.get(str(path.resolve())) == path.stat().st_size:
             total.add(IngestCounts(journals=1, skipped=1))  # unchanged: not even opened
-        else:
+            continue
+        try:
             total.add(sync_one(store, path))
+        except (JournalError, DatabaseError) as e:
+            if not str(e).startswith(str(path)):
+                raise  # the database's trouble (locked, unreachable), not this journal's
+            total.add(IngestCounts(journals=1, set_aside=[str(e)]))
     return total
+
+
+def _regular_inside(path: Path, root: Path) -> bool:
+    try:
+        return stat.S_ISREG(path.lstat().st_mode) and root in path.resolve().parents
+    except OSError:
+        return False
 
 
 def mark_synced(store, path: Path, run_id: str, records: int) -> None:

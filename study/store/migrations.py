@@ -182,7 +182,10 @@ def _v4(conn: Connection) -> None:
     Index(None, members.c.run_id)
     Index(None, members.c.cell_id)
     md.create_all(conn, tables=[members])
-    conn.execute(text(f"ALTER TABLE runs ADD COLUMN resumed_at {DateTime().compile(dialect=conn.dialect)}"))
+    when = DateTime().compile(dialect=conn.dialect)
+    conn.execute(text(f"ALTER TABLE runs ADD COLUMN resumed_at {when}"))
+    conn.execute(text(f"ALTER TABLE runs ADD COLUMN lease_owner {String(64).compile(dialect=conn.dialect)}"))
+    conn.execute(text(f"ALTER TABLE runs ADD COLUMN lease_until {when}"))
     conn.execute(text("INSERT INTO study_runs (study_id, run_id, cell_id) SELECT study_id, id, cell_id FROM runs"))
     for name in reversed(VIEWS):  # v_curves reads v_eval_episodes: drop it first, create it last
         conn.execute(text(f"DROP VIEW {name}"))
@@ -195,7 +198,7 @@ MIGRATIONS: tuple[Migration, ...] = (
     Migration(2, "probe_results, checkpoints, journal_progress, index runs(study, task, seed), SQL views", _v2),
     Migration(3, "runs.runtime: what the current attempt ran with (rendering backend, torch/CUDA, threads, speed)", _v3),
     Migration(4, "study_runs: a run (identified by its configuration) belongs to every study that needs it; "
-                 "runs.resumed_at: a resume is applied once", _v4),
+                 "runs.resumed_at: a resume is applied once; runs.lease_*: a run is claimed before it runs", _v4),
 )
 VIEWS = tuple(V2_VIEWS)
 """Names of the SQL views of the current schema."""

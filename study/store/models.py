@@ -120,6 +120,8 @@ class RunRow(Base):
     frames_done: Mapped[int] = mapped_column(Integer, default=0)
     error: Mapped[str | None] = mapped_column(Text)
     resumed_at: Mapped[dt.datetime | None]  # the last resume applied to the current attempt (applied once)
+    lease_owner: Mapped[str | None] = mapped_column(String(64))  # the launcher that claimed the run (a token)
+    lease_until: Mapped[dt.datetime | None]  # the claim holds until then unless renewed (a heartbeat)
 
 
 class StudyRunRow(Base):

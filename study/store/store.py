@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import pandas as pd
-from sqlalchemy import create_engine, event, func, select, update
+from sqlalchemy import create_engine, event, func, or_, select, update
 from sqlalchemy.engine import Engine, make_url
 from sqlalchemy.exc import ArgumentError, IntegrityError, NoSuchModuleError, OperationalError
 from sqlalchemy.exc import DatabaseError as SQLAlchemyDatabaseError
@@ -44,6 +44,8 @@ from study.store.models import (
 T = TypeVar("T")
 ENV_VAR = "AUGSTUDY_DB"
 BUSY_TIMEOUT_MS = 30_000
+LEASE_SECONDS = 300.0
+"""How long a launcher's claim on a run holds without a heartbeat (jobs renew it every LEASE_SECONDS / 5)."""
 __all__ = ["RUN_STATUSES", "Store", "default_url", "ENV_VAR"]
 
 
@@ -225,16 +227,56 @@ class Store:
 
     # -- a run's life ---------------------------------------------------------------------------------
     def run_states(self, run_ids: Sequence[str]) -> dict[str, dict[str, Any]]:
-        """``{run_id: {status, host, pid, attempt, job_id, run_dir}}`` for the given runs."""
+        """``{run_id: {status, host, pid, attempt, job_id, run_dir, leased, claimed}}`` for the given runs;
+        ``leased``: the token of the launcher whose claim on the run holds now, else None; ``claimed``:
+        whether a launcher claimed the run and has not released it (its lease may have lapsed)."""
         out: dict[str, dict[str, Any]] = {}
+        now = _now()
         with self.session() as s:
             for chunk in _chunks(list(run_ids), 500):
                 rows = s.execute(select(RunRow.id, RunRow.status, RunRow.host, RunRow.pid, RunRow.attempt,
-                                        RunRow.job_id, RunRow.run_dir).where(RunRow.id.in_(chunk)))
-                for rid, status, host, pid, attempt, job_id, run_dir in rows:
+                                        RunRow.job_id, RunRow.run_dir, RunRow.lease_owner, RunRow.lease_until)
+                                 .where(RunRow.id.in_(chunk)))
+                for rid, status, host, pid, attempt, job_id, run_dir, owner, until in rows:
                     out[rid] = {"status": status, "host": host, "pid": pid, "attempt": attempt, "job_id": job_id,
-                                "run_dir": run_dir}
+                                "run_dir": run_dir, "leased": owner if until is not None and until > now else None,
+                                "claimed": owner is not None}
         return out
+
+    # -- claims: a run executes once however many launchers ask for it --------------------------------
+    def claim(self, run_ids: Sequence[str], owner: str, seconds: float = LEASE_SECONDS) -> list[str]:
+        """Claim the unfinished runs of ``run_ids`` that no other launcher's lease holds, for ``seconds``;
+        return those claimed. Each claim is one conditional UPDATE: of launchers racing for a run, one wins."""
+
+        def work(s: Session) -> list[str]:
+            now, got = _now(), []
+            for rid in run_ids:
+                result = s.execute(update(RunRow).where(
+                    RunRow.id == rid, RunRow.status != "done",
+                    or_(RunRow.lease_owner.is_(None), RunRow.lease_owner == owner, RunRow.lease_until.is_(None),
+                        RunRow.lease_until <= now))
+                    .values(lease_owner=owner, lease_until=now + dt.timedelta(seconds=seconds)))
+                if result.rowcount:
+                    got.append(rid)
+            return got
+
+        return self.write(work)
+
+    def renew_leases(self, owner: str, seconds: float = LEASE_SECONDS) -> None:
+        """The heartbeat: extend every unfinished claim of ``owner`` by ``seconds`` from now."""
+        self.write(lambda s: s.execute(update(RunRow).where(RunRow.lease_owner == owner, RunRow.status != "done")
+                                       .values(lease_until=_now() + dt.timedelta(seconds=seconds))))
+
+    def release(self, owner: str, run_ids: Sequence[str] | None = None) -> None:
+        """Drop ``owner``'s claims (on ``run_ids``, or all)."""
+
+        def work(s: Session) -> None:
+            q = update(RunRow).where(RunRow.lease_owner == owner)
+            for chunk in _chunks(list(run_ids), 500) if run_ids is not None else [None]:
+                s.execute((q if chunk is None else q.where(RunRow.id.in_(chunk)))
+                          .values(lease_owner=None, lease_until=None))
+
+        self.write(work)
 
     def run_config(self, run_id: str) -> dict[str, Any]:
         with self.session() as s:

@@ -230,3 +230,58 @@ def test_a_grid_that_is_not_utf8_is_one_line(tmp_path, monkeypatch, capsys):
     path.write_bytes(TINY.replace("study: tiny", "study: tiny # caf\u00e9").encode("latin-1"))
     code, out = study_main(monkeypatch, capsys, "launch", str(path), "--dry-run")
     one_line_error(code, out, str(path), "not UTF-8")
+
+
+def _two_runs_with_journals(tmp_path: Path) -> tuple[str, Path, list[str]]:
+    """Two finished tiny runs whose results are in their journals only (as on a journal-only cluster)."""
+    from study.recorder import JournaledRecorder
+
+    url, root = f"sqlite:///{tmp_path / 'db.sqlite'}", tmp_path / "runs"
+    store = Store(url, migrate=True)
+    grid = parse_grid(TINY.replace("seeds: 1", "seeds: 2"), "tiny.yaml")
+    store.register(grid)
+    ids = [r.run_id for r in grid.runs]
+    for rid in ids:
+        rec = JournaledRecorder(rid, root / "tiny" / rid, url, direct=False)
+        rec.start(host="h", pid=1, device="cpu", job_id=None, code_version="v", log_path=None)
+        rec.evaluation(0, [1.0], [100])
+        rec.finish(frames=200, wall_seconds=1.0)
+        rec.close()
+    store.close()
+    return url, root, ids
+
+
+def test_one_malformed_journal_is_set_aside_and_the_others_land(tmp_path, monkeypatch, capsys):
+    url, root, (good, bad) = _two_runs_with_journals(tmp_path)
+    bad_journal = root / "tiny" / bad / "journal.jsonl"
+    with open(bad_journal, "ab") as f:
+        f.write(b'{"run_id": "' + bad.encode() + b'", "torn and not json\n')
+    first = sorted([good, bad])[0]  # the bad one may sort first: the others land all the same
+    code, out = study_main(monkeypatch, capsys, "sync", "--db", url, "--run-root", str(root))
+    assert code == 1 and "Traceback" not in out, out
+    assert f"set aside: {bad_journal} (byte " in out and "malformed journal line" in out, out
+    runs = Store(url).runs_frame("tiny").set_index("run_id")
+    assert runs.loc[good, "status"] == "done", (first, out)
+    # status and report go on, with the warning
+    code, out = study_main(monkeypatch, capsys, "status", "--db", url, "--run-root", str(root))
+    assert code == 0 and f"set aside: {bad_journal}" in out, out
+
+
+@pytest.mark.parametrize("kind", ["fifo", "dev-zero", "other-file"])
+def test_a_journal_that_is_not_a_regular_file_under_the_run_root_is_not_read(tmp_path, monkeypatch, capsys, kind):
+    import os
+
+    url, root, (good, other) = _two_runs_with_journals(tmp_path)
+    strange = root / "tiny" / "strange"
+    strange.mkdir()
+    target = strange / "journal.jsonl"
+    secret = tmp_path / "secret.txt"
+    secret.write_text('{"run_id": "SECRET-FIRST-LINE"}\n')
+    if kind == "fifo":
+        os.mkfifo(target)
+    else:
+        target.symlink_to("/dev/zero" if kind == "dev-zero" else secret)
+    code, out = study_main(monkeypatch, capsys, "sync", "--db", url, "--run-root", str(root))
+    assert "Traceback" not in out and "SECRET" not in out, out
+    assert f"set aside: {target}: not a regular file inside the run root" in out, out
+    assert set(Store(url).runs_frame("tiny").status) == {"done"}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sqlite3
 import tempfile
 from pathlib import Path
@@ -197,9 +198,12 @@ def test_conflicting_duplicate_is_an_error_naming_the_record(tmp_path):
     forged = json.loads(lines[1])
     forged["value"]["returns"] = [99.0]
     path.write_text("\n".join(lines + [json.dumps(forged)]) + "\n")
-    with pytest.raises(JournalConflictError, match=r"eval, key '0'.*episode 0 return.*1\.0.*99\.0"):
-        store.sync(tmp_path / "runs")
+    counts = store.sync(tmp_path / "runs")  # the journal is set aside, the others would land
+    (aside,) = counts.set_aside
+    assert re.search(r"eval, key '0'.*episode 0 return.*1\.0.*99\.0", aside) and aside.startswith(str(path)), aside
     assert store.episodes_frame()["return"].tolist() == [1.0]  # not overwritten
+    with pytest.raises(JournalConflictError, match=r"eval, key '0'.*episode 0 return.*1\.0.*99\.0"):
+        store.sync_journal(path)  # one journal, asked for by name: the error itself
 
 
 def test_malformed_line_names_file_and_offset(tmp_path):

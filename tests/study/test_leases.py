@@ -1,0 +1,93 @@
+"""Never run a run twice (issue 14, part 1): launchers of one grid on one database, started together or one
+while another runs, execute each run exactly once: a run is claimed in the database (a lease, taken in one
+transaction before its job starts, renewed by a heartbeat) and the job checks its claim before it trains."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from study.errors import DatabaseError
+from study.store import Store
+from tests.conftest import ROOT
+
+GRID = """
+study: leases
+tasks: [cartpole_balance]
+seeds: 3
+train_frames: 200
+eval: {every_frames: 200, episodes: 1}
+env: {image_size: 32, action_repeat: 10}
+augmentation: none
+launcher: {executor: debug, device: cpu}
+"""
+
+
+def _launch(tmp_path: Path) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    return subprocess.Popen([sys.executable, "-m", "study", "launch", str(tmp_path / "leases.yaml"), "--db",
+                             f"sqlite:///{tmp_path / 'db.sqlite'}", "--run-root", str(tmp_path / "runs"),
+                             "--no-progress"], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+
+
+def _each_run_once(tmp_path: Path, launchers: list[subprocess.Popen]) -> None:
+    outputs = [p.communicate(timeout=400)[0] for p in launchers]
+    assert all(p.returncode == 0 for p in launchers), "\n---\n".join(outputs)
+    store = Store(f"sqlite:///{tmp_path / 'db.sqlite'}")
+    runs = store.runs_frame("leases")
+    assert len(runs) == 3 and set(runs.status) == {"done"}, runs[["run_id", "status", "attempt", "error"]]
+    assert runs.attempt.tolist() == [1, 1, 1], "\n---\n".join(outputs)
+    assert store.row_counts()["eval_episodes"] == 3 * 2  # frames 0 and 200, once each
+    for rid in runs.run_id:  # one start record per journal: no second process in the run's folder
+        journal = (tmp_path / "runs" / "leases" / rid / "journal.jsonl").read_text()
+        assert journal.count('"kind":"start"') == 1 and '"kind":"resume"' not in journal, journal
+    said = "".join(outputs)
+    assert "Traceback" not in said, said
+
+
+@pytest.mark.parametrize("staggered", [False, True], ids=["together", "staggered"])
+def test_three_launchers_run_each_run_once(tmp_path, staggered):
+    (tmp_path / "leases.yaml").write_text(GRID)
+    first = _launch(tmp_path)
+    if staggered:  # the others start while the first one trains
+        db = tmp_path / "db.sqlite"
+        deadline = time.time() + 120
+        while time.time() < deadline:
+            with contextlib.suppress(DatabaseError):  # not there yet, or being migrated
+                if "running" in set(Store(f"sqlite:///{db}").runs_frame("leases").status):
+                    break
+            time.sleep(0.2)
+    _each_run_once(tmp_path, [first, _launch(tmp_path), _launch(tmp_path)])
+
+
+def test_a_claimed_run_whose_heartbeat_stopped_is_recovered_even_if_its_pid_lives(tmp_path):
+    import datetime as dt
+    import socket
+
+    from sqlalchemy import update
+
+    from study.grid import parse_grid
+    from study.launcher import plan
+    from study.store.models import RunRow
+
+    store = Store(f"sqlite:///{tmp_path / 'db.sqlite'}", migrate=True)
+    grid = parse_grid(GRID, "leases.yaml")
+    store.register(grid)
+    a, b, c = (r.run_id for r in grid.runs)
+    for rid in (a, b, c):  # all "running" here under a live pid (this one: as if the dead run's was reused)
+        store.start_run(rid, host=socket.gethostname(), pid=os.getpid(), device="cpu", job_id=None,
+                        code_version="v", run_dir=None, log_path=None)
+    assert store.claim([a, b], "launcher-1") == [a, b] and store.claim([a, b, c], "launcher-2") == [c]
+    lapsed = dt.datetime.now(dt.timezone.utc).replace(tzinfo=None) - dt.timedelta(seconds=1)
+    store.write(lambda s: s.execute(update(RunRow).where(RunRow.id == b).values(lease_until=lapsed)))
+    todo, running, done = plan(store, [a, b, c])
+    assert (todo, sorted(running), done) == ([b], sorted([a, c]), 0)  # b: claimed, no heartbeat: dead
+    assert store.run_states([b])[b]["status"] == "preempted"
+    assert store.claim([b], "launcher-3") == [b]  # and free to be claimed again
