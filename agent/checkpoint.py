@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from agent.errors import CheckpointError
+
 CHECKPOINT = "checkpoint.pt"
 POLICY = "final_policy.pt"
 REPLAY_DIR = "replay"
@@ -58,6 +60,16 @@ def _plain(value: Any) -> Any:
     return value
 
 
+def _load(path: Path, map_location: Any = "cpu") -> Any:
+    """``torch.load(weights_only=True)`` of one checkpoint file; any failure is a one-line CheckpointError
+    that says what was wrong (a truncated file, a pickle that ``weights_only`` refuses, ...)."""
+    try:
+        return torch.load(path, weights_only=True, map_location=map_location)
+    except Exception as e:  # noqa: BLE001 - torch raises RuntimeError, UnpicklingError, EOFError, OSError, ...
+        reason = (str(e).strip().splitlines() or [""])[0][:300]
+        raise CheckpointError(f"{path}: cannot be read ({type(e).__name__}: {reason})") from None
+
+
 def _random_state(state: tuple) -> tuple:
     """A RandomState tuple back from its stored form (the key array as a tensor)."""
     name, keys, pos, has_gauss, cached = state
@@ -80,8 +92,11 @@ class Checkpoint:
         """``{"frame", "step", **tag}`` of the latest checkpoint, or None."""
         if not self.path.exists():
             return None
-        state = torch.load(self.path, weights_only=True, map_location="cpu")
-        return {"frame": state["frame"], "step": state["counters"]["step"], **state["tag"]}
+        state = _load(self.path)
+        try:
+            return {"frame": int(state["frame"]), "step": int(state["counters"]["step"]), **state["tag"]}
+        except (KeyError, TypeError, ValueError) as e:
+            raise CheckpointError(f"{self.path}: not an augstudy checkpoint ({type(e).__name__}: {e})") from None
 
     def clear(self) -> None:
         """Forget every checkpoint (a run starting from scratch)."""
@@ -127,7 +142,7 @@ class Checkpoint:
 
     def load_policy(self, agent) -> int:
         """Load the final policy into ``agent``; return its agent step."""
-        state = torch.load(self.folder / POLICY, weights_only=True, map_location=agent.device)
+        state = _load(self.folder / POLICY, agent.device)
         agent.load_state_dict(state["agent"])
         return int(state["step"])
 
@@ -140,7 +155,7 @@ class Checkpoint:
         """
         if not self.path.exists():
             return None
-        state = torch.load(self.path, weights_only=True, map_location="cpu")
+        state = _load(self.path)
         agent.load_state_dict(state["agent"])
         replay_state = replay.state_dict()
         slots, _ = self._slot_arrays(replay, replay_state)
@@ -156,8 +171,8 @@ class Checkpoint:
             if hi <= need:
                 continue
             if lo > covered:
-                raise RuntimeError(f"{self.folder}: replay chunks miss time steps {covered}..{lo}")
-            data = torch.load(chunk, weights_only=True)
+                raise CheckpointError(f"{self.folder}: replay chunks miss time steps {covered}..{lo}")
+            data = _load(chunk)
             keep = np.arange(max(lo, need), hi)
             for k, array in slots.items():
                 rows = data[k][torch.from_numpy(keep - lo)]

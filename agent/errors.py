@@ -26,3 +26,7 @@ class UnknownKeyError(ConfigError, KeyError):
 
 class EnvironmentSetupError(AugstudyError, RuntimeError):
     """The machine cannot do what was asked (rendering backend, device, ...): says what to do."""
+
+
+class CheckpointError(AugstudyError):
+    """A checkpoint file cannot be read (truncated, corrupted, or holding what ``weights_only`` refuses)."""

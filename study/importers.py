@@ -83,6 +83,6 @@ def _import_one(store: Store, path: Path, table: pd.DataFrame, study: str) -> In
             "frames": last_frame, "wall_seconds": float(group.hour.max()) * 3600, "finished_at": None})))
     text = (f"Imported from {DRQV2_SOURCE}: evaluation curves of DrQ-v2 (one evaluation 'episode' per row "
             "holding the published mean return).")
-    store.register_rows({"name": study, "grid_path": "(imported)", "grid_text": text,
-                         "grid_hash": hashlib.sha256(text.encode()).hexdigest()}, list(cells.values()), runs)
-    return store.ingest(records)
+    return store.register_and_ingest({"name": study, "grid_path": "(imported)", "grid_text": text,
+                                      "grid_hash": hashlib.sha256(text.encode()).hexdigest()},
+                                     list(cells.values()), runs, records)

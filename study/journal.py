@@ -108,6 +108,17 @@ def last_attempt(path: str | Path, run_id: str) -> int:
     return max((r["attempt"] for _, r in records if r["run_id"] == run_id), default=0)
 
 
+def databases(path: str | Path) -> set[str]:
+    """Ids of the databases the journal's runs were started for (``database`` of start and resume records)."""
+    records, _ = read(path)
+    return databases_of(rec for _, rec in records)
+
+
+def databases_of(records) -> set[str]:
+    return {r["value"]["database"] for r in records
+            if r["kind"] in ("start", "resume") and isinstance(r["value"], dict) and r["value"].get("database")}
+
+
 def find(run_root: str | Path) -> Iterator[Path]:
     """Every journal under ``run_root`` (one per run directory), in a stable order."""
     root = Path(run_root)

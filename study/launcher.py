@@ -185,7 +185,8 @@ def launch(grid: Grid, db_url: str, *, executor: str | None = None, max_parallel
 
 
 def start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings: LauncherSettings,
-               report: LaunchReport, console: Console, progress: bool, title: str, owner: str) -> None:
+               report: LaunchReport, console: Console, progress: bool, title: str, owner: str,
+               from_scratch: bool = False) -> None:
     """Execute (local, debug) or submit (slurm) the runs ``todo``, claimed by ``owner`` (:func:`claim`);
     closes ``store``. Local executions drop their claims when they end; Slurm jobs hold theirs (each job
     renews its run's lease while it trains, and Slurm's queue holds the rest)."""
@@ -193,10 +194,10 @@ def start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings
         store.close()
         return
     if settings.executor == "slurm":
-        _start_runs(store, todo, run_dirs, settings, report, console, progress, title, owner)
+        _start_runs(store, todo, run_dirs, settings, report, console, progress, title, owner, from_scratch)
         return
     try:
-        _start_runs(store, todo, run_dirs, settings, report, console, progress, title, owner)
+        _start_runs(store, todo, run_dirs, settings, report, console, progress, title, owner, from_scratch)
     finally:
         with contextlib.suppress(Exception):  # a lapsed lease frees the runs all the same
             ending = Store(store.url)
@@ -205,7 +206,8 @@ def start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings
 
 
 def _start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings: LauncherSettings,
-                report: LaunchReport, console: Console, progress: bool, title: str, owner: str) -> None:
+                report: LaunchReport, console: Console, progress: bool, title: str, owner: str,
+                from_scratch: bool = False) -> None:
     kind = settings.executor
     if kind == "simulate":
         simulate_runs(store, todo, run_dirs, settings, report, console, progress, title, owner)
@@ -218,7 +220,8 @@ def _start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], setting
     configs = {rid: store.run_config(rid) for rid in todo} if not settings.direct_db else {}
     jobs = [RunJob(run_id=rid, db_url=store.url, run_dir=run_dirs[rid], device=settings.device,
                    device_index=i // per_job, threads=threads, code_version=version, checkpointing=settings.checkpoint,
-                   direct_db=settings.direct_db, config=configs.get(rid), speed=dict(settings.speed), lease=owner)
+                   direct_db=settings.direct_db, config=configs.get(rid), speed=dict(settings.speed), lease=owner,
+                   database=store.database_id, from_scratch=from_scratch)
             for i, rid in enumerate(todo)]
     if kind == "slurm":
         from study import slurm
@@ -253,7 +256,7 @@ def simulate_runs(store: Store, todo: list[str], run_dirs: dict[str, str], setti
             for rid in todo:
                 job = SimulatedRunJob(run_id=rid, db_url=store.url, run_dir=run_dirs[rid], code_version=version,
                                       config=store.run_config(rid), direct_db=False, checkpointing=False,
-                                      speed=dict(settings.speed))
+                                      speed=dict(settings.speed), database=store.database_id)
                 try:
                     job()
                     report.done += 1
@@ -269,8 +272,9 @@ def simulate_runs(store: Store, todo: list[str], run_dirs: dict[str, str], setti
 
 def retry(db_url: str, *, statuses: tuple[str, ...] = ("failed",), study: str | None = None,
           settings: LauncherSettings, console: Console | None = None, progress: bool = True,
-          run_root: str | Path = "runs") -> LaunchReport:
-    """Launch again the runs in ``statuses`` (of one study or all): each resumes from its checkpoint."""
+          run_root: str | Path = "runs", from_scratch: bool = False) -> LaunchReport:
+    """Launch again the runs in ``statuses`` (of one study or all): each resumes from its checkpoint, or
+    with ``from_scratch`` starts a new attempt without reading it."""
     console = console or Console(stderr=True)
     store = Store(db_url, migrate=True)
     runs = store.runs_frame(study)
@@ -282,7 +286,8 @@ def retry(db_url: str, *, statuses: tuple[str, ...] = ("failed",), study: str | 
     console.print(f"retrying {len(todo)} {'/'.join(statuses)} runs" + (f" of {study}" if study else "")
                   + (f" ({len(running)} still held by the scheduler)" if running else ""))
     run_dirs = _retry_dirs(store, chosen.set_index("run_id"), todo, run_root, console)
-    start_runs(store, todo, run_dirs, settings, report, console, progress, title=study or "retry", owner=owner)
+    start_runs(store, todo, run_dirs, settings, report, console, progress, title=study or "retry", owner=owner,
+               from_scratch=from_scratch)
     return report
 
 
@@ -314,6 +319,26 @@ def cancel(db_url: str, study: str) -> list[str]:
     store.mark(list(open_runs["run_id"]), "failed", error="cancelled with study cancel")
     store.close()
     return job_ids
+
+
+@contextlib.contextmanager
+def _controller_stderr(folder: Path | None):
+    """While submitit starts a local job, point this process's stderr at ``folder/controller.err``: the job's
+    controller process inherits it. A Ctrl-C reaches the controller too (it shares the terminal), and it then
+    prints its own KeyboardInterrupt traceback; that belongs in a file next to the job's logs, not under the
+    launcher's "aborted". Nothing when ``folder`` is None."""
+    if folder is None:
+        yield
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / "controller.err", "ab") as log:
+        saved = os.dup(2)
+        try:
+            os.dup2(log.fileno(), 2)
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
 
 
 def _executor(kind: str, folder: Path, timeout_min: int, cpus: int) -> submitit.Executor:
@@ -369,8 +394,10 @@ def _execute(units: list[list[RunJob]], kind: str, parallel: int, timeout_min: i
             while queue and len(in_flight) < parallel:
                 unit = queue.pop(0)
                 call = packing.submission(unit, threads=unit[0].threads)
-                ex = _executor(kind, Path(unit[0].run_dir) / "submitit", timeout_min, unit[0].threads)
-                in_flight.append((unit, ex.submit(call)))
+                folder = Path(unit[0].run_dir) / "submitit"
+                ex = _executor(kind, folder, timeout_min, unit[0].threads)
+                with _controller_stderr(folder if kind == "local" else None):
+                    in_flight.append((unit, ex.submit(call)))
                 if kind == "debug":
                     collect(*in_flight.pop())
             for pair in [p for p in in_flight if p[1].done()]:

@@ -18,8 +18,9 @@ from typing import Any
 
 from study import journal
 from study.errors import DatabaseError, JournalConflictError
+from study.records import probe_key
 from study.store import Store
-from study.store.ingest import mark_synced, probe_key
+from study.store.ingest import mark_synced
 
 DIRECT_WRITE_ATTEMPTS = 3
 """Tries of one direct write while the database is locked (each waits up to the busy timeout)."""
@@ -33,8 +34,11 @@ class JournaledRecorder:
     """:class:`agent.train.Recorder` of one run attempt; call :meth:`start` first, then finish or fail, close."""
 
     def __init__(self, run_id: str, run_dir: str | Path, db_url: str | None = None, *, direct: bool = True,
-                 durable: bool = True):
+                 durable: bool = True, database: str | None = None):
         self.run_id, self.run_dir, self.db_url = run_id, str(run_dir), db_url
+        self.database = database
+        """The id of the database this run belongs to (``Store.database_id``), written into its start and
+        resume records: ``study sync`` lands a journal only in its own database. None: the store's, if open."""
         self.journal = journal.Journal(journal.journal_path(run_dir), durable=durable)
         self.attempt = 0
         self.store: Store | None = None
@@ -45,6 +49,8 @@ class JournaledRecorder:
                 self.store = Store(db_url)
             except Exception as e:  # noqa: BLE001 - any failure to open means journal-only
                 self._fall_back(e)
+            else:
+                self.database = self.database or self.store.database_id
 
     # -- the run's life -------------------------------------------------------------------------------
     def run_config(self) -> dict[str, Any]:
@@ -57,6 +63,7 @@ class JournaledRecorder:
               log_path: str | None, config: Mapping[str, Any] | None = None,
               runtime: Mapping[str, Any] | None = None) -> int:
         """Begin a new attempt (one more than any in the journal or the database); return its number."""
+        self._refuse_foreign_journal()
         attempt = journal.last_attempt(self.journal.path, self.run_id)
         if self.store is not None:
             try:
@@ -74,7 +81,7 @@ class JournaledRecorder:
                 attempt = max(attempt, state["attempt"])
         self.attempt = attempt + 1
         value = {"host": host, "pid": pid, "device": device, "job_id": job_id, "code_version": code_version,
-                 "run_dir": self.run_dir, "log_path": log_path, "started_at": _now()}
+                 "run_dir": self.run_dir, "log_path": log_path, "started_at": _now(), **self._database()}
         if config is not None:
             value["config"] = dict(config)
         if runtime is not None:
@@ -90,16 +97,19 @@ class JournaledRecorder:
         The attempt's results past the checkpoint are superseded (see ``study.store.ingest._resume``):
         the resumed run writes them again from the same state.
         """
+        self._refuse_foreign_journal()
         self.attempt = attempt
         self._record("resume", frame, {"frame": int(frame), "step": int(step), "host": host, "pid": pid,
                                        "device": device, "job_id": job_id, "code_version": code_version,
                                        "run_dir": self.run_dir, "log_path": log_path, "resumed_at": _now(),
+                                       **self._database(),
                                        **({"runtime": dict(runtime)} if runtime is not None else {})},
                      conflicts_raise=True)
         return attempt
 
     def last_attempt(self) -> int:
         """The highest attempt of this run in the journal or the database."""
+        self._refuse_foreign_journal()  # another database's attempts (and checkpoint) are not this run's
         attempt = journal.last_attempt(self.journal.path, self.run_id)
         if self.store is not None:
             state = self.store.run_states([self.run_id]).get(self.run_id)
@@ -153,6 +163,19 @@ class JournaledRecorder:
                       "returns": [float(r) for r in returns], "created_at": _now()})
 
     # -- internals ------------------------------------------------------------------------------------
+    def _database(self) -> dict[str, str]:
+        return {"database": self.database} if self.database else {}
+
+    def _refuse_foreign_journal(self) -> None:
+        """A run folder belongs to one database: never append to a journal another database's run wrote."""
+        if not self.database or not self.journal.path.exists():
+            return
+        others = journal.databases(self.journal.path) - {self.database}
+        if others:
+            raise DatabaseError(f"{self.journal.path}: written by a run of another results database (id "
+                                f"{sorted(others)[0]}, this one is {self.database}); a run folder belongs to one "
+                                "database: give this database its own --run-root")
+
     def _record(self, kind: str, key: str | int, value: dict[str, Any], conflicts_raise: bool = False) -> None:
         rec = journal.record(self.run_id, self.attempt, kind, key, value)
         self.journal.append(rec)

@@ -94,6 +94,13 @@ class RunJob:
     """The token of the launcher that claimed this run (``Store.claim``): the job takes the claim again
     before it trains, and stops without running if another launcher holds it; None: no claim to check."""
 
+    from_scratch: bool = False
+    """Start a new attempt without reading the run's checkpoint (``study retry --from-scratch``: one that cannot
+    be read, truncated or refused, would fail every resume)."""
+    database: str | None = None
+    """The id of the run's database (``Store.database_id``), written into the journal: a journal-only run
+    cannot read it from the database, and ``study sync`` lands a journal only in its own database."""
+
     def __call__(self) -> dict:
         from agent.config import RunConfig, SpeedConfig
 
@@ -111,9 +118,7 @@ class RunJob:
                 summary = self._train(config, recorder, device, checkpoint, speed)
                 recorder.finish(frames=summary.frames, wall_seconds=summary.wall_seconds)
             except BaseException as e:
-                # SystemExit: submitit's preemption/timeout handler requeued the job and exits this process.
-                status = "preempted" if isinstance(e, (KeyboardInterrupt, SystemExit)) else "failed"
-                recorder.fail(f"{type(e).__name__}: {e}\n{traceback.format_exc()}", status)
+                recorder.fail(*_failure(e))
                 raise
         finally:
             recorder.close()
@@ -152,7 +157,8 @@ class RunJob:
         return device
 
     def _recorder(self) -> JournaledRecorder:
-        return JournaledRecorder(self.run_id, self.run_dir, self.db_url, direct=self.direct_db)
+        return JournaledRecorder(self.run_id, self.run_dir, self.db_url, direct=self.direct_db,
+                                 database=self.database)
 
     def _runtime(self, device: str, speed) -> dict:
         return runtime_info(device, speed)
@@ -170,7 +176,7 @@ class RunJob:
         where = dict(host=socket.gethostname(), pid=os.getpid(), device=device, job_id=job_id,
                      code_version=self.code_version, log_path=log_path, runtime=runtime)
         checkpoint = Checkpoint(Path(self.run_dir) / "checkpoint")
-        info = checkpoint.info() if self.checkpointing else None
+        info = self._checkpoint_info(recorder, checkpoint) if self.checkpointing and not self.from_scratch else None
         if info is not None and info.get("attempt") == recorder.last_attempt():
             attempt = recorder.resume(info["attempt"], frame=info["frame"], step=info["step"], **where)
             print(f"augstudy: run {self.run_id} resumes attempt {attempt} from its checkpoint at frame "
@@ -180,6 +186,21 @@ class RunJob:
             attempt = recorder.start(**where, config=config)
         checkpoint.tag = {"run_id": self.run_id, "attempt": attempt}
         return checkpoint if self.checkpointing else None
+
+    def _checkpoint_info(self, recorder: JournaledRecorder, checkpoint):
+        """The checkpoint's frame, step and attempt; one that cannot be read fails the attempt it belongs to
+        with the real reason (not a stale 'process died'), which says how to start the run over."""
+        from agent.errors import CheckpointError
+
+        try:
+            return checkpoint.info()
+        except CheckpointError as e:
+            attempt = recorder.last_attempt()
+            message = f"{e}; start the run over with: study retry --failed --from-scratch"
+            if attempt:
+                recorder.attempt = attempt
+                recorder.fail(f"CheckpointError: {message}")
+            raise CheckpointError(message) from None
 
     def checkpoint(self, *args, **kwargs):
         """submitit's preemption/timeout hook: requeue this same job; it resumes from its latest checkpoint.
@@ -193,11 +214,25 @@ class RunJob:
 
         try:
             store = Store(self.db_url)
-            store.mark([self.run_id], "preempted", error="preempted or timed out; requeued to resume")
+            store.mark([self.run_id], "preempted", error=REQUEUED)
             store.close()
         except Exception:  # the requeue matters more than the status line
             pass
         return submitit.helpers.DelayedSubmission(self)
+
+
+REQUEUED = "preempted or timed out; requeued to resume from its latest checkpoint"
+INTERRUPTED = "interrupted (Ctrl-C or SIGINT); launch it again to resume from its latest checkpoint"
+
+
+def _failure(e: BaseException) -> tuple[str, str]:
+    """The error and status a run's ``fail`` record gets for ``e``. SystemExit is submitit's preemption or
+    timeout handler exiting after it requeued the job: its own message, not 'SystemExit: -1' and a stack."""
+    if isinstance(e, SystemExit):
+        return REQUEUED, "preempted"
+    if isinstance(e, KeyboardInterrupt):
+        return INTERRUPTED, "preempted"
+    return f"{type(e).__name__}: {e}\n{traceback.format_exc()}", "failed"
 
 
 def runtime_info(device: str, speed) -> dict:

@@ -120,7 +120,8 @@ class SimulatedRunJob(RunJob):
         from study.recorder import JournaledRecorder
 
         # Journal only, fsync'd once: the launcher lands every simulated journal in one sync.
-        return JournaledRecorder(self.run_id, self.run_dir, self.db_url, direct=False, durable=False)
+        return JournaledRecorder(self.run_id, self.run_dir, self.db_url, direct=False, durable=False,
+                                 database=self.database)
 
     def _start(self, recorder, device: str, config: dict, runtime: dict):
         recorder.start(host=socket.gethostname(), pid=0, device=device, job_id=None,

@@ -14,6 +14,7 @@ from numbers import Real
 
 import torch
 
+from agent.config import BOUNDS
 from agent.errors import ConfigError
 
 StrengthSpec = int | float | Sequence[int | float]
@@ -54,9 +55,17 @@ def check_choice(value, name: str, valid: Sequence[str]) -> str:
     return value
 
 
+MAX_PIXELS = int(BOUNDS["env.image_size"][1])
+"""Largest pixel strength (pad, shift, cutout size): the largest image an environment renders; a larger one
+leaves nothing of the frame."""
+
+
 def parse_strength(value: StrengthSpec, name: str, *, integer: bool, minimum: float = 0,
                    maximum: float | None = None) -> tuple[float, float]:
-    """A fixed strength ``s`` or a range ``[lo, hi]`` as ``(lo, hi)``; checked against the bounds."""
+    """A fixed strength ``s`` or a range ``[lo, hi]`` as ``(lo, hi)``; checked against the bounds (pixel
+    strengths, ``integer``, at most :data:`MAX_PIXELS` unless ``maximum`` says otherwise)."""
+    if integer and maximum is None:
+        maximum = MAX_PIXELS
     if isinstance(value, (list, tuple)):
         if len(value) != 2:
             raise ConfigError(f"{name} must be a number or a range [lo, hi]; got {value!r}")

@@ -102,6 +102,8 @@ def sync(db_url, run_root):
     if counts.unknown:
         click.echo(f"left alone: journals of {len(counts.unknown)} runs this database does not hold: "
                    f"{' '.join(counts.unknown[:10])}{' ...' if len(counts.unknown) > 10 else ''}", err=True)
+    for line in counts.foreign:
+        click.echo(f"left alone: {line}", err=True)
     for line in counts.set_aside:
         click.echo(f"set aside: {line}", err=True)
     if counts.set_aside:

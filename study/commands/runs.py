@@ -240,8 +240,12 @@ def _status_view(store: Store, study_name: str | None, show_runs: int):
 @click.option("--max-parallel", type=click.IntRange(min=1), default=2, show_default=True,
               help="Runs executing at once with the local executor.")
 @click.option("--device", default="auto", show_default=True, help="Torch device of each run: auto, cpu, cuda or cuda:N.")
+@click.option("--from-scratch", is_flag=True,
+              help="Start each run over as a new attempt without reading its checkpoint (one that cannot be read "
+                   "fails every resume; the earlier attempts' results stay in the database).")
+@run_root_option
 @click.option("--no-progress", is_flag=True, help="Do not draw the progress bar.")
-def retry(db_url, statuses, study_name, executor, max_parallel, device, no_progress):
+def retry(db_url, statuses, study_name, executor, max_parallel, device, from_scratch, run_root, no_progress):
     """Launch the failed (or preempted) runs again; each resumes from its latest checkpoint.
 
     With the slurm executor, resources are the defaults of study.grid.LauncherSettings; use `study launch GRID`
@@ -252,7 +256,7 @@ def retry(db_url, statuses, study_name, executor, max_parallel, device, no_progr
 
     settings = LauncherSettings(executor=executor, max_parallel=max_parallel, device=device)
     report = run_retry(resolve_db(db_url), statuses=(statuses,), study=study_name, settings=settings,
-                       progress=not no_progress)
+                       progress=not no_progress, run_root=run_root, from_scratch=from_scratch)
     click.echo(f"retried {report.launched}: {report.done} done"
                + (f", {len(report.failed)} failed: {' '.join(report.failed)}" if report.failed else ""))
     if not report.ok:

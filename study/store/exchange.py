@@ -18,8 +18,10 @@ from sqlalchemy import select
 
 from agent.config import RunConfig
 from study import journal, names
+from study import records as schemas
 from study.errors import ConfigError, DatabaseError
-from study.store.ingest import IngestCounts, probe_key
+from study.records import probe_key
+from study.store.ingest import IngestCounts
 from study.store.models import (
     SCHEMA_VERSION,
     AugScheduleRow,
@@ -149,6 +151,9 @@ def read_export(path: str | Path) -> Export:
             if header["version"] > VERSION:
                 raise ConfigError(f"{path}: export format version {header['version']} is newer than this "
                                   f"code's {VERSION}: upgrade augstudy")
+            if not isinstance(header.get("schema_version", 0), int) or header.get("schema_version", 0) > SCHEMA_VERSION:
+                raise ConfigError(f"{path}: exported from a database of schema {header.get('schema_version')!r}, "
+                                  f"newer than this code's {SCHEMA_VERSION}: upgrade augstudy")
             study = dict(header["study"])
             names.check_study_name(study.get("name"), f"{path}:1: study.name")
             for n, line in enumerate(f, start=2):
@@ -160,6 +165,9 @@ def read_export(path: str | Path) -> Export:
                     _check_run(obj, f"{path}:{n}", header.get("schema_version", 0))
                     runs.append(obj)
                 elif kind == "record":
+                    problem = schemas.problem_of(obj)
+                    if problem:
+                        raise ConfigError(f"{path}:{n}: {problem}")
                     records.append((f"{path}:{n}", obj))
                 else:
                     raise ConfigError(f"{path}:{n}: unknown line type {kind!r} (cell, run, record)")
@@ -193,6 +201,6 @@ def load_study(store, path: str | Path) -> tuple[str, IngestCounts]:
 
 
 def load_export(store, export: Export) -> tuple[str, IngestCounts]:
-    """Register an export's study, cells and runs (what is missing) and ingest its records."""
-    store.register_rows(export.study, export.cells, export.runs)
-    return export.study["name"], store.ingest(export.records)
+    """Register an export's study, cells and runs (what is missing) and ingest its records, in one transaction:
+    a refused record leaves nothing of the export in the database."""
+    return export.study["name"], store.register_and_ingest(export.study, export.cells, export.runs, export.records)

@@ -21,6 +21,7 @@ from sqlalchemy import delete, insert, select
 from sqlalchemy.orm import Session
 
 from study import journal
+from study import records as schemas
 from study.errors import DatabaseError, JournalConflictError, JournalError
 from study.store.models import (
     AugScheduleRow,
@@ -46,6 +47,8 @@ class IngestCounts:
     """Journals unchanged since the last sync."""
     unknown: list[str] = dataclasses.field(default_factory=list)
     """Runs whose journals were left alone because the database does not hold them (another database's)."""
+    foreign: list[str] = dataclasses.field(default_factory=list)
+    """Journals left alone because a run of another database wrote them (its id in their start records)."""
     set_aside: list[str] = dataclasses.field(default_factory=list)
     """Journals not ingested, each with where and why (malformed, disagreeing, not a regular file): the
     other journals land all the same; the journal stays where it is for a person to look at."""
@@ -57,7 +60,7 @@ class IngestCounts:
 
 def ingest(store, records: Sequence[Located], attempts: int = 8) -> IngestCounts:
     """Apply ``records`` in one transaction."""
-    return store.write(lambda s: _apply_all(s, records), attempts=attempts)
+    return store.write(lambda s: apply_records(s, records), attempts=attempts)
 
 
 def sync(store, run_root: str | Path) -> IngestCounts:
@@ -106,6 +109,7 @@ def mark_synced(store, path: Path, run_id: str, records: int) -> None:
 def sync_one(store, path: Path) -> IngestCounts:
     key = str(path.resolve())
     size = path.stat().st_size
+    ours = store.database_id
 
     def work(s: Session) -> IngestCounts:
         progress = s.get(JournalProgressRow, key)
@@ -114,11 +118,15 @@ def sync_one(store, path: Path) -> IngestCounts:
         # A journal only grows; one that shrank was replaced, so it is read (and verified) from the start.
         offset = progress.bytes_done if progress is not None and progress.bytes_done < size else 0
         records, end = journal.read(path, offset)
+        foreign = journal.databases_of(rec for _, rec in records) - {ours}
+        if foreign:  # another database's run wrote it (same run ids: one grid, two databases): not ours to land
+            return IngestCounts(journals=1, skipped=1, foreign=[
+                f"{path}: written for the results database {sorted(foreign)[0]}, not this one ({ours})"])
         unknown = sorted({r["run_id"] for _, r in records} - set(s.scalars(
             select(RunRow.id).where(RunRow.id.in_({r["run_id"] for _, r in records})))))
         if unknown:  # not this database's run: nothing is lost, the journal stays for the right database
             return IngestCounts(journals=1, skipped=1, unknown=unknown)
-        counts = _apply_all(s, records)
+        counts = apply_records(s, records)
         counts.journals = 1
         if not records and progress is None:
             return counts  # an empty journal: nothing to remember
@@ -159,17 +167,17 @@ def _after(kind: str, key: Any, frame: int, step: int) -> bool:
     return kind == "schedule" and int(key) >= step
 
 
-def _apply_all(s: Session, records: Sequence[Located]) -> IngestCounts:
+def apply_records(s: Session, records: Sequence[Located]) -> IngestCounts:
+    """Apply ``records`` in session ``s`` (the caller's transaction); each is checked against its schema first."""
     counts = IngestCounts()
     batch = _Batch(s, preload=len(records) > PRELOAD_ABOVE)
+    for where, rec in records:
+        schemas.check(where, rec)
     superseded = _superseded(records)
     for i, (where, rec) in enumerate(records):
         if i in superseded:  # written by a process that died after its checkpoint; rewritten after the resume
             counts.present += 1
             continue
-        if rec["kind"] not in _APPLY:
-            raise JournalError(f"{where}: unknown record kind {rec['kind']!r} (this code knows "
-                               f"{', '.join(_APPLY)}): is the journal from a newer augstudy?")
         changed = _APPLY[rec["kind"]](s, _Ctx(batch, where, rec))
         if changed:
             counts.inserted += 1
@@ -340,6 +348,17 @@ def _current(c: _Ctx) -> bool:
     return c.run.attempt == c.attempt
 
 
+def _landing(c: _Ctx, frame: int | None = None) -> None:
+    """A result belongs to an attempt that has started, and a finished attempt takes none past its end."""
+    if c.run.attempt < c.attempt:
+        raise DatabaseError(f"{c.where}: {c.rec['kind']} of attempt {c.attempt} of run {c.run_id} comes before "
+                            f"its start (the database is at attempt {c.run.attempt}): is the journal truncated "
+                            "or edited?")
+    if (frame is not None and c.run.attempt == c.attempt and c.run.status == "done"
+            and frame > c.run.frames_done):
+        raise c.conflict("frames", f"done at frame {c.run.frames_done}", f"{c.rec['kind']} at frame {frame}")
+
+
 def _finish(s: Session, c: _Ctx) -> bool:
     if not _current(c):
         return False
@@ -376,6 +395,7 @@ def _db_float(value: float | None) -> float:
 
 def _eval(s: Session, c: _Ctx) -> bool:
     frame = int(c.key)
+    _landing(c, frame)
     returns, lengths = c.value["returns"], c.value["lengths"]
     existing = c.rows(frame)
     if set(existing) - set(range(len(returns))):
@@ -396,6 +416,7 @@ def _eval(s: Session, c: _Ctx) -> bool:
 
 def _metrics(s: Session, c: _Ctx) -> bool:
     frame = int(c.key)
+    _landing(c, frame)
     existing = c.rows(frame)
     changed = False
     for name, value in c.value.items():
@@ -408,6 +429,7 @@ def _metrics(s: Session, c: _Ctx) -> bool:
 
 
 def _schedule(s: Session, c: _Ctx) -> bool:
+    _landing(c)
     existing = c.rows(int(c.key))
     if None in existing:
         c.check("op", existing[None][0], c.value["op"])
@@ -418,6 +440,7 @@ def _schedule(s: Session, c: _Ctx) -> bool:
 
 def _checkpoint(s: Session, c: _Ctx) -> bool:
     v = c.value
+    _landing(c, int(c.key))
     existing = c.rows(int(c.key))
     if None in existing:
         c.check("step", existing[None][0], v["step"])
@@ -427,11 +450,8 @@ def _checkpoint(s: Session, c: _Ctx) -> bool:
     return True
 
 
-def probe_key(frame: int, op_spec: dict[str, Any], strength: float) -> str:
-    return f"{frame}:{json.dumps(op_spec, sort_keys=True)}:{float(strength)!r}"
-
-
 def _probe(s: Session, c: _Ctx) -> bool:
+    _landing(c)
     v = c.value
     spec, strength = json.dumps(v["op_spec"], sort_keys=True), float(v["strength"])
     existing = c.rows(v["frame"], spec, strength)
@@ -448,4 +468,4 @@ def _probe(s: Session, c: _Ctx) -> bool:
 
 _APPLY = {"start": _start, "resume": _resume, "finish": _finish, "fail": _fail, "eval": _eval, "metrics": _metrics,
           "schedule": _schedule, "checkpoint": _checkpoint, "probe": _probe}
-assert set(_APPLY) == set(journal.KINDS)
+assert set(_APPLY) == set(journal.KINDS) == set(schemas.SCHEMAS)

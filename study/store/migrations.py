@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as dt
+import uuid
 from collections.abc import Callable
 
 from sqlalchemy import (
@@ -193,12 +194,22 @@ def _v4(conn: Connection) -> None:
         conn.execute(text(f"CREATE VIEW {name} AS {V4_VIEWS[name]}"))
 
 
+def _v5(conn: Connection) -> None:
+    md = MetaData(naming_convention=NAMING)
+    info = Table("database_info", md, Column("key", String(64), primary_key=True),
+                 Column("value", String(200), nullable=False))
+    md.create_all(conn, tables=[info])
+    conn.execute(info.insert().values(key="database_id", value=uuid.uuid4().hex))
+
+
 MIGRATIONS: tuple[Migration, ...] = (
     Migration(1, "initial schema: studies, cells, runs, eval_episodes, train_metrics, aug_schedule", _v1),
     Migration(2, "probe_results, checkpoints, journal_progress, index runs(study, task, seed), SQL views", _v2),
     Migration(3, "runs.runtime: what the current attempt ran with (rendering backend, torch/CUDA, threads, speed)", _v3),
     Migration(4, "study_runs: a run (identified by its configuration) belongs to every study that needs it; "
                  "runs.resumed_at: a resume is applied once; runs.lease_*: a run is claimed before it runs", _v4),
+    Migration(5, "database_info.database_id: runs write it into their journals; a journal lands only in its own "
+                 "database", _v5),
 )
 VIEWS = tuple(V2_VIEWS)
 """Names of the SQL views of the current schema."""

@@ -28,7 +28,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 RUN_STATUSES = ("pending", "running", "done", "failed", "preempted")
 
 NAMING = {
@@ -206,3 +206,12 @@ class JournalProgressRow(Base):
     bytes_done: Mapped[int] = mapped_column(Integer)
     records: Mapped[int] = mapped_column(Integer)
     updated_at: Mapped[dt.datetime] = mapped_column(default=_now)
+
+
+class DatabaseInfoRow(Base):
+    """Facts about the database itself: ``database_id``, a random id fixed when the database was created (or
+    upgraded to schema 5), which runs write into their journals so a journal lands only in its own database."""
+
+    __tablename__ = "database_info"
+    key: Mapped[str] = mapped_column(String(64), primary_key=True)
+    value: Mapped[str] = mapped_column(String(200))

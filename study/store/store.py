@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as dt
+import functools
 import json
 import os
 import random
@@ -32,6 +33,7 @@ from study.store.models import (
     AugScheduleRow,
     CellRow,
     CheckpointRow,
+    DatabaseInfoRow,
     EvalEpisodeRow,
     JournalProgressRow,
     ProbeResultRow,
@@ -44,6 +46,8 @@ from study.store.models import (
 T = TypeVar("T")
 ENV_VAR = "AUGSTUDY_DB"
 BUSY_TIMEOUT_MS = 30_000
+REGISTER_RACES = 3
+"""Times a registration runs again after losing a race to insert the same study, cell or run (PostgreSQL)."""
 LEASE_SECONDS = 300.0
 """How long a launcher's claim on a run holds without a heartbeat (jobs renew it every LEASE_SECONDS / 5)."""
 __all__ = ["RUN_STATUSES", "Store", "default_url", "ENV_VAR"]
@@ -146,14 +150,23 @@ class Store:
 
         return sync_one(self, Path(path)) if Path(path).exists() else None
 
-    def write(self, fn: Callable[[Session], T], attempts: int = 8) -> T:
-        """Run ``fn`` in a transaction, retrying with jittered backoff while the database is locked."""
+    def write(self, fn: Callable[[Session], T], attempts: int = 8, races: int = 0) -> T:
+        """Run ``fn`` in a transaction, retrying with jittered backoff while the database is locked.
+
+        ``races``: times to run ``fn`` again when its transaction lost a race to insert the same key (an
+        IntegrityError: on PostgreSQL two launchers registering one study both find it missing; the second
+        attempt finds the first's rows). Where ``fn`` does not first look for what it inserts, a violated key
+        is an error at once (``races=0``)."""
         delay = 0.05
         for i in range(attempts):
             try:
                 with self.session() as s:
                     return fn(s)
             except IntegrityError as e:  # e.g. two writers inserting the same key at once
+                if races > 0 and i < attempts - 1:
+                    races -= 1
+                    time.sleep(delay * (1 + random.random()))
+                    continue
                 raise DatabaseError(f"{self.url}: {e.orig}") from None
             except OperationalError as e:
                 if "locked" not in str(e.orig).lower() and "busy" not in str(e.orig).lower():
@@ -185,45 +198,63 @@ class Store:
         cell. A run id already there with another configuration is an error, and so is a study registered
         under the run identity before schema 4 (its runs would be held twice); nothing is written then."""
 
+        self._check_names(study, runs)
+        return self.write(lambda s: self._register_in(s, study, cells, runs), races=REGISTER_RACES)
+
+    def register_and_ingest(self, study: Mapping[str, str], cells: Sequence[Mapping[str, Any]],
+                            runs: Sequence[Mapping[str, Any]], records):
+        """:meth:`register_rows` and :meth:`ingest` in one transaction (``study db load``, imports): a refused
+        record leaves nothing of the study behind. Returns the ingest's counts."""
+        from study.store.ingest import apply_records
+
+        self._check_names(study, runs)
+
+        def work(s: Session):
+            self._register_in(s, study, cells, runs)
+            return apply_records(s, records)
+
+        return self.write(work, races=REGISTER_RACES)
+
+    @staticmethod
+    def _check_names(study: Mapping[str, str], runs: Sequence[Mapping[str, Any]]) -> None:
         names.check_study_name(study["name"], "study")
         for r in runs:
             names.check_run_id(r["run_id"], f"study {study['name']}")
 
-        def work(s: Session) -> dict[str, int]:
-            row = s.scalar(select(StudyRow).where(StudyRow.name == study["name"]))
-            if row is None:
-                row = StudyRow(**study, created_at=_now())
-                s.add(row)
-                s.flush()
-            known = {c.key: c for c in s.scalars(select(CellRow).where(CellRow.study_id == row.id))}
-            for cell in cells:
-                if cell["key"] not in known:
-                    known[cell["key"]] = CellRow(study_id=row.id, key=cell["key"], label=cell["label"],
-                                                 params=json.dumps(cell["params"], sort_keys=True))
-                    s.add(known[cell["key"]])
+    def _register_in(self, s: Session, study: Mapping[str, str], cells: Sequence[Mapping[str, Any]],
+                     runs: Sequence[Mapping[str, Any]]) -> dict[str, int]:
+        row = s.scalar(select(StudyRow).where(StudyRow.name == study["name"]))
+        if row is None:
+            row = StudyRow(**study, created_at=_now())
+            s.add(row)
             s.flush()
-            configs = {r["run_id"]: json.dumps(r["config"], sort_keys=True) for r in runs}
-            existing: dict[str, str] = {}
-            for chunk in _chunks(list(configs), 500):
-                existing.update(s.execute(select(RunRow.id, RunRow.config).where(RunRow.id.in_(chunk))).all())
-            differing = sorted(rid for rid, text in existing.items() if text != configs[rid])
-            if differing:
-                raise DatabaseError(f"{self.url}: run {differing[0]} is already there with another configuration "
-                                    f"({len(differing)} such runs); a run id names one configuration")
-            members = set(s.scalars(select(StudyRunRow.run_id).where(StudyRunRow.study_id == row.id)))
-            _refuse_old_identity(s, self.url, study["name"], members - set(configs), set(configs.values()))
-            new = [RunRow(id=r["run_id"], study_id=row.id, cell_id=known[r["cell_key"]].id, task=r["task"],
-                          seed=r["seed"], config=configs[r["run_id"]], train_frames=r["train_frames"],
-                          status="pending", attempt=0, frames_done=0, created_at=_now())
-                   for r in runs if r["run_id"] not in existing]
-            s.add_all(new)
-            s.flush()
-            joined = [StudyRunRow(study_id=row.id, run_id=r["run_id"], cell_id=known[r["cell_key"]].id)
-                      for r in runs if r["run_id"] not in members]
-            s.add_all(joined)
-            return {"runs": len(configs), "new": len(new), "shared": len(joined) - len(new)}
-
-        return self.write(work)
+        known = {c.key: c for c in s.scalars(select(CellRow).where(CellRow.study_id == row.id))}
+        for cell in cells:
+            if cell["key"] not in known:
+                known[cell["key"]] = CellRow(study_id=row.id, key=cell["key"], label=cell["label"],
+                                             params=json.dumps(cell["params"], sort_keys=True))
+                s.add(known[cell["key"]])
+        s.flush()
+        configs = {r["run_id"]: json.dumps(r["config"], sort_keys=True) for r in runs}
+        existing: dict[str, str] = {}
+        for chunk in _chunks(list(configs), 500):
+            existing.update(s.execute(select(RunRow.id, RunRow.config).where(RunRow.id.in_(chunk))).all())
+        differing = sorted(rid for rid, text in existing.items() if text != configs[rid])
+        if differing:
+            raise DatabaseError(f"{self.url}: run {differing[0]} is already there with another configuration "
+                                f"({len(differing)} such runs); a run id names one configuration")
+        members = set(s.scalars(select(StudyRunRow.run_id).where(StudyRunRow.study_id == row.id)))
+        _refuse_old_identity(s, self.url, study["name"], members - set(configs), set(configs.values()))
+        new = [RunRow(id=r["run_id"], study_id=row.id, cell_id=known[r["cell_key"]].id, task=r["task"],
+                      seed=r["seed"], config=configs[r["run_id"]], train_frames=r["train_frames"],
+                      status="pending", attempt=0, frames_done=0, created_at=_now())
+               for r in runs if r["run_id"] not in existing]
+        s.add_all(new)
+        s.flush()
+        joined = [StudyRunRow(study_id=row.id, run_id=r["run_id"], cell_id=known[r["cell_key"]].id)
+                  for r in runs if r["run_id"] not in members]
+        s.add_all(joined)
+        return {"runs": len(configs), "new": len(new), "shared": len(joined) - len(new)}
 
     # -- a run's life ---------------------------------------------------------------------------------
     def run_states(self, run_ids: Sequence[str]) -> dict[str, dict[str, Any]]:
@@ -358,7 +389,7 @@ class Store:
     def record_probe(self, run_id: str, attempt: int, frame: int, op_spec: Mapping[str, Any], strength: float,
                      returns: Sequence[float]) -> None:
         """Episode returns of run ``run_id``'s policy (trained ``frame`` env frames) under augmentation ``op_spec``."""
-        from study.store.ingest import probe_key
+        from study.records import probe_key
 
         spec = dict(op_spec)
         self._apply(run_id, attempt, "probe", probe_key(frame, spec, strength),
@@ -426,6 +457,16 @@ class Store:
                                         .group_by(StudyRow.name)).all())
                 frame[model.__tablename__] = [int(counts.get(n, 0)) for n in frame.study]
         return frame.sort_values("study").reset_index(drop=True)
+
+    @functools.cached_property
+    def database_id(self) -> str:
+        """This database's id (random, fixed when it was created): runs write it into their journals, and
+        ``study sync`` leaves alone a journal written for another database."""
+        with self.session() as s:
+            row = s.get(DatabaseInfoRow, "database_id")
+        if row is None:
+            raise DatabaseError(f"{self.url}: no database_id in database_info: run study db upgrade --db {self.url}")
+        return row.value
 
     def schema_version(self) -> int | None:
         with self.engine.connect() as conn:

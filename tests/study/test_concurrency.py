@@ -32,7 +32,7 @@ def _writer(url: str, run_id: str, barrier) -> None:
     barrier.wait()
     for t in range(ROWS_PER_WRITER // ROWS_PER_TRANSACTION):
         returns = [float(t * ROWS_PER_TRANSACTION + i) for i in range(ROWS_PER_TRANSACTION)]
-        store.record_evaluation(run_id, 0, t * 1000, returns, [1] * ROWS_PER_TRANSACTION)
+        store.record_evaluation(run_id, 1, t * 1000, returns, [1] * ROWS_PER_TRANSACTION)
     store.close()
 
 
@@ -54,6 +54,9 @@ def _setup(tmp_path):
     store = Store(url, migrate=True)
     grid = parse_grid(GRID, "concurrency.yaml")
     store.register(grid)
+    for r in grid.runs:  # results belong to a started attempt
+        store.start_run(r.run_id, host="h", pid=1, device="cpu", job_id=None, code_version="v", run_dir=None,
+                        log_path=None)
     return url, store, [r.run_id for r in grid.runs]
 
 
@@ -75,7 +78,7 @@ def test_32_writers_at_once(tmp_path):
 
 def test_writer_killed_mid_transaction_leaves_the_database_intact(tmp_path):
     url, store, run_ids = _setup(tmp_path)
-    store.record_evaluation(run_ids[0], 0, 0, [1.0, 2.0], [1, 1])
+    store.record_evaluation(run_ids[0], 1, 0, [1.0, 2.0], [1, 1])
     ready = CTX.Event()
     victim = CTX.Process(target=_killed_writer, args=(url, run_ids[1], ready))
     victim.start()
@@ -86,5 +89,5 @@ def test_writer_killed_mid_transaction_leaves_the_database_intact(tmp_path):
     with sqlite3.connect(tmp_path / "many.db") as conn:
         assert conn.execute("PRAGMA integrity_check").fetchall() == [("ok",)]
     assert store.row_counts()["eval_episodes"] == 2  # the killed transaction left nothing behind
-    store.record_evaluation(run_ids[2], 0, 0, [3.0], [1])  # and its lock died with it
+    store.record_evaluation(run_ids[2], 1, 0, [3.0], [1])  # and its lock died with it
     assert store.row_counts()["eval_episodes"] == 3

@@ -125,6 +125,7 @@ MISTAKES = {
     "unknown augmentation parameter": (_edit("pad: 4", "padd: 4"), "axes.augmentation[1]", "valid: pad"),
     "bad augmentation parameter": (_edit("pad: 4", "pad: -4"), "axes.augmentation[1]",
                                    "pad_crop: pad must"),
+    "pad past any image": (_edit("pad: 4", "pad: 100000000"), "axes.augmentation[1]", "and <= 512; got 100000000"),
     "no augmentation": (_edit("axes:\n  augmentation: [none, {name: pad_crop, pad: 4}]\n", "axes: {agent.lr: [0.1]}\n"),
                         "axes", "no augmentation"),
     "unknown axis": (OK + "  agent.lrr: [0.1, 0.2]\n", "axes.agent.lrr", "valid: augmentation"),

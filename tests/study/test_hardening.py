@@ -285,3 +285,214 @@ def test_a_journal_that_is_not_a_regular_file_under_the_run_root_is_not_read(tmp
     assert "Traceback" not in out and "SECRET" not in out, out
     assert f"set aside: {target}: not a regular file inside the run root" in out, out
     assert set(Store(url).runs_frame("tiny").status) == {"done"}
+
+
+def _append(journal_path: Path, **record) -> int:
+    """Append one record to a run's journal as a person editing it would; returns its byte offset."""
+    offset = journal_path.stat().st_size
+    with open(journal_path, "a") as f:
+        f.write(json.dumps(record) + "\n")
+    return offset
+
+
+@pytest.mark.parametrize(("record", "fragment"), [
+    ({"attempt": 1, "kind": "eval", "key": "0", "value": {"returns": ["9"], "lengths": [100]}},
+     "returns must be a list of 1 to 10,000 values, each a number"),
+    ({"attempt": 1, "kind": "eval", "key": "400", "value": {"returns": [9.0], "lengths": [100]}},
+     "disagrees with the database on frames: database 'done at frame 200', journal 'eval at frame 400'"),
+    ({"attempt": 99, "kind": "eval", "key": "0", "value": {"returns": [9.0], "lengths": [100]}},
+     "eval of attempt 99 of run"),
+    ({"attempt": 1, "kind": "metrics", "key": "100", "value": {"critic_loss": "x"}}, "critic_loss must be a number"),
+])
+def test_a_journal_record_that_breaks_its_schema_is_set_aside_with_its_offset(tmp_path, monkeypatch, capsys,
+                                                                              record, fragment):
+    url, root, (first, _) = _two_runs_with_journals(tmp_path)
+    assert study_main(monkeypatch, capsys, "sync", "--db", url, "--run-root", str(root))[0] == 0
+    before = _evaluations(url)
+    path = root / "tiny" / first / "journal.jsonl"
+    offset = _append(path, run_id=first, **record)
+    code, out = study_main(monkeypatch, capsys, "sync", "--db", url, "--run-root", str(root))
+    assert code == 1 and "Traceback" not in out, out
+    assert f"set aside: {path} (byte {offset}): " in out and fragment in out, out
+    assert Store(url).runs_frame("tiny").set_index("run_id").loc[first, "status"] == "done"
+    assert _evaluations(url) == before  # nothing of it landed
+
+
+
+
+def _evaluations(url: str) -> list[tuple]:
+    import sqlite3
+
+    with sqlite3.connect(url.removeprefix("sqlite:///")) as db:
+        return db.execute("SELECT run_id, attempt, frame, episode, return FROM eval_episodes ORDER BY 1, 2, 3, 4"
+                          ).fetchall()
+
+
+def test_an_export_of_a_newer_schema_is_refused(tmp_path, monkeypatch, capsys):
+    exported, db = export_of(tmp_path, lambda o: {**o, "schema_version": 99} if o.get("format") else o), \
+        tmp_path / "target.db"
+    code, out = study_main(monkeypatch, capsys, "db", "load", str(exported), "--db", f"sqlite:///{db}")
+    one_line_error(code, out, f"{exported}: exported from a database of schema 99", "upgrade augstudy")
+    assert not db.exists()
+
+
+def test_an_export_record_of_the_wrong_type_is_refused_before_any_database(tmp_path, monkeypatch, capsys):
+    def stringly(obj):
+        if obj.get("type") == "record" and obj["kind"] == "eval":
+            obj["value"]["returns"] = [str(r) for r in obj["value"]["returns"]]
+        return obj
+
+    exported, db = export_of(tmp_path, stringly), tmp_path / "target.db"
+    code, out = study_main(monkeypatch, capsys, "db", "load", str(exported), "--db", f"sqlite:///{db}")
+    one_line_error(code, out, f"{exported}:", "returns must be a list")
+    assert not db.exists()
+
+
+def test_a_refused_load_leaves_nothing_of_the_study(tmp_path, monkeypatch, capsys):
+    """db load registers and ingests in one transaction: a record refused at the end (a result of an attempt
+    that never started) leaves no study, cell or run behind."""
+    seen = []
+
+    def orphan_last_run(obj):
+        if obj.get("type") == "record" and obj["kind"] == "eval":
+            seen.append(obj)
+        return obj
+
+    exported = export_of(tmp_path, orphan_last_run)
+    lines = exported.read_text().splitlines()
+    last = json.loads(lines[-1])
+    orphan = {**seen[-1], "attempt": 99}
+    lines.append(json.dumps(orphan))
+    exported.write_text("\n".join(lines) + "\n")
+    url = f"sqlite:///{tmp_path / 'target.db'}"
+    Store(url, migrate=True).close()
+    code, out = study_main(monkeypatch, capsys, "db", "load", str(exported), "--db", url)
+    one_line_error(code, out, f"{exported}:{len(lines)}", "of attempt 99 of run")
+    import sqlite3
+
+    with sqlite3.connect(url.removeprefix("sqlite:///")) as db:
+        assert [db.execute(f"SELECT COUNT(*) FROM {t}").fetchone()[0]
+                for t in ("studies", "cells", "runs", "study_runs", "eval_episodes")] == [0, 0, 0, 0, 0], last
+
+
+def test_journals_of_another_database_are_left_alone(tmp_path, monkeypatch, capsys):
+    """One grid launched against two databases with one run root: the run ids are the same (a run is its
+    config), the runs are not. Each journal carries its database's id; the second database neither lands the
+    first's journals nor lets its own runs append to them, and report and status go on."""
+    grid = tmp_path / "tiny.yaml"
+    grid.write_text(TINY)
+    root, first, second = tmp_path / "runs", f"sqlite:///{tmp_path / 'a.db'}", f"sqlite:///{tmp_path / 'b.db'}"
+    code, out = study_main(monkeypatch, capsys, "launch", str(grid), "--db", first, "--run-root", str(root),
+                           "--executor", "simulate", "--no-progress")
+    assert code == 0, out
+    journals = sorted(root.rglob("journal.jsonl"))
+    assert journals and all(f'"database":"{Store(first).database_id}"' in p.read_text() for p in journals)
+    Store(second, migrate=True).register(parse_grid(TINY, str(grid)))
+    code, out = study_main(monkeypatch, capsys, "sync", "--db", second, "--run-root", str(root))
+    assert code == 0 and "Traceback" not in out, out
+    assert f"left alone: {journals[0]}: written for the results database {Store(first).database_id}" in out, out
+    assert set(Store(second).runs_frame("tiny").status) == {"pending"}  # nothing of the other database landed
+    code, out = study_main(monkeypatch, capsys, "status", "--db", second, "--run-root", str(root))
+    assert code == 0 and "belong to another results database; left alone" in out, out
+    # a run of the second database does not write into the first's run folder
+    code, out = study_main(monkeypatch, capsys, "launch", str(grid), "--db", second, "--run-root", str(root),
+                           "--executor", "simulate", "--no-progress")
+    assert code == 1 and "a run folder belongs to one database: give this database its own --run-root" in out, out
+    assert "Traceback" not in out, out
+    assert all(p.read_text().count('"kind":"start"') == 1 for p in journals)
+
+
+@pytest.mark.parametrize("damage", ["truncated", "refused-pickle"])
+def test_an_unreadable_checkpoint_says_why_and_retry_from_scratch_restarts(tmp_path, monkeypatch, capsys, damage):
+    """A run died after a checkpoint that can no longer be read: the relaunch fails it with the real reason (not
+    a stale 'its process died'), and ``study retry --failed --from-scratch`` trains it over as a new attempt."""
+    import pathlib
+
+    import torch
+    from test_launcher_resume import TINY as TRAINABLE  # a real run of a few seconds
+    from test_launcher_resume import _dead_pid
+
+    grid_path, url, root = tmp_path / "tiny.yaml", f"sqlite:///{tmp_path / 'db.sqlite'}", tmp_path / "runs"
+    grid_path.write_text(TRAINABLE)
+    grid = parse_grid(TRAINABLE, str(grid_path))
+    store = Store(url, migrate=True)
+    store.register(grid)
+    rid = grid.runs[0].run_id
+    run_dir = root / "tiny" / rid
+    store.start_run(rid, host=__import__("socket").gethostname(), pid=_dead_pid(), device="cpu", job_id=None,
+                    code_version="test", run_dir=str(run_dir), log_path=None)
+    checkpoint = run_dir / "checkpoint" / "checkpoint.pt"
+    checkpoint.parent.mkdir(parents=True)
+    torch.save({"frame": 1000, "counters": {"step": 100}, "tag": {"attempt": 1}, "x": pathlib.PurePosixPath("x")},
+               checkpoint)
+    if damage == "truncated":
+        checkpoint.write_bytes(checkpoint.read_bytes()[:100])
+    code, out = study_main(monkeypatch, capsys, "launch", str(grid_path), "--db", url, "--run-root", str(root),
+                           "--no-progress")
+    assert code == 1 and f"{checkpoint}: cannot be read (" in out and "Traceback" not in out, out
+    state = Store(url).runs_frame("tiny").iloc[0]
+    assert state["status"] == "failed" and f"{checkpoint}: cannot be read" in state["error"], state["error"]
+    assert "study retry --failed --from-scratch" in state["error"] and "died" not in state["error"]
+    code, out = study_main(monkeypatch, capsys, "retry", "--failed", "--from-scratch", "--executor", "debug",
+                           "--device", "cpu", "--db", url, "--run-root", str(root), "--no-progress")
+    assert code == 0 and "retried 1: 1 done" in out, out
+    state = Store(url).runs_frame("tiny").iloc[0]
+    assert (state["status"], state["attempt"]) == ("done", 2)
+
+
+def test_a_preempted_run_says_it_was_requeued_not_systemexit():
+    from study.runner import REQUEUED, _failure
+
+    assert _failure(SystemExit(-1)) == (REQUEUED, "preempted")
+    error, status = _failure(RuntimeError("boom"))
+    assert status == "failed" and error.startswith("RuntimeError: boom")
+
+
+def test_ctrl_c_on_launch_says_aborted_without_a_traceback(tmp_path):
+    """Ctrl-C reaches the whole terminal's process group: the launcher, submitit's job controller and the run.
+    The launcher prints 'aborted'; the controller's own traceback goes to its file beside the job's logs; the
+    run records that it was interrupted and resumes when launched again."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    from test_launcher_resume import TINY as TRAINABLE
+
+    grid = tmp_path / "tiny.yaml"
+    grid.write_text(TRAINABLE.replace("executor: debug", "executor: local").replace("train_frames: 1000",
+                                                                                       "train_frames: 50000"))
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    launcher = subprocess.Popen([sys.executable, "-m", "study", "launch", str(grid), "--db", url, "--run-root",
+                                 str(tmp_path / "runs"), "--no-progress"], cwd=tmp_path, env=env, text=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline:  # the run's process trains (it wrote its start record)
+        journals = list((tmp_path / "runs").rglob("journal.jsonl"))
+        if journals and '"kind":"start"' in journals[0].read_text():
+            break
+        time.sleep(0.3)
+    time.sleep(2)
+    os.killpg(launcher.pid, signal.SIGINT)  # what the terminal does on Ctrl-C
+    out = launcher.communicate(timeout=120)[0]
+    assert launcher.returncode == 130 and out.rstrip().endswith("aborted") and "Traceback" not in out, out
+    state = Store(url).runs_frame("tiny").iloc[0]
+    assert state["status"] == "preempted", state
+
+
+def test_a_run_never_resumes_from_another_databases_run_folder(tmp_path):
+    from study.errors import DatabaseError
+    from study.recorder import JournaledRecorder
+
+    rid, run_dir = "0123456789abcdef", tmp_path / "run"
+    theirs = JournaledRecorder(rid, run_dir, None, direct=False, database="a" * 32)
+    theirs.start(host="h", pid=1, device="cpu", job_id=None, code_version="v", log_path=None)
+    theirs.close()
+    ours = JournaledRecorder(rid, run_dir, None, direct=False, database="b" * 32)
+    for step in (ours.last_attempt, lambda: ours.resume(1, frame=0, step=0, host="h", pid=2, device="cpu",
+                                                        job_id=None, code_version="v", log_path=None)):
+        with pytest.raises(DatabaseError, match="a run folder belongs to one database"):
+            step()
+    ours.close()
+    assert (run_dir / "journal.jsonl").read_text().count("\n") == 1  # nothing appended

@@ -29,18 +29,24 @@ launcher: {executor: debug, device: cpu}
 """
 
 
-def _launch(tmp_path: Path) -> subprocess.Popen:
+def _url(tmp_path: Path) -> str:
+    return f"sqlite:///{tmp_path / 'db.sqlite'}"
+
+
+def launch(tmp_path: Path, url: str | None = None) -> subprocess.Popen:
+    """``study launch`` of GRID (in ``tmp_path``) against ``url`` (default: an SQLite file there), as a process."""
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     return subprocess.Popen([sys.executable, "-m", "study", "launch", str(tmp_path / "leases.yaml"), "--db",
-                             f"sqlite:///{tmp_path / 'db.sqlite'}", "--run-root", str(tmp_path / "runs"),
+                             url or _url(tmp_path), "--run-root", str(tmp_path / "runs"),
                              "--no-progress"], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
 
 
-def _each_run_once(tmp_path: Path, launchers: list[subprocess.Popen]) -> None:
+def each_run_once(tmp_path: Path, launchers: list[subprocess.Popen], url: str | None = None) -> None:
+    """The launchers all succeed, and each run of GRID executed once: one attempt, one start, one set of rows."""
     outputs = [p.communicate(timeout=400)[0] for p in launchers]
     assert all(p.returncode == 0 for p in launchers), "\n---\n".join(outputs)
-    store = Store(f"sqlite:///{tmp_path / 'db.sqlite'}")
+    store = Store(url or _url(tmp_path))
     runs = store.runs_frame("leases")
     assert len(runs) == 3 and set(runs.status) == {"done"}, runs[["run_id", "status", "attempt", "error"]]
     assert runs.attempt.tolist() == [1, 1, 1], "\n---\n".join(outputs)
@@ -55,7 +61,7 @@ def _each_run_once(tmp_path: Path, launchers: list[subprocess.Popen]) -> None:
 @pytest.mark.parametrize("staggered", [False, True], ids=["together", "staggered"])
 def test_three_launchers_run_each_run_once(tmp_path, staggered):
     (tmp_path / "leases.yaml").write_text(GRID)
-    first = _launch(tmp_path)
+    first = launch(tmp_path)
     if staggered:  # the others start while the first one trains
         db = tmp_path / "db.sqlite"
         deadline = time.time() + 120
@@ -64,7 +70,7 @@ def test_three_launchers_run_each_run_once(tmp_path, staggered):
                 if "running" in set(Store(f"sqlite:///{db}").runs_frame("leases").status):
                     break
             time.sleep(0.2)
-    _each_run_once(tmp_path, [first, _launch(tmp_path), _launch(tmp_path)])
+    each_run_once(tmp_path, [first, launch(tmp_path), launch(tmp_path)])
 
 
 def test_a_claimed_run_whose_heartbeat_stopped_is_recovered_even_if_its_pid_lives(tmp_path):

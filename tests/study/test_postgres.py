@@ -135,3 +135,48 @@ def test_ladder_builds_the_models_on_postgres(pg_url):
     engine.dispose()
     Store(pg_url, migrate=True).close()
     assert _schema(pg_url) == _schema(models_url)
+
+
+def test_three_launchers_run_each_run_once_on_postgres(pg_url, tmp_path):
+    """Issue 14's three launchers of one grid, started together, on PostgreSQL: a claim is one conditional
+    UPDATE there too, so each run executes once."""
+    from test_leases import GRID, each_run_once, launch
+
+    url = _new_database(pg_url, "leases")
+    (tmp_path / "leases.yaml").write_text(GRID)
+    each_run_once(tmp_path, [launch(tmp_path, url) for _ in range(3)], url)
+
+
+def _register(url: str, text: str, barrier, races: int) -> None:
+    from study import grid as grids
+    from study.store import store as store_module
+
+    store_module.REGISTER_RACES = races
+    store = Store(url)
+    barrier.wait()
+    store.register(grids.parse_grid(text, "race.yaml"))
+    store.close()
+
+
+def test_launchers_registering_one_study_at_once_on_postgres(pg_url):
+    """Eight processes register one grid at the same moment. Each finds the study missing and inserts it; on
+    PostgreSQL all but one then violate its unique name. A registration that lost the race runs again and
+    finds the winner's rows. (With ``REGISTER_RACES = 0`` the losers fail, as they did before: in 4 tries here
+    3 reproduced it; the race is timing's, so only the fixed behaviour is asserted.)"""
+    import multiprocessing as mp
+
+    from test_leases import GRID
+
+    from study.store.store import REGISTER_RACES
+
+    url = _new_database(pg_url, "register_race")
+    Store(url, migrate=True).close()
+    ctx = mp.get_context("fork")
+    barrier = ctx.Barrier(8)
+    procs = [ctx.Process(target=_register, args=(url, GRID, barrier, REGISTER_RACES)) for _ in range(8)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(timeout=120)
+    assert [p.exitcode for p in procs] == [0] * 8
+    assert Store(url).row_counts()["runs"] == 3

@@ -1,0 +1,186 @@
+"""What a journal record may say: one schema per record kind, checked wherever a record enters the database.
+
+A record is ``{run_id, attempt, kind, key, value}`` (see :mod:`study.journal`). Records come from run
+journals, exports and importers, all of them files a person can edit, so every one is checked here before
+it is applied: the envelope (a run id of the names rule, an attempt in [1, ``MAX_ATTEMPT``], a known kind),
+the key (an integer frame or step for the kinds keyed by one) and the value's fields and their types.
+A string where a number belongs is refused, not converted: ``"9"`` is not a return.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import math
+from collections.abc import Callable
+from typing import Any
+
+from study import names
+from study.errors import ConfigError, JournalError
+
+MAX_ATTEMPT = 10_000
+"""Highest attempt number a record may carry (a run retried more often than this is not a run)."""
+MAX_EPISODES = 10_000
+"""Most episodes one evaluation or probe record may hold (the bound of ``eval.episodes`` is 1,000)."""
+MAX_METRICS = 200
+"""Most metrics one metrics record may hold (an update reports about a dozen)."""
+RUN_STATUSES_FAILED = ("failed", "preempted")
+"""The statuses a ``fail`` record may set."""
+
+
+def _int(v: Any) -> str | None:
+    return None if isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 2**63 else "an integer >= 0"
+
+
+def _num(v: Any) -> str | None:  # NaN and infinities are results too (a diverged run): kept, not refused
+    return None if isinstance(v, (int, float)) and not isinstance(v, bool) else "a number"
+
+
+def _text(limit: int) -> Callable[[Any], str | None]:
+    def check(v: Any) -> str | None:
+        return None if isinstance(v, str) and len(v) <= limit else f"a string of at most {limit} characters"
+    return check
+
+
+def _optional(check: Callable[[Any], str | None]) -> Callable[[Any], str | None]:
+    def optional(v: Any) -> str | None:
+        problem = check(v)
+        return None if v is None or problem is None else f"{problem} or null"
+    return optional
+
+
+def _time(v: Any) -> str | None:
+    if isinstance(v, str):
+        try:
+            dt.datetime.fromisoformat(v)
+            return None
+        except ValueError:
+            pass
+    return "an ISO 8601 time (2026-01-31T12:00:00)"
+
+
+def _mapping(v: Any) -> str | None:
+    return None if isinstance(v, dict) else "a mapping"
+
+
+def _numbers(item: Callable[[Any], str | None]) -> Callable[[Any], str | None]:
+    def check(v: Any) -> str | None:
+        if not isinstance(v, list) or not 1 <= len(v) <= MAX_EPISODES or any(item(x) for x in v):
+            return f"a list of 1 to {MAX_EPISODES:,} values, each {item(None)}"
+        return None
+    return check
+
+
+def _one_of(*allowed: str) -> Callable[[Any], str | None]:
+    def check(v: Any) -> str | None:
+        return None if v in allowed else f"one of {', '.join(allowed)}"
+    return check
+
+
+# Column widths of the runs table (PostgreSQL refuses longer strings; SQLite would keep them silently).
+_HOST, _DEVICE, _JOB, _CODE, _PATH = _text(200), _text(100), _optional(_text(100)), _text(100), _text(4096)
+_PLACEMENT = {"host": _HOST, "pid": _int, "device": _DEVICE, "code_version": _CODE}
+_PLACEMENT_OPTIONAL = {"job_id": _JOB, "run_dir": _optional(_PATH), "log_path": _optional(_PATH),
+                       "runtime": _optional(_mapping), "database": _optional(_text(64))}
+
+# kind -> (required fields, optional fields, whether the key is an integer frame or step)
+SCHEMAS: dict[str, tuple[dict[str, Callable], dict[str, Callable], bool]] = {
+    "start": ({**_PLACEMENT, "started_at": _optional(_time)}, {**_PLACEMENT_OPTIONAL, "config": _mapping}, False),
+    "resume": ({**_PLACEMENT, "frame": _int, "step": _int},
+               {**_PLACEMENT_OPTIONAL, "resumed_at": _optional(_time)}, True),
+    "eval": ({"returns": _numbers(_num), "lengths": _numbers(_int)}, {}, True),
+    "metrics": ({}, {}, True),  # a mapping of metric names to numbers, checked on its own
+    "schedule": ({"op": _text(200)}, {}, True),
+    "checkpoint": ({"step": _int, "path": _PATH}, {"created_at": _optional(_time)}, True),
+    "probe": ({"frame": _int, "op_spec": _mapping, "strength": _num, "returns": _numbers(_num)},
+              {"created_at": _optional(_time)}, False),
+    "finish": ({"frames": _int}, {"wall_seconds": _optional(_num), "finished_at": _optional(_time)}, False),
+    "fail": ({"status": _one_of(*RUN_STATUSES_FAILED), "error": _optional(_text(100_000))},
+             {"finished_at": _optional(_time)}, False),
+}
+
+
+def check(where: str, rec: Any) -> dict[str, Any]:
+    """``rec`` if it is a valid record, else a :class:`JournalError` that starts with ``where``."""
+    problem = problem_of(rec)
+    if problem:
+        raise JournalError(f"{where}: {problem}")
+    return rec
+
+
+def problem_of(rec: Any) -> str | None:
+    """What is wrong with record ``rec``, or None."""
+    if not isinstance(rec, dict):
+        return f"a record is a mapping; got {type(rec).__name__}"
+    missing = sorted({"run_id", "attempt", "kind", "key", "value"} - rec.keys())
+    if missing:
+        return f"a record needs run_id, attempt, kind, key and value; missing {', '.join(missing)}"
+    try:
+        names.check_run_id(rec["run_id"], "run_id")
+    except ConfigError as e:
+        return str(e)
+    kind, attempt, key, value = rec["kind"], rec["attempt"], rec["key"], rec["value"]
+    if kind not in SCHEMAS:
+        return (f"unknown record kind {kind!r} (this code knows {', '.join(SCHEMAS)}): is the journal from a "
+                "newer augstudy?")
+    if _int(attempt) or not 1 <= attempt <= MAX_ATTEMPT:
+        return f"{kind} record: attempt must be an integer in [1, {MAX_ATTEMPT:,}]; got {attempt!r}"
+    if not isinstance(key, str):
+        return f"{kind} record: key must be a string; got {key!r}"
+    required, optional, int_key = SCHEMAS[kind]
+    if int_key and not (key.isascii() and key.isdigit() and len(key) <= 18):
+        return f"{kind} record: key must be a frame or step (an integer >= 0 as a string); got {key!r}"
+    if kind in ("start", "finish", "fail") and key != "":
+        return f"{kind} record: key must be empty (one {kind} per attempt); got {key!r}"
+    if not isinstance(value, dict):
+        return f"{kind} record: value must be a mapping; got {type(value).__name__}"
+    if kind == "metrics":
+        return _metrics_problem(value)
+    unknown = sorted(value.keys() - required.keys() - optional.keys())
+    if unknown:
+        return f"{kind} record: unknown field {unknown[0]!r}; fields: {', '.join([*required, *optional])}"
+    for field in required:
+        if field not in value:
+            return f"{kind} record: missing field {field!r}; required: {', '.join(required)}"
+    for field, rule in {**required, **optional}.items():
+        if field in value and rule(value[field]):
+            return f"{kind} record: {field} must be {rule(value[field])}; got {_show(value[field])}"
+    return _consistency_problem(kind, key, value)
+
+
+def _metrics_problem(value: dict[str, Any]) -> str | None:
+    if len(value) > MAX_METRICS:
+        return f"metrics record: at most {MAX_METRICS} metrics; got {len(value)}"
+    for name, v in value.items():
+        if not name or len(name) > 100:
+            return f"metrics record: a metric name is 1 to 100 characters; got {name!r}"
+        if _num(v):
+            return f"metrics record: {name} must be a number; got {_show(v)}"
+    return None
+
+
+def _consistency_problem(kind: str, key: str, value: dict[str, Any]) -> str | None:
+    if kind == "eval" and len(value["returns"]) != len(value["lengths"]):
+        return (f"eval record: {len(value['returns'])} returns but {len(value['lengths'])} lengths; one of each "
+                "per episode")
+    if kind == "resume" and int(key) != value["frame"]:
+        return f"resume record: key {key!r} is not its frame {value['frame']}"
+    if kind == "probe":
+        if not isinstance(value["op_spec"].get("name"), str):
+            return "probe record: op_spec must name its operation (op_spec.name)"
+        if not math.isfinite(value["strength"]):
+            return f"probe record: strength must be finite; got {value['strength']!r}"
+        expected = probe_key(value["frame"], value["op_spec"], value["strength"])
+        if key != expected:
+            return f"probe record: key {key[:80]!r} is not its frame, op and strength ({expected[:80]!r})"
+    return None
+
+
+def probe_key(frame: int, op_spec: dict[str, Any], strength: float) -> str:
+    """The key of a probe record: ``<frame>:<op spec JSON>:<strength>``."""
+    return f"{frame}:{json.dumps(op_spec, sort_keys=True)}:{float(strength)!r}"
+
+
+def _show(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."

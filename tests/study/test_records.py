@@ -1,0 +1,105 @@
+"""study.records: what each journal record kind may say. The valid records are the real recorder's, read back
+from a real journal; each invalid one is a valid one with one thing changed, as a person editing a file would."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+
+from study import journal, records
+from study.errors import JournalError
+from study.recorder import JournaledRecorder
+
+RUN = "0123456789abcdef"
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory) -> dict[str, dict]:
+    """One record of every kind, as the real recorder writes them (journal only)."""
+    run_dir = tmp_path_factory.mktemp("run")
+    rec = JournaledRecorder(RUN, run_dir, None, direct=False)
+    rec.start(host="node1", pid=42, device="cpu", job_id=None, code_version="abc", log_path=None,
+              config={"task": "walker_run"}, runtime={"threads": 1})
+    rec.schedule(0, "rand_pr")
+    rec.metrics(1000, {"critic_loss": 0.5, "fps": float("nan")})
+    rec.evaluation(1000, [12.5, float("inf")], [1000, 1000])
+    rec.checkpoint(1000, 500, "checkpoint.pt")
+    rec.resume(1, frame=1000, step=500, host="node2", pid=7, device="cpu", job_id="9", code_version="abc",
+               log_path="/tmp/log")
+    rec.probe(1000, {"name": "rand_pr", "pad": 8}, 8, [3.0])
+    rec.fail("boom")
+    rec.finish(frames=2000, wall_seconds=1.5)
+    rec.close()
+    out = {}
+    for _, r in journal.read(journal.journal_path(run_dir))[0]:
+        out.setdefault(r["kind"], r)
+    assert set(out) == set(records.SCHEMAS)
+    return out
+
+
+def test_every_record_the_recorder_writes_is_valid(written):
+    for rec in written.values():
+        assert records.problem_of(rec) is None, rec
+
+
+def _edit(rec: dict, path: str, value) -> dict:
+    rec = copy.deepcopy(rec)
+    target, *keys = path.split(".")
+    obj = rec
+    for k in [target, *keys][:-1]:
+        obj = obj[k]
+    if value is _DELETE:
+        del obj[[target, *keys][-1]]
+    else:
+        obj[[target, *keys][-1]] = value
+    return rec
+
+
+_DELETE = object()
+
+CASES = [
+    ("eval", "value.returns", ["9"], "returns must be a list of 1 to 10,000 values, each a number"),
+    ("eval", "value.returns", [True], "each a number"),
+    ("eval", "value.lengths", [1000.5, 1000], "each an integer >= 0"),
+    ("eval", "value.lengths", [1000], "2 returns but 1 lengths"),
+    ("eval", "key", "-5", "key must be a frame or step"),
+    ("eval", "key", 1000, "key must be a string"),
+    ("eval", "attempt", 99999, "attempt must be an integer in [1, 10,000]"),
+    ("eval", "attempt", 0, "attempt must be an integer in [1, 10,000]"),
+    ("eval", "attempt", "1", "attempt must be an integer"),
+    ("eval", "run_id", "../../etc", "a run id is 16 lowercase hex digits"),
+    ("eval", "kind", "evaluation", "unknown record kind 'evaluation'"),
+    ("eval", "value", [1, 2], "value must be a mapping"),
+    ("eval", "value.extra", 1, "unknown field 'extra'"),
+    ("eval", "value.returns", _DELETE, "missing field 'returns'"),
+    ("metrics", "value.critic_loss", "0.5", "critic_loss must be a number"),
+    ("metrics", "value.", 1.0, "a metric name is 1 to 100 characters"),
+    ("start", "value.pid", -1, "pid must be an integer >= 0"),
+    ("start", "value.host", "h" * 201, "host must be a string of at most 200 characters"),
+    ("start", "value.started_at", "yesterday", "started_at must be an ISO 8601 time"),
+    ("start", "value.config", "walker", "config must be a mapping"),
+    ("start", "key", "1", "key must be empty"),
+    ("resume", "key", "2000", "is not its frame 1000"),
+    ("finish", "value.frames", "2000", "frames must be an integer >= 0"),
+    ("finish", "value.wall_seconds", "1.5", "wall_seconds must be a number or null"),
+    ("fail", "value.status", "done", "status must be one of failed, preempted"),
+    ("checkpoint", "value.step", 1.5, "step must be an integer"),
+    ("schedule", "value.op", 3, "op must be a string"),
+    ("probe", "value.strength", 9.0, "key"),
+    ("probe", "value.op_spec", {"pad": 8}, "op_spec must name its operation"),
+]
+
+
+@pytest.mark.parametrize(("kind", "path", "value", "fragment"), CASES, ids=[f"{c[0]}-{c[1]}-{c[2]!r}"[:60] for c in CASES])
+def test_an_edited_record_is_refused_naming_where_and_what(written, kind, path, value, fragment):
+    bad = _edit(written[kind], path, value) if path != "kind" else {**written[kind], "kind": value}
+    with pytest.raises(JournalError) as e:
+        records.check("run/journal.jsonl (byte 120)", bad)
+    message = str(e.value)
+    assert message.startswith("run/journal.jsonl (byte 120): ") and fragment in message, message
+
+
+def test_a_record_missing_its_envelope_is_refused():
+    assert "missing attempt, key" in records.problem_of({"run_id": RUN, "kind": "eval", "value": {}})
+    assert "a record is a mapping" in records.problem_of([1])
