@@ -51,6 +51,26 @@ def op_spec(op: str, params: tuple[str, ...], strength: str | None, diversity: s
     return spec
 
 
+def _title(spec: dict, task: str) -> str:
+    """``Rand PR (pad 8) on Walker Run``; a fusion names its members by the paper's abbreviations
+    (``CycAug of PC+PR, interval_steps 10000``), not as the nested mappings its spec holds."""
+    from study.reports.common import task_title
+    from study.reports.data import abbreviation, title
+
+    def short(value) -> str:
+        if isinstance(value, dict):
+            return abbreviation(value)
+        if isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            return "+".join(abbreviation(v) for v in value)
+        return f"{value:g}" if isinstance(value, float) else str(value)
+
+    rest = {k: v for k, v in spec.items() if k != "name" and v is not False}  # flags only when set
+    members = rest.pop("ops", None)
+    parts = ([f"of {short(members)}"] if members else []) + [f"{k} {short(v)}" for k, v in rest.items()]
+    return f"{title(spec['name'])} ({', '.join(parts)}) on {task_title(task)}" if parts else \
+        f"{title(spec['name'])} on {task_title(task)}"
+
+
 @click.command("augment")
 @click.option("--op", "op_name", default=None, help="Augmentation name (or paper abbreviation PC, PR, CS, Tr, Ro, Co).")
 @click.option("--param", "params", multiple=True, metavar="KEY=VALUE",
@@ -100,8 +120,7 @@ def augment_command(op_name, params, strength, diversity, task, n, seed, size, o
     cols = min(n + 1, 9)
     aspect = frame.shape[1] / frame.shape[0]
     fig = plt.figure(figsize=(1.3 * cols * aspect, 1.45 * -(-(n + 1) // cols) + 0.3))
-    described = ", ".join(f"{k}={v}" for k, v in op.spec().items() if k != "name")
-    draw_augmentations(fig, frame, op, n, torch.Generator().manual_seed(seed), title=f"{op.name}({described}) on {task}",
+    draw_augmentations(fig, frame, op, n, torch.Generator().manual_seed(seed), title=_title(op.spec(), task),
                        one_batch=one_batch)
     fig.tight_layout()
     fig.savefig(out, dpi=120)

@@ -43,9 +43,12 @@ from study.store import Store
               help="Processes drawing artifacts at once (drawing is CPU-bound; results do not depend on it).")
 @click.option("--compare", nargs=2, default=None, metavar="CELL_A CELL_B",
               help="With --study: IQMs, performance profiles and probability of improvement of two cells (labels).")
+@click.option("--aggregate", is_flag=True,
+              help="With --study: rliable's aggregate metrics (median, IQM, mean, optimality gap) with intervals, "
+                   "performance profiles and probability of improvement over the baseline, for every cell.")
 @run_root_option
 def report(db_url, finding, figures, tables, everything, list_only, study_name, out_dir, reps, seed, protocol,
-           bootstrap, jobs, compare, run_root):
+           bootstrap, jobs, compare, aggregate, run_root):
     """Regenerate the paper's figures (PNG, PDF) and tables (CSV, Markdown, LaTeX) from the database.
 
     Without an artifact option: per study, learning curves and a table of final returns with IQM and
@@ -68,6 +71,14 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
         if not study_name:
             raise click.UsageError("--compare needs --study NAME")
         for path in compare_cells(ctx, study_name, *compare, Path(out_dir or f"reports/{study_name}")):
+            click.echo(str(path))
+        return
+    if aggregate:
+        from study.reports import aggregate as aggregates
+
+        if not study_name:
+            raise click.UsageError("--aggregate needs --study NAME")
+        for path in aggregates.write(ctx, study_name, Path(out_dir or f"reports/{study_name}")):
             click.echo(str(path))
         return
     selected: list = []

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 
 from study.analysis.stats import SCORE_SCALE, interval_estimates
+from study.reports import style
 from study.reports.data import StudyData, matrix
 from study.reports.data import title as title
 
@@ -89,8 +90,12 @@ def curves_by(sd: StudyData, by: list[str], where: pd.Series | None = None, norm
             .reset_index())
 
 
-def plot_curve(ax, group: pd.DataFrame, label: str, color=None) -> None:
-    line, = ax.plot(group.frame, group["mean"], label=label, color=color, lw=1.4)
+def plot_curve(ax, group: pd.DataFrame, label: str, color=None, key: str | None = None, **kw) -> None:
+    """Mean curve with a band of one std; ``key`` (a method: op or scheme name) gives the report's colour for
+    it and its place in legends (:mod:`study.reports.style`)."""
+    if key is not None and color is None:
+        color = style.color(key)
+    line, = ax.plot(group.frame, group["mean"], label=label, color=color, lw=1.4, gid=key, **kw)
     std = group["std"].fillna(0)
     ax.fill_between(group.frame, group["mean"] - std, group["mean"] + std, color=line.get_color(), alpha=0.15,
                     lw=0)
@@ -99,7 +104,7 @@ def plot_curve(ax, group: pd.DataFrame, label: str, color=None) -> None:
 def frames_axis(ax, ylabel: str = "evaluation return") -> None:
     ax.set_xlabel(FRAMES)
     ax.set_ylabel(ylabel)
-    ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
+    ax.xaxis.set_major_formatter(style.FRAMES_FORMATTER)
     ax.grid(alpha=0.3)
 
 
@@ -145,6 +150,13 @@ def pm(mean, std, digits: int = 0, std_digits: int | None = None) -> str:
     if std is None or (isinstance(std, float) and math.isnan(std)):
         return f"{mean:.{digits}f}"
     return f"{mean:.{digits}f} ± {std:.{digits if std_digits is None else std_digits}f}"
+
+
+def strength_unit(op: str) -> str:
+    """The unit of ``op``'s strength in words (the op declares it: pixels, degrees, fraction)."""
+    from agent.augment import AUGMENTATIONS
+
+    return (AUGMENTATIONS[op].strength_unit if op in AUGMENTATIONS else "") or "strength units"
 
 
 def task_title(task: str) -> str:

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 
 from study.reports import common as c
+from study.reports import style
 from study.reports.data import FUSION_SCHEMES
 from study.reports.registry import Cells, artifact
 from study.reports.render import Table, no_runs
@@ -32,6 +33,11 @@ def method(op: str | None, scheme, published=None) -> str:
     if isinstance(published, str):
         return f"{published} (published)"
     return OURS.get(scheme or op, c.title(scheme or op))
+
+
+def keys(runs: pd.DataFrame) -> list[str]:
+    """Each run's method key (:func:`study.reports.style.key`): its colour and legend place in every figure."""
+    return [style.key(o, s, p) for o, s, p in zip(runs.op, runs.scheme, runs.published, strict=True)]
 
 
 def methods(runs: pd.DataFrame) -> list[str]:
@@ -95,9 +101,12 @@ def table1(ctx):
     tasks = list(dict.fromkeys([*paper.task, *sorted(ours.task)]))
     wide = pd.DataFrame(index=tasks, columns=columns, dtype=object)
     means = pd.DataFrame(index=tasks + ["Average score"], columns=columns, dtype=float)
+    counted = frame[frame.source != "paper"].groupby(["method", "source"]).runs.unique()
+    uniform = {f"{m} ({src})": int(ns[0]) for (m, src), ns in counted.items() if len(ns) == 1}
     for r in frame.itertuples():
         col = f"{r.method} ({r.source})"
-        wide.loc[r.task, col] = c.pm(r.mean, r.std) + (f" (n={r.runs})" if r.source != "paper" else "")
+        per_cell = r.source != "paper" and col not in uniform  # runs differ between tasks: say it per cell
+        wide.loc[r.task, col] = c.pm(r.mean, r.std) + (f" (n={r.runs})" if per_cell else "")
         means.loc[r.task, col] = r.mean
     average = means.loc[tasks].mean(axis=0, skipna=True)
     # The paper prints its own averages (computed before rounding the per-task numbers): show those.
@@ -108,8 +117,14 @@ def table1(ctx):
     means.loc["Average score"] = average
     wide.loc["Average score"] = [("" if np.isnan(v) else f"{v:.2f}") + ("" if k in (0, len(tasks)) else f" ({k} tasks)")
                                  for v, k in zip(average, counts, strict=True)]
-    best = means.eq(means.max(axis=1), axis=0) & means.notna()
+    best = pd.DataFrame(False, index=means.index, columns=columns)
+    for source in ("paper", "published", "ours"):  # the best of the paper's methods, and the best of ours
+        cols = [col for col in columns if col.endswith(f"({source})")]
+        if cols:
+            part = means[cols]
+            best[cols] = part.eq(part.max(axis=1), axis=0) & part.notna()
     display = wide.fillna("").reset_index(names="Tasks")
+    display.columns = ["Tasks", *[col[:-1] + f", n={uniform[col]})" if col in uniform else col for col in columns]]
     bold = best.reset_index(drop=True)
     bold.insert(0, "Tasks", False)
     averages = pd.DataFrame({"task": "Average score", "method": [col.rsplit(" (", 1)[0] for col in columns],
@@ -119,8 +134,9 @@ def table1(ctx):
                                                                                           "frame": object})],
                       ignore_index=True)
     note = ("Mean ± std over seeds of each run's mean return over its final evaluation (paper: 10 seeds x 10 "
-            "episodes after 1.5M frames); (n=...) counts runs: ours, and DrQ-v2's published curves (study import "
-            "drqv2-curves) read at 1.5M frames where the database holds them; best mean per row in bold. Paper "
+            "episodes after 1.5M frames); n counts runs (in a column's header when every task has as many): ours, "
+            "and DrQ-v2's published curves (study import drqv2-curves) read at 1.5M frames where the database holds "
+            "them; in bold, the best mean of the row among the paper's methods and among ours, each. Paper "
             "numbers of previous methods are from the A-LIX report, as in the paper.")
     return Table(frame, display, bold, note), used
 
@@ -132,8 +148,9 @@ def dmc_training(ctx, axes):
     DrQ-v2's published curves up to the same budget, dashed."""
     sd = ctx.data(ctx.study_name(ctx.current))
     sd.runs["method"] = methods(sd.runs)
+    sd.runs["key"] = keys(sd.runs)
     where = c.drawn(ctx, sd) | (sd.runs.published.notna() & sd.runs.task.isin(TRAINING_TASKS))
-    curves = c.curves_by(sd, ["task", "method"], where)
+    curves = c.curves_by(sd, ["task", "method", "key"], where)
     pub = published_study(ctx, sd.name)
     budget = sd.counted.final_frame.max() if len(sd.counted) else PAPER_BUDGET
     reference = pd.DataFrame(columns=["task", "method", "frame", "mean", "std", "runs"])
@@ -143,16 +160,16 @@ def dmc_training(ctx, axes):
         reference = reference[reference.frame <= budget]
     for ax, task in zip(axes.flat, TRAINING_TASKS, strict=True):
         sub = curves[curves.task == task]
-        for m, g in sub.groupby("method"):
-            c.plot_curve(ax, g, f"{m} (n={g.runs.max()})")
+        for (m, key), g in sub.groupby(["method", "key"]):
+            c.plot_curve(ax, g, m, key=key, **({"ls": "--"} if key == style.PUBLISHED else {}))
         for m, g in reference[reference.task == task].groupby("method"):
-            ax.plot(g.frame, g["mean"], ls="--", color="0.25", lw=1.2, label=f"{m} (n={g.runs.max()})")
+            ax.plot(g.frame, g["mean"], ls="--", color=style.color(style.PUBLISHED), lw=1.2, label=m,
+                    gid=style.PUBLISHED)
         c.frames_axis(ax)
         ax.set_title(c.task_title(task))
         if sub.empty and not (reference.task == task).any():
             no_runs(ax)
-        else:
-            ax.legend()
+    style.figure_legend(axes.flat)
     return set(sd.counted.run_id[where.reindex(sd.counted.index, fill_value=False)])
 
 
@@ -181,11 +198,12 @@ def carla_training(ctx, axes):
     if sd.counted.empty:
         return set()
     sd.runs["method"] = methods(sd.runs)
-    curves = c.curves_by(sd, ["task", "method"])
+    sd.runs["key"] = keys(sd.runs)
+    curves = c.curves_by(sd, ["task", "method", "key"])
     for ax, w in zip(axes.flat, weathers, strict=False):
-        for m, g in curves[curves.task == w].groupby("method"):
-            c.plot_curve(ax, g, m)
-        ax.legend()
+        for (m, key), g in curves[curves.task == w].groupby(["method", "key"]):
+            c.plot_curve(ax, g, m, key=key)
+    style.figure_legend(axes.flat)
     return set(sd.counted.run_id)
 
 
@@ -208,15 +226,16 @@ def variance(ctx, axes):
         mine = sd.counted[c.drawn(ctx, sd).reindex(sd.counted.index, fill_value=False)]
         sub = m[(m.name == name) & m.run_id.isin(mine.run_id)].merge(mine[["run_id", "op", "scheme"]], on="run_id")
         sub["method"] = [c.title(s or o) for o, s in zip(sub.op, sub.scheme, strict=True)]
-        agg = sub.groupby(["method", "frame"])["value"].agg(mean="mean", std="std", runs="count").reset_index()
-        for meth, g in agg.groupby("method"):
-            c.plot_curve(ax, g, f"{meth} (n={g.runs.max()})")
+        sub["key"] = [s or o for o, s in zip(sub.op, sub.scheme, strict=True)]
+        agg = sub.groupby(["method", "key", "frame"])["value"].agg(mean="mean", std="std", runs="count").reset_index()
+        for (meth, key), g in agg.groupby(["method", "key"]):
+            c.plot_curve(ax, g, f"{meth} (n={g.runs.max()})", key=key)
         if len(agg):
             ax.set_yscale("log")
-            ax.legend()
         else:
             no_runs(ax, f"train metric {name}")
         used |= set(sub.run_id)
+    style.figure_legend(axes.flat)
     return used
 
 
@@ -228,7 +247,7 @@ def _bars(ctx, ax, res: pd.DataFrame, labels: list[str], title: str) -> None:
         no_runs(ax)
         return
     err = np.vstack([res.iqm - res.low, res.high - res.iqm]).astype(float)
-    ax.bar(labels, res.iqm.astype(float), yerr=err, capsize=4, color=[f"C{i}" for i in range(len(res))])
+    ax.bar(labels, res.iqm.astype(float), yerr=err, capsize=4, color=[style.color(k) for k in res.key])
     ax.tick_params(axis="x", rotation=30)
 
 
@@ -243,12 +262,24 @@ MORE_QUANTITIES = Cells("CycAug of PC+PR and a third op", {"scheme": "cycling",
           grid=(1, 2), panel=(5.0, 3.6), draws=(MORE_TYPES, MORE_QUANTITIES))
 def scalability(ctx, axes):
     sd = ctx.data(ctx.study_name(ctx.current))
-    types = c.iqm_by(ctx, sd, ["ops"], c.drawn(ctx, sd, 0))
+    types = _by_added_op(c.iqm_by(ctx, sd, ["ops"], c.drawn(ctx, sd, 0)))
     _bars(ctx, axes[0, 0], types, [f"CycAug({o})" for o in types.ops], "More types: CycAug(PC + X)")
     more = c.drawn(ctx, sd, 1) | (c.drawn(ctx, sd, 0) & (sd.runs.ops == "PC+PR"))  # PC+PR is where both start
-    quantities = c.iqm_by(ctx, sd, ["ops"], more)
+    quantities = _by_added_op(c.iqm_by(ctx, sd, ["ops"], more))
     _bars(ctx, axes[0, 1], quantities, [f"CycAug({o})" for o in quantities.ops], "More quantities: CycAug(PC+PR + X)")
+    style.share_y(axes.flat)
     return c.used(types, quantities)
+
+
+def _by_added_op(res: pd.DataFrame) -> pd.DataFrame:
+    """Bars of CycAug cells keyed and coloured by the op each adds (the last member), in the paper's order,
+    fewer members first."""
+    from agent.augment import PAPER_ABBREVIATIONS
+
+    res = res.assign(key=["cycling" if o == "PC+PR" else PAPER_ABBREVIATIONS.get(str(o).split("+")[-1], "cycling")
+                          for o in res.ops])  # CycAug itself (PC+PR) in CycAug's colour
+    return res.iloc[sorted(range(len(res)), key=lambda i: (res.ops.iloc[i].count("+"), style.rank(res.key.iloc[i])))
+                    ].reset_index(drop=True)
 
 
 @artifact("CycAug", "figure", "dmc", "aug_schedule rows of CycAug runs (which op is active from which step)",
@@ -256,7 +287,7 @@ def scalability(ctx, axes):
 def cycaug(ctx, axes):
     sd = ctx.data(ctx.study_name(ctx.current))
     ax = axes[0, 0]
-    ax.set_title("CycAug: the operation active over training (first seed of each task)")
+    ax.set_title("The operation active over training (first seed of each task)")
     ax.set_xlabel(c.FRAMES)
     runs = sd.counted[c.drawn(ctx, sd).reindex(sd.counted.index, fill_value=False)]
     sched = reading.aug_schedule(ctx.store, sd.name) if sd.name and len(runs) else pd.DataFrame()
@@ -266,8 +297,8 @@ def cycaug(ctx, axes):
     sched = sched[sched.run_id.isin(runs.run_id)]
     runs = runs[runs.run_id.isin(sched.run_id)]
     first = runs.sort_values(["task", "seed"]).groupby("task").head(1)
-    ops = sorted(sched.op.unique())
-    colors = {op: f"C{i}" for i, op in enumerate(ops)}
+    ops = style.sorted_methods(sched.op.unique())
+    colors = {op: style.color(op) for op in ops}
     for row, r in enumerate(first.itertuples()):
         repeat = r.config.get("env", {}).get("action_repeat", 2)
         s = sched[sched.run_id == r.run_id].sort_values("step")
@@ -277,9 +308,9 @@ def cycaug(ctx, axes):
                        facecolors=[colors[o] for o in s.op])
     per_task = runs.groupby("task").size()
     ax.set_yticks(range(len(first)), [f"{r.task} (seed {r.seed} of {per_task[r.task]})" for r in first.itertuples()])
-    ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
+    ax.xaxis.set_major_formatter(style.FRAMES_FORMATTER)
     from matplotlib.patches import Patch
 
-    ax.legend(handles=[Patch(color=colors[o], label=o) for o in ops], loc="lower right", bbox_to_anchor=(1.0, 1.0),
-              ncol=len(ops), frameon=False)
+    ax.legend(handles=[Patch(color=colors[o], label=c.title(o)) for o in ops], loc="upper center",
+              bbox_to_anchor=(0.5, -0.12), ncol=len(ops), frameon=False)
     return set(runs.run_id)

@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 
 from study.reports import common as c
+from study.reports import style
 from study.reports.data import abbreviation, cell_attributes
 from study.reports.registry import Cells, artifact
 from study.reports.render import Table, no_runs
@@ -35,11 +36,9 @@ def motivation(ctx, axes):
     curves = c.curves_by(sd, ["op"], c.drawn(ctx, sd), normalise=True)
     ax = axes[0, 0]
     for op, g in curves.groupby("op"):
-        c.plot_curve(ax, g, f"{c.title(op)} (n={g.runs.max()})", color="0.5" if op == "none" else None)
+        c.plot_curve(ax, g, f"{c.title(op)} (n={g.runs.max()})", key=op)
     c.frames_axis(ax, "mean normalised return (return / 1000)")
-    if len(curves):
-        ax.legend()
-    ax.set_title("Benefit of DA in visual RL")
+    style.legend(ax)
     return set(sd.counted.run_id[c.drawn(ctx, sd).reindex(sd.counted.index, fill_value=False)])
 
 
@@ -71,17 +70,20 @@ def hardness(ctx, axes):
     for ax, (op, d) in zip(axes.T.flat, groups, strict=False):  # columns: ops; rows: diversities
         res = c.iqm_by(ctx, sd, ["strength"], where & (sd.runs.op == op) & (sd.runs.diversity == d))
         results.append(res)
-        ax.plot(res.strength, res.iqm, marker="o", label=c.title(op))
-        ax.fill_between(res.strength.astype(float), res.low.astype(float), res.high.astype(float), alpha=0.2)
+        ax.plot(res.strength, res.iqm, marker=style.marker(op), color=style.color(op), label=c.title(op), gid=op)
+        ax.fill_between(res.strength.astype(float), res.low.astype(float), res.high.astype(float), alpha=0.2,
+                        color=style.color(op))
         if len(baseline):
-            ax.axhline(baseline.iqm.iloc[0], color="0.6", lw=1.5, label="w/o DA")
+            ax.axhline(baseline.iqm.iloc[0], color=style.WITHOUT_DA_GREY, lw=1.5, label="w/o DA", gid="none")
         ax.set_title(_operation_title(op, d))
-        ax.set_xlabel("strength (hardness), pixels")
+        ax.set_xlabel(f"strength (hardness), {c.strength_unit(op)}")
+        ax.set_xticks(sorted(res.strength.astype(float).unique()))
         ax.set_ylabel(c.IQM_LABEL)
         ax.grid(alpha=0.3)
-        ax.legend()
     for ax in list(axes.T.flat)[len(groups):]:
         no_runs(ax, "an -HD op at fixed diversity")
+    style.share_y(axes.flat)
+    style.figure_legend(axes.flat)
     return c.used(*results)
 
 
@@ -97,8 +99,9 @@ def _appendix_hardness(ctx, axes):
         left, right = axes[row, 0], axes[row, 1]
         sel = where & (sd.runs.op == op) & (sd.runs.diversity == d)
         curves = c.curves_by(sd, ["strength"], sel)
+        shades = style.level_colors(list(curves.strength.unique()))
         for level, g in curves.groupby("strength"):
-            c.plot_curve(left, g, f"strength {level:g}")
+            c.plot_curve(left, g, f"strength {level:g}", color=shades.get(level))
         c.frames_axis(left)
         short = f"{c.title(op)}, Spatial D {_diversity_label(d)}"  # (the task is the figure's; Strength D is 0)
         left.set_title(f"{short}: training curves")
@@ -107,10 +110,11 @@ def _appendix_hardness(ctx, axes):
             no_runs(left)
             no_runs(right)
             continue
-        left.legend(ncol=2)
         agg = mine.groupby("strength")["score"].agg(["mean", "std"]).reset_index()
-        right.errorbar(agg["strength"], agg["mean"], yerr=agg["std"].fillna(0), marker="o", capsize=3)
-        right.set_xlabel("strength (hardness), pixels")
+        right.errorbar(agg["strength"], agg["mean"], yerr=agg["std"].fillna(0), marker=style.marker(op),
+                       color=style.color(op), capsize=3)
+        right.set_xticks(sorted(agg["strength"].astype(float)))  # the grid's strength levels
+        right.set_xlabel(f"strength (hardness), {c.strength_unit(op)}")
         right.set_ylabel("final return (mean ± std over seeds)")
         right.set_title(f"{short}: final performance")
         right.grid(alpha=0.3)
@@ -118,6 +122,9 @@ def _appendix_hardness(ctx, axes):
     for row in range(len(groups), axes.shape[0]):
         no_runs(axes[row, 0])
         no_runs(axes[row, 1])
+    style.share_y(axes[:, 0])  # every row's curves on one return scale, every row's finals on another
+    style.share_y(axes[:, 1])
+    style.figure_legend(axes[:, 0], ncol=6)  # the strength levels, the same in every row
     return used
 
 
@@ -136,8 +143,12 @@ def _ranges(tasks: tuple[str, ...] = ()) -> Cells:
 def strength_diversity(ctx, axes):
     results, drawn = _iqm_panels(ctx, axes, ["strength_range"], "strength range hi - lo (strength diversity)")
     for ax, res in drawn:
-        ax.plot(res.strength_range, res.iqm, marker="o")
-        ax.fill_between(res.strength_range.astype(float), res.low.astype(float), res.high.astype(float), alpha=0.2)
+        op = res.attrs["op"]
+        ax.plot(res.strength_range, res.iqm, marker=style.marker(op), color=style.color(op))
+        ax.fill_between(res.strength_range.astype(float), res.low.astype(float), res.high.astype(float), alpha=0.2,
+                        color=style.color(op))
+        ax.set_xticks(sorted(res.strength_range.astype(float).unique()))
+    style.share_y(axes.flat)
     return c.used(*results)
 
 
@@ -148,6 +159,7 @@ def _iqm_panels(ctx, axes, by: list[str], xlabel: str):
     results, drawn = [], []
     for ax, op in zip(axes.flat, HD_OPS, strict=True):
         res = c.iqm_by(ctx, sd, by, where & (sd.runs.op == op))
+        res.attrs["op"] = op
         results.append(res)
         ax.set_title(c.title(op))
         ax.set_xlabel(xlabel)
@@ -171,15 +183,17 @@ def strength_diversity_curves(ctx, axes):
             ax = axes[row, col]
             where = drawn & (sd.runs.task == task) & (sd.runs.op == op)
             curves = c.curves_by(sd, ["strength_range", "strength_lo", "strength_hi"], where)
-            for (_, lo, hi), g in curves.groupby(["strength_range", "strength_lo", "strength_hi"]):
-                c.plot_curve(ax, g, f"[{lo:g}, {hi:g}]")
+            shades = style.level_colors(list(curves.strength_range.unique()))
+            for (r, lo, hi), g in curves.groupby(["strength_range", "strength_lo", "strength_hi"]):
+                c.plot_curve(ax, g, f"[{lo:g}, {hi:g}]", color=shades.get(r))
             c.frames_axis(ax)
-            ax.set_title(f"{c.title(op)} on {task}")
+            ax.set_title(f"{c.title(op)} on {c.task_title(task)}")
             if curves.empty:
                 no_runs(ax)
             else:
-                ax.legend(title="strength range", ncol=2)
+                style.legend(ax, title="strength range", ncol=5)
                 used |= set(sd.counted.loc[where.reindex(sd.counted.index, fill_value=False), "run_id"])
+        style.share_y(axes[row, :])  # one task's panels on one scale
     return used
 
 
@@ -193,12 +207,14 @@ def _spatial(tasks: tuple[str, ...] = ()) -> Cells:
 def spatial_diversity(ctx, axes):
     results, drawn = _iqm_panels(ctx, axes, ["strength", "diversity"], "spatial diversity D (parameter sets)")
     for ax, res in drawn:
+        shades = style.level_colors(list(res.strength.unique()))
         for strength, g in res.groupby("strength"):
             x = c.d_positions(g.diversity.astype(float))
-            ax.plot(x, g.iqm, marker="o", label=f"hardness {strength:g}")
-            ax.fill_between(x, g.low.astype(float), g.high.astype(float), alpha=0.15)
+            ax.plot(x, g.iqm, marker="o", label=f"hardness {strength:g}", color=shades.get(strength))
+            ax.fill_between(x, g.low.astype(float), g.high.astype(float), alpha=0.15, color=shades.get(strength))
         c.d_ticks(ax, list(res.diversity.astype(float)))
-        ax.legend(title="strength")
+        style.legend(ax, title="strength", ncol=3)
+    style.share_y(axes.flat)
     return c.used(*results)
 
 
@@ -220,29 +236,31 @@ def _spatial_task(ctx, axes, key):
                 no_runs(ax)
                 continue
             curves = c.curves_by(sd, ["diversity"], where & (sd.runs.strength == strengths[col]))
+            shades = style.level_colors(list(curves.diversity.unique()))
             for d, g in curves.groupby("diversity"):
-                c.plot_curve(ax, g, f"D={'∞' if math.isinf(d) else f'{d:g}'}")
-            ax.set_title(f"{c.title(op)}, hardness {strengths[col]:g}, {task}")
+                c.plot_curve(ax, g, f"D={'∞' if math.isinf(d) else f'{d:g}'}", color=shades.get(d))
+            ax.set_title(f"{c.title(op)}, hardness {strengths[col]:g}")
             if curves.empty:
                 no_runs(ax)
-            else:
-                ax.legend(ncol=2)
         ax = axes[row, 3]
         s = scores[(scores.task == task) & (scores.op == op)]
-        ax.set_title(f"{c.title(op)} on {task}: final performance")
+        ax.set_title(f"{c.title(op)}: final performance")
         ax.set_xlabel("spatial diversity D")
         ax.set_ylabel("final return (mean ± std)")
         ax.grid(alpha=0.3)
         if s.empty:
             no_runs(ax)
             continue
+        shades = style.level_colors(list(s.strength.unique()))
         for strength, g in s.groupby("strength"):
             agg = g.groupby("diversity")["score"].agg(["mean", "std"]).reset_index()
             ax.errorbar(c.d_positions(agg.diversity), agg["mean"], yerr=agg["std"].fillna(0), marker="o", capsize=3,
-                        label=f"hardness {strength:g}")
+                        label=f"hardness {strength:g}", color=shades.get(strength))
         c.d_ticks(ax, list(s.diversity))
-        ax.legend()
+        style.legend(ax, ncol=3)
+        style.share_y(axes[row, :3])
         used |= set(s.run_id)
+    style.figure_legend(axes[:, :3].flat, ncol=6)  # the D levels, the same in every panel
     return used
 
 
@@ -279,8 +297,9 @@ def type_diversity(ctx, axes):
     order = [abbreviation(o) for o in FUSION_OPS]
     diag = singles.groupby("pair")["score"].mean()
     used = set(singles.run_id)
-    for ax, scheme in zip(axes.flat, ("composing", "sampling", "mixing"), strict=True):
-        grid = np.full((len(order), len(order)), np.nan)
+    grids = {}
+    for scheme in ("composing", "sampling", "mixing"):
+        grid = np.full((len(order), len(order)), np.nan)  # lower triangle: a pair once, singles on the diagonal
         mean = pairs[pairs.scheme == scheme].groupby("pair")["score"].mean()
         for i, a in enumerate(order):
             if a in diag:
@@ -288,20 +307,29 @@ def type_diversity(ctx, axes):
         for pair, v in mean.items():
             parts = pair.split("+")
             if len(parts) == 2 and all(p in order for p in parts):
-                i, j = order.index(parts[0]), order.index(parts[1])
-                grid[i, j] = grid[j, i] = v
+                i, j = sorted((order.index(parts[0]), order.index(parts[1])), reverse=True)
+                grid[i, j] = v
+        grids[scheme] = grid
         used |= set(pairs.loc[pairs.scheme == scheme, "run_id"])
-        im = ax.imshow(grid, cmap="viridis", vmin=0, vmax=np.nanmax(grid) if np.isfinite(grid).any() else 1)
+    finite = [g[np.isfinite(g)] for g in grids.values()]
+    values = np.concatenate(finite) if finite else np.array([])
+    low, high = (float(values.min()), float(values.max())) if values.size else (0.0, 1.0)
+    for ax, (scheme, grid) in zip(axes.flat, grids.items(), strict=True):
+        im = ax.imshow(np.ma.masked_invalid(grid), cmap="viridis", vmin=low, vmax=max(high, low + 1))
         ax.set_xticks(range(len(order)), order)
         ax.set_yticks(range(len(order)), order)
+        ax.spines[:].set_visible(False)
         for i in range(len(order)):
-            for j in range(len(order)):
+            for j in range(i + 1):
                 if np.isfinite(grid[i, j]):
-                    ax.text(j, i, f"{grid[i, j]:.0f}", ha="center", va="center", fontsize=7, color="w")
+                    dark = (grid[i, j] - low) / max(high - low, 1e-9) < 0.6
+                    ax.text(j, i, f"{grid[i, j]:.0f}", ha="center", va="center", fontsize=8,
+                            color="white" if dark else "black")
         ax.set_title(f"{c.title(scheme)}-based fusion")
-        ax.figure.colorbar(im, ax=ax, fraction=0.046, label="final return (mean over seeds)")
         if not np.isfinite(grid).any():
             no_runs(ax)
+    # one colour scale for the three panels, so its bar is drawn once, beside the last
+    axes[0, -1].figure.colorbar(im, ax=axes[0, -1], fraction=0.046, label="final return (mean over seeds)")
     return used
 
 
@@ -368,18 +396,18 @@ def pad_resize(ctx, axes):
     from study.reports.illustrations import draw_op_samples
 
     draw_op_samples(axes[0, 0], {"name": "rand_pr", "strength": 16}, n=4,
-                    title="Random PadResize (strength 16): 4 samples")
+                    title="Random PadResize (strength 16): the frame, then 4 samples")
     ax = axes[0, 1]
     sel = probe_hardness(ctx, ctx.study_name(ctx.current))
-    ax.set_title("Hardness on cartpole_balance (lower is better)")
+    ax.set_title("Hardness on Cartpole Balance (lower is better)")
     ax.set_ylabel("hardness R(π, M) / R(π, M_aug)")
     if sel.empty:
         no_runs(ax, "probe_results: pad_crop pad 4, rand_pr strength 16")
         return set()
     agg = sel.groupby("op")["hardness"].agg(["mean", "std", "count"]).reset_index()
     labels = [f"{c.title(o)}\n(n={n})" for o, n in zip(agg.op, agg["count"], strict=True)]
-    ax.bar(labels, agg["mean"], yerr=agg["std"].fillna(0), capsize=4, color=[f"C{i}" for i in range(len(agg))])
-    ax.axhline(1.0, color="0.6", lw=1, ls="--")
+    ax.bar(labels, agg["mean"], yerr=agg["std"].fillna(0), capsize=4, color=[style.color(o) for o in agg.op])
+    ax.axhline(1.0, color=style.WITHOUT_DA_GREY, lw=1, ls="--")
     return set(sel.run_id)
 
 
@@ -392,7 +420,7 @@ def hardness_and_strength(ctx, axes):
     for ax, op in zip(axes.flat, HD_OPS, strict=True):
         g = h[h.op == op]
         ax.set_title(c.title(op))
-        ax.set_xlabel("strength, pixels")
+        ax.set_xlabel(f"strength, {c.strength_unit(op)}")
         ax.set_ylabel("hardness R(π, M) / R(π, M_aug)")
         ax.grid(alpha=0.3)
         if g.empty:

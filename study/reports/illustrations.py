@@ -58,8 +58,11 @@ def strip(ax, rows: list[tuple[str, object]], n: int = 4, with_original: bool = 
 
 
 def draw_op_samples(ax, spec, n: int = 4, title: str = "") -> bool:
+    """The original frame and ``n`` samples of one op in a row, titled; the row needs no label of its own."""
     ax.set_title(title)
-    return strip(ax, [(spec["name"] if isinstance(spec, dict) else spec, spec)], n=n)
+    drawn = strip(ax, [("", spec)], n=n)
+    ax.set_yticks([])
+    return drawn
 
 
 @artifact("strength_spatial_diversity", "figure", None,

@@ -14,9 +14,13 @@ the runs behind each artifact are exactly the grid's runs that the declaration s
 
 from __future__ import annotations
 
+import csv
 import dataclasses
+import functools
 import math
+import re
 from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any
 
 import pandas as pd
@@ -103,12 +107,46 @@ class Artifact:
     """It draws every run of its study (e.g. the hyper-parameter tables), whatever the cells."""
 
     @property
+    def title(self) -> str:
+        """The figure's or table's title in words (``paper_data/captions.csv``); the label where it has none."""
+        return _captions().get(self.label, (self.label, ""))[0]
+
+    @property
+    def caption(self) -> str:
+        """The paper's caption of this artifact as plain text (copied from its LaTeX; a test holds the copy)."""
+        return plain_text(_captions().get(self.label, ("", ""))[1])
+
+    @property
     def stem(self) -> str:
         """File name (no extension): the label, lower case, with ':' and spaces as '_'."""
         return self.label.lower().replace("fig:", "fig_").replace("table:", "table_").replace(" ", "_")
 
 
 ARTIFACTS: dict[str, Artifact] = {}
+CAPTIONS = Path(__file__).resolve().parent / "paper_data" / "captions.csv"
+"""label, title (ours, in words), caption (the paper's LaTeX, verbatim) of each artifact."""
+
+
+@functools.cache
+def _captions() -> dict[str, tuple[str, str]]:
+    with open(CAPTIONS, newline="", encoding="utf-8") as f:
+        return {row["label"]: (row["title"], row["caption"]) for row in csv.DictReader(f)}
+
+
+_LATEX = (
+    (re.compile(r"(?:the )?\\Appendix~\\ref\{[^}]*\}"), "the appendix"),
+    (re.compile(r"~?\\cite\{[^}]*\}"), ""),
+    (re.compile(r"\\text(?:it|bf|tt)\{([^}]*)\}"), r"\1"),
+    (re.compile(r"\$([^$]*)\$"), lambda m: m.group(1).replace(r"\times", "×").replace(" ", "")),
+    (re.compile(r"~"), " "),
+)
+
+
+def plain_text(latex: str) -> str:
+    """A caption's LaTeX as text: emphasis dropped, citations removed, ``$5 \\times 10^5$`` as ``5×10^5``."""
+    for pattern, repl in _LATEX:
+        latex = pattern.sub(repl, latex)
+    return latex
 
 
 def artifact(label: str, kind: str, study: str | None, needs: str, **kw) -> Callable:

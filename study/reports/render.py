@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import html
 import time
 from collections.abc import Iterable
 from pathlib import Path
@@ -76,6 +75,8 @@ class Outcome:
     has_data: bool
     run_ids: frozenset = frozenset()
     """The counted runs behind it."""
+    table: Table | None = None
+    """A table artifact's table (shown inline on the report site)."""
     simulated: bool = False
     """Some of those runs have simulated results."""
     cpu_seconds: float = 0.0
@@ -84,7 +85,7 @@ class Outcome:
 
 def mark_simulated(fig) -> None:
     """Say in a corner of ``fig`` that what it shows was simulated."""
-    fig.text(0.995, 0.995, SIMULATED, ha="right", va="top", fontsize=7, color="#b00020", alpha=0.9)
+    fig.text(0.995, 1.0, SIMULATED, ha="right", va="bottom", fontsize=7, color="#b00020", alpha=0.9)  # above all
 
 
 def simulated_runs(ctx: Context, study: str | None, run_ids) -> bool:
@@ -110,14 +111,17 @@ def _figure(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[st
         for ax in axes.flat:
             if not ax.texts and ax.get_visible():
                 no_runs(ax, ctx.study_name(art) and f"study {ctx.study_name(art)!r}")
-    fig.suptitle(art.label, fontsize=11)
-    fig.tight_layout()
+    fig.suptitle(art.title, fontsize=11)
+    fig.text(0.005, 1.0, art.label, ha="left", va="bottom", fontsize=6, color="0.55")  # the paper's label, above
+    top = 1 - 0.3 / fig.get_figheight()  # inches kept for the title
+    fig.tight_layout(rect=(0, getattr(fig, "augstudy_bottom", 0.0), 1, top), pad=0.6)
     if simulated_runs(ctx, ctx.study_name(art), used):
         mark_simulated(fig)
     files = []
     for ext in ("png", "pdf"):
         p = path.with_suffix(f".{ext}")
-        fig.savefig(p, dpi=110, metadata={"CreationDate": None} if ext == "pdf" else None)
+        fig.savefig(p, dpi=110, metadata={"CreationDate": None} if ext == "pdf" else None, bbox_inches="tight",
+                    pad_inches=0.08)
         files.append(p)
     plt.close(fig)
     return files, used
@@ -180,10 +184,11 @@ def render(ctx: Context, art: Artifact, out_dir: Path) -> Outcome:
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / art.stem
     ctx.current = art
+    table = None
     if art.kind == "figure":
         files, used = _figure(ctx, art, path)
     else:
-        files, used, _ = _table(ctx, art, path)
+        files, used, table = _table(ctx, art, path)
     study = ctx.study_name(art)
     sd = ctx.data(study)
     behind = sd.counted[sd.counted.run_id.isin(used)]
@@ -191,7 +196,7 @@ def render(ctx: Context, art: Artifact, out_dir: Path) -> Outcome:
     return Outcome(art, study, files, runs=len(behind), seeds=behind.seed.nunique(), episodes=episodes,
                    missing_cells=sd.missing_cells() if study else [], has_data=bool(used),
                    run_ids=frozenset(behind.run_id), simulated=simulated_runs(ctx, study, behind.run_id),
-                   cpu_seconds=time.process_time() - start)
+                   cpu_seconds=time.process_time() - start, table=table)
 
 
 def exclusions(ctx: Context, studies: Iterable[str]) -> pd.DataFrame:
@@ -230,28 +235,8 @@ def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_versi
     md_path, html_path = out_dir / "index.md", out_dir / "index.html"
     md_path.write_text("\n".join(md) + "\n")
 
-    def links(files: str) -> str:
-        return " ".join(f'<a href="{html.escape(f)}">{html.escape(Path(f).suffix[1:])}</a>' for f in files.split())
+    from study.reports import site
 
-    body = index.assign(files=index.files.map(links))
-    table = body.to_html(index=False, escape=False, border=0)
-    thumbs = "".join(f'<figure><img src="{html.escape(str(f.relative_to(out_dir)))}" width="420">'
-                     f"<figcaption>{html.escape(o.artifact.label)}</figcaption></figure>"
-                     for o in outcomes for f in o.files if f.suffix == ".png")
-    page = ("<!doctype html><html><head><meta charset='utf-8'><title>augstudy report</title><style>"
-            "body{font-family:sans-serif;margin:2em}td,th{padding:2px 8px;text-align:left}"
-            "figure{display:inline-block;margin:6px}.banner{background:#fde7ea;color:#b00020;padding:8px;"
-            "border:1px solid #b00020}</style></head><body><h1>Report index</h1>"
-            + (f"<p class='banner'><b>{html.escape(SIMULATED)}</b>: artifacts marked simulated below are drawn "
-               "from simulated runs.</p>" if banner else "")
-            + f"<p>{html.escape(settings)}</p>{table}<h2>What counts</h2><ol>"
-            + "".join(f"<li>{html.escape(p)}</li>" for p in study_data.POLICY)
-            + "</ol><h2>Studies in the database (runs by status)</h2>"
-            + (studies.reset_index().to_html(index=False, border=0) if len(studies) else "<p>none</p>")
-            + f"<h2>Excluded runs of the artifacts' studies ({len(excluded)})</h2>"
-            + (excluded.to_html(index=False, border=0) if len(excluded) else "<p>none</p>")
-            + f"<h2>Missing cells ({len(missing)})</h2><ul>"
-            + "".join(f"<li>{html.escape(f'{s}: {c}')}</li>" for s, c in missing)
-            + f"</ul><h2>Figures</h2>{thumbs}</body></html>\n")
-    html_path.write_text(page)
+    site.write(html_path, ctx, outcomes, code_version=code_version, studies=studies.reset_index(),
+               excluded=excluded, missing=missing)
     return [md_path, html_path]

@@ -14,6 +14,7 @@ import pandas as pd
 from study.errors import ConfigError
 from study.reports import common as c
 from study.reports import data as study_data
+from study.reports import style
 from study.reports.render import FLOAT_FORMAT, Context, mark_simulated, to_markdown
 
 TABLE_COLUMNS = ["cell", "task", "runs", "frame", "mean_return", "std_return", "iqm_norm", "ci95_low_norm",
@@ -45,25 +46,30 @@ def write_study_report(ctx: Context, study: str, out_dir: str | Path) -> list[Pa
     out.mkdir(parents=True, exist_ok=True)
     tasks = sorted(sd.runs.task.unique())
     curves = c.curves_by(sd, ["cell", "task"])
-    fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.8), squeeze=False)
-    for ax, task in zip(axes[0], tasks, strict=True):
+    cells = sorted(curves.cell.unique())
+    look = _cell_styles(cells)
+    cols = min(len(tasks), 4)
+    rows = -(-len(tasks) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.3 * rows), squeeze=False)
+    for ax, task in zip(axes.flat, tasks, strict=False):
         sub = curves[curves.task == task]
         for cell, g in sub.groupby("cell"):
-            c.plot_curve(ax, g, f"{cell} (n={g.runs.max()})")
+            c.plot_curve(ax, g, style.short_label(cell), **look[cell])
         c.frames_axis(ax)
-        ax.set_title(task)
+        ax.set_title(c.task_title(task))
         if sub.empty:
             ax.text(0.5, 0.5, "no finished runs yet", ha="center", va="center", transform=ax.transAxes)
-        else:
-            ax.legend(fontsize=7)
+    for ax in list(axes.flat)[len(tasks):]:
+        ax.set_visible(False)
+    style.figure_legend(axes.flat, ncol=3)  # the cells are the same in every panel: one legend, below
     fig.suptitle(f"{study}: evaluation return (mean over runs, band = 1 std)")
     if sd.simulated:
         mark_simulated(fig)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, getattr(fig, "augstudy_bottom", 0.0), 1, 1 - 0.3 / fig.get_figheight()))
     written = []
     for ext in ("png", "pdf"):
         path = out / f"learning_curves.{ext}"
-        fig.savefig(path, dpi=120, metadata={"CreationDate": None} if ext == "pdf" else None)
+        fig.savefig(path, dpi=120, metadata={"CreationDate": None} if ext == "pdf" else None, bbox_inches="tight")
         written.append(path)
     plt.close(fig)
 
@@ -81,6 +87,14 @@ def write_study_report(ctx: Context, study: str, out_dir: str | Path) -> list[Pa
     notes += ["", f"Excluded runs ({len(excluded)}):", "", to_markdown(excluded) if len(excluded) else "none"]
     (out / "final_returns.md").write_text("\n".join(notes) + "\n")
     return [*written, out / "final_returns.csv", out / "final_returns.md"]
+
+
+def _cell_styles(cells: list[str]) -> dict[str, dict]:
+    """A colour and line style per cell of one study, none repeated: 20 colours, then the same with dashes."""
+    palette = plt.get_cmap("tab20").colors
+    dashes = ("-", "--", ":", "-.")
+    return {cell: {"color": palette[i % len(palette)], "ls": dashes[(i // len(palette)) % len(dashes)]}
+            for i, cell in enumerate(cells)}
 
 
 def excluded_counts(sd: study_data.StudyData) -> list[str]:

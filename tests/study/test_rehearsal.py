@@ -149,3 +149,39 @@ def test_list_and_the_figures_agree_on_the_runs_behind_each_artifact(rehearsal):
     for label, o in outcomes.items():
         if o.study:
             assert table.loc[label, "runs (counted/all)"] == f"{o.runs}/{o.runs}", label
+
+
+def test_the_site_reads_well_in_a_real_browser(rehearsal):
+    """index.html of every artifact, opened from file:// in headless Chromium: every image loads, no text runs
+    past its box or the page, the console is clean, and the banner says the data are simulated. The
+    screenshot is kept beside the report (screenshots/index.png)."""
+    from browser import check_page
+
+    *_, out = rehearsal
+    problems = check_page(out / "index.html", out / "screenshots" / "index.png")
+    assert problems == [], problems
+    page = (out / "index.html").read_text()
+    assert "<p class='banner simulated' id='simulated'>" in page and SIMULATED in page
+    assert (out / "screenshots" / "index.png").stat().st_size > 10_000
+    for art in load_all().values():  # each artifact: its title, its caption, a link to its figure
+        assert f"id='{art.stem}'" in page and art.title in page, art.label
+        if art.kind == "figure":
+            assert f"<a href='{art.stem}.png'" in page, art.label
+
+
+def test_the_browser_check_fails_on_a_broken_image_and_overflowing_text(rehearsal, tmp_path):
+    import shutil
+
+    from browser import check_page
+
+    *_, out = rehearsal
+    site = tmp_path / "site"
+    shutil.copytree(out, site)
+    (site / "hardness.png").unlink()
+    problems = check_page(site / "index.html")
+    assert "image did not load: hardness.png" in problems and any("ERR_FILE_NOT_FOUND" in p for p in problems)
+    page = site / "index.html"
+    page.write_text(page.read_text().replace("<h1>Report</h1>", "<h1>Report</h1><p style='white-space:nowrap'>"
+                                              + "unbreakable " * 300 + "</p>"))
+    found = check_page(page)
+    assert "the page is wider than the window" in " ".join(found) and "text overflows its <header>" in " ".join(found)

@@ -66,11 +66,14 @@ def test_table1_from_paper_valued_runs_reproduces_the_paper(tmp_path):
     assert set(ours.runs) == {SEEDS}
     md = (tmp_path / "out" / "dm_control_results.md").read_text()
     for r in paper.itertuples():
-        assert f"{r.mean} ± {r.std} (n=10)" in md
+        assert f"| {r.mean} ± {r.std} |" in md or f"| **{r.mean} ± {r.std}** |" in md
+    # every column of ours has 10 runs per task: said once, in its header, not in every cell
+    assert "(n=" not in md.split("\n| Tasks |")[1].split("\n", 2)[2] and "CycAug (ours, n=10)" in md
     average = table[(table.task == "Average score") & (table.source == "ours")].set_index("method")["mean"]
     for method in METHODS:
         assert average[method] == pytest.approx(paper[paper.method == method]["mean"].mean(), rel=1e-5)
-    # Best of the row in bold: CycAug (paper and ours, equal) on Finger Turn Hard.
-    assert "**829 ± 217** | " in md and "**829 ± 217 (n=10)**" in md
+    # Best of the row in bold, the paper's methods and ours each on their own: CycAug on Finger Turn Hard in both.
+    row = next(line for line in md.splitlines() if line.startswith("| Finger Turn Hard |"))
+    assert row.count("**829 ± 217**") == 2 and row.count("**") == 4, row
     tex = (tmp_path / "out" / "dm_control_results.tex").read_text()
     assert r"\label{DM Control Results}" in tex and r"\textbf{829 $\pm$ 217}" in tex

@@ -217,3 +217,30 @@ def test_compare_two_cells(micro_db, runner, tmp_path):
     assert "| P(augmentation=pad_crop > augmentation=none) | 4 | 1 | 0.5 |" in md  # --protocol episodes: a row per episode
     bad = runner.invoke(cli, ["report", "--study", "micro", "--compare", "x", "augmentation=none", "--db", micro_db])
     assert bad.exit_code != 0 and "no cell 'x' in study 'micro'" in str(bad.exception)
+
+
+def test_aggregate_metrics_of_every_cell(micro_db, runner, tmp_path):
+    """--aggregate: rliable's four metrics with intervals for every cell, profiles, and improvement over w/o DA;
+    the IQM is the one every artifact computes (the same matrix, the same estimator)."""
+    import pandas as pd
+
+    from study.analysis.stats import iqm
+    from study.reports.data import matrix
+    from study.reports.render import Context
+
+    out = invoke(runner, "--study", "micro", "--aggregate", "--db", micro_db, "--out", str(tmp_path), "--reps",
+                 "100").output
+    assert "aggregate.png" in out and (tmp_path / "aggregate.pdf").exists()
+    table = pd.read_csv(tmp_path / "aggregate.csv")
+    cells = set(table.cell)
+    assert cells == {"augmentation=none", "augmentation=pad_crop"}
+    for cell in cells:
+        assert set(table[table.cell == cell].metric) >= {"Median", "IQM", "Mean", "Optimality gap"}
+    assert list(table[table.metric.str.startswith("P(")].cell) == ["augmentation=pad_crop"]  # over w/o DA
+    sd = Context(Store(micro_db)).data("micro")
+    scores = matrix(sd.finals[sd.finals.cell == "augmentation=pad_crop"], "episodes") / 1000
+    got = table[(table.cell == "augmentation=pad_crop") & (table.metric == "IQM")].iloc[0]
+    assert got.value == pytest.approx(iqm(scores)) and got.low <= got.value <= got.high
+    assert np.isfinite(table.value).all()
+    bad = runner.invoke(cli, ["report", "--aggregate", "--db", micro_db])
+    assert bad.exit_code != 0 and "--aggregate needs --study" in bad.output

@@ -1,0 +1,166 @@
+"""rliable's standard figures for every cell of a study (``study report --study S --aggregate``): the four
+aggregate metrics (median, IQM, mean, optimality gap) with 95% stratified-bootstrap intervals, performance
+profiles, and each cell's probability of improvement over the study's baseline (w/o DA where the study has
+it, else its first cell).
+
+Scores are ``(runs, tasks)`` matrices of normalised final scores (return / 1000), as every artifact reads
+them (:func:`study.reports.data.matrix`, the report's ``--protocol``). rliable's estimators need as many runs
+on every task; a cell with unequal runs per task is left out of them, and the table says so.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from rliable import library as rly
+from rliable import metrics
+
+from agent.errors import ConfigError
+from study.analysis.stats import (
+    SCORE_SCALE,
+    is_ragged,
+    performance_profile,
+    probability_of_improvement,
+    seeded_global_numpy,
+)
+from study.reports import style
+from study.reports.data import matrix
+from study.reports.render import FLOAT_FORMAT, Context, mark_simulated, to_markdown
+
+METRICS = ("Median", "IQM", "Mean", "Optimality gap")
+
+
+def _aggregates(scores: np.ndarray) -> np.ndarray:
+    """The four metrics of one ``(runs, tasks)`` matrix (rliable's definitions; gap below a score of 1)."""
+    return np.array([metrics.aggregate_median(scores), metrics.aggregate_iqm(scores), metrics.aggregate_mean(scores),
+                     metrics.aggregate_optimality_gap(scores)])
+
+
+def estimates(score_dict: dict[str, np.ndarray], reps: int, seed: int) -> pd.DataFrame:
+    """Per cell and metric: the point estimate and its 95% stratified-bootstrap interval. Columns: cell, metric,
+    value, low, high. Each cell is drawn with its own seeded RNG, so adding a cell moves no other's interval."""
+    rows = []
+    for cell in sorted(score_dict):
+        with seeded_global_numpy(seed), warnings.catch_warnings():  # rliable draws from numpy's global RNG
+            warnings.simplefilter("ignore", FutureWarning)
+            points, intervals = rly.get_interval_estimates({cell: score_dict[cell]}, _aggregates, reps=reps,
+                                                           random_state=np.random.RandomState(seed))
+        for i, name in enumerate(METRICS):
+            rows.append({"cell": cell, "metric": name, "value": float(points[cell][i]),
+                         "low": float(intervals[cell][0, i]), "high": float(intervals[cell][1, i])})
+    return pd.DataFrame(rows, columns=["cell", "metric", "value", "low", "high"])
+
+
+def _cells(ctx: Context, study: str) -> tuple[dict[str, np.ndarray], dict[str, str], list[str]]:
+    """Score matrices of the study's cells that rliable can take, each cell's method key, and the ragged cells."""
+    sd = ctx.data(study)
+    if sd.runs.empty:
+        known = ctx.store.studies()
+        raise ConfigError(f"no study {study!r} in {ctx.store.url}; studies there: {', '.join(known) or '(none)'}")
+    scores, ragged = {}, []
+    for cell, finals in sd.finals.groupby("cell"):
+        m = matrix(finals, ctx.protocol) / SCORE_SCALE["dmc"]
+        if m.size == 0:
+            continue
+        if is_ragged(m):
+            ragged.append(cell)
+        else:
+            scores[cell] = m
+    runs = sd.runs.drop_duplicates("cell").set_index("cell")
+    keys = {cell: style.key(runs.op.get(cell), runs.scheme.get(cell), runs.published.get(cell)) for cell in scores}
+    return scores, keys, ragged
+
+
+def _baseline(keys: dict[str, str]) -> str | None:
+    without = [cell for cell, k in keys.items() if k == "none"]
+    return (without or sorted(keys) or [None])[0]
+
+
+def write(ctx: Context, study: str, out: Path) -> list[Path]:
+    """``aggregate.png/.pdf`` (metrics, profiles, improvement) and ``aggregate.csv/.md`` of ``study``."""
+    scores, keys, ragged = _cells(ctx, study)
+    out.mkdir(parents=True, exist_ok=True)
+    est = estimates(scores, ctx.reps, ctx.seed) if scores else pd.DataFrame(columns=["cell", "metric", "value",
+                                                                                      "low", "high"])
+    base = _baseline(keys)
+    improvement = []
+    for cell in sorted(scores):
+        if cell != base and scores[cell].shape[1] == scores[base].shape[1]:
+            p, lo, hi = probability_of_improvement(scores[cell], scores[base], reps=ctx.reps, seed=ctx.seed)
+            improvement.append({"cell": cell, "metric": f"P(cell > {base})", "value": p, "low": lo, "high": hi})
+    table = pd.concat([est, pd.DataFrame(improvement, columns=est.columns)], ignore_index=True)
+    table.to_csv(out / "aggregate.csv", index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
+    note = (f"rliable's aggregate metrics of normalised final scores (return / 1000) over runs x tasks, protocol "
+            f"{ctx.protocol}, 95% stratified-bootstrap intervals ({ctx.reps} repetitions, seed {ctx.seed}); lower "
+            f"optimality gap is better. Probability of improvement over {base}, averaged over tasks.")
+    if ragged:
+        note += f" Left out (unequal runs per task, which rliable cannot resample): {', '.join(ragged)}."
+    (out / "aggregate.md").write_text(f"# {study}: aggregate metrics\n\n{note}\n\n"
+                                      + (to_markdown(table) if len(table) else "no runs yet\n"))
+    files = [out / "aggregate.csv", out / "aggregate.md"]
+    fig = _figure(study, scores, keys, est, pd.DataFrame(improvement), base)
+    if ctx.data(study).simulated:
+        mark_simulated(fig)
+    for ext in ("png", "pdf"):
+        fig.savefig(out / f"aggregate.{ext}", dpi=110, bbox_inches="tight",
+                    metadata={"CreationDate": None} if ext == "pdf" else None)
+        files.append(out / f"aggregate.{ext}")
+    plt.close(fig)
+    return files
+
+
+def _figure(study: str, scores, keys, est: pd.DataFrame, improvement: pd.DataFrame, base):
+    cells = sorted(scores, key=lambda c: (style.rank(keys[c]), c))
+    names = [style.short_label(c) for c in cells]
+    height = max(2.0, 0.28 * len(cells) + 1.0)  # inches: a row per cell in the interval plots
+    lower = max(3.8, height)
+    fig = plt.figure(figsize=(16, height + lower), layout="constrained")
+    top, bottom = fig.subfigures(2, 1, height_ratios=(height, lower))
+    colours = _colours(cells, keys)
+    for i, (ax, name) in enumerate(zip(top.subplots(1, 4, sharey=True), METRICS, strict=True)):
+        rows = est[est.metric == name].set_index("cell")  # rliable's interval plot: a row per cell
+        for y, cell in enumerate(cells):
+            if cell in rows.index:
+                r = rows.loc[cell]
+                ax.barh(y, max(r.high - r.low, 1e-3), left=r.low, height=0.6, color=colours[cell], alpha=0.75)
+                ax.plot([r.value, r.value], [y - 0.3, y + 0.3], color="black", lw=1.2)
+        if i == 0:
+            ax.set_yticks(range(len(cells)), names, fontsize=7)
+            ax.invert_yaxis()
+        ax.set_title(name)
+        ax.set_xlabel("normalised score" + (" (lower is better)" if name == "Optimality gap" else ""))
+        ax.grid(alpha=0.3, axis="x")
+    profile, poi = bottom.subplots(1, 2)
+    taus = np.linspace(0, 1, 101)
+    for cell, label in zip(cells, names, strict=True):
+        profile.plot(taus, performance_profile(scores[cell], taus), color=colours[cell], lw=1.3, label=label)
+    profile.set_xlabel("normalised score τ (return / 1000)")
+    profile.set_ylabel("fraction of runs with score > τ")
+    profile.set_title("Performance profiles")
+    profile.grid(alpha=0.3)
+    style.legend(profile)
+    if len(improvement):
+        imp = improvement.set_index("cell").reindex([c for c in cells if c in set(improvement.cell)])
+        for y, (cell, r) in enumerate(imp.iterrows()):
+            poi.barh(y, max(r.high - r.low, 1e-3), left=r.low, height=0.6, color=colours[cell], alpha=0.75)
+            poi.plot([r.value, r.value], [y - 0.3, y + 0.3], color="black", lw=1.2)
+        poi.set_yticks(range(len(imp)), [style.short_label(c) for c in imp.index], fontsize=7)
+        poi.axvline(0.5, color=style.WITHOUT_DA_GREY, ls="--", lw=1)
+        poi.invert_yaxis()
+    poi.set_xlabel(f"P(cell > {style.short_label(base)})" if base else "probability of improvement")
+    poi.set_title("Probability of improvement")
+    poi.grid(alpha=0.3, axis="x")
+    fig.suptitle(f"{study}: aggregate metrics with 95% intervals (rliable)")
+    return fig
+
+
+def _colours(cells: list[str], keys: dict[str, str]) -> dict[str, str]:
+    """The method's colour where a study's cells are distinct methods, else one colour per cell."""
+    if len({keys[c] for c in cells}) == len(cells):
+        return {c: style.color(keys[c]) for c in cells}
+    palette = plt.get_cmap("tab20").colors
+    return {c: palette[i % len(palette)] for i, c in enumerate(cells)}
