@@ -162,5 +162,4 @@ def _colours(cells: list[str], keys: dict[str, str]) -> dict[str, str]:
     """The method's colour where a study's cells are distinct methods, else one colour per cell."""
     if len({keys[c] for c in cells}) == len(cells):
         return {c: style.color(keys[c]) for c in cells}
-    palette = plt.get_cmap("tab20").colors
-    return {c: palette[i % len(palette)] for i, c in enumerate(cells)}
+    return {c: look["color"] for c, look in style.cell_looks(cells).items()}

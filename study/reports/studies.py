@@ -47,7 +47,7 @@ def write_study_report(ctx: Context, study: str, out_dir: str | Path) -> list[Pa
     tasks = sorted(sd.runs.task.unique())
     curves = c.curves_by(sd, ["cell", "task"])
     cells = sorted(curves.cell.unique())
-    look = _cell_styles(cells)
+    look = style.cell_looks(cells)
     cols = min(len(tasks), 4)
     rows = -(-len(tasks) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.3 * rows), squeeze=False)
@@ -87,14 +87,6 @@ def write_study_report(ctx: Context, study: str, out_dir: str | Path) -> list[Pa
     notes += ["", f"Excluded runs ({len(excluded)}):", "", to_markdown(excluded) if len(excluded) else "none"]
     (out / "final_returns.md").write_text("\n".join(notes) + "\n")
     return [*written, out / "final_returns.csv", out / "final_returns.md"]
-
-
-def _cell_styles(cells: list[str]) -> dict[str, dict]:
-    """A colour and line style per cell of one study, none repeated: 20 colours, then the same with dashes."""
-    palette = plt.get_cmap("tab20").colors
-    dashes = ("-", "--", ":", "-.")
-    return {cell: {"color": palette[i % len(palette)], "ls": dashes[(i // len(palette)) % len(dashes)]}
-            for i, cell in enumerate(cells)}
 
 
 def excluded_counts(sd: study_data.StudyData) -> list[str]:

@@ -140,3 +140,12 @@ def figure_legend(axes, ncol: int = 4) -> None:
 def short_label(cell: str) -> str:
     """A cell's label without the axis prefix every cell of a grid shares: ``crop_shift_hd, diversity=4``."""
     return cell.replace("augmentation.name=", "").replace("augmentation.", "").replace("augmentation=", "")
+
+
+def cell_looks(cells: Sequence[str]) -> dict[str, dict]:
+    """A colour and line style per cell of one study, none repeated: tab20's 20 colours, then again dashed
+    (for a study's own cells, which are not one method each)."""
+    palette = mpl.colormaps["tab20"].colors
+    dashes = ("-", "--", ":", "-.")
+    return {cell: {"color": palette[i % len(palette)], "ls": dashes[(i // len(palette)) % len(dashes)]}
+            for i, cell in enumerate(cells)}
