@@ -43,6 +43,7 @@ class JournaledRecorder:
         self.attempt = 0
         self.store: Store | None = None
         self.fell_back = False
+        self._journal_checked = False  # the journal holds no other database's records (checked once)
         self._unlanded = False  # a record reached the journal but not the database
         if db_url and direct:
             try:
@@ -167,10 +168,12 @@ class JournaledRecorder:
         return {"database": self.database} if self.database else {}
 
     def _refuse_foreign_journal(self) -> None:
-        """A run folder belongs to one database: never append to a journal another database's run wrote."""
-        if not self.database or not self.journal.path.exists():
+        """A run folder belongs to one database: never append to a journal another database's run wrote.
+        Read once per recorder (the journal's other records are this recorder's own from then on)."""
+        if self._journal_checked or not self.database or not self.journal.path.exists():
             return
         others = journal.databases(self.journal.path) - {self.database}
+        self._journal_checked = not others
         if others:
             raise DatabaseError(f"{self.journal.path}: written by a run of another results database (id "
                                 f"{sorted(others)[0]}, this one is {self.database}); a run folder belongs to one "

@@ -342,9 +342,7 @@ def _resume(s: Session, c: _Ctx) -> bool:
 
 def _current(c: _Ctx) -> bool:
     """Whether the record belongs to the run's current attempt (False: an earlier, superseded one)."""
-    if c.run.attempt < c.attempt:
-        raise DatabaseError(f"{c.where}: {c.rec['kind']} of attempt {c.attempt} of run {c.run_id} comes before "
-                            f"its start (the database is at attempt {c.run.attempt}): is the journal truncated?")
+    _landing(c)
     return c.run.attempt == c.attempt
 
 
