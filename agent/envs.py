@@ -34,8 +34,10 @@ def _suite_tasks() -> dict[str, tuple[str, str]]:
 
 
 def task_names() -> list[str]:
-    """Every task name :func:`make` accepts."""
-    return sorted([*_suite_tasks(), *_MANIPULATION])
+    """Every task name :func:`make` accepts: DMC's, and CARLA's weathers (agent.carla)."""
+    from agent.carla import WEATHERS  # here: agent.carla builds on this module
+
+    return sorted([*_suite_tasks(), *_MANIPULATION, *WEATHERS])
 
 
 @dataclasses.dataclass
@@ -52,6 +54,11 @@ class TimeStep:
 
 class PixelEnv:
     """A DMC task seen through pixels; ``step`` takes actions in [-1, 1]."""
+
+    views = 1
+    """Square camera views side by side in a frame (agent.carla's have 3, each augmented on its own)."""
+    lockstep_evaluation = True
+    """Evaluation steps one environment per episode in lockstep (False: episodes one after another on one)."""
 
     def __init__(self, task: str, seed: int, config: EnvConfig = EnvConfig()):
         self.task, self.config = task, config
@@ -136,7 +143,13 @@ class PixelEnv:
             self._env.physics.free()
 
 
-def make(task: str, seed: int, config: EnvConfig = EnvConfig()) -> PixelEnv:
+def make(task: str, seed: int, config: EnvConfig = EnvConfig(), evaluation: bool = False) -> PixelEnv:
+    """The environment of ``task``; ``evaluation``: one for evaluation episodes (CARLA runs them on a server
+    of their own)."""
+    from agent import carla
+
+    if task in carla.WEATHERS:
+        return carla.CarlaEnv(task, seed, config, evaluation=evaluation)
     return PixelEnv(task, seed, config)
 
 

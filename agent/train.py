@@ -19,6 +19,7 @@ import torch
 
 from agent import augment, envs, memory
 from agent.augment import native
+from agent.augment.views import per_view
 from agent.checkpoint import Checkpoint, Counters
 from agent.config import RunConfig, SpeedConfig
 from agent.drqv2 import DrQV2Agent
@@ -78,10 +79,12 @@ def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "c
     native.set_enabled(speed.native_augment)
     seeds = np.random.SeedSequence(cfg.seed).generate_state(3)
     env = envs.make(cfg.task, int(seeds[0]), cfg.env)
-    eval_envs = [envs.make(cfg.task, int(s), cfg.env)
-                 for s in np.random.SeedSequence([cfg.seed, 1]).generate_state(cfg.eval_episodes)]
+    # One environment per evaluation episode, stepped in lockstep; or one, for its episodes in turn (CARLA).
+    eval_count = cfg.eval_episodes if env.lockstep_evaluation else 1
+    eval_envs = [envs.make(cfg.task, int(s), cfg.env, evaluation=True)
+                 for s in np.random.SeedSequence([cfg.seed, 1]).generate_state(eval_count)]
     with envs.closing_all([env, *eval_envs]):
-        aug = augment.build(cfg.augmentation)
+        aug = per_view(augment.build(cfg.augmentation), env.views)
         agent = DrQV2Agent(env.observation_shape, env.action_shape, aug, ac, device=device, seed=cfg.seed,
                            speed=speed)
         replay = ReplayBuffer(ac.replay_capacity, env.frame_shape, env.action_shape, cfg.env.frame_stack,
@@ -96,7 +99,8 @@ def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "c
         def run_eval(step: int) -> float:
             nonlocal last_eval_frame
             agent.train(False)
-            returns, lengths = evaluate(agent, eval_envs, step)
+            rounds = [evaluate(agent, eval_envs, step) for _ in range(cfg.eval_episodes // eval_count)]
+            returns, lengths = [r for rs, _ in rounds for r in rs], [n for _, ns in rounds for n in ns]
             agent.train(True)
             last_eval_frame = step * repeat
             recorder.evaluation(last_eval_frame, returns, lengths)

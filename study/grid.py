@@ -20,6 +20,7 @@ from typing import Any
 import yaml
 
 from agent import augment, envs
+from agent.carla import WEATHERS
 from agent.config import AgentConfig, EnvConfig, RunConfig, SpeedConfig, bound_problem, task_defaults
 from agent.docs import field_docs
 from agent.errors import ConfigError
@@ -552,8 +553,8 @@ class _Resolver:
         """The run's settings: DrQ-v2's settings for the task, then base, the cell's axis values and the task's
         overrides (``per_task``), each over the one before."""
         data = json.loads(json.dumps(base))  # deep copy
-        if task in envs.task_names():  # (the probe's sub-grid resolves augmentations only)
-            data["agent"] = {**task_defaults(task), **data.get("agent", {})}
+        if task in envs.task_names() and task not in WEATHERS:  # (the probe's sub-grid: augmentations only)
+            data["agent"] = {**task_defaults(task), **data.get("agent", {})}  # DrQ-v2's, for DMC tasks only
         aug = data.pop("augmentation", None)
         aug = {"name": aug} if isinstance(aug, str) else dict(aug or {})
         aug_params: dict[str, Any] = {}

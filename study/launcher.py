@@ -12,7 +12,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import os
-import shutil
 import signal
 import socket
 import time
@@ -26,6 +25,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from study import names, packing
 from study.errors import LaunchError
 from study.grid import EXECUTORS, Grid, LauncherSettings
+from study.liveness import plan
 from study.runner import RunJob, code_version
 from study.store import Store
 
@@ -55,74 +55,6 @@ def cpu_count() -> int:
         return os.cpu_count() or 1
 
 
-def _alive(pid: int | None) -> bool:
-    if not pid:
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-def plan(store: Store, run_ids: list[str]) -> tuple[list[str], list[str], int]:
-    """Split runs into (to launch, still running, done); mark dead 'running' runs preempted.
-
-    Still running: claimed by a launcher whose lease holds (renewed by its jobs' heartbeats), held by
-    Slurm (queued, running or requeued), or, for a run that was never claimed (an older launcher's),
-    alive on this host (pid) or on another host with no scheduler to ask. A claimed run whose lease
-    lapsed is dead whatever its pid says (the pid may be another process's now). Everything else not
-    done is launched (and resumes); :func:`claim` then takes it.
-    """
-    states = store.run_states(run_ids)
-    host = socket.gethostname()
-    job_ids = [s["job_id"] for s in states.values() if s["job_id"] and s["status"] != "done"]
-    scheduled = _slurm_active(job_ids)
-    todo, running, done, dead = [], [], 0, []
-    gone = {s["leased"] for s in states.values() if s["leased"] and _owner_gone(s["leased"], host)}
-    for owner in gone:  # a killed launcher's claims lapse now, so that this launch can claim them
-        store.release(owner)
-    for rid in run_ids:
-        state = states[rid]
-        if state["status"] == "done":
-            done += 1
-        elif _held(state, host, scheduled):
-            running.append(rid)
-        else:
-            if state["status"] == "running":
-                dead.append(rid)
-            todo.append(rid)
-    if dead:
-        store.mark(dead, "preempted", error="its process died before it finished")
-    return todo, running, done
-
-
-def _held(state: dict, host: str, scheduled: set[str] | None) -> bool:
-    """Is this unfinished run still executing (or queued) somewhere? ``job_id`` is set for Slurm jobs only."""
-    dead_here = state["status"] == "running" and state["host"] == host and not _alive(state["pid"])
-    if state["leased"] and not _owner_gone(state["leased"], host) and not dead_here:
-        return True
-    if state["job_id"]:
-        # No scheduler reachable from here: assume Slurm still holds it rather than run it twice.
-        return scheduled is None or state["job_id"] in scheduled
-    if state["status"] != "running":
-        return False
-    if state["claimed"]:
-        return False  # claimed, and no heartbeat for a lease's length: its process is gone
-    return not (state["host"] == host and not _alive(state["pid"]))
-
-
-def _owner_gone(owner: str, host: str) -> bool:
-    """Whether the launcher that took a lease (token ``host:pid:random``) is known to be gone: it ran on
-    this host and its process is dead. Its claims lapse at once instead of after LEASE_SECONDS."""
-    parts = owner.rsplit(":", 2)
-    if len(parts) != 3 or not parts[1].isdigit():
-        return False
-    return parts[0] == host[:40] and not _alive(int(parts[1]))
-
-
 def claim(store: Store, todo: list[str], running: list[str], console: Console) -> tuple[list[str], str]:
     """Claim the runs ``todo`` for this launcher (a lease in the database, see ``Store.claim``); the runs
     another launcher claimed first join ``running``. Returns the claimed runs and this launcher's token,
@@ -134,18 +66,6 @@ def claim(store: Store, todo: list[str], running: list[str], console: Console) -
         console.print(f"{len(lost)} runs were claimed by another launcher meanwhile: not run twice")
         running.extend(lost)
     return claimed, owner
-
-
-def _slurm_active(job_ids: list[str]) -> set[str] | None:
-    """Job ids Slurm still holds; None when no Slurm is reachable from here (or no job id to ask about)."""
-    if not job_ids or shutil.which("squeue") is None:
-        return set() if not job_ids else None
-    from study import slurm
-
-    try:
-        return slurm.active_jobs(job_ids)
-    except LaunchError:
-        return None
 
 
 def settings_for(grid: Grid, **overrides) -> LauncherSettings:
@@ -193,6 +113,16 @@ def start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings
     if not todo:
         store.close()
         return
+    if settings.tensorboard:  # missing tensorboard: one line now, not a failure in every run
+        from study import tensorboard_events
+
+        try:
+            tensorboard_events.require()
+        except Exception:
+            with contextlib.suppress(Exception):  # nothing started: the runs are free for the next launch
+                store.release(owner)
+            store.close()
+            raise
     if settings.executor == "slurm":
         _start_runs(store, todo, run_dirs, settings, report, console, progress, title, owner, from_scratch)
         return
@@ -221,7 +151,7 @@ def _start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], setting
     jobs = [RunJob(run_id=rid, db_url=store.url, run_dir=run_dirs[rid], device=settings.device,
                    device_index=i // per_job, threads=threads, code_version=version, checkpointing=settings.checkpoint,
                    direct_db=settings.direct_db, config=configs.get(rid), speed=dict(settings.speed), lease=owner,
-                   database=store.database_id, from_scratch=from_scratch)
+                   database=store.database_id, from_scratch=from_scratch, tensorboard=settings.tensorboard)
             for i, rid in enumerate(todo)]
     if kind == "slurm":
         from study import slurm
@@ -256,7 +186,8 @@ def simulate_runs(store: Store, todo: list[str], run_dirs: dict[str, str], setti
             for rid in todo:
                 job = SimulatedRunJob(run_id=rid, db_url=store.url, run_dir=run_dirs[rid], code_version=version,
                                       config=store.run_config(rid), direct_db=False, checkpointing=False,
-                                      speed=dict(settings.speed), database=store.database_id)
+                                      speed=dict(settings.speed), database=store.database_id,
+                                      tensorboard=settings.tensorboard)
                 try:
                     job()
                     report.done += 1

@@ -40,6 +40,25 @@ def check_run_id(run_id: object, where: str) -> str:
     raise ConfigError(f"{where}: a run id is 16 lowercase hex digits; got {run_id!r}")
 
 
+PATH_PART_MAX = 100  # characters of a folder made by path_part, hash included
+_UNSAFE = re.compile(r"[^A-Za-z0-9_.,=+()-]+")
+
+
+def path_part(text: object) -> str:
+    """``text`` (a cell label, a task name) as one folder name, safe on every filesystem: runs of characters
+    other than ASCII letters, digits and ``_.,=+()-`` become ``_``, and a name that had to change (or be
+    cut to :data:`PATH_PART_MAX`) ends in ``-`` and 8 hex digits of the original's hash, so that two texts
+    never share a folder. Never empty, never ``.`` or ``..``, never a path."""
+    import hashlib
+
+    text = str(text)
+    safe = _UNSAFE.sub("_", text).lstrip(".-")
+    if safe == text and 0 < len(safe) <= PATH_PART_MAX:
+        return safe
+    digest = hashlib.sha256(text.encode()).hexdigest()[:8]
+    return f"{safe[:PATH_PART_MAX - 9]}-{digest}" if safe else digest
+
+
 def inside(root: str | Path, path: str | Path | None) -> Path | None:
     """``path`` resolved, if it lies inside ``root`` (symlinks resolved); None otherwise or when None."""
     if not path:

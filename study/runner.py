@@ -18,7 +18,7 @@ from pathlib import Path
 from study.errors import RunClaimedError
 from study.recorder import JournaledRecorder
 from study.store import Store
-from study.store.store import LEASE_SECONDS
+from study.store.store import HEARTBEAT_SECONDS
 
 
 @cache
@@ -51,7 +51,7 @@ def resolve_device(device: str, index: int = 0) -> str:
 
 
 class Heartbeat:
-    """Renews a launcher's claims every ``LEASE_SECONDS / 5`` from a daemon thread, until :meth:`stop`,
+    """Renews a launcher's claims every HEARTBEAT_SECONDS from a daemon thread, until :meth:`stop`,
     which drops the claim on the job's own run (done, failed or preempted: it is free to be run again)."""
 
     def __init__(self, store: Store, owner: str, run_id: str):
@@ -61,7 +61,7 @@ class Heartbeat:
         self._thread.start()
 
     def _beat(self) -> None:
-        while not self._stopped.wait(LEASE_SECONDS / 5):
+        while not self._stopped.wait(HEARTBEAT_SECONDS):
             with contextlib.suppress(Exception):  # a missed beat is retried; a lapsed lease is recovered later
                 self.store.renew_leases(self.owner)
 
@@ -100,6 +100,8 @@ class RunJob:
     database: str | None = None
     """The id of the run's database (``Store.database_id``), written into the journal: a journal-only run
     cannot read it from the database, and ``study sync`` lands a journal only in its own database."""
+    tensorboard: bool = False
+    """Also write TensorBoard events to ``<run_dir>/tensorboard/`` as it trains (the launcher's ``tensorboard``)."""
 
     def __call__(self) -> dict:
         from agent.config import RunConfig, SpeedConfig
@@ -165,8 +167,13 @@ class RunJob:
 
     def _train(self, config, recorder: JournaledRecorder, device: str, checkpoint, speed):
         from agent.train import train
+        from study import tensorboard_events
+        from study.progress import ProgressRecorder
 
-        return train(config, recorder, device=device, checkpoint=checkpoint, speed=speed)
+        with tensorboard_events.live(recorder, self.run_dir, enabled=self.tensorboard, run_id=self.run_id,
+                                     config=config.to_dict(), checkpoint=checkpoint) as teed:
+            progress = ProgressRecorder(teed, self.run_id, config.train_steps * config.env.action_repeat)
+            return train(config, progress, device=device, checkpoint=checkpoint, speed=speed)
 
     def _start(self, recorder: JournaledRecorder, device: str, config: dict, runtime: dict):
         """Resume the current attempt from its checkpoint if there is one, else start a new attempt."""

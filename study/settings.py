@@ -44,3 +44,6 @@ class LauncherSettings:
     how fast a run computes, not part of its identity; each run records the ones it used."""
     sbatch: dict = dataclasses.field(default_factory=dict)
     """Extra sbatch options, e.g. {account: rl, qos: high, constraint: a100}."""
+    tensorboard: bool = False
+    """Each run also writes TensorBoard event files as it trains, to <run dir>/tensorboard/ (needs
+    pip install "augstudy[tensorboard]"); `study export tensorboard` writes them for any study afterwards."""

@@ -133,6 +133,13 @@ class SimulatedRunJob(RunJob):
         return {"simulated": True, "model": MODEL, "speed": dataclasses.asdict(speed)}
 
     def _train(self, config, recorder, device: str, checkpoint, speed):
+        from study import tensorboard_events
+
+        with tensorboard_events.live(recorder, self.run_dir, enabled=self.tensorboard, run_id=self.run_id,
+                                     config=config.to_dict()) as teed:
+            return self._simulate(config, teed)
+
+    def _simulate(self, config, recorder):
         from agent.train import Summary
 
         rng = _rng(self.run_id, MODEL)

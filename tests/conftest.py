@@ -29,3 +29,27 @@ def subprocess_env(tmp_path):
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     env["AUGSTUDY_DB"] = f"sqlite:///{tmp_path / 'study.db'}"
     return env
+
+
+def study_main(monkeypatch, capsys, *args: str) -> tuple[int, str]:
+    """``study ARGS`` as a user runs it (``study.cli.main``): exit code and everything printed."""
+    from study import cli
+
+    monkeypatch.setattr(sys, "argv", ["study", *args])
+    code = 0
+    try:
+        cli.main()
+    except SystemExit as e:
+        code = e.code or 0
+    out = capsys.readouterr()
+    return code, out.out + out.err
+
+
+def one_line_error(code: int, output: str, *fragments: str) -> str:
+    """The one ``error: ...`` line a refused command prints (exit code 2, no traceback), holding ``fragments``."""
+    assert code == 2 and "Traceback" not in output, output
+    lines = [line for line in output.splitlines() if line.startswith("error: ")]
+    assert len(lines) == 1, output
+    for fragment in fragments:
+        assert fragment in lines[0], (fragment, output)
+    return lines[0]

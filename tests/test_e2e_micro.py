@@ -3,6 +3,8 @@
 import hashlib
 import sqlite3
 import subprocess
+import time
+from pathlib import Path
 
 import pytest
 
@@ -18,15 +20,46 @@ def table_digest(db) -> str:
     return h.hexdigest()
 
 
+def _watch_a_run_between_evaluations(launch: subprocess.Popen, db, env, cwd) -> None:
+    """While the launch runs: a run past its first training episode (frame 1,000) and before its next
+    evaluation (2,000) has a progress line in its log, and ``study status`` shows its frames there."""
+    deadline = time.time() + 900
+    while time.time() < deadline:
+        assert launch.poll() is None, "the launch ended before a run was seen between its evaluations"
+        try:
+            con = sqlite3.connect(db, timeout=5)
+            row = con.execute("SELECT id, log_path FROM runs WHERE status = 'running' AND frames_done = 1000 "
+                              "AND log_path IS NOT NULL").fetchone()
+            con.close()
+        except sqlite3.OperationalError:  # not created yet, or locked for a moment
+            row = None
+        if row:
+            break
+        time.sleep(0.5)
+    else:
+        pytest.fail("no run between its evaluations within 900 s")
+    run_id, log_path = row
+    log = Path(log_path).read_text()
+    assert f"augstudy: run {run_id} frame 1,000/2,000 (50.0%) episode return" in log, log[-2000:]
+    assert f"augstudy: run {run_id} frame 0/2,000 (0.0%) evaluation return" in log, log[-2000:]
+    status = subprocess.run(study_cmd("status", "--runs", "10"), env=env, capture_output=True, text=True, cwd=cwd,
+                            timeout=120)
+    line = next(line for line in status.stdout.splitlines() if run_id in line)
+    assert "running" in line and "1,000/2,000" in line and "s ago" in line, status.stdout
+
+
 @pytest.mark.slow
 def test_micro_grid_end_to_end(tmp_path, subprocess_env):
     grid = str(ROOT / "grids" / "micro.yaml")
     launch = study_cmd("launch", grid, "--run-root", str(tmp_path / "runs"), "--no-progress")
-    out = subprocess.run(launch, env=subprocess_env, capture_output=True, text=True, cwd=tmp_path, timeout=1500)
-    assert out.returncode == 0, out.stdout + out.stderr
-    assert "micro: 4/4 runs done" in out.stdout
-
     db = tmp_path / "study.db"
+    running = subprocess.Popen(launch, env=subprocess_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               cwd=tmp_path)
+    _watch_a_run_between_evaluations(running, db, subprocess_env, tmp_path)
+    stdout, stderr = running.communicate(timeout=1500)
+    assert running.returncode == 0, stdout + stderr
+    assert "micro: 4/4 runs done" in stdout
+
     con = sqlite3.connect(db)
     assert con.execute("SELECT status, count(*) FROM runs GROUP BY status").fetchall() == [("done", 4)]
     per_run = con.execute("SELECT run_id, count(*), group_concat(DISTINCT frame) FROM eval_episodes "

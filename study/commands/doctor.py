@@ -101,6 +101,18 @@ def check_slurm() -> tuple[str, str, str]:
     return OK, f"Slurm answers; partitions: {', '.join(parts) or '(none)'}", ""
 
 
+def check_carla() -> tuple[str, str, str]:
+    """Whether the CARLA servers of a CARLA run answer ($CARLA_HOST, $CARLA_PORT, $CARLA_EVAL_PORT): a warning,
+    not a failure, when not (only CARLA runs need them); the detail is the line such a run fails with."""
+    from agent import carla
+    from agent.errors import AugstudyError
+
+    try:
+        return OK, carla.check_servers(), ""
+    except AugstudyError as e:
+        return WARN, str(e), f"only CARLA runs (grids/carla.yaml) need servers: see {carla.SERVER_DOC}"
+
+
 def check_disk(run_root: str, min_free_gb: float) -> tuple[str, str, str]:
     path = Path(run_root).resolve()
     while not path.exists():
@@ -122,7 +134,7 @@ def check_disk(run_root: str, min_free_gb: float) -> tuple[str, str, str]:
 @click.option("--min-free-gb", default=5.0, show_default=True, type=click.FloatRange(min=0),
               help="Free disk under --run-root below which the disk check fails, in GiB.")
 def doctor(db_url, device, run_root, min_free_gb):
-    """Check rendering (backend, renderer), torch and CUDA, the database, Slurm and free disk; print a table.
+    """Check rendering (backend, renderer), torch and CUDA, the database, Slurm, CARLA servers and free disk; print a table.
 
     Exits 1 if any check fails; the last column says what to do about it.
     """
@@ -133,7 +145,7 @@ def doctor(db_url, device, run_root, min_free_gb):
     if device.startswith("cuda"):
         gpu = int(device.split(":")[1]) if ":" in device else 0
     checks = [("render a frame", lambda: check_render(gpu)), ("torch device", lambda: check_torch(device)),
-              ("database", lambda: check_db(resolve_db(db_url))), ("slurm", check_slurm),
+              ("database", lambda: check_db(resolve_db(db_url))), ("slurm", check_slurm), ("carla servers", check_carla),
               ("disk for runs", lambda: check_disk(run_root, min_free_gb))]
     table = Table(title="study doctor")
     for col in ("check", "status", "detail", "what to do"):

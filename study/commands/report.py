@@ -105,6 +105,7 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
 def _per_study(ctx, study_name, out_dir):
     from study.names import study_name_problem
     from study.reports import data as study_data
+    from study.reports import registry
     from study.reports.studies import excluded_counts, write_study_report
 
     studies = [study_name] if study_name else ctx.store.studies()
@@ -119,6 +120,11 @@ def _per_study(ctx, study_name, out_dir):
         # one study: into --out itself; every study: each into a folder of its own, never over another's
         out = out_dir if study_name and out_dir else Path(out_dir or "reports") / name
         paths = write_study_report(ctx, name, out)
+        for draw in registry.study_artifacts(name):  # e.g. the fidelity verdict
+            files, lines = draw(ctx, ctx.data(name), Path(out))
+            paths += files
+            for line in lines:
+                click.echo(line)
         for line in excluded_counts(ctx.data(name)) or [f"excluded: none of {name}"]:
             click.echo(line)
         for path in paths:

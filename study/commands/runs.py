@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 
 import click
+import pandas as pd
 from rich.console import Console
 from rich.table import Table
 
@@ -70,6 +71,7 @@ def _task_settings(grid) -> str:
     then the grid's): one line each, with DrQ-v2's difficulty of the task."""
     import dataclasses
 
+    from agent.carla import WEATHERS
     from agent.config import AgentConfig, difficulty
 
     defaults = dataclasses.asdict(AgentConfig())
@@ -77,7 +79,8 @@ def _task_settings(grid) -> str:
     for task in grid.tasks:
         agent = next(dataclasses.asdict(r.config.agent) for r in grid.runs if r.config.task == task)
         changed = ", ".join(f"{k} {v}" for k, v in agent.items() if v != defaults[k])
-        lines.append(f"  {task} (DrQ-v2: {difficulty(task)}): {changed or 'the defaults (table:DMC)'}")
+        origin = "CARLA: the grid's" if task in WEATHERS else f"DrQ-v2: {difficulty(task)}"
+        lines.append(f"  {task} ({origin}): {changed or 'the defaults (table:DMC)'}")
     return "agent settings per task (DrQ-v2's per-task settings under the grid's own):\n" + "\n".join(lines)
 
 
@@ -168,8 +171,10 @@ def _pairs(options: tuple[str, ...]) -> dict[str, str]:
               help="Seconds between redraws with --watch.")
 @run_root_option
 def status(db_url, study_name, show_runs, watch, interval, run_root):
-    """Print runs by state (pending, running, done, failed, preempted) per study and cell, and the
-    unfinished runs with their scheduler job ids, progress and errors."""
+    """Print runs by state (pending, running, done, failed, preempted) and frames done per study and cell,
+    and the unfinished runs: frames done, latest evaluation, frames/s, ETA, last heartbeat, scheduler job
+    id and error. A run whose heartbeat stopped is shown stalled; one whose process is gone is recovered
+    as preempted (study retry --preempted resumes it)."""
     store = Store(resolve_db(db_url))
     sync_first(store, run_root)
     console = Console(width=None if sys.stdout.isatty() else 160)
@@ -199,33 +204,71 @@ def status(db_url, study_name, show_runs, watch, interval, run_root):
 
 
 def _status_view(store: Store, study_name: str | None, show_runs: int):
+    """Runs by state per study and cell with how far each cell has got, then the unfinished runs: frames done
+    (the journal's latest record), latest evaluation, speed, ETA and last heartbeat. Runs whose process is
+    gone are recovered as preempted first (:func:`study.launcher.recover`)."""
+    import datetime as dt
+
     from rich.console import Group
 
+    from study.liveness import recover
+    from study.progress import progress
+
+    recovered = recover(store, study_name)
     counts = store.status_counts(study_name)
+    now = dt.datetime.now()
     if counts.empty:
         return f"no runs in {store.url}" + (f" for study {study_name!r}" if study_name else "")
-    table = Table(title=f"runs in {store.url}")
-    for col in ("study", "cell", *RUN_STATUSES, "total"):
+    table = Table(title=f"runs in {store.url} · {now:%Y-%m-%d %H:%M:%S}")
+    for col in ("study", "cell", *RUN_STATUSES, "total", "frames done"):
         table.add_column(col, justify="left" if col in ("study", "cell") else "right")
     wide = counts.pivot_table(index=["study", "cell"], columns="status", values="runs", fill_value=0)
+    percent = progress(store.run_frames(study_name), by=["study", "cell"]).set_index(["study", "cell"]).percent
     for (study, cell), row in wide.iterrows():
         values = [int(row.get(s, 0)) for s in RUN_STATUSES]
-        table.add_row(study, cell, *(str(v) for v in values), str(sum(values)))
-    if not show_runs:
-        return table
-    runs = store.runs_frame(study_name)
-    open_runs = runs[runs["status"] != "done"].sort_values(["status", "study", "run_id"])
-    if open_runs.empty:
-        return table
-    detail = Table(title=f"unfinished runs ({len(open_runs)}" + (f", first {show_runs}" if len(open_runs) > show_runs
-                                                                else "") + ")")
-    for col in ("run", "study", "cell", "task", "seed", "status", "job id", "frames", "attempt", "error"):
-        detail.add_column(col)
-    for r in open_runs.head(show_runs).itertuples():
+        table.add_row(study, cell, *(str(v) for v in values), str(sum(values)), f"{percent.loc[(study, cell)]:.1f}%")
+    parts = [table]
+    if recovered:
+        parts.append(f"recovered {len(recovered)} run(s) whose process is gone (no heartbeat for a lease's length, "
+                     "a dead process, or a job the scheduler no longer holds): now preempted; "
+                     "`study retry --preempted` resumes them")
+    if show_runs:
+        parts += _open_runs_table(store, study_name, show_runs, counts)
+    return Group(*parts) if len(parts) > 1 else table
+
+
+def _open_runs_table(store: Store, study_name: str | None, show_runs: int, counts) -> list:
+    import datetime as dt
+
+    import numpy as np
+
+    from study.progress import eta
+    from study.store.store import LEASE_SECONDS, STALLED_SECONDS
+
+    runs = store.open_runs(study_name, limit=show_runs)
+    if runs.empty:
+        return []
+    unfinished = int(counts.loc[counts.status != "done", "runs"].sum())
+    detail = Table(title=f"unfinished runs ({unfinished:,}" + (f", first {show_runs}" if unfinished > show_runs
+                                                               else "") + ")")
+    for col in ("run", "study", "cell", "task", "seed", "status", "job id", "frames", "last eval", "frames/s", "ETA",
+                "heartbeat", "attempt", "error"):
+        detail.add_column(col, no_wrap=col in ("run", "status", "frames"))  # whole, for grep and for the eye
+    utc_now = dt.datetime.now(dt.timezone.utc).replace(tzinfo=None)  # the database's clock: naive UTC
+    for r in runs.itertuples():
+        beat = None if pd.isna(r.lease_until) else (
+            utc_now - (r.lease_until - dt.timedelta(seconds=LEASE_SECONDS))).total_seconds()
+        status = "stalled" if r.status == "running" and beat is not None and beat > STALLED_SECONDS else r.status
         error = (r.error or "").strip().splitlines()
-        detail.add_row(r.run_id, r.study, r.cell, r.task, str(r.seed), r.status, r.job_id or "-",
-                       f"{r.frames_done:,}/{r.train_frames:,}", str(r.attempt), error[0][:80] if error else "")
-    return Group(table, detail)
+        fps = r.fps if r.status == "running" and np.isfinite(r.fps) else float("nan")
+        detail.add_row(r.run_id, r.study, r.cell, r.task, str(r.seed), status, r.job_id or "-",
+                       f"{r.frames_done:,}/{r.train_frames:,}",
+                       "-" if not np.isfinite(r.eval_return) else f"{r.eval_return:.1f} @ {int(r.eval_frame):,}",
+                       "-" if not np.isfinite(fps) else f"{fps:,.0f}",
+                       "-" if not np.isfinite(fps) else eta((r.train_frames - r.frames_done) / fps),
+                       "-" if beat is None or r.status != "running" else f"{max(beat, 0):.0f} s ago",
+                       str(r.attempt), error[0][:80] if error else "")
+    return [detail]
 
 
 @click.command()

@@ -32,6 +32,8 @@ from study.reports.data import matrix
 from study.reports.render import FLOAT_FORMAT, Context, mark_simulated, to_markdown
 
 METRICS = ("Median", "IQM", "Mean", "Optimality gap")
+LEGEND_CELLS = 10
+"""Up to this many cells, the performance profiles have a legend of their own."""
 
 
 def _aggregates(scores: np.ndarray) -> np.ndarray:
@@ -106,7 +108,7 @@ def write(ctx: Context, study: str, out: Path) -> list[Path]:
     if ctx.data(study).simulated:
         mark_simulated(fig)
     for ext in ("png", "pdf"):
-        fig.savefig(out / f"aggregate.{ext}", dpi=110, bbox_inches="tight",
+        fig.savefig(out / f"aggregate.{ext}", dpi=style.PNG_DPI, bbox_inches="tight",
                     metadata={"CreationDate": None} if ext == "pdf" else None)
         files.append(out / f"aggregate.{ext}")
     plt.close(fig)
@@ -116,9 +118,9 @@ def write(ctx: Context, study: str, out: Path) -> list[Path]:
 def _figure(study: str, scores, keys, est: pd.DataFrame, improvement: pd.DataFrame, base):
     cells = sorted(scores, key=lambda c: (style.rank(keys[c]), c))
     names = [style.short_label(c) for c in cells]
-    height = max(2.0, 0.28 * len(cells) + 1.0)  # inches: a row per cell in the interval plots
-    lower = max(3.8, height)
-    fig = plt.figure(figsize=(16, height + lower), layout="constrained")
+    height = max(1.6, 0.12 * len(cells) + 0.9)  # inches at print size: a row per cell in the interval plots
+    lower = max(2.4, height)
+    fig = plt.figure(figsize=(style.TEXT_WIDTH_IN, height + lower), layout="constrained")
     top, bottom = fig.subfigures(2, 1, height_ratios=(height, lower))
     colours = _colours(cells, keys)
     for i, (ax, name) in enumerate(zip(top.subplots(1, 4, sharey=True), METRICS, strict=True)):
@@ -129,10 +131,10 @@ def _figure(study: str, scores, keys, est: pd.DataFrame, improvement: pd.DataFra
                 ax.barh(y, max(r.high - r.low, 1e-3), left=r.low, height=0.6, color=colours[cell], alpha=0.75)
                 ax.plot([r.value, r.value], [y - 0.3, y + 0.3], color="black", lw=1.2)
         if i == 0:
-            ax.set_yticks(range(len(cells)), names, fontsize=7)
+            ax.set_yticks(range(len(cells)), names, fontsize=5.5)
             ax.invert_yaxis()
         ax.set_title(name)
-        ax.set_xlabel("normalised score" + (" (lower is better)" if name == "Optimality gap" else ""))
+        ax.set_xlabel("normalised score" + ("\n(lower is better)" if name == "Optimality gap" else ""))
         ax.grid(alpha=0.3, axis="x")
     profile, poi = bottom.subplots(1, 2)
     taus = np.linspace(0, 1, 101)
@@ -140,15 +142,18 @@ def _figure(study: str, scores, keys, est: pd.DataFrame, improvement: pd.DataFra
         profile.plot(taus, performance_profile(scores[cell], taus), color=colours[cell], lw=1.3, label=label)
     profile.set_xlabel("normalised score τ (return / 1000)")
     profile.set_ylabel("fraction of runs with score > τ")
-    profile.set_title("Performance profiles")
     profile.grid(alpha=0.3)
-    style.legend(profile)
+    if len(cells) <= LEGEND_CELLS:
+        profile.set_title("Performance profiles")
+        style.legend(profile)
+    else:  # a legend of dozens of cells would crowd out the curves; the intervals above name each colour
+        profile.set_title("Performance profiles (colours as in the intervals above)")
     if len(improvement):
         imp = improvement.set_index("cell").reindex([c for c in cells if c in set(improvement.cell)])
         for y, (cell, r) in enumerate(imp.iterrows()):
             poi.barh(y, max(r.high - r.low, 1e-3), left=r.low, height=0.6, color=colours[cell], alpha=0.75)
             poi.plot([r.value, r.value], [y - 0.3, y + 0.3], color="black", lw=1.2)
-        poi.set_yticks(range(len(imp)), [style.short_label(c) for c in imp.index], fontsize=7)
+        poi.set_yticks(range(len(imp)), [style.short_label(c) for c in imp.index], fontsize=5.5)
         poi.axvline(0.5, color=style.WITHOUT_DA_GREY, ls="--", lw=1)
         poi.invert_yaxis()
     poi.set_xlabel(f"P(cell > {style.short_label(base)})" if base else "probability of improvement")

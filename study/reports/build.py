@@ -74,7 +74,8 @@ def summary(ctx: Context, outcomes: list[Outcome]) -> list[str]:
     else:
         lines.append("excluded: none")
     for o in outcomes:
-        state = ("ok" if o.has_data else "no runs yet") + (" (simulated)" if o.simulated else "")
+        state = ("ok" if o.has_data else "no runs yet") + (" (simulated)" if o.simulated else "") + \
+            (" (in progress)" if o.in_progress else "")
         lines.append(f"{o.artifact.label} [{o.study or '-'}]: {state}, {o.runs} runs, {o.seeds} seeds, "
                      f"{o.episodes} eval episodes, {len(o.missing_cells)} missing cells")
     return lines

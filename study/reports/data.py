@@ -15,6 +15,8 @@ What counts (one rule, printed in every report and in docs/reports.md):
 3. No counted run is dropped: where a cell has unequal numbers of runs per task, the stratified
    bootstrap resamples each task's runs on their own (score matrices are NaN-padded, NaN = no run).
 4. A cell with no counted run is a *missing cell*: artifacts draw nothing for it and the index lists it.
+5. Curves are not scores: they also draw unfinished runs (not done) up to their latest evaluation, and a
+   figure that does says it is in progress; every score, statistic and table counts done runs only.
 Nothing is imputed and nothing raises on a partial study: an artifact without data says "no runs yet".
 Means over episodes propagate NaN (a curve point with a NaN episode is NaN).
 """
@@ -30,6 +32,7 @@ import pandas as pd
 
 from agent.augment import AUGMENTATIONS
 from agent.config import RunConfig
+from study.progress import PROGRESS_COLUMNS, is_unfinished, progress  # noqa: F401 (data.progress, as the reports call it)
 from study.store import reading
 
 POLICY = [
@@ -38,9 +41,12 @@ POLICY = [
     "than its config asked for, or with a non-finite return there is excluded as incomplete",
     "no counted run is dropped: cells with unequal runs per task are bootstrapped per task (stratified)",
     "cells without a counted run are missing: drawn as absent, listed in the index; nothing is imputed",
+    "curves also draw unfinished runs up to their latest evaluation, marked in progress (the mean at a frame "
+    "averages the runs evaluated there); every score, statistic and table counts done runs only",
 ]
 FUSION_SCHEMES = tuple(n for n in AUGMENTATIONS if AUGMENTATIONS[n].is_fusion)
 """composing, cycling, mixing, sampling: the schemes whose ``ops`` are members (the ops declare it)."""
+CURVE_COLUMNS = ["run_id", "cell", "task", "seed", "frame", "mean_return", "episodes"]
 ATTRIBUTES = ("op", "strength", "strength_lo", "strength_hi", "strength_range", "diversity", "scheme", "ops",
               "interval_steps", "published")
 
@@ -95,10 +101,18 @@ class StudyData:
     """Counted runs, per evaluated frame: run_id, cell, task, seed, frame, mean_return, episodes."""
     finals: pd.DataFrame
     """Counted runs' final-evaluation episodes: run_id, cell, task, seed, frame, episode, return."""
+    partial: pd.DataFrame = dataclasses.field(default_factory=lambda: pd.DataFrame(columns=CURVE_COLUMNS))
+    """Unfinished runs' evaluations so far, the columns of ``curves``: drawn as curves in progress, never
+    counted (kept apart from ``curves`` so that nothing that scores reads them by accident)."""
 
     @property
     def counted(self) -> pd.DataFrame:
         return self.runs[self.runs.counted]
+
+    @property
+    def unfinished(self) -> pd.Series:
+        """Which runs are not done yet: a mask over ``runs`` (:func:`is_unfinished`)."""
+        return is_unfinished(self.runs)
 
     @property
     def excluded(self) -> pd.DataFrame:
@@ -128,8 +142,7 @@ def empty(name: str) -> StudyData:
     runs = pd.DataFrame(columns=["run_id", "study", "cell", "cell_key", "params", "task", "seed", "status",
                                  "train_frames", "config", "runtime", *ATTRIBUTES, "final_frame", "eval_episodes",
                                  "last_frame", "last_episodes", "counted", "reason"])
-    return StudyData(name, runs.astype({"counted": bool}),
-                     pd.DataFrame(columns=["run_id", "cell", "task", "seed", "frame", "mean_return", "episodes"]),
+    return StudyData(name, runs.astype({"counted": bool}), pd.DataFrame(columns=CURVE_COLUMNS),
                      pd.DataFrame(columns=["run_id", "cell", "task", "seed", "frame", "episode", "return"]))
 
 
@@ -193,9 +206,11 @@ def load(store, study: str) -> StudyData:
     runs["reason"] = reasons(runs, finals)
     runs["counted"] = runs.reason == ""
     keys = runs.loc[runs.counted, ["run_id", "cell", "task", "seed"]]
-    curves = reading.eval_curve_points(store, study).merge(keys, on="run_id")
+    points = reading.eval_curve_points(store, study)
+    unfinished = runs.loc[is_unfinished(runs), ["run_id", "cell", "task", "seed"]]
     finals = finals.merge(keys, on="run_id")
-    return StudyData(study, runs.reset_index(drop=True), curves, finals)
+    return StudyData(study, runs.reset_index(drop=True), points.merge(keys, on="run_id"), finals,
+                     points.merge(unfinished, on="run_id")[CURVE_COLUMNS])
 
 
 def score_matrix(values: pd.DataFrame, value: str) -> np.ndarray:

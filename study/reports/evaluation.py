@@ -173,38 +173,66 @@ def dmc_training(ctx, axes):
     return set(sd.counted.run_id[where.reindex(sd.counted.index, fill_value=False)])
 
 
-@artifact("CARLA Results", "table", "carla", "CARLA runs (4 weathers x 4 methods); none exist in this project yet",
-          draws=_methods())
+CARLA_STEPS = {"100k": 100_000, "200k": 200_000}
+"""The CARLA table's columns: returns after these many agent steps (the paper's caption)."""
+
+
+def _carla_at_steps(ctx, study: str) -> tuple[pd.DataFrame, set[str]]:
+    """Per weather, method and column of :data:`CARLA_STEPS`: runs, mean and std over seeds of each run's mean
+    return at the evaluation after that many agent steps (frame = steps x the run's action repeat)."""
+    from agent.carla import WEATHERS
+    from agent.config import EnvConfig
+
+    sd = ctx.data(study)
+    runs = sd.counted[c.drawn(ctx, sd).reindex(sd.counted.index, fill_value=False)]
+    runs = runs.assign(method=methods(runs), repeat=[cfg.get("env", {}).get("action_repeat", EnvConfig.action_repeat)
+                                                     for cfg in runs.config])
+    points = sd.curves.merge(runs[["run_id", "method", "repeat"]], on="run_id")
+    parts = [points[points.frame == points.repeat * n].assign(steps=label) for label, n in CARLA_STEPS.items()]
+    at = pd.concat(parts, ignore_index=True) if len(points) else points.assign(steps=pd.Series(dtype=str))
+    at = at.assign(weather=at.task.map(WEATHERS))
+    agg = (at.groupby(["weather", "method", "steps"]).agg(runs=("mean_return", "size"), mean=("mean_return", "mean"),
+                                                         std=("mean_return", "std")).reset_index())
+    return agg, set(at.run_id)
+
+
+@artifact("CARLA Results", "table", "carla", "done runs of grids/carla.yaml (4 weathers x 4 methods x 5 seeds), "
+          "read after 100k and 200k agent steps", draws=_methods())
 def carla_table(ctx):
     paper = c.paper_csv("table2_carla.csv")
-    ours, used = _ours(ctx, ctx.study_name(ctx.current))
-    ours = ours.rename(columns={"task": "weather"})
+    ours, used = _carla_at_steps(ctx, ctx.study_name(ctx.current))
     frame = paper.rename(columns={"mean": "paper_mean", "std": "paper_std"}).merge(
-        ours[["weather", "method", "runs", "mean", "std"]], on=["weather", "method"], how="left")
+        ours[["weather", "method", "steps", "runs", "mean", "std"]], on=["weather", "method", "steps"], how="left")
+    frame["runs"] = frame.runs.astype("Int64")
     display = pd.DataFrame({"Weather": frame.weather, "method": frame.method, "steps": frame.steps,
                             "paper": [c.pm(m, s, 1) for m, s in zip(frame.paper_mean, frame.paper_std, strict=True)],
-                            "ours": [c.pm(m, s, 1) for m, s in zip(frame["mean"], frame["std"], strict=True)]})
-    return Table(frame, display, note="Paper: 5 seeds x 20 evaluation runs after 100k and 200k agent steps."), used
+                            "ours": [c.pm(m, s, 1) for m, s in zip(frame["mean"], frame["std"], strict=True)],
+                            "runs (ours)": frame.runs.astype(object).where(frame.runs.notna(), "")})
+    note = ("Mean ± std over seeds of each run's mean return over the 20 evaluation episodes after 100k and 200k "
+            "agent steps (paper: 5 seeds x 20 evaluation runs); steps are agent steps, 4 frames each.")
+    return Table(frame, display, note=note), used
 
 
-@artifact("CARLA Training", "figure", "carla", "evaluation curves of CARLA runs; none exist in this project yet",
+@artifact("CARLA Training", "figure", "carla", "evaluation curves of the done runs of grids/carla.yaml, per weather",
           grid=(1, 4), panel=(4.0, 3.2), draws=_methods())
 def carla_training(ctx, axes):
+    from agent.carla import WEATHERS
+
     sd = ctx.data(ctx.study_name(ctx.current))
-    weathers = sorted(sd.counted.task.unique())[:4] or ["Default", "WetNoon", "SoftRainNoon", "HardRainSunset"]
-    for ax, w in zip(axes.flat, weathers, strict=False):
-        c.frames_axis(ax)
-        ax.set_title(w)
-    if sd.counted.empty:
-        return set()
     sd.runs["method"] = methods(sd.runs)
     sd.runs["key"] = keys(sd.runs)
-    curves = c.curves_by(sd, ["task", "method", "key"])
-    for ax, w in zip(axes.flat, weathers, strict=False):
-        for (m, key), g in curves[curves.task == w].groupby(["method", "key"]):
+    where = c.drawn(ctx, sd)
+    curves = c.curves_by(sd, ["task", "method", "key"], where)
+    for ax, (task, weather) in zip(axes.flat, WEATHERS.items(), strict=True):
+        c.frames_axis(ax)
+        ax.set_title(weather)
+        sub = curves[curves.task == task]
+        for (m, key), g in sub.groupby(["method", "key"]):
             c.plot_curve(ax, g, m, key=key)
+        if sub.empty:
+            no_runs(ax)
     style.figure_legend(axes.flat)
-    return set(sd.counted.run_id)
+    return set(sd.counted.run_id[where.reindex(sd.counted.index, fill_value=False)])
 
 
 @artifact("Variance", "figure", "stability",
@@ -248,7 +276,9 @@ def _bars(ctx, ax, res: pd.DataFrame, labels: list[str], title: str) -> None:
         return
     err = np.vstack([res.iqm - res.low, res.high - res.iqm]).astype(float)
     ax.bar(labels, res.iqm.astype(float), yerr=err, capsize=4, color=[style.color(k) for k in res.key])
-    ax.tick_params(axis="x", rotation=30)
+    ax.tick_params(axis="x", rotation=40)
+    for label in ax.get_xticklabels():
+        label.set(ha="right", rotation_mode="anchor")
 
 
 MORE_TYPES = Cells("CycAug of PadCrop and one other op", {"scheme": "cycling",
@@ -259,25 +289,46 @@ MORE_QUANTITIES = Cells("CycAug of PC+PR and a third op", {"scheme": "cycling",
 
 @artifact("scalability", "figure", "scalability",
           "done runs of CycAug over PC + one other op (more types) and PC+PR + a third op (more quantities)",
-          grid=(1, 2), panel=(5.0, 3.6), draws=(MORE_TYPES, MORE_QUANTITIES))
+          grid=(1, 3), panel=(4.0, 3.8), draws=(MORE_TYPES, MORE_QUANTITIES))
 def scalability(ctx, axes):
+    """The paper's three panels (0.34, 0.32 and 0.32 of the line; its images are not in the LaTeX): left, more
+    types, and for more quantities the final performance (middle) and the sample efficiency its text speaks of,
+    "PC+PR+CS attains superior sample efficiency versus PC+PR" (right: the curves)."""
     sd = ctx.data(ctx.study_name(ctx.current))
     types = _by_added_op(c.iqm_by(ctx, sd, ["ops"], c.drawn(ctx, sd, 0)))
-    _bars(ctx, axes[0, 0], types, [f"CycAug({o})" for o in types.ops], "More types: CycAug(PC + X)")
+    _bars(ctx, axes[0, 0], types, list(types.ops), "More types: CycAug(PC + X)")
     more = c.drawn(ctx, sd, 1) | (c.drawn(ctx, sd, 0) & (sd.runs.ops == "PC+PR"))  # PC+PR is where both start
     quantities = _by_added_op(c.iqm_by(ctx, sd, ["ops"], more))
-    _bars(ctx, axes[0, 1], quantities, [f"CycAug({o})" for o in quantities.ops], "More quantities: CycAug(PC+PR + X)")
-    style.share_y(axes.flat)
+    _bars(ctx, axes[0, 1], quantities, list(quantities.ops), "More quantities: CycAug(PC+PR + X)")
+    style.share_y(axes.flat[:2])
+    ax = axes[0, 2]
+    ax.set_title("More quantities: training curves")
+    c.frames_axis(ax, "evaluation return")
+    curves = c.curves_by(sd, ["ops"], more)
+    for ops, g in curves.groupby("ops"):
+        c.plot_curve(ax, g, ops, key=_added_key(ops))
+    if curves.empty:
+        no_runs(ax)
+    style.legend(ax)
     return c.used(types, quantities)
+
+
+def _added(ops: str) -> str:
+    """The op a CycAug cell adds to PadCrop or to PC+PR: its last member."""
+    return str(ops).split("+")[-1]
+
+
+def _added_key(ops: str) -> str:
+    """The colour key of a CycAug cell: the op it adds; CycAug itself (PC+PR) in CycAug's colour."""
+    from agent.augment import PAPER_ABBREVIATIONS
+
+    return "cycling" if ops == "PC+PR" else PAPER_ABBREVIATIONS.get(_added(ops), "cycling")
 
 
 def _by_added_op(res: pd.DataFrame) -> pd.DataFrame:
     """Bars of CycAug cells keyed and coloured by the op each adds (the last member), in the paper's order,
     fewer members first."""
-    from agent.augment import PAPER_ABBREVIATIONS
-
-    res = res.assign(key=["cycling" if o == "PC+PR" else PAPER_ABBREVIATIONS.get(str(o).split("+")[-1], "cycling")
-                          for o in res.ops])  # CycAug itself (PC+PR) in CycAug's colour
+    res = res.assign(key=[_added_key(o) for o in res.ops])
     return res.iloc[sorted(range(len(res)), key=lambda i: (res.ops.iloc[i].count("+"), style.rank(res.key.iloc[i])))
                     ].reset_index(drop=True)
 

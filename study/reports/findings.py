@@ -291,7 +291,7 @@ def _canonical(pair: str, order: list[str]) -> str:
 
 @artifact("Results of Type Diversity", "figure", "fusion",
           "done runs of single ops and of every pair under composing, sampling and mixing fusion", finding=4,
-          grid=(1, 3), panel=(4.4, 3.9), draws=(SINGLES, PAIRS))
+          grid=(1, 3), panel=(4.4, 4.8), draws=(SINGLES, PAIRS))
 def type_diversity(ctx, axes):
     sd, singles, pairs = _fusion_scores(ctx)
     order = [abbreviation(o) for o in FUSION_OPS]
@@ -318,18 +318,20 @@ def type_diversity(ctx, axes):
         im = ax.imshow(np.ma.masked_invalid(grid), cmap="viridis", vmin=low, vmax=max(high, low + 1))
         ax.set_xticks(range(len(order)), order)
         ax.set_yticks(range(len(order)), order)
+        ax.tick_params(length=0)
         ax.spines[:].set_visible(False)
         for i in range(len(order)):
             for j in range(i + 1):
                 if np.isfinite(grid[i, j]):
                     dark = (grid[i, j] - low) / max(high - low, 1e-9) < 0.6
-                    ax.text(j, i, f"{grid[i, j]:.0f}", ha="center", va="center", fontsize=8,
+                    ax.text(j, i, f"{grid[i, j]:.0f}", ha="center", va="center", fontsize=4.5,
                             color="white" if dark else "black")
         ax.set_title(f"{c.title(scheme)}-based fusion")
         if not np.isfinite(grid).any():
             no_runs(ax)
     # one colour scale for the three panels, so its bar is drawn once, beside the last
-    axes[0, -1].figure.colorbar(im, ax=axes[0, -1], fraction=0.046, label="final return (mean over seeds)")
+    axes[0, -1].figure.colorbar(im, ax=axes[0, -1], fraction=0.046,
+                                 label="final return\n(mean over seeds)")
     return used
 
 

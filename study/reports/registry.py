@@ -109,12 +109,19 @@ class Artifact:
     @property
     def title(self) -> str:
         """The figure's or table's title in words (``paper_data/captions.csv``); the label where it has none."""
-        return _captions().get(self.label, (self.label, ""))[0]
+        return _captions().get(self.label, (self.label, "", ""))[0]
 
     @property
     def caption(self) -> str:
         """The paper's caption of this artifact as plain text (copied from its LaTeX; a test holds the copy)."""
-        return plain_text(_captions().get(self.label, ("", ""))[1])
+        return plain_text(_captions().get(self.label, ("", "", ""))[1])
+
+    @property
+    def paper_width(self) -> float:
+        """The width the paper prints this figure at, as a fraction of its text width (its widest row of
+        ``\\includegraphics``, from the LaTeX; a test holds the copy); 1.0 where the paper has no figure."""
+        width = _captions().get(self.label, ("", "", ""))[2]
+        return float(width) if width else 1.0
 
     @property
     def stem(self) -> str:
@@ -124,13 +131,14 @@ class Artifact:
 
 ARTIFACTS: dict[str, Artifact] = {}
 CAPTIONS = Path(__file__).resolve().parent / "paper_data" / "captions.csv"
-"""label, title (ours, in words), caption (the paper's LaTeX, verbatim) of each artifact."""
+"""label, title (ours, in words), caption (the paper's LaTeX, verbatim) and width (the fraction of the text width
+the paper prints it at) of each artifact."""
 
 
 @functools.cache
-def _captions() -> dict[str, tuple[str, str]]:
+def _captions() -> dict[str, tuple[str, str, str]]:
     with open(CAPTIONS, newline="", encoding="utf-8") as f:
-        return {row["label"]: (row["title"], row["caption"]) for row in csv.DictReader(f)}
+        return {row["label"]: (row["title"], row["caption"], row["width"]) for row in csv.DictReader(f)}
 
 
 _LATEX = (
@@ -160,6 +168,29 @@ def artifact(label: str, kind: str, study: str | None, needs: str, **kw) -> Call
         return func
 
     return add
+
+
+STUDY_ARTIFACTS: dict[str, list[Callable]] = {}
+"""study -> functions ``draw(ctx, sd, out_dir) -> (files, lines)`` of its per-study report (below)."""
+
+
+def study_artifact(study: str) -> Callable:
+    """Register an artifact of our own (not the paper's: no LaTeX label, caption or index entry) drawn by the
+    per-study report of ``study`` (``study report --study NAME``) beside its curves and table; the lines it
+    returns are printed, e.g. the fidelity verdict."""
+
+    def add(func: Callable) -> Callable:
+        STUDY_ARTIFACTS.setdefault(study, []).append(func)
+        return func
+
+    return add
+
+
+def study_artifacts(study: str) -> list[Callable]:
+    """The per-study artifacts of ``study`` (their modules register themselves on import)."""
+    from study.reports import fidelity  # noqa: F401
+
+    return STUDY_ARTIFACTS.get(study, [])
 
 
 def load_all() -> dict[str, Artifact]:

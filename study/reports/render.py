@@ -16,15 +16,18 @@ import pandas as pd  # noqa: E402
 
 from study.analysis.stats import DEFAULT_REPS  # noqa: E402
 from study.reports import data as study_data  # noqa: E402
+from study.reports import style  # noqa: E402
 from study.reports.registry import Artifact  # noqa: E402
 
 FLOAT_FORMAT = "%.6g"
 NO_RUNS = "no runs yet"
 SIMULATED = "SIMULATED DATA (study.simulate): not results of training"
+IN_PROGRESS = "IN PROGRESS: unfinished runs drawn up to their latest evaluation"
+"""A figure's note when a curve it draws has unfinished runs (data.POLICY: curves are not scores)."""
 ILLUSTRATION = "<drawn without runs>"
 """What an artifact that needs no runs (an illustration) returns instead of run ids: ``True``."""
-plt.rcParams.update({"font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9, "legend.fontsize": 7,
-                     "axes.spines.top": False, "axes.spines.right": False, "svg.hashsalt": "augstudy"})
+plt.rcParams.update({**style.PRINT_FONTS, "axes.spines.top": False, "axes.spines.right": False,
+                     "svg.hashsalt": "augstudy"})
 
 
 @dataclasses.dataclass
@@ -79,13 +82,28 @@ class Outcome:
     """A table artifact's table (shown inline on the report site)."""
     simulated: bool = False
     """Some of those runs have simulated results."""
+    in_progress: bool = False
+    """A curve it draws has unfinished runs (``IN_PROGRESS``)."""
     cpu_seconds: float = 0.0
     """CPU time this artifact took (including reading its study, when it was the first to need it)."""
 
 
-def mark_simulated(fig) -> None:
-    """Say in a corner of ``fig`` that what it shows was simulated."""
-    fig.text(0.995, 1.0, SIMULATED, ha="right", va="bottom", fontsize=7, color="#b00020", alpha=0.9)  # above all
+def mark_simulated(fig, text: str = SIMULATED, color: str = "#b00020") -> None:
+    """Say below ``fig`` that what it shows was simulated, or ``text`` (below everything drawn, earlier marks
+    included: no label or legend to cover)."""
+    lowest = fig.get_tightbbox(fig.canvas.get_renderer()).y0 / fig.get_figheight()  # inches -> figure fraction
+    fig.text(0.005, min(lowest, 0.0), text, ha="left", va="top", fontsize=6.5, color=color)
+
+
+def in_progress(fig) -> bool:
+    """Whether a panel of ``fig`` draws a curve of unfinished runs (:func:`study.reports.common.plot_curve`
+    marks its panel)."""
+    return any(getattr(ax, "augstudy_in_progress", False) for ax in fig.axes)
+
+
+def mark_in_progress(fig) -> None:
+    """Say below ``fig`` (below a simulated mark too) that it draws unfinished runs."""
+    mark_simulated(fig, IN_PROGRESS, "#8a6100")
 
 
 def simulated_runs(ctx: Context, study: str | None, run_ids) -> bool:
@@ -97,30 +115,35 @@ def simulated_runs(ctx: Context, study: str | None, run_ids) -> bool:
 
 
 def no_runs(ax, what: str = "") -> None:
-    ax.text(0.5, 0.5, NO_RUNS + (f"\n{what}" if what else ""), ha="center", va="center", fontsize=11,
+    ax.text(0.5, 0.5, NO_RUNS + (f"\n{what}" if what else ""), ha="center", va="center", fontsize=8,
             color="0.35", transform=ax.transAxes,
             bbox={"boxstyle": "round", "facecolor": "0.95", "edgecolor": "0.6"})
 
 
 def _figure(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[str]]:
     rows, cols = art.grid
-    fig, axes = plt.subplots(rows, cols, figsize=(art.panel[0] * cols, art.panel[1] * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=style.print_size(art.paper_width, art.grid, art.panel), squeeze=False)
     result = art.func(ctx, axes)
     used = {ILLUSTRATION} if result is True else set(result or ())
-    if not used:
+    drawn_in_progress = in_progress(fig)
+    if not used and not drawn_in_progress:  # curves of unfinished runs only are still data to show
         for ax in axes.flat:
             if not ax.texts and ax.get_visible():
                 no_runs(ax, ctx.study_name(art) and f"study {ctx.study_name(art)!r}")
-    fig.suptitle(art.title, fontsize=11)
-    fig.text(0.005, 1.0, art.label, ha="left", va="bottom", fontsize=6, color="0.55")  # the paper's label, above
-    top = 1 - 0.3 / fig.get_figheight()  # inches kept for the title
-    fig.tight_layout(rect=(0, getattr(fig, "augstudy_bottom", 0.0), 1, top), pad=0.6)
+    style.fit_to_print(axes)
+    fig.suptitle(art.title)
+    fig.text(0.005, 1.0, art.label, ha="left", va="bottom", fontsize=5.5, color="0.55")  # the paper's label, above
+    top = 1 - 0.22 / fig.get_figheight()  # inches kept for the title
+    fig.tight_layout(rect=(getattr(fig, "augstudy_left", 0.0), getattr(fig, "augstudy_bottom", 0.0), 1, top), pad=0.4)
     if simulated_runs(ctx, ctx.study_name(art), used):
         mark_simulated(fig)
+    if drawn_in_progress:
+        mark_in_progress(fig)
+        used.add(IN_PROGRESS)  # not a run id: nothing counts it; the outcome reads it
     files = []
     for ext in ("png", "pdf"):
         p = path.with_suffix(f".{ext}")
-        fig.savefig(p, dpi=110, metadata={"CreationDate": None} if ext == "pdf" else None, bbox_inches="tight",
+        fig.savefig(p, dpi=style.PNG_DPI, metadata={"CreationDate": None} if ext == "pdf" else None, bbox_inches="tight",
                     pad_inches=0.08)
         files.append(p)
     plt.close(fig)
@@ -196,7 +219,7 @@ def render(ctx: Context, art: Artifact, out_dir: Path) -> Outcome:
     return Outcome(art, study, files, runs=len(behind), seeds=behind.seed.nunique(), episodes=episodes,
                    missing_cells=sd.missing_cells() if study else [], has_data=bool(used),
                    run_ids=frozenset(behind.run_id), simulated=simulated_runs(ctx, study, behind.run_id),
-                   cpu_seconds=time.process_time() - start, table=table)
+                   cpu_seconds=time.process_time() - start, table=table, in_progress=IN_PROGRESS in used)
 
 
 def exclusions(ctx: Context, studies: Iterable[str]) -> pd.DataFrame:
@@ -221,14 +244,17 @@ def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_versi
     simulated = any(o.simulated for o in outcomes)
     banner = [f"**{SIMULATED}**: artifacts marked simulated below are drawn from simulated runs.", ""] \
         if simulated else []
-    index.insert(5, "data", ["simulated" if o.simulated else ("trained" if o.has_data and o.study else "")
-                             for o in outcomes])
+    index.insert(5, "data", [("simulated" if o.simulated else ("trained" if o.has_data and o.study else ""))
+                             + (", in progress" if o.in_progress else "") for o in outcomes])
     md = ["# Report index", "", *banner, settings, "", "## Artifacts", "", to_markdown(index), "## What counts", ""]
     md += [f"{i}. {p}" for i, p in enumerate(study_data.POLICY, 1)]
     studies = ctx.store.status_counts().pivot_table(index="study", columns="status", values="runs", aggfunc="sum",
                                                     fill_value=0)
     md += ["", "## Studies in the database (runs by status)", ""]
     md += [to_markdown(studies.reset_index()) if len(studies) else "none"]
+    progress = progress_tables(ctx, [o.study for o in outcomes if o.study])
+    md += ["", f"## Progress of the unfinished studies ({len(progress)})", ""]
+    md += [part for s, table in progress.items() for part in (f"### {s}", "", to_markdown(table))] or ["none"]
     md += ["", f"## Excluded runs of the artifacts' studies ({len(excluded)})", ""]
     md += [to_markdown(excluded) if len(excluded) else "none", "", f"## Missing cells ({len(missing)})", ""]
     md += [f"- {s}: {c}" for s, c in missing] or ["none"]
@@ -238,5 +264,13 @@ def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_versi
     from study.reports import site
 
     site.write(html_path, ctx, outcomes, code_version=code_version, studies=studies.reset_index(),
-               excluded=excluded, missing=missing)
+               excluded=excluded, missing=missing, progress=progress)
     return [md_path, html_path]
+
+
+def progress_tables(ctx: Context, studies: Iterable[str]) -> dict[str, pd.DataFrame]:
+    """Per study of ``studies`` with a run not done: how far each of its cells has got
+    (:func:`study.reports.common.progress_table`)."""
+    from study.reports.common import progress_table
+
+    return {s: progress_table(ctx.data(s).runs) for s in sorted(set(studies)) if ctx.data(s).unfinished.any()}

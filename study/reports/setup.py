@@ -59,7 +59,7 @@ def table_dmc(ctx):
     return hyperparameters(ctx, "dmc")
 
 
-@artifact("table:CARLA", "table", "carla", "the resolved configs of CARLA runs; none exist in this project yet",
+@artifact("table:CARLA", "table", "carla", "the resolved configs (runs.config) of grids/carla.yaml's runs",
           every_run=True)
 def table_carla(ctx):
     return hyperparameters(ctx, "carla")

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import datetime as dt
 import html
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import pandas as pd
@@ -19,7 +19,7 @@ STYLE = """
 *{box-sizing:border-box}
 body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:0 auto;max-width:1200px;
      padding:1.5em;color:#222;line-height:1.45}
-h1{margin:0 0 .2em}h2{margin:1.6em 0 .2em;font-size:1.25em}
+h1{margin:0 0 .2em}h2{margin:1.6em 0 .2em;font-size:1.25em}h3{margin:1em 0 .2em}
 code{background:#f3f3f3;padding:0 .25em;border-radius:3px;overflow-wrap:anywhere}
 .meta,.label,.behind,.files{color:#555;font-size:.9em;overflow-wrap:anywhere}
 .caption{font-size:.95em;max-width:60em}
@@ -29,6 +29,7 @@ code{background:#f3f3f3;padding:0 .25em;border-radius:3px;overflow-wrap:anywhere
 .badge{display:inline-block;padding:0 .5em;border-radius:3px;font-size:.8em;font-weight:600}
 .badge.trained{background:#e3f4e6;color:#1b5e20}.badge.simulated{background:#fde7ea;color:#8a0016}
 .badge.empty{background:#eee;color:#555}.badge.drawn{background:#e8eefc;color:#1a3d8f}
+.badge.progress{background:#fff5d6;color:#6b4e00}
 nav ol{columns:2;font-size:.9em}
 .artifact{border-top:1px solid #ddd;margin-top:1.5em}
 .artifact img{max-width:100%;height:auto;border:1px solid #eee}
@@ -39,8 +40,10 @@ td,th{padding:2px 8px;text-align:left;border-bottom:1px solid #eee;vertical-alig
 
 
 def write(path: Path, ctx, outcomes: Sequence, *, code_version: str, studies: pd.DataFrame,
-          excluded: pd.DataFrame, missing: list[tuple[str, str]]) -> None:
-    """Write the site's page ``path`` (``index.html``) for the rendered ``outcomes``."""
+          excluded: pd.DataFrame, missing: list[tuple[str, str]],
+          progress: Mapping[str, pd.DataFrame] | None = None) -> None:
+    """Write the site's page ``path`` (``index.html``) for the rendered ``outcomes``; ``progress``: per unfinished
+    study, how far each cell has got (:func:`study.reports.render.progress_tables`)."""
     out_dir = path.parent
     parts = [f"<!doctype html><html lang='en'><head><meta charset='utf-8'>"
              "<meta name='viewport' content='width=device-width, initial-scale=1'>"
@@ -54,12 +57,14 @@ def write(path: Path, ctx, outcomes: Sequence, *, code_version: str, studies: pd
     parts += _banners(outcomes, studies)
     parts.append("<nav><h2>Artifacts</h2><ol>" + "".join(
         f"<li><a href='#{_e(o.artifact.stem)}'>{_e(o.artifact.title)}</a> {_badge(o)}</li>" for o in outcomes)
-        + "</ol></nav>")
+        + "<li><a href='#aggregates'>rliable's aggregate metrics per study</a></li></ol></nav>")
     parts += [_section(o, out_dir) for o in outcomes]
+    parts.append(_aggregates(sorted({o.study for o in outcomes if o.study}), out_dir))
     from study.reports import data as study_data
 
     parts.append("<h2>What counts</h2><ol>" + "".join(f"<li>{_e(p)}</li>" for p in study_data.POLICY) + "</ol>")
     parts.append("<h2>Studies in the database (runs by status)</h2>" + _frame(studies))
+    parts.append(_progress(progress or {}))
     parts.append(f"<h2>Excluded runs of the artifacts' studies ({len(excluded)})</h2>" + _frame(excluded))
     parts.append(f"<h2>Missing cells ({len(missing)})</h2>"
                  + ("<ul>" + "".join(f"<li>{_e(s)}: {_e(c)}</li>" for s, c in missing) + "</ul>" if missing
@@ -86,18 +91,28 @@ def _banners(outcomes: Sequence, studies: pd.DataFrame) -> list[str]:
                 unfinished.append(f"{row['study']} ({row.get('done', 0):,} of {total:,} runs done)")
     if unfinished:
         out.append("<p class='banner incomplete' id='incomplete'><b>Incomplete.</b> Not every run of these studies "
-                   f"has finished, so their artifacts may change: {_e(', '.join(unfinished))}.</p>")
+                   f"has finished, so their artifacts may change: {_e(', '.join(unfinished))}. Curves draw the "
+                   "unfinished runs so far, marked in progress; scores count done runs only. "
+                   "<a href='#progress'>How far each cell has got</a>.</p>")
     return out
+
+
+def _progress(progress: Mapping[str, pd.DataFrame]) -> str:
+    """Per unfinished study, its cells' runs done and frames done (the index's Progress section)."""
+    body = [f"<h2 id='progress'>Progress of the unfinished studies ({len(progress)})</h2>"]
+    body += [f"<h3>{_e(study)}</h3>" + _frame(table) for study, table in progress.items()]
+    return "".join(body) if progress else body[0] + "<p>none</p>"
 
 
 def _badge(o) -> str:
     if not o.has_data:
         return "<span class='badge empty'>no runs yet</span>"
+    progress = " <span class='badge progress'>in progress</span>" if o.in_progress else ""  # simulated or not
     if o.simulated:
-        return "<span class='badge simulated'>simulated</span>"
+        return "<span class='badge simulated'>simulated</span>" + progress
     if not o.study:
         return "<span class='badge drawn'>illustration</span>"
-    return "<span class='badge trained'>trained</span>"
+    return "<span class='badge trained'>trained</span>" + progress
 
 
 def _section(o, out_dir: Path) -> str:
@@ -122,6 +137,32 @@ def _section(o, out_dir: Path) -> str:
     links = " ".join(f"<a href='{_e(str(f.relative_to(out_dir)))}'>{_e(f.suffix[1:])}</a>" for f in o.files)
     body.append(f"<p class='files'>Files: {links}</p></section>")
     return "".join(body)
+
+
+AGGREGATE = "aggregate.png"
+"""What ``study report --study S --aggregate --out DIR/S`` writes beside the index in ``DIR``."""
+
+
+def _aggregates(studies: Sequence[str], out_dir: Path) -> str:
+    """rliable's aggregate figure of each study, where ``study report --aggregate`` has written one beside the
+    page (it bootstraps every cell, minutes per large study, so ``--all`` does not draw it), with its date;
+    for the others, the command that draws it."""
+    body = ["<section class='artifact' id='aggregates'><h2>rliable's aggregate metrics per study</h2>"
+            "<p class='caption'>Median, IQM, mean and optimality gap with 95% intervals, performance profiles and "
+            "each cell's probability of improvement over w/o DA, for every cell of a study.</p>"]
+    for study in studies:
+        png = out_dir / study / AGGREGATE
+        if png.is_file():
+            rel = _e(png.relative_to(out_dir).as_posix())
+            written = dt.datetime.fromtimestamp(png.stat().st_mtime).strftime("%Y-%m-%d %H:%M")
+            body.append(f"<h3>{_e(study)}</h3><p class='behind'>drawn {_e(written)}; "
+                        f"<a href='{_e((png.parent / 'aggregate.md').relative_to(out_dir).as_posix())}'>table</a></p>"
+                        f"<p><a href='{rel}' title='full size'><img src='{rel}' alt='aggregate metrics of "
+                        f"{_e(study)}'></a></p>")
+        else:
+            body.append(f"<p class='behind'>{_e(study)}: not drawn yet: <code>study report --study {_e(study)} "
+                        f"--aggregate --out {_e((out_dir / study).as_posix())}</code></p>")
+    return "".join(body) + "</section>"
 
 
 def _table(table) -> str:

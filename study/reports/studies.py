@@ -1,7 +1,9 @@
 """``study report`` without an artifact option: per study, learning curves and a table of final returns.
 
 It reads the study as every artifact does (:func:`study.reports.data.load`: the same rule of what
-counts, the same bootstrap and ``--protocol``), and lists what it excluded and why.
+counts, the same bootstrap and ``--protocol``), and lists what it excluded and why. On a study still
+running, its curves also draw the unfinished runs so far (marked in progress: data.POLICY) and its table
+says how many runs of each cell are not done; the table's numbers count done runs only.
 """
 
 from __future__ import annotations
@@ -15,25 +17,44 @@ from study.errors import ConfigError
 from study.reports import common as c
 from study.reports import data as study_data
 from study.reports import style
-from study.reports.render import FLOAT_FORMAT, Context, mark_simulated, to_markdown
+from study.reports.render import (
+    FLOAT_FORMAT,
+    Context,
+    in_progress,
+    mark_in_progress,
+    mark_simulated,
+    to_markdown,
+)
 
 TABLE_COLUMNS = ["cell", "task", "runs", "frame", "mean_return", "std_return", "iqm_norm", "ci95_low_norm",
-                 "ci95_high_norm"]
+                 "ci95_high_norm", "unfinished"]
 
 
 def final_table(ctx: Context, sd: study_data.StudyData) -> pd.DataFrame:
     """Per cell and task: counted runs, the final frame, mean and std over runs of each run's mean final
-    return; per cell: IQM of normalised scores over runs x tasks with its 95% interval."""
+    return; per cell: IQM of normalised scores over runs x tasks with its 95% interval; and how many of its
+    runs are unfinished (not counted). A cell and task with unfinished runs only has a row of no numbers."""
     scores = sd.run_scores()
-    if scores.empty:
-        return pd.DataFrame(columns=TABLE_COLUMNS)
     per_task = (scores.groupby(["cell", "task"])
                 .agg(runs=("score", "size"), frame=("frame", "max"), mean_return=("score", "mean"),
                      std_return=("score", "std")).reset_index())
     iqm = c.iqm_by(ctx, sd, ["cell"]).rename(columns={"iqm": "iqm_norm", "low": "ci95_low_norm",
                                                       "high": "ci95_high_norm"})
-    table = per_task.merge(iqm[["cell", "iqm_norm", "ci95_low_norm", "ci95_high_norm"]], on="cell", how="left")
+    progress = study_data.progress(sd.runs, ["cell", "task"])[["cell", "task", "unfinished"]]
+    table = (progress.merge(per_task, on=["cell", "task"], how="left")
+             .merge(iqm[["cell", "iqm_norm", "ci95_low_norm", "ci95_high_norm"]], on="cell", how="left"))
+    table = table[table.runs.notna() | (table.unfinished > 0)].assign(runs=lambda t: t.runs.fillna(0).astype(int))
     return table.sort_values(["cell", "task"]).reset_index(drop=True)[TABLE_COLUMNS]
+
+
+def curve_label(cell: str, progress: pd.DataFrame) -> str:
+    """A cell's legend entry; for one with unfinished runs (``progress``: :func:`study.reports.data.progress`
+    by cell) it says how far the cell has got, over all its tasks."""
+    row = progress.set_index("cell").loc[cell]
+    if not row.unfinished:
+        return style.short_label(cell)
+    return (f"{style.short_label(cell)} (in progress: {int(row.done)} of {int(row.runs)} runs done, latest frame "
+            f"{style.frames(row.latest_frame)})")
 
 
 def write_study_report(ctx: Context, study: str, out_dir: str | Path) -> list[Path]:
@@ -44,27 +65,38 @@ def write_study_report(ctx: Context, study: str, out_dir: str | Path) -> list[Pa
         raise ConfigError(f"no study {study!r} in {ctx.store.url}; studies there: {', '.join(known) or '(none)'}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    return [*_learning_curves(sd, out), *_final_returns(ctx, sd, out)]
+
+
+def _learning_curves(sd: study_data.StudyData, out: Path) -> list[Path]:
+    """One panel per task, one curve per cell: done runs and unfinished ones so far (the latter marked)."""
     tasks = sorted(sd.runs.task.unique())
     curves = c.curves_by(sd, ["cell", "task"])
     cells = sorted(curves.cell.unique())
     look = style.cell_looks(cells)
+    progress = study_data.progress(sd.runs, ["cell"])
     cols = min(len(tasks), 4)
     rows = -(-len(tasks) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.3 * rows), squeeze=False)
     for ax, task in zip(axes.flat, tasks, strict=False):
         sub = curves[curves.task == task]
         for cell, g in sub.groupby("cell"):
-            c.plot_curve(ax, g, style.short_label(cell), **look[cell])
+            c.plot_curve(ax, g, curve_label(cell, progress), **look[cell])
         c.frames_axis(ax)
         ax.set_title(c.task_title(task))
         if sub.empty:
-            ax.text(0.5, 0.5, "no finished runs yet", ha="center", va="center", transform=ax.transAxes)
+            ax.text(0.5, 0.5, "no evaluations yet", ha="center", va="center", transform=ax.transAxes)
     for ax in list(axes.flat)[len(tasks):]:
         ax.set_visible(False)
-    style.figure_legend(axes.flat, ncol=3)  # the cells are the same in every panel: one legend, below
-    fig.suptitle(f"{study}: evaluation return (mean over runs, band = 1 std)")
+    long = bool(progress.unfinished.any())  # "in progress: ..." labels: one legend column per panel at most
+    style.figure_legend(axes.flat, ncol=min(cols, 3) if long else 3)  # one legend below: the same cells
+    drawn_in_progress = in_progress(fig)
+    fig.suptitle(f"{sd.name}: evaluation return (mean over runs, band = 1 std"
+                 + ("; dotted: in progress)" if drawn_in_progress else ")"))
     if sd.simulated:
         mark_simulated(fig)
+    if drawn_in_progress:
+        mark_in_progress(fig)
     fig.tight_layout(rect=(0, getattr(fig, "augstudy_bottom", 0.0), 1, 1 - 0.3 / fig.get_figheight()))
     written = []
     for ext in ("png", "pdf"):
@@ -72,12 +104,22 @@ def write_study_report(ctx: Context, study: str, out_dir: str | Path) -> list[Pa
         fig.savefig(path, dpi=120, metadata={"CreationDate": None} if ext == "pdf" else None, bbox_inches="tight")
         written.append(path)
     plt.close(fig)
+    return written
 
+
+def _final_returns(ctx: Context, sd: study_data.StudyData, out: Path) -> list[Path]:
+    """The done-only table as CSV and Markdown; the Markdown says what is still running and what was excluded."""
     table = final_table(ctx, sd)
     table.to_csv(out / "final_returns.csv", index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
-    notes = [f"# {study}: final evaluation returns", ""]
+    notes = [f"# {sd.name}: final evaluation returns", ""]
     if sd.simulated:
         notes += ["**Simulated data** (study.simulate): not results of training.", ""]
+    unfinished = int(sd.unfinished.sum())
+    if unfinished:
+        notes += [f"**In progress**: {unfinished} of {len(sd.runs)} runs are not done yet. The learning curves draw "
+                  "them up to their latest evaluation (dotted where a curve averages only the runs that got that "
+                  "far); this table counts done runs only (column unfinished: the runs of each cell not counted "
+                  "yet).", "", to_markdown(c.progress_table(sd.runs)), ""]
     notes += ["Per cell and task: counted runs, the evaluated frame (environment frames), mean and std over runs "
               "of each run's mean final return. Per cell: IQM of scores normalised by 1000 over runs x tasks "
               f"(protocol {ctx.protocol}), with a 95% stratified-bootstrap interval ({ctx.bootstrap}, {ctx.reps} "
@@ -86,7 +128,7 @@ def write_study_report(ctx: Context, study: str, out_dir: str | Path) -> list[Pa
     excluded = sd.excluded
     notes += ["", f"Excluded runs ({len(excluded)}):", "", to_markdown(excluded) if len(excluded) else "none"]
     (out / "final_returns.md").write_text("\n".join(notes) + "\n")
-    return [*written, out / "final_returns.csv", out / "final_returns.md"]
+    return [out / "final_returns.csv", out / "final_returns.md"]
 
 
 def excluded_counts(sd: study_data.StudyData) -> list[str]:

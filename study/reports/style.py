@@ -12,6 +12,7 @@ ordered, so they take a sequential colour map instead.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterable, Sequence
 
 import matplotlib as mpl
@@ -30,6 +31,71 @@ _FIXED = {"none": WITHOUT_DA_GREY, "pad_crop": "#1f77b4", "rand_pr": "#ff7f0e", 
 _OTHERS = ("#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#393b79", "#637939", "#8c6d31",
            "#843c39", "#7b4173", "#3182bd", "#e6550d", "#31a354", "#756bb1")
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h", "*", "p")
+
+TEXT_WIDTH_IN = 5.5
+"""The paper's text width in inches (NeurIPS 2023: ``\\textwidth`` 5.5 in); a figure is drawn at the width the
+paper prints it, so that its PDF goes in with ``\\includegraphics[width=...]`` at its fonts' own sizes."""
+NARROWEST = 0.5
+"""Figures the paper prints narrower than this fraction of the text width (Motivation's wrapfigure, 0.245) are
+drawn at it: below it, a legend and axis labels no longer fit beside the data."""
+PRINT_FONTS = {"font.size": 7, "axes.titlesize": 7.5, "axes.labelsize": 7, "xtick.labelsize": 6.5,
+               "ytick.labelsize": 6.5, "legend.fontsize": 6.5, "figure.titlesize": 8.5, "lines.linewidth": 1.2,
+               "lines.markersize": 3.5, "axes.linewidth": 0.6}
+"""Point sizes at print size: the paper's figures set text at about 6-8 pt under 10 pt body text."""
+PNG_DPI = 220
+"""A figure at the full text width is then 1,210 px wide on the report site."""
+
+
+LOWEST_PANEL_IN = 1.6
+"""A panel is at least this tall at print size (inches): below it, a title, ticks and a label leave no data."""
+
+
+def print_size(paper_width: float, grid: tuple[int, int], panel: tuple[float, float]) -> tuple[float, float]:
+    """Width and height in inches of a figure the paper prints at ``paper_width`` (a fraction of the text width),
+    with ``grid`` (rows, cols) panels of the aspect ``panel`` (width, height), none lower than LOWEST_PANEL_IN."""
+    rows, cols = grid
+    width = TEXT_WIDTH_IN * max(paper_width, NARROWEST)
+    return width, rows * max(width / cols * panel[1] / panel[0], LOWEST_PANEL_IN)
+
+
+def fit_to_print(axes) -> None:
+    """Make a drawn grid of panels (a 2-D array of axes) read at print size. A y label that every panel shares
+    is written once, beside the figure; one the next panel of a row repeats, on the first panel only; an x label
+    every panel of a column shares, on its lowest. Titles and labels wrap to their panel's size."""
+    import textwrap
+
+    rows, cols = axes.shape
+    live = [[ax if ax.get_visible() else None for ax in row] for row in axes]
+    shown = [ax for row in live for ax in row if ax is not None]
+    fig = axes[0, 0].figure
+    if rows > 1 and len(shown) > 1 and len({ax.get_ylabel() for ax in shown}) == 1 and shown[0].get_ylabel():
+        fig.supylabel(shown[0].get_ylabel(), x=0.0, ha="left", fontsize=mpl.rcParams["axes.labelsize"])
+        fig.augstudy_left = 0.2 / fig.get_figwidth()  # inches kept for it
+        for ax in shown:
+            ax.set_ylabel("")
+    for r in range(rows):  # a y label repeated by the next panel of the row goes from that panel
+        row = [ax for ax in live[r] if ax is not None]
+        for left, right in reversed(list(zip(row, row[1:], strict=False))):
+            if right.get_ylabel() == left.get_ylabel():
+                right.set_ylabel("")
+    for c in range(cols):
+        column = [live[r][c] for r in range(rows) if live[r][c] is not None]
+        if len(column) > 1 and len({ax.get_xlabel() for ax in column}) == 1:
+            for ax in column[:-1]:
+                ax.set_xlabel("")
+
+    def wrapped(text: str, points: float, length_in: float) -> str:
+        return "\n".join(textwrap.wrap(text, max(12, int(length_in * 72 / (0.52 * points)))))
+
+    # The room a panel gets once labels, ticks and legends have theirs (tight_layout runs after this)
+    width, height = 0.7 * fig.get_figwidth() / cols, 0.65 * fig.get_figheight() / rows
+    for ax in shown:
+        if ax.get_title():
+            ax.set_title(wrapped(ax.get_title(), ax.title.get_fontsize(), width))
+        if ax.get_ylabel():
+            ax.set_ylabel(wrapped(ax.get_ylabel(), ax.yaxis.label.get_fontsize(), height))
+        if ax.get_xlabel():
+            ax.set_xlabel(wrapped(ax.get_xlabel(), ax.xaxis.label.get_fontsize(), width))
 
 
 def order() -> tuple[str, ...]:
@@ -94,10 +160,10 @@ def legend(ax, **kw) -> None:
     handles, labels = ax.get_legend_handles_labels()
     if len(handles) < 2:
         return
-    pairs = sorted(zip(handles, labels, strict=True), key=lambda p: rank(_gid(p[0])))
+    pairs = sorted(zip(handles, labels, strict=True), key=lambda p: (rank(_gid(p[0])), _natural(p[1])))
     handles, labels = [p[0] for p in pairs], [p[1] for p in pairs]
     kw.pop("ncol", None)
-    ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, fontsize=7, **kw)
+    ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, **kw)
 
 
 def share_y(axes: Iterable) -> None:
@@ -126,15 +192,21 @@ def figure_legend(axes, ncol: int = 4) -> None:
             seen.setdefault(label, handle)
     if not seen or not axes:
         return
-    pairs = sorted(seen.items(), key=lambda p: (rank(_gid(p[1])), p[0]))
+    pairs = sorted(seen.items(), key=lambda p: (rank(_gid(p[1])), _natural(p[0])))
     fig = axes[0].figure
     fig.legend([h for _, h in pairs], [label for label, _ in pairs], loc="lower center", frameon=False,
                ncol=min(ncol, len(pairs)), bbox_to_anchor=(0.5, 0.0))
     rows = (len(pairs) - 1) // ncol + 1
-    needed = 0.15 + 0.18 * rows  # inches: a legend row is about 0.18 in; the figure grows to hold them
+    needed = 0.1 + 0.14 * rows  # inches: a legend row is about 0.14 in at print size; the figure grows to hold them
     height = fig.get_figheight() + needed
     fig.set_figheight(height)
     fig.augstudy_bottom = needed / height
+
+
+def _natural(label: str) -> tuple:
+    """Sort key that puts "strength 4" before "strength 12": numbers by value, the rest as text."""
+    return tuple((0, float(part), "") if re.fullmatch(r"\d+(?:\.\d+)?", part) else (1, 0.0, part)
+                 for part in re.split(r"(\d+(?:\.\d+)?)", label) if part)
 
 
 def short_label(cell: str) -> str:

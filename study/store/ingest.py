@@ -406,10 +406,7 @@ def _eval(s: Session, c: _Ctx) -> bool:
         else:
             c.insert(existing, i, frame=frame, episode=i, **{"return": _nan(float(ret))}, length=int(length))
             changed = True
-    if c.run.attempt == c.attempt and c.run.frames_done < frame:
-        c.run.frames_done = frame
-        changed = True
-    return changed
+    return _advance(c, frame) or changed
 
 
 def _metrics(s: Session, c: _Ctx) -> bool:
@@ -423,7 +420,16 @@ def _metrics(s: Session, c: _Ctx) -> bool:
         else:
             c.insert(existing, name, frame=frame, name=name, value=_nan(float(value)))
             changed = True
-    return changed
+    return _advance(c, frame) or changed
+
+
+def _advance(c: _Ctx, frame: int) -> bool:
+    """A result of the current attempt at ``frame`` moves the run's frames done there (its latest record, not
+    only its last evaluation: a training episode's metrics say how far it has got between evaluations)."""
+    if c.run.attempt == c.attempt and c.run.frames_done < frame:
+        c.run.frames_done = frame
+        return True
+    return False
 
 
 def _schedule(s: Session, c: _Ctx) -> bool:

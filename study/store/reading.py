@@ -81,6 +81,24 @@ def run_studies(store, run_ids: Sequence[str]) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=["run_id", "study", "status"])
 
 
+RUN_LOG_COLUMNS = ["run_id", "study", "cell", "cell_key", "task", "seed", "status", "attempt", "host", "device",
+                   "job_id", "run_dir", "log_path"]
+
+
+def run_logs(store, study: str | None = None, run_prefix: str | None = None) -> pd.DataFrame:
+    """Where each run's current attempt executed and logged (``study logs``), one row per run and study.
+    ``run_prefix``: only the runs whose id starts with it (hex digits; the caller checks). Columns:
+    :data:`RUN_LOG_COLUMNS` (host, device, job_id, run_dir, log_path: None before a run started;
+    log_path also for runs that executed in-process)."""
+    q = (select(RunRow.id, StudyRow.name, CellRow.label, CellRow.key, RunRow.task, RunRow.seed, RunRow.status,
+                RunRow.attempt, RunRow.host, RunRow.device, RunRow.job_id, RunRow.run_dir, RunRow.log_path)
+         .order_by(StudyRow.name, CellRow.key, RunRow.task, RunRow.seed))
+    q = _of_study(_studies(q.select_from(RunRow)), study)
+    if run_prefix:
+        q = q.where(RunRow.id.startswith(run_prefix, autoescape=True))
+    return _frame(store, q, RUN_LOG_COLUMNS)
+
+
 def episodes(store, study: str | None = None) -> pd.DataFrame:
     """Every evaluation episode. Columns: run_id, study, cell, task, seed, status, frame, episode, return,
     length (agent steps)."""
@@ -124,12 +142,15 @@ def final_episodes(store, study: str) -> pd.DataFrame:
     return df
 
 
-def train_metrics(store, study: str, names: Sequence[str]) -> pd.DataFrame:
-    """Training metrics ``names`` (e.g. q_variance, q_target_variance). Columns: run_id, frame, name, value."""
+def train_metrics(store, study: str, names: Sequence[str] | None) -> pd.DataFrame:
+    """Training metrics ``names`` (e.g. q_variance, q_target_variance; None: every one). Columns: run_id,
+    frame, name, value."""
     q = (select(TrainMetricRow.run_id, TrainMetricRow.frame, TrainMetricRow.name, TrainMetricRow.value)
          .join(RunRow, _current(TrainMetricRow))
          .order_by(TrainMetricRow.run_id, TrainMetricRow.name, TrainMetricRow.frame))
-    q = _studies(q, cells=False).where(StudyRow.name == study, TrainMetricRow.name.in_(list(names)))
+    q = _studies(q, cells=False).where(StudyRow.name == study)
+    if names is not None:
+        q = q.where(TrainMetricRow.name.in_(list(names)))
     return _frame(store, q, ["run_id", "frame", "name", "value"])
 
 
@@ -162,3 +183,63 @@ def status_counts(store, study: str | None = None) -> pd.DataFrame:
     q = _studies(select(StudyRow.name, CellRow.label, RunRow.status, func.count()).select_from(RunRow))
     q = q.group_by(StudyRow.name, CellRow.label, RunRow.status)
     return _frame(store, _of_study(q, study), ["study", "cell", "status", "runs"])
+
+
+def run_frames(store, study: str | None = None) -> pd.DataFrame:
+    """One row per run of a study's cells with its status and frames, no config (fast at paper scale): what
+    :func:`study.reports.data.progress` needs. Columns: run_id, study, cell, status, frames_done, train_frames."""
+    q = _studies(select(RunRow.id, StudyRow.name, CellRow.label, RunRow.status, RunRow.frames_done,
+                        RunRow.train_frames).select_from(RunRow))
+    return _frame(store, _of_study(q, study), ["run_id", "study", "cell", "status", "frames_done", "train_frames"])
+
+
+def run_ids(store, study: str | None = None, status: str | None = None) -> list[str]:
+    """The ids of the runs of ``study`` (every study: None) with ``status`` (any: None)."""
+    q = _of_study(_studies(select(RunRow.id).select_from(RunRow), cells=False), study)
+    if status is not None:
+        q = q.where(RunRow.status == status)
+    return list(dict.fromkeys(_frame(store, q, ["run_id"]).run_id))
+
+
+OPEN_RUN_COLUMNS = ["run_id", "study", "cell", "task", "seed", "status", "attempt", "train_frames", "frames_done",
+                    "host", "pid", "job_id", "log_path", "started_at", "resumed_at", "lease_until", "error"]
+
+
+def open_runs(store, study: str | None = None, limit: int | None = None) -> pd.DataFrame:
+    """The unfinished runs (status not done), by status, study and run id, at most ``limit``; the columns a
+    progress view needs and no config (fast on a paper-scale database). Columns: OPEN_RUN_COLUMNS, then
+    eval_frame, eval_return (the mean return of the current attempt's latest evaluation, NaN before one) and
+    fps (the frames per second of its latest training episode, NaN before one)."""
+    q = (select(RunRow.id, StudyRow.name, CellRow.label, RunRow.task, RunRow.seed, RunRow.status, RunRow.attempt,
+                RunRow.train_frames, RunRow.frames_done, RunRow.host, RunRow.pid, RunRow.job_id, RunRow.log_path,
+                RunRow.started_at, RunRow.resumed_at, RunRow.lease_until, RunRow.error)
+         .where(RunRow.status != "done").order_by(RunRow.status, StudyRow.name, RunRow.id))
+    q = _of_study(_studies(q.select_from(RunRow)), study)
+    runs = _frame(store, q.limit(limit) if limit is not None else q, OPEN_RUN_COLUMNS)
+    ids = list(dict.fromkeys(runs.run_id))
+    return runs.merge(_latest_evaluations(store, ids), on="run_id", how="left").merge(
+        _latest_fps(store, ids), on="run_id", how="left")
+
+
+def _latest_evaluations(store, run_ids: Sequence[str]) -> pd.DataFrame:
+    """Per run: the frame of its current attempt's latest evaluation and that evaluation's mean return."""
+    latest = (select(EvalEpisodeRow.run_id, func.max(EvalEpisodeRow.frame).label("frame"))
+              .join(RunRow, _current(EvalEpisodeRow)).where(EvalEpisodeRow.run_id.in_(run_ids))
+              .group_by(EvalEpisodeRow.run_id).subquery())
+    q = (select(EvalEpisodeRow.run_id, EvalEpisodeRow.frame, func.avg(EvalEpisodeRow.episode_return))
+         .join(RunRow, _current(EvalEpisodeRow))
+         .join(latest, and_(latest.c.run_id == EvalEpisodeRow.run_id, latest.c.frame == EvalEpisodeRow.frame))
+         .group_by(EvalEpisodeRow.run_id, EvalEpisodeRow.frame))
+    return _frame(store, q, ["run_id", "eval_frame", "eval_return"]).astype({"eval_return": float})
+
+
+def _latest_fps(store, run_ids: Sequence[str]) -> pd.DataFrame:
+    """Per run: the ``fps`` metric of its current attempt's latest training episode."""
+    latest = (select(TrainMetricRow.run_id, func.max(TrainMetricRow.frame).label("frame"))
+              .join(RunRow, _current(TrainMetricRow))
+              .where(TrainMetricRow.run_id.in_(run_ids), TrainMetricRow.name == "fps")
+              .group_by(TrainMetricRow.run_id).subquery())
+    q = (select(TrainMetricRow.run_id, TrainMetricRow.value).join(RunRow, _current(TrainMetricRow))
+         .join(latest, and_(latest.c.run_id == TrainMetricRow.run_id, latest.c.frame == TrainMetricRow.frame))
+         .where(TrainMetricRow.name == "fps"))
+    return _frame(store, q, ["run_id", "fps"]).astype({"fps": float})

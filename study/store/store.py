@@ -13,6 +13,7 @@ import functools
 import json
 import os
 import random
+import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
@@ -48,8 +49,31 @@ ENV_VAR = "AUGSTUDY_DB"
 BUSY_TIMEOUT_MS = 30_000
 REGISTER_RACES = 3
 """Times a registration runs again after losing a race to insert the same study, cell or run (PostgreSQL)."""
-LEASE_SECONDS = 300.0
-"""How long a launcher's claim on a run holds without a heartbeat (jobs renew it every LEASE_SECONDS / 5)."""
+def _lease_seconds(default: float = 300.0) -> float:
+    """``AUGSTUDY_LEASE_SECONDS`` if set (10 to 86,400 s; every launcher, job and ``status`` of a database must
+    agree), else ``default``: a value outside that is said on stderr, once, and the default holds."""
+    text = os.environ.get("AUGSTUDY_LEASE_SECONDS")
+    if text is None:
+        return default
+    try:
+        value = float(text)
+        if not 10 <= value <= 86_400:
+            raise ValueError
+    except ValueError:
+        print(f"augstudy: AUGSTUDY_LEASE_SECONDS={text!r} ignored: allowed are 10 to 86400 seconds; using {default:g}",
+              file=sys.stderr)
+        return default
+    return value
+
+
+LEASE_SECONDS = _lease_seconds()
+"""How long a launcher's claim on a run holds without a heartbeat, in seconds (jobs renew it every
+HEARTBEAT_SECONDS); ``AUGSTUDY_LEASE_SECONDS`` changes it (tests; clusters whose database is slow to reach)."""
+HEARTBEAT_SECONDS = LEASE_SECONDS / 5
+"""How often a running job renews its claim (its heartbeat), in seconds."""
+STALLED_SECONDS = HEARTBEAT_SECONDS * 2.5
+"""A running run whose last heartbeat is older than this, in seconds, is shown as stalled (``study status``);
+once its lease lapses it is recovered as preempted."""
 __all__ = ["RUN_STATUSES", "Store", "default_url", "ENV_VAR"]
 
 
@@ -425,6 +449,18 @@ class Store:
     def status_counts(self, study: str | None = None) -> pd.DataFrame:
         """See :func:`study.store.reading.status_counts`."""
         return reading.status_counts(self, study)
+
+    def run_frames(self, study: str | None = None) -> pd.DataFrame:
+        """See :func:`study.store.reading.run_frames`."""
+        return reading.run_frames(self, study)
+
+    def run_ids(self, study: str | None = None, status: str | None = None) -> list[str]:
+        """See :func:`study.store.reading.run_ids`."""
+        return reading.run_ids(self, study, status)
+
+    def open_runs(self, study: str | None = None, limit: int | None = None) -> pd.DataFrame:
+        """See :func:`study.store.reading.open_runs`."""
+        return reading.open_runs(self, study, limit)
 
     def runs_frame(self, study: str | None = None) -> pd.DataFrame:
         """See :func:`study.store.reading.runs`."""

@@ -26,6 +26,8 @@ PAPER_COUNTS = {
     "stability": (4, 1, 10, 40, 1_500_000),
     "scalability": (9, 1, 10, 90, 1_500_000),
     "hardness_probe": (1, 1, 10, 10, 500_000),
+    "carla": (4, 4, 5, 80, 800_000),  # 4 methods x 4 weathers x 5 seeds, 200k agent steps x action repeat 4
+    "fidelity": (1, 1, 3, 3, 60_000),  # not the paper's: our DrQ-v2 against the published curve (GPU proof)
 }
 
 
@@ -69,9 +71,10 @@ SHARED = {("motivation", "dmc"): 80, ("fusion", "dmc"): 20, ("scalability", "dmc
           ("motivation", "fusion"): 10}
 
 
-def test_the_paper_grids_hold_3294_distinct_runs():
+def test_the_paper_grids_hold_3377_distinct_runs():
     ids = [r.run_id for path in sorted(GRIDS.glob("*.yaml")) for r in load_grid(path).runs]
-    assert (len(ids), len(set(ids))) == (3854, 3294)
+    # carla's 80 runs share none (other tasks); fidelity's 3 none (no other grid runs 60k frames)
+    assert (len(ids), len(set(ids))) == (3937, 3377)
 
 
 @pytest.mark.skipif(not ALL_OPS, reason="needs every operation of the augmentation library")

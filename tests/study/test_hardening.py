@@ -18,29 +18,9 @@ from study.grid import parse_grid
 from study.launcher import retry
 from study.settings import LauncherSettings
 from study.store import Store
-from tests.conftest import ROOT
+from tests.conftest import ROOT, one_line_error, study_main
 
 DRQV2_CSV = ROOT.parent / "shared" / "reference" / "drqv2-curves" / "dmc_cartpole_balance.csv"
-
-
-def study_main(monkeypatch, capsys, *args: str) -> tuple[int, str]:
-    """``study ARGS`` as a user runs it (``study.cli.main``): exit code and everything printed."""
-    monkeypatch.setattr(sys, "argv", ["study", *args])
-    code = 0
-    try:
-        cli.main()
-    except SystemExit as e:
-        code = e.code or 0
-    out = capsys.readouterr()
-    return code, out.out + out.err
-
-
-def one_line_error(code: int, output: str, *fragments: str) -> None:
-    assert code == 2 and "Traceback" not in output, output
-    lines = [line for line in output.splitlines() if line.startswith("error: ")]
-    assert len(lines) == 1, output
-    for fragment in fragments:
-        assert fragment in lines[0], (fragment, output)
 
 
 def export_of(tmp_path: Path, edit=None) -> Path:

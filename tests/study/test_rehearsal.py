@@ -6,6 +6,7 @@ grid's runs those cells select, and the planted effects must come out in the num
 from __future__ import annotations
 
 import json
+import re
 import warnings
 
 import numpy as np
@@ -14,6 +15,7 @@ import pytest
 
 from study import results
 from study.grid import load_grid
+from study.reports import aggregate, style
 from study.reports import common as c
 from study.reports.build import build
 from study.reports.data import cell_attributes
@@ -24,7 +26,7 @@ from study.store import Store
 from tests.conftest import ROOT
 
 GRIDS = sorted((ROOT / "grids").glob("*.yaml"))
-NOT_BUILT = {"carla"}  # the CARLA benchmark has no grid yet (its artifacts say "no runs yet")
+NOT_BUILT: set[str] = set()  # studies with artifacts but no grid (their artifacts say "no runs yet"); none now
 
 
 def grid_attrs(grid) -> pd.DataFrame:
@@ -76,6 +78,7 @@ def rehearsal(tmp_path_factory, grids):
     url = f"sqlite:///{root / 'study.db'}"
     simulate_grids(GRIDS, url, root / "runs", seeds=2, evaluations=2)
     ctx = Context(Store(url), reps=200)
+    aggregate.write(ctx, "motivation", root / "reports" / "motivation")  # the site links it (its own command)
     outcomes, _ = build(ctx, list(load_all().values()), str(root / "reports"), index=True, code_version="test",
                         jobs=2)
     small = {p.stem: load_grid(p, rehearsal_overrides(p, 2, 2)) for p in GRIDS}  # the grids as simulated
@@ -151,6 +154,20 @@ def test_list_and_the_figures_agree_on_the_runs_behind_each_artifact(rehearsal):
             assert table.loc[label, "runs (counted/all)"] == f"{o.runs}/{o.runs}", label
 
 
+def test_figures_print_at_the_papers_widths(rehearsal):
+    """Each figure's PDF is as wide as the paper prints it (its page, of bounding box and padding, within a few
+    percent): ``\\includegraphics[width=...]`` then sets its text at the sizes it was drawn with."""
+    _, _, outcomes, _, out = rehearsal
+    for label, o in outcomes.items():
+        art = o.artifact
+        if art.kind != "figure":
+            continue
+        pdf = (out / f"{art.stem}.pdf").read_bytes()
+        width = float(re.search(rb"/MediaBox \[\s*[\d.]+ [\d.]+ ([\d.]+) [\d.]+", pdf).group(1)) / 72  # inches
+        drawn = style.print_size(art.paper_width, art.grid, art.panel)[0]
+        assert 0.8 * drawn <= width <= 1.06 * drawn, f"{label}: {width:.2f} in, drawn at {drawn:.2f} in"
+
+
 def test_the_site_reads_well_in_a_real_browser(rehearsal):
     """index.html of every artifact, opened from file:// in headless Chromium: every image loads, no text runs
     past its box or the page, the console is clean, and the banner says the data are simulated. The
@@ -167,6 +184,8 @@ def test_the_site_reads_well_in_a_real_browser(rehearsal):
         assert f"id='{art.stem}'" in page and art.title in page, art.label
         if art.kind == "figure":
             assert f"<a href='{art.stem}.png'" in page, art.label
+    assert "<img src='motivation/aggregate.png'" in page  # the aggregate figure a study has, linked (and loaded)
+    assert "not drawn yet: <code>study report --study hardness --aggregate" in page  # the command for the others
 
 
 def test_the_browser_check_fails_on_a_broken_image_and_overflowing_text(rehearsal, tmp_path):

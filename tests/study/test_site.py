@@ -4,6 +4,7 @@ from ../shared), one colour per method in every figure, frames as the paper writ
 from __future__ import annotations
 
 import csv
+import re
 
 import pytest
 
@@ -37,6 +38,32 @@ def test_captions_are_the_papers_word_for_word():
     for row in rows:
         assert row["caption"] == paper_caption(tex, row["label"]), row["label"]
     assert {r["label"] for r in rows} >= {a.label for a in load_all().values() if a.label != "CARLA illustration"}
+
+
+WIDTH = re.compile(r"\\includegraphics\[width=([0-9.]*)\\(?:linewidth|textwidth)\]")
+
+
+def paper_width(tex: str, label: str) -> str:
+    """The widest row of ``\\includegraphics`` (rows end at ``\\\\``) in the environment of ``label``, as a fraction
+    of the text width (the paper is one column: line width = text width); empty for a table."""
+    pos = tex.index(f"\\label{{{label}}}")
+    start = max(tex.rfind(f"\\begin{{{env}", 0, pos) for env in ENVIRONMENTS)
+    end = min(e for e in (tex.find(f"\\end{{{env}", pos) for env in ENVIRONMENTS) if e >= 0)
+    rows = [sum(float(w or 1) for w in WIDTH.findall(row)) for row in tex[start:end].split("\\\\")]
+    return f"{max(rows):.3g}" if max(rows) else ""
+
+
+@pytest.mark.skipif(not TEX.exists(), reason=f"the paper's LaTeX is not at {TEX}")
+def test_figures_are_drawn_at_the_width_the_paper_prints_them():
+    tex = TEX.read_text()
+    with open(CAPTIONS, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["label"]: r["width"] for r in rows} == {r["label"]: paper_width(tex, r["label"]) for r in rows}
+    widths = {a.label: a.paper_width for a in load_all().values()}
+    assert widths["Hardness"] == 1.0 and widths["Motivation"] == 0.245 and widths["scalability"] == 0.98
+    assert style.print_size(0.98, (1, 3), (4.0, 3.8))[0] == pytest.approx(0.98 * style.TEXT_WIDTH_IN)
+    assert style.print_size(0.245, (1, 1), (4.6, 3.4))[0] == style.NARROWEST * style.TEXT_WIDTH_IN  # the floor
+    assert style.print_size(1.0, (1, 4), (4.0, 3.2))[1] == style.LOWEST_PANEL_IN  # 1.1 in would be too low
 
 
 def test_every_artifact_has_a_title_in_words_and_a_plain_caption():

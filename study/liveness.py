@@ -1,0 +1,108 @@
+"""Is a run still executing somewhere? The rules a launcher plans by and ``study status`` recovers by, kept
+apart from the launcher so that ``status`` reads them without importing torch or submitit.
+
+A run is still running when a launcher's claim on it holds (renewed by its job's heartbeat), when Slurm still
+holds its job, or, for a run never claimed (an older launcher's), when its pid is alive on this host or it
+ran on another host with no scheduler to ask. Everything else not done is dead: marked preempted, to be
+launched again (it resumes from its latest checkpoint).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+
+from study.errors import LaunchError
+from study.store import Store
+
+
+def _alive(pid: int | None) -> bool:
+    if not pid:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def plan(store: Store, run_ids: list[str]) -> tuple[list[str], list[str], int]:
+    """Split runs into (to launch, still running, done); mark dead 'running' runs preempted.
+
+    Still running: claimed by a launcher whose lease holds (renewed by its jobs' heartbeats), held by
+    Slurm (queued, running or requeued), or, for a run that was never claimed (an older launcher's),
+    alive on this host (pid) or on another host with no scheduler to ask. A claimed run whose lease
+    lapsed is dead whatever its pid says (the pid may be another process's now). Everything else not
+    done is launched (and resumes); :func:`claim` then takes it.
+    """
+    states = store.run_states(run_ids)
+    host = socket.gethostname()
+    job_ids = [s["job_id"] for s in states.values() if s["job_id"] and s["status"] != "done"]
+    scheduled = _slurm_active(job_ids)
+    todo, running, done, dead = [], [], 0, []
+    gone = {s["leased"] for s in states.values() if s["leased"] and _owner_gone(s["leased"], host)}
+    for owner in gone:  # a killed launcher's claims lapse now, so that this launch can claim them
+        store.release(owner)
+    for rid in run_ids:
+        state = states[rid]
+        if state["status"] == "done":
+            done += 1
+        elif _held(state, host, scheduled):
+            running.append(rid)
+        else:
+            if state["status"] == "running":
+                dead.append(rid)
+            todo.append(rid)
+    if dead:
+        store.mark(dead, "preempted", error="its process died before it finished")
+    return todo, running, done
+
+
+def recover(store: Store, study: str | None = None) -> list[str]:
+    """Mark the study's 'running' runs whose process is gone preempted (by :func:`plan`'s rule: a lapsed
+    claim, a dead pid on this host, a Slurm job the scheduler no longer holds), so that ``study status`` shows
+    them as they are and ``study retry --preempted`` resumes them. Returns the ids it marked."""
+    running = store.run_ids(study, status="running")
+    if not running:
+        return []
+    todo, _, _ = plan(store, running)
+    return todo
+
+
+def _held(state: dict, host: str, scheduled: set[str] | None) -> bool:
+    """Is this unfinished run still executing (or queued) somewhere? ``job_id`` is set for Slurm jobs only."""
+    dead_here = state["status"] == "running" and state["host"] == host and not _alive(state["pid"])
+    if state["leased"] and not _owner_gone(state["leased"], host) and not dead_here:
+        return True
+    if state["job_id"]:
+        # No scheduler reachable from here: assume Slurm still holds it rather than run it twice.
+        return scheduled is None or state["job_id"] in scheduled
+    if state["status"] != "running":
+        return False
+    if state["claimed"]:
+        return False  # claimed, and no heartbeat for a lease's length: its process is gone
+    return not (state["host"] == host and not _alive(state["pid"]))
+
+
+def _owner_gone(owner: str, host: str) -> bool:
+    """Whether the launcher that took a lease (token ``host:pid:random``) is known to be gone: it ran on
+    this host and its process is dead. Its claims lapse at once instead of after LEASE_SECONDS."""
+    parts = owner.rsplit(":", 2)
+    if len(parts) != 3 or not parts[1].isdigit():
+        return False
+    return parts[0] == host[:40] and not _alive(int(parts[1]))
+
+
+def _slurm_active(job_ids: list[str]) -> set[str] | None:
+    """Job ids Slurm still holds; None when no Slurm is reachable from here (or no job id to ask about)."""
+    if not job_ids or shutil.which("squeue") is None:
+        return set() if not job_ids else None
+    from study import slurm
+
+    try:
+        return slurm.active_jobs(job_ids)
+    except LaunchError:
+        return None
