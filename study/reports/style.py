@@ -42,8 +42,9 @@ PRINT_FONTS = {"font.size": 7, "axes.titlesize": 7.5, "axes.labelsize": 7, "xtic
                "ytick.labelsize": 6.5, "legend.fontsize": 6.5, "figure.titlesize": 8.5, "lines.linewidth": 1.2,
                "lines.markersize": 3.5, "axes.linewidth": 0.6}
 """Point sizes at print size: the paper's figures set text at about 6-8 pt under 10 pt body text."""
-PNG_DPI = 220
-"""A figure at the full text width is then 1,210 px wide on the report site."""
+PNG_DPI = 160
+"""A figure at the full text width is then 880 px wide on the report site (sharp at its size; 220 would cost a fifth more
+time per figure)."""
 
 
 LOWEST_PANEL_IN = 1.6

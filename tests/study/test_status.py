@@ -12,6 +12,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from agent.checkpoint import Checkpoint
@@ -84,7 +85,9 @@ def test_a_silent_run_is_stalled_then_preempted_and_retry_resumes_it(tmp_path):
 
         row = next(line for line in _status(db, run_root).splitlines() if run_id in line)
         assert "stalled" in row and "s ago" in row, row
-        time.sleep(LEASE + 1)  # the lease lapses: no heartbeat for its length
+        until = Store(db).open_runs("stall").lease_until.iloc[0]  # naive UTC, as the database keeps time
+        lapse = (until - pd.Timestamp.now(tz="UTC").tz_localize(None)).total_seconds()
+        time.sleep(max(lapse, 0) + 1)  # the lease lapses: no heartbeat for its length
         out = _status(db, run_root)
         assert "recovered 1 run(s) whose process is gone" in out, out
         row = next((line for line in out.splitlines() if run_id in line), out)
