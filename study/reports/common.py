@@ -10,7 +10,8 @@ import pandas as pd
 
 from study.analysis.stats import SCORE_SCALE, interval_estimates
 from study.reports import style
-from study.reports.data import StudyData, matrix, progress
+from study.progress import progress
+from study.reports.data import StudyData, matrix
 from study.reports.data import title as title
 
 FRAMES = "environment frames"
@@ -144,7 +145,7 @@ def _band(ax, group: pd.DataFrame, color, alpha: float = 0.15) -> None:
 def progress_table(runs: pd.DataFrame) -> pd.DataFrame:
     """How far each cell of a study's ``runs`` has got, as the index and the per-study report print it: cell,
     runs done (done / all), frames done (environment frames done / all of the budgets, and the percentage,
-    rounded down so that 100% means finished). The numbers: :func:`study.reports.data.progress`."""
+    rounded down so that 100% means finished). The numbers: :func:`study.progress.progress`."""
     p = progress(runs, ["cell"])
     percent = [f"{math.floor(v)}%" if math.isfinite(v) else "-" for v in p.percent.astype(float)]
     return pd.DataFrame({"cell": p.cell, "runs done": [f"{d:,} / {n:,}" for d, n in zip(p.done, p.runs, strict=True)],

@@ -32,7 +32,7 @@ import pandas as pd
 
 from agent.augment import AUGMENTATIONS
 from agent.config import RunConfig
-from study.progress import PROGRESS_COLUMNS, is_unfinished, progress  # noqa: F401 (data.progress, as the reports call it)
+from study.progress import is_unfinished
 from study.store import reading
 
 POLICY = [

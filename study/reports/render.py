@@ -88,11 +88,15 @@ class Outcome:
     """CPU time this artifact took (including reading its study, when it was the first to need it)."""
 
 
-def mark_simulated(fig, text: str = SIMULATED, color: str = "#b00020") -> None:
-    """Say below ``fig`` that what it shows was simulated, or ``text`` (below everything drawn, earlier marks
-    included: no label or legend to cover)."""
+def note_below(fig, text: str, color: str) -> None:
+    """Write ``text`` below everything drawn on ``fig``, earlier notes included: no label or legend to cover."""
     lowest = fig.get_tightbbox(fig.canvas.get_renderer()).y0 / fig.get_figheight()  # inches -> figure fraction
     fig.text(0.005, min(lowest, 0.0), text, ha="left", va="top", fontsize=6.5, color=color)
+
+
+def mark_simulated(fig) -> None:
+    """Say below ``fig`` that what it shows was simulated."""
+    note_below(fig, SIMULATED, "#b00020")
 
 
 def in_progress(fig) -> bool:
@@ -103,7 +107,7 @@ def in_progress(fig) -> bool:
 
 def mark_in_progress(fig) -> None:
     """Say below ``fig`` (below a simulated mark too) that it draws unfinished runs."""
-    mark_simulated(fig, IN_PROGRESS, "#8a6100")
+    note_below(fig, IN_PROGRESS, "#8a6100")
 
 
 def simulated_runs(ctx: Context, study: str | None, run_ids) -> bool:

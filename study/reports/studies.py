@@ -14,6 +14,7 @@ import matplotlib.pyplot as plt
 import pandas as pd
 
 from study.errors import ConfigError
+from study.progress import progress as run_progress
 from study.reports import common as c
 from study.reports import data as study_data
 from study.reports import style
@@ -40,15 +41,15 @@ def final_table(ctx: Context, sd: study_data.StudyData) -> pd.DataFrame:
                      std_return=("score", "std")).reset_index())
     iqm = c.iqm_by(ctx, sd, ["cell"]).rename(columns={"iqm": "iqm_norm", "low": "ci95_low_norm",
                                                       "high": "ci95_high_norm"})
-    progress = study_data.progress(sd.runs, ["cell", "task"])[["cell", "task", "unfinished"]]
-    table = (progress.merge(per_task, on=["cell", "task"], how="left")
+    reached = run_progress(sd.runs, ["cell", "task"])[["cell", "task", "unfinished"]]
+    table = (reached.merge(per_task, on=["cell", "task"], how="left")
              .merge(iqm[["cell", "iqm_norm", "ci95_low_norm", "ci95_high_norm"]], on="cell", how="left"))
     table = table[table.runs.notna() | (table.unfinished > 0)].assign(runs=lambda t: t.runs.fillna(0).astype(int))
     return table.sort_values(["cell", "task"]).reset_index(drop=True)[TABLE_COLUMNS]
 
 
 def curve_label(cell: str, progress: pd.DataFrame) -> str:
-    """A cell's legend entry; for one with unfinished runs (``progress``: :func:`study.reports.data.progress`
+    """A cell's legend entry; for one with unfinished runs (``progress``: :func:`study.progress.progress`
     by cell) it says how far the cell has got, over all its tasks."""
     row = progress.set_index("cell").loc[cell]
     if not row.unfinished:
@@ -74,7 +75,7 @@ def _learning_curves(sd: study_data.StudyData, out: Path) -> list[Path]:
     curves = c.curves_by(sd, ["cell", "task"])
     cells = sorted(curves.cell.unique())
     look = style.cell_looks(cells)
-    progress = study_data.progress(sd.runs, ["cell"])
+    progress = run_progress(sd.runs, ["cell"])
     cols = min(len(tasks), 4)
     rows = -(-len(tasks) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.3 * rows), squeeze=False)

@@ -187,7 +187,7 @@ def status_counts(store, study: str | None = None) -> pd.DataFrame:
 
 def run_frames(store, study: str | None = None) -> pd.DataFrame:
     """One row per run of a study's cells with its status and frames, no config (fast at paper scale): what
-    :func:`study.reports.data.progress` needs. Columns: run_id, study, cell, status, frames_done, train_frames."""
+    :func:`study.progress.progress` needs. Columns: run_id, study, cell, status, frames_done, train_frames."""
     q = _studies(select(RunRow.id, StudyRow.name, CellRow.label, RunRow.status, RunRow.frames_done,
                         RunRow.train_frames).select_from(RunRow))
     return _frame(store, _of_study(q, study), ["run_id", "study", "cell", "status", "frames_done", "train_frames"])

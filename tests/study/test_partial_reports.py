@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 
 from study.grid import load_grid
+from study.progress import progress
 from study.recorder import JournaledRecorder
 from study.reports import common as c
 from study.reports import data as study_data
@@ -92,14 +93,14 @@ def test_curves_draw_unfinished_runs_and_average_only_the_runs_at_each_frame(stu
 
 def test_progress_per_cell_from_the_runs_frame(study):
     store, *_ = study
-    p = study_data.progress(store.runs_frame("micro")).set_index("cell")
+    p = progress(store.runs_frame("micro")).set_index("cell")
     assert p.loc["augmentation=none", ["runs", "done", "unfinished", "frames_done", "train_frames"]].tolist() == \
         [3, 2, 1, 5000, 6000]
     assert p.loc["augmentation=none", "percent"] == pytest.approx(500 / 6) and p.loc["augmentation=none",
                                                                                       "latest_frame"] == 1000
     assert p.loc["augmentation=pad_crop", ["done", "frames_done", "latest_frame"]].tolist() == [2, 4000, 0]
     assert p.loc[PAD8, ["runs", "done", "frames_done", "latest_frame"]].tolist() == [3, 0, 1000, 1000]
-    finished = study_data.progress(store.runs_frame("micro")[lambda r: r.status == "done"])
+    finished = progress(store.runs_frame("micro")[lambda r: r.status == "done"])
     assert (finished.percent == 100).all() and finished.latest_frame.isna().all()
     assert curve_label(PAD8, p.reset_index()) == "pad_crop(pad=8) (in progress: 0 of 3 runs done, latest frame 1k)"
     assert curve_label("augmentation=none", finished) == "none"

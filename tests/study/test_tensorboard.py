@@ -170,59 +170,64 @@ def test_the_grid_setting_is_validated_and_off_by_default():
         parse_grid(TINY + "launcher: {tensorboards: true}\n", "tiny.yaml")
 
 
-class FakeTrain:
-    """``agent.train.train`` without an environment: records what a short run would, through its recorder."""
+# Trains for real in seconds: action repeat 10 makes a 1000-frame episode 100 agent steps on 48-pixel frames.
+TRAINED = """\
+study: tiny
+tasks: [cartpole_balance]
+seeds: 1
+train_frames: 1000
+eval: {every_frames: 1000, episodes: 1}
+augmentation: none
+env: {action_repeat: 10, image_size: 48}
+agent: {seed_frames: 500, num_expl_steps: 20, batch_size: 8, hidden_dim: 32, feature_dim: 16, replay_capacity: 300}
+"""
 
-    def __init__(self):
-        self.recorder = None
 
-    def __call__(self, config, recorder, device="cpu", checkpoint=None, speed=None):
-        from agent.train import Summary
-
-        self.recorder = recorder
-        recorder.schedule(0, "none")
-        for frame in config.eval_frames():
-            if frame:
-                recorder.metrics(frame, {"episode_return": frame / 10, "critic_loss": 1 / frame})
-            recorder.evaluation(frame, [frame / 4, frame / 2], [500, 499])
-        return Summary(frames=config.final_frame, updates=1, final_eval_return=0.0, wall_seconds=0.1)
+def same(events_series, rows) -> None:
+    """The same frames, and values equal to float32 (events store float32)."""
+    assert [int(f) for f, _ in events_series] == [int(f) for f, _ in rows] and rows
+    assert [v for _, v in events_series] == pytest.approx([float(v) for _, v in rows], rel=1e-6)
 
 
 def test_a_run_job_with_the_setting_on_writes_its_results_as_events(tmp_path, monkeypatch):
+    """The real job, training for real: the recorder ``train`` gets is the progress lines around the TensorBoard
+    tee around the journal, and the events say what the database says."""
+    import agent.train
     from study.runner import RunJob
 
-    class Job(RunJob):  # the real job but for its device and runtime probe (which render)
-        def _setup(self):
-            return "cpu"
+    given = []
 
-        def _runtime(self, device, speed):
-            return {}
+    def train(config, recorder, **kw):  # the real loop; keeps the recorder it was given, to check the seam
+        given.append(recorder)
+        return real_train(config, recorder, **kw)
 
-    fake = FakeTrain()
-    monkeypatch.setattr("agent.train.train", fake)
+    real_train = agent.train.train
+    monkeypatch.setattr("agent.train.train", train)
     url = f"sqlite:///{tmp_path / 'db.sqlite'}"
     store = Store(url, migrate=True)
-    grid = parse_grid(TINY, "tiny.yaml")
+    grid = parse_grid(TRAINED, "tiny.yaml")
     store.register(grid)
     rid = grid.runs[0].run_id
     run_dir = tmp_path / "runs" / "tiny" / rid
-    Job(run_id=rid, db_url=url, run_dir=str(run_dir), tensorboard=True, database=store.database_id)()
-    assert isinstance(fake.recorder, ProgressRecorder)  # the log's progress lines, around
-    assert isinstance(fake.recorder.inner, tensorboard_events.TensorBoardRecorder)  # the tee, around the journal
+    RunJob(run_id=rid, db_url=url, run_dir=str(run_dir), device="cpu", tensorboard=True, database=store.database_id)()
+    assert isinstance(given[0], ProgressRecorder)  # the log's progress lines, around
+    assert isinstance(given[0].inner, tensorboard_events.TensorBoardRecorder)  # the tee, around the journal
     assert store.runs_frame("tiny").status.tolist() == ["done"]
     acc = events(run_dir / "tensorboard")
-    assert series(acc, "eval/return_mean") == [(0, 0.0), (1000, 375.0), (2000, 750.0)]
-    assert series(acc, "eval/length_mean") == [(0, 499.5), (1000, 499.5), (2000, 499.5)]
+    evals = store.episodes_frame("tiny").groupby("frame")
+    same(series(acc, "eval/return_mean"), [(f, g["return"].mean()) for f, g in evals])
+    same(series(acc, "eval/length_mean"), [(f, g["length"].mean()) for f, g in evals])
+    assert [f for f, _ in series(acc, "eval/return_mean")] == [0, 1000]
     db = reading.train_metrics(store, "tiny", None)
-    assert series(acc, "train/episode_return") == [(f, v) for f, v in
-                                                   db[db.name == "episode_return"][["frame", "value"]].values]
+    assert {"episode_return", "fps"} <= set(db.name)  # one episode ends (the updates wait for it: none yet)
+    for name in sorted(set(db.name)):
+        same(series(acc, f"train/{name}"), list(db[db.name == name][["frame", "value"]].itertuples(index=False)))
     assert f"`{rid}`" in acc.Tensors("run/config/text_summary")[0].tensor_proto.string_val[0].decode()
-    # Off (the default): no events.
-    other = tmp_path / "off"
-    store.register(parse_grid(TINY.replace("seeds: 1", "seeds: [5]"), "tiny.yaml"))
-    rid5 = next(r for r in store.runs_frame("tiny").itertuples() if r.seed == 5).run_id
-    Job(run_id=rid5, db_url=url, run_dir=str(other), database=store.database_id)()
-    assert not (other / "tensorboard").exists() and not isinstance(fake.recorder.inner, tensorboard_events.TensorBoardRecorder)
+    # Off (the default): the job's recorder itself, and no events.
+    with tensorboard_events.live(given[0].inner.recorder, tmp_path / "off", enabled=False, run_id=rid,
+                                 config=grid.runs[0].config.to_dict()) as recorder:
+        assert recorder is given[0].inner.recorder
+    assert not (tmp_path / "off" / "tensorboard").exists() and RunJob.tensorboard is False
 
 
 def test_a_resumed_run_hides_the_events_after_its_checkpoint_and_a_new_attempt_starts_empty(tmp_path):
