@@ -14,6 +14,7 @@ import pytest
 from rich.console import Console
 
 from study import launcher
+from study.errors import SchemaVersionError
 from study.grid import parse_grid
 from study.launcher import LaunchReport, launch
 from study.runner import RunJob
@@ -150,7 +151,10 @@ def test_killed_launch_relaunch_finishes_only_the_missing_runs(tmp_path, subproc
     while time.time() < deadline:
         time.sleep(1)
         if (tmp_path / "study.db").exists():
-            c = _counts(url)
+            try:
+                c = _counts(url)
+            except SchemaVersionError:  # the launcher has created the file and is writing its schema now
+                continue
             if c.get("done", 0) >= 1 and c.get("running", 0) >= 1:
                 break
     else:
