@@ -5,7 +5,7 @@ from __future__ import annotations
 from agent.errors import AugstudyError, ConfigError, UnknownKeyError
 
 __all__ = ["AugstudyError", "ConfigError", "UnknownKeyError", "GridError", "DatabaseError",
-           "SchemaVersionError", "LaunchError", "RunClaimedError", "JournalError", "JournalConflictError"]
+           "SchemaVersionError", "LaunchError", "LauncherSettingError", "RunClaimedError", "JournalError", "JournalConflictError"]
 
 
 class GridError(ConfigError):
@@ -27,6 +27,14 @@ class SchemaVersionError(DatabaseError):
 
 class LaunchError(AugstudyError):
     """Runs cannot be submitted (executor settings, scheduler refusal)."""
+
+
+class LauncherSettingError(LaunchError):
+    """A launcher setting breaks its rule: ``field`` names it (the grid reports it as ``launcher.<field>``)."""
+
+    def __init__(self, field: str, message: str):
+        self.field, self.message = field, message
+        super().__init__(message if message.startswith(("unknown", field)) else f"{field} {message}")
 
 
 class RunClaimedError(LaunchError):

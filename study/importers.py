@@ -19,9 +19,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from study import journal
+from study import records
 from study.errors import ConfigError
-from study.grid import _digest
+from study.grid.model import digest
 from study.store import Store
 from study.store.ingest import IngestCounts
 
@@ -60,12 +60,12 @@ def _read(path: Path) -> pd.DataFrame:
 def _import_one(store: Store, path: Path, table: pd.DataFrame, study: str) -> IngestCounts:
     # The content's hash, not the file's: the same curves with or without pandas' index column are one import.
     sha = hashlib.sha256(table[list(DRQV2_COLUMNS)].to_csv(index=False).encode()).hexdigest()
-    cells, runs, records = {}, [], []
+    cells, runs, located = {}, [], []
     for (agent, task, seed), group in table.groupby(["agent", "task", "seed"], sort=True):
         params = {"agent": str(agent), "source": DRQV2_SOURCE}
-        cell_key = _digest(params)[:12]  # as grid cells
+        cell_key = digest(params)[:12]  # as grid cells
         cells[cell_key] = {"key": cell_key, "label": f"agent={agent}", "params": params}
-        run_id = _digest({"study": study, "agent": str(agent), "task": str(task), "seed": int(seed)})[:16]
+        run_id = digest({"study": study, "agent": str(agent), "task": str(task), "seed": int(seed)})[:16]
         group = group.sort_values("frame")
         last_frame = int(group.frame.iloc[-1])
         runs.append({"run_id": run_id, "cell_key": cell_key, "task": str(task), "seed": int(seed),
@@ -73,16 +73,15 @@ def _import_one(store: Store, path: Path, table: pd.DataFrame, study: str) -> In
                      "config": {"imported": True, "source": DRQV2_SOURCE, "agent": str(agent), "task": str(task),
                                 "seed": int(seed), "train_frames": last_frame, "eval_episodes": 1}})
         where = f"{path} ({agent} {task} seed {seed})"
-        records.append((where, journal.record(run_id, 1, "start", "", {
-            "host": "imported", "pid": 0, "device": "imported", "job_id": None,
-            "code_version": f"imported:{path.name}@sha256:{sha[:16]}", "run_dir": None, "log_path": None,
-            "started_at": None})))
-        records += [(where, journal.record(run_id, 1, "eval", int(frame), {"returns": [float(ret)], "lengths": [0]}))
+        located.append((where, records.start(run_id, 1, host="imported", pid=0, device="imported", job_id=None,
+                                             code_version=f"imported:{path.name}@sha256:{sha[:16]}", run_dir=None,
+                                             log_path=None, started_at=None)))
+        located += [(where, records.evaluation(run_id, 1, frame, [ret], [0]))
                     for frame, ret in zip(group.frame, group.episode_reward, strict=True)]
-        records.append((where, journal.record(run_id, 1, "finish", "", {
-            "frames": last_frame, "wall_seconds": float(group.hour.max()) * 3600, "finished_at": None})))
+        located.append((where, records.finish(run_id, 1, frames=last_frame,
+                                              wall_seconds=float(group.hour.max()) * 3600, finished_at=None)))
     text = (f"Imported from {DRQV2_SOURCE}: evaluation curves of DrQ-v2 (one evaluation 'episode' per row "
             "holding the published mean return).")
     return store.register_and_ingest({"name": study, "grid_path": "(imported)", "grid_text": text,
                                       "grid_hash": hashlib.sha256(text.encode()).hexdigest()},
-                                     list(cells.values()), runs, records)
+                                     list(cells.values()), runs, located)

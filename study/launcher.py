@@ -16,17 +16,20 @@ import signal
 import socket
 import time
 import uuid
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import submitit
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from study import names, packing
-from study.errors import LaunchError
-from study.grid import EXECUTORS, Grid, LauncherSettings
+from study.errors import ConfigError, LaunchError
+from study.grid import Grid
 from study.liveness import plan
 from study.runner import RunJob, code_version
+from study.settings import LauncherSettings
 from study.store import Store
 
 JOB_LOG_LINES, JOB_LOG_WIDTH = 40, 300
@@ -34,206 +37,289 @@ JOB_LOG_LINES, JOB_LOG_WIDTH = 40, 300
 (faulthandler's list of extension modules is one line of thousands of characters)."""
 
 
-@dataclasses.dataclass
+OUTCOMES = ("done", "failed", "submitted", "claimed")
+"""What became of one job's run: it finished, it failed, it was handed to Slurm (which now holds it), or
+another launcher claimed it before the job started (so it was not run twice)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Outcome:
+    """What :func:`run_jobs` says of one job's run."""
+
+    run_id: str
+    state: str
+    """One of OUTCOMES."""
+    job_id: str | None = None
+    """The scheduler's job id (``submitted``)."""
+    error: str = ""
+    """Why it failed (``failed``): the run's own error, or the end of a dead job's log."""
+
+
+@dataclasses.dataclass(frozen=True)
 class LaunchReport:
+    """The account of a launch, retry or probe: runs asked for, found done or held elsewhere, and the
+    outcome of each job started."""
+
     total: int
     already_done: int
-    still_running: int
-    launched: int
-    done: int
-    failed: list[str]
+    held: int
+    """Runs another launcher or the scheduler already held (not started again)."""
+    outcomes: tuple[Outcome, ...] = ()
+
+    def _ids(self, state: str) -> list[str]:
+        return [o.run_id for o in self.outcomes if o.state == state]
+
+    @property
+    def done(self) -> int:
+        return len(self._ids("done"))
+
+    @property
+    def failed(self) -> list[str]:
+        return self._ids("failed")
+
+    @property
+    def submitted(self) -> int:
+        return len(self._ids("submitted"))
+
+    @property
+    def launched(self) -> int:
+        """Jobs started or submitted (a run claimed elsewhere first was not)."""
+        return len(self.outcomes) - len(self._ids("claimed"))
+
+    @property
+    def still_running(self) -> int:
+        return self.held + len(self._ids("claimed"))
 
     @property
     def ok(self) -> bool:
         return not self.failed
 
 
-def cpu_count() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:
-        return os.cpu_count() or 1
+def threads_per_job(settings: LauncherSettings) -> int:
+    """CPU threads of each job: ``cpus_per_task``, else this host's CPUs shared by ``max_parallel`` jobs (one
+    job at a time for the in-process executors)."""
+    parallel = 1 if settings.executor in ("debug", "simulate") else settings.max_parallel
+    return settings.cpus_per_task or max(1, packing.available_cpus() // parallel)
 
 
-def claim(store: Store, todo: list[str], running: list[str], console: Console) -> tuple[list[str], str]:
-    """Claim the runs ``todo`` for this launcher (a lease in the database, see ``Store.claim``); the runs
-    another launcher claimed first join ``running``. Returns the claimed runs and this launcher's token,
-    ``host:pid:random`` (so that a relaunch on the same host knows a killed launcher's claims lapsed)."""
+def claim(store: Store, todo: list[str], console: Console) -> tuple[list[str], list[str], str]:
+    """Claim the runs ``todo`` for this launcher (a lease in the database, see ``Store.claim``). Returns the
+    runs claimed, those another launcher claimed first, and this launcher's token, ``host:pid:random`` (so
+    that a relaunch on the same host knows a killed launcher's claims lapsed)."""
     owner = f"{socket.gethostname()[:40]}:{os.getpid()}:{uuid.uuid4().hex[:16]}"
     claimed = store.claim(todo, owner)
     lost = [rid for rid in todo if rid not in set(claimed)]
     if lost:
         console.print(f"{len(lost)} runs were claimed by another launcher meanwhile: not run twice")
-        running.extend(lost)
-    return claimed, owner
+    return claimed, lost, owner
 
 
-def settings_for(grid: Grid, **overrides) -> LauncherSettings:
-    """The grid's launcher settings with command-line overrides (None: keep the grid's)."""
-    values = {k: v for k, v in overrides.items() if v is not None}
-    unknown = set(values) - {f.name for f in dataclasses.fields(LauncherSettings)}
-    if unknown:
-        raise LaunchError(f"unknown launcher setting {sorted(unknown)[0]!r}")
-    settings = dataclasses.replace(grid.launcher, **values)
-    if settings.executor not in EXECUTORS:
-        raise LaunchError(f"unknown executor {settings.executor!r}; valid: {', '.join(EXECUTORS)}")
-    if settings.max_parallel < 1:
-        raise LaunchError(f"max_parallel must be >= 1; got {settings.max_parallel}")
-    return settings
-
-
-def launch(grid: Grid, db_url: str, *, executor: str | None = None, max_parallel: int | None = None,
-           device: str | None = None, run_root: str | Path = "runs", console: Console | None = None,
-           progress: bool = True, settings: LauncherSettings | None = None) -> LaunchReport:
-    settings = settings or settings_for(grid, executor=executor, max_parallel=max_parallel, device=device)
+def launch(grid: Grid, db_url: str, settings: LauncherSettings | None = None, *, run_root: str | Path = "runs",
+           console: Console | None = None, progress: bool = True) -> LaunchReport:
+    """Register ``grid`` and run (or submit) every run of it that is neither done nor held elsewhere, with
+    ``settings`` (default: the grid's own; overrides go through ``LauncherSettings.with_overrides``)."""
+    settings = settings or grid.launcher
     console = console or Console(stderr=True)
     store = Store(db_url, migrate=True)  # the one place migrations run before jobs start
-    counts = store.register(grid)
-    store.sync(run_root)  # land journal-only results first, so finished runs are not run again
-    todo, running, done = plan(store, [r.run_id for r in grid.runs])
-    todo, owner = claim(store, todo, running, console)
-    joined = f", {counts['shared']} registered by other studies" if counts["shared"] else ""
-    console.print(f"study [bold]{grid.name}[/]: {counts['runs']} runs ({counts['new']} new{joined}), "
-                  f"{done} done, {len(running)} running elsewhere, {len(todo)} to launch "
-                  f"[dim]({settings.executor} executor, db {store.url})[/]")
-    report = LaunchReport(total=counts["runs"], already_done=done, still_running=len(running),
-                          launched=len(todo), done=0, failed=[])
-    root = Path(run_root).resolve() / grid.name
-    run_dirs = {rid: str(root / rid) for rid in todo}
-    start_runs(store, todo, run_dirs, settings, report, console, progress, title=grid.name, owner=owner)
-    return report
-
-
-def start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings: LauncherSettings,
-               report: LaunchReport, console: Console, progress: bool, title: str, owner: str,
-               from_scratch: bool = False) -> None:
-    """Execute (local, debug) or submit (slurm) the runs ``todo``, claimed by ``owner`` (:func:`claim`);
-    closes ``store``. Local executions drop their claims when they end; Slurm jobs hold theirs (each job
-    renews its run's lease while it trains, and Slurm's queue holds the rest)."""
-    if not todo:
+    try:
+        counts = store.register(grid)
+        store.sync(run_root)  # land journal-only results first, so finished runs are not run again
+        todo, running, done = plan(store, [r.run_id for r in grid.runs])
+        todo, lost, owner = claim(store, todo, console)
+        joined = f", {counts['shared']} registered by other studies" if counts["shared"] else ""
+        console.print(f"study [bold]{grid.name}[/]: {counts['runs']} runs ({counts['new']} new{joined}), "
+                      f"{done} done, {len(running) + len(lost)} running elsewhere, {len(todo)} to launch "
+                      f"[dim]({settings.executor} executor, db {store.url})[/]")
+        root = Path(run_root).resolve() / grid.name
+        outcomes = start_runs(store, {rid: str(root / rid) for rid in todo}, settings, owner, console,
+                              progress=progress, title=grid.name, total=counts["runs"], already_done=done)
+    finally:
         store.close()
-        return
-    if settings.tensorboard:  # missing tensorboard: one line now, not a failure in every run
-        from study import tensorboard_events
+    return LaunchReport(total=counts["runs"], already_done=done, held=len(running) + len(lost),
+                        outcomes=tuple(outcomes))
 
-        try:
+
+def start_runs(store: Store, run_dirs: dict[str, str], settings: LauncherSettings, owner: str, console: Console,
+               *, progress: bool = True, title: str = "", total: int = 0, already_done: int = 0,
+               from_scratch: bool = False) -> list[Outcome]:
+    """Run (debug, local, simulate) or submit (slurm) the runs of ``run_dirs`` (``{run_id: its directory}``),
+    claimed by ``owner`` (:func:`claim`). Local executions drop their claims when they end; Slurm jobs hold
+    theirs (each job renews its run's lease while it trains, and Slurm's queue holds the rest)."""
+    if not run_dirs:
+        return []
+    try:
+        if settings.tensorboard:  # missing tensorboard: one line now, not a failure in every run
+            from study import tensorboard_events
+
             tensorboard_events.require()
-        except Exception:
-            with contextlib.suppress(Exception):  # nothing started: the runs are free for the next launch
-                store.release(owner)
-            store.close()
-            raise
+        jobs = run_jobs_for(store, run_dirs, settings, owner, from_scratch)
+        columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+        with Progress(*columns, console=console, disable=not progress or settings.executor == "slurm") as bar:
+            task = bar.add_task(f"{title} runs done", total=total or len(jobs), completed=already_done)
+            outcomes = run_jobs(jobs, settings, console=console, store=store, on_done=lambda: bar.advance(task))
+    except BaseException:
+        with contextlib.suppress(Exception):  # nothing more starts: the runs are free for the next launch
+            store.release(owner, list(run_dirs))
+        raise
     if settings.executor == "slurm":
-        _start_runs(store, todo, run_dirs, settings, report, console, progress, title, owner, from_scratch)
-        return
-    try:
-        _start_runs(store, todo, run_dirs, settings, report, console, progress, title, owner, from_scratch)
-    finally:
+        store.set_submitted({o.run_id: o.job_id for o in outcomes}, run_dirs)
+    else:
         with contextlib.suppress(Exception):  # a lapsed lease frees the runs all the same
-            ending = Store(store.url)
-            ending.release(owner)
-            ending.close()
+            store.release(owner, list(run_dirs))
+    if settings.executor == "simulate":  # one sync lands every simulated journal, as `study sync` would
+        landed = sum(store.sync(folder).inserted for folder in sorted({Path(d).parent for d in run_dirs.values()}))
+        console.print(f"simulated {sum(o.state == 'done' for o in outcomes)} runs; landed {landed} records")
+    return outcomes
 
 
-def _start_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings: LauncherSettings,
-                report: LaunchReport, console: Console, progress: bool, title: str, owner: str,
-                from_scratch: bool = False) -> None:
-    kind = settings.executor
-    if kind == "simulate":
-        simulate_runs(store, todo, run_dirs, settings, report, console, progress, title, owner)
-        return
-    parallel = 1 if kind == "debug" else settings.max_parallel
-    per_job = 1 if kind == "debug" else settings.runs_per_job  # a pack shares its job's GPU and CPUs
-    threads = settings.cpus_per_task or max(1, cpu_count() // parallel)
-    version = code_version()
+def run_jobs_for(store: Store, run_dirs: dict[str, str], settings: LauncherSettings, owner: str,
+                 from_scratch: bool = False) -> list[RunJob]:
+    """One job per run of ``run_dirs``, as ``settings`` say (a :class:`study.simulate.SimulatedRunJob` for the
+    simulate executor). A pack of ``runs_per_job`` runs shares one GPU (``device_index``)."""
+    job_class: type[RunJob] = RunJob
+    if settings.executor == "simulate":
+        from study.simulate import SimulatedRunJob as job_class
+    simulated = settings.executor == "simulate"
+    direct = settings.direct_db and not simulated
+    per_job = settings.runs_per_job if settings.executor in ("local", "slurm") else 1
     # Journal-only runs cannot read their config from the database: it travels with the job.
-    configs = {rid: store.run_config(rid) for rid in todo} if not settings.direct_db else {}
-    jobs = [RunJob(run_id=rid, db_url=store.url, run_dir=run_dirs[rid], device=settings.device,
-                   device_index=i // per_job, threads=threads, code_version=version, checkpointing=settings.checkpoint,
-                   direct_db=settings.direct_db, config=configs.get(rid), speed=dict(settings.speed), lease=owner,
-                   database=store.database_id, from_scratch=from_scratch, tensorboard=settings.tensorboard)
-            for i, rid in enumerate(todo)]
-    if kind == "slurm":
-        from study import slurm
-
-        folder = Path(run_dirs[todo[0]]).parent / "submitit" / time.strftime("%Y%m%d-%H%M%S")
-        ids = slurm.submit(jobs, settings, folder)
-        store.set_job_ids(ids)
-        store.close()
-        arrays = sorted({j.split("_")[0] for j in ids.values()})
-        console.print(f"submitted {len(ids)} runs as Slurm job array(s) {', '.join(arrays)} "
-                      f"[dim](submitit logs: {folder}); follow with: study status --watch[/]")
-        return
-    store.close()
-    columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
-    with Progress(*columns, console=console, disable=not progress) as bar:
-        task = bar.add_task(f"{title} runs done", total=report.total, completed=report.already_done)
-        _execute(packing.units(jobs, per_job), kind, parallel, settings.timeout_min, report,
-                 on_done=lambda: bar.advance(task), console=console)
+    configs = {rid: store.run_config(rid) for rid in run_dirs} if not direct else {}
+    threads, version = threads_per_job(settings), code_version()
+    return [job_class(run_id=rid, db_url=store.url, run_dir=run_dir, device=settings.device, device_index=i // per_job,
+                      threads=threads, code_version=version, checkpointing=settings.checkpoint and not simulated,
+                      direct_db=direct, config=configs.get(rid), speed=dict(settings.speed),
+                      lease=None if simulated else owner, database=store.database_id, from_scratch=from_scratch,
+                      tensorboard=settings.tensorboard)
+            for i, (rid, run_dir) in enumerate(run_dirs.items())]
 
 
-def simulate_runs(store: Store, todo: list[str], run_dirs: dict[str, str], settings: LauncherSettings,
-                  report: LaunchReport, console: Console, progress: bool, title: str, owner: str) -> None:
-    """The simulate executor (:mod:`study.simulate`): each run in this process, journal only, then one sync
-    lands every journal through the ingest path, as ``study sync`` would. Closes ``store``."""
-    from study.simulate import SimulatedRunJob
+def run_jobs(jobs: Sequence, settings: LauncherSettings, *, console: Console | None = None,
+             store: Store | None = None, on_done: Callable[[], None] = lambda: None) -> list[Outcome]:
+    """The one way jobs run: each of ``jobs`` (a :class:`study.runner.RunJob`, a :class:`study.probe.ProbeJob`:
+    any picklable callable with ``run_id``, ``run_dir`` and ``db_url``) on the executor of ``settings``, with
+    its resources; returns one :class:`Outcome` per job's run, in order.
 
-    version = code_version()
-    columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    debug: in this process, through submitit; local: child processes, ``max_parallel`` jobs at once (a pack of
+    ``runs_per_job`` runs is one job); slurm: job arrays with the settings' resources, returned once submitted;
+    simulate: in this process, one after the other. ``store`` (default: opened from the jobs' ``db_url``) is
+    asked why a job failed; ``on_done`` is called once per run that ends here.
+    """
+    if not jobs:
+        return []
+    console = console or Console(stderr=True)
+    if settings.executor == "slurm":
+        return _submit(jobs, settings, console)
+    own = store is None
+    store = store or Store(jobs[0].db_url)
     try:
-        with Progress(*columns, console=console, disable=not progress) as bar:
-            task = bar.add_task(f"{title} runs simulated", total=report.total, completed=report.already_done)
-            for rid in todo:
-                job = SimulatedRunJob(run_id=rid, db_url=store.url, run_dir=run_dirs[rid], code_version=version,
-                                      config=store.run_config(rid), direct_db=False, checkpointing=False,
-                                      speed=dict(settings.speed), database=store.database_id,
-                                      tensorboard=settings.tensorboard)
-                try:
-                    job()
-                    report.done += 1
-                except Exception as e:  # noqa: BLE001 - one bad run must not stop the others; its journal says why
-                    report.failed.append(rid)
-                    console.print(f"[red]run {rid} failed[/]: {type(e).__name__}: {e}")
-                bar.advance(task)
-        landed = sum(store.sync(folder).inserted for folder in sorted({Path(run_dirs[r]).parent for r in todo}))
-        console.print(f"simulated {report.done} runs; landed {landed} records")
+        if settings.executor == "simulate":
+            return _in_this_process(jobs, console, on_done)
+        return _execute(jobs, settings, store, console, on_done)
     finally:
-        store.close()
+        if own:
+            store.close()
+
+
+def _submit(jobs: Sequence, settings: LauncherSettings, console: Console) -> list[Outcome]:
+    from study import slurm
+
+    folder = Path(jobs[0].run_dir).parent / "submitit" / time.strftime("%Y%m%d-%H%M%S")
+    ids = slurm.submit(jobs, settings, folder)
+    arrays = sorted({j.split("_")[0] for j in ids.values()})
+    console.print(f"submitted {len(ids)} runs as Slurm job array(s) {', '.join(arrays)} "
+                  f"[dim](submitit logs: {folder}); follow with: study status --watch[/]")
+    return [Outcome(job.run_id, "submitted", job_id=ids[job.run_id]) for job in jobs]
+
+
+def _in_this_process(jobs: Sequence, console: Console, on_done: Callable[[], None]) -> list[Outcome]:
+    """The simulate executor: each job called here, one after the other (no environment, network or GPU)."""
+    outcomes = []
+    for job in jobs:
+        try:
+            job()
+            outcomes.append(Outcome(job.run_id, "done"))
+        except Exception as e:  # noqa: BLE001 - one bad run must not stop the others; its journal says why
+            outcomes.append(Outcome(job.run_id, "failed", error=f"{type(e).__name__}: {e}"))
+            console.print(f"[red]run {job.run_id} failed[/]: {type(e).__name__}: {e}")
+        on_done()
+    return outcomes
 
 
 def retry(db_url: str, *, statuses: tuple[str, ...] = ("failed",), study: str | None = None,
-          settings: LauncherSettings, console: Console | None = None, progress: bool = True,
+          overrides: Mapping[str, Any] | None = None, console: Console | None = None, progress: bool = True,
           run_root: str | Path = "runs", from_scratch: bool = False) -> LaunchReport:
-    """Launch again the runs in ``statuses`` (of one study or all): each resumes from its checkpoint, or
-    with ``from_scratch`` starts a new attempt without reading it."""
+    """Launch again the runs in ``statuses`` (of one study or all), each with the launcher settings of its
+    study's grid as registered (Slurm resources included) under ``overrides`` (``{setting: value}``, None:
+    the grid's): each resumes from its checkpoint, or with ``from_scratch`` starts a new attempt without it."""
     console = console or Console(stderr=True)
     store = Store(db_url, migrate=True)
-    runs = store.runs_frame(study)
-    chosen = runs[runs["status"].isin(statuses)].drop_duplicates("run_id")  # a shared run is one run
-    todo, running, _ = plan(store, list(chosen["run_id"]))
-    todo, owner = claim(store, todo, running, console)
-    report = LaunchReport(total=len(chosen), already_done=0, still_running=len(running), launched=len(todo),
-                          done=0, failed=[])
-    console.print(f"retrying {len(todo)} {'/'.join(statuses)} runs" + (f" of {study}" if study else "")
-                  + (f" ({len(running)} still held by the scheduler)" if running else ""))
-    run_dirs = _retry_dirs(store, chosen.set_index("run_id"), todo, run_root, console)
-    start_runs(store, todo, run_dirs, settings, report, console, progress, title=study or "retry", owner=owner,
-               from_scratch=from_scratch)
-    return report
+    try:
+        store.sync(run_root)  # land journal-only results first, so finished runs are not run again
+        runs = store.runs_frame(study)
+        chosen = runs[runs["status"].isin(statuses)].drop_duplicates("run_id").set_index("run_id")  # shared: once
+        groups = _settings_groups(store, chosen["study"], overrides or {})
+        todo, running, _ = plan(store, list(chosen.index))
+        todo, lost, owner = claim(store, todo, console)
+        held = len(running) + len(lost)
+        console.print(f"retrying {len(todo)} {'/'.join(statuses)} runs" + (f" of {study}" if study else "")
+                      + (f" ({held} still held by the scheduler or another launcher)" if held else ""))
+        run_dirs = _retry_dirs(store, chosen, todo, run_root, console)
+        outcomes: list[Outcome] = []
+        for settings, members in groups:
+            group = {rid: run_dirs[rid] for rid in todo if rid in members}
+            outcomes += start_runs(store, group, settings, owner, console, progress=progress,
+                                   title=study or "retry", total=len(group), from_scratch=from_scratch)
+    finally:
+        store.close()
+    return LaunchReport(total=len(chosen), already_done=0, held=held, outcomes=tuple(outcomes))
+
+
+def registered_settings(store: Store, study: str) -> LauncherSettings:
+    """The launcher settings of ``study``'s grid as it was registered (the defaults for a study registered
+    without one, e.g. imported curves)."""
+    from study.grid import parse_grid
+
+    path, text = store.study_grid(study)
+    if not text.strip() or path == "(imported)":
+        return LauncherSettings()
+    try:
+        return parse_grid(text, path or study).launcher
+    except ConfigError as e:
+        raise LaunchError(f"study {study}: its grid as registered no longer reads ({e}); launch it again with "
+                          "`study launch GRID`") from None
+
+
+def _settings_groups(store: Store, study_of, overrides: Mapping[str, Any]) -> list[tuple[LauncherSettings, set]]:
+    """The runs of ``study_of`` (``run_id -> study``) grouped by the settings they run with: their study's,
+    under ``overrides``. Studies with the same settings share one group (one pool of parallel jobs)."""
+    groups: dict[str, tuple[LauncherSettings, set]] = {}
+    for name in sorted(set(study_of)):
+        settings = registered_settings(store, name).with_overrides(**overrides)
+        members = set(study_of.index[study_of == name])
+        groups.setdefault(repr(settings), (settings, set()))[1].update(members)
+    return list(groups.values())
+
+
+def recorded_dirs(store: Store, run_ids: Sequence[str], run_root: str | Path,
+                  console: Console) -> dict[str, Path | None]:
+    """Each run's recorded directory if it lies inside ``run_root``, else None: a path from the database (or
+    an export) is never followed outside the run root, and one that would be is said on ``console``."""
+    root, states, out = Path(run_root).resolve(), store.run_states(list(run_ids)), {}
+    for rid in run_ids:
+        recorded = states[rid]["run_dir"]
+        out[rid] = names.inside(root, recorded)
+        if recorded and out[rid] is None:
+            console.print(f"[yellow]run {rid}: its recorded directory {recorded} is outside the run root {root}; "
+                          "not followed[/]")
+    return out
 
 
 def _retry_dirs(store: Store, runs, todo: list[str], run_root: str | Path, console: Console) -> dict[str, str]:
-    """Where each retried run resumes: its recorded directory if that lies inside ``run_root`` (a path from
-    the database or an export is never followed outside it), else a fresh one there."""
-    root, states, out = Path(run_root).resolve(), store.run_states(todo), {}
-    for rid in todo:
-        recorded = states[rid]["run_dir"]
-        here = names.inside(root, recorded)
-        if recorded and here is None:
-            console.print(f"[yellow]run {rid}: its recorded directory {recorded} is outside the run root {root}; "
-                          f"not followed, the run starts in a directory of its own there[/]")
-        out[rid] = str(here or root / names.check_study_name(runs.loc[rid, "study"], f"run {rid}") / rid)
-    return out
+    """Where each retried run resumes: its recorded directory inside ``run_root`` (:func:`recorded_dirs`), else
+    a directory of its own there, as its launch would have made."""
+    root = Path(run_root).resolve()
+    return {rid: str(here or root / names.check_study_name(runs.loc[rid, "study"], f"run {rid}") / rid)
+            for rid, here in recorded_dirs(store, todo, run_root, console).items()}
 
 
 def cancel(db_url: str, study: str) -> list[str]:
@@ -278,43 +364,21 @@ def _executor(kind: str, folder: Path, timeout_min: int, cpus: int) -> submitit.
     return ex
 
 
-def _execute(units: list[list[RunJob]], kind: str, parallel: int, timeout_min: int, report: LaunchReport,
-             on_done, console: Console) -> None:
-    """Run each unit (one RunJob, or several packed into one job: study.packing) as one submitit job,
-    ``parallel`` jobs at a time."""
-    queue = list(units)
-    in_flight: list[tuple[list[RunJob], submitit.Job]] = []
+def _execute(jobs: Sequence, settings: LauncherSettings, store: Store, console: Console,
+             on_done: Callable[[], None]) -> list[Outcome]:
+    """The debug and local executors: each unit (one job, or several packed into one: study.packing) as one
+    submitit job, ``max_parallel`` at a time (debug: one, in this process). Returns outcomes in job order."""
+    kind = settings.executor
+    parallel = 1 if kind == "debug" else settings.max_parallel
+    queue = packing.units(jobs, 1 if kind == "debug" else settings.runs_per_job)
+    in_flight: list[tuple[list, submitit.Job]] = []
+    outcomes: dict[str, Outcome] = {}
 
-    def collect(unit: list[RunJob], handle: submitit.Job) -> None:
-        try:
-            handle.result()
-            failed: set[str] = set()
-        except Exception as e:  # the runs marked themselves failed in the database; say why and go on
-            failed, job_error = _failed_runs(unit), _job_error(e)
-            if "is claimed by another launcher" in job_error:  # RunClaimedError: the job did not run it
-                claimed = {j.run_id for j in unit if j.run_id in failed}
-                console.print(f"[yellow]{', '.join(sorted(claimed))}: claimed by another launcher before the "
-                              "job started; not run twice[/]")
-                report.still_running += len(claimed)
-                report.launched -= len(claimed)
-                failed -= claimed
-                unit = [j for j in unit if j.run_id not in claimed]
-            if not failed:  # e.g. a crash while the process tore down, after every result had landed
-                console.print(f"[yellow]job of {', '.join(j.run_id for j in unit)} ended badly after its runs "
-                              f"finished[/]: {job_error.splitlines()[0]}  [dim](log: {_log_of(handle)})[/]")
-        for job in unit:
-            if job.run_id not in failed:
-                report.done += 1
-            else:
-                report.failed.append(job.run_id)
-                own, error = _run_error(job, job_error)
-                # A run's own error keeps its traceback in the database; a job that died without a
-                # result left only the end of its log, which is worth seeing here.
-                shown = error.strip().splitlines()[0] if own else error.replace("\n", "\n  ")
-                console.print(f"[red]run {job.run_id} failed[/]: {shown}  [dim](log: {_log_of(handle)})[/]")
-            on_done()
-
-    interrupted = False
+    def collect(unit: list, handle: submitit.Job) -> None:
+        for outcome in _collect(unit, handle, store, console):
+            outcomes[outcome.run_id] = outcome
+            if outcome.state != "claimed":
+                on_done()
 
     def stop(signum, _frame):
         raise KeyboardInterrupt
@@ -324,11 +388,10 @@ def _execute(units: list[list[RunJob]], kind: str, parallel: int, timeout_min: i
         while queue or in_flight:
             while queue and len(in_flight) < parallel:
                 unit = queue.pop(0)
-                call = packing.submission(unit, threads=unit[0].threads)
                 folder = Path(unit[0].run_dir) / "submitit"
-                ex = _executor(kind, folder, timeout_min, unit[0].threads)
+                ex = _executor(kind, folder, settings.timeout_min, unit[0].threads)
                 with _controller_stderr(folder if kind == "local" else None):
-                    in_flight.append((unit, ex.submit(call)))
+                    in_flight.append((unit, ex.submit(packing.submission(unit, threads=unit[0].threads))))
                 if kind == "debug":
                     collect(*in_flight.pop())
             for pair in [p for p in in_flight if p[1].done()]:
@@ -337,24 +400,57 @@ def _execute(units: list[list[RunJob]], kind: str, parallel: int, timeout_min: i
             if in_flight:
                 time.sleep(0.5)
     except KeyboardInterrupt:
-        interrupted = True
         for _unit, handle in in_flight:
             handle.cancel(check=False)
+        if in_flight:
+            store.mark([j.run_id for unit, _ in in_flight for j in unit], "preempted", error="launch interrupted")
         raise
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
-        if interrupted and in_flight:
-            store = Store(in_flight[0][0][0].db_url)
-            store.mark([j.run_id for unit, _ in in_flight for j in unit], "preempted", error="launch interrupted")
-            store.close()
+    return [outcomes[job.run_id] for job in jobs]
 
 
-def _failed_runs(unit: list[RunJob]) -> set[str]:
+def _collect(unit: list, handle: submitit.Job, store: Store, console: Console) -> list[Outcome]:
+    """The outcome of each run of a finished submitit job (one run, or a pack), said on ``console``."""
+    try:
+        handle.result()
+        return [Outcome(job.run_id, "done") for job in unit]
+    except Exception as e:  # the runs marked themselves failed in the database; say why and go on
+        job_error = _job_error(e)
+    failed, claimed = _failed_runs(unit, store), set()
+    if "is claimed by another launcher" in job_error:  # RunClaimedError: the job did not run it
+        claimed, failed = failed, set()
+        console.print(f"[yellow]{', '.join(sorted(claimed))}: claimed by another launcher before the job "
+                      "started; not run twice[/]")
+    if not failed and len(claimed) < len(unit):  # e.g. a crash while the process tore down, after every result
+        console.print(f"[yellow]job of {', '.join(j.run_id for j in unit if j.run_id not in claimed)} ended badly "
+                      f"after its runs finished[/]: {job_error.splitlines()[0]}  [dim](log: {_log_of(handle)})[/]")
+    outcomes = []
+    for job in unit:
+        if job.run_id in claimed:
+            outcomes.append(Outcome(job.run_id, "claimed"))
+        elif job.run_id not in failed:
+            outcomes.append(Outcome(job.run_id, "done"))
+        else:
+            own, error = _run_error(job.run_id, store, job_error)
+            # A run's own error keeps its traceback in the database; a job that died without a
+            # result left only the end of its log, which is worth seeing here.
+            shown = error.strip().splitlines()[0] if own else error.replace("\n", "\n  ")
+            console.print(f"[red]run {job.run_id} failed[/]: {shown}  [dim](log: {_log_of(handle)})[/]")
+            outcomes.append(Outcome(job.run_id, "failed", error=error))
+    return outcomes
+
+
+def _failed_runs(unit: list, store: Store) -> set[str]:
     """Which runs of a job that raised did not finish: those the database does not call done (all, if
     it cannot say). A job can fail after its runs finished, e.g. a crash while its process exits."""
     ids = [j.run_id for j in unit]
-    return set(ids) - (packing.done_runs(unit[0].db_url, ids) or set())
+    try:
+        states = store.run_states(ids)
+    except Exception:  # noqa: BLE001 - unknown: every run of the job counts failed
+        return set(ids)
+    return {rid for rid in ids if (states.get(rid) or {}).get("status") != "done"}
 
 
 def _job_error(e: Exception) -> str:
@@ -365,19 +461,15 @@ def _job_error(e: Exception) -> str:
     return "\n".join(line if len(line) <= JOB_LOG_WIDTH else line[:JOB_LOG_WIDTH] + " ..." for line in kept)
 
 
-def _run_error(job: RunJob, job_error: str) -> tuple[bool, str]:
+def _run_error(run_id: str, store: Store, job_error: str) -> tuple[bool, str]:
     """``(True, the error the run recorded)``, or when its process died before it could record one,
     ``(False, job_error)``, which becomes the run's error so that ``study status`` says why, not 'running'."""
-    store = Store(job.db_url)
-    try:
-        error = store.run_error(job.run_id)
-        if error:
-            return True, error
-        if store.run_states([job.run_id])[job.run_id]["status"] == "running":
-            store.mark([job.run_id], "failed", error=job_error)
-        return False, job_error
-    finally:
-        store.close()
+    error = store.run_error(run_id)
+    if error:
+        return True, error
+    if store.run_states([run_id])[run_id]["status"] == "running":
+        store.mark([run_id], "failed", error=job_error)
+    return False, job_error
 
 
 def _log_of(handle: submitit.Job) -> str:

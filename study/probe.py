@@ -110,33 +110,28 @@ def strength_of(spec: dict[str, Any]) -> float:
     return 0.0 if math.isnan(value) else value
 
 
-def probe_grid(grid, db_url: str, settings, console):
-    """Probe every finished run of ``grid`` under its ``probe:`` augmentations with the executor of
-    ``settings`` (``simulate``: :class:`study.simulate.SimulatedProbeJob`, in this process); returns the
-    launch report, or None when no run of the grid is finished yet."""
-    from study import packing
-    from study.launcher import LaunchReport, _execute, cpu_count
+def probe_grid(grid, db_url: str, settings, console, run_root: str | Path = "runs"):
+    """Probe every finished run of ``grid`` under its ``probe:`` augmentations on the executor of ``settings``
+    (:func:`study.launcher.run_jobs`; ``simulate``: :class:`study.simulate.SimulatedProbeJob`, in this process),
+    each in its recorded directory inside ``run_root`` (where its checkpoint is). Returns the launch report, or
+    None when no run of the grid is finished yet."""
+    from study.launcher import LaunchReport, recorded_dirs, run_jobs, threads_per_job
     from study.simulate import SimulatedProbeJob
     from study.store import Store
 
     store = Store(db_url)
-    states = store.run_states([r.run_id for r in grid.runs])
-    store.close()
-    done = [rid for rid, s in states.items() if s["status"] == "done" and s["run_dir"]]
+    try:
+        store.sync(run_root)  # a journal-only run is done once its journal has landed
+        states = store.run_states([r.run_id for r in grid.runs])
+        done = [rid for rid, s in states.items() if s["status"] == "done" and s["run_dir"]]
+        dirs = recorded_dirs(store, done, run_root, console)
+    finally:
+        store.close()
     if not done:
         return None
-    parallel = 1 if settings.executor in ("debug", "simulate") else settings.max_parallel
     kind = SimulatedProbeJob if settings.executor == "simulate" else ProbeJob
-    jobs = [kind(run_id=rid, db_url=db_url, run_dir=states[rid]["run_dir"],
-                 augmentations=list(grid.probe.augmentations), episodes=grid.probe.episodes,
-                 device="cpu" if settings.device == "auto" else settings.device,
-                 threads=max(1, cpu_count() // parallel)) for rid in done]
-    report = LaunchReport(total=len(jobs), already_done=0, still_running=0, launched=len(jobs), done=0, failed=[])
-    if settings.executor == "simulate":  # in this process: no environment, network or checkpoint is read
-        for job in jobs:
-            job()
-            report.done += 1
-    else:
-        _execute(packing.units(jobs, 1), settings.executor if settings.executor != "slurm" else "local", parallel,
-                 settings.timeout_min, report, on_done=lambda: None, console=console)
-    return report
+    jobs = [kind(run_id=rid, db_url=db_url, run_dir=str(dirs[rid]), augmentations=list(grid.probe.augmentations),
+                 episodes=grid.probe.episodes, device="cpu" if settings.device == "auto" else settings.device,
+                 threads=threads_per_job(settings)) for rid in done if dirs[rid] is not None]
+    outcomes = run_jobs(jobs, settings, console=console)
+    return LaunchReport(total=len(done), already_done=0, held=0, outcomes=tuple(outcomes))

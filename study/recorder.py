@@ -10,24 +10,18 @@ safely) the database is never touched from the run.
 
 from __future__ import annotations
 
-import datetime as dt
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from study import journal
+from study import journal, records
 from study.errors import DatabaseError, JournalConflictError
-from study.records import probe_key
 from study.store import Store
 from study.store.ingest import mark_synced
 
 DIRECT_WRITE_ATTEMPTS = 3
 """Tries of one direct write while the database is locked (each waits up to the busy timeout)."""
-
-
-def _now() -> str:
-    return dt.datetime.now(dt.timezone.utc).replace(tzinfo=None).isoformat()
 
 
 class JournaledRecorder:
@@ -81,13 +75,10 @@ class JournaledRecorder:
                     raise DatabaseError(f"run {self.run_id} is already done; refusing to run it again")
                 attempt = max(attempt, state["attempt"])
         self.attempt = attempt + 1
-        value = {"host": host, "pid": pid, "device": device, "job_id": job_id, "code_version": code_version,
-                 "run_dir": self.run_dir, "log_path": log_path, "started_at": _now(), **self._database()}
-        if config is not None:
-            value["config"] = dict(config)
-        if runtime is not None:
-            value["runtime"] = dict(runtime)
-        self._record("start", "", value, conflicts_raise=True)
+        self._record(records.start(self.run_id, self.attempt, host=host, pid=pid, device=device, job_id=job_id,
+                                   code_version=code_version, run_dir=self.run_dir, log_path=log_path,
+                                   database=self.database, config=config, runtime=runtime),
+                     conflicts_raise=True)
         return self.attempt
 
     def resume(self, attempt: int, *, frame: int, step: int, host: str, pid: int, device: str,
@@ -100,11 +91,9 @@ class JournaledRecorder:
         """
         self._refuse_foreign_journal()
         self.attempt = attempt
-        self._record("resume", frame, {"frame": int(frame), "step": int(step), "host": host, "pid": pid,
-                                       "device": device, "job_id": job_id, "code_version": code_version,
-                                       "run_dir": self.run_dir, "log_path": log_path, "resumed_at": _now(),
-                                       **self._database(),
-                                       **({"runtime": dict(runtime)} if runtime is not None else {})},
+        self._record(records.resume(self.run_id, attempt, frame=frame, step=step, host=host, pid=pid,
+                                    device=device, job_id=job_id, code_version=code_version, run_dir=self.run_dir,
+                                    log_path=log_path, database=self.database, runtime=runtime),
                      conflicts_raise=True)
         return attempt
 
@@ -118,11 +107,10 @@ class JournaledRecorder:
         return attempt
 
     def finish(self, *, frames: int, wall_seconds: float) -> None:
-        self._record("finish", "", {"frames": int(frames), "wall_seconds": float(wall_seconds),
-                                    "finished_at": _now()})
+        self._record(records.finish(self.run_id, self.attempt, frames=frames, wall_seconds=wall_seconds))
 
     def fail(self, error: str, status: str = "failed") -> None:
-        self._record("fail", "", {"status": status, "error": error, "finished_at": _now()})
+        self._record(records.fail(self.run_id, self.attempt, error=error, status=status))
 
     def close(self) -> None:
         """Close the journal; a direct run that fell back tries once to land its whole journal."""
@@ -135,8 +123,8 @@ class JournaledRecorder:
                 pass
         elif self.store is not None and not self._unlanded:
             try:  # every record went in directly: `study sync` need not read this journal again
-                records, _ = journal.read(self.journal.path)
-                mark_synced(self.store, self.journal.path, self.run_id, len(records))
+                written, _ = journal.read(self.journal.path)
+                mark_synced(self.store, self.journal.path, self.run_id, len(written))
             except Exception:  # noqa: BLE001,S110 - only an optimisation; sync re-verifies instead
                 pass
         if self.store is not None:
@@ -146,27 +134,21 @@ class JournaledRecorder:
 
     # -- agent.train.Recorder -------------------------------------------------------------------------
     def evaluation(self, frame: int, returns: Sequence[float], lengths: Sequence[int]) -> None:
-        self._record("eval", frame, {"returns": [float(r) for r in returns], "lengths": [int(n) for n in lengths]})
+        self._record(records.evaluation(self.run_id, self.attempt, frame, returns, lengths))
 
     def metrics(self, frame: int, values: Mapping[str, float]) -> None:
-        self._record("metrics", frame, {k: float(v) for k, v in values.items()})
+        self._record(records.metrics(self.run_id, self.attempt, frame, values))
 
     def schedule(self, step: int, op: str) -> None:
-        self._record("schedule", step, {"op": op})
+        self._record(records.schedule(self.run_id, self.attempt, step, op))
 
     def checkpoint(self, frame: int, step: int, path: str) -> None:
-        self._record("checkpoint", frame, {"step": int(step), "path": str(path), "created_at": _now()})
+        self._record(records.checkpoint(self.run_id, self.attempt, frame, step, path))
 
     def probe(self, frame: int, op_spec: Mapping[str, Any], strength: float, returns: Sequence[float]) -> None:
-        spec = dict(op_spec)
-        self._record("probe", probe_key(frame, spec, strength),
-                     {"frame": int(frame), "op_spec": spec, "strength": float(strength),
-                      "returns": [float(r) for r in returns], "created_at": _now()})
+        self._record(records.probe(self.run_id, self.attempt, frame, op_spec, strength, returns))
 
     # -- internals ------------------------------------------------------------------------------------
-    def _database(self) -> dict[str, str]:
-        return {"database": self.database} if self.database else {}
-
     def _refuse_foreign_journal(self) -> None:
         """A run folder belongs to one database: never append to a journal another database's run wrote.
         Read once per recorder (the journal's other records are this recorder's own from then on)."""
@@ -179,8 +161,8 @@ class JournaledRecorder:
                                 f"{sorted(others)[0]}, this one is {self.database}); a run folder belongs to one "
                                 "database: give this database its own --run-root")
 
-    def _record(self, kind: str, key: str | int, value: dict[str, Any], conflicts_raise: bool = False) -> None:
-        rec = journal.record(self.run_id, self.attempt, kind, key, value)
+    def _record(self, rec: dict[str, Any], conflicts_raise: bool = False) -> None:
+        """Append ``rec`` (built by :mod:`study.records`) to the journal, then land it directly if we can."""
         self.journal.append(rec)
         if self.store is None:
             return

@@ -5,6 +5,11 @@ journals, exports and importers, all of them files a person can edit, so every o
 it is applied: the envelope (a run id of the names rule, an attempt in [1, ``MAX_ATTEMPT``], a known kind),
 the key (an integer frame or step for the kinds keyed by one) and the value's fields and their types.
 A string where a number belongs is refused, not converted: ``"9"`` is not a return.
+
+Every record is also built here, one builder per kind (:func:`start` ... :func:`fail`), beside its schema:
+the recorder, the exporter and the importer all write through them, so a kind's fields are spelled in one
+place and each value is converted once (a numpy float to a float, a frame to an int). A time a builder is
+not given is the time it is called; None is a time not known (imported runs, rows of older databases).
 """
 
 from __future__ import annotations
@@ -12,10 +17,10 @@ from __future__ import annotations
 import datetime as dt
 import json
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from study import names
+from study import journal, names
 from study.errors import ConfigError, JournalError
 
 MAX_ATTEMPT = 10_000
@@ -184,3 +189,109 @@ def probe_key(frame: int, op_spec: dict[str, Any], strength: float) -> str:
 def _show(v: Any) -> str:
     text = repr(v)
     return text if len(text) <= 60 else text[:57] + "..."
+
+
+# -- building records: the one place each kind's fields are written ---------------------------------------
+
+
+class _Now:
+    """The default of a builder's time: the moment it builds the record (a run's records say when they happened)."""
+
+    def __repr__(self) -> str:
+        return "now"
+
+
+NOW = _Now()
+Time = str | None | _Now
+"""A record's time: an ISO string, None (not known), or :data:`NOW`."""
+
+
+def now() -> str:
+    """The time now as records hold it: UTC, naive, ISO 8601 (``2026-01-31T12:00:00.123456``)."""
+    return dt.datetime.now(dt.timezone.utc).replace(tzinfo=None).isoformat()
+
+
+def _at(time: Time) -> str | None:
+    return now() if isinstance(time, _Now) else time
+
+
+def _placement(host: str, pid: int, device: str, job_id: str | None, code_version: str, run_dir: str | None,
+               log_path: str | None, database: str | None, runtime: Mapping[str, Any] | None) -> dict[str, Any]:
+    """Where and how an attempt runs: the fields start and resume records share."""
+    value = {"host": host, "pid": pid, "device": device, "job_id": job_id, "code_version": code_version,
+             "run_dir": run_dir, "log_path": log_path}
+    if database:
+        value["database"] = database
+    if runtime is not None:
+        value["runtime"] = dict(runtime)
+    return value
+
+
+def start(run_id: str, attempt: int, *, host: str, pid: int, device: str, job_id: str | None, code_version: str,
+          run_dir: str | None, log_path: str | None, started_at: Time = NOW, database: str | None = None,
+          config: Mapping[str, Any] | None = None, runtime: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Attempt ``attempt`` of the run begins; ``database``: the id of the database the run belongs to."""
+    value = {**_placement(host, pid, device, job_id, code_version, run_dir, log_path, database, runtime),
+             "started_at": _at(started_at)}
+    if config is not None:
+        value["config"] = dict(config)
+    return journal.record(run_id, attempt, "start", "", value)
+
+
+def resume(run_id: str, attempt: int, *, frame: int, step: int, host: str, pid: int, device: str,
+           job_id: str | None, code_version: str, run_dir: str | None, log_path: str | None,
+           resumed_at: Time = NOW, database: str | None = None,
+           runtime: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Attempt ``attempt`` continues from its checkpoint at ``frame`` (agent step ``step``)."""
+    value = {"frame": int(frame), "step": int(step),
+             **_placement(host, pid, device, job_id, code_version, run_dir, log_path, database, runtime),
+             "resumed_at": _at(resumed_at)}
+    return journal.record(run_id, attempt, "resume", int(frame), value)
+
+
+def evaluation(run_id: str, attempt: int, frame: int, returns: Sequence[float],
+               lengths: Sequence[int]) -> dict[str, Any]:
+    """The returns and lengths (agent steps) of the evaluation episodes at env frame ``frame``."""
+    return journal.record(run_id, attempt, "eval", int(frame),
+                          {"returns": [float(r) for r in returns], "lengths": [int(n) for n in lengths]})
+
+
+def metrics(run_id: str, attempt: int, frame: int, values: Mapping[str, float]) -> dict[str, Any]:
+    """Training metrics at env frame ``frame``, by name."""
+    return journal.record(run_id, attempt, "metrics", int(frame), {k: float(v) for k, v in values.items()})
+
+
+def schedule(run_id: str, attempt: int, step: int, op: str) -> dict[str, Any]:
+    """Augmentation ``op`` is active from agent step ``step`` on."""
+    return journal.record(run_id, attempt, "schedule", int(step), {"op": op})
+
+
+def checkpoint(run_id: str, attempt: int, frame: int, step: int, path: str, *,
+               created_at: Time = NOW) -> dict[str, Any]:
+    """A checkpoint at env frame ``frame`` (agent step ``step``) written to ``path``."""
+    return journal.record(run_id, attempt, "checkpoint", int(frame),
+                          {"step": int(step), "path": str(path), "created_at": _at(created_at)})
+
+
+def probe(run_id: str, attempt: int, frame: int, op_spec: Mapping[str, Any], strength: float,
+          returns: Sequence[float], *, created_at: Time = NOW) -> dict[str, Any]:
+    """Episode returns of the policy trained ``frame`` env frames, evaluated under augmentation ``op_spec``."""
+    spec, frame, strength = dict(op_spec), int(frame), float(strength)
+    return journal.record(run_id, attempt, "probe", probe_key(frame, spec, strength),
+                          {"frame": frame, "op_spec": spec, "strength": strength,
+                           "returns": [float(r) for r in returns], "created_at": _at(created_at)})
+
+
+def finish(run_id: str, attempt: int, *, frames: int, wall_seconds: float | None,
+           finished_at: Time = NOW) -> dict[str, Any]:
+    """The attempt is done after ``frames`` env frames and ``wall_seconds`` (None: not known)."""
+    return journal.record(run_id, attempt, "finish", "", {
+        "frames": int(frames), "wall_seconds": None if wall_seconds is None else float(wall_seconds),
+        "finished_at": _at(finished_at)})
+
+
+def fail(run_id: str, attempt: int, *, error: str | None, status: str = "failed",
+         finished_at: Time = NOW) -> dict[str, Any]:
+    """The attempt ended without finishing: ``status`` failed or preempted, with ``error`` (None: not known)."""
+    return journal.record(run_id, attempt, "fail", "",
+                          {"status": status, "error": error, "finished_at": _at(finished_at)})

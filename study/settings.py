@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import typing
+
+from study.errors import LauncherSettingError
 
 EXECUTORS = ("debug", "local", "slurm", "simulate")
+AT_LEAST_ONE = ("max_parallel", "timeout_min", "array_parallelism", "runs_per_job")
+"""Settings that count something that must exist: a run at once, a minute, a job, a run per job."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,3 +52,40 @@ class LauncherSettings:
     tensorboard: bool = False
     """Each run also writes TensorBoard event files as it trains, to <run dir>/tensorboard/ (needs
     pip install "augstudy[tensorboard]"); `study export tensorboard` writes them for any study afterwards."""
+
+    def __post_init__(self):
+        """Every rule of a setting, checked here once: the grid's ``launcher:`` section, command-line overrides
+        and settings built in code all come through it. Raises :class:`LauncherSettingError` naming the field."""
+        hints = typing.get_type_hints(type(self))
+        for field in dataclasses.fields(self):
+            value, kind = getattr(self, field.name), hints[field.name]
+            if kind is int and not (isinstance(value, int) and not isinstance(value, bool)):
+                raise LauncherSettingError(field.name, f"must be int; got {value!r}")
+            if kind is bool and not isinstance(value, bool):
+                raise LauncherSettingError(field.name, f"must be bool; got {value!r}")
+            if kind is str and not isinstance(value, str):
+                raise LauncherSettingError(field.name, f"must be str; got {value!r}")
+            if kind is int and value < (1 if field.name in AT_LEAST_ONE else 0):
+                raise LauncherSettingError(field.name, f"must be >= {1 if field.name in AT_LEAST_ONE else 0}; "
+                                                       f"got {value}")
+        if self.executor not in EXECUTORS:
+            raise LauncherSettingError("executor", f"unknown executor {self.executor!r}; valid: {', '.join(EXECUTORS)}")
+        if not isinstance(self.speed, dict):
+            raise LauncherSettingError("speed", f"must be a mapping setting -> value; got {self.speed!r}")
+        if not isinstance(self.sbatch, dict) or not all(
+                isinstance(k, str) and isinstance(v, (str, int, float, bool)) for k, v in self.sbatch.items()):
+            raise LauncherSettingError("sbatch", f"must be a mapping option -> value (e.g. account: rl); "
+                                                 f"got {self.sbatch!r}")
+
+    def with_overrides(self, **overrides) -> LauncherSettings:
+        """These settings with command-line overrides (None: keep this one's; a mapping, ``sbatch`` or ``speed``,
+        is added to this one's); checked like any settings."""
+        values = {k: v for k, v in overrides.items() if v is not None}
+        unknown = sorted(set(values) - {f.name for f in dataclasses.fields(self)})
+        if unknown:
+            raise LauncherSettingError(unknown[0], f"unknown launcher setting {unknown[0]!r}; valid: "
+                                                   f"{', '.join(sorted(f.name for f in dataclasses.fields(self)))}")
+        for name in ("sbatch", "speed"):
+            if isinstance(values.get(name), dict):
+                values[name] = {**getattr(self, name), **values[name]}
+        return dataclasses.replace(self, **values)

@@ -214,11 +214,11 @@ def simulate_grids(paths, db_url: str, run_root, *, seeds: int | None = None, ev
     grids = []
     for path in paths:
         grid = load_grid(path, rehearsal_overrides(path, seeds, evaluations))
-        settings = dataclasses.replace(grid.launcher, executor="simulate")
+        settings = grid.launcher.with_overrides(executor="simulate")
         report = launch(grid, db_url, run_root=run_root, console=console, progress=False, settings=settings)
         if report.failed:
             raise RuntimeError(f"{path}: {len(report.failed)} simulated runs failed: {report.failed[:3]}")
         if grid.probe is not None:
-            probe_grid(grid, db_url, settings, console)
+            probe_grid(grid, db_url, settings, console, run_root=run_root)
         grids.append(grid)
     return grids

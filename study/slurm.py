@@ -99,12 +99,3 @@ def active_jobs(job_ids: Sequence[str]) -> set[str]:
 def cancel(job_ids: Sequence[str]) -> None:
     if job_ids:
         _run(["scancel", *job_ids], "cancelling jobs")
-
-
-def states(job_ids: Sequence[str]) -> dict[str, str]:
-    """Scheduler state of each job id (squeue for queued jobs; others are absent)."""
-    if not job_ids:
-        return {}
-    out = _run(["squeue", "-h", "-r", "-o", "%i %T"], "listing queued jobs")
-    wanted = set(job_ids)
-    return {p[0]: p[1] for p in (line.split() for line in out.splitlines()) if len(p) == 2 and p[0] in wanted}

@@ -9,8 +9,7 @@ import pandas as pd
 from rich.console import Console
 from rich.table import Table
 
-from study.commands.common import db_option, resolve_db, run_root_option, sync_first
-from study.settings import EXECUTORS
+from study.commands.common import db_option, launcher_options, resolve_db, run_root_option, sync_first
 from study.store import RUN_STATUSES, Store
 
 # DrQ-v2 (Yarats et al., 2021): about 1M frames in 8 hours on one V100, i.e. ~35 frames/s; rounded up to
@@ -87,39 +86,17 @@ def _task_settings(grid) -> str:
 @click.command()
 @click.argument("grid_path", metavar="GRID", type=click.Path(dir_okay=False))
 @db_option
-@click.option("--executor", type=click.Choice(EXECUTORS), default=None,
-              help="Where runs execute: debug (in this process), local (child processes), slurm, or simulate "
-                   "(planted, seeded results in seconds, marked simulated: for rehearsing the reports). "
-                   "Default: the grid's launcher.executor.")
-@click.option("--max-parallel", type=click.IntRange(min=1), default=None,
-              help="Runs executing at once with the local executor. Default: the grid's launcher.max_parallel.")
-@click.option("--device", default=None, metavar="DEVICE",
-              help="Torch device of each run: auto, cpu, cuda or cuda:N. Default: the grid's launcher.device.")
+@launcher_options
 @click.option("--run-root", default="runs", show_default=True, type=click.Path(file_okay=False),
               help="Folder holding one directory per run (named by run id), with its logs.")
 @click.option("--no-progress", is_flag=True, help="Do not draw the progress bar.")
-@click.option("--partition", default=None, help="Slurm partition. Default: the grid's launcher.partition.")
-@click.option("--time", "timeout_min", type=click.IntRange(min=1), default=None,
-              help="Time limit of one job in minutes; longer runs requeue and resume. Default: launcher.timeout_min.")
-@click.option("--cpus", "cpus_per_task", type=click.IntRange(min=1), default=None,
-              help="CPUs per job (also the run's thread count). Default: launcher.cpus_per_task.")
-@click.option("--mem-gb", type=click.IntRange(min=1), default=None, help="Memory per Slurm job in GB.")
-@click.option("--gpus", "gpus_per_node", type=click.IntRange(min=0), default=None, help="GPUs per Slurm job.")
-@click.option("--array-parallelism", type=click.IntRange(min=1), default=None,
-              help="Jobs of one Slurm array running at once.")
-@click.option("--runs-per-job", type=click.IntRange(min=1), default=None,
-              help="Runs packed into one job (one GPU), run at once with the job's CPUs split between them.")
-@click.option("--sbatch", "sbatch_opts", multiple=True, metavar="KEY=VALUE",
-              help="Extra sbatch option, repeatable (e.g. --sbatch account=rl --sbatch qos=high); added to "
-                   "launcher.sbatch.")
 @click.option("--dry-run", is_flag=True,
               help="Validate GRID and print its cells, runs, total frames, estimated GPU-hours and the runs other "
                    "studies in the database already hold (trained once for all); write nothing.")
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=DEFAULT_FPS, show_default=True,
               help="Training speed in environment frames per second per run, for the --dry-run GPU-hour "
                    "estimate (default: DrQ-v2's reported speed on one GPU).")
-def launch(grid_path, db_url, executor, max_parallel, device, run_root, no_progress, partition, timeout_min,
-           cpus_per_task, mem_gb, gpus_per_node, array_parallelism, runs_per_job, sbatch_opts, dry_run, fps):
+def launch(grid_path, db_url, overrides, run_root, no_progress, dry_run, fps):
     """Run every run of GRID that is not finished yet, recording results in the database.
 
     Runs already done are skipped and none is registered twice; an interrupted run resumes from its
@@ -133,15 +110,11 @@ def launch(grid_path, db_url, executor, max_parallel, device, run_root, no_progr
         print_plan(grid, fps, Console(width=None if sys.stdout.isatty() else 160), db_url)
         return
     from study.launcher import launch as run_launch
-    from study.launcher import settings_for
 
-    settings = settings_for(grid, executor=executor, max_parallel=max_parallel, device=device, partition=partition,
-                            timeout_min=timeout_min, cpus_per_task=cpus_per_task, mem_gb=mem_gb,
-                            gpus_per_node=gpus_per_node, array_parallelism=array_parallelism,
-                            runs_per_job=runs_per_job, sbatch={**grid.launcher.sbatch, **_pairs(sbatch_opts)})
-    report = run_launch(grid, resolve_db(db_url), run_root=run_root, progress=not no_progress, settings=settings)
+    settings = grid.launcher.with_overrides(**overrides)
+    report = run_launch(grid, resolve_db(db_url), settings, run_root=run_root, progress=not no_progress)
     if settings.executor == "slurm":
-        click.echo(f"{grid.name}: {report.already_done}/{report.total} runs done, {report.launched} submitted"
+        click.echo(f"{grid.name}: {report.already_done}/{report.total} runs done, {report.submitted} submitted"
                    + (f", {report.still_running} already queued or running" if report.still_running else ""))
         return
     click.echo(f"{grid.name}: {report.already_done + report.done}/{report.total} runs done"
@@ -149,16 +122,6 @@ def launch(grid_path, db_url, executor, max_parallel, device, run_root, no_progr
                + (f", {report.still_running} still running elsewhere" if report.still_running else ""))
     if not report.ok:
         sys.exit(1)
-
-
-def _pairs(options: tuple[str, ...]) -> dict[str, str]:
-    out = {}
-    for opt in options:
-        key, sep, value = opt.partition("=")
-        if not sep or not key:
-            raise click.BadParameter(f"expected KEY=VALUE; got {opt!r}", param_hint="--sbatch")
-        out[key] = value
-    return out
 
 
 @click.command()
@@ -278,30 +241,27 @@ def _open_runs_table(store: Store, study_name: str | None, show_runs: int, count
 @click.option("--preempted", "statuses", flag_value="preempted",
               help="Retry the preempted runs (their process died and nothing requeued them).")
 @click.option("--study", "study_name", default=None, metavar="NAME", help="Only this study. Default: every study.")
-@click.option("--executor", type=click.Choice(EXECUTORS), default="local", show_default=True,
-              help="Where the retried runs execute.")
-@click.option("--max-parallel", type=click.IntRange(min=1), default=2, show_default=True,
-              help="Runs executing at once with the local executor.")
-@click.option("--device", default="auto", show_default=True, help="Torch device of each run: auto, cpu, cuda or cuda:N.")
+@launcher_options
 @click.option("--from-scratch", is_flag=True,
               help="Start each run over as a new attempt without reading its checkpoint (one that cannot be read "
                    "fails every resume; the earlier attempts' results stay in the database).")
 @run_root_option
 @click.option("--no-progress", is_flag=True, help="Do not draw the progress bar.")
-def retry(db_url, statuses, study_name, executor, max_parallel, device, from_scratch, run_root, no_progress):
+def retry(db_url, statuses, study_name, overrides, from_scratch, run_root, no_progress):
     """Launch the failed (or preempted) runs again; each resumes from its latest checkpoint.
 
-    With the slurm executor, resources are the defaults of study.grid.LauncherSettings; use `study launch GRID`
-    to retry with a grid's launcher settings (it launches every unfinished run of the grid).
+    Each run gets the launcher settings of its study's grid as registered (its Slurm resources too), under
+    the options given here. Runs handed to Slurm are pending until their job starts them. Give the --run-root
+    the runs were launched under: a recorded run directory outside it is not followed. Exits 1 if any run failed.
     """
     from study.launcher import retry as run_retry
-    from study.settings import LauncherSettings
 
-    settings = LauncherSettings(executor=executor, max_parallel=max_parallel, device=device)
-    report = run_retry(resolve_db(db_url), statuses=(statuses,), study=study_name, settings=settings,
+    report = run_retry(resolve_db(db_url), statuses=(statuses,), study=study_name, overrides=overrides,
                        progress=not no_progress, run_root=run_root, from_scratch=from_scratch)
-    click.echo(f"retried {report.launched}: {report.done} done"
-               + (f", {len(report.failed)} failed: {' '.join(report.failed)}" if report.failed else ""))
+    click.echo(f"retried {report.launched}: "
+               + (f"{report.submitted} submitted to Slurm, " if report.submitted else "") + f"{report.done} done"
+               + (f", {len(report.failed)} failed: {' '.join(report.failed)}" if report.failed else "")
+               + (f", {report.still_running} still held elsewhere" if report.still_running else ""))
     if not report.ok:
         sys.exit(1)
 
@@ -320,31 +280,28 @@ def cancel(db_url, study_name):
 @click.command()
 @click.argument("grid_path", metavar="GRID", type=click.Path(dir_okay=False))
 @db_option
-@click.option("--executor", type=click.Choice(EXECUTORS), default=None,
-              help="Where probe jobs execute. Default: the grid's launcher.executor.")
-@click.option("--max-parallel", type=click.IntRange(min=1), default=None,
-              help="Probe jobs at once with the local executor. Default: the grid's launcher.max_parallel.")
-@click.option("--device", default=None, help="Torch device of each probe job. Default: the grid's launcher.device.")
+@launcher_options
+@run_root_option
 @click.option("--no-progress", is_flag=True, help="Do not draw the progress bar.")
-def probe(grid_path, db_url, executor, max_parallel, device, no_progress):
+def probe(grid_path, db_url, overrides, run_root, no_progress):
     """Evaluate the final policy of every finished run of GRID under each augmentation of its `probe:`
-    section (hardness = clean return / augmented return); results go to the database (probe_results) and probe.json."""
+    section (hardness = clean return / augmented return); results go to the database (probe_results) and
+    probe.json in each run's directory under --run-root. Slurm probes return once submitted."""
     from rich.console import Console as RichConsole
 
     from study.grid import load_grid
-    from study.launcher import settings_for
     from study.probe import probe_grid
 
     grid = load_grid(grid_path)
     if grid.probe is None:
         raise click.UsageError(f"{grid_path} has no probe: section")
-    settings = settings_for(grid, executor=executor, max_parallel=max_parallel, device=device)
-    report = probe_grid(grid, resolve_db(db_url), settings, RichConsole(stderr=True))
+    settings = grid.launcher.with_overrides(**overrides)
+    report = probe_grid(grid, resolve_db(db_url), settings, RichConsole(stderr=True), run_root=run_root)
     if report is None:
         click.echo(f"{grid.name}: no finished run to probe yet (launch the grid first)")
         return
-    jobs = range(report.total)
-    click.echo(f"{grid.name}: probed {report.done}/{len(jobs)} runs"
+    click.echo(f"{grid.name}: " + (f"submitted {report.submitted} probe jobs to Slurm for {report.total} runs"
+                                   if report.submitted else f"probed {report.done}/{report.total} runs")
                + (f", {len(report.failed)} failed" if report.failed else ""))
     if not report.ok:
         sys.exit(1)

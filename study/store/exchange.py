@@ -17,10 +17,8 @@ from typing import IO, Any
 from sqlalchemy import select
 
 from agent.config import RunConfig
-from study import journal, names
-from study import records as schemas
+from study import names, records
 from study.errors import ConfigError, DatabaseError
-from study.records import probe_key
 from study.store.ingest import IngestCounts
 from study.store.models import (
     SCHEMA_VERSION,
@@ -83,27 +81,25 @@ def export_study(store, name: str, out: str | Path) -> dict[str, int]:
 def _run_records(s, r: RunRow) -> list[dict[str, Any]]:
     rid, out = r.id, []
     if r.attempt:
-        out.append(journal.record(rid, r.attempt, "start", "", {
-            "host": r.host, "pid": r.pid, "device": r.device, "job_id": r.job_id, "code_version": r.code_version,
-            "run_dir": r.run_dir, "log_path": r.log_path, "started_at": _iso(r.started_at),
-            "config": json.loads(r.config), **({"runtime": json.loads(r.runtime)} if r.runtime else {})}))
+        out.append(records.start(rid, r.attempt, host=r.host, pid=r.pid, device=r.device, job_id=r.job_id,
+                                 code_version=r.code_version, run_dir=r.run_dir, log_path=r.log_path,
+                                 started_at=_iso(r.started_at), config=json.loads(r.config),
+                                 runtime=json.loads(r.runtime) if r.runtime else None))
     evals: dict[tuple[int, int], list[EvalEpisodeRow]] = {}
     for e in s.scalars(select(EvalEpisodeRow).where(EvalEpisodeRow.run_id == rid)
                        .order_by(EvalEpisodeRow.attempt, EvalEpisodeRow.frame, EvalEpisodeRow.episode)):
         evals.setdefault((e.attempt, e.frame), []).append(e)
-    for (attempt, frame), rows in evals.items():
-        out.append(journal.record(rid, attempt, "eval", frame, {"returns": [e.episode_return for e in rows],
-                                                                "lengths": [e.length for e in rows]}))
+    out += [records.evaluation(rid, attempt, frame, [e.episode_return for e in rows], [e.length for e in rows])
+            for (attempt, frame), rows in evals.items()]
     metrics: dict[tuple[int, int], dict[str, float]] = {}
     for m in s.scalars(select(TrainMetricRow).where(TrainMetricRow.run_id == rid)
                        .order_by(TrainMetricRow.attempt, TrainMetricRow.frame, TrainMetricRow.name)):
         metrics.setdefault((m.attempt, m.frame), {})[m.name] = m.value
-    out += [journal.record(rid, a, "metrics", f, v) for (a, f), v in metrics.items()]
-    out += [journal.record(rid, a.attempt, "schedule", a.step, {"op": a.op})
+    out += [records.metrics(rid, a, f, v) for (a, f), v in metrics.items()]
+    out += [records.schedule(rid, a.attempt, a.step, a.op)
             for a in s.scalars(select(AugScheduleRow).where(AugScheduleRow.run_id == rid)
                                .order_by(AugScheduleRow.attempt, AugScheduleRow.step))]
-    out += [journal.record(rid, c.attempt, "checkpoint", c.frame, {"step": c.step, "path": c.path,
-                                                                   "created_at": _iso(c.created_at)})
+    out += [records.checkpoint(rid, c.attempt, c.frame, c.step, c.path, created_at=_iso(c.created_at))
             for c in s.scalars(select(CheckpointRow).where(CheckpointRow.run_id == rid)
                                .order_by(CheckpointRow.attempt, CheckpointRow.frame))]
     probes: dict[tuple, list[ProbeResultRow]] = {}
@@ -111,18 +107,14 @@ def _run_records(s, r: RunRow) -> list[dict[str, Any]]:
                        .order_by(ProbeResultRow.attempt, ProbeResultRow.frame, ProbeResultRow.op_spec,
                                  ProbeResultRow.strength, ProbeResultRow.episode)):
         probes.setdefault((p.attempt, p.frame, p.op_spec, p.strength), []).append(p)
-    for (attempt, frame, spec, strength), rows in probes.items():
-        op_spec = json.loads(spec)
-        out.append(journal.record(rid, attempt, "probe", probe_key(frame, op_spec, strength), {
-            "frame": frame, "op_spec": op_spec, "strength": strength,
-            "returns": [p.episode_return for p in rows], "created_at": _iso(rows[0].created_at)}))
+    out += [records.probe(rid, attempt, frame, json.loads(spec), strength, [p.episode_return for p in rows],
+                          created_at=_iso(rows[0].created_at))
+            for (attempt, frame, spec, strength), rows in probes.items()]
     if r.status == "done":
-        out.append(journal.record(rid, r.attempt, "finish", "", {"frames": r.frames_done,
-                                                                 "wall_seconds": r.wall_seconds,
-                                                                 "finished_at": _iso(r.finished_at)}))
-    elif r.status in ("failed", "preempted"):
-        out.append(journal.record(rid, r.attempt, "fail", "", {"status": r.status, "error": r.error,
-                                                               "finished_at": _iso(r.finished_at)}))
+        out.append(records.finish(rid, r.attempt, frames=r.frames_done, wall_seconds=r.wall_seconds,
+                                  finished_at=_iso(r.finished_at)))
+    elif r.status in records.RUN_STATUSES_FAILED:
+        out.append(records.fail(rid, r.attempt, error=r.error, status=r.status, finished_at=_iso(r.finished_at)))
     return out
 
 
@@ -142,7 +134,7 @@ def read_export(path: str | Path) -> Export:
     :mod:`study.names`, and each run id is the one its configuration gives (exports of schema 4 on, where a
     run's id is its configuration's hash; imported runs are named by their source instead)."""
     path = Path(path)
-    cells, runs, records = [], [], []
+    cells, runs, located = [], [], []
     try:
         with _open(path, "r") as f:
             header = json.loads(f.readline())
@@ -165,17 +157,17 @@ def read_export(path: str | Path) -> Export:
                     _check_run(obj, f"{path}:{n}", header.get("schema_version", 0))
                     runs.append(obj)
                 elif kind == "record":
-                    problem = schemas.problem_of(obj)
+                    problem = records.problem_of(obj)
                     if problem:
                         raise ConfigError(f"{path}:{n}: {problem}")
-                    records.append((f"{path}:{n}", obj))
+                    located.append((f"{path}:{n}", obj))
                 else:
                     raise ConfigError(f"{path}:{n}: unknown line type {kind!r} (cell, run, record)")
     except ConfigError:
         raise
     except (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError) as e:
         raise ConfigError(f"{path}: cannot read the export: {e}") from None
-    return Export(path, study, cells, runs, records)
+    return Export(path, study, cells, runs, located)
 
 
 def _check_run(run: dict[str, Any], where: str, schema_version: int) -> None:

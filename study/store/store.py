@@ -365,22 +365,21 @@ class Store:
 
         return self.write(work)
 
-    def set_job_ids(self, job_ids: Mapping[str, str]) -> None:
-        """Record the scheduler job id of each submitted run (``{run_id: job_id}``)."""
+    def set_submitted(self, job_ids: Mapping[str, str], run_dirs: Mapping[str, str] | None = None) -> None:
+        """Runs handed to the scheduler: each one's job id (``{run_id: job_id}``) and directory (``{run_id:
+        path}``); a failed or preempted one is pending again, without the error its last attempt ended with
+        (its journal keeps it), until its job starts it."""
 
         def work(s: Session) -> None:
             for rid, jid in job_ids.items():
-                s.execute(update(RunRow).where(RunRow.id == rid).values(job_id=jid))
+                values: dict[str, Any] = {"job_id": jid}
+                if run_dirs and rid in run_dirs:
+                    values["run_dir"] = str(run_dirs[rid])
+                s.execute(update(RunRow).where(RunRow.id == rid).values(**values))
+                s.execute(update(RunRow).where(RunRow.id == rid, RunRow.status.in_(("failed", "preempted")))
+                          .values(status="pending", error=None))
 
         self.write(work)
-
-    def finish_run(self, run_id: str, attempt: int, *, frames: int, wall_seconds: float) -> None:
-        self._apply(run_id, attempt, "finish", "", {"frames": int(frames), "wall_seconds": float(wall_seconds),
-                                                    "finished_at": _now().isoformat()})
-
-    def fail_run(self, run_id: str, attempt: int, error: str, status: str = "failed") -> None:
-        self._apply(run_id, attempt, "fail", "", {"status": status, "error": error,
-                                                  "finished_at": _now().isoformat()})
 
     def mark(self, run_ids: Iterable[str], status: str, error: str | None = None) -> None:
         """Set the status of runs that are not done (e.g. preempted after their process died)."""
@@ -392,37 +391,6 @@ class Store:
                           .values(status=status, error=error))
 
         self.write(work)
-
-    # -- results: the journal's records, ingested (one write path for runs, sync and these calls) -------
-    def _apply(self, run_id: str, attempt: int, kind: str, key: str | int, value: dict[str, Any]) -> None:
-        from study import journal
-
-        self.ingest([(f"run {run_id} (direct call)", journal.record(run_id, attempt, kind, key, value))])
-
-    def record_evaluation(self, run_id: str, attempt: int, frame: int, returns: Sequence[float],
-                          lengths: Sequence[int]) -> None:
-        self._apply(run_id, attempt, "eval", frame, {"returns": [float(r) for r in returns],
-                                                     "lengths": [int(n) for n in lengths]})
-
-    def record_metrics(self, run_id: str, attempt: int, frame: int, values: Mapping[str, float]) -> None:
-        self._apply(run_id, attempt, "metrics", frame, {k: float(v) for k, v in values.items()})
-
-    def record_schedule(self, run_id: str, attempt: int, step: int, op: str) -> None:
-        self._apply(run_id, attempt, "schedule", step, {"op": op})
-
-    def record_probe(self, run_id: str, attempt: int, frame: int, op_spec: Mapping[str, Any], strength: float,
-                     returns: Sequence[float]) -> None:
-        """Episode returns of run ``run_id``'s policy (trained ``frame`` env frames) under augmentation ``op_spec``."""
-        from study.records import probe_key
-
-        spec = dict(op_spec)
-        self._apply(run_id, attempt, "probe", probe_key(frame, spec, strength),
-                    {"frame": int(frame), "op_spec": spec, "strength": float(strength),
-                     "returns": [float(r) for r in returns], "created_at": _now().isoformat()})
-
-    def record_checkpoint(self, run_id: str, attempt: int, frame: int, step: int, path: str) -> None:
-        self._apply(run_id, attempt, "checkpoint", frame, {"step": int(step), "path": str(path),
-                                                           "created_at": _now().isoformat()})
 
     # -- reading --------------------------------------------------------------------------------------
     def checkpoints(self, run_id: str, attempt: int | None = None) -> pd.DataFrame:
@@ -441,6 +409,14 @@ class Store:
     def probes_frame(self, study: str | None = None) -> pd.DataFrame:
         """See :func:`study.store.reading.probes`."""
         return reading.probes(self, study)
+
+    def study_grid(self, study: str) -> tuple[str, str]:
+        """``(grid path, grid text)`` of ``study`` as it was registered."""
+        with self.session() as s:
+            row = s.execute(select(StudyRow.grid_path, StudyRow.grid_text).where(StudyRow.name == study)).first()
+        if row is None:
+            raise DatabaseError(f"{self.url}: no study {study!r}; studies: {', '.join(self.studies()) or '(none)'}")
+        return row[0] or "", row[1] or ""
 
     def studies(self) -> list[str]:
         with self.session() as s:

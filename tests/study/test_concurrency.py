@@ -8,6 +8,7 @@ import signal
 import sqlite3
 import time
 
+from study import records
 from study.grid import parse_grid
 from study.store import Store
 from study.store.models import EvalEpisodeRow
@@ -32,7 +33,7 @@ def _writer(url: str, run_id: str, barrier) -> None:
     barrier.wait()
     for t in range(ROWS_PER_WRITER // ROWS_PER_TRANSACTION):
         returns = [float(t * ROWS_PER_TRANSACTION + i) for i in range(ROWS_PER_TRANSACTION)]
-        store.record_evaluation(run_id, 1, t * 1000, returns, [1] * ROWS_PER_TRANSACTION)
+        store.ingest([("test", records.evaluation(run_id, 1, t * 1000, returns, [1] * ROWS_PER_TRANSACTION))])
     store.close()
 
 
@@ -78,7 +79,7 @@ def test_32_writers_at_once(tmp_path):
 
 def test_writer_killed_mid_transaction_leaves_the_database_intact(tmp_path):
     url, store, run_ids = _setup(tmp_path)
-    store.record_evaluation(run_ids[0], 1, 0, [1.0, 2.0], [1, 1])
+    store.ingest([("test", records.evaluation(run_ids[0], 1, 0, [1.0, 2.0], [1, 1]))])
     ready = CTX.Event()
     victim = CTX.Process(target=_killed_writer, args=(url, run_ids[1], ready))
     victim.start()
@@ -89,5 +90,5 @@ def test_writer_killed_mid_transaction_leaves_the_database_intact(tmp_path):
     with sqlite3.connect(tmp_path / "many.db") as conn:
         assert conn.execute("PRAGMA integrity_check").fetchall() == [("ok",)]
     assert store.row_counts()["eval_episodes"] == 2  # the killed transaction left nothing behind
-    store.record_evaluation(run_ids[2], 1, 0, [3.0], [1])  # and its lock died with it
+    store.ingest([("test", records.evaluation(run_ids[2], 1, 0, [3.0], [1]))])  # and its lock died with it
     assert store.row_counts()["eval_episodes"] == 3

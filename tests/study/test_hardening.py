@@ -13,10 +13,9 @@ import pytest
 from test_results import build_small_db  # tests/study is on sys.path
 
 import study.launcher  # noqa: F401  (submitit binds its log handlers at import)
-from study import cli
+from study import cli, records
 from study.grid import parse_grid
 from study.launcher import retry
-from study.settings import LauncherSettings
 from study.store import Store
 from tests.conftest import ROOT, one_line_error, study_main
 
@@ -112,13 +111,13 @@ def test_retry_never_follows_a_recorded_directory_outside_the_run_root(tmp_path)
     # as an imported export or an edited row would say: the run's directory is some other folder
     attempt = store.start_run(rid, host="h", pid=1, device="cpu", job_id=None, code_version="v",
                               run_dir=str(elsewhere), log_path=None)
-    store.fail_run(rid, attempt, "boom")
+    store.ingest([("test", records.fail(rid, attempt, error="boom"))])
     from io import StringIO
 
     from rich.console import Console
 
     console = Console(file=StringIO(), width=300)
-    report = retry(url, settings=LauncherSettings(executor="debug", device="cpu"), console=console,
+    report = retry(url, overrides={"executor": "debug", "device": "cpu"}, console=console,
                    progress=False, run_root=root)
     assert report.ok and report.done == 1
     said = console.file.getvalue()

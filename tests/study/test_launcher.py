@@ -18,6 +18,7 @@ from study.errors import SchemaVersionError
 from study.grid import parse_grid
 from study.launcher import LaunchReport, launch
 from study.runner import RunJob
+from study.settings import LauncherSettings
 from study.store import Store
 from tests.conftest import ROOT, study_cmd
 
@@ -108,9 +109,10 @@ def _run_segfaulting(tmp_path, monkeypatch, when: str) -> tuple[LaunchReport, st
     store.close()
     rid = grid.runs[0].run_id
     job = SegfaultingRunJob(run_id=rid, db_url=url, run_dir=str(tmp_path / "runs" / rid), device="cpu", when=when)
-    report = LaunchReport(total=1, already_done=0, still_running=0, launched=1, done=0, failed=[])
     out = io.StringIO()
-    launcher._execute([[job]], "local", 1, 30, report, on_done=lambda: None, console=Console(file=out, width=200))
+    outcomes = launcher.run_jobs([job], LauncherSettings(executor="local", max_parallel=1, timeout_min=30),
+                                 console=Console(file=out, width=200))
+    report = LaunchReport(total=1, already_done=0, held=0, outcomes=tuple(outcomes))
     return report, rid, out.getvalue()
 
 

@@ -8,9 +8,10 @@ from pathlib import Path
 
 import pytest
 
+from study import records
 from study.errors import LaunchError
-from study.grid import LauncherSettings, load_grid, parse_grid
-from study.launcher import plan, retry, settings_for
+from study.grid import load_grid, parse_grid
+from study.launcher import plan, retry
 from study.store import Store
 
 MICRO = Path(__file__).resolve().parents[2] / "grids" / "micro.yaml"
@@ -52,7 +53,7 @@ def test_plan_launches_dead_and_pending_runs_and_leaves_live_ones(tmp_path):
     _start(store, ids[0], os.getpid())  # alive: this process
     _start(store, ids[1], _dead_pid())  # died without a word
     attempt = _start(store, ids[2], os.getpid())
-    store.finish_run(ids[2], attempt, frames=2000, wall_seconds=1.0)
+    store.ingest([("test", records.finish(ids[2], attempt, frames=2000, wall_seconds=1.0))])
     todo, running, done = plan(store, ids)
     assert running == [ids[0]] and done == 1 and sorted(todo) == sorted([ids[1], ids[3]])
     assert store.run_states([ids[1]])[ids[1]]["status"] == "preempted"
@@ -63,7 +64,7 @@ def test_plan_never_resubmits_a_run_slurm_may_still_hold(tmp_path, monkeypatch):
     store = Store(f"sqlite:///{tmp_path / 'db.sqlite'}", migrate=True)
     store.register(grid)
     ids = [r.run_id for r in grid.runs]
-    store.set_job_ids({ids[0]: "41_0"})  # submitted, still pending in the queue
+    store.set_submitted({ids[0]: "41_0"})  # submitted, still pending in the queue
     monkeypatch.setenv("PATH", str(tmp_path))  # no squeue here: the scheduler cannot be asked
     todo, running, _ = plan(store, ids)
     assert running == [ids[0]] and ids[0] not in todo
@@ -72,11 +73,11 @@ def test_plan_never_resubmits_a_run_slurm_may_still_hold(tmp_path, monkeypatch):
 def test_command_line_overrides_the_grids_launcher_settings():
     grid = parse_grid(TINY.replace("launcher: {executor: debug, device: cpu}",
                                    "launcher: {executor: slurm, partition: gpu, sbatch: {qos: high}}"), "t.yaml")
-    settings = settings_for(grid, partition="debug", timeout_min=30, executor=None, mem_gb=None)
+    settings = grid.launcher.with_overrides(partition="debug", timeout_min=30, executor=None, mem_gb=None)
     assert (settings.executor, settings.partition, settings.timeout_min, settings.sbatch) == \
         ("slurm", "debug", 30, {"qos": "high"})
     with pytest.raises(LaunchError, match="unknown executor 'k8s'; valid: debug, local, slurm"):
-        settings_for(grid, executor="k8s")
+        grid.launcher.with_overrides(executor="k8s")
 
 
 def test_retry_failed_runs_a_failed_run_again(tmp_path):
@@ -86,8 +87,8 @@ def test_retry_failed_runs_a_failed_run_again(tmp_path):
     store.register(grid)
     rid = grid.runs[0].run_id
     attempt = _start(store, rid, os.getpid())
-    store.fail_run(rid, attempt, "RuntimeError: boom")
-    report = retry(url, statuses=("failed",), settings=LauncherSettings(executor="debug", device="cpu"),
+    store.ingest([("test", records.fail(rid, attempt, error="RuntimeError: boom"))])
+    report = retry(url, statuses=("failed",), overrides={"executor": "debug", "device": "cpu"},
                    progress=False, run_root=tmp_path / "runs")
     assert report.launched == 1 and report.ok
     runs = store.runs_frame()
@@ -109,7 +110,8 @@ def test_probe_evaluates_the_final_policy_under_each_augmentation(tmp_path):
     url = f"sqlite:///{tmp_path / 'db.sqlite'}"
     assert launch(load_grid(path), url, run_root=tmp_path / "runs", progress=False).ok
     cli._register()
-    result = CliRunner().invoke(cli.cli, ["probe", str(path), "--db", url, "--no-progress"])
+    result = CliRunner().invoke(cli.cli, ["probe", str(path), "--db", url, "--no-progress",
+                                              "--run-root", str(tmp_path / "runs")])
     assert result.exit_code == 0, (result.output, result.exception)
     out = json.loads(next((tmp_path / "runs").rglob("probe.json")).read_text())
     assert [r["augmentation"]["name"] for r in out["results"]] == ["none", "pad_crop"]

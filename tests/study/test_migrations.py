@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 from sqlalchemy import create_engine, inspect, text
 
+from study import records
 from study.errors import SchemaVersionError
 from study.store import Store
 from study.store.migrations import VIEWS
@@ -108,7 +109,8 @@ def test_v1_fixture_upgrades_and_keeps_its_rows(tmp_path):
     runs = store.runs_frame("micro")
     assert sorted(runs.status) == ["done", "failed", "pending", "pending"]
     store.write(lambda s: None)
-    store.record_checkpoint(runs.run_id[runs.status == "done"].iloc[0], 1, 2000, 1000, "/x/ckpt.pt")
+    store.ingest([("test", records.checkpoint(runs.run_id[runs.status == "done"].iloc[0], 1, 2000, 1000,
+                                              "/x/ckpt.pt"))])
     assert store.row_counts()["checkpoints"] == 1
 
 

@@ -103,3 +103,48 @@ def test_an_edited_record_is_refused_naming_where_and_what(written, kind, path, 
 def test_a_record_missing_its_envelope_is_refused():
     assert "missing attempt, key" in records.problem_of({"run_id": RUN, "kind": "eval", "value": {}})
     assert "a record is a mapping" in records.problem_of([1])
+
+
+def _built(time) -> dict[str, dict]:
+    """One record of every kind from its builder, every optional field given; ``time`` for each time
+    (``records.NOW``: the builder's default, None: not known, as imports and old rows say)."""
+    placement = dict(host="node1", pid=42, device="cuda:0", job_id="7_1", code_version="abc", run_dir="/runs/r",
+                     log_path="/runs/r/log", database="db1", runtime={"threads": 1})
+    return {
+        "start": records.start(RUN, 1, **placement, started_at=time, config={"task": "walker_run"}),
+        "resume": records.resume(RUN, 1, frame=1000, step=500, **placement, resumed_at=time),
+        "eval": records.evaluation(RUN, 1, 1000, [12.5, float("nan")], [1000, 1000]),
+        "metrics": records.metrics(RUN, 1, 1000, {"critic_loss": 0.5}),
+        "schedule": records.schedule(RUN, 1, 0, "rand_pr"),
+        "checkpoint": records.checkpoint(RUN, 1, 1000, 500, "checkpoint.pt", created_at=time),
+        "probe": records.probe(RUN, 1, 1000, {"name": "rand_pr", "pad": 8}, 8, [3.0], created_at=time),
+        "finish": records.finish(RUN, 1, frames=2000, wall_seconds=1.5, finished_at=time),
+        "fail": records.fail(RUN, 1, error="boom", status="preempted", finished_at=time),
+    }
+
+
+@pytest.mark.parametrize("time", [records.NOW, "2026-01-31T12:00:00", None], ids=["now", "given", "unknown"])
+def test_every_builder_writes_what_its_schema_allows_and_all_of_it(time):
+    built = _built(time)
+    assert set(built) == set(records.SCHEMAS)  # a builder per kind
+    for kind, rec in built.items():
+        assert rec["kind"] == kind and records.check(f"{kind} builder", rec) is rec
+        required, optional, _ = records.SCHEMAS[kind]
+        if kind != "metrics":  # its fields are the metrics' names
+            assert set(rec["value"]) == {*required, *optional}, kind  # no schema field the builder forgot
+
+
+def test_builders_convert_once_what_a_run_hands_them():
+    import numpy as np
+
+    rec = records.evaluation(RUN, 1, np.int64(1000), np.array([1.5, 2.5]), np.array([10, 20]))
+    assert rec["key"] == "1000" and rec["value"] == {"returns": [1.5, 2.5], "lengths": [10, 20]}
+    assert [type(x) for x in (*rec["value"]["returns"], *rec["value"]["lengths"])] == [float, float, int, int]
+    probe = records.probe(RUN, 1, np.int64(1000), {"name": "rand_pr"}, np.int64(8), [np.float32(3.0)])
+    assert probe["key"] == records.probe_key(1000, {"name": "rand_pr"}, 8.0) and probe["value"]["strength"] == 8.0
+    assert type(probe["value"]["returns"][0]) is float
+    assert records.finish(RUN, 1, frames=2000, wall_seconds=None, finished_at=None)["value"] == {
+        "frames": 2000, "wall_seconds": None, "finished_at": None}
+    assert records.start(RUN, 1, host="h", pid=0, device="cpu", job_id=None, code_version="v", run_dir=None,
+                         log_path=None, started_at=None)["value"].keys() == {
+        "host", "pid", "device", "job_id", "code_version", "run_dir", "log_path", "started_at"}  # as imports write

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from study import records
 from study.analysis.stats import iqm, iqm_intervals
 from study.grid import parse_grid
 from study.reports.render import Context
@@ -24,12 +25,11 @@ def filled(tmp_path):
     for i, run in enumerate(grid.runs):
         a = store.start_run(run.run_id, host="h", pid=1, device="cpu", job_id=None, code_version="v",
                             run_dir=None, log_path=None)
-        for frame in (0, 1000, 2000):
-            store.record_evaluation(run.run_id, a, frame, [100.0 * (i + 1), 100.0 * (i + 1) + 1], [500, 500])
-        if i == 3:
-            store.fail_run(run.run_id, a, "boom")
-        else:
-            store.finish_run(run.run_id, a, frames=2000, wall_seconds=1.0)
+        written = [records.evaluation(run.run_id, a, frame, [100.0 * (i + 1), 100.0 * (i + 1) + 1], [500, 500])
+                   for frame in (0, 1000, 2000)]
+        written.append(records.fail(run.run_id, a, error="boom") if i == 3
+                       else records.finish(run.run_id, a, frames=2000, wall_seconds=1.0))
+        store.ingest([("test", rec) for rec in written])
     yield store, grid
     store.close()
 

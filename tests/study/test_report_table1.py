@@ -9,6 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from agent.config import RunConfig
+from study import records
 from study.cli import _register, cli
 from study.grid import Cell, Grid, LauncherSettings, RunSpec, run_id
 from study.reports.common import paper_csv
@@ -48,8 +49,9 @@ def test_table1_from_paper_valued_runs_reproduces_the_paper(tmp_path):
     for spec in runs:
         attempt = store.start_run(spec.run_id, host="t", pid=1, device="cpu", job_id=None, code_version="t",
                                   run_dir=None, log_path=None)
-        store.record_evaluation(spec.run_id, attempt, FRAMES, [values[spec.run_id]] * 10, [500] * 10)
-        store.finish_run(spec.run_id, attempt, frames=FRAMES, wall_seconds=1.0)
+        store.ingest([("test", records.evaluation(spec.run_id, attempt, FRAMES, [values[spec.run_id]] * 10,
+                                                  [500] * 10)),
+                      ("test", records.finish(spec.run_id, attempt, frames=FRAMES, wall_seconds=1.0))])
 
     _register()
     result = CliRunner().invoke(cli, ["report", "--table", "DM Control Results", "--study", "t1", "--db", url,

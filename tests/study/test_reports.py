@@ -11,6 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under, not a CliRunner's
+from study import records
 from study.cli import _register, cli
 from study.grid import parse_grid
 from study.reports import data as study_data
@@ -40,10 +41,12 @@ def fill(store: Store, grid, returns=lambda run, frame: 100.0 + frame / 10 + run
             continue
         attempt = store.start_run(run.run_id, host="test", pid=1, device="cpu", job_id=None, code_version="test",
                                   run_dir=None, log_path=None)
+        written = []
         for frame in range(0, run.config.train_frames + 1, run.config.eval_every_frames):
             value = returns(run, frame)
-            store.record_evaluation(run.run_id, attempt, frame, [value, value + 2], [500, 500])
-        store.finish_run(run.run_id, attempt, frames=run.config.train_frames, wall_seconds=1.0)
+            written.append(records.evaluation(run.run_id, attempt, frame, [value, value + 2], [500, 500]))
+        written.append(records.finish(run.run_id, attempt, frames=run.config.train_frames, wall_seconds=1.0))
+        store.ingest([("test", rec) for rec in written])
 
 
 @pytest.fixture(scope="module")
@@ -58,11 +61,11 @@ def micro_db(tmp_path_factory) -> str:
     failed, short = by_seed[("none", 2)], by_seed[("pad_crop", 2)]
     attempt = store.start_run(failed.run_id, host="t", pid=1, device="cpu", job_id=None, code_version="t",
                               run_dir=None, log_path=None)
-    store.fail_run(failed.run_id, attempt, "boom")
+    store.ingest([("test", records.fail(failed.run_id, attempt, error="boom"))])
     attempt = store.start_run(short.run_id, host="t", pid=1, device="cpu", job_id=None, code_version="t",
                               run_dir=None, log_path=None)
-    store.record_evaluation(short.run_id, attempt, 1000, [5.0, 6.0], [500, 500])
-    store.finish_run(short.run_id, attempt, frames=1000, wall_seconds=1.0)
+    store.ingest([("test", records.evaluation(short.run_id, attempt, 1000, [5.0, 6.0], [500, 500])),
+                  ("test", records.finish(short.run_id, attempt, frames=1000, wall_seconds=1.0))])
     # a registered study with no run done (seed 7: runs of its own, not micro's, which it would share)
     store.register(parse_grid(MICRO.format(name="motivation").replace("seeds: 3", "seeds: [7]"), "motivation.yaml"))
     store.close()

@@ -8,7 +8,7 @@ import sqlite3
 import numpy as np
 import pytest
 
-from study import results
+from study import records, results
 from study.grid import parse_grid
 from study.store import Store
 
@@ -44,15 +44,15 @@ def build_small_db(path_or_url) -> str:
         attempt = store.start_run(spec.run_id, host="test", pid=1, device="cpu", job_id=None, code_version="t",
                                   run_dir=None, log_path=None)
         last = n == len(grid.runs) - 1
+        written = []
         for frame in FRAMES[:2] if last else FRAMES:
             returns = [episode_return(c, t, seed, frame, e) for e in range(2)]
             if n == 0 and frame == 1000:
                 returns[1] = math.nan
-            store.record_evaluation(spec.run_id, attempt, frame, returns, [500, 500])
-        if last:
-            store.fail_run(spec.run_id, attempt, "RuntimeError: test")
-        else:
-            store.finish_run(spec.run_id, attempt, frames=2000, wall_seconds=1.0)
+            written.append(records.evaluation(spec.run_id, attempt, frame, returns, [500, 500]))
+        written.append(records.fail(spec.run_id, attempt, error="RuntimeError: test") if last
+                       else records.finish(spec.run_id, attempt, frames=2000, wall_seconds=1.0))
+        store.ingest([("test", rec) for rec in written])
     store.close()
     return url
 

@@ -140,3 +140,53 @@ def test_usr2_requeues_and_resumes_exactly(cluster, tmp_path):
     pre = [tuple(r) for r in store.episodes_frame("preempted")[cols].itertuples(index=False)]
     twin = [tuple(r) for r in twin_store.episodes_frame("twin")[cols].itertuples(index=False)]
     assert [r[0] for r in twin] == [0, 1000, 2000] and pre == twin
+
+
+def test_retry_and_probe_run_on_slurm_with_the_grids_resources(cluster, tmp_path):
+    # The grid asks for resources Slurm's defaults would not give (2 CPUs, 15 minutes, a comment), and holds
+    # its jobs (sbatch --hold) so that the test sees them queued. Its run is cancelled before it starts; `study
+    # retry --failed` must submit it again with the grid's resources (read back from the scheduler), and
+    # `study probe` must run on Slurm too.
+    path = tmp_path / "retried.yaml"
+    path.write_text(GRID.format(name="retried", seed=0, frames=1000, augs="[none]",
+                                launcher="cpus_per_task: 2, sbatch: {comment: augstudy-retry, hold: true}")
+                    + "probe:\n  episodes: 1\n  include:\n    - {augmentation: {name: pad_crop, pad: 4}}\n")
+    run_root = tmp_path / "runs"
+    _study(tmp_path, "launch", str(path), "--run-root", str(run_root), "--no-progress")
+    store = Store(_db(tmp_path))
+    rid = load_grid(path).runs[0].run_id
+    first_job = store.run_states([rid])[rid]["job_id"]
+    _study(tmp_path, "cancel", "--study", "retried")
+    assert store.runs_frame().error.tolist() == ["cancelled with study cancel"]
+
+    out = _study(tmp_path, "retry", "--failed", "--run-root", str(run_root), "--no-progress")
+    assert "retried 1: 1 submitted to Slurm" in out, out
+    state = store.run_states([rid])[rid]
+    assert state["job_id"] != first_job and state["run_dir"] == str(run_root.resolve() / "retried" / rid)
+    assert state["status"] == "pending" and store.runs_frame().error.isna().all()  # queued, not "failed"
+    job = cluster.run("scontrol", "show", "job", state["job_id"])
+    assert "TimeLimit=00:15:00" in job and "NumCPUs=2" in job and "Comment=augstudy-retry" in job, job
+    cluster.run("scontrol", "release", state["job_id"])
+    _wait_done(store, cluster)
+    assert store.runs_frame().attempt.tolist() == [1]
+
+    out = _study(tmp_path, "probe", str(path), "--run-root", str(run_root), "--no-progress")
+    assert "submitted 1 probe jobs to Slurm for 1 runs" in out, out
+    held = cluster.run("squeue", "-h", "-o", "%i").split()
+    assert len(held) == 1 and "Comment=augstudy-retry" in cluster.run("scontrol", "show", "job", held[0])
+    cluster.run("scontrol", "release", held[0])
+    deadline = time.time() + 150
+    while len(store.probes_frame()) < 2:
+        assert time.time() < deadline, cluster.run("squeue") + "".join(
+            p.read_text()[-2000:] for p in run_root.rglob("*_log.err"))
+        time.sleep(1)
+    assert sorted(store.probes_frame().op) == ["none", "pad_crop"]
+    assert (run_root / "retried" / rid / "probe.json").exists()
+
+
+def _study(tmp_path: Path, *args: str) -> str:
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    out = subprocess.run([sys.executable, "-m", "study", *args, "--db", _db(tmp_path)], cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
+    return out.stdout + out.stderr

@@ -3,6 +3,7 @@ import sqlite3
 
 import pytest
 
+from study import records
 from study.errors import SchemaVersionError
 from study.grid import parse_grid
 from study.store import Store
@@ -39,8 +40,9 @@ def test_a_run_two_studies_describe_alike_is_one_run(store):
     shared = sorted({r.run_id for r in micro.runs} & {r.run_id for r in other.runs})
     assert len(shared) == 2
     rid = shared[0]
-    store.finish_run(rid, store.start_run(rid, host="h", pid=1, device="cpu", job_id=None, code_version="v",
-                                          run_dir=None, log_path=None), frames=2000, wall_seconds=1.0)
+    attempt = store.start_run(rid, host="h", pid=1, device="cpu", job_id=None, code_version="v", run_dir=None,
+                              log_path=None)
+    store.ingest([("test", records.finish(rid, attempt, frames=2000, wall_seconds=1.0))])
     for name, label in (("micro", "augmentation=pad_crop"), ("other", "augmentation=pad_crop")):
         runs = store.runs_frame(name)
         assert len(runs) == 4 and set(shared) <= set(runs.run_id)
@@ -87,12 +89,12 @@ def test_a_run_life_and_attempts(store):
     rid = grid.runs[0].run_id
     kw = dict(host="h", pid=1, device="cpu", job_id=None, code_version="v", run_dir=None, log_path=None)
     first = store.start_run(rid, **kw)
-    store.record_evaluation(rid, first, 0, [10.0, math.nan], [500, 500])
-    store.fail_run(rid, first, "boom", status="preempted")
+    store.ingest([("test", records.evaluation(rid, first, 0, [10.0, math.nan], [500, 500])),
+                  ("test", records.fail(rid, first, error="boom", status="preempted"))])
     second = store.start_run(rid, **kw)
     assert second == first + 1
-    store.record_evaluation(rid, second, 0, [11.0, 12.0], [500, 500])
-    store.finish_run(rid, second, frames=2000, wall_seconds=1.0)
+    store.ingest([("test", records.evaluation(rid, second, 0, [11.0, 12.0], [500, 500])),
+                  ("test", records.finish(rid, second, frames=2000, wall_seconds=1.0))])
     eps = store.episodes_frame("micro")
     assert eps["return"].tolist() == [11.0, 12.0]  # the current attempt only
     assert store.row_counts()["eval_episodes"] == 4  # the earlier attempt's rows are kept
@@ -106,7 +108,7 @@ def test_nan_is_kept(store):
     rid = grid.runs[0].run_id
     a = store.start_run(rid, host="h", pid=1, device="cpu", job_id=None, code_version="v", run_dir=None,
                         log_path=None)
-    store.record_evaluation(rid, a, 0, [math.nan], [3])
+    store.ingest([("test", records.evaluation(rid, a, 0, [math.nan], [3]))])
     assert math.isnan(store.episodes_frame()["return"].iloc[0])
 
 

@@ -1,0 +1,39 @@
+"""Grids: a YAML file naming a study, its tasks, seeds, budget and axes; the axes' product is the cells.
+
+Every (cell, task, seed) is a run whose id is a hash of the run's fully resolved
+:class:`agent.config.RunConfig` alone, so registering a grid twice never duplicates a run, and a run two
+studies describe alike is one run. Everything is
+validated before anything is written; errors name the file, the line, the key and what is allowed.
+
+The package, in the order a grid is read: ``syntax`` (the file, its YAML with each key's line, the checks
+that name them), ``profiles`` (``base:`` and merging), ``axes`` (axes, zip, exclude, include, per_task),
+``augmentations`` (each cell's augmentation), ``settings`` (tasks, seeds, run settings, launcher, probe),
+``assemble`` (the grid and each run's config) and ``model`` (what a grid resolves to).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from study.grid import assemble
+from study.grid.augmentations import AUG_PREFIX
+from study.grid.axes import MAX_RUNS, axis_names
+from study.grid.model import Cell, Grid, Probe, RunSpec, run_id
+from study.grid.syntax import TOP_KEYS, Source, parse_yaml, read_text
+from study.settings import EXECUTORS, LauncherSettings
+
+__all__ = ["AUG_PREFIX", "EXECUTORS", "MAX_RUNS", "TOP_KEYS", "Cell", "Grid", "LauncherSettings", "Probe",
+           "RunSpec", "axis_names", "load_grid", "parse_grid", "run_id"]
+
+
+def load_grid(path: str | Path, overrides: dict[str, Any] | None = None) -> Grid:
+    """The grid in ``path``; ``overrides`` replace top-level keys after its profiles are merged (sections
+    such as ``eval`` key by key), e.g. ``{"seeds": 2, "eval": {"every_frames": 250000}}`` for a rehearsal
+    at fewer seeds and evaluations. Overridden values are validated like the file's."""
+    path = Path(path)
+    return parse_grid(read_text(path), str(path), overrides)
+
+
+def parse_grid(text: str, source: str, overrides: dict[str, Any] | None = None) -> Grid:
+    return assemble.grid(Source(parse_yaml(text, source), source), text, overrides)

@@ -1,0 +1,112 @@
+"""The grid put together: its keys resolved (profiles, overrides), its cells checked, and every (cell, task,
+seed) made a run whose id is its resolved configuration's hash."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from agent import envs
+from agent.carla import WEATHERS
+from agent.config import RunConfig, task_defaults
+from agent.errors import ConfigError
+from study.grid import axes, settings
+from study.grid.augmentations import Specs, is_augmentation, of_cell
+from study.grid.axes import MAX_RUNS
+from study.grid.model import Cell, Grid, RunSpec, digest, label, run_id
+from study.grid.profiles import top_keys
+from study.grid.syntax import Source
+from study.names import study_name_problem
+
+REQUIRED = ("study", "tasks", "seeds", "train_frames")
+
+
+def grid(src: Source, text: str, overrides: dict[str, Any] | None = None) -> Grid:
+    """The grid ``src`` holds (``text``, its file's text), with ``overrides`` over its top-level keys."""
+    top = top_keys(src, overrides)
+    for k in REQUIRED:
+        if k not in top:
+            src.fail(k, f"missing required key; a grid needs: {', '.join(REQUIRED)}")
+    problem = study_name_problem(top["study"])
+    if problem:
+        src.fail("study", problem)
+    tasks = settings.tasks(src, top["tasks"])
+    seeds = settings.seeds(src, top["seeds"])
+    base = settings.run_settings(src, top)
+    product, included = axes.cell_params(src, top, axes.factors(src, top.get("axes"), top.get("zip")))
+    _check_cells(src, product + included, "augmentation" in base, tasks, seeds)
+    runs = _Runs(src, base, axes.per_task(src, top.get("per_task"), tasks))
+    launcher = settings.launcher(src, top.get("launcher"))
+    probe = settings.probe(src, top.get("probe"))
+    for i, params in enumerate(product + included):
+        runs.add(params, tasks, seeds, f"include[{i - len(product)}]")
+    return Grid(name=top["study"], path=src.source, text=text, description=str(top.get("description", "")),
+                tasks=tuple(tasks), seeds=tuple(seeds), cells=tuple(runs.cells), runs=tuple(runs.runs),
+                launcher=launcher, probe=probe)
+
+
+def _check_cells(src: Source, cells: list[dict[str, Any]], base_augmentation: bool, tasks: list[str],
+                 seeds: list[int]) -> None:
+    """The grid has cells, an augmentation for each, and no more runs than MAX_RUNS."""
+    if not cells:
+        src.fail("exclude", "excludes every cell of the grid")
+    if not base_augmentation and not any(is_augmentation(name) for params in cells for name in params):
+        src.fail("axes", "no augmentation: give an 'augmentation' axis or a top-level 'augmentation'")
+    if len(cells) * len(tasks) * len(seeds) > MAX_RUNS:
+        src.fail("seeds", f"{len(cells):,} cells x {len(tasks)} tasks x {len(seeds):,} seeds is more "
+                          f"than the {MAX_RUNS:,} runs a grid may hold")
+
+
+class _Runs:
+    """The cells and runs of a grid, added a cell at a time; a cell or run given twice is an error."""
+
+    def __init__(self, src: Source, base: dict[str, Any], per_task: dict[str, dict[str, Any]]):
+        self.src, self.base, self.per_task = src, base, per_task
+        self.specs = Specs(src)
+        self.cells: list[Cell] = []
+        self.runs: list[RunSpec] = []
+        self._keys: set[str] = set()
+        self._cell_of_run: dict[str, str] = {}  # run id -> the label of the cell that asked for it
+
+    def add(self, params: dict[str, Any], tasks: list[str], seeds: list[int], key: str) -> None:
+        """The cell of ``params`` (listed at ``key`` if it is an include) and its runs."""
+        cell = Cell(key=digest(params)[:12], label=label(params), params=params)
+        if cell.key in self._keys:
+            self.src.fail("include", f"cell {cell.label} is listed twice ({key})")
+        self._keys.add(cell.key)
+        self.cells.append(cell)
+        for task in tasks:
+            resolved = self.resolve(params, task, cell.label)
+            for seed in seeds:
+                config = self.config(resolved, task, seed, cell.label)
+                rid = run_id(config)
+                if rid in self._cell_of_run:
+                    self.src.fail("axes", f"cells {self._cell_of_run[rid]} and {cell.label} resolve to the same run "
+                                          f"({task}, seed {seed}); drop one of them")
+                self._cell_of_run[rid] = cell.label
+                self.runs.append(RunSpec(run_id=rid, cell_key=cell.key, config=config))
+
+    def resolve(self, params: dict[str, Any], task: str, label: str) -> dict[str, Any]:
+        """The run's settings: DrQ-v2's settings for the task, then the grid's, the cell's axis values and the
+        task's overrides (``per_task``), each over the one before."""
+        data = json.loads(json.dumps(self.base))  # deep copy
+        if task in envs.task_names() and task not in WEATHERS:
+            data["agent"] = {**task_defaults(task), **data.get("agent", {})}  # DrQ-v2's, for DMC tasks only
+        overrides = self.per_task.get(task, {})
+        aug = of_cell(data.pop("augmentation", None), params, overrides)
+        for name, value in [*params.items(), *overrides.items()]:
+            if is_augmentation(name):
+                continue
+            if "." in name:
+                section, field = name.split(".", 1)
+                data.setdefault(section, {})[field] = value
+            else:
+                data[name] = value
+        data["augmentation"] = self.specs.build(aug, label, task, "axes" if params else "augmentation")
+        return data
+
+    def config(self, resolved: dict[str, Any], task: str, seed: int, label: str) -> RunConfig:
+        try:
+            return RunConfig.from_dict({"task": task, "seed": seed, **resolved})
+        except (ConfigError, TypeError, ValueError) as e:
+            self.src.fail("axes", f"cell {label} ({task}): {e}")
