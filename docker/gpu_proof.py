@@ -62,9 +62,8 @@ def fidelity_grid(tiny: bool, overrides: dict | None = None):
 
 def launch(grid, db: str, runs: str, device: str) -> int:
     from study.launcher import launch as run_launch
-    from study.launcher import settings_for
 
-    report = run_launch(grid, db, run_root=runs, progress=False, settings=settings_for(grid, device=device))
+    report = run_launch(grid, db, grid.launcher.with_overrides(device=device), run_root=runs, progress=False)
     print(f"{grid.name}: {report.already_done + report.done}/{report.total} runs done"
           + (f", failed: {' '.join(report.failed)}" if report.failed else ""), flush=True)
     return 0 if report.ok else 1
