@@ -124,14 +124,14 @@ def probe_grid(grid, db_url: str, settings, console, run_root: str | Path = "run
         store.sync(run_root)  # a journal-only run is done once its journal has landed
         states = store.run_states([r.run_id for r in grid.runs])
         done = [rid for rid, s in states.items() if s["status"] == "done" and s["run_dir"]]
+        if not done:
+            return None
         dirs = recorded_dirs(store, done, run_root, console)
+        kind = SimulatedProbeJob if settings.executor == "simulate" else ProbeJob
+        jobs = [kind(run_id=rid, db_url=db_url, run_dir=str(dirs[rid]), augmentations=list(grid.probe.augmentations),
+                     episodes=grid.probe.episodes, device="cpu" if settings.device == "auto" else settings.device,
+                     threads=threads_per_job(settings)) for rid in done if dirs[rid] is not None]
+        outcomes = run_jobs(jobs, settings, console=console, store=store)
     finally:
         store.close()
-    if not done:
-        return None
-    kind = SimulatedProbeJob if settings.executor == "simulate" else ProbeJob
-    jobs = [kind(run_id=rid, db_url=db_url, run_dir=str(dirs[rid]), augmentations=list(grid.probe.augmentations),
-                 episodes=grid.probe.episodes, device="cpu" if settings.device == "auto" else settings.device,
-                 threads=threads_per_job(settings)) for rid in done if dirs[rid] is not None]
-    outcomes = run_jobs(jobs, settings, console=console)
     return LaunchReport(total=len(done), already_done=0, held=0, outcomes=tuple(outcomes))

@@ -91,7 +91,7 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize(("kind", "path", "value", "fragment"), CASES, ids=[f"{c[0]}-{c[1]}-{c[2]!r}"[:60] for c in CASES])
+@pytest.mark.parametrize(("kind", "path", "value", "fragment"), CASES, ids=[f"{c[0]}-{c[1]}-{'deleted' if c[2] is _DELETE else repr(c[2])}"[:60] for c in CASES])
 def test_an_edited_record_is_refused_naming_where_and_what(written, kind, path, value, fragment):
     bad = _edit(written[kind], path, value) if path != "kind" else {**written[kind], "kind": value}
     with pytest.raises(JournalError) as e:
