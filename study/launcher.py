@@ -95,6 +95,12 @@ class LaunchReport:
         return not self.failed
 
 
+def launcher_console() -> Console:
+    """Where the launcher speaks: stderr, each message on one line however wide the terminal (a run id, a
+    path or an error stays whole for grep and for a log file; a terminal wraps it for the eye)."""
+    return Console(stderr=True, soft_wrap=True)
+
+
 def threads_per_job(settings: LauncherSettings) -> int:
     """CPU threads of each job: ``cpus_per_task``, else this host's CPUs shared by ``max_parallel`` jobs (one
     job at a time for the in-process executors)."""
@@ -119,7 +125,7 @@ def launch(grid: Grid, db_url: str, settings: LauncherSettings | None = None, *,
     """Register ``grid`` and run (or submit) every run of it that is neither done nor held elsewhere, with
     ``settings`` (default: the grid's own; overrides go through ``LauncherSettings.with_overrides``)."""
     settings = settings or grid.launcher
-    console = console or Console(stderr=True)
+    console = console or launcher_console()
     store = Store(db_url, migrate=True)  # the one place migrations run before jobs start
     try:
         counts = store.register(grid)
@@ -206,7 +212,7 @@ def run_jobs(jobs: Sequence, settings: LauncherSettings, *, console: Console | N
     """
     if not jobs:
         return []
-    console = console or Console(stderr=True)
+    console = console or launcher_console()
     if settings.executor == "slurm":
         return _submit(jobs, settings, console)
     own = store is None
@@ -251,7 +257,7 @@ def retry(db_url: str, *, statuses: tuple[str, ...] = ("failed",), study: str | 
     """Launch again the runs in ``statuses`` (of one study or all), each with the launcher settings of its
     study's grid as registered (Slurm resources included) under ``overrides`` (``{setting: value}``, None:
     the grid's): each resumes from its checkpoint, or with ``from_scratch`` starts a new attempt without it."""
-    console = console or Console(stderr=True)
+    console = console or launcher_console()
     store = Store(db_url, migrate=True)
     try:
         store.sync(run_root)  # land journal-only results first, so finished runs are not run again

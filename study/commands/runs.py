@@ -287,16 +287,15 @@ def probe(grid_path, db_url, overrides, run_root, no_progress):
     """Evaluate the final policy of every finished run of GRID under each augmentation of its `probe:`
     section (hardness = clean return / augmented return); results go to the database (probe_results) and
     probe.json in each run's directory under --run-root. Slurm probes return once submitted."""
-    from rich.console import Console as RichConsole
-
     from study.grid import load_grid
+    from study.launcher import launcher_console
     from study.probe import probe_grid
 
     grid = load_grid(grid_path)
     if grid.probe is None:
         raise click.UsageError(f"{grid_path} has no probe: section")
     settings = grid.launcher.with_overrides(**overrides)
-    report = probe_grid(grid, resolve_db(db_url), settings, RichConsole(stderr=True), run_root=run_root)
+    report = probe_grid(grid, resolve_db(db_url), settings, launcher_console(), run_root=run_root)
     if report is None:
         click.echo(f"{grid.name}: no finished run to probe yet (launch the grid first)")
         return

@@ -92,6 +92,11 @@ def _regular_inside(path: Path, root: Path) -> bool:
         return False
 
 
+JOURNAL_RACES = 3
+"""Times a journal's landing runs again after another one (a second launcher's sync, a run closing) inserted
+its progress row first: the next try reads that row and lands only what is still missing."""
+
+
 def mark_synced(store, path: Path, run_id: str, records: int) -> None:
     """Record that all of journal ``path`` is in the database (a run that wrote every record directly)."""
     key, size = str(path.resolve()), path.stat().st_size
@@ -103,7 +108,7 @@ def mark_synced(store, path: Path, run_id: str, records: int) -> None:
         else:
             row.run_id, row.bytes_done, row.records, row.updated_at = run_id, size, records, _now()
 
-    store.write(work)
+    store.write(work, races=JOURNAL_RACES)
 
 
 def sync_one(store, path: Path) -> IngestCounts:
@@ -139,7 +144,7 @@ def sync_one(store, path: Path) -> IngestCounts:
             progress.records = (progress.records if offset else 0) + len(records)
         return counts
 
-    return store.write(work)
+    return store.write(work, races=JOURNAL_RACES)
 
 
 PRELOAD_ABOVE = 20

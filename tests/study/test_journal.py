@@ -270,3 +270,29 @@ def test_any_mix_of_direct_writes_and_syncs_gives_one_copy(returns, metric, dire
         assert sum(len(r) for r in returns) == len(other.episodes_frame())
         store.close()
         other.close()
+
+
+def test_a_sync_racing_another_for_one_journal_lands_it_once(tmp_path, monkeypatch):
+    """Two launchers' syncs (or a sync and a run's close) reading one journal at once both find no progress
+    row for it; the one that inserts second must read again, not fail the launch on the unique path."""
+    grid, store, url = _grid_store(tmp_path)
+    rid = grid.runs[0].run_id
+    rec = JournaledRecorder(rid, tmp_path / "runs" / rid, None)  # journal only
+    _start(rec)
+    rec.evaluation(0, [1.5], [10])
+    rec.close()
+    path = journal.journal_path(tmp_path / "runs" / rid)
+    read, raced = journal.read, []
+
+    def read_while_another_lands_it(p, offset=0):
+        if not raced:  # the other sync commits between this one's look and its insert
+            raced.append(None)
+            raced[0] = Store(url).sync_journal(path)
+        return read(p, offset)
+
+    monkeypatch.setattr(journal, "read", read_while_another_lands_it)
+    counts = store.sync(tmp_path / "runs")
+    assert raced[0].inserted == 2 and (counts.inserted, counts.skipped) == (0, 1)
+    with sqlite3.connect(tmp_path / "study.db") as conn:
+        assert conn.execute("SELECT run_id, records FROM journal_progress").fetchall() == [(rid, 2)]
+    assert store.row_counts()["eval_episodes"] == 1
