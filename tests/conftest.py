@@ -53,11 +53,3 @@ def one_line_error(code: int, output: str, *fragments: str) -> str:
     for fragment in fragments:
         assert fragment in lines[0], (fragment, output)
     return lines[0]
-
-
-def pytest_collection_modifyitems(config, items):
-    """Files holding a slow test first, the top-level end-to-end ones first of those: with the README's two
-    workers (one file each at a time) the longest files then run beside all the others, not alone at the end."""
-    slow_files = {item.path for item in items if item.get_closest_marker("slow")}
-    items.sort(key=lambda item: (item.path not in slow_files, len(item.path.relative_to(ROOT).parts)
-                                 if item.path in slow_files else 0))
