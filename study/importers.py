@@ -30,6 +30,10 @@ DRQV2_COLUMNS = ("agent", "task", "seed", "frame", "episode_reward", "hour")
 DRQV2_SOURCE = "facebookresearch/drqv2 curves/ (commit c0c650b76c6e5d22a7eb5f2edffd1440fe94f8ef)"
 
 
+IMPORTED = "(imported)"
+"""The grid path of an imported study: it has no grid (its grid text is the imported file's)."""
+
+
 def drqv2_curves(store: Store, files: Sequence[str | Path], study: str = DRQV2_STUDY) -> IngestCounts:
     """Import DrQ-v2 curve CSV files into ``study``; returns what was inserted and what was already there."""
     tables = [(Path(f), _read(Path(f))) for f in files]  # every file is validated before anything is written
@@ -82,6 +86,6 @@ def _import_one(store: Store, path: Path, table: pd.DataFrame, study: str) -> In
                                               wall_seconds=float(group.hour.max()) * 3600, finished_at=None)))
     text = (f"Imported from {DRQV2_SOURCE}: evaluation curves of DrQ-v2 (one evaluation 'episode' per row "
             "holding the published mean return).")
-    return store.register_and_ingest({"name": study, "grid_path": "(imported)", "grid_text": text,
+    return store.register_and_ingest({"name": study, "grid_path": IMPORTED, "grid_text": text,
                                       "grid_hash": hashlib.sha256(text.encode()).hexdigest()},
                                      list(cells.values()), runs, located)

@@ -284,9 +284,10 @@ def registered_settings(store: Store, study: str) -> LauncherSettings:
     """The launcher settings of ``study``'s grid as it was registered (the defaults for a study registered
     without one, e.g. imported curves)."""
     from study.grid import parse_grid
+    from study.importers import IMPORTED
 
     path, text = store.study_grid(study)
-    if not text.strip() or path == "(imported)":
+    if not text.strip() or path == IMPORTED:
         return LauncherSettings()
     try:
         return parse_grid(text, path or study).launcher

@@ -209,7 +209,9 @@ class Store:
         registered by another study and now belong to this one too (they are trained once).
         """
         return self.register_rows(
-            {"name": grid.name, "grid_path": grid.path, "grid_text": grid.text, "grid_hash": grid.text_hash},
+            # the path whole: a retry reads the grid (and the profiles beside it) from whatever folder it runs in
+            {"name": grid.name, "grid_path": str(Path(grid.path).resolve()), "grid_text": grid.text,
+             "grid_hash": grid.text_hash},
             [{"key": c.key, "label": c.label, "params": c.params} for c in grid.cells],
             [{"run_id": r.run_id, "cell_key": r.cell_key, "task": r.config.task, "seed": r.config.seed,
               "config": r.config.to_dict(), "train_frames": r.config.train_frames} for r in grid.runs])

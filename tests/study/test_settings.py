@@ -7,10 +7,12 @@ import pytest
 from test_launcher_resume import TINY  # tests/study is on sys.path
 
 from study.errors import GridError, LaunchError, LauncherSettingError
-from study.grid import parse_grid
+from study.grid import load_grid, parse_grid
+from study.importers import IMPORTED
 from study.launcher import registered_settings
 from study.settings import AT_LEAST_ONE, LauncherSettings
 from study.store import Store
+from tests.conftest import ROOT
 
 BAD = [
     ({"executor": "k8s"}, "executor", "unknown executor 'k8s'; valid: debug, local, slurm, simulate"),
@@ -60,10 +62,21 @@ def test_a_retry_reads_the_settings_of_the_grid_as_registered(tmp_path):
     got = registered_settings(store, "tiny")
     assert (got.executor, got.partition, got.cpus_per_task, got.sbatch) == ("slurm", "gpu", 8, {"qos": "high"})
     # a study registered without a grid (imported curves) has the defaults; an unreadable one is one line
-    store.register_rows({"name": "curves", "grid_path": "(imported)", "grid_text": "task,frame\n",
+    store.register_rows({"name": "curves", "grid_path": IMPORTED, "grid_text": "task,frame\n",
                          "grid_hash": ""}, [], [])
     assert registered_settings(store, "curves") == LauncherSettings()
     store.register_rows({"name": "edited", "grid_path": "old.yaml", "grid_text": "study: edited\nseeds: nope\n",
                          "grid_hash": ""}, [], [])
     with pytest.raises(LaunchError, match=r"^study edited: its grid as registered no longer reads \(old.yaml"):
         registered_settings(store, "edited")
+
+
+def test_a_retry_reads_a_grid_with_profiles_from_any_folder(tmp_path, monkeypatch):
+    # The paper's grids take their launcher settings partly from profiles beside them (base: dmc_defaults); a
+    # grid launched as `study launch grids/motivation.yaml` must still read when retry runs from elsewhere.
+    monkeypatch.chdir(ROOT)
+    grid = load_grid("grids/motivation.yaml")
+    store = Store(f"sqlite:///{tmp_path / 'db.sqlite'}", migrate=True)
+    store.register(grid)
+    monkeypatch.chdir(tmp_path)
+    assert registered_settings(store, grid.name) == grid.launcher
