@@ -111,19 +111,31 @@ class DrQV2Agent:
         self.soft_update_target()
         return metrics
 
-    def target_q(self, reward, discount, next_h, step: int, generator: torch.Generator | None = None) -> torch.Tensor:
+    def target_q(self, reward, discount, next_h, step: int, noise: torch.Tensor | None = None) -> torch.Tensor:
+        """The critic's regression target; ``noise``: the standard-normal draw of the next action's exploration
+        noise (``(N, action_dim)``), else a fresh one from the training noise generator."""
         std = stddev_at(self.config.stddev_schedule, step)
-        next_action = self.actor(next_h, std).sample(generator or self.noise_gen, clip=self.config.stddev_clip)
+        dist = self.actor(next_h, std)
+        clip = self.config.stddev_clip
+        next_action = dist.sample(self.noise_gen, clip=clip) if noise is None else dist.at(noise, clip)
         target_q1, target_q2 = self.critic_target(next_h, next_action)
         return reward + discount * torch.min(target_q1, target_q2)
 
     @torch.no_grad()
     def stability(self, batch: Batch, step: int, k: int = 4) -> dict[str, float]:
-        """The paper's Q variance and Q-target variance over ``k`` augmentations of ``batch`` (agent.stability)."""
+        """The paper's Q variance and Q-target variance over ``k`` augmentations of ``batch`` (agent.stability).
+
+        "Variance is consistently assessed through 4 forward passes, employing random data augmentation on
+        identical observations": only the augmentation differs between the passes. The Q passes use the
+        batch's own actions; the Q-target passes share one draw of the next action's exploration noise (the
+        target keeps the noisy action it is trained on, the same noise in every pass), so with the identity
+        augmentation both variances are exactly 0.
+        """
         obs, action, reward, discount, next_obs = batch
+        noise = torch.randn((len(obs), self.action_dim), generator=self.stability_gen, device=self.device)
 
         def target(next_obs_augmented: torch.Tensor) -> torch.Tensor:
-            return self.target_q(reward, discount, self.encoder(next_obs_augmented), step, self.stability_gen)
+            return self.target_q(reward, discount, self.encoder(next_obs_augmented), step, noise)
 
         return q_variance(self.encoder, self.critic, obs.float(), action, self.aug, self.stability_gen, k,
                           next_obs=next_obs.float(), target=target)

@@ -90,8 +90,12 @@ class TruncatedNormal:
         return self.loc
 
     def sample(self, generator: torch.Generator, clip: float | None = None) -> torch.Tensor:
-        noise = torch.randn(self.loc.shape, generator=generator, device=self.loc.device,
-                            dtype=self.loc.dtype) * self.scale
+        return self.at(torch.randn(self.loc.shape, generator=generator, device=self.loc.device,
+                                   dtype=self.loc.dtype), clip)
+
+    def at(self, standard: torch.Tensor, clip: float | None = None) -> torch.Tensor:
+        """The sample for a given standard-normal draw ``standard`` (the shape of ``loc``)."""
+        noise = standard.to(self.loc.dtype) * self.scale
         if clip is not None:
             noise = noise.clamp(-clip, clip)
         x = self.loc + noise

@@ -116,3 +116,14 @@ def test_bad_amp_mode_names_the_valid_ones():
 
     with pytest.raises(ConfigError, match="bf16"):
         SpeedConfig(amp="fp8")
+
+
+def test_q_target_variance_is_augmentation_only():
+    """The k passes of the stability measure differ by their augmentation alone: with the identity both variances
+    are exactly 0 (the next action's exploration noise is one draw shared by the passes), with PadCrop not."""
+    config = AgentConfig(feature_dim=8, hidden_dim=16, batch_size=16)
+    batch = filled_replay(seed=2).sample(16)
+    for name, zero in (("none", True), ("pad_crop", False)):
+        agent = DrQV2Agent(OBS, ACTION, augment.build(name), config, seed=1)
+        out = agent.stability(batch, step=100)  # early: exploration stddev about 1, a wide noise
+        assert (out["q_variance"] == 0.0 and out["q_target_variance"] == 0.0) is zero, (name, out)

@@ -90,3 +90,18 @@ def test_does_not_build_a_graph_and_checks_its_arguments(nets):
         q_variance(encoder, critic, obs, action, build("pad_crop"), torch.Generator(), k=1)
     with pytest.raises(ValueError, match="next_obs"):
         q_variance(encoder, critic, obs, action, build("pad_crop"), torch.Generator(), target=lambda x: x)
+
+
+def test_a_target_with_fresh_noise_per_pass_is_not_zero_under_the_identity(nets):
+    """Why the agent shares one noise draw across the Q-target passes: a target that samples its own noise in
+    each pass has a variance without any augmentation."""
+    encoder, critic = nets
+    obs, action = data()
+    noise = torch.Generator().manual_seed(1)
+
+    def noisy_target(next_obs_aug):
+        a = (action + torch.randn(action.shape, generator=noise)).clamp(-1, 1)
+        return torch.min(*critic(encoder(next_obs_aug), a))
+
+    out = q_variance(encoder, critic, obs, action, build("none"), torch.Generator(), next_obs=obs, target=noisy_target)
+    assert out["q_variance"] == 0.0 and out["q_target_variance"] > 0
