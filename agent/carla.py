@@ -242,7 +242,7 @@ class CarlaEnv:
     """
 
     views = VIEWS
-    """Square views side by side: the augmentation is applied to each on its own (agent.augment.per_view)."""
+    """Square views side by side: the augmentation draws once per sample for all of them (agent.augment.per_view)."""
     lockstep_evaluation = False
     """Evaluation episodes run one after another on one environment: each needs a world of its own."""
 

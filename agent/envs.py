@@ -56,7 +56,7 @@ class PixelEnv:
     """A DMC task seen through pixels; ``step`` takes actions in [-1, 1]."""
 
     views = 1
-    """Square camera views side by side in a frame (agent.carla's have 3, each augmented on its own)."""
+    """Square camera views side by side in a frame (agent.carla's have 3, sharing one augmentation draw per sample)."""
     lockstep_evaluation = True
     """Evaluation steps one environment per episode in lockstep (False: episodes one after another on one)."""
 

@@ -84,7 +84,7 @@ def train(config: RunConfig, recorder: Recorder, device: str | torch.device = "c
     eval_envs = [envs.make(cfg.task, int(s), cfg.env, evaluation=True)
                  for s in np.random.SeedSequence([cfg.seed, 1]).generate_state(eval_count)]
     with envs.closing_all([env, *eval_envs]):
-        aug = per_view(augment.build(cfg.augmentation), env.views)
+        aug = per_view(augment.build(cfg.augmentation, seed=cfg.seed), env.views)
         agent = DrQV2Agent(env.observation_shape, env.action_shape, aug, ac, device=device, seed=cfg.seed,
                            speed=speed)
         replay = ReplayBuffer(ac.replay_capacity, env.frame_shape, env.action_shape, cfg.env.frame_stack,

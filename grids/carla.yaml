@@ -4,9 +4,12 @@
 # beside it (training and evaluation); docs/carla.md says how to start them. Without them a run fails
 # in seconds with `study doctor`'s message.
 #   tasks: the four weathers, each a carla.WeatherParameters preset (agent/carla.py, WEATHERS).
-#   augmentation: applied to each of the three 84x84 camera views on its own (agent/augment/views.py):
-#     the same specs as dmc.yaml; CycAug cycles every 2e4 AGENT STEPS ("configure the CycAug cycling
-#     interval to be 2 x 10^4 steps"; table:CARLA).
+#   augmentation: applied to each of the three 84x84 camera views (agent/augment/views.py) with ONE draw per
+#     sample shared by the three views, as the authors' code (it folds the views into channels: one shift,
+#     one pad split per sample); the same specs as dmc.yaml. For independent views write the wrapper
+#     yourself: {name: multi_view, views: 3, independent_views: true, op: {name: rand_pr, strength: [0, 16]}}.
+#     CycAug cycles every 2e4 AGENT STEPS ("configure the CycAug cycling interval to be 2 x 10^4 steps";
+#     table:CARLA).
 #   train_frames 800000: "the maximum number of allowed environment interactions to 2 x 10^5 steps", read as
 #     agent steps (the authors' CARLA code trains 201000 env.step calls of frame_skip 4): 2e5 x 4 frames.
 #   eval every 40000 frames (1e4 agent steps: 21 points per curve for the figure, 100k and 200k steps among

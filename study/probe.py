@@ -82,7 +82,8 @@ class ProbeJob:
         agent.train(False)
         results = []
         for spec in [{"name": "none"}, *self.augmentations]:
-            policy = AugmentedPolicy(agent, augment.build(spec), torch.Generator(agent.device).manual_seed(config.seed))
+            op = augment.build(spec, seed=config.seed)  # the probed run's D-banks
+            policy = AugmentedPolicy(agent, op, torch.Generator(agent.device).manual_seed(config.seed))
             with envs.closing_all(probe_envs()) as episodes:
                 returns, lengths = evaluate(policy, episodes, step)
             results.append({"augmentation": augment.build(spec).spec(), "returns": returns, "lengths": lengths,

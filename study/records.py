@@ -82,11 +82,42 @@ def _one_of(*allowed: str) -> Callable[[Any], str | None]:
     return check
 
 
+def _ints(depth: int) -> Callable[[Any], bool]:
+    """Whether a value is a list nested ``depth`` deep whose leaves are integers (a D-bank's sets)."""
+    def ok(v: Any) -> bool:
+        if depth == 0:
+            return isinstance(v, int) and not isinstance(v, bool)
+        return isinstance(v, list) and all(_ints(depth - 1)(x) for x in v)
+    return ok
+
+
+_BANK = {"place": _text(1000), "op": _text(200), "seed": _int, "pinned": lambda v: None if isinstance(v, bool) else
+         "true or false", "diversity": _int, "strength": lambda v: None if _ints(1)(v) and len(v) == 2 else
+         "[lo, hi]", "sets": lambda v: None if _ints(3)(v) else "a list per strength of lists of integer sets"}
+
+
+def _runtime(v: Any) -> str | None:
+    """A mapping; its ``d_banks`` (the D-banks the run sampled from, agent.augment.d_banks) a list of banks."""
+    if not isinstance(v, dict):
+        return "a mapping"
+    banks = v.get("d_banks", [])
+    if not isinstance(banks, list) or len(banks) > 1000:
+        return "a mapping whose d_banks is a list of at most 1,000 banks"
+    for bank in banks:
+        if not isinstance(bank, dict) or set(bank) != set(_BANK):
+            return f"a mapping whose d_banks are mappings of exactly {', '.join(_BANK)}"
+        for field, field_check in _BANK.items():
+            problem = field_check(bank[field])
+            if problem:
+                return f"a mapping whose d_banks' {field} is {problem}"
+    return None
+
+
 # Column widths of the runs table (PostgreSQL refuses longer strings; SQLite would keep them silently).
 _HOST, _DEVICE, _JOB, _CODE, _PATH = _text(200), _text(100), _optional(_text(100)), _text(100), _text(4096)
 _PLACEMENT = {"host": _HOST, "pid": _int, "device": _DEVICE, "code_version": _CODE}
 _PLACEMENT_OPTIONAL = {"job_id": _JOB, "run_dir": _optional(_PATH), "log_path": _optional(_PATH),
-                       "runtime": _optional(_mapping), "database": _optional(_text(64))}
+                       "runtime": _optional(_runtime), "database": _optional(_text(64))}
 
 # kind -> (required fields, optional fields, whether the key is an integer frame or step)
 SCHEMAS: dict[str, tuple[dict[str, Callable], dict[str, Callable], bool]] = {

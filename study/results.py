@@ -29,7 +29,7 @@ from study.store import Store, default_url, reading
 
 _STORES: dict[str, Store] = {}
 __all__ = ["open_store", "runs", "episodes", "curves", "final_returns", "final_scores", "excluded", "probes",
-           "ExcludedRunsWarning"]
+           "d_banks", "ExcludedRunsWarning"]
 
 
 class ExcludedRunsWarning(UserWarning):
@@ -142,6 +142,25 @@ def probes(db=None, **filters) -> pd.DataFrame:
     selected = runs(store, **filters)
     frame = reading.probes(store)
     return frame[frame.run_id.isin(selected.run_id)].reset_index(drop=True)
+
+
+def d_banks(db=None, **filters) -> pd.DataFrame:
+    """The D-banks each selected run sampled from (the -HD ops at a limited spatial diversity D), as its start
+    record kept them (``runs.runtime.d_banks``, agent.augment.d_banks): one row per run, op and strength.
+    Columns: run_id, study, cell, task, seed, place (the op's path in the augmentation, ``augmentation.ops[1]``),
+    op, bank_seed, pinned (the grid gave the op's ``seed``: the same sets in every run), diversity, strength,
+    sets (the D distinct parameter sets at that strength, each a tuple in the op's layout: (dx, dy) for
+    Translate-HD). Runs not started yet, and runs started by code older than this record, have no rows."""
+    cols = ["run_id", "study", "cell", "task", "seed", "place", "op", "bank_seed", "pinned", "diversity", "strength",
+            "sets"]
+    rows = []
+    for run in runs(db, **filters).itertuples():
+        for bank in (run.runtime or {}).get("d_banks", []):
+            lo = bank["strength"][0]
+            for i, sets in enumerate(bank["sets"]):
+                rows.append((run.run_id, run.study, run.cell, run.task, run.seed, bank["place"], bank["op"],
+                             bank["seed"], bank["pinned"], bank["diversity"], lo + i, [tuple(s) for s in sets]))
+    return pd.DataFrame(rows, columns=cols)
 
 
 def _studies_of(db, filters: Mapping[str, Any]) -> list:

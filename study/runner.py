@@ -104,6 +104,7 @@ class RunJob:
     """Also write TensorBoard events to ``<run_dir>/tensorboard/`` as it trains (the launcher's ``tensorboard``)."""
 
     def __call__(self) -> dict:
+        from agent.augment import d_banks
         from agent.config import RunConfig, SpeedConfig
 
         device = self._setup()
@@ -115,7 +116,8 @@ class RunJob:
             config = RunConfig.from_dict(config_dict)
             Path(self.run_dir).mkdir(parents=True, exist_ok=True)
             speed = SpeedConfig(**self.speed)
-            checkpoint = self._start(recorder, device, config_dict, self._runtime(device, speed))
+            runtime = {**self._runtime(device, speed), "d_banks": d_banks(config.augmentation, config.seed)}
+            checkpoint = self._start(recorder, device, config_dict, runtime)
             try:
                 summary = self._train(config, recorder, device, checkpoint, speed)
                 recorder.finish(frames=summary.frames, wall_seconds=summary.wall_seconds)

@@ -9,7 +9,9 @@ from agent.augment.base import (
                                 AUGMENTATIONS,
                                 Augmentation,
                                 Params,
+                                bank_seed,
                                 build,
+                                d_banks,
                                 describe,
                                 paper_abbreviations,
                                 register,
@@ -19,5 +21,5 @@ from agent.augment.base import (
 PAPER_ABBREVIATIONS: dict[str, str] = paper_abbreviations()
 """The paper's six abbreviations -> op names, as the ops declare them."""
 
-__all__ = ["AUGMENTATIONS", "PAPER_ABBREVIATIONS", "Augmentation", "Params", "build", "describe", "paper_abbreviations",
-           "register", "strength_of"]
+__all__ = ["AUGMENTATIONS", "PAPER_ABBREVIATIONS", "Augmentation", "Params", "bank_seed", "build", "d_banks", "describe",
+           "paper_abbreviations", "register", "strength_of"]

@@ -16,6 +16,7 @@ import textwrap
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
+import numpy as np
 import torch
 
 from agent.errors import ConfigError
@@ -29,6 +30,22 @@ def paper_abbreviations() -> dict[str, str]:
     """The paper's abbreviations (fusion table, CycAug scalability figure) -> spec names, read off the ops'
     ``abbreviation`` (PC, PR, CS, Tr, Ro, Co; see each op for why). Lower-case spellings build too."""
     return {AUGMENTATIONS[n].abbreviation: n for n in AUGMENTATIONS if AUGMENTATIONS[n].in_paper_tables}
+
+
+BANK_STREAM = 0xD5E7
+"""Spawn-key tag of the D-bank seeds (:func:`bank_seed`): no other stream of a run derives from it."""
+
+
+def bank_seed(run_seed: int, place: tuple[int, ...] = ()) -> int:
+    """The seed of the D-bank of the op at ``place`` in run ``run_seed``: 32 bits of
+    ``numpy.random.SeedSequence(run_seed, spawn_key=(BANK_STREAM, *place))``.
+
+    ``place`` is the op's position in the run's augmentation: ``()`` for the augmentation itself, ``(i,)``
+    for member ``i`` of a fusion scheme (composing, sampling, mixing, cycling), ``(i, j)`` for member ``j``
+    of that member, and so on; ``multi_view`` passes its op's place through (one op, the same bank for every
+    view). The op pre-samples its D parameter sets with ``torch.Generator().manual_seed(bank_seed(...))``.
+    """
+    return int(np.random.SeedSequence(run_seed, spawn_key=(BANK_STREAM, *place)).generate_state(1)[0])
 
 
 def register(name: str):
@@ -78,6 +95,21 @@ class Augmentation:
     def set_step(self, step: int) -> None:
         """Tell the augmentation the current agent step (only schedules care)."""
 
+    def members(self) -> list[tuple[str, Augmentation]]:
+        """The ops this one is made of, each with its field path (``ops[0]``); none for a single op."""
+        return []
+
+    def draw_banks(self, run_seed: int, place: tuple[int, ...] = ()) -> None:
+        """Draw the D-bank of every op of this augmentation that does not pin its own ``seed``, from the run's
+        seed and the op's place (:func:`bank_seed`); ``place`` is this augmentation's own."""
+        for i, (_, op) in enumerate(self.members()):
+            op.draw_banks(run_seed, (*place, i))
+
+    def banks(self, path: str = "augmentation") -> list[dict[str, Any]]:
+        """The D-banks this augmentation samples from, one JSON-ready mapping per op that has one (see
+        :meth:`agent.augment.hd.ControlledOperation.banks`); ``path`` names this augmentation."""
+        return [b for name, op in self.members() for b in op.banks(f"{path}.{name}")]
+
     @property
     def active(self) -> str:
         """Name of the operation in use now (a schedule's current member)."""
@@ -103,10 +135,11 @@ class Augmentation:
         return out
 
 
-def build(spec: str | Mapping[str, Any], where: str = "augmentation") -> Augmentation:
+def build(spec: str | Mapping[str, Any], where: str = "augmentation", *, seed: int = 0) -> Augmentation:
     """Build an augmentation from ``"name"`` or ``{"name": ..., **params}``.
 
-    ``where`` says where the spec came from (a file and key), for the error messages.
+    ``where`` says where the spec came from (a file and key), for the error messages. ``seed`` is the run's
+    seed: the D-banks its ops do not pin are drawn from it (:meth:`Augmentation.draw_banks`).
     """
     if isinstance(spec, str):
         spec = {"name": spec}
@@ -131,11 +164,18 @@ def build(spec: str | Mapping[str, Any], where: str = "augmentation") -> Augment
         raise ConfigError(f"{where}: unknown parameter {unknown[0]!r} for augmentation {name!r}; "
                           f"valid: {', '.join(sorted(fields)) or '(none)'}")
     try:
-        return cls(**params)
+        op = cls(**params)
     except ConfigError as e:
         raise ConfigError(f"{where} ({name}): {e}") from None
     except (TypeError, ValueError) as e:
         raise ConfigError(f"{where} ({name}): {e}") from None
+    op.draw_banks(seed)
+    return op
+
+
+def d_banks(spec: str | Mapping[str, Any], seed: int) -> list[dict[str, Any]]:
+    """The D-banks a run of ``seed`` with augmentation ``spec`` samples from (what its start record keeps)."""
+    return build(spec, seed=seed).banks()
 
 
 def describe(cls: type[Augmentation]) -> list[tuple[str, Any, str]]:

@@ -39,6 +39,10 @@ class Fusion(Augmentation):
             raise ConfigError(f"ops must be a non-empty list of augmentation specs; got {self.ops!r}")
         self.ops = [op if isinstance(op, Augmentation) else build(op, where=f"ops[{i}]")
                     for i, op in enumerate(self.ops)]
+        self.draw_banks(0)  # each member its own place, until the run's seed is given
+
+    def members(self) -> list[tuple[str, Augmentation]]:
+        return [(f"ops[{i}]", op) for i, op in enumerate(self.ops)]
 
     def set_step(self, step: int) -> None:
         for op in self.ops:
@@ -96,6 +100,7 @@ class Sampling(Fusion):
             self.ops = [dataclasses.replace(op, strength_per_sample=True)
                         if "strength_per_sample" in {f.name for f in dataclasses.fields(op)} else op
                         for op in self.ops]
+        self.draw_banks(0)  # each member its own place (the replaced members drew theirs at the top)
 
     def sample(self, shape, *, generator, device) -> Params:
         choice = torch.randint(0, len(self.ops), (shape[0],), generator=generator, device=device)
@@ -226,11 +231,14 @@ class Cycling(Fusion):
 @register("multi_view")
 @dataclasses.dataclass
 class MultiView(Augmentation):
-    """Several square camera views side by side (CARLA: three 84x84 views in 84x252): augment each view independently.
+    """Several square camera views side by side (CARLA: three 84x84 views in 84x252): one draw per sample for all views.
 
-    The width is split into ``views`` square H x H views, ``op`` is applied to each view as a batch
-    of its own (so even per-batch draws such as Rand PR's strength are independent between views),
-    and the views are joined back.
+    The width is split into ``views`` square H x H views and ``op`` is applied to each. By default one
+    parameter draw per sample is shared by the views, as in the authors' CARLA code, which folds the three
+    views into channels before its random shift and Rand PR (so one shift, one pad split, one strength per
+    sample for all three cameras; the appendix: "we first resize them to 3x84x84 before applying DA
+    operations"). ``independent_views: true`` draws each view's parameters on its own instead (each view a
+    batch of its own, so even per-batch draws such as Rand PR's strength differ between views).
     """
 
     title = "Multi-view"
@@ -239,11 +247,14 @@ class MultiView(Augmentation):
     """The augmentation applied to each view (a spec)."""
     views: int = 3
     """Number of square views side by side; the width must equal views * height."""
+    independent_views: bool = False
+    """Draw each view's parameters on its own; false (default): one draw per sample shared by every view, as the authors' CARLA code."""
 
     def __post_init__(self):
         if not isinstance(self.op, Augmentation):
             self.op = build(self.op, where="op")
         check_int(self.views, "views", minimum=1)
+        check_bool(self.independent_views, "independent_views")
 
     def _check(self, shape):
         if shape[-1] != self.views * shape[-2]:
@@ -252,7 +263,9 @@ class MultiView(Augmentation):
     def sample(self, shape, *, generator, device) -> Params:
         self._check(shape)
         n, c, h, _ = shape
-        return {"views": [self.op.sample((n, c, h, h), generator=generator, device=device) for _ in range(self.views)]}
+        draws = self.views if self.independent_views else 1
+        drawn = [self.op.sample((n, c, h, h), generator=generator, device=device) for _ in range(draws)]
+        return {"views": drawn * (self.views // draws)}  # shared: the one draw, once per view
 
     def apply(self, x: torch.Tensor, params: Params) -> torch.Tensor:
         self._check(x.shape)
@@ -262,6 +275,12 @@ class MultiView(Augmentation):
 
     def set_step(self, step: int) -> None:
         self.op.set_step(step)
+
+    def draw_banks(self, run_seed: int, place: tuple[int, ...] = ()) -> None:
+        self.op.draw_banks(run_seed, place)  # a wrapper, not a member: the op keeps its place (one bank, every view)
+
+    def banks(self, path: str = "augmentation") -> list[dict]:
+        return self.op.banks(path)
 
     @property
     def active(self) -> str:

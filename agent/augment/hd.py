@@ -2,10 +2,16 @@
 "Customized DA with Controllable Hardness and Diversity").
 
 Hardness is set by the strength H (a fixed value or a range [lo, hi] for strength diversity),
-spatial diversity by D: at construction, D distinct parameter sets are pre-sampled for every
-strength in the range from the op's own ``seed`` (a local generator, so the sets do not depend on
-the training RNG), and each sample of each batch picks one of them uniformly. ``diversity: null``
+spatial diversity by D: D distinct parameter sets are pre-sampled for every strength in the range
+(the D-bank), and each sample of each batch picks one of them uniformly. ``diversity: null``
 (unlimited) draws fresh parameters from the whole space every time.
+
+The paper: "during initialization, we pre-sample D sets of operation parameters" and "We randomly select
+D directions", every result over "10 random runs": the D sets are part of what a run draws. So by default
+(``seed: null``) each run draws its own bank, from the run's seed and the op's place in the augmentation
+(:func:`agent.augment.base.bank_seed`, a local generator: the sets never shift the training RNG), and the
+seed-to-seed spread of a cell includes the draw of its D sets. An integer ``seed`` pins the bank: every run
+of every seed, task and cell that gives it samples from the same D sets.
 """
 
 from __future__ import annotations
@@ -14,7 +20,7 @@ import dataclasses
 
 import torch
 
-from agent.augment.base import Augmentation, Params, register
+from agent.augment.base import Augmentation, Params, bank_seed, register
 from agent.augment.common import (
     StrengthSpec,
     check_bool,
@@ -45,8 +51,8 @@ class ControlledOperation(Augmentation):
     """Strength H in pixels (the op's hardness), fixed or a range [lo, hi] (strength diversity)."""
     diversity: int | None = None
     """Spatial diversity D: the number of pre-sampled parameter sets per strength; null = unlimited (fresh parameters every call)."""
-    seed: int = 0
-    """Seed of the local generator that pre-samples the D parameter sets."""
+    seed: int | None = None
+    """Seed of the D parameter sets. null (default): each run draws its own, from the run's seed and the op's place in the augmentation; an integer pins the same D sets for every run that gives it (all seeds, tasks and cells)."""
     strength_per_sample: bool = False
     """Draw the strength per sample instead of once per batch."""
 
@@ -54,11 +60,31 @@ class ControlledOperation(Augmentation):
         self._strength = parse_strength(self.strength, "strength", integer=True)
         if self.diversity is not None:
             check_int(self.diversity, "diversity", minimum=1)
-        check_int(self.seed, "seed", minimum=0)
+        if self.seed is not None:
+            check_int(self.seed, "seed", minimum=0, maximum=2**63 - 1)
         check_bool(self.strength_per_sample, "strength_per_sample")
         self._counts = None
-        self._bank = None if self.diversity is None else self.presample(torch.Generator().manual_seed(self.seed))
+        self._bank = None
+        self._bank_seed = self.seed
+        self.draw_banks(0)  # run seed 0 until the run's own is given; pinned: the bank, drawn once
+
+    def draw_banks(self, run_seed: int, place: tuple[int, ...] = ()) -> None:
+        if self.diversity is None or (self._bank is not None and self.seed is not None):
+            return  # no bank (unlimited), or pinned and drawn
+        self._bank_seed = self.seed if self.seed is not None else bank_seed(run_seed, place)
+        self._bank = self.presample(torch.Generator().manual_seed(self._bank_seed))
         self._banks_on: dict[str, torch.Tensor] = {}
+
+    def banks(self, path: str = "augmentation") -> list[dict]:
+        """``[{place, op, seed, pinned, diversity, strength, sets}]``: the bank's seed, whether the grid pinned it,
+        and for each strength ``lo..hi`` of ``strength`` (``[lo, hi]``) its distinct parameter sets (``sets[s - lo]``,
+        each a list of ints in the op's parameter-set layout); nothing at unlimited diversity."""
+        if self._bank is None:
+            return []
+        lo, hi = int(self._strength[0]), int(self._strength[1])
+        sets = [self._bank[i, : int(n)].tolist() for i, n in enumerate(self._counts.tolist())]
+        return [{"place": path, "op": self.name, "seed": int(self._bank_seed), "pinned": self.seed is not None,
+                 "diversity": int(self.diversity), "strength": [lo, hi], "sets": sets}]
 
     # --- what each op defines -------------------------------------------------------------
     def draw_sets(self, total: torch.Tensor, generator: torch.Generator) -> torch.Tensor:

@@ -4,7 +4,9 @@ observations ... into three square images ... These individual images are then s
 
 The environment says how many views it has (``env.views``); the training loop wraps the run's augmentation
 here, so a grid names the same operations for CARLA as for DMC (``pad_crop``, ``rand_pr``, ``cycling``)
-and the reports read them alike. The split, per-view draw and join are ``multi_view``'s (fusion.MultiView).
+and the reports read them alike. The split, the draw and the join are ``multi_view``'s (fusion.MultiView): one
+draw per sample shared by the views, as the authors' code. A grid that wants each view drawn on its own writes
+the wrapper itself, ``{name: multi_view, views: 3, independent_views: true, op: ...}``, and it is used as written.
 """
 
 from __future__ import annotations
@@ -16,11 +18,13 @@ from agent.errors import ConfigError
 
 
 def per_view(op: Augmentation, views: int) -> Augmentation:
-    """``op`` applied to each of ``views`` square views on its own (its parameters drawn per view), or ``op``
-    itself for a single view or for the identity."""
+    """``op`` applied to each of ``views`` square views with one draw per sample for all of them, or ``op``
+    itself for a single view, for the identity, or when it is a ``multi_view`` of that many views already."""
     if views == 1 or isinstance(op, NoAugmentation):
         return op
     if isinstance(op, MultiView):
-        raise ConfigError(f"augmentation: {op.name} on an environment of {views} views would split each view "
-                          f"again; give the operation itself ({op.op.name}): it is applied to each view")
+        if op.views == views:
+            return op  # the grid chose how the views are drawn (independent_views)
+        raise ConfigError(f"augmentation: {op.name} of {op.views} views on an environment of {views} views; "
+                          f"give views: {views}, or the operation itself ({op.op.name}): it is applied to each view")
     return MultiView(op=op, views=views)

@@ -113,7 +113,7 @@ def augment_command(op_name, params, strength, diversity, task, n, seed, size, o
     from study.illustrate import draw_augmentations, render_frame
 
     spec = op_spec(op_name, params, strength, diversity)
-    op = build(spec, where="--op/--param")
+    op = build(spec, where="--op/--param", seed=seed)
     frame = render_frame(task, seed=seed, size=size)
     if op.name == "multi_view":  # several cameras side by side (CARLA-style); here copies of the one view
         frame = np.concatenate([frame] * op.views, axis=1)

@@ -11,7 +11,7 @@ import torch.nn.functional as F
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agent.augment import AUGMENTATIONS, PAPER_ABBREVIATIONS, build, describe, native
+from agent.augment import AUGMENTATIONS, PAPER_ABBREVIATIONS, bank_seed, build, d_banks, describe, native
 from agent.augment.bench import drqv2_random_shift
 from agent.augment.hd import DIRECTIONS
 from agent.errors import ConfigError
@@ -312,6 +312,46 @@ def test_hd_sets_come_from_the_op_seed_not_the_training_generator():
     assert torch.equal(a, b) and not torch.equal(a, c)
 
 
+def test_each_run_draws_its_own_bank_unless_the_spec_pins_its_seed():
+    """The paper's D sets are drawn "during initialization", every result over random runs: Translate-HD at D=1,
+    strength 8, moves in several directions across 10 seeds (on main every seed moved (-4, -4)); a seed draws
+    the same bank every time, and a pinned ``seed`` gives every run the same bank."""
+    spec = {"name": "translate_hd", "strength": 8, "diversity": 1}
+    banks = [tuple(map(tuple, d_banks(spec, s)[0]["sets"][0])) for s in range(10)]
+    assert len(set(banks)) >= 5
+    assert [d_banks(spec, s) for s in range(10)] == [d_banks(spec, s) for s in range(10)]
+    op = build(spec, seed=7)
+    assert [tuple(r) for r in op._bank[0].tolist()] == list(banks[7])  # build(seed=) is what d_banks reads
+    pinned = [d_banks({**spec, "seed": 3}, s) for s in range(10)]
+    assert all(p == pinned[0] for p in pinned) and pinned[0][0]["pinned"] and pinned[0][0]["seed"] == 3
+    assert d_banks({**spec, "diversity": None}, 0) == []  # unlimited: no bank
+
+
+def test_fused_members_draw_their_banks_from_their_own_places():
+    member = {"name": "translate_hd", "strength": 8, "diversity": 1}
+    for scheme in ("composing", "sampling", "mixing", "cycling"):
+        banks = [d_banks({"name": scheme, "ops": [member, member]}, s) for s in range(6)]
+        assert [b["place"] for b in banks[0]] == ["augmentation.ops[0]", "augmentation.ops[1]"]
+        seeds = {b["seed"] for run in banks for b in run}
+        assert len(seeds) == 12  # six runs x two places, no bank seed shared
+        assert banks[0][0]["seed"] == bank_seed(0, (0,)) and banks[0][1]["seed"] == bank_seed(0, (1,))
+    nested = d_banks({"name": "cycling", "ops": ["pad_crop", {"name": "composing", "ops": ["rotate", member]}]}, 2)
+    assert [(b["place"], b["seed"]) for b in nested] == [("augmentation.ops[1].ops[1]", bank_seed(2, (1, 1)))]
+    # a multi-view wrapper keeps its op's place: one bank for every view
+    assert build({"name": "multi_view", "op": member}, seed=4).banks() == d_banks(member, 4)
+
+
+def test_the_bank_is_what_the_op_samples_and_never_the_training_stream():
+    op = build({"name": "crop_shift_hd", "strength": [4, 6], "diversity": 3}, seed=11)
+    (bank,) = op.banks()
+    allowed = {s: {tuple(r) for r in rows} for s, rows in zip(range(4, 7), bank["sets"], strict=True)}
+    g = gen(5)
+    for _ in range(20):
+        for row in op.sample((32, 1, 16, 16), generator=g, device="cpu")["sets"].tolist():
+            assert tuple(row) in allowed[sum(row[:4])]
+    assert build({"name": "crop_shift_hd", "strength": [4, 6], "diversity": 3}, seed=11).banks() == [bank]
+
+
 def test_unlimited_diversity_draws_fresh_parameters():
     op = build({"name": "crop_shift_hd", "strength": 10, "diversity": None})
     sets = op.sample((512, 1, 16, 16), generator=gen(), device="cpu")["sets"]
@@ -402,18 +442,28 @@ def test_color_jitter_needs_rgb_frames():
 
 # --- multi-view, abbreviations, build errors, help text --------------------------------------------
 
-def test_multi_view_augments_each_view_independently():
+def test_multi_view_shares_one_draw_per_sample_across_views_as_the_authors_code():
+    """The authors' CARLA code folds the three views into channels before its shift: every view of a sample gets
+    the same shift. ``independent_views`` draws each view on its own."""
     view = torch.rand(4, 3, 12, 12, generator=gen())
     x = torch.cat([view, view, view], dim=-1)  # three identical views side by side
     op = build({"name": "multi_view", "op": "pad_crop", "views": 3})
-    p = op.sample(x.shape, generator=gen(3), device="cpu")
-    out = op.apply(x, p)
-    inner = build("pad_crop")
+    out = op(x, gen(3))
+    shift = op.sample(x.shape, generator=gen(3), device="cpu")["views"][0]["shift"]
+    assert torch.equal(out[..., :12], out[..., 12:24]) and torch.equal(out[..., :12], out[..., 24:])
+    assert torch.equal(out[..., :12], build("pad_crop").apply(view, op.sample(x.shape, generator=gen(3),
+                                                                              device="cpu")["views"][0]))
+    assert len({tuple(r) for r in shift.tolist()}) > 1  # ... while the samples of the batch differ
+    independent = build({"name": "multi_view", "op": "pad_crop", "views": 3, "independent_views": True})
+    p = independent.sample(x.shape, generator=gen(3), device="cpu")
+    out = independent.apply(x, p)
     for v in range(3):
-        assert torch.equal(out[..., 12 * v:12 * (v + 1)], inner.apply(view, p["views"][v]))
+        assert torch.equal(out[..., 12 * v:12 * (v + 1)], build("pad_crop").apply(view, p["views"][v]))
     assert not torch.equal(out[..., :12], out[..., 12:24])
     with pytest.raises(ConfigError, match="views"):
         op(torch.rand(1, 3, 12, 30), gen())
+    with pytest.raises(ConfigError, match="independent_views"):
+        build({"name": "multi_view", "independent_views": "yes"})
 
 
 def test_paper_abbreviations_build_their_ops():

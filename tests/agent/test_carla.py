@@ -127,22 +127,26 @@ def test_unknown_carla_task():
 
 
 # -- per-view augmentation and the networks at 84x252 --------------------------------------------------------
-def test_each_view_is_augmented_on_its_own():
+def test_the_three_views_share_one_draw_per_sample_as_the_authors_code():
+    """CycAug_on_CARLA folds the views into channels before Rand PR: one pad split and strength per sample for all
+    three cameras. A grid's own multi_view with independent_views draws each view on its own."""
     op = per_view(build({"name": "rand_pr", "strength": [0, 16]}), carla.VIEWS)
-    assert isinstance(op, MultiView) and op.views == 3
+    assert isinstance(op, MultiView) and op.views == 3 and not op.independent_views
     g = torch.Generator().manual_seed(0)
-    x = torch.randint(0, 256, (8, 9, 84, 252), dtype=torch.uint8)
+    view = torch.randint(0, 256, (8, 9, 84, 84), dtype=torch.uint8)
+    x = torch.cat([view, view, view], dim=-1)
     params = op.sample(x.shape, generator=g, device="cpu")
     out = op.apply(x, params)
     assert out.shape == x.shape
-    for v in range(3):  # each view is Rand PR of that view alone, with its own draw
-        view = x[..., 84 * v:84 * (v + 1)].contiguous()
-        assert torch.equal(out[..., 84 * v:84 * (v + 1)], op.op.apply(view, params["views"][v]))
-    pads = [p["pads"] for p in params["views"]]
+    for v in range(3):  # each view is Rand PR of that view, all with the same draw
+        assert torch.equal(out[..., 84 * v:84 * (v + 1)], op.op.apply(view, params["views"][0]))
+    own = build({"name": "multi_view", "views": 3, "independent_views": True, "op": {"name": "rand_pr"}})
+    assert per_view(own, 3) is own  # the grid's choice is kept
+    pads = [p["pads"] for p in own.sample(x.shape, generator=g, device="cpu")["views"]]
     assert not (torch.equal(pads[0], pads[1]) and torch.equal(pads[1], pads[2]))  # independent draws
     assert per_view(build("pad_crop"), 1).name == "pad_crop" and per_view(build("none"), 3).name == "none"
-    with pytest.raises(ConfigError, match="split each view again"):
-        per_view(op, 3)
+    with pytest.raises(ConfigError, match="of 2 views on an environment of 3"):
+        per_view(build({"name": "multi_view", "views": 2}), 3)
 
 
 def test_cycaug_switches_every_2e4_steps_in_every_view():

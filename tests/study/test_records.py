@@ -14,13 +14,17 @@ from study.recorder import JournaledRecorder
 RUN = "0123456789abcdef"
 
 
+BANK = {"place": "augmentation", "op": "translate_hd", "seed": 7, "pinned": False, "diversity": 1,
+        "strength": [8, 8], "sets": [[[4, -4]]]}
+
+
 @pytest.fixture(scope="module")
 def written(tmp_path_factory) -> dict[str, dict]:
     """One record of every kind, as the real recorder writes them (journal only)."""
     run_dir = tmp_path_factory.mktemp("run")
     rec = JournaledRecorder(RUN, run_dir, None, direct=False)
     rec.start(host="node1", pid=42, device="cpu", job_id=None, code_version="abc", log_path=None,
-              config={"task": "walker_run"}, runtime={"threads": 1})
+              config={"task": "walker_run"}, runtime={"threads": 1, "d_banks": [BANK]})
     rec.schedule(0, "rand_pr")
     rec.metrics(1000, {"critic_loss": 0.5, "fps": float("nan")})
     rec.evaluation(1000, [12.5, float("inf")], [1000, 1000])
@@ -80,6 +84,11 @@ CASES = [
     ("start", "value.started_at", "yesterday", "started_at must be an ISO 8601 time"),
     ("start", "value.config", "walker", "config must be a mapping"),
     ("start", "key", "1", "key must be empty"),
+    ("start", "value.runtime.d_banks", {"augmentation": BANK}, "runtime must be a mapping whose d_banks is a list"),
+    ("start", "value.runtime.d_banks", [{**BANK, "extra": 1}], "d_banks are mappings of exactly place, op, seed"),
+    ("start", "value.runtime.d_banks", [{**BANK, "sets": [[[4.5, -4]]]}], "d_banks' sets is a list per strength"),
+    ("start", "value.runtime.d_banks", [{**BANK, "pinned": 0}], "d_banks' pinned is true or false"),
+    ("start", "value.runtime.d_banks", [{**BANK, "seed": -1}], "d_banks' seed is an integer >= 0"),
     ("resume", "key", "2000", "is not its frame 1000"),
     ("finish", "value.frames", "2000", "frames must be an integer >= 0"),
     ("finish", "value.wall_seconds", "1.5", "wall_seconds must be a number or null"),

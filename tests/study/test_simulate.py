@@ -79,3 +79,45 @@ def test_planted_quality_follows_the_documented_effects():
     assert cycaug > q(**pr) > q(**pc) > q(name="none")
     assert q(name="mixing", ops=[pc, pr]) < min(q(**pc), q(**pr))
     assert 200 <= simulate.task_base("walker_run") <= 800 and math.isfinite(simulate.task_base("cup_catch"))
+
+
+BANK_GRID = """\
+study: banks
+tasks: [cartpole_balance]
+seeds: 10
+train_frames: 2000
+eval: {every_frames: 2000, episodes: 1}
+axes:
+  augmentation:
+    - {name: translate_hd, strength: 8, diversity: 1}
+    - {name: translate_hd, strength: 8, diversity: 1, seed: 5}
+    - {name: composing, ops: [{name: translate_hd, diversity: 2}, {name: translate_hd, diversity: 2}]}
+"""
+
+
+def test_each_runs_d_bank_is_recorded_and_read_back_from_the_database(tmp_path):
+    """A run's start record keeps the D-banks it sampled from, ingest stores them, study.results reads them: the
+    10 seeds of a D=1 cell move in several directions, a pinned seed gives every run one bank, a composed op's
+    members each their own, and each recorded bank is the one the training loop builds for that run."""
+    from agent.augment import d_banks
+
+    _register()
+    grid = tmp_path / "banks.yaml"
+    grid.write_text(BANK_GRID)
+    url = f"sqlite:///{tmp_path / 'sim.db'}"
+    out = CliRunner().invoke(cli, ["launch", str(grid), "--executor", "simulate", "--db", url,
+                                   "--run-root", str(tmp_path / "runs"), "--no-progress"], catch_exceptions=False)
+    assert out.exit_code == 0 and "banks: 30/30 runs done" in out.output
+    banks = results.d_banks(url, study="banks")
+    runs = results.runs(url, study="banks").set_index("run_id")
+    for rid, group in banks.groupby("run_id"):
+        recorded = runs.loc[rid, "runtime"]["d_banks"]
+        assert recorded == d_banks(runs.loc[rid, "config"]["augmentation"], int(runs.loc[rid, "seed"]))
+        assert len(group) == len(recorded)
+    composed = banks[banks.place != "augmentation"]
+    pinned = banks[banks.place.eq("augmentation") & banks.pinned]
+    free = banks[banks.place.eq("augmentation") & ~banks.pinned]
+    assert len(free) == 10 and len({s[0] for s in free.sets}) >= 5 and not free.pinned.any()
+    assert len(pinned) == 10 and len({s[0] for s in pinned.sets}) == 1 and pinned.pinned.all()
+    assert set(composed.place) == {"augmentation.ops[0]", "augmentation.ops[1]"} and len(composed) == 20
+    assert composed.bank_seed.nunique() == 20
