@@ -33,11 +33,45 @@ def _suite_tasks() -> dict[str, tuple[str, str]]:
     return {f"{_DOMAIN_ALIASES.get(d, d)}_{t}": (d, t) for d, t in suite.ALL_TASKS}
 
 
-def task_names() -> list[str]:
-    """Every task name :func:`make` accepts: DMC's, and CARLA's weathers (agent.carla)."""
+@functools.cache
+def task_table() -> dict[str, str]:
+    """The one task vocabulary: every name a grid or command accepts -> the task's short name.
+
+    Short names are the paper's and DrQ-v2's (``cup_catch``, ``reach_duplo``, ``walker_run``): what a run's
+    config holds, what its id hashes and what every listing prints. The suite's own names resolve to them
+    (``ball_in_cup_catch`` -> ``cup_catch``, the manipulation suite's ``reach_duplo_vision`` -> ``reach_duplo``);
+    CARLA's weathers (agent.carla) are their own short names.
+    """
     from agent.carla import WEATHERS  # here: agent.carla builds on this module
 
-    return sorted([*_suite_tasks(), *_MANIPULATION, *WEATHERS])
+    table = {w: w for w in WEATHERS}
+    for short, (domain, name) in _suite_tasks().items():
+        table[f"{domain}_{name}"] = table[short] = short
+    for short, (env_name, _) in _MANIPULATION.items():
+        table[env_name] = table[short] = short
+    return table
+
+
+def task_names() -> list[str]:
+    """Every task's short name (what :func:`make` runs and listings print): DMC's, and CARLA's weathers."""
+    return sorted(set(task_table().values()))
+
+
+def short_name(task: object) -> str:
+    """``task`` (a short name or the suite's name) as its short name; an UnknownKeyError listing the short names
+    otherwise."""
+    table = task_table()
+    if not isinstance(task, str) or task not in table:
+        raise UnknownKeyError("task", task, task_names())
+    return table[task]
+
+
+def suite_task(task: str) -> tuple[str, str]:
+    """``(domain, task)`` of a DMC suite task named by its short or suite name."""
+    short = short_name(task)
+    if short not in _suite_tasks():
+        raise UnknownKeyError("DMC suite task", task, _suite_tasks())
+    return _suite_tasks()[short]
 
 
 @dataclasses.dataclass
@@ -61,6 +95,7 @@ class PixelEnv:
     """Evaluation steps one environment per episode in lockstep (False: episodes one after another on one)."""
 
     def __init__(self, task: str, seed: int, config: EnvConfig = EnvConfig()):
+        task = short_name(task)
         self.task, self.config = task, config
         if task in _MANIPULATION:
             rendering.configure()
@@ -70,12 +105,9 @@ class PixelEnv:
             self._env = manipulation.load(name, seed=seed)
             self._camera = None
         else:
-            tasks = _suite_tasks()
-            if task not in tasks:
-                raise UnknownKeyError("task", task, task_names())
             from dm_control import suite
 
-            domain, name = tasks[task]
+            domain, name = _suite_tasks()[task]
             self._env = suite.load(domain, name, task_kwargs={"random": seed}, visualize_reward=False)
             self._pixel_key = None
             self._camera = 2 if domain == "quadruped" else 0
@@ -148,6 +180,7 @@ def make(task: str, seed: int, config: EnvConfig = EnvConfig(), evaluation: bool
     of their own)."""
     from agent import carla
 
+    task = short_name(task)
     if task in carla.WEATHERS:
         return carla.CarlaEnv(task, seed, config, evaluation=evaluation)
     return PixelEnv(task, seed, config)

@@ -15,22 +15,16 @@ from agent.errors import EnvironmentSetupError
 
 def render_frame(task: str = "cartpole_balance", *, seed: int = 0, size: int = 84, camera_id: int = 0,
                  steps: int = 0) -> np.ndarray:
-    """One ``(size, size, 3)`` uint8 frame of a DMC task (``domain_task``) after reset and ``steps`` zero actions."""
+    """One ``(size, size, 3)`` uint8 frame of a DMC suite task (its short or suite name, agent.envs.task_table)
+    after reset and ``steps`` zero actions."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         from dm_control import suite
     except Exception as e:  # a missing GL backend surfaces at import
         raise EnvironmentSetupError(f"cannot import dm_control ({e}); set MUJOCO_GL=egl on a machine with EGL") from e
-    domain, _, name = task.partition("_")
-    if (domain, name) not in suite.ALL_TASKS:
-        # domains with an underscore (ball_in_cup, point_mass) split at their last known prefix
-        for d, t in suite.ALL_TASKS:
-            if task == f"{d}_{t}":
-                domain, name = d, t
-                break
-        else:
-            valid = ", ".join(f"{d}_{t}" for d, t in suite.ALL_TASKS)
-            raise EnvironmentSetupError(f"unknown task {task!r}; valid: {valid}")
+    from agent import envs
+
+    domain, name = envs.suite_task(task)  # the short name (cup_catch) or the suite's (ball_in_cup_catch)
     env = suite.load(domain, name, task_kwargs={"random": seed})
     time_step = env.reset()
     spec = env.action_spec()

@@ -78,7 +78,7 @@ def _title(spec: dict, task: str) -> str:
 @click.option("--strength", default=None, metavar="S|LO:HI",
               help="The op's strength (pixels, degrees or fraction): fixed S or a range LO:HI.")
 @click.option("--diversity", default=None, metavar="D|unlimited", help="Spatial diversity D of an -HD op.")
-@click.option("--task", default="cartpole_balance", show_default=True, help="DMC task (domain_task) to render.")
+@click.option("--task", default="cartpole_balance", show_default=True, help="DMC task to render: its short name (cup_catch) or the suite's (ball_in_cup_catch).")
 @click.option("--n", "n", default=8, show_default=True, type=click.IntRange(1, 64), help="Number of augmented samples.")
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of the task and of the augmentation generator.")
 @click.option("--size", default=84, show_default=True, type=click.IntRange(8, 512), help="Frame size in pixels.")
@@ -109,9 +109,11 @@ def augment_command(op_name, params, strength, diversity, task, n, seed, size, o
     import numpy as np
     import torch
 
+    from agent import envs
     from agent.augment import build
     from study.illustrate import draw_augmentations, render_frame
 
+    task = envs.short_name(task)  # the suite's name (ball_in_cup_catch) too; titles print the short one
     spec = op_spec(op_name, params, strength, diversity)
     op = build(spec, where="--op/--param", seed=seed)
     frame = render_frame(task, seed=seed, size=size)

@@ -8,6 +8,7 @@ import math
 import typing
 from typing import Any
 
+from agent import envs
 from agent.config import AgentConfig, EnvConfig
 from agent.docs import field_docs
 from study.grid.augmentations import AUG_PREFIX, checked
@@ -177,9 +178,12 @@ def _assignments(src: Source, values: Any, key: str, empty: str, for_task: bool 
 def per_task(src: Source, value: Any, tasks: list[str]) -> dict[str, dict[str, Any]]:
     """Task -> the axis values that override the settings of that task's runs."""
     out: dict[str, dict[str, Any]] = {}
-    for task, overrides in src.mapping(value, "per_task", None).items():
-        key = f"per_task.{task}"
+    for written, overrides in src.mapping(value, "per_task", None).items():
+        key = f"per_task.{written}"
+        task = envs.task_table().get(written, written)  # a suite name is its short name's task
         if task not in tasks:
-            src.fail(key, f"task {task!r} is not in this grid's tasks; valid: {', '.join(tasks)}")
+            src.fail(key, f"task {written!r} is not in this grid's tasks; valid: {', '.join(tasks)}")
+        if task in out:
+            src.fail(key, f"overrides task {task} twice (a short name and the suite's name are one task)")
         out[task] = _assignments(src, overrides, key, "must override at least one setting", for_task=True)
     return out

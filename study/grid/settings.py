@@ -27,12 +27,14 @@ PROBE_KEYS = {"episodes": "evaluation episodes per probe augmentation (integer >
 def tasks(src: Source, value: Any) -> list[str]:
     if not isinstance(value, list) or not value:
         src.fail("tasks", "must be a non-empty list of task names")
-    valid = envs.task_names()
+    table = envs.task_table()  # short names and the suite's: a run holds the short one
     for i, task in enumerate(value):
-        if task not in valid:
-            src.fail(f"tasks[{i}]", f"unknown task {task!r}; valid: {', '.join(valid)}")
+        if not isinstance(task, str) or task not in table:
+            src.fail(f"tasks[{i}]", f"unknown task {task!r}; valid: {', '.join(envs.task_names())} "
+                                    "(or the suite's name, e.g. ball_in_cup_catch)")
+    value = [table[task] for task in value]
     if len(set(value)) != len(value):
-        src.fail("tasks", "lists a task twice")
+        src.fail("tasks", "lists a task twice (a short name and the suite's name are one task)")
     return value
 
 

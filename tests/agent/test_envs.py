@@ -42,6 +42,21 @@ def test_task_names_cover_the_suite_and_reach_duplo():
         assert task in names
 
 
+def test_one_vocabulary_resolves_the_suites_names_to_the_short_ones():
+    table = envs.task_table()
+    assert table["ball_in_cup_catch"] == table["cup_catch"] == "cup_catch"
+    assert table["reach_duplo_vision"] == "reach_duplo" and table["walker_run"] == "walker_run"
+    assert set(table.values()) == set(envs.task_names()) and "ball_in_cup_catch" not in envs.task_names()
+    assert envs.suite_task("ball_in_cup_catch") == envs.suite_task("cup_catch") == ("ball_in_cup", "catch")
+    env = envs.make("ball_in_cup_catch", 0, EnvConfig(image_size=16))
+    try:
+        assert env.task == "cup_catch"
+    finally:
+        env.close()
+    with pytest.raises(UnknownKeyError, match="DMC suite task"):
+        envs.suite_task("reach_duplo")
+
+
 def test_unknown_task_lists_valid_ones():
     with pytest.raises(UnknownKeyError) as e:
         envs.make("cartpole_balanc", 0)

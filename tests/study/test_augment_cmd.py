@@ -44,12 +44,22 @@ def test_augment_takes_params_diversity_and_abbreviations(runner, tmp_path):
     assert out.read_bytes()[:8] == PNG
 
 
+@pytest.mark.parametrize("task", ["cup_catch", "ball_in_cup_catch"])
+def test_augment_takes_the_papers_and_the_suites_task_names_and_prints_the_short_one(runner, tmp_path, task):
+    out = tmp_path / "cup.png"
+    result = runner.invoke(cli, ["augment", "--op", "pad_crop", "--task", task, "--n", "1", "--size", "32",
+                                 "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert out.read_bytes()[:8] == PNG
+
+
 @pytest.mark.parametrize("args, words", [
     (["--op", "nope"], ["nope", "valid", "rand_pr"]),
     (["--op", "rotate", "--param", "angle=3"], ["angle", "degrees"]),
     (["--op", "none", "--strength", "3"], ["--strength", "none"]),
     (["--op", "rand_pr", "--diversity", "2"], ["--diversity", "pad_resize_hd"]),
     (["--op", "rand_pr", "--strength", "a:b"], ["--strength", "a:b"]),
+    (["--op", "pad_crop", "--task", "cup_catsh"], ["cup_catsh", "valid", "cup_catch"]),
 ])
 def test_augment_reports_bad_options(runner, tmp_path, args, words):
     result = runner.invoke(cli, ["augment", *args, "--n", "1", "--size", "16", "--out", str(tmp_path / "x.png")])

@@ -61,6 +61,19 @@ def test_invalid_yaml_is_a_grid_error():
         parse_grid("study: [unclosed\n", "x.yaml")
 
 
+def test_a_grid_takes_the_suites_task_names_as_the_papers_short_names():
+    """One vocabulary: ``ball_in_cup_catch`` (the suite's) is ``cup_catch`` (the paper's and DrQ-v2's), in tasks and
+    per_task, with DrQ-v2's settings for it and the same run ids; both in one grid are one task listed twice."""
+    grid = parse_grid(MICRO.replace("[cartpole_balance]", "[cup_catch]"), "x.yaml")
+    suite = parse_grid(MICRO.replace("[cartpole_balance]", "[ball_in_cup_catch]")
+                       + "per_task:\n  ball_in_cup_catch: {agent.nstep: 3}\n", "x.yaml")
+    assert {r.config.task for r in suite.runs} == {"cup_catch"} and suite.tasks == ("cup_catch",)
+    assert [r.run_id for r in suite.runs] == [r.run_id for r in grid.runs]
+    assert {r.config.agent.stddev_schedule for r in suite.runs} == {"linear(1.0,0.1,100000)"}  # DrQ-v2: easy
+    with pytest.raises(GridError, match="lists a task twice"):
+        parse_grid(MICRO.replace("[cartpole_balance]", "[cup_catch, ball_in_cup_catch]"), "x.yaml")
+
+
 def test_axes_product_and_seed_list():
     text = MICRO.replace("seeds: 2", "seeds: [3, 5]").replace("axes:", "axes:\n  agent.nstep: [1, 3]")
     grid = parse_grid(text, "x.yaml")
