@@ -90,7 +90,9 @@ def listing(ctx: Context, artifacts: list[Artifact]) -> pd.DataFrame:
     for a in artifacts:
         study = ctx.study_name(a)
         sd = ctx.data(study)
-        mine = sd.runs[declared(a, sd)] if study else sd.runs
+        drawn = [ctx.data(s) for s in ctx.studies_of(a)]
+        mine = (pd.concat([d.runs[declared(a, d)] for d in drawn], ignore_index=True).drop_duplicates("run_id")
+                if study else sd.runs)
         counted = mine[mine.counted]
         rows.append({"artifact": a.label, "kind": a.kind, "finding": a.finding or "", "study": study or "-",
                      "runs (counted/all)": f"{len(counted)}/{len(mine)}" if study else "-",

@@ -17,11 +17,15 @@ OURS = {"none": "w/o DA", "pad_crop": "DrQ-V2", "rand_pr": "Rand PR", "cycling":
 TRAINING_TASKS = ("finger_turn_hard", "hopper_hop", "quadruped_run", "walker_run")
 
 
-def _methods(tasks: tuple[str, ...] = ()) -> tuple[Cells, ...]:
-    """The four methods of Table 1 (CycAug: PadCrop + Rand PR cycled)."""
-    return (Cells("w/o DA", {"op": "none"}, tasks=tasks), Cells("DrQ-V2 (PadCrop)", {"op": "pad_crop"}, tasks=tasks),
-            Cells("Rand PR", {"op": "rand_pr"}, tasks=tasks),
-            Cells("CycAug (PC+PR)", {"scheme": "cycling", "ops": "PC+PR"}, tasks=tasks))
+def _methods(tasks: tuple[str, ...] = (), *, without_da: bool = True) -> tuple[Cells, ...]:
+    """Our methods of Table 1 (CycAug: PadCrop + Rand PR cycled), w/o DA first unless ``without_da`` is false."""
+    return ((Cells("w/o DA", {"op": "none"}, tasks=tasks),) if without_da else ()) + (
+        Cells("DrQ-V2 (PadCrop)", {"op": "pad_crop"}, tasks=tasks), Cells("Rand PR", {"op": "rand_pr"}, tasks=tasks),
+        Cells("CycAug (PC+PR)", {"scheme": "cycling", "ops": "PC+PR"}, tasks=tasks))
+
+
+DMC_WITHOUT_DA = "dmc_without_da"
+"""The opt-in study of Table 1's w/o DA column (grids/dmc_without_da.yaml; the paper's table has none)."""
 
 
 PAPER_BUDGET = 1_500_000
@@ -67,13 +71,17 @@ def _published_at(sd, frame: int) -> pd.DataFrame:
             .reset_index())
 
 
-def _ours(ctx, study: str) -> tuple[pd.DataFrame, set[str]]:
-    """Per task and method: runs, frame, mean and std over seeds of each run's mean final return."""
-    sd = ctx.data(study)
-    scores = sd.run_scores().merge(sd.runs.loc[c.drawn(ctx, sd), ["run_id", "op", "scheme"]], on="run_id")
+def _ours(ctx, studies: list[str]) -> tuple[pd.DataFrame, set[str]]:
+    """Per task and method: runs, frame, mean and std over seeds of each run's mean final return, over the runs
+    the current artifact draws from ``studies`` (each run once)."""
+    parts = []
+    for study in studies:
+        sd = ctx.data(study)
+        parts.append(sd.run_scores().merge(sd.runs.loc[c.drawn(ctx, sd), ["run_id", "op", "scheme", "published"]],
+                                           on="run_id"))
+    scores = pd.concat(parts, ignore_index=True).drop_duplicates("run_id") if parts else pd.DataFrame()
     if scores.empty:
         return pd.DataFrame(columns=["task", "method", "runs", "frame", "mean", "std"]), set()
-    scores = scores.merge(sd.runs[["run_id", "published"]], on="run_id")
     scores["method"] = methods(scores)
     scores["task"] = scores.task.map(c.task_title)
     agg = (scores.groupby(["task", "method"]).agg(runs=("score", "size"), frame=("frame", "max"),
@@ -82,11 +90,11 @@ def _ours(ctx, study: str) -> tuple[pd.DataFrame, set[str]]:
 
 
 @artifact("DM Control Results", "table", "dmc",
-          "done runs of w/o DA, DrQ-V2 (pad_crop), Rand PR and CycAug on the 12 DMC tasks at 1.5M frames",
-          draws=_methods())
+          "done runs of DrQ-V2 (pad_crop), Rand PR and CycAug on the 12 DMC tasks at 1.5M frames, and of w/o DA "
+          f"where the database holds the opt-in study {DMC_WITHOUT_DA}", draws=_methods(), also=(DMC_WITHOUT_DA,))
 def table1(ctx):
     paper = c.paper_csv("table1_dmc.csv").assign(source="paper", runs=np.nan, frame=1_500_000)
-    ours, used = _ours(ctx, ctx.study_name(ctx.current))
+    ours, used = _ours(ctx, ctx.studies_of(ctx.current))
     ours = ours.assign(source="ours")
     pub = published_study(ctx, ctx.study_name(ctx.current))
     reference = _published_at(pub, PAPER_BUDGET) if pub is not None else ours.iloc[:0]
@@ -137,12 +145,14 @@ def table1(ctx):
             "episodes after 1.5M frames); n counts runs (in a column's header when every task has as many): ours, "
             "and DrQ-v2's published curves (study import drqv2-curves) read at 1.5M frames where the database holds "
             "them; in bold, the best mean of the row among the paper's methods and among ours, each. Paper "
-            "numbers of previous methods are from the A-LIX report, as in the paper.")
+            "numbers of previous methods are from the A-LIX report, as in the paper. w/o DA (ours), which the "
+            f"paper's table does not have, where the database holds the opt-in study {DMC_WITHOUT_DA} "
+            "(grids/dmc_without_da.yaml).")
     return Table(frame, display, bold, note), used
 
 
 @artifact("DMC Training", "figure", "dmc", "evaluation curves of the DMC runs on the four representative tasks",
-          grid=(1, 4), panel=(4.0, 3.2), draws=_methods(TRAINING_TASKS))
+          grid=(1, 4), panel=(4.0, 3.2), draws=_methods(TRAINING_TASKS, without_da=False))
 def dmc_training(ctx, axes):
     """Our methods' curves on the four tasks and, where the database holds them (``study import drqv2-curves``),
     DrQ-v2's published curves up to the same budget, dashed."""

@@ -134,20 +134,47 @@ for _key, _task in c.PAPER_TASKS.items():
 
 
 def _ranges(tasks: tuple[str, ...] = ()) -> Cells:
-    return Cells("the three -HD ops at 2+ strength ranges", {"op": HD_OPS}, tasks=tasks, per=("op",), groups=3,
-                 levels=2)
+    return Cells("the three -HD ops, each at two fixed spatial diversities (six operations), at 2+ strength ranges",
+                 {"op": HD_OPS}, tasks=tasks, per=("op", "diversity"), groups=6, levels=2)
 
 
-@artifact("Strength Diversity", "figure", "strength", "done runs per op and strength range (constant mean)",
-          finding=2, grid=(1, 3), draws=(_ranges(),))
+RANGE_LABEL = "strength range hi - lo (strength diversity)"
+D_STYLES = ("-", "--", "-.", ":")
+"""Line styles of the spatial diversities in one panel (unlimited first, then the limited D in decreasing order)."""
+
+
+@artifact("Strength Diversity", "figure", "strength",
+          "done runs per op, spatial diversity and strength range (constant mean), plus w/o DA runs",
+          finding=2, grid=(1, 3), draws=(WITHOUT_DA, _ranges()))
 def strength_diversity(ctx, axes):
-    results, drawn = _iqm_panels(ctx, axes, ["strength_range"], "strength range hi - lo (strength diversity)")
-    for ax, res in drawn:
-        op = res.attrs["op"]
-        ax.plot(res.strength_range, res.iqm, marker=style.marker(op), color=style.color(op))
-        ax.fill_between(res.strength_range.astype(float), res.low.astype(float), res.high.astype(float), alpha=0.2,
-                        color=style.color(op))
-        ax.set_xticks(sorted(res.strength_range.astype(float).unique()))
+    """One panel per -HD op: IQM vs strength range, one line per spatial diversity (Spatial D inf and 4: Finding 2's
+    "particularly when the individual DA's spatial diversity is constrained"), the gray line w/o DA."""
+    sd = ctx.data(ctx.study_name(ctx.current))
+    baseline = c.iqm_by(ctx, sd, ["op"], c.drawn(ctx, sd, 0))
+    where = c.drawn(ctx, sd, 1)
+    groups = _fixed_groups(sd, where)
+    results = [baseline]
+    for ax, op in zip(axes.flat, HD_OPS, strict=True):
+        levels = [d for o, d in groups if o == op]
+        for d, ls in zip(levels, D_STYLES, strict=False):
+            res = c.iqm_by(ctx, sd, ["strength_range"], where & (sd.runs.op == op) & (sd.runs.diversity == d))
+            results.append(res)
+            label = f"Spatial D {_diversity_label(d)}"
+            ax.plot(res.strength_range, res.iqm, marker=style.marker(op), color=style.color(op), ls=ls, label=label,
+                    gid=f"{op} D={_diversity_label(d)}")
+            ax.fill_between(res.strength_range.astype(float), res.low.astype(float), res.high.astype(float),
+                            alpha=0.15, color=style.color(op))
+            ax.set_xticks(sorted(res.strength_range.astype(float).unique()))
+        if len(baseline):
+            ax.axhline(baseline.iqm.iloc[0], color=style.WITHOUT_DA_GREY, lw=1.5, label="w/o DA", gid="none")
+        ax.set_title(c.title(op))
+        ax.set_xlabel(RANGE_LABEL)
+        ax.set_ylabel(c.IQM_LABEL)
+        ax.grid(alpha=0.3)
+        if levels:
+            style.legend(ax)
+        else:
+            no_runs(ax, "an -HD op at a fixed spatial diversity")
     style.share_y(axes.flat)
     return c.used(*results)
 
@@ -172,29 +199,46 @@ def _iqm_panels(ctx, axes, by: list[str], xlabel: str):
     return results, drawn
 
 
-@artifact("fig:strength_diversity", "figure", "strength", "done runs per op, task and strength range",
-          finding=2, grid=(3, 3), panel=(4.2, 2.9), draws=(_ranges(tuple(c.PAPER_TASKS.values())),))
+@artifact("fig:strength_diversity", "figure", "strength", "done runs per op, spatial diversity and strength range on "
+          "the three tasks", finding=2, grid=(6, 2), panel=(5.0, 2.6), draws=(_ranges(tuple(c.PAPER_TASKS.values())),))
 def strength_diversity_curves(ctx, axes):
+    """One row per operation (op x Spatial D, as the hardness figures): the training curves per strength range
+    (normalised return, over the three tasks), and the final IQM vs strength range."""
     sd = ctx.data(ctx.study_name(ctx.current))
-    drawn = c.drawn(ctx, sd)
-    used = set()
-    for row, task in enumerate(c.PAPER_TASKS.values()):
-        for col, op in enumerate(HD_OPS):
-            ax = axes[row, col]
-            where = drawn & (sd.runs.task == task) & (sd.runs.op == op)
-            curves = c.curves_by(sd, ["strength_range", "strength_lo", "strength_hi"], where)
-            shades = style.level_colors(list(curves.strength_range.unique()))
-            for (r, lo, hi), g in curves.groupby(["strength_range", "strength_lo", "strength_hi"]):
-                c.plot_curve(ax, g, f"[{lo:g}, {hi:g}]", color=shades.get(r))
-            c.frames_axis(ax)
-            ax.set_title(f"{c.title(op)} on {c.task_title(task)}")
-            if curves.empty:
-                no_runs(ax)
-            else:
-                style.legend(ax, title="strength range", ncol=5)
-                used |= set(sd.counted.loc[where.reindex(sd.counted.index, fill_value=False), "run_id"])
-        style.share_y(axes[row, :])  # one task's panels on one scale
-    return used
+    where = c.drawn(ctx, sd)
+    groups = _fixed_groups(sd, where)
+    results = []
+    for row, (op, d) in enumerate(groups[:axes.shape[0]]):
+        left, right = axes[row, 0], axes[row, 1]
+        sel = where & (sd.runs.op == op) & (sd.runs.diversity == d)
+        short = f"{c.title(op)}, Spatial D {_diversity_label(d)}"
+        curves = c.curves_by(sd, ["strength_range", "strength_lo", "strength_hi"], sel, normalise=True)
+        shades = style.level_colors(list(curves.strength_range.unique()))
+        for (r, lo, hi), g in curves.groupby(["strength_range", "strength_lo", "strength_hi"]):
+            c.plot_curve(left, g, f"[{lo:g}, {hi:g}]", color=shades.get(r))
+        c.frames_axis(left, "mean normalised return (return / 1000)")
+        left.set_title(f"{short}: training curves", gid=f"{op} D={_diversity_label(d)}")
+        res = c.iqm_by(ctx, sd, ["strength_range"], sel)
+        results.append(res)
+        if res.empty:
+            no_runs(left)
+            no_runs(right)
+            continue
+        right.plot(res.strength_range, res.iqm, marker=style.marker(op), color=style.color(op))
+        right.fill_between(res.strength_range.astype(float), res.low.astype(float), res.high.astype(float),
+                           alpha=0.2, color=style.color(op))
+        right.set_xticks(sorted(res.strength_range.astype(float).unique()))
+        right.set_xlabel(RANGE_LABEL)
+        right.set_ylabel(c.IQM_LABEL)
+        right.set_title(f"{short}: final performance")
+        right.grid(alpha=0.3)
+    for row in range(len(groups), axes.shape[0]):
+        no_runs(axes[row, 0])
+        no_runs(axes[row, 1])
+    style.share_y(axes[:, 0])
+    style.share_y(axes[:, 1])
+    style.figure_legend(axes[:, 0], ncol=5)  # the strength ranges, the same in every row
+    return c.used(*results)
 
 
 def _spatial(tasks: tuple[str, ...] = ()) -> Cells:

@@ -105,6 +105,9 @@ class Artifact:
     """The probe augmentations (the grid's ``probe:``) it needs, for hardness artifacts."""
     every_run: bool = False
     """It draws every run of its study (e.g. the hyper-parameter tables), whatever the cells."""
+    also: tuple[str, ...] = ()
+    """Other studies whose runs it draws too, selected by the same ``draws``, where the database holds them (Table 1's
+    opt-in w/o DA column, grids/dmc_without_da.yaml); not when ``study report --study`` names the study to draw."""
 
     @property
     def title(self) -> str:

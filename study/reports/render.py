@@ -58,6 +58,19 @@ class Context:
     def study_name(self, art: Artifact) -> str | None:
         return self.study_override or art.study
 
+    def studies_of(self, art: Artifact) -> list[str]:
+        """The studies ``art`` draws from: its own, then those of its ``also`` the database holds."""
+        study = self.study_name(art)
+        if study is None:
+            return []
+        held = set(self.store.studies()) if art.also and not self.study_override else set()
+        return [study, *[s for s in art.also if s in held and s != study]]
+
+    def counted(self, art: Artifact) -> pd.DataFrame:
+        """The counted runs of every study ``art`` draws from (:meth:`studies_of`), each run once."""
+        frames = [self.data(s).counted for s in self.studies_of(art)]
+        return pd.concat(frames, ignore_index=True).drop_duplicates("run_id") if frames else self.data(None).counted
+
     def data(self, study: str | None) -> study_data.StudyData:
         if study is None:
             return study_data.empty("")
@@ -218,8 +231,11 @@ def render(ctx: Context, art: Artifact, out_dir: Path) -> Outcome:
         files, used, table = _table(ctx, art, path)
     study = ctx.study_name(art)
     sd = ctx.data(study)
-    behind = sd.counted[sd.counted.run_id.isin(used)]
-    episodes = int(sd.curves[sd.curves.run_id.isin(used)].episodes.sum()) if len(behind) else 0
+    counted = ctx.counted(art)
+    behind = counted[counted.run_id.isin(used)]
+    curves = pd.concat([sd.curves, *[ctx.data(s).curves for s in ctx.studies_of(art)[1:]]], ignore_index=True)
+    curves = curves.drop_duplicates(["run_id", "frame"])
+    episodes = int(curves[curves.run_id.isin(used)].episodes.sum()) if len(behind) else 0
     return Outcome(art, study, files, runs=len(behind), seeds=behind.seed.nunique(), episodes=episodes,
                    missing_cells=sd.missing_cells() if study else [], has_data=bool(used),
                    run_ids=frozenset(behind.run_id), simulated=simulated_runs(ctx, study, behind.run_id),

@@ -19,10 +19,11 @@ PAPER_COUNTS = {
     "micro": (2, 1, 2, 4, 2000),
     "motivation": (2, 4, 10, 80, 1_500_000),
     "hardness": (31, 3, 10, 930, 500_000),  # 3 ops x 2 fixed diversities x 5 strengths + w/o DA
-    "strength": (15, 3, 10, 450, 500_000),
+    "strength": (31, 3, 10, 930, 500_000),  # 3 ops x 2 fixed spatial diversities x 5 strength ranges + w/o DA
     "spatial": (42, 3, 10, 1260, 500_000),
     "fusion": (51, 1, 10, 510, 1_500_000),
-    "dmc": (4, 12, 10, 480, 1_500_000),
+    "dmc": (3, 12, 10, 360, 1_500_000),  # the paper's Table 1 columns: PadCrop, Rand PR, CycAug
+    "dmc_without_da": (1, 12, 10, 120, 1_500_000),  # opt-in: Table 1's w/o DA (ours) column
     "stability": (4, 1, 10, 40, 1_500_000),
     "scalability": (9, 1, 10, 90, 1_500_000),
     "hardness_probe": (1, 1, 10, 10, 500_000),
@@ -67,14 +68,18 @@ def test_paper_grid_counts(name):
 
 # Runs the paper's studies share: a run's identity is its resolved configuration, so a run two grids
 # describe alike is one run, trained once (the motivation figure's 80 runs are all dmc runs).
-SHARED = {("motivation", "dmc"): 80, ("fusion", "dmc"): 20, ("scalability", "dmc"): 10, ("hardness", "spatial"): 450,
+SHARED = {("motivation", "dmc"): 40, ("motivation", "dmc_without_da"): 40, ("fusion", "dmc"): 20,
+          ("scalability", "dmc"): 10, ("hardness", "spatial"): 450, ("hardness", "strength"): 30,
           ("motivation", "fusion"): 10}
 
 
-def test_the_paper_grids_hold_3377_distinct_runs():
-    ids = [r.run_id for path in sorted(GRIDS.glob("*.yaml")) for r in load_grid(path).runs]
+def test_the_paper_grids_hold_3827_distinct_runs():
+    ids = {p.stem: [r.run_id for r in load_grid(p).runs] for p in sorted(GRIDS.glob("*.yaml"))}
+    every = [i for grid in ids.values() for i in grid]
     # carla's 80 runs share none (other tasks); fidelity's 3 none (no other grid runs 60k frames)
-    assert (len(ids), len(set(ids))) == (3937, 3377)
+    assert (len(every), len(set(every))) == (4417, 3827)
+    paper = [i for name, grid in ids.items() if name != "dmc_without_da" for i in grid]  # without the opt-in
+    assert (len(paper), len(set(paper))) == (4297, 3747)
 
 
 @pytest.mark.skipif(not ALL_OPS, reason="needs every operation of the augmentation library")

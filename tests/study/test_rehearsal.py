@@ -41,9 +41,9 @@ def probe_attrs(grid) -> pd.DataFrame:
     return pd.DataFrame([{"cell": json.dumps(s, sort_keys=True), **cell_attributes(s)} for s in specs])
 
 
-def expected_runs(art, grid) -> set[str]:
-    """The grid's runs that an artifact's declaration selects."""
-    attrs = grid_attrs(grid)
+def expected_runs(art, grid, *also) -> set[str]:
+    """The grid's runs (and those of the grids of its ``also`` studies) that an artifact's declaration selects."""
+    attrs = pd.concat([grid_attrs(g) for g in (grid, *also)], ignore_index=True)
     if art.every_run or not art.draws:
         return set(attrs.run_id)
     keep = pd.Series(False, index=attrs.index)
@@ -66,7 +66,8 @@ def test_every_artifact_declares_cells_its_grid_provides(grids):
         assert art.study in grids, f"{art.label}: no grid for study {art.study!r}"
         grid = grids[art.study]
         assert art.draws or art.every_run, f"{art.label}: declares no cells"
-        problems = [p for cells in art.draws if (p := cells.unmet(grid_attrs(grid)))]
+        attrs = pd.concat([grid_attrs(g) for g in (grid, *[grids[a] for a in art.also])], ignore_index=True)
+        problems = [p for cells in art.draws if (p := cells.unmet(attrs))]
         problems += [p for cells in art.probes if (p := cells.unmet(probe_attrs(grid)))]
         assert not problems, f"{art.label} vs {grid.path}: " + "; ".join(problems)
 
@@ -93,7 +94,7 @@ def test_every_artifact_has_exactly_the_runs_its_grid_defines(rehearsal):
             assert art.study is None or not o.has_data, label
             continue
         assert o.has_data and o.simulated, f"{label}: no data"
-        assert set(o.run_ids) == expected_runs(art, small[art.study]), label
+        assert set(o.run_ids) == expected_runs(art, small[art.study], *[small[a] for a in art.also]), label
 
 
 def test_the_index_says_the_data_are_simulated(rehearsal):
@@ -125,6 +126,42 @@ def test_planted_spatial_diversity_raises_every_operation(rehearsal):
         assert g.sort_values("diversity").iqm.is_monotonic_increasing, key
 
 
+def _drawn_panels(ctx, label: str):
+    """The artifact ``label`` drawn on fresh axes: its axes array (closed by the caller's figure)."""
+    import matplotlib.pyplot as plt
+
+    art = load_all()[label]
+    fig, axes = plt.subplots(*art.grid, squeeze=False)
+    ctx.current = art
+    assert art.func(ctx, axes)
+    return fig, axes
+
+
+def test_the_strength_figures_draw_both_spatial_diversities(rehearsal):
+    """Finding 2's qualifier ("particularly when the individual DA's spatial diversity is constrained") can be
+    read off: each op's panel of the main figure has a line per Spatial D (inf and 4) and the gray w/o DA line,
+    and the appendix figure has one row per op x D, as the hardness figures, each with its five strength ranges."""
+    import matplotlib.pyplot as plt
+
+    _, ctx, *_ = rehearsal
+    fig, axes = _drawn_panels(ctx, "Strength Diversity")
+    for ax, op in zip(axes.flat, ("pad_resize_hd", "crop_shift_hd", "translate_hd"), strict=True):
+        lines = {line.get_gid(): line for line in ax.get_lines()}
+        assert set(lines) == {f"{op} D=∞", f"{op} D=4", "none"}, (op, set(lines))
+        assert all(len(lines[f"{op} D={d}"].get_xdata()) == 5 for d in ("∞", "4"))  # the five ranges
+    plt.close(fig)
+    fig, axes = _drawn_panels(ctx, "fig:strength_diversity")
+    rows = [axes[r, 0].title.get_gid() for r in range(6)]
+    assert rows == [f"{op} D={d}" for op in ("pad_resize_hd", "crop_shift_hd", "translate_hd") for d in ("∞", "4")]
+    for r in range(6):
+        assert len(axes[r, 0].get_lines()) == 5 and len(axes[r, 1].get_lines()) == 1  # curves per range; IQM line
+        assert axes[r, 1].get_lines()[0].get_xdata().tolist() == [0, 4, 8, 12, 16]  # hi - lo of the five ranges
+    plt.close(fig)
+    planted = _iqm(ctx, "strength", ["op", "diversity", "strength_range"])
+    for key, g in planted.groupby(["op", "diversity"]):  # the model: a wider range raises the highest hardness
+        assert g.sort_values("strength_range").iqm.is_monotonic_decreasing, key
+
+
 def test_planted_best_method_wins_table1_and_the_api_agrees(rehearsal):
     url, _, outcomes, _, out = rehearsal
     table = pd.read_csv(out / "dm_control_results.csv")
@@ -132,10 +169,12 @@ def test_planted_best_method_wins_table1_and_the_api_agrees(rehearsal):
     assert ours.task.nunique() == 12
     best = ours.loc[ours.groupby("task")["mean"].idxmax()]
     assert set(best.method) == {"CycAug"}
+    # the opt-in w/o DA column: drawn from the dmc_without_da study, whose runs the rehearsal simulated
+    assert set(ours.method) == {"w/o DA", "DrQ-V2", "Rand PR", "CycAug"}
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # every simulated run counts: nothing to announce
-        finals = results.final_returns(url, study="dmc")
-    finals["method"] = finals.cell.map({"augmentation=none": "w/o DA", "augmentation=pad_crop": "DrQ-V2",
+        finals = results.final_returns(url, study=["dmc", "dmc_without_da"])
+    finals["method"] = finals.cell.map({"base": "w/o DA", "augmentation=pad_crop": "DrQ-V2",
                                         "augmentation=rand_pr": "Rand PR"}).fillna("CycAug")
     api = finals.assign(task=finals.task.map(c.task_title)).groupby(["task", "method"])["score"].mean()
     report = ours.set_index(["task", "method"])["mean"]

@@ -1,4 +1,5 @@
-"""A run two studies need is trained once (issue 13): the paper's motivation grid after its dmc grid, at
+"""A run two studies need is trained once: the paper's motivation grid after its dmc grids (dmc and the opt-in
+dmc_without_da), at
 micro scale (one task, one seed, a 200-frame budget, real runs), trains nothing new, and every reader of
 either study (reports, notebook API, status, export) sees the shared runs under its own cells."""
 
@@ -30,16 +31,18 @@ def micro(name: str):
 
 def test_motivation_after_dmc_trains_nothing_new(tmp_path):
     url, root = f"sqlite:///{tmp_path / 'db.sqlite'}", tmp_path / "runs"
-    dmc, motivation = micro("dmc"), micro("motivation")
+    dmc, baseline, motivation = micro("dmc"), micro("dmc_without_da"), micro("motivation")
     shared = {r.run_id for r in motivation.runs}
-    assert len(dmc.runs) == 4 and len(shared) == 2 and shared <= {r.run_id for r in dmc.runs}
+    assert len(dmc.runs) == 3 and len(baseline.runs) == 1 and len(shared) == 2
+    assert shared <= {r.run_id for r in dmc.runs + baseline.runs}
 
     cli._register()
     dry = CliRunner().invoke(cli.cli, ["launch", str(ROOT / "grids" / "motivation.yaml"), "--dry-run", "--db", url])
     assert dry.exit_code == 0 and "shared runs: none counted (no results database" in dry.output, dry.output
 
     first = launch(dmc, url, run_root=root, progress=False)
-    assert first.ok and first.done == 4
+    assert first.ok and first.done == 3
+    assert launch(baseline, url, run_root=root, progress=False).done == 1
     store = Store(url)
     before = store.runs_frame("dmc")
 
@@ -52,15 +55,16 @@ def test_motivation_after_dmc_trains_nothing_new(tmp_path):
     assert set(mine.run_id) == shared and (mine.status == "done").all()
     assert sorted(mine.cell) == ["augmentation=none", "augmentation=pad_crop"]
     states = store.run_states(sorted(shared))
-    assert all(Path(s["run_dir"]).parent == root.resolve() / "dmc" for s in states.values())
+    homes = {Path(s["run_dir"]).parent.name for s in states.values()}  # where each was trained first
+    assert homes == {"dmc", "dmc_without_da"}
 
     # every reader, per study: status counts, the notebook API, episodes, the export
     counts = store.status_counts("motivation")
     assert counts.runs.sum() == 2 and set(counts.status) == {"done"}
-    assert len(results.runs(url, study="motivation")) == 2 and len(results.runs(url, study="dmc")) == 4
+    assert len(results.runs(url, study="motivation")) == 2 and len(results.runs(url, study="dmc")) == 3
     eps = results.episodes(url, study="motivation")
     assert set(eps.run_id) == shared and set(eps.study) == {"motivation"}
-    assert len(results.episodes(url, study="dmc")) == 4 * 2  # frames 0 and 200, one episode each
+    assert len(results.episodes(url, study="dmc")) == 3 * 2  # frames 0 and 200, one episode each
 
     status = CliRunner().invoke(cli.cli, ["status", "--db", url, "--run-root", str(root)])
     assert status.exit_code == 0 and "motivation" in status.output and "dmc" in status.output, status.output
@@ -88,5 +92,6 @@ def test_motivation_after_dmc_trains_nothing_new(tmp_path):
     console = Console(file=io.StringIO(), width=200)
     print_plan(motivation, 1.0, console, url)
     said = console.file.getvalue()
-    assert "shared runs: 2 of 2 are already registered by other studies" in said and "(dmc 2)" in said, said
+    assert "shared runs: 2 of 2 are already registered by other studies" in said, said
+    assert "dmc 1" in said and "dmc_without_da 1" in said, said
     assert f"saving ~{400 / 3600:,.1f} GPU-hours" in said
