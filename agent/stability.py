@@ -32,7 +32,8 @@ def q_variance(encoder: Encoder, critic: Critic, obs: torch.Tensor, action: torc
     variance is averaged over them). ``target(next_obs_augmented) -> target_Q`` computes the
     critic's regression target from augmented next observations (encoder, actor, target critic,
     reward and discount closed over by the caller); give it with ``next_obs`` to get
-    ``q_target_variance``. ``aug(x, generator)`` is the training augmentation; pass a generator of its own (not the
+    ``q_target_variance``; it must give the same result for the same input in every pass (no noise drawn of its
+    own: the agent shares one next-action noise draw), so that the variance is the augmentation's alone. ``aug(x, generator)`` is the training augmentation; pass a generator of its own (not the
     training one) so that measuring does not shift the training draws. Returns
     ``{"q_variance": ..., "q_target_variance": ...}`` (the second only with a target).
     """

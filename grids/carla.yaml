@@ -19,7 +19,7 @@
 #     the authors' init_steps 100), in frames at action repeat 4.
 # Counts: 4 cells x 4 weathers x 5 seeds = 80 runs.
 study: carla
-description: "CARLA: 4 weathers x {none, PadCrop, Rand PR, CycAug}, per-view augmentation, 200k agent steps"
+description: "CARLA: 4 weathers x {none, PadCrop, Rand PR, CycAug}, one draw per sample for the 3 views, 200k agent steps"
 tasks: [carla_default, carla_wet_noon, carla_soft_rain_noon, carla_hard_rain_sunset]
 seeds: 5
 train_frames: 800000

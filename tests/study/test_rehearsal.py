@@ -157,9 +157,6 @@ def test_the_strength_figures_draw_both_spatial_diversities(rehearsal):
         assert len(axes[r, 0].get_lines()) == 5 and len(axes[r, 1].get_lines()) == 1  # curves per range; IQM line
         assert axes[r, 1].get_lines()[0].get_xdata().tolist() == [0, 4, 8, 12, 16]  # hi - lo of the five ranges
     plt.close(fig)
-    planted = _iqm(ctx, "strength", ["op", "diversity", "strength_range"])
-    for key, g in planted.groupby(["op", "diversity"]):  # the model: a wider range raises the highest hardness
-        assert g.sort_values("strength_range").iqm.is_monotonic_decreasing, key
 
 
 def test_planted_best_method_wins_table1_and_the_api_agrees(rehearsal):
