@@ -159,7 +159,7 @@ def strength_diversity(ctx, axes):
         for d, ls in zip(levels, D_STYLES, strict=False):
             res = c.iqm_by(ctx, sd, ["strength_range"], where & (sd.runs.op == op) & (sd.runs.diversity == d))
             results.append(res)
-            label = f"Spatial D {_diversity_label(d)}"
+            label = f"{c.title(op)}, Spatial D {_diversity_label(d)}"
             ax.plot(res.strength_range, res.iqm, marker=style.marker(op), color=style.color(op), ls=ls, label=label,
                     gid=f"{op} D={_diversity_label(d)}")
             ax.fill_between(res.strength_range.astype(float), res.low.astype(float), res.high.astype(float),
@@ -171,11 +171,10 @@ def strength_diversity(ctx, axes):
         ax.set_xlabel(RANGE_LABEL)
         ax.set_ylabel(c.IQM_LABEL)
         ax.grid(alpha=0.3)
-        if levels:
-            style.legend(ax)
-        else:
+        if not levels:
             no_runs(ax, "an -HD op at a fixed spatial diversity")
     style.share_y(axes.flat)
+    style.figure_legend(axes.flat, ncol=4)
     return c.used(*results)
 
 

@@ -62,6 +62,13 @@ def test_paper_grid_counts(name):
         schemes = [c.params.get("augmentation.name", "single") for c in g.cells]
         assert {s: schemes.count(s) for s in set(schemes)} == {"composing": 15, "sampling": 15, "mixing": 15,
                                                                 "single": 6}
+    if name == "strength":  # every op x range at Spatial D inf and 4 (Finding 2's qualifier), and the gray line
+        cells = {(a["name"], a.get("diversity"), tuple(a.get("strength", ()))) for a in
+                 (r.config.augmentation for r in g.runs)}
+        assert {d for _, d, _ in cells} == {None, 4} and len(cells) == 31 and ("none", None, ()) in cells
+        assert all(a.get("seed", None) is None for a in (r.config.augmentation for r in g.runs))  # banks per run
+    if name == "dmc":
+        assert "none" not in {r.config.augmentation["name"] for r in g.runs}  # the paper's Table 1 has no w/o DA
     if name == "hardness_probe":
         assert g.probe is not None and len(g.probe.augmentations) == 20
 
