@@ -4,8 +4,8 @@
 run's final score normalised by its suite's constant (:data:`SCORE_SCALE`). A task with fewer runs
 than the others has NaN below its last run: NaN means "no run", and the stratified bootstrap
 resamples each task's own runs (so no seed is dropped to make a rectangle). rliable needs equal runs
-per task; :func:`interval_estimates` with ``method="rliable"`` uses the vectorised estimator for a
-NaN-padded matrix (the same estimator).
+per task; :func:`interval_estimates` with ``method="rliable"`` uses the vectorised estimator
+(:mod:`study.analysis.bootstrap`, the one the reports use) for a NaN-padded matrix.
 
 rliable's bootstrap draws from numpy's *global* RNG even when given ``random_state``; every call
 here seeds it for the duration of the call and restores it afterwards, so the same scores give
@@ -22,7 +22,7 @@ import numpy as np
 from rliable import library as rly
 from rliable import metrics
 
-from study.analysis import DEFAULT_REPS
+from study.analysis import DEFAULT_REPS, bootstrap
 
 SCORE_SCALE = {"dmc": 1000.0}
 """Per-suite normalisation constant: a DMC episode's return is at most 1000."""
@@ -74,80 +74,40 @@ def iqm_intervals(score_dict: Mapping[str, np.ndarray], reps: int = DEFAULT_REPS
     return out
 
 
-# -- vectorised stratified bootstrap ----------------------------------------------------------------
-# rliable resamples with arch one repetition at a time (about 1 ms each); at paper scale (hundreds of
-# cells x 2000 repetitions) that alone takes minutes. The same estimator, vectorised: per task, draw
-# the run indices of every repetition at once, take the IQM of each repetition, percentile interval
-# (arch's default, which rliable uses). tests/study/test_stats.py checks agreement with rliable.
-
-def iqm_rows(x: np.ndarray) -> np.ndarray:
-    """IQM along the last axis, exactly as scipy.stats.trim_mean(x, 0.25) (rliable's aggregate_iqm)."""
-    x = np.sort(x, axis=-1)
-    n = x.shape[-1]
-    cut = int(0.25 * n)
-    return x[..., cut:n - cut].mean(axis=-1)
-
+# -- the vectorised estimator (study.analysis.bootstrap) behind the reports --------------------------------------
 
 def bootstrap_iqm(scores: np.ndarray, reps: int = DEFAULT_REPS, seed: int = 0,
                   confidence: float = 0.95) -> tuple[float, float, float]:
     """``(iqm, low, high)`` of ``scores: (runs, tasks)`` with a stratified (per-task) bootstrap; a NaN-padded
     matrix resamples each task's own runs."""
-    scores = np.asarray(scores, dtype=float)
-    if scores.ndim != 2 or scores.shape[0] == 0:
-        raise ValueError(f"scores must be (runs, tasks) with runs >= 1; got {scores.shape}")
-    if is_ragged(scores):
-        return _bootstrap_ragged([c[~np.isnan(c)] for c in scores.T], reps, seed, confidence)
-    point = float(iqm_rows(scores.ravel()))
-    runs, tasks = scores.shape
-    if runs == 1:
-        return point, point, point
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, runs, size=(reps, runs, tasks))
-    samples = scores[idx, np.arange(tasks)].reshape(reps, -1)  # (reps, runs, tasks): rows drawn per task
-    return (point, *_percentiles(iqm_rows(samples), confidence))
-
-
-def _bootstrap_ragged(columns: list[np.ndarray], reps: int, seed: int, confidence: float
-                      ) -> tuple[float, float, float]:
-    """The stratified bootstrap over tasks with their own numbers of runs: each task's runs are
-    resampled with replacement among themselves, the IQM is taken over all of them together."""
-    columns = [c for c in columns if len(c)]
-    pooled = np.concatenate(columns)
-    point = float(iqm_rows(pooled))
-    if all(len(c) == 1 for c in columns):
-        return point, point, point
-    rng = np.random.default_rng(seed)
-    samples = np.concatenate([c[rng.integers(0, len(c), size=(reps, len(c)))] for c in columns], axis=1)
-    return (point, *_percentiles(iqm_rows(samples), confidence))
-
-
-def _percentiles(stats: np.ndarray, confidence: float) -> tuple[float, float]:
-    alpha = (1 - confidence) / 2
-    low, high = np.percentile(stats, [100 * alpha, 100 * (1 - alpha)])
-    return float(low), float(high)
+    return bootstrap.iqm_intervals({"": scores}, reps=reps, seed=seed, confidence=confidence)[""]
 
 
 def interval_estimates(score_dict: Mapping[str, np.ndarray], reps: int = DEFAULT_REPS, seed: int = 0,
                        method: str = "vectorised") -> dict[str, tuple[float, float, float]]:
-    """``{name: (iqm, low, high)}`` by ``method``: ``vectorised`` (default, fast) or ``rliable``."""
+    """``{name: (iqm, low, high)}`` by ``method``: ``vectorised`` (default, fast: every entry at once) or
+    ``rliable``."""
     if method == "rliable":
         return iqm_intervals(score_dict, reps=reps, seed=seed)
     if method != "vectorised":
         raise ValueError(f"unknown bootstrap method {method!r}; valid: vectorised, rliable")
-    return {name: bootstrap_iqm(score_dict[name], reps=reps, seed=seed) for name in sorted(score_dict)}
+    return bootstrap.iqm_intervals(score_dict, reps=reps, seed=seed)
 
 
 def performance_profile(scores: np.ndarray, taus: np.ndarray) -> np.ndarray:
     """Fraction of (runs x tasks) scores above each threshold in ``taus`` (rliable's run-score profile)."""
-    flat = np.asarray(scores, dtype=float).ravel()
-    flat = flat[~np.isnan(flat)]  # NaN padding: no run
-    return (flat[None, :] > np.asarray(taus, dtype=float)[:, None]).mean(axis=1)
+    return bootstrap.performance_profiles({"": scores}, taus)[""]
 
 
-def probability_of_improvement(x: np.ndarray, y: np.ndarray, reps: int = DEFAULT_REPS,
-                               seed: int = 0) -> tuple[float, float, float]:
-    """P(X > Y) averaged over tasks (ties count 1/2) for ``x: (n, tasks)``, ``y: (m, tasks)``, with a
-    95% stratified-bootstrap interval through rliable."""
+def probability_of_improvement(x: np.ndarray, y: np.ndarray, reps: int = DEFAULT_REPS, seed: int = 0,
+                               method: str = "vectorised") -> tuple[float, float, float]:
+    """P(X > Y) averaged over tasks (ties count 1/2) for ``x: (n, tasks)``, ``y: (m, tasks)``, with a 95%
+    stratified-bootstrap interval: ``vectorised`` (:func:`bootstrap.improvement_intervals`) or ``rliable``
+    (equal runs per task only)."""
+    if method == "vectorised":
+        return bootstrap.improvement_intervals({"xy": (x, y)}, reps=reps, seed=seed)["xy"]
+    if method != "rliable":
+        raise ValueError(f"unknown bootstrap method {method!r}; valid: vectorised, rliable")
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     with seeded_global_numpy(seed), warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)

@@ -148,12 +148,18 @@ def _per_study(ctx, study_name, out_dir):
               help="Processes drawing artifacts at once.")
 @click.option("--grids", "grids_dir", default="grids", show_default=True, type=click.Path(file_okay=False),
               help="Folder of grid files: every *.yaml there is simulated into the database.")
-def bench_report(db_path, rebuild, scale, seeds, reps, out_dir, jobs, grids_dir):
-    """Simulate every grid at paper scale (study.simulate) and time `study report --all` on it (prints figures)."""
+@click.option("--rliable", "rliable_studies", default="hardness", show_default=True, metavar="STUDIES",
+              help="Comma-separated studies whose aggregate statistics are also timed through rliable's own "
+                   "functions (minutes per large study), 'all' or 'none'.")
+def bench_report(db_path, rebuild, scale, seeds, reps, out_dir, jobs, grids_dir, rliable_studies):
+    """Simulate every grid at paper scale (study.simulate); time `study report --all`, `--aggregate` of every
+    study, and the same aggregate statistics through rliable's own functions (prints figures)."""
     from study.reports.bench import run_bench
 
+    studies = None if rliable_studies == "all" else set() if rliable_studies == "none" else \
+        {s.strip() for s in rliable_studies.split(",") if s.strip()}
     for line in run_bench(db_path, rebuild=rebuild, scale=scale, seeds=seeds, reps=reps, out_dir=out_dir,
-                          jobs=jobs, grids_dir=grids_dir):
+                          jobs=jobs, grids_dir=grids_dir, rliable_studies=studies):
         click.echo(line)
 
 

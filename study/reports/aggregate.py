@@ -5,7 +5,8 @@ it, else its first cell).
 
 Scores are ``(runs, tasks)`` matrices of normalised final scores (return / 1000), as every artifact reads
 them (:func:`study.reports.data.matrix`, the report's ``--protocol``). rliable's estimators need as many runs
-on every task; a cell with unequal runs per task is left out of them, and the table says so.
+on every task: with ``--bootstrap rliable`` a cell with unequal runs per task is left out, and the table says so;
+the vectorised estimator (:mod:`study.analysis.bootstrap`, the default) resamples each task's runs on their own.
 """
 
 from __future__ import annotations
@@ -20,45 +21,68 @@ from rliable import library as rly
 from rliable import metrics
 
 from agent.errors import ConfigError
-from study.analysis.stats import (
-    SCORE_SCALE,
-    is_ragged,
-    performance_profile,
-    probability_of_improvement,
-    seeded_global_numpy,
-)
+from study.analysis import bootstrap
+from study.analysis.stats import SCORE_SCALE, is_ragged, probability_of_improvement, seeded_global_numpy
 from study.reports import style
 from study.reports.data import matrix
 from study.reports.render import FLOAT_FORMAT, Context, mark_simulated, to_markdown
 
-METRICS = ("Median", "IQM", "Mean", "Optimality gap")
+METRICS = bootstrap.METRICS
 LEGEND_CELLS = 10
 """Up to this many cells, the performance profiles have a legend of their own."""
 
 
-def _aggregates(scores: np.ndarray) -> np.ndarray:
-    """The four metrics of one ``(runs, tasks)`` matrix (rliable's definitions; gap below a score of 1)."""
+def _rliable_aggregates(scores: np.ndarray) -> np.ndarray:
+    """The four metrics of one ``(runs, tasks)`` matrix through rliable's own functions (gap below a score of 1)."""
     return np.array([metrics.aggregate_median(scores), metrics.aggregate_iqm(scores), metrics.aggregate_mean(scores),
                      metrics.aggregate_optimality_gap(scores)])
 
 
-def estimates(score_dict: dict[str, np.ndarray], reps: int, seed: int) -> pd.DataFrame:
-    """Per cell and metric: the point estimate and its 95% stratified-bootstrap interval. Columns: cell, metric,
-    value, low, high. Each cell is drawn with its own seeded RNG, so adding a cell moves no other's interval."""
-    rows = []
-    for cell in sorted(score_dict):
-        with seeded_global_numpy(seed), warnings.catch_warnings():  # rliable draws from numpy's global RNG
-            warnings.simplefilter("ignore", FutureWarning)
-            points, intervals = rly.get_interval_estimates({cell: score_dict[cell]}, _aggregates, reps=reps,
-                                                           random_state=np.random.RandomState(seed))
-        for i, name in enumerate(METRICS):
-            rows.append({"cell": cell, "metric": name, "value": float(points[cell][i]),
-                         "low": float(intervals[cell][0, i]), "high": float(intervals[cell][1, i])})
+def _rows(est: dict[str, np.ndarray]) -> pd.DataFrame:
+    rows = [{"cell": cell, "metric": name, "value": float(e[0, i]), "low": float(e[1, i]), "high": float(e[2, i])}
+            for cell, e in sorted(est.items()) for i, name in enumerate(METRICS)]
     return pd.DataFrame(rows, columns=["cell", "metric", "value", "low", "high"])
 
 
-def _cells(ctx: Context, study: str) -> tuple[dict[str, np.ndarray], dict[str, str], list[str]]:
-    """Score matrices of the study's cells that rliable can take, each cell's method key, and the ragged cells."""
+def estimates(score_dict: dict[str, np.ndarray], reps: int, seed: int, method: str = "vectorised") -> pd.DataFrame:
+    """Per cell and metric: the point estimate and its 95% stratified-bootstrap interval. Columns: cell, metric,
+    value, low, high. ``vectorised``: every cell and metric in one pass (:mod:`study.analysis.bootstrap`);
+    ``rliable``: ``rliable.library.get_interval_estimates`` per cell (rectangular matrices only). Either way each
+    cell is drawn with its own seeded RNG, so adding a cell moves no other's interval."""
+    if method == "vectorised":
+        return _rows(bootstrap.aggregate_intervals(score_dict, reps, seed))
+    if method != "rliable":
+        raise ValueError(f"unknown bootstrap method {method!r}; valid: vectorised, rliable")
+    est = {}
+    for cell in sorted(score_dict):
+        with seeded_global_numpy(seed), warnings.catch_warnings():  # rliable draws from numpy's global RNG
+            warnings.simplefilter("ignore", FutureWarning)
+            points, intervals = rly.get_interval_estimates({cell: score_dict[cell]}, _rliable_aggregates, reps=reps,
+                                                           random_state=np.random.RandomState(seed))
+        est[cell] = np.vstack([points[cell][None], intervals[cell]])
+    return _rows(est)
+
+
+def improvements(scores: dict[str, np.ndarray], base: str | None, reps: int, seed: int,
+                 method: str = "vectorised") -> pd.DataFrame:
+    """Each cell's probability of improvement over ``base`` (same tasks), with its 95% interval. Columns as
+    :func:`estimates`."""
+    pairs = {cell: (scores[cell], scores[base]) for cell in sorted(scores)
+             if base is not None and cell != base and scores[cell].shape[1] == scores[base].shape[1]}
+    if method == "vectorised":
+        est = bootstrap.improvement_intervals(pairs, reps, seed)
+    else:
+        est = {cell: probability_of_improvement(x, y, reps=reps, seed=seed, method=method)
+               for cell, (x, y) in pairs.items()}
+    rows = [{"cell": cell, "metric": f"P(cell > {base})", "value": p, "low": lo, "high": hi}
+            for cell, (p, lo, hi) in est.items()]
+    return pd.DataFrame(rows, columns=["cell", "metric", "value", "low", "high"])
+
+
+def score_matrices(ctx: Context, study: str) -> tuple[dict[str, np.ndarray], dict[str, str], list[str]]:
+    """Score matrices of the study's cells the estimator takes, each cell's method key, and the cells left out:
+    with ``--bootstrap rliable``, those with unequal runs per task (rliable cannot resample them); the
+    vectorised estimator takes every cell (NaN-padded, each task's runs resampled on their own)."""
     sd = ctx.data(study)
     if sd.runs.empty:
         known = ctx.store.studies()
@@ -68,7 +92,7 @@ def _cells(ctx: Context, study: str) -> tuple[dict[str, np.ndarray], dict[str, s
         m = matrix(finals, ctx.protocol) / SCORE_SCALE["dmc"]
         if m.size == 0:
             continue
-        if is_ragged(m):
+        if ctx.bootstrap == "rliable" and is_ragged(m):
             ragged.append(cell)
         else:
             scores[cell] = m
@@ -77,34 +101,30 @@ def _cells(ctx: Context, study: str) -> tuple[dict[str, np.ndarray], dict[str, s
     return scores, keys, ragged
 
 
-def _baseline(keys: dict[str, str]) -> str | None:
+def baseline(keys: dict[str, str]) -> str | None:
     without = [cell for cell, k in keys.items() if k == "none"]
     return (without or sorted(keys) or [None])[0]
 
 
 def write(ctx: Context, study: str, out: Path) -> list[Path]:
     """``aggregate.png/.pdf`` (metrics, profiles, improvement) and ``aggregate.csv/.md`` of ``study``."""
-    scores, keys, ragged = _cells(ctx, study)
+    scores, keys, ragged = score_matrices(ctx, study)
     out.mkdir(parents=True, exist_ok=True)
-    est = estimates(scores, ctx.reps, ctx.seed) if scores else pd.DataFrame(columns=["cell", "metric", "value",
-                                                                                      "low", "high"])
-    base = _baseline(keys)
-    improvement = []
-    for cell in sorted(scores):
-        if cell != base and scores[cell].shape[1] == scores[base].shape[1]:
-            p, lo, hi = probability_of_improvement(scores[cell], scores[base], reps=ctx.reps, seed=ctx.seed)
-            improvement.append({"cell": cell, "metric": f"P(cell > {base})", "value": p, "low": lo, "high": hi})
-    table = pd.concat([est, pd.DataFrame(improvement, columns=est.columns)], ignore_index=True)
+    est = estimates(scores, ctx.reps, ctx.seed, ctx.bootstrap)
+    base = baseline(keys)
+    improvement = improvements(scores, base, ctx.reps, ctx.seed, ctx.bootstrap)
+    table = pd.concat([est, improvement], ignore_index=True) if len(improvement) else est
     table.to_csv(out / "aggregate.csv", index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
     note = (f"rliable's aggregate metrics of normalised final scores (return / 1000) over runs x tasks, protocol "
-            f"{ctx.protocol}, 95% stratified-bootstrap intervals ({ctx.reps} repetitions, seed {ctx.seed}); lower "
+            f"{ctx.protocol}, 95% stratified-bootstrap intervals ({ctx.bootstrap}, {ctx.reps} repetitions, seed {ctx.seed}); "
+            f"a task with fewer runs is resampled on its own; lower "
             f"optimality gap is better. Probability of improvement over {base}, averaged over tasks.")
     if ragged:
         note += f" Left out (unequal runs per task, which rliable cannot resample): {', '.join(ragged)}."
     (out / "aggregate.md").write_text(f"# {study}: aggregate metrics\n\n{note}\n\n"
                                       + (to_markdown(table) if len(table) else "no runs yet\n"))
     files = [out / "aggregate.csv", out / "aggregate.md"]
-    fig = _figure(study, scores, keys, est, pd.DataFrame(improvement), base)
+    fig = _figure(study, scores, keys, est, improvement, base)
     if ctx.data(study).simulated:
         mark_simulated(fig)
     for ext in ("png", "pdf"):
@@ -138,8 +158,9 @@ def _figure(study: str, scores, keys, est: pd.DataFrame, improvement: pd.DataFra
         ax.grid(alpha=0.3, axis="x")
     profile, poi = bottom.subplots(1, 2)
     taus = np.linspace(0, 1, 101)
+    profiles = bootstrap.performance_profiles(scores, taus)
     for cell, label in zip(cells, names, strict=True):
-        profile.plot(taus, performance_profile(scores[cell], taus), color=colours[cell], lw=1.3, label=label)
+        profile.plot(taus, profiles[cell], color=colours[cell], lw=1.3, label=label)
     profile.set_xlabel("normalised score τ (return / 1000)")
     profile.set_ylabel("fraction of runs with score > τ")
     profile.grid(alpha=0.3)

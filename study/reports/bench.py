@@ -1,5 +1,7 @@
 """``study bench report``: the paper-scale database of every grid in ``grids/``, simulated (study.simulate),
-and the time of ``study report --all`` on it.
+the time of ``study report --all`` on it, of ``study report --study S --aggregate`` for every study, and of the
+same aggregate computations through rliable's own functions (``get_interval_estimates`` per cell and metric
+function, as rliable is meant to be called), on the same matrices in the same run.
 
 The database holds exactly the studies, cells, tasks and seeds the grids define, with results from the
 simulate executor through the real recorder, journal and ingest path; ``--scale`` keeps that fraction of
@@ -13,6 +15,8 @@ import resource
 import shutil
 import time
 from pathlib import Path
+
+import numpy as np
 
 
 def _cpu_seconds() -> float:
@@ -41,8 +45,49 @@ def build_database(db_path: Path, grids_dir: str | Path, seeds: int | None, scal
             + ", ".join(f"{k} {v:,}" for k, v in counts.items() if v)]
 
 
+def _timed(function, *args, **kwargs) -> tuple[object, float, float]:
+    """``function(*args, **kwargs)``'s result, wall seconds and CPU seconds of this process."""
+    t, cpu = time.perf_counter(), _cpu_seconds()
+    result = function(*args, **kwargs)
+    return result, time.perf_counter() - t, _cpu_seconds() - cpu
+
+
+def _statistics(cells: dict, base: str | None, reps: int, seed: int, method: str) -> None:
+    """What ``--aggregate`` computes: rliable's four metrics of every cell and each one's improvement over base."""
+    from study.reports import aggregate
+
+    aggregate.estimates(cells, reps, seed, method)
+    aggregate.improvements(cells, base, reps, seed, method)
+
+
+def time_aggregates(store, reps: int, out_dir: Path, rliable_studies: set[str] | None) -> list[str]:
+    """Per study: ``--aggregate`` end to end (reading the database, the estimator, the figure), its statistics
+    alone, and, for ``rliable_studies`` (None: every study), the same statistics through rliable's functions."""
+    from study.reports import aggregate
+    from study.reports.render import Context
+
+    lines = []
+    for study in store.studies():
+        ctx = Context(store, reps=reps)
+        _, whole, whole_cpu = _timed(aggregate.write, ctx, study, out_dir / study)
+        scores, keys, _ = aggregate.score_matrices(ctx, study)
+        base = aggregate.baseline(keys)
+        rectangular = {c: m for c, m in scores.items() if not np.isnan(m).any()}  # what rliable can take
+        _, stats, _ = _timed(_statistics, rectangular, base, reps, ctx.seed, "vectorised")
+        line = (f"--aggregate --study {study} ({len(scores)} cells): {whole:.1f} s (CPU {whole_cpu:.1f} s), "
+                f"of which statistics {stats:.2f} s")
+        if rliable_studies is None or study in rliable_studies:
+            _, slow, slow_cpu = _timed(_statistics, rectangular, base, reps, ctx.seed, "rliable")
+            line += (f"; rliable's own functions on the same {len(rectangular)} matrices: {slow:.1f} s (CPU "
+                     f"{slow_cpu:.1f} s): --aggregate {slow / whole:.0f}x faster, its statistics "
+                     f"{slow / max(stats, 1e-9):.0f}x")
+        lines.append(line)
+    return lines
+
+
 def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int | None, reps: int, out_dir: str,
-              jobs: int = 2, grids_dir: str = "grids") -> list[str]:
+              jobs: int = 2, grids_dir: str = "grids", rliable_studies: set[str] | None = frozenset({"hardness"}),
+              ) -> list[str]:
     """Build (if needed) and time; returns the lines to print."""
     from study.reports import registry
     from study.reports.build import build as build_report
@@ -61,7 +106,7 @@ def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int | None, r
     load = os.getloadavg()[0]
     drawn = sum(o.has_data for o in outcomes)
     lines.append(f"study report --all: {total:.1f} s for {len(outcomes)} artifacts ({drawn} with data), "
-                 f"{reps} bootstrap repetitions, {jobs} processes; target < 60 s on 2 cores")
+                 f"{reps} bootstrap repetitions, {jobs} processes; target < 30 s on 2 cores")
     per_study: dict[str, float] = {}
     for o in outcomes:
         per_study[o.study or "-"] = per_study.get(o.study or "-", 0.0) + o.cpu_seconds
@@ -73,4 +118,7 @@ def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int | None, r
     lines.append("CPU seconds per study: " + ", ".join(f"{k} {v:.1f}" for k, v in sorted(per_study.items())))
     without = [o.artifact.label for o in outcomes if not o.has_data]
     lines.append("artifacts without data: " + (", ".join(without) or "none"))
+    lines += time_aggregates(store, reps, Path(out_dir) / "aggregate", rliable_studies)
+    lines.append(f"load average after the aggregates: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; "
+                 f"targets: --aggregate of hardness < 30 s and >= 20x faster than rliable's functions")
     return lines

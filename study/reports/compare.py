@@ -41,15 +41,16 @@ def compare(ctx: Context, study: str, a: str, b: str, out: Path) -> list[Path]:
         for key, cell, m in (("a", a, x), ("b", b, y)):
             rows.append({"cell": cell, "runs": int(np.isfinite(m).sum()), "tasks": m.shape[1], "iqm": est[key][0],
                          "ci95_low": est[key][1], "ci95_high": est[key][2]})
-        if not (is_ragged(x) or is_ragged(y)):  # rliable's estimator needs equal runs per task
-            poi = probability_of_improvement(x, y, reps=ctx.reps, seed=ctx.seed)
+        if ctx.bootstrap == "vectorised" or not (is_ragged(x) or is_ragged(y)):  # rliable: equal runs per task
+            poi = probability_of_improvement(x, y, reps=ctx.reps, seed=ctx.seed, method=ctx.bootstrap)
             rows.append({"cell": f"P({a} > {b})", "runs": x.shape[0], "tasks": x.shape[1], "iqm": poi[0],
                          "ci95_low": poi[1], "ci95_high": poi[2]})
     table = pd.DataFrame(rows, columns=["cell", "runs", "tasks", "iqm", "ci95_low", "ci95_high"])
     table.to_csv(out / f"{stem}.csv", index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
     note = ("IQM of normalised final scores (return / 1000) over seeds x tasks with 95% stratified-bootstrap "
             "intervals, and the probability that a run of the first cell beats one of the second (averaged over "
-            "tasks). Every counted run is used; tasks with fewer runs are resampled on their own (the probability of improvement needs equal runs per task and is left out otherwise).")
+            "tasks). Every counted run is used; tasks with fewer runs are resampled on their own (with --bootstrap "
+            "rliable, the probability of improvement needs equal runs per task and is left out otherwise).")
     (out / f"{stem}.md").write_text(f"# {a} vs {b} ({study})\n\n{note}\n\n"
                                     + (to_markdown(table) if len(table) else "no runs yet\n"))
     fig, ax = plt.subplots(figsize=(5, 3.6))

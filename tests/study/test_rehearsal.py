@@ -12,8 +12,10 @@ import warnings
 import numpy as np
 import pandas as pd
 import pytest
+from rliable import metrics
 
 from study import results
+from study.analysis import bootstrap
 from study.grid import load_grid
 from study.reports import aggregate, style
 from study.reports import common as c
@@ -24,6 +26,12 @@ from study.reports.render import SIMULATED, Context
 from study.simulate import rehearsal_overrides, simulate_grids
 from study.store import Store
 from tests.conftest import ROOT
+from tests.study.test_bootstrap import (
+    assert_improvement_within_bootstrap_noise,
+    assert_within_bootstrap_noise,
+    rliable_estimates,
+    rliable_four,
+)
 
 GRIDS = sorted((ROOT / "grids").glob("*.yaml"))
 NOT_BUILT: set[str] = set()  # studies with artifacts but no grid (their artifacts say "no runs yet"); none now
@@ -117,6 +125,25 @@ def test_planted_hardness_lowers_every_operation(rehearsal):
         assert g.sort_values("strength").iqm.is_monotonic_decreasing, key
     baseline = c.iqm_by(ctx, ctx.data("hardness"), ["op"], ctx.data("hardness").runs.op == "none")
     assert baseline.iqm.item() < res.iqm.min()  # the gray line: w/o DA, below every DA at this budget
+
+
+def test_the_estimator_agrees_with_rliable_on_the_simulated_hardness_grid(rehearsal):
+    """Real score matrices of a paper grid (31 cells x 3 tasks, 20 final episodes per task): every cell's four
+    points are rliable's to the last bit; intervals and a probability of improvement within bootstrap noise of
+    rliable's own get_interval_estimates (three cells: rliable's per-repetition loop is the cost)."""
+    _, ctx, *_ = rehearsal
+    scores, keys, left_out = aggregate.score_matrices(ctx, "hardness")
+    assert len(scores) == 31 and not left_out and all(m.shape == (20, 3) for m in scores.values())
+    est = bootstrap.aggregate_intervals(scores, 2000)
+    for cell, m in scores.items():
+        np.testing.assert_array_equal(est[cell][0], rliable_four(m), err_msg=cell)
+    base = next(cell for cell, k in keys.items() if k == "none")
+    some = sorted(set(scores) - {base})[:2]
+    assert_within_bootstrap_noise({c: scores[c] for c in [base, *some]}, reps=2000)
+    x, y = scores[some[0]], scores[base]
+    (point,), ((low,), (high,)) = (a["xy"] for a in rliable_estimates(
+        {"xy": (x, y)}, lambda a, b: np.array([metrics.probability_of_improvement(a, b)]), 1000))
+    assert_improvement_within_bootstrap_noise(x, y, point, low, high, 1000)
 
 
 def test_planted_spatial_diversity_raises_every_operation(rehearsal):

@@ -6,22 +6,22 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
+from study.analysis import bootstrap
 from study.analysis.stats import (
     bootstrap_iqm,
     interval_estimates,
     iqm,
     iqm_intervals,
-    iqm_rows,
     performance_profile,
     probability_of_improvement,
 )
 
 
 @pytest.mark.parametrize("n", [1, 3, 4, 7, 10, 40, 101])
-def test_iqm_rows_equals_scipy_trim_mean(n):
-    x = np.random.default_rng(n).normal(size=(5, n))
-    np.testing.assert_allclose(iqm_rows(x), sps.trim_mean(x, 0.25, axis=1))
-    assert iqm_rows(x[0]) == pytest.approx(iqm(x[0]))
+def test_vectorised_iqm_equals_scipy_trim_mean(n):
+    x = np.random.default_rng(n).normal(size=(5, n, 1))  # five resamples of n runs of one task
+    np.testing.assert_allclose(bootstrap.iqm(x, np.full((5, 1), n)), sps.trim_mean(x[..., 0], 0.25, axis=1))
+    assert bootstrap.iqm(x[0], np.array([n])) == pytest.approx(iqm(x[0]))
 
 
 def test_vectorised_bootstrap_agrees_with_rliable_within_monte_carlo_error():
