@@ -79,8 +79,8 @@ def time_aggregates(store, reps: int, out_dir: Path, rliable_studies: set[str] |
         if rliable_studies is None or study in rliable_studies:
             _, slow, slow_cpu = _timed(_statistics, rectangular, base, reps, ctx.seed, "rliable")
             line += (f"; rliable's own functions on the same {len(rectangular)} matrices: {slow:.1f} s (CPU "
-                     f"{slow_cpu:.1f} s): --aggregate {slow / whole:.0f}x faster, its statistics "
-                     f"{slow / max(stats, 1e-9):.0f}x")
+                     f"{slow_cpu:.1f} s): --aggregate {slow / whole:.1f}x faster, its statistics "
+                     f"{slow / max(stats, 1e-9):.1f}x")
         lines.append(line)
     return lines
 

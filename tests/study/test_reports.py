@@ -4,6 +4,7 @@ the rule of what counts, and the default per-study report (study/reports/studies
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -110,11 +111,14 @@ def test_bench_simulates_the_grids_it_is_given_and_tables_are_identical(runner, 
     (grids / "profiles").symlink_to(ROOT / "grids" / "profiles")
     db = tmp_path / "paper.db"
     bench = runner.invoke(cli, ["bench", "report", "--db", str(db), "--scale", "0.02", "--seeds", "2", "--reps", "100",
-                                "--out", str(tmp_path / "a"), "--jobs", "2", "--grids", str(grids)],
+                                "--out", str(tmp_path / "a"), "--jobs", "2", "--grids", str(grids), "--rliable", "motivation"],
                           catch_exceptions=False)
     assert bench.exit_code == 0, bench.output
     assert "simulated 2 grids" in bench.output and "(18 runs, 3 cells)" in bench.output
     assert "study report --all:" in bench.output and "CPU time of the report" in bench.output
+    assert re.search(r"--aggregate --study motivation \(2 cells\): .* rliable's own functions on the same 2 matrices: "
+                     r".* s \(CPU .* s\): --aggregate [\d.]+x faster, its statistics [\d.]+x", bench.output), bench.output
+    assert (tmp_path / "a" / "aggregate" / "motivation" / "aggregate.csv").exists()
     invoke(runner, "--all", "--db", f"sqlite:///{db}", "--out", str(tmp_path / "b"), "--reps", "100", "--jobs", "1")
     a, b = tmp_path / "a", tmp_path / "b"
     tables = [p for p in a.iterdir() if p.suffix in (".csv", ".md", ".tex") and p.stem != "index"]
