@@ -108,6 +108,16 @@ def last_attempt(path: str | Path, run_id: str) -> int:
     return max((r["attempt"] for _, r in records if r["run_id"] == run_id), default=0)
 
 
+def finished(path: str | Path, run_id: str) -> bool:
+    """Whether the journal says ``run_id`` is done: its last attempt has a finish record."""
+    path = Path(path)
+    if not path.exists():
+        return False
+    records = [r for _, r in read(path)[0] if r["run_id"] == run_id]
+    last = max((r["attempt"] for r in records), default=0)
+    return any(r["kind"] == "finish" and r["attempt"] == last for r in records)
+
+
 def databases(path: str | Path) -> set[str]:
     """Ids of the databases the journal's runs were started for (``database`` of start and resume records)."""
     records, _ = read(path)

@@ -24,10 +24,11 @@ import submitit
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from study import names, packing
-from study.errors import ConfigError, LaunchError
+from study import journal, names, packing, placement
+from study.errors import ConfigError, DatabaseError, LaunchError
 from study.grid import Grid
-from study.liveness import plan
+from study.liveness import plan, recover
+from study.preflight import refuse_unready
 from study.runner import RunJob, code_version
 from study.settings import LauncherSettings
 from study.store import Store
@@ -51,6 +52,8 @@ class Outcome:
     """One of OUTCOMES."""
     job_id: str | None = None
     """The scheduler's job id (``submitted``)."""
+    log_path: str | None = None
+    """The file the scheduler's job writes its stdout to (``submitted``)."""
     error: str = ""
     """Why it failed (``failed``): the run's own error, or the end of a dead job's log."""
 
@@ -126,6 +129,7 @@ def launch(grid: Grid, db_url: str, settings: LauncherSettings | None = None, *,
     ``settings`` (default: the grid's own; overrides go through ``LauncherSettings.with_overrides``)."""
     settings = settings or grid.launcher
     console = console or launcher_console()
+    refuse_unready(settings)  # a device or rendering this host lacks: one line, before anything is written
     store = Store(db_url, migrate=True)  # the one place migrations run before jobs start
     try:
         counts = store.register(grid)
@@ -136,6 +140,8 @@ def launch(grid: Grid, db_url: str, settings: LauncherSettings | None = None, *,
         console.print(f"study [bold]{grid.name}[/]: {counts['runs']} runs ({counts['new']} new{joined}), "
                       f"{done} done, {len(running) + len(lost)} running elsewhere, {len(todo)} to launch "
                       f"[dim]({settings.executor} executor, db {store.url})[/]")
+        if todo and not placement.is_quiet(settings, store.url, run_root):
+            console.print(placement.writes_line(settings, store.url, run_root)[1], markup=False)
         root = Path(run_root).resolve() / grid.name
         outcomes = start_runs(store, {rid: str(root / rid) for rid in todo}, settings, owner, console,
                               progress=progress, title=grid.name, total=counts["runs"], already_done=done)
@@ -168,7 +174,8 @@ def start_runs(store: Store, run_dirs: dict[str, str], settings: LauncherSetting
             store.release(owner, list(run_dirs))
         raise
     if settings.executor == "slurm":
-        store.set_submitted({o.run_id: o.job_id for o in outcomes}, run_dirs)
+        store.set_submitted({o.run_id: o.job_id for o in outcomes}, run_dirs,
+                            {o.run_id: o.log_path for o in outcomes if o.log_path})
     else:
         with contextlib.suppress(Exception):  # a lapsed lease frees the runs all the same
             store.release(owner, list(run_dirs))
@@ -186,7 +193,7 @@ def run_jobs_for(store: Store, run_dirs: dict[str, str], settings: LauncherSetti
     if settings.executor == "simulate":
         from study.simulate import SimulatedRunJob as job_class
     simulated = settings.executor == "simulate"
-    direct = settings.direct_db and not simulated
+    direct = placement.direct_writes(settings, store.url)
     per_job = settings.runs_per_job if settings.executor in ("local", "slurm") else 1
     # Journal-only runs cannot read their config from the database: it travels with the job.
     configs = {rid: store.run_config(rid) for rid in run_dirs} if not direct else {}
@@ -231,10 +238,11 @@ def _submit(jobs: Sequence, settings: LauncherSettings, console: Console) -> lis
 
     folder = Path(jobs[0].run_dir).parent / "submitit" / time.strftime("%Y%m%d-%H%M%S")
     ids = slurm.submit(jobs, settings, folder)
-    arrays = sorted({j.split("_")[0] for j in ids.values()})
+    arrays = sorted({j.split("_")[0] for j, _ in ids.values()})
     console.print(f"submitted {len(ids)} runs as Slurm job array(s) {', '.join(arrays)} "
                   f"[dim](submitit logs: {folder}); follow with: study status --watch[/]")
-    return [Outcome(job.run_id, "submitted", job_id=ids[job.run_id]) for job in jobs]
+    return [Outcome(job.run_id, "submitted", job_id=ids[job.run_id][0], log_path=ids[job.run_id][1])
+            for job in jobs]
 
 
 def _in_this_process(jobs: Sequence, console: Console, on_done: Callable[[], None]) -> list[Outcome]:
@@ -261,9 +269,12 @@ def retry(db_url: str, *, statuses: tuple[str, ...] = ("failed",), study: str | 
     store = Store(db_url, migrate=True)
     try:
         store.sync(run_root)  # land journal-only results first, so finished runs are not run again
+        recover(store, study)  # runs whose process or Slurm job is gone, failed or preempted as they are
         runs = store.runs_frame(study)
         chosen = runs[runs["status"].isin(statuses)].drop_duplicates("run_id").set_index("run_id")  # shared: once
         groups = _settings_groups(store, chosen["study"], overrides or {})
+        for settings, _members in groups:
+            refuse_unready(settings)
         todo, running, _ = plan(store, list(chosen.index))
         todo, lost, owner = claim(store, todo, console)
         held = len(running) + len(lost)
@@ -440,7 +451,7 @@ def _collect(unit: list, handle: submitit.Job, store: Store, console: Console) -
         elif job.run_id not in failed:
             outcomes.append(Outcome(job.run_id, "done"))
         else:
-            own, error = _run_error(job.run_id, store, job_error)
+            own, error = _run_error(job, store, job_error)
             # A run's own error keeps its traceback in the database; a job that died without a
             # result left only the end of its log, which is worth seeing here.
             shown = error.strip().splitlines()[0] if own else error.replace("\n", "\n  ")
@@ -468,13 +479,17 @@ def _job_error(e: Exception) -> str:
     return "\n".join(line if len(line) <= JOB_LOG_WIDTH else line[:JOB_LOG_WIDTH] + " ..." for line in kept)
 
 
-def _run_error(run_id: str, store: Store, job_error: str) -> tuple[bool, str]:
-    """``(True, the error the run recorded)``, or when its process died before it could record one,
-    ``(False, job_error)``, which becomes the run's error so that ``study status`` says why, not 'running'."""
+def _run_error(job, store: Store, job_error: str) -> tuple[bool, str]:
+    """``(True, the error the run recorded)`` (its journal landed first: a journal-only run's), or when its
+    process died before it could record one, ``(False, job_error)``, which becomes the run's error so that
+    ``study status`` says why, not 'running' or 'pending'."""
+    run_id = job.run_id
+    with contextlib.suppress(DatabaseError, OSError):  # unreadable: the journal stays for `study sync`
+        store.sync_journal(journal.journal_path(job.run_dir))
     error = store.run_error(run_id)
     if error:
         return True, error
-    if store.run_states([run_id])[run_id]["status"] == "running":
+    if store.run_states([run_id])[run_id]["status"] in ("running", "pending"):
         store.mark([run_id], "failed", error=job_error)
     return False, job_error
 

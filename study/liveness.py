@@ -4,7 +4,9 @@ apart from the launcher so that ``status`` reads them without importing torch or
 A run is still running when a launcher's claim on it holds (renewed by its job's heartbeat), when Slurm still
 holds its job, or, for a run never claimed (an older launcher's), when its pid is alive on this host or it
 ran on another host with no scheduler to ask. Everything else not done is dead: marked preempted, to be
-launched again (it resumes from its latest checkpoint).
+launched again (it resumes from its latest checkpoint). A run still pending whose Slurm job the scheduler no
+longer holds never started: its job died before the run's first record (a broken node, a job killed before
+Python ran), so it is marked failed with how the job ended and its log, for ``study retry --failed``.
 """
 
 from __future__ import annotations
@@ -30,7 +32,14 @@ def _alive(pid: int | None) -> bool:
 
 
 def plan(store: Store, run_ids: list[str]) -> tuple[list[str], list[str], int]:
-    """Split runs into (to launch, still running, done); mark dead 'running' runs preempted.
+    """Split runs into (to launch, still running, done); mark dead 'running' runs preempted, and pending runs
+    whose Slurm job ended without a record failed (:func:`sweep`)."""
+    todo, running, done, _ = sweep(store, run_ids)
+    return todo, running, done
+
+
+def sweep(store: Store, run_ids: list[str]) -> tuple[list[str], list[str], int, list[str]]:
+    """:func:`plan`'s split, and the runs it marked (preempted or failed).
 
     Still running: claimed by a launcher whose lease holds (renewed by its jobs' heartbeats), held by
     Slurm (queued, running or requeued), or, for a run that was never claimed (an older launcher's),
@@ -42,7 +51,7 @@ def plan(store: Store, run_ids: list[str]) -> tuple[list[str], list[str], int]:
     host = socket.gethostname()
     job_ids = [s["job_id"] for s in states.values() if s["job_id"] and s["status"] != "done"]
     scheduled = _slurm_active(job_ids)
-    todo, running, done, dead = [], [], 0, []
+    todo, running, done, dead, unstarted = [], [], 0, [], []
     gone = {s["leased"] for s in states.values() if s["leased"] and _owner_gone(s["leased"], host)}
     for owner in gone:  # a killed launcher's claims lapse now, so that this launch can claim them
         store.release(owner)
@@ -55,21 +64,40 @@ def plan(store: Store, run_ids: list[str]) -> tuple[list[str], list[str], int]:
         else:
             if state["status"] == "running":
                 dead.append(rid)
+            elif state["status"] == "pending" and state["job_id"]:  # not held: the scheduler answered
+                unstarted.append(rid)
             todo.append(rid)
     if dead:
         store.mark(dead, "preempted", error="its process died before it finished")
-    return todo, running, done
+    if unstarted:
+        _fail_unstarted(store, {rid: states[rid] for rid in unstarted})
+    return todo, running, done, dead + unstarted
+
+
+def _fail_unstarted(store: Store, states: dict[str, dict]) -> None:
+    """Mark failed the pending runs (``{run_id: run_states entry}``) whose Slurm job ended without any record of
+    theirs, each with how the job ended (Slurm's accounting) and its error log."""
+    from study import slurm
+
+    ended = slurm.ended_states(sorted({s["job_id"] for s in states.values()}))
+    for rid, state in states.items():
+        how = ended.get(state["job_id"], "not in Slurm's accounting")
+        log = state["log_path"] or "not recorded"
+        if log.endswith("_log.out"):  # submitit's stdout; the stack of what killed the job is in its stderr
+            log = log[: -len("_log.out")] + "_log.err"
+        store.mark([rid], "failed", error=f"its Slurm job {state['job_id']} ended ({how}) before the run wrote any "
+                                          f"record; see the job's log {log}")
 
 
 def recover(store: Store, study: str | None = None) -> list[str]:
     """Mark the study's 'running' runs whose process is gone preempted (by :func:`plan`'s rule: a lapsed
-    claim, a dead pid on this host, a Slurm job the scheduler no longer holds), so that ``study status`` shows
-    them as they are and ``study retry --preempted`` resumes them. Returns the ids it marked."""
-    running = store.run_ids(study, status="running")
-    if not running:
+    claim, a dead pid on this host, a Slurm job the scheduler no longer holds), and its pending runs whose Slurm
+    job ended without a record failed, so that ``study status`` shows them as they are and ``study retry
+    --preempted`` / ``--failed`` runs them again. Returns the ids it marked."""
+    candidates = store.run_ids(study, status="running") + store.run_ids(study, status="pending")
+    if not candidates:
         return []
-    todo, _, _ = plan(store, running)
-    return todo
+    return sweep(store, candidates)[3]
 
 
 def _held(state: dict, host: str, scheduled: set[str] | None) -> bool:

@@ -59,6 +59,7 @@ class JournaledRecorder:
               runtime: Mapping[str, Any] | None = None) -> int:
         """Begin a new attempt (one more than any in the journal or the database); return its number."""
         self._refuse_foreign_journal()
+        self._refuse_finished()
         attempt = journal.last_attempt(self.journal.path, self.run_id)
         if self.store is not None:
             try:
@@ -90,11 +91,28 @@ class JournaledRecorder:
         the resumed run writes them again from the same state.
         """
         self._refuse_foreign_journal()
+        self._refuse_finished()
         self.attempt = attempt
         self._record(records.resume(self.run_id, attempt, frame=frame, step=step, host=host, pid=pid,
                                     device=device, job_id=job_id, code_version=code_version, run_dir=self.run_dir,
                                     log_path=log_path, database=self.database, runtime=runtime),
                      conflicts_raise=True)
+        return attempt
+
+    def fail_unstarted(self, error: str, status: str = "failed", *, config: Mapping[str, Any] | None = None,
+                       **where: Any) -> int | None:
+        """A job that could not start its run (a device this node lacks, no rendering backend, an import that
+        fails) records why, so that the run is failed with ``error``, not left pending: as a failure of the
+        run's last attempt if one began (its checkpoint still resumes it), else as a new attempt that starts
+        and fails at once (``where``: its start record's placement). Nothing for a run whose journal or
+        database says it is done. Returns the attempt failed, or None."""
+        attempt = self.last_attempt()
+        if attempt == 0:
+            attempt = self.start(**where, config=config)
+        elif self._done():
+            return None
+        self.attempt = attempt
+        self.fail(error, status)
         return attempt
 
     def last_attempt(self) -> int:
@@ -160,6 +178,20 @@ class JournaledRecorder:
             raise DatabaseError(f"{self.journal.path}: written by a run of another results database (id "
                                 f"{sorted(others)[0]}, this one is {self.database}); a run folder belongs to one "
                                 "database: give this database its own --run-root")
+
+    def _done(self) -> bool:
+        """Whether the journal or the database says this run is done."""
+        if journal.finished(self.journal.path, self.run_id):
+            return True
+        state = self.store.run_states([self.run_id]).get(self.run_id) if self.store is not None else None
+        return bool(state) and state["status"] == "done"
+
+    def _refuse_finished(self) -> None:
+        """A journal whose last attempt finished is a done run's, even where the database does not know it yet
+        (a journal-only run not landed): never start or resume it again, which would reopen its result."""
+        if journal.finished(self.journal.path, self.run_id):
+            raise DatabaseError(f"run {self.run_id} is already done (its journal {self.journal.path} holds its "
+                                "finish record); refusing to run it again: `study sync` lands it")
 
     def _record(self, rec: dict[str, Any], conflicts_raise: bool = False) -> None:
         """Append ``rec`` (built by :mod:`study.records`) to the journal, then land it directly if we can."""

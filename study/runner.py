@@ -104,18 +104,13 @@ class RunJob:
     """Also write TensorBoard events to ``<run_dir>/tensorboard/`` as it trains (the launcher's ``tensorboard``)."""
 
     def __call__(self) -> dict:
-        from agent.config import RunConfig, SpeedConfig
-
-        device = self._setup()
         heartbeat = self._claim()
-        # Journal first, database directly when it can: a locked or unreachable database loses nothing.
-        recorder = self._recorder()
+        recorder = None
         try:
-            config_dict = self.config or recorder.run_config()
-            config = RunConfig.from_dict(config_dict)
-            Path(self.run_dir).mkdir(parents=True, exist_ok=True)
-            speed = SpeedConfig(**self.speed)
-            checkpoint = self._start(recorder, device, config_dict, self._runtime(device, speed))
+            # Journal first, database directly when it can: a locked or unreachable database loses nothing.
+            recorder = self._recorder()
+            device, config_dict, config, speed, runtime = self._prepare(recorder)
+            checkpoint = self._start(recorder, device, config_dict, runtime)
             try:
                 summary = self._train(config, recorder, device, checkpoint, speed)
                 recorder.finish(frames=summary.frames, wall_seconds=summary.wall_seconds)
@@ -123,10 +118,30 @@ class RunJob:
                 recorder.fail(*_failure(e))
                 raise
         finally:
-            recorder.close()
+            if recorder is not None:
+                recorder.close()
             if heartbeat is not None:
                 heartbeat.stop()
         return dataclasses.asdict(summary)
+
+    def _prepare(self, recorder: JournaledRecorder):
+        """What can fail before the run's first record: the heavy imports, the device, the rendering backend
+        (a frame rendered), the config. A failure here is recorded as the run's, with its reason
+        (:meth:`JournaledRecorder.fail_unstarted`), before it is raised: never a run left pending."""
+        try:
+            from agent.config import RunConfig, SpeedConfig
+
+            device = self._setup()
+            config_dict = self.config or recorder.run_config()
+            config = RunConfig.from_dict(config_dict)
+            Path(self.run_dir).mkdir(parents=True, exist_ok=True)
+            speed = SpeedConfig(**self.speed)
+            return device, config_dict, config, speed, self._runtime(device, speed)
+        except BaseException as e:
+            error, status = _failure(e)
+            with contextlib.suppress(Exception):  # the error raised below says why all the same
+                recorder.fail_unstarted(error, status, config=self.config, **self._where(self.device, None))
+            raise
 
     def _claim(self) -> Heartbeat | None:
         """Take this run's claim again (it may have lapsed while the job was queued) and keep it alive while
@@ -179,9 +194,7 @@ class RunJob:
         """Resume the current attempt from its checkpoint if there is one, else start a new attempt."""
         from agent.checkpoint import Checkpoint
 
-        job_id, log_path = _job_info()
-        where = dict(host=socket.gethostname(), pid=os.getpid(), device=device, job_id=job_id,
-                     code_version=self.code_version, log_path=log_path, runtime=runtime)
+        where = self._where(device, runtime)
         checkpoint = Checkpoint(Path(self.run_dir) / "checkpoint")
         info = self._checkpoint_info(recorder, checkpoint) if self.checkpointing and not self.from_scratch else None
         if info is not None and info.get("attempt") == recorder.last_attempt():
@@ -193,6 +206,12 @@ class RunJob:
             attempt = recorder.start(**where, config=config)
         checkpoint.tag = {"run_id": self.run_id, "attempt": attempt}
         return checkpoint if self.checkpointing else None
+
+    def _where(self, device: str, runtime: dict | None) -> dict:
+        """Where and how this attempt runs, as its start (or resume) record says."""
+        job_id, log_path = _job_info()
+        return dict(host=socket.gethostname(), pid=os.getpid(), device=device, job_id=job_id,
+                    code_version=self.code_version, log_path=log_path, runtime=runtime)
 
     def _checkpoint_info(self, recorder: JournaledRecorder, checkpoint):
         """The checkpoint's frame, step and attempt; one that cannot be read fails the attempt it belongs to
@@ -219,12 +238,13 @@ class RunJob:
 
         from study.store import Store
 
-        try:
-            store = Store(self.db_url)
-            store.mark([self.run_id], "preempted", error=REQUEUED)
-            store.close()
-        except Exception:  # the requeue matters more than the status line
-            pass
+        if self.direct_db:  # a journal-only job never touches the database (its fail record says preempted)
+            try:
+                store = Store(self.db_url)
+                store.mark([self.run_id], "preempted", error=REQUEUED)
+                store.close()
+            except Exception:  # the requeue matters more than the status line
+                pass
         return submitit.helpers.DelayedSubmission(self)
 
 

@@ -27,9 +27,10 @@ class LauncherSettings:
     """Wall-clock limit of one job, in minutes (Slurm --time); a run that needs longer is requeued and resumes."""
     checkpoint: bool = True
     """Checkpoint each run after every evaluation, so an interrupted run resumes where it stopped."""
-    direct_db: bool = True
-    """Runs write results to the database as they come; false (a cluster whose shared filesystem cannot
-    lock SQLite): journal only, landed by `study sync` (which status and report run first)."""
+    direct_db: bool | None = None
+    """Runs write results to the database as they come; false: journal only, landed by `study sync` (which
+    launch, status and report run first); unset: false for Slurm jobs on a SQLite database (SQLite's locks
+    hold on one host only), true otherwise (study.placement)."""
     partition: str = ""
     """Slurm partition (--partition); empty: the cluster's default."""
     cpus_per_task: int = 0
@@ -63,6 +64,8 @@ class LauncherSettings:
                 raise LauncherSettingError(field.name, f"must be int; got {value!r}")
             if kind is bool and not isinstance(value, bool):
                 raise LauncherSettingError(field.name, f"must be bool; got {value!r}")
+            if kind == (bool | None) and not (value is None or isinstance(value, bool)):
+                raise LauncherSettingError(field.name, f"must be bool or null (unset); got {value!r}")
             if kind is str and not isinstance(value, str):
                 raise LauncherSettingError(field.name, f"must be str; got {value!r}")
             if kind is int and value < (1 if field.name in AT_LEAST_ONE else 0):

@@ -66,8 +66,9 @@ def executor(settings: LauncherSettings, folder: Path) -> submitit.AutoExecutor:
     return ex
 
 
-def submit(jobs: Sequence[RunJob], settings: LauncherSettings, folder: Path) -> dict[str, str]:
-    """Submit ``jobs`` as job arrays; return ``{run_id: scheduler job id}``. Does not wait."""
+def submit(jobs: Sequence[RunJob], settings: LauncherSettings, folder: Path) -> dict[str, tuple[str, str]]:
+    """Submit ``jobs`` as job arrays; return ``{run_id: (scheduler job id, the job's stdout log)}``. Does not
+    wait."""
     units = packing.units(jobs, settings.runs_per_job)
     calls = [packing.submission(u) for u in units]  # a pack takes the job's CPUs
     ex = executor(settings, folder)
@@ -82,7 +83,7 @@ def submit(jobs: Sequence[RunJob], settings: LauncherSettings, folder: Path) -> 
             raise LaunchError(f"sbatch refused the array: {e}") from None
         for handle, unit in zip(handles, chunk_units, strict=True):
             for job in unit:
-                ids[job.run_id] = str(handle.job_id)
+                ids[job.run_id] = (str(handle.job_id), str(handle.paths.stdout))
     return ids
 
 
@@ -94,6 +95,24 @@ def active_jobs(job_ids: Sequence[str]) -> set[str]:
     active = {line.split()[0] for line in out.splitlines()
               if len(line.split()) == 2 and line.split()[1] in ACTIVE_STATES}
     return {j for j in job_ids if j in active}
+
+
+def ended_states(job_ids: Sequence[str]) -> dict[str, str]:
+    """How each of ``job_ids`` ended, as Slurm's accounting says (``FAILED, exit code 1:0``); a job it does not
+    know (no accounting, or purged) is missing. An element of an array is asked for as ``123_4``."""
+    if not job_ids:
+        return {}
+    try:
+        out = _run(["sacct", "-n", "-X", "-P", "-o", "JobID,State,ExitCode", "-j", ",".join(job_ids)],
+                   "reading how jobs ended")
+    except LaunchError:
+        return {}
+    states: dict[str, str] = {}
+    for line in out.splitlines():  # a requeued job has a line per run of it: the last one is how it ended
+        parts = line.split("|")
+        if len(parts) == 3 and parts[0] in job_ids:
+            states[parts[0]] = f"{parts[1]}, exit code {parts[2]}"
+    return states
 
 
 def cancel(job_ids: Sequence[str]) -> None:

@@ -11,37 +11,9 @@ from pathlib import Path
 import click
 
 from study.commands.common import db_option, resolve_db
+from study.preflight import FAIL, OK, SKIP, WARN, check_render, check_torch, gpu_of
 
-OK, WARN, FAIL, SKIP = "ok", "warn", "FAIL", "skip"
-
-
-def check_render(gpu: int | None) -> tuple[str, str, str]:
-    from agent import rendering
-    from agent.errors import AugstudyError
-
-    try:
-        rendering.select(gpu=gpu)
-        info = rendering.info()
-    except AugstudyError as e:
-        return FAIL, str(e), "install the EGL (or OSMesa) libraries named above, or set MUJOCO_GL"
-    device = f", EGL device {info['egl_device']}" if info["egl_device"] else ""
-    return OK, f"MUJOCO_GL={info['backend']}, renderer: {info['renderer']}{device}", ""
-
-
-def check_torch(device: str) -> tuple[str, str, str]:
-    import torch
-
-    cuda = torch.cuda.is_available()
-    detail = f"torch {torch.__version__}, CUDA build {torch.version.cuda or 'none'}"
-    if cuda:
-        names = ", ".join(torch.cuda.get_device_name(i) for i in range(torch.cuda.device_count()))
-        detail += f", {torch.cuda.device_count()} GPU(s): {names}"
-    else:
-        detail += f", CPU only ({torch.get_num_threads()} threads)"
-    if device.startswith("cuda") and not cuda:
-        return FAIL, detail, "--device cuda asked for, but torch sees no GPU: install a CUDA build of torch " \
-                             "matching the driver (nvidia-smi), or run inside docker/ with --gpus all / --nv"
-    return OK, detail, ""
+__all__ = ["FAIL", "OK", "SKIP", "WARN", "check_render", "check_torch", "doctor"]
 
 
 def check_db(db_url: str) -> tuple[str, str, str]:
@@ -85,6 +57,18 @@ def _creatable(db_url: str) -> tuple[str, str, str]:
         return FAIL, f"{db_url}: cannot be created: {folder} is not a writable folder", \
             "give --db a path in a folder you can write, or fix the folder's permissions"
     return OK, f"no database yet at {db_url}: `study launch` creates it ({folder} is writable)", ""
+
+
+def check_writes(db_url: str, run_root: str) -> tuple[str, str, str]:
+    """How jobs of each executor will write their results (study.placement), naming the filesystem of the
+    SQLite file or the run root where it is a network one; a warning for a SQLite file there."""
+    from study.placement import writes_line
+
+    warn, line = writes_line(None, db_url, run_root)
+    if warn:
+        return WARN, line, "keep the SQLite file on a local disk of the launching host (--db sqlite:////local/" \
+                           "study.db), or use PostgreSQL"
+    return OK, line, ""
 
 
 def check_slurm() -> tuple[str, str, str]:
@@ -134,19 +118,17 @@ def check_disk(run_root: str, min_free_gb: float) -> tuple[str, str, str]:
 @click.option("--min-free-gb", default=5.0, show_default=True, type=click.FloatRange(min=0),
               help="Free disk under --run-root below which the disk check fails, in GiB.")
 def doctor(db_url, device, run_root, min_free_gb):
-    """Check rendering (backend, renderer), torch and CUDA, the database, Slurm, CARLA servers and free disk; print a table.
+    """Check rendering (backend, renderer), torch and CUDA, the database and how jobs will write it, Slurm, CARLA servers and free disk; print a table.
 
     Exits 1 if any check fails; the last column says what to do about it.
     """
     from rich.console import Console
     from rich.table import Table
 
-    gpu = None
-    if device.startswith("cuda"):
-        gpu = int(device.split(":")[1]) if ":" in device else 0
-    checks = [("render a frame", lambda: check_render(gpu)), ("torch device", lambda: check_torch(device)),
-              ("database", lambda: check_db(resolve_db(db_url))), ("slurm", check_slurm), ("carla servers", check_carla),
-              ("disk for runs", lambda: check_disk(run_root, min_free_gb))]
+    checks = [("render a frame", lambda: check_render(gpu_of(device))), ("torch device", lambda: check_torch(device)),
+              ("database", lambda: check_db(resolve_db(db_url))),
+              ("results writes", lambda: check_writes(resolve_db(db_url), run_root)), ("slurm", check_slurm),
+              ("carla servers", check_carla), ("disk for runs", lambda: check_disk(run_root, min_free_gb))]
     table = Table(title="study doctor")
     for col in ("check", "status", "detail", "what to do"):
         table.add_column(col, overflow="fold")

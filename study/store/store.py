@@ -284,19 +284,21 @@ class Store:
 
     # -- a run's life ---------------------------------------------------------------------------------
     def run_states(self, run_ids: Sequence[str]) -> dict[str, dict[str, Any]]:
-        """``{run_id: {status, host, pid, attempt, job_id, run_dir, leased, claimed}}`` for the given runs;
-        ``leased``: the token of the launcher whose claim on the run holds now, else None; ``claimed``:
+        """``{run_id: {status, host, pid, attempt, job_id, run_dir, log_path, leased, claimed}}`` for the given
+        runs; ``leased``: the token of the launcher whose claim on the run holds now, else None; ``claimed``:
         whether a launcher claimed the run and has not released it (its lease may have lapsed)."""
         out: dict[str, dict[str, Any]] = {}
         now = _now()
         with self.session() as s:
             for chunk in _chunks(list(run_ids), 500):
                 rows = s.execute(select(RunRow.id, RunRow.status, RunRow.host, RunRow.pid, RunRow.attempt,
-                                        RunRow.job_id, RunRow.run_dir, RunRow.lease_owner, RunRow.lease_until)
+                                        RunRow.job_id, RunRow.run_dir, RunRow.log_path, RunRow.lease_owner,
+                                        RunRow.lease_until)
                                  .where(RunRow.id.in_(chunk)))
-                for rid, status, host, pid, attempt, job_id, run_dir, owner, until in rows:
+                for rid, status, host, pid, attempt, job_id, run_dir, log_path, owner, until in rows:
                     out[rid] = {"status": status, "host": host, "pid": pid, "attempt": attempt, "job_id": job_id,
-                                "run_dir": run_dir, "leased": owner if until is not None and until > now else None,
+                                "run_dir": run_dir, "log_path": log_path,
+                                "leased": owner if until is not None and until > now else None,
                                 "claimed": owner is not None}
         return out
 
@@ -367,16 +369,20 @@ class Store:
 
         return self.write(work)
 
-    def set_submitted(self, job_ids: Mapping[str, str], run_dirs: Mapping[str, str] | None = None) -> None:
-        """Runs handed to the scheduler: each one's job id (``{run_id: job_id}``) and directory (``{run_id:
-        path}``); a failed or preempted one is pending again, without the error its last attempt ended with
-        (its journal keeps it), until its job starts it."""
+    def set_submitted(self, job_ids: Mapping[str, str], run_dirs: Mapping[str, str] | None = None,
+                      log_paths: Mapping[str, str] | None = None) -> None:
+        """Runs handed to the scheduler: each one's job id (``{run_id: job_id}``), directory and job log
+        (``{run_id: path}``: a job that dies before its run's first record is known by it); a failed or
+        preempted one is pending again, without the error its last attempt ended with (its journal keeps it),
+        until its job starts it."""
 
         def work(s: Session) -> None:
             for rid, jid in job_ids.items():
                 values: dict[str, Any] = {"job_id": jid}
                 if run_dirs and rid in run_dirs:
                     values["run_dir"] = str(run_dirs[rid])
+                if log_paths and rid in log_paths:
+                    values["log_path"] = str(log_paths[rid])
                 s.execute(update(RunRow).where(RunRow.id == rid).values(**values))
                 s.execute(update(RunRow).where(RunRow.id == rid, RunRow.status.in_(("failed", "preempted")))
                           .values(status="pending", error=None))

@@ -20,7 +20,7 @@ from study.launcher import LaunchReport, launch
 from study.runner import RunJob
 from study.settings import LauncherSettings
 from study.store import Store
-from tests.conftest import ROOT, study_cmd
+from tests.conftest import ROOT, one_line_error, study_cmd, study_main
 
 TINY = """
 study: tiny
@@ -192,3 +192,49 @@ def test_cli_rejects_a_bad_grid_and_writes_nothing(tmp_path, subprocess_env):
     assert str(bad) in out.stderr
     assert not (tmp_path / "study.db").exists() and not (tmp_path / "runs").exists()
     assert sys.executable  # the subprocess ran this interpreter
+
+
+@pytest.mark.skipif(__import__("torch").cuda.is_available(), reason="this torch sees a GPU")
+def test_a_launch_on_a_device_torch_lacks_refuses_in_one_line_before_writing(tmp_path, monkeypatch, capsys):
+    grid_path = tiny(tmp_path, executor="local")
+    code, out = study_main(monkeypatch, capsys, "launch", str(grid_path), "--device", "cuda", "--no-progress",
+                           "--db", f"sqlite:///{tmp_path / 'study.db'}", "--run-root", str(tmp_path / "runs"))
+    one_line_error(code, out, "not launched: launcher.device", "torch sees no GPU", "CPU only")
+    assert len(out.strip().splitlines()) == 1, out
+    assert not (tmp_path / "study.db").exists() and not (tmp_path / "runs").exists()  # nothing claimed, submitted
+
+
+def test_jobs_that_die_before_their_first_record_are_failed_with_why_and_retried(tmp_path, monkeypatch, capsys):
+    # Two real jobs of the local executor that cannot start their runs, past the launcher's own checks: one
+    # asks for a CUDA device this torch lacks (it fails in the job's device setup and records why), the
+    # other cannot write its journal (a folder where the file goes: not even root writes it), so it leaves
+    # no record at all and the launcher fails it with the job's account. `study retry --failed` runs both.
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    grid_path = tiny(tmp_path, seeds=2, executor="local")
+    grid = parse_grid(grid_path.read_text(), str(grid_path))
+    store = Store(url, migrate=True)
+    store.register(grid)
+    cuda, blocked = (r.run_id for r in grid.runs)
+    run_dirs = {rid: tmp_path / "runs" / "tiny" / rid for rid in (cuda, blocked)}
+    (run_dirs[blocked] / "journal.jsonl").mkdir(parents=True)
+    jobs = [RunJob(run_id=rid, db_url=url, run_dir=str(run_dirs[rid]), device="cuda" if rid == cuda else "cpu")
+            for rid in (cuda, blocked)]
+    said = io.StringIO()
+    outcomes = launcher.run_jobs(jobs, LauncherSettings(executor="local", max_parallel=2, timeout_min=30),
+                                 console=Console(file=said, width=200), store=store)
+    assert [o.state for o in outcomes] == ["failed", "failed"], said.getvalue()
+    runs = store.runs_frame("tiny").set_index("run_id")
+    assert runs.loc[cuda, "status"] == "failed" and runs.loc[cuda, "attempt"] == 1  # an attempt that never ran
+    assert "Torch not compiled with CUDA enabled" in runs.loc[cuda, "error"]
+    assert runs.loc[cuda, "device"] == "cuda" and runs.loc[cuda, "frames_done"] == 0
+    assert runs.loc[blocked, "status"] == "failed" and runs.loc[blocked, "attempt"] == 0
+    assert "IsADirectoryError" in runs.loc[blocked, "error"] and "journal.jsonl" in runs.loc[blocked, "error"]
+    assert store.episodes_frame("tiny").empty
+
+    (run_dirs[blocked] / "journal.jsonl").rmdir()
+    code, out = study_main(monkeypatch, capsys, "retry", "--failed", "--db", url, "--run-root",
+                           str(tmp_path / "runs"), "--no-progress", "--executor", "debug")  # in this process: quick
+    assert code == 0 and "retried 2: 2 done" in out, out
+    runs = store.runs_frame("tiny").set_index("run_id")
+    assert (runs.status == "done").all() and runs.attempt.to_dict() == {cuda: 2, blocked: 1}
+    assert len(store.episodes_frame("tiny")) == 4
