@@ -77,39 +77,42 @@ def direct_writes(settings: LauncherSettings, db_url: str) -> bool:
     return not (settings.executor == "slurm" and sqlite_path(db_url) is not None)
 
 
-def _on_network(db_url: str, run_root: str | Path) -> list[str]:
+def _on_network(db_url: str, run_root: str | Path, mounts: str | Path = MOUNTS) -> list[str]:
     """``the SQLite file /x is on nfs4``-style notes for the database file and the run root on a network
-    filesystem."""
+    filesystem (as the mount table ``mounts`` says)."""
     notes = []
     db_file = sqlite_path(db_url)
-    if db_file is not None and (kind := network_filesystem(db_file)):
+    if db_file is not None and (kind := network_filesystem(db_file, mounts)):
         notes.append(f"the SQLite file {db_file} is on {kind}")
-    if kind := network_filesystem(run_root):
+    if kind := network_filesystem(run_root, mounts):
         notes.append(f"the run root {Path(run_root).resolve()} is on {kind}")
     return notes
 
 
-def writes_line(settings: LauncherSettings | None, db_url: str, run_root: str | Path) -> tuple[bool, str]:
+def writes_line(settings: LauncherSettings | None, db_url: str, run_root: str | Path,
+                mounts: str | Path = MOUNTS) -> tuple[bool, str]:
     """``(warn, line)``: how jobs write results for ``settings`` (None: every executor, as ``study doctor``
-    says it), naming the filesystem of the SQLite file or the run root where it is a network one. ``warn``: a
-    SQLite file on a network filesystem that a job writes directly (SQLite's locks do not hold there)."""
+    says it), naming the filesystem of the SQLite file or the run root where it is a network one (``mounts``:
+    the mount table). ``warn``: a SQLite file on a network filesystem that a job writes directly (SQLite's
+    locks do not hold there)."""
     db_file = sqlite_path(db_url)
-    notes = _on_network(db_url, run_root)
+    notes = _on_network(db_url, run_root, mounts)
     where = f" ({'; '.join(notes)})" if notes else ""
-    if db_file is None:
-        return False, f"jobs write results straight into the database (not SQLite: any host may){where}"
     on_network = any(n.startswith("the SQLite file") for n in notes)
     if settings is None:
+        if db_file is None:
+            return False, f"jobs of every executor write results straight into the database (not SQLite){where}"
         return on_network, (f"SQLite at {db_file}: debug and local jobs write it directly; Slurm jobs write "
                             "their journals only (SQLite's locks hold on one host), landed by `study sync`, "
                             f"`study status` or `study report`{where}")
+    target = f"the SQLite file {db_file}" if db_file else "the database"
     if direct_writes(settings, db_url):
-        explicit = " (launcher.direct_db: true)" if settings.executor == "slurm" else ""
-        return on_network, f"jobs write results straight into the SQLite file {db_file}{explicit}{where}"
-    why = ("launcher.direct_db: false" if settings.direct_db is False or settings.executor != "slurm" else
-           "Slurm jobs run on other hosts, where SQLite's locks do not hold")
+        explicit = " (launcher.direct_db: true)" if db_file and settings.executor == "slurm" else ""
+        return on_network, f"jobs write results straight into {target}{explicit}{where}"
+    why = ("simulated runs" if settings.executor == "simulate" else "launcher.direct_db: false"
+           if settings.direct_db is False else "Slurm jobs run on other hosts, where SQLite's locks do not hold")
     return False, (f"jobs write their journals only ({why}); `study status`, `study report` or `study sync` "
-                   f"land them in {db_file}{where}")
+                   f"land them in {target}{where}")
 
 
 def is_quiet(settings: LauncherSettings, db_url: str, run_root: str | Path) -> bool:

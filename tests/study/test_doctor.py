@@ -13,7 +13,7 @@ def test_doctor_prints_every_check_and_passes_here(tmp_path):
                           "--run-root", str(tmp_path / "runs"), "--min-free-gb", "0.01"],
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr
-    for check in ("render a frame", "torch device", "database", "slurm", "disk for runs"):
+    for check in ("render a frame", "torch device", "database", "results writes", "slurm", "disk for runs"):
         assert check in out.stdout
     assert "MUJOCO_GL=" in out.stdout and "renderer" in out.stdout and "torch " in out.stdout
 
@@ -57,3 +57,9 @@ def test_cuda_requested_without_gpu_fails_with_advice():
     status, _, advice = doctor.check_torch("cuda")
     assert status == (doctor.OK if torch.cuda.is_available() else doctor.FAIL)
     assert torch.cuda.is_available() or "CUDA build" in advice
+
+
+def test_writes_check_says_how_each_executor_writes_a_sqlite_file(tmp_path):
+    status, detail, _ = doctor.check_writes(f"sqlite:///{tmp_path / 'x.db'}", str(tmp_path / "runs"))
+    assert status == doctor.OK and "debug and local jobs write it directly" in detail
+    assert "Slurm jobs write their journals only" in detail and "is on" not in detail  # a local disk here

@@ -1,6 +1,7 @@
 """The Slurm executor against a real single-node Slurm (tests/study/slurm_cluster.py): a tiny grid runs as
-a job array through submitit and lands in the database; a run sent ``scancel --signal=USR2`` mid-training
-is requeued, resumes from its checkpoint and ends with exactly the evaluation rows of an uninterrupted twin.
+a job array through submitit, its jobs writing journals only (a SQLite database), landed by sync; a run sent
+``scancel --signal=USR2`` mid-training is requeued, resumes from its checkpoint and ends with exactly the
+evaluation rows of an uninterrupted twin; jobs that die before their runs' first record fail them with why.
 """
 
 from __future__ import annotations
@@ -13,8 +14,10 @@ from pathlib import Path
 
 import pytest
 import slurm_cluster  # tests/study/slurm_cluster.py (pytest puts this folder on sys.path)
+from submitit.core.utils import DelayedSubmission
 
 from agent.checkpoint import Checkpoint
+from study import journal
 from study.grid import load_grid
 from study.store import Store
 
@@ -68,9 +71,11 @@ def _db(tmp_path: Path) -> str:
     return f"sqlite:///{tmp_path / 'study.db'}"
 
 
-def _wait_done(store: Store, cluster, timeout: float = 200) -> None:
+def _wait_done(store: Store, cluster, run_root: Path, timeout: float = 200) -> None:
+    """Until every run is done, landing the jobs' journals as `study status` would (they write nothing else)."""
     deadline = time.time() + timeout
     while time.time() < deadline:
+        store.sync(run_root)
         runs = store.runs_frame()
         if set(runs["status"]) == {"done"}:
             return
@@ -80,14 +85,34 @@ def _wait_done(store: Store, cluster, timeout: float = 200) -> None:
                 + "\n" + cluster.run("squeue") + cluster.log("slurmctld")[-2000:])
 
 
+def _wait_journals(paths: list[Path], cluster, timeout: float = 200) -> None:
+    """Until each journal of ``paths`` says its run is done (read from the files: not through the database)."""
+    deadline = time.time() + timeout
+    while not all(journal.finished(p, p.parent.name) for p in paths):
+        assert time.time() < deadline, cluster.run("squeue") + "".join(
+            p.read_text()[-2000:] for p in paths[0].parents[1].rglob("*_log.err"))
+        time.sleep(1)
+
+
 def test_grid_runs_as_a_job_array_and_lands_in_the_database(cluster, tmp_path):
-    path = _launch(tmp_path, "array", augs="[none, {name: pad_crop, pad: 4}]")
+    path = tmp_path / "array.yaml"
+    path.write_text(GRID.format(name="array", seed=0, frames=1000, augs="[none, {name: pad_crop, pad: 4}]",
+                                launcher="cpus_per_task: 1"))
+    said = _study(tmp_path, "launch", str(path), "--run-root", str(tmp_path / "runs"), "--no-progress")
+    assert "jobs write their journals only (Slurm jobs run on other hosts" in said, said
     store = Store(_db(tmp_path))
     runs = store.runs_frame()
     job_ids = list(runs["job_id"])
     assert len(runs) == 2 and all(job_ids) and len({j.split("_")[0] for j in job_ids}) == 1  # one array
     assert {j.split("_")[1] for j in job_ids} == {"0", "1"}
-    _wait_done(store, cluster)
+    # A SQLite database and jobs on other hosts: each job, as submitit hands it to Slurm, writes its journal only
+    submitted = sorted((tmp_path / "runs" / "array" / "submitit").rglob("*_submitted.pkl"))
+    jobs = [DelayedSubmission.load(p).function for p in submitted]
+    assert len(jobs) == 2 and {j.direct_db for j in jobs} == {False} and all(j.config for j in jobs)
+    _wait_journals([tmp_path / "runs" / "array" / rid / journal.JOURNAL_NAME for rid in runs.run_id], cluster)
+    assert set(store.runs_frame()["status"]) == {"pending"} and store.episodes_frame("array").empty  # not written
+    _study(tmp_path, "status", "--run-root", str(tmp_path / "runs"))  # lands them
+    assert set(store.runs_frame()["status"]) == {"done"}
     evals = store.episodes_frame("array")
     assert sorted(set(evals["frame"])) == [0, 1000] and len(evals) == 4
     assert set(store.runs_frame()["job_id"]) == set(job_ids)
@@ -100,7 +125,7 @@ def test_packed_runs_share_one_job(cluster, tmp_path):
     # runs_per_job: 2 -> one array task holding both runs, each in its own process with one of the two CPUs
     _launch(tmp_path, "packed", augs="[none, {name: pad_crop, pad: 4}]", launcher="cpus_per_task: 2, runs_per_job: 2")
     store = Store(_db(tmp_path))
-    _wait_done(store, cluster)
+    _wait_done(store, cluster, tmp_path / "runs")
     runs = store.runs_frame()
     assert len(runs) == 2 and len(set(runs["job_id"])) == 1, runs[["run_id", "job_id"]]
     assert [r["threads"] for r in runs["runtime"]] == [1, 1]
@@ -131,8 +156,8 @@ def test_usr2_requeues_and_resumes_exactly(cluster, tmp_path):
     else:
         pytest.fail("no checkpoint at frame 1000 in time\n" + cluster.run("squeue"))
     cluster.run("scancel", "--signal=USR2", job_id)
-    _wait_done(store, cluster, timeout=240)
-    _wait_done(twin_store, cluster, timeout=120)
+    _wait_done(store, cluster, tmp_path / "runs", timeout=240)
+    _wait_done(twin_store, cluster, twin_root / "runs", timeout=120)
     assert store.runs_frame().attempt.tolist() == [1] and twin_store.runs_frame().attempt.tolist() == [1]
     logs = "".join(p.read_text() for p in (tmp_path / "runs" / "preempted").rglob("*_log.out"))
     assert f"run {run_id} resumes attempt 1 from its checkpoint at frame 1000" in logs, logs[-3000:]
@@ -167,7 +192,7 @@ def test_retry_and_probe_run_on_slurm_with_the_grids_resources(cluster, tmp_path
     job = cluster.run("scontrol", "show", "job", state["job_id"])
     assert "TimeLimit=00:15:00" in job and "NumCPUs=2" in job and "Comment=augstudy-retry" in job, job
     cluster.run("scontrol", "release", state["job_id"])
-    _wait_done(store, cluster)
+    _wait_done(store, cluster, run_root)
     assert store.runs_frame().attempt.tolist() == [1]
 
     out = _study(tmp_path, "probe", str(path), "--run-root", str(run_root), "--no-progress")
@@ -190,3 +215,38 @@ def _study(tmp_path: Path, *args: str) -> str:
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stdout + out.stderr
     return out.stdout + out.stderr
+
+
+def test_jobs_that_die_before_their_first_record_fail_their_runs_with_why_and_retry(cluster, tmp_path):
+    # Two jobs that cannot start their runs: one asks for a CUDA device its node lacks (the launcher cannot
+    # check another host's devices), fails in its device setup and says why in its journal; the other cannot
+    # write its journal (a folder where the file goes: not even root writes it), so it leaves no record at
+    # all and its run is failed with how Slurm says the job ended and the job's log. Retried, both run.
+    path = tmp_path / "unstartable.yaml"
+    path.write_text(GRID.format(name="unstartable", seed=0, frames=1000, augs="[none, {name: pad_crop, pad: 4}]",
+                                launcher="cpus_per_task: 1").replace("device: cpu", "device: cuda"))
+    cuda, blocked = (r.run_id for r in load_grid(path).runs)
+    run_root = tmp_path / "runs"
+    (run_root / "unstartable" / blocked / journal.JOURNAL_NAME).mkdir(parents=True)
+    assert "2 submitted" in _study(tmp_path, "launch", str(path), "--run-root", str(run_root), "--no-progress")
+    store = Store(_db(tmp_path))
+    jobs = {rid: state["job_id"] for rid, state in store.run_states([cuda, blocked]).items()}
+    deadline = time.time() + 150
+    while set(jobs.values()) & set(cluster.run("squeue", "-h", "-r", "-o", "%i").split()):
+        assert time.time() < deadline, cluster.run("squeue")
+        time.sleep(1)
+    said = _study(tmp_path, "status", "--run-root", str(run_root))
+    runs = store.runs_frame().set_index("run_id")
+    assert runs.status.to_dict() == {cuda: "failed", blocked: "failed"}, said
+    assert "Torch not compiled with CUDA enabled" in runs.loc[cuda, "error"] and runs.loc[cuda, "attempt"] == 1
+    error = runs.loc[blocked, "error"]
+    assert f"its Slurm job {jobs[blocked]} ended (FAILED, exit code 1:0) before the run wrote any record" in error
+    log = Path(error.rsplit("see the job's log ", 1)[1])
+    assert log.name == f"{jobs[blocked]}_0_log.err" and "IsADirectoryError" in log.read_text()
+
+    (run_root / "unstartable" / blocked / journal.JOURNAL_NAME).rmdir()
+    out = _study(tmp_path, "retry", "--failed", "--device", "cpu", "--run-root", str(run_root), "--no-progress")
+    assert "retried 2: 2 submitted to Slurm" in out, out
+    _wait_done(store, cluster, run_root)
+    assert store.runs_frame().set_index("run_id").attempt.to_dict() == {cuda: 2, blocked: 1}
+    assert len(store.episodes_frame("unstartable")) == 4
