@@ -116,9 +116,13 @@ class PackedJob:
 
 
 def _already_done(job: Any) -> bool:
-    """Whether the database says ``job``'s run is done (a requeued pack skips it); False when unknown:
-    the run's own start then decides."""
+    """Whether the database says ``job``'s run is done (a requeued pack skips it), or for a journal-only job
+    (the database is not its host's to read) its journal; False when unknown: the run's own start decides."""
     run_id, db_url = getattr(job, "run_id", None), getattr(job, "db_url", None)
     if run_id is None or db_url is None:
         return False
+    if getattr(job, "direct_db", True) is False:
+        from study import journal
+
+        return journal.finished(journal.journal_path(job.run_dir), run_id)
     return run_id in (done_runs(db_url, [run_id]) or set())

@@ -231,10 +231,12 @@ def test_jobs_that_die_before_their_first_record_are_failed_with_why_and_retried
     assert "IsADirectoryError" in runs.loc[blocked, "error"] and "journal.jsonl" in runs.loc[blocked, "error"]
     assert store.episodes_frame("tiny").empty
 
-    (run_dirs[blocked] / "journal.jsonl").rmdir()
+    # Retried (in this process: quick), the first runs on the grid's CPU; the second, its journal still
+    # blocked, is run again and fails again with the same reason.
     code, out = study_main(monkeypatch, capsys, "retry", "--failed", "--db", url, "--run-root",
-                           str(tmp_path / "runs"), "--no-progress", "--executor", "debug")  # in this process: quick
-    assert code == 0 and "retried 2: 2 done" in out, out
+                           str(tmp_path / "runs"), "--no-progress", "--executor", "debug")
+    assert code == 1 and f"retried 2: 1 done, 1 failed: {blocked}" in out, out
     runs = store.runs_frame("tiny").set_index("run_id")
-    assert (runs.status == "done").all() and runs.attempt.to_dict() == {cuda: 2, blocked: 1}
-    assert len(store.episodes_frame("tiny")) == 4
+    assert runs.status.to_dict() == {cuda: "done", blocked: "failed"} and runs.loc[cuda, "attempt"] == 2
+    assert "IsADirectoryError" in runs.loc[blocked, "error"] and runs.loc[blocked, "attempt"] == 0
+    assert len(store.episodes_frame("tiny")) == 2

@@ -1,11 +1,14 @@
 """Where the results database lives relative to the jobs: which jobs write it directly and which write journals
-only, and the network filesystem under a SQLite file or a run root, read from a mount table."""
+only, the network filesystem under a SQLite file or a run root, read from a mount table, and a journal-only
+run that its journal calls done never run again."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from study import placement
+import pytest
+
+from study import journal, placement
 from study.launcher import run_jobs_for
 from study.settings import LauncherSettings
 from study.store import Store
@@ -69,3 +72,31 @@ def test_a_slurm_job_on_sqlite_takes_its_config_and_no_database_writes(tmp_path)
     assert job.direct_db is False and job.config == store.run_config(rid) and job.database == store.database_id
     (job,) = run_jobs_for(store, {rid: str(tmp_path / rid)}, LauncherSettings(executor="local"), "owner")
     assert job.direct_db is True and job.config is None  # read from the database it writes
+
+
+def test_a_journal_only_run_done_in_its_journal_is_never_run_again(tmp_path):
+    # Before its journal has landed, the database still calls the run pending: a requeued pack skips it on
+    # its journal's word, and its recorder refuses to start or resume it (which would reopen its result).
+    from study.errors import DatabaseError
+    from study.packing import PackedJob
+    from study.recorder import JournaledRecorder
+    from study.runner import RunJob
+
+    rid, run_dir = "0123456789abcdef", tmp_path / "runs" / "0123456789abcdef"
+    where = dict(host="node1", pid=1, device="cpu", job_id="7_0", code_version="v", log_path=None)
+    rec = JournaledRecorder(rid, run_dir, None, direct=False)
+    rec.start(**where)
+    rec.finish(frames=200, wall_seconds=1.0)
+    rec.close()
+    url = f"sqlite:///{tmp_path / 'never-opened.db'}"
+    job = RunJob(run_id=rid, db_url=url, run_dir=str(run_dir), direct_db=False, config={})
+    assert PackedJob([job])() == [None]  # skipped: no process started, no database read
+    assert not (tmp_path / "never-opened.db").exists()
+    rec = JournaledRecorder(rid, run_dir, None, direct=False)
+    with pytest.raises(DatabaseError, match="already done .*journal"):
+        rec.start(**where)
+    with pytest.raises(DatabaseError, match="already done .*journal"):
+        rec.resume(1, frame=0, step=0, **where)
+    assert rec.fail_unstarted("RuntimeError: no GPU", **where) is None  # a done run's failure to start: nothing
+    rec.close()
+    assert [r["kind"] for _, r in journal.read(run_dir / journal.JOURNAL_NAME)[0]] == ["start", "finish"]
