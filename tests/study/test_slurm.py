@@ -94,33 +94,6 @@ def _wait_journals(paths: list[Path], cluster, timeout: float = 200) -> None:
         time.sleep(1)
 
 
-def test_grid_runs_as_a_job_array_and_lands_in_the_database(cluster, tmp_path):
-    path = tmp_path / "array.yaml"
-    path.write_text(GRID.format(name="array", seed=0, frames=1000, augs="[none, {name: pad_crop, pad: 4}]",
-                                launcher="cpus_per_task: 1"))
-    said = _study(tmp_path, "launch", str(path), "--run-root", str(tmp_path / "runs"), "--no-progress")
-    assert "jobs write their journals only (Slurm jobs run on other hosts" in said, said
-    store = Store(_db(tmp_path))
-    runs = store.runs_frame()
-    job_ids = list(runs["job_id"])
-    assert len(runs) == 2 and all(job_ids) and len({j.split("_")[0] for j in job_ids}) == 1  # one array
-    assert {j.split("_")[1] for j in job_ids} == {"0", "1"}
-    # A SQLite database and jobs on other hosts: each job, as submitit hands it to Slurm, writes its journal only
-    submitted = sorted((tmp_path / "runs" / "array" / "submitit").rglob("*_submitted.pkl"))
-    jobs = [DelayedSubmission.load(p).function for p in submitted]
-    assert len(jobs) == 2 and {j.direct_db for j in jobs} == {False} and all(j.config for j in jobs)
-    _wait_journals([tmp_path / "runs" / "array" / rid / journal.JOURNAL_NAME for rid in runs.run_id], cluster)
-    assert set(store.runs_frame()["status"]) == {"pending"} and store.episodes_frame("array").empty  # not written
-    _study(tmp_path, "status", "--run-root", str(tmp_path / "runs"))  # lands them
-    assert set(store.runs_frame()["status"]) == {"done"}
-    evals = store.episodes_frame("array")
-    assert sorted(set(evals["frame"])) == [0, 1000] and len(evals) == 4
-    assert set(store.runs_frame()["job_id"]) == set(job_ids)
-    # Relaunching a finished grid submits nothing.
-    _launch(tmp_path, "array", augs="[none, {name: pad_crop, pad: 4}]")
-    assert len(load_grid(path).runs) == 2 and set(store.runs_frame()["job_id"]) == set(job_ids)
-
-
 def test_packed_runs_share_one_job(cluster, tmp_path):
     # runs_per_job: 2 -> one array task holding both runs, each in its own process with one of the two CPUs
     _launch(tmp_path, "packed", augs="[none, {name: pad_crop, pad: 4}]", launcher="cpus_per_task: 2, runs_per_job: 2")
@@ -217,18 +190,19 @@ def _study(tmp_path: Path, *args: str) -> str:
     return out.stdout + out.stderr
 
 
-def test_jobs_that_die_before_their_first_record_fail_their_runs_with_why_and_retry(cluster, tmp_path):
-    # Two jobs that cannot start their runs: one asks for a CUDA device its node lacks (the launcher cannot
-    # check another host's devices), fails in its device setup and says why in its journal; the other cannot
-    # write its journal (a folder where the file goes: not even root writes it), so it leaves no record at
-    # all and its run is failed with how Slurm says the job ended and the job's log. Retried, both run.
-    path = tmp_path / "unstartable.yaml"
-    path.write_text(GRID.format(name="unstartable", seed=0, frames=1000, augs="[none, {name: pad_crop, pad: 4}]",
+def test_a_job_array_that_cannot_start_fails_with_why_then_retried_lands_through_sync(cluster, tmp_path):
+    # One launch of two runs as one job array, neither of which can start: one asks for a CUDA device its node
+    # lacks (the launcher cannot check another host's devices), fails in its device setup and says why in its
+    # journal; the other cannot write its journal (a folder where the file goes: not even root writes it), so
+    # it leaves no record at all and its run is failed with how Slurm says the job ended and the job's log.
+    path = tmp_path / "array.yaml"
+    path.write_text(GRID.format(name="array", seed=0, frames=1000, augs="[none, {name: pad_crop, pad: 4}]",
                                 launcher="cpus_per_task: 1").replace("device: cpu", "device: cuda"))
     cuda, blocked = (r.run_id for r in load_grid(path).runs)
     run_root = tmp_path / "runs"
-    (run_root / "unstartable" / blocked / journal.JOURNAL_NAME).mkdir(parents=True)
-    assert "2 submitted" in _study(tmp_path, "launch", str(path), "--run-root", str(run_root), "--no-progress")
+    (run_root / "array" / blocked / journal.JOURNAL_NAME).mkdir(parents=True)
+    said = _study(tmp_path, "launch", str(path), "--run-root", str(run_root), "--no-progress")
+    assert "2 submitted" in said and "jobs write their journals only (Slurm jobs run on other hosts" in said, said
     store = Store(_db(tmp_path))
     jobs = {rid: state["job_id"] for rid, state in store.run_states([cuda, blocked]).items()}
     deadline = time.time() + 150
@@ -244,9 +218,26 @@ def test_jobs_that_die_before_their_first_record_fail_their_runs_with_why_and_re
     log = Path(error.rsplit("see the job's log ", 1)[1])
     assert log.name == f"{jobs[blocked]}_0_log.err" and "IsADirectoryError" in log.read_text()
 
-    (run_root / "unstartable" / blocked / journal.JOURNAL_NAME).rmdir()
+    # Retried on the CPU, both run, as one array of jobs that write their journals only (a SQLite database and
+    # jobs on other hosts: each job as submitit hands it to Slurm says so), which `study status` lands.
+    (run_root / "array" / blocked / journal.JOURNAL_NAME).rmdir()
     out = _study(tmp_path, "retry", "--failed", "--device", "cpu", "--run-root", str(run_root), "--no-progress")
     assert "retried 2: 2 submitted to Slurm" in out, out
-    _wait_done(store, cluster, run_root)
-    assert store.runs_frame().set_index("run_id").attempt.to_dict() == {cuda: 2, blocked: 1}
-    assert len(store.episodes_frame("unstartable")) == 4
+    job_ids = list(store.runs_frame()["job_id"])
+    arrays = {j.split("_")[0] for j in job_ids}
+    assert len(arrays) == 1 and arrays != {jobs[cuda].split("_")[0]}  # one new array
+    assert {j.split("_")[1] for j in job_ids} == {"0", "1"}
+    retried = [DelayedSubmission.load(p).function for p in (run_root / "array" / "submitit").rglob("*_submitted.pkl")
+               if p.name.split("_")[0] in arrays]
+    assert len(retried) == 2 and {j.direct_db for j in retried} == {False} and all(j.config for j in retried)
+    _wait_journals([run_root / "array" / rid / journal.JOURNAL_NAME for rid in (cuda, blocked)], cluster)
+    assert set(store.runs_frame()["status"]) == {"pending"} and store.episodes_frame("array").empty  # not written
+    _study(tmp_path, "status", "--run-root", str(run_root))  # lands them
+    runs = store.runs_frame().set_index("run_id")
+    assert set(runs.status) == {"done"} and runs.attempt.to_dict() == {cuda: 2, blocked: 1}
+    evals = store.episodes_frame("array")
+    assert sorted(set(evals["frame"])) == [0, 1000] and len(evals) == 4
+    assert list(store.runs_frame()["job_id"]) == job_ids
+    # Relaunching a finished grid submits nothing.
+    assert "0 to launch" in _study(tmp_path, "launch", str(path), "--run-root", str(run_root), "--no-progress")
+    assert list(store.runs_frame()["job_id"]) == job_ids
