@@ -137,7 +137,8 @@ def status(db_url, study_name, show_runs, watch, interval, run_root):
     """Print runs by state (pending, running, done, failed, preempted) and frames done per study and cell,
     and the unfinished runs: frames done, latest evaluation, frames/s, ETA, last heartbeat, scheduler job
     id and error. A run whose heartbeat stopped is shown stalled; one whose process is gone is recovered
-    as preempted (study retry --preempted resumes it)."""
+    as preempted (study retry --preempted resumes it), one whose Slurm job ended before the run's first
+    record as failed, with how the job ended and its log (study retry --failed)."""
     store = Store(resolve_db(db_url))
     sync_first(store, run_root)
     console = Console(width=None if sys.stdout.isatty() else 160)
@@ -191,10 +192,15 @@ def _status_view(store: Store, study_name: str | None, show_runs: int):
         values = [int(row.get(s, 0)) for s in RUN_STATUSES]
         table.add_row(study, cell, *(str(v) for v in values), str(sum(values)), f"{percent.loc[(study, cell)]:.1f}%")
     parts = [table]
-    if recovered:
-        parts.append(f"recovered {len(recovered)} run(s) whose process is gone (no heartbeat for a lease's length, "
-                     "a dead process, or a job the scheduler no longer holds): now preempted; "
+    states = store.run_states(recovered)
+    unstarted = sum(states[rid]["status"] == "failed" for rid in recovered)
+    if len(recovered) > unstarted:
+        parts.append(f"recovered {len(recovered) - unstarted} run(s) whose process is gone (no heartbeat for a "
+                     "lease's length, a dead process, or a job the scheduler no longer holds): now preempted; "
                      "`study retry --preempted` resumes them")
+    if unstarted:
+        parts.append(f"{unstarted} run(s) whose Slurm job ended before the run's first record: now failed, with how "
+                     "the job ended and its log; `study retry --failed` runs them again")
     if show_runs:
         parts += _open_runs_table(store, study_name, show_runs, counts)
     return Group(*parts) if len(parts) > 1 else table
