@@ -5,7 +5,7 @@ from __future__ import annotations
 from agent.errors import AugstudyError, ConfigError, UnknownKeyError
 
 __all__ = ["AugstudyError", "ConfigError", "UnknownKeyError", "GridError", "DatabaseError",
-           "SchemaVersionError", "LaunchError", "LauncherSettingError", "RunClaimedError", "JournalError", "JournalConflictError"]
+           "SchemaVersionError", "LaunchError", "LauncherSettingError", "RunClaimedError", "ClaimLostError", "JournalError", "JournalConflictError"]
 
 
 class GridError(ConfigError):
@@ -39,6 +39,11 @@ class LauncherSettingError(LaunchError):
 
 class RunClaimedError(LaunchError):
     """A job's run is claimed by another launcher (its lease holds): the job does not run it a second time."""
+
+
+class ClaimLostError(RunClaimedError):
+    """A running job's claim was taken by another launcher (its lease lapsed, e.g. the job was frozen): the job
+    stops and writes nothing more; the launcher that holds the run now runs it."""
 
 
 class JournalError(DatabaseError):

@@ -34,8 +34,9 @@ def plan(store: Store, run_ids: list[str]) -> tuple[list[str], list[str], int]:
 
     Still running: claimed by a launcher whose lease holds (renewed by its jobs' heartbeats), held by
     Slurm (queued, running or requeued), or, for a run that was never claimed (an older launcher's),
-    alive on this host (pid) or on another host with no scheduler to ask. A claimed run whose lease
-    lapsed is dead whatever its pid says (the pid may be another process's now). Everything else not
+    alive on this host (pid) or on another host with no scheduler to ask. A claim whose launcher is gone
+    lapses at once unless its job still runs here (a lease holds while the job beats). A claimed run whose
+    lease lapsed is dead whatever its pid says (the pid may be another process's now). Everything else not
     done is launched (and resumes); :func:`claim` then takes it.
     """
     states = store.run_states(run_ids)
@@ -43,9 +44,12 @@ def plan(store: Store, run_ids: list[str]) -> tuple[list[str], list[str], int]:
     job_ids = [s["job_id"] for s in states.values() if s["job_id"] and s["status"] != "done"]
     scheduled = _slurm_active(job_ids)
     todo, running, done, dead = [], [], 0, []
-    gone = {s["leased"] for s in states.values() if s["leased"] and _owner_gone(s["leased"], host)}
-    for owner in gone:  # a killed launcher's claims lapse now, so that this launch can claim them
-        store.release(owner)
+    orphaned: dict[str, list[str]] = {}  # a killed launcher's claims whose job is gone too: they lapse now
+    for rid, s in states.items():
+        if s["leased"] and _owner_gone(s["leased"], host) and not _job_alive_here(s, host):
+            orphaned.setdefault(s["leased"], []).append(rid)
+    for owner, rids in orphaned.items():
+        store.release(owner, rids)
     for rid in run_ids:
         state = states[rid]
         if state["status"] == "done":
@@ -75,8 +79,8 @@ def recover(store: Store, study: str | None = None) -> list[str]:
 def _held(state: dict, host: str, scheduled: set[str] | None) -> bool:
     """Is this unfinished run still executing (or queued) somewhere? ``job_id`` is set for Slurm jobs only."""
     dead_here = state["status"] == "running" and state["host"] == host and not _alive(state["pid"])
-    if state["leased"] and not _owner_gone(state["leased"], host) and not dead_here:
-        return True
+    if state["leased"] and not dead_here and (not _owner_gone(state["leased"], host) or _job_alive_here(state, host)):
+        return True  # the claim holds (its job beats), even where the launcher that took it was killed
     if state["job_id"]:
         # No scheduler reachable from here: assume Slurm still holds it rather than run it twice.
         return scheduled is None or state["job_id"] in scheduled
@@ -85,6 +89,12 @@ def _held(state: dict, host: str, scheduled: set[str] | None) -> bool:
     if state["claimed"]:
         return False  # claimed, and no heartbeat for a lease's length: its process is gone
     return not (state["host"] == host and not _alive(state["pid"]))
+
+
+def _job_alive_here(state: dict, host: str) -> bool:
+    """Whether the run's job runs on this host now (its pid lives): a claim it renews is never released, whatever
+    became of the launcher that took it (killed alone, its controller and job live on)."""
+    return state["status"] == "running" and state["host"] == host and _alive(state["pid"])
 
 
 def _owner_gone(owner: str, host: str) -> bool:

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from study import journal, records
-from study.errors import DatabaseError, JournalConflictError
+from study.errors import ClaimLostError, DatabaseError, JournalConflictError
 from study.store import Store
 from study.store.ingest import mark_synced
 
@@ -28,8 +28,15 @@ class JournaledRecorder:
     """:class:`agent.train.Recorder` of one run attempt; call :meth:`start` first, then finish or fail, close."""
 
     def __init__(self, run_id: str, run_dir: str | Path, db_url: str | None = None, *, direct: bool = True,
-                 durable: bool = True, database: str | None = None):
+                 durable: bool = True, database: str | None = None, claim: str | None = None, guard=None):
         self.run_id, self.run_dir, self.db_url = run_id, str(run_dir), db_url
+        self.claim = claim
+        """The token of the launcher's claim this job runs under, written into every record: ingest refuses a
+        record of a job that had lost its claim (another launcher's job took the attempt on). None: no claim."""
+        self.guard = guard
+        """The job's :class:`study.runner.Heartbeat`: checked before every record (a job whose claim was taken
+        writes nothing more); None: no claim to check."""
+        self.lost = False
         self.database = database
         """The id of the database this run belongs to (``Store.database_id``), written into its start and
         resume records: ``study sync`` lands a journal only in its own database. None: the store's, if open."""
@@ -114,7 +121,9 @@ class JournaledRecorder:
 
     def close(self) -> None:
         """Close the journal; a direct run that fell back tries once to land its whole journal."""
-        if self.fell_back and self.db_url:
+        if self.lost:  # the journal goes on as another job's now: this one neither lands nor marks it
+            pass
+        elif self.fell_back and self.db_url:
             try:
                 store = self.store or Store(self.db_url)
                 store.sync_journal(self.journal.path)
@@ -162,7 +171,16 @@ class JournaledRecorder:
                                 "database: give this database its own --run-root")
 
     def _record(self, rec: dict[str, Any], conflicts_raise: bool = False) -> None:
-        """Append ``rec`` (built by :mod:`study.records`) to the journal, then land it directly if we can."""
+        """Append ``rec`` (built by :mod:`study.records`) to the journal, then land it directly if we can;
+        nothing once the job's claim is lost (ClaimLostError)."""
+        if self.guard is not None:
+            try:
+                self.guard.check()
+            except ClaimLostError:
+                self.lost = True
+                raise
+        if self.claim:
+            rec = {**rec, "claim": self.claim}
         self.journal.append(rec)
         if self.store is None:
             return

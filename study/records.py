@@ -1,6 +1,7 @@
 """What a journal record may say: one schema per record kind, checked wherever a record enters the database.
 
-A record is ``{run_id, attempt, kind, key, value}`` (see :mod:`study.journal`). Records come from run
+A record is ``{run_id, attempt, kind, key, value}`` (see :mod:`study.journal`), with the ``claim`` it was
+written under where a job held one. Records come from run
 journals, exports and importers, all of them files a person can edit, so every one is checked here before
 it is applied: the envelope (a run id of the names rule, an attempt in [1, ``MAX_ATTEMPT``], a known kind),
 the key (an integer frame or step for the kinds keyed by one) and the value's fields and their types.
@@ -84,6 +85,7 @@ def _one_of(*allowed: str) -> Callable[[Any], str | None]:
 
 # Column widths of the runs table (PostgreSQL refuses longer strings; SQLite would keep them silently).
 _HOST, _DEVICE, _JOB, _CODE, _PATH = _text(200), _text(100), _optional(_text(100)), _text(100), _text(4096)
+_CLAIM = _optional(_text(64))  # the token of the claim a job wrote the record under (runs.claim)
 _PLACEMENT = {"host": _HOST, "pid": _int, "device": _DEVICE, "code_version": _CODE}
 _PLACEMENT_OPTIONAL = {"job_id": _JOB, "run_dir": _optional(_PATH), "log_path": _optional(_PATH),
                        "runtime": _optional(_mapping), "database": _optional(_text(64))}
@@ -125,6 +127,8 @@ def problem_of(rec: Any) -> str | None:
     except ConfigError as e:
         return str(e)
     kind, attempt, key, value = rec["kind"], rec["attempt"], rec["key"], rec["value"]
+    if _CLAIM(rec.get("claim")):
+        return f"{kind} record: claim must be {_CLAIM(rec.get('claim'))}; got {_show(rec.get('claim'))}"
     if kind not in SCHEMAS:
         return (f"unknown record kind {kind!r} (this code knows {', '.join(SCHEMAS)}): is the journal from a "
                 "newer augstudy?")

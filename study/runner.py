@@ -11,11 +11,12 @@ import os
 import socket
 import subprocess
 import threading
+import time
 import traceback
 from functools import cache
 from pathlib import Path
 
-from study.errors import RunClaimedError
+from study.errors import ClaimLostError, RunClaimedError
 from study.recorder import JournaledRecorder
 from study.store import Store
 from study.store.store import HEARTBEAT_SECONDS
@@ -52,10 +53,17 @@ def resolve_device(device: str, index: int = 0) -> str:
 
 class Heartbeat:
     """Renews a launcher's claims every HEARTBEAT_SECONDS from a daemon thread, until :meth:`stop`,
-    which drops the claim on the job's own run (done, failed or preempted: it is free to be run again)."""
+    which drops the claim on the job's own run (done, failed or preempted: it is free to be run again).
+
+    A claim is held or the job stops: each renewal checks that it still hit the job's own row, and
+    :meth:`check` (called before every record the job writes) raises :class:`ClaimLostError` once it did
+    not. A beat that is late (the process was frozen, e.g. SIGSTOP, past the lease) is made there and then,
+    before the record, so a job woken after another launcher took its run writes nothing more."""
 
     def __init__(self, store: Store, owner: str, run_id: str):
         self.store, self.owner, self.run_id = store, owner, run_id
+        self._confirmed = time.monotonic()  # the claim was just taken
+        self._lost = threading.Event()
         self._stopped = threading.Event()
         self._thread = threading.Thread(target=self._beat, name="augstudy-lease", daemon=True)
         self._thread.start()
@@ -63,7 +71,22 @@ class Heartbeat:
     def _beat(self) -> None:
         while not self._stopped.wait(HEARTBEAT_SECONDS):
             with contextlib.suppress(Exception):  # a missed beat is retried; a lapsed lease is recovered later
-                self.store.renew_leases(self.owner)
+                self._renew()
+
+    def _renew(self) -> None:
+        if self.store.renew_leases(self.owner, run_id=self.run_id):
+            self._confirmed = time.monotonic()
+        else:
+            self._lost.set()
+
+    def check(self) -> None:
+        """Raise ClaimLostError if another launcher holds the run now (checked afresh if the beats are late)."""
+        if not self._lost.is_set() and time.monotonic() - self._confirmed > 2 * HEARTBEAT_SECONDS:
+            with contextlib.suppress(Exception):  # the database unreachable: the claim tokens decide at ingest
+                self._renew()
+        if self._lost.is_set():
+            raise ClaimLostError(f"run {self.run_id} lost its claim (no heartbeat for the lease's length) and "
+                                 "is claimed by another launcher now: this job stops and writes nothing more")
 
     def stop(self) -> None:
         self._stopped.set()
@@ -102,6 +125,11 @@ class RunJob:
     cannot read it from the database, and ``study sync`` lands a journal only in its own database."""
     tensorboard: bool = False
     """Also write TensorBoard events to ``<run_dir>/tensorboard/`` as it trains (the launcher's ``tensorboard``)."""
+    _heartbeat: Heartbeat | None = dataclasses.field(default=None, init=False, repr=False, compare=False)
+    """The job's claim while it runs (:meth:`_claim`); its recorder checks it before every record."""
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_heartbeat": None}  # a live claim (a thread) never travels with a requeued job
 
     def __call__(self) -> dict:
         from agent.config import RunConfig, SpeedConfig
@@ -137,7 +165,8 @@ class RunJob:
         if not store.claim([self.run_id], self.lease):
             store.close()
             raise RunClaimedError(f"run {self.run_id} is claimed by another launcher: not run twice")
-        return Heartbeat(store, self.lease, self.run_id)
+        self._heartbeat = Heartbeat(store, self.lease, self.run_id)
+        return self._heartbeat
 
     # -- the steps a simulated run (study.simulate) replaces ------------------------------------------
     def _setup(self) -> str:
@@ -160,7 +189,7 @@ class RunJob:
 
     def _recorder(self) -> JournaledRecorder:
         return JournaledRecorder(self.run_id, self.run_dir, self.db_url, direct=self.direct_db,
-                                 database=self.database)
+                                 database=self.database, claim=self.lease, guard=self._heartbeat)
 
     def _runtime(self, device: str, speed) -> dict:
         return runtime_info(device, speed)

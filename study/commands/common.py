@@ -26,6 +26,8 @@ run_root_option = click.option(
 def sync_first(store, run_root: str) -> None:
     """Land every run journal under ``run_root`` in ``store`` before reading it (``study sync``)."""
     counts = store.sync(run_root)
+    for line in counts.stale:  # a job that lost its claim wrote on: its records are not the attempt's
+        click.echo(f"warning: refused: {line}", err=True)
     for line in counts.set_aside:  # one bad journal stops nothing: the rest landed; say which and why
         click.echo(f"warning: set aside: {line}", err=True)
     if counts.foreign:

@@ -104,6 +104,8 @@ def sync(db_url, run_root):
                    f"{' '.join(counts.unknown[:10])}{' ...' if len(counts.unknown) > 10 else ''}", err=True)
     for line in counts.foreign:
         click.echo(f"left alone: {line}", err=True)
+    for line in counts.stale:
+        click.echo(f"refused: {line}", err=True)
     for line in counts.set_aside:
         click.echo(f"set aside: {line}", err=True)
     if counts.set_aside:

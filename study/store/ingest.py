@@ -49,6 +49,9 @@ class IngestCounts:
     """Runs whose journals were left alone because the database does not hold them (another database's)."""
     foreign: list[str] = dataclasses.field(default_factory=list)
     """Journals left alone because a run of another database wrote them (its id in their start records)."""
+    stale: list[str] = dataclasses.field(default_factory=list)
+    """Records refused, each with where and why: written under a claim another job's start or resume of the
+    attempt had taken over (a job that lost its claim and wrote on): the attempt's results are the new job's."""
     set_aside: list[str] = dataclasses.field(default_factory=list)
     """Journals not ingested, each with where and why (malformed, disagreeing, not a regular file): the
     other journals land all the same; the journal stays where it is for a person to look at."""
@@ -179,17 +182,39 @@ def apply_records(s: Session, records: Sequence[Located]) -> IngestCounts:
     for where, rec in records:
         schemas.check(where, rec)
     superseded = _superseded(records)
+    claims: dict[tuple[str, int], str | None] = {}  # (run, attempt) -> the claim in force at this record
     for i, (where, rec) in enumerate(records):
         if i in superseded:  # written by a process that died after its checkpoint; rewritten after the resume
             counts.present += 1
             continue
-        changed = _APPLY[rec["kind"]](s, _Ctx(batch, where, rec))
+        ctx = _Ctx(batch, where, rec)
+        stale = _stale_claim(ctx, claims)
+        if stale:
+            counts.stale.append(stale)
+            continue
+        changed = _APPLY[rec["kind"]](s, ctx)
         if changed:
             counts.inserted += 1
         else:
             counts.present += 1
     batch.flush()
     return counts
+
+
+def _stale_claim(c: _Ctx, claims: dict[tuple[str, int], str | None]) -> str | None:
+    """Why record ``c`` is refused, or None: it was written under a claim that is no longer the attempt's (a
+    later start or resume of the attempt, in this batch or in the database, came under another claim).
+    Records without a claim (older journals, exports, imports) and attempts never claimed are not checked."""
+    scope, claim = (c.run_id, c.attempt), c.rec.get("claim")
+    if c.rec["kind"] in ("start", "resume"):
+        claims[scope] = claim
+        return None
+    in_force = claims.get(scope, c.run.claim if c.run.attempt == c.attempt else None)
+    if claim is None or in_force is None or claim == in_force:
+        return None
+    return (f"{c.where}: {c.rec['kind']} record of run {c.run_id} attempt {c.attempt} written under claim "
+            f"{claim}, but the attempt went on under claim {in_force} (its latest start or resume): a job that "
+            "had lost its claim wrote it; not landed")
 
 
 # Per result kind: its table, the journal key's columns, and the columns of one row's sub-key and values.
@@ -309,7 +334,7 @@ def _start(s: Session, c: _Ctx) -> bool:
     run.code_version, run.run_dir, run.log_path = v["code_version"], v.get("run_dir"), v.get("log_path")
     run.runtime = _json_or_none(v.get("runtime"))
     run.started_at, run.finished_at, run.error, run.frames_done = _time(v["started_at"]), None, None, 0
-    run.wall_seconds, run.resumed_at = None, None
+    run.wall_seconds, run.resumed_at, run.claim = None, None, c.rec.get("claim")
     return True
 
 
@@ -342,6 +367,7 @@ def _resume(s: Session, c: _Ctx) -> bool:
     run.code_version, run.run_dir, run.log_path = v["code_version"], v.get("run_dir"), v.get("log_path")
     run.runtime = _json_or_none(v.get("runtime"))
     run.finished_at, run.error, run.frames_done, run.resumed_at = None, None, v["frame"], resumed
+    run.claim = c.rec.get("claim")
     return True
 
 

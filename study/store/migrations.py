@@ -202,6 +202,10 @@ def _v5(conn: Connection) -> None:
     conn.execute(info.insert().values(key="database_id", value=uuid.uuid4().hex))
 
 
+def _v6(conn: Connection) -> None:
+    conn.execute(text(f"ALTER TABLE runs ADD COLUMN claim {String(64).compile(dialect=conn.dialect)}"))
+
+
 MIGRATIONS: tuple[Migration, ...] = (
     Migration(1, "initial schema: studies, cells, runs, eval_episodes, train_metrics, aug_schedule", _v1),
     Migration(2, "probe_results, checkpoints, journal_progress, index runs(study, task, seed), SQL views", _v2),
@@ -210,6 +214,8 @@ MIGRATIONS: tuple[Migration, ...] = (
                  "runs.resumed_at: a resume is applied once; runs.lease_*: a run is claimed before it runs", _v4),
     Migration(5, "database_info.database_id: runs write it into their journals; a journal lands only in its own "
                  "database", _v5),
+    Migration(6, "runs.claim: the claim the current attempt last started or resumed under; ingest refuses a record "
+                 "of a job that had lost its claim", _v6),
 )
 VIEWS = tuple(V2_VIEWS)
 """Names of the SQL views of the current schema."""

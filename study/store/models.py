@@ -28,7 +28,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
-SCHEMA_VERSION = 5
+SCHEMA_VERSION = 6
 RUN_STATUSES = ("pending", "running", "done", "failed", "preempted")
 
 NAMING = {
@@ -122,6 +122,7 @@ class RunRow(Base):
     resumed_at: Mapped[dt.datetime | None]  # the last resume applied to the current attempt (applied once)
     lease_owner: Mapped[str | None] = mapped_column(String(64))  # the launcher that claimed the run (a token)
     lease_until: Mapped[dt.datetime | None]  # the claim holds until then unless renewed (a heartbeat)
+    claim: Mapped[str | None] = mapped_column(String(64))  # the claim the attempt last (re)started under
 
 
 class StudyRunRow(Base):

@@ -319,10 +319,17 @@ class Store:
 
         return self.write(work)
 
-    def renew_leases(self, owner: str, seconds: float = LEASE_SECONDS) -> None:
-        """The heartbeat: extend every unfinished claim of ``owner`` by ``seconds`` from now."""
-        self.write(lambda s: s.execute(update(RunRow).where(RunRow.lease_owner == owner, RunRow.status != "done")
-                                       .values(lease_until=_now() + dt.timedelta(seconds=seconds))))
+    def renew_leases(self, owner: str, seconds: float = LEASE_SECONDS, run_id: str | None = None) -> bool:
+        """The heartbeat: extend every unfinished claim of ``owner`` by ``seconds`` from now. Returns whether
+        ``owner`` still holds ``run_id`` (the job's own run; True when None): False once another launcher
+        took it (this one's lease lapsed), and the job must stop."""
+
+        def work(s: Session) -> bool:
+            s.execute(update(RunRow).where(RunRow.lease_owner == owner, RunRow.status != "done")
+                      .values(lease_until=_now() + dt.timedelta(seconds=seconds)))
+            return run_id is None or s.scalar(select(RunRow.lease_owner).where(RunRow.id == run_id)) == owner
+
+        return self.write(work)
 
     def release(self, owner: str, run_ids: Sequence[str] | None = None) -> None:
         """Drop ``owner``'s claims (on ``run_ids``, or all)."""
@@ -362,7 +369,7 @@ class Store:
             run.code_version, run.run_dir, run.log_path = code_version, run_dir, log_path
             run.runtime = None if runtime is None else json.dumps(runtime, sort_keys=True)
             run.started_at, run.finished_at, run.error, run.frames_done = _now(), None, None, 0
-            run.resumed_at = None
+            run.resumed_at, run.claim = None, None
             return run.attempt
 
         return self.write(work)
