@@ -167,7 +167,19 @@ def read_export(path: str | Path) -> Export:
         raise
     except (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError) as e:
         raise ConfigError(f"{path}: cannot read the export: {e}") from None
+    _refuse_records_of_other_runs(located, runs, study["name"])
     return Export(path, study, cells, runs, located)
+
+
+def _refuse_records_of_other_runs(located: list[tuple[str, dict[str, Any]]], runs: list[dict[str, Any]],
+                                  study: str) -> None:
+    """A record belongs where it was written: an export's records are of the export's own runs, never of a run of
+    another study that the database may hold (loading them would add results to that run)."""
+    own = {r["run_id"] for r in runs}
+    for where, rec in located:
+        if rec["run_id"] not in own:
+            raise ConfigError(f"{where}: a record of run {rec['run_id']}, which is not one of the {len(own)} runs "
+                              f"of study {study} in this export: the file was edited or assembled; nothing loaded")
 
 
 def _check_run(run: dict[str, Any], where: str, schema_version: int) -> None:

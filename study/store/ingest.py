@@ -126,6 +126,7 @@ def sync_one(store, path: Path) -> IngestCounts:
         # A journal only grows; one that shrank was replaced, so it is read (and verified) from the start.
         offset = progress.bytes_done if progress is not None and progress.bytes_done < size else 0
         records, end = journal.read(path, offset)
+        _refuse_records_of_other_runs(path, records)
         foreign = journal.databases_of(rec for _, rec in records) - {ours}
         if foreign:  # another database's run wrote it (same run ids: one grid, two databases): not ours to land
             return IngestCounts(journals=1, skipped=1, foreign=[
@@ -148,6 +149,16 @@ def sync_one(store, path: Path) -> IngestCounts:
         return counts
 
     return store.write(work, races=JOURNAL_RACES)
+
+
+def _refuse_records_of_other_runs(path: Path, records: Sequence[Located]) -> None:
+    """A record belongs where it was written: a journal in run A's folder (named by its run id) holds A's records
+    only; one of another run (copied or edited in) would make that run's results, and its folder, this one's."""
+    folder = path.parent.name
+    for where, rec in records:
+        if rec["run_id"] != folder:
+            raise JournalError(f"{where}: a record of run {rec['run_id']} in the folder of run {folder}: a journal "
+                               "holds its own run's records only (copied or edited?); set aside, nothing of it landed")
 
 
 PRELOAD_ABOVE = 20

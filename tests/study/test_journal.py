@@ -215,14 +215,15 @@ def test_malformed_line_names_file_and_offset(tmp_path):
 
 def test_journal_of_an_unknown_run_is_left_alone(tmp_path):
     _, store, url = _grid_store(tmp_path)
-    rec = JournaledRecorder("0123456789abcdef", tmp_path / "runs" / "x", url, direct=False)
+    folder = tmp_path / "runs" / "0123456789abcdef"  # its own folder: a journal elsewhere is set aside
+    rec = JournaledRecorder("0123456789abcdef", folder, url, direct=False)
     _start(rec)
     rec.close()
     counts = store.sync(tmp_path / "runs")
     assert counts.unknown == ["0123456789abcdef"] and counts.inserted == 0
     assert store.row_counts()["journal_progress"] == 0  # looked at again next time
     with pytest.raises(DatabaseError, match="0123456789abcdef is not in the database"):
-        store.ingest(journal.read(journal.journal_path(tmp_path / "runs" / "x"))[0])
+        store.ingest(journal.read(journal.journal_path(folder))[0])
 
 
 def _dump(db_path) -> dict:
