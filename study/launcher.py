@@ -25,6 +25,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from study import names, packing
+from study.console import data_console, say
 from study.errors import ConfigError, LaunchError
 from study.grid import Grid
 from study.liveness import plan
@@ -98,7 +99,7 @@ class LaunchReport:
 def launcher_console() -> Console:
     """Where the launcher speaks: stderr, each message on one line however wide the terminal (a run id, a
     path or an error stays whole for grep and for a log file; a terminal wraps it for the eye)."""
-    return Console(stderr=True, soft_wrap=True)
+    return data_console(stderr=True, soft_wrap=True)
 
 
 def threads_per_job(settings: LauncherSettings) -> int:
@@ -116,7 +117,7 @@ def claim(store: Store, todo: list[str], console: Console) -> tuple[list[str], l
     claimed = store.claim(todo, owner)
     lost = [rid for rid in todo if rid not in set(claimed)]
     if lost:
-        console.print(f"{len(lost)} runs were claimed by another launcher meanwhile: not run twice")
+        say(console, f"{len(lost)} runs were claimed by another launcher meanwhile: not run twice")
     return claimed, lost, owner
 
 
@@ -133,9 +134,9 @@ def launch(grid: Grid, db_url: str, settings: LauncherSettings | None = None, *,
         todo, running, done = plan(store, [r.run_id for r in grid.runs])
         todo, lost, owner = claim(store, todo, console)
         joined = f", {counts['shared']} registered by other studies" if counts["shared"] else ""
-        console.print(f"study [bold]{grid.name}[/]: {counts['runs']} runs ({counts['new']} new{joined}), "
-                      f"{done} done, {len(running) + len(lost)} running elsewhere, {len(todo)} to launch "
-                      f"[dim]({settings.executor} executor, db {store.url})[/]")
+        say(console, "study ", (grid.name, "bold"), f": {counts['runs']} runs ({counts['new']} new{joined}), "
+            f"{done} done, {len(running) + len(lost)} running elsewhere, {len(todo)} to launch ",
+            (f"({settings.executor} executor, db {store.url})", "dim"))
         root = Path(run_root).resolve() / grid.name
         outcomes = start_runs(store, {rid: str(root / rid) for rid in todo}, settings, owner, console,
                               progress=progress, title=grid.name, total=counts["runs"], already_done=done)
@@ -159,7 +160,8 @@ def start_runs(store: Store, run_dirs: dict[str, str], settings: LauncherSetting
 
             tensorboard_events.require()
         jobs = run_jobs_for(store, run_dirs, settings, owner, from_scratch)
-        columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+        columns = (TextColumn("{task.description}", style="bold", markup=False), BarColumn(), MofNCompleteColumn(),
+                   TimeElapsedColumn())
         with Progress(*columns, console=console, disable=not progress or settings.executor == "slurm") as bar:
             task = bar.add_task(f"{title} runs done", total=total or len(jobs), completed=already_done)
             outcomes = run_jobs(jobs, settings, console=console, store=store, on_done=lambda: bar.advance(task))
@@ -174,7 +176,7 @@ def start_runs(store: Store, run_dirs: dict[str, str], settings: LauncherSetting
             store.release(owner, list(run_dirs))
     if settings.executor == "simulate":  # one sync lands every simulated journal, as `study sync` would
         landed = sum(store.sync(folder).inserted for folder in sorted({Path(d).parent for d in run_dirs.values()}))
-        console.print(f"simulated {sum(o.state == 'done' for o in outcomes)} runs; landed {landed} records")
+        say(console, f"simulated {sum(o.state == 'done' for o in outcomes)} runs; landed {landed} records")
     return outcomes
 
 
@@ -232,8 +234,8 @@ def _submit(jobs: Sequence, settings: LauncherSettings, console: Console) -> lis
     folder = Path(jobs[0].run_dir).parent / "submitit" / time.strftime("%Y%m%d-%H%M%S")
     ids = slurm.submit(jobs, settings, folder)
     arrays = sorted({j.split("_")[0] for j in ids.values()})
-    console.print(f"submitted {len(ids)} runs as Slurm job array(s) {', '.join(arrays)} "
-                  f"[dim](submitit logs: {folder}); follow with: study status --watch[/]")
+    say(console, f"submitted {len(ids)} runs as Slurm job array(s) {', '.join(arrays)} ",
+        (f"(submitit logs: {folder}); follow with: study status --watch", "dim"))
     return [Outcome(job.run_id, "submitted", job_id=ids[job.run_id]) for job in jobs]
 
 
@@ -246,7 +248,7 @@ def _in_this_process(jobs: Sequence, console: Console, on_done: Callable[[], Non
             outcomes.append(Outcome(job.run_id, "done"))
         except Exception as e:  # noqa: BLE001 - one bad run must not stop the others; its journal says why
             outcomes.append(Outcome(job.run_id, "failed", error=f"{type(e).__name__}: {e}"))
-            console.print(f"[red]run {job.run_id} failed[/]: {type(e).__name__}: {e}")
+            say(console, (f"run {job.run_id} failed", "red"), f": {type(e).__name__}: {e}")
         on_done()
     return outcomes
 
@@ -267,7 +269,7 @@ def retry(db_url: str, *, statuses: tuple[str, ...] = ("failed",), study: str | 
         todo, running, _ = plan(store, list(chosen.index))
         todo, lost, owner = claim(store, todo, console)
         held = len(running) + len(lost)
-        console.print(f"retrying {len(todo)} {'/'.join(statuses)} runs" + (f" of {study}" if study else "")
+        say(console, f"retrying {len(todo)} {'/'.join(statuses)} runs" + (f" of {study}" if study else "")
                       + (f" ({held} still held by the scheduler or another launcher)" if held else ""))
         run_dirs = _retry_dirs(store, chosen, todo, run_root, console)
         outcomes: list[Outcome] = []
@@ -316,8 +318,8 @@ def recorded_dirs(store: Store, run_ids: Sequence[str], run_root: str | Path,
         recorded = states[rid]["run_dir"]
         out[rid] = names.inside(root, recorded)
         if recorded and out[rid] is None:
-            console.print(f"[yellow]run {rid}: its recorded directory {recorded} is outside the run root {root}; "
-                          "not followed[/]")
+            say(console, (f"run {rid}: its recorded directory {recorded} is outside the run root {root}; "
+                          "not followed", "yellow"))
     return out
 
 
@@ -428,11 +430,11 @@ def _collect(unit: list, handle: submitit.Job, store: Store, console: Console) -
     failed, claimed = _failed_runs(unit, store), set()
     if "is claimed by another launcher" in job_error:  # RunClaimedError: the job did not run it
         claimed, failed = failed, set()
-        console.print(f"[yellow]{', '.join(sorted(claimed))}: claimed by another launcher before the job "
-                      "started; not run twice[/]")
+        say(console, (f"{', '.join(sorted(claimed))}: claimed by another launcher before the job started; not run "
+                      "twice", "yellow"))
     if not failed and len(claimed) < len(unit):  # e.g. a crash while the process tore down, after every result
-        console.print(f"[yellow]job of {', '.join(j.run_id for j in unit if j.run_id not in claimed)} ended badly "
-                      f"after its runs finished[/]: {job_error.splitlines()[0]}  [dim](log: {_log_of(handle)})[/]")
+        say(console, (f"job of {', '.join(j.run_id for j in unit if j.run_id not in claimed)} ended badly after its "
+                      "runs finished", "yellow"), f": {job_error.splitlines()[0]}  ", (f"(log: {_log_of(handle)})", "dim"))
     outcomes = []
     for job in unit:
         if job.run_id in claimed:
@@ -444,7 +446,7 @@ def _collect(unit: list, handle: submitit.Job, store: Store, console: Console) -
             # A run's own error keeps its traceback in the database; a job that died without a
             # result left only the end of its log, which is worth seeing here.
             shown = error.strip().splitlines()[0] if own else error.replace("\n", "\n  ")
-            console.print(f"[red]run {job.run_id} failed[/]: {shown}  [dim](log: {_log_of(handle)})[/]")
+            say(console, (f"run {job.run_id} failed", "red"), f": {shown}  ", (f"(log: {_log_of(handle)})", "dim"))
             outcomes.append(Outcome(job.run_id, "failed", error=error))
     return outcomes
 

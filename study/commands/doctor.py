@@ -138,8 +138,9 @@ def doctor(db_url, device, run_root, min_free_gb):
 
     Exits 1 if any check fails; the last column says what to do about it.
     """
-    from rich.console import Console
     from rich.table import Table
+
+    from study.console import data_console
 
     gpu = None
     if device.startswith("cuda"):
@@ -155,7 +156,7 @@ def doctor(db_url, device, run_root, min_free_gb):
         status, detail, advice = fn()
         failed |= status == FAIL
         table.add_row(name, status, detail, advice)
-    Console(width=None if sys.stdout.isatty() else 160).print(table)
+    data_console(width=None if sys.stdout.isatty() else 160).print(table)
     if failed:
         sys.exit(1)
 

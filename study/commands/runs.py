@@ -10,6 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from study.commands.common import db_option, launcher_options, resolve_db, run_root_option, sync_first
+from study.console import data_console
 from study.store import RUN_STATUSES, Store
 
 # DrQ-v2 (Yarats et al., 2021): about 1M frames in 8 hours on one V100, i.e. ~35 frames/s; rounded up to
@@ -107,7 +108,7 @@ def launch(grid_path, db_url, overrides, run_root, no_progress, dry_run, fps):
 
     grid = load_grid(grid_path)  # validated before anything is written
     if dry_run:
-        print_plan(grid, fps, Console(width=None if sys.stdout.isatty() else 160), db_url)
+        print_plan(grid, fps, data_console(width=None if sys.stdout.isatty() else 160), db_url)
         return
     from study.launcher import launch as run_launch
 
@@ -140,7 +141,7 @@ def status(db_url, study_name, show_runs, watch, interval, run_root):
     as preempted (study retry --preempted resumes it)."""
     store = Store(resolve_db(db_url))
     sync_first(store, run_root)
-    console = Console(width=None if sys.stdout.isatty() else 160)
+    console = data_console(width=None if sys.stdout.isatty() else 160)
     if not watch:
         console.print(_status_view(store, study_name, show_runs))
         return
