@@ -5,7 +5,7 @@ from __future__ import annotations
 from agent.errors import AugstudyError, ConfigError, UnknownKeyError
 
 __all__ = ["AugstudyError", "ConfigError", "UnknownKeyError", "GridError", "DatabaseError",
-           "SchemaVersionError", "LaunchError", "LauncherSettingError", "RunClaimedError", "ClaimLostError", "JournalError", "JournalConflictError"]
+           "SchemaVersionError", "LaunchError", "LauncherSettingError", "RunClaimedError", "ClaimLostError", "ValueRefusedError", "JournalError", "JournalConflictError"]
 
 
 class GridError(ConfigError):
@@ -19,6 +19,11 @@ class GridError(ConfigError):
 
 class DatabaseError(AugstudyError):
     """The results database cannot be used as asked (unreachable, locked for too long, ...)."""
+
+
+class ValueRefusedError(DatabaseError):
+    """The database refused a value a record carried (out of its column's range or width): the record's fault,
+    set aside like any bad record, not the database's trouble."""
 
 
 class SchemaVersionError(DatabaseError):

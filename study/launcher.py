@@ -28,7 +28,7 @@ from study import names, packing
 from study.console import data_console, say
 from study.errors import ConfigError, LaunchError
 from study.grid import Grid
-from study.liveness import plan
+from study.liveness import claim_token, plan
 from study.runner import RunJob, code_version
 from study.settings import LauncherSettings
 from study.store import Store
@@ -113,7 +113,7 @@ def claim(store: Store, todo: list[str], console: Console) -> tuple[list[str], l
     """Claim the runs ``todo`` for this launcher (a lease in the database, see ``Store.claim``). Returns the
     runs claimed, those another launcher claimed first, and this launcher's token, ``host:pid:random`` (so
     that a relaunch on the same host knows a killed launcher's claims lapsed)."""
-    owner = f"{socket.gethostname()[:40]}:{os.getpid()}:{uuid.uuid4().hex[:16]}"
+    owner = claim_token(socket.gethostname(), os.getpid(), uuid.uuid4().hex)
     claimed = store.claim(todo, owner)
     lost = [rid for rid in todo if rid not in set(claimed)]
     if lost:

@@ -16,6 +16,14 @@ import socket
 from study.errors import LaunchError
 from study.store import Store
 
+TOKEN_HOST_CHARS = 38
+"""How much of the host name a claim token ``host:pid:random`` keeps: with a pid of up to 7 digits and 16 random
+hex digits it fits the 64 characters of runs.lease_owner and runs.claim whatever the host is called."""
+
+
+def claim_token(host: str, pid: int, random_hex: str) -> str:
+    return f"{host[:TOKEN_HOST_CHARS]}:{pid}:{random_hex[:16]}"
+
 
 def _alive(pid: int | None) -> bool:
     if not pid:
@@ -103,7 +111,7 @@ def _owner_gone(owner: str, host: str) -> bool:
     parts = owner.rsplit(":", 2)
     if len(parts) != 3 or not parts[1].isdigit():
         return False
-    return parts[0] == host[:40] and not _alive(int(parts[1]))
+    return parts[0] == host[:TOKEN_HOST_CHARS] and not _alive(int(parts[1]))
 
 
 def _slurm_active(job_ids: list[str]) -> set[str] | None:

@@ -34,12 +34,22 @@ RUN_STATUSES_FAILED = ("failed", "preempted")
 """The statuses a ``fail`` record may set."""
 
 
+INT_MAX = 2**31 - 1
+"""The largest integer a record may hold: PostgreSQL's ``integer``, the narrowest column its integers land in
+(frames, steps, lengths, pids; a run's budget is at most 10^9 frames, so none of its frames or steps is refused)."""
+NUMBER_MAX = 2**63
+"""The largest integer a record may hold where a number belongs (a float column: any larger is no result)."""
+
+
 def _int(v: Any) -> str | None:
-    return None if isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 2**63 else "an integer >= 0"
+    ok = isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= INT_MAX
+    return None if ok else f"an integer in [0, {INT_MAX:,}]"
 
 
 def _num(v: Any) -> str | None:  # NaN and infinities are results too (a diverged run): kept, not refused
-    return None if isinstance(v, (int, float)) and not isinstance(v, bool) else "a number"
+    if isinstance(v, float) or (isinstance(v, int) and not isinstance(v, bool) and abs(v) <= NUMBER_MAX):
+        return None
+    return "a number"
 
 
 def _text(limit: int) -> Callable[[Any], str | None]:
@@ -55,14 +65,23 @@ def _optional(check: Callable[[Any], str | None]) -> Callable[[Any], str | None]
     return optional
 
 
+def utc_naive(text: str) -> dt.datetime:
+    """The one form a record's time takes: naive UTC (a time with an offset converted; one without is UTC)."""
+    when = dt.datetime.fromisoformat(text)
+    return when if when.tzinfo is None else when.astimezone(dt.timezone.utc).replace(tzinfo=None)
+
+
 def _time(v: Any) -> str | None:
-    if isinstance(v, str):
+    if isinstance(v, str) and len(v) <= 64:
         try:
-            dt.datetime.fromisoformat(v)
+            utc_naive(v)
             return None
-        except ValueError:
+        except (ValueError, OverflowError):
             pass
-    return "an ISO 8601 time (2026-01-31T12:00:00)"
+    return "an ISO 8601 time (2026-01-31T12:00:00) that UTC can hold"
+
+
+TIME_FIELDS = ("started_at", "resumed_at", "created_at", "finished_at")
 
 
 def _mapping(v: Any) -> str | None:
@@ -97,7 +116,7 @@ SCHEMAS: dict[str, tuple[dict[str, Callable], dict[str, Callable], bool]] = {
                {**_PLACEMENT_OPTIONAL, "resumed_at": _optional(_time)}, True),
     "eval": ({"returns": _numbers(_num), "lengths": _numbers(_int)}, {}, True),
     "metrics": ({}, {}, True),  # a mapping of metric names to numbers, checked on its own
-    "schedule": ({"op": _text(200)}, {}, True),
+    "schedule": ({"op": _text(100)}, {}, True),
     "checkpoint": ({"step": _int, "path": _PATH}, {"created_at": _optional(_time)}, True),
     "probe": ({"frame": _int, "op_spec": _mapping, "strength": _num, "returns": _numbers(_num)},
               {"created_at": _optional(_time)}, False),
@@ -108,10 +127,15 @@ SCHEMAS: dict[str, tuple[dict[str, Callable], dict[str, Callable], bool]] = {
 
 
 def check(where: str, rec: Any) -> dict[str, Any]:
-    """``rec`` if it is a valid record, else a :class:`JournalError` that starts with ``where``."""
+    """``rec`` if it is a valid record (its times made naive UTC, in place), else a :class:`JournalError` that
+    starts with ``where``."""
     problem = problem_of(rec)
     if problem:
         raise JournalError(f"{where}: {problem}")
+    value = rec["value"]
+    for field in TIME_FIELDS if rec["kind"] != "metrics" else ():  # one form of time in the database
+        if isinstance(value.get(field), str):
+            value[field] = utc_naive(value[field]).isoformat()
     return rec
 
 
@@ -137,8 +161,9 @@ def problem_of(rec: Any) -> str | None:
     if not isinstance(key, str):
         return f"{kind} record: key must be a string; got {key!r}"
     required, optional, int_key = SCHEMAS[kind]
-    if int_key and not (key.isascii() and key.isdigit() and len(key) <= 18):
-        return f"{kind} record: key must be a frame or step (an integer >= 0 as a string); got {key!r}"
+    if int_key and not (key.isascii() and key.isdigit() and len(key) <= 10 and int(key) <= INT_MAX):
+        return (f"{kind} record: key must be a frame or step (an integer in [0, {INT_MAX:,}] as a string); got "
+                f"{_show(key)}")
     if kind in ("start", "finish", "fail") and key != "":
         return f"{kind} record: key must be empty (one {kind} per attempt); got {key!r}"
     if not isinstance(value, dict):
@@ -179,6 +204,8 @@ def _consistency_problem(kind: str, key: str, value: dict[str, Any]) -> str | No
             return "probe record: op_spec must name its operation (op_spec.name)"
         if not math.isfinite(value["strength"]):
             return f"probe record: strength must be finite; got {value['strength']!r}"
+        if len(value["op_spec"]["name"]) > 100 or len(json.dumps(value["op_spec"], sort_keys=True)) > 500:
+            return "probe record: op_spec must be a name of at most 100 characters in at most 500 of JSON"
         expected = probe_key(value["frame"], value["op_spec"], value["strength"])
         if key != expected:
             return f"probe record: key {key[:80]!r} is not its frame, op and strength ({expected[:80]!r})"

@@ -22,7 +22,7 @@ from sqlalchemy.orm import Session
 
 from study import journal
 from study import records as schemas
-from study.errors import DatabaseError, JournalConflictError, JournalError
+from study.errors import DatabaseError, JournalConflictError, JournalError, ValueRefusedError
 from study.store.models import (
     AugScheduleRow,
     CheckpointRow,
@@ -76,11 +76,17 @@ def sync(store, run_root: str | Path) -> IngestCounts:
         if not _regular_inside(path, root):  # a FIFO would hang the read, a link could lead anywhere
             total.set_aside.append(f"{path}: not a regular file inside the run root {root}")
             continue
+        if len(str(path.resolve())) > JOURNAL_PATH_MAX:
+            total.set_aside.append(f"{path}: a path of {len(str(path.resolve())):,} characters, over the "
+                                   f"{JOURNAL_PATH_MAX:,} the database keeps: give the runs a shorter --run-root")
+            continue
         if done.get(str(path.resolve())) == path.stat().st_size:
             total.add(IngestCounts(journals=1, skipped=1))  # unchanged: not even opened
             continue
         try:
             total.add(sync_one(store, path))
+        except ValueRefusedError as e:  # a value of this journal's, not the database's trouble
+            total.add(IngestCounts(journals=1, set_aside=[f"{path}: {e}"]))
         except (JournalError, DatabaseError) as e:
             if not str(e).startswith(str(path)):
                 raise  # the database's trouble (locked, unreachable), not this journal's
@@ -95,6 +101,8 @@ def _regular_inside(path: Path, root: Path) -> bool:
         return False
 
 
+JOURNAL_PATH_MAX = JournalProgressRow.path.type.length
+"""The longest journal path the database keeps (journal_progress.path)."""
 JOURNAL_RACES = 3
 """Times a journal's landing runs again after another one (a second launcher's sync, a run closing) inserted
 its progress row first: the next try reads that row and lands only what is still missing."""
@@ -328,7 +336,7 @@ def _json_or_none(value: Any) -> str | None:
 
 
 def _time(value: str | None) -> dt.datetime | None:
-    return dt.datetime.fromisoformat(value) if value else None
+    return schemas.utc_naive(value) if value else None
 
 
 def _start(s: Session, c: _Ctx) -> bool:
@@ -359,6 +367,7 @@ def _resume(s: Session, c: _Ctx) -> bool:
     for the rows past its checkpoint may be the live run's, written after the sync read the journal.
     """
     v, run = c.value, c.run
+    _within_budget(c, v["frame"])
     if run.attempt > c.attempt:
         return False  # a later attempt exists
     if run.attempt < c.attempt:
@@ -389,7 +398,9 @@ def _current(c: _Ctx) -> bool:
 
 
 def _landing(c: _Ctx, frame: int | None = None) -> None:
-    """A result belongs to an attempt that has started, and a finished attempt takes none past its end."""
+    """A result belongs to an attempt that has started, lies within the run's budget of frames, and a finished
+    attempt takes none past its end."""
+    _within_budget(c, frame)
     if c.run.attempt < c.attempt:
         raise DatabaseError(f"{c.where}: {c.rec['kind']} of attempt {c.attempt} of run {c.run_id} comes before "
                             f"its start (the database is at attempt {c.run.attempt}): is the journal truncated "
@@ -399,7 +410,14 @@ def _landing(c: _Ctx, frame: int | None = None) -> None:
         raise c.conflict("frames", f"done at frame {c.run.frames_done}", f"{c.rec['kind']} at frame {frame}")
 
 
+def _within_budget(c: _Ctx, frame: int | None) -> None:
+    if frame is not None and frame > c.run.train_frames:
+        raise DatabaseError(f"{c.where}: {c.rec['kind']} of run {c.run_id} at frame {frame:,}, past the run's budget "
+                            f"of {c.run.train_frames:,} frames: not this run's result")
+
+
 def _finish(s: Session, c: _Ctx) -> bool:
+    _within_budget(c, c.value["frames"])
     if not _current(c):
         return False
     run, v = c.run, c.value
@@ -497,8 +515,9 @@ def _checkpoint(s: Session, c: _Ctx) -> bool:
 
 
 def _probe(s: Session, c: _Ctx) -> bool:
-    _landing(c)
     v = c.value
+    _landing(c)
+    _within_budget(c, v["frame"])
     spec, strength = json.dumps(v["op_spec"], sort_keys=True), float(v["strength"])
     existing = c.rows(v["frame"], spec, strength)
     changed = False

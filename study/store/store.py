@@ -22,12 +22,12 @@ from typing import Any, TypeVar
 import pandas as pd
 from sqlalchemy import create_engine, event, func, or_, select, update
 from sqlalchemy.engine import Engine, make_url
-from sqlalchemy.exc import ArgumentError, IntegrityError, NoSuchModuleError, OperationalError
+from sqlalchemy.exc import ArgumentError, DataError, IntegrityError, NoSuchModuleError, OperationalError
 from sqlalchemy.exc import DatabaseError as SQLAlchemyDatabaseError
 from sqlalchemy.orm import Session, sessionmaker
 
 from study import names
-from study.errors import DatabaseError
+from study.errors import DatabaseError, ValueRefusedError
 from study.store import migrations, reading
 from study.store.models import (
     RUN_STATUSES,
@@ -192,6 +192,9 @@ class Store:
                     time.sleep(delay * (1 + random.random()))
                     continue
                 raise DatabaseError(f"{self.url}: {e.orig}") from None
+            except DataError as e:  # a value out of its column's range or width (PostgreSQL checks them)
+                raise ValueRefusedError(f"the database {self.url} refused a value: "
+                                        f"{str(e.orig).strip().splitlines()[0]}") from None
             except OperationalError as e:
                 if "locked" not in str(e.orig).lower() and "busy" not in str(e.orig).lower():
                     raise DatabaseError(f"{self.url}: {e.orig}") from None
