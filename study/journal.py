@@ -119,6 +119,19 @@ def databases_of(records) -> set[str]:
             if r["kind"] in ("start", "resume") and isinstance(r["value"], dict) and r["value"].get("database")}
 
 
+def links(run_root: str | Path) -> Iterator[Path]:
+    """The study and run folders under ``run_root`` that are links (:func:`find` does not follow them): each
+    is named by sync, never skipped without a word. One level of studies, one of runs, as the launcher makes."""
+    root = Path(run_root)
+    if not root.is_dir():
+        return
+    for study in sorted(root.iterdir()):
+        if study.is_symlink():
+            yield study
+        elif study.is_dir():
+            yield from (run for run in sorted(study.iterdir()) if run.is_symlink())
+
+
 def find(run_root: str | Path) -> Iterator[Path]:
     """Every journal under ``run_root`` (one per run directory), in a stable order."""
     root = Path(run_root)

@@ -155,6 +155,7 @@ def start_runs(store: Store, run_dirs: dict[str, str], settings: LauncherSetting
     if not run_dirs:
         return []
     try:
+        _refuse_linked_folders(run_dirs)
         if settings.tensorboard:  # missing tensorboard: one line now, not a failure in every run
             from study import tensorboard_events
 
@@ -178,6 +179,17 @@ def start_runs(store: Store, run_dirs: dict[str, str], settings: LauncherSetting
         landed = sum(store.sync(folder).inserted for folder in sorted({Path(d).parent for d in run_dirs.values()}))
         say(console, f"simulated {sum(o.state == 'done' for o in outcomes)} runs; landed {landed} records")
     return outcomes
+
+
+def _refuse_linked_folders(run_dirs: Mapping[str, str]) -> None:
+    """Paths are resolved before anything is written: a run's folder (named inside the resolved run root) that
+    resolves elsewhere, a link, would take its journal, checkpoints and job files out of the run root, where
+    sync never looks. Refused in one line before any job starts or any file is made."""
+    linked = {rid: Path(d).resolve() for rid, d in run_dirs.items() if Path(d).resolve() != Path(d)}
+    if linked:
+        rid, target = next(iter(linked.items()))
+        raise LaunchError(f"run {rid}: its folder {run_dirs[rid]} is a link to {target} ({len(linked)} such runs); "
+                          "a run folder is a real folder inside the run root: remove the link and launch again")
 
 
 def run_jobs_for(store: Store, run_dirs: dict[str, str], settings: LauncherSettings, owner: str,

@@ -72,6 +72,9 @@ def sync(store, run_root: str | Path) -> IngestCounts:
     with store.session() as s:
         done = dict(s.execute(select(JournalProgressRow.path, JournalProgressRow.bytes_done)).all())
     root = Path(run_root).resolve()
+    for link in journal.links(run_root):  # not followed: a run's results live inside the run root
+        total.set_aside.append(f"{link}: a link to {link.resolve()}, not a folder inside the run root {root}: its "
+                               "journals are not read; move the folder into the run root in its place")
     for path in journal.find(run_root):
         if not _regular_inside(path, root):  # a FIFO would hang the read, a link could lead anywhere
             total.set_aside.append(f"{path}: not a regular file inside the run root {root}")
