@@ -161,20 +161,20 @@ def test_a_sync_racing_a_live_resumed_run_deletes_nothing_it_did_not_read(tmp_pa
     where = dict(host="h", pid=1, device="cpu", job_id=None, code_version="v", log_path=None)
     first = JournaledRecorder(rid, run_dir, url)
     attempt = first.start(**where)
-    for frame in (0, 1000, 2000):
+    for frame in (0, 50, 100):  # within the budget of 200 frames
         first.evaluation(frame, [float(frame)], [100])
-    first.close()  # the process dies after its checkpoint at frame 1000
+    first.close()  # the process dies after its checkpoint at frame 50
     live = JournaledRecorder(rid, run_dir, url)
-    live.resume(attempt, frame=1000, step=100, **where)
-    live.evaluation(2000, [2000.0], [100])
+    live.resume(attempt, frame=50, step=5, **where)
+    live.evaluation(100, [100.0], [100])
     read, _ = journal.read(journal.journal_path(run_dir))  # a `study sync` reads the journal here ...
-    live.evaluation(3000, [3000.0], [100])  # ... the live run writes its next evaluation ...
+    live.evaluation(150, [150.0], [100])  # ... the live run writes its next evaluation ...
     store.ingest(read)  # ... and the sync applies what it read
-    live.finish(frames=3000, wall_seconds=1.0)
+    live.finish(frames=150, wall_seconds=1.0)
     live.close()
-    assert store.episodes_frame("tiny").frame.tolist() == [0, 1000, 2000, 3000]
+    assert store.episodes_frame("tiny").frame.tolist() == [0, 50, 100, 150]
     assert store.sync(tmp_path / "runs").inserted == 0  # and it is all there: nothing left to land
-    assert store.episodes_frame("tiny")["return"].tolist() == [0.0, 1000.0, 2000.0, 3000.0]
+    assert store.episodes_frame("tiny")["return"].tolist() == [0.0, 50.0, 100.0, 150.0]
 
 
 @pytest.mark.parametrize("url, fragment", [
@@ -278,7 +278,7 @@ def _append(journal_path: Path, **record) -> int:
     ({"attempt": 1, "kind": "eval", "key": "0", "value": {"returns": ["9"], "lengths": [100]}},
      "returns must be a list of 1 to 10,000 values, each a number"),
     ({"attempt": 1, "kind": "eval", "key": "400", "value": {"returns": [9.0], "lengths": [100]}},
-     "disagrees with the database on frames: database 'done at frame 200', journal 'eval at frame 400'"),
+     "at frame 400, past the run's budget of 200 frames"),
     ({"attempt": 99, "kind": "eval", "key": "0", "value": {"returns": [9.0], "lengths": [100]}},
      "eval of attempt 99 of run"),
     ({"attempt": 1, "kind": "metrics", "key": "100", "value": {"critic_loss": "x"}}, "critic_loss must be a number"),

@@ -248,11 +248,11 @@ def test_any_mix_of_direct_writes_and_syncs_gives_one_copy(returns, metric, dire
         rid = grid.runs[0].run_id
         rec = JournaledRecorder(rid, tmp / "runs" / rid, url, direct=False)
         _start(rec)
-        for i, rets in enumerate(returns):
-            rec.evaluation(i * 1000, rets, [3] * len(rets))
-            rec.metrics(i * 1000, {"loss": metric, "n": float(i)})
+        for i, rets in enumerate(returns):  # within the run's budget of 1,000 frames
+            rec.evaluation(i * 250, rets, [3] * len(rets))
+            rec.metrics(i * 250, {"loss": metric, "n": float(i)})
         rec.schedule(0, "none")
-        rec.finish(frames=len(returns) * 1000, wall_seconds=2.5)
+        rec.finish(frames=len(returns) * 250, wall_seconds=2.5)
         rec.close()
         records, _ = journal.read(journal.journal_path(tmp / "runs" / rid))
         store.ingest(records[:1])
