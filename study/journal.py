@@ -12,6 +12,8 @@ Floats are written by Python's json, which spells non-finite values ``NaN``, ``I
 
 from __future__ import annotations
 
+import datetime as dt
+import hashlib
 import json
 import os
 from collections.abc import Iterator
@@ -97,6 +99,48 @@ def read(path: str | Path, offset: int = 0) -> tuple[list[tuple[str, dict[str, A
         out.append((where, rec))
         pos += len(line)
     return out, offset + end
+
+
+def head(path: str | Path) -> str | None:
+    """A journal's identity: the hash of its first complete line (its first record: the run, the attempt and the
+    moment it started), None before it has one. A journal replaced at the same path has another."""
+    with open(path, "rb") as f:
+        first = f.readline(MAX_LINE_BYTES + 1)
+    return hashlib.sha256(first).hexdigest() if first.endswith(b"\n") else None
+
+
+def continues_at(path: str | Path, offset: int) -> bool:
+    """Whether byte ``offset`` of the journal begins a line (where a reader that stopped there goes on)."""
+    if offset == 0:
+        return True
+    with open(path, "rb") as f:
+        f.seek(offset - 1)
+        return f.read(1) == b"\n"
+
+
+def salvaged_attempt(path: str | Path, run_id: str) -> int:
+    """Highest attempt of ``run_id`` among the lines of a damaged journal that still read as records (0 if
+    none): a new attempt after it is set aside is numbered past every attempt it may hold."""
+    best = 0
+    with open(path, "rb") as f:
+        for line in f:
+            try:
+                rec = json.loads(line[:MAX_LINE_BYTES])
+            except ValueError:
+                continue
+            if isinstance(rec, dict) and rec.get("run_id") == run_id and isinstance(rec.get("attempt"), int):
+                best = max(best, rec["attempt"])
+    return best
+
+
+def set_aside(path: str | Path) -> Path:
+    """Move a journal that cannot land aside, in its own folder (for a person to look at; sync no longer reads
+    it) as ``journal.set-aside-<UTC time>.jsonl``; returns where it went."""
+    path = Path(path)
+    stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%S%f")
+    aside = path.with_name(f"journal.set-aside-{stamp}.jsonl")
+    os.replace(path, aside)
+    return aside
 
 
 def last_attempt(path: str | Path, run_id: str) -> int:

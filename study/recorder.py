@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from study import journal, records
-from study.errors import ClaimLostError, DatabaseError, JournalConflictError
+from study.errors import ClaimLostError, DatabaseError, JournalConflictError, ValueRefusedError
 from study.store import Store
 from study.store.ingest import mark_synced
 
@@ -65,8 +65,9 @@ class JournaledRecorder:
               log_path: str | None, config: Mapping[str, Any] | None = None,
               runtime: Mapping[str, Any] | None = None) -> int:
         """Begin a new attempt (one more than any in the journal or the database); return its number."""
+        salvaged = self._set_aside_unlandable_journal()
         self._refuse_foreign_journal()
-        attempt = journal.last_attempt(self.journal.path, self.run_id)
+        attempt = max(journal.last_attempt(self.journal.path, self.run_id), salvaged)
         if self.store is not None:
             try:
                 self.store.sync_journal(self.journal.path)  # earlier journal-only attempts first
@@ -158,6 +159,37 @@ class JournaledRecorder:
         self._record(records.probe(self.run_id, self.attempt, frame, op_spec, strength, returns))
 
     # -- internals ------------------------------------------------------------------------------------
+    def _set_aside_unlandable_journal(self) -> int:
+        """A journal that cannot land (a bad line, another run's records: ``study sync`` sets it aside) never takes
+        a new attempt's records, which would never land either, nor makes it journal-only: it is moved aside in
+        its folder (:func:`study.journal.set_aside`), said on stderr, and the attempt begins a new journal.
+        Returns the highest attempt the set-aside journal still shows (0: none, or nothing set aside)."""
+        path = self.journal.path
+        if not path.exists() or path.stat().st_size == 0:
+            return 0
+        try:
+            journal.read(path)
+            if self.store is not None:
+                self.store.sync_journal(path)
+            return 0
+        except JournalConflictError:
+            raise  # it disagrees with the database: a person decides which is right
+        except ValueRefusedError as e:  # a value of the journal's that the database cannot hold
+            reason = str(e)
+        except DatabaseError as e:  # a bad line or record names the journal; the database's trouble does not
+            if not str(e).startswith(str(path)):
+                return 0  # locked, unreachable: start() falls back to journal-only as ever
+            reason = str(e)
+        except Exception:  # noqa: BLE001 - the database's trouble, not the journal's: start() falls back
+            return 0
+        salvaged = journal.salvaged_attempt(path, self.run_id)
+        self.journal.close()
+        aside = journal.set_aside(path)
+        self.journal = journal.Journal(path, durable=self.journal.durable)
+        print(f"augstudy: run {self.run_id}: its journal cannot land ({reason[:300]}); set aside as {aside}, the "
+              "new attempt writes a new journal", file=sys.stderr)
+        return salvaged
+
     def _refuse_foreign_journal(self) -> None:
         """A run folder belongs to one database: never append to a journal another database's run wrote.
         Read once per recorder (the journal's other records are this recorder's own from then on)."""

@@ -70,7 +70,8 @@ def sync(store, run_root: str | Path) -> IngestCounts:
     """Ingest every journal under ``run_root``; each journal's new part in one transaction."""
     total = IngestCounts()
     with store.session() as s:
-        done = dict(s.execute(select(JournalProgressRow.path, JournalProgressRow.bytes_done)).all())
+        done = {path: (size, head) for path, size, head in s.execute(
+            select(JournalProgressRow.path, JournalProgressRow.bytes_done, JournalProgressRow.head))}
     root = Path(run_root).resolve()
     for link in journal.links(run_root):  # not followed: a run's results live inside the run root
         total.set_aside.append(f"{link}: a link to {link.resolve()}, not a folder inside the run root {root}: its "
@@ -83,8 +84,9 @@ def sync(store, run_root: str | Path) -> IngestCounts:
             total.set_aside.append(f"{path}: a path of {len(str(path.resolve())):,} characters, over the "
                                    f"{JOURNAL_PATH_MAX:,} the database keeps: give the runs a shorter --run-root")
             continue
-        if done.get(str(path.resolve())) == path.stat().st_size:
-            total.add(IngestCounts(journals=1, skipped=1))  # unchanged: not even opened
+        size, head = done.get(str(path.resolve()), (None, None))
+        if size == path.stat().st_size and head in (None, journal.head(path)):
+            total.add(IngestCounts(journals=1, skipped=1))  # unchanged: only its first line read
             continue
         try:
             total.add(sync_one(store, path))
@@ -113,29 +115,33 @@ its progress row first: the next try reads that row and lands only what is still
 
 def mark_synced(store, path: Path, run_id: str, records: int) -> None:
     """Record that all of journal ``path`` is in the database (a run that wrote every record directly)."""
-    key, size = str(path.resolve()), path.stat().st_size
+    key, size, head = str(path.resolve()), path.stat().st_size, journal.head(path)
 
     def work(s: Session) -> None:
         row = s.get(JournalProgressRow, key)
         if row is None:
-            s.add(JournalProgressRow(path=key, run_id=run_id, bytes_done=size, records=records, updated_at=_now()))
+            s.add(JournalProgressRow(path=key, run_id=run_id, bytes_done=size, records=records, updated_at=_now(),
+                                     head=head))
         else:
-            row.run_id, row.bytes_done, row.records, row.updated_at = run_id, size, records, _now()
+            row.run_id, row.bytes_done, row.records, row.updated_at, row.head = run_id, size, records, _now(), head
 
     store.write(work, races=JOURNAL_RACES)
 
 
 def sync_one(store, path: Path) -> IngestCounts:
     key = str(path.resolve())
-    size = path.stat().st_size
+    size, head = path.stat().st_size, journal.head(path)
     ours = store.database_id
 
     def work(s: Session) -> IngestCounts:
         progress = s.get(JournalProgressRow, key)
-        if progress is not None and progress.bytes_done == size:
+        same = progress is not None and progress.head in (None, head)  # None: a row older than schema 6
+        if same and progress.bytes_done == size:
             return IngestCounts(journals=1, skipped=1)
-        # A journal only grows; one that shrank was replaced, so it is read (and verified) from the start.
-        offset = progress.bytes_done if progress is not None and progress.bytes_done < size else 0
+        # A journal only grows and keeps its first record; one that shrank, begins otherwise or no longer has a
+        # line starting where the last read stopped was replaced, so it is read (and verified) from the start.
+        grown = same and progress.bytes_done < size and journal.continues_at(path, progress.bytes_done)
+        offset = progress.bytes_done if grown else 0
         records, end = journal.read(path, offset)
         _refuse_records_of_other_runs(path, records)
         foreign = journal.databases_of(rec for _, rec in records) - {ours}
@@ -153,9 +159,9 @@ def sync_one(store, path: Path) -> IngestCounts:
         run_id = records[0][1]["run_id"] if records else progress.run_id
         if progress is None:
             s.add(JournalProgressRow(path=key, run_id=run_id, bytes_done=end, records=len(records),
-                                     updated_at=_now()))
+                                     updated_at=_now(), head=head))
         else:
-            progress.bytes_done, progress.updated_at = end, _now()
+            progress.bytes_done, progress.updated_at, progress.head = end, _now(), head
             progress.records = (progress.records if offset else 0) + len(records)
         return counts
 

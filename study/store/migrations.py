@@ -203,7 +203,9 @@ def _v5(conn: Connection) -> None:
 
 
 def _v6(conn: Connection) -> None:
-    conn.execute(text(f"ALTER TABLE runs ADD COLUMN claim {String(64).compile(dialect=conn.dialect)}"))
+    token = String(64).compile(dialect=conn.dialect)
+    conn.execute(text(f"ALTER TABLE runs ADD COLUMN claim {token}"))
+    conn.execute(text(f"ALTER TABLE journal_progress ADD COLUMN head {token}"))
 
 
 MIGRATIONS: tuple[Migration, ...] = (
@@ -214,8 +216,8 @@ MIGRATIONS: tuple[Migration, ...] = (
                  "runs.resumed_at: a resume is applied once; runs.lease_*: a run is claimed before it runs", _v4),
     Migration(5, "database_info.database_id: runs write it into their journals; a journal lands only in its own "
                  "database", _v5),
-    Migration(6, "runs.claim: the claim the current attempt last started or resumed under; ingest refuses a record "
-                 "of a job that had lost its claim", _v6),
+    Migration(6, "runs.claim: ingest refuses a record of a job that lost its claim; journal_progress.head: a "
+                 "journal is known by its first record", _v6),
 )
 VIEWS = tuple(V2_VIEWS)
 """Names of the SQL views of the current schema."""

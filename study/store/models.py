@@ -207,6 +207,7 @@ class JournalProgressRow(Base):
     bytes_done: Mapped[int] = mapped_column(Integer)
     records: Mapped[int] = mapped_column(Integer)
     updated_at: Mapped[dt.datetime] = mapped_column(default=_now)
+    head: Mapped[str | None] = mapped_column(String(64))  # the journal's identity (journal.head) when last read
 
 
 class DatabaseInfoRow(Base):
