@@ -52,13 +52,26 @@ class Journal:
         self._file = open(self.path, "ab")  # noqa: SIM115 - kept open for the run's life
 
     def _cut_torn_tail(self) -> None:
-        if not self.path.exists() or self.path.stat().st_size == 0:
+        """Cut an unterminated last line (the writer died mid-record), reading back from the end a record's
+        length at a time: never the whole file."""
+        size = self.path.stat().st_size if self.path.exists() else 0
+        if size == 0:
             return
         with open(self.path, "rb+") as f:
-            data = f.read()
-            if not data.endswith(b"\n"):
-                f.truncate(data.rfind(b"\n") + 1)
-                os.fsync(f.fileno())
+            end = size
+            while end > 0:
+                start = max(0, end - MAX_LINE_BYTES)
+                f.seek(start)
+                chunk = f.read(end - start)
+                if end == size and chunk.endswith(b"\n"):
+                    return
+                newline = chunk.rfind(b"\n")
+                if newline >= 0:
+                    end = start + newline + 1
+                    break
+                end = start
+            f.truncate(end)
+            os.fsync(f.fileno())
 
     def append(self, rec: dict[str, Any]) -> None:
         self._file.write((json.dumps(rec, sort_keys=True, separators=(",", ":")) + "\n").encode())
@@ -78,27 +91,31 @@ MAX_LINE_BYTES = 1 << 20
 
 
 def read(path: str | Path, offset: int = 0) -> tuple[list[tuple[str, dict[str, Any]]], int]:
-    """Complete records from byte ``offset`` on, as ``(where, record)``, and the offset after the last one."""
+    """Complete records from byte ``offset`` on, as ``(where, record)``, and the offset after the last one.
+
+    Every read is bounded: lines are read one at a time, none past MAX_LINE_BYTES, so a journal's unterminated
+    tail (a torn last record is a few KB) or a file that is no journal (gigabytes without a newline) costs at
+    most that much memory; a tail longer than a record may be is refused, naming where it starts."""
     path = Path(path)
+    out, pos = [], offset
     with open(path, "rb") as f:
         f.seek(offset)
-        data = f.read()
-    end = data.rfind(b"\n") + 1  # a torn last line is not read
-    out, pos = [], offset
-    for line in data[:end].splitlines(keepends=True):
-        where = f"{path} (byte {pos})"
-        if len(line) > MAX_LINE_BYTES:
-            raise JournalError(f"{where}: a line of {len(line):,} bytes, over the {MAX_LINE_BYTES:,} a record may "
-                               "take: not a journal")
-        try:
-            rec = json.loads(line)
-            if not isinstance(rec, dict) or not {"run_id", "attempt", "kind", "key", "value"} <= rec.keys():
-                raise ValueError("not a journal record")
-        except ValueError as e:
-            raise JournalError(f"{where}: malformed journal line ({e}): {line[:200]!r}") from None
-        out.append((where, rec))
-        pos += len(line)
-    return out, offset + end
+        while line := f.readline(MAX_LINE_BYTES + 1):
+            where = f"{path} (byte {pos})"
+            if len(line) > MAX_LINE_BYTES:
+                raise JournalError(f"{where}: a line of over {MAX_LINE_BYTES:,} bytes, more than a record may take: "
+                                   "not a journal (or not one any more); move it out of the run root")
+            if not line.endswith(b"\n"):
+                break  # a torn last line is not read
+            try:
+                rec = json.loads(line)
+                if not isinstance(rec, dict) or not {"run_id", "attempt", "kind", "key", "value"} <= rec.keys():
+                    raise ValueError("not a journal record")
+            except ValueError as e:
+                raise JournalError(f"{where}: malformed journal line ({e}): {line[:200]!r}") from None
+            out.append((where, rec))
+            pos += len(line)
+    return out, pos
 
 
 def head(path: str | Path) -> str | None:
@@ -123,9 +140,9 @@ def salvaged_attempt(path: str | Path, run_id: str) -> int:
     none): a new attempt after it is set aside is numbered past every attempt it may hold."""
     best = 0
     with open(path, "rb") as f:
-        for line in f:
+        while line := f.readline(MAX_LINE_BYTES + 1):
             try:
-                rec = json.loads(line[:MAX_LINE_BYTES])
+                rec = json.loads(line)
             except ValueError:
                 continue
             if isinstance(rec, dict) and rec.get("run_id") == run_id and isinstance(rec.get("attempt"), int):

@@ -40,6 +40,20 @@ def _open(path: Path, mode: str) -> IO[str]:
     return gzip.open(path, mode + "t", encoding="utf-8") if path.suffix == ".gz" else open(path, mode)
 
 
+EXPORT_LINE_MAX = 8 << 20
+"""Longest line of an export read, in characters (a record or a run with its configuration: a few KB; the header
+holds the study's grid): every read is bounded, so a small gzip file that inflates without end is refused at once,
+not after it filled the memory."""
+
+
+def _line(f: IO[str], path: Path, n: int) -> str:
+    line = f.readline(EXPORT_LINE_MAX + 1)
+    if len(line) > EXPORT_LINE_MAX:
+        raise ConfigError(f"{path}:{n}: a line of over {EXPORT_LINE_MAX:,} characters, more than an export's line "
+                          "may take: not an augstudy export (or a damaged one)")
+    return line
+
+
 def _iso(value) -> str | None:
     return value.isoformat() if value is not None else None
 
@@ -137,7 +151,7 @@ def read_export(path: str | Path) -> Export:
     cells, runs, located = [], [], []
     try:
         with _open(path, "r") as f:
-            header = json.loads(f.readline())
+            header = json.loads(_line(f, path, 1))
             if not isinstance(header, dict) or header.get("format") != FORMAT:
                 raise ConfigError(f"{path}: not an augstudy study export (no {FORMAT!r} header)")
             if header["version"] > VERSION:
@@ -148,7 +162,8 @@ def read_export(path: str | Path) -> Export:
                                   f"newer than this code's {SCHEMA_VERSION}: upgrade augstudy")
             study = dict(header["study"])
             names.check_study_name(study.get("name"), f"{path}:1: study.name")
-            for n, line in enumerate(f, start=2):
+            n = 1
+            while line := _line(f, path, n := n + 1):
                 obj = json.loads(line)
                 kind = obj.pop("type")
                 if kind == "cell":
