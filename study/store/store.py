@@ -121,6 +121,13 @@ def _engine_or_error(url: str, parsed) -> Engine:
         raise DatabaseError(f"{url}: no driver for {parsed.drivername} ({e}); {hint}") from None
 
 
+def damaged(url: str, error: BaseException) -> str:
+    """The one line a damaged results database gets: which, what the driver says, and what to do."""
+    said = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    return (f"the results database {url} is damaged ({said}): restore it from a backup, or launch its grids against "
+            "a new --db (each launch lands the run journals first, so finished runs are not run again)")
+
+
 class Store:
     def __init__(self, url: str | None = None, *, migrate: bool = False):
         self.url = url or default_url()
@@ -141,8 +148,10 @@ class Store:
                 self.applied = migrations.upgrade(self.engine, self.url)
             else:
                 migrations.check(self.engine, self.url)
-        except SQLAlchemyDatabaseError as e:  # OperationalError, or "file is not a database"
+        except OperationalError as e:
             raise DatabaseError(f"cannot open the results database {self.url}: {e.orig}") from None
+        except SQLAlchemyDatabaseError as e:  # "file is not a database", "database disk image is malformed"
+            raise DatabaseError(damaged(self.url, e.orig)) from None
         except OSError as e:  # e.g. the SQLite file's folder cannot be created
             raise DatabaseError(f"cannot open the results database {self.url}: {e}") from None
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
@@ -152,9 +161,15 @@ class Store:
 
     @contextlib.contextmanager
     def session(self) -> Iterator[Session]:
-        """One unit of work: commits on success, rolls back on any error."""
-        with self._sessions() as s, s.begin():
-            yield s
+        """One unit of work: commits on success, rolls back on any error. A database whose file is damaged is one
+        line naming it and what to do, wherever it is read (its header may be whole, so that it opened)."""
+        try:
+            with self._sessions() as s, s.begin():
+                yield s
+        except (OperationalError, IntegrityError, DataError):
+            raise  # locked, a lost race, a value out of range: the callers' (write) to handle
+        except SQLAlchemyDatabaseError as e:
+            raise DatabaseError(damaged(self.url, e.orig)) from None
 
     def ingest(self, records, attempts: int = 8):
         """Apply journal records ``[(where, record)]`` idempotently (see :mod:`study.store.ingest`)."""
