@@ -33,7 +33,8 @@ def _writer(url: str, run_id: str, barrier) -> None:
     barrier.wait()
     for t in range(ROWS_PER_WRITER // ROWS_PER_TRANSACTION):
         returns = [float(t * ROWS_PER_TRANSACTION + i) for i in range(ROWS_PER_TRANSACTION)]
-        store.ingest([("test", records.evaluation(run_id, 1, t * 1000, returns, [1] * ROWS_PER_TRANSACTION))])
+        frame = t * 10  # 50 evaluations within the run's budget of 1,000 frames
+        store.ingest([("test", records.evaluation(run_id, 1, frame, returns, [1] * ROWS_PER_TRANSACTION))])
     store.close()
 
 
