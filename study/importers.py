@@ -43,22 +43,63 @@ def drqv2_curves(store: Store, files: Sequence[str | Path], study: str = DRQV2_S
     return total
 
 
+MAX_CSV_ROWS = 1_000_000
+"""Most rows one curve file may hold (a published file has 1,501; every task of the paper together ~30,000)."""
+MAX_FRAME = 10**9
+"""The largest frame a curve may reach: the largest budget a run may have (agent.config's train_frames)."""
+
+
 def _read(path: Path) -> pd.DataFrame:
     try:
-        table = pd.read_csv(path)
-    except (OSError, ValueError) as e:
-        raise ConfigError(f"{path}: cannot read as a DrQ-v2 curve CSV: {e}") from None
+        table = pd.read_csv(path, nrows=MAX_CSV_ROWS + 1)  # every read is bounded
+    except (OSError, ValueError, OverflowError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{path}: cannot read as a DrQ-v2 curve CSV: {str(e).strip().splitlines()[0]}") from None
+    if len(table) > MAX_CSV_ROWS:
+        raise ConfigError(f"{path}: more than {MAX_CSV_ROWS:,} rows: not a DrQ-v2 curve file (split it)")
     if len(table.columns) and (table.columns[0] == "" or str(table.columns[0]).startswith("Unnamed")):
         table = table.drop(columns=table.columns[0])  # the row index pandas writes: not data
     missing = [c for c in DRQV2_COLUMNS if c not in table.columns]
     if missing:
         raise ConfigError(f"{path}: missing columns {', '.join(missing)}; a DrQ-v2 curve file has "
                           f"{', '.join(DRQV2_COLUMNS)}")
+    table = _checked_values(path, table)
     dupes = table[table.duplicated(["agent", "task", "seed", "frame"], keep=False)]
     if len(dupes):
         row = dupes.iloc[0]
         raise ConfigError(f"{path}: frame {row.frame} of {row.agent} {row.task} seed {row.seed} appears twice")
     return table
+
+
+def _checked_values(path: Path, table: pd.DataFrame) -> pd.DataFrame:
+    """The table with integer seeds and frames, or a one-line error naming the first bad row (its line in the file)
+    and the allowed values: no row is dropped or converted silently (a missing agent, a fractional frame)."""
+    bounds = {"seed": (0, 2**31 - 1), "frame": (0, MAX_FRAME)}
+    for column in ("agent", "task"):
+        bad = table[column].isna() | (table[column].astype(str).str.len() > 100)
+        _refuse_first(path, table, bad, column, "a name of 1 to 100 characters")
+    out = table.copy()
+    for column, (low, high) in bounds.items():
+        values = pd.to_numeric(table[column], errors="coerce")
+        bad = values.isna() | (values % 1 != 0) | (values < low) | (values > high)
+        _refuse_first(path, table, bad, column, f"an integer in [{low:,}, {high:,}]")
+        out[column] = values.astype("int64")
+    for column in ("episode_reward", "hour"):
+        values = pd.to_numeric(table[column], errors="coerce")
+        bad = values.isna() & table[column].notna()  # a missing reward stays NaN; a word is no number
+        if column == "hour":
+            bad |= values.abs() > 1e9
+        _refuse_first(path, table, bad, column, "a number")
+        out[column] = values.astype("float64")
+    return out
+
+
+def _refuse_first(path: Path, table: pd.DataFrame, bad: pd.Series, column: str, allowed: str) -> None:
+    if bad.any():
+        i = int(bad.to_numpy().nonzero()[0][0])
+        value = table[column].iloc[i]
+        value = value.item() if hasattr(value, "item") else value  # 1.5, not np.float64(1.5)
+        raise ConfigError(f"{path}:{i + 2}: {column} must be {allowed}; got {value!r} "
+                          f"({int(bad.sum()):,} such rows)")
 
 
 def _import_one(store: Store, path: Path, table: pd.DataFrame, study: str) -> IngestCounts:

@@ -116,3 +116,23 @@ def test_a_file_missing_columns_names_them(tmp_path):
     pd.read_csv(FILES[0], index_col=0).drop(columns=["seed"]).to_csv(bad)
     with pytest.raises(ConfigError, match="bad.csv: missing columns seed"):
         drqv2_curves(Store(f"sqlite:///{tmp_path / 'x.db'}", migrate=True), [bad])
+
+
+@pytest.mark.parametrize(("row", "fragment"), [
+    ({"frame": 1.5}, "frame must be an integer in [0, 1,000,000,000]; got 1.5"),
+    ({"seed": 1e30}, "seed must be an integer in [0, 2,147,483,647]"),
+    ({"agent": None}, "agent must be a name of 1 to 100 characters"),
+    ({"episode_reward": "abc"}, "episode_reward must be a number; got 'abc'"),
+], ids=["fractional-frame", "huge-seed", "missing-agent", "word-reward"])
+def test_a_curve_file_with_a_bad_value_is_refused_naming_its_line(tmp_path, row, fragment):
+    """One line for every damaged file: no traceback (ValueError, OverflowError), no row dropped silently."""
+    table = pd.read_csv(FILES[0], index_col=0).astype(object)
+    for column, value in row.items():
+        table.iloc[5, table.columns.get_loc(column)] = value  # the 7th line of the file
+    bad = tmp_path / "bad.csv"
+    table.to_csv(bad)
+    store = Store(f"sqlite:///{tmp_path / 'x.db'}", migrate=True)
+    with pytest.raises(ConfigError) as refused:
+        drqv2_curves(store, [bad])
+    assert str(refused.value).startswith(f"{bad}:7: ") and fragment in str(refused.value), refused.value
+    assert store.row_counts()["runs"] == 0
