@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from study import journal, records
-from study.errors import DatabaseError, JournalConflictError
+from study.errors import ClaimLostError, DatabaseError, JournalConflictError, ValueRefusedError
 from study.store import Store
 from study.store.ingest import mark_synced
 
@@ -28,8 +28,15 @@ class JournaledRecorder:
     """:class:`agent.train.Recorder` of one run attempt; call :meth:`start` first, then finish or fail, close."""
 
     def __init__(self, run_id: str, run_dir: str | Path, db_url: str | None = None, *, direct: bool = True,
-                 durable: bool = True, database: str | None = None):
+                 durable: bool = True, database: str | None = None, claim: str | None = None, guard=None):
         self.run_id, self.run_dir, self.db_url = run_id, str(run_dir), db_url
+        self.claim = claim
+        """The token of the launcher's claim this job runs under, written into every record: ingest refuses a
+        record of a job that had lost its claim (another launcher's job took the attempt on). None: no claim."""
+        self.guard = guard
+        """The job's :class:`study.runner.Heartbeat`: checked before every record (a job whose claim was taken
+        writes nothing more); None: no claim to check."""
+        self.lost = False
         self.database = database
         """The id of the database this run belongs to (``Store.database_id``), written into its start and
         resume records: ``study sync`` lands a journal only in its own database. None: the store's, if open."""
@@ -58,9 +65,10 @@ class JournaledRecorder:
               log_path: str | None, config: Mapping[str, Any] | None = None,
               runtime: Mapping[str, Any] | None = None) -> int:
         """Begin a new attempt (one more than any in the journal or the database); return its number."""
+        salvaged = self._set_aside_unlandable_journal()
         self._refuse_foreign_journal()
         self._refuse_finished()
-        attempt = journal.last_attempt(self.journal.path, self.run_id)
+        attempt = max(journal.last_attempt(self.journal.path, self.run_id), salvaged)
         if self.store is not None:
             try:
                 self.store.sync_journal(self.journal.path)  # earlier journal-only attempts first
@@ -132,7 +140,9 @@ class JournaledRecorder:
 
     def close(self) -> None:
         """Close the journal; a direct run that fell back tries once to land its whole journal."""
-        if self.fell_back and self.db_url:
+        if self.lost:  # the journal goes on as another job's now: this one neither lands nor marks it
+            pass
+        elif self.fell_back and self.db_url:
             try:
                 store = self.store or Store(self.db_url)
                 store.sync_journal(self.journal.path)
@@ -167,6 +177,37 @@ class JournaledRecorder:
         self._record(records.probe(self.run_id, self.attempt, frame, op_spec, strength, returns))
 
     # -- internals ------------------------------------------------------------------------------------
+    def _set_aside_unlandable_journal(self) -> int:
+        """A journal that cannot land (a bad line, another run's records: ``study sync`` sets it aside) never takes
+        a new attempt's records, which would never land either, nor makes it journal-only: it is moved aside in
+        its folder (:func:`study.journal.set_aside`), said on stderr, and the attempt begins a new journal.
+        Returns the highest attempt the set-aside journal still shows (0: none, or nothing set aside)."""
+        path = self.journal.path
+        if not path.exists() or path.stat().st_size == 0:
+            return 0
+        try:
+            journal.read(path)
+            if self.store is not None:
+                self.store.sync_journal(path)
+            return 0
+        except JournalConflictError:
+            raise  # it disagrees with the database: a person decides which is right
+        except ValueRefusedError as e:  # a value of the journal's that the database cannot hold
+            reason = str(e)
+        except DatabaseError as e:  # a bad line or record names the journal; the database's trouble does not
+            if not str(e).startswith(str(path)):
+                return 0  # locked, unreachable: start() falls back to journal-only as ever
+            reason = str(e)
+        except Exception:  # noqa: BLE001 - the database's trouble, not the journal's: start() falls back
+            return 0
+        salvaged = journal.salvaged_attempt(path, self.run_id)
+        self.journal.close()
+        aside = journal.set_aside(path)
+        self.journal = journal.Journal(path, durable=self.journal.durable)
+        print(f"augstudy: run {self.run_id}: its journal cannot land ({reason[:300]}); set aside as {aside}, the "
+              "new attempt writes a new journal", file=sys.stderr)
+        return salvaged
+
     def _refuse_foreign_journal(self) -> None:
         """A run folder belongs to one database: never append to a journal another database's run wrote.
         Read once per recorder (the journal's other records are this recorder's own from then on)."""
@@ -194,7 +235,16 @@ class JournaledRecorder:
                                 "finish record); refusing to run it again: `study sync` lands it")
 
     def _record(self, rec: dict[str, Any], conflicts_raise: bool = False) -> None:
-        """Append ``rec`` (built by :mod:`study.records`) to the journal, then land it directly if we can."""
+        """Append ``rec`` (built by :mod:`study.records`) to the journal, then land it directly if we can;
+        nothing once the job's claim is lost (ClaimLostError)."""
+        if self.guard is not None:
+            try:
+                self.guard.check()
+            except ClaimLostError:
+                self.lost = True
+                raise
+        if self.claim:
+            rec = {**rec, "claim": self.claim}
         self.journal.append(rec)
         if self.store is None:
             return

@@ -122,8 +122,9 @@ def doctor(db_url, device, run_root, min_free_gb):
 
     Exits 1 if any check fails; the last column says what to do about it.
     """
-    from rich.console import Console
     from rich.table import Table
+
+    from study.console import data_console
 
     checks = [("render a frame", lambda: check_render(gpu_of(device))), ("torch device", lambda: check_torch(device)),
               ("database", lambda: check_db(resolve_db(db_url))),
@@ -137,7 +138,7 @@ def doctor(db_url, device, run_root, min_free_gb):
         status, detail, advice = fn()
         failed |= status == FAIL
         table.add_row(name, status, detail, advice)
-    Console(width=None if sys.stdout.isatty() else 160).print(table)
+    data_console(width=None if sys.stdout.isatty() else 160).print(table)
     if failed:
         sys.exit(1)
 

@@ -22,7 +22,7 @@ from sqlalchemy.orm import Session
 
 from study import journal
 from study import records as schemas
-from study.errors import DatabaseError, JournalConflictError, JournalError
+from study.errors import DatabaseError, JournalConflictError, JournalError, ValueRefusedError
 from study.store.models import (
     AugScheduleRow,
     CheckpointRow,
@@ -49,6 +49,9 @@ class IngestCounts:
     """Runs whose journals were left alone because the database does not hold them (another database's)."""
     foreign: list[str] = dataclasses.field(default_factory=list)
     """Journals left alone because a run of another database wrote them (its id in their start records)."""
+    stale: list[str] = dataclasses.field(default_factory=list)
+    """Records refused, each with where and why: written under a claim another job's start or resume of the
+    attempt had taken over (a job that lost its claim and wrote on): the attempt's results are the new job's."""
     set_aside: list[str] = dataclasses.field(default_factory=list)
     """Journals not ingested, each with where and why (malformed, disagreeing, not a regular file): the
     other journals land all the same; the journal stays where it is for a person to look at."""
@@ -67,17 +70,28 @@ def sync(store, run_root: str | Path) -> IngestCounts:
     """Ingest every journal under ``run_root``; each journal's new part in one transaction."""
     total = IngestCounts()
     with store.session() as s:
-        done = dict(s.execute(select(JournalProgressRow.path, JournalProgressRow.bytes_done)).all())
+        done = {path: (size, head) for path, size, head in s.execute(
+            select(JournalProgressRow.path, JournalProgressRow.bytes_done, JournalProgressRow.head))}
     root = Path(run_root).resolve()
+    for link in journal.links(run_root):  # not followed: a run's results live inside the run root
+        total.set_aside.append(f"{link}: a link to {link.resolve()}, not a folder inside the run root {root}: its "
+                               "journals are not read; move the folder into the run root in its place")
     for path in journal.find(run_root):
         if not _regular_inside(path, root):  # a FIFO would hang the read, a link could lead anywhere
             total.set_aside.append(f"{path}: not a regular file inside the run root {root}")
             continue
-        if done.get(str(path.resolve())) == path.stat().st_size:
-            total.add(IngestCounts(journals=1, skipped=1))  # unchanged: not even opened
+        if len(str(path.resolve())) > JOURNAL_PATH_MAX:
+            total.set_aside.append(f"{path}: a path of {len(str(path.resolve())):,} characters, over the "
+                                   f"{JOURNAL_PATH_MAX:,} the database keeps: give the runs a shorter --run-root")
+            continue
+        size, head = done.get(str(path.resolve()), (None, None))
+        if size == path.stat().st_size and head in (None, journal.head(path)):
+            total.add(IngestCounts(journals=1, skipped=1))  # unchanged: only its first line read
             continue
         try:
             total.add(sync_one(store, path))
+        except ValueRefusedError as e:  # a value of this journal's, not the database's trouble
+            total.add(IngestCounts(journals=1, set_aside=[f"{path}: {e}"]))
         except (JournalError, DatabaseError) as e:
             if not str(e).startswith(str(path)):
                 raise  # the database's trouble (locked, unreachable), not this journal's
@@ -92,6 +106,8 @@ def _regular_inside(path: Path, root: Path) -> bool:
         return False
 
 
+JOURNAL_PATH_MAX = JournalProgressRow.path.type.length
+"""The longest journal path the database keeps (journal_progress.path)."""
 JOURNAL_RACES = 3
 """Times a journal's landing runs again after another one (a second launcher's sync, a run closing) inserted
 its progress row first: the next try reads that row and lands only what is still missing."""
@@ -99,30 +115,35 @@ its progress row first: the next try reads that row and lands only what is still
 
 def mark_synced(store, path: Path, run_id: str, records: int) -> None:
     """Record that all of journal ``path`` is in the database (a run that wrote every record directly)."""
-    key, size = str(path.resolve()), path.stat().st_size
+    key, size, head = str(path.resolve()), path.stat().st_size, journal.head(path)
 
     def work(s: Session) -> None:
         row = s.get(JournalProgressRow, key)
         if row is None:
-            s.add(JournalProgressRow(path=key, run_id=run_id, bytes_done=size, records=records, updated_at=_now()))
+            s.add(JournalProgressRow(path=key, run_id=run_id, bytes_done=size, records=records, updated_at=_now(),
+                                     head=head))
         else:
-            row.run_id, row.bytes_done, row.records, row.updated_at = run_id, size, records, _now()
+            row.run_id, row.bytes_done, row.records, row.updated_at, row.head = run_id, size, records, _now(), head
 
     store.write(work, races=JOURNAL_RACES)
 
 
 def sync_one(store, path: Path) -> IngestCounts:
     key = str(path.resolve())
-    size = path.stat().st_size
+    size, head = path.stat().st_size, journal.head(path)
     ours = store.database_id
 
     def work(s: Session) -> IngestCounts:
         progress = s.get(JournalProgressRow, key)
-        if progress is not None and progress.bytes_done == size:
+        same = progress is not None and progress.head in (None, head)  # None: a row older than schema 6
+        if same and progress.bytes_done == size:
             return IngestCounts(journals=1, skipped=1)
-        # A journal only grows; one that shrank was replaced, so it is read (and verified) from the start.
-        offset = progress.bytes_done if progress is not None and progress.bytes_done < size else 0
+        # A journal only grows and keeps its first record; one that shrank, begins otherwise or no longer has a
+        # line starting where the last read stopped was replaced, so it is read (and verified) from the start.
+        grown = same and progress.bytes_done < size and journal.continues_at(path, progress.bytes_done)
+        offset = progress.bytes_done if grown else 0
         records, end = journal.read(path, offset)
+        _refuse_records_of_other_runs(path, records)
         foreign = journal.databases_of(rec for _, rec in records) - {ours}
         if foreign:  # another database's run wrote it (same run ids: one grid, two databases): not ours to land
             return IngestCounts(journals=1, skipped=1, foreign=[
@@ -138,13 +159,23 @@ def sync_one(store, path: Path) -> IngestCounts:
         run_id = records[0][1]["run_id"] if records else progress.run_id
         if progress is None:
             s.add(JournalProgressRow(path=key, run_id=run_id, bytes_done=end, records=len(records),
-                                     updated_at=_now()))
+                                     updated_at=_now(), head=head))
         else:
-            progress.bytes_done, progress.updated_at = end, _now()
+            progress.bytes_done, progress.updated_at, progress.head = end, _now(), head
             progress.records = (progress.records if offset else 0) + len(records)
         return counts
 
     return store.write(work, races=JOURNAL_RACES)
+
+
+def _refuse_records_of_other_runs(path: Path, records: Sequence[Located]) -> None:
+    """A record belongs where it was written: a journal in run A's folder (named by its run id) holds A's records
+    only; one of another run (copied or edited in) would make that run's results, and its folder, this one's."""
+    folder = path.parent.name
+    for where, rec in records:
+        if rec["run_id"] != folder:
+            raise JournalError(f"{where}: a record of run {rec['run_id']} in the folder of run {folder}: a journal "
+                               "holds its own run's records only (copied or edited?); set aside, nothing of it landed")
 
 
 PRELOAD_ABOVE = 20
@@ -179,17 +210,39 @@ def apply_records(s: Session, records: Sequence[Located]) -> IngestCounts:
     for where, rec in records:
         schemas.check(where, rec)
     superseded = _superseded(records)
+    claims: dict[tuple[str, int], str | None] = {}  # (run, attempt) -> the claim in force at this record
     for i, (where, rec) in enumerate(records):
         if i in superseded:  # written by a process that died after its checkpoint; rewritten after the resume
             counts.present += 1
             continue
-        changed = _APPLY[rec["kind"]](s, _Ctx(batch, where, rec))
+        ctx = _Ctx(batch, where, rec)
+        stale = _stale_claim(ctx, claims)
+        if stale:
+            counts.stale.append(stale)
+            continue
+        changed = _APPLY[rec["kind"]](s, ctx)
         if changed:
             counts.inserted += 1
         else:
             counts.present += 1
     batch.flush()
     return counts
+
+
+def _stale_claim(c: _Ctx, claims: dict[tuple[str, int], str | None]) -> str | None:
+    """Why record ``c`` is refused, or None: it was written under a claim that is no longer the attempt's (a
+    later start or resume of the attempt, in this batch or in the database, came under another claim).
+    Records without a claim (older journals, exports, imports) and attempts never claimed are not checked."""
+    scope, claim = (c.run_id, c.attempt), c.rec.get("claim")
+    if c.rec["kind"] in ("start", "resume"):
+        claims[scope] = claim
+        return None
+    in_force = claims.get(scope, c.run.claim if c.run.attempt == c.attempt else None)
+    if claim is None or in_force is None or claim == in_force:
+        return None
+    return (f"{c.where}: {c.rec['kind']} record of run {c.run_id} attempt {c.attempt} written under claim "
+            f"{claim}, but the attempt went on under claim {in_force} (its latest start or resume): a job that "
+            "had lost its claim wrote it; not landed")
 
 
 # Per result kind: its table, the journal key's columns, and the columns of one row's sub-key and values.
@@ -292,7 +345,7 @@ def _json_or_none(value: Any) -> str | None:
 
 
 def _time(value: str | None) -> dt.datetime | None:
-    return dt.datetime.fromisoformat(value) if value else None
+    return schemas.utc_naive(value) if value else None
 
 
 def _start(s: Session, c: _Ctx) -> bool:
@@ -309,7 +362,7 @@ def _start(s: Session, c: _Ctx) -> bool:
     run.code_version, run.run_dir, run.log_path = v["code_version"], v.get("run_dir"), v.get("log_path")
     run.runtime = _json_or_none(v.get("runtime"))
     run.started_at, run.finished_at, run.error, run.frames_done = _time(v["started_at"]), None, None, 0
-    run.wall_seconds, run.resumed_at = None, None
+    run.wall_seconds, run.resumed_at, run.claim = None, None, c.rec.get("claim")
     return True
 
 
@@ -323,6 +376,7 @@ def _resume(s: Session, c: _Ctx) -> bool:
     for the rows past its checkpoint may be the live run's, written after the sync read the journal.
     """
     v, run = c.value, c.run
+    _within_budget(c, v["frame"])
     if run.attempt > c.attempt:
         return False  # a later attempt exists
     if run.attempt < c.attempt:
@@ -342,6 +396,7 @@ def _resume(s: Session, c: _Ctx) -> bool:
     run.code_version, run.run_dir, run.log_path = v["code_version"], v.get("run_dir"), v.get("log_path")
     run.runtime = _json_or_none(v.get("runtime"))
     run.finished_at, run.error, run.frames_done, run.resumed_at = None, None, v["frame"], resumed
+    run.claim = c.rec.get("claim")
     return True
 
 
@@ -352,7 +407,9 @@ def _current(c: _Ctx) -> bool:
 
 
 def _landing(c: _Ctx, frame: int | None = None) -> None:
-    """A result belongs to an attempt that has started, and a finished attempt takes none past its end."""
+    """A result belongs to an attempt that has started, lies within the run's budget of frames, and a finished
+    attempt takes none past its end."""
+    _within_budget(c, frame)
     if c.run.attempt < c.attempt:
         raise DatabaseError(f"{c.where}: {c.rec['kind']} of attempt {c.attempt} of run {c.run_id} comes before "
                             f"its start (the database is at attempt {c.run.attempt}): is the journal truncated "
@@ -362,7 +419,14 @@ def _landing(c: _Ctx, frame: int | None = None) -> None:
         raise c.conflict("frames", f"done at frame {c.run.frames_done}", f"{c.rec['kind']} at frame {frame}")
 
 
+def _within_budget(c: _Ctx, frame: int | None) -> None:
+    if frame is not None and frame > c.run.train_frames:
+        raise DatabaseError(f"{c.where}: {c.rec['kind']} of run {c.run_id} at frame {frame:,}, past the run's budget "
+                            f"of {c.run.train_frames:,} frames: not this run's result")
+
+
 def _finish(s: Session, c: _Ctx) -> bool:
+    _within_budget(c, c.value["frames"])
     if not _current(c):
         return False
     run, v = c.run, c.value
@@ -460,8 +524,9 @@ def _checkpoint(s: Session, c: _Ctx) -> bool:
 
 
 def _probe(s: Session, c: _Ctx) -> bool:
-    _landing(c)
     v = c.value
+    _landing(c)
+    _within_budget(c, v["frame"])
     spec, strength = json.dumps(v["op_spec"], sort_keys=True), float(v["strength"])
     existing = c.rows(v["frame"], spec, strength)
     changed = False

@@ -22,12 +22,12 @@ from typing import Any, TypeVar
 import pandas as pd
 from sqlalchemy import create_engine, event, func, or_, select, update
 from sqlalchemy.engine import Engine, make_url
-from sqlalchemy.exc import ArgumentError, IntegrityError, NoSuchModuleError, OperationalError
+from sqlalchemy.exc import ArgumentError, DataError, IntegrityError, NoSuchModuleError, OperationalError
 from sqlalchemy.exc import DatabaseError as SQLAlchemyDatabaseError
 from sqlalchemy.orm import Session, sessionmaker
 
 from study import names
-from study.errors import DatabaseError
+from study.errors import DatabaseError, ValueRefusedError
 from study.store import migrations, reading
 from study.store.models import (
     RUN_STATUSES,
@@ -121,6 +121,13 @@ def _engine_or_error(url: str, parsed) -> Engine:
         raise DatabaseError(f"{url}: no driver for {parsed.drivername} ({e}); {hint}") from None
 
 
+def damaged(url: str, error: BaseException) -> str:
+    """The one line a damaged results database gets: which, what the driver says, and what to do."""
+    said = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    return (f"the results database {url} is damaged ({said}): restore it from a backup, or launch its grids against "
+            "a new --db (each launch lands the run journals first, so finished runs are not run again)")
+
+
 class Store:
     def __init__(self, url: str | None = None, *, migrate: bool = False):
         self.url = url or default_url()
@@ -141,8 +148,10 @@ class Store:
                 self.applied = migrations.upgrade(self.engine, self.url)
             else:
                 migrations.check(self.engine, self.url)
-        except SQLAlchemyDatabaseError as e:  # OperationalError, or "file is not a database"
+        except OperationalError as e:
             raise DatabaseError(f"cannot open the results database {self.url}: {e.orig}") from None
+        except SQLAlchemyDatabaseError as e:  # "file is not a database", "database disk image is malformed"
+            raise DatabaseError(damaged(self.url, e.orig)) from None
         except OSError as e:  # e.g. the SQLite file's folder cannot be created
             raise DatabaseError(f"cannot open the results database {self.url}: {e}") from None
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
@@ -152,9 +161,15 @@ class Store:
 
     @contextlib.contextmanager
     def session(self) -> Iterator[Session]:
-        """One unit of work: commits on success, rolls back on any error."""
-        with self._sessions() as s, s.begin():
-            yield s
+        """One unit of work: commits on success, rolls back on any error. A database whose file is damaged is one
+        line naming it and what to do, wherever it is read (its header may be whole, so that it opened)."""
+        try:
+            with self._sessions() as s, s.begin():
+                yield s
+        except (OperationalError, IntegrityError, DataError):
+            raise  # locked, a lost race, a value out of range: the callers' (write) to handle
+        except SQLAlchemyDatabaseError as e:
+            raise DatabaseError(damaged(self.url, e.orig)) from None
 
     def ingest(self, records, attempts: int = 8):
         """Apply journal records ``[(where, record)]`` idempotently (see :mod:`study.store.ingest`)."""
@@ -192,6 +207,9 @@ class Store:
                     time.sleep(delay * (1 + random.random()))
                     continue
                 raise DatabaseError(f"{self.url}: {e.orig}") from None
+            except DataError as e:  # a value out of its column's range or width (PostgreSQL checks them)
+                raise ValueRefusedError(f"the database {self.url} refused a value: "
+                                        f"{str(e.orig).strip().splitlines()[0]}") from None
             except OperationalError as e:
                 if "locked" not in str(e.orig).lower() and "busy" not in str(e.orig).lower():
                     raise DatabaseError(f"{self.url}: {e.orig}") from None
@@ -321,10 +339,17 @@ class Store:
 
         return self.write(work)
 
-    def renew_leases(self, owner: str, seconds: float = LEASE_SECONDS) -> None:
-        """The heartbeat: extend every unfinished claim of ``owner`` by ``seconds`` from now."""
-        self.write(lambda s: s.execute(update(RunRow).where(RunRow.lease_owner == owner, RunRow.status != "done")
-                                       .values(lease_until=_now() + dt.timedelta(seconds=seconds))))
+    def renew_leases(self, owner: str, seconds: float = LEASE_SECONDS, run_id: str | None = None) -> bool:
+        """The heartbeat: extend every unfinished claim of ``owner`` by ``seconds`` from now. Returns whether
+        ``owner`` still holds ``run_id`` (the job's own run; True when None): False once another launcher
+        took it (this one's lease lapsed), and the job must stop."""
+
+        def work(s: Session) -> bool:
+            s.execute(update(RunRow).where(RunRow.lease_owner == owner, RunRow.status != "done")
+                      .values(lease_until=_now() + dt.timedelta(seconds=seconds)))
+            return run_id is None or s.scalar(select(RunRow.lease_owner).where(RunRow.id == run_id)) == owner
+
+        return self.write(work)
 
     def release(self, owner: str, run_ids: Sequence[str] | None = None) -> None:
         """Drop ``owner``'s claims (on ``run_ids``, or all)."""
@@ -364,7 +389,7 @@ class Store:
             run.code_version, run.run_dir, run.log_path = code_version, run_dir, log_path
             run.runtime = None if runtime is None else json.dumps(runtime, sort_keys=True)
             run.started_at, run.finished_at, run.error, run.frames_done = _now(), None, None, 0
-            run.resumed_at = None
+            run.resumed_at, run.claim = None, None
             return run.attempt
 
         return self.write(work)
