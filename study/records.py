@@ -111,7 +111,17 @@ def _ints(depth: int) -> Callable[[Any], bool]:
     return ok
 
 
-_BANK = {"place": _text(1000), "op": _text(200), "seed": _int, "pinned": lambda v: None if isinstance(v, bool) else
+SEED_MAX = 2**63 - 1
+"""The largest D-bank seed: an op's pinned ``seed`` (agent.augment.hd) or a drawn one (32 bits); it lands in the
+runtime's JSON text, not an integer column, so :data:`INT_MAX` does not bound it."""
+
+
+def _seed(v: Any) -> str | None:
+    ok = isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= SEED_MAX
+    return None if ok else f"an integer in [0, {SEED_MAX:,}]"
+
+
+_BANK = {"place": _text(1000), "op": _text(200), "seed": _seed, "pinned": lambda v: None if isinstance(v, bool) else
          "true or false", "diversity": _int, "strength": lambda v: None if _ints(1)(v) and len(v) == 2 else
          "[lo, hi]", "sets": lambda v: None if _ints(3)(v) else "a list per strength of lists of integer sets"}
 

@@ -88,7 +88,7 @@ CASES = [
     ("start", "value.runtime.d_banks", [{**BANK, "extra": 1}], "d_banks are mappings of exactly place, op, seed"),
     ("start", "value.runtime.d_banks", [{**BANK, "sets": [[[4.5, -4]]]}], "d_banks' sets is a list per strength"),
     ("start", "value.runtime.d_banks", [{**BANK, "pinned": 0}], "d_banks' pinned is true or false"),
-    ("start", "value.runtime.d_banks", [{**BANK, "seed": -1}], "d_banks' seed is an integer >= 0"),
+    ("start", "value.runtime.d_banks", [{**BANK, "seed": -1}], "d_banks' seed is an integer in [0, 9,223,372,036,854,775,807]"),
     ("resume", "key", "2000", "is not its frame 1000"),
     ("finish", "value.frames", "2000", "frames must be an integer in [0, 2,147,483,647]"),
     ("finish", "value.wall_seconds", "1.5", "wall_seconds must be a number or null"),
@@ -157,3 +157,18 @@ def test_builders_convert_once_what_a_run_hands_them():
     assert records.start(RUN, 1, host="h", pid=0, device="cpu", job_id=None, code_version="v", run_dir=None,
                          log_path=None, started_at=None)["value"].keys() == {
         "host", "pid", "device", "job_id", "code_version", "run_dir", "log_path", "started_at"}  # as imports write
+
+
+def test_a_runs_real_d_bank_lands_whatever_its_drawn_seed():
+    """Drawn bank seeds take 32 bits and pinned ones up to 2^63 - 1: past a 32-bit column's integer, yet a valid
+    start record (the runtime is JSON text), as every run of an -HD cell writes it."""
+    from agent.augment import bank_seed, d_banks
+
+    spec = {"name": "translate_hd", "strength": 8, "diversity": 1}
+    seed = next(s for s in range(100) if bank_seed(s) > records.INT_MAX)
+    pinned = {**spec, "seed": 2**63 - 1}
+    for banks in (d_banks(spec, seed), d_banks(pinned, 0)):
+        assert banks and banks[0]["seed"] > records.INT_MAX
+        rec = records.start(RUN, 1, host="node1", pid=42, device="cpu", job_id=None, code_version="abc",
+                            run_dir=None, log_path=None, config={"task": "walker_run"}, runtime={"d_banks": banks})
+        records.check("run/journal.jsonl (byte 0)", rec)
