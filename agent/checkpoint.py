@@ -14,6 +14,7 @@ so numpy arrays and RandomState tuples are stored as tensors and plain Python va
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 from pathlib import Path
@@ -98,6 +99,37 @@ class Checkpoint:
         except (KeyError, TypeError, ValueError) as e:
             raise CheckpointError(f"{self.path}: not an augstudy checkpoint ({type(e).__name__}: {e})") from None
 
+    @property
+    def policy_path(self) -> Path:
+        return self.folder / POLICY
+
+    def files(self, kind: str) -> list[Path]:
+        """The files of ``kind`` in this folder now: ``resume`` (the checkpoint and the replay chunks it reads) or
+        ``policy`` (the final policy), with any temporary file a killed write left."""
+        if kind == "resume":
+            names = [self.path, *sorted((self.folder / REPLAY_DIR).glob("*.pt")),
+                     *sorted((self.folder / REPLAY_DIR).glob("*.pt.tmp"))]
+            names.append(self.path.with_name(self.path.name + ".tmp"))
+        elif kind == "policy":
+            names = [self.policy_path, self.policy_path.with_name(POLICY + ".tmp")]
+        else:
+            raise ValueError(f"unknown checkpoint kind {kind!r}; kinds: resume, policy")
+        return [p for p in names if p.is_file() and not p.is_symlink()]
+
+    def delete(self, kind: str) -> int:
+        """Delete the files of ``kind`` (:meth:`files`); return the bytes they held."""
+        freed = 0
+        for path in self.files(kind):
+            with contextlib.suppress(FileNotFoundError):  # deleted meanwhile (a gc beside a relaunch)
+                freed += path.stat().st_size
+                path.unlink()
+        with contextlib.suppress(OSError):  # not empty (a file we do not know) or already gone
+            if kind == "resume":
+                (self.folder / REPLAY_DIR).rmdir()
+        if kind == "resume":
+            self._saved_total = 0
+        return freed
+
     def clear(self) -> None:
         """Forget every checkpoint (a run starting from scratch)."""
         for chunk in (self.folder / REPLAY_DIR).glob("*.pt"):
@@ -135,16 +167,34 @@ class Checkpoint:
                  if isinstance(v, (np.ndarray, torch.Tensor)) and tuple(v.shape[:1]) == (replay.capacity,)}
         return slots, {k: v for k, v in state.items() if k not in slots}
 
-    def save_policy(self, agent, step: int) -> None:
-        """The trained agent at the end of the run (what a hardness probe evaluates)."""
+    def save_policy(self, agent, step: int) -> int:
+        """The trained policy at the end of the run, what a hardness probe evaluates: the encoder and the actor
+        (pixels are scaled by a fixed rule, so there is no observation statistic to keep); not the critics, their
+        target or the optimisers, which only training needs (a 12 MB file at the paper's sizes, not 104 MB).
+        Returns its size in bytes."""
         self.folder.mkdir(parents=True, exist_ok=True)
-        _save({"step": step, "tag": self.tag, "agent": agent.state_dict()}, self.folder / POLICY)
+        policy = {"encoder": agent.encoder.state_dict(), "actor": agent.actor.state_dict()}
+        _save({"step": step, "tag": self.tag, "policy": policy}, self.policy_path)
+        return self.policy_path.stat().st_size
 
     def load_policy(self, agent) -> int:
-        """Load the final policy into ``agent``; return its agent step."""
-        state = _load(self.folder / POLICY, agent.device)
-        agent.load_state_dict(state["agent"])
-        return int(state["step"])
+        """Load the final policy into ``agent`` (a policy file, or the whole agent as runs before it saved);
+        return its agent step."""
+        state = _load(self.policy_path, agent.device)
+        try:
+            if "policy" in state:
+                agent.encoder.load_state_dict(state["policy"]["encoder"])
+                agent.actor.load_state_dict(state["policy"]["actor"])
+            else:
+                agent.load_state_dict(state["agent"])
+            return int(state["step"])
+        except (KeyError, TypeError, ValueError, RuntimeError) as e:
+            reason = (str(e).strip().splitlines() or [""])[0][:300]
+            raise CheckpointError(f"{self.policy_path}: not an augstudy policy ({type(e).__name__}: {reason})") from None
+
+    def resume_bytes(self) -> int:
+        """Bytes the resume state holds on disk now: the checkpoint and the replay chunks."""
+        return sum(p.stat().st_size for p in self.files("resume"))
 
     # -- loading --------------------------------------------------------------------------------------
     def restore(self, agent, replay, env, eval_envs) -> Counters | None:

@@ -21,9 +21,9 @@ from typing import Any
 from study.errors import JournalError
 
 JOURNAL_NAME = "journal.jsonl"
-KINDS = ("start", "resume", "eval", "metrics", "schedule", "checkpoint", "probe", "finish", "fail")
+KINDS = ("start", "resume", "eval", "metrics", "schedule", "checkpoint", "probe", "finish", "fail", "release")
 """Record kinds, each with its key: start/finish/fail '' , eval/metrics/checkpoint the env frame,
-schedule the agent step, probe '<frame>:<op spec JSON>:<strength>'."""
+schedule the agent step, probe '<frame>:<op spec JSON>:<strength>', release the kind of checkpoint deleted."""
 
 
 def journal_path(run_dir: str | Path) -> Path:

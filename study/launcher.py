@@ -24,7 +24,7 @@ import submitit
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from study import names, packing
+from study import names, packing, retention
 from study.errors import ConfigError, LaunchError
 from study.grid import Grid
 from study.liveness import plan
@@ -136,6 +136,7 @@ def launch(grid: Grid, db_url: str, settings: LauncherSettings | None = None, *,
         console.print(f"study [bold]{grid.name}[/]: {counts['runs']} runs ({counts['new']} new{joined}), "
                       f"{done} done, {len(running) + len(lost)} running elsewhere, {len(todo)} to launch "
                       f"[dim]({settings.executor} executor, db {store.url})[/]")
+        release_leftovers(store, [r.run_id for r in grid.runs], run_root, console)
         root = Path(run_root).resolve() / grid.name
         outcomes = start_runs(store, {rid: str(root / rid) for rid in todo}, settings, owner, console,
                               progress=progress, title=grid.name, total=counts["runs"], already_done=done)
@@ -143,6 +144,15 @@ def launch(grid: Grid, db_url: str, settings: LauncherSettings | None = None, *,
         store.close()
     return LaunchReport(total=counts["runs"], already_done=done, held=len(running) + len(lost),
                         outcomes=tuple(outcomes))
+
+
+def release_leftovers(store: Store, run_ids: Sequence[str], run_root: str | Path, console: Console) -> None:
+    """Delete what done runs of ``run_ids`` still hold that their keep setting does not keep (a job killed between
+    its finish record and its release: study.retention), in one line when there was any."""
+    found, _held = retention.leftovers(store, run_root, run_ids)
+    if found:
+        freed = sum(retention.collect(store, leftover) for leftover in found)
+        console.print(f"released {freed / 1e6:,.1f} MB that {len(found)} done runs no longer need")
 
 
 def start_runs(store: Store, run_dirs: dict[str, str], settings: LauncherSettings, owner: str, console: Console,
@@ -191,11 +201,12 @@ def run_jobs_for(store: Store, run_dirs: dict[str, str], settings: LauncherSetti
     # Journal-only runs cannot read their config from the database: it travels with the job.
     configs = {rid: store.run_config(rid) for rid in run_dirs} if not direct else {}
     threads, version = threads_per_job(settings), code_version()
+    keep = retention.keeps(store, list(run_dirs))
     return [job_class(run_id=rid, db_url=store.url, run_dir=run_dir, device=settings.device, device_index=i // per_job,
                       threads=threads, code_version=version, checkpointing=settings.checkpoint and not simulated,
                       direct_db=direct, config=configs.get(rid), speed=dict(settings.speed),
                       lease=None if simulated else owner, database=store.database_id, from_scratch=from_scratch,
-                      tensorboard=settings.tensorboard)
+                      tensorboard=settings.tensorboard, keep=keep[rid])
             for i, (rid, run_dir) in enumerate(run_dirs.items())]
 
 

@@ -142,8 +142,18 @@ class JournaledRecorder:
     def schedule(self, step: int, op: str) -> None:
         self._record(records.schedule(self.run_id, self.attempt, step, op))
 
-    def checkpoint(self, frame: int, step: int, path: str) -> None:
-        self._record(records.checkpoint(self.run_id, self.attempt, frame, step, path))
+    def checkpoint(self, frame: int, step: int, path: str, kind: str = "resume") -> None:
+        """A checkpoint of ``kind`` written to ``path``, recorded with its size on disk (a resume checkpoint's
+        with the replay chunks it reads)."""
+        from agent.checkpoint import Checkpoint
+
+        folder = Checkpoint(Path(path).parent)
+        size = folder.resume_bytes() if kind == "resume" else Path(path).stat().st_size
+        self._record(records.checkpoint(self.run_id, self.attempt, frame, step, path, kind=kind, size=size))
+
+    def release(self, kind: str) -> None:
+        """This run's files of checkpoint ``kind`` were deleted (study.retention)."""
+        self._record(records.release(self.run_id, self.attempt, kind))
 
     def probe(self, frame: int, op_spec: Mapping[str, Any], strength: float, returns: Sequence[float]) -> None:
         self._record(records.probe(self.run_id, self.attempt, frame, op_spec, strength, returns))

@@ -31,6 +31,9 @@ MAX_METRICS = 200
 """Most metrics one metrics record may hold (an update reports about a dozen)."""
 RUN_STATUSES_FAILED = ("failed", "preempted")
 """The statuses a ``fail`` record may set."""
+CHECKPOINT_KINDS = ("resume", "policy")
+"""What a checkpoint file is for: resuming the run (with its replay chunks), or the final policy a probe reads.
+A checkpoint record without a kind (journals before schema 6) is a resume checkpoint."""
 
 
 def _int(v: Any) -> str | None:
@@ -96,12 +99,14 @@ SCHEMAS: dict[str, tuple[dict[str, Callable], dict[str, Callable], bool]] = {
     "eval": ({"returns": _numbers(_num), "lengths": _numbers(_int)}, {}, True),
     "metrics": ({}, {}, True),  # a mapping of metric names to numbers, checked on its own
     "schedule": ({"op": _text(200)}, {}, True),
-    "checkpoint": ({"step": _int, "path": _PATH}, {"created_at": _optional(_time)}, True),
+    "checkpoint": ({"step": _int, "path": _PATH},
+                   {"created_at": _optional(_time), "kind": _one_of(*CHECKPOINT_KINDS), "bytes": _optional(_int)}, True),
     "probe": ({"frame": _int, "op_spec": _mapping, "strength": _num, "returns": _numbers(_num)},
               {"created_at": _optional(_time)}, False),
     "finish": ({"frames": _int}, {"wall_seconds": _optional(_num), "finished_at": _optional(_time)}, False),
     "fail": ({"status": _one_of(*RUN_STATUSES_FAILED), "error": _optional(_text(100_000))},
              {"finished_at": _optional(_time)}, False),
+    "release": ({"released_at": _time}, {}, False),
 }
 
 
@@ -137,6 +142,9 @@ def problem_of(rec: Any) -> str | None:
         return f"{kind} record: key must be a frame or step (an integer >= 0 as a string); got {key!r}"
     if kind in ("start", "finish", "fail") and key != "":
         return f"{kind} record: key must be empty (one {kind} per attempt); got {key!r}"
+    if kind == "release" and key not in CHECKPOINT_KINDS:
+        return f"release record: key must be the kind of checkpoint deleted, one of {', '.join(CHECKPOINT_KINDS)}; " \
+               f"got {key[:80]!r}"
     if not isinstance(value, dict):
         return f"{kind} record: value must be a mapping; got {type(value).__name__}"
     if kind == "metrics":
@@ -266,11 +274,19 @@ def schedule(run_id: str, attempt: int, step: int, op: str) -> dict[str, Any]:
     return journal.record(run_id, attempt, "schedule", int(step), {"op": op})
 
 
-def checkpoint(run_id: str, attempt: int, frame: int, step: int, path: str, *,
-               created_at: Time = NOW) -> dict[str, Any]:
-    """A checkpoint at env frame ``frame`` (agent step ``step``) written to ``path``."""
+def checkpoint(run_id: str, attempt: int, frame: int, step: int, path: str, *, kind: str = "resume",
+               size: int | None = None, created_at: Time = NOW) -> dict[str, Any]:
+    """A checkpoint of ``kind`` (CHECKPOINT_KINDS) at env frame ``frame`` (agent step ``step``) written to
+    ``path``, ``size`` bytes on disk (a resume checkpoint's with its replay chunks; None: not known)."""
     return journal.record(run_id, attempt, "checkpoint", int(frame),
-                          {"step": int(step), "path": str(path), "created_at": _at(created_at)})
+                          {"step": int(step), "path": str(path), "kind": kind,
+                           "bytes": None if size is None else int(size), "created_at": _at(created_at)})
+
+
+def release(run_id: str, attempt: int, kind: str, *, released_at: Time = NOW) -> dict[str, Any]:
+    """The run's files of checkpoint ``kind`` (of this attempt and the earlier ones) were deleted: a finished run
+    keeps only what its ``launcher.keep`` says, the rest is released (or deleted later by ``study gc``)."""
+    return journal.record(run_id, attempt, "release", kind, {"released_at": _at(released_at)})
 
 
 def probe(run_id: str, attempt: int, frame: int, op_spec: Mapping[str, Any], strength: float,

@@ -10,6 +10,7 @@ import dataclasses
 import os
 import socket
 import subprocess
+import sys
 import threading
 import traceback
 from functools import cache
@@ -102,6 +103,9 @@ class RunJob:
     cannot read it from the database, and ``study sync`` lands a journal only in its own database."""
     tensorboard: bool = False
     """Also write TensorBoard events to ``<run_dir>/tensorboard/`` as it trains (the launcher's ``tensorboard``)."""
+    keep: str = "resume"
+    """What the run keeps on disk once done (``study.retention``, resolved: nothing, policy or resume); the
+    launcher resolves its grid's ``launcher.keep``. Everything unless told."""
 
     def __call__(self) -> dict:
         from agent.config import RunConfig, SpeedConfig
@@ -118,15 +122,37 @@ class RunJob:
             checkpoint = self._start(recorder, device, config_dict, self._runtime(device, speed))
             try:
                 summary = self._train(config, recorder, device, checkpoint, speed)
+                self._record_policy(recorder, summary.frames, config.env.action_repeat)
                 recorder.finish(frames=summary.frames, wall_seconds=summary.wall_seconds)
             except BaseException as e:
                 recorder.fail(*_failure(e))
                 raise
+            self._release(recorder)
         finally:
             recorder.close()
             if heartbeat is not None:
                 heartbeat.stop()
         return dataclasses.asdict(summary)
+
+    def _record_policy(self, recorder: JournaledRecorder, frames: int, action_repeat: int) -> None:
+        """The final policy the run wrote (a probe reads it), as a checkpoint row of kind policy."""
+        from study import retention
+
+        path = retention.checkpoint_of(self.run_dir).policy_path
+        if path.is_file():
+            recorder.checkpoint(frames, frames // action_repeat, str(path), kind="policy")
+
+    def _release(self, recorder: JournaledRecorder) -> None:
+        """Once the finish is recorded (fsync'd in the journal): delete what ``keep`` does not keep. A failure
+        here fails nothing (the run is done); the next launch of its grid, or ``study gc``, deletes the rest."""
+        from study import retention
+
+        retention.hold_for_tests(self.run_dir)
+        try:
+            retention.release(self.run_dir, self.keep, recorder.release)
+        except Exception as e:  # noqa: BLE001 - the results are safe; only disk is at stake
+            print(f"augstudy: run {self.run_id} is done but its files were not all released ({type(e).__name__}: "
+                  f"{e}); `study gc --yes` deletes them", file=sys.stderr, flush=True)
 
     def _claim(self) -> Heartbeat | None:
         """Take this run's claim again (it may have lapsed while the job was queued) and keep it alive while

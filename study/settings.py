@@ -8,6 +8,9 @@ import typing
 from study.errors import LauncherSettingError
 
 EXECUTORS = ("debug", "local", "slurm", "simulate")
+KEEPS = ("auto", "policy", "resume", "nothing")
+"""What a finished run keeps on disk (``keep``): auto (its policy where a grid probes it, else nothing), policy
+(the policy file alone), resume (the policy and the whole resume state: checkpoint and replay), nothing."""
 AT_LEAST_ONE = ("max_parallel", "timeout_min", "array_parallelism", "runs_per_job")
 """Settings that count something that must exist: a run at once, a minute, a job, a run per job."""
 
@@ -49,6 +52,13 @@ class LauncherSettings:
     how fast a run computes, not part of its identity; each run records the ones it used."""
     sbatch: dict = dataclasses.field(default_factory=dict)
     """Extra sbatch options, e.g. {account: rl, qos: high, constraint: a100}."""
+    keep: str = "auto"
+    """What a finished run keeps once its finish is recorded: auto (the policy file, a few MB, where a grid probes
+    the run; else nothing), policy, resume (also its checkpoint and replay, as big as the replay) or nothing.
+    `study gc` deletes what a done run's setting does not keep."""
+    memory_per_node: int = 0
+    """Memory of one node in GB, for checking that runs_per_job runs fit in it; 0: the Slurm partition's
+    RealMemory where scontrol can read it (Slurm), this host's memory (local)."""
     tensorboard: bool = False
     """Each run also writes TensorBoard event files as it trains, to <run dir>/tensorboard/ (needs
     pip install "augstudy[tensorboard]"); `study export tensorboard` writes them for any study afterwards."""
@@ -70,6 +80,8 @@ class LauncherSettings:
                                                        f"got {value}")
         if self.executor not in EXECUTORS:
             raise LauncherSettingError("executor", f"unknown executor {self.executor!r}; valid: {', '.join(EXECUTORS)}")
+        if self.keep not in KEEPS:
+            raise LauncherSettingError("keep", f"unknown keep {self.keep!r}; valid: {', '.join(KEEPS)}")
         if not isinstance(self.speed, dict):
             raise LauncherSettingError("speed", f"must be a mapping setting -> value; got {self.speed!r}")
         if not isinstance(self.sbatch, dict) or not all(

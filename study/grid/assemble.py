@@ -38,6 +38,9 @@ def grid(src: Source, text: str, overrides: dict[str, Any] | None = None) -> Gri
     runs = _Runs(src, base, axes.per_task(src, top.get("per_task"), tasks))
     launcher = settings.launcher(src, top.get("launcher"))
     probe = settings.probe(src, top.get("probe"))
+    if probe is not None and launcher.keep == "nothing":
+        src.fail("launcher.keep", "nothing deletes the policy files that this grid's probe: evaluates; "
+                                  "valid here: auto, policy, resume")
     for i, params in enumerate(product + included):
         runs.add(params, tasks, seeds, f"include[{i - len(product)}]")
     return Grid(name=top["study"], path=src.source, text=text, description=str(top.get("description", "")),
@@ -107,6 +110,11 @@ class _Runs:
 
     def config(self, resolved: dict[str, Any], task: str, seed: int, label: str) -> RunConfig:
         try:
-            return RunConfig.from_dict({"task": task, "seed": seed, **resolved})
+            config = RunConfig.from_dict({"task": task, "seed": seed, **resolved})
         except (ConfigError, TypeError, ValueError) as e:
             self.src.fail("axes", f"cell {label} ({task}): {e}")
+        if config.train_frames <= config.agent.seed_frames:  # no update would happen: a run reported as trained
+            self.src.fail("train_frames", f"{config.train_frames:,} is at or below agent.seed_frames "
+                                          f"{config.agent.seed_frames:,} (cell {label}, {task}): no update would "
+                                          "happen; raise train_frames or lower agent.seed_frames")
+        return config

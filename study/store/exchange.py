@@ -99,9 +99,12 @@ def _run_records(s, r: RunRow) -> list[dict[str, Any]]:
     out += [records.schedule(rid, a.attempt, a.step, a.op)
             for a in s.scalars(select(AugScheduleRow).where(AugScheduleRow.run_id == rid)
                                .order_by(AugScheduleRow.attempt, AugScheduleRow.step))]
-    out += [records.checkpoint(rid, c.attempt, c.frame, c.step, c.path, created_at=_iso(c.created_at))
-            for c in s.scalars(select(CheckpointRow).where(CheckpointRow.run_id == rid)
-                               .order_by(CheckpointRow.attempt, CheckpointRow.frame))]
+    checkpoints = list(s.scalars(select(CheckpointRow).where(CheckpointRow.run_id == rid)
+                                 .order_by(CheckpointRow.attempt, CheckpointRow.frame)))
+    out += [records.checkpoint(rid, c.attempt, c.frame, c.step, c.path, kind=c.kind, size=c.bytes,
+                               created_at=_iso(c.created_at)) for c in checkpoints]
+    released = {(c.attempt, c.kind): c.deleted_at for c in checkpoints if c.deleted_at is not None}
+    out += [records.release(rid, attempt, kind, released_at=_iso(when)) for (attempt, kind), when in released.items()]
     probes: dict[tuple, list[ProbeResultRow]] = {}
     for p in s.scalars(select(ProbeResultRow).where(ProbeResultRow.run_id == rid)
                        .order_by(ProbeResultRow.attempt, ProbeResultRow.frame, ProbeResultRow.op_spec,

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import delete, insert, select
+from sqlalchemy import delete, insert, select, update
 from sqlalchemy.orm import Session
 
 from study import journal
@@ -197,7 +197,7 @@ _TABLES = {
     "eval": (EvalEpisodeRow, ("frame",), "episode", ("return", "length")),
     "metrics": (TrainMetricRow, ("frame",), "name", ("value",)),
     "schedule": (AugScheduleRow, ("step",), None, ("op",)),
-    "checkpoint": (CheckpointRow, ("frame",), None, ("step", "path")),
+    "checkpoint": (CheckpointRow, ("frame",), None, ("step", "path", "kind")),
     "probe": (ProbeResultRow, ("frame", "op_spec", "strength"), "episode", ("return",)),
 }
 
@@ -451,12 +451,25 @@ def _checkpoint(s: Session, c: _Ctx) -> bool:
     v = c.value
     _landing(c, int(c.key))
     existing = c.rows(int(c.key))
+    kind = v.get("kind", "resume")  # journals before schema 6 name no kind: resume checkpoints
     if None in existing:
         c.check("step", existing[None][0], v["step"])
         c.check("path", existing[None][1], v["path"])
+        c.check("kind", existing[None][2], kind)
         return False
-    c.insert(existing, None, frame=int(c.key), step=v["step"], path=v["path"], created_at=_time(v["created_at"]))
+    c.insert(existing, None, frame=int(c.key), step=v["step"], path=v["path"], kind=kind, bytes=v.get("bytes"),
+             created_at=_time(v["created_at"]))
     return True
+
+
+def _release(s: Session, c: _Ctx) -> bool:
+    """The run's checkpoint files of one kind were deleted: its rows of this attempt and earlier ones say when."""
+    _landing(c)
+    c.batch.flush()  # the checkpoint rows of this batch first
+    result = s.execute(update(CheckpointRow).where(
+        CheckpointRow.run_id == c.run_id, CheckpointRow.attempt <= c.attempt, CheckpointRow.kind == c.key,
+        CheckpointRow.deleted_at.is_(None)).values(deleted_at=_time(c.value["released_at"])))
+    return result.rowcount > 0
 
 
 def _probe(s: Session, c: _Ctx) -> bool:
@@ -476,5 +489,5 @@ def _probe(s: Session, c: _Ctx) -> bool:
 
 
 _APPLY = {"start": _start, "resume": _resume, "finish": _finish, "fail": _fail, "eval": _eval, "metrics": _metrics,
-          "schedule": _schedule, "checkpoint": _checkpoint, "probe": _probe}
+          "schedule": _schedule, "checkpoint": _checkpoint, "probe": _probe, "release": _release}
 assert set(_APPLY) == set(journal.KINDS) == set(schemas.SCHEMAS)

@@ -13,6 +13,7 @@ import uuid
 from collections.abc import Callable
 
 from sqlalchemy import (
+    BigInteger,
     CheckConstraint,
     Column,
     DateTime,
@@ -202,6 +203,14 @@ def _v5(conn: Connection) -> None:
     conn.execute(info.insert().values(key="database_id", value=uuid.uuid4().hex))
 
 
+def _v6(conn: Connection) -> None:
+    dialect = conn.dialect
+    conn.execute(text(f"ALTER TABLE checkpoints ADD COLUMN kind {String(16).compile(dialect=dialect)} "
+                      "NOT NULL DEFAULT 'resume'"))
+    conn.execute(text(f"ALTER TABLE checkpoints ADD COLUMN bytes {BigInteger().compile(dialect=dialect)}"))
+    conn.execute(text(f"ALTER TABLE checkpoints ADD COLUMN deleted_at {DateTime().compile(dialect=dialect)}"))
+
+
 MIGRATIONS: tuple[Migration, ...] = (
     Migration(1, "initial schema: studies, cells, runs, eval_episodes, train_metrics, aug_schedule", _v1),
     Migration(2, "probe_results, checkpoints, journal_progress, index runs(study, task, seed), SQL views", _v2),
@@ -210,6 +219,8 @@ MIGRATIONS: tuple[Migration, ...] = (
                  "runs.resumed_at: a resume is applied once; runs.lease_*: a run is claimed before it runs", _v4),
     Migration(5, "database_info.database_id: runs write it into their journals; a journal lands only in its own "
                  "database", _v5),
+    Migration(6, "checkpoints.kind (resume or policy), bytes and deleted_at: what a run keeps on disk, and what "
+                 "its release or `study gc` deleted", _v6),
 )
 VIEWS = tuple(V2_VIEWS)
 """Names of the SQL views of the current schema."""

@@ -15,6 +15,7 @@ import datetime as dt
 import math
 
 from sqlalchemy import (
+    BigInteger,
     CheckConstraint,
     Float,
     ForeignKey,
@@ -28,7 +29,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
-SCHEMA_VERSION = 5
+SCHEMA_VERSION = 6
 RUN_STATUSES = ("pending", "running", "done", "failed", "preempted")
 
 NAMING = {
@@ -186,6 +187,11 @@ class ProbeResultRow(Base):
 
 
 class CheckpointRow(Base):
+    """A file a run wrote for later: ``resume`` (the checkpoint after an evaluation, with the replay's chunks
+    beside it) or ``policy`` (the final policy, what a probe reads), its size, and when it was deleted (schema 6).
+    A run's policy is written at its last frame, where no resume checkpoint is ever taken (one is taken only
+    before the run's end), so (run, attempt, frame) stays unique."""
+
     __tablename__ = "checkpoints"
     __table_args__ = (UniqueConstraint("run_id", "attempt", "frame"),)
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
@@ -195,6 +201,9 @@ class CheckpointRow(Base):
     step: Mapped[int] = mapped_column(Integer)  # agent steps
     path: Mapped[str] = mapped_column(Text)
     created_at: Mapped[dt.datetime] = mapped_column(default=_now)
+    kind: Mapped[str] = mapped_column(String(16), default="resume", server_default="resume")
+    bytes: Mapped[int | None] = mapped_column(BigInteger)  # on disk when written (resume: with the replay chunks)
+    deleted_at: Mapped[dt.datetime | None]  # the file was deleted then (a finished run's release, `study gc`)
 
 
 class JournalProgressRow(Base):

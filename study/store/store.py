@@ -397,15 +397,25 @@ class Store:
     # -- reading --------------------------------------------------------------------------------------
     def checkpoints(self, run_id: str, attempt: int | None = None) -> pd.DataFrame:
         """Checkpoints of a run (its current attempt unless ``attempt`` is given), oldest first.
-        Columns: run_id, attempt, frame, step, path, created_at."""
+        Columns: run_id, attempt, frame, step, path, created_at, kind (resume or policy), bytes, deleted_at."""
+        columns = ["run_id", "attempt", "frame", "step", "path", "created_at", "kind", "bytes", "deleted_at"]
         with self.session() as s:
             if attempt is None:
                 attempt = s.scalar(select(RunRow.attempt).where(RunRow.id == run_id))
-            rows = s.execute(select(CheckpointRow.run_id, CheckpointRow.attempt, CheckpointRow.frame,
-                                    CheckpointRow.step, CheckpointRow.path, CheckpointRow.created_at)
+            rows = s.execute(select(*(getattr(CheckpointRow, c) for c in columns))
                              .where(CheckpointRow.run_id == run_id, CheckpointRow.attempt == attempt)
                              .order_by(CheckpointRow.frame)).all()
-        return pd.DataFrame(rows, columns=["run_id", "attempt", "frame", "step", "path", "created_at"])
+        return pd.DataFrame(rows, columns=columns)
+
+    def undeleted_checkpoints(self, run_ids: Sequence[str]) -> dict[str, set[str]]:
+        """``{run_id: kinds}``: the checkpoint kinds of each run with a row whose file is not recorded deleted."""
+        out: dict[str, set[str]] = {}
+        with self.session() as s:
+            for chunk in _chunks(list(run_ids), 500):
+                for rid, kind in s.execute(select(CheckpointRow.run_id, CheckpointRow.kind).distinct()
+                                           .where(CheckpointRow.run_id.in_(chunk), CheckpointRow.deleted_at.is_(None))):
+                    out.setdefault(rid, set()).add(kind)
+        return out
 
     # One reader per kind of data: these are the read layer's (study.store.reading), for callers holding a Store.
     def probes_frame(self, study: str | None = None) -> pd.DataFrame:
