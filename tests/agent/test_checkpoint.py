@@ -33,3 +33,18 @@ def test_checkpoint_at_paper_capacity_is_small_and_restores(tmp_path):
     idx = np.array([1, 5, 20])
     for a, b in zip(replay.gather(idx), other.gather(idx), strict=True):
         assert np.array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_the_policy_file_is_the_policy_alone_at_the_papers_sizes(tmp_path):
+    """What a probe reads: the encoder and actor of an 84x84 agent with DrQ-v2's sizes (table:DMC), under 15 MB
+    (the whole agent with its critics, target and optimisers is 104 MB); loaded, it acts as the trained one."""
+    import torch
+
+    obs_shape, action_shape = (9, 84, 84), (6,)
+    agent = DrQV2Agent(obs_shape, action_shape, augment.build("none"), AgentConfig(), seed=0)
+    saved = Checkpoint(tmp_path / "ck", tag={"attempt": 1}).save_policy(agent, step=500)
+    assert saved == (tmp_path / "ck" / "final_policy.pt").stat().st_size < 15_000_000, saved
+    other = DrQV2Agent(obs_shape, action_shape, augment.build("none"), AgentConfig(), seed=7)
+    assert Checkpoint(tmp_path / "ck").load_policy(other) == 500
+    obs = torch.randint(0, 256, (2, *obs_shape), dtype=torch.uint8, generator=torch.Generator().manual_seed(1))
+    assert torch.equal(agent.act_batch(obs, 500), other.act_batch(obs, 500))

@@ -6,6 +6,7 @@ import os
 import socket
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from study import records
@@ -108,7 +109,17 @@ def test_probe_evaluates_the_final_policy_under_each_augmentation(tmp_path):
     path = tmp_path / "tiny.yaml"
     path.write_text(text)
     url = f"sqlite:///{tmp_path / 'db.sqlite'}"
-    assert launch(load_grid(path), url, run_root=tmp_path / "runs", progress=False).ok
+    grid = load_grid(path)
+    assert launch(grid, url, run_root=tmp_path / "runs", progress=False).ok
+    # Done: the resume state is released, the policy file alone stays (the grid probes the run: keep auto).
+    from study.retention import checkpoint_of
+
+    checkpoint = checkpoint_of(tmp_path / "runs" / "tiny" / grid.runs[0].run_id)
+    assert not checkpoint.files("resume") and checkpoint.files("policy") == [checkpoint.policy_path]
+    assert checkpoint.policy_path.stat().st_size < 15_000_000
+    rows = Store(url).checkpoints(grid.runs[0].run_id).set_index("kind")
+    assert pd.notna(rows.loc["resume", "deleted_at"])
+    assert pd.isna(rows.loc["policy", "deleted_at"]) and rows.loc["policy", "bytes"] > 0
     cli._register()
     result = CliRunner().invoke(cli.cli, ["probe", str(path), "--db", url, "--no-progress",
                                               "--run-root", str(tmp_path / "runs")])
@@ -116,8 +127,6 @@ def test_probe_evaluates_the_final_policy_under_each_augmentation(tmp_path):
     out = json.loads(next((tmp_path / "runs").rglob("probe.json")).read_text())
     assert [r["augmentation"]["name"] for r in out["results"]] == ["none", "pad_crop"]
     assert out["results"][0]["hardness"] == 1.0 and out["step"] == 100
-    from study.store import Store
-
     probes = Store(url).probes_frame()
     assert sorted(probes.op.unique()) == ["none", "pad_crop"]
     assert len(probes) == 2 and set(probes.strength) == {0.0, 4.0}  # one episode per augmentation
