@@ -45,6 +45,8 @@ CAMERA_YAWS = (-60.0, 0.0, 60.0)
 CAMERA_FOV = 60.0
 VIEWS = len(CAMERA_YAWS)
 """Square views side by side in one observation: 84 x 252 = three 84 x 84 views (paper)."""
+ACTION_SHAPE = (2,)
+"""Steering and throttle/brake, each in [-1, 1]."""
 CAMERA_XZ = (1.6, 1.7)
 """Camera position on the ego vehicle, metres forward and up (DBC's value)."""
 EPISODE_FRAMES = 1000
@@ -253,7 +255,7 @@ class CarlaEnv:
         self.task, self.config = task, config
         self._rng = np.random.RandomState(seed)
         size = config.image_size
-        self.action_shape: tuple[int, ...] = (2,)
+        self.action_shape: tuple[int, ...] = ACTION_SHAPE
         self.frame_shape = (3, size, VIEWS * size)
         self.observation_shape = (3 * config.frame_stack, size, VIEWS * size)
         self._frames: deque[np.ndarray] = deque(maxlen=config.frame_stack)

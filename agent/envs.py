@@ -143,6 +143,33 @@ class PixelEnv:
             self._env.physics.free()
 
 
+@functools.cache
+def shapes(task: str, config: EnvConfig = EnvConfig()) -> tuple[tuple[int, int, int], tuple[int, ...]]:
+    """``(frame_shape, action_shape)`` of ``task``'s environment without rendering or connecting (a resource plan
+    needs them for every task of a grid): the task's physics is loaded for its action spec, CARLA's are fixed."""
+    from agent import carla
+
+    size = config.image_size
+    if task in carla.WEATHERS:
+        return (3, size, carla.VIEWS * size), carla.ACTION_SHAPE
+    if task in _MANIPULATION:
+        rendering.configure()
+        from dm_control import manipulation
+
+        env = manipulation.load(_MANIPULATION[task][0], seed=0)
+    else:
+        tasks = _suite_tasks()
+        if task not in tasks:
+            raise UnknownKeyError("task", task, task_names())
+        from dm_control import suite
+
+        env = suite.load(*tasks[task], task_kwargs={"random": 0})
+    try:
+        return (3, size, size), tuple(env.action_spec().shape)
+    finally:
+        env.close()
+
+
 def make(task: str, seed: int, config: EnvConfig = EnvConfig(), evaluation: bool = False) -> PixelEnv:
     """The environment of ``task``; ``evaluation``: one for evaluation episodes (CARLA runs them on a server
     of their own)."""

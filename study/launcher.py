@@ -24,7 +24,7 @@ import submitit
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from study import names, packing, retention
+from study import names, packing, resources, retention
 from study.errors import ConfigError, LaunchError
 from study.grid import Grid
 from study.liveness import plan
@@ -224,6 +224,7 @@ def run_jobs(jobs: Sequence, settings: LauncherSettings, *, console: Console | N
     if not jobs:
         return []
     console = console or launcher_console()
+    settings = resources.for_jobs(jobs, settings, store)  # packs that fit a node; Slurm's --mem from the plan
     if settings.executor == "slurm":
         return _submit(jobs, settings, console)
     own = store is None

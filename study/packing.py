@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import multiprocessing
 import os
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
@@ -34,6 +34,25 @@ def available_cpus() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
         return os.cpu_count() or 1
+
+
+def check_fits(per_run_ram: Iterable[tuple[str, int]], runs_per_job: int, settings) -> None:
+    """Refuse, in one line naming the numbers, ``runs_per_job`` runs per job that cannot fit a node's memory:
+    the largest ``runs_per_job`` of ``per_run_ram`` (``(label, bytes)``) together."""
+    from study.resources import fmt, node_memory
+
+    if runs_per_job < 2:
+        return
+    ram = sorted(per_run_ram, key=lambda pair: -pair[1])[:runs_per_job]
+    node, where = node_memory(settings)
+    if not ram or node is None:
+        return
+    need = sum(size for _, size in ram)
+    if need > node:
+        fits = max(1, sum(1 for i in range(1, len(ram) + 1) if sum(s for _, s in ram[:i]) <= node))
+        raise LaunchError(f"launcher.runs_per_job {runs_per_job}: {len(ram)} runs of up to {fmt(ram[0][1])} peak RAM "
+                          f"each ({ram[0][0]}) need {fmt(need)}, more than a node's {fmt(node)} ({where}); "
+                          f"pack at most {fits} runs per job, or set launcher.memory_per_node")
 
 
 def units(jobs: Sequence[Any], per_job: int) -> list[list[Any]]:

@@ -106,7 +106,7 @@ SCHEMAS: dict[str, tuple[dict[str, Callable], dict[str, Callable], bool]] = {
     "finish": ({"frames": _int}, {"wall_seconds": _optional(_num), "finished_at": _optional(_time)}, False),
     "fail": ({"status": _one_of(*RUN_STATUSES_FAILED), "error": _optional(_text(100_000))},
              {"finished_at": _optional(_time)}, False),
-    "release": ({"released_at": _time}, {}, False),
+    "release": ({"released_at": _optional(_time)}, {}, False),
 }
 
 

@@ -38,7 +38,8 @@ class LauncherSettings:
     cpus_per_task: int = 0
     """CPUs of each Slurm job (--cpus-per-task); 0: the host's CPU count divided by max_parallel (local)."""
     mem_gb: int = 0
-    """Memory of each Slurm job in GB (--mem); 0: the partition's default."""
+    """Memory of each Slurm job in GB (--mem); 0: what the plan says its runs need at their peak, 10% over
+    (study.resources; `study launch --dry-run` prints it)."""
     gpus_per_node: int = 0
     """GPUs of each Slurm job (--gpus-per-node); 0: none."""
     array_parallelism: int = 256

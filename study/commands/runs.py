@@ -20,18 +20,30 @@ DEFAULT_FPS = 40.0
 def print_plan(grid, fps: float, console: Console, db_url: str | None = None) -> None:
     """The dry run: what launching ``grid`` would register and cost, and which of its runs other studies
     already registered in ``db_url`` (those are trained once, not again)."""
+    from study import resources, retention
+
     runs_per_cell: dict[str, int] = {}
     frames_per_cell: dict[str, int] = {}
+    keep = retention.resolve(grid.launcher.keep, grid.probe is not None)
+    needs = {run.run_id: resources.of_run(run.config, keep) for run in grid.runs}
+    per_cell: dict[str, list] = {}
     for run in grid.runs:
         runs_per_cell[run.cell_key] = runs_per_cell.get(run.cell_key, 0) + 1
         frames_per_cell[run.cell_key] = frames_per_cell.get(run.cell_key, 0) + run.config.train_frames
+        per_cell.setdefault(run.cell_key, []).append(needs[run.run_id])
     table = Table(title=f"study {grid.name}: {grid.path}")
-    for col in ("#", "cell", "runs", "frames"):
+    for col in ("#", "cell", "runs", "frames", "updates/run", "peak RAM/run", "disk/run running", "disk/run done"):
         table.add_column(col, justify="left" if col == "cell" else "right")
     for i, cell in enumerate(grid.cells):
-        table.add_row(str(i + 1), cell.label, str(runs_per_cell[cell.key]), f"{frames_per_cell[cell.key]:,}")
+        cell_needs = per_cell[cell.key]
+        low, high = min(n.updates for n in cell_needs), max(n.updates for n in cell_needs)
+        table.add_row(str(i + 1), cell.label, str(runs_per_cell[cell.key]), f"{frames_per_cell[cell.key]:,}",
+                      f"{low:,}" if low == high else f"{low:,}-{high:,}",
+                      *(resources.fmt(max(getattr(n, field) for n in cell_needs))
+                        for field in ("ram", "disk_running", "disk_done")))
     console.print(table)
     console.print(_task_settings(grid), soft_wrap=True)
+    console.print(_resources(grid, list(needs.values()), keep, fps), soft_wrap=True)
     frames = sum(frames_per_cell.values())
     hours = frames / fps / 3600
     console.print(f"{grid.name}: {len(grid.cells)} cells x {len(grid.tasks)} tasks x {len(grid.seeds)} seeds = "
@@ -39,6 +51,35 @@ def print_plan(grid, fps: float, console: Console, db_url: str | None = None) ->
                   + (f"; probe: {len(grid.probe.augmentations)} augmentations x {grid.probe.episodes} episodes "
                      f"per run" if grid.probe else "") + " (dry run: nothing written)", soft_wrap=True)
     console.print(_shared(grid, fps, resolve_db(db_url)), soft_wrap=True)
+
+
+def _resources(grid, needs: list, keep: str, fps: float) -> str:
+    """The grid's needs of a machine (study.resources): per run at its peak, per packed job, and in all."""
+    from study import packing, resources
+    from study.errors import LaunchError
+
+    fmt, settings = resources.fmt, grid.launcher
+    big = max(needs, key=lambda n: n.ram)
+    per_job = resources.job_memory([n.ram for n in needs], settings.runs_per_job)
+    hours = [run.config.train_frames / fps / 3600 for run in grid.runs]
+    ram_hours = sum(n.ram / resources.GB * h for n, h in zip(needs, hours, strict=True))
+    try:
+        packing.check_fits([("a run", n.ram) for n in needs], settings.runs_per_job, settings)
+        node, where = resources.node_memory(settings) if settings.runs_per_job > 1 else (None, "")
+        fits = f"fits a node's {fmt(node)} ({where})" if node else "node memory not known"
+    except LaunchError as e:
+        fits = f"REFUSED: {e}"
+    mem = f"{settings.mem_gb} GB (launcher.mem_gb)" if settings.mem_gb else \
+        f"{max(1, -(-per_job * 1.1 // resources.GB)):,.0f} GB (the plan, 10% over)"
+    return (f"resources per run (keep {keep} once done): peak RAM up to {fmt(big.ram)} (replay {fmt(big.replay)}: "
+            f"{big.transitions:,} transitions x {big.bytes_per_transition:,} B; networks, Adam and gradients "
+            f"{fmt(big.models)}); disk up to {fmt(max(n.disk_running for n in needs))} while it runs, "
+            f"{fmt(max(n.disk_done for n in needs))} once done\n"
+            f"RAM per job of {settings.runs_per_job} run(s): {fmt(per_job)}, {fits}"
+            + (f"; Slurm --mem {mem}" if settings.executor == "slurm" else "") + "\n"
+            f"{grid.name} in all: {ram_hours:,.0f} RAM-GB-hours at {fps:g} frames/s; disk "
+            f"{fmt(sum(n.disk_running for n in needs))} if every run's state stayed, "
+            f"{fmt(sum(n.disk_done for n in needs))} left once all are done")
 
 
 def _shared(grid, fps: float, db_url: str) -> str:

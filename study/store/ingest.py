@@ -468,7 +468,7 @@ def _release(s: Session, c: _Ctx) -> bool:
     c.batch.flush()  # the checkpoint rows of this batch first
     result = s.execute(update(CheckpointRow).where(
         CheckpointRow.run_id == c.run_id, CheckpointRow.attempt <= c.attempt, CheckpointRow.kind == c.key,
-        CheckpointRow.deleted_at.is_(None)).values(deleted_at=_time(c.value["released_at"])))
+        CheckpointRow.deleted_at.is_(None)).values(deleted_at=_time(c.value["released_at"]) or _now()))
     return result.rowcount > 0
 
 

@@ -14,7 +14,7 @@ HEAD = """\
 study: t
 tasks: [cartpole_balance, cartpole_swingup]
 seeds: 2
-train_frames: 2000
+train_frames: 8000
 """
 
 
@@ -153,7 +153,7 @@ def test_micro_grid_ids_are_stable():
 
 
 def test_drqv2_task_settings_lie_under_the_grids_own():
-    text = ("study: t\ntasks: [walker_walk, cheetah_run]\nseeds: 1\ntrain_frames: 2000\naugmentation: none\n"
+    text = ("study: t\ntasks: [walker_walk, cheetah_run]\nseeds: 1\ntrain_frames: 8000\naugmentation: none\n"
             "agent: {batch_size: 64}\nper_task: {cheetah_run: {agent.nstep: 5}}\n")
     agents = {r.config.task: r.config.agent for r in parse_grid(text, "t.yaml").runs}
     walker, cheetah = agents["walker_walk"], agents["cheetah_run"]

@@ -90,7 +90,7 @@ OK = """\
 study: cat
 tasks: [cartpole_balance]
 seeds: 2
-train_frames: 2000
+train_frames: 8000
 eval: {every_frames: 1000, episodes: 2}
 axes:
   augmentation: [none, {name: pad_crop, pad: 4}]
@@ -113,8 +113,8 @@ MISTAKES = {
     "zero seeds": (_edit("seeds: 2", "seeds: 0"), "seeds", ">= 1"),
     "negative seed": (_edit("seeds: 2", "seeds: [1, -2]"), "seeds", "integers >= 0"),
     "seed twice": (_edit("seeds: 2", "seeds: [1, 1]"), "seeds", "twice"),
-    "frames as text": (_edit("train_frames: 2000", "train_frames: 2k"), "train_frames", "must be int"),
-    "zero frames": (_edit("train_frames: 2000", "train_frames: 0"), "train_frames", "must be in [1, "),
+    "frames as text": (_edit("train_frames: 8000", "train_frames: 2k"), "train_frames", "must be int"),
+    "zero frames": (_edit("train_frames: 8000", "train_frames: 0"), "train_frames", "must be in [1, "),
     "unknown eval key": (_edit("every_frames: 1000", "every: 1000"), "eval.every", "valid: episodes, every_frames"),
     "zero eval episodes": (_edit("episodes: 2", "episodes: 0"), "eval.episodes", "must be in [1, 100]"),
     "unknown agent field": (OK + "agent: {lr_rate: 0.1}\n", "agent.lr_rate", "valid: batch_size"),

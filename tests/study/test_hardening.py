@@ -94,6 +94,7 @@ seeds: 1
 train_frames: 200
 eval: {every_frames: 200, episodes: 1}
 env: {image_size: 32, action_repeat: 10}
+agent: {seed_frames: 100}
 augmentation: none
 """
 

@@ -28,7 +28,7 @@ tasks: [cartpole_balance]
 seeds: [0]
 train_frames: 1000
 eval: {every_frames: 1000, episodes: 1}
-agent: {seed_frames: 1000}
+agent: {seed_frames: 992}  # under the budget, and no episode ends before it: no update
 env: {action_repeat: 8}
 axes:
   augmentation: [none]

@@ -29,7 +29,7 @@ seeds: {seeds}
 train_frames: 200
 eval: {{every_frames: 200, episodes: 1}}
 env: {{image_size: 32, action_repeat: 10}}
-agent: {{replay_capacity: {capacity}}}
+agent: {{replay_capacity: {capacity}, seed_frames: 100}}
 axes:
   augmentation: [none]
 launcher: {{executor: {executor}, max_parallel: 1, device: cpu}}

@@ -30,6 +30,7 @@ def written(tmp_path_factory) -> dict[str, dict]:
     rec.probe(1000, {"name": "rand_pr", "pad": 8}, 8, [3.0])
     rec.fail("boom")
     rec.finish(frames=2000, wall_seconds=1.5)
+    rec.release("resume")
     rec.close()
     out = {}
     for _, r in journal.read(journal.journal_path(run_dir))[0]:
@@ -85,6 +86,10 @@ CASES = [
     ("finish", "value.wall_seconds", "1.5", "wall_seconds must be a number or null"),
     ("fail", "value.status", "done", "status must be one of failed, preempted"),
     ("checkpoint", "value.step", 1.5, "step must be an integer"),
+    ("checkpoint", "value.kind", "replay", "kind must be one of resume, policy"),
+    ("checkpoint", "value.bytes", -1, "bytes must be an integer >= 0 or null"),
+    ("release", "key", "replay", "key must be the kind of checkpoint deleted, one of resume, policy"),
+    ("release", "value.released_at", "yesterday", "released_at must be an ISO 8601 time"),
     ("schedule", "value.op", 3, "op must be a string"),
     ("probe", "value.strength", 9.0, "key"),
     ("probe", "value.op_spec", {"pad": 8}, "op_spec must name its operation"),
@@ -116,10 +121,11 @@ def _built(time) -> dict[str, dict]:
         "eval": records.evaluation(RUN, 1, 1000, [12.5, float("nan")], [1000, 1000]),
         "metrics": records.metrics(RUN, 1, 1000, {"critic_loss": 0.5}),
         "schedule": records.schedule(RUN, 1, 0, "rand_pr"),
-        "checkpoint": records.checkpoint(RUN, 1, 1000, 500, "checkpoint.pt", created_at=time),
+        "checkpoint": records.checkpoint(RUN, 1, 1000, 500, "checkpoint.pt", kind="policy", size=10, created_at=time),
         "probe": records.probe(RUN, 1, 1000, {"name": "rand_pr", "pad": 8}, 8, [3.0], created_at=time),
         "finish": records.finish(RUN, 1, frames=2000, wall_seconds=1.5, finished_at=time),
         "fail": records.fail(RUN, 1, error="boom", status="preempted", finished_at=time),
+        "release": records.release(RUN, 1, "resume", released_at=time),
     }
 
 

@@ -18,6 +18,7 @@ tasks: [cartpole_balance, walker_walk]
 seeds: 3
 train_frames: 2000
 eval: {every_frames: 1000, episodes: 2}
+agent: {seed_frames: 1000}
 axes:
   augmentation:
     - none
@@ -113,7 +114,7 @@ def test_filters_match_the_resolved_config_whatever_the_grid_syntax(tmp_path):
     for name, axes in (("axis", "axes: {augmentation: [{name: translate_hd, strength: 8}]}"),
                        ("dotted", "axes: {augmentation.name: [translate_hd], augmentation.strength: [8]}"),
                        ("include", "augmentation: none\ninclude: [{augmentation: {name: translate_hd, strength: 8}}]")):
-        text = f"study: {name}\ntasks: [cartpole_balance]\nseeds: 1\ntrain_frames: 2000\n{axes}\n"
+        text = f"study: {name}\ntasks: [cartpole_balance]\nseeds: 1\ntrain_frames: 8000\n{axes}\n"
         store.register(parse_grid(text, f"{name}.yaml"))
     for wanted in ({"augmentation": "translate_hd"}, {"augmentation": {"name": "translate_hd", "strength": 8}},
                    {"params": {"augmentation.strength": 8, "augmentation.diversity": None}}):

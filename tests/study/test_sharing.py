@@ -19,7 +19,7 @@ from study.store import Store
 from tests.conftest import ROOT
 
 MICRO_SCALE = {"tasks": ["walker_run"], "seeds": 1, "train_frames": 200, "eval": {"every_frames": 200, "episodes": 1},
-               "env": {"image_size": 32, "action_repeat": 10},
+               "env": {"image_size": 32, "action_repeat": 10}, "agent": {"seed_frames": 100},
                "launcher": {"executor": "debug", "device": "cpu"},
                "per_task": None}  # dmc's per-task cycling intervals name tasks this scale leaves out
 

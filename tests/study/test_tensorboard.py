@@ -34,6 +34,7 @@ tasks: [cartpole_balance]
 seeds: 1
 train_frames: 2000
 eval: {every_frames: 1000, episodes: 2}
+agent: {seed_frames: 1000}
 augmentation: none
 """
 
