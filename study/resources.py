@@ -53,10 +53,16 @@ class RunResources:
     """Disk left once it is done and released (its keep setting's)."""
 
 
+EPISODE_FRAMES = 1000
+"""Frames of a DMC episode (the suite's 1,000 steps of physics at the task's control rate: DrQ-v2's setting)."""
+
+
 def updates(config) -> int:
-    """Updates a run makes: one every ``update_every_steps`` agent steps from ``seed_frames`` on (agent.train)."""
-    every = config.agent.update_every_steps
-    first = -(-(config.agent.seed_frames // config.env.action_repeat) // every) * every
+    """Updates a run makes (agent.train): one every ``update_every_steps`` agent steps from ``seed_frames`` on, once
+    the replay holds a completed episode (an episode of EPISODE_FRAMES; a CARLA episode may end sooner)."""
+    every, repeat = config.agent.update_every_steps, config.env.action_repeat
+    start = max(config.agent.seed_frames // repeat, -(-EPISODE_FRAMES // repeat))
+    first = -(-start // every) * every
     return max(0, -(-(config.train_steps - first) // every))
 
 
@@ -97,7 +103,7 @@ def of_run(config, keep: str) -> RunResources:
     per = bytes_per_transition(frame_shape, action_shape)
     ac, stack = config.agent, config.env.frame_stack
     # One time step per agent step, and one first time step per episode (DMC episodes are 1,000 frames).
-    transitions = min(ac.replay_capacity, config.train_steps + -(-config.train_frames // 1000))
+    transitions = min(ac.replay_capacity, config.train_steps + -(-config.train_frames // EPISODE_FRAMES))
     obs_shape = (frame_shape[0] * stack, *frame_shape[1:])
     encoder, actor, critic, maps = _parameters(obs_shape, action_shape[0], ac.feature_dim, ac.hidden_dim)
     trained = encoder + actor + critic

@@ -69,7 +69,14 @@ def test_micro_grid_end_to_end(tmp_path, subprocess_env):
     assert host and device == "cpu" and version and '"pad_crop"' in "".join(
         r[0] for r in con.execute("SELECT config FROM runs"))
     assert con.execute("SELECT count(*) FROM train_metrics WHERE name = 'critic_loss'").fetchone()[0] == 4  # once per run: its second episode updates
+    # Done runs release what only a resume needs (the grid probes nothing: keep auto keeps nothing), and say so.
+    assert con.execute("SELECT kind, count(*), min(bytes) > 0, count(deleted_at) FROM checkpoints GROUP BY kind "
+                       "ORDER BY kind").fetchall() == [("policy", 4, 1, 4), ("resume", 4, 1, 4)]
     con.close()
+    for run_dir in (tmp_path / "runs" / "micro").iterdir():
+        if run_dir.name != "submitit":
+            size = sum(p.stat().st_size for p in run_dir.rglob("*") if p.is_file())
+            assert size < 1_000_000 and not (run_dir / "checkpoint" / "checkpoint.pt").exists(), (run_dir, size)
 
     before = table_digest(db)
     again = subprocess.run(launch, env=subprocess_env, capture_output=True, text=True, cwd=tmp_path, timeout=300)

@@ -21,7 +21,7 @@ study: concurrency
 tasks: [cartpole_balance]
 seeds: {WRITERS}
 train_frames: 1000
-agent: {seed_frames: 500}
+agent: {{seed_frames: 500}}
 axes:
   augmentation: [none]
 """

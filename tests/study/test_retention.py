@@ -90,16 +90,20 @@ def test_sigkill_between_finish_and_release_leaves_a_done_run_that_gc_cleans(tmp
 def test_a_relaunch_releases_what_a_done_run_kept_and_its_grid_does_not(tmp_path):
     """A run that kept everything (the job's own default, as every run did before runs released their files) is
     cleaned by the next launch of a grid that keeps nothing; a probe grid's run keeps its policy file."""
+    from study import resources
     from study.launcher import launch
     from study.runner import RunJob
 
-    grid = load_grid_text(tmp_path, TINY.replace("executor: local, max_parallel: 1", "executor: debug"))
+    # 1,500 frames: the evaluations at 0 and 1,000 are each followed by a checkpoint; updates from step 100 on
+    grid = load_grid_text(tmp_path, TINY.replace("executor: local, max_parallel: 1", "executor: debug")
+                          .replace("train_frames: 1000", "train_frames: 1500"))
     url = f"sqlite:///{tmp_path / 'db.sqlite'}"
     store = Store(url, migrate=True)
     store.register(grid)
     run_id = grid.runs[0].run_id
     run_dir = tmp_path / "runs" / "tiny" / run_id
-    RunJob(run_id=run_id, db_url=url, run_dir=str(run_dir), device="cpu", database=store.database_id)()
+    summary = RunJob(run_id=run_id, db_url=url, run_dir=str(run_dir), device="cpu", database=store.database_id)()
+    assert summary["updates"] == resources.updates(grid.runs[0].config) == 25  # what the dry run says
     checkpoint = checkpoint_of(run_dir)
     assert checkpoint.files("resume") and checkpoint.files("policy")  # keep: resume (the default of a bare job)
     report = launch(grid, url, run_root=tmp_path / "runs", progress=False)
