@@ -33,7 +33,8 @@ RUN_STATUSES_FAILED = ("failed", "preempted")
 """The statuses a ``fail`` record may set."""
 CHECKPOINT_KINDS = ("resume", "policy")
 """What a checkpoint file is for: resuming the run (with its replay chunks), or the final policy a probe reads.
-A checkpoint record without a kind (journals before schema 6) is a resume checkpoint."""
+A checkpoint record names it in its ``purpose`` field (the ``checkpoints.kind`` column); one without (journals
+before schema 6) is a resume checkpoint."""
 
 
 def _int(v: Any) -> str | None:
@@ -100,7 +101,7 @@ SCHEMAS: dict[str, tuple[dict[str, Callable], dict[str, Callable], bool]] = {
     "metrics": ({}, {}, True),  # a mapping of metric names to numbers, checked on its own
     "schedule": ({"op": _text(200)}, {}, True),
     "checkpoint": ({"step": _int, "path": _PATH},
-                   {"created_at": _optional(_time), "kind": _one_of(*CHECKPOINT_KINDS), "bytes": _optional(_int)}, True),
+                   {"created_at": _optional(_time), "purpose": _one_of(*CHECKPOINT_KINDS), "bytes": _optional(_int)}, True),
     "probe": ({"frame": _int, "op_spec": _mapping, "strength": _num, "returns": _numbers(_num)},
               {"created_at": _optional(_time)}, False),
     "finish": ({"frames": _int}, {"wall_seconds": _optional(_num), "finished_at": _optional(_time)}, False),
@@ -279,7 +280,7 @@ def checkpoint(run_id: str, attempt: int, frame: int, step: int, path: str, *, k
     """A checkpoint of ``kind`` (CHECKPOINT_KINDS) at env frame ``frame`` (agent step ``step``) written to
     ``path``, ``size`` bytes on disk (a resume checkpoint's with its replay chunks; None: not known)."""
     return journal.record(run_id, attempt, "checkpoint", int(frame),
-                          {"step": int(step), "path": str(path), "kind": kind,
+                          {"step": int(step), "path": str(path), "purpose": kind,
                            "bytes": None if size is None else int(size), "created_at": _at(created_at)})
 
 

@@ -451,7 +451,7 @@ def _checkpoint(s: Session, c: _Ctx) -> bool:
     v = c.value
     _landing(c, int(c.key))
     existing = c.rows(int(c.key))
-    kind = v.get("kind", "resume")  # journals before schema 6 name no kind: resume checkpoints
+    kind = v.get("purpose", "resume")  # journals before schema 6 name none: resume checkpoints
     if None in existing:
         c.check("step", existing[None][0], v["step"])
         c.check("path", existing[None][1], v["path"])

@@ -62,7 +62,10 @@ def test_debug_executor_runs_and_records(tmp_path):
     eps = store.episodes_frame("tiny")
     assert eps.frame.tolist() == [0, 200] and (eps.length == 100).all()  # agent steps: 1000 frames / repeat 10
     ckpts = store.checkpoints(run.run_id)  # recorded through the journal as the run writes them
-    assert ckpts.frame.tolist() == [0] and ckpts.path.item().endswith("checkpoint/checkpoint.pt")
+    resume, policy = ckpts[ckpts.kind == "resume"], ckpts[ckpts.kind == "policy"]
+    assert resume.frame.tolist() == [0] and resume.path.item().endswith("checkpoint/checkpoint.pt")
+    assert policy.frame.tolist() == [200] and policy.path.item().endswith("checkpoint/final_policy.pt")
+    assert ckpts.deleted_at.notna().all() and (ckpts.bytes > 0).all()  # done: released (the grid probes nothing)
     again = launch(grid, url, run_root=tmp_path / "runs", progress=False)
     assert again.launched == 0 and again.already_done == 1
     assert store.runs_frame("tiny").equals(runs) and store.episodes_frame("tiny").equals(eps)

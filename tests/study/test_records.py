@@ -86,7 +86,7 @@ CASES = [
     ("finish", "value.wall_seconds", "1.5", "wall_seconds must be a number or null"),
     ("fail", "value.status", "done", "status must be one of failed, preempted"),
     ("checkpoint", "value.step", 1.5, "step must be an integer"),
-    ("checkpoint", "value.kind", "replay", "kind must be one of resume, policy"),
+    ("checkpoint", "value.purpose", "replay", "purpose must be one of resume, policy"),
     ("checkpoint", "value.bytes", -1, "bytes must be an integer >= 0 or null"),
     ("release", "key", "replay", "key must be the kind of checkpoint deleted, one of resume, policy"),
     ("release", "value.released_at", "yesterday", "released_at must be an ISO 8601 time"),
