@@ -195,7 +195,8 @@ def for_jobs(jobs: Sequence, settings, store=None):
     from study.runner import RunJob
 
     runs = [job for job in jobs if isinstance(job, RunJob)]
-    if not runs or settings.executor not in ("local", "slurm"):
+    asks_memory = settings.executor == "slurm" and not settings.mem_gb
+    if not runs or settings.executor not in ("local", "slurm") or (settings.runs_per_job < 2 and not asks_memory):
         return settings
     configs = {job.run_id: job.config for job in runs if job.config is not None}
     missing = [job.run_id for job in runs if job.run_id not in configs]
@@ -213,7 +214,7 @@ def for_jobs(jobs: Sequence, settings, store=None):
     from study.packing import check_fits
 
     check_fits([(f"run {rid}", size) for rid, size in ram], settings.runs_per_job, settings)
-    if settings.executor == "slurm" and not settings.mem_gb:
+    if asks_memory:
         need = job_memory([size for _, size in ram], settings.runs_per_job)
         return dataclasses.replace(settings, mem_gb=max(1, math.ceil(need * 1.1 / GB)))
     return settings

@@ -122,7 +122,8 @@ class RunJob:
             checkpoint = self._start(recorder, device, config_dict, self._runtime(device, speed))
             try:
                 summary = self._train(config, recorder, device, checkpoint, speed)
-                self._record_policy(recorder, summary.frames, config.env.action_repeat)
+                if checkpoint is not None:  # it wrote its final policy (agent.train)
+                    self._record_policy(recorder, summary.frames, config.env.action_repeat)
                 recorder.finish(frames=summary.frames, wall_seconds=summary.wall_seconds)
             except BaseException as e:
                 recorder.fail(*_failure(e))
