@@ -13,6 +13,7 @@ import uuid
 from collections.abc import Callable
 
 from sqlalchemy import (
+    BigInteger,
     CheckConstraint,
     Column,
     DateTime,
@@ -203,6 +204,14 @@ def _v5(conn: Connection) -> None:
 
 
 def _v6(conn: Connection) -> None:
+    dialect = conn.dialect
+    conn.execute(text(f"ALTER TABLE checkpoints ADD COLUMN kind {String(16).compile(dialect=dialect)} "
+                      "NOT NULL DEFAULT 'resume'"))
+    conn.execute(text(f"ALTER TABLE checkpoints ADD COLUMN bytes {BigInteger().compile(dialect=dialect)}"))
+    conn.execute(text(f"ALTER TABLE checkpoints ADD COLUMN deleted_at {DateTime().compile(dialect=dialect)}"))
+
+
+def _v7(conn: Connection) -> None:
     token = String(64).compile(dialect=conn.dialect)
     conn.execute(text(f"ALTER TABLE runs ADD COLUMN claim {token}"))
     conn.execute(text(f"ALTER TABLE journal_progress ADD COLUMN head {token}"))
@@ -216,8 +225,10 @@ MIGRATIONS: tuple[Migration, ...] = (
                  "runs.resumed_at: a resume is applied once; runs.lease_*: a run is claimed before it runs", _v4),
     Migration(5, "database_info.database_id: runs write it into their journals; a journal lands only in its own "
                  "database", _v5),
-    Migration(6, "runs.claim: ingest refuses a record of a job that lost its claim; journal_progress.head: a "
-                 "journal is known by its first record", _v6),
+    Migration(6, "checkpoints.kind (resume or policy), bytes and deleted_at: what a run keeps on disk, and what "
+                 "its release or `study gc` deleted", _v6),
+    Migration(7, "runs.claim: ingest refuses a record of a job that lost its claim; journal_progress.head: a "
+                 "journal is known by its first record", _v7),
 )
 VIEWS = tuple(V2_VIEWS)
 """Names of the SQL views of the current schema."""
