@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from study import journal, records
-from study.errors import DatabaseError, JournalConflictError
+from study.errors import ClaimLostError, DatabaseError, JournalConflictError, ValueRefusedError
 from study.store import Store
 from study.store.ingest import mark_synced
 
@@ -28,8 +28,15 @@ class JournaledRecorder:
     """:class:`agent.train.Recorder` of one run attempt; call :meth:`start` first, then finish or fail, close."""
 
     def __init__(self, run_id: str, run_dir: str | Path, db_url: str | None = None, *, direct: bool = True,
-                 durable: bool = True, database: str | None = None):
+                 durable: bool = True, database: str | None = None, claim: str | None = None, guard=None):
         self.run_id, self.run_dir, self.db_url = run_id, str(run_dir), db_url
+        self.claim = claim
+        """The token of the launcher's claim this job runs under, written into every record: ingest refuses a
+        record of a job that had lost its claim (another launcher's job took the attempt on). None: no claim."""
+        self.guard = guard
+        """The job's :class:`study.runner.Heartbeat`: checked before every record (a job whose claim was taken
+        writes nothing more); None: no claim to check."""
+        self.lost = False
         self.database = database
         """The id of the database this run belongs to (``Store.database_id``), written into its start and
         resume records: ``study sync`` lands a journal only in its own database. None: the store's, if open."""
@@ -58,8 +65,10 @@ class JournaledRecorder:
               log_path: str | None, config: Mapping[str, Any] | None = None,
               runtime: Mapping[str, Any] | None = None) -> int:
         """Begin a new attempt (one more than any in the journal or the database); return its number."""
+        salvaged = self._set_aside_unlandable_journal()
         self._refuse_foreign_journal()
-        attempt = journal.last_attempt(self.journal.path, self.run_id)
+        self._refuse_finished()
+        attempt = max(journal.last_attempt(self.journal.path, self.run_id), salvaged)
         if self.store is not None:
             try:
                 self.store.sync_journal(self.journal.path)  # earlier journal-only attempts first
@@ -90,11 +99,28 @@ class JournaledRecorder:
         the resumed run writes them again from the same state.
         """
         self._refuse_foreign_journal()
+        self._refuse_finished()
         self.attempt = attempt
         self._record(records.resume(self.run_id, attempt, frame=frame, step=step, host=host, pid=pid,
                                     device=device, job_id=job_id, code_version=code_version, run_dir=self.run_dir,
                                     log_path=log_path, database=self.database, runtime=runtime),
                      conflicts_raise=True)
+        return attempt
+
+    def fail_unstarted(self, error: str, status: str = "failed", *, config: Mapping[str, Any] | None = None,
+                       **where: Any) -> int | None:
+        """A job that could not start its run (a device this node lacks, no rendering backend, an import that
+        fails) records why, so that the run is failed with ``error``, not left pending: as a failure of the
+        run's last attempt if one began (its checkpoint still resumes it), else as a new attempt that starts
+        and fails at once (``where``: its start record's placement). Nothing for a run whose journal or
+        database says it is done. Returns the attempt failed, or None."""
+        attempt = self.last_attempt()
+        if attempt == 0:
+            attempt = self.start(**where, config=config)
+        elif self._done():
+            return None
+        self.attempt = attempt
+        self.fail(error, status)
         return attempt
 
     def last_attempt(self) -> int:
@@ -114,7 +140,9 @@ class JournaledRecorder:
 
     def close(self) -> None:
         """Close the journal; a direct run that fell back tries once to land its whole journal."""
-        if self.fell_back and self.db_url:
+        if self.lost:  # the journal goes on as another job's now: this one neither lands nor marks it
+            pass
+        elif self.fell_back and self.db_url:
             try:
                 store = self.store or Store(self.db_url)
                 store.sync_journal(self.journal.path)
@@ -142,13 +170,54 @@ class JournaledRecorder:
     def schedule(self, step: int, op: str) -> None:
         self._record(records.schedule(self.run_id, self.attempt, step, op))
 
-    def checkpoint(self, frame: int, step: int, path: str) -> None:
-        self._record(records.checkpoint(self.run_id, self.attempt, frame, step, path))
+    def checkpoint(self, frame: int, step: int, path: str, kind: str = "resume") -> None:
+        """A checkpoint of ``kind`` written to ``path``, recorded with its size on disk (a resume checkpoint's
+        with the replay chunks it reads)."""
+        from agent.checkpoint import Checkpoint
+
+        folder = Checkpoint(Path(path).parent)
+        size = folder.resume_bytes() if kind == "resume" else Path(path).stat().st_size
+        self._record(records.checkpoint(self.run_id, self.attempt, frame, step, path, kind=kind, size=size))
+
+    def release(self, kind: str) -> None:
+        """This run's files of checkpoint ``kind`` were deleted (study.retention)."""
+        self._record(records.release(self.run_id, self.attempt, kind))
 
     def probe(self, frame: int, op_spec: Mapping[str, Any], strength: float, returns: Sequence[float]) -> None:
         self._record(records.probe(self.run_id, self.attempt, frame, op_spec, strength, returns))
 
     # -- internals ------------------------------------------------------------------------------------
+    def _set_aside_unlandable_journal(self) -> int:
+        """A journal that cannot land (a bad line, another run's records: ``study sync`` sets it aside) never takes
+        a new attempt's records, which would never land either, nor makes it journal-only: it is moved aside in
+        its folder (:func:`study.journal.set_aside`), said on stderr, and the attempt begins a new journal.
+        Returns the highest attempt the set-aside journal still shows (0: none, or nothing set aside)."""
+        path = self.journal.path
+        if not path.exists() or path.stat().st_size == 0:
+            return 0
+        try:
+            journal.read(path)
+            if self.store is not None:
+                self.store.sync_journal(path)
+            return 0
+        except JournalConflictError:
+            raise  # it disagrees with the database: a person decides which is right
+        except ValueRefusedError as e:  # a value of the journal's that the database cannot hold
+            reason = str(e)
+        except DatabaseError as e:  # a bad line or record names the journal; the database's trouble does not
+            if not str(e).startswith(str(path)):
+                return 0  # locked, unreachable: start() falls back to journal-only as ever
+            reason = str(e)
+        except Exception:  # noqa: BLE001 - the database's trouble, not the journal's: start() falls back
+            return 0
+        salvaged = journal.salvaged_attempt(path, self.run_id)
+        self.journal.close()
+        aside = journal.set_aside(path)
+        self.journal = journal.Journal(path, durable=self.journal.durable)
+        print(f"augstudy: run {self.run_id}: its journal cannot land ({reason[:300]}); set aside as {aside}, the "
+              "new attempt writes a new journal", file=sys.stderr)
+        return salvaged
+
     def _refuse_foreign_journal(self) -> None:
         """A run folder belongs to one database: never append to a journal another database's run wrote.
         Read once per recorder (the journal's other records are this recorder's own from then on)."""
@@ -161,8 +230,31 @@ class JournaledRecorder:
                                 f"{sorted(others)[0]}, this one is {self.database}); a run folder belongs to one "
                                 "database: give this database its own --run-root")
 
+    def _done(self) -> bool:
+        """Whether the journal or the database says this run is done."""
+        if journal.finished(self.journal.path, self.run_id):
+            return True
+        state = self.store.run_states([self.run_id]).get(self.run_id) if self.store is not None else None
+        return bool(state) and state["status"] == "done"
+
+    def _refuse_finished(self) -> None:
+        """A journal whose last attempt finished is a done run's, even where the database does not know it yet
+        (a journal-only run not landed): never start or resume it again, which would reopen its result."""
+        if journal.finished(self.journal.path, self.run_id):
+            raise DatabaseError(f"run {self.run_id} is already done (its journal {self.journal.path} holds its "
+                                "finish record); refusing to run it again: `study sync` lands it")
+
     def _record(self, rec: dict[str, Any], conflicts_raise: bool = False) -> None:
-        """Append ``rec`` (built by :mod:`study.records`) to the journal, then land it directly if we can."""
+        """Append ``rec`` (built by :mod:`study.records`) to the journal, then land it directly if we can;
+        nothing once the job's claim is lost (ClaimLostError)."""
+        if self.guard is not None:
+            try:
+                self.guard.check()
+            except ClaimLostError:
+                self.lost = True
+                raise
+        if self.claim:
+            rec = {**rec, "claim": self.claim}
         self.journal.append(rec)
         if self.store is None:
             return

@@ -1,6 +1,7 @@
 """What a journal record may say: one schema per record kind, checked wherever a record enters the database.
 
-A record is ``{run_id, attempt, kind, key, value}`` (see :mod:`study.journal`). Records come from run
+A record is ``{run_id, attempt, kind, key, value}`` (see :mod:`study.journal`), with the ``claim`` it was
+written under where a job held one. Records come from run
 journals, exports and importers, all of them files a person can edit, so every one is checked here before
 it is applied: the envelope (a run id of the names rule, an attempt in [1, ``MAX_ATTEMPT``], a known kind),
 the key (an integer frame or step for the kinds keyed by one) and the value's fields and their types.
@@ -31,14 +32,33 @@ MAX_METRICS = 200
 """Most metrics one metrics record may hold (an update reports about a dozen)."""
 RUN_STATUSES_FAILED = ("failed", "preempted")
 """The statuses a ``fail`` record may set."""
+CHECKPOINT_KINDS = ("resume", "policy")
+"""What a checkpoint file is for: resuming the run (with its replay chunks), or the final policy a probe reads.
+A checkpoint record names it in its ``purpose`` field (the ``checkpoints.kind`` column); one without (journals
+before schema 6) is a resume checkpoint."""
+
+
+INT_MAX = 2**31 - 1
+"""The largest integer a record may hold: PostgreSQL's ``integer``, the narrowest column its integers land in
+(frames, steps, lengths, pids; a run's budget is at most 10^9 frames, so none of its frames or steps is refused)."""
+NUMBER_MAX = 2**63
+"""The largest integer a record may hold where a number belongs (a float column: any larger is no result)."""
 
 
 def _int(v: Any) -> str | None:
-    return None if isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 2**63 else "an integer >= 0"
+    ok = isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= INT_MAX
+    return None if ok else f"an integer in [0, {INT_MAX:,}]"
+
+
+def _bytes(v: Any) -> str | None:  # a file's size: the checkpoints.bytes column is a BIGINT (a resume state is GBs)
+    ok = isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 2**63
+    return None if ok else "an integer in [0, 2^63)"
 
 
 def _num(v: Any) -> str | None:  # NaN and infinities are results too (a diverged run): kept, not refused
-    return None if isinstance(v, (int, float)) and not isinstance(v, bool) else "a number"
+    if isinstance(v, float) or (isinstance(v, int) and not isinstance(v, bool) and abs(v) <= NUMBER_MAX):
+        return None
+    return "a number"
 
 
 def _text(limit: int) -> Callable[[Any], str | None]:
@@ -54,14 +74,23 @@ def _optional(check: Callable[[Any], str | None]) -> Callable[[Any], str | None]
     return optional
 
 
+def utc_naive(text: str) -> dt.datetime:
+    """The one form a record's time takes: naive UTC (a time with an offset converted; one without is UTC)."""
+    when = dt.datetime.fromisoformat(text)
+    return when if when.tzinfo is None else when.astimezone(dt.timezone.utc).replace(tzinfo=None)
+
+
 def _time(v: Any) -> str | None:
-    if isinstance(v, str):
+    if isinstance(v, str) and len(v) <= 64:
         try:
-            dt.datetime.fromisoformat(v)
+            utc_naive(v)
             return None
-        except ValueError:
+        except (ValueError, OverflowError):
             pass
-    return "an ISO 8601 time (2026-01-31T12:00:00)"
+    return "an ISO 8601 time (2026-01-31T12:00:00) that UTC can hold"
+
+
+TIME_FIELDS = ("started_at", "resumed_at", "created_at", "finished_at")
 
 
 def _mapping(v: Any) -> str | None:
@@ -91,7 +120,17 @@ def _ints(depth: int) -> Callable[[Any], bool]:
     return ok
 
 
-_BANK = {"place": _text(1000), "op": _text(200), "seed": _int, "pinned": lambda v: None if isinstance(v, bool) else
+SEED_MAX = 2**63 - 1
+"""The largest D-bank seed: an op's pinned ``seed`` (agent.augment.hd) or a drawn one (32 bits); it lands in the
+runtime's JSON text, not an integer column, so :data:`INT_MAX` does not bound it."""
+
+
+def _seed(v: Any) -> str | None:
+    ok = isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= SEED_MAX
+    return None if ok else f"an integer in [0, {SEED_MAX:,}]"
+
+
+_BANK = {"place": _text(1000), "op": _text(200), "seed": _seed, "pinned": lambda v: None if isinstance(v, bool) else
          "true or false", "diversity": _int, "strength": lambda v: None if _ints(1)(v) and len(v) == 2 else
          "[lo, hi]", "sets": lambda v: None if _ints(3)(v) else "a list per strength of lists of integer sets"}
 
@@ -115,6 +154,7 @@ def _runtime(v: Any) -> str | None:
 
 # Column widths of the runs table (PostgreSQL refuses longer strings; SQLite would keep them silently).
 _HOST, _DEVICE, _JOB, _CODE, _PATH = _text(200), _text(100), _optional(_text(100)), _text(100), _text(4096)
+_CLAIM = _optional(_text(64))  # the token of the claim a job wrote the record under (runs.claim)
 _PLACEMENT = {"host": _HOST, "pid": _int, "device": _DEVICE, "code_version": _CODE}
 _PLACEMENT_OPTIONAL = {"job_id": _JOB, "run_dir": _optional(_PATH), "log_path": _optional(_PATH),
                        "runtime": _optional(_runtime), "database": _optional(_text(64))}
@@ -126,21 +166,29 @@ SCHEMAS: dict[str, tuple[dict[str, Callable], dict[str, Callable], bool]] = {
                {**_PLACEMENT_OPTIONAL, "resumed_at": _optional(_time)}, True),
     "eval": ({"returns": _numbers(_num), "lengths": _numbers(_int)}, {}, True),
     "metrics": ({}, {}, True),  # a mapping of metric names to numbers, checked on its own
-    "schedule": ({"op": _text(200)}, {}, True),
-    "checkpoint": ({"step": _int, "path": _PATH}, {"created_at": _optional(_time)}, True),
+    "schedule": ({"op": _text(100)}, {}, True),
+    "checkpoint": ({"step": _int, "path": _PATH},
+                   {"created_at": _optional(_time), "purpose": _one_of(*CHECKPOINT_KINDS), "bytes": _optional(_bytes)},
+                   True),
     "probe": ({"frame": _int, "op_spec": _mapping, "strength": _num, "returns": _numbers(_num)},
               {"created_at": _optional(_time)}, False),
     "finish": ({"frames": _int}, {"wall_seconds": _optional(_num), "finished_at": _optional(_time)}, False),
     "fail": ({"status": _one_of(*RUN_STATUSES_FAILED), "error": _optional(_text(100_000))},
              {"finished_at": _optional(_time)}, False),
+    "release": ({"released_at": _optional(_time)}, {}, False),
 }
 
 
 def check(where: str, rec: Any) -> dict[str, Any]:
-    """``rec`` if it is a valid record, else a :class:`JournalError` that starts with ``where``."""
+    """``rec`` if it is a valid record (its times made naive UTC, in place), else a :class:`JournalError` that
+    starts with ``where``."""
     problem = problem_of(rec)
     if problem:
         raise JournalError(f"{where}: {problem}")
+    value = rec["value"]
+    for field in TIME_FIELDS if rec["kind"] != "metrics" else ():  # one form of time in the database
+        if isinstance(value.get(field), str):
+            value[field] = utc_naive(value[field]).isoformat()
     return rec
 
 
@@ -156,6 +204,8 @@ def problem_of(rec: Any) -> str | None:
     except ConfigError as e:
         return str(e)
     kind, attempt, key, value = rec["kind"], rec["attempt"], rec["key"], rec["value"]
+    if _CLAIM(rec.get("claim")):
+        return f"{kind} record: claim must be {_CLAIM(rec.get('claim'))}; got {_show(rec.get('claim'))}"
     if kind not in SCHEMAS:
         return (f"unknown record kind {kind!r} (this code knows {', '.join(SCHEMAS)}): is the journal from a "
                 "newer augstudy?")
@@ -164,10 +214,14 @@ def problem_of(rec: Any) -> str | None:
     if not isinstance(key, str):
         return f"{kind} record: key must be a string; got {key!r}"
     required, optional, int_key = SCHEMAS[kind]
-    if int_key and not (key.isascii() and key.isdigit() and len(key) <= 18):
-        return f"{kind} record: key must be a frame or step (an integer >= 0 as a string); got {key!r}"
+    if int_key and not (key.isascii() and key.isdigit() and len(key) <= 10 and int(key) <= INT_MAX):
+        return (f"{kind} record: key must be a frame or step (an integer in [0, {INT_MAX:,}] as a string); got "
+                f"{_show(key)}")
     if kind in ("start", "finish", "fail") and key != "":
         return f"{kind} record: key must be empty (one {kind} per attempt); got {key!r}"
+    if kind == "release" and key not in CHECKPOINT_KINDS:
+        return f"release record: key must be the kind of checkpoint deleted, one of {', '.join(CHECKPOINT_KINDS)}; " \
+               f"got {key[:80]!r}"
     if not isinstance(value, dict):
         return f"{kind} record: value must be a mapping; got {type(value).__name__}"
     if kind == "metrics":
@@ -206,6 +260,8 @@ def _consistency_problem(kind: str, key: str, value: dict[str, Any]) -> str | No
             return "probe record: op_spec must name its operation (op_spec.name)"
         if not math.isfinite(value["strength"]):
             return f"probe record: strength must be finite; got {value['strength']!r}"
+        if len(value["op_spec"]["name"]) > 100 or len(json.dumps(value["op_spec"], sort_keys=True)) > 500:
+            return "probe record: op_spec must be a name of at most 100 characters in at most 500 of JSON"
         expected = probe_key(value["frame"], value["op_spec"], value["strength"])
         if key != expected:
             return f"probe record: key {key[:80]!r} is not its frame, op and strength ({expected[:80]!r})"
@@ -297,11 +353,19 @@ def schedule(run_id: str, attempt: int, step: int, op: str) -> dict[str, Any]:
     return journal.record(run_id, attempt, "schedule", int(step), {"op": op})
 
 
-def checkpoint(run_id: str, attempt: int, frame: int, step: int, path: str, *,
-               created_at: Time = NOW) -> dict[str, Any]:
-    """A checkpoint at env frame ``frame`` (agent step ``step``) written to ``path``."""
+def checkpoint(run_id: str, attempt: int, frame: int, step: int, path: str, *, kind: str = "resume",
+               size: int | None = None, created_at: Time = NOW) -> dict[str, Any]:
+    """A checkpoint of ``kind`` (CHECKPOINT_KINDS) at env frame ``frame`` (agent step ``step``) written to
+    ``path``, ``size`` bytes on disk (a resume checkpoint's with its replay chunks; None: not known)."""
     return journal.record(run_id, attempt, "checkpoint", int(frame),
-                          {"step": int(step), "path": str(path), "created_at": _at(created_at)})
+                          {"step": int(step), "path": str(path), "purpose": kind,
+                           "bytes": None if size is None else int(size), "created_at": _at(created_at)})
+
+
+def release(run_id: str, attempt: int, kind: str, *, released_at: Time = NOW) -> dict[str, Any]:
+    """The run's files of checkpoint ``kind`` (of this attempt and the earlier ones) were deleted: a finished run
+    keeps only what its ``launcher.keep`` says, the rest is released (or deleted later by ``study gc``)."""
+    return journal.record(run_id, attempt, "release", kind, {"released_at": _at(released_at)})
 
 
 def probe(run_id: str, attempt: int, frame: int, op_spec: Mapping[str, Any], strength: float,

@@ -10,12 +10,14 @@ import dataclasses
 import os
 import socket
 import subprocess
+import sys
 import threading
+import time
 import traceback
 from functools import cache
 from pathlib import Path
 
-from study.errors import RunClaimedError
+from study.errors import ClaimLostError, RunClaimedError
 from study.recorder import JournaledRecorder
 from study.store import Store
 from study.store.store import HEARTBEAT_SECONDS
@@ -52,10 +54,17 @@ def resolve_device(device: str, index: int = 0) -> str:
 
 class Heartbeat:
     """Renews a launcher's claims every HEARTBEAT_SECONDS from a daemon thread, until :meth:`stop`,
-    which drops the claim on the job's own run (done, failed or preempted: it is free to be run again)."""
+    which drops the claim on the job's own run (done, failed or preempted: it is free to be run again).
+
+    A claim is held or the job stops: each renewal checks that it still hit the job's own row, and
+    :meth:`check` (called before every record the job writes) raises :class:`ClaimLostError` once it did
+    not. A beat that is late (the process was frozen, e.g. SIGSTOP, past the lease) is made there and then,
+    before the record, so a job woken after another launcher took its run writes nothing more."""
 
     def __init__(self, store: Store, owner: str, run_id: str):
         self.store, self.owner, self.run_id = store, owner, run_id
+        self._confirmed = time.monotonic()  # the claim was just taken
+        self._lost = threading.Event()
         self._stopped = threading.Event()
         self._thread = threading.Thread(target=self._beat, name="augstudy-lease", daemon=True)
         self._thread.start()
@@ -63,7 +72,22 @@ class Heartbeat:
     def _beat(self) -> None:
         while not self._stopped.wait(HEARTBEAT_SECONDS):
             with contextlib.suppress(Exception):  # a missed beat is retried; a lapsed lease is recovered later
-                self.store.renew_leases(self.owner)
+                self._renew()
+
+    def _renew(self) -> None:
+        if self.store.renew_leases(self.owner, run_id=self.run_id):
+            self._confirmed = time.monotonic()
+        else:
+            self._lost.set()
+
+    def check(self) -> None:
+        """Raise ClaimLostError if another launcher holds the run now (checked afresh if the beats are late)."""
+        if not self._lost.is_set() and time.monotonic() - self._confirmed > 2 * HEARTBEAT_SECONDS:
+            with contextlib.suppress(Exception):  # the database unreachable: the claim tokens decide at ingest
+                self._renew()
+        if self._lost.is_set():
+            raise ClaimLostError(f"run {self.run_id} lost its claim (no heartbeat for the lease's length) and "
+                                 "is claimed by another launcher now: this job stops and writes nothing more")
 
     def stop(self) -> None:
         self._stopped.set()
@@ -102,33 +126,79 @@ class RunJob:
     cannot read it from the database, and ``study sync`` lands a journal only in its own database."""
     tensorboard: bool = False
     """Also write TensorBoard events to ``<run_dir>/tensorboard/`` as it trains (the launcher's ``tensorboard``)."""
+    keep: str = "resume"
+    """What the run keeps on disk once done (``study.retention``, resolved: nothing, policy or resume); the
+    launcher resolves its grid's ``launcher.keep``. Everything unless told."""
+    _heartbeat: Heartbeat | None = dataclasses.field(default=None, init=False, repr=False, compare=False)
+    """The job's claim while it runs (:meth:`_claim`); its recorder checks it before every record."""
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_heartbeat": None}  # a live claim (a thread) never travels with a requeued job
 
     def __call__(self) -> dict:
-        from agent.augment import d_banks
-        from agent.config import RunConfig, SpeedConfig
-
-        device = self._setup()
         heartbeat = self._claim()
-        # Journal first, database directly when it can: a locked or unreachable database loses nothing.
-        recorder = self._recorder()
+        recorder = None
         try:
+            # Journal first, database directly when it can: a locked or unreachable database loses nothing.
+            recorder = self._recorder()
+            device, config_dict, config, speed, runtime = self._prepare(recorder)
+            checkpoint = self._start(recorder, device, config_dict, runtime)
+            try:
+                summary = self._train(config, recorder, device, checkpoint, speed)
+                if checkpoint is not None:  # it wrote its final policy (agent.train)
+                    self._record_policy(recorder, summary.frames, config.env.action_repeat)
+                recorder.finish(frames=summary.frames, wall_seconds=summary.wall_seconds)
+            except BaseException as e:
+                recorder.fail(*_failure(e))
+                raise
+            self._release(recorder)
+        finally:
+            if recorder is not None:
+                recorder.close()
+            if heartbeat is not None:
+                heartbeat.stop()
+        return dataclasses.asdict(summary)
+
+    def _prepare(self, recorder: JournaledRecorder):
+        """What can fail before the run's first record: the heavy imports, the device, the rendering backend
+        (a frame rendered), the config. A failure here is recorded as the run's, with its reason
+        (:meth:`JournaledRecorder.fail_unstarted`), before it is raised: never a run left pending."""
+        try:
+            from agent.augment import d_banks
+            from agent.config import RunConfig, SpeedConfig
+
+            device = self._setup()
             config_dict = self.config or recorder.run_config()
             config = RunConfig.from_dict(config_dict)
             Path(self.run_dir).mkdir(parents=True, exist_ok=True)
             speed = SpeedConfig(**self.speed)
             runtime = {**self._runtime(device, speed), "d_banks": d_banks(config.augmentation, config.seed)}
-            checkpoint = self._start(recorder, device, config_dict, runtime)
-            try:
-                summary = self._train(config, recorder, device, checkpoint, speed)
-                recorder.finish(frames=summary.frames, wall_seconds=summary.wall_seconds)
-            except BaseException as e:
-                recorder.fail(*_failure(e))
-                raise
-        finally:
-            recorder.close()
-            if heartbeat is not None:
-                heartbeat.stop()
-        return dataclasses.asdict(summary)
+            return device, config_dict, config, speed, runtime
+        except BaseException as e:
+            error, status = _failure(e)
+            with contextlib.suppress(Exception):  # the error raised below says why all the same
+                recorder.fail_unstarted(error, status, config=self.config, **self._where(self.device, None))
+            raise
+
+    def _record_policy(self, recorder: JournaledRecorder, frames: int, action_repeat: int) -> None:
+        """The final policy the run wrote (a probe reads it), as a checkpoint row of kind policy."""
+        from study import retention
+
+        path = retention.checkpoint_of(self.run_dir).policy_path
+        if path.is_file():
+            recorder.checkpoint(frames, frames // action_repeat, str(path), kind="policy")
+
+    def _release(self, recorder: JournaledRecorder) -> None:
+        """Once the finish is recorded (fsync'd in the journal): delete what ``keep`` does not keep. A failure
+        here fails nothing (the run is done); the next launch of its grid, or ``study gc``, deletes the rest."""
+        from study import retention
+
+        retention.hold_for_tests(self.run_dir)
+        try:
+            retention.release(self.run_dir, self.keep, recorder.release)
+        except Exception as e:  # noqa: BLE001 - the results are safe; only disk is at stake
+            print(f"augstudy: run {self.run_id} is done but its files were not all released ({type(e).__name__}: "
+                  f"{e}); `study gc --yes` deletes them", file=sys.stderr, flush=True)
 
     def _claim(self) -> Heartbeat | None:
         """Take this run's claim again (it may have lapsed while the job was queued) and keep it alive while
@@ -139,7 +209,8 @@ class RunJob:
         if not store.claim([self.run_id], self.lease):
             store.close()
             raise RunClaimedError(f"run {self.run_id} is claimed by another launcher: not run twice")
-        return Heartbeat(store, self.lease, self.run_id)
+        self._heartbeat = Heartbeat(store, self.lease, self.run_id)
+        return self._heartbeat
 
     # -- the steps a simulated run (study.simulate) replaces ------------------------------------------
     def _setup(self) -> str:
@@ -162,7 +233,7 @@ class RunJob:
 
     def _recorder(self) -> JournaledRecorder:
         return JournaledRecorder(self.run_id, self.run_dir, self.db_url, direct=self.direct_db,
-                                 database=self.database)
+                                 database=self.database, claim=self.lease, guard=self._heartbeat)
 
     def _runtime(self, device: str, speed) -> dict:
         return runtime_info(device, speed)
@@ -181,9 +252,7 @@ class RunJob:
         """Resume the current attempt from its checkpoint if there is one, else start a new attempt."""
         from agent.checkpoint import Checkpoint
 
-        job_id, log_path = _job_info()
-        where = dict(host=socket.gethostname(), pid=os.getpid(), device=device, job_id=job_id,
-                     code_version=self.code_version, log_path=log_path, runtime=runtime)
+        where = self._where(device, runtime)
         checkpoint = Checkpoint(Path(self.run_dir) / "checkpoint")
         info = self._checkpoint_info(recorder, checkpoint) if self.checkpointing and not self.from_scratch else None
         if info is not None and info.get("attempt") == recorder.last_attempt():
@@ -195,6 +264,12 @@ class RunJob:
             attempt = recorder.start(**where, config=config)
         checkpoint.tag = {"run_id": self.run_id, "attempt": attempt}
         return checkpoint if self.checkpointing else None
+
+    def _where(self, device: str, runtime: dict | None) -> dict:
+        """Where and how this attempt runs, as its start (or resume) record says."""
+        job_id, log_path = _job_info()
+        return dict(host=socket.gethostname(), pid=os.getpid(), device=device, job_id=job_id,
+                    code_version=self.code_version, log_path=log_path, runtime=runtime)
 
     def _checkpoint_info(self, recorder: JournaledRecorder, checkpoint):
         """The checkpoint's frame, step and attempt; one that cannot be read fails the attempt it belongs to
@@ -221,12 +296,13 @@ class RunJob:
 
         from study.store import Store
 
-        try:
-            store = Store(self.db_url)
-            store.mark([self.run_id], "preempted", error=REQUEUED)
-            store.close()
-        except Exception:  # the requeue matters more than the status line
-            pass
+        if self.direct_db:  # a journal-only job never touches the database (its fail record says preempted)
+            try:
+                store = Store(self.db_url)
+                store.mark([self.run_id], "preempted", error=REQUEUED)
+                store.close()
+            except Exception:  # the requeue matters more than the status line
+                pass
         return submitit.helpers.DelayedSubmission(self)
 
 

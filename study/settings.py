@@ -8,6 +8,9 @@ import typing
 from study.errors import LauncherSettingError
 
 EXECUTORS = ("debug", "local", "slurm", "simulate")
+KEEPS = ("auto", "policy", "resume", "nothing")
+"""What a finished run keeps on disk (``keep``): auto (its policy where a grid probes it, else nothing), policy
+(the policy file alone), resume (the policy and the whole resume state: checkpoint and replay), nothing."""
 AT_LEAST_ONE = ("max_parallel", "timeout_min", "array_parallelism", "runs_per_job")
 """Settings that count something that must exist: a run at once, a minute, a job, a run per job."""
 
@@ -27,15 +30,17 @@ class LauncherSettings:
     """Wall-clock limit of one job, in minutes (Slurm --time); a run that needs longer is requeued and resumes."""
     checkpoint: bool = True
     """Checkpoint each run after every evaluation, so an interrupted run resumes where it stopped."""
-    direct_db: bool = True
-    """Runs write results to the database as they come; false (a cluster whose shared filesystem cannot
-    lock SQLite): journal only, landed by `study sync` (which status and report run first)."""
+    direct_db: bool | None = None
+    """Runs write results to the database as they come; false: journal only, landed by `study sync` (which
+    launch, status and report run first); unset: false for Slurm jobs on a SQLite database (SQLite's locks
+    hold on one host only), true otherwise (study.placement)."""
     partition: str = ""
     """Slurm partition (--partition); empty: the cluster's default."""
     cpus_per_task: int = 0
     """CPUs of each Slurm job (--cpus-per-task); 0: the host's CPU count divided by max_parallel (local)."""
     mem_gb: int = 0
-    """Memory of each Slurm job in GB (--mem); 0: the partition's default."""
+    """Memory of each Slurm job in GB (--mem); 0: what the plan says its runs need at their peak, 10% over
+    (study.resources; `study launch --dry-run` prints it)."""
     gpus_per_node: int = 0
     """GPUs of each Slurm job (--gpus-per-node); 0: none."""
     array_parallelism: int = 256
@@ -49,6 +54,13 @@ class LauncherSettings:
     how fast a run computes, not part of its identity; each run records the ones it used."""
     sbatch: dict = dataclasses.field(default_factory=dict)
     """Extra sbatch options, e.g. {account: rl, qos: high, constraint: a100}."""
+    keep: str = "auto"
+    """What a finished run keeps once its finish is recorded: auto (the policy file, a few MB, where a grid probes
+    the run; else nothing), policy, resume (also its checkpoint and replay, as big as the replay) or nothing.
+    `study gc` deletes what a done run's setting does not keep."""
+    memory_per_node: int = 0
+    """Memory of one node in GB, for checking that runs_per_job runs fit in it; 0: the Slurm partition's
+    RealMemory where scontrol can read it (Slurm), this host's memory (local)."""
     tensorboard: bool = False
     """Each run also writes TensorBoard event files as it trains, to <run dir>/tensorboard/ (needs
     pip install "augstudy[tensorboard]"); `study export tensorboard` writes them for any study afterwards."""
@@ -63,6 +75,8 @@ class LauncherSettings:
                 raise LauncherSettingError(field.name, f"must be int; got {value!r}")
             if kind is bool and not isinstance(value, bool):
                 raise LauncherSettingError(field.name, f"must be bool; got {value!r}")
+            if kind == (bool | None) and not (value is None or isinstance(value, bool)):
+                raise LauncherSettingError(field.name, f"must be bool or null (unset); got {value!r}")
             if kind is str and not isinstance(value, str):
                 raise LauncherSettingError(field.name, f"must be str; got {value!r}")
             if kind is int and value < (1 if field.name in AT_LEAST_ONE else 0):
@@ -70,6 +84,8 @@ class LauncherSettings:
                                                        f"got {value}")
         if self.executor not in EXECUTORS:
             raise LauncherSettingError("executor", f"unknown executor {self.executor!r}; valid: {', '.join(EXECUTORS)}")
+        if self.keep not in KEEPS:
+            raise LauncherSettingError("keep", f"unknown keep {self.keep!r}; valid: {', '.join(KEEPS)}")
         if not isinstance(self.speed, dict):
             raise LauncherSettingError("speed", f"must be a mapping setting -> value; got {self.speed!r}")
         if not isinstance(self.sbatch, dict) or not all(

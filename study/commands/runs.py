@@ -10,6 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from study.commands.common import db_option, launcher_options, resolve_db, run_root_option, sync_first
+from study.console import data_console
 from study.store import RUN_STATUSES, Store
 
 # DrQ-v2 (Yarats et al., 2021): about 1M frames in 8 hours on one V100, i.e. ~35 frames/s; rounded up to
@@ -20,18 +21,30 @@ DEFAULT_FPS = 40.0
 def print_plan(grid, fps: float, console: Console, db_url: str | None = None) -> None:
     """The dry run: what launching ``grid`` would register and cost, and which of its runs other studies
     already registered in ``db_url`` (those are trained once, not again)."""
+    from study import resources, retention
+
     runs_per_cell: dict[str, int] = {}
     frames_per_cell: dict[str, int] = {}
+    keep = retention.resolve(grid.launcher.keep, grid.probe is not None)
+    needs = {run.run_id: resources.of_run(run.config, keep) for run in grid.runs}
+    per_cell: dict[str, list] = {}
     for run in grid.runs:
         runs_per_cell[run.cell_key] = runs_per_cell.get(run.cell_key, 0) + 1
         frames_per_cell[run.cell_key] = frames_per_cell.get(run.cell_key, 0) + run.config.train_frames
+        per_cell.setdefault(run.cell_key, []).append(needs[run.run_id])
     table = Table(title=f"study {grid.name}: {grid.path}")
-    for col in ("#", "cell", "runs", "frames"):
+    for col in ("#", "cell", "runs", "frames", "updates/run", "peak RAM/run", "disk/run running", "disk/run done"):
         table.add_column(col, justify="left" if col == "cell" else "right")
     for i, cell in enumerate(grid.cells):
-        table.add_row(str(i + 1), cell.label, str(runs_per_cell[cell.key]), f"{frames_per_cell[cell.key]:,}")
+        cell_needs = per_cell[cell.key]
+        low, high = min(n.updates for n in cell_needs), max(n.updates for n in cell_needs)
+        table.add_row(str(i + 1), cell.label, str(runs_per_cell[cell.key]), f"{frames_per_cell[cell.key]:,}",
+                      f"{low:,}" if low == high else f"{low:,}-{high:,}",
+                      *(resources.fmt(max(getattr(n, field) for n in cell_needs))
+                        for field in ("ram", "disk_running", "disk_done")))
     console.print(table)
     console.print(_task_settings(grid), soft_wrap=True)
+    console.print(_resources(grid, list(needs.values()), keep, fps), soft_wrap=True)
     frames = sum(frames_per_cell.values())
     hours = frames / fps / 3600
     console.print(f"{grid.name}: {len(grid.cells)} cells x {len(grid.tasks)} tasks x {len(grid.seeds)} seeds = "
@@ -39,6 +52,35 @@ def print_plan(grid, fps: float, console: Console, db_url: str | None = None) ->
                   + (f"; probe: {len(grid.probe.augmentations)} augmentations x {grid.probe.episodes} episodes "
                      f"per run" if grid.probe else "") + " (dry run: nothing written)", soft_wrap=True)
     console.print(_shared(grid, fps, resolve_db(db_url)), soft_wrap=True)
+
+
+def _resources(grid, needs: list, keep: str, fps: float) -> str:
+    """The grid's needs of a machine (study.resources): per run at its peak, per packed job, and in all."""
+    from study import packing, resources
+    from study.errors import LaunchError
+
+    fmt, settings = resources.fmt, grid.launcher
+    big = max(needs, key=lambda n: n.ram)
+    per_job = resources.job_memory([n.ram for n in needs], settings.runs_per_job)
+    hours = [run.config.train_frames / fps / 3600 for run in grid.runs]
+    ram_hours = sum(n.ram / resources.GB * h for n, h in zip(needs, hours, strict=True))
+    try:
+        packing.check_fits([("a run", n.ram) for n in needs], settings.runs_per_job, settings)
+        node, where = resources.node_memory(settings) if settings.runs_per_job > 1 else (None, "")
+        fits = f"fits a node's {fmt(node)} ({where})" if node else "node memory not known"
+    except LaunchError as e:
+        fits = f"REFUSED: {e}"
+    mem = f"{settings.mem_gb} GB (launcher.mem_gb)" if settings.mem_gb else \
+        f"{max(1, -(-per_job * 1.1 // resources.GB)):,.0f} GB (the plan, 10% over)"
+    return (f"resources per run (keep {keep} once done): peak RAM up to {fmt(big.ram)} (replay {fmt(big.replay)}: "
+            f"{big.transitions:,} transitions x {big.bytes_per_transition:,} B; networks, Adam and gradients "
+            f"{fmt(big.models)}); disk up to {fmt(max(n.disk_running for n in needs))} while it runs, "
+            f"{fmt(max(n.disk_done for n in needs))} once done\n"
+            f"RAM per job of {settings.runs_per_job} run(s): {fmt(per_job)}, {fits}"
+            + (f"; Slurm --mem {mem}" if settings.executor == "slurm" else "") + "\n"
+            f"{grid.name} in all: {ram_hours:,.0f} RAM-GB-hours at {fps:g} frames/s; disk "
+            f"{fmt(sum(n.disk_running for n in needs))} if every run's state stayed, "
+            f"{fmt(sum(n.disk_done for n in needs))} left once all are done")
 
 
 def _shared(grid, fps: float, db_url: str) -> str:
@@ -107,7 +149,7 @@ def launch(grid_path, db_url, overrides, run_root, no_progress, dry_run, fps):
 
     grid = load_grid(grid_path)  # validated before anything is written
     if dry_run:
-        print_plan(grid, fps, Console(width=None if sys.stdout.isatty() else 160), db_url)
+        print_plan(grid, fps, data_console(width=None if sys.stdout.isatty() else 160), db_url)
         return
     from study.launcher import launch as run_launch
 
@@ -137,10 +179,11 @@ def status(db_url, study_name, show_runs, watch, interval, run_root):
     """Print runs by state (pending, running, done, failed, preempted) and frames done per study and cell,
     and the unfinished runs: frames done, latest evaluation, frames/s, ETA, last heartbeat, scheduler job
     id and error. A run whose heartbeat stopped is shown stalled; one whose process is gone is recovered
-    as preempted (study retry --preempted resumes it)."""
+    as preempted (study retry --preempted resumes it), one whose Slurm job ended before the run's first
+    record as failed, with how the job ended and its log (study retry --failed)."""
     store = Store(resolve_db(db_url))
     sync_first(store, run_root)
-    console = Console(width=None if sys.stdout.isatty() else 160)
+    console = data_console(width=None if sys.stdout.isatty() else 160)
     if not watch:
         console.print(_status_view(store, study_name, show_runs))
         return
@@ -191,10 +234,15 @@ def _status_view(store: Store, study_name: str | None, show_runs: int):
         values = [int(row.get(s, 0)) for s in RUN_STATUSES]
         table.add_row(study, cell, *(str(v) for v in values), str(sum(values)), f"{percent.loc[(study, cell)]:.1f}%")
     parts = [table]
-    if recovered:
-        parts.append(f"recovered {len(recovered)} run(s) whose process is gone (no heartbeat for a lease's length, "
-                     "a dead process, or a job the scheduler no longer holds): now preempted; "
+    states = store.run_states(recovered)
+    unstarted = sum(states[rid]["status"] == "failed" for rid in recovered)
+    if len(recovered) > unstarted:
+        parts.append(f"recovered {len(recovered) - unstarted} run(s) whose process is gone (no heartbeat for a "
+                     "lease's length, a dead process, or a job the scheduler no longer holds): now preempted; "
                      "`study retry --preempted` resumes them")
+    if unstarted:
+        parts.append(f"{unstarted} run(s) whose Slurm job ended before the run's first record: now failed, with how "
+                     "the job ended and its log; `study retry --failed` runs them again")
     if show_runs:
         parts += _open_runs_table(store, study_name, show_runs, counts)
     return Group(*parts) if len(parts) > 1 else table
@@ -306,6 +354,41 @@ def probe(grid_path, db_url, overrides, run_root, no_progress):
         sys.exit(1)
 
 
+@click.command()
+@db_option
+@click.option("--run-root", default="runs", show_default=True, type=click.Path(file_okay=False),
+              help="Folder holding the run directories (its journals are landed first).")
+@click.option("--yes", is_flag=True, help="Delete what is listed. Default: list only.")
+def gc(db_url, run_root, yes):
+    """List (or with --yes delete) the files done runs under --run-root no longer need: the checkpoint and replay
+    chunks of a done run, and its policy file unless a grid registering it probes it or its grid's launcher.keep
+    says to keep it. A run that is not done in the database, or that a launcher holds, is never touched (its
+    state may still be resumed). One line per run, then the total."""
+    from study import retention
+
+    store = Store(resolve_db(db_url))
+    try:
+        sync_first(store, run_root)
+        found, held = retention.leftovers(store, run_root)
+        for line in held:
+            click.echo(line)
+        total = 0
+        for leftover in found:
+            size = leftover.bytes
+            if yes:
+                size = retention.collect(store, leftover)
+            kinds = ", ".join(f"{kind} ({len(paths)} files)" for kind, paths in leftover.files.items())
+            if leftover.unmarked:
+                kinds += (", " if kinds else "") + f"{'/'.join(leftover.unmarked)} rows marked deleted (files gone)"
+            click.echo(f"{'deleted' if yes else 'would delete'} {size / 1e6:,.1f} MB of run {leftover.run_id} "
+                       f"(keep {leftover.keep}): {kinds}  [{leftover.run_dir}]")
+            total += size
+    finally:
+        store.close()
+    click.echo(f"{'deleted' if yes else 'would delete'} {total / 1e6:,.1f} MB of {len(found)} done runs under "
+               f"{run_root}" + ("" if yes or not found else "; run again with --yes to delete"))
+
+
 @click.command("launch")
 @click.option("--grids", "grid_dir", default="grids", show_default=True, type=click.Path(file_okay=False),
               help="Folder whose *.yaml grids are all registered.")
@@ -355,5 +438,5 @@ def bench_launch(grid_dir, repeat):
     click.echo(f"study status on {runs:,} runs: median {statistics.median(times):.2f} s over {repeat}")
 
 
-COMMANDS = [launch, status, retry, cancel, probe]
+COMMANDS = [launch, status, retry, cancel, probe, gc]
 BENCH_COMMANDS = [bench_launch]

@@ -40,6 +40,20 @@ def _open(path: Path, mode: str) -> IO[str]:
     return gzip.open(path, mode + "t", encoding="utf-8") if path.suffix == ".gz" else open(path, mode)
 
 
+EXPORT_LINE_MAX = 8 << 20
+"""Longest line of an export read, in characters (a record or a run with its configuration: a few KB; the header
+holds the study's grid): every read is bounded, so a small gzip file that inflates without end is refused at once,
+not after it filled the memory."""
+
+
+def _line(f: IO[str], path: Path, n: int) -> str:
+    line = f.readline(EXPORT_LINE_MAX + 1)
+    if len(line) > EXPORT_LINE_MAX:
+        raise ConfigError(f"{path}:{n}: a line of over {EXPORT_LINE_MAX:,} characters, more than an export's line "
+                          "may take: not an augstudy export (or a damaged one)")
+    return line
+
+
 def _iso(value) -> str | None:
     return value.isoformat() if value is not None else None
 
@@ -99,9 +113,12 @@ def _run_records(s, r: RunRow) -> list[dict[str, Any]]:
     out += [records.schedule(rid, a.attempt, a.step, a.op)
             for a in s.scalars(select(AugScheduleRow).where(AugScheduleRow.run_id == rid)
                                .order_by(AugScheduleRow.attempt, AugScheduleRow.step))]
-    out += [records.checkpoint(rid, c.attempt, c.frame, c.step, c.path, created_at=_iso(c.created_at))
-            for c in s.scalars(select(CheckpointRow).where(CheckpointRow.run_id == rid)
-                               .order_by(CheckpointRow.attempt, CheckpointRow.frame))]
+    checkpoints = list(s.scalars(select(CheckpointRow).where(CheckpointRow.run_id == rid)
+                                 .order_by(CheckpointRow.attempt, CheckpointRow.frame)))
+    out += [records.checkpoint(rid, c.attempt, c.frame, c.step, c.path, kind=c.kind, size=c.bytes,
+                               created_at=_iso(c.created_at)) for c in checkpoints]
+    released = {(c.attempt, c.kind): c.deleted_at for c in checkpoints if c.deleted_at is not None}
+    out += [records.release(rid, attempt, kind, released_at=_iso(when)) for (attempt, kind), when in released.items()]
     probes: dict[tuple, list[ProbeResultRow]] = {}
     for p in s.scalars(select(ProbeResultRow).where(ProbeResultRow.run_id == rid)
                        .order_by(ProbeResultRow.attempt, ProbeResultRow.frame, ProbeResultRow.op_spec,
@@ -137,7 +154,7 @@ def read_export(path: str | Path) -> Export:
     cells, runs, located = [], [], []
     try:
         with _open(path, "r") as f:
-            header = json.loads(f.readline())
+            header = json.loads(_line(f, path, 1))
             if not isinstance(header, dict) or header.get("format") != FORMAT:
                 raise ConfigError(f"{path}: not an augstudy study export (no {FORMAT!r} header)")
             if header["version"] > VERSION:
@@ -148,7 +165,8 @@ def read_export(path: str | Path) -> Export:
                                   f"newer than this code's {SCHEMA_VERSION}: upgrade augstudy")
             study = dict(header["study"])
             names.check_study_name(study.get("name"), f"{path}:1: study.name")
-            for n, line in enumerate(f, start=2):
+            n = 1
+            while line := _line(f, path, n := n + 1):
                 obj = json.loads(line)
                 kind = obj.pop("type")
                 if kind == "cell":
@@ -167,7 +185,19 @@ def read_export(path: str | Path) -> Export:
         raise
     except (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError) as e:
         raise ConfigError(f"{path}: cannot read the export: {e}") from None
+    _refuse_records_of_other_runs(located, runs, study["name"])
     return Export(path, study, cells, runs, located)
+
+
+def _refuse_records_of_other_runs(located: list[tuple[str, dict[str, Any]]], runs: list[dict[str, Any]],
+                                  study: str) -> None:
+    """A record belongs where it was written: an export's records are of the export's own runs, never of a run of
+    another study that the database may hold (loading them would add results to that run)."""
+    own = {r["run_id"] for r in runs}
+    for where, rec in located:
+        if rec["run_id"] not in own:
+            raise ConfigError(f"{where}: a record of run {rec['run_id']}, which is not one of the {len(own)} runs "
+                              f"of study {study} in this export: the file was edited or assembled; nothing loaded")
 
 
 def _check_run(run: dict[str, Any], where: str, schema_version: int) -> None:

@@ -22,12 +22,12 @@ from typing import Any, TypeVar
 import pandas as pd
 from sqlalchemy import create_engine, event, func, or_, select, update
 from sqlalchemy.engine import Engine, make_url
-from sqlalchemy.exc import ArgumentError, IntegrityError, NoSuchModuleError, OperationalError
+from sqlalchemy.exc import ArgumentError, DataError, IntegrityError, NoSuchModuleError, OperationalError
 from sqlalchemy.exc import DatabaseError as SQLAlchemyDatabaseError
 from sqlalchemy.orm import Session, sessionmaker
 
 from study import names
-from study.errors import DatabaseError
+from study.errors import DatabaseError, ValueRefusedError
 from study.store import migrations, reading
 from study.store.models import (
     RUN_STATUSES,
@@ -121,6 +121,13 @@ def _engine_or_error(url: str, parsed) -> Engine:
         raise DatabaseError(f"{url}: no driver for {parsed.drivername} ({e}); {hint}") from None
 
 
+def damaged(url: str, error: BaseException) -> str:
+    """The one line a damaged results database gets: which, what the driver says, and what to do."""
+    said = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    return (f"the results database {url} is damaged ({said}): restore it from a backup, or launch its grids against "
+            "a new --db (each launch lands the run journals first, so finished runs are not run again)")
+
+
 class Store:
     def __init__(self, url: str | None = None, *, migrate: bool = False):
         self.url = url or default_url()
@@ -141,8 +148,10 @@ class Store:
                 self.applied = migrations.upgrade(self.engine, self.url)
             else:
                 migrations.check(self.engine, self.url)
-        except SQLAlchemyDatabaseError as e:  # OperationalError, or "file is not a database"
+        except OperationalError as e:
             raise DatabaseError(f"cannot open the results database {self.url}: {e.orig}") from None
+        except SQLAlchemyDatabaseError as e:  # "file is not a database", "database disk image is malformed"
+            raise DatabaseError(damaged(self.url, e.orig)) from None
         except OSError as e:  # e.g. the SQLite file's folder cannot be created
             raise DatabaseError(f"cannot open the results database {self.url}: {e}") from None
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
@@ -152,9 +161,15 @@ class Store:
 
     @contextlib.contextmanager
     def session(self) -> Iterator[Session]:
-        """One unit of work: commits on success, rolls back on any error."""
-        with self._sessions() as s, s.begin():
-            yield s
+        """One unit of work: commits on success, rolls back on any error. A database whose file is damaged is one
+        line naming it and what to do, wherever it is read (its header may be whole, so that it opened)."""
+        try:
+            with self._sessions() as s, s.begin():
+                yield s
+        except (OperationalError, IntegrityError, DataError):
+            raise  # locked, a lost race, a value out of range: the callers' (write) to handle
+        except SQLAlchemyDatabaseError as e:
+            raise DatabaseError(damaged(self.url, e.orig)) from None
 
     def ingest(self, records, attempts: int = 8):
         """Apply journal records ``[(where, record)]`` idempotently (see :mod:`study.store.ingest`)."""
@@ -192,6 +207,9 @@ class Store:
                     time.sleep(delay * (1 + random.random()))
                     continue
                 raise DatabaseError(f"{self.url}: {e.orig}") from None
+            except DataError as e:  # a value out of its column's range or width (PostgreSQL checks them)
+                raise ValueRefusedError(f"the database {self.url} refused a value: "
+                                        f"{str(e.orig).strip().splitlines()[0]}") from None
             except OperationalError as e:
                 if "locked" not in str(e.orig).lower() and "busy" not in str(e.orig).lower():
                     raise DatabaseError(f"{self.url}: {e.orig}") from None
@@ -284,19 +302,21 @@ class Store:
 
     # -- a run's life ---------------------------------------------------------------------------------
     def run_states(self, run_ids: Sequence[str]) -> dict[str, dict[str, Any]]:
-        """``{run_id: {status, host, pid, attempt, job_id, run_dir, leased, claimed}}`` for the given runs;
-        ``leased``: the token of the launcher whose claim on the run holds now, else None; ``claimed``:
+        """``{run_id: {status, host, pid, attempt, job_id, run_dir, log_path, leased, claimed}}`` for the given
+        runs; ``leased``: the token of the launcher whose claim on the run holds now, else None; ``claimed``:
         whether a launcher claimed the run and has not released it (its lease may have lapsed)."""
         out: dict[str, dict[str, Any]] = {}
         now = _now()
         with self.session() as s:
             for chunk in _chunks(list(run_ids), 500):
                 rows = s.execute(select(RunRow.id, RunRow.status, RunRow.host, RunRow.pid, RunRow.attempt,
-                                        RunRow.job_id, RunRow.run_dir, RunRow.lease_owner, RunRow.lease_until)
+                                        RunRow.job_id, RunRow.run_dir, RunRow.log_path, RunRow.lease_owner,
+                                        RunRow.lease_until)
                                  .where(RunRow.id.in_(chunk)))
-                for rid, status, host, pid, attempt, job_id, run_dir, owner, until in rows:
+                for rid, status, host, pid, attempt, job_id, run_dir, log_path, owner, until in rows:
                     out[rid] = {"status": status, "host": host, "pid": pid, "attempt": attempt, "job_id": job_id,
-                                "run_dir": run_dir, "leased": owner if until is not None and until > now else None,
+                                "run_dir": run_dir, "log_path": log_path,
+                                "leased": owner if until is not None and until > now else None,
                                 "claimed": owner is not None}
         return out
 
@@ -319,10 +339,17 @@ class Store:
 
         return self.write(work)
 
-    def renew_leases(self, owner: str, seconds: float = LEASE_SECONDS) -> None:
-        """The heartbeat: extend every unfinished claim of ``owner`` by ``seconds`` from now."""
-        self.write(lambda s: s.execute(update(RunRow).where(RunRow.lease_owner == owner, RunRow.status != "done")
-                                       .values(lease_until=_now() + dt.timedelta(seconds=seconds))))
+    def renew_leases(self, owner: str, seconds: float = LEASE_SECONDS, run_id: str | None = None) -> bool:
+        """The heartbeat: extend every unfinished claim of ``owner`` by ``seconds`` from now. Returns whether
+        ``owner`` still holds ``run_id`` (the job's own run; True when None): False once another launcher
+        took it (this one's lease lapsed), and the job must stop."""
+
+        def work(s: Session) -> bool:
+            s.execute(update(RunRow).where(RunRow.lease_owner == owner, RunRow.status != "done")
+                      .values(lease_until=_now() + dt.timedelta(seconds=seconds)))
+            return run_id is None or s.scalar(select(RunRow.lease_owner).where(RunRow.id == run_id)) == owner
+
+        return self.write(work)
 
     def release(self, owner: str, run_ids: Sequence[str] | None = None) -> None:
         """Drop ``owner``'s claims (on ``run_ids``, or all)."""
@@ -362,21 +389,25 @@ class Store:
             run.code_version, run.run_dir, run.log_path = code_version, run_dir, log_path
             run.runtime = None if runtime is None else json.dumps(runtime, sort_keys=True)
             run.started_at, run.finished_at, run.error, run.frames_done = _now(), None, None, 0
-            run.resumed_at = None
+            run.resumed_at, run.claim = None, None
             return run.attempt
 
         return self.write(work)
 
-    def set_submitted(self, job_ids: Mapping[str, str], run_dirs: Mapping[str, str] | None = None) -> None:
-        """Runs handed to the scheduler: each one's job id (``{run_id: job_id}``) and directory (``{run_id:
-        path}``); a failed or preempted one is pending again, without the error its last attempt ended with
-        (its journal keeps it), until its job starts it."""
+    def set_submitted(self, job_ids: Mapping[str, str], run_dirs: Mapping[str, str] | None = None,
+                      log_paths: Mapping[str, str] | None = None) -> None:
+        """Runs handed to the scheduler: each one's job id (``{run_id: job_id}``), directory and job log
+        (``{run_id: path}``: a job that dies before its run's first record is known by it); a failed or
+        preempted one is pending again, without the error its last attempt ended with (its journal keeps it),
+        until its job starts it."""
 
         def work(s: Session) -> None:
             for rid, jid in job_ids.items():
                 values: dict[str, Any] = {"job_id": jid}
                 if run_dirs and rid in run_dirs:
                     values["run_dir"] = str(run_dirs[rid])
+                if log_paths and rid in log_paths:
+                    values["log_path"] = str(log_paths[rid])
                 s.execute(update(RunRow).where(RunRow.id == rid).values(**values))
                 s.execute(update(RunRow).where(RunRow.id == rid, RunRow.status.in_(("failed", "preempted")))
                           .values(status="pending", error=None))
@@ -397,15 +428,25 @@ class Store:
     # -- reading --------------------------------------------------------------------------------------
     def checkpoints(self, run_id: str, attempt: int | None = None) -> pd.DataFrame:
         """Checkpoints of a run (its current attempt unless ``attempt`` is given), oldest first.
-        Columns: run_id, attempt, frame, step, path, created_at."""
+        Columns: run_id, attempt, frame, step, path, created_at, kind (resume or policy), bytes, deleted_at."""
+        columns = ["run_id", "attempt", "frame", "step", "path", "created_at", "kind", "bytes", "deleted_at"]
         with self.session() as s:
             if attempt is None:
                 attempt = s.scalar(select(RunRow.attempt).where(RunRow.id == run_id))
-            rows = s.execute(select(CheckpointRow.run_id, CheckpointRow.attempt, CheckpointRow.frame,
-                                    CheckpointRow.step, CheckpointRow.path, CheckpointRow.created_at)
+            rows = s.execute(select(*(getattr(CheckpointRow, c) for c in columns))
                              .where(CheckpointRow.run_id == run_id, CheckpointRow.attempt == attempt)
                              .order_by(CheckpointRow.frame)).all()
-        return pd.DataFrame(rows, columns=["run_id", "attempt", "frame", "step", "path", "created_at"])
+        return pd.DataFrame(rows, columns=columns)
+
+    def undeleted_checkpoints(self, run_ids: Sequence[str]) -> dict[str, set[str]]:
+        """``{run_id: kinds}``: the checkpoint kinds of each run with a row whose file is not recorded deleted."""
+        out: dict[str, set[str]] = {}
+        with self.session() as s:
+            for chunk in _chunks(list(run_ids), 500):
+                for rid, kind in s.execute(select(CheckpointRow.run_id, CheckpointRow.kind).distinct()
+                                           .where(CheckpointRow.run_id.in_(chunk), CheckpointRow.deleted_at.is_(None))):
+                    out.setdefault(rid, set()).add(kind)
+        return out
 
     # One reader per kind of data: these are the read layer's (study.store.reading), for callers holding a Store.
     def probes_frame(self, study: str | None = None) -> pd.DataFrame:

@@ -28,7 +28,7 @@ tasks: [cartpole_balance]
 seeds: [0]
 train_frames: 1000
 eval: {every_frames: 1000, episodes: 1}
-agent: {seed_frames: 1000}
+agent: {seed_frames: 992}  # under the budget, and no episode ends before it: no update
 env: {action_repeat: 8}
 axes:
   augmentation: [none]
@@ -215,14 +215,15 @@ def test_malformed_line_names_file_and_offset(tmp_path):
 
 def test_journal_of_an_unknown_run_is_left_alone(tmp_path):
     _, store, url = _grid_store(tmp_path)
-    rec = JournaledRecorder("0123456789abcdef", tmp_path / "runs" / "x", url, direct=False)
+    folder = tmp_path / "runs" / "0123456789abcdef"  # its own folder: a journal elsewhere is set aside
+    rec = JournaledRecorder("0123456789abcdef", folder, url, direct=False)
     _start(rec)
     rec.close()
     counts = store.sync(tmp_path / "runs")
     assert counts.unknown == ["0123456789abcdef"] and counts.inserted == 0
     assert store.row_counts()["journal_progress"] == 0  # looked at again next time
     with pytest.raises(DatabaseError, match="0123456789abcdef is not in the database"):
-        store.ingest(journal.read(journal.journal_path(tmp_path / "runs" / "x"))[0])
+        store.ingest(journal.read(journal.journal_path(folder))[0])
 
 
 def _dump(db_path) -> dict:
@@ -247,11 +248,11 @@ def test_any_mix_of_direct_writes_and_syncs_gives_one_copy(returns, metric, dire
         rid = grid.runs[0].run_id
         rec = JournaledRecorder(rid, tmp / "runs" / rid, url, direct=False)
         _start(rec)
-        for i, rets in enumerate(returns):
-            rec.evaluation(i * 1000, rets, [3] * len(rets))
-            rec.metrics(i * 1000, {"loss": metric, "n": float(i)})
+        for i, rets in enumerate(returns):  # within the run's budget of 1,000 frames
+            rec.evaluation(i * 250, rets, [3] * len(rets))
+            rec.metrics(i * 250, {"loss": metric, "n": float(i)})
         rec.schedule(0, "none")
-        rec.finish(frames=len(returns) * 1000, wall_seconds=2.5)
+        rec.finish(frames=len(returns) * 250, wall_seconds=2.5)
         rec.close()
         records, _ = journal.read(journal.journal_path(tmp / "runs" / rid))
         store.ingest(records[:1])

@@ -34,6 +34,7 @@ def written(tmp_path_factory) -> dict[str, dict]:
     rec.probe(1000, {"name": "rand_pr", "pad": 8}, 8, [3.0])
     rec.fail("boom")
     rec.finish(frames=2000, wall_seconds=1.5)
+    rec.release("resume")
     rec.close()
     out = {}
     for _, r in journal.read(journal.journal_path(run_dir))[0]:
@@ -65,7 +66,7 @@ _DELETE = object()
 CASES = [
     ("eval", "value.returns", ["9"], "returns must be a list of 1 to 10,000 values, each a number"),
     ("eval", "value.returns", [True], "each a number"),
-    ("eval", "value.lengths", [1000.5, 1000], "each an integer >= 0"),
+    ("eval", "value.lengths", [1000.5, 1000], "each an integer in [0, 2,147,483,647]"),
     ("eval", "value.lengths", [1000], "2 returns but 1 lengths"),
     ("eval", "key", "-5", "key must be a frame or step"),
     ("eval", "key", 1000, "key must be a string"),
@@ -79,7 +80,7 @@ CASES = [
     ("eval", "value.returns", _DELETE, "missing field 'returns'"),
     ("metrics", "value.critic_loss", "0.5", "critic_loss must be a number"),
     ("metrics", "value.", 1.0, "a metric name is 1 to 100 characters"),
-    ("start", "value.pid", -1, "pid must be an integer >= 0"),
+    ("start", "value.pid", -1, "pid must be an integer in [0, 2,147,483,647]"),
     ("start", "value.host", "h" * 201, "host must be a string of at most 200 characters"),
     ("start", "value.started_at", "yesterday", "started_at must be an ISO 8601 time"),
     ("start", "value.config", "walker", "config must be a mapping"),
@@ -88,12 +89,16 @@ CASES = [
     ("start", "value.runtime.d_banks", [{**BANK, "extra": 1}], "d_banks are mappings of exactly place, op, seed"),
     ("start", "value.runtime.d_banks", [{**BANK, "sets": [[[4.5, -4]]]}], "d_banks' sets is a list per strength"),
     ("start", "value.runtime.d_banks", [{**BANK, "pinned": 0}], "d_banks' pinned is true or false"),
-    ("start", "value.runtime.d_banks", [{**BANK, "seed": -1}], "d_banks' seed is an integer >= 0"),
+    ("start", "value.runtime.d_banks", [{**BANK, "seed": -1}], "d_banks' seed is an integer in [0, 9,223,372,036,854,775,807]"),
     ("resume", "key", "2000", "is not its frame 1000"),
-    ("finish", "value.frames", "2000", "frames must be an integer >= 0"),
+    ("finish", "value.frames", "2000", "frames must be an integer in [0, 2,147,483,647]"),
     ("finish", "value.wall_seconds", "1.5", "wall_seconds must be a number or null"),
     ("fail", "value.status", "done", "status must be one of failed, preempted"),
     ("checkpoint", "value.step", 1.5, "step must be an integer"),
+    ("checkpoint", "value.purpose", "replay", "purpose must be one of resume, policy"),
+    ("checkpoint", "value.bytes", -1, "bytes must be an integer >= 0 or null"),
+    ("release", "key", "replay", "key must be the kind of checkpoint deleted, one of resume, policy"),
+    ("release", "value.released_at", "yesterday", "released_at must be an ISO 8601 time"),
     ("schedule", "value.op", 3, "op must be a string"),
     ("probe", "value.strength", 9.0, "key"),
     ("probe", "value.op_spec", {"pad": 8}, "op_spec must name its operation"),
@@ -125,10 +130,11 @@ def _built(time) -> dict[str, dict]:
         "eval": records.evaluation(RUN, 1, 1000, [12.5, float("nan")], [1000, 1000]),
         "metrics": records.metrics(RUN, 1, 1000, {"critic_loss": 0.5}),
         "schedule": records.schedule(RUN, 1, 0, "rand_pr"),
-        "checkpoint": records.checkpoint(RUN, 1, 1000, 500, "checkpoint.pt", created_at=time),
+        "checkpoint": records.checkpoint(RUN, 1, 1000, 500, "checkpoint.pt", kind="policy", size=10, created_at=time),
         "probe": records.probe(RUN, 1, 1000, {"name": "rand_pr", "pad": 8}, 8, [3.0], created_at=time),
         "finish": records.finish(RUN, 1, frames=2000, wall_seconds=1.5, finished_at=time),
         "fail": records.fail(RUN, 1, error="boom", status="preempted", finished_at=time),
+        "release": records.release(RUN, 1, "resume", released_at=time),
     }
 
 
@@ -157,3 +163,18 @@ def test_builders_convert_once_what_a_run_hands_them():
     assert records.start(RUN, 1, host="h", pid=0, device="cpu", job_id=None, code_version="v", run_dir=None,
                          log_path=None, started_at=None)["value"].keys() == {
         "host", "pid", "device", "job_id", "code_version", "run_dir", "log_path", "started_at"}  # as imports write
+
+
+def test_a_runs_real_d_bank_lands_whatever_its_drawn_seed():
+    """Drawn bank seeds take 32 bits and pinned ones up to 2^63 - 1: past a 32-bit column's integer, yet a valid
+    start record (the runtime is JSON text), as every run of an -HD cell writes it."""
+    from agent.augment import bank_seed, d_banks
+
+    spec = {"name": "translate_hd", "strength": 8, "diversity": 1}
+    seed = next(s for s in range(100) if bank_seed(s) > records.INT_MAX)
+    pinned = {**spec, "seed": 2**63 - 1}
+    for banks in (d_banks(spec, seed), d_banks(pinned, 0)):
+        assert banks and banks[0]["seed"] > records.INT_MAX
+        rec = records.start(RUN, 1, host="node1", pid=42, device="cpu", job_id=None, code_version="abc",
+                            run_dir=None, log_path=None, config={"task": "walker_run"}, runtime={"d_banks": banks})
+        records.check("run/journal.jsonl (byte 0)", rec)
