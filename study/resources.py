@@ -173,10 +173,10 @@ def _slurm_memory(partition: str) -> tuple[int | None, str]:
         memory = []
         for host in hosts[:64]:  # the nodes of a partition are alike; 64 is plenty to find the smallest
             m = re.search(r"\bRealMemory=(\d+)", _run(["scontrol", "show", "node", "-o", host], "reading a node"))
-            if m:
+            if m and int(m.group(1)) > 1:  # 1 is Slurm's default where slurm.conf sets no RealMemory: not known
                 memory.append(int(m.group(1)) * 1024 * 1024)  # MB (MiB) in Slurm's units
         where = f"partition {name.group(1) if name else partition or '(default)'} RealMemory"
-        return (min(memory), where) if memory else (None, where + " (not read)")
+        return (min(memory), where) if memory else (None, where + " (not set in slurm.conf)")
     except LaunchError:
         return None, "the Slurm partition's RealMemory (scontrol not available)"
 
@@ -190,7 +190,7 @@ def job_memory(per_run_ram: Sequence[int], runs_per_job: int) -> int:
 def for_jobs(jobs: Sequence, settings, store=None):
     """``settings`` for submitting ``jobs``: refused (LaunchError) when ``runs_per_job`` of their runs cannot fit a
     node's memory; on Slurm with ``mem_gb`` 0, --mem set to what the largest job needs (its runs' peak RAM, 10%
-    over). Jobs that are not training runs (probes) count nothing."""
+    over) where a node's memory is known (``memory_per_node``, or RealMemory set in slurm.conf). Jobs that are not training runs (probes) count nothing."""
     from agent.config import RunConfig
     from study.runner import RunJob
 
@@ -214,7 +214,7 @@ def for_jobs(jobs: Sequence, settings, store=None):
     from study.packing import check_fits
 
     check_fits([(f"run {rid}", size) for rid, size in ram], settings.runs_per_job, settings)
-    if asks_memory:
+    if asks_memory and node_memory(settings)[0] is not None:  # a cluster that tracks no node memory refuses any --mem
         need = job_memory([size for _, size in ram], settings.runs_per_job)
         return dataclasses.replace(settings, mem_gb=max(1, math.ceil(need * 1.1 / GB)))
     return settings

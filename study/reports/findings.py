@@ -174,7 +174,7 @@ def strength_diversity(ctx, axes):
         if not levels:
             no_runs(ax, "an -HD op at a fixed spatial diversity")
     style.share_y(axes.flat)
-    style.figure_legend(axes.flat, ncol=4)
+    style.figure_legend(axes.flat, ncol=3)  # long entries (op, Spatial D): three fit the print width
     return c.used(*results)
 
 

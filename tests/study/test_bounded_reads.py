@@ -25,6 +25,7 @@ tasks: [cartpole_balance]
 seeds: [1]
 train_frames: 1000
 eval: {every_frames: 500, episodes: 1}
+agent: {seed_frames: 990}
 augmentation: none
 """
 

@@ -20,6 +20,7 @@ seeds: [1]
 train_frames: 1000
 eval: {every_frames: 500, episodes: 1}
 env: {image_size: 32, action_repeat: 10}
+agent: {seed_frames: 990}  # under the budget, and no episode ends before it: no update
 augmentation: none
 launcher: {executor: debug, device: cpu}
 """

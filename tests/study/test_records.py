@@ -96,7 +96,7 @@ CASES = [
     ("fail", "value.status", "done", "status must be one of failed, preempted"),
     ("checkpoint", "value.step", 1.5, "step must be an integer"),
     ("checkpoint", "value.purpose", "replay", "purpose must be one of resume, policy"),
-    ("checkpoint", "value.bytes", -1, "bytes must be an integer >= 0 or null"),
+    ("checkpoint", "value.bytes", -1, "bytes must be an integer in [0, 2^63) or null"),
     ("release", "key", "replay", "key must be the kind of checkpoint deleted, one of resume, policy"),
     ("release", "value.released_at", "yesterday", "released_at must be an ISO 8601 time"),
     ("schedule", "value.op", 3, "op must be a string"),

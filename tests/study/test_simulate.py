@@ -87,6 +87,7 @@ tasks: [cartpole_balance]
 seeds: 10
 train_frames: 2000
 eval: {every_frames: 2000, episodes: 1}
+agent: {seed_frames: 1000}
 axes:
   augmentation:
     - {name: translate_hd, strength: 8, diversity: 1}

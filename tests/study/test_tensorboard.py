@@ -166,7 +166,7 @@ def test_the_grid_setting_is_validated_and_off_by_default():
     with pytest.raises(GridError) as e:
         parse_grid(TINY + "launcher:\n  tensorboard: sometimes\n", "tiny.yaml")
     assert e.value.key == "launcher.tensorboard"
-    assert str(e.value) == "tiny.yaml:8: launcher.tensorboard: must be bool; got 'sometimes'"
+    assert str(e.value) == "tiny.yaml:9: launcher.tensorboard: must be bool; got 'sometimes'"
     with pytest.raises(GridError, match="launcher.tensorboards: unknown key 'tensorboards'; valid: .*tensorboard"):
         parse_grid(TINY + "launcher: {tensorboards: true}\n", "tiny.yaml")
 
