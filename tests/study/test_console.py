@@ -8,6 +8,7 @@ import io
 
 from click.testing import CliRunner
 from rich.console import Console
+from tiny_grids import tiny_grid
 
 import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
 from study.cli import _register, cli
@@ -17,17 +18,7 @@ from study.settings import LauncherSettings
 from study.store import Store
 
 LABEL, ERROR = "pad [/x] crop", "[e28] [/x]"  # a closing tag alone crashes rich; a bracketed word is a tag
-GRID = """
-study: marks
-tasks: [cartpole_balance]
-seeds: [1]
-train_frames: 1000
-eval: {every_frames: 500, episodes: 1}
-env: {image_size: 32, action_repeat: 10}
-agent: {seed_frames: 990}  # under the budget, and no episode ends before it: no update
-augmentation: none
-launcher: {executor: simulate}
-"""
+GRID = tiny_grid("marks")
 
 
 def test_status_shows_markup_in_a_label_and_an_error_as_written(tmp_path):

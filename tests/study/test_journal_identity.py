@@ -8,22 +8,14 @@ from __future__ import annotations
 import json
 import shutil
 
+from tiny_grids import tiny_grid
+
 from study import records
 from study.grid import parse_grid
 from study.recorder import JournaledRecorder
 from study.store import Store
 
-GRID = """
-study: ident
-tasks: [cartpole_balance]
-seeds: [1]
-train_frames: 1000
-eval: {every_frames: 500, episodes: 1}
-env: {image_size: 32, action_repeat: 10}
-agent: {seed_frames: 990}  # under the budget, and no episode ends before it: no update
-augmentation: none
-launcher: {executor: debug, device: cpu}
-"""
+GRID = tiny_grid("ident", launcher="{executor: debug, device: cpu}")
 WHERE = dict(host="h", pid=1, device="cpu", job_id=None, code_version="v", log_path=None)
 
 

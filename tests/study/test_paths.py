@@ -8,6 +8,7 @@ import io
 
 import pytest
 from rich.console import Console
+from tiny_grids import tiny_grid
 
 import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
 from study.errors import LaunchError
@@ -16,17 +17,7 @@ from study.launcher import launch
 from study.settings import LauncherSettings
 from study.store import Store
 
-GRID = """
-study: links
-tasks: [cartpole_balance]
-seeds: [1, 2]
-train_frames: 1000
-eval: {every_frames: 500, episodes: 1}
-env: {image_size: 32, action_repeat: 10}
-agent: {seed_frames: 990}  # under the budget, and no episode ends before it: no update
-augmentation: none
-launcher: {executor: simulate}
-"""
+GRID = tiny_grid("links", seeds="[1, 2]")
 
 
 def test_a_run_folder_linked_out_of_the_run_root_is_refused_before_anything_is_written(tmp_path):
