@@ -29,7 +29,7 @@ from study.store import Store, default_url, reading
 
 _STORES: dict[str, Store] = {}
 __all__ = ["open_store", "runs", "episodes", "curves", "final_returns", "final_scores", "excluded", "probes",
-           "d_banks", "ExcludedRunsWarning"]
+           "d_banks", "verdicts", "ExcludedRunsWarning"]
 
 
 class ExcludedRunsWarning(UserWarning):
@@ -114,6 +114,20 @@ def final_scores(db=None, *, scale: float | None = None, protocol: str = "runs",
             key = cell if len(per_study) == 1 else f"{sd.name}: {cell}"
             out[key] = matrix(group, protocol) / (SCORE_SCALE["dmc"] if scale is None else scale)
     return out
+
+
+def verdicts(db=None, *, level: float = 0.05, reps: int = 2000, seed: int = 0, finding: int | None = None,
+             claims: list[str] | None = None, parts: bool = False) -> pd.DataFrame:
+    """The verdict on each claim of the paper (``study report --claims``): claim, title, verdict (HOLDS,
+    CONTRADICTED, UNDECIDED, MISSING), parts, holds, contradicted, undecided, missing, effect, low, high (the
+    ``1 - level`` interval of the first deciding part), runs, seeds, excluded, needs, figure, study, finding.
+    ``parts=True``: one row per part instead (claim, part, detail, effect, low, high, relative, verdict, runs,
+    seeds, excluded, needs). The rule and ``level``: docs/reports.md, "Claim verdicts"."""
+    from study.reports import claims as registry
+
+    by_claim, by_part = registry.verdicts(registry.StoreSource(open_store(db)), registry.select(finding, claims),
+                                          level, reps, seed)
+    return by_part if parts else by_claim
 
 
 def excluded(db=None, **filters) -> pd.DataFrame:

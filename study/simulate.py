@@ -23,14 +23,26 @@ The planted effects (:data:`MODEL`):
 - A probe (hardness): the return under an augmentation is the clean return divided by
   ``1 + k * strength``, so hardness is linear in strength with slope ``k``.
 - Noise: a run's level varies by 2% (seeded by its run id), each episode by 2% of the level.
+
+Plant profiles (:data:`PROFILES`, chosen by ``$AUGSTUDY_SIMULATE_PROFILE`` or ``simulate_grids(profile=)``) plant
+the paper's claims on purpose, to calibrate the claim verdicts (:mod:`study.reports.claims`): ``as_paper``
+makes every claim true as the paper states it, ``reversed`` makes each directional claim false the other way,
+``null`` gives every compared pair of cells the same expected score. Under a profile a run's level varies from
+seed to seed as the published DrQ-v2 runs of its task do (``paper_data/drqv2_spread.csv``: std / mean over
+seeds at their last frame, from the reference curves; the median for tasks not there), not by 2%.
+The default, ``planted``, is the model above.
 """
 
 from __future__ import annotations
 
+import csv
 import dataclasses
+import functools
 import hashlib
 import math
+import os
 import socket
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -49,14 +61,68 @@ HARDNESS = {"pad_crop": 1 / 20, "rand_pr": 1 / 100, "pad_resize_hd": 1 / 80, "cr
 SCHEMES = {"composing": 0.85, "sampling": 0.9, "mixing": 0.8, "cycling": 1.1}
 VARIANCE = {"cycling": 0.5, "sampling": 2.5, "composing": 1.8, "mixing": 1.5}
 RUN_NOISE, EPISODE_NOISE = 0.02, 0.02
+PROFILE_ENV = "AUGSTUDY_SIMULATE_PROFILE"
+SPREAD = Path(__file__).resolve().parent / "reports" / "paper_data" / "drqv2_spread.csv"
+
+
+@dataclasses.dataclass(frozen=True)
+class Profile:
+    """Signs of the planted effects: +1 as the paper states it, -1 reversed, 0 none (equal expected scores)."""
+
+    name: str
+    sign: int
+
+    @property
+    def planted(self) -> bool:
+        return self.name == "planted"
+
+
+PROFILES = {"planted": Profile("planted", 1), "as_paper": Profile("as_paper", 1),
+            "reversed": Profile("reversed", -1), "null": Profile("null", 0)}
+MODERATE_BONUS, FUSION_LOSS, CYCLING_GAIN, QUANTITY_GAIN = 0.8, 0.2, 0.12, 0.3
+"""The profiles' effect sizes: a moderate strength range's bump at its peak (Finding 2), a fused pair's loss
+against the better of its ops in the paper's order (Finding 4), CycAug's gain over the mean of its ops (Table 1,
+CARLA), and its gain per op beyond two (scalability's more quantities)."""
+PROBE_PR_HARDNESS = {1: 1 / 100, -1: 1 / 50, 0: 1 / 80}
+"""Rand PR's probe hardness per unit of strength by sign: below PadCrop's at pad 4 vs 16 (as the paper), above
+it, or equal (1 + 16 k = 1 + 4 / 20)."""
+CYCLING_VARIANCE = {1: VARIANCE["cycling"], -1: 4.0, 0: 1.8}
+"""CycAug's Q variance by sign; the other schemes keep :data:`VARIANCE` (1.8 under ``null``)."""
+
+
+def profile(name: str | None = None) -> Profile:
+    """The plant profile ``name`` (default: ``$AUGSTUDY_SIMULATE_PROFILE``, else ``planted``)."""
+    name = name or os.environ.get(PROFILE_ENV) or "planted"
+    if name not in PROFILES:
+        raise ValueError(f"{PROFILE_ENV}: unknown plant profile {name!r}; valid: {', '.join(PROFILES)}")
+    return PROFILES[name]
+
+
+@functools.cache
+def _spread() -> dict[str, float]:
+    with open(SPREAD, newline="", encoding="utf-8") as f:
+        return {row["task"]: float(row["cv"]) for row in csv.DictReader(f)}
+
+
+def run_noise(task: str, plant: Profile) -> float:
+    """Relative seed-to-seed spread of a run's level: 2% (planted), else the published DrQ-v2 runs' on ``task``."""
+    if plant.planted:
+        return RUN_NOISE
+    spread = _spread()
+    return spread.get(task, float(np.median(list(spread.values()))))
+
+
 EPISODE_FRAMES = 1000
 """Frames of one DMC episode (the suite's time limit): updates wait for the first finished episode."""
 
 
-def quality(spec: dict[str, Any]) -> float:
-    """The planted quality of a resolved augmentation spec (see the module doc)."""
+def quality(spec: dict[str, Any], plant: Profile | None = None) -> float:
+    """The planted quality of a resolved augmentation spec (see the module doc) under ``plant``."""
     from study.reports.data import cell_attributes
 
+    plant = plant or PROFILES["planted"]
+    if not plant.planted:
+        return _profile_quality(spec, plant)
     a = cell_attributes(spec)
     if a["scheme"]:
         return SCHEMES.get(a["scheme"], 0.8) * float(np.mean([quality(_spec(m)) for m in spec.get("ops", [])]))
@@ -69,13 +135,42 @@ def quality(spec: dict[str, Any]) -> float:
     return q
 
 
+PAPER_ORDER = ("pad_crop", "rand_pr", "crop_shift_hd", "translate_hd", "rotate", "cutout")
+"""The six ops of the fusion study, best first as the paper ranks them alone (Finding 4's "better" op)."""
+
+
+def _profile_quality(spec: dict[str, Any], plant: Profile) -> float:
+    """Quality under a profile: the planted model with each effect's sign set by the profile; under ``null``
+    every op has the same base and no effect moves a score."""
+    from study.reports.data import cell_attributes
+
+    a, s = cell_attributes(spec), plant.sign
+    members = [_spec(m) for m in spec.get("ops", [])] if a["scheme"] else []
+    if a["scheme"] == "cycling":
+        gain = (1 + CYCLING_GAIN * s) * (1 + QUANTITY_GAIN * s * (len(members) - 2))
+        return gain * float(np.mean([_profile_quality(m, plant) for m in members]))
+    if a["scheme"]:
+        first = min(members, key=lambda m: PAPER_ORDER.index(m["name"]) if m["name"] in PAPER_ORDER else 99)
+        return (1 - FUSION_LOSS * s) * _profile_quality(first, plant)
+    if a["op"] == "none":
+        return BASE["none"]
+    q = BASE.get(a["op"], 0.7) if s else 1.0
+    k = HARDNESS.get(a["op"], 1 / 40) * s
+    if not math.isnan(a["strength"]):
+        u = min(1.0, a["strength_range"] / (2 * a["strength"])) if a["strength"] > 0 else 0.0
+        q *= math.exp(-k * a["strength"]) * math.exp(-k * a["strength_range"] / 4) * (1 + MODERATE_BONUS * s * u * (1 - u))
+    if not math.isnan(a["diversity"]) and math.isfinite(a["diversity"]):
+        q *= (1 - 0.4 / a["diversity"] ** 0.8) ** s
+    return q
+
+
 def task_base(task: str) -> float:
     """A task's planted base return, 200 to 800, the same in every study."""
     return 200.0 + int(hashlib.sha256(task.encode()).hexdigest()[:6], 16) % 601
 
 
-def level(config) -> float:
-    return min(1000.0, task_base(config.task) * quality(config.augmentation))
+def level(config, plant: Profile | None = None) -> float:
+    return min(1000.0, task_base(config.task) * quality(config.augmentation, plant))
 
 
 def _spec(member: Any) -> dict[str, Any]:
@@ -109,6 +204,22 @@ def schedule(config) -> list[tuple[int, str]]:
     return out
 
 
+def variance(scheme: str | None, plant: Profile) -> float:
+    """The planted Q variance scale of a fusion scheme under ``plant``."""
+    if plant.planted:
+        return VARIANCE.get(scheme, 1.0)
+    if scheme == "cycling":
+        return CYCLING_VARIANCE[plant.sign]
+    return VARIANCE.get(scheme, 1.0) if plant.sign else CYCLING_VARIANCE[0]
+
+
+def probe_hardness(name: str, plant: Profile) -> float:
+    """Probe hardness per unit of strength of op ``name`` under ``plant``."""
+    if name in ("rand_pr",) and not plant.planted:
+        return PROBE_PR_HARDNESS[plant.sign]
+    return HARDNESS.get(name, 1 / 40)
+
+
 @dataclasses.dataclass
 class SimulatedRunJob(RunJob):
     """A :class:`RunJob` whose training is the model above: same journal records, no environment or network."""
@@ -130,7 +241,7 @@ class SimulatedRunJob(RunJob):
         return None
 
     def _runtime(self, device: str, speed) -> dict:
-        return {"simulated": True, "model": MODEL, "speed": dataclasses.asdict(speed)}
+        return {"simulated": True, "model": MODEL, "profile": profile().name, "speed": dataclasses.asdict(speed)}
 
     def _train(self, config, recorder, device: str, checkpoint, speed):
         from study import tensorboard_events
@@ -142,8 +253,9 @@ class SimulatedRunJob(RunJob):
     def _simulate(self, config, recorder):
         from agent.train import Summary
 
-        rng = _rng(self.run_id, MODEL)
-        target = level(config) * rng.normal(1.0, RUN_NOISE)
+        plant = profile()
+        rng = _rng(self.run_id, MODEL) if plant.planted else _rng(self.run_id, MODEL, plant.name)
+        target = max(0.0, level(config, plant) * rng.normal(1.0, run_noise(config.task, plant)))
         scheme = config.augmentation.get("name")
         for step, op in schedule(config):
             recorder.schedule(step, op)
@@ -155,7 +267,7 @@ class SimulatedRunJob(RunJob):
                 values = {"episode_return": float(returns[0]), "critic_loss": float(1.0 / (1 + frame / 1e5))}
                 if config.stability_every_updates:
                     growth = 0.2 + frame / config.final_frame
-                    base = VARIANCE.get(scheme, 1.0) * growth * rng.lognormal(0, 0.1)
+                    base = variance(scheme, plant) * growth * rng.lognormal(0, 0.1)
                     values.update(q_variance=base, q_target_variance=1.3 * base)
                 recorder.metrics(frame, values)
             recorder.evaluation(frame, [float(r) for r in returns], [500] * config.eval_episodes)
@@ -172,13 +284,14 @@ class SimulatedProbeJob(ProbeJob):
     def _evaluate(self, config) -> tuple[int, list[dict[str, Any]]]:
         from agent import augment
 
-        rng = _rng(self.run_id, MODEL, "probe")
-        clean = level(config) * rng.normal(1.0, RUN_NOISE)
+        plant = profile()
+        rng = _rng(self.run_id, MODEL, "probe") if plant.planted else _rng(self.run_id, MODEL, "probe", plant.name)
+        clean = max(1.0, level(config, plant) * rng.normal(1.0, run_noise(config.task, plant)))
         results = []
         for spec in [{"name": "none"}, *self.augmentations]:
             spec = augment.build(spec).spec()
             strength = augment.strength_of(spec)
-            k = HARDNESS.get(spec["name"], 1 / 40)
+            k = probe_hardness(spec["name"], plant)
             mean = clean / (1 + (0.0 if math.isnan(strength) else k * strength))
             returns = [float(r) for r in np.clip(mean + rng.normal(0, EPISODE_NOISE * clean, self.episodes), 0, 1000)]
             results.append({"augmentation": spec, "returns": returns, "lengths": [500] * self.episodes,
@@ -200,10 +313,24 @@ def rehearsal_overrides(path, seeds: int | None = None, evaluations: int | None 
 
 
 def simulate_grids(paths, db_url: str, run_root, *, seeds: int | None = None, evaluations: int | None = None,
-                   console=None) -> list:
+                   console=None, plant: str | None = None) -> list:
     """Register and simulate every grid of ``paths`` (probes included, for grids with a ``probe:``) into
     ``db_url``, as ``study launch GRID --executor simulate`` and ``study probe GRID --executor simulate``
-    do, optionally at ``seeds`` seeds and about ``evaluations`` evaluations per run. Returns the grids."""
+    do, optionally at ``seeds`` seeds and about ``evaluations`` evaluations per run, under the plant profile
+    ``plant`` (default: ``$AUGSTUDY_SIMULATE_PROFILE``, else ``planted``). Returns the grids."""
+    name = profile(plant).name
+    before = os.environ.get(PROFILE_ENV)
+    os.environ[PROFILE_ENV] = name  # the executor's jobs read it (in this process or a child)
+    try:
+        return _simulate_grids(paths, db_url, run_root, seeds, evaluations, console)
+    finally:
+        if before is None:
+            os.environ.pop(PROFILE_ENV, None)
+        else:
+            os.environ[PROFILE_ENV] = before
+
+
+def _simulate_grids(paths, db_url: str, run_root, seeds, evaluations, console) -> list:
     from rich.console import Console
 
     from study.grid import load_grid

@@ -46,9 +46,14 @@ from study.store import Store
 @click.option("--aggregate", is_flag=True,
               help="With --study: rliable's aggregate metrics (median, IQM, mean, optimality gap) with intervals, "
                    "performance profiles and probability of improvement over the baseline, for every cell.")
+@click.option("--claims", "claims_only", is_flag=True,
+              help="Print the verdict on every claim of the paper (HOLDS, CONTRADICTED, UNDECIDED, MISSING) with "
+                   "its effect and interval, per claim and per part; --finding N prints its claims' first.")
+@click.option("--level", default=0.05, show_default=True, type=click.FloatRange(0, 1, min_open=True, max_open=True),
+              help="Level of the claim verdicts: each part's interval is 1 - LEVEL (docs/reports.md).")
 @run_root_option
 def report(db_url, finding, figures, tables, everything, list_only, study_name, out_dir, reps, seed, protocol,
-           bootstrap, jobs, compare, aggregate, run_root):
+           bootstrap, jobs, compare, aggregate, claims_only, level, run_root):
     """Regenerate the paper's figures (PNG, PDF) and tables (CSV, Markdown, LaTeX) from the database.
 
     Without an artifact option: per study, learning curves and a table of final returns with IQM and
@@ -65,6 +70,10 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
     if list_only:
         click.echo(to_markdown(listing(ctx, list(registry.load_all().values()))))
         return
+    if claims_only or finding:
+        _verdicts(store, finding, level, reps, seed)
+        if claims_only:
+            return
     if compare:
         from study.reports.compare import compare as compare_cells
 
@@ -100,6 +109,14 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
             click.echo(str(path))
     for path in extra:
         click.echo(str(path))
+
+
+def _verdicts(store, finding, level, reps, seed):
+    from study.reports import claims
+
+    by_claim, by_part = claims.verdicts(claims.StoreSource(store), claims.select(finding), level, reps, seed)
+    for line in claims.lines(by_claim, by_part, level):
+        click.echo(line)
 
 
 def _per_study(ctx, study_name, out_dir):
