@@ -180,5 +180,43 @@ def bench_report(db_path, rebuild, scale, seeds, reps, out_dir, jobs, grids_dir,
         click.echo(line)
 
 
+@click.command("verdicts")
+@click.option("--grids", "grids_dir", default="grids", show_default=True, type=click.Path(file_okay=False),
+              help="Folder of the grid files whose studies are simulated.")
+@click.option("--sims", default=200, show_default=True, type=click.IntRange(min=10),
+              help="Simulated studies per profile and number of seeds.")
+@click.option("--reps", default=1000, show_default=True, type=click.IntRange(min=100),
+              help="Bootstrap repetitions per verdict.")
+@click.option("--level", default=0.05, show_default=True, type=click.FloatRange(0, 1, min_open=True, max_open=True))
+@click.option("--seeds", "seed_counts", default="3,5,10", show_default=True, metavar="N,N,...",
+              help="Seeds per cell and task at which the power is measured.")
+def bench_verdicts(grids_dir, sims, reps, level, seed_counts):
+    """Calibrate the claim verdicts on simulated studies of the grids (study.simulate's plant, drawn as arrays):
+    the rate of wrong HOLDS or CONTRADICTED per claim and part under the null profile (at the grids' seeds), and
+    the power, how often each claim HOLDS under as_paper, at each number of seeds (prints figures)."""
+    import time
+
+    import pandas as pd
+
+    from study.reports import calibration
+    from study.reports.render import to_markdown
+
+    t = time.perf_counter()
+    by_claim, by_part = calibration.wrong_rates(grids_dir, sims, reps=reps, level=level)
+    click.echo(f"null profile, {sims} simulated studies at the grids' seeds, {reps} repetitions, level {level:g}: "
+               f"{time.perf_counter() - t:.1f} s; wrong verdicts per part: mean {by_part.wrong.mean():.3f}, "
+               f"max {by_part.wrong.max():.3f} over {len(by_part)} parts")
+    click.echo(to_markdown(by_claim[["claim", "wrong", "holds", "contradicted", "sims"]]))
+    click.echo(to_markdown(by_part[["claim", "part", "wrong", "holds", "contradicted"]]))
+    rows = []
+    for n in (int(x) for x in seed_counts.split(",") if x.strip()):
+        t = time.perf_counter()
+        got = calibration.power(grids_dir, sims, n, reps=reps, level=level)
+        click.echo(f"as_paper at {n} seeds: {time.perf_counter() - t:.1f} s")
+        rows.append(got.set_index("claim").holds.rename(f"HOLDS at {n} seeds"))
+    click.echo("power: how often each claim HOLDS under as_paper")
+    click.echo(to_markdown(pd.concat(rows, axis=1).reset_index()))
+
+
 COMMANDS = [report]
-BENCH_COMMANDS = [bench_report]
+BENCH_COMMANDS = [bench_report, bench_verdicts]

@@ -85,6 +85,16 @@ def time_aggregates(store, reps: int, out_dir: Path, rliable_studies: set[str] |
     return lines
 
 
+def time_verdicts(store, reps: int) -> str:
+    """The verdict on every claim (``study report --claims``), from reading the database to the table."""
+    from study.reports import claims
+
+    (by_claim, by_part), wall, cpu = _timed(claims.verdicts, claims.StoreSource(store), None, reps=reps)
+    counts = by_claim.verdict.value_counts()
+    return (f"claim verdicts: {wall:.1f} s (CPU {cpu:.1f} s) for {len(by_claim)} claims, {len(by_part)} parts, "
+            f"{reps} repetitions (" + ", ".join(f"{k} {n}" for k, n in counts.items()) + "); target < 10 s")
+
+
 def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int | None, reps: int, out_dir: str,
               jobs: int = 2, grids_dir: str = "grids", rliable_studies: set[str] | None = frozenset({"hardness"}),
               ) -> list[str]:
@@ -118,6 +128,7 @@ def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int | None, r
     lines.append("CPU seconds per study: " + ", ".join(f"{k} {v:.1f}" for k, v in sorted(per_study.items())))
     without = [o.artifact.label for o in outcomes if not o.has_data]
     lines.append("artifacts without data: " + (", ".join(without) or "none"))
+    lines.append(time_verdicts(store, reps))
     lines += time_aggregates(store, reps, Path(out_dir) / "aggregate", rliable_studies)
     lines.append(f"load average after the aggregates: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; "
                  f"targets: --aggregate of hardness < 30 s and >= 20x faster than rliable's functions")

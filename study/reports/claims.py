@@ -21,6 +21,7 @@ import dataclasses
 import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -28,7 +29,6 @@ import pandas as pd
 from study.analysis import verdicts as v
 from study.reports.data import abbreviation
 from study.reports.registry import Cells
-from study.reports.common import PAPER_DATA
 
 HD_OPS = ("pad_resize_hd", "crop_shift_hd", "translate_hd")
 PAPER_ORDER = ("pad_crop", "rand_pr", "crop_shift_hd", "translate_hd", "rotate", "cutout")
@@ -68,12 +68,16 @@ class Claim:
     @property
     def words(self) -> str:
         """The paper's words, as plain text."""
+        import re
+
         from study.reports.registry import plain_text
 
-        return plain_text(_words()[self.key][1])
+        text = re.sub(r"\\(Figure|Table|Section)~?\\ref\{([^}]*)\}", r"\1 \2", _words()[self.key][1])
+        return plain_text(text).replace("\\%", "%")
 
 
-WORDS = PAPER_DATA / "claims.csv"
+WORDS = Path(__file__).resolve().parent / "paper_data" / "claims.csv"
+"""claim, title (ours, in words), words (the paper's LaTeX, verbatim: a test holds the copy)."""
 
 
 @functools.cache
