@@ -511,3 +511,43 @@ def lines(by_claim: pd.DataFrame, by_part: pd.DataFrame | None = None, level: fl
             "excluded / needs": by_part.needs.fillna("")})
         out.append(to_markdown(parts))
     return out
+
+
+PANEL_STYLE = (".verdicts td{white-space:normal}.badge.holds{background:#e3f4e6;color:#1b5e20}"
+               ".badge.contradicted{background:#fde7ea;color:#8a0016}.badge.undecided{background:#fff5d6;"
+               "color:#6b4e00}.badge.missing{background:#eee;color:#555}")
+
+
+def panel_html(store, reps: int, seed: int, figures: Mapping[str, str], level: float = v.LEVEL) -> str:
+    """The report site's verdict panel: per claim its title and the paper's words, a verdict badge, the effect
+    and interval, the parts held, and a link to the figure it rests on (``figures``: artifact label -> the
+    page's link to it; the artifact's section where the page has none)."""
+    import html
+
+    by_claim, _ = verdicts(StoreSource(store), None, level, reps, seed)
+    e = lambda x: html.escape(str(x), quote=True)  # noqa: E731
+    rows = []
+    for r in by_claim.itertuples():
+        claim = CLAIMS[r.claim]
+        stem = _stem(claim.figure)
+        link = figures.get(claim.figure, f"#{stem}")
+        needs = f"<br><span class='behind'>{e(r.needs)}</span>" if r.needs else ""
+        rows.append(f"<tr id='claim-{e(r.claim)}'><td><b>{e(claim.title)}</b><br><span class='caption'>"
+                    f"{e(claim.words)}</span></td><td><span class='badge {r.verdict.lower()}'>{e(r.verdict)}</span>"
+                    f"</td><td>{e(_interval(r.effect, r.low, r.high))}</td><td>{r.holds} of {r.parts}</td>"
+                    f"<td>{int(r.runs or 0):,} runs, {int(r.seeds or 0)} seeds{needs}</td>"
+                    f"<td><a href='{e(link)}'>{e(claim.figure)}</a></td></tr>")
+    head = "".join(f"<th>{h}</th>" for h in ("claim (the paper's words)", "verdict", "effect [95% interval]",
+                                                "parts held", "behind it", "figure"))
+    return (f"<style>{PANEL_STYLE}</style><section class='artifact' id='verdicts'><h2>The paper's claims</h2>"
+            f"<p class='caption'>Each claim answered from the data: the IQM contrast it states with its "
+            f"{1 - level:.0%} stratified-bootstrap interval (one run one sample); HOLDS when every deciding part's "
+            "interval lies on the claimed side, CONTRADICTED when one lies on the other at the Bonferroni level, "
+            "else UNDECIDED (docs/reports.md, Claim verdicts).</p><div class='scroll'><table class='verdicts'>"
+            f"<thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table></div></section>")
+
+
+def _stem(label: str) -> str:
+    from study.reports.registry import lookup
+
+    return lookup(label).stem

@@ -55,6 +55,7 @@ def write(path: Path, ctx, outcomes: Sequence, *, code_version: str, studies: pd
              f"({_e(ctx.bootstrap)}, {ctx.reps} repetitions, seed {ctx.seed}); protocol: {_e(ctx.protocol)}.</p>"
              "</header>"]
     parts += _banners(outcomes, studies)
+    parts.append(_verdicts(ctx, outcomes, out_dir))
     parts.append("<nav><h2>Artifacts</h2><ol>" + "".join(
         f"<li><a href='#{_e(o.artifact.stem)}'>{_e(o.artifact.title)}</a> {_badge(o)}</li>" for o in outcomes)
         + "<li><a href='#aggregates'>rliable's aggregate metrics per study</a></li></ol></nav>")
@@ -71,6 +72,15 @@ def write(path: Path, ctx, outcomes: Sequence, *, code_version: str, studies: pd
                     else "<p>none</p>"))
     parts.append("</body></html>\n")
     path.write_text("".join(parts), encoding="utf-8")
+
+
+def _verdicts(ctx, outcomes: Sequence, out_dir: Path) -> str:
+    """The verdict panel (:func:`study.reports.claims.panel_html`), each claim linked to its figure's PNG."""
+    from study.reports import claims
+
+    figures = {o.artifact.label: f.relative_to(out_dir).as_posix() for o in outcomes for f in o.files
+               if f.suffix == ".png"}
+    return claims.panel_html(ctx.store, ctx.reps, ctx.seed, figures)
 
 
 def _banners(outcomes: Sequence, studies: pd.DataFrame) -> list[str]:

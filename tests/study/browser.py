@@ -64,3 +64,26 @@ def check_page(page: Path, screenshot: Path | None = None) -> list[str]:
         return problems
     finally:
         browser.quit()
+
+
+PANEL = """
+const panel = document.getElementById(arguments[0]);
+if (!panel) return null;
+const badges = [...panel.querySelectorAll('.badge')].map(b => [b.className, b.textContent,
+                                                                b.getBoundingClientRect().width > 0]);
+const links = [...panel.querySelectorAll('a')].map(a => [a.href, a.hash && a.pathname === location.pathname
+                                                         ? !!document.getElementById(a.hash.slice(1)) : null]);
+return [badges, links];
+"""
+
+
+def panel_contents(page: Path, panel_id: str) -> tuple[list, list] | None:
+    """The badges (class, text, drawn) and links (absolute href, whether an in-page anchor exists; None for
+    another file) of the element ``panel_id`` of ``page`` as Chromium renders it; None if there is none."""
+    browser = driver()
+    try:
+        browser.get(page.resolve().as_uri())
+        got = browser.execute_script(PANEL, panel_id)
+        return None if got is None else (got[0], got[1])
+    finally:
+        browser.quit()

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import re
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -267,3 +268,26 @@ def test_the_browser_check_fails_on_a_broken_image_and_overflowing_text(rehearsa
                                               + "unbreakable " * 300 + "</p>"))
     found = check_page(page)
     assert "the page is wider than the window" in " ".join(found) and "text overflows its <header>" in " ".join(found)
+
+
+def test_the_site_opens_with_a_verdict_panel_whose_links_resolve(rehearsal):
+    """Headless Chromium: the panel comes before the artifacts, a drawn badge per claim saying its verdict, and
+    every link leads to a figure file beside the page or to a section on it; the API gives the same verdicts."""
+    from urllib.parse import unquote, urlparse
+
+    from browser import panel_contents
+
+    from study.reports import claims
+
+    url, _, _, _, out = rehearsal
+    page = (out / "index.html").read_text()
+    assert page.index("id='verdicts'") < page.index("<nav>")
+    badges, links = panel_contents(out / "index.html", "verdicts")
+    by_claim = results.verdicts(url, reps=200)
+    assert [text for _, text, _ in badges] == list(by_claim.verdict) and len(badges) == len(claims.CLAIMS)
+    assert all(cls == f"badge {text.lower()}" and drawn for cls, text, drawn in badges)
+    assert len(links) == len(claims.CLAIMS)
+    for href, anchor in links:
+        target = urlparse(href)
+        assert anchor is True or (anchor is None and Path(unquote(target.path)).is_file()), href
+    assert (by_claim.verdict != "MISSING").all(), by_claim[["claim", "verdict", "needs"]].to_string()
