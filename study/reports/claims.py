@@ -59,7 +59,14 @@ class Claim:
     """What it compares: ``final`` (the final score), ``frame:F`` (the score at frame F), a training metric's
     name (its mean over training), ``probe`` (hardness of probe augmentations on policies)."""
     parts: Callable[[Callable[[str], pd.DataFrame]], list[PartSpec]]
-    draws: tuple[Cells, ...] = ()
+    draws: tuple[Cells, ...] | None = None
+    """The cells it rests on; None: those its figure draws (the figure's ``draws``). Probe hardness rests on the
+    figure's policies and probe augmentations, which its reader applies."""
+
+    def rests_on(self) -> tuple[Cells, ...]:
+        from study.reports.registry import lookup
+
+        return lookup(self.figure).draws if self.draws is None else self.draws
 
     @property
     def title(self) -> str:
@@ -383,9 +390,21 @@ def build(source: Source, claims: Sequence[Claim]) -> list[_Built]:
         if any(g is None for g in got.values()):
             out.append(_Built(claim, [], {}, f"study {claim.study} not in the database"))
             continue
+        got = {value: (_drawn(units, claim.rests_on()) if value != "probe" else units, values)
+               for value, (units, values) in got.items()}
         parts = claim.parts(lambda value, got=got: got[value][0])
         out.append(_Built(claim, [p for p in parts if p is not None], got))
     return out
+
+
+def _drawn(units: pd.DataFrame, cells: Sequence[Cells]) -> pd.DataFrame:
+    """The units the declared ``cells`` select (their positions kept: they index the values)."""
+    if not cells:
+        return units
+    keep = pd.Series(False, index=units.index)
+    for sel in cells:
+        keep |= sel.mask(units)
+    return units[keep]
 
 
 def _layout(units: pd.DataFrame, rows: np.ndarray, tasks: list[str]) -> np.ndarray:
