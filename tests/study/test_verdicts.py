@@ -104,7 +104,7 @@ def test_unfinished_runs_say_how_many_a_claim_still_needs(tmp_path):
     path = GRIDS / "scalability.yaml"
     simulate_grids([path], url, tmp_path / "runs", seeds=3, evaluations=1, plant="as_paper")
     Store(url).register(load_grid(path, rehearsal_overrides(path, 4, 1)))  # a fourth seed registered, not run
-    assert {r["profile"] for r in results.runs(url).runtime} == {"as_paper"}  # the executor ran the profile
+    assert {r["profile"] for r in results.runs(url, status="done").runtime} == {"as_paper"}  # the executor ran the profile
     table = results.verdicts(url, reps=300)
     row = table.set_index("claim").loc["scalability-quantities"]
     assert row.runs == 6 and row.seeds == 3 and row.excluded == 2 and "status pending 2" in row.needs
