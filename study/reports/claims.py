@@ -316,6 +316,8 @@ class Source:
     indexed 0..n-1, ``values`` ``(n, sims)`` (NaN where a unit does not count). None: the study is absent."""
 
     sims = 1
+    simulated = True
+    """Whether the data are simulated (not results of training): said above every verdict table."""
 
     def units(self, study: str, value: str) -> tuple[pd.DataFrame, np.ndarray] | None:
         raise NotImplementedError
@@ -329,6 +331,7 @@ class StoreSource(Source):
 
         self.ctx = Context(store, protocol="runs")
         self._cache: dict = {}
+        self.simulated = False
 
     def units(self, study: str, value: str):
         if (study, value) not in self._cache:
@@ -339,6 +342,7 @@ class StoreSource(Source):
         if study not in self.ctx.store.studies():
             return None
         sd = self.ctx.data(study)
+        self.simulated |= sd.simulated
         if value == "probe":
             return self._probes(study)
         runs = sd.runs.reset_index(drop=True)
@@ -495,6 +499,7 @@ def verdicts(source: Source, claims: Sequence[Claim] | None = None, level: float
         by_claim["figure"] = by_claim.claim.map(lambda k: meta[k][1])
         by_claim["study"] = by_claim.claim.map(lambda k: meta[k][2])
         by_claim["finding"] = by_claim.claim.map(lambda k: meta[k][3])
+        by_claim.attrs["simulated"] = source.simulated
     return by_claim, by_part
 
 
@@ -509,7 +514,11 @@ def lines(by_claim: pd.DataFrame, by_part: pd.DataFrame | None = None, level: fl
     """The verdict table as text: one line per claim, then (with ``by_part``) one per part."""
     from study.reports.render import to_markdown
 
-    out = [f"claim verdicts ({1 - level:.0%} stratified-bootstrap intervals of each IQM contrast, one run one "
+    from study.reports.render import SIMULATED
+
+    out = [f"{SIMULATED}: these verdicts rehearse the analysis, they are not findings"] \
+        if by_claim.attrs.get("simulated") else []
+    out += [f"claim verdicts ({1 - level:.0%} stratified-bootstrap intervals of each IQM contrast, one run one "
            "sample; rule: docs/reports.md, Claim verdicts)"]
     table = pd.DataFrame({
         "claim": by_claim.claim, "verdict": by_claim.verdict,

@@ -112,4 +112,4 @@ def test_unfinished_runs_say_how_many_a_claim_still_needs(tmp_path):
     assert absent.verdict == v.MISSING and absent.needs == "study hardness not in the database"
     out = CliRunner().invoke(cli, ["report", "--db", url, "--claims", "--reps", "300"], catch_exceptions=False)
     assert out.exit_code == 0 and "| scalability-quantities |" in out.output and "| MISSING |" in out.output
-    assert "2 runs excluded (status pending 2)" in out.output
+    assert "2 runs excluded (status pending 2)" in out.output and out.output.startswith("SIMULATED DATA")
