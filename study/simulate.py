@@ -135,13 +135,10 @@ def quality(spec: dict[str, Any], plant: Profile | None = None) -> float:
     return q
 
 
-PAPER_ORDER = ("pad_crop", "rand_pr", "crop_shift_hd", "translate_hd", "rotate", "cutout")
-"""The six ops of the fusion study, best first as the paper ranks them alone (Finding 4's "better" op)."""
-
-
 def _profile_quality(spec: dict[str, Any], plant: Profile) -> float:
     """Quality under a profile: the planted model with each effect's sign set by the profile; under ``null``
     every op has the same base and no effect moves a score."""
+    from study.reports.claims import PAPER_ORDER  # Finding 4's "better" op of a pair: the first there
     from study.reports.data import cell_attributes
 
     a, s = cell_attributes(spec), plant.sign

@@ -30,10 +30,11 @@ from study.analysis import verdicts as v
 from study.reports.data import abbreviation
 from study.reports.registry import Cells
 
-HD_OPS = ("pad_resize_hd", "crop_shift_hd", "translate_hd")
-PAPER_ORDER = ("pad_crop", "rand_pr", "crop_shift_hd", "translate_hd", "rotate", "cutout")
-"""The fusion study's six ops, best first as the paper ranks them alone: Finding 4's "better" op of a pair is the
-one first here (fixed before the data, so that choosing it cannot favour the claim)."""
+from study.reports.findings import FUSION_OPS as PAPER_ORDER
+from study.reports.findings import HD_OPS
+
+# PAPER_ORDER: the fusion study's six ops, best first as the paper ranks them alone: Finding 4's "better" op of a
+# pair is the one first there (fixed before the data, so that choosing it cannot favour the claim).
 RETURN_SCALE = 1000.0
 """Returns are compared normalised (return / 1000), as the figures' IQMs."""
 DEFAULT_REPS = 2000
