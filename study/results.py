@@ -1,7 +1,8 @@
 """Results as tidy pandas DataFrames, for notebooks: ``from study import results``.
 
 Every function takes ``db``: a :class:`study.store.Store`, an SQLAlchemy URL, a path to an SQLite
-file, or None for ``$AUGSTUDY_DB`` (else ``study.db`` in the current directory). Filters take one
+file (relative to the current folder), or None for ``$AUGSTUDY_DB`` (the same forms; else ``study.db`` in
+the current folder): the rule of ``--db`` (:func:`study.store.database_url`). Filters take one
 value or a list of accepted values and match each run's *resolved* configuration, whatever syntax its
 grid used: ``augmentation="pad_resize_hd"`` (a name), ``augmentation={"name": "pad_crop", "pad": 4}``
 (some of its parameters), ``params={"augmentation.strength": 8, "agent.lr": 1e-4}`` (dotted paths
@@ -25,7 +26,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from study.store import Store, default_url, reading
+from study.store import Store, database_url, reading
 
 _STORES: dict[str, Store] = {}
 __all__ = ["open_store", "runs", "episodes", "curves", "final_returns", "final_scores", "excluded", "probes",
@@ -40,8 +41,7 @@ def open_store(db: Store | str | Path | None = None) -> Store:
     """The store for ``db`` (see the module doc); an existing Store is returned as is."""
     if isinstance(db, Store):
         return db
-    text = default_url() if db is None else str(db)
-    url = text if "://" in text else f"sqlite:///{Path(text).resolve()}"
+    url = database_url(db)
     if url not in _STORES:  # one engine per database for the notebook's life, not one per call
         _STORES[url] = Store(url)
     return _STORES[url]

@@ -7,16 +7,17 @@ import functools
 import click
 
 from study.settings import EXECUTORS
-from study.store.store import ENV_VAR, default_url
+from study.store.store import ENV_VAR, database_url
 
 db_option = click.option(
-    "--db", "db_url", default=None, metavar="URL",
-    help=f"Results database, any SQLAlchemy URL. Default: ${ENV_VAR}, else sqlite:///study.db in the "
-         "current directory.")
+    "--db", "db_url", default=None, metavar="PATH|URL",
+    help=f"Results database: the path of an SQLite file (relative to the current folder) or any SQLAlchemy URL. "
+         f"Default: ${ENV_VAR} (the same forms), else study.db in the current folder.")
 
 
 def resolve_db(db_url: str | None) -> str:
-    return db_url or default_url()
+    """``--db`` (None: ``$AUGSTUDY_DB``, else study.db) as a URL, by the one rule (``database_url``)."""
+    return database_url(db_url)
 
 run_root_option = click.option(
     "--run-root", default="runs", show_default=True, type=click.Path(file_okay=False),

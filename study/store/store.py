@@ -13,6 +13,7 @@ import functools
 import json
 import os
 import random
+import re
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -74,12 +75,61 @@ HEARTBEAT_SECONDS = LEASE_SECONDS / 5
 STALLED_SECONDS = HEARTBEAT_SECONDS * 2.5
 """A running run whose last heartbeat is older than this, in seconds, is shown as stalled (``study status``);
 once its lease lapses it is recovered as preempted."""
-__all__ = ["RUN_STATUSES", "Store", "default_url", "ENV_VAR"]
+__all__ = ["RUN_STATUSES", "Store", "database_url", "default_url", "ENV_VAR"]
 
 
 def default_url() -> str:
-    """``$AUGSTUDY_DB`` if set, else the SQLite file ``study.db`` in the current directory."""
-    return os.environ.get(ENV_VAR) or f"sqlite:///{Path('study.db').resolve()}"
+    """``$AUGSTUDY_DB`` if set, else the SQLite file ``study.db`` in the current directory (:func:`database_url`)."""
+    return database_url(None)
+
+
+URL_HINT = ("give a path to an SQLite file (study.db) or an SQLAlchemy URL (sqlite:///study.db, "
+            "sqlite:////abs/study.db, postgresql+psycopg://user@host/db)")
+
+
+def database_url(location: str | os.PathLike | None) -> str:
+    """Where the results database is, by the one rule of every entry point (``--db``, ``$AUGSTUDY_DB``, the
+    notebook API, :class:`Store`): None is ``$AUGSTUDY_DB``, else ``study.db``; a text with ``://`` is an
+    SQLAlchemy URL; anything else is the path of an SQLite file. A relative SQLite path (bare or in a URL) is
+    made absolute from the current folder here, so jobs started elsewhere open the same file. A bad form raises
+    one :class:`DatabaseError` line naming it and the accepted forms."""
+    if location is None and os.environ.get(ENV_VAR, "").strip():
+        try:
+            return _url_of(os.environ[ENV_VAR])
+        except DatabaseError as e:
+            raise DatabaseError(f"${ENV_VAR}: {e}") from None
+    return _url_of("study.db" if location is None else location)
+
+
+def _url_of(location: str | os.PathLike) -> str:
+    text = os.fspath(location).strip()
+    if not text:
+        raise DatabaseError(f"the database location is empty; {URL_HINT}")
+    if "://" not in text:
+        if re.match(r"[A-Za-z][\w+.-]*:(?!\\)", text) and not Path(text).exists():
+            raise DatabaseError(f"{text!r} is neither a database URL (no ://) nor an existing file; {URL_HINT}")
+        path = Path(text).expanduser().resolve()
+        if path.is_dir():
+            raise DatabaseError(f"{text!r} is a folder, not a database file; {URL_HINT}")
+        return f"sqlite:///{path}"
+    try:
+        parsed = make_url(text)
+    except (ArgumentError, ValueError) as e:  # ValueError: a port that is not a number
+        raise DatabaseError(f"{text!r} is not a database URL ({e}); {URL_HINT}") from None
+    if parsed.get_backend_name() != "sqlite":
+        return text
+    if parsed.host or parsed.port or parsed.username:  # sqlite://study.db: the file's name was read as a host
+        raise DatabaseError(f"{text!r}: an SQLite URL has no host; its file follows three slashes "
+                            f"(sqlite:///{parsed.host or ''}{parsed.database or ''} relative, sqlite:////abs/study.db "
+                            "absolute), or give the path itself")
+    if parsed.database in (None, "", ":memory:") or parsed.database.startswith("file:"):
+        return text
+    database = Path(parsed.database).expanduser()
+    if database.is_absolute() and str(database) == parsed.database:
+        return text
+    if database.resolve().is_dir():
+        raise DatabaseError(f"{text!r} is a folder, not a database file; {URL_HINT}")
+    return parsed.set(database=str(database.resolve())).render_as_string(hide_password=False)
 
 
 def _now() -> dt.datetime:
@@ -130,12 +180,8 @@ def damaged(url: str, error: BaseException) -> str:
 
 class Store:
     def __init__(self, url: str | None = None, *, migrate: bool = False):
-        self.url = url or default_url()
-        try:
-            parsed = make_url(self.url)
-        except ArgumentError:
-            raise DatabaseError(f"{self.url!r} is not a database URL; give an SQLAlchemy URL such as "
-                                "sqlite:///study.db or postgresql+psycopg://user@host/db") from None
+        self.url = database_url(url or None)
+        parsed = make_url(self.url)
         if (not migrate and parsed.get_backend_name() == "sqlite" and parsed.database not in (None, "", ":memory:")
                 and not Path(parsed.database).exists()):
             raise DatabaseError(f"no results database at {self.url}: run `study launch GRID` (or "

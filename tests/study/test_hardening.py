@@ -179,7 +179,7 @@ def test_a_sync_racing_a_live_resumed_run_deletes_nothing_it_did_not_read(tmp_pa
 
 
 @pytest.mark.parametrize("url, fragment", [
-    ("garbage", "not a database URL"),
+    ("garbage", "no results database at sqlite:///"),  # a path: of a file that is not there
     ("mysql://u@localhost/x", "no driver"),
     ("postgresql+nosuchdriver://u@localhost/x", "no driver"),
 ])
