@@ -18,6 +18,7 @@ are environment frames.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
@@ -26,7 +27,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from study.store import Store, database_url, reading
+from agent.config import RunConfig
+from study.analysis import PROTOCOLS
+from study.errors import UnknownKeyError
+from study.store import RUN_STATUSES, Store, database_url, reading
 
 _STORES: dict[str, Store] = {}
 __all__ = ["open_store", "runs", "episodes", "curves", "final_returns", "final_scores", "excluded", "probes",
@@ -52,15 +56,65 @@ def runs(db=None, *, study=None, task=None, seed=None, status=None, params: Mapp
     """One row per run. Columns: run_id, study, cell (label), cell_key, params (the cell's axis values as
     its grid wrote them), task, seed, status, attempt, train_frames, frames_done, host, device, job_id,
     code_version, started_at, finished_at, wall_seconds, error, config (the resolved RunConfig), runtime."""
+    unknown = sorted(set(config_filters) - set(CONFIG_KEYS))
+    if unknown:
+        raise UnknownKeyError("keyword", unknown[0], {*FILTERS, *CONFIG_KEYS})
     store = open_store(db)
     studies = _values(study)
+    if studies:
+        _known("study", studies, store.studies())
     frame = reading.runs(store, studies[0] if studies and len(studies) == 1 else None)
+    if status is not None:
+        _known("status", _values(status), RUN_STATUSES)
     for column, wanted in (("study", study), ("task", task), ("seed", seed), ("status", status)):
         if wanted is not None:
+            if column in ("task", "seed"):
+                _known(column, _values(wanted), frame[column])
             frame = frame[frame[column].isin(_values(wanted))]
     for path, wanted in {**(params or {}), **config_filters}.items():
-        frame = frame[frame["config"].map(lambda c, p=path, w=wanted: _matches(_lookup(c, p), w))]
+        frame = frame[_selected(frame, path, wanted)]
     return frame.reset_index(drop=True)
+
+
+FILTERS = ("study", "task", "seed", "status", "params")
+CONFIG_KEYS = tuple(f.name for f in dataclasses.fields(RunConfig))
+"""The keywords a filter takes: the named ones, and the resolved config's top-level keys (``augmentation=``)."""
+
+
+def _known(kind: str, wanted: list, present) -> None:
+    """Every ``wanted`` value is one the database holds (``present``), as the CLI checks its options: else one
+    :class:`UnknownKeyError` naming it and the valid values, never a silently empty table."""
+    valid = sorted(set(present), key=str)
+    for value in wanted:
+        if value not in valid:
+            raise UnknownKeyError(kind, value, [str(v) for v in valid] or ["(none: the selection is empty)"])
+
+
+def _selected(frame: pd.DataFrame, path: str, wanted: Any) -> pd.Series:
+    """Which runs of ``frame`` the filter ``path=wanted`` keeps. A path no selected run's config has, or an
+    accepted value no selected run has there, is an :class:`UnknownKeyError` naming the valid ones."""
+    actual = frame["config"].map(lambda c: _lookup(c, path))
+    if frame.empty:
+        return pd.Series(False, index=frame.index)
+    if all(a is _MISSING for a in actual):
+        head, _, _ = path.rpartition(".")
+        level = {k for c in frame["config"] for k in (_keys(_lookup(c, head)) if head else c)}
+        raise UnknownKeyError("config key", path, [f"{head}.{k}" if head else k for k in level])
+    for w in _accepted(wanted):
+        if not actual.map(lambda a, w=w: _matches(a, [w])).any():
+            raise UnknownKeyError(path, w, sorted({_shown(a, w) for a in actual if a is not _MISSING}))
+    return actual.map(lambda a: _matches(a, wanted))
+
+
+def _keys(value: Any) -> list:
+    return list(value) if isinstance(value, Mapping) else []
+
+
+def _shown(actual: Any, wanted: Any) -> str:
+    """A value a filter could have given, as the user wrote theirs: an augmentation's name for a name."""
+    if isinstance(actual, Mapping) and "name" in actual and not isinstance(wanted, Mapping):
+        return str(actual["name"])
+    return repr(actual) if not isinstance(actual, str) else actual
 
 
 def episodes(db=None, **filters) -> pd.DataFrame:
@@ -95,13 +149,18 @@ def final_returns(db=None, **filters) -> pd.DataFrame:
     return out[cols].sort_values(["study", "cell", "task", "seed"]).reset_index(drop=True)
 
 
-def final_scores(db=None, *, scale: float | None = None, protocol: str = "runs", **filters) -> dict[str, np.ndarray]:
-    """``{cell: (runs, tasks) array}`` of final returns divided by ``scale`` (default: the DMC constant 1000,
+def final_scores(db=None, *, scale: float | None = None, protocol: str = PROTOCOLS[0],
+                 **filters) -> dict[str, np.ndarray]:
+    """``{cell: (rows, tasks) array}`` of final returns divided by ``scale`` (default: the DMC constant 1000,
     as :mod:`study.analysis.stats` expects), tasks in sorted order: ready for ``stats.interval_estimates``
-    (or rliable, where every task has the same number of runs). A task with fewer counted runs than the
-    others has NaN below its last one; no run is dropped. ``protocol="episodes"`` gives one row per final
-    episode instead of per run (the reports' default). Keys are cell labels, ``study: cell`` when the
+    (or rliable, where every task has the same number of rows). The protocol is the reports' (``study report
+    --protocol``), with their default: ``"episodes"`` (the paper's) gives one row per final evaluation
+    episode of every counted run, so ``stats.interval_estimates`` of it gives the IQM and interval that
+    ``study report`` prints; ``"runs"`` one row per run (its mean final return). A task with fewer rows than
+    the others has NaN below its last one; no run is dropped. Keys are cell labels, ``study: cell`` when the
     filters select several studies."""
+    if protocol not in PROTOCOLS:
+        raise UnknownKeyError("protocol", protocol, PROTOCOLS)
     from study.analysis.stats import SCORE_SCALE
     from study.reports.data import matrix
 

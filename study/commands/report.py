@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from study.analysis import DEFAULT_REPS
+from study.analysis import DEFAULT_REPS, PROTOCOLS
 from study.commands.common import db_option, resolve_db, run_root_option, sync_first
 from study.store import Store
 
@@ -33,7 +33,7 @@ from study.store import Store
               help="Bootstrap repetitions for the 95% confidence intervals.")
 @click.option("--seed", default=0, show_default=True, type=int,
               help="Seed of the bootstrap: the same database and seed give identical tables.")
-@click.option("--protocol", type=click.Choice(["episodes", "runs"]), default="episodes", show_default=True,
+@click.option("--protocol", type=click.Choice(PROTOCOLS), default=PROTOCOLS[0], show_default=True,
               help="episodes: the paper's (IQM over every final evaluation episode of every seed); runs: a run's "
                    "score is the mean of its final evaluation episodes.")
 @click.option("--bootstrap", type=click.Choice(["vectorised", "rliable"]), default="vectorised", show_default=True,

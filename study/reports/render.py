@@ -14,6 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from study.analysis import PROTOCOLS  # noqa: E402
 from study.analysis.stats import DEFAULT_REPS  # noqa: E402
 from study.reports import data as study_data  # noqa: E402
 from study.reports import style  # noqa: E402
@@ -46,7 +47,7 @@ class Context:
     store: object
     reps: int = DEFAULT_REPS
     seed: int = 0
-    protocol: str = "episodes"
+    protocol: str = PROTOCOLS[0]
     """episodes (the paper's: IQM over every final-evaluation episode of every seed) or runs (a run's
     score is the mean of its final episodes)."""
     bootstrap: str = "vectorised"

@@ -71,7 +71,8 @@ def test_runs_filters(db):
     assert len(none) == 6 and set(none.cell) == {"augmentation=none"}
     assert len(results.runs(db, augmentation="pad_crop")) == 6  # an augmentation matches by its name
     assert len(results.runs(db, params={"augmentation": {"name": "pad_crop", "pad": 4}})) == 6
-    assert results.runs(db, study="other").empty
+    with pytest.raises(results.UnknownKeyError, match="unknown study 'other'; valid: small"):
+        results.runs(db, study="other")
 
 
 def test_episodes_and_curves(db):
@@ -87,7 +88,7 @@ def test_episodes_and_curves(db):
 
 
 def test_final_scores_ready_for_rliable(db):
-    scores = results.final_scores(db)
+    scores = results.final_scores(db, protocol="runs")
     assert set(scores) == {"augmentation=none", "augmentation=pad_crop"}
     none = scores["augmentation=none"]
     assert none.shape == (3, 2)  # seeds x tasks (cartpole_balance, walker_walk)
@@ -98,6 +99,8 @@ def test_final_scores_ready_for_rliable(db):
     assert pad.shape == (3, 2) and np.isnan(pad[2, 1]) and np.isfinite(pad).sum() == 5
     finals = results.final_returns(db)
     assert len(finals) == 11 and set(finals.frame) == {2000}
+    episodes = results.final_scores(db)["augmentation=none"]  # the reports' protocol: a row per final episode
+    assert episodes.shape == (6, 2) and np.allclose(episodes.reshape(3, 2, 2).mean(axis=1), expected)
 
 
 def test_what_does_not_count_is_listed_and_announced(db):
