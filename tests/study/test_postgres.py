@@ -75,7 +75,7 @@ def test_grid_results_views_and_journals_on_postgres(pg_url, tmp_path):
     assert len(runs) == 12 and (runs.status == "done").sum() == 11
     curves = results.curves(store)
     assert curves.mean_return.isna().sum() == 1  # NaN survives PostgreSQL too
-    scores = results.final_scores(store)
+    scores = results.final_scores(store, protocol="runs")
     assert scores["augmentation=none"].shape == (3, 2)
     with store.engine.connect() as conn:
         view = conn.execute(text("SELECT COUNT(*), COUNT(mean_return) FROM v_curves")).one()

@@ -203,7 +203,7 @@ def test_planted_best_method_wins_table1_and_the_api_agrees(rehearsal):
     api = finals.assign(task=finals.task.map(c.task_title)).groupby(["task", "method"])["score"].mean()
     report = ours.set_index(["task", "method"])["mean"]
     assert np.allclose(api.sort_index().to_numpy(), report.sort_index().to_numpy())
-    scores = results.final_scores(url, study="dmc")
+    scores = results.final_scores(url, study="dmc", protocol="runs")
     assert all(m.shape == (2, 12) and np.isfinite(m).all() for m in scores.values())
 
 
