@@ -103,15 +103,19 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
 
 
 def _per_study(ctx, study_name, out_dir):
+    from study.errors import ConfigError
     from study.names import study_name_problem
     from study.reports import data as study_data
     from study.reports import registry
-    from study.reports.studies import excluded_counts, write_study_report
+    from study.reports.studies import excluded_counts, study_report, terminal_lines
 
-    studies = [study_name] if study_name else ctx.store.studies()
+    known = ctx.store.studies()
+    studies = [study_name] if study_name else known
     if not studies:
         raise click.ClickException(f"no studies in {ctx.store.url}: run `study launch GRID` first")
-    click.echo("what counts: " + "; ".join(study_data.POLICY))
+    if study_name and study_name not in known:  # said before anything else is printed
+        raise ConfigError(f"no study {study_name!r} in {ctx.store.url}; studies there: {', '.join(known) or '(none)'}")
+    click.echo("what counts: " + study_data.POLICY_LINE)
     for name in studies:
         problem = study_name_problem(name)
         if problem:  # a name from the database becomes a folder: the one rule, wherever it came from
@@ -119,7 +123,9 @@ def _per_study(ctx, study_name, out_dir):
             continue
         # one study: into --out itself; every study: each into a folder of its own, never over another's
         out = out_dir if study_name and out_dir else Path(out_dir or "reports") / name
-        paths = write_study_report(ctx, name, out)
+        paths, table = study_report(ctx, name, out)
+        for line in terminal_lines(ctx, ctx.data(name), table):
+            click.echo(line)
         for draw in registry.study_artifacts(name):  # e.g. the fidelity verdict
             files, lines = draw(ctx, ctx.data(name), Path(out))
             paths += files

@@ -64,7 +64,7 @@ def build(ctx: Context, artifacts: list[Artifact], out: str | None, index: bool,
 
 def summary(ctx: Context, outcomes: list[Outcome]) -> list[str]:
     """What the report printed on the terminal: the policy, then what was excluded and why."""
-    lines = ["what counts: " + "; ".join(study_data.POLICY)]
+    lines = ["what counts: " + study_data.POLICY_LINE]
     if any(o.simulated for o in outcomes):
         lines.append(SIMULATED + ": the artifacts marked simulated are drawn from simulated runs")
     excluded = exclusions(ctx, [o.study for o in outcomes if o.study])

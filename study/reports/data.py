@@ -44,6 +44,9 @@ POLICY = [
     "curves also draw unfinished runs up to their latest evaluation, marked in progress (the mean at a frame "
     "averages the runs evaluated there); every score, statistic and table counts done runs only",
 ]
+POLICY_LINE = ("done runs only, each scored at its frame budget; none dropped, none imputed (docs/reports.md, "
+               "What counts; the report's .md files give it whole)")
+""":data:`POLICY` in one line, for the terminal."""
 FUSION_SCHEMES = tuple(n for n in AUGMENTATIONS if AUGMENTATIONS[n].is_fusion)
 """composing, cycling, mixing, sampling: the schemes whose ``ops`` are members (the ops declare it)."""
 CURVE_COLUMNS = ["run_id", "cell", "task", "seed", "frame", "mean_return", "episodes"]

@@ -111,10 +111,15 @@ def table1(ctx):
     means = pd.DataFrame(index=tasks + ["Average score"], columns=columns, dtype=float)
     counted = frame[frame.source != "paper"].groupby(["method", "source"]).runs.unique()
     uniform = {f"{m} ({src})": int(ns[0]) for (m, src), ns in counted.items() if len(ns) == 1}
+    # the budget our runs had, said where their numbers are: a micro grid's 2k-frame runs are not "after 1.5M"
+    budgets = frame[frame.source == "ours"].groupby("method").frame.unique()
+    one_budget = {f"{m} (ours)": int(fs[0]) for m, fs in budgets.items() if len(fs) == 1}
     for r in frame.itertuples():
         col = f"{r.method} ({r.source})"
         per_cell = r.source != "paper" and col not in uniform  # runs differ between tasks: say it per cell
-        wide.loc[r.task, col] = c.pm(r.mean, r.std) + (f" (n={r.runs})" if per_cell else "")
+        at = r.source == "ours" and col not in one_budget  # so do budgets
+        said = ", ".join(([f"n={r.runs}"] if per_cell else []) + ([f"{style.frames(r.frame)} frames"] if at else []))
+        wide.loc[r.task, col] = c.pm(r.mean, r.std) + (f" ({said})" if said else "")
         means.loc[r.task, col] = r.mean
     average = means.loc[tasks].mean(axis=0, skipna=True)
     # The paper prints its own averages (computed before rounding the per-task numbers): show those.
@@ -132,7 +137,9 @@ def table1(ctx):
             part = means[cols]
             best[cols] = part.eq(part.max(axis=1), axis=0) & part.notna()
     display = wide.fillna("").reset_index(names="Tasks")
-    display.columns = ["Tasks", *[col[:-1] + f", n={uniform[col]})" if col in uniform else col for col in columns]]
+    display.columns = ["Tasks", *[col[:-1] + (f", n={uniform[col]}" if col in uniform else "")
+                                  + (f", {style.frames(one_budget[col])} frames" if col in one_budget else "") + ")"
+                                  for col in columns]]
     bold = best.reset_index(drop=True)
     bold.insert(0, "Tasks", False)
     averages = pd.DataFrame({"task": "Average score", "method": [col.rsplit(" (", 1)[0] for col in columns],
@@ -142,9 +149,9 @@ def table1(ctx):
                                                                                           "frame": object})],
                       ignore_index=True)
     note = ("Mean ± std over seeds of each run's mean return over its final evaluation (paper: 10 seeds x 10 "
-            "episodes after 1.5M frames); n counts runs (in a column's header when every task has as many): ours, "
-            "and DrQ-v2's published curves (study import drqv2-curves) read at 1.5M frames where the database holds "
-            "them; in bold, the best mean of the row among the paper's methods and among ours, each. Paper "
+            "episodes after 1.5M frames); n counts runs and frames are our runs' budget (each in a column's header when "
+            "every task has the same): ours at each run's budget, and DrQ-v2's published curves (study import "
+            "drqv2-curves) read at 1.5M frames where the database holds them; in bold, the best mean of the row among the paper's methods and among ours, each. Paper "
             "numbers of previous methods are from the A-LIX report, as in the paper. w/o DA (ours), which the "
             f"paper's table does not have, where the database holds the opt-in study {DMC_WITHOUT_DA} "
             "(grids/dmc_without_da.yaml).")

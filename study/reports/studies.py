@@ -60,13 +60,42 @@ def curve_label(cell: str, progress: pd.DataFrame) -> str:
 
 def write_study_report(ctx: Context, study: str, out_dir: str | Path) -> list[Path]:
     """``learning_curves.png/.pdf`` and ``final_returns.csv/.md`` of ``study`` into ``out_dir``."""
+    return study_report(ctx, study, out_dir)[0]
+
+
+def study_report(ctx: Context, study: str, out_dir: str | Path) -> tuple[list[Path], pd.DataFrame]:
+    """:func:`write_study_report`'s files, and the table of final returns they hold (:func:`final_table`)."""
     sd = ctx.data(study)
     if sd.runs.empty:
         known = ctx.store.studies()
         raise ConfigError(f"no study {study!r} in {ctx.store.url}; studies there: {', '.join(known) or '(none)'}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    return [*_learning_curves(sd, out), *_final_returns(ctx, sd, out)]
+    table = final_table(ctx, sd)
+    return [*_learning_curves(sd, out), *_final_returns(ctx, sd, out, table)], table
+
+
+def terminal_lines(ctx: Context, sd: study_data.StudyData, table: pd.DataFrame) -> list[str]:
+    """The table of final returns as the terminal shows it: a heading saying what the numbers are (the frame
+    budget the runs had, the protocol, the interval), then one aligned row per cell and task."""
+    budgets = sorted({int(f) for f in table.frame.dropna()})
+    at = ", ".join(style.frames(f) for f in budgets) or "no run done yet"
+    heading = (f"{sd.name}{' (SIMULATED)' if sd.simulated else ''}: final return at each run's frame budget "
+               f"({at} frames), mean ± std over runs; IQM of return/1000 over runs x tasks (protocol "
+               f"{ctx.protocol}) [95% interval]")
+    left = {k: table[k].str.ljust(max(table[k].str.len().max(), len(k))) for k in ("cell", "task")}
+    rows = pd.DataFrame({
+        "cell": left["cell"], "task": left["task"], "runs": table.runs,
+        "frames": [style.frames(f) if pd.notna(f) else "" for f in table.frame],
+        "return": [f"{m:.1f} ± {sd_:.1f}" if pd.notna(m) else "" for m, sd_ in zip(table.mean_return,
+                                                                                  table.std_return.fillna(0),
+                                                                                  strict=True)],
+        "IQM [95% CI]": [f"{i:.3f} [{lo:.3f}, {hi:.3f}]" if pd.notna(i) else "" for i, lo, hi in
+                         zip(table.iqm_norm, table.ci95_low_norm, table.ci95_high_norm, strict=True)],
+        "unfinished": table.unfinished})
+    if not rows.unfinished.any():
+        rows = rows.drop(columns="unfinished")
+    return [heading, *rows.to_string(index=False, justify="left").splitlines()]
 
 
 def _learning_curves(sd: study_data.StudyData, out: Path) -> list[Path]:
@@ -108,9 +137,8 @@ def _learning_curves(sd: study_data.StudyData, out: Path) -> list[Path]:
     return written
 
 
-def _final_returns(ctx: Context, sd: study_data.StudyData, out: Path) -> list[Path]:
+def _final_returns(ctx: Context, sd: study_data.StudyData, out: Path, table: pd.DataFrame) -> list[Path]:
     """The done-only table as CSV and Markdown; the Markdown says what is still running and what was excluded."""
-    table = final_table(ctx, sd)
     table.to_csv(out / "final_returns.csv", index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
     notes = [f"# {sd.name}: final evaluation returns", ""]
     if sd.simulated:
@@ -138,4 +166,4 @@ def excluded_counts(sd: study_data.StudyData) -> list[str]:
     return [f"excluded {int(n)} run(s) of {sd.name}: {reason}" for reason, n in counts.items()]
 
 
-__all__ = ["final_table", "write_study_report", "excluded_counts"]
+__all__ = ["final_table", "write_study_report", "study_report", "terminal_lines", "excluded_counts"]

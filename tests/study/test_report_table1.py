@@ -70,7 +70,7 @@ def test_table1_from_paper_valued_runs_reproduces_the_paper(tmp_path):
     for r in paper.itertuples():
         assert f"| {r.mean} ± {r.std} |" in md or f"| **{r.mean} ± {r.std}** |" in md
     # every column of ours has 10 runs per task: said once, in its header, not in every cell
-    assert "(n=" not in md.split("\n| Tasks |")[1].split("\n", 2)[2] and "CycAug (ours, n=10)" in md
+    assert "(n=" not in md.split("\n| Tasks |")[1].split("\n", 2)[2] and "CycAug (ours, n=10, 1.5M frames)" in md
     assert "| w/o DA (ours" not in md  # the opt-in column only where its runs are (grids/dmc_without_da.yaml)
     average = table[(table.task == "Average score") & (table.source == "ours")].set_index("method")["mean"]
     for method in METHODS:

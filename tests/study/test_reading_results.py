@@ -1,5 +1,6 @@
-"""The notebook API as a user types it, on the simulated micro study: each typo is an error naming the valid
-values (never an empty table), and its numbers are the report's."""
+"""Reading a study's results as a user does, on the simulated micro study: the notebook API (each typo is an
+error naming the valid values, never an empty table; its numbers are the report's) and `study report`'s
+terminal (its table, the budget its runs had, an unknown study in one line before anything else)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from study import results
 from study.analysis import stats
 from study.cli import _register, cli
 from study.errors import AugstudyError
-from tests.conftest import ROOT
+from tests.conftest import ROOT, one_line_error, study_main
 
 REPS = 200
 
@@ -67,3 +68,34 @@ def test_the_notebook_gives_the_reports_numbers(micro, tmp_path):
     finals = results.final_returns(url, study="micro").groupby("cell").score.agg(["mean", "std"])
     assert finals["mean"].to_numpy() == pytest.approx(table.mean_return.to_numpy(), rel=1e-5)
     assert finals["std"].to_numpy() == pytest.approx(table.std_return.to_numpy(), rel=1e-5)
+
+
+def test_report_of_a_study_prints_its_table(micro, tmp_path, monkeypatch, capsys):
+    url, run_root = micro
+    code, out = study_main(monkeypatch, capsys, "report", "--db", url, "--study", "micro", "--out", str(tmp_path),
+                           "--reps", str(REPS), "--run-root", run_root)
+    assert code == 0, out
+    policy = next(line for line in out.splitlines() if line.startswith("what counts: "))
+    assert len(policy) < 200
+    assert "micro (SIMULATED): final return at each run's frame budget (2k frames)" in out
+    table = pd.read_csv(tmp_path / "final_returns.csv")
+    for row in table.itertuples():  # every number of the table, as the file has it, on the terminal
+        line = next(line for line in out.splitlines() if line.startswith(row.cell + " "))
+        assert f"{row.mean_return:.1f} ± {row.std_return:.1f}" in line and f"{row.iqm_norm:.3f} [" in line, line
+
+
+def test_report_of_an_unknown_study_is_one_line_and_nothing_else(micro, tmp_path, monkeypatch, capsys):
+    code, out = study_main(monkeypatch, capsys, "report", "--db", micro[0], "--study", "mikro", "--out",
+                           str(tmp_path), "--run-root", micro[1])
+    one_line_error(code, out, "no study 'mikro'", "studies there: micro")
+    assert len(out.strip().splitlines()) == 1 and not any(tmp_path.iterdir())
+
+
+def test_the_paper_table_names_the_budget_of_the_runs_it_holds(micro, tmp_path, monkeypatch, capsys):
+    code, out = study_main(monkeypatch, capsys, "report", "--db", micro[0], "--table", "DM Control Results",
+                           "--study", "micro", "--out", str(tmp_path), "--reps", str(REPS), "--run-root", micro[1])
+    assert code == 0, out
+    header = next(line for line in (tmp_path / "dm_control_results.md").read_text().splitlines()
+                  if line.startswith("| Tasks |"))
+    assert "DrQ-V2 (ours, n=2, 2k frames)" in header and "w/o DA (ours, n=2, 2k frames)" in header, header
+    assert "DrQ-V2 (paper)" in header  # the paper's columns are its 1.5M frames, as its note says
