@@ -14,6 +14,7 @@ what an earlier import stored is an error naming the record.
 from __future__ import annotations
 
 import hashlib
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -50,24 +51,47 @@ MAX_FRAME = 10**9
 
 
 def _read(path: Path) -> pd.DataFrame:
+    _check_header(path)
     try:
         table = pd.read_csv(path, nrows=MAX_CSV_ROWS + 1)  # every read is bounded
     except (OSError, ValueError, OverflowError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{path}: cannot read as a DrQ-v2 curve CSV: {str(e).strip().splitlines()[0]}") from None
+        said = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        uneven = re.search(r"Expected (\d+) fields in line (\d+), saw (\d+)", said)
+        if uneven:  # pandas' tokenizer words it for its own developers
+            said = f"line {uneven[2]} has {uneven[3]} fields, the header {uneven[1]}"
+        raise ConfigError(f"{path}: not a DrQ-v2 curve CSV: {said}") from None
     if len(table) > MAX_CSV_ROWS:
         raise ConfigError(f"{path}: more than {MAX_CSV_ROWS:,} rows: not a DrQ-v2 curve file (split it)")
     if len(table.columns) and (table.columns[0] == "" or str(table.columns[0]).startswith("Unnamed")):
         table = table.drop(columns=table.columns[0])  # the row index pandas writes: not data
     missing = [c for c in DRQV2_COLUMNS if c not in table.columns]
     if missing:
-        raise ConfigError(f"{path}: missing columns {', '.join(missing)}; a DrQ-v2 curve file has "
-                          f"{', '.join(DRQV2_COLUMNS)}")
+        raise _missing_columns(path, missing)
     table = _checked_values(path, table)
     dupes = table[table.duplicated(["agent", "task", "seed", "frame"], keep=False)]
     if len(dupes):
         row = dupes.iloc[0]
         raise ConfigError(f"{path}: frame {row.frame} of {row.agent} {row.task} seed {row.seed} appears twice")
     return table
+
+
+def _check_header(path: Path) -> None:
+    """The file's first line is a CSV header naming every column of :data:`DRQV2_COLUMNS`: a README or a grid
+    given by mistake is said in one line before pandas reads it."""
+    try:
+        with open(path, "rb") as f:
+            first = f.readline(64 * 1024).decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a DrQ-v2 curve CSV: not UTF-8 text") from None
+    names = {n.strip().strip('"') for n in first.strip().split(",")}
+    missing = [c for c in DRQV2_COLUMNS if c not in names]
+    if missing:
+        raise _missing_columns(path, missing)
+
+
+def _missing_columns(path: Path, missing: list[str]) -> ConfigError:
+    return ConfigError(f"{path}: missing columns {', '.join(missing)}; a DrQ-v2 curve file is a CSV whose first "
+                       f"line names {', '.join(DRQV2_COLUMNS)}")
 
 
 def _checked_values(path: Path, table: pd.DataFrame) -> pd.DataFrame:

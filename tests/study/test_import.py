@@ -15,6 +15,7 @@ from study.cli import _register, cli
 from study.errors import ConfigError, JournalConflictError
 from study.importers import drqv2_curves
 from study.store import Store
+from tests.conftest import ROOT, one_line_error, study_main
 
 # ../shared beside the repository (as CI clones it); AUGSTUDY_SHARED points elsewhere (e.g. a git worktree).
 SHARED = Path(os.environ.get("AUGSTUDY_SHARED") or Path(__file__).resolve().parents[2] / ".." / "shared")
@@ -136,3 +137,16 @@ def test_a_curve_file_with_a_bad_value_is_refused_naming_its_line(tmp_path, row,
         drqv2_curves(store, [bad])
     assert str(refused.value).startswith(f"{bad}:7: ") and fragment in str(refused.value), refused.value
     assert store.row_counts()["runs"] == 0
+
+
+@pytest.mark.parametrize(("text", "fragment"), [
+    (None, "missing columns agent, task, seed, frame, episode_reward, hour; a DrQ-v2 curve file is a CSV"),
+    ("agent,task,seed,frame,episode_reward,hour\na,b,1,2\na,b,1,2,3,4,5,6\n", "line 3 has 8 fields, the header 6"),
+    (b"\xff\xfe\x00", "not UTF-8"),
+], ids=["the-readme", "uneven-rows", "binary"])
+def test_a_file_that_is_no_curve_csv_is_one_line(tmp_path, monkeypatch, capsys, text, fragment):
+    path = ROOT / "README.md" if text is None else tmp_path / "given.csv"
+    if text is not None:
+        path.write_bytes(text if isinstance(text, bytes) else text.encode())
+    code, out = study_main(monkeypatch, capsys, "import", "drqv2-curves", str(path), "--db", str(tmp_path / "x.db"))
+    one_line_error(code, out, str(path), fragment)
