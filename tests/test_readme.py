@@ -1,12 +1,10 @@
-"""The README's quickstart and command table stay true."""
+"""The README's quickstart stays what CI runs (tests/test_doc_examples.py runs it and checks every command
+the README and docs/ name)."""
 
 import re
-import shlex
 
-from study.cli import _register, cli
 from tests.conftest import ROOT
 
-_register()
 README = (ROOT / "README.md").read_text()
 
 
@@ -26,21 +24,6 @@ def test_quickstart_has_the_two_commands():
 def test_ci_runs_the_readmes_test_command():
     test_command = quickstart_blocks()[1].strip().splitlines()[-1]
     assert test_command in (ROOT / ".ci" / "run").read_text()
-
-
-def test_commands_named_in_the_readme_exist():
-    for block in quickstart_blocks():
-        for part in re.split(r"&&|\n", block):
-            words = shlex.split(part)
-            if words and words[0] == "study":
-                cmd = cli.commands.get(words[1])
-                assert cmd is not None, part
-                opts = {o for p in cmd.params for o in getattr(p, "opts", [])}
-                for word in words[2:]:
-                    if word.startswith("--"):
-                        assert word in opts, f"{word} is not an option of study {words[1]}"
-    for name in re.findall(r"^\| `study (\w+)", README, re.M):
-        assert name in cli.commands, name
 
 
 def test_the_micro_grid_exists():
