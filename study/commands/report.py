@@ -138,9 +138,9 @@ def _per_study(ctx, study_name, out_dir):
 
 
 @click.command("report")
-@click.option("--db", "db_path", default="bench/report_paper_scale.db", show_default=True,
-              type=click.Path(dir_okay=False),
-              help="SQLite file of the simulated paper-scale database (built when missing or with --rebuild).")
+@click.option("--db", "db_path", default="bench/report_paper_scale.db", show_default=True, metavar="PATH|URL",
+              help="SQLite file of the simulated paper-scale database (built when missing or with --rebuild): its "
+                   "path or sqlite:/// URL, as every --db.")
 @click.option("--rebuild", is_flag=True, help="Rebuild the simulated database even if it exists.")
 @click.option("--scale", default=1.0, show_default=True, type=click.FloatRange(min=0.0, min_open=True, max=1.0),
               help="Fraction of the grids' evaluations per run to simulate (1 = every 10k frames; smaller is quicker).")
@@ -160,8 +160,14 @@ def _per_study(ctx, study_name, out_dir):
 def bench_report(db_path, rebuild, scale, seeds, reps, out_dir, jobs, grids_dir, rliable_studies):
     """Simulate every grid at paper scale (study.simulate); time `study report --all`, `--aggregate` of every
     study, and the same aggregate statistics through rliable's own functions (prints figures)."""
+    from study.errors import ConfigError
+    from study.placement import sqlite_path
     from study.reports.bench import run_bench
+    from study.store import database_url
 
+    db_path = sqlite_path(database_url(db_path))
+    if db_path is None:
+        raise ConfigError("--db: the bench builds an SQLite file of its own; give its path (or a sqlite:/// URL)")
     studies = None if rliable_studies == "all" else set() if rliable_studies == "none" else \
         {s.strip() for s in rliable_studies.split(",") if s.strip()}
     for line in run_bench(db_path, rebuild=rebuild, scale=scale, seeds=seeds, reps=reps, out_dir=out_dir,

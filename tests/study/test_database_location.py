@@ -63,3 +63,11 @@ def test_a_bad_form_is_one_line_everywhere(in_tmp, monkeypatch, capsys, form, fr
     with pytest.raises(DatabaseError, match=fragment):
         results.open_store(form)
     assert sorted(p.name for p in in_tmp.iterdir()) == ["study.db"]  # nothing created for a refused form
+
+
+@pytest.mark.parametrize("form, fragment", [("sqlite://bench.db", "three slashes"),
+                                            ("postgresql+psycopg://u@h/db", "builds an SQLite file")])
+def test_the_bench_database_follows_the_rule(in_tmp, monkeypatch, capsys, form, fragment):
+    code, out = study_main(monkeypatch, capsys, "bench", "report", "--db", form)
+    one_line_error(code, out, fragment)
+    assert sorted(p.name for p in in_tmp.iterdir()) == ["study.db"]
