@@ -398,8 +398,10 @@ def fusion_table(ctx):
                                                   zip(frame["mean"], frame["std"], strict=True)],
                             "paper (mean ± std)": [c.pm(m, s, 1, 0) for m, s in
                                                    zip(frame.paper_mean, frame.paper_std, strict=True)]})
+    budgets = ", ".join(style.frames(f) for f in sorted(set(pairs.frame)))
     note = ("Final return on the fusion study's task(s) (paper: Quadruped Run), mean ± std over seeds "
-            "of each run's mean final evaluation return.")
+            "of each run's mean final evaluation return" + (f", at our runs' frame budget ({budgets} frames)."
+                                                             if budgets else "."))
     return Table(frame, display, note=note), set(pairs.run_id)
 
 
