@@ -79,11 +79,13 @@ def terminal_lines(ctx: Context, sd: study_data.StudyData, table: pd.DataFrame) 
     """The table of final returns as the terminal shows it: a heading saying what the numbers are (the frame
     budget the runs had, the protocol, the interval), then one aligned row per cell and task."""
     budgets = sorted({int(f) for f in table.frame.dropna()})
-    at = ", ".join(style.frames(f) for f in budgets) or "no run done yet"
+    at = f"({', '.join(style.frames(f) for f in budgets)} frames)" if budgets else "(no run done yet)"
     heading = (f"{sd.name}{' (SIMULATED)' if sd.simulated else ''}: final return at each run's frame budget "
-               f"({at} frames), mean ± std over runs; IQM of return/1000 over runs x tasks (protocol "
+               f"{at}, mean ± std over runs; IQM of return/1000 over runs x tasks (protocol "
                f"{ctx.protocol}) [95% interval]")
-    left = {k: table[k].str.ljust(max(table[k].str.len().max(), len(k))) for k in ("cell", "task")}
+    if table.empty:
+        return [heading, "(no runs)"]
+    left = {k: table[k].str.ljust(max([len(k), *table[k].str.len()])) for k in ("cell", "task")}
     rows = pd.DataFrame({
         "cell": left["cell"], "task": left["task"], "runs": table.runs,
         "frames": [style.frames(f) if pd.notna(f) else "" for f in table.frame],
