@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import re
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -53,7 +54,11 @@ MAX_FRAME = 10**9
 def _read(path: Path) -> pd.DataFrame:
     _check_header(path)
     try:
-        table = pd.read_csv(path, nrows=MAX_CSV_ROWS + 1)  # every read is bounded
+        with warnings.catch_warnings():  # index_col=False: a row with a field too many is refused, not an index
+            warnings.simplefilter("error", pd.errors.ParserWarning)
+            table = pd.read_csv(path, nrows=MAX_CSV_ROWS + 1, index_col=False)  # every read is bounded
+    except pd.errors.ParserWarning:
+        raise ConfigError(f"{path}: not a DrQ-v2 curve CSV: a row has more fields than the header") from None
     except (OSError, ValueError, OverflowError, UnicodeDecodeError) as e:
         said = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         uneven = re.search(r"Expected (\d+) fields in line (\d+), saw (\d+)", said)

@@ -142,8 +142,9 @@ def test_a_curve_file_with_a_bad_value_is_refused_naming_its_line(tmp_path, row,
 @pytest.mark.parametrize(("text", "fragment"), [
     (None, "missing columns agent, task, seed, frame, episode_reward, hour; a DrQ-v2 curve file is a CSV"),
     ("agent,task,seed,frame,episode_reward,hour\na,b,1,2\na,b,1,2,3,4,5,6\n", "line 3 has 8 fields, the header 6"),
+    ("agent,task,seed,frame,episode_reward,hour\na,b,1,2,3,4,5\n", "a row has more fields than the header"),
     (b"\xff\xfe\x00", "not UTF-8"),
-], ids=["the-readme", "uneven-rows", "binary"])
+], ids=["the-readme", "uneven-rows", "one-field-too-many", "binary"])
 def test_a_file_that_is_no_curve_csv_is_one_line(tmp_path, monkeypatch, capsys, text, fragment):
     path = ROOT / "README.md" if text is None else tmp_path / "given.csv"
     if text is not None:
