@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from study.analysis import DEFAULT_REPS
+from study.analysis import DEFAULT_REPS, PROTOCOLS
 from study.commands.common import db_option, resolve_db, run_root_option, sync_first
 from study.store import Store
 
@@ -33,7 +33,7 @@ from study.store import Store
               help="Bootstrap repetitions for the 95% confidence intervals.")
 @click.option("--seed", default=0, show_default=True, type=int,
               help="Seed of the bootstrap: the same database and seed give identical tables.")
-@click.option("--protocol", type=click.Choice(["episodes", "runs"]), default="episodes", show_default=True,
+@click.option("--protocol", type=click.Choice(PROTOCOLS), default=PROTOCOLS[0], show_default=True,
               help="episodes: the paper's (IQM over every final evaluation episode of every seed); runs: a run's "
                    "score is the mean of its final evaluation episodes.")
 @click.option("--bootstrap", type=click.Choice(["vectorised", "rliable"]), default="vectorised", show_default=True,
@@ -120,15 +120,19 @@ def _verdicts(store, finding, level, reps, seed):
 
 
 def _per_study(ctx, study_name, out_dir):
+    from study.errors import ConfigError
     from study.names import study_name_problem
     from study.reports import data as study_data
     from study.reports import registry
-    from study.reports.studies import excluded_counts, write_study_report
+    from study.reports.studies import excluded_counts, study_report, terminal_lines
 
-    studies = [study_name] if study_name else ctx.store.studies()
+    known = ctx.store.studies()
+    studies = [study_name] if study_name else known
     if not studies:
         raise click.ClickException(f"no studies in {ctx.store.url}: run `study launch GRID` first")
-    click.echo("what counts: " + "; ".join(study_data.POLICY))
+    if study_name and study_name not in known:  # said before anything else is printed
+        raise ConfigError(f"no study {study_name!r} in {ctx.store.url}; studies there: {', '.join(known) or '(none)'}")
+    click.echo("what counts: " + study_data.POLICY_LINE)
     for name in studies:
         problem = study_name_problem(name)
         if problem:  # a name from the database becomes a folder: the one rule, wherever it came from
@@ -136,7 +140,9 @@ def _per_study(ctx, study_name, out_dir):
             continue
         # one study: into --out itself; every study: each into a folder of its own, never over another's
         out = out_dir if study_name and out_dir else Path(out_dir or "reports") / name
-        paths = write_study_report(ctx, name, out)
+        paths, table = study_report(ctx, name, out)
+        for line in terminal_lines(ctx, ctx.data(name), table):
+            click.echo(line)
         for draw in registry.study_artifacts(name):  # e.g. the fidelity verdict
             files, lines = draw(ctx, ctx.data(name), Path(out))
             paths += files
@@ -149,9 +155,9 @@ def _per_study(ctx, study_name, out_dir):
 
 
 @click.command("report")
-@click.option("--db", "db_path", default="bench/report_paper_scale.db", show_default=True,
-              type=click.Path(dir_okay=False),
-              help="SQLite file of the simulated paper-scale database (built when missing or with --rebuild).")
+@click.option("--db", "db_path", default="bench/report_paper_scale.db", show_default=True, metavar="PATH|URL",
+              help="SQLite file of the simulated paper-scale database (built when missing or with --rebuild): its "
+                   "path or sqlite:/// URL, as every --db.")
 @click.option("--rebuild", is_flag=True, help="Rebuild the simulated database even if it exists.")
 @click.option("--scale", default=1.0, show_default=True, type=click.FloatRange(min=0.0, min_open=True, max=1.0),
               help="Fraction of the grids' evaluations per run to simulate (1 = every 10k frames; smaller is quicker).")
@@ -171,8 +177,14 @@ def _per_study(ctx, study_name, out_dir):
 def bench_report(db_path, rebuild, scale, seeds, reps, out_dir, jobs, grids_dir, rliable_studies):
     """Simulate every grid at paper scale (study.simulate); time `study report --all`, `--aggregate` of every
     study, and the same aggregate statistics through rliable's own functions (prints figures)."""
+    from study.errors import ConfigError
+    from study.placement import sqlite_path
     from study.reports.bench import run_bench
+    from study.store import database_url
 
+    db_path = sqlite_path(database_url(db_path))
+    if db_path is None:
+        raise ConfigError("--db: the bench builds an SQLite file of its own; give its path (or a sqlite:/// URL)")
     studies = None if rliable_studies == "all" else set() if rliable_studies == "none" else \
         {s.strip() for s in rliable_studies.split(",") if s.strip()}
     for line in run_bench(db_path, rebuild=rebuild, scale=scale, seeds=seeds, reps=reps, out_dir=out_dir,
