@@ -179,9 +179,13 @@ def start_runs(store: Store, run_dirs: dict[str, str], settings: LauncherSetting
         jobs = run_jobs_for(store, run_dirs, settings, owner, from_scratch)
         columns = (TextColumn("{task.description}", style="bold", markup=False), BarColumn(), MofNCompleteColumn(),
                    TimeElapsedColumn())
+        lines = _launch_lines(console, settings, progress, title, total or len(jobs), already_done, store, len(jobs))
         with Progress(*columns, console=console, disable=not progress or settings.executor == "slurm") as bar:
             task = bar.add_task(f"{title} runs done", total=total or len(jobs), completed=already_done)
-            outcomes = run_jobs(jobs, settings, console=console, store=store, on_done=lambda: bar.advance(task))
+            outcomes = run_jobs(jobs, settings, console=console, store=store, on_done=lambda: bar.advance(task),
+                                lines=lines)
+        if lines is not None:
+            lines.close()
     except BaseException:
         with contextlib.suppress(Exception):  # nothing more starts: the runs are free for the next launch
             store.release(owner, list(run_dirs))
@@ -196,6 +200,17 @@ def start_runs(store: Store, run_dirs: dict[str, str], settings: LauncherSetting
         landed = sum(store.sync(folder).inserted for folder in sorted({Path(d).parent for d in run_dirs.values()}))
         say(console, f"simulated {sum(o.state == 'done' for o in outcomes)} runs; landed {landed} records")
     return outcomes
+
+
+def _launch_lines(console: Console, settings: LauncherSettings, progress: bool, title: str, total: int,
+                  done: int, store: Store, queued: int):
+    """Off a terminal (a log file, a pipe: rich's bar is silent there), the stamped line per run of
+    :mod:`study.launch_lines`; None on a terminal, without progress, or for Slurm (which returns at once)."""
+    if not progress or console.is_terminal or settings.executor == "slurm":
+        return None
+    from study.launch_lines import LaunchLines
+
+    return LaunchLines(console, title or "runs", total, done, store, queued=queued)
 
 
 def _refuse_linked_folders(run_dirs: Mapping[str, str]) -> None:
@@ -232,7 +247,7 @@ def run_jobs_for(store: Store, run_dirs: dict[str, str], settings: LauncherSetti
 
 
 def run_jobs(jobs: Sequence, settings: LauncherSettings, *, console: Console | None = None,
-             store: Store | None = None, on_done: Callable[[], None] = lambda: None) -> list[Outcome]:
+             store: Store | None = None, on_done: Callable[[], None] = lambda: None, lines=None) -> list[Outcome]:
     """The one way jobs run: each of ``jobs`` (a :class:`study.runner.RunJob`, a :class:`study.probe.ProbeJob`:
     any picklable callable with ``run_id``, ``run_dir`` and ``db_url``) on the executor of ``settings``, with
     its resources; returns one :class:`Outcome` per job's run, in order.
@@ -240,7 +255,8 @@ def run_jobs(jobs: Sequence, settings: LauncherSettings, *, console: Console | N
     debug: in this process, through submitit; local: child processes, ``max_parallel`` jobs at once (a pack of
     ``runs_per_job`` runs is one job); slurm: job arrays with the settings' resources, returned once submitted;
     simulate: in this process, one after the other. ``store`` (default: opened from the jobs' ``db_url``) is
-    asked why a job failed; ``on_done`` is called once per run that ends here.
+    asked why a job failed; ``on_done`` is called once per run that ends here; ``lines``
+    (:class:`study.launch_lines.LaunchLines`, None: none) hears of each run started and ended.
     """
     if not jobs:
         return []
@@ -252,8 +268,8 @@ def run_jobs(jobs: Sequence, settings: LauncherSettings, *, console: Console | N
     store = store or Store(jobs[0].db_url)
     try:
         if settings.executor == "simulate":
-            return _in_this_process(jobs, console, on_done)
-        return _execute(jobs, settings, store, console, on_done)
+            return _in_this_process(jobs, console, on_done, lines)
+        return _execute(jobs, settings, store, console, on_done, lines)
     finally:
         if own:
             store.close()
@@ -271,10 +287,12 @@ def _submit(jobs: Sequence, settings: LauncherSettings, console: Console) -> lis
             for job in jobs]
 
 
-def _in_this_process(jobs: Sequence, console: Console, on_done: Callable[[], None]) -> list[Outcome]:
+def _in_this_process(jobs: Sequence, console: Console, on_done: Callable[[], None], lines=None) -> list[Outcome]:
     """The simulate executor: each job called here, one after the other (no environment, network or GPU)."""
     outcomes = []
     for job in jobs:
+        if lines is not None:
+            lines.started([job.run_id])
         try:
             job()
             outcomes.append(Outcome(job.run_id, "done"))
@@ -282,6 +300,8 @@ def _in_this_process(jobs: Sequence, console: Console, on_done: Callable[[], Non
             outcomes.append(Outcome(job.run_id, "failed", error=f"{type(e).__name__}: {e}"))
             say(console, (f"run {job.run_id} failed", "red"), f": {type(e).__name__}: {e}")
         on_done()
+        if lines is not None:
+            lines.ended(job.run_id, outcomes[-1].state)
     return outcomes
 
 
@@ -409,7 +429,7 @@ def _executor(kind: str, folder: Path, timeout_min: int, cpus: int) -> submitit.
 
 
 def _execute(jobs: Sequence, settings: LauncherSettings, store: Store, console: Console,
-             on_done: Callable[[], None]) -> list[Outcome]:
+             on_done: Callable[[], None], lines=None) -> list[Outcome]:
     """The debug and local executors: each unit (one job, or several packed into one: study.packing) as one
     submitit job, ``max_parallel`` at a time (debug: one, in this process). Returns outcomes in job order."""
     kind = settings.executor
@@ -423,6 +443,8 @@ def _execute(jobs: Sequence, settings: LauncherSettings, store: Store, console: 
             outcomes[outcome.run_id] = outcome
             if outcome.state != "claimed":
                 on_done()
+            if lines is not None:
+                lines.ended(outcome.run_id, outcome.state)
 
     def stop(signum, _frame):
         raise KeyboardInterrupt
@@ -436,6 +458,8 @@ def _execute(jobs: Sequence, settings: LauncherSettings, store: Store, console: 
                 ex = _executor(kind, folder, settings.timeout_min, unit[0].threads)
                 with _controller_stderr(folder if kind == "local" else None):
                     in_flight.append((unit, ex.submit(packing.submission(unit, threads=unit[0].threads))))
+                if lines is not None:
+                    lines.started([j.run_id for j in unit])
                 if kind == "debug":
                     collect(*in_flight.pop())
             for pair in [p for p in in_flight if p[1].done()]:
@@ -443,6 +467,8 @@ def _execute(jobs: Sequence, settings: LauncherSettings, store: Store, console: 
                 collect(*pair)
             if in_flight:
                 time.sleep(0.5)
+                if lines is not None:
+                    lines.poll()
     except KeyboardInterrupt:
         for _unit, handle in in_flight:
             handle.cancel(check=False)

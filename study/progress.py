@@ -1,14 +1,22 @@
 """How far runs have got: :func:`progress` over a runs frame (the one rule, for ``study status``, the reports
-and their index), and progress lines in a run's log: one per training episode and per evaluation, flushed as
-they come, so that
-``tail -f`` on the job's log (local or Slurm alike: submitit sends a job's stdout there; ``study logs``
-finds it) shows how a run is doing while it trains:
+and their index), and progress lines in a run's log: one per training episode and per evaluation, each
+stamped with its time and flushed as it comes, so that ``tail -f`` on the job's log (local or Slurm alike:
+submitit sends a job's stdout there; ``study logs`` finds it) shows how a run is doing while it trains:
 
-    augstudy: run e7ff57a19af495d2 frame 12,000/1,500,000 (0.8%) episode return 412.3 · 38 frames/s · ETA 10:56:12
-    augstudy: run e7ff57a19af495d2 frame 20,000/1,500,000 (1.3%) evaluation return 503.1 ± 40.2 (10 episodes)
+    2026-12-21 20:15:02 augstudy: run e7ff57a19af495d2 frame 12,000/1,500,000 (0.8%) episode return 412.3
+        · 38 frames/s · ETA 10:56:12
+    2026-12-21 20:19:27 augstudy: run e7ff57a19af495d2 frame 20,000/1,500,000 (1.3%) evaluation return 503.1
+        ± 40.2 (10 episodes)
 
-Frames per second are the run's own since this process started it (updates and evaluations included: what
-the ETA needs), not the episode's.
+(each one line in the log).
+
+The one speed and ETA rule (:func:`speed`, :func:`remaining_seconds`), the same in the log, ``study status``
+(``--watch`` too) and TensorBoard: the speed is environment frames per wall-clock second over this process's
+update phase, from its last record at or before the seed frames (or, for a process that resumed past them,
+its first record) to its latest record: training, updates, evaluations and checkpoints included, the
+seed-frame start-up left out. Each training episode records it as the metric :data:`SPEED_METRIC`, with the
+record's wall time as :data:`CLOCK_METRIC`; the ETA is the frames left at that speed, counted down by the
+wall time since that record (so it moves between records rather than freezing until the next episode).
 """
 
 from __future__ import annotations
@@ -71,39 +79,81 @@ def eta(seconds: float) -> str:
     return f"{days}d {text}" if days else text
 
 
+SPEED_METRIC = "speed"
+"""The training metric of a run's speed in frames/s (:func:`speed`), recorded with each training episode."""
+CLOCK_METRIC = "recorded_at"
+"""The training metric of the wall time (Unix seconds) of that record: what the ETA counts down from."""
+
+
+def speed(anchor: tuple[float, int] | None, now: float, frame: int) -> float:
+    """Frames per second from ``anchor`` (``(wall time, frame)`` of the record the update phase is measured
+    from) to ``(now, frame)``; NaN without an anchor or before time or frames have moved."""
+    if anchor is None or now <= anchor[0] or frame <= anchor[1]:
+        return float("nan")
+    return (frame - anchor[1]) / (now - anchor[0])
+
+
+def remaining_seconds(total: int, frame: int, fps: float, recorded_at: float, now: float) -> float:
+    """The ETA: the ``total - frame`` frames left at ``fps`` (measured at ``recorded_at``), less the wall time
+    since then, never below 0; NaN when the speed is unknown."""
+    if not np.isfinite(fps) or fps <= 0:
+        return float("nan")
+    return max(0.0, (total - frame) / fps - max(0.0, now - recorded_at))
+
+
+def stamp(t: float | None = None) -> str:
+    """The time a line is printed, ``YYYY-MM-DD HH:MM:SS`` (local time): every progress line starts with it."""
+    return time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(time.time() if t is None else t))
+
+
 class ProgressRecorder:
-    """An :class:`agent.train.Recorder` that forwards every record to ``inner`` and prints a progress line for
-    each training episode (``metrics`` with an ``episode_return``) and each evaluation."""
+    """An :class:`agent.train.Recorder` that forwards every record to ``inner`` and prints a timestamped progress
+    line for each training episode (``metrics`` with an ``episode_return``) and each evaluation; each training
+    episode's metrics gain :data:`SPEED_METRIC` (once known) and :data:`CLOCK_METRIC`, so the database,
+    ``study status`` and TensorBoard read the speed this line prints."""
 
     def __init__(self, inner: Any, run_id: str, total_frames: int, out: TextIO | None = None,
-                 clock=time.monotonic):
+                 clock=time.time, seed_frames: int = 0):
         self.inner, self.run_id, self.total = inner, run_id, int(total_frames)
-        self.out, self.clock = out, clock
-        self._start: tuple[float, int] | None = None  # (time, frame) of the first record of this process
+        self.out, self.clock, self.seed_frames = out, clock, int(seed_frames)
+        self._anchor: tuple[float, int] | None = None  # (time, frame) the update phase is measured from
 
     def __getattr__(self, name: str):  # schedule, checkpoint, probe, ...: the inner recorder's own
         return getattr(self.inner, name)
 
     def metrics(self, frame: int, values: Mapping[str, float]) -> None:
-        self.inner.metrics(frame, values)
-        if "episode_return" in values:
-            self._line(frame, f"episode return {values['episode_return']:.1f}")
+        if "episode_return" not in values:
+            self.inner.metrics(frame, values)
+            return
+        now = self.clock()
+        fps = self._speed(now, frame)
+        timed = {**values, CLOCK_METRIC: now, **({SPEED_METRIC: fps} if np.isfinite(fps) else {})}
+        self.inner.metrics(frame, timed)
+        self._line(now, frame, fps, f"episode return {values['episode_return']:.1f}")
 
     def evaluation(self, frame: int, returns: Sequence[float], lengths: Sequence[int]) -> None:
         self.inner.evaluation(frame, returns, lengths)
+        now = self.clock()
         r = np.asarray(returns, dtype=float)
         spread = f" ± {r.std():.1f}" if len(r) > 1 else ""
-        self._line(frame, f"evaluation return {r.mean():.1f}{spread} ({len(r)} episode{'s' * (len(r) != 1)})")
+        self._line(now, frame, self._speed(now, frame),
+                   f"evaluation return {r.mean():.1f}{spread} ({len(r)} episode{'s' * (len(r) != 1)})")
 
-    def _line(self, frame: int, what: str) -> None:
-        now = self.clock()
-        if self._start is None:
-            self._start = (now, frame)
-        (t0, f0), done = self._start, frame / self.total if self.total else 1.0
-        fps = (frame - f0) / (now - t0) if now > t0 and frame > f0 else float("nan")
-        speed = f" · {fps:,.0f} frames/s · ETA {eta((self.total - frame) / fps)}" if np.isfinite(fps) else ""
-        print(f"{PREFIX} {self.run_id} frame {frame:,}/{self.total:,} ({100 * done:.1f}%) {what}{speed}",
+    def _speed(self, now: float, frame: int) -> float:
+        """The speed at this record; the anchor moves to every record up to the seed frames (and takes this
+        process's first record after them), so the speed covers the update phase only."""
+        if self._anchor is None or frame <= self.seed_frames:
+            self._anchor = (now, frame)
+            return float("nan")
+        return speed(self._anchor, now, frame)
+
+    def _line(self, now: float, frame: int, fps: float, what: str) -> None:
+        done = frame / self.total if self.total else 1.0
+        left = remaining_seconds(self.total, frame, fps, now, now)
+        pace = f" · {fps:,.0f} frames/s · ETA {eta(left)}" if np.isfinite(fps) else ""
+        print(f"{stamp(now)} {PREFIX} {self.run_id} frame {frame:,}/{self.total:,} ({100 * done:.1f}%) {what}{pace}",
               file=self.out or sys.stdout, flush=True)
 
 
-__all__ = ["PREFIX", "PROGRESS_COLUMNS", "ProgressRecorder", "eta", "is_unfinished", "progress"]
+__all__ = ["CLOCK_METRIC", "PREFIX", "PROGRESS_COLUMNS", "SPEED_METRIC", "ProgressRecorder", "eta", "is_unfinished",
+           "progress", "remaining_seconds", "speed", "stamp"]

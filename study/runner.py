@@ -245,7 +245,8 @@ class RunJob:
 
         with tensorboard_events.live(recorder, self.run_dir, enabled=self.tensorboard, run_id=self.run_id,
                                      config=config.to_dict(), checkpoint=checkpoint) as teed:
-            progress = ProgressRecorder(teed, self.run_id, config.train_steps * config.env.action_repeat)
+            progress = ProgressRecorder(teed, self.run_id, config.train_steps * config.env.action_repeat,
+                                        seed_frames=config.agent.seed_frames)
             return train(config, progress, device=device, checkpoint=checkpoint, speed=speed)
 
     def _start(self, recorder: JournaledRecorder, device: str, config: dict, runtime: dict):

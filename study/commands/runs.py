@@ -32,7 +32,10 @@ def print_plan(grid, fps: float, console: Console, db_url: str | None = None) ->
         runs_per_cell[run.cell_key] = runs_per_cell.get(run.cell_key, 0) + 1
         frames_per_cell[run.cell_key] = frames_per_cell.get(run.cell_key, 0) + run.config.train_frames
         per_cell.setdefault(run.cell_key, []).append(needs[run.run_id])
-    table = Table(title=f"study {grid.name}: {grid.path}")
+    from study.grid.overrides import recorded
+
+    assignments = recorded(grid.text, grid.path)[0]
+    table = Table(title=f"study {grid.name}: {grid.path}" + (f" with {' '.join(assignments)}" if assignments else ""))
     for col in ("#", "cell", "runs", "frames", "updates/run", "peak RAM/run", "disk/run running", "disk/run done"):
         table.add_column(col, justify="left" if col == "cell" else "right")
     for i, cell in enumerate(grid.cells):
@@ -127,6 +130,7 @@ def _task_settings(grid) -> str:
 
 @click.command()
 @click.argument("grid_path", metavar="GRID", type=click.Path(dir_okay=False))
+@click.argument("assignments", metavar="[KEY=VALUE]...", nargs=-1)
 @db_option
 @launcher_options
 @click.option("--run-root", default="runs", show_default=True, type=click.Path(file_okay=False),
@@ -138,16 +142,17 @@ def _task_settings(grid) -> str:
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=DEFAULT_FPS, show_default=True,
               help="Training speed in environment frames per second per run, for the --dry-run GPU-hour "
                    "estimate (default: DrQ-v2's reported speed on one GPU).")
-def launch(grid_path, db_url, overrides, run_root, no_progress, dry_run, fps):
+def launch(grid_path, assignments, db_url, overrides, run_root, no_progress, dry_run, fps):
     """Run every run of GRID that is not finished yet, recording results in the database.
 
-    Runs already done are skipped and none is registered twice; an interrupted run resumes from its
-    latest checkpoint. Local executors wait for the runs; slurm returns once the jobs are submitted.
-    Exits 1 if any run failed.
+    KEY=VALUE overrides set keys of GRID as Hydra's do (seeds=1 train_frames=400 agent.batch_size=64), checked
+    by the grid's own rules and recorded with the study (study retry uses them). Runs already done are
+    skipped and none is registered twice; an interrupted run resumes from its latest checkpoint. Local
+    executors wait for the runs; slurm returns once the jobs are submitted. Exits 1 if any run failed.
     """
     from study.grid import load_grid
 
-    grid = load_grid(grid_path)  # validated before anything is written
+    grid = load_grid(grid_path, assignments=assignments)  # validated before anything is written
     if dry_run:
         print_plan(grid, fps, data_console(width=None if sys.stdout.isatty() else 160), db_url)
         return
@@ -250,10 +255,11 @@ def _status_view(store: Store, study_name: str | None, show_runs: int):
 
 def _open_runs_table(store: Store, study_name: str | None, show_runs: int, counts) -> list:
     import datetime as dt
+    import time
 
     import numpy as np
 
-    from study.progress import eta
+    from study.progress import eta, remaining_seconds
     from study.store.store import LEASE_SECONDS, STALLED_SECONDS
 
     runs = store.open_runs(study_name, limit=show_runs)
@@ -272,11 +278,12 @@ def _open_runs_table(store: Store, study_name: str | None, show_runs: int, count
         status = "stalled" if r.status == "running" and beat is not None and beat > STALLED_SECONDS else r.status
         error = (r.error or "").strip().splitlines()
         fps = r.fps if r.status == "running" and np.isfinite(r.fps) else float("nan")
+        left = remaining_seconds(r.train_frames, r.pace_frame, fps, r.recorded_at, time.time())
         detail.add_row(r.run_id, r.study, r.cell, r.task, str(r.seed), status, r.job_id or "-",
                        f"{r.frames_done:,}/{r.train_frames:,}",
                        "-" if not np.isfinite(r.eval_return) else f"{r.eval_return:.1f} @ {int(r.eval_frame):,}",
                        "-" if not np.isfinite(fps) else f"{fps:,.0f}",
-                       "-" if not np.isfinite(fps) else eta((r.train_frames - r.frames_done) / fps),
+                       "-" if not np.isfinite(left) else eta(left),
                        "-" if beat is None or r.status != "running" else f"{max(beat, 0):.0f} s ago",
                        str(r.attempt), error[0][:80] if error else "")
     return [detail]

@@ -13,10 +13,12 @@ that name them), ``profiles`` (``base:`` and merging), ``axes`` (axes, zip, excl
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from study.grid import assemble
+from study.grid import overrides as cli_overrides
 from study.grid.augmentations import AUG_PREFIX
 from study.grid.axes import MAX_RUNS, axis_names
 from study.grid.model import Cell, Grid, Probe, RunSpec, run_id
@@ -27,13 +29,21 @@ __all__ = ["AUG_PREFIX", "EXECUTORS", "MAX_RUNS", "TOP_KEYS", "Cell", "Grid", "L
            "RunSpec", "axis_names", "load_grid", "parse_grid", "run_id"]
 
 
-def load_grid(path: str | Path, overrides: dict[str, Any] | None = None) -> Grid:
+def load_grid(path: str | Path, overrides: dict[str, Any] | None = None, assignments: Sequence[str] = ()) -> Grid:
     """The grid in ``path``; ``overrides`` replace top-level keys after its profiles are merged (sections
     such as ``eval`` key by key), e.g. ``{"seeds": 2, "eval": {"every_frames": 250000}}`` for a rehearsal
-    at fewer seeds and evaluations. Overridden values are validated like the file's."""
+    at fewer seeds and evaluations; ``assignments`` are command-line overrides (``KEY=VALUE``:
+    :mod:`study.grid.overrides`), recorded in the grid's text. Overridden values are validated like the file's."""
     path = Path(path)
-    return parse_grid(read_text(path), str(path), overrides)
+    return parse_grid(read_text(path), str(path), overrides, assignments)
 
 
-def parse_grid(text: str, source: str, overrides: dict[str, Any] | None = None) -> Grid:
-    return assemble.grid(Source(parse_yaml(text, source), source), text, overrides)
+def parse_grid(text: str, source: str, overrides: dict[str, Any] | None = None,
+               assignments: Sequence[str] = ()) -> Grid:
+    """The grid of ``text`` (read from ``source``) with the overrides its first line records
+    (:func:`study.grid.overrides.recorded`), then ``overrides`` and ``assignments``."""
+    text = cli_overrides.record(text, assignments)
+    every, _body = cli_overrides.recorded(text, source)
+    src = Source(parse_yaml(text, source), source)
+    src.overridden = cli_overrides.keys(every)
+    return assemble.grid(src, text, overrides, every)

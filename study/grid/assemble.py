@@ -4,6 +4,7 @@ seed) made a run whose id is its resolved configuration's hash."""
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from typing import Any
 
 from agent import envs
@@ -11,19 +12,23 @@ from agent.carla import WEATHERS
 from agent.config import RunConfig, task_defaults
 from agent.errors import ConfigError
 from study.grid import axes, settings
+from study.grid import overrides as cli_overrides
 from study.grid.augmentations import Specs, is_augmentation, of_cell
 from study.grid.axes import MAX_RUNS
 from study.grid.model import Cell, Grid, RunSpec, digest, label, run_id
 from study.grid.profiles import top_keys
-from study.grid.syntax import Source
+from study.grid.syntax import TOP_KEYS, Source
 from study.names import study_name_problem
 
 REQUIRED = ("study", "tasks", "seeds", "train_frames")
 
 
-def grid(src: Source, text: str, overrides: dict[str, Any] | None = None) -> Grid:
-    """The grid ``src`` holds (``text``, its file's text), with ``overrides`` over its top-level keys."""
+def grid(src: Source, text: str, overrides: dict[str, Any] | None = None, assignments: Sequence[str] = ()) -> Grid:
+    """The grid ``src`` holds (``text``, its file's text), with ``overrides`` over its top-level keys, then the
+    command-line ``assignments`` (:mod:`study.grid.overrides`)."""
     top = top_keys(src, overrides)
+    if assignments:
+        top = cli_overrides.apply(top, assignments, list(TOP_KEYS))
     for k in REQUIRED:
         if k not in top:
             src.fail(k, f"missing required key; a grid needs: {', '.join(REQUIRED)}")

@@ -12,6 +12,7 @@ import yaml
 
 from agent.config import bound_problem
 from study.errors import GridError
+from study.grid.overrides import where as override_where
 from study.yamlsource import MAX_BYTES, Located, SourceError, load
 
 # Top-level keys of a grid file and what each must be.
@@ -76,16 +77,25 @@ class Source:
     def __init__(self, doc: Located, source: str):
         self.doc, self.source = doc, source
         self.docs: list[tuple[str, Located]] = [(source, doc)]  # this grid first, then its profiles
+        self.overridden: dict[str, str] = {}
+        """``{dotted key: KEY=VALUE}`` of the command-line overrides (study.grid.overrides): an error at or
+        under such a key names the override, not a line of the file."""
 
     def within(self, section: str, data: Any) -> Source:
         """``data``, the grid's own ``section``, as a source of its own: keys without the ``section.`` prefix
         (the probe's axes use the grid's grammar, and its messages name the keys as written under it)."""
         prefix = f"{section}."
-        return Source(Located(data, {k[len(prefix):]: v for k, v in self.doc.lines.items()
-                                     if k.startswith(prefix)}), self.source)
+        inner = Source(Located(data, {k[len(prefix):]: v for k, v in self.doc.lines.items()
+                                      if k.startswith(prefix)}), self.source)
+        inner.overridden = {k[len(prefix):]: a for k, a in self.overridden.items() if k.startswith(prefix)}
+        return inner
 
     def where(self, key: str) -> tuple[str, int | None]:
-        """The file and line that define ``key``: the grid's own, else the profile's that set it."""
+        """The file and line that define ``key``: a command-line override's, else the grid's own, else the
+        profile's that set it."""
+        for at, assignment in self.overridden.items():
+            if key == at or key.startswith((f"{at}.", f"{at}[")) or at.startswith(f"{key}."):  # at, under, above
+                return override_where(assignment), None
         for source, doc in self.docs:
             if key and key in doc.lines:
                 return source, doc.lines[key]

@@ -209,7 +209,8 @@ def open_runs(store, study: str | None = None, limit: int | None = None) -> pd.D
     """The unfinished runs (status not done), by status, study and run id, at most ``limit``; the columns a
     progress view needs and no config (fast on a paper-scale database). Columns: OPEN_RUN_COLUMNS, then
     eval_frame, eval_return (the mean return of the current attempt's latest evaluation, NaN before one) and
-    fps (the frames per second of its latest training episode, NaN before one)."""
+    pace_frame, recorded_at, fps (its latest timed training episode's frame, wall time and speed: the one
+    speed rule of :mod:`study.progress`; NaN before one)."""
     q = (select(RunRow.id, StudyRow.name, CellRow.label, RunRow.task, RunRow.seed, RunRow.status, RunRow.attempt,
                 RunRow.train_frames, RunRow.frames_done, RunRow.host, RunRow.pid, RunRow.job_id, RunRow.log_path,
                 RunRow.started_at, RunRow.resumed_at, RunRow.lease_until, RunRow.error)
@@ -218,7 +219,7 @@ def open_runs(store, study: str | None = None, limit: int | None = None) -> pd.D
     runs = _frame(store, q.limit(limit) if limit is not None else q, OPEN_RUN_COLUMNS)
     ids = list(dict.fromkeys(runs.run_id))
     return runs.merge(_latest_evaluations(store, ids), on="run_id", how="left").merge(
-        _latest_fps(store, ids), on="run_id", how="left")
+        _latest_pace(store, ids), on="run_id", how="left")
 
 
 def _latest_evaluations(store, run_ids: Sequence[str]) -> pd.DataFrame:
@@ -233,13 +234,42 @@ def _latest_evaluations(store, run_ids: Sequence[str]) -> pd.DataFrame:
     return _frame(store, q, ["run_id", "eval_frame", "eval_return"]).astype({"eval_return": float})
 
 
-def _latest_fps(store, run_ids: Sequence[str]) -> pd.DataFrame:
-    """Per run: the ``fps`` metric of its current attempt's latest training episode."""
+def latest_evaluations(store, run_ids: Sequence[str]) -> pd.DataFrame:
+    """Per run of ``run_ids`` with one: its current attempt's latest evaluation. Columns: run_id, eval_frame,
+    eval_return (mean), episodes, train_frames (the run's budget)."""
+    if not run_ids:
+        return pd.DataFrame(columns=["run_id", "eval_frame", "eval_return", "episodes", "train_frames"])
+    latest = (select(EvalEpisodeRow.run_id, func.max(EvalEpisodeRow.frame).label("frame"))
+              .join(RunRow, _current(EvalEpisodeRow)).where(EvalEpisodeRow.run_id.in_(list(run_ids)))
+              .group_by(EvalEpisodeRow.run_id).subquery())
+    q = (select(EvalEpisodeRow.run_id, EvalEpisodeRow.frame, func.avg(EvalEpisodeRow.episode_return),
+                func.count(EvalEpisodeRow.id), RunRow.train_frames)
+         .join(RunRow, _current(EvalEpisodeRow))
+         .join(latest, and_(latest.c.run_id == EvalEpisodeRow.run_id, latest.c.frame == EvalEpisodeRow.frame))
+         .group_by(EvalEpisodeRow.run_id, EvalEpisodeRow.frame, RunRow.train_frames))
+    return _frame(store, q, ["run_id", "eval_frame", "eval_return", "episodes", "train_frames"]).astype(
+        {"eval_return": float})
+
+
+def _latest_pace(store, run_ids: Sequence[str]) -> pd.DataFrame:
+    """Per run: its current attempt's latest timed training episode (:mod:`study.progress`): the frame, the
+    wall time it was recorded at (``recorded_at``, Unix seconds) and the speed then (``fps``, NaN in the seed
+    frames)."""
+    from study.progress import CLOCK_METRIC, SPEED_METRIC
+
     latest = (select(TrainMetricRow.run_id, func.max(TrainMetricRow.frame).label("frame"))
               .join(RunRow, _current(TrainMetricRow))
-              .where(TrainMetricRow.run_id.in_(run_ids), TrainMetricRow.name == "fps")
+              .where(TrainMetricRow.run_id.in_(run_ids), TrainMetricRow.name == CLOCK_METRIC)
               .group_by(TrainMetricRow.run_id).subquery())
-    q = (select(TrainMetricRow.run_id, TrainMetricRow.value).join(RunRow, _current(TrainMetricRow))
+    q = (select(TrainMetricRow.run_id, TrainMetricRow.frame, TrainMetricRow.name, TrainMetricRow.value)
+         .join(RunRow, _current(TrainMetricRow))
          .join(latest, and_(latest.c.run_id == TrainMetricRow.run_id, latest.c.frame == TrainMetricRow.frame))
-         .where(TrainMetricRow.name == "fps"))
-    return _frame(store, q, ["run_id", "fps"]).astype({"fps": float})
+         .where(TrainMetricRow.name.in_([CLOCK_METRIC, SPEED_METRIC])))
+    rows = _frame(store, q, ["run_id", "pace_frame", "name", "value"])
+    if rows.empty:
+        return pd.DataFrame({"run_id": pd.Series(dtype=object), "pace_frame": pd.Series(dtype=float),
+                             "recorded_at": pd.Series(dtype=float), "fps": pd.Series(dtype=float)})
+    wide = rows.pivot_table(index=["run_id", "pace_frame"], columns="name", values="value", aggfunc="last")
+    wide = wide.reindex(columns=[CLOCK_METRIC, SPEED_METRIC]).reset_index()
+    return wide.rename(columns={CLOCK_METRIC: "recorded_at", SPEED_METRIC: "fps"}).astype(
+        {"recorded_at": float, "fps": float})[["run_id", "pace_frame", "recorded_at", "fps"]]

@@ -477,6 +477,10 @@ class Store:
         """See :func:`study.store.reading.run_ids`."""
         return reading.run_ids(self, study, status)
 
+    def latest_evaluations(self, run_ids: Sequence[str]) -> pd.DataFrame:
+        """See :func:`study.store.reading.latest_evaluations`."""
+        return reading.latest_evaluations(self, run_ids)
+
     def open_runs(self, study: str | None = None, limit: int | None = None) -> pd.DataFrame:
         """See :func:`study.store.reading.open_runs`."""
         return reading.open_runs(self, study, limit)
