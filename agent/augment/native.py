@@ -110,17 +110,22 @@ def _bind(lib: ctypes.CDLL) -> ctypes.CDLL:
     return lib
 
 
+def compiler() -> str | None:
+    """The C compiler the kernels are built with: the first of COMPILERS on the PATH, None when there is none."""
+    return next((shutil.which(c) for c in COMPILERS if shutil.which(c)), None)
+
+
 def _load() -> ctypes.CDLL | None:
     with _lock:
         if not _state["loaded"]:
             _state["loaded"] = True
-            compiler = next((shutil.which(c) for c in COMPILERS if shutil.which(c)), None)
-            if compiler is None:
+            cc = compiler()
+            if cc is None:
                 _state["reason"] = f"no C compiler found (looked for {', '.join(COMPILERS)})"
             else:
-                lib, where = build(compiler, cache_dir())
+                lib, where = build(cc, cache_dir())
                 if lib is None:  # an unwritable cache, say: a private temporary directory
-                    lib, where = build(compiler, Path(tempfile.gettempdir()) / f"augstudy-{getattr(os, 'getuid', lambda: 0)()}")
+                    lib, where = build(cc, Path(tempfile.gettempdir()) / f"augstudy-{getattr(os, 'getuid', lambda: 0)()}")
                 _state["lib"], _state["path" if lib else "reason"] = lib, where
                 _state["max_width"] = lib.augment_max_width() if lib else 0
         return _state["lib"]

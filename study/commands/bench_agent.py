@@ -14,6 +14,13 @@ def _fmt(value) -> str:
     return str(value)
 
 
+def _bytes(value) -> str:
+    """A size in bytes as the plan prints sizes (MB, GB: study.resources.fmt); a negative delta keeps its sign."""
+    from study.resources import fmt
+
+    return ("-" if value < 0 else "") + fmt(abs(float(value)))
+
+
 @click.command("agent")
 @click.option("--device", default="cpu", show_default=True, metavar="DEVICE",
               help="Torch device to measure on: cpu, cuda or cuda:N.")
@@ -52,6 +59,12 @@ def bench_agent(device, batch, tiny, task, threads, channels_last, compile_, cud
         click.echo(json.dumps(result, indent=1))
         return
     from rich.console import Console
+
+    Console(width=120).print(figures_table(result, tiny))
+
+
+def figures_table(result: dict, tiny: bool):
+    """The bench's figures (``result``, as ``--json`` prints them) as a table, sizes in MB/GB."""
     from rich.table import Table
 
     table = Table(title=f"study bench agent ({'tiny' if tiny else 'full'}, {result['device']}, "
@@ -74,12 +87,12 @@ def bench_agent(device, batch, tiny, task, threads, channels_last, compile_, cud
                        (f"eval lockstep step of {result['eval_envs']} envs, s", "eval_lockstep_s"),
                        ("replay sample (batch), s", "replay_sample_s"),
                        ("replay sample / update", "replay_sample_fraction_of_update"),
-                       (f"replay nbytes, {result['replay_transitions']} transitions", "replay_nbytes"),
+                       (f"replay size, {result['replay_transitions']} transitions", "replay_nbytes"),
                        ("replay RSS delta, same", "replay_rss_delta_bytes"),
                        ("max relative loss gap ours vs plain", "max_relative_loss_gap"),
-                       ("peak RSS, bytes", "peak_rss_bytes")]:
-        table.add_row(label, _fmt(result[key]), "", "")
-    Console(width=120).print(table)
+                       ("peak RSS", "peak_rss_bytes")]:
+        table.add_row(label, _bytes(result[key]) if key.endswith(("_bytes", "nbytes")) else _fmt(result[key]), "", "")
+    return table
 
 
 COMMANDS: list = []

@@ -87,6 +87,18 @@ def load(file, db_url):
                f"{counts.present} already there")
 
 
+def skipped_why(counts) -> str:
+    """`` (N skipped: why)`` for the journals a sync did not read (empty when none): unchanged since the last
+    sync, another database's, or of runs this database does not hold."""
+    if not counts.skipped:
+        return ""
+    other = counts.skipped - counts.unchanged - len(counts.foreign)
+    reasons = [f"{counts.unchanged} unchanged since the last sync" if counts.unchanged else "",
+               f"{len(counts.foreign)} written for another database" if counts.foreign else "",
+               f"{other} of runs this database does not hold" if other > 0 else ""]
+    return f" ({counts.skipped} skipped: {', '.join(r for r in reasons if r)})"
+
+
 @click.command()
 @db_option
 @run_root_option
@@ -97,7 +109,7 @@ def sync(db_url, run_root):
 
     store = Store(resolve_db(db_url))
     counts = store.sync(run_root)
-    click.echo(f"{run_root}: {counts.journals} journals ({counts.skipped} skipped), "
+    click.echo(f"{run_root}: {counts.journals} journals{skipped_why(counts)}, "
                f"{counts.inserted} records landed, {counts.present} already in {store.url}")
     if counts.unknown:
         click.echo(f"left alone: journals of {len(counts.unknown)} runs this database does not hold: "

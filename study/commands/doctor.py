@@ -97,6 +97,18 @@ def check_carla() -> tuple[str, str, str]:
         return WARN, str(e), f"only CARLA runs (grids/carla.yaml) need servers: see {carla.SERVER_DOC}"
 
 
+def check_native() -> tuple[str, str, str]:
+    """The C compiler behind the fast CPU augmentation kernels (agent/augment/native.c): ok once they build and
+    load, a warning otherwise (the torch kernels then run: same values, slower on CPU)."""
+    from agent.augment import native
+
+    state = native.status()
+    if state["kernels"] == "native":
+        return OK, f"augmentation kernels compiled with {native.compiler()}: {state['library']}", ""
+    return WARN, f"augmentation kernels: torch's ({state['reason']})", \
+        "install a C compiler (cc, gcc or clang) for the faster CPU kernels; results are the same without"
+
+
 def check_disk(run_root: str, min_free_gb: float) -> tuple[str, str, str]:
     path = Path(run_root).resolve()
     while not path.exists():
@@ -118,7 +130,7 @@ def check_disk(run_root: str, min_free_gb: float) -> tuple[str, str, str]:
 @click.option("--min-free-gb", default=5.0, show_default=True, type=click.FloatRange(min=0),
               help="Free disk under --run-root below which the disk check fails, in GiB.")
 def doctor(db_url, device, run_root, min_free_gb):
-    """Check rendering (backend, renderer), torch and CUDA, the database and how jobs will write it, Slurm, CARLA servers and free disk; print a table.
+    """Check rendering (backend, renderer), torch and CUDA, the database and how jobs will write it, Slurm, CARLA servers, the C compiler of the fast augmentation kernels and free disk; print a table.
 
     Exits 1 if any check fails; the last column says what to do about it.
     """
@@ -129,7 +141,8 @@ def doctor(db_url, device, run_root, min_free_gb):
     checks = [("render a frame", lambda: check_render(gpu_of(device))), ("torch device", lambda: check_torch(device)),
               ("database", lambda: check_db(resolve_db(db_url))),
               ("results writes", lambda: check_writes(resolve_db(db_url), run_root)), ("slurm", check_slurm),
-              ("carla servers", check_carla), ("disk for runs", lambda: check_disk(run_root, min_free_gb))]
+              ("carla servers", check_carla), ("c compiler", check_native),
+              ("disk for runs", lambda: check_disk(run_root, min_free_gb))]
     table = Table(title="study doctor")
     for col in ("check", "status", "detail", "what to do"):
         table.add_column(col, overflow="fold")

@@ -267,20 +267,33 @@ def _header(source: Source, runs: pd.DataFrame) -> str:
             f"{source.path}{hint}")
 
 
-def follow(sources: dict[str, Source], reselect, prefixed: bool) -> None:
-    """Print every source's new lines as they come until Ctrl-C. Every :data:`RESELECT_SECONDS`,
-    ``reselect(paths followed)`` returns the selection's sources not followed yet, which join in."""
+ENDED = ("done", "failed")
+"""Run states after which a followed log gets no more lines (a retry starts a new job, and a new follow)."""
+
+
+def follow(sources: dict[str, Source], reselect, prefixed: bool, ended=None) -> None:
+    """Print every source's new lines as they come until Ctrl-C, or until ``ended()`` says every followed run
+    has ended (checked at once, then every :data:`RESELECT_SECONDS`; the lines written until then are
+    printed first). Every :data:`RESELECT_SECONDS`, ``reselect(paths followed)`` returns the selection's
+    sources not followed yet, which join in."""
     checked = time.monotonic()
+    over = ended is not None and ended()
     try:
         while True:
             for source in list(sources.values()):
                 for line in source.new_lines():
                     _emit(source, line, prefixed)
-            if reselect is not None and time.monotonic() - checked >= RESELECT_SECONDS:
+            if over:
+                click.echo("==> every followed run has ended (done or failed): stopped following <==", err=True)
+                return
+            if time.monotonic() - checked >= RESELECT_SECONDS:
                 checked = time.monotonic()
-                for path, source in reselect(set(sources)).items():
+                over = ended is not None and ended()
+                for path, source in ({} if reselect is None else reselect(set(sources))).items():
                     click.echo(f"==> {source.label}: now logging to {path} <==", err=True)
                     sources[path] = source
+                if over:
+                    continue  # one more read of every file, then stop
             time.sleep(POLL_SECONDS)
     except KeyboardInterrupt:  # the way to stop following: no traceback, and exit 0 like tail -f
         return
@@ -341,7 +354,18 @@ def _show(store: Store, run_root: str, select, lines: int, follow_: bool, err: b
         sys.exit(1)
     show_tails(sources, runs, lines, prefixed, follow_)
     if follow_:
-        follow(sources, _quiet_reselect(store, run_root, select, err, prefixed, notes), prefixed)
+        follow(sources, _quiet_reselect(store, run_root, select, err, prefixed, notes), prefixed,
+               ended=lambda: _all_ended(store, run_root, select))
+
+
+def _all_ended(store: Store, run_root: str, select) -> bool:
+    """Whether every run of the selection is done or failed (its journal landed first); False when unknown."""
+    try:
+        store.sync(run_root)
+        runs = select()
+    except Exception:  # noqa: BLE001 - unknown: keep following
+        return False
+    return not runs.empty and bool(runs.status.isin(ENDED).all())
 
 
 COMMANDS = [logs]

@@ -188,7 +188,9 @@ def status(db_url, study_name, show_runs, watch, interval, run_root):
     record as failed, with how the job ended and its log (study retry --failed)."""
     store = Store(resolve_db(db_url))
     sync_first(store, run_root)
-    console = data_console(width=None if sys.stdout.isatty() else 160)
+    _known_study(store, study_name)
+    # Off a terminal (a pipe, a file) nothing is cut or wrapped to a width: every cell label stays whole.
+    console = data_console(width=None if sys.stdout.isatty() else UNBOUNDED_WIDTH)
     if not watch:
         console.print(_status_view(store, study_name, show_runs))
         return
@@ -212,6 +214,20 @@ def status(db_url, study_name, show_runs, watch, interval, run_root):
                 live.update(_status_view(store, study_name, show_runs))
         except KeyboardInterrupt:
             pass
+
+
+UNBOUNDED_WIDTH = 100_000
+"""The width `study status` draws at off a terminal: wider than any table, so none is cut."""
+
+
+def _known_study(store: Store, study_name: str | None) -> None:
+    """A one-line error naming the database's studies when ``study_name`` is not one of them."""
+    from study.errors import ConfigError
+
+    if study_name is not None:
+        known = store.studies()
+        if study_name not in known:
+            raise ConfigError(f"--study: no study {study_name!r} in {store.url}; studies: {', '.join(known) or '(none)'}")
 
 
 def _status_view(store: Store, study_name: str | None, show_runs: int):
@@ -263,11 +279,13 @@ def _open_runs_table(store: Store, study_name: str | None, show_runs: int, count
     from study.store.store import LEASE_SECONDS, STALLED_SECONDS
 
     runs = store.open_runs(study_name, limit=show_runs)
+    short = store.short_ids()
     if runs.empty:
-        return []
+        return _done_runs_table(store, study_name, show_runs, counts, short)
     unfinished = int(counts.loc[counts.status != "done", "runs"].sum())
     detail = Table(title=f"unfinished runs ({unfinished:,}" + (f", first {show_runs}" if unfinished > show_runs
-                                                               else "") + ")")
+                                                               else "") + f"; run ids by their first {short} "
+                                                                          "characters, as `study logs` takes them)")
     for col in ("run", "study", "cell", "task", "seed", "status", "job id", "frames", "last eval", "frames/s", "ETA",
                 "heartbeat", "attempt", "error"):
         detail.add_column(col, no_wrap=col in ("run", "status", "frames"))  # whole, for grep and for the eye
@@ -279,7 +297,7 @@ def _open_runs_table(store: Store, study_name: str | None, show_runs: int, count
         error = (r.error or "").strip().splitlines()
         fps = r.fps if r.status == "running" and np.isfinite(r.fps) else float("nan")
         left = remaining_seconds(r.train_frames, r.pace_frame, fps, r.recorded_at, time.time())
-        detail.add_row(r.run_id, r.study, r.cell, r.task, str(r.seed), status, r.job_id or "-",
+        detail.add_row(r.run_id[:short], r.study, r.cell, r.task, str(r.seed), status, r.job_id or "-",
                        f"{r.frames_done:,}/{r.train_frames:,}",
                        "-" if not np.isfinite(r.eval_return) else f"{r.eval_return:.1f} @ {int(r.eval_frame):,}",
                        "-" if not np.isfinite(fps) else f"{fps:,.0f}",
@@ -287,6 +305,24 @@ def _open_runs_table(store: Store, study_name: str | None, show_runs: int, count
                        "-" if beat is None or r.status != "running" else f"{max(beat, 0):.0f} s ago",
                        str(r.attempt), error[0][:80] if error else "")
     return [detail]
+
+
+def _done_runs_table(store: Store, study_name: str | None, show_runs: int, counts, short: int) -> list:
+    """When every run is done: the done runs (their ids for `study logs`), frames and final evaluation."""
+    import numpy as np
+
+    runs = store.open_runs(study_name, limit=show_runs, done=True)
+    if runs.empty:
+        return []
+    total = int(counts.runs.sum())
+    table = Table(title=f"runs, all done ({total:,}" + (f", first {show_runs}" if total > show_runs else "")
+                  + f"; run ids by their first {short} characters, as `study logs` takes them)")
+    for col in ("run", "study", "cell", "task", "seed", "frames", "last eval"):
+        table.add_column(col, no_wrap=col in ("run", "frames"))
+    for r in runs.itertuples():
+        table.add_row(r.run_id[:short], r.study, r.cell, r.task, str(r.seed), f"{r.frames_done:,}",
+                      "-" if not np.isfinite(r.eval_return) else f"{r.eval_return:.1f} @ {int(r.eval_frame):,}")
+    return [table]
 
 
 @click.command()

@@ -44,7 +44,10 @@ class IngestCounts:
     """Records already in the database with equal values (or superseded by a later attempt)."""
     journals: int = 0
     skipped: int = 0
-    """Journals unchanged since the last sync."""
+    """Journals not read: unchanged since the last sync (:attr:`unchanged`), or left alone (:attr:`unknown`,
+    :attr:`foreign`)."""
+    unchanged: int = 0
+    """Journals skipped because they are unchanged since the last sync (all of them landed already)."""
     unknown: list[str] = dataclasses.field(default_factory=list)
     """Runs whose journals were left alone because the database does not hold them (another database's)."""
     foreign: list[str] = dataclasses.field(default_factory=list)
@@ -86,7 +89,7 @@ def sync(store, run_root: str | Path) -> IngestCounts:
             continue
         size, head = done.get(str(path.resolve()), (None, None))
         if size == path.stat().st_size and head in (None, journal.head(path)):
-            total.add(IngestCounts(journals=1, skipped=1))  # unchanged: only its first line read
+            total.add(IngestCounts(journals=1, skipped=1, unchanged=1))  # unchanged: only its first line read
             continue
         try:
             total.add(sync_one(store, path))
@@ -137,7 +140,7 @@ def sync_one(store, path: Path) -> IngestCounts:
         progress = s.get(JournalProgressRow, key)
         same = progress is not None and progress.head in (None, head)  # None: a row older than schema 7
         if same and progress.bytes_done == size:
-            return IngestCounts(journals=1, skipped=1)
+            return IngestCounts(journals=1, skipped=1, unchanged=1)
         # A journal only grows and keeps its first record; one that shrank, begins otherwise or no longer has a
         # line starting where the last read stopped was replaced, so it is read (and verified) from the start.
         grown = same and progress.bytes_done < size and journal.continues_at(path, progress.bytes_done)

@@ -13,6 +13,7 @@ over episodes that include one is NaN, never the mean of the others.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Sequence
 
 import numpy as np
@@ -205,8 +206,9 @@ OPEN_RUN_COLUMNS = ["run_id", "study", "cell", "task", "seed", "status", "attemp
                     "host", "pid", "job_id", "log_path", "started_at", "resumed_at", "lease_until", "error"]
 
 
-def open_runs(store, study: str | None = None, limit: int | None = None) -> pd.DataFrame:
-    """The unfinished runs (status not done), by status, study and run id, at most ``limit``; the columns a
+def open_runs(store, study: str | None = None, limit: int | None = None, done: bool = False) -> pd.DataFrame:
+    """The unfinished runs (status not done; with ``done``, the done ones instead), by status, study and run
+    id, at most ``limit``; the columns a
     progress view needs and no config (fast on a paper-scale database). Columns: OPEN_RUN_COLUMNS, then
     eval_frame, eval_return (the mean return of the current attempt's latest evaluation, NaN before one) and
     pace_frame, recorded_at, fps (its latest timed training episode's frame, wall time and speed: the one
@@ -214,7 +216,8 @@ def open_runs(store, study: str | None = None, limit: int | None = None) -> pd.D
     q = (select(RunRow.id, StudyRow.name, CellRow.label, RunRow.task, RunRow.seed, RunRow.status, RunRow.attempt,
                 RunRow.train_frames, RunRow.frames_done, RunRow.host, RunRow.pid, RunRow.job_id, RunRow.log_path,
                 RunRow.started_at, RunRow.resumed_at, RunRow.lease_until, RunRow.error)
-         .where(RunRow.status != "done").order_by(RunRow.status, StudyRow.name, RunRow.id))
+         .where((RunRow.status == "done") if done else (RunRow.status != "done"))
+         .order_by(RunRow.status, StudyRow.name, RunRow.id))
     q = _of_study(_studies(q.select_from(RunRow)), study)
     runs = _frame(store, q.limit(limit) if limit is not None else q, OPEN_RUN_COLUMNS)
     ids = list(dict.fromkeys(runs.run_id))
@@ -232,6 +235,14 @@ def _latest_evaluations(store, run_ids: Sequence[str]) -> pd.DataFrame:
          .join(latest, and_(latest.c.run_id == EvalEpisodeRow.run_id, latest.c.frame == EvalEpisodeRow.frame))
          .group_by(EvalEpisodeRow.run_id, EvalEpisodeRow.frame))
     return _frame(store, q, ["run_id", "eval_frame", "eval_return"]).astype({"eval_return": float})
+
+
+def short_ids(store) -> int:
+    """How many leading characters of a run id tell every run of the database apart (at least 8): the
+    length ``study status`` shows ids at, and ``study logs`` takes."""
+    ids = sorted(set(run_ids(store)))
+    common = [len(os.path.commonprefix(pair)) for pair in zip(ids, ids[1:], strict=False)]
+    return max([8, *(n + 1 for n in common)])
 
 
 def latest_evaluations(store, run_ids: Sequence[str]) -> pd.DataFrame:

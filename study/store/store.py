@@ -481,9 +481,13 @@ class Store:
         """See :func:`study.store.reading.latest_evaluations`."""
         return reading.latest_evaluations(self, run_ids)
 
-    def open_runs(self, study: str | None = None, limit: int | None = None) -> pd.DataFrame:
+    def open_runs(self, study: str | None = None, limit: int | None = None, done: bool = False) -> pd.DataFrame:
         """See :func:`study.store.reading.open_runs`."""
-        return reading.open_runs(self, study, limit)
+        return reading.open_runs(self, study, limit, done)
+
+    def short_ids(self) -> int:
+        """See :func:`study.store.reading.short_ids`."""
+        return reading.short_ids(self)
 
     def runs_frame(self, study: str | None = None) -> pd.DataFrame:
         """See :func:`study.store.reading.runs`."""
