@@ -44,7 +44,7 @@ def _watch_a_run_between_evaluations(launch: subprocess.Popen, db, env, cwd) -> 
     assert f"augstudy: run {run_id} frame 0/2,000 (0.0%) evaluation return" in log, log[-2000:]
     status = subprocess.run(study_cmd("status", "--runs", "10"), env=env, capture_output=True, text=True, cwd=cwd,
                             timeout=120)
-    line = next(line for line in status.stdout.splitlines() if run_id in line)
+    line = next(line for line in status.stdout.splitlines() if run_id[:8] in line)  # ids by a unique prefix
     assert "running" in line and "1,000/2,000" in line and "s ago" in line, status.stdout
 
 

@@ -82,7 +82,7 @@ def test_run_without_database_lands_everything_once_on_sync(tmp_path):
     journal_returns = [r["value"]["returns"][0] for _, r in records if r["kind"] == "eval"]
     assert episodes["return"].tolist() == journal_returns
 
-    assert "1 skipped), 0 records landed" in _cli("sync", "--db", url, "--run-root", str(tmp_path / "runs"))
+    assert "1 skipped: 1 unchanged since the last sync), 0 records landed" in _cli("sync", "--db", url, "--run-root", str(tmp_path / "runs"))
     assert store.row_counts() == counts
     # Without the progress bookkeeping every record is re-verified, and still nothing changes.
     with sqlite3.connect(tmp_path / "study.db") as conn:

@@ -83,14 +83,15 @@ def test_a_silent_run_is_stalled_then_preempted_and_retry_resumes_it(tmp_path):
         os.kill(pid, signal.SIGSTOP)  # alive but silent: no heartbeat, no record
         time.sleep(LEASE / 5 * 2.5 + 1)
 
-        row = next(line for line in _status(db, run_root).splitlines() if run_id in line)
+        short = run_id[:Store(db).short_ids()]  # status lists ids by their shortest unique prefix
+        row = next(line for line in _status(db, run_root).splitlines() if short in line)
         assert "stalled" in row and "s ago" in row, row
         until = Store(db).open_runs("stall").lease_until.iloc[0]  # naive UTC, as the database keeps time
         lapse = (until - pd.Timestamp.now(tz="UTC").tz_localize(None)).total_seconds()
         time.sleep(max(lapse, 0) + 1)  # the lease lapses: no heartbeat for its length
         out = _status(db, run_root)
         assert "recovered 1 run(s) whose process is gone" in out, out
-        row = next((line for line in out.splitlines() if run_id in line), out)
+        row = next((line for line in out.splitlines() if short in line), out)
         assert "preempted" in row, row
         assert Store(db).run_states([run_id])[run_id]["status"] == "preempted"
     finally:
