@@ -319,7 +319,8 @@ def _quiet_reselect(store: Store, run_root: str, select, err: bool, prefixed: bo
 @click.option("-n", "--lines", type=click.IntRange(min=0), default=50, show_default=True,
               help="Print the last N lines of each log.")
 @click.option("-f", "--follow", "follow_", is_flag=True,
-              help="Then keep printing new lines as they are written, until Ctrl-C (several runs interleave).")
+              help="Then keep printing new lines as they are written, until Ctrl-C or until every followed run "
+                   "has ended (done or failed); several runs interleave.")
 @click.option("--err", is_flag=True,
               help="Show the job's stderr file (warnings, tracebacks) instead of its stdout.")
 @db_option
