@@ -285,3 +285,21 @@ def test_a_study_whose_name_is_a_path_is_left_out_of_an_export_of_every_study(mi
                             "--out", str(out), "--run-root", str(tmp_path / "runs"))
     assert code == 0 and "warning: study '../escaped'" in said and "not exported: a study name is" in said, said
     assert sorted(p.name for p in out.iterdir()) == ["micro"] and not (tmp_path / "escaped").exists()
+
+
+def test_live_events_carry_the_speed_the_log_prints(tmp_path):
+    import io
+
+    class Kept:  # the run's own recorder (journal, database): not needed here
+        def metrics(self, frame, values):
+            pass
+
+    tee = tensorboard_events.TensorBoardRecorder(Kept(), tmp_path / "tb")
+    times, out = iter([100.0, 110.0, 120.0]), io.StringIO()
+    progress = ProgressRecorder(tee, "abc", 10_000, out=out, clock=lambda: next(times), seed_frames=1000)
+    for frame in (1000, 3000, 4000):  # the last seed-frame episode, then two of the update phase
+        progress.metrics(frame, {"episode_return": 1.0})
+    tee.close()
+    assert series(events(tmp_path / "tb"), "train/speed") == [(3000, 200.0), (4000, 150.0)]
+    lines = out.getvalue().splitlines()
+    assert lines[1].endswith("· 200 frames/s · ETA 0:00:35") and lines[2].endswith("· 150 frames/s · ETA 0:00:40")
