@@ -81,9 +81,10 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
         for path in aggregates.write(ctx, study_name, Path(out_dir or f"reports/{study_name}")):
             click.echo(str(path))
         return
-    selected: list = []
     if everything:
-        selected = list(registry.load_all().values())
+        _everything(ctx, out_dir, jobs, code_version())
+        return
+    selected: list = []
     if finding:
         selected += registry.finding(finding)
     selected += [registry.lookup(n, "figure") for n in figures] + [registry.lookup(n, "table") for n in tables]
@@ -91,8 +92,7 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
         _per_study(ctx, study_name, out_dir)
         return
     selected = list({a.label: a for a in selected}.values())
-    outcomes, extra = build(ctx, selected, out_dir, index=everything, code_version=code_version(),
-                           jobs=jobs)
+    outcomes, extra = build(ctx, selected, out_dir, index=False, code_version=code_version(), jobs=jobs)
     for line in summary(ctx, outcomes):
         click.echo(line)
     for o in outcomes:
@@ -102,11 +102,26 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
         click.echo(str(path))
 
 
+def _everything(ctx, out_dir, jobs, version):
+    from study.reports.build import not_drawn, report_all, summary
+
+    done = report_all(ctx, out_dir, version, jobs=jobs)
+    for study, files in done.own.items():
+        click.echo(f"your study {study}: " + " ".join(str(f) for f in files))
+    for line in [*done.lines, *summary(ctx, done.outcomes), not_drawn(done.empty)]:
+        if line:
+            click.echo(line)
+    for o in done.outcomes:
+        for path in o.files:
+            click.echo(str(path))
+    for path in done.index:
+        click.echo(str(path))
+
+
 def _per_study(ctx, study_name, out_dir):
     from study.names import study_name_problem
     from study.reports import data as study_data
-    from study.reports import registry
-    from study.reports.studies import excluded_counts, write_study_report
+    from study.reports.studies import study_report
 
     studies = [study_name] if study_name else ctx.store.studies()
     if not studies:
@@ -119,13 +134,8 @@ def _per_study(ctx, study_name, out_dir):
             continue
         # one study: into --out itself; every study: each into a folder of its own, never over another's
         out = out_dir if study_name and out_dir else Path(out_dir or "reports") / name
-        paths = write_study_report(ctx, name, out)
-        for draw in registry.study_artifacts(name):  # e.g. the fidelity verdict
-            files, lines = draw(ctx, ctx.data(name), Path(out))
-            paths += files
-            for line in lines:
-                click.echo(line)
-        for line in excluded_counts(ctx.data(name)) or [f"excluded: none of {name}"]:
+        paths, lines = study_report(ctx, name, out)  # with its own artifacts, e.g. the fidelity verdict
+        for line in lines:
             click.echo(line)
         for path in paths:
             click.echo(str(path))

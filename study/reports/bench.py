@@ -89,8 +89,7 @@ def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int | None, r
               jobs: int = 2, grids_dir: str = "grids", rliable_studies: set[str] | None = frozenset({"hardness"}),
               ) -> list[str]:
     """Build (if needed) and time; returns the lines to print."""
-    from study.reports import registry
-    from study.reports.build import build as build_report
+    from study.reports.build import report_all
     from study.reports.render import Context
     from study.store import Store
 
@@ -100,12 +99,13 @@ def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int | None, r
     store = Store(f"sqlite:///{path.resolve()}")
     t, cpu = time.perf_counter(), _cpu_seconds()
     ctx = Context(store, reps=reps)
-    outcomes, _ = build_report(ctx, list(registry.load_all().values()), out_dir, index=True, code_version="bench",
-                               jobs=jobs)
+    done = report_all(ctx, out_dir, "bench", jobs=jobs)
+    outcomes = done.outcomes
     total, cpu = time.perf_counter() - t, _cpu_seconds() - cpu
     load = os.getloadavg()[0]
     drawn = sum(o.has_data for o in outcomes)
-    lines.append(f"study report --all: {total:.1f} s for {len(outcomes)} artifacts ({drawn} with data), "
+    lines.append(f"study report --all: {total:.1f} s for {len(outcomes)} artifacts ({drawn} with data; "
+                 f"{len(done.empty)} without runs not drawn) and {len(done.own)} studies of no artifact, "
                  f"{reps} bootstrap repetitions, {jobs} processes; target < 30 s on 2 cores")
     per_study: dict[str, float] = {}
     for o in outcomes:
@@ -116,7 +116,7 @@ def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int | None, r
                  f"{per_study[busiest]:.1f} s; so about {bound:.1f} s wall on {jobs} idle cores "
                  f"(load average during this run: {load:.1f} on {os.cpu_count()} cores)")
     lines.append("CPU seconds per study: " + ", ".join(f"{k} {v:.1f}" for k, v in sorted(per_study.items())))
-    without = [o.artifact.label for o in outcomes if not o.has_data]
+    without = [o.artifact.label for o in outcomes if not o.has_data] + [a.label for a in done.empty]
     lines.append("artifacts without data: " + (", ".join(without) or "none"))
     lines += time_aggregates(store, reps, Path(out_dir) / "aggregate", rliable_studies)
     lines.append(f"load average after the aggregates: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; "

@@ -62,6 +62,63 @@ def build(ctx: Context, artifacts: list[Artifact], out: str | None, index: bool,
     return outcomes, extra
 
 
+def own_studies(ctx: Context, artifacts: list[Artifact]) -> list[str]:
+    """The studies of the database that no paper artifact draws (a user's own grids): ``--all`` leads with them."""
+    paper = {s for a in artifacts for s in (a.study, *a.also) if s}
+    return [s for s in ctx.store.studies() if s not in paper]
+
+
+def without_runs(ctx: Context, artifacts: list[Artifact]) -> list[Artifact]:
+    """The artifacts whose studies hold no run past pending (none started: nothing to draw but "no runs yet");
+    illustrations need none."""
+    counts = ctx.store.status_counts()
+    started = set(counts.study[counts.status != "pending"]) if len(counts) else set()
+    return [a for a in artifacts if a.study and not started & {ctx.study_name(a), *a.also}]
+
+
+@dataclasses.dataclass
+class Everything:
+    """What ``study report --all`` wrote."""
+
+    outcomes: list[Outcome]
+    """The paper's artifacts drawn."""
+    empty: list[Artifact]
+    """The paper's artifacts not drawn: their studies have no runs yet."""
+    own: dict[str, list[Path]]
+    """A user's own study -> its per-study report's files."""
+    lines: list[str]
+    """What the own studies' reports say (fidelity verdicts, exclusions)."""
+    index: list[Path]
+
+
+def report_all(ctx: Context, out: str | None, code_version: str, jobs: int = 1) -> Everything:
+    """``study report --all``: the per-study report of each of the user's own studies (first), every paper
+    artifact whose studies have runs, and the index listing the rest in one line."""
+    from study.names import study_name_problem
+    from study.reports.studies import study_report
+
+    artifacts = list(registry.load_all().values())
+    empty = without_runs(ctx, artifacts)
+    own, lines = {}, []
+    for study in own_studies(ctx, artifacts):
+        if study_name_problem(study):  # a name from the database becomes a folder: never one outside --out
+            lines.append(f"warning: study {study!r} not reported: {study_name_problem(study)}")
+            continue
+        own[study], said = study_report(ctx, study, Path(out or "reports") / study)
+        lines += said
+    skipped = {a.label for a in empty}
+    outcomes, _ = build(ctx, [a for a in artifacts if a.label not in skipped], out, index=False,
+                        code_version=code_version, jobs=jobs)
+    index = write_index(ctx, outcomes, Path(out or "reports"), code_version, own=own, empty=empty)
+    return Everything(outcomes, empty, own, lines, index)
+
+
+def not_drawn(empty: list[Artifact]) -> str:
+    """One line for the artifacts ``--all`` did not draw."""
+    return (f"no runs yet, not drawn ({len(empty)}): "
+            + "; ".join(f"{a.label} [{a.study}]" for a in empty)) if empty else ""
+
+
 def summary(ctx: Context, outcomes: list[Outcome]) -> list[str]:
     """What the report printed on the terminal: the policy, then what was excluded and why."""
     lines = ["what counts: " + "; ".join(study_data.POLICY)]

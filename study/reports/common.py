@@ -173,7 +173,7 @@ def used(*frames: pd.DataFrame) -> set[str]:
 
 def d_ticks(ax, values) -> None:
     """Spatial diversity on a log2 axis; unlimited (inf) is drawn one octave past the largest finite D."""
-    finite = sorted(v for v in values if math.isfinite(v))
+    finite = sorted({float(v) for v in values if math.isfinite(v)})  # each D once: repeated ticks run together
     top = (finite[-1] * 2) if finite else 1
     ticks = finite + ([top] if any(math.isinf(v) for v in values) else [])
     ax.set_xscale("log", base=2)

@@ -269,7 +269,7 @@ def variance(ctx, axes):
         for (meth, key), g in agg.groupby(["method", "key"]):
             c.plot_curve(ax, g, f"{meth} (n={g.runs.max()})", key=key)
         if len(agg):
-            ax.set_yscale("log")
+            style.log_y(ax)
         else:
             no_runs(ax, f"train metric {name}")
         used |= set(sub.run_id)
@@ -286,9 +286,7 @@ def _bars(ctx, ax, res: pd.DataFrame, labels: list[str], title: str) -> None:
         return
     err = np.vstack([res.iqm - res.low, res.high - res.iqm]).astype(float)
     ax.bar(labels, res.iqm.astype(float), yerr=err, capsize=4, color=[style.color(k) for k in res.key])
-    ax.tick_params(axis="x", rotation=40)
-    for label in ax.get_xticklabels():
-        label.set(ha="right", rotation_mode="anchor")
+    ax.tick_params(axis="x", rotation=90)  # upright labels of neighbouring bars would run together
 
 
 MORE_TYPES = Cells("CycAug of PadCrop and one other op", {"scheme": "cycling",
@@ -299,7 +297,7 @@ MORE_QUANTITIES = Cells("CycAug of PC+PR and a third op", {"scheme": "cycling",
 
 @artifact("scalability", "figure", "scalability",
           "done runs of CycAug over PC + one other op (more types) and PC+PR + a third op (more quantities)",
-          grid=(1, 3), panel=(4.0, 3.8), draws=(MORE_TYPES, MORE_QUANTITIES))
+          grid=(1, 3), panel=(4.0, 4.8), draws=(MORE_TYPES, MORE_QUANTITIES))
 def scalability(ctx, axes):
     """The paper's three panels (0.34, 0.32 and 0.32 of the line; its images are not in the LaTeX): left, more
     types, and for more quantities the final performance (middle) and the sample efficiency its text speaks of,
@@ -372,6 +370,6 @@ def cycaug(ctx, axes):
     ax.xaxis.set_major_formatter(style.FRAMES_FORMATTER)
     from matplotlib.patches import Patch
 
-    ax.legend(handles=[Patch(color=colors[o], label=c.title(o)) for o in ops], loc="upper center",
-              bbox_to_anchor=(0.5, -0.12), ncol=len(ops), frameon=False)
+    style.figure_legend(axes.flat, ncol=len(ops), handles=[Patch(color=colors[o], label=c.title(o), gid=o)
+                                                           for o in ops])
     return set(runs.run_id)

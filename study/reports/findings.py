@@ -256,7 +256,7 @@ def spatial_diversity(ctx, axes):
             ax.plot(x, g.iqm, marker="o", label=f"hardness {strength:g}", color=shades.get(strength))
             ax.fill_between(x, g.low.astype(float), g.high.astype(float), alpha=0.15, color=shades.get(strength))
         c.d_ticks(ax, list(res.diversity.astype(float)))
-        style.legend(ax, title="strength", ncol=3)
+    style.figure_legend(axes.flat, ncol=3)  # the strength levels, the same in every panel
     style.share_y(axes.flat)
     return c.used(*results)
 
@@ -287,9 +287,9 @@ def _spatial_task(ctx, axes, key):
                 no_runs(ax)
         ax = axes[row, 3]
         s = scores[(scores.task == task) & (scores.op == op)]
-        ax.set_title(f"{c.title(op)}: final performance")
+        ax.set_title(f"{c.title(op)}: final return")
         ax.set_xlabel("spatial diversity D")
-        ax.set_ylabel("final return (mean ± std)")
+        ax.set_ylabel("mean ± std over seeds")
         ax.grid(alpha=0.3)
         if s.empty:
             no_runs(ax)
@@ -300,10 +300,11 @@ def _spatial_task(ctx, axes, key):
             ax.errorbar(c.d_positions(agg.diversity), agg["mean"], yerr=agg["std"].fillna(0), marker="o", capsize=3,
                         label=f"hardness {strength:g}", color=shades.get(strength))
         c.d_ticks(ax, list(s.diversity))
-        style.legend(ax, ncol=3)
         style.share_y(axes[row, :3])
         used |= set(s.run_id)
-    style.figure_legend(axes[:, :3].flat, ncol=6)  # the D levels, the same in every panel
+    # One legend: the D levels of the curves (a row), then the strengths of the right column (a row)
+    levels = sd.runs.loc[drawn & (sd.runs.task == task), "diversity"].nunique()
+    style.figure_legend(axes.flat, ncol=max(levels, 3))
     return used
 
 
@@ -361,6 +362,7 @@ def type_diversity(ctx, axes):
         im = ax.imshow(np.ma.masked_invalid(grid), cmap="viridis", vmin=low, vmax=max(high, low + 1))
         ax.set_xticks(range(len(order)), order)
         ax.set_yticks(range(len(order)), order)
+        ax.set_aspect("auto")  # an equal aspect would move the panel after tight_layout placed its ticks
         ax.tick_params(length=0)
         ax.spines[:].set_visible(False)
         for i in range(len(order)):
@@ -373,7 +375,8 @@ def type_diversity(ctx, axes):
         if not np.isfinite(grid).any():
             no_runs(ax)
     # one colour scale for the three panels, so its bar is drawn once, beside the last
-    axes[0, -1].figure.colorbar(im, ax=axes[0, -1], fraction=0.046,
+    # (in an inset of the last panel: tight_layout then keeps room for it and for every panel's ticks)
+    axes[0, -1].figure.colorbar(im, cax=axes[0, -1].inset_axes([1.05, 0.0, 0.06, 1.0]),
                                  label="final return\n(mean over seeds)")
     return used
 

@@ -27,7 +27,9 @@ IN_PROGRESS = "IN PROGRESS: unfinished runs drawn up to their latest evaluation"
 ILLUSTRATION = "<drawn without runs>"
 """What an artifact that needs no runs (an illustration) returns instead of run ids: ``True``."""
 plt.rcParams.update({**style.PRINT_FONTS, "axes.spines.top": False, "axes.spines.right": False,
-                     "svg.hashsalt": "augstudy"})
+                     "svg.hashsalt": "augstudy", "axes.titley": 1.0})
+# A title's height fixed above its panel: matplotlib's automatic one measures every y axis of the figure at each
+# draw (a seventh of a report's time) to dodge tick labels on top, which no figure here has.
 
 
 @dataclasses.dataclass
@@ -107,9 +109,12 @@ def note_below(fig, text: str, color: str) -> None:
     fig.text(0.005, min(lowest, 0.0), text, ha="left", va="top", fontsize=6.5, color=color)
 
 
+SIMULATED_COLOR, IN_PROGRESS_COLOR = "#b00020", "#8a6100"
+
+
 def mark_simulated(fig) -> None:
     """Say below ``fig`` that what it shows was simulated."""
-    note_below(fig, SIMULATED, "#b00020")
+    note_below(fig, SIMULATED, SIMULATED_COLOR)
 
 
 def in_progress(fig) -> bool:
@@ -120,7 +125,7 @@ def in_progress(fig) -> bool:
 
 def mark_in_progress(fig) -> None:
     """Say below ``fig`` (below a simulated mark too) that it draws unfinished runs."""
-    note_below(fig, IN_PROGRESS, "#8a6100")
+    note_below(fig, IN_PROGRESS, IN_PROGRESS_COLOR)
 
 
 def simulated_runs(ctx: Context, study: str | None, run_ids) -> bool:
@@ -137,7 +142,8 @@ def no_runs(ax, what: str = "") -> None:
             bbox={"boxstyle": "round", "facecolor": "0.95", "edgecolor": "0.6"})
 
 
-def _figure(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[str]]:
+def draw_figure(ctx: Context, art: Artifact):
+    """The figure of ``art``, laid out and marked, and the ids of the runs behind it (not saved, not closed)."""
     rows, cols = art.grid
     fig, axes = plt.subplots(rows, cols, figsize=style.print_size(art.paper_width, art.grid, art.panel), squeeze=False)
     result = art.func(ctx, axes)
@@ -148,23 +154,53 @@ def _figure(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[st
             if not ax.texts and ax.get_visible():
                 no_runs(ax, ctx.study_name(art) and f"study {ctx.study_name(art)!r}")
     style.fit_to_print(axes)
-    fig.suptitle(art.title)
-    fig.text(0.005, 1.0, art.label, ha="left", va="bottom", fontsize=5.5, color="0.55")  # the paper's label, above
-    top = 1 - 0.22 / fig.get_figheight()  # inches kept for the title
-    fig.tight_layout(rect=(getattr(fig, "augstudy_left", 0.0), getattr(fig, "augstudy_bottom", 0.0), 1, top), pad=0.4)
-    if simulated_runs(ctx, ctx.study_name(art), used):
-        mark_simulated(fig)
+    notes = [(SIMULATED, SIMULATED_COLOR)] if simulated_runs(ctx, ctx.study_name(art), used) else []
     if drawn_in_progress:
-        mark_in_progress(fig)
+        notes.append((IN_PROGRESS, IN_PROGRESS_COLOR))
         used.add(IN_PROGRESS)  # not a run id: nothing counts it; the outcome reads it
+    lay_out(fig, art.title, art.label, notes)
+    return fig, used
+
+
+NOTE_IN, LABEL_IN, TITLE_IN = 0.13, 0.1, 0.22
+"""Inches of a note line, of the paper's label and of the title (at their print sizes)."""
+
+
+def lay_out(fig, title: str, label: str = "", notes: list[tuple[str, str]] = (), pad: float = 0.4) -> None:
+    """Lay ``fig`` out with every text inside it: the paper's ``label`` in small grey at the top left, the
+    ``title`` below it, the panels (tight_layout), any figure legend (:func:`style.figure_legend`) and, at the
+    bottom, ``notes`` (text, colour) one a line. The figure grows by the room the label and notes take."""
+    old = fig.get_figheight()
+    below, label_in = NOTE_IN * len(notes), LABEL_IN if label else 0.0
+    height = old + below + label_in
+    fig.set_figheight(height)
+    for legend in fig.legends:  # the figure legend sits at the bottom: lift it onto the notes
+        legend.set_bbox_to_anchor((0.5, below / height), transform=fig.transFigure)
+    if label:
+        fig.text(0.005, 1 - 0.01 / height, label, ha="left", va="top", fontsize=5.5, color="0.55")
+    fig.suptitle(title, y=1 - label_in / height, va="top")
+    bottom = (getattr(fig, "augstudy_bottom", 0.0) * old + below) / height
+    top = 1 - (TITLE_IN + label_in) / height
+    fig.tight_layout(rect=(getattr(fig, "augstudy_left", 0.0), bottom, 1, top), pad=pad)
+    for i, (text, color) in enumerate(notes):
+        fig.text(0.005, (below - i * NOTE_IN) / height, text, ha="left", va="top", fontsize=6.5, color=color)
+
+
+def save_figure(fig, path: Path, dpi: int = style.PNG_DPI) -> list[Path]:
+    """``path`` as PNG and PDF, cropped to what is drawn (measured once for both formats), and close ``fig``."""
+    box = fig.get_tightbbox(fig.canvas.get_renderer()).padded(0.08)
     files = []
     for ext in ("png", "pdf"):
         p = path.with_suffix(f".{ext}")
-        fig.savefig(p, dpi=style.PNG_DPI, metadata={"CreationDate": None} if ext == "pdf" else None, bbox_inches="tight",
-                    pad_inches=0.08)
+        fig.savefig(p, dpi=dpi, metadata={"CreationDate": None} if ext == "pdf" else None, bbox_inches=box)
         files.append(p)
     plt.close(fig)
-    return files, used
+    return files
+
+
+def _figure(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[str]]:
+    fig, used = draw_figure(ctx, art)
+    return save_figure(fig, path), used
 
 
 def fmt(v) -> str:
@@ -249,7 +285,10 @@ def exclusions(ctx: Context, studies: Iterable[str]) -> pd.DataFrame:
     return pd.concat(frames)[cols].reset_index(drop=True) if frames else pd.DataFrame(columns=cols)
 
 
-def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_version: str) -> list[Path]:
+def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_version: str,
+                own: dict[str, list[Path]] | None = None, empty: list[Artifact] = ()) -> list[Path]:
+    """index.md and index.html of ``outcomes``; first the user's ``own`` studies (study -> its per-study report's
+    files), and after the artifacts drawn, one line naming the ``empty`` ones (no runs yet, not drawn)."""
     rows = [{"artifact": o.artifact.label, "kind": o.artifact.kind, "study": o.study or "-",
              "finding": o.artifact.finding or "", "status": "ok" if o.has_data else NO_RUNS,
              "runs": o.runs, "seeds": o.seeds, "eval episodes": o.episodes,
@@ -266,7 +305,15 @@ def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_versi
         if simulated else []
     index.insert(5, "data", [("simulated" if o.simulated else ("trained" if o.has_data and o.study else ""))
                              + (", in progress" if o.in_progress else "") for o in outcomes])
-    md = ["# Report index", "", *banner, settings, "", "## Artifacts", "", to_markdown(index), "## What counts", ""]
+    md = ["# Report index", "", *banner, settings, ""]
+    if own:
+        md += [f"## Your studies ({len(own)})", ""]
+        md += [f"- {s}: " + ", ".join(f"[{p.name}]({p.relative_to(out_dir).as_posix()})" for p in files)
+               for s, files in own.items()] + [""]
+    md += ["## Artifacts", "", to_markdown(index) if len(index) else "none drawn\n"]
+    if empty:
+        md += [f"No runs yet, not drawn ({len(empty)}): " + "; ".join(f"{a.label} (`{a.study}`)" for a in empty), ""]
+    md += ["## What counts", ""]
     md += [f"{i}. {p}" for i, p in enumerate(study_data.POLICY, 1)]
     studies = ctx.store.status_counts().pivot_table(index="study", columns="status", values="runs", aggfunc="sum",
                                                     fill_value=0)
@@ -284,7 +331,7 @@ def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_versi
     from study.reports import site
 
     site.write(html_path, ctx, outcomes, code_version=code_version, studies=studies.reset_index(),
-               excluded=excluded, missing=missing, progress=progress)
+               excluded=excluded, missing=missing, progress=progress, own=own, empty=empty)
     return [md_path, html_path]
 
 

@@ -41,9 +41,12 @@ td,th{padding:2px 8px;text-align:left;border-bottom:1px solid #eee;vertical-alig
 
 def write(path: Path, ctx, outcomes: Sequence, *, code_version: str, studies: pd.DataFrame,
           excluded: pd.DataFrame, missing: list[tuple[str, str]],
-          progress: Mapping[str, pd.DataFrame] | None = None) -> None:
+          progress: Mapping[str, pd.DataFrame] | None = None, own: Mapping[str, Sequence[Path]] | None = None,
+          empty: Sequence = ()) -> None:
     """Write the site's page ``path`` (``index.html``) for the rendered ``outcomes``; ``progress``: per unfinished
-    study, how far each cell has got (:func:`study.reports.render.progress_tables`)."""
+    study, how far each cell has got (:func:`study.reports.render.progress_tables`); ``own``: the user's own
+    studies (study -> its per-study report's files), first; ``empty``: the artifacts not drawn (no runs yet),
+    in one line."""
     out_dir = path.parent
     parts = [f"<!doctype html><html lang='en'><head><meta charset='utf-8'>"
              "<meta name='viewport' content='width=device-width, initial-scale=1'>"
@@ -55,9 +58,13 @@ def write(path: Path, ctx, outcomes: Sequence, *, code_version: str, studies: pd
              f"({_e(ctx.bootstrap)}, {ctx.reps} repetitions, seed {ctx.seed}); protocol: {_e(ctx.protocol)}.</p>"
              "</header>"]
     parts += _banners(outcomes, studies)
+    parts += [_own(study, files, out_dir) for study, files in (own or {}).items()]
     parts.append("<nav><h2>Artifacts</h2><ol>" + "".join(
         f"<li><a href='#{_e(o.artifact.stem)}'>{_e(o.artifact.title)}</a> {_badge(o)}</li>" for o in outcomes)
-        + "<li><a href='#aggregates'>rliable's aggregate metrics per study</a></li></ol></nav>")
+        + "<li><a href='#aggregates'>rliable's aggregate metrics per study</a></li></ol>"
+        + (f"<p class='behind' id='not-drawn'>No runs yet, not drawn ({len(empty)}): "
+           + "; ".join(f"{_e(a.title)} (<code>{_e(a.study)}</code>)" for a in empty) + "</p>" if empty else "")
+        + "</nav>")
     parts += [_section(o, out_dir) for o in outcomes]
     parts.append(_aggregates(sorted({o.study for o in outcomes if o.study}), out_dir))
     from study.reports import data as study_data
@@ -71,6 +78,17 @@ def write(path: Path, ctx, outcomes: Sequence, *, code_version: str, studies: pd
                     else "<p>none</p>"))
     parts.append("</body></html>\n")
     path.write_text("".join(parts), encoding="utf-8")
+
+
+def _own(study: str, files: Sequence[Path], out_dir: Path) -> str:
+    """A study of the user's own (no paper artifact draws it): its learning curves and its table's files."""
+    body = [f"<section class='artifact' id='study-{_e(study)}'><h2>Your study {_e(study)}</h2>"]
+    for f in files:
+        if f.suffix == ".png":
+            rel = _e(f.relative_to(out_dir).as_posix())
+            body.append(f"<p><a href='{rel}' title='full size'><img src='{rel}' alt='{_e(study)}: {_e(f.stem)}'></a></p>")
+    links = " ".join(f"<a href='{_e(f.relative_to(out_dir).as_posix())}'>{_e(f.name)}</a>" for f in files)
+    return "".join(body) + f"<p class='files'>Files: {links}</p></section>"
 
 
 def _banners(outcomes: Sequence, studies: pd.DataFrame) -> list[str]:

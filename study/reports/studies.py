@@ -20,10 +20,14 @@ from study.reports import data as study_data
 from study.reports import style
 from study.reports.render import (
     FLOAT_FORMAT,
+    IN_PROGRESS,
+    IN_PROGRESS_COLOR,
+    SIMULATED,
+    SIMULATED_COLOR,
     Context,
     in_progress,
-    mark_in_progress,
-    mark_simulated,
+    lay_out,
+    save_figure,
     to_markdown,
 )
 
@@ -66,15 +70,17 @@ def write_study_report(ctx: Context, study: str, out_dir: str | Path) -> list[Pa
         raise ConfigError(f"no study {study!r} in {ctx.store.url}; studies there: {', '.join(known) or '(none)'}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    return [*_learning_curves(sd, out), *_final_returns(ctx, sd, out)]
+    return [*save_figure(learning_curves(sd), out / "learning_curves", dpi=120), *_final_returns(ctx, sd, out)]
 
 
-def _learning_curves(sd: study_data.StudyData, out: Path) -> list[Path]:
-    """One panel per task, one curve per cell: done runs and unfinished ones so far (the latter marked)."""
+def learning_curves(sd: study_data.StudyData):
+    """The figure of one panel per task, one curve per cell: done runs and unfinished ones so far (the latter
+    marked), each cell in its method's colour (:func:`style.cell_looks`)."""
     tasks = sorted(sd.runs.task.unique())
     curves = c.curves_by(sd, ["cell", "task"])
     cells = sorted(curves.cell.unique())
-    look = style.cell_looks(cells)
+    first = sd.runs.drop_duplicates("cell")
+    look = style.cell_looks(cells, {r.cell: style.key(r.op, r.scheme, r.published) for r in first.itertuples()})
     progress = run_progress(sd.runs, ["cell"])
     cols = min(len(tasks), 4)
     rows = -(-len(tasks) // cols)
@@ -92,20 +98,11 @@ def _learning_curves(sd: study_data.StudyData, out: Path) -> list[Path]:
     long = bool(progress.unfinished.any())  # "in progress: ..." labels: one legend column per panel at most
     style.figure_legend(axes.flat, ncol=min(cols, 3) if long else 3)  # one legend below: the same cells
     drawn_in_progress = in_progress(fig)
-    fig.suptitle(f"{sd.name}: evaluation return (mean over runs, band = 1 std"
-                 + ("; dotted: in progress)" if drawn_in_progress else ")"))
-    if sd.simulated:
-        mark_simulated(fig)
-    if drawn_in_progress:
-        mark_in_progress(fig)
-    fig.tight_layout(rect=(0, getattr(fig, "augstudy_bottom", 0.0), 1, 1 - 0.3 / fig.get_figheight()))
-    written = []
-    for ext in ("png", "pdf"):
-        path = out / f"learning_curves.{ext}"
-        fig.savefig(path, dpi=120, metadata={"CreationDate": None} if ext == "pdf" else None, bbox_inches="tight")
-        written.append(path)
-    plt.close(fig)
-    return written
+    notes = [(SIMULATED, SIMULATED_COLOR)] if sd.simulated else []
+    notes += [(IN_PROGRESS, IN_PROGRESS_COLOR)] if drawn_in_progress else []
+    lay_out(fig, f"{sd.name}: evaluation return (mean over runs, band = 1 std"
+            + ("; dotted: in progress)" if drawn_in_progress else ")"), notes=notes, pad=1.08)
+    return fig
 
 
 def _final_returns(ctx: Context, sd: study_data.StudyData, out: Path) -> list[Path]:
@@ -132,10 +129,23 @@ def _final_returns(ctx: Context, sd: study_data.StudyData, out: Path) -> list[Pa
     return [out / "final_returns.csv", out / "final_returns.md"]
 
 
+def study_report(ctx: Context, study: str, out_dir: str | Path) -> tuple[list[Path], list[str]]:
+    """The per-study report of ``study`` (:func:`write_study_report` and the study's own artifacts, e.g. the
+    fidelity verdict) into ``out_dir``: the files and the lines to print (theirs, then the exclusions)."""
+    from study.reports import registry
+
+    paths, lines = write_study_report(ctx, study, out_dir), []
+    for draw in registry.study_artifacts(study):
+        files, said = draw(ctx, ctx.data(study), Path(out_dir))
+        paths += files
+        lines += said
+    return paths, lines + (excluded_counts(ctx.data(study)) or [f"excluded: none of {study}"])
+
+
 def excluded_counts(sd: study_data.StudyData) -> list[str]:
     """One line per reason: how many runs of the study it excluded."""
     counts = sd.excluded.groupby("reason").size() if len(sd.excluded) else pd.Series(dtype=int)
     return [f"excluded {int(n)} run(s) of {sd.name}: {reason}" for reason, n in counts.items()]
 
 
-__all__ = ["final_table", "write_study_report", "excluded_counts"]
+__all__ = ["final_table", "learning_curves", "write_study_report", "study_report", "excluded_counts"]

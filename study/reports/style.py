@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 import matplotlib as mpl
 from matplotlib.ticker import FuncFormatter
@@ -167,6 +167,17 @@ def legend(ax, **kw) -> None:
     ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, **kw)
 
 
+def log_y(ax) -> None:
+    """A log y axis labelled at 1, 2 and 5 of each decade as plain numbers (matplotlib's minor labels of
+    neighbouring values, 3×10⁻¹ and 4×10⁻¹, run together)."""
+    from matplotlib.ticker import LogLocator, NullFormatter
+
+    ax.set_yscale("log")
+    ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+    ax.yaxis.set_minor_formatter(NullFormatter())
+
+
 def share_y(axes: Iterable) -> None:
     """One y-range over the given panels (those with data), so that panels of one quantity compare."""
     live = [ax for ax in axes if ax.get_visible() and (ax.lines or ax.collections or ax.patches)]
@@ -183,17 +194,20 @@ def key(op: str | None, scheme: str | None = None, published: str | None = None)
     return PUBLISHED if isinstance(published, str) else (scheme or op or "none")
 
 
-def figure_legend(axes, ncol: int = 4) -> None:
+def figure_legend(axes, ncol: int = 4, handles: Sequence = ()) -> None:
     """One legend for the whole figure, below its panels, entries gathered from every panel once (by label)
-    in the paper's order: for figures whose panels compare the same methods."""
+    in the paper's order: for figures whose panels compare the same methods. ``handles`` are entries drawn
+    by no line of a panel (e.g. the colours of bars), added to them."""
     seen: dict[str, object] = {}
     axes = list(axes)
     for ax in axes:
         for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
             seen.setdefault(label, handle)
+    for handle in handles:
+        seen.setdefault(handle.get_label(), handle)
     if not seen or not axes:
         return
-    pairs = sorted(seen.items(), key=lambda p: (rank(_gid(p[1])), _natural(p[0])))
+    pairs = _by_rows(sorted(seen.items(), key=lambda p: (rank(_gid(p[1])), _natural(p[0]))), min(ncol, len(seen)))
     fig = axes[0].figure
     fig.legend([h for _, h in pairs], [label for label, _ in pairs], loc="lower center", frameon=False,
                ncol=min(ncol, len(pairs)), bbox_to_anchor=(0.5, 0.0))
@@ -202,6 +216,15 @@ def figure_legend(axes, ncol: int = 4) -> None:
     height = fig.get_figheight() + needed
     fig.set_figheight(height)
     fig.augstudy_bottom = needed / height
+
+
+def _by_rows(entries: list, ncol: int) -> list:
+    """``entries`` reordered so that a legend of ``ncol`` columns (matplotlib fills a column, then the next)
+    reads them row by row, left to right: the paper's order across, and one quantity a row where each has
+    ``ncol`` levels."""
+    rows = -(-len(entries) // ncol)
+    full = len(entries) - (rows - 1) * ncol  # columns that reach the last row
+    return [entries[r * ncol + c] for c in range(ncol) for r in range(rows if c < full else rows - 1)]
 
 
 def _natural(label: str) -> tuple:
@@ -215,10 +238,33 @@ def short_label(cell: str) -> str:
     return cell.replace("augmentation.name=", "").replace("augmentation.", "").replace("augmentation=", "")
 
 
-def cell_looks(cells: Sequence[str]) -> dict[str, dict]:
-    """A colour and line style per cell of one study, none repeated: tab20's 20 colours, then again dashed
-    (for a study's own cells, which are not one method each)."""
-    palette = mpl.colormaps["tab20"].colors
-    dashes = ("-", "--", ":", "-.")
-    return {cell: {"color": palette[i % len(palette)], "ls": dashes[(i // len(palette)) % len(dashes)]}
-            for i, cell in enumerate(cells)}
+def cell_looks(cells: Sequence[str], methods: Mapping[str, str] | None = None) -> dict[str, dict]:
+    """A colour and line style per cell of one study, none repeated. With ``methods`` (cell -> method key,
+    :func:`key`), each cell takes its method's colour (w/o DA grey), cells of one method shades of it from
+    dark to light and line styles in turn, and ``key`` (the legend's order); without, tab20's 20 colours,
+    then again dashed."""
+    if methods is None:
+        palette = mpl.colormaps["tab20"].colors
+        dashes = ("-", "--", "-.", (0, (5, 1, 1, 1)))
+        return {cell: {"color": palette[i % len(palette)], "ls": dashes[(i // len(palette)) % len(dashes)]}
+                for i, cell in enumerate(cells)}
+    by_method: dict[str, list[str]] = {}
+    for cell in cells:
+        by_method.setdefault(methods[cell], []).append(cell)
+    looks = {}
+    for method, group in by_method.items():
+        for i, cell in enumerate(group):
+            looks[cell] = {"color": _shade(color(method), i, len(group)), "ls": ("-", "--", "-.")[i % 3],
+                           "key": method}
+    return {cell: looks[cell] for cell in cells}
+
+
+def _shade(base: str, i: int, n: int) -> tuple:
+    """The ``i``-th of ``n`` shades of ``base``: itself for one, else from darker (mixed with black) to lighter
+    (mixed with white)."""
+    rgb = mpl.colors.to_rgb(base)
+    if n == 1:
+        return rgb
+    t = -0.45 + 0.9 * i / (n - 1)
+    other = (1.0, 1.0, 1.0) if t > 0 else (0.0, 0.0, 0.0)
+    return tuple(v + abs(t) * (o - v) for v, o in zip(rgb, other, strict=True))

@@ -9,9 +9,11 @@ import json
 import re
 import warnings
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import pytest
+from matplotlib.colors import to_hex
 from rliable import metrics
 
 from study import results
@@ -19,10 +21,11 @@ from study.analysis import bootstrap
 from study.grid import load_grid
 from study.reports import aggregate, style
 from study.reports import common as c
-from study.reports.build import build
+from study.reports.build import report_all
 from study.reports.data import cell_attributes
 from study.reports.registry import load_all
-from study.reports.render import SIMULATED, Context
+from study.reports.render import SIMULATED, Context, draw_figure
+from study.reports.studies import learning_curves
 from study.simulate import rehearsal_overrides, simulate_grids
 from study.store import Store
 from tests.conftest import ROOT
@@ -32,6 +35,7 @@ from tests.study.test_bootstrap import (
     rliable_estimates,
     rliable_four,
 )
+from tests.study.text_boxes import text_problems
 
 GRIDS = sorted((ROOT / "grids").glob("*.yaml"))
 NOT_BUILT: set[str] = set()  # studies with artifacts but no grid (their artifacts say "no runs yet"); none now
@@ -88,10 +92,10 @@ def rehearsal(tmp_path_factory, grids):
     simulate_grids(GRIDS, url, root / "runs", seeds=2, evaluations=2)
     ctx = Context(Store(url), reps=200)
     aggregate.write(ctx, "motivation", root / "reports" / "motivation")  # the site links it (its own command)
-    outcomes, _ = build(ctx, list(load_all().values()), str(root / "reports"), index=True, code_version="test",
-                        jobs=2)
+    done = report_all(ctx, str(root / "reports"), "test", jobs=2)  # study report --all
+    assert not done.empty and set(done.own) == {"micro"}  # the one grid no paper artifact draws
     small = {p.stem: load_grid(p, rehearsal_overrides(p, 2, 2)) for p in GRIDS}  # the grids as simulated
-    return url, ctx, {o.artifact.label: o for o in outcomes}, small, root / "reports"
+    return url, ctx, {o.artifact.label: o for o in done.outcomes}, small, root / "reports"
 
 
 def test_every_artifact_has_exactly_the_runs_its_grid_defines(rehearsal):
@@ -267,3 +271,54 @@ def test_the_browser_check_fails_on_a_broken_image_and_overflowing_text(rehearsa
                                               + "unbreakable " * 300 + "</p>"))
     found = check_page(page)
     assert "the page is wider than the window" in " ".join(found) and "text overflows its <header>" in " ".join(found)
+
+
+def test_no_figure_puts_text_on_text_or_outside_itself(rehearsal):
+    """Every figure of the paper and a study's learning curves, drawn from the simulated grids: no title, axis or
+    tick label, text or legend overlaps another or leaves the figure (window extents after drawing, at a low
+    dpi: overlap does not depend on it)."""
+    _, ctx, *_ = rehearsal
+    problems = []
+    for art in load_all().values():
+        if art.kind == "figure":
+            ctx.current = art
+            fig, _ = draw_figure(ctx, art)
+            problems += [f"{art.label}: {p}" for p in text_problems(fig, dpi=40)]
+            plt.close(fig)
+    fig = learning_curves(ctx.data("micro"))
+    problems += [f"micro's learning curves: {p}" for p in text_problems(fig, dpi=40)]
+    plt.close(fig)
+    assert problems == [], "\n".join(problems)
+
+
+def test_a_studys_learning_curves_take_the_method_colours(rehearsal):
+    """The per-study figure has the look of every other: w/o DA grey, PadCrop its colour, w/o DA first in the
+    legend (not two shades of one hue by cell)."""
+    _, ctx, *_ = rehearsal
+    fig = learning_curves(ctx.data("micro"))
+    drawn = {line.get_gid(): to_hex(line.get_color()) for ax in fig.axes for line in ax.lines}
+    assert drawn == {"none": style.WITHOUT_DA_GREY, "pad_crop": style.color("pad_crop")}
+    first = fig.legends[0].legend_handles[0]
+    assert to_hex(first.get_color()) == style.WITHOUT_DA_GREY
+    plt.close(fig)
+
+
+def test_the_text_check_finds_text_on_text_and_text_outside_the_figure():
+    fig, ax = plt.subplots(figsize=(3, 2))
+    ax.plot([0, 1], label="one")
+    ax.plot([1, 0], label="two")
+    ax.set_xlabel("environment frames")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2)  # on the x label
+    ax.set_xticks([0.5, 0.51], ["1", "2"])  # ticks run together
+    fig.text(0.5, 1.0, "above", va="bottom")
+    problems = text_problems(fig)
+    assert any("'environment frames' overlaps" in p and "legend" in p for p in problems), problems
+    assert any("x tick '1' overlaps" in p and "x tick '2'" in p for p in problems), problems
+    assert "figure text 'above' leaves the figure" in problems
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(3, 2))
+    ax.plot([0, 1])
+    ax.set(title="a title", xlabel="x", ylabel="y")
+    fig.tight_layout()
+    assert text_problems(fig) == []
+    plt.close(fig)

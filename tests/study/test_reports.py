@@ -90,17 +90,31 @@ def expected_files(arts) -> set[str]:
     return {f"{a.stem}.{e}" for a in arts for e in exts[a.kind]}
 
 
-def test_all_on_micro_db_draws_every_artifact_and_says_no_runs_yet(micro_db, runner, tmp_path):
-    invoke(runner, "--all", "--db", micro_db, "--out", str(tmp_path), "--reps", "200", "--jobs", "2")
+def test_all_leads_with_the_users_own_study_and_lists_artifacts_without_runs_in_one_line(micro_db, runner, tmp_path):
+    """On a database of a user's own grid (micro) and a paper study with no run started (motivation), ``--all``
+    reports micro first (its curves and table), draws the illustrations, and names every other artifact in one
+    line instead of drawing "no runs yet"."""
+    out = invoke(runner, "--all", "--db", micro_db, "--out", str(tmp_path), "--reps", "200", "--jobs", "2").output
     a = tmp_path
+    drawn = [x for x in load_all().values() if x.study is None]
     names = {p.name for p in a.iterdir()}
-    assert names == expected_files(load_all().values()) | {"index.md", "index.html"}
-    assert all(p.read_bytes().startswith(PNG) for p in a.glob("*.png"))
+    assert names == expected_files(drawn) | {"index.md", "index.html", "micro"}
+    assert {p.name for p in (a / "micro").iterdir()} == {"learning_curves.png", "learning_curves.pdf",
+                                                          "final_returns.csv", "final_returns.md"}
+    assert all(p.read_bytes().startswith(PNG) for p in a.rglob("*.png"))
+    empty = [x for x in load_all().values() if x.study]
+    assert out.splitlines()[0] == f"your study micro: {a / 'micro' / 'learning_curves.png'} " \
+        f"{a / 'micro' / 'learning_curves.pdf'} {a / 'micro' / 'final_returns.csv'} {a / 'micro' / 'final_returns.md'}"
+    assert f"no runs yet, not drawn ({len(empty)}): DM Control Results [dmc]; " in out and "; Motivation [motivation];" in out
     index = (a / "index.md").read_text()
-    assert "no runs yet" in index and micro_db in index and "What counts" in index
-    assert "| Motivation | figure | motivation |  | no runs yet |  | 0 | 0 | 0 | 2 |" in index  # registered, none done
+    assert index.index("## Your studies (1)") < index.index("## Artifacts")
+    assert "- micro: [learning_curves.png](micro/learning_curves.png)" in index
+    assert f"No runs yet, not drawn ({len(empty)}): " in index and "Motivation (`motivation`)" in index
+    assert micro_db in index and "What counts" in index
     assert "| micro | 5 | 1 | 0 |" in index  # done, failed, pending runs of a study no paper artifact uses
-    assert "no runs yet" in (a / "carla_results.md").read_text()
+    page = (a / "index.html").read_text()
+    assert page.index("id='study-micro'") < page.index("<nav>") and "<img src='micro/learning_curves.png'" in page
+    assert f"No runs yet, not drawn ({len(empty)}): " in page
 
 
 def test_bench_simulates_the_grids_it_is_given_and_tables_are_identical(runner, tmp_path):
