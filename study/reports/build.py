@@ -47,7 +47,7 @@ def build(ctx: Context, artifacts: list[Artifact], out: str | None, index: bool,
     """
     if jobs > 1 and len(artifacts) > 1:
         options = {"url": ctx.store.url, "reps": ctx.reps, "seed": ctx.seed, "protocol": ctx.protocol,
-                   "bootstrap": ctx.bootstrap, "study_override": ctx.study_override}
+                   "bootstrap": ctx.bootstrap, "study_override": ctx.study_override, "check_text": ctx.check_text}
         groups: dict[str, list[str]] = {}
         for a in artifacts:
             groups.setdefault(ctx.study_name(a) or "", []).append(a.label)

@@ -53,6 +53,9 @@ class Context:
     score is the mean of its final episodes)."""
     bootstrap: str = "vectorised"
     study_override: str | None = None
+    check_text: bool = False
+    """Check every figure drawn for text over text or outside it (:mod:`study.reports.text_boxes`; one more
+    draw per figure) and say so in its outcome."""
     current: Artifact | None = None
     """The artifact being drawn (its functions read ``ctx.study_name(ctx.current)``)."""
     _cache: dict = dataclasses.field(default_factory=dict)
@@ -99,6 +102,8 @@ class Outcome:
     """Some of those runs have simulated results."""
     in_progress: bool = False
     """A curve it draws has unfinished runs (``IN_PROGRESS``)."""
+    text_problems: tuple[str, ...] = ()
+    """With ``Context.check_text``: the figure's texts that overlap another or leave it."""
     cpu_seconds: float = 0.0
     """CPU time this artifact took (including reading its study, when it was the first to need it)."""
 
@@ -162,7 +167,7 @@ def draw_figure(ctx: Context, art: Artifact):
     return fig, used
 
 
-NOTE_IN, LABEL_IN, TITLE_IN = 0.13, 0.1, 0.22
+NOTE_IN, LABEL_IN, TITLE_IN = 0.13, 0.11, 0.22
 """Inches of a note line, of the paper's label and of the title (at their print sizes)."""
 
 
@@ -198,9 +203,13 @@ def save_figure(fig, path: Path, dpi: int = style.PNG_DPI) -> list[Path]:
     return files
 
 
-def _figure(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[str]]:
+def _figure(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[str], tuple[str, ...]]:
     fig, used = draw_figure(ctx, art)
-    return save_figure(fig, path), used
+    if ctx.check_text:
+        from study.reports.text_boxes import text_problems
+
+        problems = tuple(text_problems(fig))
+    return save_figure(fig, path), used, problems if ctx.check_text else ()
 
 
 def fmt(v) -> str:
@@ -260,9 +269,9 @@ def render(ctx: Context, art: Artifact, out_dir: Path) -> Outcome:
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / art.stem
     ctx.current = art
-    table = None
+    table, problems = None, ()
     if art.kind == "figure":
-        files, used = _figure(ctx, art, path)
+        files, used, problems = _figure(ctx, art, path)
     else:
         files, used, table = _table(ctx, art, path)
     study = ctx.study_name(art)
@@ -275,7 +284,8 @@ def render(ctx: Context, art: Artifact, out_dir: Path) -> Outcome:
     return Outcome(art, study, files, runs=len(behind), seeds=behind.seed.nunique(), episodes=episodes,
                    missing_cells=sd.missing_cells() if study else [], has_data=bool(used),
                    run_ids=frozenset(behind.run_id), simulated=simulated_runs(ctx, study, behind.run_id),
-                   cpu_seconds=time.process_time() - start, table=table, in_progress=IN_PROGRESS in used)
+                   cpu_seconds=time.process_time() - start, table=table, in_progress=IN_PROGRESS in used,
+                   text_problems=problems)
 
 
 def exclusions(ctx: Context, studies: Iterable[str]) -> pd.DataFrame:

@@ -24,8 +24,9 @@ from study.reports import common as c
 from study.reports.build import report_all
 from study.reports.data import cell_attributes
 from study.reports.registry import load_all
-from study.reports.render import SIMULATED, Context, draw_figure
+from study.reports.render import SIMULATED, Context
 from study.reports.studies import learning_curves
+from study.reports.text_boxes import text_problems
 from study.simulate import rehearsal_overrides, simulate_grids
 from study.store import Store
 from tests.conftest import ROOT
@@ -35,7 +36,6 @@ from tests.study.test_bootstrap import (
     rliable_estimates,
     rliable_four,
 )
-from tests.study.text_boxes import text_problems
 
 GRIDS = sorted((ROOT / "grids").glob("*.yaml"))
 NOT_BUILT: set[str] = set()  # studies with artifacts but no grid (their artifacts say "no runs yet"); none now
@@ -90,10 +90,10 @@ def rehearsal(tmp_path_factory, grids):
     root = tmp_path_factory.mktemp("rehearsal")
     url = f"sqlite:///{root / 'study.db'}"
     simulate_grids(GRIDS, url, root / "runs", seeds=2, evaluations=2)
-    ctx = Context(Store(url), reps=200)
+    ctx = Context(Store(url), reps=200, check_text=True)  # each figure's texts, measured where it is drawn
     aggregate.write(ctx, "motivation", root / "reports" / "motivation")  # the site links it (its own command)
     done = report_all(ctx, str(root / "reports"), "test", jobs=2)  # study report --all
-    assert not done.empty and set(done.own) == {"micro"}  # the one grid no paper artifact draws
+    assert not done.empty and set(done.own) == {"fidelity", "micro"}  # the grids no paper artifact draws
     small = {p.stem: load_grid(p, rehearsal_overrides(p, 2, 2)) for p in GRIDS}  # the grids as simulated
     return url, ctx, {o.artifact.label: o for o in done.outcomes}, small, root / "reports"
 
@@ -274,19 +274,15 @@ def test_the_browser_check_fails_on_a_broken_image_and_overflowing_text(rehearsa
 
 
 def test_no_figure_puts_text_on_text_or_outside_itself(rehearsal):
-    """Every figure of the paper and a study's learning curves, drawn from the simulated grids: no title, axis or
-    tick label, text or legend overlaps another or leaves the figure (window extents after drawing, at a low
-    dpi: overlap does not depend on it)."""
-    _, ctx, *_ = rehearsal
-    problems = []
-    for art in load_all().values():
-        if art.kind == "figure":
-            ctx.current = art
-            fig, _ = draw_figure(ctx, art)
-            problems += [f"{art.label}: {p}" for p in text_problems(fig, dpi=40)]
-            plt.close(fig)
+    """Every figure of the paper as ``--all`` drew it from the simulated grids, and a study's learning curves: no
+    title, axis or tick label, text or legend overlaps another or leaves the figure (window extents after
+    drawing, at the dpi it was laid out at)."""
+    _, ctx, outcomes, _, _ = rehearsal
+    figures = [o for o in outcomes.values() if o.artifact.kind == "figure"]
+    assert len(figures) == sum(a.kind == "figure" for a in load_all().values())
+    problems = [f"{o.artifact.label}: {p}" for o in figures for p in o.text_problems]
     fig = learning_curves(ctx.data("micro"))
-    problems += [f"micro's learning curves: {p}" for p in text_problems(fig, dpi=40)]
+    problems += [f"micro's learning curves: {p}" for p in text_problems(fig)]
     plt.close(fig)
     assert problems == [], "\n".join(problems)
 

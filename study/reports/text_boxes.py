@@ -1,5 +1,6 @@
 """Where a drawn matplotlib figure puts text on text: the window extents of its titles, axis and tick labels,
-texts and legends, after drawing, and which of them overlap or leave the figure."""
+texts and legends, after drawing, and which of them overlap or leave the figure. The reports check their own
+figures with it where asked (``Context.check_text``: the dress rehearsal does, on every artifact it draws)."""
 
 from __future__ import annotations
 
@@ -37,7 +38,7 @@ def text_boxes(fig) -> list[tuple[str, object]]:
 
 def text_problems(fig, dpi: float | None = None) -> list[str]:
     """Every pair of text boxes of ``fig`` that overlap, and every box that leaves the figure, drawn at ``dpi``
-    (overlap does not depend on it; a low one draws faster)."""
+    (default: its own; below about 70, pixel-rounded glyphs grow text relative to the figure)."""
     if dpi:
         fig.set_dpi(dpi)
     fig.canvas.draw()
