@@ -31,12 +31,15 @@ def _init(options: dict) -> None:
     _worker["ctx"] = Context(Store(options.pop("url")), **options)
 
 
-def _draw(task: tuple[list[str], str | None]) -> list[Outcome]:
+def _draw(task: tuple[list[str], str | None]) -> tuple[list[Outcome], dict]:
+    """The outcomes of ``task``'s artifacts and the digests of the studies they drew (the index's, so that the
+    parent does not read them again)."""
     labels, out = task
     ctx, arts = _worker["ctx"], registry.load_all()
     # Functions stay in the worker; labels travel back.
-    return [dataclasses.replace(render(ctx, arts[label], out_dir_for(ctx, arts[label], out)), artifact=label)
-            for label in labels]
+    outcomes = [dataclasses.replace(render(ctx, arts[label], out_dir_for(ctx, arts[label], out)), artifact=label)
+                for label in labels]
+    return outcomes, {s: ctx.digest(s) for s in {o.study for o in outcomes if o.study}}
 
 
 def build(ctx: Context, artifacts: list[Artifact], out: str | None, index: bool, code_version: str,
@@ -54,7 +57,10 @@ def build(ctx: Context, artifacts: list[Artifact], out: str | None, index: bool,
         tasks = [(labels, out) for labels in sorted(groups.values(), key=len, reverse=True)]
         with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_init,
                                  initargs=(options,)) as pool:
-            done = {o.artifact: o for batch in pool.map(_draw, tasks) for o in batch}
+            done = {}
+            for batch, digests in pool.map(_draw, tasks):
+                done.update({o.artifact: o for o in batch})
+                ctx._digests.update(digests)
         outcomes = [dataclasses.replace(done[a.label], artifact=a) for a in artifacts]
     else:
         outcomes = [render(ctx, art, out_dir_for(ctx, art, out)) for art in artifacts]

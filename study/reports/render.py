@@ -59,6 +59,7 @@ class Context:
     current: Artifact | None = None
     """The artifact being drawn (its functions read ``ctx.study_name(ctx.current)``)."""
     _cache: dict = dataclasses.field(default_factory=dict)
+    _digests: dict = dataclasses.field(default_factory=dict)
 
     def study_name(self, art: Artifact) -> str | None:
         return self.study_override or art.study
@@ -75,6 +76,17 @@ class Context:
         """The counted runs of every study ``art`` draws from (:meth:`studies_of`), each run once."""
         frames = [self.data(s).counted for s in self.studies_of(art)]
         return pd.concat(frames, ignore_index=True).drop_duplicates("run_id") if frames else self.data(None).counted
+
+    def digest(self, study: str) -> tuple[pd.DataFrame, pd.DataFrame | None]:
+        """What the index says of ``study``: its excluded runs and, when a run is not done, how far each cell has
+        got (:func:`study.reports.common.progress_table`). Kept apart from :meth:`data` so that a process that
+        drew the study hands it back (``_digests``) and the index does not read the study again."""
+        if study not in self._digests:
+            from study.reports.common import progress_table
+
+            sd = self.data(study)
+            self._digests[study] = (sd.excluded, progress_table(sd.runs) if sd.unfinished.any() else None)
+        return self._digests[study]
 
     def data(self, study: str | None) -> study_data.StudyData:
         if study is None:
@@ -289,7 +301,7 @@ def render(ctx: Context, art: Artifact, out_dir: Path) -> Outcome:
 
 
 def exclusions(ctx: Context, studies: Iterable[str]) -> pd.DataFrame:
-    frames = [ctx.data(s).excluded.assign(study=s) for s in sorted(set(studies))]
+    frames = [ctx.digest(s)[0].assign(study=s) for s in sorted(set(studies))]
     frames = [f for f in frames if len(f)]
     cols = ["study", "cell", "task", "seed", "run_id", "reason"]
     return pd.concat(frames)[cols].reset_index(drop=True) if frames else pd.DataFrame(columns=cols)
@@ -348,6 +360,5 @@ def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_versi
 def progress_tables(ctx: Context, studies: Iterable[str]) -> dict[str, pd.DataFrame]:
     """Per study of ``studies`` with a run not done: how far each of its cells has got
     (:func:`study.reports.common.progress_table`)."""
-    from study.reports.common import progress_table
-
-    return {s: progress_table(ctx.data(s).runs) for s in sorted(set(studies)) if ctx.data(s).unfinished.any()}
+    tables = {s: ctx.digest(s)[1] for s in sorted(set(studies))}
+    return {s: table for s, table in tables.items() if table is not None}

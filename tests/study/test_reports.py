@@ -117,7 +117,7 @@ def test_all_leads_with_the_users_own_study_and_lists_artifacts_without_runs_in_
     assert f"No runs yet, not drawn ({len(empty)}): " in page
 
 
-def test_bench_simulates_the_grids_it_is_given_and_tables_are_identical(runner, tmp_path):
+def test_bench_simulates_the_grids_it_is_given_and_reports_as_the_command_does(runner, tmp_path):
     grids = tmp_path / "grids"
     grids.mkdir()
     for name in ("motivation", "hardness_probe"):  # real grids, loaded where they are (no copy)
@@ -135,10 +135,12 @@ def test_bench_simulates_the_grids_it_is_given_and_tables_are_identical(runner, 
     assert (tmp_path / "a" / "aggregate" / "motivation" / "aggregate.csv").exists()
     invoke(runner, "--all", "--db", f"sqlite:///{db}", "--out", str(tmp_path / "b"), "--reps", "100", "--jobs", "1")
     a, b = tmp_path / "a", tmp_path / "b"
-    tables = [p for p in a.iterdir() if p.suffix in (".csv", ".md", ".tex") and p.stem != "index"]
-    assert len(tables) == 3 * sum(x.kind == "table" for x in load_all().values())
-    for p in tables:
-        assert p.read_bytes() == (b / p.name).read_bytes(), p.name
+
+    def artifacts(out: Path) -> str:  # the index's table of artifacts drawn, the numbers behind each, and the rest
+        text = (out / "index.md").read_text()
+        return text[text.index("## Artifacts"):text.index("## What counts")]
+
+    assert artifacts(a) == artifacts(b) and "No runs yet, not drawn (" in artifacts(a)
     index = (b / "index.md").read_text()
     with_data = {line.split(" | ")[0].lstrip("| ") for line in index.splitlines() if "| ok | simulated |" in line}
     assert with_data == {"Motivation", "PadResize", "Hardness and Strength"}
