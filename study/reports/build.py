@@ -31,12 +31,15 @@ def _init(options: dict) -> None:
     _worker["ctx"] = Context(Store(options.pop("url")), **options)
 
 
-def _draw(task: tuple[list[str], str | None]) -> list[Outcome]:
+def _draw(task: tuple[list[str], str | None]) -> tuple[list[Outcome], dict]:
+    """The outcomes of ``task``'s artifacts and the digests of the studies they drew (the index's, so that the
+    parent does not read them again)."""
     labels, out = task
     ctx, arts = _worker["ctx"], registry.load_all()
     # Functions stay in the worker; labels travel back.
-    return [dataclasses.replace(render(ctx, arts[label], out_dir_for(ctx, arts[label], out)), artifact=label)
-            for label in labels]
+    outcomes = [dataclasses.replace(render(ctx, arts[label], out_dir_for(ctx, arts[label], out)), artifact=label)
+                for label in labels]
+    return outcomes, {s: ctx.digest(s) for s in {o.study for o in outcomes if o.study}}
 
 
 def build(ctx: Context, artifacts: list[Artifact], out: str | None, index: bool, code_version: str,
@@ -47,19 +50,79 @@ def build(ctx: Context, artifacts: list[Artifact], out: str | None, index: bool,
     """
     if jobs > 1 and len(artifacts) > 1:
         options = {"url": ctx.store.url, "reps": ctx.reps, "seed": ctx.seed, "protocol": ctx.protocol,
-                   "bootstrap": ctx.bootstrap, "study_override": ctx.study_override}
+                   "bootstrap": ctx.bootstrap, "study_override": ctx.study_override, "check_text": ctx.check_text}
         groups: dict[str, list[str]] = {}
         for a in artifacts:
             groups.setdefault(ctx.study_name(a) or "", []).append(a.label)
         tasks = [(labels, out) for labels in sorted(groups.values(), key=len, reverse=True)]
         with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_init,
                                  initargs=(options,)) as pool:
-            done = {o.artifact: o for batch in pool.map(_draw, tasks) for o in batch}
+            done = {}
+            for batch, digests in pool.map(_draw, tasks):
+                done.update({o.artifact: o for o in batch})
+                ctx._digests.update(digests)
         outcomes = [dataclasses.replace(done[a.label], artifact=a) for a in artifacts]
     else:
         outcomes = [render(ctx, art, out_dir_for(ctx, art, out)) for art in artifacts]
     extra = write_index(ctx, outcomes, Path(out or "reports"), code_version) if index else []
     return outcomes, extra
+
+
+def own_studies(ctx: Context, artifacts: list[Artifact]) -> list[str]:
+    """The studies of the database that no paper artifact draws (a user's own grids): ``--all`` leads with them."""
+    paper = {s for a in artifacts for s in (a.study, *a.also) if s}
+    return [s for s in ctx.store.studies() if s not in paper]
+
+
+def without_runs(ctx: Context, artifacts: list[Artifact]) -> list[Artifact]:
+    """The artifacts whose studies hold no run past pending (none started: nothing to draw but "no runs yet");
+    illustrations need none."""
+    counts = ctx.store.status_counts()
+    started = set(counts.study[counts.status != "pending"]) if len(counts) else set()
+    return [a for a in artifacts if a.study and not started & {ctx.study_name(a), *a.also}]
+
+
+@dataclasses.dataclass
+class Everything:
+    """What ``study report --all`` wrote."""
+
+    outcomes: list[Outcome]
+    """The paper's artifacts drawn."""
+    empty: list[Artifact]
+    """The paper's artifacts not drawn: their studies have no runs yet."""
+    own: dict[str, list[Path]]
+    """A user's own study -> its per-study report's files."""
+    lines: list[str]
+    """What the own studies' reports say (fidelity verdicts, exclusions)."""
+    index: list[Path]
+
+
+def report_all(ctx: Context, out: str | None, code_version: str, jobs: int = 1) -> Everything:
+    """``study report --all``: the per-study report of each of the user's own studies (first), every paper
+    artifact whose studies have runs, and the index listing the rest in one line."""
+    from study.names import study_name_problem
+    from study.reports.studies import study_report
+
+    artifacts = list(registry.load_all().values())
+    empty = without_runs(ctx, artifacts)
+    own, lines = {}, []
+    for study in own_studies(ctx, artifacts):
+        if study_name_problem(study):  # a name from the database becomes a folder: never one outside --out
+            lines.append(f"warning: study {study!r} not reported: {study_name_problem(study)}")
+            continue
+        own[study], said = study_report(ctx, study, Path(out or "reports") / study)
+        lines += said
+    skipped = {a.label for a in empty}
+    outcomes, _ = build(ctx, [a for a in artifacts if a.label not in skipped], out, index=False,
+                        code_version=code_version, jobs=jobs)
+    index = write_index(ctx, outcomes, Path(out or "reports"), code_version, own=own, empty=empty)
+    return Everything(outcomes, empty, own, lines, index)
+
+
+def not_drawn(empty: list[Artifact]) -> str:
+    """One line for the artifacts ``--all`` did not draw."""
+    return (f"no runs yet, not drawn ({len(empty)}): "
+            + "; ".join(f"{a.label} [{a.study}]" for a in empty)) if empty else ""
 
 
 def summary(ctx: Context, outcomes: list[Outcome]) -> list[str]:

@@ -28,7 +28,9 @@ IN_PROGRESS = "IN PROGRESS: unfinished runs drawn up to their latest evaluation"
 ILLUSTRATION = "<drawn without runs>"
 """What an artifact that needs no runs (an illustration) returns instead of run ids: ``True``."""
 plt.rcParams.update({**style.PRINT_FONTS, "axes.spines.top": False, "axes.spines.right": False,
-                     "svg.hashsalt": "augstudy"})
+                     "svg.hashsalt": "augstudy", "axes.titley": 1.0})
+# A title's height fixed above its panel: matplotlib's automatic one measures every y axis of the figure at each
+# draw (a seventh of a report's time) to dodge tick labels on top, which no figure here has.
 
 
 @dataclasses.dataclass
@@ -52,9 +54,13 @@ class Context:
     score is the mean of its final episodes)."""
     bootstrap: str = "vectorised"
     study_override: str | None = None
+    check_text: bool = False
+    """Check every figure drawn for text over text or outside it (:mod:`study.reports.text_boxes`; one more
+    draw per figure) and say so in its outcome."""
     current: Artifact | None = None
     """The artifact being drawn (its functions read ``ctx.study_name(ctx.current)``)."""
     _cache: dict = dataclasses.field(default_factory=dict)
+    _digests: dict = dataclasses.field(default_factory=dict)
 
     def study_name(self, art: Artifact) -> str | None:
         return self.study_override or art.study
@@ -71,6 +77,17 @@ class Context:
         """The counted runs of every study ``art`` draws from (:meth:`studies_of`), each run once."""
         frames = [self.data(s).counted for s in self.studies_of(art)]
         return pd.concat(frames, ignore_index=True).drop_duplicates("run_id") if frames else self.data(None).counted
+
+    def digest(self, study: str) -> tuple[pd.DataFrame, pd.DataFrame | None]:
+        """What the index says of ``study``: its excluded runs and, when a run is not done, how far each cell has
+        got (:func:`study.reports.common.progress_table`). Kept apart from :meth:`data` so that a process that
+        drew the study hands it back (``_digests``) and the index does not read the study again."""
+        if study not in self._digests:
+            from study.reports.common import progress_table
+
+            sd = self.data(study)
+            self._digests[study] = (sd.excluded, progress_table(sd.runs) if sd.unfinished.any() else None)
+        return self._digests[study]
 
     def data(self, study: str | None) -> study_data.StudyData:
         if study is None:
@@ -98,6 +115,8 @@ class Outcome:
     """Some of those runs have simulated results."""
     in_progress: bool = False
     """A curve it draws has unfinished runs (``IN_PROGRESS``)."""
+    text_problems: tuple[str, ...] = ()
+    """With ``Context.check_text``: the figure's texts that overlap another or leave it."""
     cpu_seconds: float = 0.0
     """CPU time this artifact took (including reading its study, when it was the first to need it)."""
 
@@ -108,9 +127,12 @@ def note_below(fig, text: str, color: str) -> None:
     fig.text(0.005, min(lowest, 0.0), text, ha="left", va="top", fontsize=6.5, color=color)
 
 
+SIMULATED_COLOR, IN_PROGRESS_COLOR = "#b00020", "#8a6100"
+
+
 def mark_simulated(fig) -> None:
     """Say below ``fig`` that what it shows was simulated."""
-    note_below(fig, SIMULATED, "#b00020")
+    note_below(fig, SIMULATED, SIMULATED_COLOR)
 
 
 def in_progress(fig) -> bool:
@@ -121,7 +143,7 @@ def in_progress(fig) -> bool:
 
 def mark_in_progress(fig) -> None:
     """Say below ``fig`` (below a simulated mark too) that it draws unfinished runs."""
-    note_below(fig, IN_PROGRESS, "#8a6100")
+    note_below(fig, IN_PROGRESS, IN_PROGRESS_COLOR)
 
 
 def simulated_runs(ctx: Context, study: str | None, run_ids) -> bool:
@@ -138,7 +160,8 @@ def no_runs(ax, what: str = "") -> None:
             bbox={"boxstyle": "round", "facecolor": "0.95", "edgecolor": "0.6"})
 
 
-def _figure(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[str]]:
+def draw_figure(ctx: Context, art: Artifact):
+    """The figure of ``art``, laid out and marked, and the ids of the runs behind it (not saved, not closed)."""
     rows, cols = art.grid
     fig, axes = plt.subplots(rows, cols, figsize=style.print_size(art.paper_width, art.grid, art.panel), squeeze=False)
     result = art.func(ctx, axes)
@@ -149,23 +172,57 @@ def _figure(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[st
             if not ax.texts and ax.get_visible():
                 no_runs(ax, ctx.study_name(art) and f"study {ctx.study_name(art)!r}")
     style.fit_to_print(axes)
-    fig.suptitle(art.title)
-    fig.text(0.005, 1.0, art.label, ha="left", va="bottom", fontsize=5.5, color="0.55")  # the paper's label, above
-    top = 1 - 0.22 / fig.get_figheight()  # inches kept for the title
-    fig.tight_layout(rect=(getattr(fig, "augstudy_left", 0.0), getattr(fig, "augstudy_bottom", 0.0), 1, top), pad=0.4)
-    if simulated_runs(ctx, ctx.study_name(art), used):
-        mark_simulated(fig)
+    notes = [(SIMULATED, SIMULATED_COLOR)] if simulated_runs(ctx, ctx.study_name(art), used) else []
     if drawn_in_progress:
-        mark_in_progress(fig)
+        notes.append((IN_PROGRESS, IN_PROGRESS_COLOR))
         used.add(IN_PROGRESS)  # not a run id: nothing counts it; the outcome reads it
+    lay_out(fig, art.title, art.label, notes)
+    return fig, used
+
+
+NOTE_IN, LABEL_IN, TITLE_IN = 0.13, 0.11, 0.22
+"""Inches of a note line, of the paper's label and of the title (at their print sizes)."""
+
+
+def lay_out(fig, title: str, label: str = "", notes: list[tuple[str, str]] = (), pad: float = 0.4) -> None:
+    """Lay ``fig`` out with every text inside it: the paper's ``label`` in small grey at the top left, the
+    ``title`` below it, the panels (tight_layout), any figure legend (:func:`style.figure_legend`) and, at the
+    bottom, ``notes`` (text, colour) one a line. The figure grows by the room the label and notes take."""
+    old = fig.get_figheight()
+    below, label_in = NOTE_IN * len(notes), LABEL_IN if label else 0.0
+    height = old + below + label_in
+    fig.set_figheight(height)
+    for legend in fig.legends:  # the figure legend sits at the bottom: lift it onto the notes
+        legend.set_bbox_to_anchor((0.5, below / height), transform=fig.transFigure)
+    if label:
+        fig.text(0.005, 1 - 0.01 / height, label, ha="left", va="top", fontsize=5.5, color="0.55")
+    fig.suptitle(title, y=1 - label_in / height, va="top")
+    bottom = (getattr(fig, "augstudy_bottom", 0.0) * old + below) / height
+    top = 1 - (TITLE_IN + label_in) / height
+    fig.tight_layout(rect=(getattr(fig, "augstudy_left", 0.0), bottom, 1, top), pad=pad)
+    for i, (text, color) in enumerate(notes):
+        fig.text(0.005, (below - i * NOTE_IN) / height, text, ha="left", va="top", fontsize=6.5, color=color)
+
+
+def save_figure(fig, path: Path, dpi: int = style.PNG_DPI) -> list[Path]:
+    """``path`` as PNG and PDF, cropped to what is drawn (measured once for both formats), and close ``fig``."""
+    box = fig.get_tightbbox(fig.canvas.get_renderer()).padded(0.08)
     files = []
     for ext in ("png", "pdf"):
         p = path.with_suffix(f".{ext}")
-        fig.savefig(p, dpi=style.PNG_DPI, metadata={"CreationDate": None} if ext == "pdf" else None, bbox_inches="tight",
-                    pad_inches=0.08)
+        fig.savefig(p, dpi=dpi, metadata={"CreationDate": None} if ext == "pdf" else None, bbox_inches=box)
         files.append(p)
     plt.close(fig)
-    return files, used
+    return files
+
+
+def _figure(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[str], tuple[str, ...]]:
+    fig, used = draw_figure(ctx, art)
+    if ctx.check_text:
+        from study.reports.text_boxes import text_problems
+
+        problems = tuple(text_problems(fig))
+    return save_figure(fig, path), used, problems if ctx.check_text else ()
 
 
 def fmt(v) -> str:
@@ -225,9 +282,9 @@ def render(ctx: Context, art: Artifact, out_dir: Path) -> Outcome:
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / art.stem
     ctx.current = art
-    table = None
+    table, problems = None, ()
     if art.kind == "figure":
-        files, used = _figure(ctx, art, path)
+        files, used, problems = _figure(ctx, art, path)
     else:
         files, used, table = _table(ctx, art, path)
     study = ctx.study_name(art)
@@ -240,17 +297,21 @@ def render(ctx: Context, art: Artifact, out_dir: Path) -> Outcome:
     return Outcome(art, study, files, runs=len(behind), seeds=behind.seed.nunique(), episodes=episodes,
                    missing_cells=sd.missing_cells() if study else [], has_data=bool(used),
                    run_ids=frozenset(behind.run_id), simulated=simulated_runs(ctx, study, behind.run_id),
-                   cpu_seconds=time.process_time() - start, table=table, in_progress=IN_PROGRESS in used)
+                   cpu_seconds=time.process_time() - start, table=table, in_progress=IN_PROGRESS in used,
+                   text_problems=problems)
 
 
 def exclusions(ctx: Context, studies: Iterable[str]) -> pd.DataFrame:
-    frames = [ctx.data(s).excluded.assign(study=s) for s in sorted(set(studies))]
+    frames = [ctx.digest(s)[0].assign(study=s) for s in sorted(set(studies))]
     frames = [f for f in frames if len(f)]
     cols = ["study", "cell", "task", "seed", "run_id", "reason"]
     return pd.concat(frames)[cols].reset_index(drop=True) if frames else pd.DataFrame(columns=cols)
 
 
-def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_version: str) -> list[Path]:
+def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_version: str,
+                own: dict[str, list[Path]] | None = None, empty: list[Artifact] = ()) -> list[Path]:
+    """index.md and index.html of ``outcomes``; first the user's ``own`` studies (study -> its per-study report's
+    files), and after the artifacts drawn, one line naming the ``empty`` ones (no runs yet, not drawn)."""
     rows = [{"artifact": o.artifact.label, "kind": o.artifact.kind, "study": o.study or "-",
              "finding": o.artifact.finding or "", "status": "ok" if o.has_data else NO_RUNS,
              "runs": o.runs, "seeds": o.seeds, "eval episodes": o.episodes,
@@ -267,7 +328,15 @@ def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_versi
         if simulated else []
     index.insert(5, "data", [("simulated" if o.simulated else ("trained" if o.has_data and o.study else ""))
                              + (", in progress" if o.in_progress else "") for o in outcomes])
-    md = ["# Report index", "", *banner, settings, "", "## Artifacts", "", to_markdown(index), "## What counts", ""]
+    md = ["# Report index", "", *banner, settings, ""]
+    if own:
+        md += [f"## Your studies ({len(own)})", ""]
+        md += [f"- {s}: " + ", ".join(f"[{p.name}]({p.relative_to(out_dir).as_posix()})" for p in files)
+               for s, files in own.items()] + [""]
+    md += ["## Artifacts", "", to_markdown(index) if len(index) else "none drawn\n"]
+    if empty:
+        md += [f"No runs yet, not drawn ({len(empty)}): " + "; ".join(f"{a.label} (`{a.study}`)" for a in empty), ""]
+    md += ["## What counts", ""]
     md += [f"{i}. {p}" for i, p in enumerate(study_data.POLICY, 1)]
     studies = ctx.store.status_counts().pivot_table(index="study", columns="status", values="runs", aggfunc="sum",
                                                     fill_value=0)
@@ -285,13 +354,12 @@ def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_versi
     from study.reports import site
 
     site.write(html_path, ctx, outcomes, code_version=code_version, studies=studies.reset_index(),
-               excluded=excluded, missing=missing, progress=progress)
+               excluded=excluded, missing=missing, progress=progress, own=own, empty=empty)
     return [md_path, html_path]
 
 
 def progress_tables(ctx: Context, studies: Iterable[str]) -> dict[str, pd.DataFrame]:
     """Per study of ``studies`` with a run not done: how far each of its cells has got
     (:func:`study.reports.common.progress_table`)."""
-    from study.reports.common import progress_table
-
-    return {s: progress_table(ctx.data(s).runs) for s in sorted(set(studies)) if ctx.data(s).unfinished.any()}
+    tables = {s: ctx.digest(s)[1] for s in sorted(set(studies))}
+    return {s: table for s, table in tables.items() if table is not None}
