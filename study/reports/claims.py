@@ -470,6 +470,11 @@ def _needs(excluded: pd.DataFrame, part: PartSpec, layouts: Mapping[str, np.ndar
     return f"{len(excluded)} runs excluded ({reasons})"
 
 
+def _count(column: pd.Series) -> pd.Series:
+    """A count column that may hold NaN (a claim with no counted run) as integers, 0 for none."""
+    return pd.to_numeric(column, errors="coerce").fillna(0).astype(int)
+
+
 def verdicts(source: Source, claims: Sequence[Claim] | None = None, level: float = v.LEVEL, reps: int = DEFAULT_REPS,
              seed: int = 0) -> tuple[pd.DataFrame, pd.DataFrame]:
     """``(claims, parts)`` verdict tables of ``claims`` (default: every one) on ``source``'s data, at ``level``.
@@ -482,7 +487,7 @@ def verdicts(source: Source, claims: Sequence[Claim] | None = None, level: float
         by_claim["claim"] = by_claim.claim.str.split("|", n=1).str[1]
         by_part["claim"] = by_part.claim.str.split("|", n=1).str[1]
         by_part = by_part.merge(info, on=["claim", "part"], how="left")
-        behind = info[~info.part.isin(by_part[by_part.detail].part)].groupby("claim", sort=False).agg(
+        behind = info[~info.part.isin(by_part[by_part.detail.astype(bool)].part)].groupby("claim", sort=False).agg(
             runs=("runs", "sum"), seeds=("seeds", "max"), excluded=("excluded", "sum"))
         by_claim = by_claim.join(behind, on="claim")
         lost = [b for b in built if b.missing]
@@ -526,9 +531,9 @@ def lines(by_claim: pd.DataFrame, by_part: pd.DataFrame | None = None, level: fl
         "effect [interval]": [_interval(e, lo, hi) for e, lo, hi in
                               zip(by_claim.effect, by_claim.low, by_claim.high, strict=True)],
         "parts held": [f"{h} of {n}" for h, n in zip(by_claim.holds, by_claim.parts, strict=True)],
-        "runs": by_claim.runs.fillna(0).astype(int), "seeds": by_claim.seeds.fillna(0).astype(int),
+        "runs": _count(by_claim.runs), "seeds": _count(by_claim.seeds),
         "excluded / needs": [n or (f"{int(e)} excluded" if e else "") for n, e in
-                             zip(by_claim.needs, by_claim.excluded.fillna(0), strict=True)]})
+                             zip(by_claim.needs, _count(by_claim.excluded), strict=True)]})
     out.append(to_markdown(table))
     if by_part is not None and len(by_part):
         parts = pd.DataFrame({
