@@ -11,6 +11,7 @@ import re
 from typing import Any
 
 from agent.errors import ConfigError
+from agent.plugins import check_identity
 
 # The bounds of every numeric setting of a run, in one place: each config checks its own fields when built,
 # and a grid checks every value where it is written (top level, axes, per task) with the same table.
@@ -190,12 +191,23 @@ class RunConfig:
     """Agent hyper-parameters."""
     stability_every_updates: int = 0
     """Log Q variance and Q-target variance every this many updates (0: off)."""
+    plugins: tuple[dict[str, Any], ...] = ()
+    """The user's plugin modules whose ops the augmentation uses: module, sha256 of its file, version and each op's vocabulary (agent.plugins.identity); none for the built-in ops."""
 
     def __post_init__(self):
         _check_bounds(self, "")
+        if not isinstance(self.plugins, (list, tuple)):
+            raise ConfigError(f"plugins: must be a list; got {self.plugins!r}")
+        object.__setattr__(self, "plugins", tuple(check_identity(p, f"plugins[{i}]")
+                                                  for i, p in enumerate(self.plugins)))
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        out = dataclasses.asdict(self)
+        if not self.plugins:  # the built-in ops' runs keep the ids they had before plugins existed
+            del out["plugins"]
+        else:
+            out["plugins"] = [dict(p) for p in self.plugins]
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RunConfig:

@@ -24,6 +24,7 @@ import submitit
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from agent.plugins import Plugin
 from study import journal, names, packing, placement, resources, retention
 from study.console import data_console, say
 from study.errors import ConfigError, DatabaseError, LaunchError
@@ -133,6 +134,7 @@ def launch(grid: Grid, db_url: str, settings: LauncherSettings | None = None, *,
     refuse_unready(settings)  # a device or rendering this host lacks: one line, before anything is written
     store = Store(db_url, migrate=True)  # the one place migrations run before jobs start
     try:
+        refuse_changed_plugins(store, grid)
         counts = store.register(grid)
         store.sync(run_root)  # land journal-only results first, so finished runs are not run again
         todo, running, done = plan(store, [r.run_id for r in grid.runs])
@@ -146,11 +148,28 @@ def launch(grid: Grid, db_url: str, settings: LauncherSettings | None = None, *,
         release_leftovers(store, [r.run_id for r in grid.runs], run_root, console)
         root = Path(run_root).resolve() / grid.name
         outcomes = start_runs(store, {rid: str(root / rid) for rid in todo}, settings, owner, console,
-                              progress=progress, title=grid.name, total=counts["runs"], already_done=done)
+                              progress=progress, title=grid.name, total=counts["runs"], already_done=done,
+                              plugins=grid.plugins)
     finally:
         store.close()
     return LaunchReport(total=counts["runs"], already_done=done, held=len(running) + len(lost),
                         outcomes=tuple(outcomes))
+
+
+def refuse_changed_plugins(store: Store, grid: Grid) -> None:
+    """A plugin whose file changed since the study registered runs with it would mix two versions of an op in one
+    study's results: refused in one line, before anything is written."""
+    hashes = {p.module: p.sha256 for p in grid.plugins}
+    if not hashes or grid.name not in store.studies():
+        return
+    for config in store.runs_frame(grid.name)["config"]:
+        for entry in config.get("plugins", ()):
+            now = hashes.get(entry["module"])
+            if now is not None and now != entry["sha256"]:
+                raise LaunchError(f"{grid.path}: plugin {entry['module']} changed since study {grid.name} registered "
+                                  f"its runs (sha256 {entry['sha256'][:12]}, now {now[:12]}): restore the file, or "
+                                  "register the new version as a study of its own (a new study: name in the grid, "
+                                  "then study launch GRID)")
 
 
 def release_leftovers(store: Store, run_ids: Sequence[str], run_root: str | Path, console: Console) -> None:
@@ -164,7 +183,7 @@ def release_leftovers(store: Store, run_ids: Sequence[str], run_root: str | Path
 
 def start_runs(store: Store, run_dirs: dict[str, str], settings: LauncherSettings, owner: str, console: Console,
                *, progress: bool = True, title: str = "", total: int = 0, already_done: int = 0,
-               from_scratch: bool = False) -> list[Outcome]:
+               from_scratch: bool = False, plugins: Sequence[Plugin] = ()) -> list[Outcome]:
     """Run (debug, local, simulate) or submit (slurm) the runs of ``run_dirs`` (``{run_id: its directory}``),
     claimed by ``owner`` (:func:`claim`). Local executions drop their claims when they end; Slurm jobs hold
     theirs (each job renews its run's lease while it trains, and Slurm's queue holds the rest)."""
@@ -176,7 +195,7 @@ def start_runs(store: Store, run_dirs: dict[str, str], settings: LauncherSetting
             from study import tensorboard_events
 
             tensorboard_events.require()
-        jobs = run_jobs_for(store, run_dirs, settings, owner, from_scratch)
+        jobs = run_jobs_for(store, run_dirs, settings, owner, from_scratch, plugins)
         columns = (TextColumn("{task.description}", style="bold", markup=False), BarColumn(), MofNCompleteColumn(),
                    TimeElapsedColumn())
         with Progress(*columns, console=console, disable=not progress or settings.executor == "slurm") as bar:
@@ -210,9 +229,10 @@ def _refuse_linked_folders(run_dirs: Mapping[str, str]) -> None:
 
 
 def run_jobs_for(store: Store, run_dirs: dict[str, str], settings: LauncherSettings, owner: str,
-                 from_scratch: bool = False) -> list[RunJob]:
+                 from_scratch: bool = False, plugins: Sequence[Plugin] = ()) -> list[RunJob]:
     """One job per run of ``run_dirs``, as ``settings`` say (a :class:`study.simulate.SimulatedRunJob` for the
-    simulate executor). A pack of ``runs_per_job`` runs shares one GPU (``device_index``)."""
+    simulate executor). A pack of ``runs_per_job`` runs shares one GPU (``device_index``). ``plugins``: the
+    grid's (the job imports those its run's config records; none when the runs are read from the database)."""
     job_class: type[RunJob] = RunJob
     if settings.executor == "simulate":
         from study.simulate import SimulatedRunJob as job_class
@@ -227,7 +247,7 @@ def run_jobs_for(store: Store, run_dirs: dict[str, str], settings: LauncherSetti
                       threads=threads, code_version=version, checkpointing=settings.checkpoint and not simulated,
                       direct_db=direct, config=configs.get(rid), speed=dict(settings.speed),
                       lease=None if simulated else owner, database=store.database_id, from_scratch=from_scratch,
-                      tensorboard=settings.tensorboard, keep=keep[rid])
+                      tensorboard=settings.tensorboard, keep=keep[rid], plugins=[p.to_dict() for p in plugins])
             for i, (rid, run_dir) in enumerate(run_dirs.items())]
 
 
@@ -327,7 +347,7 @@ def registered_settings(store: Store, study: str) -> LauncherSettings:
     if not text.strip() or path == IMPORTED:
         return LauncherSettings()
     try:
-        return parse_grid(text, path or study).launcher
+        return parse_grid(text, path or study, import_plugins=False).launcher
     except ConfigError as e:
         raise LaunchError(f"study {study}: its grid as registered no longer reads ({e}); launch it again with "
                           "`study launch GRID`") from None

@@ -86,8 +86,8 @@ def study_keep(store, study: str) -> str:
     if path == IMPORTED:
         return "nothing"
     try:
-        grid = parse_grid(text, path or study)
-    except ConfigError:
+        grid = parse_grid(text, path or study, import_plugins=False)
+    except ConfigError:  # (a grid naming plugins among them: it is not imported from here)
         return "resume"
     return resolve(grid.launcher.keep, grid.probe is not None)
 

@@ -126,6 +126,9 @@ class RunJob:
     cannot read it from the database, and ``study sync`` lands a journal only in its own database."""
     tensorboard: bool = False
     """Also write TensorBoard events to ``<run_dir>/tensorboard/`` as it trains (the launcher's ``tensorboard``)."""
+    plugins: list = dataclasses.field(default_factory=list)
+    """The plugin modules its launcher read from the grid (``agent.plugins.Plugin.to_dict``: module, where its file
+    is, its hash): the only ones the job imports, and only those the run's config records, with the same hash."""
     keep: str = "resume"
     """What the run keeps on disk once done (``study.retention``, resolved: nothing, policy or resume); the
     launcher resolves its grid's ``launcher.keep``. Everything unless told."""
@@ -169,7 +172,8 @@ class RunJob:
 
             device = self._setup()
             config_dict = self.config or recorder.run_config()
-            config = RunConfig.from_dict(config_dict)
+            config = RunConfig.from_dict(config_dict)  # checks its plugins' records as data: nothing imported
+            self._import_plugins(config)
             Path(self.run_dir).mkdir(parents=True, exist_ok=True)
             speed = SpeedConfig(**self.speed)
             runtime = {**self._runtime(device, speed), "d_banks": d_banks(config.augmentation, config.seed)}
@@ -179,6 +183,14 @@ class RunJob:
             with contextlib.suppress(Exception):  # the error raised below says why all the same
                 recorder.fail_unstarted(error, status, config=self.config, **self._where(self.device, None))
             raise
+
+    def _import_plugins(self, config) -> None:
+        """Import the plugins the run's config records, from where its launcher found them in the grid: a plugin
+        the grid did not give, or a file whose hash changed since the run was registered, is refused (one line)."""
+        from agent.plugins import Plugin, load_checked
+
+        if config.plugins:
+            load_checked(self.run_id, config.plugins, [Plugin.from_dict(p) for p in self.plugins])
 
     def _record_policy(self, recorder: JournaledRecorder, frames: int, action_repeat: int) -> None:
         """The final policy the run wrote (a probe reads it), as a checkpoint row of kind policy."""

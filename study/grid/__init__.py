@@ -35,5 +35,8 @@ def load_grid(path: str | Path, overrides: dict[str, Any] | None = None) -> Grid
     return parse_grid(read_text(path), str(path), overrides)
 
 
-def parse_grid(text: str, source: str, overrides: dict[str, Any] | None = None) -> Grid:
-    return assemble.grid(Source(parse_yaml(text, source), source), text, overrides)
+def parse_grid(text: str, source: str, overrides: dict[str, Any] | None = None, *,
+               import_plugins: bool = True) -> Grid:
+    """The grid in ``text`` (read from ``source``). ``import_plugins=False`` for a grid's text read back from a
+    database: one that names plugins is refused without importing them (importing a plugin runs its code)."""
+    return assemble.grid(Source(parse_yaml(text, source), source), text, overrides, import_plugins)

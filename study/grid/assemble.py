@@ -10,7 +10,8 @@ from agent import envs
 from agent.carla import WEATHERS
 from agent.config import RunConfig, task_defaults
 from agent.errors import ConfigError
-from study.grid import axes, settings
+from agent.plugins import Plugin
+from study.grid import axes, plugins, settings
 from study.grid.augmentations import Specs, is_augmentation, of_cell
 from study.grid.axes import MAX_RUNS
 from study.grid.model import Cell, Grid, RunSpec, digest, label, run_id
@@ -21,21 +22,26 @@ from study.names import study_name_problem
 REQUIRED = ("study", "tasks", "seeds", "train_frames")
 
 
-def grid(src: Source, text: str, overrides: dict[str, Any] | None = None) -> Grid:
-    """The grid ``src`` holds (``text``, its file's text), with ``overrides`` over its top-level keys."""
+def grid(src: Source, text: str, overrides: dict[str, Any] | None = None, import_plugins: bool = True) -> Grid:
+    """The grid ``src`` holds (``text``, its file's text), with ``overrides`` over its top-level keys;
+    ``import_plugins=False``: one that names plugins is refused without importing them."""
     top = top_keys(src, overrides)
+    if top.get("plugins") is not None and not import_plugins:
+        src.fail("plugins", "a grid read back from a database imports no plugin (importing one runs its code): "
+                            "launch it from its file, study launch GRID")
     for k in REQUIRED:
         if k not in top:
             src.fail(k, f"missing required key; a grid needs: {', '.join(REQUIRED)}")
     problem = study_name_problem(top["study"])
     if problem:
         src.fail("study", problem)
+    loaded = plugins.plugins(src, top.get("plugins"))  # before any augmentation is checked: they register ops
     tasks = settings.tasks(src, top["tasks"])
     seeds = settings.seeds(src, top["seeds"])
     base = settings.run_settings(src, top)
     product, included = axes.cell_params(src, top, axes.factors(src, top.get("axes"), top.get("zip")))
     _check_cells(src, product + included, "augmentation" in base, tasks, seeds)
-    runs = _Runs(src, base, axes.per_task(src, top.get("per_task"), tasks))
+    runs = _Runs(src, base, axes.per_task(src, top.get("per_task"), tasks), loaded)
     launcher = settings.launcher(src, top.get("launcher"))
     probe = settings.probe(src, top.get("probe"))
     if probe is not None and launcher.keep == "nothing":
@@ -45,7 +51,7 @@ def grid(src: Source, text: str, overrides: dict[str, Any] | None = None) -> Gri
         runs.add(params, tasks, seeds, f"include[{i - len(product)}]")
     return Grid(name=top["study"], path=src.source, text=text, description=str(top.get("description", "")),
                 tasks=tuple(tasks), seeds=tuple(seeds), cells=tuple(runs.cells), runs=tuple(runs.runs),
-                launcher=launcher, probe=probe)
+                launcher=launcher, probe=probe, plugins=loaded)
 
 
 def _check_cells(src: Source, cells: list[dict[str, Any]], base_augmentation: bool, tasks: list[str],
@@ -63,8 +69,9 @@ def _check_cells(src: Source, cells: list[dict[str, Any]], base_augmentation: bo
 class _Runs:
     """The cells and runs of a grid, added a cell at a time; a cell or run given twice is an error."""
 
-    def __init__(self, src: Source, base: dict[str, Any], per_task: dict[str, dict[str, Any]]):
-        self.src, self.base, self.per_task = src, base, per_task
+    def __init__(self, src: Source, base: dict[str, Any], per_task: dict[str, dict[str, Any]],
+                 loaded: tuple[Plugin, ...] = ()):
+        self.src, self.base, self.per_task, self.loaded = src, base, per_task, loaded
         self.specs = Specs(src)
         self.cells: list[Cell] = []
         self.runs: list[RunSpec] = []
@@ -106,6 +113,8 @@ class _Runs:
             else:
                 data[name] = value
         data["augmentation"] = self.specs.build(aug, label, task, "axes" if params else "augmentation")
+        if self.loaded:
+            data["plugins"] = plugins.recorded(self.loaded, data["augmentation"])
         return data
 
     def config(self, resolved: dict[str, Any], task: str, seed: int, label: str) -> RunConfig:

@@ -10,6 +10,7 @@ from typing import Any
 
 from agent import augment
 from agent.config import RunConfig
+from agent.plugins import Plugin
 from study.settings import LauncherSettings
 
 
@@ -53,6 +54,8 @@ class Grid:
     launcher: LauncherSettings
     probe: Probe | None = None
     """Evaluations of each run's final policy under augmentations (hardness probe), if the grid asks."""
+    plugins: tuple[Plugin, ...] = ()
+    """The user's modules the grid names (``plugins:``), imported; a job imports those its run's config records."""
 
     @property
     def text_hash(self) -> str:

@@ -34,6 +34,7 @@ TOP_KEYS = {
     "probe": "evaluate each run's final policy under augmentations: {episodes, axes, zip, include, exclude}",
     "base": "a profile (or a list of them) whose keys this grid extends: a name under profiles/ or a path",
     "launcher": "executor settings (do not change run ids)",
+    "plugins": "a list of the user's modules (beside the grid or on sys.path) whose ops the grid uses; importing runs their code",
 }
 _NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 

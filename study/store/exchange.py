@@ -207,6 +207,11 @@ def _check_run(run: dict[str, Any], where: str, schema_version: int) -> None:
     config = run.get("config")
     if not isinstance(config, dict):
         raise ConfigError(f"{where}: run {rid}: config must be a mapping; got {config!r}")
+    if config.get("plugins"):  # checked before anything reads the config: nothing is imported
+        modules = sorted({str(p.get("module")) if isinstance(p, dict) else repr(p) for p in config["plugins"]})
+        raise ConfigError(f"{where}: run {rid} names plugin {', '.join(modules)}: only a grid names a plugin "
+                          "(importing one runs its code), never an export; register the study from its grid "
+                          "(study launch GRID) instead; nothing loaded")
     if schema_version >= 4 and not config.get("imported"):
         try:
             expected = run_id(RunConfig.from_dict(config))

@@ -1,0 +1,181 @@
+"""A user's own augmentations, in a module of their own: found, hashed, imported, and checked again in the job.
+
+Importing a plugin runs its code. Only a grid (or a command line's ``--plugin``) names one; a run's resolved
+config records what it used, :func:`identity` (module, the sha256 of its file, its package's version) and the
+paper's vocabulary of each op it registered, so that what reads a run (reports, sync, exports) needs no import.
+A job imports only the plugins its launcher read from the grid (:class:`Plugin`, with the file's location), and
+only when the file still has the hash the run was registered with (:func:`load_checked`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import importlib
+import re
+import sys
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from agent.errors import ConfigError
+
+_MODULE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+VOCABULARY = ("title", "abbreviation", "strength_param", "strength_unit", "is_fusion")
+"""The class attributes of an op that a run records for it (what reports title, colour and plot it by)."""
+
+
+class PluginError(ConfigError):
+    """A plugin cannot be found, imported or trusted; the message says which and what to do."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Plugin:
+    """A plugin module as found on disk: where, and the hash of its file's bytes."""
+
+    module: str
+    """The dotted module name the grid gives, e.g. ``my_lab.ops``."""
+    root: str
+    """The folder it is imported from (the grid's folder or a ``sys.path`` entry), absolute."""
+    file: str
+    """The module's file, absolute."""
+    sha256: str
+    """The sha256 of the file's bytes when it was found."""
+    version: str | None = None
+    """The version of the installed distribution that holds the file; None for a loose file."""
+    ops: tuple[str, ...] = ()
+    """The augmentations its import registered (filled by :func:`load`)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**dataclasses.asdict(self), "ops": list(self.ops)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Plugin:
+        return cls(**{**data, "ops": tuple(data.get("ops", ()))})
+
+
+def check_module_name(module: Any, where: str) -> str:
+    if not isinstance(module, str) or not _MODULE.fullmatch(module):
+        raise PluginError(f"{where}: must be an importable module name such as my_lab.ops; got {module!r}")
+    return module
+
+
+def file_hash(path: str | Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def locate(module: str, roots: Sequence[str | Path]) -> Plugin:
+    """Find ``module``'s file under the first of ``roots`` (then ``sys.path``) that holds it, without running it."""
+    parts = module.split(".")
+    for root in [*roots, *sys.path]:
+        base = Path(root or ".").resolve()
+        for candidate in (base.joinpath(*parts).with_suffix(".py"), base.joinpath(*parts, "__init__.py")):
+            if candidate.is_file():
+                return Plugin(module=module, root=str(base), file=str(candidate), sha256=file_hash(candidate),
+                              version=_version_of(candidate))
+    raise PluginError(f"plugin {module!r} not found: no {'/'.join(parts)}.py beside the grid or on sys.path "
+                      f"({', '.join(str(r) for r in roots)} first)")
+
+
+def _version_of(file: Path) -> str | None:
+    """The version of the installed distribution whose files include ``file`` (None: a loose file)."""
+    from importlib import metadata
+
+    for dist in metadata.distributions():
+        for entry in dist.files or ():
+            if entry.suffix == ".py" and entry.name == file.name and Path(dist.locate_file(entry)).resolve() == file:
+                return dist.version
+    return None
+
+
+def load(plugin: Plugin) -> Plugin:
+    """Import ``plugin`` (it runs its code) and return it with the ops it registered. A module of that name
+    already imported from another file, or one whose import fails, is a :class:`PluginError`."""
+    from agent.augment import AUGMENTATIONS
+
+    existing = sys.modules.get(plugin.module)
+    if existing is not None:
+        if Path(getattr(existing, "__file__", "") or "").resolve() != Path(plugin.file):
+            raise PluginError(f"plugin {plugin.module!r}: a module of that name is already imported from "
+                              f"{getattr(existing, '__file__', None)}, not {plugin.file}; rename one of them")
+        return dataclasses.replace(plugin, ops=tuple(getattr(existing, "_augstudy_ops", ())))
+    before = set(AUGMENTATIONS.names())
+    if plugin.root not in sys.path:
+        sys.path.insert(0, plugin.root)
+    try:
+        loaded = importlib.import_module(plugin.module)
+    except Exception as e:  # noqa: BLE001 - the user's code: any error is theirs, in one line
+        sys.modules.pop(plugin.module, None)
+        line = getattr(e, "lineno", None)
+        raise PluginError(f"plugin {plugin.module!r} ({plugin.file}) failed to import: {type(e).__name__}: {e}"
+                          + (f" (line {line})" if line else "")) from None
+    if Path(loaded.__file__ or "").resolve() != Path(plugin.file):
+        raise PluginError(f"plugin {plugin.module!r} imported from {loaded.__file__}, not {plugin.file}: another "
+                          "module of that name comes first on sys.path; rename one of them")
+    ops = tuple(sorted(set(AUGMENTATIONS.names()) - before))
+    loaded._augstudy_ops = ops
+    return dataclasses.replace(plugin, ops=ops)
+
+
+def vocabulary(op: str) -> dict[str, Any]:
+    """The paper's vocabulary that the op ``op`` declares (:data:`VOCABULARY`)."""
+    from agent.augment import AUGMENTATIONS
+
+    cls = AUGMENTATIONS[op]
+    return {k: getattr(cls, k) for k in VOCABULARY}
+
+
+def identity(plugin: Plugin, ops: Iterable[str]) -> dict[str, Any]:
+    """What a run's config records of ``plugin``: module, hash, version and the vocabulary of the ``ops`` it uses
+    (no location: moving a folder does not change a run's id; a changed file does)."""
+    return {"module": plugin.module, "sha256": plugin.sha256, "version": plugin.version,
+            "ops": {op: vocabulary(op) for op in sorted(ops)}}
+
+
+def check_identity(entry: Any, where: str) -> dict[str, Any]:
+    """A run config's ``plugins`` entry checked (as data: nothing imported)."""
+    if not isinstance(entry, Mapping) or set(entry) != {"module", "sha256", "version", "ops"}:
+        raise ConfigError(f"{where}: must be a mapping of module, sha256, version and ops; got {entry!r}")
+    check_module_name(entry["module"], f"{where}.module")
+    if not isinstance(entry["sha256"], str) or not _SHA256.fullmatch(entry["sha256"]):
+        raise ConfigError(f"{where}.sha256: must be 64 lower-case hex digits; got {entry['sha256']!r}")
+    if entry["version"] is not None and not isinstance(entry["version"], str):
+        raise ConfigError(f"{where}.version: must be a string or null; got {entry['version']!r}")
+    if not isinstance(entry["ops"], Mapping) or not all(isinstance(k, str) and isinstance(v, Mapping)
+                                                          for k, v in entry["ops"].items()):
+        raise ConfigError(f"{where}.ops: must map op names to their vocabulary; got {entry['ops']!r}")
+    return dict(entry)
+
+
+def ops_of(spec: Any) -> set[str]:
+    """Every op name in an augmentation spec (a fusion scheme's members, at any depth)."""
+    if isinstance(spec, str):
+        return {spec}
+    if isinstance(spec, Mapping):
+        names = {spec["name"]} if isinstance(spec.get("name"), str) else set()
+        return names.union(*(ops_of(v) for k, v in spec.items() if k != "name"))
+    if isinstance(spec, (list, tuple)):
+        return set().union(*(ops_of(v) for v in spec))
+    return set()
+
+
+def load_checked(run_id: str, recorded: Sequence[Mapping[str, Any]], given: Sequence[Plugin],
+                 grid_hint: str = "its grid") -> None:
+    """Import, for the run ``run_id``, each plugin its config ``recorded``, from where its launcher found it
+    (``given``, read from the grid): a plugin the grid did not give is refused without import, and so is a file
+    whose hash is not the one the run was registered with."""
+    by_module = {p.module: p for p in given}
+    for entry in recorded:
+        plugin = by_module.get(entry["module"])
+        if plugin is None:
+            raise PluginError(f"run {run_id} names plugin {entry['module']!r}, which its launcher did not read from "
+                              f"a grid: only a grid names a plugin (importing one runs its code); launch the run from "
+                              f"{grid_hint} (study launch GRID)")
+        now = file_hash(plugin.file) if Path(plugin.file).is_file() else "missing"
+        if now != entry["sha256"]:
+            raise PluginError(f"run {run_id}: plugin {plugin.module} ({plugin.file}) changed since the run was "
+                              f"registered (sha256 {entry['sha256'][:12]}, now {now[:12]}): restore the file, or "
+                              "register the new version as a study of its own (a new study: name in the grid, "
+                              "then study launch GRID)")
+        load(plugin)
