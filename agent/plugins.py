@@ -74,8 +74,8 @@ def locate(module: str, roots: Sequence[str | Path]) -> Plugin:
             if candidate.is_file():
                 return Plugin(module=module, root=str(base), file=str(candidate), sha256=file_hash(candidate),
                               version=_version_of(candidate))
-    raise PluginError(f"plugin {module!r} not found: no {'/'.join(parts)}.py beside the grid or on sys.path "
-                      f"({', '.join(str(r) for r in roots)} first)")
+    raise PluginError(f"plugin {module!r} not found: no {'/'.join(parts)}.py (or package) in "
+                      f"{', '.join(str(Path(r).resolve()) for r in roots)}, nor on sys.path")
 
 
 def _version_of(file: Path) -> str | None:

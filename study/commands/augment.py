@@ -39,7 +39,8 @@ def op_spec(op: str, params: tuple[str, ...], strength: str | None, diversity: s
         return spec  # build() reports the unknown name with the valid ones
     fields = [f.name for f in dataclasses.fields(AUGMENTATIONS[spec["name"]])]
     if strength is not None:
-        name = next((f for f in STRENGTH_FIELDS if f in fields), None)
+        declared = AUGMENTATIONS[spec["name"]].strength_param  # a plugin op's, whatever it calls it
+        name = declared if declared in fields else next((f for f in STRENGTH_FIELDS if f in fields), None)
         if name is None:
             raise ConfigError(f"--strength: {spec['name']} has no strength; its parameters: {', '.join(fields) or '(none)'}")
         spec[name] = parse_strength_option(strength)
@@ -86,8 +87,15 @@ def _title(spec: dict, task: str) -> str:
               help="Augment the N copies as one batch (diversity inside a batch) instead of one call each.")
 @click.option("--out", "out", default=None, type=click.Path(dir_okay=False), help="PNG file to write.")
 @click.option("--list", "list_ops", is_flag=True, help="List every augmentation with its parameters and exit.")
-def augment_command(op_name, params, strength, diversity, task, n, seed, size, one_batch, out, list_ops):
+@click.option("--plugin", "plugins", multiple=True, metavar="MODULE",
+              help="A module of your own whose ops to use (e.g. my_lab.ops, found in the current folder or on "
+                   "sys.path); importing it runs its code. Repeatable.")
+def augment_command(op_name, params, strength, diversity, task, n, seed, size, one_batch, out, list_ops, plugins):
     """Render a real DMC frame and N augmented samples of it (the paper's Rand PR illustration)."""
+    from agent.plugins import check_module_name, load, locate
+
+    for module in plugins:
+        load(locate(check_module_name(module, "--plugin"), ["."]))
     if list_ops:
         from agent.augment import AUGMENTATIONS, PAPER_ABBREVIATIONS, describe
 

@@ -206,9 +206,9 @@ def pm(mean, std, digits: int = 0, std_digits: int | None = None) -> str:
 
 def strength_unit(op: str) -> str:
     """The unit of ``op``'s strength in words (the op declares it: pixels, degrees, fraction)."""
-    from agent.augment import AUGMENTATIONS
+    from study.reports.data import declared
 
-    return (AUGMENTATIONS[op].strength_unit if op in AUGMENTATIONS else "") or "strength units"
+    return declared(op, "strength_unit", "") or "strength units"
 
 
 def task_title(task: str) -> str:

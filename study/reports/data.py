@@ -51,15 +51,40 @@ ATTRIBUTES = ("op", "strength", "strength_lo", "strength_hi", "strength_range", 
               "interval_steps", "published")
 
 
+_RECORDED: dict[str, dict[str, Any]] = {}
+"""Plugin ops' vocabulary as their runs' configs recorded it (``agent.plugins.identity``): op -> {title, ...}.
+Read as data from the database, never by importing the plugin (a report runs no user code)."""
+_KINDS = {"title": str, "abbreviation": str, "strength_param": str, "strength_unit": str, "is_fusion": bool}
+
+
+def remember_vocabulary(configs) -> None:
+    """Keep the vocabulary of every plugin op that ``configs`` (runs' resolved configs) record, each value of
+    the type it must have (anything else is left out: the op's name stands in)."""
+    for config in configs:
+        for plugin in config.get("plugins", ()) if isinstance(config, dict) else ():
+            ops = plugin.get("ops") if isinstance(plugin, dict) else None
+            for op, words in (ops.items() if isinstance(ops, dict) else ()):
+                if isinstance(op, str) and isinstance(words, dict) and op not in AUGMENTATIONS:
+                    _RECORDED[op] = {k: v for k, v in words.items() if k in _KINDS and isinstance(v, _KINDS[k])}
+
+
+def declared(name: Any, attribute: str, default: Any = None) -> Any:
+    """What the op ``name`` declares as ``attribute`` (title, abbreviation, strength_param, strength_unit,
+    is_fusion): the registered class's, else what its runs recorded, else ``default``."""
+    if isinstance(name, str) and name in AUGMENTATIONS:
+        return getattr(AUGMENTATIONS[name], attribute)
+    return _RECORDED.get(name, {}).get(attribute, default) if isinstance(name, str) else default
+
+
 def title(name: str) -> str:
     """An op's or scheme's name as the paper prints it (the op declares it)."""
-    return AUGMENTATIONS[name].title if name in AUGMENTATIONS and AUGMENTATIONS[name].title else name
+    return declared(name, "title") or name
 
 
 def abbreviation(spec: Any) -> str:
     """The paper's abbreviation of an op spec (its name when the paper has none)."""
     name = spec if isinstance(spec, str) else spec["name"]
-    return (AUGMENTATIONS[name].abbreviation if name in AUGMENTATIONS else "") or name
+    return declared(name, "abbreviation") or name
 
 
 def cell_attributes(aug: Any) -> dict[str, Any]:
@@ -71,15 +96,15 @@ def cell_attributes(aug: Any) -> dict[str, Any]:
     """
     aug = {"name": aug} if isinstance(aug, str) else dict(aug or {"name": "none"})
     name = aug.get("name", "none")
-    cls = AUGMENTATIONS[name] if name in AUGMENTATIONS else None
+    strength_param = declared(name, "strength_param")
     out: dict[str, Any] = {"op": name, "strength": math.nan, "strength_lo": math.nan, "strength_hi": math.nan,
                            "strength_range": math.nan, "diversity": math.nan, "scheme": None, "ops": None,
                            "interval_steps": math.nan, "published": None}
-    if cls is not None and cls.is_fusion:
+    if declared(name, "is_fusion", False):
         out.update(scheme=name, ops="+".join(abbreviation(m) for m in aug.get("ops", [])),
                    interval_steps=float(aug.get("interval_steps", math.nan)))
         return out
-    value = aug.get(cls.strength_param) if cls is not None and cls.strength_param else None
+    value = aug.get(strength_param) if strength_param else None
     if isinstance(value, (list, tuple)) and len(value) == 2:
         lo, hi = float(value[0]), float(value[1])
     elif isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -194,6 +219,7 @@ def load(store, study: str) -> StudyData:
     runs = reading.runs(store, study)
     if runs.empty:
         return empty(study)
+    remember_vocabulary(runs.config)
     attrs = pd.DataFrame([run_attributes(c) for c in runs.config], index=runs.index, columns=list(ATTRIBUTES))
     runs = pd.concat([runs, attrs], axis=1)
     runs["final_frame"] = [_final_frame(c) for c in runs.config]

@@ -105,16 +105,31 @@ def order() -> tuple[str, ...]:
 
 
 def color(method: str) -> str:
-    """The method's colour, the same in every figure (w/o DA always grey)."""
+    """The method's colour, the same in every figure (w/o DA always grey); an op this process has not registered
+    (a plugin's, read from its runs) gets one from its name alone, the same in every report and process."""
     if method in _FIXED:
         return _FIXED[method]
-    rest = [n for n in order() if n not in _FIXED]
-    return _OTHERS[rest.index(method) % len(_OTHERS)] if method in rest else "#555555"
+    rest = [n for n in _PAPER_ORDER if n not in _FIXED]  # the built-ins: registered in every process
+    return _OTHERS[rest.index(method) % len(_OTHERS)] if method in rest else _named_color(method)
+
+
+def _named_color(method: str) -> str:
+    """A saturated colour whose hue is drawn from the name's hash (never the grey of w/o DA)."""
+    import colorsys
+    import hashlib
+
+    digest = hashlib.sha256(str(method).encode()).digest()
+    r, g, b = colorsys.hsv_to_rgb(digest[0] / 256, 0.65 + digest[1] / 256 * 0.3, 0.55 + digest[2] / 256 * 0.3)
+    return f"#{round(r * 255):02x}{round(g * 255):02x}{round(b * 255):02x}"
 
 
 def marker(method: str) -> str:
-    keys = order()
-    return _MARKERS[keys.index(method) % len(_MARKERS)] if method in keys else "o"
+    keys = (*_PAPER_ORDER, PUBLISHED)
+    if method not in keys:
+        import hashlib
+
+        return _MARKERS[hashlib.sha256(str(method).encode()).digest()[0] % len(_MARKERS)]
+    return _MARKERS[keys.index(method) % len(_MARKERS)]
 
 
 def _gid(handle) -> str:
