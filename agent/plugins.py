@@ -73,19 +73,47 @@ def locate(module: str, roots: Sequence[str | Path]) -> Plugin:
         for candidate in (base.joinpath(*parts).with_suffix(".py"), base.joinpath(*parts, "__init__.py")):
             if candidate.is_file():
                 return Plugin(module=module, root=str(base), file=str(candidate), sha256=file_hash(candidate),
-                              version=_version_of(candidate))
+                              version=_version_of(candidate, module, base))
     raise PluginError(f"plugin {module!r} not found: no {'/'.join(parts)}.py (or package) in "
                       f"{', '.join(str(Path(r).resolve()) for r in roots)}, nor on sys.path")
 
 
-def _version_of(file: Path) -> str | None:
-    """The version of the installed distribution whose files include ``file`` (None: a loose file)."""
+def _version_of(file: Path, module: str, root: Path) -> str | None:
+    """The version of the installed distribution that holds ``file`` (among its files, or under the folder it is
+    installed from in editable mode): the one named as ``module``'s top package, or for a file in site-packages
+    the one that provides that package; None for a loose file."""
+    import site
     from importlib import metadata
 
-    for dist in metadata.distributions():
-        for entry in dist.files or ():
-            if entry.suffix == ".py" and entry.name == file.name and Path(dist.locate_file(entry)).resolve() == file:
-                return dist.version
+    top = module.split(".")[0]
+    names = [top]
+    if str(root) in {str(Path(p).resolve()) for p in [*site.getsitepackages(), site.getusersitepackages()]}:
+        names += metadata.packages_distributions().get(top, [])  # (a scan of every distribution: seconds)
+    for name in names:
+        try:
+            version = _holds(metadata.distribution(name), file)
+        except metadata.PackageNotFoundError:
+            continue
+        if version:
+            return version
+    return None
+
+
+def _holds(dist, file: Path) -> str | None:
+    """``dist``'s version if ``file`` is one of its files or lies under the folder it is installed from in
+    editable mode, else None."""
+    import json
+    from urllib.parse import unquote, urlparse
+
+    if any(Path(dist.locate_file(f)).resolve() == file for f in dist.files or () if f.name == file.name):
+        return dist.version
+    try:
+        origin = json.loads(dist.read_text("direct_url.json") or "{}")
+    except ValueError:
+        return None
+    if origin.get("dir_info", {}).get("editable") and str(origin.get("url", "")).startswith("file:"):
+        folder = Path(unquote(urlparse(origin["url"]).path)).resolve()
+        return dist.version if file.is_relative_to(folder) else None
     return None
 
 

@@ -23,7 +23,8 @@ def plugins(src: Source, value: Any) -> tuple[Plugin, ...]:
             check_module_name(module, key)
             if module in (p.module for p in out):
                 src.fail(key, f"lists plugin {module!r} twice")
-            out.append(load(locate(module, [Path(src.where(key)[0]).resolve().parent])))
+            written = Path(src.where(key)[0]).resolve().parent  # the grid's folder, or its profile's
+            out.append(load(locate(module, [written, Path(src.source).resolve().parent])))
         except PluginError as e:
             message = str(e)
             src.fail(key, message[len(key) + 2:] if message.startswith(f"{key}: ") else message)

@@ -59,14 +59,15 @@ def curve_label(cell: str, progress: pd.DataFrame) -> str:
 
 
 def write_study_report(ctx: Context, study: str, out_dir: str | Path) -> list[Path]:
-    """``learning_curves.png/.pdf`` and ``final_returns.csv/.md`` of ``study`` into ``out_dir``."""
+    """``learning_curves.png/.pdf`` and ``final_returns.csv/.md`` of ``study`` into ``out_dir``, and
+    ``hardness.png/.pdf`` where an op of the study runs at two or more fixed strengths."""
     sd = ctx.data(study)
     if sd.runs.empty:
         known = ctx.store.studies()
         raise ConfigError(f"no study {study!r} in {ctx.store.url}; studies there: {', '.join(known) or '(none)'}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    return [*_learning_curves(sd, out), *_final_returns(ctx, sd, out)]
+    return [*_learning_curves(sd, out), *_final_returns(ctx, sd, out), *_hardness(ctx, sd, out)]
 
 
 def _learning_curves(sd: study_data.StudyData, out: Path) -> list[Path]:
@@ -106,6 +107,56 @@ def _learning_curves(sd: study_data.StudyData, out: Path) -> list[Path]:
         written.append(path)
     plt.close(fig)
     return written
+
+
+def _hardness(ctx: Context, sd: study_data.StudyData, out: Path) -> list[Path]:
+    """Finding 1's view of any op (a plugin's too): one panel per op that runs at 2+ fixed strengths, the IQM of
+    normalised final scores vs its strength in its own unit with its 95% interval; every op the study runs at
+    one setting (PadCrop, Rand PR, w/o DA) a horizontal line at its IQM, in its colour. None without such an op."""
+    runs = sd.counted
+    fixed = runs[runs.strength_range.fillna(0) == 0]
+    levels = fixed.groupby("op").strength.nunique()
+    swept = [op for op in style.order() if op in levels and levels[op] >= 2]
+    swept += sorted(op for op in levels.index if levels[op] >= 2 and op not in swept)
+    if not swept:
+        return []
+    settings = runs.groupby("op").cell.nunique()
+    references = c.iqm_by(ctx, sd, ["op", "cell"], sd.runs.op.isin([o for o in settings.index if settings[o] == 1]))
+    fig, axes = plt.subplots(1, len(swept), figsize=(4.6 * len(swept), 3.4), squeeze=False)
+    for ax, op in zip(axes.flat, swept, strict=True):
+        res = c.iqm_by(ctx, sd, ["strength"], (sd.runs.op == op) & (sd.runs.strength_range.fillna(0) == 0))
+        ax.plot(res.strength, res.iqm, marker=style.marker(op), color=style.color(op), label=c.title(op), gid=op)
+        ax.fill_between(res.strength.astype(float), res.low.astype(float), res.high.astype(float), alpha=0.2,
+                        color=style.color(op))
+        for ref in references.itertuples():
+            color = style.WITHOUT_DA_GREY if ref.op == "none" else style.color(ref.op)
+            ax.axhline(ref.iqm, color=color, lw=1.2, ls="-" if ref.op == "none" else "--", gid=ref.op,
+                       label=_reference_label(sd, ref.op, ref.cell))
+        ax.set_title(f"{c.title(op)}: hardness")
+        ax.set_xlabel(f"strength (hardness), {c.strength_unit(op)}")
+        ax.set_xticks(sorted(res.strength.astype(float).unique()))
+        ax.set_ylabel(c.IQM_LABEL)
+        ax.grid(alpha=0.3)
+    style.figure_legend(axes.flat, ncol=3)
+    fig.suptitle(f"{sd.name}: IQM of final scores vs hardness (band: 95% CI; dashed: ops at one setting)")
+    if sd.simulated:
+        mark_simulated(fig)
+    fig.tight_layout(rect=(0, getattr(fig, "augstudy_bottom", 0.0), 1, 1 - 0.3 / fig.get_figheight()))
+    written = []
+    for ext in ("png", "pdf"):
+        path = out / f"hardness.{ext}"
+        fig.savefig(path, dpi=120, metadata={"CreationDate": None} if ext == "pdf" else None, bbox_inches="tight")
+        written.append(path)
+    plt.close(fig)
+    return written
+
+
+def _reference_label(sd: study_data.StudyData, op: str, cell: str) -> str:
+    """``w/o DA``, ``PadCrop``, a fusion scheme with its members' abbreviations (``CycAug of PC+St``)."""
+    if op == "none":
+        return "w/o DA"
+    members = sd.runs.loc[sd.runs.cell == cell, "ops"].dropna()
+    return f"{c.title(op)} of {members.iloc[0]}" if len(members) else c.title(op)
 
 
 def _final_returns(ctx: Context, sd: study_data.StudyData, out: Path) -> list[Path]:

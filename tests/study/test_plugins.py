@@ -1,0 +1,176 @@
+"""A user's own augmentation in a module of their own (agent/plugins.py, a grid's ``plugins:``): it runs through
+the launcher like a built-in op, a run records it, and only a grid imports it.
+
+Each test writes its plugin in its own temporary folder (outside the package), under a package and op name of
+its own: this process imports what it registers in process, and a registry name is taken once per process. A
+plugin's module writes a marker file beside itself whenever it is imported: a check that a command refused a
+plugin *without importing it* runs that command in a fresh process and finds no marker."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import uuid
+from pathlib import Path
+
+import pytest
+from sqlalchemy import update
+
+from agent.plugins import PluginError, file_hash, load_checked, locate
+from study.store import Store
+from study.store.models import RunRow
+from tests.conftest import one_line_error, study_cmd, study_main
+from tests.study.tiny_grids import tiny_grid
+
+OP = '''
+import dataclasses
+import pathlib
+
+import torch
+
+from agent.augment import Augmentation, register
+from agent.augment.common import check_number
+
+pathlib.Path(__file__).with_name("IMPORTED").touch()  # the tests' proof that this module was imported
+
+
+@register("{op}")
+@dataclasses.dataclass
+class Dim(Augmentation):
+    """Darken each frame by a random fraction up to ``amount``."""
+
+    title = "Random Dim"
+    abbreviation = "Dm"
+    strength_param = "amount"
+    strength_unit = "fraction"
+
+    amount: float = 0.3
+    """The largest fraction of brightness taken away (the strength)."""
+
+    def __post_init__(self):
+        check_number(self.amount, "amount", minimum=0.0, maximum=1.0)
+
+    def sample(self, shape, *, generator, device):
+        return {{"keep": 1 - self.amount * torch.rand(shape[0], 1, 1, 1, generator=generator, device=device)}}
+
+    def apply(self, x, params):
+        return (x.float() * params["keep"]).round().to(x.dtype)
+'''
+
+
+def write_plugin(folder: Path) -> tuple[str, str, Path]:
+    """A package of one plugin module in ``folder``: (its module name, its op's name, the module's file)."""
+    tag = uuid.uuid4().hex[:8]
+    package, op = f"lab_{tag}", f"dim_{tag}"
+    (folder / package).mkdir(parents=True)
+    (folder / package / "__init__.py").write_text("")
+    path = folder / package / "ops.py"
+    path.write_text(OP.format(op=op))
+    return f"{package}.ops", op, path
+
+
+def plugin_grid(folder: Path, module: str, op: str, study: str, launcher: str) -> Path:
+    """The tiny grid (tests/study/tiny_grids.py: no update runs) with the plugin's op beside PadCrop."""
+    text = tiny_grid(study, launcher=launcher).replace(
+        "augmentation: none\n", f"plugins: [{module}]\naxes:\n  augmentation: [pad_crop, {{name: {op}, amount: 0.5}}]\n")
+    path = folder / "grid.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_a_users_op_trains_through_the_local_executor_and_its_curve_and_figure_come_back(tmp_path, subprocess_env):
+    lab = tmp_path / "lab"
+    module, op, path = write_plugin(lab)
+    grid = lab / "grid.yaml"
+    grid.write_text(tiny_grid("mine", launcher="{executor: local}").replace(
+        "augmentation: none\n", f"plugins: [{module}]\naxes: {{augmentation: [{{name: {op}, amount: 0.5}}]}}\n"))
+    url = subprocess_env["AUGSTUDY_DB"]
+    run = subprocess.run(study_cmd("launch", str(grid), "--run-root", str(tmp_path / "runs")), env=subprocess_env,
+                         cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stdout + run.stderr
+    store = Store(url)
+    [config] = store.runs_frame("mine").config
+    assert config["augmentation"] == {"name": op, "amount": 0.5}
+    [recorded] = config["plugins"]
+    assert recorded["module"] == module and recorded["sha256"] == file_hash(path) and recorded["version"] is None
+    assert recorded["ops"][op]["title"] == "Random Dim" and recorded["ops"][op]["strength_param"] == "amount"
+    episodes = store.episodes_frame("mine")
+    assert sorted(episodes.frame.unique()) == [0, 500, 1000] and episodes["return"].notna().all()
+    out = tmp_path / "report"
+    report = subprocess.run(study_cmd("report", "--study", "mine", "--out", str(out), "--run-root",
+                                      str(tmp_path / "runs")), env=subprocess_env, cwd=tmp_path,
+                            capture_output=True, text=True, timeout=300)
+    assert report.returncode == 0, report.stdout + report.stderr
+    assert (out / "learning_curves.png").read_bytes()[:4] == b"\x89PNG"
+    assert op in (out / "final_returns.md").read_text()
+
+
+def test_a_plugin_file_changed_after_registration_is_refused_in_one_line(tmp_path, monkeypatch, capsys):
+    module, op, path = write_plugin(tmp_path)
+    grid = plugin_grid(tmp_path, module, op, "changing", "{executor: simulate}")
+    url = f"sqlite:///{tmp_path / 'study.db'}"
+    code, output = study_main(monkeypatch, capsys, "launch", str(grid), "--db", url, "--run-root",
+                              str(tmp_path / "runs"))
+    assert code == 0, output
+    registered = file_hash(path)
+    path.write_text(path.read_text().replace("Random Dim", "Random Dim, edited"))
+    code, output = study_main(monkeypatch, capsys, "launch", str(grid), "--db", url, "--run-root",
+                              str(tmp_path / "runs"))
+    one_line_error(code, output, f"plugin {module} changed since study changing registered its runs",
+                   registered[:12], "a new study: name")
+    assert len(Store(url).runs_frame("changing")) == 2  # nothing of the new version registered
+    # A job given the plugin by its grid refuses the changed file too, and imports nothing.
+    (path.parent / "IMPORTED").unlink()
+    entry = {"module": module, "sha256": registered, "version": None, "ops": {}}
+    with pytest.raises(PluginError, match=f"plugin {module} .* changed since the run was registered") as e:
+        load_checked("abc", [entry], [locate(module, [tmp_path])])
+    assert "\n" not in str(e.value) and not (path.parent / "IMPORTED").exists()
+
+
+def test_an_export_a_journal_and_a_grid_read_back_naming_a_plugin_are_refused_without_importing_it(
+        tmp_path, monkeypatch, capsys, subprocess_env):
+    module, op, path = write_plugin(tmp_path)
+    grid = plugin_grid(tmp_path, module, op, "shared", "{executor: simulate}")
+    url, runs = subprocess_env["AUGSTUDY_DB"], tmp_path / "runs"
+    code, output = study_main(monkeypatch, capsys, "launch", str(grid), "--db", url, "--run-root", str(runs))
+    assert code == 0, output
+    marker = path.parent / "IMPORTED"
+    marker.unlink()  # imported by this process's launch; each command below runs in a fresh one
+
+    def study(*args: str) -> tuple[int, str]:
+        done = subprocess.run(study_cmd(*args), env=subprocess_env, cwd=tmp_path, capture_output=True, text=True,
+                              timeout=120)
+        return done.returncode, done.stdout + done.stderr
+
+    export = tmp_path / "shared.jsonl"
+    assert study("db", "export", "--study", "shared", "--out", str(export))[0] == 0
+    code, output = study("db", "load", str(export), "--db", f"sqlite:///{tmp_path / 'other.db'}")
+    one_line_error(code, output, f"names plugin {module}", "never an export", "nothing loaded")
+    # A journal whose start record names the plugin where the database's run does not: set aside.
+    store = Store(url)
+    frame = store.runs_frame("shared")
+    builtin = frame[frame.config.map(lambda c: "plugins" not in c)].run_id.iloc[0]
+    plugin_entry = frame[frame.config.map(lambda c: "plugins" in c)].config.iloc[0]["plugins"]
+    journal = runs / "shared" / builtin / "journal.jsonl"
+    lines = journal.read_text().splitlines()
+    start = json.loads(lines[0])
+    start["value"]["config"]["plugins"] = plugin_entry
+    journal.write_text("\n".join([json.dumps(start, sort_keys=True, separators=(",", ":")), *lines[1:]]) + "\n")
+    code, output = study("sync", "--run-root", str(runs))
+    assert code == 1 and f"set aside: {journal}" in output, output
+    # The grid as the database holds it (what a retry reads its launcher settings from): refused.
+    with store.session() as s:  # a done run made failed, as a retry would find one
+        s.execute(update(RunRow).where(RunRow.id == builtin).values(status="failed"))
+    code, output = study("retry", "--failed", "--run-root", str(runs))
+    one_line_error(code, output, "plugins", "imports no plugin", "study launch GRID")
+    assert not marker.exists()
+
+
+def test_a_plugin_installed_as_a_package_is_recorded_with_its_version_and_a_loose_file_without(tmp_path):
+    from importlib import metadata
+
+    module, _, path = write_plugin(tmp_path)
+    loose = locate(module, [tmp_path])
+    assert (loose.file, loose.sha256, loose.version) == (str(path), file_hash(path), None)
+    installed = locate("yaml.loader", [tmp_path])  # found in site-packages, nothing imported
+    assert installed.version == metadata.version("PyYAML") and installed.file.endswith("yaml/loader.py")
