@@ -39,6 +39,9 @@ class ProbeJob:
     episodes: int
     device: str = "cpu"
     threads: int = 1
+    plugins: list = dataclasses.field(default_factory=list)
+    """The grid's plugin modules (``agent.plugins.Plugin.to_dict``): those the run's config records and those
+    whose ops the probe evaluates under are imported, each only with the hash it had (agent.plugins.load_checked)."""
 
     def __call__(self) -> dict[str, Any]:
         import numpy as np
@@ -49,6 +52,7 @@ class ProbeJob:
         store = Store(self.db_url)
         config = RunConfig.from_dict(store.run_config(self.run_id))
         store.close()
+        self._import_plugins(config)
         step, results = self._evaluate(config)
         clean = results[0]["mean_return"]
         for r in results:
@@ -60,6 +64,14 @@ class ProbeJob:
         tmp.write_text(json.dumps(out, indent=1, default=lambda v: float(v) if isinstance(v, np.floating) else v))
         os.replace(tmp, path)
         return out
+
+    def _import_plugins(self, config) -> None:
+        from agent.plugins import Plugin, load_checked, ops_of
+
+        given = [Plugin.from_dict(p) for p in self.plugins]
+        probed = [{"module": p.module, "sha256": p.sha256} for p in given if set(p.ops) & ops_of(self.augmentations)]
+        if config.plugins or probed:
+            load_checked(self.run_id, [*config.plugins, *probed], given)
 
     def _evaluate(self, config) -> tuple[int, list[dict[str, Any]]]:
         """The policy's agent step and, for clean observations then each augmentation: its resolved spec,
@@ -131,7 +143,8 @@ def probe_grid(grid, db_url: str, settings, console, run_root: str | Path = "run
         kind = SimulatedProbeJob if settings.executor == "simulate" else ProbeJob
         jobs = [kind(run_id=rid, db_url=db_url, run_dir=str(dirs[rid]), augmentations=list(grid.probe.augmentations),
                      episodes=grid.probe.episodes, device="cpu" if settings.device == "auto" else settings.device,
-                     threads=threads_per_job(settings)) for rid in done if dirs[rid] is not None]
+                     threads=threads_per_job(settings), plugins=[p.to_dict() for p in grid.plugins])
+                for rid in done if dirs[rid] is not None]
         outcomes = run_jobs(jobs, settings, console=console, store=store)
     finally:
         store.close()

@@ -24,7 +24,7 @@ def plugins(src: Source, value: Any) -> tuple[Plugin, ...]:
             if module in (p.module for p in out):
                 src.fail(key, f"lists plugin {module!r} twice")
             written = Path(src.where(key)[0]).resolve().parent  # the grid's folder, or its profile's
-            out.append(load(locate(module, [written, Path(src.source).resolve().parent])))
+            out.append(load(locate(module, list(dict.fromkeys([written, Path(src.source).resolve().parent])))))
         except PluginError as e:
             message = str(e)
             src.fail(key, message[len(key) + 2:] if message.startswith(f"{key}: ") else message)

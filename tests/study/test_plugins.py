@@ -174,3 +174,34 @@ def test_a_plugin_installed_as_a_package_is_recorded_with_its_version_and_a_loos
     assert (loose.file, loose.sha256, loose.version) == (str(path), file_hash(path), None)
     installed = locate("yaml.loader", [tmp_path])  # found in site-packages, nothing imported
     assert installed.version == metadata.version("PyYAML") and installed.file.endswith("yaml/loader.py")
+
+
+def test_a_plugin_ops_values_are_checked_like_a_builtins_with_the_grids_file_and_line(tmp_path):
+    from study.errors import GridError
+    from study.grid import load_grid
+
+    module, op, _ = write_plugin(tmp_path)
+    grid = tmp_path / "grid.yaml"
+    for value, words in [(f"{{name: {op}, amount: 3}}", ["amount must be a number >= 0.0 and <= 1.0; got 3"]),
+                         (f"{{name: {op}, amont: 0.1}}", ["unknown parameter 'amont'", "valid: amount"]),
+                         (f"{{name: {op}, amount: high}}", ["amount must be a number; got 'high'"]),
+                         ("nowhere", ["unknown augmentation 'nowhere'", op])]:
+        grid.write_text(tiny_grid("checked").replace("augmentation: none\n",
+                                                     f"plugins: [{module}]\naugmentation: {value}\n"))
+        with pytest.raises(GridError) as e:
+            load_grid(grid)
+        assert str(e.value).startswith(f"{grid}:10: augmentation") and "\n" not in str(e.value), str(e.value)
+        for word in words:
+            assert word in str(e.value), (word, str(e.value))
+    broken = tmp_path / module.split(".")[0] / "broken.py"
+    broken.write_text("def oops(:\n")
+    for plugin, words in [("nowhere.ops", ["plugins[0]", "'nowhere.ops' not found"]),
+                          (f"{module.split('.')[0]}.broken", ["plugins[0]", "failed to import: SyntaxError"]),
+                          ("not-a-module", ["plugins[0]", "importable module name"])]:
+        grid.write_text(tiny_grid("checked").replace("augmentation: none\n", f"plugins: [{plugin}]\n"
+                                                                             "augmentation: none\n"))
+        with pytest.raises(GridError) as e:
+            load_grid(grid)
+        assert str(e.value).startswith(f"{grid}:9: plugins[0]") and "\n" not in str(e.value), str(e.value)
+        for word in words:
+            assert word in str(e.value), (word, str(e.value))
