@@ -205,3 +205,24 @@ def test_a_plugin_ops_values_are_checked_like_a_builtins_with_the_grids_file_and
         assert str(e.value).startswith(f"{grid}:9: plugins[0]") and "\n" not in str(e.value), str(e.value)
         for word in words:
             assert word in str(e.value), (word, str(e.value))
+
+
+def test_a_report_titles_colours_and_plots_a_plugin_op_from_what_its_runs_recorded_without_importing_it():
+    from agent.augment import AUGMENTATIONS
+    from study.reports import style
+    from study.reports.common import strength_unit
+    from study.reports.data import cell_attributes, remember_vocabulary, title
+
+    words = {"title": "Blur Recorded", "abbreviation": "Br", "strength_param": "sigma", "strength_unit": "pixels",
+             "is_fusion": False}
+    remember_vocabulary([{"augmentation": {"name": "blur_recorded", "sigma": 3},
+                          "plugins": [{"module": "nowhere.ops", "sha256": "0" * 64, "version": None,
+                                       "ops": {"blur_recorded": words, "bad_words": {"title": 5}}}]}])
+    assert "blur_recorded" not in AUGMENTATIONS  # read as data: nothing imported
+    assert title("blur_recorded") == "Blur Recorded" and strength_unit("blur_recorded") == "pixels"
+    attrs = cell_attributes({"name": "blur_recorded", "sigma": 3})
+    assert (attrs["op"], attrs["strength"], attrs["scheme"]) == ("blur_recorded", 3.0, None)
+    assert title("bad_words") == "bad_words"  # a value of the wrong type is left out: the name stands in
+    colour = style.color("blur_recorded")
+    assert colour == style.color("blur_recorded") != style.WITHOUT_DA_GREY and colour.startswith("#")
+    assert style.color("pad_crop") == "#1f77b4"  # the paper's ops keep theirs
