@@ -39,11 +39,13 @@ def load_grid(path: str | Path, overrides: dict[str, Any] | None = None, assignm
 
 
 def parse_grid(text: str, source: str, overrides: dict[str, Any] | None = None,
-               assignments: Sequence[str] = ()) -> Grid:
+               assignments: Sequence[str] = (), *, import_plugins: bool = True) -> Grid:
     """The grid of ``text`` (read from ``source``) with the overrides its first line records
-    (:func:`study.grid.overrides.recorded`), then ``overrides`` and ``assignments``."""
+    (:func:`study.grid.overrides.recorded`), then ``overrides`` and ``assignments``. ``import_plugins=False``
+    for a grid's text read back from a database: one that names plugins is refused without importing them
+    (importing a plugin runs its code)."""
     text = cli_overrides.record(text, assignments)
     every, _body = cli_overrides.recorded(text, source)
     src = Source(parse_yaml(text, source), source)
     src.overridden = cli_overrides.keys(every)
-    return assemble.grid(src, text, overrides, every)
+    return assemble.grid(src, text, overrides, every, import_plugins)

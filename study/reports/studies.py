@@ -63,7 +63,8 @@ def curve_label(cell: str, progress: pd.DataFrame) -> str:
 
 
 def write_study_report(ctx: Context, study: str, out_dir: str | Path) -> list[Path]:
-    """``learning_curves.png/.pdf`` and ``final_returns.csv/.md`` of ``study`` into ``out_dir``."""
+    """``learning_curves.png/.pdf`` and ``final_returns.csv/.md`` of ``study`` into ``out_dir``, and
+    ``hardness.png/.pdf`` where an op of the study runs at two or more fixed strengths."""
     return _write(ctx, study, out_dir)[0]
 
 
@@ -76,8 +77,10 @@ def _write(ctx: Context, study: str, out_dir: str | Path) -> tuple[list[Path], p
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     table = final_table(ctx, sd)
+    hardness = hardness_figure(ctx, sd)
     return [*save_figure(learning_curves(sd), out / "learning_curves", dpi=120),
-            *_final_returns(ctx, sd, out, table)], table
+            *_final_returns(ctx, sd, out, table),
+            *(save_figure(hardness, out / "hardness", dpi=120) if hardness else [])], table
 
 
 def terminal_lines(ctx: Context, sd: study_data.StudyData, table: pd.DataFrame) -> list[str]:
@@ -135,6 +138,48 @@ def learning_curves(sd: study_data.StudyData):
     lay_out(fig, f"{sd.name}: evaluation return (mean over runs, band = 1 std"
             + ("; dotted: in progress)" if drawn_in_progress else ")"), notes=notes, pad=1.08)
     return fig
+
+
+def hardness_figure(ctx: Context, sd: study_data.StudyData):
+    """Finding 1's view of any op (a plugin's too): one panel per op that runs at 2+ fixed strengths, the IQM of
+    normalised final scores vs its strength in its own unit with its 95% interval; every op the study runs at
+    one setting (PadCrop, Rand PR, w/o DA) a horizontal line at its IQM, in its colour. None without such an op."""
+    runs = sd.counted
+    fixed = runs[runs.strength_range.fillna(0) == 0]
+    levels = fixed.groupby("op").strength.nunique()
+    swept = [op for op in style.order() if op in levels and levels[op] >= 2]
+    swept += sorted(op for op in levels.index if levels[op] >= 2 and op not in swept)
+    if not swept:
+        return None
+    settings = runs.groupby("op").cell.nunique()
+    references = c.iqm_by(ctx, sd, ["op", "cell"], sd.runs.op.isin([o for o in settings.index if settings[o] == 1]))
+    fig, axes = plt.subplots(1, len(swept), figsize=(4.6 * len(swept), 3.4), squeeze=False)
+    for ax, op in zip(axes.flat, swept, strict=True):
+        res = c.iqm_by(ctx, sd, ["strength"], (sd.runs.op == op) & (sd.runs.strength_range.fillna(0) == 0))
+        ax.plot(res.strength, res.iqm, marker=style.marker(op), color=style.color(op), label=c.title(op), gid=op)
+        ax.fill_between(res.strength.astype(float), res.low.astype(float), res.high.astype(float), alpha=0.2,
+                        color=style.color(op))
+        for ref in references.itertuples():
+            color = style.WITHOUT_DA_GREY if ref.op == "none" else style.color(ref.op)
+            ax.axhline(ref.iqm, color=color, lw=1.2, ls="-" if ref.op == "none" else "--", gid=ref.op,
+                       label=_reference_label(sd, ref.op, ref.cell))
+        ax.set_title(f"{c.title(op)}: hardness")
+        ax.set_xlabel(f"strength (hardness), {c.strength_unit(op)}")
+        ax.set_xticks(sorted(res.strength.astype(float).unique()))
+        ax.set_ylabel(c.IQM_LABEL)
+        ax.grid(alpha=0.3)
+    style.figure_legend(axes.flat, ncol=3)
+    lay_out(fig, f"{sd.name}: IQM of final scores vs hardness (band: 95% CI; dashed: ops at one setting)",
+            notes=[(SIMULATED, SIMULATED_COLOR)] if sd.simulated else [], pad=1.08)
+    return fig
+
+
+def _reference_label(sd: study_data.StudyData, op: str, cell: str) -> str:
+    """``w/o DA``, ``PadCrop``, a fusion scheme with its members' abbreviations (``CycAug of PC+St``)."""
+    if op == "none":
+        return "w/o DA"
+    members = sd.runs.loc[sd.runs.cell == cell, "ops"].dropna()
+    return f"{c.title(op)} of {members.iloc[0]}" if len(members) else c.title(op)
 
 
 def _final_returns(ctx: Context, sd: study_data.StudyData, out: Path, table: pd.DataFrame) -> list[Path]:
