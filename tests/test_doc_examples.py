@@ -38,9 +38,12 @@ from study.cli import _register, cli
 from study.grid import parse_grid
 from tests.conftest import ROOT, study_main
 
-DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+# The tutorial's examples build on each other in one folder of the user's (the op's file, then the grid that names
+# it, then the launch): tests/study/test_your_augmentation.py runs them in order, from the same markdown.
+OWN_TEST = {"your-augmentation.md"}
+DOCS = [ROOT / "README.md", *sorted(p for p in (ROOT / "docs").glob("*.md") if p.name not in OWN_TEST)]
 SHELL = ("", "bash", "sh", "shell", "console")
-FENCE = re.compile(r"^```(?P<lang>[\w-]*)[ \t]*\n(?P<body>.*?)^```[ \t]*$", re.S | re.M)
+FENCE = re.compile(r"^```(?P<lang>[\w-]*)(?P<info>[^\n`]*)\n(?P<body>.*?)^```[ \t]*$", re.S | re.M)
 MARKER = re.compile(r"<!--\s*example:\s*(?P<directives>[^<>]*?)\s*-->[ \t]*\n\s*\Z")
 LAUNCHING = ("launch", "retry", "probe")
 
@@ -92,7 +95,10 @@ def commands(body: str) -> list[list[str]]:
     """The block's commands as argv lists: lines joined at a trailing backslash, comments dropped, ``&&`` and
     ``;`` separating commands."""
     out = []
-    for line in body.replace("\\\n", " ").splitlines():
+    lines = body.replace("\\\n", " ").splitlines()
+    if any(line.startswith("$ ") for line in lines):  # a console session: its commands follow a prompt
+        lines = [line[2:] for line in lines if line.startswith("$ ")]
+    for line in lines:
         words: list[str] = []
         for word in shlex.split(line, comments=True):
             if word in ("&&", ";"):
