@@ -16,7 +16,7 @@ import signal
 import socket
 import time
 import uuid
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -125,9 +125,11 @@ def claim(store: Store, todo: list[str], console: Console) -> tuple[list[str], l
 
 
 def launch(grid: Grid, db_url: str, settings: LauncherSettings | None = None, *, run_root: str | Path = "runs",
-           console: Console | None = None, progress: bool = True) -> LaunchReport:
+           console: Console | None = None, progress: bool = True, only: Collection[str] | None = None
+           ) -> LaunchReport:
     """Register ``grid`` and run (or submit) every run of it that is neither done nor held elsewhere, with
-    ``settings`` (default: the grid's own; overrides go through ``LauncherSettings.with_overrides``)."""
+    ``settings`` (default: the grid's own; overrides go through ``LauncherSettings.with_overrides``); with
+    ``only``, of those runs only these (an adaptive study's wave: study.adaptive)."""
     settings = settings or grid.launcher
     console = console or launcher_console()
     refuse_unready(settings)  # a device or rendering this host lacks: one line, before anything is written
@@ -135,7 +137,7 @@ def launch(grid: Grid, db_url: str, settings: LauncherSettings | None = None, *,
     try:
         counts = store.register(grid)
         store.sync(run_root)  # land journal-only results first, so finished runs are not run again
-        todo, running, done = plan(store, [r.run_id for r in grid.runs])
+        todo, running, done = plan(store, [r.run_id for r in grid.runs if only is None or r.run_id in only])
         todo, lost, owner = claim(store, todo, console)
         joined = f", {counts['shared']} registered by other studies" if counts["shared"] else ""
         say(console, "study ", (grid.name, "bold"), f": {counts['runs']} runs ({counts['new']} new{joined}), "

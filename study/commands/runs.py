@@ -138,7 +138,11 @@ def _task_settings(grid) -> str:
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=DEFAULT_FPS, show_default=True,
               help="Training speed in environment frames per second per run, for the --dry-run GPU-hour "
                    "estimate (default: DrQ-v2's reported speed on one GPU).")
-def launch(grid_path, db_url, overrides, run_root, no_progress, dry_run, fps):
+@click.option("--adaptive", "waves", default=None, metavar="N,N,...|off",
+              help="Run seeds in waves of these seed counts (the last: the grid's seeds); a cell gets the next wave "
+                   "only while a claim on it is undecided (docs/reports.md, Adaptive studies). Overrides the grid's "
+                   "adaptive: key; off: every seed, the skipped ones included.")
+def launch(grid_path, db_url, overrides, run_root, no_progress, dry_run, fps, waves):
     """Run every run of GRID that is not finished yet, recording results in the database.
 
     Runs already done are skipped and none is registered twice; an interrupted run resumes from its
@@ -154,7 +158,20 @@ def launch(grid_path, db_url, overrides, run_root, no_progress, dry_run, fps):
     from study.launcher import launch as run_launch
 
     settings = grid.launcher.with_overrides(**overrides)
-    report = run_launch(grid, resolve_db(db_url), settings, run_root=run_root, progress=not no_progress)
+    waves = _waves(waves, grid)
+    if waves:
+        from study import adaptive
+
+        report, now = adaptive.launch(grid, resolve_db(db_url), settings, waves, run_root=run_root,
+                                      progress=not no_progress)
+        click.echo(f"{grid.name}: adaptive, {now.done}/{len(grid.runs)} runs done, {len(now.skipped)} skipped"
+                   + (", every wave done" if now.complete else f", in wave {now.wave + 1} of {len(waves)}")
+                   + (f", {len(report.failed)} failed: {' '.join(report.failed)}" if report and report.failed else ""))
+        if report is None or report.ok:
+            return
+        sys.exit(1)
+    else:
+        report = run_launch(grid, resolve_db(db_url), settings, run_root=run_root, progress=not no_progress)
     if settings.executor == "slurm":
         click.echo(f"{grid.name}: {report.already_done}/{report.total} runs done, {report.submitted} submitted"
                    + (f", {report.still_running} already queued or running" if report.still_running else ""))
@@ -164,6 +181,25 @@ def launch(grid_path, db_url, overrides, run_root, no_progress, dry_run, fps):
                + (f", {report.still_running} still running elsewhere" if report.still_running else ""))
     if not report.ok:
         sys.exit(1)
+
+
+def _waves(text: str | None, grid) -> tuple[int, ...] | None:
+    """The waves of ``--adaptive`` (``off``: none), else the grid's own; a bad list is one line."""
+    if text is None:
+        return grid.waves
+    if text.strip() == "off":
+        return None
+    from study.adaptive import check_waves
+
+    try:
+        waves = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise click.BadParameter(f"a comma-separated list of seed counts or off; got {text!r}",
+                                 param_hint="--adaptive") from None
+    problem = check_waves(waves, len(grid.seeds))
+    if problem:
+        raise click.BadParameter(problem, param_hint="--adaptive")
+    return waves
 
 
 @click.command()

@@ -38,6 +38,7 @@ def grid(src: Source, text: str, overrides: dict[str, Any] | None = None) -> Gri
     runs = _Runs(src, base, axes.per_task(src, top.get("per_task"), tasks))
     launcher = settings.launcher(src, top.get("launcher"))
     probe = settings.probe(src, top.get("probe"))
+    waves = settings.adaptive(src, top.get("adaptive"), seeds)
     if probe is not None and launcher.keep == "nothing":
         src.fail("launcher.keep", "nothing deletes the policy files that this grid's probe: evaluates; "
                                   "valid here: auto, policy, resume")
@@ -45,7 +46,7 @@ def grid(src: Source, text: str, overrides: dict[str, Any] | None = None) -> Gri
         runs.add(params, tasks, seeds, f"include[{i - len(product)}]")
     return Grid(name=top["study"], path=src.source, text=text, description=str(top.get("description", "")),
                 tasks=tuple(tasks), seeds=tuple(seeds), cells=tuple(runs.cells), runs=tuple(runs.runs),
-                launcher=launcher, probe=probe)
+                launcher=launcher, probe=probe, waves=waves)
 
 
 def _check_cells(src: Source, cells: list[dict[str, Any]], base_augmentation: bool, tasks: list[str],

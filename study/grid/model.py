@@ -53,6 +53,8 @@ class Grid:
     launcher: LauncherSettings
     probe: Probe | None = None
     """Evaluations of each run's final policy under augmentations (hardness probe), if the grid asks."""
+    waves: tuple[int, ...] | None = None
+    """An adaptive study's seed counts per wave (``adaptive: {waves: ...}``, study.adaptive); None: every seed."""
 
     @property
     def text_hash(self) -> str:

@@ -114,6 +114,21 @@ def speed(src: Source, value: Any) -> dict[str, Any]:
     return values
 
 
+def adaptive(src: Source, value: Any, seeds: list[int]) -> tuple[int, ...] | None:
+    """The ``adaptive:`` section: its ``waves``, seed counts that increase up to the grid's (study.adaptive)."""
+    from study.adaptive import check_waves
+
+    if value is None:
+        return None
+    waves = src.mapping(value, "adaptive", {"waves": "seed counts after which the claims are looked at"}).get("waves")
+    if not isinstance(waves, list):
+        src.fail("adaptive.waves", f"must be a list of seed counts, e.g. [3, 5, {len(seeds)}]; got {waves!r}")
+    problem = check_waves(waves, len(seeds))
+    if problem:
+        src.fail("adaptive.waves", problem)
+    return tuple(waves)
+
+
 def probe(src: Source, value: Any) -> Probe | None:
     """The ``probe:`` section: its episodes, and its augmentations in the grid's own axis grammar."""
     if value is None:

@@ -34,6 +34,7 @@ TOP_KEYS = {
     "probe": "evaluate each run's final policy under augmentations: {episodes, axes, zip, include, exclude}",
     "base": "a profile (or a list of them) whose keys this grid extends: a name under profiles/ or a path",
     "launcher": "executor settings (do not change run ids)",
+    "adaptive": "seeds in waves: {waves: [3, 5, 10]}, a cell gets the next only while a claim on it is undecided",
 }
 _NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 

@@ -1,0 +1,322 @@
+"""Adaptive studies: seeds run in waves, and a cell gets the next wave only while a claim part that uses it is
+still UNDECIDED (docs/reports.md, "Adaptive studies").
+
+A grid's ``adaptive: {waves: [3, 5, 10]}`` names the seed counts after which the claims the study serves are
+looked at (the last is the grid's seed count). At look ``k`` every claim part is judged at the per-look level
+``level / len(waves)`` (Bonferroni over the planned looks: under no effect a part is wrongly decided at some
+look with chance at most ``level``, whatever the looks' correlation), each cell on its first ``waves[k]``
+seeds (a cell stopped earlier on the seeds it had). A cell whose every claim part is decided stops; its
+remaining seeds are *skipped*. Cells no claim uses get every seed (their figures are still drawn).
+
+The schedule is a pure function of the data (:func:`schedule`): the database's finished runs
+(:class:`study.reports.claims.StoreSource`) or many simulated studies at once
+(:class:`study.reports.calibration.PlantSource`), so relaunching after a wave, on any host, continues from
+what the database holds, and the calibration judges the very rule the launcher follows. A seed is known by its
+rank among the grid's seeds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from study.analysis import verdicts as v
+from study.reports import claims as cl
+
+REPS = 1000
+"""Bootstrap samples of each look (a decision, not a figure: fewer than the report's)."""
+
+
+def look_level(level: float, waves: Sequence[int]) -> float:
+    """The level of each look: ``level`` shared equally by the planned looks (Bonferroni)."""
+    return level / len(waves)
+
+
+def check_waves(waves: Sequence[int], seeds: int) -> str | None:
+    """What is wrong with ``waves`` for a grid of ``seeds`` seeds, or None."""
+    if not waves or not all(isinstance(w, int) and not isinstance(w, bool) for w in waves):
+        return f"must be a non-empty list of seed counts; got {list(waves)!r}"
+    if waves[0] < 2:
+        return f"the first wave needs at least 2 seeds (an interval needs 2 runs per task); got {waves[0]}"
+    if any(b <= a for a, b in zip(waves, waves[1:], strict=False)):
+        return f"must increase; got {list(waves)}"
+    if waves[-1] != seeds:
+        return f"the last wave must be the grid's seed count ({seeds}); got {waves[-1]}"
+    return None
+
+
+class Truncated(cl.Source):
+    """``source``'s units with each cell's values cut to its first ``limit`` seeds (``limit``: ``(cells, sims)``
+    seed counts, cells in ``cells`` order): what a study stopped as ``limit`` says would hold."""
+
+    def __init__(self, source: cl.Source, cells: Sequence[str], limit: np.ndarray):
+        self.source, self.sims, self.simulated = source, source.sims, source.simulated
+        self.index = {c: i for i, c in enumerate(cells)}
+        self.limit = limit
+
+    def units(self, study: str, value: str):
+        got = self.source.units(study, value)
+        if got is None:
+            return None
+        units, values = got
+        rank = seed_rank(units)
+        row = units.cell.map(self.index)
+        known = row.notna().to_numpy()
+        allowed = np.full(values.shape, True)
+        allowed[known] = rank[known, None] < self.limit[row[known].astype(int).to_numpy()]
+        return units, np.where(allowed, values, np.nan)
+
+
+def seed_rank(units: pd.DataFrame) -> np.ndarray:
+    """Each unit's seed as its rank among the units' seeds (0: the grid's first seed)."""
+    order = {s: i for i, s in enumerate(sorted(units.seed.dropna().unique()))}
+    return units.seed.map(order).fillna(np.inf).to_numpy(float)
+
+
+@dataclasses.dataclass(frozen=True)
+class Schedule:
+    """Where an adaptive study stands: ``cells`` (its cells), ``seeds`` ``(cells, sims)`` the seeds each cell
+    runs (a stopped cell's are final), ``stopped`` ``(cells, sims)`` the look after which it stopped (-1: still
+    running seeds), ``look`` the looks made, and the last look's verdicts."""
+
+    cells: tuple[str, ...]
+    waves: tuple[int, ...]
+    seeds: np.ndarray
+    stopped: np.ndarray
+    look: int
+    by_part: pd.DataFrame | None = None
+    undecided: dict[str, list[str]] = dataclasses.field(default_factory=dict)
+    """cell -> the parts still undecided that kept it running, at the last look (first simulation)."""
+
+
+def claims_of(study: str) -> list[cl.Claim]:
+    return [c for c in cl.CLAIMS.values() if c.study == study]
+
+
+def part_cells(built: Sequence) -> dict[tuple[str, str], set[str]]:
+    """``(claim, part) -> the study cells its contrast reads`` (deciding parts only)."""
+    out: dict[tuple[str, str], set[str]] = {}
+    for b in built:
+        for p in b.parts:
+            if p.detail:
+                continue
+            out[b.claim.key, p.name] = {c for value, rows in p.cells.values()
+                                        for c in b.units[value][0].loc[rows, "cell"]}
+    return out
+
+
+def schedule(source: cl.Source, study: str, cells: Sequence[str], waves: Sequence[int],
+             wave_done: Callable[[int, np.ndarray], bool] = lambda k, seeds: True, level: float = v.LEVEL,
+             reps: int = REPS, seed: int = 0) -> Schedule:
+    """The waves of ``study`` on ``source``: every cell starts with ``waves[0]`` seeds; after each wave whose
+    runs are finished (``wave_done(k, seeds)``, ``seeds`` ``(cells, sims)``: default, always: simulated data
+    are all there), the claims on ``study`` are judged on what each cell has at :func:`look_level`, and a
+    cell every one of whose claim parts is decided stops; the others get the next wave."""
+    cells, sims = tuple(cells), source.sims
+    seeds = np.full((len(cells), sims), waves[0])
+    stopped = np.full((len(cells), sims), -1)
+    claims = claims_of(study)
+    at = {c: i for i, c in enumerate(cells)}
+    by_part, undecided, look = None, {}, 0
+    for k in range(len(waves)):
+        if not wave_done(k, seeds):
+            break
+        look = k + 1
+        if k == len(waves) - 1 or not claims:
+            break
+        truncated = Truncated(source, cells, seeds)
+        built = cl.build(truncated, claims)
+        uses = part_cells(built)
+        matrices, parts, _ = cl.matrices(built, sims)
+        _, by_part = v.decide(matrices, parts, look_level(level, waves), reps, seed + k)
+        by_part = by_part[~by_part.detail.astype(bool)]
+        sim = by_part.claim.str.split("|", n=1).str[0].astype(int).to_numpy()
+        key = by_part.claim.str.split("|", n=1).str[1].to_numpy()
+        open_ = np.isin(by_part.verdict.to_numpy(), (v.UNDECIDED, v.MISSING))
+        keep = np.zeros((len(cells), sims), dtype=bool)
+        undecided = {}
+        for s, claim, part, still in zip(sim, key, by_part.part, open_, strict=True):
+            if not still:
+                continue
+            for c in uses.get((claim, part), ()):
+                if c in at:
+                    keep[at[c], s] = True
+                    if s == 0:
+                        undecided.setdefault(c, []).append(f"{claim}: {part}")
+        used = np.zeros(len(cells), dtype=bool)
+        for members in uses.values():
+            used[[at[c] for c in members if c in at]] = True
+        keep |= ~used[:, None]  # no claim decides them: every seed, for the figures
+        running = stopped < 0
+        stop_now = running & ~keep
+        stopped[stop_now] = k
+        seeds = np.where(running & keep, waves[k + 1], seeds)
+    return Schedule(cells, tuple(waves), seeds, stopped, look, by_part, undecided)
+
+
+# -- the database ---------------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """What an adaptive launch does now: ``run`` the runs of the current wave not done yet; ``skipped`` the
+    runs of stopped cells (run id -> why); ``complete`` once the last look is made; ``decisions`` in words."""
+
+    wave: int
+    run: tuple[str, ...]
+    skipped: dict[str, str]
+    complete: bool
+    decisions: tuple[str, ...]
+    running_cells: int
+    level: float
+    done: int = 0
+    """Runs of the grid done."""
+    frames_skipped: int = 0
+    """Training frames of the skipped runs: what the adaptive study saves against the full grid."""
+    frames_done: int = 0
+
+
+def plan(store, grid, waves: Sequence[int], level: float = v.LEVEL, reps: int = REPS, seed: int = 0) -> Plan:
+    """The current wave of ``grid`` (registered in ``store``) from the database: which of its runs to launch,
+    which are skipped and why, and every stop decision made so far."""
+    runs = pd.DataFrame([{"run_id": r.run_id, "cell": r.cell_key, "seed": r.config.seed} for r in grid.runs])
+    label = {c.key: c.label for c in grid.cells}
+    order = {s: i for i, s in enumerate(grid.seeds)}
+    runs["rank"] = runs.seed.map(order)
+    states = store.run_states(list(runs.run_id))
+    runs["done"] = runs.run_id.map(lambda rid: states[rid]["status"] == "done")
+    source = _CellKeyed(cl.StoreSource(store), grid)
+    cells = [c.key for c in grid.cells]
+    at = {c: i for i, c in enumerate(cells)}
+    position = runs.cell.map(at).to_numpy()
+
+    def wave_done(k: int, seeds: np.ndarray) -> bool:
+        wanted = runs["rank"].to_numpy() < seeds[position, 0]
+        return bool(runs.done[wanted].all())
+
+    got = schedule(source, grid.name, cells, waves, wave_done, level, reps, seed)
+    limit = got.seeds[position, 0]
+    wanted = runs["rank"].to_numpy() < limit
+    stop = got.stopped[position, 0]
+    skipped = {r.run_id: f"adaptive: cell {label[r.cell]} stopped after wave {s + 1} ({waves[s]} seeds): every "
+               "claim part it serves was decided"
+               for r, w, s in zip(runs.itertuples(), wanted, stop, strict=True) if not w and s >= 0 and not r.done}
+    decisions = tuple(f"cell {label[c]}: stopped after wave {got.stopped[i, 0] + 1} ({waves[got.stopped[i, 0]]} "
+                      "seeds), every claim part it serves decided" for i, c in enumerate(cells)
+                      if got.stopped[i, 0] >= 0)
+    complete = got.look == len(waves)
+    todo = () if complete else tuple(runs.run_id[wanted & ~runs.done.to_numpy()])
+    frames = runs.run_id.map({r.run_id: r.config.train_frames for r in grid.runs})
+    return Plan(got.look, todo, skipped, complete, decisions, int((got.stopped[:, 0] < 0).sum()),
+                look_level(level, waves), int(runs.done.sum()), int(frames[runs.run_id.isin(skipped)].sum()),
+                int(frames[runs.done].sum()))
+
+
+class _CellKeyed(cl.Source):
+    """The database's units of a grid's study with ``cell`` as the grid's cell key (the database labels them)."""
+
+    def __init__(self, source: cl.StoreSource, grid):
+        self.source, self.sims, self.simulated = source, 1, False
+        self.key_of = {r.run_id: r.cell_key for r in grid.runs}
+
+    def units(self, study: str, value: str):
+        got = self.source.units(study, value)
+        if got is None:
+            return None
+        units, values = got
+        self.simulated = self.source.simulated
+        return units.assign(cell=units.run_id.map(self.key_of).fillna(units.cell)), values
+
+
+# -- rehearsed on simulated studies ---------------------------------------------------------------------------
+
+def rehearse(grids_dir, study: str, plant: str, sims: int, waves: Sequence[int], level: float = v.LEVEL,
+             reps: int = REPS, seed: int = 0) -> dict:
+    """``sims`` simulated studies of ``study`` under ``plant``, each run adaptively and in full: per part the
+    share of studies where the adaptive verdict (its last look, :func:`look_level`) equals the full study's (at
+    ``level``), where each is decided (HOLDS or CONTRADICTED: wrong under ``null``), the adaptive one at any
+    look; and the GPU-hour share (frames of the runs made over the full grid's)."""
+    from study.reports import calibration
+
+    source = calibration.PlantSource(grids_dir, plant, sims, waves[-1], seed)
+    grid, _ = source._grid(study)
+    cells = [c.key for c in grid.cells]
+    claims = claims_of(study)
+    got = schedule(source, study, cells, waves, level=level, reps=reps, seed=seed)
+    _, full = cl.verdicts(source, claims, level, reps, seed)
+    _, final = cl.verdicts(Truncated(source, cells, got.seeds), claims, look_level(level, waves), reps,
+                           seed + len(waves))
+    full, final = full[~full.detail.astype(bool)], final[~final.detail.astype(bool)]
+    decided = ~final.verdict.isin((v.UNDECIDED, v.MISSING))
+    ever = decided.to_numpy() | _ever_decided(source, study, cells, got, waves, level, reps, seed, final)
+    at = {c: i for i, c in enumerate(cells)}
+    frames = np.array([r.config.train_frames for r in grid.runs], dtype=float)
+    rank = np.array([grid.seeds.index(r.config.seed) for r in grid.runs])
+    kept = rank[:, None] < got.seeds[[at[r.cell_key] for r in grid.runs]]
+    return {"study": study, "plant": plant, "sims": sims, "parts": len(full) // max(sims, 1),
+            "agreement": float((final.verdict.to_numpy() == full.verdict.to_numpy()).mean()),
+            "decided_any_look": float(ever.mean()), "decided_full": float((~full.verdict.isin(
+                (v.UNDECIDED, v.MISSING))).mean()),
+            "gpu_share": float((frames[:, None] * kept).sum() / (frames.sum() * sims)),
+            "frames": float(frames.sum()), "looks": got.look}
+
+
+def _ever_decided(source, study, cells, got: Schedule, waves, level, reps, seed, final) -> np.ndarray:
+    """Per part of ``final``'s rows: whether some earlier look decided it (HOLDS or CONTRADICTED)."""
+    ever = np.zeros(len(final), dtype=bool)
+    for k in range(len(waves) - 1):
+        # the seeds each cell had at look k: its wave's, or its final count if it stopped before
+        seeds = np.where((got.stopped >= 0) & (got.stopped < k), got.seeds, np.minimum(got.seeds, waves[k]))
+        _, table = cl.verdicts(Truncated(source, cells, seeds), claims_of(study), look_level(level, waves), reps,
+                               seed + k)
+        table = table[~table.detail.astype(bool)]
+        ever |= ~table.verdict.isin((v.UNDECIDED, v.MISSING)).to_numpy()
+    return ever
+
+
+# -- launching in waves ---------------------------------------------------------------------------------------
+
+def current(db_url: str, grid, waves: Sequence[int], run_root) -> Plan:
+    """The plan of ``grid`` now: registered, journals landed, then judged (:func:`plan`)."""
+    from study.store import Store
+
+    store = Store(db_url, migrate=True)
+    try:
+        store.register(grid)
+        store.sync(run_root)
+        return plan(store, grid, waves)
+    finally:
+        store.close()
+
+
+def launch(grid, db_url: str, settings, waves: Sequence[int], *, run_root="runs", console=None,
+           progress: bool = True):
+    """Launch ``grid`` in ``waves``: each wave's runs of the cells still running seeds, then the next look,
+    until the last wave is done (local executors), or one wave submitted (Slurm: launch again once it ends).
+    A launcher killed between waves loses nothing: the next launch reads where the study stands from the
+    database. Returns the last wave's :class:`study.launcher.LaunchReport` (None when nothing was left) and the
+    :class:`Plan` the study stands at."""
+    from study import launcher
+    from study.console import say
+
+    console = console or launcher.launcher_console()
+    settings = settings or grid.launcher
+    report, said = None, set()
+    while True:
+        now = current(db_url, grid, waves, run_root)
+        for line in now.decisions:
+            if line not in said:
+                say(console, "adaptive ", (grid.name, "bold"), f": {line}")
+                said.add(line)
+        say(console, "adaptive ", (grid.name, "bold"), f": waves {'/'.join(map(str, waves))} seeds, per-look level "
+            f"{now.level:.4g} (Bonferroni over {len(waves)} looks); " + (
+                "every wave done" if now.complete else f"wave {now.wave + 1}: {len(now.run)} runs of "
+                f"{now.running_cells} cells still running seeds") + f", {len(now.skipped)} runs skipped")
+        if now.complete or not now.run:
+            return report, now
+        report = launcher.launch(grid, db_url, settings, run_root=run_root, console=console, progress=progress,
+                                 only=frozenset(now.run))
+        if settings.executor == "slurm" or not report.ok or report.still_running or not report.launched:
+            return report, current(db_url, grid, waves, run_root)

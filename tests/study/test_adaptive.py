@@ -1,0 +1,138 @@
+"""Adaptive studies (study/adaptive.py): the waves key read with one-line errors, the schedule on simulated
+arrays, its calibration under no effect over every look, and a real adaptive launch through the command line
+whose launcher is SIGKILLed between its waves, launched again, then launched without waves."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+
+import numpy as np
+import pytest
+
+import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
+from study import adaptive, results
+from study.analysis import verdicts as v
+from study.errors import ConfigError
+from study.grid import parse_grid
+from study.reports import calibration
+from study.store import Store
+from tests.conftest import ROOT, study_cmd, study_main
+
+GRIDS = ROOT / "grids"
+
+# Table 1's three cells on two tasks, six seeds in two waves. Under the simulate executor's default plant CycAug
+# is far above PadCrop (its claim is decided after the first wave), and Rand PR at strength 20 is planted level
+# with PadCrop (its claim stays undecided): CycAug stops, PadCrop and Rand PR get the second wave.
+GRID = """
+study: dmc
+tasks: [cartpole_balance, walker_walk]
+seeds: 6
+train_frames: 1000
+eval: {every_frames: 500, episodes: 1}
+env: {image_size: 32, action_repeat: 10}
+agent: {seed_frames: 990}
+axes:
+  augmentation:
+    - {name: pad_crop, pad: 4}
+    - {name: rand_pr, strength: [20, 20]}
+    - {name: cycling, ops: [{name: pad_crop, pad: 4}, {name: rand_pr, strength: [0, 16]}], interval_steps: 100000}
+adaptive: {waves: [3, 6]}
+launcher: {executor: simulate}
+"""
+
+
+@pytest.mark.parametrize("waves, message", [
+    ("[3, 3, 6]", "must increase"), ("[3, 5]", "the last wave must be the grid's seed count (6)"),
+    ("[1, 6]", "at least 2 seeds"), ("3", "must be a list"), ("[3, x]", "seed counts")])
+def test_waves_are_checked_with_a_one_line_error(waves, message):
+    text = GRID.replace("adaptive: {waves: [3, 6]}", f"adaptive: {{waves: {waves}}}")
+    with pytest.raises(ConfigError) as e:
+        parse_grid(text, "dmc.yaml")
+    assert message in str(e.value) and "dmc.yaml:" in str(e.value) and "adaptive.waves" in str(e.value)
+    assert "\n" not in str(e.value)
+
+
+def test_schedule_stops_exactly_the_cells_whose_every_part_is_decided():
+    source = calibration.PlantSource(GRIDS, "as_paper", 8, 10)
+    grid, _ = source._grid("fusion")
+    cells = [c.key for c in grid.cells]
+    got = adaptive.schedule(source, "fusion", cells, (3, 5, 10), reps=300)
+    assert got.look == 3
+    stopped = got.stopped >= 0
+    assert stopped.any() and (~stopped).any()  # the point of it: some cells stop, some run on
+    assert (got.seeds[stopped] == np.array([3, 5])[got.stopped[stopped]]).all()
+    assert (got.seeds[~stopped] == 10).all()
+    # the last look's undecided parts (first simulation) kept their cells running
+    for cell in got.undecided:
+        assert got.stopped[cells.index(cell), 0] < 0
+
+
+def test_under_no_effect_wrong_verdicts_over_every_look_stay_under_the_level():
+    rates = [adaptive.rehearse(GRIDS, study, "null", 40, (3, 5, 10), reps=300) for study in ("fusion", "dmc")]
+    print("\n" + "\n".join(f"{r['study']}: decided at some look {r['decided_any_look']:.3f}, full study "
+                           f"{r['decided_full']:.3f}, {r['parts']} parts x {r['sims']} studies" for r in rates))
+    assert all(r["looks"] == 3 for r in rates)
+    assert np.mean([r["decided_any_look"] for r in rates]) <= v.LEVEL
+
+
+def _launch(cmd, env, kill_at: str | None = None) -> str:
+    """``cmd`` run to its end, or SIGKILLed as soon as its output says ``kill_at``; its output."""
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
+    out = []
+    try:
+        for line in p.stdout:
+            out.append(line)
+            if kill_at and kill_at in line:
+                os.kill(p.pid, signal.SIGKILL)
+                break
+        p.wait(timeout=120)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert kill_at or p.returncode == 0, "".join(out)
+    return "".join(out)
+
+
+def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subprocess_env, monkeypatch, capsys):
+    path = tmp_path / "dmc.yaml"
+    path.write_text(GRID)
+    grid = parse_grid(GRID, str(path))
+    db = f"sqlite:///{tmp_path / 'study.db'}"
+    cmd = study_cmd("launch", str(path), "--db", db, "--run-root", str(tmp_path / "runs"), "--no-progress")
+    env = {**subprocess_env, "AUGSTUDY_SIMULATE_PROFILE": "planted"}
+    monkeypatch.setenv("AUGSTUDY_SIMULATE_PROFILE", "planted")
+    monkeypatch.chdir(tmp_path)
+    label = {c.key: c.label for c in grid.cells}
+    rank = {r.run_id: grid.seeds.index(r.config.seed) for r in grid.runs}
+    cycling = {r.run_id for r in grid.runs if "cycling" in label[r.cell_key]}
+
+    first = _launch(cmd, env, kill_at="wave 2:")  # killed as the second wave is about to start
+    assert "cell augmentation=cycling: stopped after wave 1 (3 seeds)" in first, first
+    assert "every wave done" not in first, first
+    states = Store(db).run_states([r.run_id for r in grid.runs])
+    assert all(states[rid]["status"] == "done" for rid in rank if rank[rid] < 3)
+
+    code, again = study_main(monkeypatch, capsys, *cmd[3:])  # launched again, in this process
+    assert code == 0, again
+    store = Store(db)
+    states = store.run_states([r.run_id for r in grid.runs])
+    done = {rid for rid, s in states.items() if s["status"] == "done"}
+    assert done == {rid for rid in rank if rank[rid] < 3 or rid not in cycling}, again
+    assert "6 runs skipped" in again and "augmentation=cycling" in again, again
+    assert "adaptive, 30/36 runs done, 6 skipped, every wave done" in again, again
+    now = adaptive.plan(store, grid, grid.waves, reps=300)
+    assert set(now.skipped) == {rid for rid in cycling if rank[rid] >= 3} and now.complete
+    assert "stopped after wave 1" in next(iter(now.skipped.values()))
+    scores = results.final_scores(store, protocol="runs")  # the skipped seeds are in no score
+    assert {cell: m.shape for cell, m in scores.items()} == {
+        c.label: (3 if "cycling" in c.label else 6, 2) for c in grid.cells}
+    assert not np.isnan(np.concatenate(list(scores.values()))).any()
+    store.close()
+
+    code, full = study_main(monkeypatch, capsys, *cmd[3:], "--adaptive", "off")  # the skipped seeds still run
+    assert code == 0 and "6 to launch" in full, full
+    assert {s["status"] for s in Store(db).run_states(list(rank)).values()} == {"done"}
