@@ -92,6 +92,20 @@ class Schedule:
     """cell -> the parts still undecided that kept it running, at the last look (first simulation)."""
 
 
+def registered_waves(store, study: str) -> tuple[int, ...] | None:
+    """The waves of ``study``'s grid as registered (None: not adaptive, or a grid that no longer reads)."""
+    from study.errors import ConfigError
+    from study.grid import parse_grid
+
+    if study not in store.studies():
+        return None
+    path, text = store.study_grid(study)
+    try:
+        return parse_grid(text, path or study).waves
+    except (ConfigError, OSError):
+        return None
+
+
 def claims_of(study: str) -> list[cl.Claim]:
     return [c for c in cl.CLAIMS.values() if c.study == study]
 

@@ -230,5 +230,50 @@ def bench_verdicts(grids_dir, sims, reps, level, seed_counts):
     click.echo(to_markdown(pd.concat(rows, axis=1).reset_index()))
 
 
+@click.command("adaptive")
+@click.option("--grids", "grids_dir", default="grids", show_default=True, type=click.Path(file_okay=False),
+              help="Folder of the grid files whose studies are simulated.")
+@click.option("--sims", default=50, show_default=True, type=click.IntRange(min=1),
+              help="Simulated studies per grid and profile.")
+@click.option("--reps", default=1000, show_default=True, type=click.IntRange(min=100),
+              help="Bootstrap repetitions per verdict.")
+@click.option("--waves", default="3,5,10", show_default=True, metavar="N,N,...",
+              help="Seed counts of the waves (a grid of fewer seeds: those under its count, then its count).")
+@click.option("--plant", "plants", default="as_paper,null", show_default=True, metavar="NAME,...",
+              help="Plant profiles simulated (study.simulate).")
+def bench_adaptive(grids_dir, sims, reps, waves, plants):
+    """Rehearse adaptive studies on simulated paper grids (study.adaptive): per grid and plant, how often the
+    adaptive study's verdict of a claim part equals the full study's, how often either decides (wrong under
+    null: the adaptive one at any look), and the share of the full grid's GPU-hours it uses (prints figures)."""
+    import time
+
+    import pandas as pd
+
+    from study import adaptive
+    from study.reports.calibration import _load_grid
+    from study.reports.render import to_markdown
+
+    asked = [int(x) for x in waves.split(",") if x.strip()]
+    rows = []
+    for study in sorted({c.study for c in adaptive.cl.CLAIMS.values()}):
+        path = Path(grids_dir) / f"{study}.yaml"
+        if not path.exists():
+            continue
+        seeds = len(_load_grid(path.resolve(), path.stat().st_mtime, None).seeds)
+        own = tuple([w for w in asked if w < seeds] + [seeds])
+        for plant in plants.split(","):
+            t = time.perf_counter()
+            got = adaptive.rehearse(grids_dir, study, plant.strip(), sims, own, reps=reps)
+            rows.append({**got, "waves": "/".join(map(str, own)), "seconds": round(time.perf_counter() - t, 1)})
+    table = pd.DataFrame(rows)
+    click.echo(to_markdown(table[["study", "plant", "waves", "parts", "sims", "agreement", "decided_any_look",
+                                  "decided_full", "gpu_share", "seconds"]]))
+    for plant, group in table.groupby("plant", sort=False):
+        weight = group.parts * group.sims
+        click.echo(f"{plant}: agreement {(group.agreement * weight).sum() / weight.sum():.3f} of claim parts, "
+                   f"GPU-hours {(group.gpu_share * group.frames).sum() / group.frames.sum():.3f} of the full "
+                   f"grids' ({len(group)} grids, {sims} studies each)")
+
+
 COMMANDS = [report]
-BENCH_COMMANDS = [bench_report, bench_verdicts]
+BENCH_COMMANDS = [bench_report, bench_verdicts, bench_adaptive]

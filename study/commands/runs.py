@@ -160,7 +160,13 @@ def launch(grid_path, db_url, overrides, run_root, no_progress, dry_run, fps, wa
     settings = grid.launcher.with_overrides(**overrides)
     waves = _waves(waves, grid)
     if waves:
+        import dataclasses
+
         from study import adaptive
+
+        if grid.waves is None:  # the grid as registered says it was adaptive (its report states the rule)
+            grid = dataclasses.replace(grid, waves=waves, text=grid.text.rstrip("\n") + "\nadaptive: {waves: "
+                                       f"[{', '.join(map(str, waves))}]}}  # study launch --adaptive\n")
 
         report, now = adaptive.launch(grid, resolve_db(db_url), settings, waves, run_root=run_root,
                                       progress=not no_progress)
@@ -199,6 +205,9 @@ def _waves(text: str | None, grid) -> tuple[int, ...] | None:
     problem = check_waves(waves, len(grid.seeds))
     if problem:
         raise click.BadParameter(problem, param_hint="--adaptive")
+    if grid.waves and grid.waves != waves:
+        raise click.BadParameter(f"{grid.path} says adaptive waves {list(grid.waves)}: change them there (the "
+                                 "database keeps the grid as registered), or give --adaptive off", param_hint="--adaptive")
     return waves
 
 

@@ -20,6 +20,7 @@ import csv
 import dataclasses
 import functools
 import math
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
@@ -323,6 +324,10 @@ class Source:
     def units(self, study: str, value: str) -> tuple[pd.DataFrame, np.ndarray] | None:
         raise NotImplementedError
 
+    def waves(self, study: str) -> tuple[int, ...] | None:
+        """The seed waves of ``study`` if it was run adaptively (study.adaptive), else None."""
+        return None
+
 
 class StoreSource(Source):
     """The database: every registered run (counted or not, data.POLICY), its value where it counts."""
@@ -338,6 +343,13 @@ class StoreSource(Source):
         if (study, value) not in self._cache:
             self._cache[study, value] = self._read(study, value)
         return self._cache[study, value]
+
+    def waves(self, study: str) -> tuple[int, ...] | None:
+        if ("waves", study) not in self._cache:
+            from study.adaptive import registered_waves
+
+            self._cache["waves", study] = registered_waves(self.ctx.store, study)
+        return self._cache["waves", study]
 
     def _read(self, study: str, value: str):
         if study not in self.ctx.store.studies():
@@ -472,9 +484,40 @@ def _needs(excluded: pd.DataFrame, part: PartSpec, layouts: Mapping[str, np.ndar
 
 def verdicts(source: Source, claims: Sequence[Claim] | None = None, level: float = v.LEVEL, reps: int = DEFAULT_REPS,
              seed: int = 0) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """``(claims, parts)`` verdict tables of ``claims`` (default: every one) on ``source``'s data, at ``level``.
-    With a simulated source of ``sims`` studies, every column ``claim`` is ``"sim|key"``."""
+    """``(claims, parts)`` verdict tables of ``claims`` (default: every one) on ``source``'s data, at ``level``;
+    the claims on an adaptive study at its per-look level (study.adaptive.look_level: its verdicts were
+    decided at every look), said in ``attrs["adaptive"]`` (study -> words). With a simulated source of
+    ``sims`` studies, every column ``claim`` is ``"sim|key"``."""
+    from study.adaptive import look_level
+
     claims = list(CLAIMS.values()) if claims is None else list(claims)
+    waves = {c.study: source.waves(c.study) for c in claims}
+    if not any(waves.values()):
+        return _verdicts(source, claims, level, reps, seed)
+    groups: dict[float, list[Claim]] = {}
+    for c in claims:
+        groups.setdefault(look_level(level, waves[c.study]) if waves[c.study] else level, []).append(c)
+    tables = [_verdicts(source, members, at, reps, seed) for at, members in groups.items()]
+    order = {c.key: i for i, c in enumerate(claims)}
+    def joined(i: int) -> pd.DataFrame:
+        frames = [t[i] for t in tables if len(t[i])] or [tables[0][i]]
+        with warnings.catch_warnings():  # all-NA columns of MISSING claims: their dtype is the others'
+            warnings.simplefilter("ignore", FutureWarning)
+            frame = pd.concat(frames, ignore_index=True).infer_objects()
+        return frame.sort_values(
+            "claim", key=lambda k: k.map(order), kind="stable").reset_index(drop=True)
+
+    by_claim, by_part = joined(0), joined(1)
+    by_claim.attrs.update(tables[0][0].attrs)
+    by_claim.attrs["simulated"] = any(t[0].attrs.get("simulated") for t in tables)
+    by_claim.attrs["adaptive"] = {
+        study: f"seeds in waves {'/'.join(map(str, w))}; its claims judged at {level:g}/{len(w)} = "
+               f"{look_level(level, w):.4g} per look (Bonferroni over the looks)" for study, w in waves.items() if w}
+    return by_claim, by_part
+
+
+def _verdicts(source: Source, claims: list[Claim], level: float, reps: int, seed: int
+              ) -> tuple[pd.DataFrame, pd.DataFrame]:
     built = build(source, claims)
     cells, parts, info = matrices(built, source.sims)
     by_claim, by_part = v.decide(cells, parts, level, reps, seed)
@@ -482,7 +525,7 @@ def verdicts(source: Source, claims: Sequence[Claim] | None = None, level: float
         by_claim["claim"] = by_claim.claim.str.split("|", n=1).str[1]
         by_part["claim"] = by_part.claim.str.split("|", n=1).str[1]
         by_part = by_part.merge(info, on=["claim", "part"], how="left")
-        behind = info[~info.part.isin(by_part[by_part.detail].part)].groupby("claim", sort=False).agg(
+        behind = info[~info.part.isin(by_part[by_part.detail.astype(bool)].part)].groupby("claim", sort=False).agg(
             runs=("runs", "sum"), seeds=("seeds", "max"), excluded=("excluded", "sum"))
         by_claim = by_claim.join(behind, on="claim")
         lost = [b for b in built if b.missing]
@@ -521,6 +564,8 @@ def lines(by_claim: pd.DataFrame, by_part: pd.DataFrame | None = None, level: fl
         if by_claim.attrs.get("simulated") else []
     out += [f"claim verdicts ({1 - level:.0%} stratified-bootstrap intervals of each IQM contrast, one run one "
            "sample; rule: docs/reports.md, Claim verdicts)"]
+    out += [f"adaptive study {study}: {words} (docs/reports.md, Adaptive studies)"
+            for study, words in by_claim.attrs.get("adaptive", {}).items()]
     table = pd.DataFrame({
         "claim": by_claim.claim, "verdict": by_claim.verdict,
         "effect [interval]": [_interval(e, lo, hi) for e, lo, hi in

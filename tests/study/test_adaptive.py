@@ -16,7 +16,7 @@ from study import adaptive, results
 from study.analysis import verdicts as v
 from study.errors import ConfigError
 from study.grid import parse_grid
-from study.reports import calibration
+from study.reports import calibration, claims
 from study.store import Store
 from tests.conftest import ROOT, study_cmd, study_main
 
@@ -131,6 +131,9 @@ def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subproce
     assert {cell: m.shape for cell, m in scores.items()} == {
         c.label: (3 if "cycling" in c.label else 6, 2) for c in grid.cells}
     assert not np.isnan(np.concatenate(list(scores.values()))).any()
+    by_claim, _ = claims.verdicts(claims.StoreSource(store), [claims.CLAIMS['table1-cycaug'], claims.CLAIMS['table1-randpr']], reps=300)
+    said = "\n".join(claims.lines(by_claim))
+    assert "adaptive study dmc: seeds in waves 3/6; its claims judged at 0.05/2 = 0.025 per look" in said, said
     store.close()
 
     code, full = study_main(monkeypatch, capsys, *cmd[3:], "--adaptive", "off")  # the skipped seeds still run
