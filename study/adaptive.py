@@ -334,3 +334,30 @@ def launch(grid, db_url: str, settings, waves: Sequence[int], *, run_root="runs"
                                  only=frozenset(now.run))
         if settings.executor == "slurm" or not report.ok or report.still_running or not report.launched:
             return report, current(db_url, grid, waves, run_root)
+
+
+def status_lines(store, studies: Sequence[str], fps: float) -> list[str]:
+    """Per adaptive study of ``studies``: its wave, the cells still running seeds, the runs skipped, and the
+    GPU-hours (at ``fps`` frames/s) spent and saved against the full grid, one line each."""
+    from study.errors import ConfigError
+    from study.grid import parse_grid
+
+    out = []
+    for study in studies:
+        waves = registered_waves(store, study)
+        if not waves:
+            continue
+        path, text = store.study_grid(study)
+        try:
+            grid = parse_grid(text, path or study)
+        except ConfigError:
+            continue
+        now = plan(store, grid, waves)
+        hours = lambda frames: frames / fps / 3600  # noqa: E731
+        where = f"every wave done, {now.running_cells} of {len(grid.cells)} cells got every seed" if now.complete \
+            else f"wave {now.wave + 1} of {len(waves)}, {now.running_cells} of {len(grid.cells)} cells still running seeds"
+        out.append(f"{study}: adaptive (waves {'/'.join(map(str, waves))}, level {now.level:.4g} per look), {where}, "
+                   f"{len(now.skipped)} runs skipped (listed as pending above); {hours(now.frames_done):,.1f} GPU-hours spent, {hours(now.frames_skipped):,.1f} saved "
+                   f"of the full grid's {hours(sum(r.config.train_frames for r in grid.runs)):,.1f} (at {fps:g} "
+                   "frames/s)")
+    return out

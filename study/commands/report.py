@@ -199,7 +199,8 @@ def bench_report(db_path, rebuild, scale, seeds, reps, out_dir, jobs, grids_dir,
               help="Simulated studies per profile and number of seeds.")
 @click.option("--reps", default=1000, show_default=True, type=click.IntRange(min=100),
               help="Bootstrap repetitions per verdict.")
-@click.option("--level", default=0.05, show_default=True, type=click.FloatRange(0, 1, min_open=True, max_open=True))
+@click.option("--level", default=0.05, show_default=True, type=click.FloatRange(0, 1, min_open=True, max_open=True),
+              help="Level of the claim verdicts: each part's interval is 1 - LEVEL.")
 @click.option("--seeds", "seed_counts", default="3,5,10", show_default=True, metavar="N,N,...",
               help="Seeds per cell and task at which the power is measured.")
 def bench_verdicts(grids_dir, sims, reps, level, seed_counts):

@@ -279,6 +279,9 @@ def _status_view(store: Store, study_name: str | None, show_runs: int):
         values = [int(row.get(s, 0)) for s in RUN_STATUSES]
         table.add_row(study, cell, *(str(v) for v in values), str(sum(values)), f"{percent.loc[(study, cell)]:.1f}%")
     parts = [table]
+    from study.adaptive import status_lines
+
+    parts += status_lines(store, sorted(set(counts.study)), DEFAULT_FPS)
     states = store.run_states(recovered)
     unstarted = sum(states[rid]["status"] == "failed" for rid in recovered)
     if len(recovered) > unstarted:

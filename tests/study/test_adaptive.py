@@ -135,6 +135,9 @@ def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subproce
     said = "\n".join(claims.lines(by_claim))
     assert "adaptive study dmc: seeds in waves 3/6; its claims judged at 0.05/2 = 0.025 per look" in said, said
     store.close()
+    code, shown = study_main(monkeypatch, capsys, "status", "--db", db, "--runs", "0")
+    assert code == 0 and "dmc: adaptive (waves 3/6, level 0.025 per look), every wave done" in shown, shown
+    assert "6 runs skipped" in " ".join(shown.split()), shown
 
     code, full = study_main(monkeypatch, capsys, *cmd[3:], "--adaptive", "off")  # the skipped seeds still run
     assert code == 0 and "6 to launch" in full, full
