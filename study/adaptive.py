@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -361,3 +362,31 @@ def status_lines(store, studies: Sequence[str], fps: float) -> list[str]:
                    f"of the full grid's {hours(sum(r.config.train_frames for r in grid.runs)):,.1f} (at {fps:g} "
                    "frames/s)")
     return out
+
+
+def frame_share(grid, seeds: np.ndarray) -> np.ndarray:
+    """``(sims,)`` the share of ``grid``'s training frames its runs make when each cell runs ``seeds``
+    ``(cells, sims)`` seeds (cells in grid order)."""
+    at = {c.key: i for i, c in enumerate(grid.cells)}
+    frames = np.array([r.config.train_frames for r in grid.runs], dtype=float)
+    rank = np.array([grid.seeds.index(r.config.seed) for r in grid.runs])
+    kept = rank[:, None] < seeds[[at[r.cell_key] for r in grid.runs]]
+    return (frames[:, None] * kept).sum(axis=0) / frames.sum()
+
+
+def dry_run_line(grid, waves: Sequence[int], fps: float, sims: int = 20, reps: int = 300) -> str:
+    """``study launch --dry-run``'s account of an adaptive grid: its GPU-hours at worst (every seed), expected
+    (``sims`` studies simulated under the ``as_paper`` plant, whose claims the paper states true) and at least
+    (the first wave alone)."""
+    from study.reports import calibration
+
+    full = sum(r.config.train_frames for r in grid.runs) / fps / 3600
+    first = float(frame_share(grid, np.full((len(grid.cells), 1), waves[0]))[0])
+    source = calibration.PlantSource(Path(grid.path).parent, "as_paper", sims, None, 0)
+    source.adopt(grid)
+    got = schedule(source, grid.name, [c.key for c in grid.cells], waves, reps=reps)
+    expected = float(frame_share(grid, got.seeds).mean())
+    return (f"adaptive (waves {'/'.join(map(str, waves))}, level {look_level(v.LEVEL, waves):.4g} per look): worst "
+            f"case ~{full:,.1f} GPU-hours (every seed), expected ~{expected * full:,.1f} ({expected:.0%}; {sims} "
+            f"studies simulated under the as_paper plant), at least ~{first * full:,.1f} (the first wave)"
+            + ("" if claims_of(grid.name) else f"; no claim rests on study {grid.name}: every seed runs"))

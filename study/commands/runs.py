@@ -153,12 +153,18 @@ def launch(grid_path, db_url, overrides, run_root, no_progress, dry_run, fps, wa
 
     grid = load_grid(grid_path)  # validated before anything is written
     if dry_run:
-        print_plan(grid, fps, data_console(width=None if sys.stdout.isatty() else 160), db_url)
+        console = data_console(width=None if sys.stdout.isatty() else 160)
+        print_plan(grid, fps, console, db_url)
+        planned = grid.waves if waves is None else None if waves.strip() == "off" else _waves(waves, grid, "")
+        if planned:  # the grid's or the option's waves (the database is not opened: a dry run writes nothing)
+            from study.adaptive import dry_run_line
+
+            console.print(dry_run_line(grid, planned, fps), soft_wrap=True)
         return
     from study.launcher import launch as run_launch
 
     settings = grid.launcher.with_overrides(**overrides)
-    waves = _waves(waves, grid)
+    waves = _waves(waves, grid, resolve_db(db_url))
     if waves:
         import dataclasses
 
@@ -189,10 +195,11 @@ def launch(grid_path, db_url, overrides, run_root, no_progress, dry_run, fps, wa
         sys.exit(1)
 
 
-def _waves(text: str | None, grid) -> tuple[int, ...] | None:
-    """The waves of ``--adaptive`` (``off``: none), else the grid's own; a bad list is one line."""
+def _waves(text: str | None, grid, db_url: str) -> tuple[int, ...] | None:
+    """The waves of ``--adaptive`` (``off``: none), else the grid's own, else those the study was registered
+    with (a relaunch without the option continues as it began); a bad list is one line."""
     if text is None:
-        return grid.waves
+        return grid.waves or _registered_waves(db_url, grid)
     if text.strip() == "off":
         return None
     from study.adaptive import check_waves
@@ -209,6 +216,17 @@ def _waves(text: str | None, grid) -> tuple[int, ...] | None:
         raise click.BadParameter(f"{grid.path} says adaptive waves {list(grid.waves)}: change them there (the "
                                  "database keeps the grid as registered), or give --adaptive off", param_hint="--adaptive")
     return waves
+
+
+def _registered_waves(db_url: str, grid) -> tuple[int, ...] | None:
+    from study.adaptive import registered_waves
+
+    store = Store(db_url, migrate=True)  # the launch writes it next in any case
+    try:
+        waves = registered_waves(store, grid.name)
+    finally:
+        store.close()
+    return waves if waves and waves[-1] == len(grid.seeds) else None
 
 
 @click.command()

@@ -41,6 +41,10 @@ class PlantSource(cl.Source):
             sims, seeds, seed
         self._cache: dict = {}
 
+    def adopt(self, grid) -> None:
+        """Simulate this already loaded ``grid`` for its study (not the file of that name in ``grids_dir``)."""
+        self._cache[grid.name] = (grid, self._base(grid))
+
     def _grid(self, study: str):
         if study not in self._cache:
             path = self.grids_dir / f"{study}.yaml"

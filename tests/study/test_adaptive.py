@@ -99,7 +99,7 @@ def _launch(cmd, env, kill_at: str | None = None) -> str:
 
 def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subprocess_env, monkeypatch, capsys):
     path = tmp_path / "dmc.yaml"
-    path.write_text(GRID)
+    path.write_text(GRID.replace("adaptive: {waves: [3, 6]}", ""))  # the waves on the first command line only
     grid = parse_grid(GRID, str(path))
     db = f"sqlite:///{tmp_path / 'study.db'}"
     cmd = study_cmd("launch", str(path), "--db", db, "--run-root", str(tmp_path / "runs"), "--no-progress")
@@ -110,13 +110,13 @@ def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subproce
     rank = {r.run_id: grid.seeds.index(r.config.seed) for r in grid.runs}
     cycling = {r.run_id for r in grid.runs if "cycling" in label[r.cell_key]}
 
-    first = _launch(cmd, env, kill_at="wave 2:")  # killed as the second wave is about to start
+    first = _launch([*cmd, "--adaptive", "3,6"], env, kill_at="wave 2:")  # killed as the second wave is about to start
     assert "cell augmentation=cycling: stopped after wave 1 (3 seeds)" in first, first
     assert "every wave done" not in first, first
     states = Store(db).run_states([r.run_id for r in grid.runs])
     assert all(states[rid]["status"] == "done" for rid in rank if rank[rid] < 3)
 
-    code, again = study_main(monkeypatch, capsys, *cmd[3:])  # launched again, in this process
+    code, again = study_main(monkeypatch, capsys, *cmd[3:])  # launched again, in this process, as registered
     assert code == 0, again
     store = Store(db)
     states = store.run_states([r.run_id for r in grid.runs])
@@ -142,3 +142,16 @@ def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subproce
     code, full = study_main(monkeypatch, capsys, *cmd[3:], "--adaptive", "off")  # the skipped seeds still run
     assert code == 0 and "6 to launch" in full, full
     assert {s["status"] for s in Store(db).run_states(list(rank)).values()} == {"done"}
+
+
+def test_dry_run_prints_the_worst_expected_and_least_case_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    path = tmp_path / "dmc.yaml"
+    path.write_text(GRID)
+    db = tmp_path / "never.db"
+    code, out = study_main(monkeypatch, capsys, "launch", str(path), "--dry-run", "--db", str(db))
+    assert code == 0, out
+    said = " ".join(out.split())
+    assert "adaptive (waves 3/6, level 0.025 per look): worst case" in said and "at least" in said, out
+    assert "as_paper plant" in said and not db.exists()
+    code, out = study_main(monkeypatch, capsys, "launch", str(path), "--dry-run", "--adaptive", "3,4")
+    assert code == 2 and "the last wave must be the grid's seed count (6)" in out, out
