@@ -341,22 +341,48 @@ def launch(grid, db_url: str, settings, waves: Sequence[int], *, run_root="runs"
             return report, current(db_url, grid, waves, run_root)
 
 
-def status_lines(store, studies: Sequence[str], fps: float) -> list[str]:
-    """Per adaptive study of ``studies``: its wave, the cells still running seeds, the runs skipped, and the
-    GPU-hours (at ``fps`` frames/s) spent and saved against the full grid, one line each."""
+def registered_grid(store, study: str):
+    """``(grid as registered, its waves)`` of an adaptive ``study``, else None."""
     from study.errors import ConfigError
     from study.grid import parse_grid
 
+    waves = registered_waves(store, study)
+    if not waves:
+        return None
+    path, text = store.study_grid(study)
+    try:
+        return parse_grid(text, path or study), waves
+    except (ConfigError, OSError):
+        return None
+
+
+SKIPPED_COLUMNS = ["study", "cell", "task", "seed", "run_id", "reason"]
+
+
+def skipped(store, studies: Sequence[str]) -> pd.DataFrame:
+    """The runs the adaptive ``studies`` skip, and why (:data:`SKIPPED_COLUMNS`)."""
+    rows = []
+    for study in studies:
+        got = registered_grid(store, study)
+        if got is None:
+            continue
+        grid, waves = got
+        reasons = plan(store, grid, waves).skipped
+        label = {c.key: c.label for c in grid.cells}
+        rows += [{"study": study, "cell": label[r.cell_key], "task": r.config.task, "seed": r.config.seed,
+                  "run_id": r.run_id, "reason": reasons[r.run_id]} for r in grid.runs if r.run_id in reasons]
+    return pd.DataFrame(rows, columns=SKIPPED_COLUMNS)
+
+
+def status_lines(store, studies: Sequence[str], fps: float) -> list[str]:
+    """Per adaptive study of ``studies``: its wave, the cells still running seeds, the runs skipped, and the
+    GPU-hours (at ``fps`` frames/s) spent and saved against the full grid, one line each."""
     out = []
     for study in studies:
-        waves = registered_waves(store, study)
-        if not waves:
+        got = registered_grid(store, study)
+        if got is None:
             continue
-        path, text = store.study_grid(study)
-        try:
-            grid = parse_grid(text, path or study)
-        except ConfigError:
-            continue
+        grid, waves = got
         now = plan(store, grid, waves)
         hours = lambda frames: frames / fps / 3600  # noqa: E731
         where = f"every wave done, {now.running_cells} of {len(grid.cells)} cells got every seed" if now.complete \

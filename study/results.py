@@ -34,7 +34,7 @@ from study.store import RUN_STATUSES, Store, database_url, reading
 
 _STORES: dict[str, Store] = {}
 __all__ = ["open_store", "runs", "episodes", "curves", "final_returns", "final_scores", "excluded", "probes",
-           "d_banks", "verdicts", "ExcludedRunsWarning"]
+           "d_banks", "verdicts", "ExcludedRunsWarning", "skipped"]
 
 
 class ExcludedRunsWarning(UserWarning):
@@ -187,6 +187,15 @@ def verdicts(db=None, *, level: float = 0.05, reps: int = 2000, seed: int = 0, f
     by_claim, by_part = registry.verdicts(registry.StoreSource(open_store(db)), registry.select(finding, claims),
                                           level, reps, seed)
     return by_part if parts else by_claim
+
+
+def skipped(db=None, *, study: str | None = None) -> pd.DataFrame:
+    """The runs adaptive studies skip (their cells' every claim part was decided before these seeds' wave), and
+    why: study, cell, task, seed, run_id, reason (docs/reports.md, "Adaptive studies"). They count in no score."""
+    from study import adaptive
+
+    store = open_store(db)
+    return adaptive.skipped(store, [study] if study else store.studies())
 
 
 def excluded(db=None, **filters) -> pd.DataFrame:

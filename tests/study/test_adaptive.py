@@ -127,6 +127,8 @@ def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subproce
     now = adaptive.plan(store, grid, grid.waves, reps=300)
     assert set(now.skipped) == {rid for rid in cycling if rank[rid] >= 3} and now.complete
     assert "stopped after wave 1" in next(iter(now.skipped.values()))
+    listed = results.skipped(store)
+    assert set(listed.run_id) == set(now.skipped) and (listed.cell == "augmentation=cycling").all()
     scores = results.final_scores(store, protocol="runs")  # the skipped seeds are in no score
     assert {cell: m.shape for cell, m in scores.items()} == {
         c.label: (3 if "cycling" in c.label else 6, 2) for c in grid.cells}
