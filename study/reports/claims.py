@@ -617,7 +617,10 @@ def panel_html(store, reps: int, seed: int, figures: Mapping[str, str], level: f
             f"<p class='caption'>Each claim answered from the data: the IQM contrast it states with its "
             f"{1 - level:.0%} stratified-bootstrap interval (one run one sample); HOLDS when every deciding part's "
             "interval lies on the claimed side, CONTRADICTED when one lies on the other at the Bonferroni level, "
-            "else UNDECIDED (docs/reports.md, Claim verdicts).</p><div class='scroll'><table class='verdicts'>"
+            "else UNDECIDED (docs/reports.md, Claim verdicts).</p>"
+            + "".join(f"<p class='caption'>Adaptive study {e(study)}: {e(words)} (docs/reports.md, Adaptive "
+                      "studies).</p>" for study, words in by_claim.attrs.get("adaptive", {}).items())
+            + "<div class='scroll'><table class='verdicts'>"
             f"<thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table></div></section>")
 
 

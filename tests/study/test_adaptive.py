@@ -136,6 +136,7 @@ def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subproce
     by_claim, _ = claims.verdicts(claims.StoreSource(store), [claims.CLAIMS['table1-cycaug'], claims.CLAIMS['table1-randpr']], reps=300)
     said = "\n".join(claims.lines(by_claim))
     assert "adaptive study dmc: seeds in waves 3/6; its claims judged at 0.05/2 = 0.025 per look" in said, said
+    assert "Adaptive study dmc: seeds in waves 3/6" in claims.panel_html(store, 200, 0, {})  # the site's index
     store.close()
     code, shown = study_main(monkeypatch, capsys, "status", "--db", db, "--runs", "0")
     assert code == 0 and "dmc: adaptive (waves 3/6, level 0.025 per look), every wave done" in shown, shown
