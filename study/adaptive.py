@@ -144,8 +144,11 @@ def schedule(source: cl.Source, study: str, cells: Sequence[str], waves: Sequenc
         if not wave_done(k, seeds):
             break
         look = k + 1
-        if k == len(waves) - 1 or not claims:
+        if k == len(waves) - 1:
             break
+        if not claims:  # nothing to decide: every cell gets every wave
+            seeds = np.full_like(seeds, waves[k + 1])
+            continue
         truncated = Truncated(source, cells, seeds)
         built = cl.build(truncated, claims)
         uses = part_cells(built)
@@ -202,7 +205,7 @@ def plan(store, grid, waves: Sequence[int], level: float = v.LEVEL, reps: int = 
     which are skipped and why, and every stop decision made so far."""
     runs = pd.DataFrame([{"run_id": r.run_id, "cell": r.cell_key, "seed": r.config.seed} for r in grid.runs])
     label = {c.key: c.label for c in grid.cells}
-    order = {s: i for i, s in enumerate(grid.seeds)}
+    order = {s: i for i, s in enumerate(sorted(grid.seeds))}  # a seed is its rank (seed_rank)
     runs["rank"] = runs.seed.map(order)
     states = store.run_states(list(runs.run_id))
     runs["done"] = runs.run_id.map(lambda rid: states[rid]["status"] == "done")
@@ -270,16 +273,12 @@ def rehearse(grids_dir, study: str, plant: str, sims: int, waves: Sequence[int],
     full, final = full[~full.detail.astype(bool)], final[~final.detail.astype(bool)]
     decided = ~final.verdict.isin((v.UNDECIDED, v.MISSING))
     ever = decided.to_numpy() | _ever_decided(source, study, cells, got, waves, level, reps, seed, final)
-    at = {c: i for i, c in enumerate(cells)}
-    frames = np.array([r.config.train_frames for r in grid.runs], dtype=float)
-    rank = np.array([grid.seeds.index(r.config.seed) for r in grid.runs])
-    kept = rank[:, None] < got.seeds[[at[r.cell_key] for r in grid.runs]]
     return {"study": study, "plant": plant, "sims": sims, "parts": len(full) // max(sims, 1),
             "agreement": float((final.verdict.to_numpy() == full.verdict.to_numpy()).mean()),
             "decided_any_look": float(ever.mean()), "decided_full": float((~full.verdict.isin(
                 (v.UNDECIDED, v.MISSING))).mean()),
-            "gpu_share": float((frames[:, None] * kept).sum() / (frames.sum() * sims)),
-            "frames": float(frames.sum()), "looks": got.look}
+            "gpu_share": float(frame_share(grid, got.seeds).mean()),
+            "frames": float(sum(r.config.train_frames for r in grid.runs)), "looks": got.look}
 
 
 def _ever_decided(source, study, cells, got: Schedule, waves, level, reps, seed, final) -> np.ndarray:
@@ -399,7 +398,8 @@ def frame_share(grid, seeds: np.ndarray) -> np.ndarray:
     ``(cells, sims)`` seeds (cells in grid order)."""
     at = {c.key: i for i, c in enumerate(grid.cells)}
     frames = np.array([r.config.train_frames for r in grid.runs], dtype=float)
-    rank = np.array([grid.seeds.index(r.config.seed) for r in grid.runs])
+    order = {s: i for i, s in enumerate(sorted(grid.seeds))}
+    rank = np.array([order[r.config.seed] for r in grid.runs])
     kept = rank[:, None] < seeds[[at[r.cell_key] for r in grid.runs]]
     return (frames[:, None] * kept).sum(axis=0) / frames.sum()
 

@@ -69,6 +69,13 @@ def test_schedule_stops_exactly_the_cells_whose_every_part_is_decided():
         assert got.stopped[cells.index(cell), 0] < 0
 
 
+def test_a_study_no_claim_rests_on_runs_every_wave():
+    source = calibration.PlantSource(GRIDS, "as_paper", 2, 10)
+    grid, _ = source._grid("motivation")
+    got = adaptive.schedule(source, "motivation", [c.key for c in grid.cells], (3, 5, 10))
+    assert got.look == 3 and (got.seeds == 10).all() and (got.stopped < 0).all()
+
+
 def test_under_no_effect_wrong_verdicts_over_every_look_stay_under_the_level():
     rates = [adaptive.rehearse(GRIDS, study, "null", 40, (3, 5, 10), reps=300) for study in ("fusion", "dmc")]
     print("\n" + "\n".join(f"{r['study']}: decided at some look {r['decided_any_look']:.3f}, full study "
