@@ -142,7 +142,11 @@ def _task_settings(grid) -> str:
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=DEFAULT_FPS, show_default=True,
               help="Training speed in environment frames per second per run, for the --dry-run GPU-hour "
                    "estimate (default: DrQ-v2's reported speed on one GPU).")
-def launch(grid_path, assignments, db_url, overrides, run_root, no_progress, dry_run, fps):
+@click.option("--adaptive", "waves", default=None, metavar="N,N,...|off",
+              help="Run seeds in waves of these seed counts (the last: the grid's seeds); a cell gets the next wave "
+                   "only while a claim on it is undecided (docs/reports.md, Adaptive studies). Overrides the grid's "
+                   "adaptive: key; off: every seed, the skipped ones included.")
+def launch(grid_path, assignments, db_url, overrides, run_root, no_progress, dry_run, fps, waves):
     """Run every run of GRID that is not finished yet, recording results in the database.
 
     KEY=VALUE overrides set keys of GRID as Hydra's do (seeds=1 train_frames=400 agent.batch_size=64), checked
@@ -154,12 +158,37 @@ def launch(grid_path, assignments, db_url, overrides, run_root, no_progress, dry
 
     grid = load_grid(grid_path, assignments=assignments)  # validated before anything is written
     if dry_run:
-        print_plan(grid, fps, data_console(width=None if sys.stdout.isatty() else 160), db_url)
+        console = data_console(width=None if sys.stdout.isatty() else 160)
+        print_plan(grid, fps, console, db_url)
+        planned = grid.waves if waves is None else None if waves.strip() == "off" else _waves(waves, grid, "")
+        if planned:  # the grid's or the option's waves (the database is not opened: a dry run writes nothing)
+            from study.adaptive import dry_run_line
+
+            console.print(dry_run_line(grid, planned, fps), soft_wrap=True)
         return
     from study.launcher import launch as run_launch
 
     settings = grid.launcher.with_overrides(**overrides)
-    report = run_launch(grid, resolve_db(db_url), settings, run_root=run_root, progress=not no_progress)
+    waves = _waves(waves, grid, resolve_db(db_url))
+    if waves:
+        import dataclasses
+
+        from study import adaptive
+
+        if grid.waves is None:  # the grid as registered says it was adaptive (its report states the rule)
+            grid = dataclasses.replace(grid, waves=waves, text=grid.text.rstrip("\n") + "\nadaptive: {waves: "
+                                       f"[{', '.join(map(str, waves))}]}}  # study launch --adaptive\n")
+
+        report, now = adaptive.launch(grid, resolve_db(db_url), settings, waves, run_root=run_root,
+                                      progress=not no_progress)
+        click.echo(f"{grid.name}: adaptive, {now.done}/{len(grid.runs)} runs done, {len(now.skipped)} skipped"
+                   + (", every wave done" if now.complete else f", in wave {now.wave + 1} of {len(waves)}")
+                   + (f", {len(report.failed)} failed: {' '.join(report.failed)}" if report and report.failed else ""))
+        if report is None or report.ok:
+            return
+        sys.exit(1)
+    else:
+        report = run_launch(grid, resolve_db(db_url), settings, run_root=run_root, progress=not no_progress)
     if settings.executor == "slurm":
         click.echo(f"{grid.name}: {report.already_done}/{report.total} runs done, {report.submitted} submitted"
                    + (f", {report.still_running} already queued or running" if report.still_running else ""))
@@ -169,6 +198,40 @@ def launch(grid_path, assignments, db_url, overrides, run_root, no_progress, dry
                + (f", {report.still_running} still running elsewhere" if report.still_running else ""))
     if not report.ok:
         sys.exit(1)
+
+
+def _waves(text: str | None, grid, db_url: str) -> tuple[int, ...] | None:
+    """The waves of ``--adaptive`` (``off``: none), else the grid's own, else those the study was registered
+    with (a relaunch without the option continues as it began); a bad list is one line."""
+    if text is None:
+        return grid.waves or _registered_waves(db_url, grid)
+    if text.strip() == "off":
+        return None
+    from study.adaptive import check_waves
+
+    try:
+        waves = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise click.BadParameter(f"a comma-separated list of seed counts or off; got {text!r}",
+                                 param_hint="--adaptive") from None
+    problem = check_waves(waves, len(grid.seeds))
+    if problem:
+        raise click.BadParameter(problem, param_hint="--adaptive")
+    if grid.waves and grid.waves != waves:
+        raise click.BadParameter(f"{grid.path} says adaptive waves {list(grid.waves)}: change them there (the "
+                                 "database keeps the grid as registered), or give --adaptive off", param_hint="--adaptive")
+    return waves
+
+
+def _registered_waves(db_url: str, grid) -> tuple[int, ...] | None:
+    from study.adaptive import registered_waves
+
+    store = Store(db_url, migrate=True)  # the launch writes it next in any case
+    try:
+        waves = registered_waves(store, grid.name)
+    finally:
+        store.close()
+    return waves if waves and waves[-1] == len(grid.seeds) else None
 
 
 @click.command()
@@ -255,6 +318,9 @@ def _status_view(store: Store, study_name: str | None, show_runs: int):
         values = [int(row.get(s, 0)) for s in RUN_STATUSES]
         table.add_row(study, cell, *(str(v) for v in values), str(sum(values)), f"{percent.loc[(study, cell)]:.1f}%")
     parts = [table]
+    from study.adaptive import status_lines
+
+    parts += status_lines(store, sorted(set(counts.study)), DEFAULT_FPS)
     states = store.run_states(recovered)
     unstarted = sum(states[rid]["status"] == "failed" for rid in recovered)
     if len(recovered) > unstarted:

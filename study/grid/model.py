@@ -56,6 +56,8 @@ class Grid:
     """Evaluations of each run's final policy under augmentations (hardness probe), if the grid asks."""
     plugins: tuple[Plugin, ...] = ()
     """The user's modules the grid names (``plugins:``), imported; a job imports those its run's config records."""
+    waves: tuple[int, ...] | None = None
+    """An adaptive study's seed counts per wave (``adaptive: {waves: ...}``, study.adaptive); None: every seed."""
 
     @property
     def text_hash(self) -> str:

@@ -36,6 +36,7 @@ TOP_KEYS = {
     "base": "a profile (or a list of them) whose keys this grid extends: a name under profiles/ or a path",
     "launcher": "executor settings (do not change run ids)",
     "plugins": "a list of the user's modules (beside the grid or on sys.path) whose ops the grid uses; importing runs their code",
+    "adaptive": "seeds in waves: {waves: [3, 5, 10]}, a cell gets the next only while a claim on it is undecided",
 }
 _NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 
