@@ -13,6 +13,7 @@ import functools
 import json
 import os
 import random
+import sqlite3
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -97,13 +98,30 @@ def make_engine(url: str) -> Engine:
     @event.listens_for(engine, "connect")
     def _pragmas(dbapi_conn, _record):
         cur = dbapi_conn.cursor()
-        cur.execute("PRAGMA journal_mode=WAL")
+        _switch_to_wal(cur)
         cur.execute(f"PRAGMA busy_timeout={BUSY_TIMEOUT_MS}")
         cur.execute("PRAGMA foreign_keys=ON")
         cur.execute("PRAGMA synchronous=NORMAL")
         cur.close()
 
     return engine
+
+
+def _switch_to_wal(cur) -> None:
+    """Put a SQLite file in WAL mode. On a new file, connections that switch at the same moment hold a shared
+    lock while each wants the exclusive one: SQLite answers "database is locked" at once, without waiting out
+    the busy timeout (its deadlock rule), so the switch is retried with jitter for that long. A file already in
+    WAL mode (every open but the first) needs no switch and so no lock."""
+    deadline = time.monotonic() + BUSY_TIMEOUT_MS / 1000
+    while True:
+        try:
+            if cur.execute("PRAGMA journal_mode").fetchone()[0].lower() != "wal":
+                cur.execute("PRAGMA journal_mode=WAL")
+            return
+        except sqlite3.OperationalError as e:
+            if "locked" not in str(e).lower() or time.monotonic() > deadline:
+                raise
+            time.sleep(0.01 * (1 + random.random()))
 
 
 # What to install for each database backend's default driver (pip extras of augstudy where there is one).
