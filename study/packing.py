@@ -29,11 +29,15 @@ def split_threads(total: int, k: int) -> list[int]:
 
 
 def available_cpus() -> int:
-    """CPUs this process may use (the Slurm allocation, not the whole node)."""
+    """CPUs this process may use (the Slurm allocation, not the whole node), at most ``OMP_NUM_THREADS`` where
+    that is set: the cap torch's own thread pool follows, so a host shared with others (a test suite, a user's
+    login node) caps the threads of every run it starts with that one variable."""
     try:
-        return len(os.sched_getaffinity(0))
+        cpus = len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
-        return os.cpu_count() or 1
+        cpus = os.cpu_count() or 1
+    cap = os.environ.get("OMP_NUM_THREADS", "").strip()
+    return min(cpus, int(cap)) if cap.isdigit() and int(cap) > 0 else cpus
 
 
 def check_fits(per_run_ram: Iterable[tuple[str, int]], runs_per_job: int, settings) -> None:

@@ -5,8 +5,29 @@ from pathlib import Path
 import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# One torch/OpenMP thread per test process and per process a test starts (they inherit this environment, and
+# the launcher caps each run's threads at it): with two OpenMP threads per process on two shared cores every
+# barrier waits a scheduler slice (the tiny training test: 199 s at load 6, 28 s with one thread).
+os.environ["OMP_NUM_THREADS"] = "1"
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """Each test starts on one intra-op thread, whatever an earlier one (an in-process run) set."""
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+
+
+@pytest.fixture
+def two_torch_threads():
+    """Two intra-op threads for one test (work split over threads, e.g. the augmentation block pool)."""
+    import torch
+
+    torch.set_num_threads(2)
+    yield
+    torch.set_num_threads(1)
 
 
 @pytest.fixture(autouse=True)

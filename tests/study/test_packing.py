@@ -8,7 +8,7 @@ import os
 import pytest
 
 from study.errors import LaunchError
-from study.packing import PackedJob, split_threads
+from study.packing import PackedJob, available_cpus, split_threads
 
 
 @dataclasses.dataclass
@@ -87,3 +87,14 @@ def test_a_requeued_pack_skips_its_done_runs(tmp_path):
     assert not _already_done(job(done, f"sqlite:///{tmp_path / 'missing' / 'x.db'}"))  # unknown: run it
     assert done_runs(url, [done, other]) == {done}
     assert done_runs(f"sqlite:///{tmp_path / 'missing' / 'x.db'}", [done]) is None
+
+
+def test_omp_num_threads_caps_the_cpus_a_run_may_use(monkeypatch):
+    affinity = len(os.sched_getaffinity(0))
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    assert available_cpus() == 1
+    monkeypatch.setenv("OMP_NUM_THREADS", str(affinity + 5))
+    assert available_cpus() == affinity
+    for unset in ("", "zero", "0"):
+        monkeypatch.setenv("OMP_NUM_THREADS", unset)
+        assert available_cpus() == affinity
