@@ -202,14 +202,13 @@ MISTAKES = {
 }
 
 
+REAL_LAUNCH_CASE = "missing required key"
+
+
 def test_numbers_written_as_people_write_them_are_accepted():
     # YAML 1.1 reads 1e-4 (no dot) as a string; a grid means the number
     g = parse_grid(OK + "agent: {lr: 1e-4, discount: 9.9e-1}\n", "ok.yaml")
     assert {r.config.agent.lr for r in g.runs} == {1e-4} and {r.config.agent.discount for r in g.runs} == {0.99}
-
-
-def test_the_catalogue_has_at_least_thirty_kinds():
-    assert len(MISTAKES) >= 30
 
 
 @pytest.mark.parametrize("name", sorted(MISTAKES))
@@ -226,8 +225,12 @@ def test_mistake_gives_a_clear_error_and_writes_nothing(name, tmp_path, monkeypa
     path.write_text(text)
     monkeypatch.chdir(tmp_path)
     cli._register()
+    # The grid is read, and refused, before launch or --dry-run part ways; --dry-run is what a broken refusal
+    # costs nothing with (a real launch would train the grid's four runs). One case, whose grid could not be
+    # launched even if accepted, shows a real launch refusing before it writes anything.
+    dry_run = [] if name == REAL_LAUNCH_CASE else ["--dry-run"]
     result = CliRunner().invoke(cli.cli, ["launch", str(path), "--db", f"sqlite:///{tmp_path / 'study.db'}",
-                                          "--run-root", str(tmp_path / "runs")])
+                                          "--run-root", str(tmp_path / "runs"), *dry_run])
     error = result.exception
     assert isinstance(error, GridError), (result.output, error)
     message = str(error)

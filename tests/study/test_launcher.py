@@ -6,7 +6,6 @@ import io
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -194,7 +193,6 @@ def test_cli_rejects_a_bad_grid_and_writes_nothing(tmp_path, subprocess_env):
     assert "axes.augmentation[0].name" in out.stderr and "nonee" in out.stderr and "pad_crop" in out.stderr
     assert str(bad) in out.stderr
     assert not (tmp_path / "study.db").exists() and not (tmp_path / "runs").exists()
-    assert sys.executable  # the subprocess ran this interpreter
 
 
 @pytest.mark.skipif(__import__("torch").cuda.is_available(), reason="this torch sees a GPU")
