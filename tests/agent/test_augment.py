@@ -193,6 +193,34 @@ def test_pad_crop_equals_drqv2_grid_sample_for_the_same_shifts(pad, kernels):
     assert torch.equal(out, drq.round())
 
 
+def chi_square_uniform(values: torch.Tensor, k: int) -> float:
+    """Pearson's statistic of ``values`` against the uniform distribution on ``{0, ..., k - 1}``."""
+    counts = torch.bincount(values, minlength=k).double()
+    expected = values.numel() / k
+    return float(((counts - expected) ** 2 / expected).sum())
+
+
+@pytest.mark.parametrize("pad", [1, 4])
+def test_pad_crop_shifts_every_sample_uniformly_over_its_whole_range(pad, kernels):
+    """Where each output's content came from, read off the output (the centre pixel of an image whose pixels
+    are their own index), is uniform over every (dx, dy) in [-pad, pad]^2, as is a reference drawing its shifts
+    with torch.randint; a shift over part of the range, or dy tied to dx, leaves cells empty or overfull."""
+    n, size = 81 * 60, 12
+    x = torch.arange(size * size, dtype=torch.float32).reshape(1, 1, size, size).expand(n, 1, size, size)
+    op = build({"name": "pad_crop", "pad": pad})
+    out = op.apply(x, op.sample(x.shape, generator=gen(5), device="cpu"))
+    source = out[:, 0, size // 2, size // 2].long()  # the source pixel the centre shows
+    dy, dx = source // size - size // 2, source % size - size // 2
+    assert dx.abs().max() <= pad and dy.abs().max() <= pad
+    side = 2 * pad + 1
+    reference = torch.randint(0, side, (n, 2), generator=gen(6))
+    # chi-square with side^2 - 1 degrees of freedom: a true uniform stays far below 3x its mean
+    limit = 3 * (side * side - 1) + 30
+    assert chi_square_uniform(reference[:, 0] * side + reference[:, 1], side * side) < limit  # the bar is fair
+    assert chi_square_uniform((dx + pad) * side + (dy + pad), side * side) < limit
+    assert set((dx + pad).tolist()) == set((dy + pad).tolist()) == set(range(side))
+
+
 def test_pad_crop_range_draws_per_batch_unless_per_sample():
     x = frames(n=64)
     per_batch = build({"name": "pad_crop", "pad": [0, 8]}).sample(x.shape, generator=gen(), device="cpu")
@@ -522,7 +550,7 @@ def test_every_parameter_has_help_text_and_spec_round_trips(name):
 
 @pytest.mark.parametrize("key", ["rand_pr", "rand_pr_per_sample", "rotate", "color_jitter", "mixing", "translate_hd_d3"])
 @pytest.mark.parametrize("dtype", [torch.uint8, torch.float32])
-def test_cpu_blocks_give_the_one_call_result(key, dtype, monkeypatch, kernels):
+def test_cpu_blocks_give_the_one_call_result(key, dtype, monkeypatch, kernels, two_torch_threads):
     from agent.augment import resample
 
     op = build(SPECS[key])

@@ -109,6 +109,33 @@ def test_a_ragged_cell_resamples_each_task_among_its_own_runs():
     np.testing.assert_array_equal((idx[0] < cells.runs).sum(axis=1), np.broadcast_to(counts, (50, 24)))
 
 
+def stratified_loop_bootstrap(columns: list[np.ndarray], statistic, reps: int, seed: int) -> np.ndarray:
+    """An independent stratified bootstrap, one resample at a time: each task's runs drawn with replacement
+    among themselves (their own count), ``statistic`` of the list of resampled columns."""
+    rng = np.random.default_rng(seed)
+    return np.array([statistic([rng.choice(c, size=len(c), replace=True) for c in columns]) for _ in range(reps)])
+
+
+def test_a_ragged_cells_interval_is_the_stratified_bootstraps_not_a_pooled_one():
+    """A cell of 2 runs on one task and 6 on another (NaN-padded): the mean-of-task-means and IQM intervals are
+    those of a plain loop that resamples each task among its own runs, within Monte-Carlo noise (4000
+    repetitions each); resampling the cell's rows jointly (pooled, padding drawn as runs) gives other intervals."""
+    a, b = np.array([0.0, 10.0]), np.array([20.0, 21.0, 22.0, 23.0, 30.0, 40.0])
+    m = np.full((6, 2), np.nan)
+    m[:2, 0], m[:, 1] = a, b
+    reps = 4000
+    ours = bootstrap.aggregate_intervals({"ragged": m}, reps, seed=3,
+                                         functions=(bootstrap.mean_of_means, bootstrap.iqm))["ragged"]
+    statistics = {0: lambda cols: np.mean([c.mean() for c in cols]),
+                  1: lambda cols: sps.trim_mean(np.concatenate(cols), 0.25)}
+    for k, statistic in statistics.items():
+        loop = stratified_loop_bootstrap([a, b], statistic, reps, seed=11)
+        low, high = np.percentile(loop, [2.5, 97.5])
+        assert ours[0, k] == pytest.approx(statistic([a, b]))
+        assert ours[1, k] == pytest.approx(low, abs=0.75) and ours[2, k] == pytest.approx(high, abs=0.75), (
+            k, ours[:, k], (low, high))
+
+
 def test_metrics_equal_rliables_on_every_resample_shape():
     """The vectorised metrics of (..., runs, tasks) arrays are rliable's functions, row by row (float rounding)."""
     x = np.random.default_rng(1).beta(2, 3, size=(7, 10, 3)) * 1.3  # some above the optimality threshold 1

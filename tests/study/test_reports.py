@@ -35,17 +35,25 @@ axes:
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-def fill(store: Store, grid, returns=lambda run, frame: 100.0 + frame / 10 + run.config.seed, skip=()) -> None:
-    """Run every run of ``grid`` through the store as a job would: start, evaluate at 0/1000/2000, finish."""
+def started(store: Store, run_id: str) -> int:
+    """Attempt 1 of ``run_id`` begins, as a job's journal says it: a start record, ingested."""
+    store.ingest([("test", records.start(run_id, 1, host="test", pid=1, device="cpu", job_id=None,
+                                         code_version="test", run_dir=None, log_path=None))])
+    return 1
+
+
+def fill(store: Store, grid, returns=lambda run, frame: 100.0 + frame / 10 + run.config.seed, skip=(),
+         episodes=lambda run, frame: 2) -> None:
+    """Run every run of ``grid`` through the store as a job would: start, evaluate at 0/1000/2000 (``episodes``
+    episodes, returning ``returns`` and 2 more), finish."""
     for run in grid.runs:
         if run.config.seed in skip:
             continue
-        attempt = store.start_run(run.run_id, host="test", pid=1, device="cpu", job_id=None, code_version="test",
-                                  run_dir=None, log_path=None)
+        attempt = started(store, run.run_id)
         written = []
         for frame in range(0, run.config.train_frames + 1, run.config.eval_every_frames):
-            value = returns(run, frame)
-            written.append(records.evaluation(run.run_id, attempt, frame, [value, value + 2], [500, 500]))
+            value, n = returns(run, frame), episodes(run, frame)
+            written.append(records.evaluation(run.run_id, attempt, frame, [value, value + 2][:n], [500] * n))
         written.append(records.finish(run.run_id, attempt, frames=run.config.train_frames, wall_seconds=1.0))
         store.ingest([("test", rec) for rec in written])
 
@@ -60,11 +68,9 @@ def micro_db(tmp_path_factory) -> str:
     fill(store, grid, skip=(2,))
     by_seed = {(r.config.augmentation["name"], r.config.seed): r for r in grid.runs}
     failed, short = by_seed[("none", 2)], by_seed[("pad_crop", 2)]
-    attempt = store.start_run(failed.run_id, host="t", pid=1, device="cpu", job_id=None, code_version="t",
-                              run_dir=None, log_path=None)
+    attempt = started(store, failed.run_id)
     store.ingest([("test", records.fail(failed.run_id, attempt, error="boom"))])
-    attempt = store.start_run(short.run_id, host="t", pid=1, device="cpu", job_id=None, code_version="t",
-                              run_dir=None, log_path=None)
+    attempt = started(store, short.run_id)
     store.ingest([("test", records.evaluation(short.run_id, attempt, 1000, [5.0, 6.0], [500, 500])),
                   ("test", records.finish(short.run_id, attempt, frames=1000, wall_seconds=1.0))])
     # a registered study with no run done (seed 7: runs of its own, not micro's, which it would share)
@@ -183,6 +189,19 @@ def test_missing_data_policy(micro_db):
     finals = sd.finals._append(sd.finals.iloc[:2].assign(task="other", seed=99, run_id="x"))
     m = study_data.matrix(finals, "runs")
     assert m.shape == (4, 2) and np.isfinite(m).sum() == 5  # cartpole_balance: 4 runs; other: 1
+
+
+def test_a_done_run_with_fewer_final_episodes_than_its_config_asked_for_does_not_count(tmp_path):
+    """A run that finished but whose last evaluation, at its budget, holds one of the two episodes its config asks
+    for is excluded as incomplete: its score would be a mean over fewer episodes than its cell's other runs."""
+    store = Store(f"sqlite:///{tmp_path / 'short.db'}", migrate=True)
+    grid = parse_grid(MICRO.format(name="short").replace("seeds: 3", "seeds: 2"), "short.yaml")
+    store.register(grid)
+    fill(store, grid, episodes=lambda run, frame: 1 if frame == 2000 and run.config.seed == 1 else 2)
+    sd = study_data.load(store, "short")
+    assert set(sd.excluded.reason) == {"incomplete: 1 of 2 final evaluation episodes"}
+    assert set(sd.excluded.seed) == {1} and set(sd.counted.seed) == {0} and len(sd.counted) == 2
+    assert set(sd.run_scores().episodes) == {2}  # every counted score is a mean of two episodes
 
 
 def test_a_nan_in_the_final_evaluation_excludes_the_run_and_curves_keep_nan(tmp_path):
