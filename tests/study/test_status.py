@@ -1,7 +1,7 @@
 """An honest ``study status``: a run whose process stops beating is shown stalled, then (its lease lapsed)
 recovered as preempted, and ``study retry --preempted`` resumes it from its checkpoint. Real processes: a
 local launch of a tiny grid, a job frozen with SIGSTOP (a hung process: alive, silent), ``status`` through
-the command line, under a 10-second lease (``AUGSTUDY_LEASE_SECONDS``) so that the bounds pass in seconds.
+the command line, under a 20-second lease (``AUGSTUDY_LEASE_SECONDS``) so that the bounds pass in seconds.
 """
 
 from __future__ import annotations
@@ -32,7 +32,8 @@ env: {action_repeat: 10, image_size: 48}
 agent: {seed_frames: 500, num_expl_steps: 20, batch_size: 8, hidden_dim: 32, feature_dim: 16, replay_capacity: 300}
 launcher: {executor: local, max_parallel: 1, device: cpu}
 """
-LEASE = 10  # seconds: heartbeats every 2 s, stalled after 5 s without one
+LEASE = 20  # seconds: heartbeats every 4 s, stalled after 10 s without one, recovered after 20
+STALLED = LEASE / 5 * 2.5
 
 
 def _env() -> dict:
@@ -81,12 +82,18 @@ def test_a_silent_run_is_stalled_then_preempted_and_retry_resumes_it(tmp_path):
         _until(checkpointed, 240)
         pid = Store(db).run_states([run_id])[run_id]["pid"]
         os.kill(pid, signal.SIGSTOP)  # alive but silent: no heartbeat, no record
-        time.sleep(LEASE / 5 * 2.5 + 1)
-
-        row = next(line for line in _status(db, run_root).splitlines() if run_id in line)
-        assert "stalled" in row and "s ago" in row, row
         until = Store(db).open_runs("stall").lease_until.iloc[0]  # naive UTC, as the database keeps time
-        lapse = (until - pd.Timestamp.now(tz="UTC").tz_localize(None)).total_seconds()
+
+        def left() -> float:
+            return (until - pd.Timestamp.now(tz="UTC").tz_localize(None)).total_seconds()
+
+        # timed from the last heartbeat the database holds, not from the stop (a beat may be 4 s old by then):
+        # status then judges half a lease before the lapse, however slowly a loaded host starts it
+        time.sleep(max(left() - (LEASE - STALLED) + 0.5, 0))
+        row = next(line for line in _status(db, run_root).splitlines() if run_id in line)
+        assert left() > 0, "status took longer than half a lease: it could not judge the stall"
+        assert "stalled" in row and "s ago" in row, row
+        lapse = left()
         time.sleep(max(lapse, 0) + 1)  # the lease lapses: no heartbeat for its length
         out = _status(db, run_root)
         assert "recovered 1 run(s) whose process is gone" in out, out
