@@ -1,3 +1,5 @@
+import hashlib
+import json
 from pathlib import Path
 
 import pytest
@@ -29,6 +31,15 @@ def test_run_ids_are_stable_and_depend_on_the_config():
     # Spelling a default explicitly resolves to the same run.
     d = parse_grid(MICRO.replace("{name: pad_crop, pad: 4}", "pad_crop"), "d.yaml")
     assert [r.run_id for r in a.runs] == [r.run_id for r in d.runs]
+
+
+def test_a_run_id_is_sixteen_hex_digits_of_the_sha256_of_its_canonical_config():
+    """The identity the database, the run folders and the journals share: the first 16 hex digits of the SHA-256
+    of ``{"config": ...}`` as compact JSON with sorted keys (computed here with hashlib, not with our digest)."""
+    for run in parse_grid(MICRO, "micro.yaml").runs:
+        canonical = json.dumps({"config": run.config.to_dict()}, sort_keys=True, separators=(",", ":"))
+        assert run.run_id == hashlib.sha256(canonical.encode()).hexdigest()[:16]
+        assert len(run.run_id) == 16 and set(run.run_id) <= set("0123456789abcdef")
 
 
 @pytest.mark.parametrize("change, key, valid", [

@@ -297,3 +297,45 @@ def test_a_sync_racing_another_for_one_journal_lands_it_once(tmp_path, monkeypat
     with sqlite3.connect(tmp_path / "study.db") as conn:
         assert conn.execute("SELECT run_id, records FROM journal_progress").fetchall() == [(rid, 2)]
     assert store.row_counts()["eval_episodes"] == 1
+
+
+def test_a_durable_record_is_readable_by_another_reader_before_the_run_writes_again(tmp_path):
+    """``status`` and ``sync`` read a live run's journal while the run keeps it open: each durable record is in
+    the file as soon as ``append`` returns, not when the journal closes."""
+    live = journal.Journal(tmp_path / "live.jsonl")
+    rec = journal.record("r1", 1, "eval", 0, {"returns": [1.0], "lengths": [10]})
+    live.append(rec)
+    read, end = journal.read(live.path)
+    assert [r for _, r in read] == [rec] and end == live.path.stat().st_size
+    live.close()
+
+
+def test_a_start_record_of_another_config_than_the_runs_is_refused_naming_it(tmp_path):
+    """A journal whose start record carries a config other than the one the run was registered with holds
+    another run's results (a copied or edited run folder): ingest refuses it, and lands none of its records."""
+    from study import records
+
+    grid, store, _ = _grid_store(tmp_path)
+    run = grid.runs[0]
+    other = {**run.config.to_dict(), "train_frames": 2000}
+    start = records.start(run.run_id, 1, host="h", pid=1, device="cpu", job_id=None, code_version="t",
+                          run_dir=None, log_path=None, config=other)
+    with pytest.raises(JournalConflictError, match="config"):
+        store.ingest([("forged", start), ("forged", records.evaluation(run.run_id, 1, 0, [1.0], [5]))])
+    assert store.episodes_frame().empty and store.run_states([run.run_id])[run.run_id]["status"] == "pending"
+    store.ingest([("real", {**start, "value": {**start["value"], "config": run.config.to_dict()}})])
+    assert store.run_states([run.run_id])[run.run_id]["status"] == "running"  # its own config is taken
+
+
+def test_a_result_past_the_runs_budget_is_refused(tmp_path):
+    from study import records
+
+    grid, store, _ = _grid_store(tmp_path)
+    run = grid.runs[0]
+    store.ingest([("j", records.start(run.run_id, 1, host="h", pid=1, device="cpu", job_id=None, code_version="t",
+                                      run_dir=None, log_path=None))])
+    budget = run.config.train_frames
+    store.ingest([("j", records.evaluation(run.run_id, 1, budget, [1.0], [5]))])  # at the budget: the final one
+    with pytest.raises(DatabaseError, match=f"at frame {budget + 1000:,}, past the run's budget of {budget:,}"):
+        store.ingest([("j", records.evaluation(run.run_id, 1, budget + 1000, [2.0], [5]))])
+    assert store.episodes_frame()["return"].tolist() == [1.0]
