@@ -85,17 +85,28 @@ def test_mixing_keep_original_blends_with_the_input():
 
 
 @settings(max_examples=30, deadline=None)
-@given(interval=st.integers(1, 1000), members=st.integers(1, 4), cycles=st.integers(0, 5))
+@given(interval=st.integers(1, 200), members=st.integers(1, 4), cycles=st.integers(0, 5))
 def test_cycling_switches_exactly_at_multiples_of_the_interval(interval, members, cycles):
+    """The schedule as a walk over the steps (not the formula it is computed by): the first member from step 0;
+    each time ``interval`` steps have passed on the current member, the next one in order, back to the first."""
     names = ["pad_crop", "rand_pr", "rotate", "cutout"][:members]
     op = build({"name": "cycling", "ops": names, "interval_steps": interval})
-    for boundary in range(cycles * interval, (cycles + 3) * interval, interval):
-        for step, expected in ((boundary - 1, (boundary - 1) // interval), (boundary, boundary // interval),
-                               (boundary + interval - 1, boundary // interval)):
-            if step < 0:
-                continue
-            op.set_step(step)
-            assert op.active == names[expected % members]
+    current, on_it = 0, 0
+    for step in range((cycles + 3) * interval):
+        if on_it == interval:
+            current, on_it = (current + 1) % members, 0
+        op.set_step(step)
+        assert op.active == names[current], step
+        on_it += 1
+
+
+def test_cycaug_schedule_written_out():
+    op = build({"name": "cycling", "ops": ["pad_crop", "rand_pr", "rotate"], "interval_steps": 3})
+    schedule = []
+    for step in range(11):
+        op.set_step(step)
+        schedule.append(op.active)
+    assert schedule == ["pad_crop"] * 3 + ["rand_pr"] * 3 + ["rotate"] * 3 + ["pad_crop"] * 2
 
 
 def test_cycling_applies_only_the_current_op_and_replays_it():

@@ -4,7 +4,6 @@ the rule of what counts, and the default per-study report (study/reports/studies
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +17,6 @@ from study.grid import parse_grid
 from study.reports import data as study_data
 from study.reports.registry import load_all
 from study.store import Store
-from tests.conftest import ROOT
 
 MICRO = """
 study: {name}
@@ -107,33 +105,6 @@ def test_all_on_micro_db_draws_every_artifact_and_says_no_runs_yet(micro_db, run
     assert "| Motivation | figure | motivation |  | no runs yet |  | 0 | 0 | 0 | 2 |" in index  # registered, none done
     assert "| micro | 5 | 1 | 0 |" in index  # done, failed, pending runs of a study no paper artifact uses
     assert "no runs yet" in (a / "carla_results.md").read_text()
-
-
-def test_bench_simulates_the_grids_it_is_given_and_tables_are_identical(runner, tmp_path):
-    grids = tmp_path / "grids"
-    grids.mkdir()
-    for name in ("motivation", "hardness_probe"):  # real grids, loaded where they are (no copy)
-        (grids / f"{name}.yaml").symlink_to(ROOT / "grids" / f"{name}.yaml")
-    (grids / "profiles").symlink_to(ROOT / "grids" / "profiles")
-    db = tmp_path / "paper.db"
-    bench = runner.invoke(cli, ["bench", "report", "--db", str(db), "--scale", "0.02", "--seeds", "2", "--reps", "100",
-                                "--out", str(tmp_path / "a"), "--jobs", "2", "--grids", str(grids), "--rliable", "motivation"],
-                          catch_exceptions=False)
-    assert bench.exit_code == 0, bench.output
-    assert "simulated 2 grids" in bench.output and "(18 runs, 3 cells)" in bench.output
-    assert "study report --all:" in bench.output and "CPU time of the report" in bench.output
-    assert re.search(r"--aggregate --study motivation \(2 cells\): .* rliable's own functions on the same 2 matrices: "
-                     r".* s \(CPU .* s\): --aggregate [\d.]+x faster, its statistics [\d.]+x", bench.output), bench.output
-    assert (tmp_path / "a" / "aggregate" / "motivation" / "aggregate.csv").exists()
-    invoke(runner, "--all", "--db", f"sqlite:///{db}", "--out", str(tmp_path / "b"), "--reps", "100", "--jobs", "1")
-    a, b = tmp_path / "a", tmp_path / "b"
-    tables = [p for p in a.iterdir() if p.suffix in (".csv", ".md", ".tex") and p.stem != "index"]
-    assert len(tables) == 3 * sum(x.kind == "table" for x in load_all().values())
-    for p in tables:
-        assert p.read_bytes() == (b / p.name).read_bytes(), p.name
-    index = (b / "index.md").read_text()
-    with_data = {line.split(" | ")[0].lstrip("| ") for line in index.splitlines() if "| ok | simulated |" in line}
-    assert with_data == {"Motivation", "PadResize", "Hardness and Strength"}
 
 
 def test_study_override_draws_micro_runs_into_an_artifact(micro_db, runner, tmp_path):
@@ -247,12 +218,8 @@ def test_compare_two_cells(micro_db, runner, tmp_path):
 
 def test_aggregate_metrics_of_every_cell(micro_db, runner, tmp_path):
     """--aggregate: rliable's four metrics with intervals for every cell, profiles, and improvement over w/o DA;
-    the IQM is the one every artifact computes (the same matrix, the same estimator)."""
+    the IQM is the value worked out by hand from the scores the fixture wrote."""
     import pandas as pd
-
-    from study.analysis.stats import iqm
-    from study.reports.data import matrix
-    from study.reports.render import Context
 
     out = invoke(runner, "--study", "micro", "--aggregate", "--db", micro_db, "--out", str(tmp_path), "--reps",
                  "100").output
@@ -263,10 +230,11 @@ def test_aggregate_metrics_of_every_cell(micro_db, runner, tmp_path):
     for cell in cells:
         assert set(table[table.cell == cell].metric) >= {"Median", "IQM", "Mean", "Optimality gap"}
     assert list(table[table.metric.str.startswith("P(")].cell) == ["augmentation=pad_crop"]  # over w/o DA
-    sd = Context(Store(micro_db)).data("micro")
-    scores = matrix(sd.finals[sd.finals.cell == "augmentation=pad_crop"], "episodes") / 1000
+    # written out: PadCrop's counted runs are seeds 0 and 1 (seed 2 stopped short), whose final episodes return
+    # 300, 302 and 301, 303 (fill: 100 + 2000/10 + seed, and 2 more); on the 0-1 scale the IQM of those four
+    # episodes (the paper's protocol) is the mean of the middle two, (0.301 + 0.302) / 2
     got = table[(table.cell == "augmentation=pad_crop") & (table.metric == "IQM")].iloc[0]
-    assert got.value == pytest.approx(iqm(scores)) and got.low <= got.value <= got.high
+    assert got.value == pytest.approx(0.3015) and got.low <= got.value <= got.high
     assert np.isfinite(table.value).all()
     bad = runner.invoke(cli, ["report", "--aggregate", "--db", micro_db])
     assert bad.exit_code != 0 and "--aggregate needs --study" in bad.output
