@@ -1,6 +1,7 @@
 """A checkpoint holds the replay's collected time steps, never its whole (paper-sized) storage."""
 
 import numpy as np
+import torch
 
 from agent import augment, envs
 from agent.checkpoint import Checkpoint, Counters
@@ -28,11 +29,32 @@ def test_checkpoint_at_paper_capacity_is_small_and_restores(tmp_path):
     assert size < 5_000_000, f"{size} bytes: the checkpoint holds more than the 41 collected time steps"
 
     other = ReplayBuffer(1_000_000, env.frame_shape, env.action_shape, 3, 3, 0.99, seed=5)
-    restored = Checkpoint(tmp_path / "ck").restore(agent, other, env, [eval_env])
+    # restored into a fresh agent of another seed (as a resumed job builds one), not the one that saved it
+    fresh = DrQV2Agent(env.observation_shape, env.action_shape, augment.build("none"),
+                       AgentConfig(hidden_dim=16, feature_dim=8), seed=7)
+    assert not torch.equal(fresh.actor.state_dict()["policy.0.weight"], agent.actor.state_dict()["policy.0.weight"])
+    restored = Checkpoint(tmp_path / "ck").restore(fresh, other, env, [eval_env])
     assert restored.step == 40 and other.total == replay.total == 41
+    saved, loaded = _flat(agent.state_dict()), _flat(fresh.state_dict())
+    assert saved.keys() == loaded.keys() and len(saved) > 20
+    for key, value in saved.items():
+        assert torch.equal(value, loaded[key]) if isinstance(value, torch.Tensor) else value == loaded[key], key
     idx = np.array([1, 5, 20])
     for a, b in zip(replay.gather(idx), other.gather(idx), strict=True):
         assert np.array_equal(np.asarray(a), np.asarray(b))
+
+
+def _flat(state, prefix: str = "") -> dict:
+    """Every leaf of a (nested) state dict (tensors, optimiser settings) by its dotted path."""
+    out = {}
+    for key, value in state.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        elif isinstance(value, list):
+            out.update(_flat(dict(enumerate(value)), f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
 
 
 def test_the_policy_file_is_the_policy_alone_at_the_papers_sizes(tmp_path):
