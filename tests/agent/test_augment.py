@@ -522,6 +522,7 @@ def test_every_op_declares_the_papers_vocabulary():
     ({"name": "rand_pr", "strength": [5, 2]}, ["strength", "lo <= hi"]),
     ({"name": "rand_pr", "strength": 2.5}, ["strength", "integers"]),
     ({"name": "pad_crop", "pad": -1}, ["pad", "0 <= lo <= hi"]),
+    ({"name": "pad_crop", "strength_per_sample": "yes"}, ["strength_per_sample", "true or false"]),
     ({"name": "translate_hd", "diversity": 0}, ["diversity", ">= 1"]),
     ({"name": "composing", "order": "shuffled"}, ["order", "fixed", "random"]),
     ({"name": "cycling", "ops": ["pad_crop", "nope"]}, ["ops[1]", "nope", "valid"]),

@@ -242,3 +242,35 @@ def test_mistake_gives_a_clear_error_and_writes_nothing(name, tmp_path, monkeypa
     if key in ("sedes", "study", "seeds", "train_frames", "agent.lr_rate", "launcher.executor", "tasks[0]"):
         assert error.line is not None and f"{path}:{error.line}:" in message
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml", "profiles"]  # nothing written
+
+
+def _refusal(text: str):
+    from study.errors import GridError
+
+    with pytest.raises(GridError) as refused:
+        parse_grid(text, "bad.yaml")
+    return refused.value
+
+
+def test_an_alias_is_refused_at_the_line_that_uses_it():
+    text = "x: &a [1, 2]\n" + OK + "seeds: *a\n"
+    error = _refusal(text)
+    assert (error.key, error.line) == ("yaml", text.splitlines().index("seeds: *a") + 1), str(error)
+
+
+def test_a_grid_nested_too_deeply_is_a_one_line_refusal_not_a_recursion_error():
+    error = _refusal(OK + "include: " + "[" * 2000 + "]" * 2000 + "\n")
+    assert (error.key, str(error)) == ("yaml", "bad.yaml: yaml: nested too deeply")
+
+
+def test_a_key_inside_a_list_item_is_placed_at_the_item_it_belongs_to():
+    """A message about a key the file does not write (a default's, a member's) names the line of the nearest
+    enclosing key or list item that it does write."""
+    from study.grid.syntax import parse_yaml
+
+    text = "eval: {every_frames: 1000, episodes: 2}\naxes:\n  augmentation:\n    - none\n    - name: pad_crop\n      pad: 4\n"
+    doc = parse_yaml(text, "ok.yaml")
+    assert doc.line("axes.augmentation[1].pad") == 6  # written: its own line
+    assert doc.line("axes.augmentation[1].strength_per_sample") == 5  # the item's
+    assert doc.line("eval.seed") == 1  # the mapping's
+    assert doc.line("nowhere") is None
