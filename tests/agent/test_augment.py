@@ -221,6 +221,16 @@ def test_pad_crop_shifts_every_sample_uniformly_over_its_whole_range(pad, kernel
     assert set((dx + pad).tolist()) == set((dy + pad).tolist()) == set(range(side))
 
 
+def test_a_float_strength_range_draws_each_sample_uniformly_between_its_ends():
+    """Rotate's degrees [10, 20] drawn per sample: every magnitude inside, spread over the whole range (the
+    uniform law on [10, 20]: mean 15, a quarter below 12.5)."""
+    op = build({"name": "rotate", "degrees": [10, 20], "strength_per_sample": True})
+    magnitude = op.sample((4000, 3, 8, 8), generator=gen(), device="cpu")["degrees"].abs()
+    assert magnitude.min() >= 10 and magnitude.max() <= 20
+    assert abs(float(magnitude.mean()) - 15) < 0.2 and abs(float((magnitude < 12.5).float().mean()) - 0.25) < 0.03
+    assert magnitude.min() < 10.1 and magnitude.max() > 19.9
+
+
 def test_pad_crop_range_draws_per_batch_unless_per_sample():
     x = frames(n=64)
     per_batch = build({"name": "pad_crop", "pad": [0, 8]}).sample(x.shape, generator=gen(), device="cpu")

@@ -76,6 +76,25 @@ def test_mixing_is_a_convex_combination_with_dirichlet_weights():
     assert abs(float((many[:, 0] < 1 / 3).float().mean()) - 5 / 9) < 0.02
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.uint8])
+def test_mixing_uint8_and_float_batches_give_the_weighted_sum_and_leave_the_input_alone(dtype):
+    """The blend computed here in float64 from the members' own outputs (rounded for uint8 frames, as the agent
+    stores them); the first member is the identity, whose output is the input itself: never written into."""
+    op = build({"name": "mixing", "ops": ["none", "pad_crop"]})
+    x = batch(n=40).to(dtype)  # more than a block of samples: the blend runs in blocks
+    before = x.clone()
+    p = op.sample(x.shape, generator=gen(2), device="cpu")
+    members = [m.apply(x, mp).double() for m, mp in zip(op.ops, p["members"], strict=True)]
+    expected = sum(p["weights"][:, k, None, None, None].double() * members[k] for k in range(2))
+    out = op.apply(x, p)
+    assert torch.equal(x, before) and out.dtype == dtype
+    if dtype == torch.uint8:
+        assert (out.double() - expected.round()).abs().max() <= 1  # float32 weights: a half may round either way
+        assert (out.double() == expected.round()).float().mean() > 0.99
+    else:
+        torch.testing.assert_close(out.double(), expected, rtol=1e-5, atol=1e-3)
+
+
 def test_mixing_keep_original_blends_with_the_input():
     op = build({"name": "mixing", "ops": ["none", "none"], "keep_original": True})
     x = batch()
