@@ -126,6 +126,11 @@ def test_cycaug_schedule_written_out():
         op.set_step(step)
         schedule.append(op.active)
     assert schedule == ["pad_crop"] * 3 + ["rand_pr"] * 3 + ["rotate"] * 3 + ["pad_crop"] * 2
+    every_step = build({"name": "cycling", "ops": ["pad_crop", "rand_pr"], "interval_steps": 1})
+    assert every_step.active == "pad_crop"  # a new schedule is at step 0
+    for step, name in ((1, "rand_pr"), (2, "pad_crop"), (7, "rand_pr")):
+        every_step.set_step(step)
+        assert every_step.active == name
 
 
 def test_cycling_applies_only_the_current_op_and_replays_it():

@@ -175,6 +175,18 @@ def test_a_done_run_with_fewer_final_episodes_than_its_config_asked_for_does_not
     assert set(sd.run_scores().episodes) == {2}  # every counted score is a mean of two episodes
 
 
+def test_a_done_run_without_any_evaluation_does_not_count(tmp_path):
+    store = Store(f"sqlite:///{tmp_path / 'none.db'}", migrate=True)
+    grid = parse_grid(MICRO.format(name="none").replace("seeds: 3", "seeds: 2"), "none.yaml")
+    store.register(grid)
+    fill(store, grid, skip=(1,))
+    for run in (r for r in grid.runs if r.config.seed == 1):  # finished, but no evaluation ever landed
+        store.ingest([("test", records.finish(run.run_id, started(store, run.run_id), frames=2000, wall_seconds=1.0))])
+    sd = study_data.load(store, "none")
+    assert set(sd.excluded.reason) == {"incomplete: no evaluation"} and set(sd.excluded.seed) == {1}
+    assert set(sd.counted.seed) == {0} and len(sd.counted) == 2
+
+
 def test_a_nan_in_the_final_evaluation_excludes_the_run_and_curves_keep_nan(tmp_path):
     store = Store(f"sqlite:///{tmp_path / 'nan.db'}", migrate=True)
     grid = parse_grid(MICRO.format(name="nan").replace("seeds: 3", "seeds: 2"), "nan.yaml")
