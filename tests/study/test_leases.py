@@ -98,3 +98,46 @@ def test_a_claimed_run_whose_heartbeat_stopped_is_recovered_even_if_its_pid_live
     assert (todo, sorted(running), done) == ([b], sorted([a, c]), 0)  # b: claimed, no heartbeat: dead
     assert store.run_states([b])[b]["status"] == "preempted"
     assert store.claim([b], "launcher-3") == [b]  # and free to be claimed again
+
+
+def _lease_left(store: Store, run_id: str) -> float:
+    """Seconds left on ``run_id``'s lease, by the database's clock (naive UTC), read through the status reader."""
+    import pandas as pd
+
+    until = store.open_runs().set_index("run_id").lease_until[run_id]
+    return (until - pd.Timestamp.now(tz="UTC").tz_localize(None)).total_seconds()
+
+
+def test_a_lease_is_held_renewed_lost_when_lapsed_and_released_as_the_rule_says(tmp_path):
+    """The claim rule in one database, in-process: a run another launcher's lease holds is not claimed; the holder
+    may claim it again; a lapsed lease is anyone's; the heartbeat extends the holder's leases and says when its
+    run was taken; release frees the runs named, or all; a done run is never claimed."""
+    from study import records
+    from study.grid import parse_grid
+
+    store = Store(_url(tmp_path), migrate=True)
+    grid = parse_grid(GRID, "leases.yaml")
+    store.register(grid)
+    ids = sorted(r.run_id for r in grid.runs)
+    assert len(ids) >= 2
+    assert store.claim(ids, "A", seconds=60) == ids
+    assert store.claim(ids, "B", seconds=60) == []  # held
+    assert 50 < _lease_left(store, ids[0]) <= 60
+    assert store.claim(ids[:1], "A", seconds=120) == ids[:1] and _lease_left(store, ids[0]) > 110  # its own again
+    assert store.renew_leases("A", seconds=300, run_id=ids[1]) is True
+    assert all(290 < _lease_left(store, rid) <= 300 for rid in ids)  # every lease of A, from now
+    store.claim(ids[:1], "A", seconds=-1)  # A's lease on the first run lapses (no heartbeat for its length)
+    assert store.claim(ids, "B", seconds=60) == ids[:1]  # lapsed: taken; the others still A's
+    assert store.renew_leases("A", seconds=60, run_id=ids[0]) is False  # A's job must stop
+    assert store.renew_leases("A", seconds=60, run_id=ids[1]) is True and store.renew_leases("A", seconds=60)
+    store.release("A", ids[1:2])
+    assert store.claim(ids, "C", seconds=60) == ids[1:2]
+    store.release("B")
+    assert store.claim(ids, "D", seconds=60) == ids[:1]
+    done = ids[2] if len(ids) > 2 else None
+    if done:
+        store.release("A")
+        store.ingest([("t", records.start(done, 1, host="h", pid=1, device="cpu", job_id=None, code_version="t",
+                                          run_dir=None, log_path=None)),
+                      ("t", records.finish(done, 1, frames=200, wall_seconds=1.0))])
+        assert store.claim([done], "E", seconds=60) == []

@@ -160,6 +160,8 @@ def test_missing_data_policy(micro_db):
     finals = sd.finals._append(sd.finals.iloc[:2].assign(task="other", seed=99, run_id="x"))
     m = study_data.matrix(finals, "runs")
     assert m.shape == (4, 2) and np.isfinite(m).sum() == 5  # cartpole_balance: 4 runs; other: 1
+    for protocol in ("runs", "episodes"):  # a cell with no counted run: an empty matrix, not an error
+        assert study_data.matrix(sd.finals.iloc[:0], protocol).shape == (0, 0)
 
 
 def test_a_done_run_with_fewer_final_episodes_than_its_config_asked_for_does_not_count(tmp_path):

@@ -1,0 +1,292 @@
+"""A mutation run over the rules every result rests on: ``python -m tests.mutants`` (a bench, run by hand;
+not part of ``.ci/run``).
+
+Each mutant changes one thing in one function of a target module (a comparison, arithmetic or boolean operator
+swapped, a constant moved by one, a ``not`` dropped, a statement deleted), in a copy of this checkout; the test
+files that cover the module then run on the copy with ``-x`` and a timeout. A mutant is killed when a test fails,
+survives when every test passes (the diff is printed: a one-line break of the rule no test sees), timed out when
+the tests ran past the limit (counted as killed: the break hangs or slows a run). Mutants are drawn per module
+with a seed (``--per-module``, ``--seed``), so a run is repeatable and bounded.
+
+    python -m tests.mutants                      # every target, 2 workers
+    python -m tests.mutants --only bootstrap -j 1
+    python -m tests.mutants --list               # the mutants that would run, without running them
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import concurrent.futures
+import dataclasses
+import os
+import random
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclasses.dataclass(frozen=True)
+class Target:
+    """A module, the functions of it whose every line a result rests on, and the test files that cover them."""
+
+    name: str
+    path: str
+    functions: tuple[str, ...]
+    """``name`` or ``Class.name`` (a class alone: all its methods)."""
+    tests: tuple[str, ...]
+    select: str = ""
+    """a ``pytest -k`` expression narrowing ``tests`` to those of the functions mutated (empty: all)."""
+
+
+TARGETS = (
+    Target("augment ops", "agent/augment/ops.py", ("PadCrop",), ("tests/agent/test_augment.py",),
+           "pad_crop or moves_pixels or identity or exact or seed or build_errors"),
+    Target("augment common", "agent/augment/common.py", ("uniform_upto", "split_pads", "draw_strength"),
+           ("tests/agent/test_augment.py",), "pad_crop or rand_pr or pad_resize or range or strength or build_errors"),
+    Target("fusion schemes", "agent/augment/fusion.py", ("Composing", "Sampling", "Mixing"),
+           ("tests/agent/test_fusion.py", "tests/agent/test_augment.py"), "test_fusion or fused or bank"),
+    Target("cycaug schedule", "agent/augment/fusion.py", ("Cycling",),
+           ("tests/agent/test_fusion.py", "tests/agent/test_augment.py"), "test_fusion or cycling or build_errors"),
+    Target("final-score rule", "study/reports/data.py", ("reasons", "load", "score_matrix", "matrix"),
+           ("tests/study/test_reports.py", "tests/study/test_partial_reports.py"),
+           "missing_data_policy or nan_in_the_final or fewer_final or database_holds or curves_draw or progress_per"),
+    Target("bootstrap", "study/analysis/bootstrap.py", (), ("tests/study/test_bootstrap.py",)),
+    Target("run id", "study/grid/model.py", ("run_id", "digest"), ("tests/study/test_grid.py",)),
+    Target("journal", "study/journal.py", ("record", "Journal", "read", "head", "continues_at", "salvaged_attempt",
+                                           "last_attempt", "finished"), ("tests/study/test_journal.py",)),
+    Target("ingest", "study/store/ingest.py", (
+        "_superseded", "_after", "apply_records", "_stale_claim", "_same", "_start", "_resume", "_current",
+        "_landing", "_within_budget", "_finish", "_fail", "_eval", "_metrics", "_advance", "_schedule",
+        "_checkpoint"), ("tests/study/test_journal.py", "tests/study/test_records.py")),
+    Target("lease claim", "study/store/store.py", ("Store.claim", "Store.renew_leases", "Store.release"),
+           ("tests/study/test_leases.py",)),
+    Target("grid reader", "study/grid/syntax.py", (), ("tests/study/test_grids_catalogue.py",
+                                                       "tests/study/test_grid_language.py")),
+    Target("grid yaml", "study/yamlsource.py", (), ("tests/study/test_grids_catalogue.py",
+                                                    "tests/study/test_grid_language.py")),
+)
+
+SWAPS: dict[type, type] = {
+    ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt, ast.Eq: ast.NotEq, ast.NotEq: ast.Eq,
+    ast.In: ast.NotIn, ast.NotIn: ast.In, ast.Is: ast.IsNot, ast.IsNot: ast.Is,
+    ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.FloorDiv, ast.Div: ast.Mult, ast.FloorDiv: ast.Mult,
+    ast.Mod: ast.FloorDiv, ast.And: ast.Or, ast.Or: ast.And,
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Mutant:
+    target: Target
+    where: str
+    """function and line, for the table."""
+    lines: tuple[int, int]
+    """first and last line (1-based) of the source replaced."""
+    before: str
+    after: str
+
+    def diff(self) -> str:
+        return "\n".join([f"--- {self.target.path}:{self.lines[0]} ({self.where})"]
+                         + [f"- {line}" for line in self.before.splitlines()]
+                         + [f"+ {line}" for line in self.after.splitlines()])
+
+
+def _scopes(tree: ast.Module, names: tuple[str, ...]) -> list[tuple[str, ast.AST]]:
+    """The function (and method) nodes named, with their qualified names; every function where ``names`` is
+    empty."""
+    found: list[tuple[str, ast.AST]] = []
+
+    def visit(node: ast.AST, prefix: str) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                qual = f"{prefix}{child.name}"
+                chosen = not names or qual in names or prefix.rstrip(".") in names
+                if isinstance(child, ast.ClassDef):
+                    visit(child, qual + ".")
+                elif chosen:
+                    found.append((qual, child))
+    visit(tree, "")
+    return found
+
+
+def _docstring(node: ast.AST) -> bool:
+    return isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str)
+
+
+def _deletable(node: ast.AST) -> bool:
+    """Statements whose deletion leaves code that runs: a call or check for its effect, a branch, a raise, an
+    update in place (deleting a plain assignment only leaves a name undefined, which any test sees)."""
+    if isinstance(node, ast.Assign):
+        return all(isinstance(t, (ast.Attribute, ast.Subscript)) for t in node.targets)
+    return isinstance(node, (ast.Expr, ast.If, ast.Raise, ast.AugAssign, ast.Assert, ast.Continue, ast.Break))
+
+
+def _replace(source_lines: list[str], node: ast.AST, new_text: str) -> tuple[tuple[int, int], str, str]:
+    """The lines spanning ``node`` with the node's text replaced by ``new_text``: (lines, before, after)."""
+    first, last = node.lineno, node.end_lineno
+    before = "".join(source_lines[first - 1:last])
+    head = source_lines[first - 1][:node.col_offset]
+    tail = source_lines[last - 1][node.end_col_offset:]
+    return (first, last), before.rstrip("\n"), (head + new_text + tail).rstrip("\n")
+
+
+def mutants_of(target: Target) -> list[Mutant]:
+    source = (ROOT / target.path).read_text()
+    lines = source.splitlines(keepends=True)
+    tree = ast.parse(source)
+    out: list[Mutant] = []
+
+    def add(where: str, node: ast.AST, new_text: str) -> None:
+        span, before, after = _replace(lines, node, new_text)
+        if before != after:
+            out.append(Mutant(target, f"{where}:{node.lineno}", span, before, after))
+
+    in_fstrings = {n for f in ast.walk(tree) if isinstance(f, ast.JoinedStr) for n in ast.walk(f)}
+    for qual, fn in _scopes(tree, target.functions):
+        for node in ast.walk(fn):
+            if node is fn:
+                continue
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue  # a nested function is walked with its parent; mutations below still reach it
+            if isinstance(node, ast.Compare):
+                for i, op in enumerate(node.ops):
+                    if type(op) in SWAPS:
+                        mutated = ast.Compare(node.left, [*node.ops[:i], SWAPS[type(op)](), *node.ops[i + 1:]],
+                                              node.comparators)
+                        add(qual, node, ast.unparse(mutated))
+            elif isinstance(node, ast.BinOp) and type(node.op) in SWAPS:
+                add(qual, node, ast.unparse(ast.BinOp(node.left, SWAPS[type(node.op)](), node.right)))
+            elif isinstance(node, ast.BoolOp):
+                add(qual, node, ast.unparse(ast.BoolOp(SWAPS[type(node.op)](), node.values)))
+            elif isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.Not):
+                add(qual, node, ast.unparse(node.operand) if not isinstance(node.operand, (ast.BoolOp, ast.Compare))
+                    else f"({ast.unparse(node.operand)})")
+            elif (isinstance(node, ast.Constant) and type(node.value) in (int, float) and node not in in_fstrings
+                  and not isinstance(node.value, bool)):
+                add(qual, node, repr(node.value + 1))
+                if node.value != 0:
+                    add(qual, node, repr(node.value - 1))
+            own_line = isinstance(node, ast.stmt) and lines[node.lineno - 1][:node.col_offset].strip() == ""
+            if own_line and not _docstring(node) and _deletable(node):
+                add(qual, node, "pass")
+    return out
+
+
+def _mutated_source(mutant: Mutant, original: str) -> str:
+    lines = original.splitlines(keepends=True)
+    first, last = mutant.lines
+    return "".join(lines[:first - 1]) + mutant.after + "\n" + "".join(lines[last:])
+
+
+def _run_tests(copy: Path, target: Target, timeout: float) -> str:
+    """``killed``, ``survived`` or ``timeout``: the covering tests on ``copy``."""
+    env = {**os.environ, "PYTHONPATH": str(copy), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+           "OMP_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1"}
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-p", "no:randomly",
+           "--no-header", "-W", "ignore", *target.tests, *(["-k", target.select] if target.select else [])]
+    try:
+        proc = subprocess.run(cmd, cwd=copy, env=env, capture_output=True, timeout=timeout, start_new_session=True)
+    except subprocess.TimeoutExpired:
+        return "timeout"
+    return "survived" if proc.returncode == 0 else "killed"
+
+
+def _copy_checkout(into: Path) -> Path:
+    copy = into / "tree"
+    ignore = shutil.ignore_patterns(".git", "__pycache__", "*.pyc", ".pytest_cache", "*.egg-info")
+    shutil.copytree(ROOT, copy, ignore=ignore, symlinks=True)
+    if (ROOT.parent / "shared").is_dir():  # the published data the tests read beside the checkout
+        (into / "shared").symlink_to(ROOT.parent / "shared")
+    return copy
+
+
+def _worker(job: tuple[Mutant, Path, float]) -> tuple[Mutant, str, float]:
+    mutant, copy, timeout = job
+    path = copy / mutant.target.path
+    original = path.read_text()
+    path.write_text(_mutated_source(mutant, original))  # the copy's text: edits to the checkout meanwhile do not leak
+    start = time.monotonic()
+    try:
+        return mutant, _run_tests(copy, mutant.target, timeout), time.monotonic() - start
+    finally:
+        path.write_text(original)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m tests.mutants", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--per-module", type=int, default=30, help="mutants drawn per target (0: all)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("-j", "--jobs", type=int, default=2, help="mutants tested at once (one copy each)")
+    parser.add_argument("--only", action="append", default=[], help="targets whose name contains this")
+    parser.add_argument("--list", action="store_true", help="print the mutants drawn and stop")
+    args = parser.parse_args(argv)
+    targets = [t for t in TARGETS if not args.only or any(o in t.name for o in args.only)]
+    rng = random.Random(args.seed)
+    drawn: list[Mutant] = []
+    for t in TARGETS:  # drawn for every target, then kept for those chosen: --only runs the same mutants
+        every = mutants_of(t)
+        chosen = sorted(rng.sample(every, min(args.per_module, len(every))) if args.per_module else every,
+                        key=lambda m: m.lines)
+        drawn += chosen if t in targets else []
+    if args.list:
+        for m in drawn:
+            print(m.diff())
+        print(f"{len(drawn)} mutants")
+        return 0
+    started = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="mutants-") as tmp:
+        copies = [_copy_checkout(Path(tmp) / f"w{i}") for i in range(max(1, args.jobs))]
+        timeouts = {}
+        for t in targets:  # the unmutated tests must pass; a mutant may take three times as long, plus start-up
+            t0 = time.monotonic()
+            if _run_tests(copies[0], t, 1800) != "survived":
+                print(f"{t.name}: the tests fail on the unmutated tree; fix that first", file=sys.stderr)
+                return 2
+            timeouts[t.name] = 3 * (time.monotonic() - t0) + 20
+            print(f"baseline {t.name}: {time.monotonic() - t0:.0f} s", flush=True)
+        results: list[tuple[Mutant, str, float]] = []
+        with concurrent.futures.ThreadPoolExecutor(len(copies)) as pool:
+            free = list(copies)
+            pending: dict = {}
+            queue = list(drawn)
+            while queue or pending:
+                while queue and free:
+                    m, c = queue.pop(0), free.pop()
+                    pending[pool.submit(_worker, (m, c, timeouts[m.target.name]))] = c
+                done, _ = concurrent.futures.wait(pending, return_when=concurrent.futures.FIRST_COMPLETED)
+                for f in done:
+                    free.append(pending.pop(f))
+                    results.append(f.result())
+                    m, outcome, seconds = results[-1]
+                    print(f"[{len(results)}/{len(drawn)}] {outcome:8} {seconds:5.0f} s  {m.target.name}  {m.where}",
+                          flush=True)
+    print_table(targets, results, time.monotonic() - started)
+    return 0
+
+
+def print_table(targets: list[Target], results: list[tuple[Mutant, str, float]], seconds: float) -> None:
+    print(f"\n{'module':20} {'mutants':>7} {'killed':>6} {'survived':>8} {'timed out':>9} {'score':>6}")
+    totals = [0, 0, 0, 0]
+    for t in targets:
+        mine = [o for m, o, _ in results if m.target is t]
+        row = [len(mine), mine.count("killed"), mine.count("survived"), mine.count("timeout")]
+        totals = [a + b for a, b in zip(totals, row, strict=True)]
+        score = (row[1] + row[3]) / row[0] if row[0] else float("nan")
+        print(f"{t.name:20} {row[0]:7} {row[1]:6} {row[2]:8} {row[3]:9} {score:6.0%}")
+    score = (totals[1] + totals[3]) / totals[0] if totals[0] else float("nan")
+    print(f"{'all':20} {totals[0]:7} {totals[1]:6} {totals[2]:8} {totals[3]:9} {score:6.0%}")
+    print(f"run time: {seconds:.0f} s")
+    survivors = [m for m, o, _ in results if o == "survived"]
+    if survivors:
+        print(f"\nsurvivors ({len(survivors)}):")
+        for m in sorted(survivors, key=lambda m: (m.target.path, m.lines)):
+            print(m.diff() + "\n")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
