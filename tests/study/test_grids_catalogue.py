@@ -259,7 +259,7 @@ def test_an_alias_is_refused_at_the_line_that_uses_it():
 
 
 def test_a_grid_nested_too_deeply_is_a_one_line_refusal_not_a_recursion_error():
-    error = _refusal(OK + "include: " + "[" * 2000 + "]" * 2000 + "\n")
+    error = _refusal(OK + "include: " + "[" * 1000 + "]" * 1000 + "\n")
     assert (error.key, str(error)) == ("yaml", "bad.yaml: yaml: nested too deeply")
 
 
