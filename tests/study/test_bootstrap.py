@@ -169,3 +169,10 @@ def test_global_rng_is_untouched_and_pairs_resample_independently():
     # x against itself: a paired resample would always give 1/2; independent ones spread around it
     assert point == 0.5 and low < 0.45 and high > 0.55
     assert bootstrap.improvement_intervals({"up": (x + 2, x)}, 300)["up"] == (1.0, 1.0, 1.0)
+
+
+def test_performance_profiles_count_the_scores_above_each_threshold_and_padding_is_no_run():
+    """Worked out by hand: three scores (0.1, 0.5, 0.9; the NaN is no run), above 0, 0.5 and 1."""
+    profiles = bootstrap.performance_profiles({"c": np.array([[0.1, 0.5], [0.9, np.nan]])}, np.array([0.0, 0.5, 1.0]))
+    np.testing.assert_allclose(profiles["c"], [1.0, 1 / 3, 0.0])
+    assert bootstrap.performance_profiles({}, np.array([0.5])) == {}
