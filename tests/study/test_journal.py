@@ -339,3 +339,19 @@ def test_a_result_past_the_runs_budget_is_refused(tmp_path):
     with pytest.raises(DatabaseError, match=f"at frame {budget + 1000:,}, past the run's budget of {budget:,}"):
         store.ingest([("j", records.evaluation(run.run_id, 1, budget + 1000, [2.0], [5]))])
     assert store.episodes_frame()["return"].tolist() == [1.0]
+
+
+def test_reading_from_an_offset_gives_only_the_records_after_it_and_where_the_file_ends(tmp_path):
+    """``sync`` reads each journal on from where it stopped: the records after that offset, and the offset of the
+    end, each record once however often the journal grows."""
+    live = journal.Journal(tmp_path / "grow.jsonl")
+    first = journal.record("r1", 1, "eval", 0, {"returns": [1.0], "lengths": [10]})
+    second = journal.record("r1", 1, "eval", 1000, {"returns": [2.0], "lengths": [10]})
+    live.append(first)
+    _, offset = journal.read(live.path)
+    live.append(second)
+    after, end = journal.read(live.path, offset)
+    assert [r for _, r in after] == [second] and end == live.path.stat().st_size
+    assert after[0][0] == f"{live.path} (byte {offset})"
+    assert journal.read(live.path, end) == ([], end)
+    live.close()
