@@ -72,6 +72,36 @@ TARGETS = (
                                                     "tests/study/test_grid_language.py")),
 )
 
+EQUIVALENT = (
+    # (file, text of the line before, mutated line's text or "" for any mutant of that line, why no test can see it)
+    ("agent/augment/ops.py", "if not bool(pad.any()):", "pass",
+     "a zero pad's shortcut: the gather at offset 0 gives the same pixels (a copy, not x itself)"),
+    ("agent/augment/fusion.py", "self.draw_banks(0)", "",
+     "build() draws every bank from the run's seed right after construction, over these"),
+    ("study/reports/data.py", 'int(c.get("eval_episodes", 0) or 0)', "or 1",
+     "every stored config has eval_episodes >= 1 (a bounded RunConfig field); 0 or 1 is never read"),
+    ("study/reports/data.py", 'runs["last_frame"] = pd.to_numeric(runs.last_frame).astype(float)', "pass",
+     "a dtype: the comparisons and messages read the same numbers"),
+    ("study/analysis/bootstrap.py", "tasks = matrices[0].shape[1] if matrices else 0", "else 1",
+     "no caller stacks zero cells (each returns {} first)"),
+    ("study/journal.py", "first = f.readline(MAX_LINE_BYTES + 1)", "MAX_LINE_BYTES + 0",
+     "differs only for a first line of MAX_LINE_BYTES + 1 bytes, which read() refuses anyway"),
+    ("study/store/store.py", "for chunk in _chunks(list(run_ids), 500)", "",
+     "the size of the batches of bound parameters, not what is released"),
+    ("study/store/store.py", "RunRow.lease_until <= now))", "lease_until < now",
+     "a lease ending at the very microsecond of the claim"),
+)
+"""Mutants known to change no behaviour a result or a user can see: listed with the table, not hidden."""
+
+
+def equivalent_because(mutant: Mutant) -> str | None:
+    for path, before, after, why in EQUIVALENT:
+        if mutant.target.path == path and before in mutant.before and after.replace(" ", "") in mutant.after.replace(
+                " ", ""):
+            return why
+    return None
+
+
 SWAPS: dict[type, type] = {
     ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt, ast.Eq: ast.NotEq, ast.NotEq: ast.Eq,
     ast.In: ast.NotIn, ast.NotIn: ast.In, ast.Is: ast.IsNot, ast.IsNot: ast.Is,
@@ -282,10 +312,15 @@ def print_table(targets: list[Target], results: list[tuple[Mutant, str, float]],
     print(f"{'all':20} {totals[0]:7} {totals[1]:6} {totals[2]:8} {totals[3]:9} {score:6.0%}")
     print(f"run time: {seconds:.0f} s")
     survivors = [m for m, o, _ in results if o == "survived"]
+    known = [m for m in survivors if equivalent_because(m)]
+    if totals[0] > len(known):
+        print(f"score without the {len(known)} known equivalent mutants: "
+              f"{(totals[1] + totals[3]) / (totals[0] - len(known)):.0%}")
     if survivors:
         print(f"\nsurvivors ({len(survivors)}):")
         for m in sorted(survivors, key=lambda m: (m.target.path, m.lines)):
-            print(m.diff() + "\n")
+            why = equivalent_because(m)
+            print(m.diff() + (f"\n  (equivalent: {why})" if why else "") + "\n")
 
 
 if __name__ == "__main__":
