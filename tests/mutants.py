@@ -86,6 +86,8 @@ EQUIVALENT = (
      "no caller stacks zero cells (each returns {} first)"),
     ("study/journal.py", "first = f.readline(MAX_LINE_BYTES + 1)", "MAX_LINE_BYTES + 0",
      "differs only for a first line of MAX_LINE_BYTES + 1 bytes, which read() refuses anyway"),
+    ("study/journal.py", 'last = max((r["attempt"] for r in records), default=0)', "default=1",
+     "the default is read only when there is no record, and then no record is a finish either way"),
     ("study/store/store.py", "for chunk in _chunks(list(run_ids), 500)", "if run_ids is not None else",
      "the size of the batches of bound parameters, not what is released"),
     ("study/store/store.py", "RunRow.lease_until <= now))", "lease_until < now",

@@ -355,3 +355,12 @@ def test_reading_from_an_offset_gives_only_the_records_after_it_and_where_the_fi
     assert after[0][0] == f"{live.path} (byte {offset})"
     assert journal.read(live.path, end) == ([], end)
     live.close()
+
+
+def test_a_damaged_journal_salvages_the_highest_attempt_among_its_readable_lines(tmp_path):
+    path = tmp_path / "damaged.jsonl"
+    good = [json.dumps(journal.record("r1", a, "start", "", {})) for a in (2, 5)]
+    other = json.dumps(journal.record("r2", 9, "start", "", {}))
+    path.write_text("\n".join(["not json {", good[0], "\x00\x01", other, good[1], '{"attempt": 7}']) + "\n")
+    assert journal.salvaged_attempt(path, "r1") == 5
+    assert journal.salvaged_attempt(path, "r3") == 0
