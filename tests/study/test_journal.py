@@ -364,3 +364,19 @@ def test_a_damaged_journal_salvages_the_highest_attempt_among_its_readable_lines
     path.write_text("\n".join(["not json {", good[0], "\x00\x01", other, good[1], '{"attempt": 7}']) + "\n")
     assert journal.salvaged_attempt(path, "r1") == 5
     assert journal.salvaged_attempt(path, "r3") == 0
+
+
+def test_ingest_checks_every_record_against_its_schema_before_applying_any(tmp_path):
+    """A record that is not a valid one (here an evaluation whose returns are text) is refused by ingest itself,
+    naming where it came from, and nothing of its batch lands."""
+    from study import records
+
+    grid, store, _ = _grid_store(tmp_path)
+    run = grid.runs[0]
+    start = records.start(run.run_id, 1, host="h", pid=1, device="cpu", job_id=None, code_version="t",
+                          run_dir=None, log_path=None)
+    bad = records.evaluation(run.run_id, 1, 0, [1.0], [5])
+    bad["value"]["returns"] = "lots"
+    with pytest.raises(JournalError, match=r"^forged.jsonl \(byte 99\): "):
+        store.ingest([("j", start), ("forged.jsonl (byte 99)", bad)])
+    assert store.run_states([run.run_id])[run.run_id]["status"] == "pending" and store.episodes_frame().empty
