@@ -63,7 +63,8 @@ TARGETS = (
     Target("ingest", "study/store/ingest.py", (
         "_superseded", "_after", "apply_records", "_stale_claim", "_same", "_start", "_resume", "_current",
         "_landing", "_within_budget", "_finish", "_fail", "_eval", "_metrics", "_advance", "_schedule",
-        "_checkpoint"), ("tests/study/test_journal.py", "tests/study/test_records.py")),
+        "_checkpoint"), ("tests/study/test_journal.py", "tests/study/test_records.py", "tests/study/test_claims.py"),
+        "test_journal or test_records or claim_the_attempt_went_on_without"),
     Target("lease claim", "study/store/store.py", ("Store.claim", "Store.renew_leases", "Store.release"),
            ("tests/study/test_leases.py",)),
     Target("grid reader", "study/grid/syntax.py", (), ("tests/study/test_grids_catalogue.py",
