@@ -76,6 +76,25 @@ def test_mixing_is_a_convex_combination_with_dirichlet_weights():
     assert abs(float((many[:, 0] < 1 / 3).float().mean()) - 5 / 9) < 0.02
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.uint8])
+def test_mixing_uint8_and_float_batches_give_the_weighted_sum_and_leave_the_input_alone(dtype):
+    """The blend computed here in float64 from the members' own outputs (rounded for uint8 frames, as the agent
+    stores them); the first member is the identity, whose output is the input itself: never written into."""
+    op = build({"name": "mixing", "ops": ["none", "pad_crop"]})
+    x = batch(n=40).to(dtype)  # more than a block of samples: the blend runs in blocks
+    before = x.clone()
+    p = op.sample(x.shape, generator=gen(2), device="cpu")
+    members = [m.apply(x, mp).double() for m, mp in zip(op.ops, p["members"], strict=True)]
+    expected = sum(p["weights"][:, k, None, None, None].double() * members[k] for k in range(2))
+    out = op.apply(x, p)
+    assert torch.equal(x, before) and out.dtype == dtype
+    if dtype == torch.uint8:
+        assert (out.double() - expected.round()).abs().max() <= 1  # float32 weights: a half may round either way
+        assert (out.double() == expected.round()).float().mean() > 0.99
+    else:
+        torch.testing.assert_close(out.double(), expected, rtol=1e-5, atol=1e-3)
+
+
 def test_mixing_keep_original_blends_with_the_input():
     op = build({"name": "mixing", "ops": ["none", "none"], "keep_original": True})
     x = batch()
@@ -85,17 +104,33 @@ def test_mixing_keep_original_blends_with_the_input():
 
 
 @settings(max_examples=30, deadline=None)
-@given(interval=st.integers(1, 1000), members=st.integers(1, 4), cycles=st.integers(0, 5))
+@given(interval=st.integers(1, 200), members=st.integers(1, 4), cycles=st.integers(0, 5))
 def test_cycling_switches_exactly_at_multiples_of_the_interval(interval, members, cycles):
+    """The schedule as a walk over the steps (not the formula it is computed by): the first member from step 0;
+    each time ``interval`` steps have passed on the current member, the next one in order, back to the first."""
     names = ["pad_crop", "rand_pr", "rotate", "cutout"][:members]
     op = build({"name": "cycling", "ops": names, "interval_steps": interval})
-    for boundary in range(cycles * interval, (cycles + 3) * interval, interval):
-        for step, expected in ((boundary - 1, (boundary - 1) // interval), (boundary, boundary // interval),
-                               (boundary + interval - 1, boundary // interval)):
-            if step < 0:
-                continue
-            op.set_step(step)
-            assert op.active == names[expected % members]
+    current, on_it = 0, 0
+    for step in range((cycles + 3) * interval):
+        if on_it == interval:
+            current, on_it = (current + 1) % members, 0
+        op.set_step(step)
+        assert op.active == names[current], step
+        on_it += 1
+
+
+def test_cycaug_schedule_written_out():
+    op = build({"name": "cycling", "ops": ["pad_crop", "rand_pr", "rotate"], "interval_steps": 3})
+    schedule = []
+    for step in range(11):
+        op.set_step(step)
+        schedule.append(op.active)
+    assert schedule == ["pad_crop"] * 3 + ["rand_pr"] * 3 + ["rotate"] * 3 + ["pad_crop"] * 2
+    every_step = build({"name": "cycling", "ops": ["pad_crop", "rand_pr"], "interval_steps": 1})
+    assert every_step.active == "pad_crop"  # a new schedule is at step 0
+    for step, name in ((1, "rand_pr"), (2, "pad_crop"), (7, "rand_pr")):
+        every_step.set_step(step)
+        assert every_step.active == name
 
 
 def test_cycling_applies_only_the_current_op_and_replays_it():

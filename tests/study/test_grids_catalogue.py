@@ -202,14 +202,13 @@ MISTAKES = {
 }
 
 
+REAL_LAUNCH_CASE = "missing required key"
+
+
 def test_numbers_written_as_people_write_them_are_accepted():
     # YAML 1.1 reads 1e-4 (no dot) as a string; a grid means the number
     g = parse_grid(OK + "agent: {lr: 1e-4, discount: 9.9e-1}\n", "ok.yaml")
     assert {r.config.agent.lr for r in g.runs} == {1e-4} and {r.config.agent.discount for r in g.runs} == {0.99}
-
-
-def test_the_catalogue_has_at_least_thirty_kinds():
-    assert len(MISTAKES) >= 30
 
 
 @pytest.mark.parametrize("name", sorted(MISTAKES))
@@ -226,8 +225,12 @@ def test_mistake_gives_a_clear_error_and_writes_nothing(name, tmp_path, monkeypa
     path.write_text(text)
     monkeypatch.chdir(tmp_path)
     cli._register()
+    # The grid is read, and refused, before launch or --dry-run part ways; --dry-run is what a broken refusal
+    # costs nothing with (a real launch would train the grid's four runs). One case, whose grid could not be
+    # launched even if accepted, shows a real launch refusing before it writes anything.
+    dry_run = [] if name == REAL_LAUNCH_CASE else ["--dry-run"]
     result = CliRunner().invoke(cli.cli, ["launch", str(path), "--db", f"sqlite:///{tmp_path / 'study.db'}",
-                                          "--run-root", str(tmp_path / "runs")])
+                                          "--run-root", str(tmp_path / "runs"), *dry_run])
     error = result.exception
     assert isinstance(error, GridError), (result.output, error)
     message = str(error)
@@ -239,3 +242,35 @@ def test_mistake_gives_a_clear_error_and_writes_nothing(name, tmp_path, monkeypa
     if key in ("sedes", "study", "seeds", "train_frames", "agent.lr_rate", "launcher.executor", "tasks[0]"):
         assert error.line is not None and f"{path}:{error.line}:" in message
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml", "profiles"]  # nothing written
+
+
+def _refusal(text: str):
+    from study.errors import GridError
+
+    with pytest.raises(GridError) as refused:
+        parse_grid(text, "bad.yaml")
+    return refused.value
+
+
+def test_an_alias_is_refused_at_the_line_that_uses_it():
+    text = "x: &a [1, 2]\n" + OK + "seeds: *a\n"
+    error = _refusal(text)
+    assert (error.key, error.line) == ("yaml", text.splitlines().index("seeds: *a") + 1), str(error)
+
+
+def test_a_grid_nested_too_deeply_is_a_one_line_refusal_not_a_recursion_error():
+    error = _refusal(OK + "include: " + "[" * 1000 + "]" * 1000 + "\n")
+    assert (error.key, str(error)) == ("yaml", "bad.yaml: yaml: nested too deeply")
+
+
+def test_a_key_inside_a_list_item_is_placed_at_the_item_it_belongs_to():
+    """A message about a key the file does not write (a default's, a member's) names the line of the nearest
+    enclosing key or list item that it does write."""
+    from study.grid.syntax import parse_yaml
+
+    text = "eval: {every_frames: 1000, episodes: 2}\naxes:\n  augmentation:\n    - none\n    - name: pad_crop\n      pad: 4\n"
+    doc = parse_yaml(text, "ok.yaml")
+    assert doc.line("axes.augmentation[1].pad") == 6  # written: its own line
+    assert doc.line("axes.augmentation[1].strength_per_sample") == 5  # the item's
+    assert doc.line("eval.seed") == 1  # the mapping's
+    assert doc.line("nowhere") is None

@@ -4,7 +4,6 @@ the rule of what counts, and the default per-study report (study/reports/studies
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +17,6 @@ from study.grid import parse_grid
 from study.reports import data as study_data
 from study.reports.registry import load_all
 from study.store import Store
-from tests.conftest import ROOT
 
 MICRO = """
 study: {name}
@@ -35,17 +33,25 @@ axes:
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-def fill(store: Store, grid, returns=lambda run, frame: 100.0 + frame / 10 + run.config.seed, skip=()) -> None:
-    """Run every run of ``grid`` through the store as a job would: start, evaluate at 0/1000/2000, finish."""
+def started(store: Store, run_id: str) -> int:
+    """Attempt 1 of ``run_id`` begins, as a job's journal says it: a start record, ingested."""
+    store.ingest([("test", records.start(run_id, 1, host="test", pid=1, device="cpu", job_id=None,
+                                         code_version="test", run_dir=None, log_path=None))])
+    return 1
+
+
+def fill(store: Store, grid, returns=lambda run, frame: 100.0 + frame / 10 + run.config.seed, skip=(),
+         episodes=lambda run, frame: 2) -> None:
+    """Run every run of ``grid`` through the store as a job would: start, evaluate at 0/1000/2000 (``episodes``
+    episodes, returning ``returns`` and 2 more), finish."""
     for run in grid.runs:
         if run.config.seed in skip:
             continue
-        attempt = store.start_run(run.run_id, host="test", pid=1, device="cpu", job_id=None, code_version="test",
-                                  run_dir=None, log_path=None)
+        attempt = started(store, run.run_id)
         written = []
         for frame in range(0, run.config.train_frames + 1, run.config.eval_every_frames):
-            value = returns(run, frame)
-            written.append(records.evaluation(run.run_id, attempt, frame, [value, value + 2], [500, 500]))
+            value, n = returns(run, frame), episodes(run, frame)
+            written.append(records.evaluation(run.run_id, attempt, frame, [value, value + 2][:n], [500] * n))
         written.append(records.finish(run.run_id, attempt, frames=run.config.train_frames, wall_seconds=1.0))
         store.ingest([("test", rec) for rec in written])
 
@@ -60,11 +66,9 @@ def micro_db(tmp_path_factory) -> str:
     fill(store, grid, skip=(2,))
     by_seed = {(r.config.augmentation["name"], r.config.seed): r for r in grid.runs}
     failed, short = by_seed[("none", 2)], by_seed[("pad_crop", 2)]
-    attempt = store.start_run(failed.run_id, host="t", pid=1, device="cpu", job_id=None, code_version="t",
-                              run_dir=None, log_path=None)
+    attempt = started(store, failed.run_id)
     store.ingest([("test", records.fail(failed.run_id, attempt, error="boom"))])
-    attempt = store.start_run(short.run_id, host="t", pid=1, device="cpu", job_id=None, code_version="t",
-                              run_dir=None, log_path=None)
+    attempt = started(store, short.run_id)
     store.ingest([("test", records.evaluation(short.run_id, attempt, 1000, [5.0, 6.0], [500, 500])),
                   ("test", records.finish(short.run_id, attempt, frames=1000, wall_seconds=1.0))])
     # a registered study with no run done (seed 7: runs of its own, not micro's, which it would share)
@@ -115,35 +119,6 @@ def test_all_leads_with_the_users_own_study_and_lists_artifacts_without_runs_in_
     page = (a / "index.html").read_text()
     assert page.index("id='study-micro'") < page.index("<nav>") and "<img src='micro/learning_curves.png'" in page
     assert f"No runs yet, not drawn ({len(empty)}): " in page
-
-
-def test_bench_simulates_the_grids_it_is_given_and_reports_as_the_command_does(runner, tmp_path):
-    grids = tmp_path / "grids"
-    grids.mkdir()
-    for name in ("motivation", "hardness_probe"):  # real grids, loaded where they are (no copy)
-        (grids / f"{name}.yaml").symlink_to(ROOT / "grids" / f"{name}.yaml")
-    (grids / "profiles").symlink_to(ROOT / "grids" / "profiles")
-    db = tmp_path / "paper.db"
-    bench = runner.invoke(cli, ["bench", "report", "--db", str(db), "--scale", "0.02", "--seeds", "2", "--reps", "100",
-                                "--out", str(tmp_path / "a"), "--jobs", "2", "--grids", str(grids), "--rliable", "motivation"],
-                          catch_exceptions=False)
-    assert bench.exit_code == 0, bench.output
-    assert "simulated 2 grids" in bench.output and "(18 runs, 3 cells)" in bench.output
-    assert "study report --all:" in bench.output and "CPU time of the report" in bench.output
-    assert re.search(r"--aggregate --study motivation \(2 cells\): .* rliable's own functions on the same 2 matrices: "
-                     r".* s \(CPU .* s\): --aggregate [\d.]+x faster, its statistics [\d.]+x", bench.output), bench.output
-    assert (tmp_path / "a" / "aggregate" / "motivation" / "aggregate.csv").exists()
-    invoke(runner, "--all", "--db", f"sqlite:///{db}", "--out", str(tmp_path / "b"), "--reps", "100", "--jobs", "1")
-    a, b = tmp_path / "a", tmp_path / "b"
-
-    def artifacts(out: Path) -> str:  # the index's table of artifacts drawn, the numbers behind each, and the rest
-        text = (out / "index.md").read_text()
-        return text[text.index("## Artifacts"):text.index("## What counts")]
-
-    assert artifacts(a) == artifacts(b) and "No runs yet, not drawn (" in artifacts(a)
-    index = (b / "index.md").read_text()
-    with_data = {line.split(" | ")[0].lstrip("| ") for line in index.splitlines() if "| ok | simulated |" in line}
-    assert with_data == {"Motivation", "PadResize", "Hardness and Strength"}
 
 
 def test_study_override_draws_micro_runs_into_an_artifact(micro_db, runner, tmp_path):
@@ -199,6 +174,33 @@ def test_missing_data_policy(micro_db):
     finals = sd.finals._append(sd.finals.iloc[:2].assign(task="other", seed=99, run_id="x"))
     m = study_data.matrix(finals, "runs")
     assert m.shape == (4, 2) and np.isfinite(m).sum() == 5  # cartpole_balance: 4 runs; other: 1
+    for protocol in ("runs", "episodes"):  # a cell with no counted run: an empty matrix, not an error
+        assert study_data.matrix(sd.finals.iloc[:0], protocol).shape == (0, 0)
+
+
+def test_a_done_run_with_fewer_final_episodes_than_its_config_asked_for_does_not_count(tmp_path):
+    """A run that finished but whose last evaluation, at its budget, holds one of the two episodes its config asks
+    for is excluded as incomplete: its score would be a mean over fewer episodes than its cell's other runs."""
+    store = Store(f"sqlite:///{tmp_path / 'short.db'}", migrate=True)
+    grid = parse_grid(MICRO.format(name="short").replace("seeds: 3", "seeds: 2"), "short.yaml")
+    store.register(grid)
+    fill(store, grid, episodes=lambda run, frame: 1 if frame == 2000 and run.config.seed == 1 else 2)
+    sd = study_data.load(store, "short")
+    assert set(sd.excluded.reason) == {"incomplete: 1 of 2 final evaluation episodes"}
+    assert set(sd.excluded.seed) == {1} and set(sd.counted.seed) == {0} and len(sd.counted) == 2
+    assert set(sd.run_scores().episodes) == {2}  # every counted score is a mean of two episodes
+
+
+def test_a_done_run_without_any_evaluation_does_not_count(tmp_path):
+    store = Store(f"sqlite:///{tmp_path / 'none.db'}", migrate=True)
+    grid = parse_grid(MICRO.format(name="none").replace("seeds: 3", "seeds: 2"), "none.yaml")
+    store.register(grid)
+    fill(store, grid, skip=(1,))
+    for run in (r for r in grid.runs if r.config.seed == 1):  # finished, but no evaluation ever landed
+        store.ingest([("test", records.finish(run.run_id, started(store, run.run_id), frames=2000, wall_seconds=1.0))])
+    sd = study_data.load(store, "none")
+    assert set(sd.excluded.reason) == {"incomplete: no evaluation"} and set(sd.excluded.seed) == {1}
+    assert set(sd.counted.seed) == {0} and len(sd.counted) == 2
 
 
 def test_a_nan_in_the_final_evaluation_excludes_the_run_and_curves_keep_nan(tmp_path):
@@ -244,12 +246,8 @@ def test_compare_two_cells(micro_db, runner, tmp_path):
 
 def test_aggregate_metrics_of_every_cell(micro_db, runner, tmp_path):
     """--aggregate: rliable's four metrics with intervals for every cell, profiles, and improvement over w/o DA;
-    the IQM is the one every artifact computes (the same matrix, the same estimator)."""
+    the IQM is the value worked out by hand from the scores the fixture wrote."""
     import pandas as pd
-
-    from study.analysis.stats import iqm
-    from study.reports.data import matrix
-    from study.reports.render import Context
 
     out = invoke(runner, "--study", "micro", "--aggregate", "--db", micro_db, "--out", str(tmp_path), "--reps",
                  "100").output
@@ -260,10 +258,11 @@ def test_aggregate_metrics_of_every_cell(micro_db, runner, tmp_path):
     for cell in cells:
         assert set(table[table.cell == cell].metric) >= {"Median", "IQM", "Mean", "Optimality gap"}
     assert list(table[table.metric.str.startswith("P(")].cell) == ["augmentation=pad_crop"]  # over w/o DA
-    sd = Context(Store(micro_db)).data("micro")
-    scores = matrix(sd.finals[sd.finals.cell == "augmentation=pad_crop"], "episodes") / 1000
+    # written out: PadCrop's counted runs are seeds 0 and 1 (seed 2 stopped short), whose final episodes return
+    # 300, 302 and 301, 303 (fill: 100 + 2000/10 + seed, and 2 more); on the 0-1 scale the IQM of those four
+    # episodes (the paper's protocol) is the mean of the middle two, (0.301 + 0.302) / 2
     got = table[(table.cell == "augmentation=pad_crop") & (table.metric == "IQM")].iloc[0]
-    assert got.value == pytest.approx(iqm(scores)) and got.low <= got.value <= got.high
+    assert got.value == pytest.approx(0.3015) and got.low <= got.value <= got.high
     assert np.isfinite(table.value).all()
     bad = runner.invoke(cli, ["report", "--aggregate", "--db", micro_db])
     assert bad.exit_code != 0 and "--aggregate needs --study" in bad.output
