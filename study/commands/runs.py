@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import click
 import pandas as pd
@@ -224,8 +225,13 @@ def _waves(text: str | None, grid, db_url: str) -> tuple[int, ...] | None:
 
 
 def _registered_waves(db_url: str, grid) -> tuple[int, ...] | None:
+    from sqlalchemy.engine import make_url
+
     from study.adaptive import registered_waves
 
+    url = make_url(db_url)
+    if url.get_backend_name() == "sqlite" and not (url.database and Path(url.database).is_file()):
+        return None  # no database yet, so no study registered in it: never create one before the launch's checks
     store = Store(db_url, migrate=True)  # the launch writes it next in any case
     try:
         waves = registered_waves(store, grid.name)

@@ -197,9 +197,20 @@ def study_artifacts(study: str) -> list[Callable]:
 
 
 def load_all() -> dict[str, Artifact]:
-    """Import every artifact module (they register themselves) and return the registry."""
-    from study.reports import evaluation, findings, illustrations, setup  # noqa: F401
+    """Import every artifact module (they register themselves) and return the registry, in one order whatever
+    imported a module first: the modules' order here, then each module's own order of registration."""
+    from study.reports import evaluation, findings, illustrations, setup
 
+    modules = [m.__name__ for m in (evaluation, findings, illustrations, setup)]
+
+    def rank(label: str) -> int:
+        module = ARTIFACTS[label].func.__module__
+        return modules.index(module) if module in modules else len(modules)
+
+    if list(ARTIFACTS) != (order := sorted(ARTIFACTS, key=rank)):
+        reordered = {k: ARTIFACTS[k] for k in order}  # sorted() is stable: each module keeps its own order
+        ARTIFACTS.clear()
+        ARTIFACTS.update(reordered)
     return ARTIFACTS
 
 

@@ -116,7 +116,7 @@ def _edit(old: str, new: str) -> str:
 
 # name -> (grid text, key named in the error, fragment of the message: what is allowed or what is wrong)
 MISTAKES = {
-    "unknown top-level key": (OK + "sedes: 3\n", "sedes", "valid: agent, augmentation, axes, base"),
+    "unknown top-level key": (OK + "sedes: 3\n", "sedes", "valid: adaptive, agent, augmentation, axes, base"),
     "missing required key": (_edit("tasks: [cartpole_balance]\n", ""), "tasks", "a grid needs: study, tasks"),
     "bad study name": (_edit("study: cat", "study: my study!"), "study", "letters, digits"),
     "tasks not a list": (_edit("[cartpole_balance]", "cartpole_balance"), "tasks", "non-empty list"),
