@@ -74,3 +74,17 @@ def one_line_error(code: int, output: str, *fragments: str) -> str:
     for fragment in fragments:
         assert fragment in lines[0], (fragment, output)
     return lines[0]
+
+
+# The files whose tests take minutes (measured with --durations: the micro grid end to end about 280 s, the GPU
+# proof on CPU 80 s, the Slurm cluster's 4 minutes) run first: with `-n 2 --dist loadfile` a file runs on one
+# worker, and the longest started last would leave the other worker idle at the end (longest first balances).
+LONGEST_FIRST = ("tests/test_e2e_micro.py", "tests/study/test_slurm.py", "tests/test_gpu_proof.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    def rank(item) -> int:
+        path = Path(str(item.fspath)).relative_to(ROOT).as_posix()
+        return LONGEST_FIRST.index(path) if path in LONGEST_FIRST else len(LONGEST_FIRST)
+
+    items.sort(key=rank)  # stable: every other file keeps its order
