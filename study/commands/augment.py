@@ -1,4 +1,4 @@
-"""``study augment`` (pictures of an augmentation on a real DMC frame) and ``study bench augment`` (issue 3)."""
+"""``study augment`` (pictures of an augmentation on a real DMC frame) and ``study bench augment``."""
 
 from __future__ import annotations
 

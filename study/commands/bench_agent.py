@@ -1,4 +1,4 @@
-"""``study bench agent`` (issue 7): throughput and memory of our agent next to the plain DrQ-v2 one."""
+"""``study bench agent``: throughput and memory of our agent next to the plain DrQ-v2 one."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Illustrations drawn by the augmentation library on a real DMC frame (study.illustrate, issue 3).
+"""Illustrations drawn by the augmentation library on a real DMC frame (study.illustrate).
 
 Where that library or a renderer is unavailable the figure says so, in the figure, and the report
 goes on: an illustration never stops a report.

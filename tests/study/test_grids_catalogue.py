@@ -175,7 +175,7 @@ MISTAKES = {
     "probe without episodes": (OK + "probe: {include: [{augmentation: pad_crop}]}\n", "probe.episodes",
                                "integer > 0"),
     "not YAML": (OK + "axes: [unclosed\n", "yaml", "not valid YAML"),
-    # issue 14, part 5: degenerate values are refused where they are written, before anything is registered
+    # degenerate values are refused where they are written, before anything is registered
     "zero batch size": (OK + "agent: {batch_size: 0}\n", "agent.batch_size", "must be in [1, "),
     "zero action repeat": (OK + "env: {action_repeat: 0}\n", "env.action_repeat", "must be in [1, "),
     "tiny frames": (OK + "env: {image_size: 0}\n", "env.image_size", "must be in [16, "),

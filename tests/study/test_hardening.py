@@ -1,4 +1,4 @@
-"""Misuse a careful, hostile user tried (issue 14), each through the real command line: a one-line error
+"""Misuse a careful, hostile user tried, each through the real command line: a one-line error
 naming the file and what is allowed, no traceback, nothing written; paths and names from files never lead
 outside the run root or the report folder."""
 

@@ -1,4 +1,4 @@
-"""The launcher (issue 4): planning (what to launch, what is still held), settings overrides, retry and cancel."""
+"""The launcher: planning (what to launch, what is still held), settings overrides, retry and cancel."""
 
 from __future__ import annotations
 
@@ -14,19 +14,10 @@ from study.errors import LaunchError
 from study.grid import load_grid, parse_grid
 from study.launcher import plan, retry
 from study.store import Store
+from tests.study.tiny_grids import training_grid
 
 MICRO = Path(__file__).resolve().parents[2] / "grids" / "micro.yaml"
-TINY = """\
-study: tiny
-tasks: [cartpole_balance]
-seeds: [1]
-train_frames: 1000
-eval: {every_frames: 1000, episodes: 1}
-augmentation: none
-env: {action_repeat: 10, image_size: 48}
-agent: {seed_frames: 500, num_expl_steps: 20, batch_size: 8, hidden_dim: 32, feature_dim: 16, replay_capacity: 150}
-launcher: {executor: debug, device: cpu}
-"""
+TINY = training_grid("{executor: debug, device: cpu}")
 
 
 def _dead_pid() -> int:

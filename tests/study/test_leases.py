@@ -1,4 +1,4 @@
-"""Never run a run twice (issue 14, part 1): launchers of one grid on one database, started together or one
+"""Never run a run twice: launchers of one grid on one database, started together or one
 while another runs, execute each run exactly once: a run is claimed in the database (a lease, taken in one
 transaction before its job starts, renewed by a heartbeat) and the job checks its claim before it trains."""
 

@@ -17,19 +17,9 @@ from study.grid import load_grid
 from study.retention import HOLD_ENV, HOLD_FILE, checkpoint_of
 from study.store import Store
 from tests.conftest import ROOT
+from tests.study.tiny_grids import training_grid
 
-# One run of 1,000 frames: the evaluation at frame 0 is followed by a resume checkpoint (and a replay chunk).
-TINY = """\
-study: tiny
-tasks: [cartpole_balance]
-seeds: [1]
-train_frames: 1000
-eval: {every_frames: 1000, episodes: 1}
-augmentation: none
-env: {action_repeat: 10, image_size: 48}
-agent: {seed_frames: 500, num_expl_steps: 20, batch_size: 8, hidden_dim: 32, feature_dim: 16, replay_capacity: 150}
-launcher: {executor: local, max_parallel: 1, device: cpu}
-"""
+TINY = training_grid()
 
 
 def _study(tmp_path: Path, *args: str, env: dict | None = None, timeout: int = 300) -> subprocess.CompletedProcess:

@@ -1,4 +1,4 @@
-"""TensorBoard (issue part 4): runs write event files as they train when the grid's ``launcher: {tensorboard:
+"""TensorBoard: runs write event files as they train when the grid's ``launcher: {tensorboard:
 true}`` asks, and ``study export tensorboard`` writes any study of the database, one TensorBoard run per
 training run (``OUT/<study>/<cell>/<task>/seed<k>``), with the same tags. Events are read back with
 tensorboard's own reader and compared with the database."""
