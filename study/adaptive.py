@@ -355,18 +355,23 @@ def registered_grid(store, study: str):
         return None
 
 
+def _adaptive_plans(store, studies: Sequence[str]):
+    """``(study, grid as registered, waves, plan now)`` for each adaptive study of ``studies``."""
+    for study in studies:
+        got = registered_grid(store, study)
+        if got is not None:
+            grid, waves = got
+            yield study, grid, waves, plan(store, grid, waves)
+
+
 SKIPPED_COLUMNS = ["study", "cell", "task", "seed", "run_id", "reason"]
 
 
 def skipped(store, studies: Sequence[str]) -> pd.DataFrame:
     """The runs the adaptive ``studies`` skip, and why (:data:`SKIPPED_COLUMNS`)."""
     rows = []
-    for study in studies:
-        got = registered_grid(store, study)
-        if got is None:
-            continue
-        grid, waves = got
-        reasons = plan(store, grid, waves).skipped
+    for study, grid, _, now in _adaptive_plans(store, studies):
+        reasons = now.skipped
         label = {c.key: c.label for c in grid.cells}
         rows += [{"study": study, "cell": label[r.cell_key], "task": r.config.task, "seed": r.config.seed,
                   "run_id": r.run_id, "reason": reasons[r.run_id]} for r in grid.runs if r.run_id in reasons]
@@ -377,12 +382,7 @@ def status_lines(store, studies: Sequence[str], fps: float) -> list[str]:
     """Per adaptive study of ``studies``: its wave, the cells still running seeds, the runs skipped, and the
     GPU-hours (at ``fps`` frames/s) spent and saved against the full grid, one line each."""
     out = []
-    for study in studies:
-        got = registered_grid(store, study)
-        if got is None:
-            continue
-        grid, waves = got
-        now = plan(store, grid, waves)
+    for study, grid, waves, now in _adaptive_plans(store, studies):
         hours = lambda frames: frames / fps / 3600  # noqa: E731
         where = f"every wave done, {now.running_cells} of {len(grid.cells)} cells got every seed" if now.complete \
             else f"wave {now.wave + 1} of {len(waves)}, {now.running_cells} of {len(grid.cells)} cells still running seeds"

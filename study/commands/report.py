@@ -200,13 +200,24 @@ def bench_report(db_path, rebuild, scale, seeds, reps, out_dir, jobs, grids_dir,
         click.echo(line)
 
 
+def _simulation_options(sims: int, least: int, per: str):
+    """The options every bench over simulated studies of the grids takes: ``--grids``, ``--sims`` (default
+    ``sims``, at least ``least``, simulated studies ``per`` what) and ``--reps``."""
+    def decorate(command):
+        for option in reversed([
+                click.option("--grids", "grids_dir", default="grids", show_default=True,
+                             type=click.Path(file_okay=False), help="Folder of the grid files whose studies are simulated."),
+                click.option("--sims", default=sims, show_default=True, type=click.IntRange(min=least),
+                             help=f"Simulated studies per {per}."),
+                click.option("--reps", default=1000, show_default=True, type=click.IntRange(min=100),
+                             help="Bootstrap repetitions per verdict.")]):
+            command = option(command)
+        return command
+    return decorate
+
+
 @click.command("verdicts")
-@click.option("--grids", "grids_dir", default="grids", show_default=True, type=click.Path(file_okay=False),
-              help="Folder of the grid files whose studies are simulated.")
-@click.option("--sims", default=200, show_default=True, type=click.IntRange(min=10),
-              help="Simulated studies per profile and number of seeds.")
-@click.option("--reps", default=1000, show_default=True, type=click.IntRange(min=100),
-              help="Bootstrap repetitions per verdict.")
+@_simulation_options(200, 10, "profile and number of seeds")
 @click.option("--level", default=0.05, show_default=True, type=click.FloatRange(0, 1, min_open=True, max_open=True),
               help="Level of the claim verdicts: each part's interval is 1 - LEVEL (docs/reports.md).")
 @click.option("--seeds", "seed_counts", default="3,5,10", show_default=True, metavar="N,N,...",
@@ -240,12 +251,7 @@ def bench_verdicts(grids_dir, sims, reps, level, seed_counts):
 
 
 @click.command("adaptive")
-@click.option("--grids", "grids_dir", default="grids", show_default=True, type=click.Path(file_okay=False),
-              help="Folder of the grid files whose studies are simulated.")
-@click.option("--sims", default=50, show_default=True, type=click.IntRange(min=1),
-              help="Simulated studies per grid and profile.")
-@click.option("--reps", default=1000, show_default=True, type=click.IntRange(min=100),
-              help="Bootstrap repetitions per verdict.")
+@_simulation_options(50, 1, "grid and profile")
 @click.option("--waves", default="3,5,10", show_default=True, metavar="N,N,...",
               help="Seed counts of the waves (a grid of fewer seeds: those under its count, then its count).")
 @click.option("--plant", "plants", default="as_paper,null", show_default=True, metavar="NAME,...",
@@ -259,7 +265,7 @@ def bench_adaptive(grids_dir, sims, reps, waves, plants):
     import pandas as pd
 
     from study import adaptive
-    from study.reports.calibration import _load_grid
+    from study.reports.calibration import grid_file
     from study.reports.render import to_markdown
 
     asked = [int(x) for x in waves.split(",") if x.strip()]
@@ -268,7 +274,7 @@ def bench_adaptive(grids_dir, sims, reps, waves, plants):
         path = Path(grids_dir) / f"{study}.yaml"
         if not path.exists():
             continue
-        seeds = len(_load_grid(path.resolve(), path.stat().st_mtime, None).seeds)
+        seeds = len(grid_file(path).seeds)
         own = tuple([w for w in asked if w < seeds] + [seeds])
         for plant in plants.split(","):
             t = time.perf_counter()

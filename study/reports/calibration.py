@@ -32,6 +32,11 @@ def _load_grid(path: Path, mtime: float, seeds: int | None):
     return load_grid(path, {} if seeds is None else {"seeds": seeds})
 
 
+def grid_file(path: Path, seeds: int | None = None):
+    """The grid in ``path`` (at ``seeds`` seeds, None: its own), loaded once per version of the file."""
+    return _load_grid(path.resolve(), path.stat().st_mtime, seeds)
+
+
 class PlantSource(cl.Source):
     """``sims`` simulated studies of each grid in ``grids_dir`` under plant profile ``plant``, at ``seeds``
     seeds (default: the grid's own), every run counted."""
@@ -48,7 +53,7 @@ class PlantSource(cl.Source):
     def _grid(self, study: str):
         if study not in self._cache:
             path = self.grids_dir / f"{study}.yaml"
-            grid = _load_grid(path.resolve(), path.stat().st_mtime, self.seeds) if path.exists() else None
+            grid = grid_file(path, self.seeds) if path.exists() else None
             self._cache[study] = None if grid is None else (grid, self._base(grid))
         return self._cache[study]
 
