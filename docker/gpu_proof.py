@@ -61,7 +61,7 @@ def fidelity_grid(tiny: bool, overrides: dict | None = None):
 
 
 def launch(grid, db: str, runs: str, device: str) -> int:
-    from study.launcher import launch as run_launch
+    from study.launch.launcher import launch as run_launch
 
     report = run_launch(grid, db, grid.launcher.with_overrides(device=device), run_root=runs, progress=False)
     print(f"{grid.name}: {report.already_done + report.done}/{report.total} runs done"

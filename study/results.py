@@ -8,9 +8,9 @@ grid used: ``augmentation="pad_resize_hd"`` (a name), ``augmentation={"name": "p
 (some of its parameters), ``params={"augmentation.strength": 8, "agent.lr": 1e-4}`` (dotted paths
 into the config), ``train_frames=500_000``.
 
-The numbers are the reports' (:mod:`study.reports.data`: one reader, one rule of what counts): final
+The numbers are the reports' (:mod:`study.read.study_data`: one reader, one rule of what counts): final
 scores are each counted run's evaluation at its frame budget, no counted run is dropped (a cell with
-unequal runs per task gives a NaN-padded matrix, which :mod:`study.analysis.stats` bootstraps per
+unequal runs per task gives a NaN-padded matrix, which :mod:`study.read.stats` bootstraps per
 task), and whatever is left out is listed by :func:`excluded` and announced by an
 :class:`ExcludedRunsWarning`. Only each run's current attempt counts. NaN returns stay NaN. Frames
 are environment frames.
@@ -28,8 +28,8 @@ import numpy as np
 import pandas as pd
 
 from agent.config import RunConfig
-from study.analysis import PROTOCOLS
 from study.errors import UnknownKeyError
+from study.read import PROTOCOLS
 from study.store import RUN_STATUSES, Store, database_url, reading
 
 _STORES: dict[str, Store] = {}
@@ -152,7 +152,7 @@ def final_returns(db=None, **filters) -> pd.DataFrame:
 def final_scores(db=None, *, scale: float | None = None, protocol: str = PROTOCOLS[0],
                  **filters) -> dict[str, np.ndarray]:
     """``{cell: (rows, tasks) array}`` of final returns divided by ``scale`` (default: the DMC constant 1000,
-    as :mod:`study.analysis.stats` expects), tasks in sorted order: ready for ``stats.interval_estimates``
+    as :mod:`study.read.stats` expects), tasks in sorted order: ready for ``stats.interval_estimates``
     (or rliable, where every task has the same number of rows). The protocol is the reports' (``study report
     --protocol``), with their default: ``"episodes"`` (the paper's) gives one row per final evaluation
     episode of every counted run, so ``stats.interval_estimates`` of it gives the IQM and interval that
@@ -161,8 +161,8 @@ def final_scores(db=None, *, scale: float | None = None, protocol: str = PROTOCO
     filters select several studies."""
     if protocol not in PROTOCOLS:
         raise UnknownKeyError("protocol", protocol, PROTOCOLS)
-    from study.analysis.stats import SCORE_SCALE
-    from study.reports.data import matrix
+    from study.read.stats import SCORE_SCALE
+    from study.read.study_data import matrix
 
     per_study = _studies_of(db, filters)
     _warn_excluded(per_study)
@@ -182,7 +182,7 @@ def verdicts(db=None, *, level: float = 0.05, reps: int = 2000, seed: int = 0, f
     ``1 - level`` interval of the first deciding part), runs, seeds, excluded, needs, figure, study, finding.
     ``parts=True``: one row per part instead (claim, part, detail, effect, low, high, relative, verdict, runs,
     seeds, excluded, needs). The rule and ``level``: docs/reports.md, "Claim verdicts"."""
-    from study.reports import claims as registry
+    from study.read import claims as registry
 
     by_claim, by_part = registry.verdicts(registry.StoreSource(open_store(db)), registry.select(finding, claims),
                                           level, reps, seed)
@@ -192,7 +192,7 @@ def verdicts(db=None, *, level: float = 0.05, reps: int = 2000, seed: int = 0, f
 def skipped(db=None, *, study: str | None = None) -> pd.DataFrame:
     """The runs adaptive studies skip (their cells' every claim part was decided before these seeds' wave), and
     why: study, cell, task, seed, run_id, reason (docs/reports.md, "Adaptive studies"). They count in no score."""
-    from study import adaptive
+    from study.launch import adaptive
 
     store = open_store(db)
     return adaptive.skipped(store, [study] if study else store.studies())
@@ -247,7 +247,7 @@ def d_banks(db=None, **filters) -> pd.DataFrame:
 
 def _studies_of(db, filters: Mapping[str, Any]) -> list:
     """``[(StudyData, selected run ids)]`` for each study with a selected run."""
-    from study.reports import data as study_data
+    from study.read import study_data
 
     store = open_store(db)
     selected = runs(store, **filters)

@@ -32,10 +32,10 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
-from study import records
+import study.launch.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
 from study.cli import _register, cli
 from study.grid import parse_grid
+from study.journal import records
 from tests.conftest import ROOT, study_main
 
 # The tutorial's examples build on each other in one folder of the user's (the op's file, then the grid that names

@@ -55,8 +55,8 @@ def op_spec(op: str, params: tuple[str, ...], strength: str | None, diversity: s
 def _title(spec: dict, task: str) -> str:
     """``Rand PR (pad 8) on Walker Run``; a fusion names its members by the paper's abbreviations
     (``CycAug of PC+PR, interval_steps 10000``), not as the nested mappings its spec holds."""
+    from study.read.study_data import abbreviation, title
     from study.reports.common import task_title
-    from study.reports.data import abbreviation, title
 
     def short(value) -> str:
         if isinstance(value, dict):
@@ -119,7 +119,7 @@ def augment_command(op_name, params, strength, diversity, task, n, seed, size, o
 
     from agent import envs
     from agent.augment import build
-    from study.illustrate import draw_augmentations, render_frame
+    from study.reports.illustrate import draw_augmentations, render_frame
 
     task = envs.short_name(task)  # the suite's name (ball_in_cup_catch) too; titles print the short one
     spec = op_spec(op_name, params, strength, diversity)

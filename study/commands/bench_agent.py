@@ -15,8 +15,8 @@ def _fmt(value) -> str:
 
 
 def _bytes(value) -> str:
-    """A size in bytes as the plan prints sizes (MB, GB: study.resources.fmt); a negative delta keeps its sign."""
-    from study.resources import fmt
+    """A size in bytes as the plan prints sizes (MB, GB: study.launch.resources.fmt); a negative delta keeps its sign."""
+    from study.launch.resources import fmt
 
     return ("-" if value < 0 else "") + fmt(abs(float(value)))
 

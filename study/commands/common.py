@@ -6,7 +6,7 @@ import functools
 
 import click
 
-from study.settings import EXECUTORS
+from study.grid.launcher_settings import EXECUTORS
 from study.store.store import ENV_VAR, database_url
 
 db_option = click.option(

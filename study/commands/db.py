@@ -138,9 +138,9 @@ def drqv2_curves(files, db_url, study_name):
     """Load DrQ-v2's published curve CSVs (columns agent, task, seed, frame, episode_reward, hour).
 
     Importing the same files again adds nothing; a file disagreeing with an earlier import is an error."""
-    from study.importers import drqv2_curves as run_import
     from study.names import check_study_name
     from study.store import Store
+    from study.store.importers import drqv2_curves as run_import
 
     check_study_name(study_name, "--study")
     store = Store(resolve_db(db_url), migrate=True)
@@ -164,7 +164,7 @@ def bench_db(runs, frames):
     from pathlib import Path
 
     from study.grid import parse_grid
-    from study.recorder import JournaledRecorder
+    from study.job.recorder import JournaledRecorder
     from study.store import Store
 
     tmp = Path(tempfile.mkdtemp(prefix="augstudy-bench-"))

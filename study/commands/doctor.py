@@ -11,7 +11,7 @@ from pathlib import Path
 import click
 
 from study.commands.common import db_option, resolve_db
-from study.preflight import FAIL, OK, SKIP, WARN, check_render, check_torch, gpu_of
+from study.launch.preflight import FAIL, OK, SKIP, WARN, check_render, check_torch, gpu_of
 
 __all__ = ["FAIL", "OK", "SKIP", "WARN", "check_render", "check_torch", "doctor"]
 
@@ -60,9 +60,9 @@ def _creatable(db_url: str) -> tuple[str, str, str]:
 
 
 def check_writes(db_url: str, run_root: str) -> tuple[str, str, str]:
-    """How jobs of each executor will write their results (study.placement), naming the filesystem of the
+    """How jobs of each executor will write their results (study.launch.placement), naming the filesystem of the
     SQLite file or the run root where it is a network one; a warning for a SQLite file there."""
-    from study.placement import writes_line
+    from study.launch.placement import writes_line
 
     warn, line = writes_line(None, db_url, run_root)
     if warn:

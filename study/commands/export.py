@@ -26,7 +26,7 @@ def tensorboard(db_url, study_names, out_dir, run_root):
     compares cells: eval/return_mean, eval/return_std, eval/length_mean and train/<metric> at each frame, the
     run's config as text, and study, cell, task and seed in the HParams tab. Exporting again replaces a run's
     events. Needs pip install "augstudy[tensorboard]"."""
-    from study import tensorboard_events
+    from study.job import tensorboard_events
     from study.names import study_name_problem
     from study.store import Store
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import click
 
-from study.analysis import DEFAULT_REPS, PROTOCOLS
 from study.commands.common import db_option, resolve_db, run_root_option, sync_first
+from study.read import DEFAULT_REPS, PROTOCOLS
 from study.store import Store
 
 
@@ -59,10 +59,10 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
     Without an artifact option: per study, learning curves and a table of final returns with IQM and
     95% CIs. Artifacts without data say "no runs yet" (in the file and the index) and the command exits 0.
     """
+    from study.job.runner import code_version
     from study.reports import registry
     from study.reports.build import build, listing, summary
     from study.reports.render import Context, to_markdown
-    from study.runner import code_version
 
     store = Store(resolve_db(db_url))
     sync_first(store, run_root)
@@ -112,7 +112,7 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
 
 
 def _verdicts(store, finding, level, reps, seed):
-    from study.reports import claims
+    from study.read import claims
 
     by_claim, by_part = claims.verdicts(claims.StoreSource(store), claims.select(finding), level, reps, seed)
     for line in claims.lines(by_claim, by_part, level):
@@ -138,7 +138,7 @@ def _everything(ctx, out_dir, jobs, version):
 def _per_study(ctx, study_name, out_dir):
     from study.errors import ConfigError
     from study.names import study_name_problem
-    from study.reports import data as study_data
+    from study.read import study_data
     from study.reports.studies import study_report
 
     known = ctx.store.studies()
@@ -183,10 +183,10 @@ def _per_study(ctx, study_name, out_dir):
               help="Comma-separated studies whose aggregate statistics are also timed through rliable's own "
                    "functions (minutes per large study), 'all' or 'none'.")
 def bench_report(db_path, rebuild, scale, seeds, reps, out_dir, jobs, grids_dir, rliable_studies):
-    """Simulate every grid at paper scale (study.simulate); time `study report --all`, `--aggregate` of every
+    """Simulate every grid at paper scale (study.job.simulate); time `study report --all`, `--aggregate` of every
     study, and the same aggregate statistics through rliable's own functions (prints figures)."""
     from study.errors import ConfigError
-    from study.placement import sqlite_path
+    from study.launch.placement import sqlite_path
     from study.reports.bench import run_bench
     from study.store import database_url
 
@@ -223,14 +223,14 @@ def _simulation_options(sims: int, least: int, per: str):
 @click.option("--seeds", "seed_counts", default="3,5,10", show_default=True, metavar="N,N,...",
               help="Seeds per cell and task at which the power is measured.")
 def bench_verdicts(grids_dir, sims, reps, level, seed_counts):
-    """Calibrate the claim verdicts on simulated studies of the grids (study.simulate's plant, drawn as arrays):
+    """Calibrate the claim verdicts on simulated studies of the grids (study.job.simulate's plant, drawn as arrays):
     the rate of wrong HOLDS or CONTRADICTED per claim and part under the null profile (at the grids' seeds), and
     the power, how often each claim HOLDS under as_paper, at each number of seeds (prints figures)."""
     import time
 
     import pandas as pd
 
-    from study.reports import calibration
+    from study.launch import calibration
     from study.reports.render import to_markdown
 
     t = time.perf_counter()
@@ -255,17 +255,17 @@ def bench_verdicts(grids_dir, sims, reps, level, seed_counts):
 @click.option("--waves", default="3,5,10", show_default=True, metavar="N,N,...",
               help="Seed counts of the waves (a grid of fewer seeds: those under its count, then its count).")
 @click.option("--plant", "plants", default="as_paper,null", show_default=True, metavar="NAME,...",
-              help="Plant profiles simulated (study.simulate).")
+              help="Plant profiles simulated (study.job.simulate).")
 def bench_adaptive(grids_dir, sims, reps, waves, plants):
-    """Rehearse adaptive studies on simulated paper grids (study.adaptive): per grid and plant, how often the
+    """Rehearse adaptive studies on simulated paper grids (study.launch.adaptive): per grid and plant, how often the
     adaptive study's verdict of a claim part equals the full study's, how often either decides (wrong under
     null: the adaptive one at any look), and the share of the full grid's GPU-hours it uses (prints figures)."""
     import time
 
     import pandas as pd
 
-    from study import adaptive
-    from study.reports.calibration import grid_file
+    from study.launch import adaptive
+    from study.launch.calibration import grid_file
     from study.reports.render import to_markdown
 
     asked = [int(x) for x in waves.split(",") if x.strip()]

@@ -22,7 +22,8 @@ DEFAULT_FPS = 40.0
 def print_plan(grid, fps: float, console: Console, db_url: str | None = None) -> None:
     """The dry run: what launching ``grid`` would register and cost, and which of its runs other studies
     already registered in ``db_url`` (those are trained once, not again)."""
-    from study import resources, retention
+    from study.job import retention
+    from study.launch import resources
 
     runs_per_cell: dict[str, int] = {}
     frames_per_cell: dict[str, int] = {}
@@ -59,9 +60,9 @@ def print_plan(grid, fps: float, console: Console, db_url: str | None = None) ->
 
 
 def _resources(grid, needs: list, keep: str, fps: float) -> str:
-    """The grid's needs of a machine (study.resources): per run at its peak, per packed job, and in all."""
-    from study import packing, resources
+    """The grid's needs of a machine (study.launch.resources): per run at its peak, per packed job, and in all."""
     from study.errors import LaunchError
+    from study.launch import packing, resources
 
     fmt, settings = resources.fmt, grid.launcher
     big = max(needs, key=lambda n: n.ram)
@@ -163,18 +164,18 @@ def launch(grid_path, assignments, db_url, overrides, run_root, no_progress, dry
         print_plan(grid, fps, console, db_url)
         planned = grid.waves if waves is None else None if waves.strip() == "off" else _waves(waves, grid, "")
         if planned:  # the grid's or the option's waves (the database is not opened: a dry run writes nothing)
-            from study.adaptive import dry_run_line
+            from study.launch.adaptive import dry_run_line
 
             console.print(dry_run_line(grid, planned, fps), soft_wrap=True)
         return
-    from study.launcher import launch as run_launch
+    from study.launch.launcher import launch as run_launch
 
     settings = grid.launcher.with_overrides(**overrides)
     waves = _waves(waves, grid, resolve_db(db_url))
     if waves:
         import dataclasses
 
-        from study import adaptive
+        from study.launch import adaptive
 
         if grid.waves is None:  # the grid as registered says it was adaptive (its report states the rule)
             grid = dataclasses.replace(grid, waves=waves, text=grid.text.rstrip("\n") + "\nadaptive: {waves: "
@@ -208,7 +209,7 @@ def _waves(text: str | None, grid, db_url: str) -> tuple[int, ...] | None:
         return grid.waves or _registered_waves(db_url, grid)
     if text.strip() == "off":
         return None
-    from study.adaptive import check_waves
+    from study.grid.settings import check_waves
 
     try:
         waves = tuple(int(x) for x in text.split(","))
@@ -227,7 +228,7 @@ def _waves(text: str | None, grid, db_url: str) -> tuple[int, ...] | None:
 def _registered_waves(db_url: str, grid) -> tuple[int, ...] | None:
     from sqlalchemy.engine import make_url
 
-    from study.adaptive import registered_waves
+    from study.launch.adaptive import registered_waves
 
     url = make_url(db_url)
     if url.get_backend_name() == "sqlite" and not (url.database and Path(url.database).is_file()):
@@ -302,13 +303,13 @@ def _known_study(store: Store, study_name: str | None) -> None:
 def _status_view(store: Store, study_name: str | None, show_runs: int):
     """Runs by state per study and cell with how far each cell has got, then the unfinished runs: frames done
     (the journal's latest record), latest evaluation, speed, ETA and last heartbeat. Runs whose process is
-    gone are recovered as preempted first (:func:`study.launcher.recover`)."""
+    gone are recovered as preempted first (:func:`study.launch.launcher.recover`)."""
     import datetime as dt
 
     from rich.console import Group
 
-    from study.liveness import recover
-    from study.progress import progress
+    from study.launch.liveness import recover
+    from study.read.progress import progress
 
     recovered = recover(store, study_name)
     counts = store.status_counts(study_name)
@@ -324,7 +325,7 @@ def _status_view(store: Store, study_name: str | None, show_runs: int):
         values = [int(row.get(s, 0)) for s in RUN_STATUSES]
         table.add_row(study, cell, *(str(v) for v in values), str(sum(values)), f"{percent.loc[(study, cell)]:.1f}%")
     parts = [table]
-    from study.adaptive import status_lines
+    from study.launch.adaptive import status_lines
 
     parts += status_lines(store, sorted(set(counts.study)), DEFAULT_FPS)
     states = store.run_states(recovered)
@@ -347,7 +348,7 @@ def _open_runs_table(store: Store, study_name: str | None, show_runs: int, count
 
     import numpy as np
 
-    from study.progress import eta, remaining_seconds
+    from study.read.progress import eta, remaining_seconds
     from study.store.store import LEASE_SECONDS, STALLED_SECONDS
 
     runs = store.open_runs(study_name, limit=show_runs)
@@ -417,7 +418,7 @@ def retry(db_url, statuses, study_name, overrides, from_scratch, run_root, no_pr
     the options given here. Runs handed to Slurm are pending until their job starts them. Give the --run-root
     the runs were launched under: a recorded run directory outside it is not followed. Exits 1 if any run failed.
     """
-    from study.launcher import retry as run_retry
+    from study.launch.launcher import retry as run_retry
 
     report = run_retry(resolve_db(db_url), statuses=(statuses,), study=study_name, overrides=overrides,
                        progress=not no_progress, run_root=run_root, from_scratch=from_scratch)
@@ -434,7 +435,7 @@ def retry(db_url, statuses, study_name, overrides, from_scratch, run_root, no_pr
 @click.option("--study", "study_name", required=True, metavar="NAME", help="The study whose Slurm jobs to cancel.")
 def cancel(db_url, study_name):
     """Cancel the Slurm jobs of a study's unfinished runs (scancel) and mark those runs failed."""
-    from study.launcher import cancel as run_cancel
+    from study.launch.launcher import cancel as run_cancel
 
     job_ids = run_cancel(resolve_db(db_url), study_name)
     click.echo(f"{study_name}: cancelled {len(job_ids)} jobs" + (f": {' '.join(job_ids)}" if job_ids else ""))
@@ -451,8 +452,8 @@ def probe(grid_path, db_url, overrides, run_root, no_progress):
     section (hardness = clean return / augmented return); results go to the database (probe_results) and
     probe.json in each run's directory under --run-root. Slurm probes return once submitted."""
     from study.grid import load_grid
-    from study.launcher import launcher_console
-    from study.probe import probe_grid
+    from study.launch.launcher import launcher_console
+    from study.launch.probe import probe_grid
 
     grid = load_grid(grid_path)
     if grid.probe is None:
@@ -479,7 +480,7 @@ def gc(db_url, run_root, yes):
     chunks of a done run, and its policy file unless a grid registering it probes it or its grid's launcher.keep
     says to keep it. A run that is not done in the database, or that a launcher holds, is never touched (its
     state may still be resumed). One line per run, then the total."""
-    from study import retention
+    from study.job import retention
 
     store = Store(resolve_db(db_url))
     try:

@@ -21,9 +21,9 @@ from study.grid import assemble
 from study.grid import overrides as cli_overrides
 from study.grid.augmentations import AUG_PREFIX
 from study.grid.axes import MAX_RUNS, axis_names
+from study.grid.launcher_settings import EXECUTORS, LauncherSettings
 from study.grid.model import Cell, Grid, Probe, RunSpec, run_id
 from study.grid.syntax import TOP_KEYS, Source, parse_yaml, read_text
-from study.settings import EXECUTORS, LauncherSettings
 
 __all__ = ["AUG_PREFIX", "EXECUTORS", "MAX_RUNS", "TOP_KEYS", "Cell", "Grid", "LauncherSettings", "Probe",
            "RunSpec", "axis_names", "load_grid", "parse_grid", "run_id"]

@@ -11,7 +11,7 @@ from typing import Any
 from agent import augment
 from agent.config import RunConfig
 from agent.plugins import Plugin
-from study.settings import LauncherSettings
+from study.grid.launcher_settings import LauncherSettings
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,7 +57,7 @@ class Grid:
     plugins: tuple[Plugin, ...] = ()
     """The user's modules the grid names (``plugins:``), imported; a job imports those its run's config records."""
     waves: tuple[int, ...] | None = None
-    """An adaptive study's seed counts per wave (``adaptive: {waves: ...}``, study.adaptive); None: every seed."""
+    """An adaptive study's seed counts per wave (``adaptive: {waves: ...}``, study.launch.adaptive); None: every seed."""
 
     @property
     def text_hash(self) -> str:

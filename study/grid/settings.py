@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import typing
+from collections.abc import Sequence
 from typing import Any
 
 from agent import envs
@@ -14,9 +15,9 @@ from study.errors import LauncherSettingError
 from study.grid import axes
 from study.grid.augmentations import Specs, checked, is_augmentation, of_cell
 from study.grid.axes import MAX_RUNS
+from study.grid.launcher_settings import LauncherSettings
 from study.grid.model import Probe, digest, label
 from study.grid.syntax import Source, is_int
-from study.settings import LauncherSettings
 
 EVAL_KEYS = {"every_frames": "eval_every_frames", "episodes": "eval_episodes"}
 PROBE_KEYS = {"episodes": "evaluation episodes per probe augmentation (integer > 0)",
@@ -114,9 +115,21 @@ def speed(src: Source, value: Any) -> dict[str, Any]:
     return values
 
 
+def check_waves(waves: Sequence[int], seeds: int) -> str | None:
+    """What is wrong with ``waves`` for a grid of ``seeds`` seeds, or None."""
+    if not waves or not all(isinstance(w, int) and not isinstance(w, bool) for w in waves):
+        return f"must be a non-empty list of seed counts; got {list(waves)!r}"
+    if waves[0] < 2:
+        return f"the first wave needs at least 2 seeds (an interval needs 2 runs per task); got {waves[0]}"
+    if any(b <= a for a, b in zip(waves, waves[1:], strict=False)):
+        return f"must increase; got {list(waves)}"
+    if waves[-1] != seeds:
+        return f"the last wave must be the grid's seed count ({seeds}); got {waves[-1]}"
+    return None
+
+
 def adaptive(src: Source, value: Any, seeds: list[int]) -> tuple[int, ...] | None:
-    """The ``adaptive:`` section: its ``waves``, seed counts that increase up to the grid's (study.adaptive)."""
-    from study.adaptive import check_waves
+    """The ``adaptive:`` section: its ``waves``, seed counts that increase up to the grid's (study.launch.adaptive)."""
 
     if value is None:
         return None

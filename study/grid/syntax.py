@@ -13,7 +13,7 @@ import yaml
 from agent.config import bound_problem
 from study.errors import GridError
 from study.grid.overrides import where as override_where
-from study.yamlsource import MAX_BYTES, Located, SourceError, load
+from study.grid.yamlsource import MAX_BYTES, Located, SourceError, load
 
 # Top-level keys of a grid file and what each must be.
 TOP_KEYS = {

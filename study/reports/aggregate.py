@@ -4,9 +4,9 @@ profiles, and each cell's probability of improvement over the study's baseline (
 it, else its first cell).
 
 Scores are ``(runs, tasks)`` matrices of normalised final scores (return / 1000), as every artifact reads
-them (:func:`study.reports.data.matrix`, the report's ``--protocol``). rliable's estimators need as many runs
+them (:func:`study.read.study_data.matrix`, the report's ``--protocol``). rliable's estimators need as many runs
 on every task: with ``--bootstrap rliable`` a cell with unequal runs per task is left out, and the table says so;
-the vectorised estimator (:mod:`study.analysis.bootstrap`, the default) resamples each task's runs on their own.
+the vectorised estimator (:mod:`study.read.bootstrap`, the default) resamples each task's runs on their own.
 """
 
 from __future__ import annotations
@@ -21,10 +21,10 @@ from rliable import library as rly
 from rliable import metrics
 
 from agent.errors import ConfigError
-from study.analysis import bootstrap
-from study.analysis.stats import SCORE_SCALE, is_ragged, probability_of_improvement, seeded_global_numpy
+from study.read import bootstrap
+from study.read.stats import SCORE_SCALE, is_ragged, probability_of_improvement, seeded_global_numpy
 from study.reports import style
-from study.reports.data import matrix
+from study.read.study_data import matrix
 from study.reports.render import FLOAT_FORMAT, Context, mark_simulated, to_markdown
 
 METRICS = bootstrap.METRICS
@@ -46,7 +46,7 @@ def _rows(est: dict[str, np.ndarray]) -> pd.DataFrame:
 
 def estimates(score_dict: dict[str, np.ndarray], reps: int, seed: int, method: str = "vectorised") -> pd.DataFrame:
     """Per cell and metric: the point estimate and its 95% stratified-bootstrap interval. Columns: cell, metric,
-    value, low, high. ``vectorised``: every cell and metric in one pass (:mod:`study.analysis.bootstrap`);
+    value, low, high. ``vectorised``: every cell and metric in one pass (:mod:`study.read.bootstrap`);
     ``rliable``: ``rliable.library.get_interval_estimates`` per cell (rectangular matrices only). Either way each
     cell is drawn with its own seeded RNG, so adding a cell moves no other's interval."""
     if method == "vectorised":

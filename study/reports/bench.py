@@ -1,4 +1,4 @@
-"""``study bench report``: the paper-scale database of every grid in ``grids/``, simulated (study.simulate),
+"""``study bench report``: the paper-scale database of every grid in ``grids/``, simulated (study.job.simulate),
 the time of ``study report --all`` on it, of ``study report --study S --aggregate`` for every study, and of the
 same aggregate computations through rliable's own functions (``get_interval_estimates`` per cell and metric
 function, as rliable is meant to be called), on the same matrices in the same run.
@@ -27,7 +27,7 @@ def _cpu_seconds() -> float:
 
 def build_database(db_path: Path, grids_dir: str | Path, seeds: int | None, scale: float) -> list[str]:
     """Simulate every grid of ``grids_dir`` into a fresh ``db_path``; returns the lines to print."""
-    from study.simulate import simulate_grids
+    from study.launch.rehearsal import simulate_grids
     from study.store import Store
 
     for suffix in ("", "-wal", "-shm"):
@@ -87,7 +87,7 @@ def time_aggregates(store, reps: int, out_dir: Path, rliable_studies: set[str] |
 
 def time_verdicts(store, reps: int) -> str:
     """The verdict on every claim (``study report --claims``), from reading the database to the table."""
-    from study.reports import claims
+    from study.read import claims
 
     (by_claim, by_part), wall, cpu = _timed(claims.verdicts, claims.StoreSource(store), None, reps=reps)
     counts = by_claim.verdict.value_counts()

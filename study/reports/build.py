@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from study.reports import data as study_data
+from study.read import study_data
 from study.reports import registry
 from study.reports.registry import Artifact
 from study.reports.render import SIMULATED, Context, Outcome, exclusions, render, write_index

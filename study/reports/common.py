@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from study.analysis.stats import SCORE_SCALE, interval_estimates
+from study.read.stats import SCORE_SCALE, interval_estimates
 from study.reports import style
-from study.progress import progress
-from study.reports.data import StudyData, matrix
-from study.reports.data import title as title
+from study.read.progress import progress
+from study.read.study_data import StudyData, matrix
+from study.read.study_data import title as title
 
 FRAMES = "environment frames"
 IQM_LABEL = "IQM normalised return (return / 1000)"
@@ -145,7 +145,7 @@ def _band(ax, group: pd.DataFrame, color, alpha: float = 0.15) -> None:
 def progress_table(runs: pd.DataFrame) -> pd.DataFrame:
     """How far each cell of a study's ``runs`` has got, as the index and the per-study report print it: cell,
     runs done (done / all), frames done (environment frames done / all of the budgets, and the percentage,
-    rounded down so that 100% means finished). The numbers: :func:`study.progress.progress`."""
+    rounded down so that 100% means finished). The numbers: :func:`study.read.progress.progress`."""
     p = progress(runs, ["cell"])
     percent = [f"{math.floor(v)}%" if math.isfinite(v) else "-" for v in p.percent.astype(float)]
     return pd.DataFrame({"cell": p.cell, "runs done": [f"{d:,} / {n:,}" for d, n in zip(p.done, p.runs, strict=True)],
@@ -206,7 +206,7 @@ def pm(mean, std, digits: int = 0, std_digits: int | None = None) -> str:
 
 def strength_unit(op: str) -> str:
     """The unit of ``op``'s strength in words (the op declares it: pixels, degrees, fraction)."""
-    from study.reports.data import declared
+    from study.read.study_data import declared
 
     return declared(op, "strength_unit", "") or "strength units"
 

@@ -11,14 +11,14 @@ import numpy as np
 import pandas as pd
 
 from agent.errors import ConfigError
-from study.analysis.stats import (
+from study.read.stats import (
     SCORE_SCALE,
     interval_estimates,
     is_ragged,
     performance_profile,
     probability_of_improvement,
 )
-from study.reports.data import matrix
+from study.read.study_data import matrix
 from study.reports.render import FLOAT_FORMAT, Context, to_markdown
 
 

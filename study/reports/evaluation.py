@@ -7,7 +7,7 @@ import pandas as pd
 
 from study.reports import common as c
 from study.reports import style
-from study.reports.data import FUSION_SCHEMES
+from study.read.study_data import FUSION_SCHEMES
 from study.reports.registry import Cells, artifact
 from study.reports.render import Table, no_runs
 from study.store import reading
@@ -51,7 +51,7 @@ def methods(runs: pd.DataFrame) -> list[str]:
 def published_study(ctx, study: str | None):
     """The imported DrQ-v2 curves (``study import drqv2-curves``), to draw beside ``study``: None when the
     database holds none, or when ``study`` is that study itself."""
-    from study.importers import DRQV2_STUDY
+    from study.store.importers import DRQV2_STUDY
 
     if study == DRQV2_STUDY or DRQV2_STUDY not in ctx.store.studies():
         return None

@@ -143,7 +143,7 @@ def fidelity(ctx, sd, out: Path) -> tuple[list[Path], list[str]]:
     notes = [f"# {sd.name}: our DrQ-v2 vs its published curve on {c.task_title(TASK)}", "",
              f"**{verdict}**", ""]
     if sd.simulated:
-        notes += ["**Simulated data** (study.simulate): not results of training.", ""]
+        notes += ["**Simulated data** (study.job.simulate): not results of training.", ""]
     notes += ["Ours: mean over counted runs of each run's mean evaluation return, with a 95% Student-t interval "
               "over runs. Published: DrQ-v2's curves (facebookresearch/drqv2, `study import drqv2-curves`), mean "
               f"± 1 std over seeds (the band). The verdict is judged at {VERDICT_FRAME:,} frames: our mean inside "

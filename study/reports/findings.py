@@ -11,7 +11,7 @@ import pandas as pd
 
 from study.reports import common as c
 from study.reports import style
-from study.reports.data import abbreviation, cell_attributes
+from study.read.study_data import abbreviation, cell_attributes
 from study.reports.registry import Cells, artifact
 from study.reports.render import Table, no_runs
 from study.store import reading

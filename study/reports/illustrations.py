@@ -1,4 +1,4 @@
-"""Illustrations drawn by the augmentation library on a real DMC frame (study.illustrate).
+"""Illustrations drawn by the augmentation library on a real DMC frame (study.reports.illustrate).
 
 Where that library or a renderer is unavailable the figure says so, in the figure, and the report
 goes on: an illustration never stops a report.
@@ -14,7 +14,7 @@ FRAME_TASK = "cartpole_balance"
 
 
 def _samples(spec, n: int, seed: int = 0):
-    from study.illustrate import augment_samples, render_frame  # first: fail fast where it is missing
+    from study.reports.illustrate import augment_samples, render_frame  # first: fail fast where it is missing
 
     import torch
 

@@ -14,15 +14,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from study.analysis import PROTOCOLS  # noqa: E402
-from study.analysis.stats import DEFAULT_REPS  # noqa: E402
-from study.reports import data as study_data  # noqa: E402
+from study.read import PROTOCOLS  # noqa: E402
+from study.read.stats import DEFAULT_REPS  # noqa: E402
+from study.read import study_data  # noqa: E402
 from study.reports import style  # noqa: E402
 from study.reports.registry import Artifact  # noqa: E402
 
 FLOAT_FORMAT = "%.6g"
 NO_RUNS = "no runs yet"
-SIMULATED = "SIMULATED DATA (study.simulate): not results of training"
+SIMULATED = "SIMULATED DATA (study.job.simulate): not results of training"
 IN_PROGRESS = "IN PROGRESS: unfinished runs drawn up to their latest evaluation"
 """A figure's note when a curve it draws has unfinished runs (data.POLICY: curves are not scores)."""
 ILLUSTRATION = "<drawn without runs>"

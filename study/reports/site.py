@@ -68,7 +68,7 @@ def write(path: Path, ctx, outcomes: Sequence, *, code_version: str, studies: pd
         + "</nav>")
     parts += [_section(o, out_dir) for o in outcomes]
     parts.append(_aggregates(sorted({o.study for o in outcomes if o.study}), out_dir))
-    from study.reports import data as study_data
+    from study.read import study_data
 
     parts.append("<h2>What counts</h2><ol>" + "".join(f"<li>{_e(p)}</li>" for p in study_data.POLICY) + "</ol>")
     parts.append("<h2>Studies in the database (runs by status)</h2>" + _frame(studies))
@@ -82,8 +82,8 @@ def write(path: Path, ctx, outcomes: Sequence, *, code_version: str, studies: pd
 
 
 def _verdicts(ctx, outcomes: Sequence, out_dir: Path) -> str:
-    """The verdict panel (:func:`study.reports.claims.panel_html`), each claim linked to its figure's PNG."""
-    from study.reports import claims
+    """The verdict panel (:func:`study.read.claims.panel_html`), each claim linked to its figure's PNG."""
+    from study.read import claims
 
     figures = {o.artifact.label: f.relative_to(out_dir).as_posix() for o in outcomes for f in o.files
                if f.suffix == ".png"}
@@ -108,7 +108,7 @@ def _banners(outcomes: Sequence, studies: pd.DataFrame) -> list[str]:
         from study.reports.render import SIMULATED
 
         out.append(f"<p class='banner simulated' id='simulated'><b>{_e(SIMULATED)}.</b> {len(simulated)} of the "
-                   f"{len(outcomes)} artifacts are drawn from simulated runs (study.simulate), not results of "
+                   f"{len(outcomes)} artifacts are drawn from simulated runs (study.job.simulate), not results of "
                    "training: they rehearse the reports, they are not findings.</p>")
     shown = {o.study for o in outcomes if o.study}
     unfinished = []

@@ -1,6 +1,6 @@
 """``study report`` without an artifact option: per study, learning curves and a table of final returns.
 
-It reads the study as every artifact does (:func:`study.reports.data.load`: the same rule of what
+It reads the study as every artifact does (:func:`study.read.study_data.load`: the same rule of what
 counts, the same bootstrap and ``--protocol``), and lists what it excluded and why. On a study still
 running, its curves also draw the unfinished runs so far (marked in progress: data.POLICY) and its table
 says how many runs of each cell are not done; the table's numbers count done runs only.
@@ -14,9 +14,9 @@ import matplotlib.pyplot as plt
 import pandas as pd
 
 from study.errors import ConfigError
-from study.progress import progress as run_progress
+from study.read.progress import progress as run_progress
 from study.reports import common as c
-from study.reports import data as study_data
+from study.read import study_data
 from study.reports import style
 from study.reports.render import (
     FLOAT_FORMAT,
@@ -53,7 +53,7 @@ def final_table(ctx: Context, sd: study_data.StudyData) -> pd.DataFrame:
 
 
 def curve_label(cell: str, progress: pd.DataFrame) -> str:
-    """A cell's legend entry; for one with unfinished runs (``progress``: :func:`study.progress.progress`
+    """A cell's legend entry; for one with unfinished runs (``progress``: :func:`study.read.progress.progress`
     by cell) it says how far the cell has got, over all its tasks."""
     row = progress.set_index("cell").loc[cell]
     if not row.unfinished:
@@ -187,7 +187,7 @@ def _final_returns(ctx: Context, sd: study_data.StudyData, out: Path, table: pd.
     table.to_csv(out / "final_returns.csv", index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
     notes = [f"# {sd.name}: final evaluation returns", ""]
     if sd.simulated:
-        notes += ["**Simulated data** (study.simulate): not results of training.", ""]
+        notes += ["**Simulated data** (study.job.simulate): not results of training.", ""]
     unfinished = int(sd.unfinished.sum())
     if unfinished:
         notes += [f"**In progress**: {unfinished} of {len(sd.runs)} runs are not done yet. The learning curves draw "

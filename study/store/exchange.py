@@ -17,8 +17,9 @@ from typing import IO, Any
 from sqlalchemy import select
 
 from agent.config import RunConfig
-from study import names, records
+from study import names
 from study.errors import ConfigError, DatabaseError
+from study.journal import records
 from study.store.ingest import IngestCounts
 from study.store.models import (
     SCHEMA_VERSION,

@@ -21,8 +21,8 @@ from sqlalchemy import delete, insert, select, update
 from sqlalchemy.orm import Session
 
 from study import journal
-from study import records as schemas
 from study.errors import DatabaseError, JournalConflictError, JournalError, ValueRefusedError
+from study.journal import records as schemas
 from study.store.models import (
     AugScheduleRow,
     CheckpointRow,

@@ -188,7 +188,7 @@ def status_counts(store, study: str | None = None) -> pd.DataFrame:
 
 def run_frames(store, study: str | None = None) -> pd.DataFrame:
     """One row per run of a study's cells with its status and frames, no config (fast at paper scale): what
-    :func:`study.progress.progress` needs. Columns: run_id, study, cell, status, frames_done, train_frames."""
+    :func:`study.read.progress.progress` needs. Columns: run_id, study, cell, status, frames_done, train_frames."""
     q = _studies(select(RunRow.id, StudyRow.name, CellRow.label, RunRow.status, RunRow.frames_done,
                         RunRow.train_frames).select_from(RunRow))
     return _frame(store, _of_study(q, study), ["run_id", "study", "cell", "status", "frames_done", "train_frames"])
@@ -212,7 +212,7 @@ def open_runs(store, study: str | None = None, limit: int | None = None, done: b
     progress view needs and no config (fast on a paper-scale database). Columns: OPEN_RUN_COLUMNS, then
     eval_frame, eval_return (the mean return of the current attempt's latest evaluation, NaN before one) and
     pace_frame, recorded_at, fps (its latest timed training episode's frame, wall time and speed: the one
-    speed rule of :mod:`study.progress`; NaN before one)."""
+    speed rule of :mod:`study.read.progress`; NaN before one)."""
     q = (select(RunRow.id, StudyRow.name, CellRow.label, RunRow.task, RunRow.seed, RunRow.status, RunRow.attempt,
                 RunRow.train_frames, RunRow.frames_done, RunRow.host, RunRow.pid, RunRow.job_id, RunRow.log_path,
                 RunRow.started_at, RunRow.resumed_at, RunRow.lease_until, RunRow.error)
@@ -263,10 +263,10 @@ def latest_evaluations(store, run_ids: Sequence[str]) -> pd.DataFrame:
 
 
 def _latest_pace(store, run_ids: Sequence[str]) -> pd.DataFrame:
-    """Per run: its current attempt's latest timed training episode (:mod:`study.progress`): the frame, the
+    """Per run: its current attempt's latest timed training episode (:mod:`study.read.progress`): the frame, the
     wall time it was recorded at (``recorded_at``, Unix seconds) and the speed then (``fps``, NaN in the seed
     frames)."""
-    from study.progress import CLOCK_METRIC, SPEED_METRIC
+    from study.journal.records import CLOCK_METRIC, SPEED_METRIC
 
     latest = (select(TrainMetricRow.run_id, func.max(TrainMetricRow.frame).label("frame"))
               .join(RunRow, _current(TrainMetricRow))

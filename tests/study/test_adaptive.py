@@ -1,4 +1,4 @@
-"""Adaptive studies (study/adaptive.py): the waves key read with one-line errors, the schedule on simulated
+"""Adaptive studies (study/launch/adaptive.py): the waves key read with one-line errors, the schedule on simulated
 arrays, its calibration under no effect over every look, and a real adaptive launch through the command line
 whose launcher is SIGKILLed between its waves, launched again, then launched without waves."""
 
@@ -11,12 +11,13 @@ import subprocess
 import numpy as np
 import pytest
 
-import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
-from study import adaptive, results
-from study.analysis import verdicts as v
+import study.launch.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
+from study import results
 from study.errors import ConfigError
 from study.grid import parse_grid
-from study.reports import calibration, claims
+from study.launch import adaptive, calibration
+from study.read import claims
+from study.read import verdicts as v
 from study.store import Store
 from tests.conftest import ROOT, study_cmd, study_main
 

@@ -1,4 +1,4 @@
-"""``study augment`` and ``study bench augment`` (study/commands/augment.py, study/illustrate.py, agent/augment/bench.py)."""
+"""``study augment`` and ``study bench augment`` (study/commands/augment.py, study/reports/illustrate.py, agent/augment/bench.py)."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ def runner():
 
 @pytest.fixture(scope="module")
 def frame():
-    from study.illustrate import render_frame
+    from study.reports.illustrate import render_frame
 
     return render_frame("cartpole_balance", seed=0, size=32)
 
@@ -94,7 +94,7 @@ def test_draw_augmentations_on_a_figure_and_on_axes(frame):
     import torch
 
     from agent.augment import build
-    from study.illustrate import augment_samples, draw_augmentations
+    from study.reports.illustrate import augment_samples, draw_augmentations
 
     op = build({"name": "crop_shift_hd", "strength": 8, "diversity": 2})
     fig = plt.figure()

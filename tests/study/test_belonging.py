@@ -8,9 +8,9 @@ import json
 
 import pytest
 
-from study import records
 from study.errors import ConfigError
 from study.grid import parse_grid
+from study.journal import records
 from study.store import Store
 from study.store.exchange import export_study, load_study
 

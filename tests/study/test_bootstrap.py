@@ -1,4 +1,4 @@
-"""study/analysis/bootstrap.py, the one estimator behind every interval of the reports, held to rliable on the
+"""study/read/bootstrap.py, the one estimator behind every interval of the reports, held to rliable on the
 published DrQ-v2 curves (real score matrices): the same point estimates, intervals within the bootstrap's own
 noise of ``rliable.library.get_interval_estimates`` at the same repetitions. (The simulated paper grid: the
 dress rehearsal, tests/study/test_rehearsal.py.)"""
@@ -14,8 +14,8 @@ from rliable import library as rly
 from rliable import metrics
 from scipy import stats as sps
 
-from study.analysis import bootstrap
-from study.analysis.stats import seeded_global_numpy
+from study.read import bootstrap
+from study.read.stats import seeded_global_numpy
 from tests.conftest import SHARED
 
 CURVES = SHARED / "reference" / "drqv2-curves"

@@ -12,8 +12,8 @@ import subprocess
 import sys
 import zlib
 
-from study import records
 from study.grid import parse_grid
+from study.journal import records
 from study.store import Store
 from tests.conftest import ROOT
 

@@ -144,8 +144,8 @@ def test_records_written_under_a_claim_the_attempt_went_on_without_are_refused(t
     """The ingest side of the rule, on any journal: a resume under claim B takes the attempt over, and what a
     job under claim A wrote after it (a frozen job woken between its check and its write) is refused, with
     its place; the attempt's results are B's. A direct write under A is refused alike, by the run's claim."""
-    from study import records
     from study.grid import parse_grid
+    from study.journal import records
 
     store = Store(f"sqlite:///{tmp_path / 'db.sqlite'}", migrate=True)
     run_id = parse_grid(GRID, "claims.yaml").runs[0].run_id

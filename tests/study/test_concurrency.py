@@ -8,8 +8,8 @@ import signal
 import sqlite3
 import time
 
-from study import records
 from study.grid import parse_grid
+from study.journal import records
 from study.store import Store
 from study.store.models import EvalEpisodeRow
 

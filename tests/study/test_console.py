@@ -10,11 +10,11 @@ from click.testing import CliRunner
 from rich.console import Console
 from tiny_grids import tiny_grid
 
-import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
+import study.launch.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
 from study.cli import _register, cli
 from study.grid import parse_grid
-from study.launcher import launch
-from study.settings import LauncherSettings
+from study.grid.launcher_settings import LauncherSettings
+from study.launch.launcher import launch
 from study.store import Store
 
 LABEL, ERROR = "pad [/x] crop", "[e28] [/x]"  # a closing tag alone crashes rich; a bracketed word is a tag

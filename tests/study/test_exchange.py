@@ -11,7 +11,7 @@ from test_results import build_small_db  # tests/study is on sys.path (pytest's 
 from study import results
 from study.cli import _register, cli
 from study.errors import ConfigError, DatabaseError
-from study.recorder import JournaledRecorder
+from study.job.recorder import JournaledRecorder
 from study.store import Store
 from study.store.models import SCHEMA_VERSION
 

@@ -12,10 +12,11 @@ from pathlib import Path
 import pytest
 from test_results import build_small_db  # tests/study is on sys.path
 
-import study.launcher  # noqa: F401  (submitit binds its log handlers at import)
-from study import cli, records
+import study.launch.launcher  # noqa: F401  (submitit binds its log handlers at import)
+from study import cli
 from study.grid import parse_grid
-from study.launcher import retry
+from study.journal import records
+from study.launch.launcher import retry
 from study.store import Store
 from tests.conftest import ROOT, one_line_error, study_main
 
@@ -152,7 +153,7 @@ def test_a_sync_racing_a_live_resumed_run_deletes_nothing_it_did_not_read(tmp_pa
     """Issue 14, 1b: a resumed run writes its ``resume`` straight to the database; a sync that read the
     journal just before the run's next evaluation applied that resume again and deleted the evaluation."""
     from study import journal
-    from study.recorder import JournaledRecorder
+    from study.job.recorder import JournaledRecorder
 
     url = f"sqlite:///{tmp_path / 'db.sqlite'}"
     store = Store(url, migrate=True)
@@ -214,7 +215,7 @@ def test_a_grid_that_is_not_utf8_is_one_line(tmp_path, monkeypatch, capsys):
 
 def _two_runs_with_journals(tmp_path: Path) -> tuple[str, Path, list[str]]:
     """Two finished tiny runs whose results are in their journals only (as on a journal-only cluster)."""
-    from study.recorder import JournaledRecorder
+    from study.job.recorder import JournaledRecorder
 
     url, root = f"sqlite:///{tmp_path / 'db.sqlite'}", tmp_path / "runs"
     store = Store(url, migrate=True)
@@ -421,7 +422,7 @@ def test_an_unreadable_checkpoint_says_why_and_retry_from_scratch_restarts(tmp_p
 
 
 def test_a_preempted_run_says_it_was_requeued_not_systemexit():
-    from study.runner import REQUEUED, _failure
+    from study.job.runner import REQUEUED, _failure
 
     assert _failure(SystemExit(-1)) == (REQUEUED, "preempted")
     error, status = _failure(RuntimeError("boom"))
@@ -463,7 +464,7 @@ def test_ctrl_c_on_launch_says_aborted_without_a_traceback(tmp_path):
 
 def test_a_run_never_resumes_from_another_databases_run_folder(tmp_path):
     from study.errors import DatabaseError
-    from study.recorder import JournaledRecorder
+    from study.job.recorder import JournaledRecorder
 
     rid, run_dir = "0123456789abcdef", tmp_path / "run"
     theirs = JournaledRecorder(rid, run_dir, None, direct=False, database="a" * 32)

@@ -13,8 +13,8 @@ from click.testing import CliRunner
 from study import results
 from study.cli import _register, cli
 from study.errors import ConfigError, JournalConflictError
-from study.importers import drqv2_curves
 from study.store import Store
+from study.store.importers import drqv2_curves
 from tests.conftest import ROOT, one_line_error, study_main
 
 # ../shared beside the repository (as CI clones it); AUGSTUDY_SHARED points elsewhere (e.g. a git worktree).

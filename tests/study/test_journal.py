@@ -18,8 +18,8 @@ from study import journal
 from study.cli import _register, cli
 from study.errors import DatabaseError, JournalConflictError, JournalError
 from study.grid import parse_grid
-from study.recorder import JournaledRecorder
-from study.runner import RunJob
+from study.job.recorder import JournaledRecorder
+from study.job.runner import RunJob
 from study.store import Store
 
 GRID = """
@@ -313,7 +313,7 @@ def test_a_durable_record_is_readable_by_another_reader_before_the_run_writes_ag
 def test_a_start_record_of_another_config_than_the_runs_is_refused_naming_it(tmp_path):
     """A journal whose start record carries a config other than the one the run was registered with holds
     another run's results (a copied or edited run folder): ingest refuses it, and lands none of its records."""
-    from study import records
+    from study.journal import records
 
     grid, store, _ = _grid_store(tmp_path)
     run = grid.runs[0]
@@ -328,7 +328,7 @@ def test_a_start_record_of_another_config_than_the_runs_is_refused_naming_it(tmp
 
 
 def test_a_result_past_the_runs_budget_is_refused(tmp_path):
-    from study import records
+    from study.journal import records
 
     grid, store, _ = _grid_store(tmp_path)
     run = grid.runs[0]
@@ -369,7 +369,7 @@ def test_a_damaged_journal_salvages_the_highest_attempt_among_its_readable_lines
 def test_ingest_checks_every_record_against_its_schema_before_applying_any(tmp_path):
     """A record that is not a valid one (here an evaluation whose returns are text) is refused by ingest itself,
     naming where it came from, and nothing of its batch lands."""
-    from study import records
+    from study.journal import records
 
     grid, store, _ = _grid_store(tmp_path)
     run = grid.runs[0]

@@ -10,9 +10,9 @@ import shutil
 
 from tiny_grids import tiny_grid
 
-from study import records
 from study.grid import parse_grid
-from study.recorder import JournaledRecorder
+from study.job.recorder import JournaledRecorder
+from study.journal import records
 from study.store import Store
 
 GRID = tiny_grid("ident", launcher="{executor: debug, device: cpu}")

@@ -12,12 +12,12 @@ from pathlib import Path
 import pytest
 from rich.console import Console
 
-from study import launcher
 from study.errors import SchemaVersionError
 from study.grid import parse_grid
-from study.launcher import LaunchReport, launch
-from study.runner import RunJob
-from study.settings import LauncherSettings
+from study.grid.launcher_settings import LauncherSettings
+from study.job.runner import RunJob
+from study.launch import launcher
+from study.launch.launcher import LaunchReport, launch
 from study.store import Store
 from tests.conftest import ROOT, one_line_error, study_cmd, study_main
 

@@ -9,10 +9,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from study import records
 from study.errors import LaunchError
 from study.grid import load_grid, parse_grid
-from study.launcher import plan, retry
+from study.journal import records
+from study.launch.launcher import plan, retry
 from study.store import Store
 from tests.study.tiny_grids import training_grid
 
@@ -94,7 +94,7 @@ def test_probe_evaluates_the_final_policy_under_each_augmentation(tmp_path):
     from click.testing import CliRunner
 
     from study import cli
-    from study.launcher import launch
+    from study.launch.launcher import launch
 
     text = TINY + "probe:\n  episodes: 1\n  include:\n    - {augmentation: {name: pad_crop, pad: 4}}\n"
     path = tmp_path / "tiny.yaml"
@@ -103,7 +103,7 @@ def test_probe_evaluates_the_final_policy_under_each_augmentation(tmp_path):
     grid = load_grid(path)
     assert launch(grid, url, run_root=tmp_path / "runs", progress=False).ok
     # Done: the resume state is released, the policy file alone stays (the grid probes the run: keep auto).
-    from study.retention import checkpoint_of
+    from study.job.retention import checkpoint_of
 
     checkpoint = checkpoint_of(tmp_path / "runs" / "tiny" / grid.runs[0].run_id)
     assert not checkpoint.files("resume") and checkpoint.files("policy") == [checkpoint.policy_path]

@@ -81,7 +81,7 @@ def test_a_claimed_run_whose_heartbeat_stopped_is_recovered_even_if_its_pid_live
     from sqlalchemy import update
 
     from study.grid import parse_grid
-    from study.launcher import plan
+    from study.launch.launcher import plan
     from study.store.models import RunRow
 
     store = Store(f"sqlite:///{tmp_path / 'db.sqlite'}", migrate=True)
@@ -112,8 +112,8 @@ def test_a_lease_is_held_renewed_lost_when_lapsed_and_released_as_the_rule_says(
     """The claim rule in one database, in-process: a run another launcher's lease holds is not claimed; the holder
     may claim it again; a lapsed lease is anyone's; the heartbeat extends the holder's leases and says when its
     run was taken; release frees the runs named, or all; a done run is never claimed."""
-    from study import records
     from study.grid import parse_grid
+    from study.journal import records
 
     store = Store(_url(tmp_path), migrate=True)
     grid = parse_grid(GRID, "leases.yaml")

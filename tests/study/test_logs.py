@@ -17,7 +17,7 @@ from click.testing import CliRunner
 
 from study.cli import _register, cli
 from study.grid import load_grid
-from study.recorder import JournaledRecorder
+from study.job.recorder import JournaledRecorder
 from study.store import Store
 from tests.conftest import ROOT, study_cmd
 

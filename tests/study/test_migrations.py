@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 from sqlalchemy import create_engine, inspect, text
 
-from study import records
 from study.errors import SchemaVersionError
+from study.journal import records
 from study.store import Store
 from study.store.migrations import VIEWS
 from study.store.models import SCHEMA_VERSION, Base

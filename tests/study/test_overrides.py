@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from study.grid import load_grid, parse_grid
-from study.launcher import registered_settings
+from study.launch.launcher import registered_settings
 from study.store import Store
 from tests.conftest import ROOT, one_line_error, study_main
 from tests.study.tiny_grids import tiny_grid

@@ -8,7 +8,7 @@ import os
 import pytest
 
 from study.errors import LaunchError
-from study.packing import PackedJob, available_cpus, split_threads
+from study.launch.packing import PackedJob, available_cpus, split_threads
 
 
 @dataclasses.dataclass
@@ -54,7 +54,7 @@ def test_local_executor_packs_real_runs_into_one_job_with_split_threads(tmp_path
     from test_launcher import tiny  # tests/study is on sys.path
 
     from study.grid import parse_grid
-    from study.launcher import launch
+    from study.launch.launcher import launch
     from study.store import Store
 
     text = tiny(tmp_path, seeds=2, executor="local").read_text().replace(
@@ -75,7 +75,7 @@ def test_local_executor_packs_real_runs_into_one_job_with_split_threads(tmp_path
 def test_a_requeued_pack_skips_its_done_runs(tmp_path):
     from test_results import build_small_db
 
-    from study.packing import _already_done, done_runs
+    from study.launch.packing import _already_done, done_runs
     from study.store import Store
 
     url = f"sqlite:///{tmp_path / 'small.db'}"

@@ -12,15 +12,15 @@ import pandas as pd
 import pytest
 
 from study.grid import load_grid
-from study.progress import progress
-from study.recorder import JournaledRecorder
+from study.job.recorder import JournaledRecorder
+from study.launch.rehearsal import simulate_grids
+from study.read import study_data
+from study.read.progress import progress
 from study.reports import common as c
-from study.reports import data as study_data
 from study.reports.build import build
 from study.reports.registry import load_all
 from study.reports.render import IN_PROGRESS, Context
 from study.reports.studies import curve_label, final_table, write_study_report
-from study.simulate import simulate_grids
 from study.store import Store
 from tests.conftest import ROOT
 

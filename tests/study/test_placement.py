@@ -8,9 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from study import journal, placement
-from study.launcher import run_jobs_for
-from study.settings import LauncherSettings
+from study import journal
+from study.grid.launcher_settings import LauncherSettings
+from study.launch import placement
+from study.launch.launcher import run_jobs_for
 from study.store import Store
 
 POSTGRES = "postgresql+psycopg://augstudy@db.cluster/augstudy"
@@ -78,9 +79,9 @@ def test_a_journal_only_run_done_in_its_journal_is_never_run_again(tmp_path):
     # Before its journal has landed, the database still calls the run pending: a requeued pack skips it on
     # its journal's word, and its recorder refuses to start or resume it (which would reopen its result).
     from study.errors import DatabaseError
-    from study.packing import PackedJob
-    from study.recorder import JournaledRecorder
-    from study.runner import RunJob
+    from study.job.recorder import JournaledRecorder
+    from study.job.runner import RunJob
+    from study.launch.packing import PackedJob
 
     rid, run_dir = "0123456789abcdef", tmp_path / "runs" / "0123456789abcdef"
     where = dict(host="node1", pid=1, device="cpu", job_id="7_0", code_version="v", log_path=None)

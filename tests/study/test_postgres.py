@@ -22,7 +22,7 @@ from test_results import build_small_db  # tests/study is on sys.path (pytest's 
 
 from study import results
 from study.errors import SchemaVersionError
-from study.recorder import JournaledRecorder
+from study.job.recorder import JournaledRecorder
 from study.store import Store
 from study.store.models import SCHEMA_VERSION
 
@@ -185,7 +185,7 @@ def test_launchers_registering_one_study_at_once_on_postgres(pg_url):
 def _bound_cases() -> list[tuple[str, str, dict, bool]]:
     """(name, kind, the record's changes, whether it lands): every record kind with values at each bound of its
     schema and its columns (lands) and just past it (set aside). The run's budget is 1,000 frames."""
-    from study.records import INT_MAX
+    from study.journal.records import INT_MAX
 
     big, past = INT_MAX, INT_MAX + 1
     offset, too_early = "2026-01-31T12:00:00+05:00", "0001-01-01T00:00:00+14:00"
@@ -231,7 +231,7 @@ def _bound_cases() -> list[tuple[str, str, dict, bool]]:
 
 def _bound_journal(run_id: str, kind: str, change: dict) -> list[dict]:
     """A start and the record of ``kind`` with ``change``."""
-    from study import records
+    from study.journal import records
 
     where = dict(host="h", pid=1, device="cpu", job_id=None, code_version="v", run_dir=None, log_path=None)
     start = records.start(run_id, 1, **{**where, **{k: v for k, v in change.items() if k in where},
@@ -295,7 +295,7 @@ def test_every_record_kind_at_and_past_each_bound_lands_or_is_set_aside(backend,
 def test_a_journal_path_longer_than_its_column_is_set_aside_in_one_line(backend, request, tmp_path):
     import json
 
-    from study import records
+    from study.journal import records
     from study.store.ingest import JOURNAL_PATH_MAX
 
     url = f"sqlite:///{tmp_path / 'paths.db'}" if backend == "sqlite" else request.getfixturevalue("pg_url")
@@ -316,7 +316,7 @@ def test_a_journal_path_longer_than_its_column_is_set_aside_in_one_line(backend,
 
 
 def test_a_claim_token_fits_its_column_whatever_the_host_is_called():
-    from study.liveness import _owner_gone, claim_token
+    from study.launch.liveness import _owner_gone, claim_token
 
     token = claim_token("h" * 255, 4_194_304, "f" * 32)  # the longest host name, the largest Linux pid
     assert len(token) <= 64

@@ -1,4 +1,4 @@
-"""study/probe.py: what a probe files each augmentation under (its orchestration runs for real in
+"""study/job/probe.py: what a probe files each augmentation under (its orchestration runs for real in
 tests/study/test_launcher_resume.py, and simulated in tests/study/test_rehearsal.py)."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import dataclasses
 import pytest
 
 from agent.augment import AUGMENTATIONS, build
-from study.probe import strength_of
+from study.job.probe import strength_of
 
 
 @pytest.mark.parametrize("name", [n for n in AUGMENTATIONS if AUGMENTATIONS[n].strength_param])

@@ -1,4 +1,4 @@
-"""Progress lines of a run's log (study.progress): what each says, from the records a run makes."""
+"""Progress lines of a run's log (study.job.progress, by the rule of study.read.progress): what each says, from the records a run makes."""
 
 from __future__ import annotations
 
@@ -6,16 +6,9 @@ import io
 
 import numpy as np
 
-from study.progress import (
-    CLOCK_METRIC,
-    PREFIX,
-    SPEED_METRIC,
-    ProgressRecorder,
-    eta,
-    remaining_seconds,
-    speed,
-    stamp,
-)
+from study.job.progress import PREFIX, ProgressRecorder
+from study.journal.records import CLOCK_METRIC, SPEED_METRIC
+from study.read.progress import eta, remaining_seconds, speed, stamp
 
 
 class Kept:

@@ -8,11 +8,11 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
+import study.launch.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
 from study import results
-from study.analysis import stats
 from study.cli import _register, cli
 from study.errors import AugstudyError
+from study.read import stats
 from tests.conftest import ROOT, one_line_error, study_main
 
 REPS = 200

@@ -1,4 +1,4 @@
-"""study.records: what each journal record kind may say. The valid records are the real recorder's, read back
+"""study.journal.records: what each journal record kind may say. The valid records are the real recorder's, read back
 from a real journal; each invalid one is a valid one with one thing changed, as a person editing a file would."""
 
 from __future__ import annotations
@@ -7,9 +7,10 @@ import copy
 
 import pytest
 
-from study import journal, records
+from study import journal
 from study.errors import JournalError
-from study.recorder import JournaledRecorder
+from study.job.recorder import JournaledRecorder
+from study.journal import records
 
 RUN = "0123456789abcdef"
 

@@ -1,4 +1,4 @@
-"""The dress rehearsal: every grid in grids/, simulated (study.simulate) through the real recorder, journal and
+"""The dress rehearsal: every grid in grids/, simulated (study.job.simulate) through the real recorder, journal and
 ingest path, then every artifact of the paper drawn from it. The grids are the one source of truth: each
 artifact's declared cells must be met by its study's grid, the runs behind each artifact must be exactly the
 grid's runs those cells select, and the planted effects must come out in the numbers the reports print."""
@@ -18,17 +18,17 @@ from matplotlib.colors import to_hex
 from rliable import metrics
 
 from study import results
-from study.analysis import bootstrap
 from study.grid import load_grid
+from study.launch.rehearsal import rehearsal_overrides, simulate_grids
+from study.read import bootstrap
+from study.read.study_data import cell_attributes
 from study.reports import aggregate, style
 from study.reports import common as c
 from study.reports.build import report_all
-from study.reports.data import cell_attributes
 from study.reports.registry import load_all
 from study.reports.render import SIMULATED, Context
 from study.reports.studies import learning_curves
 from study.reports.text_boxes import text_problems
-from study.simulate import rehearsal_overrides, simulate_grids
 from study.store import Store
 from tests.conftest import ROOT
 from tests.study.test_bootstrap import (
@@ -281,7 +281,7 @@ def test_the_site_opens_with_a_verdict_panel_whose_links_resolve(rehearsal):
 
     from browser import panel_contents
 
-    from study.reports import claims
+    from study.read import claims
 
     url, _, _, _, out = rehearsal
     page = (out / "index.html").read_text()

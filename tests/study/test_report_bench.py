@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under, not a CliRunner's
+import study.launch.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under, not a CliRunner's
 from study.cli import _register, cli
 from tests.conftest import ROOT
 from tests.study.test_reports import invoke

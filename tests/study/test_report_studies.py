@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from study import records
-from study.analysis.stats import iqm, iqm_intervals
 from study.grid import parse_grid
+from study.journal import records
+from study.read.stats import iqm, iqm_intervals
 from study.reports.render import Context
 from study.reports.studies import write_study_report
 from study.store import Store

@@ -9,9 +9,9 @@ import pytest
 from click.testing import CliRunner
 
 from agent.config import RunConfig
-from study import records
 from study.cli import _register, cli
 from study.grid import Cell, Grid, LauncherSettings, RunSpec, run_id
+from study.journal import records
 from study.reports.common import paper_csv
 from study.store import Store
 

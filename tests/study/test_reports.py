@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under, not a CliRunner's
-from study import records
+import study.launch.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under, not a CliRunner's
 from study.cli import _register, cli
 from study.grid import parse_grid
-from study.reports import data as study_data
+from study.journal import records
+from study.read import study_data
 from study.reports.registry import load_all
 from study.store import Store
 

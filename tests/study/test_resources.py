@@ -11,10 +11,11 @@ from click.testing import CliRunner
 
 from agent.checkpoint import Checkpoint, _rows, _save
 from agent.replay import ReplayBuffer
-from study import cli, resources
+from study import cli
 from study.errors import GridError, LaunchError
 from study.grid import load_grid, parse_grid
-from study.packing import check_fits
+from study.launch import resources
+from study.launch.packing import check_fits
 from tests.conftest import ROOT
 
 
@@ -75,7 +76,7 @@ def test_a_pack_that_cannot_fit_a_node_is_refused_naming_the_numbers():
 
 
 def test_slurm_asks_the_plans_memory_unless_the_grid_says(tmp_path):
-    from study.runner import RunJob
+    from study.job.runner import RunJob
 
     grid = load_grid(ROOT / "grids" / "hardness_probe.yaml")
     jobs = [RunJob(run_id=r.run_id, db_url="sqlite://", run_dir=str(tmp_path), config=r.config.to_dict(), keep="policy")

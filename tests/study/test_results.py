@@ -8,8 +8,9 @@ import sqlite3
 import numpy as np
 import pytest
 
-from study import records, results
+from study import results
 from study.grid import parse_grid
+from study.journal import records
 from study.store import Store
 
 SMALL_GRID = """

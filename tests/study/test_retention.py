@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from study.grid import load_grid
-from study.retention import HOLD_ENV, HOLD_FILE, checkpoint_of
+from study.job.retention import HOLD_ENV, HOLD_FILE, checkpoint_of
 from study.store import Store
 from tests.conftest import ROOT
 from tests.study.tiny_grids import training_grid
@@ -80,9 +80,9 @@ def test_sigkill_between_finish_and_release_leaves_a_done_run_that_gc_cleans(tmp
 def test_a_relaunch_releases_what_a_done_run_kept_and_its_grid_does_not(tmp_path):
     """A run that kept everything (the job's own default, as every run did before runs released their files) is
     cleaned by the next launch of a grid that keeps nothing; a probe grid's run keeps its policy file."""
-    from study import resources
-    from study.launcher import launch
-    from study.runner import RunJob
+    from study.job.runner import RunJob
+    from study.launch import resources
+    from study.launch.launcher import launch
 
     # 1,500 frames: the evaluations at 0 and 1,000 are each followed by a checkpoint; updates from step 100 on
     grid = load_grid_text(tmp_path, TINY.replace("executor: local, max_parallel: 1", "executor: debug")

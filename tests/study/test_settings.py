@@ -1,4 +1,4 @@
-"""study/settings.py: launcher settings check themselves once, whichever way they are made (a grid's
+"""study/grid/launcher_settings.py: launcher settings check themselves once, whichever way they are made (a grid's
 ``launcher:`` section, command-line overrides, code), and a retry reads them from the study's registered grid."""
 
 from __future__ import annotations
@@ -8,10 +8,10 @@ from test_launcher_resume import TINY  # tests/study is on sys.path
 
 from study.errors import GridError, LaunchError, LauncherSettingError
 from study.grid import load_grid, parse_grid
-from study.importers import IMPORTED
-from study.launcher import registered_settings
-from study.settings import AT_LEAST_ONE, LauncherSettings
+from study.grid.launcher_settings import AT_LEAST_ONE, LauncherSettings
+from study.launch.launcher import registered_settings
 from study.store import Store
+from study.store.importers import IMPORTED
 from tests.conftest import ROOT
 
 BAD = [

@@ -1,4 +1,4 @@
-"""study/simulate.py: the simulate executor through the real command line, marked as simulated, and its
+"""study/job/simulate.py: the simulate executor through the real command line, marked as simulated, and its
 records shaped as a real run's (the same evaluation frames and the same CycAug schedule as agent.train)."""
 
 from __future__ import annotations
@@ -7,12 +7,13 @@ import math
 
 from click.testing import CliRunner
 
-import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
+import study.launch.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
 from agent.augment import build
 from agent.config import AgentConfig, EnvConfig, RunConfig
 from agent.train import train
-from study import results, simulate
+from study import results
 from study.cli import _register, cli
+from study.job import simulate
 from study.store import Store
 from tests.conftest import ROOT
 

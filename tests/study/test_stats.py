@@ -1,4 +1,4 @@
-"""study/analysis/stats.py: the vectorised stratified bootstrap agrees with rliable; helpers are exact."""
+"""study/read/stats.py: the vectorised stratified bootstrap agrees with rliable; helpers are exact."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from study.analysis import bootstrap
-from study.analysis.stats import (
+from study.read import bootstrap
+from study.read.stats import (
     bootstrap_iqm,
     interval_estimates,
     iqm,

@@ -3,9 +3,9 @@ import sqlite3
 
 import pytest
 
-from study import records
 from study.errors import SchemaVersionError
 from study.grid import parse_grid
+from study.journal import records
 from study.store import Store
 from study.store.models import SCHEMA_VERSION, Base
 from tests.study.test_grid import MICRO

@@ -18,12 +18,12 @@ import pytest
 pytest.importorskip("tensorboard")
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
 
-import study.launcher  # noqa: E402,F401 - submitit binds its log handlers to the streams it is imported under
+import study.launch.launcher  # noqa: E402,F401 - submitit binds its log handlers to the streams it is imported under
 from agent.errors import EnvironmentSetupError  # noqa: E402
-from study import tensorboard_events  # noqa: E402
 from study.errors import GridError  # noqa: E402
 from study.grid import load_grid, parse_grid  # noqa: E402
-from study.progress import ProgressRecorder  # noqa: E402
+from study.job import tensorboard_events  # noqa: E402
+from study.job.progress import ProgressRecorder  # noqa: E402
 from study.store import Store, reading  # noqa: E402
 from tests.conftest import ROOT, one_line_error, study_main  # noqa: E402
 
@@ -58,7 +58,7 @@ def micro(tmp_path_factory):
     """The micro grid simulated (the real recorder, journal and ingest path) with the tensorboard setting on."""
     from rich.console import Console
 
-    from study.launcher import launch
+    from study.launch.launcher import launch
 
     tmp = tmp_path_factory.mktemp("micro")
     url = f"sqlite:///{tmp / 'micro.db'}"
@@ -130,7 +130,7 @@ def test_export_refuses_an_unknown_study_in_one_line(micro, monkeypatch, capsys,
 def test_without_tensorboard_the_export_and_the_setting_say_what_to_install(micro, monkeypatch, capsys, tmp_path):
     from rich.console import Console
 
-    from study.launcher import launch
+    from study.launch.launcher import launch
 
     _, url = micro
     monkeypatch.setitem(sys.modules, "torch.utils.tensorboard", None)  # as if tensorboard were not installed
@@ -153,7 +153,7 @@ def test_without_tensorboard_the_export_and_the_setting_say_what_to_install(micr
 
 
 def test_importing_study_and_agent_needs_no_tensorboard():
-    code = ("import sys; import agent.train, study.runner, study.launcher, study.simulate, study.tensorboard_events; "
+    code = ("import sys; import agent.train, study.job.runner, study.launch.launcher, study.job.simulate, study.job.tensorboard_events; "
             "from study.cli import _register; _register(); "
             "bad = [m for m in sys.modules if m.split('.')[0] == 'tensorboard' or m == 'torch.utils.tensorboard']; "
             "assert not bad, bad")
@@ -194,7 +194,7 @@ def test_a_run_job_with_the_setting_on_writes_its_results_as_events(tmp_path, mo
     """The real job, training for real: the recorder ``train`` gets is the progress lines around the TensorBoard
     tee around the journal, and the events say what the database says."""
     import agent.train
-    from study.runner import RunJob
+    from study.job.runner import RunJob
 
     given = []
 
@@ -232,7 +232,7 @@ def test_a_run_job_with_the_setting_on_writes_its_results_as_events(tmp_path, mo
 
 
 def test_a_resumed_run_hides_the_events_after_its_checkpoint_and_a_new_attempt_starts_empty(tmp_path):
-    from study.recorder import JournaledRecorder
+    from study.job.recorder import JournaledRecorder
 
     folder = tmp_path / "run"
     rec = JournaledRecorder("0123456789abcdef", folder, durable=False)

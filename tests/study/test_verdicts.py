@@ -1,6 +1,6 @@
-"""Claim verdicts (study/analysis/verdicts.py, study/reports/claims.py): the paper's words held to its LaTeX, the
+"""Claim verdicts (study/read/verdicts.py, study/read/claims.py): the paper's words held to its LaTeX, the
 rule on hand-made matrices, the verdicts following the simulate executor's plant profiles on the real grids
-(drawn as arrays, study/reports/calibration.py), a small null calibration with its measured rates printed, and
+(drawn as arrays, study/launch/calibration.py), a small null calibration with its measured rates printed, and
 the database path through the command line with unfinished runs."""
 
 from __future__ import annotations
@@ -11,13 +11,14 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
+import study.launch.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
 from study import results
-from study.analysis import verdicts as v
 from study.cli import _register, cli
 from study.grid import load_grid
-from study.reports import calibration, claims
-from study.simulate import rehearsal_overrides, simulate_grids
+from study.launch import calibration
+from study.launch.rehearsal import rehearsal_overrides, simulate_grids
+from study.read import claims
+from study.read import verdicts as v
 from study.store import Store
 from tests.conftest import ROOT
 from tests.study.test_site import TEX

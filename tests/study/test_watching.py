@@ -16,7 +16,7 @@ from rich.console import Console
 
 from study import cli
 from study.commands import doctor
-from study.launch_lines import LaunchLines
+from study.launch.launch_lines import LaunchLines
 from study.store import Store
 from tests.conftest import one_line_error, study_cmd, study_main
 from tests.study.tiny_grids import tiny_grid

@@ -21,7 +21,7 @@ class LauncherSettings:
 
     executor: str = "local"
     """Where runs execute: debug (in this process), local (child processes), slurm (job arrays), or simulate
-    (planted, seeded results in seconds, marked simulated; for rehearsing a study's reports: study.simulate)."""
+    (planted, seeded results in seconds, marked simulated; for rehearsing a study's reports: study.job.simulate)."""
     max_parallel: int = 2
     """Runs executing at once (local executor)."""
     device: str = "auto"
@@ -33,14 +33,14 @@ class LauncherSettings:
     direct_db: bool | None = None
     """Runs write results to the database as they come; false: journal only, landed by `study sync` (which
     launch, status and report run first); unset: false for Slurm jobs on a SQLite database (SQLite's locks
-    hold on one host only), true otherwise (study.placement)."""
+    hold on one host only), true otherwise (study.launch.placement)."""
     partition: str = ""
     """Slurm partition (--partition); empty: the cluster's default."""
     cpus_per_task: int = 0
     """CPUs of each Slurm job (--cpus-per-task); 0: the host's CPU count divided by max_parallel (local)."""
     mem_gb: int = 0
     """Memory of each Slurm job in GB (--mem); 0: what the plan says its runs need at their peak, 10% over
-    (study.resources; `study launch --dry-run` prints it)."""
+    (study.launch.resources; `study launch --dry-run` prints it)."""
     gpus_per_node: int = 0
     """GPUs of each Slurm job (--gpus-per-node); 0: none."""
     array_parallelism: int = 256

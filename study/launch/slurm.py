@@ -1,7 +1,7 @@
 """The Slurm side of the launcher: job arrays through submitit, the scheduler's view of submitted runs.
 
 Arrays are chunked to the cluster's MaxArraySize (``scontrol show config``). Each array element is
-one :class:`study.runner.RunJob` (or several packed by ``runs_per_job``); submitit pickles it, runs
+one :class:`study.job.runner.RunJob` (or several packed by ``runs_per_job``); submitit pickles it, runs
 it on a node and, on USR2 (sent ``signal_delay_s`` before the time limit, or by a preempting
 scheduler / ``scancel --signal=USR2``), calls its ``checkpoint()``, which requeues the same job: it
 resumes from its run's latest checkpoint. No shell command is built from user input: every call is
@@ -17,10 +17,10 @@ from pathlib import Path
 
 import submitit
 
-from study import packing
 from study.errors import LaunchError
 from study.grid import LauncherSettings
-from study.runner import RunJob
+from study.job.runner import RunJob
+from study.launch import packing
 
 ACTIVE_STATES = ("PENDING", "RUNNING", "REQUEUED", "REQUEUE_HOLD", "REQUEUE_FED", "SUSPENDED", "CONFIGURING",
                  "COMPLETING", "RESIZING", "SIGNALING", "STAGE_OUT", "PREEMPTED")

@@ -24,8 +24,8 @@ The planted effects (:data:`MODEL`):
   ``1 + k * strength``, so hardness is linear in strength with slope ``k``.
 - Noise: a run's level varies by 2% (seeded by its run id), each episode by 2% of the level.
 
-Plant profiles (:data:`PROFILES`, chosen by ``$AUGSTUDY_SIMULATE_PROFILE`` or ``simulate_grids(profile=)``) plant
-the paper's claims on purpose, to calibrate the claim verdicts (:mod:`study.reports.claims`): ``as_paper``
+Plant profiles (:data:`PROFILES`, chosen by ``$AUGSTUDY_SIMULATE_PROFILE`` or ``study.launch.rehearsal.simulate_grids(plant=)``) plant
+the paper's claims on purpose, to calibrate the claim verdicts (:mod:`study.read.claims`): ``as_paper``
 makes every claim true as the paper states it, ``reversed`` makes each directional claim false the other way,
 ``null`` gives every compared pair of cells the same expected score. Under a profile a run's level varies from
 seed to seed as the published DrQ-v2 runs of its task do (``paper_data/drqv2_spread.csv``: std / mean over
@@ -47,8 +47,8 @@ from typing import Any
 
 import numpy as np
 
-from study.probe import ProbeJob
-from study.runner import RunJob
+from study.job.probe import ProbeJob
+from study.job.runner import RunJob
 
 MODEL = "planted-effects-1"
 DEVICE = "simulated"
@@ -62,7 +62,7 @@ SCHEMES = {"composing": 0.85, "sampling": 0.9, "mixing": 0.8, "cycling": 1.1}
 VARIANCE = {"cycling": 0.5, "sampling": 2.5, "composing": 1.8, "mixing": 1.5}
 RUN_NOISE, EPISODE_NOISE = 0.02, 0.02
 PROFILE_ENV = "AUGSTUDY_SIMULATE_PROFILE"
-SPREAD = Path(__file__).resolve().parent / "reports" / "paper_data" / "drqv2_spread.csv"
+SPREAD = Path(__file__).resolve().parents[1] / "reports" / "paper_data" / "drqv2_spread.csv"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,7 +118,7 @@ EPISODE_FRAMES = 1000
 
 def quality(spec: dict[str, Any], plant: Profile | None = None) -> float:
     """The planted quality of a resolved augmentation spec (see the module doc) under ``plant``."""
-    from study.reports.data import cell_attributes
+    from study.read.study_data import cell_attributes
 
     plant = plant or PROFILES["planted"]
     if not plant.planted:
@@ -138,8 +138,8 @@ def quality(spec: dict[str, Any], plant: Profile | None = None) -> float:
 def _profile_quality(spec: dict[str, Any], plant: Profile) -> float:
     """Quality under a profile: the planted model with each effect's sign set by the profile; under ``null``
     every op has the same base and no effect moves a score."""
-    from study.reports.claims import PAPER_ORDER  # Finding 4's "better" op of a pair: the first there
-    from study.reports.data import cell_attributes
+    from study.read.claims import PAPER_ORDER  # Finding 4's "better" op of a pair: the first there
+    from study.read.study_data import cell_attributes
 
     a, s = cell_attributes(spec), plant.sign
     members = [_spec(m) for m in spec.get("ops", [])] if a["scheme"] else []
@@ -225,7 +225,7 @@ class SimulatedRunJob(RunJob):
         return DEVICE
 
     def _recorder(self):
-        from study.recorder import JournaledRecorder
+        from study.job.recorder import JournaledRecorder
 
         # Journal only, fsync'd once: the launcher lands every simulated journal in one sync.
         return JournaledRecorder(self.run_id, self.run_dir, self.db_url, direct=False, durable=False,
@@ -241,7 +241,7 @@ class SimulatedRunJob(RunJob):
         return {"simulated": True, "model": MODEL, "profile": profile().name, "speed": dataclasses.asdict(speed)}
 
     def _train(self, config, recorder, device: str, checkpoint, speed):
-        from study import tensorboard_events
+        from study.job import tensorboard_events
 
         with tensorboard_events.live(recorder, self.run_dir, enabled=self.tensorboard, run_id=self.run_id,
                                      config=config.to_dict()) as teed:
@@ -294,55 +294,3 @@ class SimulatedProbeJob(ProbeJob):
             results.append({"augmentation": spec, "returns": returns, "lengths": [500] * self.episodes,
                             "mean_return": float(np.mean(returns))})
         return config.train_steps, results
-
-
-def rehearsal_overrides(path, seeds: int | None = None, evaluations: int | None = None) -> dict[str, Any]:
-    """Grid overrides for a rehearsal: ``seeds`` seeds, and about ``evaluations`` evaluations per run (the
-    grid's own schedule where it has fewer)."""
-    from study.grid import load_grid
-
-    out: dict[str, Any] = {} if seeds is None else {"seeds": seeds}
-    if evaluations:
-        config = load_grid(path, out).runs[0].config
-        every = max(config.eval_every_frames, config.final_frame // evaluations)
-        out["eval"] = {"every_frames": -(-every // 1000) * 1000}
-    return out
-
-
-def simulate_grids(paths, db_url: str, run_root, *, seeds: int | None = None, evaluations: int | None = None,
-                   console=None, plant: str | None = None) -> list:
-    """Register and simulate every grid of ``paths`` (probes included, for grids with a ``probe:``) into
-    ``db_url``, as ``study launch GRID --executor simulate`` and ``study probe GRID --executor simulate``
-    do, optionally at ``seeds`` seeds and about ``evaluations`` evaluations per run, under the plant profile
-    ``plant`` (default: ``$AUGSTUDY_SIMULATE_PROFILE``, else ``planted``). Returns the grids."""
-    name = profile(plant).name
-    before = os.environ.get(PROFILE_ENV)
-    os.environ[PROFILE_ENV] = name  # the executor's jobs read it (in this process or a child)
-    try:
-        return _simulate_grids(paths, db_url, run_root, seeds, evaluations, console)
-    finally:
-        if before is None:
-            os.environ.pop(PROFILE_ENV, None)
-        else:
-            os.environ[PROFILE_ENV] = before
-
-
-def _simulate_grids(paths, db_url: str, run_root, seeds, evaluations, console) -> list:
-    from rich.console import Console
-
-    from study.grid import load_grid
-    from study.launcher import launch
-    from study.probe import probe_grid
-
-    console = console or Console(stderr=True, quiet=True)
-    grids = []
-    for path in paths:
-        grid = load_grid(path, rehearsal_overrides(path, seeds, evaluations))
-        settings = grid.launcher.with_overrides(executor="simulate")
-        report = launch(grid, db_url, run_root=run_root, console=console, progress=False, settings=settings)
-        if report.failed:
-            raise RuntimeError(f"{path}: {len(report.failed)} simulated runs failed: {report.failed[:3]}")
-        if grid.probe is not None:
-            probe_grid(grid, db_url, settings, console, run_root=run_root)
-        grids.append(grid)
-    return grids

@@ -32,7 +32,7 @@ import pandas as pd
 
 from agent.augment import AUGMENTATIONS
 from agent.config import RunConfig
-from study.progress import is_unfinished
+from study.read.progress import is_unfinished
 from study.store import reading
 
 POLICY = [

@@ -3,7 +3,7 @@
 A claim is one or more *parts*; a part is a linear contrast of cells' IQMs, ``effect = sum_c w_c IQM(c)``, whose
 sign the claim states (``effect > 0``): a difference (``{a: 1, b: -1}``), a slope over ordered levels, or the
 mean of several differences. Its interval is the percentile interval of the same contrast over the cells'
-stratified-bootstrap IQMs (:func:`study.analysis.bootstrap.bootstrap_statistics`; cells resampled
+stratified-bootstrap IQMs (:func:`study.read.bootstrap.bootstrap_statistics`; cells resampled
 independently, each task's runs among themselves). The rule (docs/reports.md, "Claim verdicts"):
 
 - a part HOLDS when its ``1 - level`` interval lies above 0, is CONTRADICTED when it lies below 0, else is
@@ -29,7 +29,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from study.analysis.bootstrap import bootstrap_statistics, iqm, stack
+from study.read.bootstrap import bootstrap_statistics, iqm, stack
 
 LEVEL = 0.05
 """The default level: a part's interval is 95%; under no effect at most 5% of parts are wrongly decided."""
@@ -150,3 +150,8 @@ def decide(cells: Mapping[str, np.ndarray], parts: Sequence[Part], level: float 
         raise ValueError(f"level must be in (0, 1); got {level}")
     table = decide_parts(cells, parts, level, reps, seed)
     return combine(table), table.drop(columns="strict_high")
+
+
+def look_level(level: float, waves: Sequence[int]) -> float:
+    """The level of each look: ``level`` shared equally by the planned looks (Bonferroni)."""
+    return level / len(waves)

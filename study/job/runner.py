@@ -18,7 +18,7 @@ from functools import cache
 from pathlib import Path
 
 from study.errors import ClaimLostError, RunClaimedError
-from study.recorder import JournaledRecorder
+from study.job.recorder import JournaledRecorder
 from study.store import Store
 from study.store.store import HEARTBEAT_SECONDS
 
@@ -130,7 +130,7 @@ class RunJob:
     """The plugin modules its launcher read from the grid (``agent.plugins.Plugin.to_dict``: module, where its file
     is, its hash): the only ones the job imports, and only those the run's config records, with the same hash."""
     keep: str = "resume"
-    """What the run keeps on disk once done (``study.retention``, resolved: nothing, policy or resume); the
+    """What the run keeps on disk once done (``study.job.retention``, resolved: nothing, policy or resume); the
     launcher resolves its grid's ``launcher.keep``. Everything unless told."""
     _heartbeat: Heartbeat | None = dataclasses.field(default=None, init=False, repr=False, compare=False)
     """The job's claim while it runs (:meth:`_claim`); its recorder checks it before every record."""
@@ -194,7 +194,7 @@ class RunJob:
 
     def _record_policy(self, recorder: JournaledRecorder, frames: int, action_repeat: int) -> None:
         """The final policy the run wrote (a probe reads it), as a checkpoint row of kind policy."""
-        from study import retention
+        from study.job import retention
 
         path = retention.checkpoint_of(self.run_dir).policy_path
         if path.is_file():
@@ -203,7 +203,7 @@ class RunJob:
     def _release(self, recorder: JournaledRecorder) -> None:
         """Once the finish is recorded (fsync'd in the journal): delete what ``keep`` does not keep. A failure
         here fails nothing (the run is done); the next launch of its grid, or ``study gc``, deletes the rest."""
-        from study import retention
+        from study.job import retention
 
         retention.hold_for_tests(self.run_dir)
         try:
@@ -224,7 +224,7 @@ class RunJob:
         self._heartbeat = Heartbeat(store, self.lease, self.run_id)
         return self._heartbeat
 
-    # -- the steps a simulated run (study.simulate) replaces ------------------------------------------
+    # -- the steps a simulated run (study.job.simulate) replaces ------------------------------------------
     def _setup(self) -> str:
         """Prepare this process (crash stacks, threads, the EGL device); return the torch device."""
         import faulthandler
@@ -252,8 +252,8 @@ class RunJob:
 
     def _train(self, config, recorder: JournaledRecorder, device: str, checkpoint, speed):
         from agent.train import train
-        from study import tensorboard_events
-        from study.progress import ProgressRecorder
+        from study.job import tensorboard_events
+        from study.job.progress import ProgressRecorder
 
         with tensorboard_events.live(recorder, self.run_dir, enabled=self.tensorboard, run_id=self.run_id,
                                      config=config.to_dict(), checkpoint=checkpoint) as teed:

@@ -4,14 +4,14 @@ verdicts"), beside the artifacts they rest on.
 A claim has the paper's words (``paper_data/claims.csv``, copied from its LaTeX; a test holds the copy), the study
 and the figure it rests on, the value it compares (a run's final score, its score at a frame, a training metric,
 a probe's hardness) and its parts: linear contrasts of cells' IQMs whose sign the claim states
-(:class:`study.analysis.verdicts.Part`). The parts are built from the study's *registered* units (runs, or probe
+(:class:`study.read.verdicts.Part`). The parts are built from the study's *registered* units (runs, or probe
 results), so a cell whose runs are not finished is still named and says how many runs it needs; only counted
 units (data.POLICY) enter a score matrix. Verdicts use one run as one sample (its mean final return), never one
 episode: episodes of one run are not independent, and resampling them as if they were would narrow every
 interval (the calibration shows how much).
 
 Where the data come from is a :class:`Source`: the database (:class:`StoreSource`) or the plant of the simulate
-executor drawn directly as arrays, many simulated studies at once (:mod:`study.reports.calibration`).
+executor drawn directly as arrays, many simulated studies at once (:mod:`study.launch.calibration`).
 """
 
 from __future__ import annotations
@@ -27,12 +27,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from study.analysis import verdicts as v
-from study.reports.data import abbreviation
-from study.reports.registry import Cells
-
+from study.read import verdicts as v
+from study.read.study_data import abbreviation
 from study.reports.findings import FUSION_OPS as PAPER_ORDER
 from study.reports.findings import HD_OPS
+from study.reports.registry import Cells
 
 # PAPER_ORDER: the fusion study's six ops, best first as the paper ranks them alone: Finding 4's "better" op of a
 # pair is the one first there (fixed before the data, so that choosing it cannot favour the claim).
@@ -85,7 +84,7 @@ class Claim:
         return plain_text(text).replace("\\%", "%")
 
 
-WORDS = Path(__file__).resolve().parent / "paper_data" / "claims.csv"
+WORDS = Path(__file__).resolve().parents[1] / "reports" / "paper_data" / "claims.csv"
 """claim, title (ours, in words), words (the paper's LaTeX, verbatim: a test holds the copy)."""
 
 
@@ -325,7 +324,7 @@ class Source:
         raise NotImplementedError
 
     def waves(self, study: str) -> tuple[int, ...] | None:
-        """The seed waves of ``study`` if it was run adaptively (study.adaptive), else None."""
+        """The seed waves of ``study`` if it was run adaptively (study.launch.adaptive), else None."""
         return None
 
 
@@ -346,7 +345,7 @@ class StoreSource(Source):
 
     def waves(self, study: str) -> tuple[int, ...] | None:
         if ("waves", study) not in self._cache:
-            from study.adaptive import registered_waves
+            from study.launch.adaptive import registered_waves
 
             self._cache["waves", study] = registered_waves(self.ctx.store, study)
         return self._cache["waves", study]
@@ -490,10 +489,9 @@ def _count(column: pd.Series) -> pd.Series:
 def verdicts(source: Source, claims: Sequence[Claim] | None = None, level: float = v.LEVEL, reps: int = DEFAULT_REPS,
              seed: int = 0) -> tuple[pd.DataFrame, pd.DataFrame]:
     """``(claims, parts)`` verdict tables of ``claims`` (default: every one) on ``source``'s data, at ``level``;
-    the claims on an adaptive study at its per-look level (study.adaptive.look_level: its verdicts were
+    the claims on an adaptive study at its per-look level (study.read.verdicts.look_level: its verdicts were
     decided at every look), said in ``attrs["adaptive"]`` (study -> words). With a simulated source of
     ``sims`` studies, every column ``claim`` is ``"sim|key"``."""
-    from study.adaptive import look_level
 
     claims = list(CLAIMS.values()) if claims is None else list(claims)
     waves = {c.study: source.waves(c.study) for c in claims}
@@ -501,7 +499,7 @@ def verdicts(source: Source, claims: Sequence[Claim] | None = None, level: float
         return _verdicts(source, claims, level, reps, seed)
     groups: dict[float, list[Claim]] = {}
     for c in claims:
-        groups.setdefault(look_level(level, waves[c.study]) if waves[c.study] else level, []).append(c)
+        groups.setdefault(v.look_level(level, waves[c.study]) if waves[c.study] else level, []).append(c)
     tables = [_verdicts(source, members, at, reps, seed) for at, members in groups.items()]
     order = {c.key: i for i, c in enumerate(claims)}
     def joined(i: int) -> pd.DataFrame:
@@ -517,7 +515,7 @@ def verdicts(source: Source, claims: Sequence[Claim] | None = None, level: float
     by_claim.attrs["simulated"] = any(t[0].attrs.get("simulated") for t in tables)
     by_claim.attrs["adaptive"] = {
         study: f"seeds in waves {'/'.join(map(str, w))}; its claims judged at {level:g}/{len(w)} = "
-               f"{look_level(level, w):.4g} per look (Bonferroni over the looks)" for study, w in waves.items() if w}
+               f"{v.look_level(level, w):.4g} per look (Bonferroni over the looks)" for study, w in waves.items() if w}
     return by_claim, by_part
 
 
@@ -561,9 +559,7 @@ def _interval(effect: float, low: float, high: float, relative: float = math.nan
 
 def lines(by_claim: pd.DataFrame, by_part: pd.DataFrame | None = None, level: float = v.LEVEL) -> list[str]:
     """The verdict table as text: one line per claim, then (with ``by_part``) one per part."""
-    from study.reports.render import to_markdown
-
-    from study.reports.render import SIMULATED
+    from study.reports.render import SIMULATED, to_markdown
 
     out = [f"{SIMULATED}: these verdicts rehearse the analysis, they are not findings"] \
         if by_claim.attrs.get("simulated") else []

@@ -14,7 +14,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from study.settings import LauncherSettings
+from study.grid.launcher_settings import LauncherSettings
 
 MOUNTS = "/proc/mounts"
 NETWORK_FILESYSTEMS = frozenset({

@@ -4,7 +4,7 @@ refuses by, written once: rendering a frame, and the torch device asked for.
 Each check returns ``(status, detail, advice)``; the launcher runs those of the jobs it executes on this host
 (debug and local executors) before it claims or submits anything, and refuses in one line on a failure. Slurm
 jobs run on other nodes, which this host cannot speak for: each job's own failure is recorded instead
-(:meth:`study.recorder.JournaledRecorder.fail_unstarted`).
+(:meth:`study.job.recorder.JournaledRecorder.fail_unstarted`).
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 import functools
 
 from study.errors import LaunchError
-from study.settings import LauncherSettings
+from study.grid.launcher_settings import LauncherSettings
 
 OK, WARN, FAIL, SKIP = "ok", "warn", "FAIL", "skip"
 

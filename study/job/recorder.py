@@ -15,8 +15,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from study import journal, records
+from study import journal
 from study.errors import ClaimLostError, DatabaseError, JournalConflictError, ValueRefusedError
+from study.journal import records
 from study.store import Store
 from study.store.ingest import mark_synced
 
@@ -34,7 +35,7 @@ class JournaledRecorder:
         """The token of the launcher's claim this job runs under, written into every record: ingest refuses a
         record of a job that had lost its claim (another launcher's job took the attempt on). None: no claim."""
         self.guard = guard
-        """The job's :class:`study.runner.Heartbeat`: checked before every record (a job whose claim was taken
+        """The job's :class:`study.job.runner.Heartbeat`: checked before every record (a job whose claim was taken
         writes nothing more); None: no claim to check."""
         self.lost = False
         self.database = database
@@ -180,7 +181,7 @@ class JournaledRecorder:
         self._record(records.checkpoint(self.run_id, self.attempt, frame, step, path, kind=kind, size=size))
 
     def release(self, kind: str) -> None:
-        """This run's files of checkpoint ``kind`` were deleted (study.retention)."""
+        """This run's files of checkpoint ``kind`` were deleted (study.job.retention)."""
         self._record(records.release(self.run_id, self.attempt, kind))
 
     def probe(self, frame: int, op_spec: Mapping[str, Any], strength: float, returns: Sequence[float]) -> None:
@@ -245,7 +246,7 @@ class JournaledRecorder:
                                 "finish record); refusing to run it again: `study sync` lands it")
 
     def _record(self, rec: dict[str, Any], conflicts_raise: bool = False) -> None:
-        """Append ``rec`` (built by :mod:`study.records`) to the journal, then land it directly if we can;
+        """Append ``rec`` (built by :mod:`study.journal.records`) to the journal, then land it directly if we can;
         nothing once the job's claim is lost (ClaimLostError)."""
         if self.guard is not None:
             try:

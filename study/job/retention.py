@@ -80,7 +80,7 @@ def study_keep(store, study: str) -> str:
     when that grid no longer reads; ``nothing`` for imported curves (no files)."""
     from study.errors import ConfigError
     from study.grid import parse_grid
-    from study.importers import IMPORTED
+    from study.store.importers import IMPORTED
 
     path, text = store.study_grid(study)
     if path == IMPORTED:
@@ -138,7 +138,8 @@ def leftovers(store, run_root: str | Path, run_ids: Sequence[str] | None = None)
 def collect(store, leftover: Leftover) -> int:
     """Delete ``leftover``'s files, recording each kind released in the run's journal and the database; return
     the bytes freed."""
-    from study import journal, records
+    from study import journal
+    from study.journal import records
 
     def record(kind: str) -> None:
         rec = records.release(leftover.run_id, leftover.attempt, kind)

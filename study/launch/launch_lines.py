@@ -20,7 +20,7 @@ import numpy as np
 from rich.console import Console
 
 from study.console import say
-from study.progress import eta, stamp
+from study.read.progress import eta, stamp
 
 SUMMARY_SECONDS = 300.0
 """Seconds between two summary lines."""

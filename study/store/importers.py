@@ -21,9 +21,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from study import records
 from study.errors import ConfigError
 from study.grid.model import digest
+from study.journal import records
 from study.store import Store
 from study.store.ingest import IngestCounts
 

@@ -9,8 +9,8 @@ seeds (a cell stopped earlier on the seeds it had). A cell whose every claim par
 remaining seeds are *skipped*. Cells no claim uses get every seed (their figures are still drawn).
 
 The schedule is a pure function of the data (:func:`schedule`): the database's finished runs
-(:class:`study.reports.claims.StoreSource`) or many simulated studies at once
-(:class:`study.reports.calibration.PlantSource`), so relaunching after a wave, on any host, continues from
+(:class:`study.read.claims.StoreSource`) or many simulated studies at once
+(:class:`study.launch.calibration.PlantSource`), so relaunching after a wave, on any host, continues from
 what the database holds, and the calibration judges the very rule the launcher follows. A seed is known by its
 rank among the grid's seeds.
 """
@@ -24,29 +24,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from study.analysis import verdicts as v
-from study.reports import claims as cl
+from study.read import claims as cl
+from study.read import verdicts as v
 
 REPS = 1000
 """Bootstrap samples of each look (a decision, not a figure: fewer than the report's)."""
-
-
-def look_level(level: float, waves: Sequence[int]) -> float:
-    """The level of each look: ``level`` shared equally by the planned looks (Bonferroni)."""
-    return level / len(waves)
-
-
-def check_waves(waves: Sequence[int], seeds: int) -> str | None:
-    """What is wrong with ``waves`` for a grid of ``seeds`` seeds, or None."""
-    if not waves or not all(isinstance(w, int) and not isinstance(w, bool) for w in waves):
-        return f"must be a non-empty list of seed counts; got {list(waves)!r}"
-    if waves[0] < 2:
-        return f"the first wave needs at least 2 seeds (an interval needs 2 runs per task); got {waves[0]}"
-    if any(b <= a for a, b in zip(waves, waves[1:], strict=False)):
-        return f"must increase; got {list(waves)}"
-    if waves[-1] != seeds:
-        return f"the last wave must be the grid's seed count ({seeds}); got {waves[-1]}"
-    return None
 
 
 class Truncated(cl.Source):
@@ -132,7 +114,7 @@ def schedule(source: cl.Source, study: str, cells: Sequence[str], waves: Sequenc
              reps: int = REPS, seed: int = 0) -> Schedule:
     """The waves of ``study`` on ``source``: every cell starts with ``waves[0]`` seeds; after each wave whose
     runs are finished (``wave_done(k, seeds)``, ``seeds`` ``(cells, sims)``: default, always: simulated data
-    are all there), the claims on ``study`` are judged on what each cell has at :func:`look_level`, and a
+    are all there), the claims on ``study`` are judged on what each cell has at :func:`study.read.verdicts.look_level`, and a
     cell every one of whose claim parts is decided stops; the others get the next wave."""
     cells, sims = tuple(cells), source.sims
     seeds = np.full((len(cells), sims), waves[0])
@@ -153,7 +135,7 @@ def schedule(source: cl.Source, study: str, cells: Sequence[str], waves: Sequenc
         built = cl.build(truncated, claims)
         uses = part_cells(built)
         matrices, parts, _ = cl.matrices(built, sims)
-        _, by_part = v.decide(matrices, parts, look_level(level, waves), reps, seed + k)
+        _, by_part = v.decide(matrices, parts, v.look_level(level, waves), reps, seed + k)
         by_part = by_part[~by_part.detail.astype(bool)]
         sim = by_part.claim.str.split("|", n=1).str[0].astype(int).to_numpy()
         key = by_part.claim.str.split("|", n=1).str[1].to_numpy()
@@ -232,7 +214,7 @@ def plan(store, grid, waves: Sequence[int], level: float = v.LEVEL, reps: int = 
     todo = () if complete else tuple(runs.run_id[wanted & ~runs.done.to_numpy()])
     frames = runs.run_id.map({r.run_id: r.config.train_frames for r in grid.runs})
     return Plan(got.look, todo, skipped, complete, decisions, int((got.stopped[:, 0] < 0).sum()),
-                look_level(level, waves), int(runs.done.sum()), int(frames[runs.run_id.isin(skipped)].sum()),
+                v.look_level(level, waves), int(runs.done.sum()), int(frames[runs.run_id.isin(skipped)].sum()),
                 int(frames[runs.done].sum()))
 
 
@@ -257,10 +239,10 @@ class _CellKeyed(cl.Source):
 def rehearse(grids_dir, study: str, plant: str, sims: int, waves: Sequence[int], level: float = v.LEVEL,
              reps: int = REPS, seed: int = 0) -> dict:
     """``sims`` simulated studies of ``study`` under ``plant``, each run adaptively and in full: per part the
-    share of studies where the adaptive verdict (its last look, :func:`look_level`) equals the full study's (at
+    share of studies where the adaptive verdict (its last look, :func:`study.read.verdicts.look_level`) equals the full study's (at
     ``level``), where each is decided (HOLDS or CONTRADICTED: wrong under ``null``), the adaptive one at any
     look; and the GPU-hour share (frames of the runs made over the full grid's)."""
-    from study.reports import calibration
+    from study.launch import calibration
 
     source = calibration.PlantSource(grids_dir, plant, sims, waves[-1], seed)
     grid, _ = source._grid(study)
@@ -268,7 +250,7 @@ def rehearse(grids_dir, study: str, plant: str, sims: int, waves: Sequence[int],
     claims = claims_of(study)
     got = schedule(source, study, cells, waves, level=level, reps=reps, seed=seed)
     _, full = cl.verdicts(source, claims, level, reps, seed)
-    _, final = cl.verdicts(Truncated(source, cells, got.seeds), claims, look_level(level, waves), reps,
+    _, final = cl.verdicts(Truncated(source, cells, got.seeds), claims, v.look_level(level, waves), reps,
                            seed + len(waves))
     full, final = full[~full.detail.astype(bool)], final[~final.detail.astype(bool)]
     decided = ~final.verdict.isin((v.UNDECIDED, v.MISSING))
@@ -287,7 +269,7 @@ def _ever_decided(source, study, cells, got: Schedule, waves, level, reps, seed,
     for k in range(len(waves) - 1):
         # the seeds each cell had at look k: its wave's, or its final count if it stopped before
         seeds = np.where((got.stopped >= 0) & (got.stopped < k), got.seeds, np.minimum(got.seeds, waves[k]))
-        _, table = cl.verdicts(Truncated(source, cells, seeds), claims_of(study), look_level(level, waves), reps,
+        _, table = cl.verdicts(Truncated(source, cells, seeds), claims_of(study), v.look_level(level, waves), reps,
                                seed + k)
         table = table[~table.detail.astype(bool)]
         ever |= ~table.verdict.isin((v.UNDECIDED, v.MISSING)).to_numpy()
@@ -314,10 +296,10 @@ def launch(grid, db_url: str, settings, waves: Sequence[int], *, run_root="runs"
     """Launch ``grid`` in ``waves``: each wave's runs of the cells still running seeds, then the next look,
     until the last wave is done (local executors), or one wave submitted (Slurm: launch again once it ends).
     A launcher killed between waves loses nothing: the next launch reads where the study stands from the
-    database. Returns the last wave's :class:`study.launcher.LaunchReport` (None when nothing was left) and the
+    database. Returns the last wave's :class:`study.launch.launcher.LaunchReport` (None when nothing was left) and the
     :class:`Plan` the study stands at."""
-    from study import launcher
     from study.console import say
+    from study.launch import launcher
 
     console = console or launcher.launcher_console()
     settings = settings or grid.launcher
@@ -408,7 +390,7 @@ def dry_run_line(grid, waves: Sequence[int], fps: float, sims: int = 20, reps: i
     """``study launch --dry-run``'s account of an adaptive grid: its GPU-hours at worst (every seed), expected
     (``sims`` studies simulated under the ``as_paper`` plant, whose claims the paper states true) and at least
     (the first wave alone)."""
-    from study.reports import calibration
+    from study.launch import calibration
 
     full = sum(r.config.train_frames for r in grid.runs) / fps / 3600
     first = float(frame_share(grid, np.full((len(grid.cells), 1), waves[0]))[0])
@@ -416,7 +398,7 @@ def dry_run_line(grid, waves: Sequence[int], fps: float, sims: int = 20, reps: i
     source.adopt(grid)
     got = schedule(source, grid.name, [c.key for c in grid.cells], waves, reps=reps)
     expected = float(frame_share(grid, got.seeds).mean())
-    return (f"adaptive (waves {'/'.join(map(str, waves))}, level {look_level(v.LEVEL, waves):.4g} per look): worst "
+    return (f"adaptive (waves {'/'.join(map(str, waves))}, level {v.look_level(v.LEVEL, waves):.4g} per look): worst "
             f"case ~{full:,.1f} GPU-hours (every seed), expected ~{expected * full:,.1f} ({expected:.0%}; {sims} "
             f"studies simulated under the as_paper plant), at least ~{first * full:,.1f} (the first wave)"
             + ("" if claims_of(grid.name) else f"; no claim rests on study {grid.name}: every seed runs"))

@@ -89,7 +89,7 @@ def sweep(store: Store, run_ids: list[str]) -> tuple[list[str], list[str], int, 
 def _fail_unstarted(store: Store, states: dict[str, dict]) -> None:
     """Mark failed the pending runs (``{run_id: run_states entry}``) whose Slurm job ended without any record of
     theirs, each with how the job ended (Slurm's accounting) and its error log."""
-    from study import slurm
+    from study.launch import slurm
 
     ended = slurm.ended_states(sorted({s["job_id"] for s in states.values()}))
     for rid, state in states.items():
@@ -146,7 +146,7 @@ def _slurm_active(job_ids: list[str]) -> set[str] | None:
     """Job ids Slurm still holds; None when no Slurm is reachable from here (or no job id to ask about)."""
     if not job_ids or shutil.which("squeue") is None:
         return set() if not job_ids else None
-    from study import slurm
+    from study.launch import slurm
 
     try:
         return slurm.active_jobs(job_ids)

@@ -13,7 +13,7 @@ with one action), the weights from the networks themselves. What a run holds at 
   evaluation episode stepped in lockstep), measured with software EGL.
 
 On disk while it runs: the replay's chunks (the whole replay, written a chunk per checkpoint), the checkpoint
-twice while it is replaced, and the policy; after it is done: what its keep setting keeps (study.retention).
+twice while it is replaced, and the policy; after it is done: what its keep setting keeps (study.job.retention).
 """
 
 from __future__ import annotations
@@ -97,7 +97,7 @@ def _parameters(obs_shape: tuple[int, ...], action_dim: int, feature_dim: int, h
 def of_run(config, keep: str) -> RunResources:
     """The needs of the run ``config`` (agent.config.RunConfig) that keeps ``keep`` (resolved) once done."""
     from agent import envs
-    from study.retention import DELETES
+    from study.job.retention import DELETES
 
     frame_shape, action_shape = envs.shapes(config.task, config.env)
     per = bytes_per_transition(frame_shape, action_shape)
@@ -158,7 +158,7 @@ def node_memory(settings) -> tuple[int | None, str]:
 def _slurm_memory(partition: str) -> tuple[int | None, str]:
     """The smallest RealMemory of the partition's nodes (``scontrol show partition`` / ``show node``)."""
     from study.errors import LaunchError
-    from study.slurm import _run
+    from study.launch.slurm import _run
 
     try:
         text = _run(["scontrol", "show", "partition", "-o", *([partition] if partition else [])],
@@ -192,7 +192,7 @@ def for_jobs(jobs: Sequence, settings, store=None):
     node's memory; on Slurm with ``mem_gb`` 0, --mem set to what the largest job needs (its runs' peak RAM, 10%
     over) where a node's memory is known (``memory_per_node``, or RealMemory set in slurm.conf). Jobs that are not training runs (probes) count nothing."""
     from agent.config import RunConfig
-    from study.runner import RunJob
+    from study.job.runner import RunJob
 
     runs = [job for job in jobs if isinstance(job, RunJob)]
     asks_memory = settings.executor == "slurm" and not settings.mem_gb
@@ -211,7 +211,7 @@ def for_jobs(jobs: Sequence, settings, store=None):
             if own:
                 store.close()
     ram = [(job.run_id, of_run(RunConfig.from_dict(configs[job.run_id]), job.keep).ram) for job in runs]
-    from study.packing import check_fits
+    from study.launch.packing import check_fits
 
     check_fits([(f"run {rid}", size) for rid, size in ram], settings.runs_per_job, settings)
     if asks_memory and node_memory(settings)[0] is not None:  # a cluster that tracks no node memory refuses any --mem

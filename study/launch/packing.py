@@ -3,7 +3,7 @@
 Used by the local and Slurm executors when ``runs_per_job`` is above 1.
 
 One DrQ-v2 run leaves most of an H100 idle (the environment and rendering are on the CPU), so the
-local and Slurm executors can submit a :class:`PackedJob` of k :class:`study.runner.RunJob` s instead
+local and Slurm executors can submit a :class:`PackedJob` of k :class:`study.job.runner.RunJob` s instead
 of k jobs. Each run gets its own process (own torch thread pool, own EGL context, own crash) with
 ``threads / k`` torch threads; every run records its own results and failure in the database, so a
 failing run never takes the others' results with it. The launcher decides k and which runs share a GPU.
@@ -43,7 +43,7 @@ def available_cpus() -> int:
 def check_fits(per_run_ram: Iterable[tuple[str, int]], runs_per_job: int, settings) -> None:
     """Refuse, in one line naming the numbers, ``runs_per_job`` runs per job that cannot fit a node's memory:
     the largest ``runs_per_job`` of ``per_run_ram`` (``(label, bytes)``) together."""
-    from study.resources import fmt, node_memory
+    from study.launch.resources import fmt, node_memory
 
     if runs_per_job < 2:
         return

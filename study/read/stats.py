@@ -5,7 +5,7 @@ run's final score normalised by its suite's constant (:data:`SCORE_SCALE`). A ta
 than the others has NaN below its last run: NaN means "no run", and the stratified bootstrap
 resamples each task's own runs (so no seed is dropped to make a rectangle). rliable needs equal runs
 per task; :func:`interval_estimates` with ``method="rliable"`` uses the vectorised estimator
-(:mod:`study.analysis.bootstrap`, the one the reports use) for a NaN-padded matrix.
+(:mod:`study.read.bootstrap`, the one the reports use) for a NaN-padded matrix.
 
 rliable's bootstrap draws from numpy's *global* RNG even when given ``random_state``; every call
 here seeds it for the duration of the call and restores it afterwards, so the same scores give
@@ -22,7 +22,7 @@ import numpy as np
 from rliable import library as rly
 from rliable import metrics
 
-from study.analysis import DEFAULT_REPS, bootstrap
+from study.read import DEFAULT_REPS, bootstrap
 
 SCORE_SCALE = {"dmc": 1000.0}
 """Per-suite normalisation constant: a DMC episode's return is at most 1000."""
@@ -74,7 +74,7 @@ def iqm_intervals(score_dict: Mapping[str, np.ndarray], reps: int = DEFAULT_REPS
     return out
 
 
-# -- the vectorised estimator (study.analysis.bootstrap) behind the reports --------------------------------------
+# -- the vectorised estimator (study.read.bootstrap) behind the reports --------------------------------------
 
 def bootstrap_iqm(scores: np.ndarray, reps: int = DEFAULT_REPS, seed: int = 0,
                   confidence: float = 0.95) -> tuple[float, float, float]:

@@ -1,7 +1,7 @@
 """Launch a grid: register its runs, then execute those not done through submitit.
 
 Executors differ by one setting: ``debug`` runs in this process, ``local`` in child processes
-(at most ``max_parallel`` at once), ``slurm`` as job arrays (:mod:`study.slurm`). A run whose process
+(at most ``max_parallel`` at once), ``slurm`` as job arrays (:mod:`study.launch.slurm`). A run whose process
 died (launcher killed, machine rebooted) is found by its host and pid and launched again: it resumes
 its attempt from its latest checkpoint (see :mod:`agent.checkpoint`); one still alive is left alone,
 so relaunching never runs anything twice at once.
@@ -25,14 +25,16 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from agent.plugins import Plugin
-from study import journal, names, packing, placement, resources, retention
+from study import journal, names
 from study.console import data_console, say
 from study.errors import ConfigError, DatabaseError, LaunchError
 from study.grid import Grid
-from study.liveness import claim_token, plan, recover
-from study.preflight import refuse_unready
-from study.runner import RunJob, code_version
-from study.settings import LauncherSettings
+from study.grid.launcher_settings import LauncherSettings
+from study.job import retention
+from study.job.runner import RunJob, code_version
+from study.launch import packing, placement, resources
+from study.launch.liveness import claim_token, plan, recover
+from study.launch.preflight import refuse_unready
 from study.store import Store
 
 JOB_LOG_LINES, JOB_LOG_WIDTH = 40, 300
@@ -130,7 +132,7 @@ def launch(grid: Grid, db_url: str, settings: LauncherSettings | None = None, *,
            ) -> LaunchReport:
     """Register ``grid`` and run (or submit) every run of it that is neither done nor held elsewhere, with
     ``settings`` (default: the grid's own; overrides go through ``LauncherSettings.with_overrides``); with
-    ``only``, of those runs only these (an adaptive study's wave: study.adaptive)."""
+    ``only``, of those runs only these (an adaptive study's wave: study.launch.adaptive)."""
     settings = settings or grid.launcher
     console = console or launcher_console()
     refuse_unready(settings)  # a device or rendering this host lacks: one line, before anything is written
@@ -176,7 +178,7 @@ def refuse_changed_plugins(store: Store, grid: Grid) -> None:
 
 def release_leftovers(store: Store, run_ids: Sequence[str], run_root: str | Path, console: Console) -> None:
     """Delete what done runs of ``run_ids`` still hold that their keep setting does not keep (a job killed between
-    its finish record and its release: study.retention), in one line when there was any."""
+    its finish record and its release: study.job.retention), in one line when there was any."""
     found, _held = retention.leftovers(store, run_root, run_ids)
     if found:
         freed = sum(retention.collect(store, leftover) for leftover in found)
@@ -194,7 +196,7 @@ def start_runs(store: Store, run_dirs: dict[str, str], settings: LauncherSetting
     try:
         _refuse_linked_folders(run_dirs)
         if settings.tensorboard:  # missing tensorboard: one line now, not a failure in every run
-            from study import tensorboard_events
+            from study.job import tensorboard_events
 
             tensorboard_events.require()
         jobs = run_jobs_for(store, run_dirs, settings, owner, from_scratch, plugins)
@@ -226,10 +228,10 @@ def start_runs(store: Store, run_dirs: dict[str, str], settings: LauncherSetting
 def _launch_lines(console: Console, settings: LauncherSettings, progress: bool, title: str, total: int,
                   done: int, store: Store, queued: int):
     """Off a terminal (a log file, a pipe: rich's bar is silent there), the stamped line per run of
-    :mod:`study.launch_lines`; None on a terminal, without progress, or for Slurm (which returns at once)."""
+    :mod:`study.launch.launch_lines`; None on a terminal, without progress, or for Slurm (which returns at once)."""
     if not progress or console.is_terminal or settings.executor == "slurm":
         return None
-    from study.launch_lines import LaunchLines
+    from study.launch.launch_lines import LaunchLines
 
     return LaunchLines(console, title or "runs", total, done, store, queued=queued)
 
@@ -247,12 +249,12 @@ def _refuse_linked_folders(run_dirs: Mapping[str, str]) -> None:
 
 def run_jobs_for(store: Store, run_dirs: dict[str, str], settings: LauncherSettings, owner: str,
                  from_scratch: bool = False, plugins: Sequence[Plugin] = ()) -> list[RunJob]:
-    """One job per run of ``run_dirs``, as ``settings`` say (a :class:`study.simulate.SimulatedRunJob` for the
+    """One job per run of ``run_dirs``, as ``settings`` say (a :class:`study.job.simulate.SimulatedRunJob` for the
     simulate executor). A pack of ``runs_per_job`` runs shares one GPU (``device_index``). ``plugins``: the
     grid's (the job imports those its run's config records; none when the runs are read from the database)."""
     job_class: type[RunJob] = RunJob
     if settings.executor == "simulate":
-        from study.simulate import SimulatedRunJob as job_class
+        from study.job.simulate import SimulatedRunJob as job_class
     simulated = settings.executor == "simulate"
     direct = placement.direct_writes(settings, store.url)
     per_job = settings.runs_per_job if settings.executor in ("local", "slurm") else 1
@@ -270,7 +272,7 @@ def run_jobs_for(store: Store, run_dirs: dict[str, str], settings: LauncherSetti
 
 def run_jobs(jobs: Sequence, settings: LauncherSettings, *, console: Console | None = None,
              store: Store | None = None, on_done: Callable[[], None] = lambda: None, lines=None) -> list[Outcome]:
-    """The one way jobs run: each of ``jobs`` (a :class:`study.runner.RunJob`, a :class:`study.probe.ProbeJob`:
+    """The one way jobs run: each of ``jobs`` (a :class:`study.job.runner.RunJob`, a :class:`study.job.probe.ProbeJob`:
     any picklable callable with ``run_id``, ``run_dir`` and ``db_url``) on the executor of ``settings``, with
     its resources; returns one :class:`Outcome` per job's run, in order.
 
@@ -278,7 +280,7 @@ def run_jobs(jobs: Sequence, settings: LauncherSettings, *, console: Console | N
     ``runs_per_job`` runs is one job); slurm: job arrays with the settings' resources, returned once submitted;
     simulate: in this process, one after the other. ``store`` (default: opened from the jobs' ``db_url``) is
     asked why a job failed; ``on_done`` is called once per run that ends here; ``lines``
-    (:class:`study.launch_lines.LaunchLines`, None: none) hears of each run started and ended.
+    (:class:`study.launch.launch_lines.LaunchLines`, None: none) hears of each run started and ended.
     """
     if not jobs:
         return []
@@ -298,7 +300,7 @@ def run_jobs(jobs: Sequence, settings: LauncherSettings, *, console: Console | N
 
 
 def _submit(jobs: Sequence, settings: LauncherSettings, console: Console) -> list[Outcome]:
-    from study import slurm
+    from study.launch import slurm
 
     folder = Path(jobs[0].run_dir).parent / "submitit" / time.strftime("%Y%m%d-%H%M%S")
     ids = slurm.submit(jobs, settings, folder)
@@ -363,7 +365,7 @@ def registered_settings(store: Store, study: str) -> LauncherSettings:
     """The launcher settings of ``study``'s grid as it was registered (the defaults for a study registered
     without one, e.g. imported curves)."""
     from study.grid import parse_grid
-    from study.importers import IMPORTED
+    from study.store.importers import IMPORTED
 
     path, text = store.study_grid(study)
     if not text.strip() or path == IMPORTED:
@@ -410,7 +412,7 @@ def _retry_dirs(store: Store, runs, todo: list[str], run_root: str | Path, conso
 
 def cancel(db_url: str, study: str) -> list[str]:
     """Cancel the Slurm jobs of a study's unfinished runs and mark those runs failed ('cancelled')."""
-    from study import slurm
+    from study.launch import slurm
 
     store = Store(db_url)
     runs = store.runs_frame(study)
@@ -452,7 +454,7 @@ def _executor(kind: str, folder: Path, timeout_min: int, cpus: int) -> submitit.
 
 def _execute(jobs: Sequence, settings: LauncherSettings, store: Store, console: Console,
              on_done: Callable[[], None], lines=None) -> list[Outcome]:
-    """The debug and local executors: each unit (one job, or several packed into one: study.packing) as one
+    """The debug and local executors: each unit (one job, or several packed into one: study.launch.packing) as one
     submitit job, ``max_parallel`` at a time (debug: one, in this process). Returns outcomes in job order."""
     kind = settings.executor
     parallel = 1 if kind == "debug" else settings.max_parallel

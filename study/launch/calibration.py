@@ -1,6 +1,6 @@
 """The claim verdicts, calibrated: many simulated studies of the real grids at once, drawn as arrays from the
-simulate executor's plant (:mod:`study.simulate`: the same levels, profiles and seed-to-seed spread its runs
-get), judged in one vectorised pass (:func:`study.reports.claims.verdicts` on a :class:`PlantSource`).
+simulate executor's plant (:mod:`study.job.simulate`: the same levels, profiles and seed-to-seed spread its runs
+get), judged in one vectorised pass (:func:`study.read.claims.verdicts` on a :class:`PlantSource`).
 
 - :func:`wrong_rates`: under the ``null`` profile (no effect anywhere) how often each part, and each claim, is
   wrongly decided (HOLDS or CONTRADICTED); the rule promises at most the level.
@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from study import simulate
-from study.analysis import verdicts as v
-from study.reports import claims as cl
-from study.reports.data import cell_attributes
+from study.job import simulate
+from study.read import claims as cl
+from study.read import verdicts as v
+from study.read.study_data import cell_attributes
 
 
 @functools.lru_cache(maxsize=64)

@@ -37,6 +37,11 @@ CHECKPOINT_KINDS = ("resume", "policy")
 A checkpoint record names it in its ``purpose`` field (the ``checkpoints.kind`` column); one without (journals
 before schema 6) is a resume checkpoint."""
 
+SPEED_METRIC = "speed"
+"""The training metric of a run's speed in frames/s (:func:`speed`), recorded with each training episode."""
+CLOCK_METRIC = "recorded_at"
+"""The training metric of the wall time (Unix seconds) of that record: what the ETA counts down from."""
+
 
 INT_MAX = 2**31 - 1
 """The largest integer a record may hold: PostgreSQL's ``integer``, the narrowest column its integers land in
