@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from study.read.study_data import FUSION_SCHEMES
 from study.reports import common as c
 from study.reports import style
-from study.read.study_data import FUSION_SCHEMES
 from study.reports.registry import Cells, artifact
 from study.reports.render import Table, no_runs
 from study.store import reading

@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pandas as pd
 
+from study.read.study_data import abbreviation, cell_attributes
 from study.reports import common as c
 from study.reports import style
-from study.read.study_data import abbreviation, cell_attributes
 from study.reports.registry import Cells, artifact
 from study.reports.render import Table, no_runs
 from study.store import reading

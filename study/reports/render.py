@@ -14,9 +14,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from study.read import PROTOCOLS  # noqa: E402
+from study.read import (
+    PROTOCOLS,  # noqa: E402
+    study_data,  # noqa: E402
+)
 from study.read.stats import DEFAULT_REPS  # noqa: E402
-from study.read import study_data  # noqa: E402
 from study.reports import style  # noqa: E402
 from study.reports.registry import Artifact  # noqa: E402
 

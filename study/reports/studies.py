@@ -14,9 +14,9 @@ import matplotlib.pyplot as plt
 import pandas as pd
 
 from study.errors import ConfigError
+from study.read import study_data
 from study.read.progress import progress as run_progress
 from study.reports import common as c
-from study.read import study_data
 from study.reports import style
 from study.reports.render import (
     FLOAT_FORMAT,
