@@ -9,6 +9,7 @@ face, ``study.results``) above them all.
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import networkx as nx
@@ -19,6 +20,7 @@ LEAVES = {"study", "study.errors", "study.names", "study.console"}
 ENTRY = {"study.cli", "study.__main__", "study.results"}
 
 
+@functools.cache
 def modules() -> dict[str, Path]:
     found = {}
     for package in ("study", "agent"):
@@ -59,6 +61,7 @@ def imports(module: str, path: Path, known) -> set[str]:
     return found
 
 
+@functools.cache
 def graph() -> nx.DiGraph:
     known = modules()
     g = nx.DiGraph()
@@ -129,3 +132,31 @@ def test_the_checker_sees_an_upward_arrow_and_a_cycle(tmp_path):
     g = nx.DiGraph([("study.a.x", t) for t in imports("study.a.x", x, known)]
                    + [("study.a.y", t) for t in imports("study.a.y", y, known)])
     assert [sorted(c) for c in nx.strongly_connected_components(g) if len(c) > 1] == [["study.a.x", "study.a.y"]]
+
+
+MAX_MODULE_LINES, MAX_FUNCTION_LINES = 400, 60
+
+
+def sizes() -> tuple[list[str], list[str]]:
+    """The modules over MAX_MODULE_LINES lines and the functions over MAX_FUNCTION_LINES, in study/ and agent/."""
+    long_modules, long_functions = [], []
+    for module, path in modules().items():
+        text = path.read_text()
+        if text.count("\n") > MAX_MODULE_LINES:
+            long_modules.append(module)
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                if node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES:
+                    long_functions.append(f"{module}.{node.name}")
+    return sorted(long_modules), sorted(long_functions)
+
+
+LONG_TO_MEND = (  # being mended, likewise
+    ["agent.carla", "study.commands.runs", "study.launch.adaptive", "study.launch.launcher", "study.read.claims",
+     "study.reports.findings", "study.store.ingest", "study.store.store"],
+    ["agent.train.train", "study.reports.evaluation.table1"],
+)
+
+
+def test_modules_and_functions_are_short_enough_to_read_in_one_sitting():
+    assert sizes() == LONG_TO_MEND
