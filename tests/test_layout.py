@@ -145,9 +145,9 @@ def sizes() -> tuple[list[str], list[str]]:
         if text.count("\n") > MAX_MODULE_LINES:
             long_modules.append(module)
         for node in ast.walk(ast.parse(text)):
-            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
-                if node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES:
-                    long_functions.append(f"{module}.{node.name}")
+            is_function = isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)
+            if is_function and node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES:
+                long_functions.append(f"{module}.{node.name}")
     return sorted(long_modules), sorted(long_functions)
 
 
