@@ -14,10 +14,11 @@ FRAME_TASK = "cartpole_balance"
 
 
 def _samples(spec, n: int, seed: int = 0):
+    from study.reports.illustrate import augment_samples, render_frame  # noqa: I001 (first: fail fast where it is missing)
+
     import torch
 
     from agent import augment
-    from study.reports.illustrate import augment_samples, render_frame  # first: fail fast where it is missing
 
     frame = render_frame(FRAME_TASK, seed=seed)
     op = augment.build(spec, where="illustration")
