@@ -8,7 +8,6 @@ along channels (the first frame of an episode repeated to fill the stack).
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import functools
 from collections import deque
 from collections.abc import Iterator, Sequence
@@ -18,6 +17,7 @@ import numpy as np
 from agent import rendering
 from agent.config import EnvConfig
 from agent.errors import UnknownKeyError
+from agent.timestep import TimeStep
 
 # Short names DrQ-v2 uses for suite domains; `cup_catch` is ball_in_cup's catch task.
 _DOMAIN_ALIASES = {"ball_in_cup": "cup"}
@@ -72,18 +72,6 @@ def suite_task(task: str) -> tuple[str, str]:
     if short not in _suite_tasks():
         raise UnknownKeyError("DMC suite task", task, _suite_tasks())
     return _suite_tasks()[short]
-
-
-@dataclasses.dataclass
-class TimeStep:
-    """One agent step: the newest frame ``(3, H, W)`` uint8 and the stacked observation ``(3k, H, W)``."""
-
-    frame: np.ndarray
-    observation: np.ndarray
-    reward: float
-    discount: float
-    first: bool
-    last: bool
 
 
 class PixelEnv:
@@ -209,7 +197,9 @@ def make(task: str, seed: int, config: EnvConfig = EnvConfig(), evaluation: bool
 
     task = short_name(task)
     if task in carla.WEATHERS:
-        return carla.CarlaEnv(task, seed, config, evaluation=evaluation)
+        from agent import carla_world
+
+        return carla_world.connect(task, seed, config, evaluation=evaluation)
     return PixelEnv(task, seed, config)
 
 

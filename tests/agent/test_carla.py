@@ -207,7 +207,7 @@ def test_importing_agent_needs_no_carla_client():
     code = ("import sys; sys.modules['carla'] = None\n"  # any `import carla` now fails
             "import agent, agent.envs, agent.carla\n"
             "from agent.errors import EnvironmentSetupError\n"
-            "try:\n    agent.carla._client_library()\nexcept EnvironmentSetupError as e:\n    print(e)\n")
+            "try:\n    agent.carla.client_library()\nexcept EnvironmentSetupError as e:\n    print(e)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert "pip install 'augstudy[carla]'" in out.stdout
