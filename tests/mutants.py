@@ -47,7 +47,7 @@ class Target:
 TARGETS = (
     Target("augment ops", "agent/augment/ops.py", ("PadCrop",), ("tests/agent/test_augment.py",),
            "pad_crop or moves_pixels or identity or exact or seed or build_errors"),
-    Target("augment common", "agent/augment/common.py", ("uniform_upto", "split_pads", "draw_strength"),
+    Target("augment strength", "agent/augment/strength.py", ("uniform_upto", "split_pads", "draw_strength"),
            ("tests/agent/test_augment.py",), "pad_crop or rand_pr or pad_resize or range or strength or build_errors"),
     Target("fusion schemes", "agent/augment/fusion.py", ("Composing", "Sampling", "Mixing"),
            ("tests/agent/test_fusion.py", "tests/agent/test_augment.py"), "test_fusion or fused or bank"),

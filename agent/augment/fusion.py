@@ -11,15 +11,8 @@ from typing import Any
 import torch
 
 from agent.augment.base import Augmentation, Params, build, register
-from agent.augment.common import (
-    as_float,
-    check_bool,
-    check_choice,
-    check_int,
-    check_number,
-    round_for,
-    work_dtype,
-)
+from agent.augment.checks import check_bool, check_choice, check_int, check_number
+from agent.augment.dtypes import as_float, round_for, work_dtype
 from agent.augment.outputs import computed_into_new_batch, new_batch
 from agent.augment.resample import in_blocks, write_block
 from agent.errors import ConfigError

@@ -8,8 +8,9 @@ import math
 import torch
 
 from agent.augment.base import Augmentation, Params, register
-from agent.augment.common import StrengthSpec, check_bool, draw_strength, parse_strength, split_pads
+from agent.augment.checks import check_bool
 from agent.augment.resample import pad_resize, sample_grid
+from agent.augment.strength import StrengthSpec, draw_strength, parse_strength, split_pads
 
 
 @register("rand_pr")

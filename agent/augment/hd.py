@@ -21,16 +21,9 @@ import dataclasses
 import torch
 
 from agent.augment.base import Augmentation, Params, bank_seed, register
-from agent.augment.common import (
-    StrengthSpec,
-    check_bool,
-    check_int,
-    draw_strength,
-    parse_strength,
-    split_pads,
-    uniform_upto,
-)
+from agent.augment.checks import check_bool, check_int
 from agent.augment.resample import gather_shifted, pad_resize
+from agent.augment.strength import StrengthSpec, draw_strength, parse_strength, split_pads, uniform_upto
 from agent.errors import ConfigError
 
 # The eight directions of Translate-HD as unit (dx, dy); +x moves content right, +y moves it down.

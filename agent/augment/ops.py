@@ -7,8 +7,9 @@ import dataclasses
 import torch
 
 from agent.augment.base import Augmentation, Params, register
-from agent.augment.common import StrengthSpec, check_bool, draw_strength, parse_strength, uniform_upto
+from agent.augment.checks import check_bool
 from agent.augment.resample import gather_shifted
+from agent.augment.strength import StrengthSpec, draw_strength, parse_strength, uniform_upto
 
 
 @register("none")

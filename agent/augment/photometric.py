@@ -15,19 +15,11 @@ import math
 import torch
 
 from agent.augment.base import Augmentation, Params, register
-from agent.augment.common import (
-    StrengthSpec,
-    as_float,
-    check_bool,
-    check_number,
-    draw_strength,
-    parse_strength,
-    round_for,
-    uniform_upto,
-    work_dtype,
-)
+from agent.augment.checks import check_bool, check_number
+from agent.augment.dtypes import as_float, round_for, work_dtype
 from agent.augment.outputs import computed_into_new_batch
 from agent.augment.resample import blockwise
+from agent.augment.strength import StrengthSpec, draw_strength, parse_strength, uniform_upto
 from agent.errors import ConfigError
 
 

@@ -3,7 +3,8 @@
 Pixel coordinates put source pixel centres at the integers ``0..H-1`` (the ``align_corners=False``
 convention of ``F.grid_sample`` / ``F.interpolate``), so a shift by whole pixels reads pixels exactly.
 On CPU the gather and the pad-resize run in the compiled loops of :mod:`agent.augment.native` where
-they can (see :func:`native.usable`), and torch's ops otherwise: the same values up to float rounding.
+they can (see :func:`agent.augment.native.usable`), and torch's ops otherwise: the same values up to float
+rounding.
 """
 
 from __future__ import annotations
@@ -16,8 +17,8 @@ from concurrent.futures import ThreadPoolExecutor
 import torch
 import torch.nn.functional as F
 
-from agent.augment import native
-from agent.augment.common import as_float, round_for, work_dtype
+from agent.augment.dtypes import as_float, round_for, work_dtype
+from agent.augment.native import BILINEAR_DTYPES, bilinear, gather, usable
 from agent.augment.outputs import computed_into_new_batch, new_batch
 
 # On CPU a big batch is processed in blocks of this many samples: a (256, 9, 84, 84) float
@@ -106,11 +107,11 @@ def gather_shifted(x: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor,
     """
     n, c, h, w = x.shape
     ho, wo = rows.shape[1], cols.shape[1]
-    if native.usable(x):
+    if usable(x):
         rows = rows if row_valid is None else torch.where(row_valid, rows, -1)
         cols = cols if col_valid is None else torch.where(col_valid, cols, -1)
         rows, cols = rows.to(torch.int32).contiguous(), cols.to(torch.int32).contiguous()
-        return natively(x, (ho, wo), lambda xs, out, a, b: native.gather(xs, out, rows[a:b], cols[a:b]))
+        return natively(x, (ho, wo), lambda xs, out, a, b: gather(xs, out, rows[a:b], cols[a:b]))
     flat = (rows[:, :, None] * w + cols[:, None, :]).reshape(n, 1, ho * wo).expand(n, c, ho * wo)
     source = x.reshape(n, c, h * w)
     out = computed_into_new_batch(torch.gather, source, 2, flat, like=x, shape=(n, c, ho * wo)).view(n, c, ho, wo)
@@ -151,7 +152,7 @@ def resize_source(pad_lo: torch.Tensor, pad_hi: torch.Tensor, size: int) -> torc
 
 def bilinear_taps(coord: torch.Tensor, size: int) -> tuple[torch.Tensor, ...]:
     """The two taps of bilinear sampling at source coordinates ``coord (N, S)`` along an axis of ``size`` pixels,
-    as :func:`native.bilinear` takes them: int32 ``first, second`` and float32 ``first_weight,
+    as :func:`agent.augment.native.bilinear` takes them: int32 ``first, second`` and float32 ``first_weight,
     second_weight``, each ``(N, S)``. A tap outside the image reads zero: it is -1 left of it and
     ``size`` right of it, so that the taps of neighbouring output pixels stay neighbours."""
     first = coord.floor()
@@ -173,10 +174,10 @@ def pad_resize(x: torch.Tensor, pads: torch.Tensor) -> torch.Tensor:
     if not bool(pads.any()):
         return x  # strength 0 is the identity, exactly
     top, bottom, left, right = pads.unbind(1)
-    if native.usable(x, native.BILINEAR_DTYPES):
+    if usable(x, BILINEAR_DTYPES):
         row_taps = bilinear_taps(resize_source(top, bottom, h), h)
         col_taps = bilinear_taps(resize_source(left, right, w), w)
-        return natively(x, (h, w), lambda xs, out, a, b: native.bilinear(
+        return natively(x, (h, w), lambda xs, out, a, b: bilinear(
             xs, out, [t[a:b] for t in row_taps], [t[a:b] for t in col_taps]))
     if _shared(top + bottom) and _shared(left + right):
         return _canvas_resize(x, top, left, int(top[0] + bottom[0]), int(left[0] + right[0]))

@@ -29,7 +29,7 @@ import pathlib
 import torch
 
 from agent.augment import Augmentation, register
-from agent.augment.common import check_number
+from agent.augment.checks import check_number
 
 pathlib.Path(__file__).with_name("IMPORTED").touch()  # the tests' proof that this module was imported
 

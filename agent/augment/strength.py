@@ -1,4 +1,4 @@
-"""Pieces every operation shares: parameter checks, the strength sampler, pad splits, dtype round trips.
+"""Strengths and the pixel counts they become: parsed from a spec, drawn per batch, pads split among sides.
 
 Strength follows the paper's "Customized DA with Controllable Hardness and Diversity": an op has a
 fixed strength ``s`` or a range ``[lo, hi]`` (strength diversity). The strength applied is drawn
@@ -18,41 +18,6 @@ from agent.config import BOUNDS
 from agent.errors import ConfigError
 
 StrengthSpec = int | float | Sequence[int | float]
-
-
-def check_int(value, name: str, *, minimum: int = 0, maximum: int | None = None) -> int:
-    """``value`` as an int in [minimum, maximum], or a ConfigError naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ConfigError(f"{name} must be an integer; got {value!r}")
-    if value < minimum or (maximum is not None and value > maximum):
-        upper = "" if maximum is None else f" and <= {maximum}"
-        raise ConfigError(f"{name} must be >= {minimum}{upper}; got {value!r}")
-    return value
-
-
-def check_bool(value, name: str) -> bool:
-    if not isinstance(value, bool):
-        raise ConfigError(f"{name} must be true or false; got {value!r}")
-    return value
-
-
-def check_number(value, name: str, *, minimum: float | None = None, maximum: float | None = None,
-                 above: float | None = None) -> float:
-    """``value`` as a real number within the bounds (``above``: strictly greater), or a ConfigError naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, Real):
-        raise ConfigError(f"{name} must be a number; got {value!r}")
-    if ((minimum is not None and value < minimum) or (maximum is not None and value > maximum)
-            or (above is not None and value <= above)):
-        bounds = [f">= {minimum}" if minimum is not None else "", f"> {above}" if above is not None else "",
-                  f"<= {maximum}" if maximum is not None else ""]
-        raise ConfigError(f"{name} must be a number {' and '.join(b for b in bounds if b)}; got {value!r}")
-    return value
-
-
-def check_choice(value, name: str, valid: Sequence[str]) -> str:
-    if value not in valid:
-        raise ConfigError(f"{name} must be one of {', '.join(valid)}; got {value!r}")
-    return value
 
 
 MAX_PIXELS = int(BOUNDS["env.image_size"][1])
@@ -116,28 +81,3 @@ def split_pads(total: torch.Tensor, generator: torch.Generator, *, share_axes: b
     top = uniform_upto(vertical, generator)
     left = uniform_upto(horizontal, generator)
     return torch.stack([top, vertical - top, left, horizontal - left], dim=1)
-
-
-def work_dtype(x: torch.Tensor) -> torch.dtype:
-    """The dtype arithmetic on ``x`` runs in: its own if floating, float32 for integer images."""
-    return x.dtype if x.is_floating_point() else torch.float32
-
-
-def as_float(x: torch.Tensor) -> torch.Tensor:
-    """The working copy for arithmetic: float inputs as they are, integer images as float32."""
-    return x if x.is_floating_point() else x.float()
-
-
-def round_for(y: torch.Tensor, x: torch.Tensor, *, clamp: bool = True) -> torch.Tensor:
-    """An arithmetic result made ready for ``x``'s dtype, still in its own: integer images rounded (and clamped).
-
-    ``clamp=False`` skips the clamp when ``y`` is a convex blend of ``x``'s pixels and zero (it cannot
-    leave the range). Converting the result (a copy into an output of ``x``'s dtype) is then exact.
-    """
-    if x.is_floating_point():
-        return y
-    y = y.round_()
-    if clamp:
-        info = torch.iinfo(x.dtype)
-        y = y.clamp_(info.min, info.max)
-    return y
