@@ -11,7 +11,7 @@ import re
 from typing import Any
 
 from agent.errors import ConfigError
-from agent.plugins import check_identity
+from agent.plugin_identity import check_identity
 
 # The bounds of every numeric setting of a run, in one place: each config checks its own fields when built,
 # and a grid checks every value where it is written (top level, axes, per task) with the same table.

@@ -24,6 +24,10 @@ class UnknownKeyError(ConfigError, KeyError):
         return self.args[0]
 
 
+class PluginError(ConfigError):
+    """A plugin cannot be found, imported or trusted; the message says which and what to do."""
+
+
 class EnvironmentSetupError(AugstudyError, RuntimeError):
     """The machine cannot do what was asked (rendering backend, device, ...): says what to do."""
 

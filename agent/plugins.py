@@ -12,23 +12,15 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import importlib
-import re
 import sys
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from agent.errors import ConfigError
+from agent.errors import PluginError
 
-_MODULE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
-_SHA256 = re.compile(r"[0-9a-f]{64}")
 VOCABULARY = ("title", "abbreviation", "strength_param", "strength_unit", "is_fusion")
 """The class attributes of an op that a run records for it (what reports title, colour and plot it by)."""
-
-
-class PluginError(ConfigError):
-    """A plugin cannot be found, imported or trusted; the message says which and what to do."""
-
 
 @dataclasses.dataclass(frozen=True)
 class Plugin:
@@ -53,12 +45,6 @@ class Plugin:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Plugin:
         return cls(**{**data, "ops": tuple(data.get("ops", ()))})
-
-
-def check_module_name(module: Any, where: str) -> str:
-    if not isinstance(module, str) or not _MODULE.fullmatch(module):
-        raise PluginError(f"{where}: must be an importable module name such as my_lab.ops; got {module!r}")
-    return module
 
 
 def file_hash(path: str | Path) -> str:
@@ -159,21 +145,6 @@ def identity(plugin: Plugin, ops: Iterable[str]) -> dict[str, Any]:
     (no location: moving a folder does not change a run's id; a changed file does)."""
     return {"module": plugin.module, "sha256": plugin.sha256, "version": plugin.version,
             "ops": {op: vocabulary(op) for op in sorted(ops)}}
-
-
-def check_identity(entry: Any, where: str) -> dict[str, Any]:
-    """A run config's ``plugins`` entry checked (as data: nothing imported)."""
-    if not isinstance(entry, Mapping) or set(entry) != {"module", "sha256", "version", "ops"}:
-        raise ConfigError(f"{where}: must be a mapping of module, sha256, version and ops; got {entry!r}")
-    check_module_name(entry["module"], f"{where}.module")
-    if not isinstance(entry["sha256"], str) or not _SHA256.fullmatch(entry["sha256"]):
-        raise ConfigError(f"{where}.sha256: must be 64 lower-case hex digits; got {entry['sha256']!r}")
-    if entry["version"] is not None and not isinstance(entry["version"], str):
-        raise ConfigError(f"{where}.version: must be a string or null; got {entry['version']!r}")
-    if not isinstance(entry["ops"], Mapping) or not all(isinstance(k, str) and isinstance(v, Mapping)
-                                                          for k, v in entry["ops"].items()):
-        raise ConfigError(f"{where}.ops: must map op names to their vocabulary; got {entry['ops']!r}")
-    return dict(entry)
 
 
 def ops_of(spec: Any) -> set[str]:

@@ -92,7 +92,8 @@ def _title(spec: dict, task: str) -> str:
                    "sys.path); importing it runs its code. Repeatable.")
 def augment_command(op_name, params, strength, diversity, task, n, seed, size, one_batch, out, list_ops, plugins):
     """Render a real DMC frame and N augmented samples of it (the paper's Rand PR illustration)."""
-    from agent.plugins import check_module_name, load, locate
+    from agent.plugin_identity import check_module_name
+    from agent.plugins import load, locate
 
     for module in plugins:
         load(locate(check_module_name(module, "--plugin"), ["."]))

@@ -6,7 +6,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from agent.plugins import Plugin, PluginError, check_module_name, identity, load, locate, ops_of
+from agent.errors import PluginError
+from agent.plugin_identity import check_module_name
+from agent.plugins import Plugin, identity, load, locate, ops_of
 from study.grid.syntax import Source
 
 

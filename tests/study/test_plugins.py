@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 from sqlalchemy import update
 
-from agent.plugins import PluginError, file_hash, load_checked, locate
+from agent.errors import PluginError
+from agent.plugins import file_hash, load_checked, locate
 from study.store import Store
 from study.store.models import RunRow
 from tests.conftest import one_line_error, study_cmd, study_main
