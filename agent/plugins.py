@@ -19,8 +19,6 @@ from typing import Any
 
 from agent.errors import PluginError
 
-VOCABULARY = ("title", "abbreviation", "strength_param", "strength_unit", "is_fusion")
-"""The class attributes of an op that a run records for it (what reports title, colour and plot it by)."""
 
 @dataclasses.dataclass(frozen=True)
 class Plugin:
@@ -133,8 +131,9 @@ def load(plugin: Plugin) -> Plugin:
 
 
 def vocabulary(op: str) -> dict[str, Any]:
-    """The paper's vocabulary that the op ``op`` declares (:data:`VOCABULARY`)."""
+    """The paper's vocabulary that the op ``op`` declares (:data:`agent.augment.vocabulary.VOCABULARY`)."""
     from agent.augment import AUGMENTATIONS
+    from agent.augment.vocabulary import VOCABULARY
 
     cls = AUGMENTATIONS[op]
     return {k: getattr(cls, k) for k in VOCABULARY}

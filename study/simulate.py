@@ -118,7 +118,7 @@ EPISODE_FRAMES = 1000
 
 def quality(spec: dict[str, Any], plant: Profile | None = None) -> float:
     """The planted quality of a resolved augmentation spec (see the module doc) under ``plant``."""
-    from study.reports.data import cell_attributes
+    from agent.augment.vocabulary import cell_attributes
 
     plant = plant or PROFILES["planted"]
     if not plant.planted:
@@ -138,8 +138,7 @@ def quality(spec: dict[str, Any], plant: Profile | None = None) -> float:
 def _profile_quality(spec: dict[str, Any], plant: Profile) -> float:
     """Quality under a profile: the planted model with each effect's sign set by the profile; under ``null``
     every op has the same base and no effect moves a score."""
-    from study.reports.claims import PAPER_ORDER  # Finding 4's "better" op of a pair: the first there
-    from study.reports.data import cell_attributes
+    from agent.augment.vocabulary import FUSION_OPS, cell_attributes  # Finding 4's "better" op: first there
 
     a, s = cell_attributes(spec), plant.sign
     members = [_spec(m) for m in spec.get("ops", [])] if a["scheme"] else []
@@ -147,7 +146,7 @@ def _profile_quality(spec: dict[str, Any], plant: Profile) -> float:
         gain = (1 + CYCLING_GAIN * s) * (1 + QUANTITY_GAIN * s * (len(members) - 2))
         return gain * float(np.mean([_profile_quality(m, plant) for m in members]))
     if a["scheme"]:
-        first = min(members, key=lambda m: PAPER_ORDER.index(m["name"]) if m["name"] in PAPER_ORDER else 99)
+        first = min(members, key=lambda m: FUSION_OPS.index(m["name"]) if m["name"] in FUSION_OPS else 99)
         return (1 - FUSION_LOSS * s) * _profile_quality(first, plant)
     if a["op"] == "none":
         return BASE["none"]

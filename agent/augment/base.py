@@ -9,16 +9,14 @@ Schedules (CycAug) see the training clock through :meth:`Augmentation.set_step`,
 
 from __future__ import annotations
 
-import ast
 import dataclasses
-import inspect
-import textwrap
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 import torch
 
+from agent.docs import field_docs
 from agent.errors import ConfigError
 from agent.registry import Registry
 
@@ -180,20 +178,7 @@ def d_banks(spec: str | Mapping[str, Any], seed: int) -> list[dict[str, Any]]:
 
 def describe(cls: type[Augmentation]) -> list[tuple[str, Any, str]]:
     """``(field, default, help)`` for each parameter; the help is the attribute docstring under the field."""
-    docs: dict[str, str] = {}
-    for klass in reversed(cls.__mro__):
-        if klass is object or not dataclasses.is_dataclass(klass):
-            continue
-        try:
-            tree = ast.parse(textwrap.dedent(inspect.getsource(klass)))
-        except (OSError, TypeError):
-            continue
-        body = tree.body[0].body
-        for stmt, nxt in zip(body, body[1:], strict=False):
-            if (isinstance(stmt, ast.AnnAssign) and isinstance(stmt.target, ast.Name)
-                    and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)
-                    and isinstance(nxt.value.value, str)):
-                docs[stmt.target.id] = " ".join(nxt.value.value.split())
+    docs = field_docs(cls)
     out = []
     for f in dataclasses.fields(cls):
         if not f.init:

@@ -55,8 +55,8 @@ def op_spec(op: str, params: tuple[str, ...], strength: str | None, diversity: s
 def _title(spec: dict, task: str) -> str:
     """``Rand PR (pad 8) on Walker Run``; a fusion names its members by the paper's abbreviations
     (``CycAug of PC+PR, interval_steps 10000``), not as the nested mappings its spec holds."""
+    from agent.augment.vocabulary import abbreviation, title
     from study.reports.common import task_title
-    from study.reports.data import abbreviation, title
 
     def short(value) -> str:
         if isinstance(value, dict):

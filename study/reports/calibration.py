@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from agent.augment.vocabulary import cell_attributes
 from study import simulate
 from study.analysis import verdicts as v
 from study.reports import claims as cl
-from study.reports.data import cell_attributes
 
 
 @functools.lru_cache(maxsize=64)

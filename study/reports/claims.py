@@ -27,12 +27,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from agent.augment.vocabulary import FUSION_OPS as PAPER_ORDER
+from agent.augment.vocabulary import HD_OPS, abbreviation
 from study.analysis import verdicts as v
-from study.reports.data import abbreviation
 from study.reports.registry import Cells
-
-from study.reports.findings import FUSION_OPS as PAPER_ORDER
-from study.reports.findings import HD_OPS
 
 # PAPER_ORDER: the fusion study's six ops, best first as the paper ranks them alone: Finding 4's "better" op of a
 # pair is the one first there (fixed before the data, so that choosing it cannot favour the claim).

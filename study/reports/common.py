@@ -12,7 +12,6 @@ from study.analysis.stats import SCORE_SCALE, interval_estimates
 from study.reports import style
 from study.progress import progress
 from study.reports.data import StudyData, matrix
-from study.reports.data import title as title
 
 FRAMES = "environment frames"
 IQM_LABEL = "IQM normalised return (return / 1000)"
@@ -202,13 +201,6 @@ def pm(mean, std, digits: int = 0, std_digits: int | None = None) -> str:
     if std is None or (isinstance(std, float) and math.isnan(std)):
         return f"{mean:.{digits}f}"
     return f"{mean:.{digits}f} ± {std:.{digits if std_digits is None else std_digits}f}"
-
-
-def strength_unit(op: str) -> str:
-    """The unit of ``op``'s strength in words (the op declares it: pixels, degrees, fraction)."""
-    from study.reports.data import declared
-
-    return declared(op, "strength_unit", "") or "strength units"
 
 
 def task_title(task: str) -> str:

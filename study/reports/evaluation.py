@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from agent.augment import vocabulary
 from study.reports import common as c
 from study.reports import style
 from study.reports.data import FUSION_SCHEMES
@@ -36,7 +37,7 @@ def method(op: str | None, scheme, published=None) -> str:
     """The paper's name of a run's method; an imported run is its agent's published results."""
     if isinstance(published, str):
         return f"{published} (published)"
-    return OURS.get(scheme or op, c.title(scheme or op))
+    return OURS.get(scheme or op, vocabulary.title(scheme or op))
 
 
 def keys(runs: pd.DataFrame) -> list[str]:
@@ -270,7 +271,7 @@ def variance(ctx, axes):
             continue
         mine = sd.counted[c.drawn(ctx, sd).reindex(sd.counted.index, fill_value=False)]
         sub = m[(m.name == name) & m.run_id.isin(mine.run_id)].merge(mine[["run_id", "op", "scheme"]], on="run_id")
-        sub["method"] = [c.title(s or o) for o, s in zip(sub.op, sub.scheme, strict=True)]
+        sub["method"] = [vocabulary.title(s or o) for o, s in zip(sub.op, sub.scheme, strict=True)]
         sub["key"] = [s or o for o, s in zip(sub.op, sub.scheme, strict=True)]
         agg = sub.groupby(["method", "key", "frame"])["value"].agg(mean="mean", std="std", runs="count").reset_index()
         for (meth, key), g in agg.groupby(["method", "key"]):
@@ -377,6 +378,6 @@ def cycaug(ctx, axes):
     ax.xaxis.set_major_formatter(style.FRAMES_FORMATTER)
     from matplotlib.patches import Patch
 
-    style.figure_legend(axes.flat, ncol=len(ops), handles=[Patch(color=colors[o], label=c.title(o), gid=o)
-                                                           for o in ops])
+    style.figure_legend(axes.flat, ncol=len(ops),
+                        handles=[Patch(color=colors[o], label=vocabulary.title(o), gid=o) for o in ops])
     return set(runs.run_id)

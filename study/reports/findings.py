@@ -9,15 +9,13 @@ import math
 import numpy as np
 import pandas as pd
 
+from agent.augment.vocabulary import FUSION_OPS, HD_OPS, abbreviation, cell_attributes, strength_unit, title
 from study.reports import common as c
 from study.reports import style
-from study.reports.data import abbreviation, cell_attributes
 from study.reports.registry import Cells, artifact
 from study.reports.render import Table, no_runs
 from study.store import reading
 
-HD_OPS = ("pad_resize_hd", "crop_shift_hd", "translate_hd")
-FUSION_OPS = ("pad_crop", "rand_pr", "crop_shift_hd", "translate_hd", "rotate", "cutout")
 FIXED_STRENGTH = 0.0
 """strength_range of a cell whose strength is one value (no strength diversity)."""
 WITHOUT_DA = Cells("w/o DA (the gray line)", {"op": "none"})
@@ -36,7 +34,7 @@ def motivation(ctx, axes):
     curves = c.curves_by(sd, ["op"], c.drawn(ctx, sd), normalise=True)
     ax = axes[0, 0]
     for op, g in curves.groupby("op"):
-        c.plot_curve(ax, g, f"{c.title(op)} (n={g.runs.max()})", key=op)
+        c.plot_curve(ax, g, f"{title(op)} (n={g.runs.max()})", key=op)
     c.frames_axis(ax, "mean normalised return (return / 1000)")
     style.legend(ax)
     return set(sd.counted.run_id[c.drawn(ctx, sd).reindex(sd.counted.index, fill_value=False)])
@@ -56,7 +54,7 @@ def _fixed_groups(sd, where) -> list[tuple[str, float]]:
 
 def _operation_title(op: str, diversity: float) -> str:
     """One of the Hardness figure's six operations: an op at fixed strength diversity and spatial D."""
-    return f"{c.title(op)} (Strength D 0, Spatial D {_diversity_label(diversity)})"
+    return f"{title(op)} (Strength D 0, Spatial D {_diversity_label(diversity)})"
 
 
 @artifact("Hardness", "figure", "hardness", "done runs per -HD op, fixed diversity and strength, plus w/o DA runs",
@@ -70,13 +68,14 @@ def hardness(ctx, axes):
     for ax, (op, d) in zip(axes.T.flat, groups, strict=False):  # columns: ops; rows: diversities
         res = c.iqm_by(ctx, sd, ["strength"], where & (sd.runs.op == op) & (sd.runs.diversity == d))
         results.append(res)
-        ax.plot(res.strength, res.iqm, marker=style.marker(op), color=style.color(op), label=c.title(op), gid=op)
+        ax.plot(res.strength, res.iqm, marker=style.marker(op), color=style.color(op), label=title(op),
+                gid=op)
         ax.fill_between(res.strength.astype(float), res.low.astype(float), res.high.astype(float), alpha=0.2,
                         color=style.color(op))
         if len(baseline):
             ax.axhline(baseline.iqm.iloc[0], color=style.WITHOUT_DA_GREY, lw=1.5, label="w/o DA", gid="none")
         ax.set_title(_operation_title(op, d))
-        ax.set_xlabel(f"strength (hardness), {c.strength_unit(op)}")
+        ax.set_xlabel(f"strength (hardness), {strength_unit(op)}")
         ax.set_xticks(sorted(res.strength.astype(float).unique()))
         ax.set_ylabel(c.IQM_LABEL)
         ax.grid(alpha=0.3)
@@ -103,7 +102,7 @@ def _appendix_hardness(ctx, axes):
         for level, g in curves.groupby("strength"):
             c.plot_curve(left, g, f"strength {level:g}", color=shades.get(level))
         c.frames_axis(left)
-        short = f"{c.title(op)}, Spatial D {_diversity_label(d)}"  # (the task is the figure's; Strength D is 0)
+        short = f"{title(op)}, Spatial D {_diversity_label(d)}"  # (the task is the figure's; Strength D is 0)
         left.set_title(f"{short}: training curves")
         mine = scores.merge(sd.runs.loc[sel, ["run_id", "strength"]], on="run_id")
         if mine.empty:
@@ -114,7 +113,7 @@ def _appendix_hardness(ctx, axes):
         right.errorbar(agg["strength"], agg["mean"], yerr=agg["std"].fillna(0), marker=style.marker(op),
                        color=style.color(op), capsize=3)
         right.set_xticks(sorted(agg["strength"].astype(float)))  # the grid's strength levels
-        right.set_xlabel(f"strength (hardness), {c.strength_unit(op)}")
+        right.set_xlabel(f"strength (hardness), {strength_unit(op)}")
         right.set_ylabel("final return (mean ± std over seeds)")
         right.set_title(f"{short}: final performance")
         right.grid(alpha=0.3)
@@ -159,7 +158,7 @@ def strength_diversity(ctx, axes):
         for d, ls in zip(levels, D_STYLES, strict=False):
             res = c.iqm_by(ctx, sd, ["strength_range"], where & (sd.runs.op == op) & (sd.runs.diversity == d))
             results.append(res)
-            label = f"{c.title(op)}, Spatial D {_diversity_label(d)}"
+            label = f"{title(op)}, Spatial D {_diversity_label(d)}"
             ax.plot(res.strength_range, res.iqm, marker=style.marker(op), color=style.color(op), ls=ls, label=label,
                     gid=f"{op} D={_diversity_label(d)}")
             ax.fill_between(res.strength_range.astype(float), res.low.astype(float), res.high.astype(float),
@@ -167,7 +166,7 @@ def strength_diversity(ctx, axes):
             ax.set_xticks(sorted(res.strength_range.astype(float).unique()))
         if len(baseline):
             ax.axhline(baseline.iqm.iloc[0], color=style.WITHOUT_DA_GREY, lw=1.5, label="w/o DA", gid="none")
-        ax.set_title(c.title(op))
+        ax.set_title(title(op))
         ax.set_xlabel(RANGE_LABEL)
         ax.set_ylabel(c.IQM_LABEL)
         ax.grid(alpha=0.3)
@@ -187,7 +186,7 @@ def _iqm_panels(ctx, axes, by: list[str], xlabel: str):
         res = c.iqm_by(ctx, sd, by, where & (sd.runs.op == op))
         res.attrs["op"] = op
         results.append(res)
-        ax.set_title(c.title(op))
+        ax.set_title(title(op))
         ax.set_xlabel(xlabel)
         ax.set_ylabel(c.IQM_LABEL)
         ax.grid(alpha=0.3)
@@ -210,7 +209,7 @@ def strength_diversity_curves(ctx, axes):
     for row, (op, d) in enumerate(groups[:axes.shape[0]]):
         left, right = axes[row, 0], axes[row, 1]
         sel = where & (sd.runs.op == op) & (sd.runs.diversity == d)
-        short = f"{c.title(op)}, Spatial D {_diversity_label(d)}"
+        short = f"{title(op)}, Spatial D {_diversity_label(d)}"
         curves = c.curves_by(sd, ["strength_range", "strength_lo", "strength_hi"], sel, normalise=True)
         shades = style.level_colors(list(curves.strength_range.unique()))
         for (r, lo, hi), g in curves.groupby(["strength_range", "strength_lo", "strength_hi"]):
@@ -275,19 +274,19 @@ def _spatial_task(ctx, axes, key):
             ax = axes[row, col]
             c.frames_axis(ax)
             if col >= len(strengths):
-                ax.set_title(f"{c.title(op)} on {task}")
+                ax.set_title(f"{title(op)} on {task}")
                 no_runs(ax)
                 continue
             curves = c.curves_by(sd, ["diversity"], where & (sd.runs.strength == strengths[col]))
             shades = style.level_colors(list(curves.diversity.unique()))
             for d, g in curves.groupby("diversity"):
                 c.plot_curve(ax, g, f"D={'∞' if math.isinf(d) else f'{d:g}'}", color=shades.get(d))
-            ax.set_title(f"{c.title(op)}, hardness {strengths[col]:g}")
+            ax.set_title(f"{title(op)}, hardness {strengths[col]:g}")
             if curves.empty:
                 no_runs(ax)
         ax = axes[row, 3]
         s = scores[(scores.task == task) & (scores.op == op)]
-        ax.set_title(f"{c.title(op)}: final return")
+        ax.set_title(f"{title(op)}: final return")
         ax.set_xlabel("spatial diversity D")
         ax.set_ylabel("mean ± std over seeds")
         ax.grid(alpha=0.3)
@@ -371,7 +370,7 @@ def type_diversity(ctx, axes):
                     dark = (grid[i, j] - low) / max(high - low, 1e-9) < 0.6
                     ax.text(j, i, f"{grid[i, j]:.0f}", ha="center", va="center", fontsize=4.5,
                             color="white" if dark else "black")
-        ax.set_title(f"{c.title(scheme)}-based fusion")
+        ax.set_title(f"{title(scheme)}-based fusion")
         if not np.isfinite(grid).any():
             no_runs(ax)
     # one colour scale for the three panels, so its bar is drawn once, beside the last
@@ -455,7 +454,7 @@ def pad_resize(ctx, axes):
         no_runs(ax, "probe_results: pad_crop pad 4, rand_pr strength 16")
         return set()
     agg = sel.groupby("op")["hardness"].agg(["mean", "std", "count"]).reset_index()
-    labels = [f"{c.title(o)}\n(n={n})" for o, n in zip(agg.op, agg["count"], strict=True)]
+    labels = [f"{title(o)}\n(n={n})" for o, n in zip(agg.op, agg["count"], strict=True)]
     ax.bar(labels, agg["mean"], yerr=agg["std"].fillna(0), capsize=4, color=[style.color(o) for o in agg.op])
     ax.axhline(1.0, color=style.WITHOUT_DA_GREY, lw=1, ls="--")
     return set(sel.run_id)
@@ -469,8 +468,8 @@ def hardness_and_strength(ctx, axes):
     h = probe_hardness(ctx, ctx.study_name(ctx.current))
     for ax, op in zip(axes.flat, HD_OPS, strict=True):
         g = h[h.op == op]
-        ax.set_title(c.title(op))
-        ax.set_xlabel(f"strength, {c.strength_unit(op)}")
+        ax.set_title(title(op))
+        ax.set_xlabel(f"strength, {strength_unit(op)}")
         ax.set_ylabel("hardness R(π, M) / R(π, M_aug)")
         ax.grid(alpha=0.3)
         if g.empty:

@@ -33,7 +33,7 @@ KINDS = ("figure", "table")
 @dataclasses.dataclass(frozen=True)
 class Cells:
     """Cells of a study an artifact draws, by the attributes of the runs' resolved augmentation
-    (:func:`study.reports.data.cell_attributes`: op, strength, diversity, scheme, ops, ...)."""
+    (:func:`agent.augment.vocabulary.cell_attributes`: op, strength, diversity, scheme, ops, ...)."""
 
     what: str
     """In words, for ``--list`` and the error when a grid does not provide it."""

@@ -13,6 +13,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import pandas as pd
 
+from agent.augment import vocabulary
 from study.errors import ConfigError
 from study.progress import progress as run_progress
 from study.reports import common as c
@@ -156,15 +157,16 @@ def hardness_figure(ctx: Context, sd: study_data.StudyData):
     fig, axes = plt.subplots(1, len(swept), figsize=(4.6 * len(swept), 3.4), squeeze=False)
     for ax, op in zip(axes.flat, swept, strict=True):
         res = c.iqm_by(ctx, sd, ["strength"], (sd.runs.op == op) & (sd.runs.strength_range.fillna(0) == 0))
-        ax.plot(res.strength, res.iqm, marker=style.marker(op), color=style.color(op), label=c.title(op), gid=op)
+        ax.plot(res.strength, res.iqm, marker=style.marker(op), color=style.color(op),
+                label=vocabulary.title(op), gid=op)
         ax.fill_between(res.strength.astype(float), res.low.astype(float), res.high.astype(float), alpha=0.2,
                         color=style.color(op))
         for ref in references.itertuples():
             color = style.WITHOUT_DA_GREY if ref.op == "none" else style.color(ref.op)
             ax.axhline(ref.iqm, color=color, lw=1.2, ls="-" if ref.op == "none" else "--", gid=ref.op,
                        label=_reference_label(sd, ref.op, ref.cell))
-        ax.set_title(f"{c.title(op)}: hardness")
-        ax.set_xlabel(f"strength (hardness), {c.strength_unit(op)}")
+        ax.set_title(f"{vocabulary.title(op)}: hardness")
+        ax.set_xlabel(f"strength (hardness), {vocabulary.strength_unit(op)}")
         ax.set_xticks(sorted(res.strength.astype(float).unique()))
         ax.set_ylabel(c.IQM_LABEL)
         ax.grid(alpha=0.3)
@@ -179,7 +181,7 @@ def _reference_label(sd: study_data.StudyData, op: str, cell: str) -> str:
     if op == "none":
         return "w/o DA"
     members = sd.runs.loc[sd.runs.cell == cell, "ops"].dropna()
-    return f"{c.title(op)} of {members.iloc[0]}" if len(members) else c.title(op)
+    return f"{vocabulary.title(op)} of {members.iloc[0]}" if len(members) else vocabulary.title(op)
 
 
 def _final_returns(ctx: Context, sd: study_data.StudyData, out: Path, table: pd.DataFrame) -> list[Path]:

@@ -210,9 +210,8 @@ def test_a_plugin_ops_values_are_checked_like_a_builtins_with_the_grids_file_and
 
 def test_a_report_titles_colours_and_plots_a_plugin_op_from_what_its_runs_recorded_without_importing_it():
     from agent.augment import AUGMENTATIONS
+    from agent.augment.vocabulary import cell_attributes, remember_vocabulary, strength_unit, title
     from study.reports import style
-    from study.reports.common import strength_unit
-    from study.reports.data import cell_attributes, remember_vocabulary, title
 
     words = {"title": "Blur Recorded", "abbreviation": "Br", "strength_param": "sigma", "strength_unit": "pixels",
              "is_fusion": False}

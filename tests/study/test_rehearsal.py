@@ -17,13 +17,13 @@ import pytest
 from matplotlib.colors import to_hex
 from rliable import metrics
 
+from agent.augment.vocabulary import cell_attributes
 from study import results
 from study.analysis import bootstrap
 from study.grid import load_grid
 from study.reports import aggregate, style
 from study.reports import common as c
 from study.reports.build import report_all
-from study.reports.data import cell_attributes
 from study.reports.registry import load_all
 from study.reports.render import SIMULATED, Context
 from study.reports.studies import learning_curves

@@ -11,6 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under, not a CliRunner's
+from agent.augment.vocabulary import cell_attributes
 from study import records
 from study.cli import _register, cli
 from study.grid import parse_grid
@@ -217,14 +218,14 @@ def test_a_nan_in_the_final_evaluation_excludes_the_run_and_curves_keep_nan(tmp_
 
 
 def test_cell_attributes_read_a_resolved_augmentation_through_the_ops_vocabulary():
-    a = study_data.cell_attributes({"name": "translate_hd", "strength": [4, 12], "diversity": None})
+    a = cell_attributes({"name": "translate_hd", "strength": [4, 12], "diversity": None})
     assert (a["op"], a["strength"], a["strength_range"], a["diversity"]) == ("translate_hd", 8.0, 8.0, float("inf"))
-    f = study_data.cell_attributes({"name": "mixing", "ops": ["pad_crop", {"name": "rotate"}]})
+    f = cell_attributes({"name": "mixing", "ops": ["pad_crop", {"name": "rotate"}]})
     assert (f["scheme"], f["ops"]) == ("mixing", "PC+Ro")
-    assert json.dumps(study_data.cell_attributes("none")["op"]) == '"none"'
+    assert json.dumps(cell_attributes("none")["op"]) == '"none"'
     for spec, strength in (({"name": "rotate", "degrees": 10.0}, 10.0), ({"name": "cutout", "size": [8, 24]}, 16.0),
                            ({"name": "pad_crop", "pad": 4}, 4.0), ({"name": "color_jitter", "strength": 0.3}, 0.3)):
-        assert study_data.cell_attributes(spec)["strength"] == strength, spec
+        assert cell_attributes(spec)["strength"] == strength, spec
 
 
 def test_paper_data_is_packaged():
