@@ -55,7 +55,7 @@ def op_spec(op: str, params: tuple[str, ...], strength: str | None, diversity: s
 def _title(spec: dict, task: str) -> str:
     """``Rand PR (pad 8) on Walker Run``; a fusion names its members by the paper's abbreviations
     (``CycAug of PC+PR, interval_steps 10000``), not as the nested mappings its spec holds."""
-    from study.read.study_data import abbreviation, title
+    from agent.augment.vocabulary import abbreviation, title
     from study.reports.common import task_title
 
     def short(value) -> str:
@@ -92,7 +92,8 @@ def _title(spec: dict, task: str) -> str:
                    "sys.path); importing it runs its code. Repeatable.")
 def augment_command(op_name, params, strength, diversity, task, n, seed, size, one_batch, out, list_ops, plugins):
     """Render a real DMC frame and N augmented samples of it (the paper's Rand PR illustration)."""
-    from agent.plugins import check_module_name, load, locate
+    from agent.plugin_identity import check_module_name
+    from agent.plugins import load, locate
 
     for module in plugins:
         load(locate(check_module_name(module, "--plugin"), ["."]))

@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from agent.augment.vocabulary import cell_attributes
 from study.job import simulate
 from study.read import claims as cl
 from study.read import verdicts as v
-from study.read.study_data import cell_attributes
 
 
 @functools.lru_cache(maxsize=64)

@@ -27,10 +27,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from agent.augment.vocabulary import FUSION_OPS as PAPER_ORDER
+from agent.augment.vocabulary import HD_OPS, abbreviation
 from study.read import verdicts as v
-from study.read.study_data import abbreviation
-from study.reports.findings import FUSION_OPS as PAPER_ORDER
-from study.reports.findings import HD_OPS
 from study.reports.registry import Cells
 
 # PAPER_ORDER: the fusion study's six ops, best first as the paper ranks them alone: Finding 4's "better" op of a

@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 from sqlalchemy import update
 
-from agent.plugins import PluginError, file_hash, load_checked, locate
+from agent.errors import PluginError
+from agent.plugins import file_hash, load_checked, locate
 from study.store import Store
 from study.store.models import RunRow
 from tests.conftest import one_line_error, study_cmd, study_main
@@ -29,7 +30,7 @@ import pathlib
 import torch
 
 from agent.augment import Augmentation, register
-from agent.augment.common import check_number
+from agent.augment.checks import check_number
 
 pathlib.Path(__file__).with_name("IMPORTED").touch()  # the tests' proof that this module was imported
 
@@ -209,9 +210,8 @@ def test_a_plugin_ops_values_are_checked_like_a_builtins_with_the_grids_file_and
 
 def test_a_report_titles_colours_and_plots_a_plugin_op_from_what_its_runs_recorded_without_importing_it():
     from agent.augment import AUGMENTATIONS
-    from study.read.study_data import cell_attributes, remember_vocabulary, title
+    from agent.augment.vocabulary import cell_attributes, remember_vocabulary, strength_unit, title
     from study.reports import style
-    from study.reports.common import strength_unit
 
     words = {"title": "Blur Recorded", "abbreviation": "Br", "strength_param": "sigma", "strength_unit": "pixels",
              "is_fusion": False}

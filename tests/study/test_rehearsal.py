@@ -17,11 +17,11 @@ import pytest
 from matplotlib.colors import to_hex
 from rliable import metrics
 
+from agent.augment.vocabulary import cell_attributes
 from study import results
 from study.grid import load_grid
 from study.launch.rehearsal import rehearsal_overrides, simulate_grids
 from study.read import bootstrap
-from study.read.study_data import cell_attributes
 from study.reports import aggregate, style
 from study.reports import common as c
 from study.reports.build import report_all
