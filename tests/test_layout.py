@@ -94,14 +94,10 @@ UPWARD_TO_MEND = [  # being mended: each entry goes when its arrow does; none ma
     "study.read.claims -> study.reports.render",
 ]
 CYCLES_TO_MEND = [  # being mended, likewise
-    ["agent.augment", "agent.augment.common", "agent.augment.fusion", "agent.augment.geometric", "agent.augment.hd",
-     "agent.augment.ops", "agent.augment.photometric", "agent.augment.resample", "agent.config", "agent.plugins"],
-    ["agent.carla", "agent.envs"],
     ["study.cli", "study.commands.runs"],
-    ["study.job.simulate", "study.launch.adaptive", "study.launch.calibration", "study.launch.launcher",
-     "study.read.claims", "study.reports.evaluation", "study.reports.fidelity", "study.reports.findings",
-     "study.reports.illustrations", "study.reports.registry", "study.reports.render", "study.reports.setup",
-     "study.reports.site"],
+    ["study.launch.adaptive", "study.launch.calibration", "study.read.claims", "study.reports.evaluation",
+     "study.reports.fidelity", "study.reports.findings", "study.reports.illustrations", "study.reports.registry",
+     "study.reports.render", "study.reports.setup", "study.reports.site"],
     ["study.launch.packing", "study.launch.resources", "study.launch.slurm"],
 ]
 
@@ -152,9 +148,9 @@ def sizes() -> tuple[list[str], list[str]]:
 
 
 LONG_TO_MEND = (  # being mended, likewise
-    ["agent.carla", "study.commands.runs", "study.launch.adaptive", "study.launch.launcher", "study.read.claims",
+    ["study.commands.runs", "study.launch.adaptive", "study.launch.launcher", "study.read.claims",
      "study.reports.findings", "study.store.ingest", "study.store.store"],
-    ["agent.train.train", "study.reports.evaluation.table1"],
+    ["study.reports.evaluation.table1"],
 )
 
 
