@@ -2,8 +2,8 @@
 cycle (lazy imports inside functions included: they are arrows all the same), and agent/ never imports study/.
 
 The stages, lowest first, as docs/architecture.md draws them. A module's stage is its folder; the cross-cutting
-leaves (errors, names, console) sit below every stage, and the entry points (the command line and the notebook
-face, ``study.results``) above them all.
+leaves (errors, names, console, clock) sit below every stage, and the entry points (the command line and the
+notebook face, ``study.results``) above them all.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import networkx as nx
 
 ROOT = Path(__file__).resolve().parents[1]
 STAGES = ("leaves", "grid", "journal", "store", "read", "job", "launch", "reports", "entry")
-LEAVES = {"study", "study.errors", "study.names", "study.console"}
+LEAVES = {"study", "study.errors", "study.names", "study.console", "study.clock"}
 ENTRY = {"study.cli", "study.__main__", "study.results"}
 
 

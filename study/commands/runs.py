@@ -10,6 +10,7 @@ import pandas as pd
 from rich.console import Console
 from rich.table import Table
 
+from study.clock import utcnow
 from study.commands.common import db_option, launcher_options, resolve_db, run_root_option, sync_first
 from study.console import data_console
 from study.store import RUN_STATUSES, Store
@@ -362,7 +363,7 @@ def _open_runs_table(store: Store, study_name: str | None, show_runs: int, count
     for col in ("run", "study", "cell", "task", "seed", "status", "job id", "frames", "last eval", "frames/s", "ETA",
                 "heartbeat", "attempt", "error"):
         detail.add_column(col, no_wrap=col in ("run", "status", "frames"))  # whole, for grep and for the eye
-    utc_now = dt.datetime.now(dt.timezone.utc).replace(tzinfo=None)  # the database's clock: naive UTC
+    utc_now = utcnow()  # the database's clock
     for r in runs.itertuples():
         beat = None if pd.isna(r.lease_until) else (
             utc_now - (r.lease_until - dt.timedelta(seconds=LEASE_SECONDS))).total_seconds()

@@ -12,7 +12,6 @@ Floats are written by Python's json, which spells non-finite values ``NaN``, ``I
 
 from __future__ import annotations
 
-import datetime as dt
 import hashlib
 import json
 import os
@@ -20,6 +19,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from study.clock import utcnow
 from study.errors import JournalError
 
 JOURNAL_NAME = "journal.jsonl"
@@ -154,7 +154,7 @@ def set_aside(path: str | Path) -> Path:
     """Move a journal that cannot land aside, in its own folder (for a person to look at; sync no longer reads
     it) as ``journal.set-aside-<UTC time>.jsonl``; returns where it went."""
     path = Path(path)
-    stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%S%f")
+    stamp = utcnow().strftime("%Y%m%dT%H%M%S%f")
     aside = path.with_name(f"journal.set-aside-{stamp}.jsonl")
     os.replace(path, aside)
     return aside

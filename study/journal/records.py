@@ -22,6 +22,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from study import journal, names
+from study.clock import naive_utc, utcnow
 from study.errors import ConfigError, JournalError
 
 MAX_ATTEMPT = 10_000
@@ -82,7 +83,7 @@ def _optional(check: Callable[[Any], str | None]) -> Callable[[Any], str | None]
 def utc_naive(text: str) -> dt.datetime:
     """The one form a record's time takes: naive UTC (a time with an offset converted; one without is UTC)."""
     when = dt.datetime.fromisoformat(text)
-    return when if when.tzinfo is None else when.astimezone(dt.timezone.utc).replace(tzinfo=None)
+    return naive_utc(when)
 
 
 def _time(v: Any) -> str | None:
@@ -300,7 +301,7 @@ Time = str | None | _Now
 
 def now() -> str:
     """The time now as records hold it: UTC, naive, ISO 8601 (``2026-01-31T12:00:00.123456``)."""
-    return dt.datetime.now(dt.timezone.utc).replace(tzinfo=None).isoformat()
+    return utcnow().isoformat()
 
 
 def _at(time: Time) -> str | None:

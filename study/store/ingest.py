@@ -21,6 +21,7 @@ from sqlalchemy import delete, insert, select, update
 from sqlalchemy.orm import Session
 
 from study import journal
+from study.clock import utcnow
 from study.errors import DatabaseError, JournalConflictError, JournalError, ValueRefusedError
 from study.journal import records as schemas
 from study.store.models import (
@@ -123,10 +124,10 @@ def mark_synced(store, path: Path, run_id: str, records: int) -> None:
     def work(s: Session) -> None:
         row = s.get(JournalProgressRow, key)
         if row is None:
-            s.add(JournalProgressRow(path=key, run_id=run_id, bytes_done=size, records=records, updated_at=_now(),
+            s.add(JournalProgressRow(path=key, run_id=run_id, bytes_done=size, records=records, updated_at=utcnow(),
                                      head=head))
         else:
-            row.run_id, row.bytes_done, row.records, row.updated_at, row.head = run_id, size, records, _now(), head
+            row.run_id, row.bytes_done, row.records, row.updated_at, row.head = run_id, size, records, utcnow(), head
 
     store.write(work, races=JOURNAL_RACES)
 
@@ -162,9 +163,9 @@ def sync_one(store, path: Path) -> IngestCounts:
         run_id = records[0][1]["run_id"] if records else progress.run_id
         if progress is None:
             s.add(JournalProgressRow(path=key, run_id=run_id, bytes_done=end, records=len(records),
-                                     updated_at=_now(), head=head))
+                                     updated_at=utcnow(), head=head))
         else:
-            progress.bytes_done, progress.updated_at, progress.head = end, _now(), head
+            progress.bytes_done, progress.updated_at, progress.head = end, utcnow(), head
             progress.records = (progress.records if offset else 0) + len(records)
         return counts
 
@@ -337,10 +338,6 @@ def _same(a: Any, b: Any) -> bool:
         a, b = float(a), float(b)
         return (math.isnan(a) and math.isnan(b)) or a == b
     return a == b
-
-
-def _now() -> dt.datetime:
-    return dt.datetime.now(dt.timezone.utc).replace(tzinfo=None)
 
 
 def _json_or_none(value: Any) -> str | None:
@@ -535,7 +532,7 @@ def _release(s: Session, c: _Ctx) -> bool:
     c.batch.flush()  # the checkpoint rows of this batch first
     result = s.execute(update(CheckpointRow).where(
         CheckpointRow.run_id == c.run_id, CheckpointRow.attempt <= c.attempt, CheckpointRow.kind == c.key,
-        CheckpointRow.deleted_at.is_(None)).values(deleted_at=_time(c.value["released_at"]) or _now()))
+        CheckpointRow.deleted_at.is_(None)).values(deleted_at=_time(c.value["released_at"]) or utcnow()))
     return result.rowcount > 0
 
 

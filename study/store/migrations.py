@@ -8,7 +8,6 @@ the same path. A test checks that the ladder's result equals the ORM models.
 from __future__ import annotations
 
 import dataclasses
-import datetime as dt
 import uuid
 from collections.abc import Callable
 
@@ -32,6 +31,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.engine import Connection, Engine
 
+from study.clock import utcnow
 from study.errors import SchemaVersionError
 from study.store.models import NAMING, SCHEMA_VERSION
 
@@ -264,7 +264,7 @@ def upgrade(engine: Engine, url_for_messages: str) -> list[int]:
             md = MetaData()
             table = Table("schema_version", md, autoload_with=conn)
             conn.execute(table.insert().values(version=migration.version, description=migration.description,
-                                               applied_at=dt.datetime.now(dt.timezone.utc).replace(tzinfo=None)))
+                                               applied_at=utcnow()))
         applied.append(migration.version)
 
 

@@ -29,6 +29,8 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
+from study.clock import utcnow
+
 SCHEMA_VERSION = 7
 RUN_STATUSES = ("pending", "running", "done", "failed", "preempted")
 
@@ -58,15 +60,11 @@ class Base(DeclarativeBase):
     metadata = MetaData(naming_convention=NAMING)
 
 
-def _now() -> dt.datetime:
-    return dt.datetime.now(dt.timezone.utc).replace(tzinfo=None)
-
-
 class SchemaVersion(Base):
     __tablename__ = "schema_version"
     version: Mapped[int] = mapped_column(Integer, primary_key=True)
     description: Mapped[str] = mapped_column(String(200))
-    applied_at: Mapped[dt.datetime] = mapped_column(default=_now)
+    applied_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
 
 
 class StudyRow(Base):
@@ -76,7 +74,7 @@ class StudyRow(Base):
     grid_path: Mapped[str] = mapped_column(Text, default="")
     grid_text: Mapped[str] = mapped_column(Text, default="")
     grid_hash: Mapped[str] = mapped_column(String(64), default="")
-    created_at: Mapped[dt.datetime] = mapped_column(default=_now)
+    created_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
 
 
 class CellRow(Base):
@@ -114,7 +112,7 @@ class RunRow(Base):
     runtime: Mapped[str | None] = mapped_column(Text)  # JSON: rendering backend, torch/CUDA, threads, SpeedConfig
     run_dir: Mapped[str | None] = mapped_column(Text)
     log_path: Mapped[str | None] = mapped_column(Text)
-    created_at: Mapped[dt.datetime] = mapped_column(default=_now)
+    created_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
     started_at: Mapped[dt.datetime | None]
     finished_at: Mapped[dt.datetime | None]
     wall_seconds: Mapped[float | None] = mapped_column(Float)
@@ -184,7 +182,7 @@ class ProbeResultRow(Base):
     strength: Mapped[float] = mapped_column(Float)
     episode: Mapped[int] = mapped_column(Integer)
     episode_return: Mapped[float] = mapped_column("return", NaNFloat, nullable=True)
-    created_at: Mapped[dt.datetime] = mapped_column(default=_now)
+    created_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
 
 
 class CheckpointRow(Base):
@@ -201,7 +199,7 @@ class CheckpointRow(Base):
     frame: Mapped[int] = mapped_column(Integer)  # environment frames
     step: Mapped[int] = mapped_column(Integer)  # agent steps
     path: Mapped[str] = mapped_column(Text)
-    created_at: Mapped[dt.datetime] = mapped_column(default=_now)
+    created_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
     kind: Mapped[str] = mapped_column(String(16), default="resume", server_default="resume")
     bytes: Mapped[int | None] = mapped_column(BigInteger)  # on disk when written (resume: with the replay chunks)
     deleted_at: Mapped[dt.datetime | None]  # the file was deleted then (a finished run's release, `study gc`)
@@ -215,7 +213,7 @@ class JournalProgressRow(Base):
     run_id: Mapped[str] = mapped_column(String(32))
     bytes_done: Mapped[int] = mapped_column(Integer)
     records: Mapped[int] = mapped_column(Integer)
-    updated_at: Mapped[dt.datetime] = mapped_column(default=_now)
+    updated_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
     head: Mapped[str | None] = mapped_column(String(64))  # the journal's identity (journal.head) when last read
 
 

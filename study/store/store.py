@@ -29,6 +29,7 @@ from sqlalchemy.exc import DatabaseError as SQLAlchemyDatabaseError
 from sqlalchemy.orm import Session, sessionmaker
 
 from study import names
+from study.clock import utcnow
 from study.errors import DatabaseError, ValueRefusedError
 from study.store import migrations, reading
 from study.store.models import (
@@ -131,10 +132,6 @@ def _url_of(location: str | os.PathLike) -> str:
     if database.resolve().is_dir():
         raise DatabaseError(f"{text!r} is a folder, not a database file; {URL_HINT}")
     return parsed.set(database=str(database.resolve())).render_as_string(hide_password=False)
-
-
-def _now() -> dt.datetime:
-    return dt.datetime.now(dt.timezone.utc).replace(tzinfo=None)
 
 
 def make_engine(url: str) -> Engine:
@@ -333,7 +330,7 @@ class Store:
                      runs: Sequence[Mapping[str, Any]]) -> dict[str, int]:
         row = s.scalar(select(StudyRow).where(StudyRow.name == study["name"]))
         if row is None:
-            row = StudyRow(**study, created_at=_now())
+            row = StudyRow(**study, created_at=utcnow())
             s.add(row)
             s.flush()
         known = {c.key: c for c in s.scalars(select(CellRow).where(CellRow.study_id == row.id))}
@@ -355,7 +352,7 @@ class Store:
         _refuse_old_identity(s, self.url, study["name"], members - set(configs), set(configs.values()))
         new = [RunRow(id=r["run_id"], study_id=row.id, cell_id=known[r["cell_key"]].id, task=r["task"],
                       seed=r["seed"], config=configs[r["run_id"]], train_frames=r["train_frames"],
-                      status="pending", attempt=0, frames_done=0, created_at=_now())
+                      status="pending", attempt=0, frames_done=0, created_at=utcnow())
                for r in runs if r["run_id"] not in existing]
         s.add_all(new)
         s.flush()
@@ -370,7 +367,7 @@ class Store:
         runs; ``leased``: the token of the launcher whose claim on the run holds now, else None; ``claimed``:
         whether a launcher claimed the run and has not released it (its lease may have lapsed)."""
         out: dict[str, dict[str, Any]] = {}
-        now = _now()
+        now = utcnow()
         with self.session() as s:
             for chunk in _chunks(list(run_ids), 500):
                 rows = s.execute(select(RunRow.id, RunRow.status, RunRow.host, RunRow.pid, RunRow.attempt,
@@ -390,7 +387,7 @@ class Store:
         return those claimed. Each claim is one conditional UPDATE: of launchers racing for a run, one wins."""
 
         def work(s: Session) -> list[str]:
-            now, got = _now(), []
+            now, got = utcnow(), []
             for rid in run_ids:
                 result = s.execute(update(RunRow).where(
                     RunRow.id == rid, RunRow.status != "done",
@@ -410,7 +407,7 @@ class Store:
 
         def work(s: Session) -> bool:
             s.execute(update(RunRow).where(RunRow.lease_owner == owner, RunRow.status != "done")
-                      .values(lease_until=_now() + dt.timedelta(seconds=seconds)))
+                      .values(lease_until=utcnow() + dt.timedelta(seconds=seconds)))
             return run_id is None or s.scalar(select(RunRow.lease_owner).where(RunRow.id == run_id)) == owner
 
         return self.write(work)
@@ -452,7 +449,7 @@ class Store:
             run.status, run.host, run.pid, run.device, run.job_id = "running", host, pid, device, job_id
             run.code_version, run.run_dir, run.log_path = code_version, run_dir, log_path
             run.runtime = None if runtime is None else json.dumps(runtime, sort_keys=True)
-            run.started_at, run.finished_at, run.error, run.frames_done = _now(), None, None, 0
+            run.started_at, run.finished_at, run.error, run.frames_done = utcnow(), None, None, 0
             run.resumed_at, run.claim = None, None
             return run.attempt
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from study.clock import utcnow
 from study.errors import DatabaseError
 from study.store import Store
 from tests.conftest import ROOT
@@ -92,7 +93,7 @@ def test_a_claimed_run_whose_heartbeat_stopped_is_recovered_even_if_its_pid_live
         store.start_run(rid, host=socket.gethostname(), pid=os.getpid(), device="cpu", job_id=None,
                         code_version="v", run_dir=None, log_path=None)
     assert store.claim([a, b], "launcher-1") == [a, b] and store.claim([a, b, c], "launcher-2") == [c]
-    lapsed = dt.datetime.now(dt.timezone.utc).replace(tzinfo=None) - dt.timedelta(seconds=1)
+    lapsed = utcnow() - dt.timedelta(seconds=1)
     store.write(lambda s: s.execute(update(RunRow).where(RunRow.id == b).values(lease_until=lapsed)))
     todo, running, done = plan(store, [a, b, c])
     assert (todo, sorted(running), done) == ([b], sorted([a, c]), 0)  # b: claimed, no heartbeat: dead
