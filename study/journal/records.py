@@ -199,7 +199,13 @@ def check(where: str, rec: Any) -> dict[str, Any]:
 
 
 def problem_of(rec: Any) -> str | None:
-    """What is wrong with record ``rec``, or None."""
+    """What is wrong with record ``rec``, or None: its envelope first, then its key, then its value."""
+    return (_envelope_problem(rec) or _key_problem(rec["kind"], rec["key"])
+            or _value_problem(rec["kind"], rec["key"], rec["value"]))
+
+
+def _envelope_problem(rec: Any) -> str | None:
+    """What is wrong with the fields every record has (run id, attempt, kind, claim), or None."""
     if not isinstance(rec, dict):
         return f"a record is a mapping; got {type(rec).__name__}"
     missing = sorted({"run_id", "attempt", "kind", "key", "value"} - rec.keys())
@@ -209,7 +215,7 @@ def problem_of(rec: Any) -> str | None:
         names.check_run_id(rec["run_id"], "run_id")
     except ConfigError as e:
         return str(e)
-    kind, attempt, key, value = rec["kind"], rec["attempt"], rec["key"], rec["value"]
+    kind, attempt = rec["kind"], rec["attempt"]
     if _CLAIM(rec.get("claim")):
         return f"{kind} record: claim must be {_CLAIM(rec.get('claim'))}; got {_show(rec.get('claim'))}"
     if kind not in SCHEMAS:
@@ -217,9 +223,14 @@ def problem_of(rec: Any) -> str | None:
                 "newer augstudy?")
     if _int(attempt) or not 1 <= attempt <= MAX_ATTEMPT:
         return f"{kind} record: attempt must be an integer in [1, {MAX_ATTEMPT:,}]; got {attempt!r}"
+    return None
+
+
+def _key_problem(kind: str, key: Any) -> str | None:
+    """What is wrong with the key of a record of a known ``kind``, or None."""
     if not isinstance(key, str):
         return f"{kind} record: key must be a string; got {key!r}"
-    required, optional, int_key = SCHEMAS[kind]
+    _, _, int_key = SCHEMAS[kind]
     if int_key and not (key.isascii() and key.isdigit() and len(key) <= 10 and int(key) <= INT_MAX):
         return (f"{kind} record: key must be a frame or step (an integer in [0, {INT_MAX:,}] as a string); got "
                 f"{_show(key)}")
@@ -228,10 +239,16 @@ def problem_of(rec: Any) -> str | None:
     if kind == "release" and key not in CHECKPOINT_KINDS:
         return f"release record: key must be the kind of checkpoint deleted, one of {', '.join(CHECKPOINT_KINDS)}; " \
                f"got {key[:80]!r}"
+    return None
+
+
+def _value_problem(kind: str, key: str, value: Any) -> str | None:
+    """What is wrong with the value of a record of a known ``kind`` whose key is right, or None."""
     if not isinstance(value, dict):
         return f"{kind} record: value must be a mapping; got {type(value).__name__}"
     if kind == "metrics":
         return _metrics_problem(value)
+    required, optional, _ = SCHEMAS[kind]
     unknown = sorted(value.keys() - required.keys() - optional.keys())
     if unknown:
         return f"{kind} record: unknown field {unknown[0]!r}; fields: {', '.join([*required, *optional])}"
