@@ -580,8 +580,6 @@ def test_rand_pr_in_blocks_equals_the_reference(kernels):
 
 
 def test_color_jitter_equals_sequential_brightness_contrast_saturation_hue():
-    import math as m
-
     x = torch.rand(5, 6, 7, 7, generator=gen(), dtype=torch.float64) * 255
     op = build({"name": "color_jitter", "strength": 0.6})
     p = op.sample(x.shape, generator=gen(3), device="cpu")
@@ -590,8 +588,8 @@ def test_color_jitter_equals_sequential_brightness_contrast_saturation_hue():
     expected = []
     for i in range(5):
         b, c, s = p["factors"][i].double().tolist()
-        t = float(p["hue"][i]) * 2 * m.pi
-        rot = torch.tensor([[1, 0, 0], [0, m.cos(t), -m.sin(t)], [0, m.sin(t), m.cos(t)]], dtype=torch.float64)
+        t = float(p["hue"][i]) * 2 * math.pi
+        rot = torch.tensor([[1, 0, 0], [0, math.cos(t), -math.sin(t)], [0, math.sin(t), math.cos(t)]], dtype=torch.float64)
         frames = []
         for f in x[i].reshape(2, 3, 7, 7):
             y = f * b

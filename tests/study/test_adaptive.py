@@ -16,8 +16,7 @@ from study import results
 from study.errors import ConfigError
 from study.grid import parse_grid
 from study.launch import adaptive, calibration
-from study.read import claims
-from study.read import verdicts as v
+from study.read import claims, verdicts
 from study.store import Store
 from tests.conftest import ROOT, study_cmd, study_main
 
@@ -82,7 +81,7 @@ def test_under_no_effect_wrong_verdicts_over_every_look_stay_under_the_level():
     print("\n" + "\n".join(f"{r['study']}: decided at some look {r['decided_any_look']:.3f}, full study "
                            f"{r['decided_full']:.3f}, {r['parts']} parts x {r['sims']} studies" for r in rates))
     assert all(r["looks"] == 3 for r in rates)
-    assert np.mean([r["decided_any_look"] for r in rates]) <= v.LEVEL
+    assert np.mean([r["decided_any_look"] for r in rates]) <= verdicts.LEVEL
 
 
 def _launch(cmd, env, kill_at: str | None = None) -> str:

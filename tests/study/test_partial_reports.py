@@ -16,7 +16,7 @@ from study.job.recorder import JournaledRecorder
 from study.launch.rehearsal import simulate_grids
 from study.read import study_data
 from study.read.progress import progress
-from study.reports import common as c
+from study.reports import common
 from study.reports.build import build
 from study.reports.registry import load_all
 from study.reports.render import IN_PROGRESS, Context
@@ -78,7 +78,7 @@ def test_curves_draw_unfinished_runs_and_average_only_the_runs_at_each_frame(stu
     assert set(sd.partial.run_id) == {ids[k] for k in (("augmentation=none", 2), ("augmentation=pad_crop", 2),
                                                        (PAD8, 0), (PAD8, 1))}
     assert not set(sd.partial.run_id) & set(sd.curves.run_id)  # the counted curves stay done-only
-    curves = c.curves_by(sd, ["cell", "task"]).set_index(["cell", "frame"])
+    curves = common.curves_by(sd, ["cell", "task"]).set_index(["cell", "frame"])
     done = sd.curves[sd.curves.cell == "augmentation=none"].groupby("frame").mean_return
     none = curves.loc["augmentation=none"]
     assert list(none.reached) == [3, 3, 2] and set(none.drawn) == {3} and set(none.unfinished) == {1}
@@ -145,7 +145,7 @@ def test_a_finished_study_is_drawn_as_before(tmp_path):
     (tmp_path / "micro.yaml").write_text(MICRO)
     simulate_grids([tmp_path / "micro.yaml"], store.url, tmp_path / "runs", seeds=1, evaluations=3)
     sd = study_data.load(store, "micro")
-    curves = c.curves_by(sd, ["cell"])
+    curves = common.curves_by(sd, ["cell"])
     assert sd.partial.empty and (curves.unfinished == 0).all() and (curves.reached == curves.drawn).all()
     assert np.isfinite(curves["mean"]).all()
     index = build(Context(store, reps=50, study_override="micro"), [load_all()["Motivation"]], str(tmp_path / "r"),

@@ -22,8 +22,7 @@ from study.grid import load_grid
 from study.launch.rehearsal import rehearsal_overrides, simulate_grids
 from study.read import bootstrap
 from study.read.study_data import cell_attributes
-from study.reports import aggregate, style
-from study.reports import common as c
+from study.reports import aggregate, common, style
 from study.reports.build import report_all
 from study.reports.registry import load_all
 from study.reports.render import SIMULATED, Context
@@ -119,7 +118,7 @@ def test_the_index_says_the_data_are_simulated(rehearsal):
 
 def _iqm(ctx, study: str, by: list[str]) -> pd.DataFrame:
     sd = ctx.data(study)
-    return c.iqm_by(ctx, sd, by, sd.runs.op != "none")
+    return common.iqm_by(ctx, sd, by, sd.runs.op != "none")
 
 
 def test_planted_hardness_lowers_every_operation(rehearsal):
@@ -128,7 +127,7 @@ def test_planted_hardness_lowers_every_operation(rehearsal):
     assert res.groupby(["op", "diversity"]).size().eq(5).all() and len(res) == 30
     for key, g in res.groupby(["op", "diversity"]):
         assert g.sort_values("strength").iqm.is_monotonic_decreasing, key
-    baseline = c.iqm_by(ctx, ctx.data("hardness"), ["op"], ctx.data("hardness").runs.op == "none")
+    baseline = common.iqm_by(ctx, ctx.data("hardness"), ["op"], ctx.data("hardness").runs.op == "none")
     assert baseline.iqm.item() < res.iqm.min()  # the gray line: w/o DA, below every DA at this budget
 
 
@@ -205,7 +204,7 @@ def test_planted_best_method_wins_table1_and_the_api_agrees(rehearsal):
         finals = results.final_returns(url, study=["dmc", "dmc_without_da"])
     finals["method"] = finals.cell.map({"base": "w/o DA", "augmentation=pad_crop": "DrQ-V2",
                                         "augmentation=rand_pr": "Rand PR"}).fillna("CycAug")
-    api = finals.assign(task=finals.task.map(c.task_title)).groupby(["task", "method"])["score"].mean()
+    api = finals.assign(task=finals.task.map(common.task_title)).groupby(["task", "method"])["score"].mean()
     report = ours.set_index(["task", "method"])["mean"]
     assert np.allclose(api.sort_index().to_numpy(), report.sort_index().to_numpy())
     scores = results.final_scores(url, study="dmc", protocol="runs")

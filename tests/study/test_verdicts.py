@@ -17,8 +17,7 @@ from study.cli import _register, cli
 from study.grid import load_grid
 from study.launch import calibration
 from study.launch.rehearsal import rehearsal_overrides, simulate_grids
-from study.read import claims
-from study.read import verdicts as v
+from study.read import claims, verdicts
 from study.store import Store
 from tests.conftest import ROOT
 from tests.study.test_site import TEX
@@ -46,20 +45,20 @@ def test_the_rule_on_hand_made_matrices():
     cells = _cells(rng, {"a": 0.6, "b": 0.4, "c": 0.5, "d": 0.5})
     cells["one"] = cells["a"][:1]  # one run per task: no interval can be drawn
     cells["weak"] = cells["c"] - 0.038  # contradicted alone, not at level / 2 when two parts decide
-    parts = [v.Part("up", "a over b", {"a": 1, "b": -1}), v.Part("down", "b over a", {"b": 1, "a": -1}),
-             v.Part("same", "c over d", {"c": 1, "d": -1}), v.Part("single", "one over b", {"one": 1, "b": -1}),
-             v.Part("gone", "a over nothing", {"a": 1, "absent": -1}),
-             v.Part("detail", "a over b", {"a": 1, "b": -1}), v.Part("detail", "b over a", {"b": 1, "a": -1}, True),
-             v.Part("two", "a over b", {"a": 1, "b": -1}), v.Part("two", "weak over c", {"weak": 1, "c": -1})]
-    by_claim, by_part = v.decide(cells, parts, reps=1000)
+    parts = [verdicts.Part("up", "a over b", {"a": 1, "b": -1}), verdicts.Part("down", "b over a", {"b": 1, "a": -1}),
+             verdicts.Part("same", "c over d", {"c": 1, "d": -1}), verdicts.Part("single", "one over b", {"one": 1, "b": -1}),
+             verdicts.Part("gone", "a over nothing", {"a": 1, "absent": -1}),
+             verdicts.Part("detail", "a over b", {"a": 1, "b": -1}), verdicts.Part("detail", "b over a", {"b": 1, "a": -1}, True),
+             verdicts.Part("two", "a over b", {"a": 1, "b": -1}), verdicts.Part("two", "weak over c", {"weak": 1, "c": -1})]
+    by_claim, by_part = verdicts.decide(cells, parts, reps=1000)
     verdict = dict(zip(by_claim.claim, by_claim.verdict, strict=True))
-    assert verdict == {"up": v.HOLDS, "down": v.CONTRADICTED, "same": v.UNDECIDED, "single": v.UNDECIDED,
-                       "gone": v.MISSING, "detail": v.HOLDS, "two": v.UNDECIDED}
+    assert verdict == {"up": verdicts.HOLDS, "down": verdicts.CONTRADICTED, "same": verdicts.UNDECIDED, "single": verdicts.UNDECIDED,
+                       "gone": verdicts.MISSING, "detail": verdicts.HOLDS, "two": verdicts.UNDECIDED}
     up = by_part.iloc[0]
     assert up.low < up.effect < up.high and abs(up.relative - up.effect / np.mean(cells["b"])) < 0.02
     weak = by_part[(by_part.claim == "two") & (by_part.part == "weak over c")].iloc[0]
-    assert weak.verdict == v.CONTRADICTED  # its part is; the claim (Bonferroni over its two parts) is not
-    again, _ = v.decide(cells, parts, reps=1000)
+    assert weak.verdict == verdicts.CONTRADICTED  # its part is; the claim (Bonferroni over its two parts) is not
+    again, _ = verdicts.decide(cells, parts, reps=1000)
     assert again.equals(by_claim)  # seeded: the same matrices give the same table
 
 
@@ -73,17 +72,17 @@ def planted():
 def test_as_paper_every_claim_holds(planted):
     by_claim, _ = planted["as_paper"]
     assert len(by_claim) == len(claims.CLAIMS)
-    assert (by_claim.verdict == v.HOLDS).all(), by_claim[["claim", "verdict", "holds", "parts"]].to_string()
+    assert (by_claim.verdict == verdicts.HOLDS).all(), by_claim[["claim", "verdict", "holds", "parts"]].to_string()
 
 
 def test_reversed_every_directional_claim_is_contradicted(planted):
     by_claim, _ = planted["reversed"]
-    assert (by_claim.verdict == v.CONTRADICTED).all(), by_claim[["claim", "verdict"]].to_string()
+    assert (by_claim.verdict == verdicts.CONTRADICTED).all(), by_claim[["claim", "verdict"]].to_string()
 
 
 def test_null_no_claim_holds_or_is_contradicted(planted):
     by_claim, by_part = planted["null"]
-    assert (by_claim.verdict == v.UNDECIDED).all(), by_claim[["claim", "verdict"]].to_string()
+    assert (by_claim.verdict == verdicts.UNDECIDED).all(), by_claim[["claim", "verdict"]].to_string()
     assert by_part.runs.gt(0).all() and by_part.needs.eq("").all()
 
 
@@ -91,10 +90,10 @@ def test_null_calibration_wrong_verdicts_at_most_the_level():
     """20 simulated null studies of every grid at once (the full size: ``study bench verdicts``)."""
     sims = 20
     by_claim, by_part = calibration.wrong_rates(GRIDS, sims, reps=300)
-    print(f"\nwrong HOLDS or CONTRADICTED under null, {sims} studies, level {v.LEVEL}: per part mean "
+    print(f"\nwrong HOLDS or CONTRADICTED under null, {sims} studies, level {verdicts.LEVEL}: per part mean "
           f"{by_part.wrong.mean():.3f}, max {by_part.wrong.max():.2f} ({len(by_part)} parts)")
     print(by_claim.to_string())
-    assert by_part.wrong.mean() <= v.LEVEL
+    assert by_part.wrong.mean() <= verdicts.LEVEL
     # each claim: 5 of 20 or more would have chance < 0.3% at the level
     assert (by_claim.wrong * sims < 5).all(), by_claim.to_string()
 
@@ -110,7 +109,7 @@ def test_unfinished_runs_say_how_many_a_claim_still_needs(tmp_path):
     row = table.set_index("claim").loc["scalability-quantities"]
     assert row.runs == 6 and row.seeds == 3 and row.excluded == 2 and "status pending 2" in row.needs
     absent = table.set_index("claim").loc["finding-1"]
-    assert absent.verdict == v.MISSING and absent.needs == "study hardness not in the database"
+    assert absent.verdict == verdicts.MISSING and absent.needs == "study hardness not in the database"
     out = CliRunner().invoke(cli, ["report", "--db", url, "--claims", "--reps", "300"], catch_exceptions=False)
     assert out.exit_code == 0 and "| scalability-quantities |" in out.output and "| MISSING |" in out.output
     assert "2 runs excluded (status pending 2)" in out.output and out.output.startswith("SIMULATED DATA")
