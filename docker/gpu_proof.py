@@ -156,11 +156,11 @@ def bench(out: str, device: str, names: list[str], budget: float, tiny: bool) ->
 
 
 GOAL_FRAMES_PER_S = 1000
-"""Issue goal: frames/s of training on one GPU, the packed runs together."""
+"""The goal: frames/s of training on one GPU, the packed runs together."""
 
 
 def summary(bench_json: str, throughput_json: str) -> int:
-    """The figures of the issue, one line each, from the files the other steps wrote."""
+    """The figures of the GPU proof, one line each, from the files the other steps wrote."""
     def read(path):
         return json.loads(Path(path).read_text()) if Path(path).exists() else {}
 

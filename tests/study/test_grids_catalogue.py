@@ -44,7 +44,7 @@ def test_grids_of_the_base_operations(name):
     assert {r.config.train_frames for r in g.runs} == {frames}
 
 
-@pytest.mark.skipif(not ALL_OPS, reason="needs every operation of the augmentation library (branch issue3-augment): "
+@pytest.mark.skipif(not ALL_OPS, reason="needs every operation of the augmentation library (agent/augment/): "
                                         f"missing {[op for op in PAPER_OPS if op not in augment.AUGMENTATIONS]}")
 @pytest.mark.parametrize("name", sorted(PAPER_COUNTS))
 def test_paper_grid_counts(name):

@@ -150,7 +150,7 @@ def test_reports_of_every_study_go_to_folders_of_their_own_and_never_outside(tmp
 
 
 def test_a_sync_racing_a_live_resumed_run_deletes_nothing_it_did_not_read(tmp_path):
-    """Issue 14, 1b: a resumed run writes its ``resume`` straight to the database; a sync that read the
+    """A resumed run writes its ``resume`` straight to the database; a sync that read the
     journal just before the run's next evaluation applied that resume again and deleted the evaluation."""
     from study import journal
     from study.job.recorder import JournaledRecorder

@@ -138,8 +138,8 @@ def test_ladder_builds_the_models_on_postgres(pg_url):
 
 
 def test_three_launchers_run_each_run_once_on_postgres(pg_url, tmp_path):
-    """Issue 14's three launchers of one grid, started together, on PostgreSQL: a claim is one conditional
-    UPDATE there too, so each run executes once."""
+    """Three launchers of one grid (as in test_leases.py), started together, on PostgreSQL: a claim is one
+    conditional UPDATE there too, so each run executes once."""
     from test_leases import GRID, each_run_once, launch
 
     url = _new_database(pg_url, "leases")
