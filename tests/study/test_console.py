@@ -8,7 +8,6 @@ import io
 
 from click.testing import CliRunner
 from rich.console import Console
-from tiny_grids import tiny_grid
 
 import study.launch.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
 from study.cli import _register, cli
@@ -16,6 +15,7 @@ from study.grid import parse_grid
 from study.grid.launcher_settings import LauncherSettings
 from study.launch.launcher import launch
 from study.store import Store
+from tests.study.tiny_grids import tiny_grid
 
 LABEL, ERROR = "pad [/x] crop", "[e28] [/x]"  # a closing tag alone crashes rich; a bracketed word is a tag
 GRID = tiny_grid("marks")

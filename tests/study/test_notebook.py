@@ -6,7 +6,8 @@ from pathlib import Path
 
 import nbformat
 from nbclient import NotebookClient
-from test_results import build_small_db  # tests/study is on sys.path (pytest's rootdir-relative import)
+
+from tests.study.test_results import build_small_db
 
 REPO = Path(__file__).resolve().parents[2]
 NOTEBOOK = REPO / "reports" / "notebooks" / "micro_study.ipynb"

@@ -30,7 +30,7 @@ from study.reports.studies import learning_curves
 from study.reports.text_boxes import text_problems
 from study.store import Store
 from tests.conftest import ROOT
-from tests.study.test_bootstrap import (
+from tests.study.read.test_bootstrap import (
     assert_improvement_within_bootstrap_noise,
     assert_within_bootstrap_noise,
     rliable_estimates,
@@ -239,7 +239,7 @@ def test_the_site_reads_well_in_a_real_browser(rehearsal):
     """index.html of every artifact, opened from file:// in headless Chromium: every image loads, no text runs
     past its box or the page, the console is clean, and the banner says the data are simulated. The
     screenshot is kept beside the report (screenshots/index.png)."""
-    from browser import check_page
+    from tests.study.browser import check_page
 
     *_, out = rehearsal
     problems = check_page(out / "index.html", out / "screenshots" / "index.png")
@@ -258,7 +258,7 @@ def test_the_site_reads_well_in_a_real_browser(rehearsal):
 def test_the_browser_check_fails_on_a_broken_image_and_overflowing_text(rehearsal, tmp_path):
     import shutil
 
-    from browser import check_page
+    from tests.study.browser import check_page
 
     *_, out = rehearsal
     site = tmp_path / "site"
@@ -278,9 +278,8 @@ def test_the_site_opens_with_a_verdict_panel_whose_links_resolve(rehearsal):
     every link leads to a figure file beside the page or to a section on it; the API gives the same verdicts."""
     from urllib.parse import unquote, urlparse
 
-    from browser import panel_contents
-
     from study.read import claims
+    from tests.study.browser import panel_contents
 
     url, _, _, _, out = rehearsal
     page = (out / "index.html").read_text()

@@ -8,7 +8,7 @@ from study.grid import parse_grid
 from study.journal import records
 from study.store import Store
 from study.store.models import SCHEMA_VERSION, Base
-from tests.study.test_grid import MICRO
+from tests.study.grid.test_grid import MICRO
 
 
 @pytest.fixture

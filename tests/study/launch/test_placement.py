@@ -62,7 +62,7 @@ def test_slurm_jobs_write_journals_only_on_sqlite_unless_the_grid_says(tmp_path)
 
 def test_a_slurm_job_on_sqlite_takes_its_config_and_no_database_writes(tmp_path):
     from study.grid import parse_grid
-    from tests.study.test_launcher import tiny
+    from tests.study.launch.test_launcher import tiny
 
     url = f"sqlite:///{tmp_path / 'study.db'}"
     grid = parse_grid(tiny(tmp_path).read_text(), "tiny.yaml")

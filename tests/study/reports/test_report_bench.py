@@ -13,7 +13,7 @@ from click.testing import CliRunner
 import study.launch.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under, not a CliRunner's
 from study.cli import _register, cli
 from tests.conftest import ROOT
-from tests.study.test_reports import invoke
+from tests.study.reports.test_reports import invoke
 
 
 @pytest.fixture(scope="module")

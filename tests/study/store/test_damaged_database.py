@@ -6,9 +6,8 @@ from __future__ import annotations
 import sqlite3
 import subprocess
 
-from test_results import build_small_db  # tests/study is on sys.path (pytest's rootdir-relative import)
-
 from tests.conftest import study_cmd
+from tests.study.test_results import build_small_db
 
 
 def test_a_results_database_with_damaged_pages_is_one_line(tmp_path, subprocess_env):

@@ -18,7 +18,7 @@ from study.store.importers import drqv2_curves
 from tests.conftest import ROOT, one_line_error, study_main
 
 # ../shared beside the repository (as CI clones it); AUGSTUDY_SHARED points elsewhere (e.g. a git worktree).
-SHARED = Path(os.environ.get("AUGSTUDY_SHARED") or Path(__file__).resolve().parents[2] / ".." / "shared")
+SHARED = Path(os.environ.get("AUGSTUDY_SHARED") or Path(__file__).resolve().parents[3] / ".." / "shared")
 CURVES = SHARED / "reference" / "drqv2-curves"
 FILES = sorted(CURVES.glob("dmc_*.csv"))
 pytestmark = pytest.mark.skipif(len(FILES) != 24, reason=f"the 24 DrQ-v2 curve CSVs are not in {CURVES} "

@@ -9,7 +9,7 @@ from study.read.stats import iqm, iqm_intervals
 from study.reports.render import Context
 from study.reports.studies import write_study_report
 from study.store import Store
-from tests.study.test_grid import MICRO
+from tests.study.grid.test_grid import MICRO
 
 
 def write_report(store, study, out, reps=200, protocol="episodes"):

@@ -20,7 +20,7 @@ from study.launch.rehearsal import rehearsal_overrides, simulate_grids
 from study.read import claims, verdicts
 from study.store import Store
 from tests.conftest import ROOT
-from tests.study.test_site import TEX
+from tests.study.reports.test_site import TEX
 
 GRIDS = ROOT / "grids"
 

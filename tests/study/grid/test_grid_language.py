@@ -147,7 +147,7 @@ def test_micro_grid_ids_are_stable():
     # Run ids are part of every database; the language's extensions must not change them. (It changed once, on
     # purpose, when runs got DrQ-v2's per-task settings: cartpole_balance's easy exploration schedule; and again
     # when a run's identity became its resolved configuration alone, without the study's name: schema 4.)
-    g = load_grid(Path(__file__).resolve().parents[2] / "grids" / "micro.yaml")
+    g = load_grid(Path(__file__).resolve().parents[3] / "grids" / "micro.yaml")
     assert len(g.runs) == 4 and g.runs[0].run_id == "e7ff57a19af495d2"
     assert g.runs[0].config.agent.stddev_schedule == "linear(1.0,0.1,100000)"
 
@@ -168,7 +168,7 @@ def test_dry_run_prints_counts_and_writes_nothing(tmp_path, monkeypatch):
 
     cli._register()
     monkeypatch.chdir(tmp_path)
-    grid_file = Path(__file__).resolve().parents[2] / "grids" / "micro.yaml"
+    grid_file = Path(__file__).resolve().parents[3] / "grids" / "micro.yaml"
     result = CliRunner().invoke(cli.cli, ["launch", str(grid_file), "--dry-run", "--fps", "100",
                                           "--db", f"sqlite:///{tmp_path / 'x.db'}"])
     assert result.exit_code == 0, result.output

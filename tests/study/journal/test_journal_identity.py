@@ -8,12 +8,11 @@ from __future__ import annotations
 import json
 import shutil
 
-from tiny_grids import tiny_grid
-
 from study.grid import parse_grid
 from study.job.recorder import JournaledRecorder
 from study.journal import records
 from study.store import Store
+from tests.study.tiny_grids import tiny_grid
 
 GRID = tiny_grid("ident", launcher="{executor: debug, device: cpu}")
 WHERE = dict(host="h", pid=1, device="cpu", job_id=None, code_version="v", log_path=None)

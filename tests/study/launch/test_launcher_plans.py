@@ -16,7 +16,7 @@ from study.launch.launcher import plan, retry
 from study.store import Store
 from tests.study.tiny_grids import training_grid
 
-MICRO = Path(__file__).resolve().parents[2] / "grids" / "micro.yaml"
+MICRO = Path(__file__).resolve().parents[3] / "grids" / "micro.yaml"
 TINY = training_grid("{executor: debug, device: cpu}")
 
 

@@ -8,7 +8,6 @@ import io
 
 import pytest
 from rich.console import Console
-from tiny_grids import tiny_grid
 
 import study.launch.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
 from study.errors import LaunchError
@@ -16,6 +15,7 @@ from study.grid import parse_grid
 from study.grid.launcher_settings import LauncherSettings
 from study.launch.launcher import launch
 from study.store import Store
+from tests.study.tiny_grids import tiny_grid
 
 GRID = tiny_grid("links", seeds="[1, 2]")
 

@@ -17,7 +17,7 @@ from study.store import Store
 from study.store.migrations import VIEWS
 from study.store.models import SCHEMA_VERSION, Base
 
-FIXTURE_V1 = Path(__file__).resolve().parents[1] / "fixtures" / "schema_v1.db"
+FIXTURE_V1 = Path(__file__).resolve().parents[2] / "fixtures" / "schema_v1.db"
 
 
 def _schema(url: str) -> dict:

@@ -51,11 +51,10 @@ def test_one_failure_is_named_after_the_others_finish():
 def test_local_executor_packs_real_runs_into_one_job_with_split_threads(tmp_path):
     """Two real (tiny) runs packed into one local submitit job: both finish, each in its own process,
     each with half the job's threads, and a second launch starts nothing."""
-    from test_launcher import tiny  # tests/study is on sys.path
-
     from study.grid import parse_grid
     from study.launch.launcher import launch
     from study.store import Store
+    from tests.study.launch.test_launcher import tiny
 
     text = tiny(tmp_path, seeds=2, executor="local").read_text().replace(
         "max_parallel: 1, device: cpu}", "max_parallel: 1, device: cpu, runs_per_job: 2, cpus_per_task: 2}")
@@ -73,10 +72,9 @@ def test_local_executor_packs_real_runs_into_one_job_with_split_threads(tmp_path
 
 
 def test_a_requeued_pack_skips_its_done_runs(tmp_path):
-    from test_results import build_small_db
-
     from study.launch.packing import _already_done, done_runs
     from study.store import Store
+    from tests.study.test_results import build_small_db
 
     url = f"sqlite:///{tmp_path / 'small.db'}"
     build_small_db(url)

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import pytest
-from test_launcher_resume import TINY  # tests/study is on sys.path
 
 from study.errors import GridError, LaunchError, LauncherSettingError
 from study.grid import load_grid, parse_grid
@@ -13,6 +12,7 @@ from study.launch.launcher import registered_settings
 from study.store import Store
 from study.store.importers import IMPORTED
 from tests.conftest import ROOT
+from tests.study.launch.test_launcher_plans import TINY
 
 BAD = [
     ({"executor": "k8s"}, "executor", "unknown executor 'k8s'; valid: debug, local, slurm, simulate"),

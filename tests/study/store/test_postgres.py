@@ -18,13 +18,13 @@ from pathlib import Path
 
 import pytest
 from sqlalchemy import create_engine, text
-from test_results import build_small_db  # tests/study is on sys.path (pytest's rootdir-relative import)
 
 from study import results
 from study.errors import SchemaVersionError
 from study.job.recorder import JournaledRecorder
 from study.store import Store
 from study.store.models import SCHEMA_VERSION
+from tests.study.test_results import build_small_db
 
 psycopg = pytest.importorskip("psycopg", reason="the psycopg driver is not installed (pip install 'psycopg[binary]')")
 
@@ -119,15 +119,14 @@ def _new_database(pg_url: str, name: str) -> str:
 
 
 def test_concurrent_first_opens_migrate_once_on_postgres(pg_url):
-    from test_migrations import assert_concurrent_opens_migrate_once
+    from tests.study.store.test_migrations import assert_concurrent_opens_migrate_once
 
     assert_concurrent_opens_migrate_once(_new_database(pg_url, "race"))
 
 
 def test_ladder_builds_the_models_on_postgres(pg_url):
-    from test_migrations import _schema
-
     from study.store.models import Base
+    from tests.study.store.test_migrations import _schema
 
     models_url = _new_database(pg_url, "models")
     engine = create_engine(models_url)
@@ -140,7 +139,7 @@ def test_ladder_builds_the_models_on_postgres(pg_url):
 def test_three_launchers_run_each_run_once_on_postgres(pg_url, tmp_path):
     """Three launchers of one grid (as in test_leases.py), started together, on PostgreSQL: a claim is one
     conditional UPDATE there too, so each run executes once."""
-    from test_leases import GRID, each_run_once, launch
+    from tests.study.launch.test_leases import GRID, each_run_once, launch
 
     url = _new_database(pg_url, "leases")
     (tmp_path / "leases.yaml").write_text(GRID)
@@ -165,9 +164,8 @@ def test_launchers_registering_one_study_at_once_on_postgres(pg_url):
     3 reproduced it; the race is timing's, so only the fixed behaviour is asserted.)"""
     import multiprocessing as mp
 
-    from test_leases import GRID
-
     from study.store.store import REGISTER_RACES
+    from tests.study.launch.test_leases import GRID
 
     url = _new_database(pg_url, "register_race")
     Store(url, migrate=True).close()

@@ -10,7 +10,6 @@ import sys
 from pathlib import Path
 
 import pytest
-from test_results import build_small_db  # tests/study is on sys.path
 
 import study.launch.launcher  # noqa: F401  (submitit binds its log handlers at import)
 from study import cli
@@ -19,6 +18,7 @@ from study.journal import records
 from study.launch.launcher import retry
 from study.store import Store
 from tests.conftest import ROOT, one_line_error, study_main
+from tests.study.test_results import build_small_db
 
 DRQV2_CSV = ROOT.parent / "shared" / "reference" / "drqv2-curves" / "dmc_cartpole_balance.csv"
 
@@ -390,8 +390,9 @@ def test_an_unreadable_checkpoint_says_why_and_retry_from_scratch_restarts(tmp_p
     import pathlib
 
     import torch
-    from test_launcher_resume import TINY as TRAINABLE  # a real run of a few seconds
-    from test_launcher_resume import _dead_pid
+
+    from tests.study.launch.test_launcher_plans import TINY as TRAINABLE  # a real run of a few seconds
+    from tests.study.launch.test_launcher_plans import _dead_pid
 
     grid_path, url, root = tmp_path / "tiny.yaml", f"sqlite:///{tmp_path / 'db.sqlite'}", tmp_path / "runs"
     grid_path.write_text(TRAINABLE)
@@ -438,7 +439,7 @@ def test_ctrl_c_on_launch_says_aborted_without_a_traceback(tmp_path):
     import subprocess
     import time
 
-    from test_launcher_resume import TINY as TRAINABLE
+    from tests.study.launch.test_launcher_plans import TINY as TRAINABLE
 
     grid = tmp_path / "tiny.yaml"
     grid.write_text(TRAINABLE.replace("executor: debug", "executor: local").replace("train_frames: 1000",

@@ -20,7 +20,7 @@ from agent.checkpoint import Checkpoint
 from study.grid import load_grid
 from study.store import Store
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 # Tiny but real: action repeat 10 makes a 1000-frame episode 100 agent steps; evaluations at frames 0,
 # 1000, 2000 each fall on an episode boundary, so each is followed by a checkpoint.

@@ -13,15 +13,15 @@ import time
 from pathlib import Path
 
 import pytest
-import slurm_cluster  # tests/study/slurm_cluster.py (pytest puts this folder on sys.path)
 from submitit.core.utils import DelayedSubmission
 
 from agent.checkpoint import Checkpoint
 from study import journal
 from study.grid import load_grid
 from study.store import Store
+from tests.study import slurm_cluster
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 REASON = slurm_cluster.available()
 pytestmark = pytest.mark.skipif(REASON is not None, reason=REASON or "")
 

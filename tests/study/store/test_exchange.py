@@ -6,7 +6,6 @@ import math
 
 import pytest
 from click.testing import CliRunner
-from test_results import build_small_db  # tests/study is on sys.path (pytest's rootdir-relative import)
 
 from study import results
 from study.cli import _register, cli
@@ -14,6 +13,7 @@ from study.errors import ConfigError, DatabaseError
 from study.job.recorder import JournaledRecorder
 from study.store import Store
 from study.store.models import SCHEMA_VERSION
+from tests.study.test_results import build_small_db
 
 
 def _cli(*args: str) -> str:

@@ -9,7 +9,7 @@ import pytest
 from agent import augment
 from study.grid import load_grid, parse_grid
 
-GRIDS = Path(__file__).resolve().parents[2] / "grids"
+GRIDS = Path(__file__).resolve().parents[3] / "grids"
 PAPER_OPS = ("none", "pad_crop", "rand_pr", "pad_resize_hd", "crop_shift_hd", "translate_hd", "rotate", "cutout",
              "color_jitter", "composing", "sampling", "mixing", "cycling")
 ALL_OPS = all(op in augment.AUGMENTATIONS for op in PAPER_OPS)

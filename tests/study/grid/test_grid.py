@@ -8,7 +8,7 @@ from agent.config import AgentConfig
 from study.errors import GridError
 from study.grid import load_grid, parse_grid
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 MICRO = (ROOT / "grids" / "micro.yaml").read_text()
 
 
