@@ -6,7 +6,7 @@ get), judged in one vectorised pass (:func:`study.read.claims.verdicts` on a :cl
   wrongly decided (HOLDS or CONTRADICTED); the rule promises at most the level.
 - :func:`power`: under ``as_paper`` how often each claim HOLDS, at a number of seeds.
 
-``study bench verdicts`` prints both at full size; tests/study/test_verdicts.py runs a small calibration.
+``study bench verdicts`` prints both at full size; tests/study/read/test_verdicts.py runs a small calibration.
 """
 
 from __future__ import annotations

@@ -13,8 +13,9 @@ metrics) that is minutes. Here the same estimator runs on arrays:
 Point estimates are rliable's definitions on the observed matrix: median and mean of the per-task mean scores,
 IQM (``scipy.stats.trim_mean(x, 0.25)`` over every run and task), optimality gap (``gamma`` minus the mean of the
 scores clipped at ``gamma``), probability of improvement (per task the Mann-Whitney U over ``n m`` pairs, averaged
-over tasks); with NaN padding the same definitions over the runs there are. tests/study/test_bootstrap.py holds
-them to rliable (exact to float rounding) and the intervals to ``get_interval_estimates`` within bootstrap noise.
+over tasks); with NaN padding the same definitions over the runs there are. The tests
+(tests/study/read/test_bootstrap.py) hold them to rliable (exact to float rounding) and the intervals to
+``get_interval_estimates`` within bootstrap noise.
 
 Memory is bounded: repetitions are drawn in blocks of :data:`BLOCK` and cells are grouped so that one group's
 samples hold at most :data:`MAX_ELEMENTS` numbers (32 MiB of float64), whatever the study's size.

@@ -1,5 +1,5 @@
 """study/job/probe.py: what a probe files each augmentation under (its orchestration runs for real in
-tests/study/test_launcher_resume.py, and simulated in tests/study/test_rehearsal.py)."""
+tests/study/launch/test_launcher_plans.py, and simulated in tests/study/test_rehearsal.py)."""
 
 from __future__ import annotations
 

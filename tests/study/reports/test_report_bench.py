@@ -1,6 +1,6 @@
 """``study bench report``: it simulates the grids it is given, times the report, and its index lists the artifacts
 and the numbers behind each as a ``study report --all`` of the same database does. (A file of its own: the slowest of the report tests, so that
-``pytest -n 2 --dist loadfile`` runs it beside tests/study/test_reports.py rather than after it.)"""
+``pytest -n 2 --dist loadfile`` runs it beside tests/study/reports/test_reports.py rather than after it.)"""
 
 from __future__ import annotations
 
