@@ -45,14 +45,17 @@ class Target:
 
 
 TARGETS = (
-    Target("augment ops", "agent/augment/ops.py", ("PadCrop",), ("tests/agent/test_augment.py",),
+    Target("augment ops", "agent/augment/ops.py", ("PadCrop",), ("tests/agent/augment/test_augment.py",),
            "pad_crop or moves_pixels or identity or exact or seed or build_errors"),
     Target("augment common", "agent/augment/common.py", ("uniform_upto", "split_pads", "draw_strength"),
-           ("tests/agent/test_augment.py",), "pad_crop or rand_pr or pad_resize or range or strength or build_errors"),
+           ("tests/agent/augment/test_augment.py",),
+           "pad_crop or rand_pr or pad_resize or range or strength or build_errors"),
     Target("fusion schemes", "agent/augment/fusion.py", ("Composing", "Sampling", "Mixing"),
-           ("tests/agent/test_fusion.py", "tests/agent/test_augment.py"), "test_fusion or fused or bank"),
+           ("tests/agent/augment/test_fusion.py", "tests/agent/augment/test_augment.py"),
+           "test_fusion or fused or bank"),
     Target("cycaug schedule", "agent/augment/fusion.py", ("Cycling",),
-           ("tests/agent/test_fusion.py", "tests/agent/test_augment.py"), "test_fusion or cycling or build_errors"),
+           ("tests/agent/augment/test_fusion.py", "tests/agent/augment/test_augment.py"),
+           "test_fusion or cycling or build_errors"),
     Target("final-score rule", "study/read/study_data.py", ("reasons", "load", "score_matrix", "matrix"),
            ("tests/study/reports/test_reports.py", "tests/study/reports/test_partial_reports.py"),
            "missing_data_policy or nan_in_the_final or fewer_final or database_holds or curves_draw or progress_per"),
