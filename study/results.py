@@ -141,8 +141,8 @@ def final_returns(db=None, **filters) -> pd.DataFrame:
     run_id, frame, score, episodes. Runs that do not count are left out with an ExcludedRunsWarning
     (:func:`excluded` lists them and why)."""
     per_study = _studies_of(db, filters)
-    frames = [sd.run_scores().assign(study=sd.name)[lambda d, ids=ids: d.run_id.isin(ids)]
-              for sd, ids in per_study]
+    frames = [data.run_scores().assign(study=data.name)[lambda d, ids=ids: d.run_id.isin(ids)]
+              for data, ids in per_study]
     _warn_excluded(per_study)
     cols = ["study", "cell", "task", "seed", "run_id", "frame", "score", "episodes"]
     out = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=cols)
@@ -167,10 +167,10 @@ def final_scores(db=None, *, scale: float | None = None, protocol: str = PROTOCO
     per_study = _studies_of(db, filters)
     _warn_excluded(per_study)
     out = {}
-    for sd, ids in per_study:
-        finals = sd.finals[sd.finals.run_id.isin(ids)]
+    for data, ids in per_study:
+        finals = data.finals[data.finals.run_id.isin(ids)]
         for cell, group in finals.groupby("cell"):
-            key = cell if len(per_study) == 1 else f"{sd.name}: {cell}"
+            key = cell if len(per_study) == 1 else f"{data.name}: {cell}"
             out[key] = matrix(group, protocol) / (SCORE_SCALE["dmc"] if scale is None else scale)
     return out
 
@@ -204,7 +204,8 @@ def excluded(db=None, **filters) -> pd.DataFrame:
 
 
 def _excluded(per_study: list) -> pd.DataFrame:
-    frames = [sd.excluded.assign(study=sd.name)[lambda d, ids=ids: d.run_id.isin(ids)] for sd, ids in per_study]
+    frames = [data.excluded.assign(study=data.name)[lambda d, ids=ids: d.run_id.isin(ids)]
+              for data, ids in per_study]
     cols = ["study", "cell", "task", "seed", "run_id", "reason"]
     return pd.concat(frames, ignore_index=True)[cols] if frames else pd.DataFrame(columns=cols)
 

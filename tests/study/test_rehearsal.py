@@ -117,8 +117,8 @@ def test_the_index_says_the_data_are_simulated(rehearsal):
 
 
 def _iqm(ctx, study: str, by: list[str]) -> pd.DataFrame:
-    sd = ctx.data(study)
-    return common.iqm_by(ctx, sd, by, sd.runs.op != "none")
+    data = ctx.data(study)
+    return common.iqm_by(ctx, data, by, data.runs.op != "none")
 
 
 def test_planted_hardness_lowers_every_operation(rehearsal):

@@ -164,18 +164,18 @@ def test_unknown_names_are_errors_that_list_the_valid_ones(micro_db, runner):
 
 
 def test_missing_data_policy(micro_db):
-    sd = study_data.load(Store(micro_db), "micro")
-    reasons = dict(zip(sd.excluded.seed.astype(str) + sd.excluded.cell, sd.excluded.reason, strict=True))
+    data = study_data.load(Store(micro_db), "micro")
+    reasons = dict(zip(data.excluded.seed.astype(str) + data.excluded.cell, data.excluded.reason, strict=True))
     assert reasons == {"2augmentation=none": "status failed",
                        "2augmentation=pad_crop": "incomplete: no evaluation at its budget (last at 1000 of 2000 frames)"}
-    assert len(sd.counted) == 4 and set(sd.finals.frame) == {2000}
-    assert sd.missing_cells() == []
+    assert len(data.counted) == 4 and set(data.finals.frame) == {2000}
+    assert data.missing_cells() == []
     # A run on a task where the others have fewer runs is kept: the matrix is NaN-padded, no seed dropped.
-    finals = sd.finals._append(sd.finals.iloc[:2].assign(task="other", seed=99, run_id="x"))
+    finals = data.finals._append(data.finals.iloc[:2].assign(task="other", seed=99, run_id="x"))
     m = study_data.matrix(finals, "runs")
     assert m.shape == (4, 2) and np.isfinite(m).sum() == 5  # cartpole_balance: 4 runs; other: 1
     for protocol in ("runs", "episodes"):  # a cell with no counted run: an empty matrix, not an error
-        assert study_data.matrix(sd.finals.iloc[:0], protocol).shape == (0, 0)
+        assert study_data.matrix(data.finals.iloc[:0], protocol).shape == (0, 0)
 
 
 def test_a_done_run_with_fewer_final_episodes_than_its_config_asked_for_does_not_count(tmp_path):
@@ -185,10 +185,10 @@ def test_a_done_run_with_fewer_final_episodes_than_its_config_asked_for_does_not
     grid = parse_grid(MICRO.format(name="short").replace("seeds: 3", "seeds: 2"), "short.yaml")
     store.register(grid)
     fill(store, grid, episodes=lambda run, frame: 1 if frame == 2000 and run.config.seed == 1 else 2)
-    sd = study_data.load(store, "short")
-    assert set(sd.excluded.reason) == {"incomplete: 1 of 2 final evaluation episodes"}
-    assert set(sd.excluded.seed) == {1} and set(sd.counted.seed) == {0} and len(sd.counted) == 2
-    assert set(sd.run_scores().episodes) == {2}  # every counted score is a mean of two episodes
+    data = study_data.load(store, "short")
+    assert set(data.excluded.reason) == {"incomplete: 1 of 2 final evaluation episodes"}
+    assert set(data.excluded.seed) == {1} and set(data.counted.seed) == {0} and len(data.counted) == 2
+    assert set(data.run_scores().episodes) == {2}  # every counted score is a mean of two episodes
 
 
 def test_a_done_run_without_any_evaluation_does_not_count(tmp_path):
@@ -198,9 +198,9 @@ def test_a_done_run_without_any_evaluation_does_not_count(tmp_path):
     fill(store, grid, skip=(1,))
     for run in (r for r in grid.runs if r.config.seed == 1):  # finished, but no evaluation ever landed
         store.ingest([("test", records.finish(run.run_id, started(store, run.run_id), frames=2000, wall_seconds=1.0))])
-    sd = study_data.load(store, "none")
-    assert set(sd.excluded.reason) == {"incomplete: no evaluation"} and set(sd.excluded.seed) == {1}
-    assert set(sd.counted.seed) == {0} and len(sd.counted) == 2
+    data = study_data.load(store, "none")
+    assert set(data.excluded.reason) == {"incomplete: no evaluation"} and set(data.excluded.seed) == {1}
+    assert set(data.counted.seed) == {0} and len(data.counted) == 2
 
 
 def test_a_nan_in_the_final_evaluation_excludes_the_run_and_curves_keep_nan(tmp_path):
@@ -209,10 +209,10 @@ def test_a_nan_in_the_final_evaluation_excludes_the_run_and_curves_keep_nan(tmp_
     store.register(grid)
     nan = float("nan")
     fill(store, grid, returns=lambda run, frame: nan if frame == 1000 or (frame == 2000 and run.config.seed) else 1.0)
-    sd = study_data.load(store, "nan")
-    assert set(sd.excluded.reason) == {"incomplete: a non-finite return in its final evaluation"}
-    assert set(sd.excluded.seed) == {1} and set(sd.counted.seed) == {0}
-    points = sd.curves.set_index("frame").mean_return
+    data = study_data.load(store, "nan")
+    assert set(data.excluded.reason) == {"incomplete: a non-finite return in its final evaluation"}
+    assert set(data.excluded.seed) == {1} and set(data.counted.seed) == {0}
+    points = data.curves.set_index("frame").mean_return
     assert points[1000].isna().all() and (points[2000] == 2.0).all()  # a NaN episode makes its point NaN
 
 
