@@ -15,19 +15,18 @@ not given is the time it is called; None is a time not known (imported runs, row
 
 from __future__ import annotations
 
-import datetime as dt
 import json
 import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from study import journal, names
+from study.clock import utcnow
 from study.errors import ConfigError, JournalError
+from study.journal import fields
 
 MAX_ATTEMPT = 10_000
 """Highest attempt number a record may carry (a run retried more often than this is not a run)."""
-MAX_EPISODES = 10_000
-"""Most episodes one evaluation or probe record may hold (the bound of ``eval.episodes`` is 1,000)."""
 MAX_METRICS = 200
 """Most metrics one metrics record may hold (an update reports about a dozen)."""
 RUN_STATUSES_FAILED = ("failed", "preempted")
@@ -43,144 +42,30 @@ CLOCK_METRIC = "recorded_at"
 """The training metric of the wall time (Unix seconds) of that record: what the ETA counts down from."""
 
 
-INT_MAX = 2**31 - 1
-"""The largest integer a record may hold: PostgreSQL's ``integer``, the narrowest column its integers land in
-(frames, steps, lengths, pids; a run's budget is at most 10^9 frames, so none of its frames or steps is refused)."""
-NUMBER_MAX = 2**63
-"""The largest integer a record may hold where a number belongs (a float column: any larger is no result)."""
-
-
-def _int(v: Any) -> str | None:
-    ok = isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= INT_MAX
-    return None if ok else f"an integer in [0, {INT_MAX:,}]"
-
-
-def _bytes(v: Any) -> str | None:  # a file's size: the checkpoints.bytes column is a BIGINT (a resume state is GBs)
-    ok = isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 2**63
-    return None if ok else "an integer in [0, 2^63)"
-
-
-def _num(v: Any) -> str | None:  # NaN and infinities are results too (a diverged run): kept, not refused
-    if isinstance(v, float) or (isinstance(v, int) and not isinstance(v, bool) and abs(v) <= NUMBER_MAX):
-        return None
-    return "a number"
-
-
-def _text(limit: int) -> Callable[[Any], str | None]:
-    def check(v: Any) -> str | None:
-        return None if isinstance(v, str) and len(v) <= limit else f"a string of at most {limit} characters"
-    return check
-
-
-def _optional(check: Callable[[Any], str | None]) -> Callable[[Any], str | None]:
-    def optional(v: Any) -> str | None:
-        problem = check(v)
-        return None if v is None or problem is None else f"{problem} or null"
-    return optional
-
-
-def utc_naive(text: str) -> dt.datetime:
-    """The one form a record's time takes: naive UTC (a time with an offset converted; one without is UTC)."""
-    when = dt.datetime.fromisoformat(text)
-    return when if when.tzinfo is None else when.astimezone(dt.timezone.utc).replace(tzinfo=None)
-
-
-def _time(v: Any) -> str | None:
-    if isinstance(v, str) and len(v) <= 64:
-        try:
-            utc_naive(v)
-            return None
-        except (ValueError, OverflowError):
-            pass
-    return "an ISO 8601 time (2026-01-31T12:00:00) that UTC can hold"
-
-
-TIME_FIELDS = ("started_at", "resumed_at", "created_at", "finished_at")
-
-
-def _mapping(v: Any) -> str | None:
-    return None if isinstance(v, dict) else "a mapping"
-
-
-def _numbers(item: Callable[[Any], str | None]) -> Callable[[Any], str | None]:
-    def check(v: Any) -> str | None:
-        if not isinstance(v, list) or not 1 <= len(v) <= MAX_EPISODES or any(item(x) for x in v):
-            return f"a list of 1 to {MAX_EPISODES:,} values, each {item(None)}"
-        return None
-    return check
-
-
-def _one_of(*allowed: str) -> Callable[[Any], str | None]:
-    def check(v: Any) -> str | None:
-        return None if v in allowed else f"one of {', '.join(allowed)}"
-    return check
-
-
-def _ints(depth: int) -> Callable[[Any], bool]:
-    """Whether a value is a list nested ``depth`` deep whose leaves are integers (a D-bank's sets)."""
-    def ok(v: Any) -> bool:
-        if depth == 0:
-            return isinstance(v, int) and not isinstance(v, bool)
-        return isinstance(v, list) and all(_ints(depth - 1)(x) for x in v)
-    return ok
-
-
-SEED_MAX = 2**63 - 1
-"""The largest D-bank seed: an op's pinned ``seed`` (agent.augment.hd) or a drawn one (32 bits); it lands in the
-runtime's JSON text, not an integer column, so :data:`INT_MAX` does not bound it."""
-
-
-def _seed(v: Any) -> str | None:
-    ok = isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= SEED_MAX
-    return None if ok else f"an integer in [0, {SEED_MAX:,}]"
-
-
-_BANK = {"place": _text(1000), "op": _text(200), "seed": _seed, "pinned": lambda v: None if isinstance(v, bool) else
-         "true or false", "diversity": _int, "strength": lambda v: None if _ints(1)(v) and len(v) == 2 else
-         "[lo, hi]", "sets": lambda v: None if _ints(3)(v) else "a list per strength of lists of integer sets"}
-
-
-def _runtime(v: Any) -> str | None:
-    """A mapping; its ``d_banks`` (the D-banks the run sampled from, agent.augment.d_banks) a list of banks."""
-    if not isinstance(v, dict):
-        return "a mapping"
-    banks = v.get("d_banks", [])
-    if not isinstance(banks, list) or len(banks) > 1000:
-        return "a mapping whose d_banks is a list of at most 1,000 banks"
-    for bank in banks:
-        if not isinstance(bank, dict) or set(bank) != set(_BANK):
-            return f"a mapping whose d_banks are mappings of exactly {', '.join(_BANK)}"
-        for field, field_check in _BANK.items():
-            problem = field_check(bank[field])
-            if problem:
-                return f"a mapping whose d_banks' {field} is {problem}"
-    return None
-
-
 # Column widths of the runs table (PostgreSQL refuses longer strings; SQLite would keep them silently).
-_HOST, _DEVICE, _JOB, _CODE, _PATH = _text(200), _text(100), _optional(_text(100)), _text(100), _text(4096)
-_CLAIM = _optional(_text(64))  # the token of the claim a job wrote the record under (runs.claim)
-_PLACEMENT = {"host": _HOST, "pid": _int, "device": _DEVICE, "code_version": _CODE}
-_PLACEMENT_OPTIONAL = {"job_id": _JOB, "run_dir": _optional(_PATH), "log_path": _optional(_PATH),
-                       "runtime": _optional(_runtime), "database": _optional(_text(64))}
+_HOST, _DEVICE, _JOB, _CODE, _PATH = fields.text(200), fields.text(100), fields.optional(fields.text(100)), fields.text(100), fields.text(4096)
+_CLAIM = fields.optional(fields.text(64))  # the token of the claim a job wrote the record under (runs.claim)
+_PLACEMENT = {"host": _HOST, "pid": fields.integer, "device": _DEVICE, "code_version": _CODE}
+_PLACEMENT_OPTIONAL = {"job_id": _JOB, "run_dir": fields.optional(_PATH), "log_path": fields.optional(_PATH),
+                       "runtime": fields.optional(fields.runtime), "database": fields.optional(fields.text(64))}
 
 # kind -> (required fields, optional fields, whether the key is an integer frame or step)
 SCHEMAS: dict[str, tuple[dict[str, Callable], dict[str, Callable], bool]] = {
-    "start": ({**_PLACEMENT, "started_at": _optional(_time)}, {**_PLACEMENT_OPTIONAL, "config": _mapping}, False),
-    "resume": ({**_PLACEMENT, "frame": _int, "step": _int},
-               {**_PLACEMENT_OPTIONAL, "resumed_at": _optional(_time)}, True),
-    "eval": ({"returns": _numbers(_num), "lengths": _numbers(_int)}, {}, True),
+    "start": ({**_PLACEMENT, "started_at": fields.optional(fields.iso_time)}, {**_PLACEMENT_OPTIONAL, "config": fields.mapping}, False),
+    "resume": ({**_PLACEMENT, "frame": fields.integer, "step": fields.integer},
+               {**_PLACEMENT_OPTIONAL, "resumed_at": fields.optional(fields.iso_time)}, True),
+    "eval": ({"returns": fields.numbers(fields.number), "lengths": fields.numbers(fields.integer)}, {}, True),
     "metrics": ({}, {}, True),  # a mapping of metric names to numbers, checked on its own
-    "schedule": ({"op": _text(100)}, {}, True),
-    "checkpoint": ({"step": _int, "path": _PATH},
-                   {"created_at": _optional(_time), "purpose": _one_of(*CHECKPOINT_KINDS), "bytes": _optional(_bytes)},
+    "schedule": ({"op": fields.text(100)}, {}, True),
+    "checkpoint": ({"step": fields.integer, "path": _PATH},
+                   {"created_at": fields.optional(fields.iso_time), "purpose": fields.one_of(*CHECKPOINT_KINDS), "bytes": fields.optional(fields.size)},
                    True),
-    "probe": ({"frame": _int, "op_spec": _mapping, "strength": _num, "returns": _numbers(_num)},
-              {"created_at": _optional(_time)}, False),
-    "finish": ({"frames": _int}, {"wall_seconds": _optional(_num), "finished_at": _optional(_time)}, False),
-    "fail": ({"status": _one_of(*RUN_STATUSES_FAILED), "error": _optional(_text(100_000))},
-             {"finished_at": _optional(_time)}, False),
-    "release": ({"released_at": _optional(_time)}, {}, False),
+    "probe": ({"frame": fields.integer, "op_spec": fields.mapping, "strength": fields.number, "returns": fields.numbers(fields.number)},
+              {"created_at": fields.optional(fields.iso_time)}, False),
+    "finish": ({"frames": fields.integer}, {"wall_seconds": fields.optional(fields.number), "finished_at": fields.optional(fields.iso_time)}, False),
+    "fail": ({"status": fields.one_of(*RUN_STATUSES_FAILED), "error": fields.optional(fields.text(100_000))},
+             {"finished_at": fields.optional(fields.iso_time)}, False),
+    "release": ({"released_at": fields.optional(fields.iso_time)}, {}, False),
 }
 
 
@@ -191,14 +76,20 @@ def check(where: str, rec: Any) -> dict[str, Any]:
     if problem:
         raise JournalError(f"{where}: {problem}")
     value = rec["value"]
-    for field in TIME_FIELDS if rec["kind"] != "metrics" else ():  # one form of time in the database
+    for field in fields.TIME_FIELDS if rec["kind"] != "metrics" else ():  # one form of time in the database
         if isinstance(value.get(field), str):
-            value[field] = utc_naive(value[field]).isoformat()
+            value[field] = fields.utc_naive(value[field]).isoformat()
     return rec
 
 
 def problem_of(rec: Any) -> str | None:
-    """What is wrong with record ``rec``, or None."""
+    """What is wrong with record ``rec``, or None: its envelope first, then its key, then its value."""
+    return (_envelope_problem(rec) or _key_problem(rec["kind"], rec["key"])
+            or _value_problem(rec["kind"], rec["key"], rec["value"]))
+
+
+def _envelope_problem(rec: Any) -> str | None:
+    """What is wrong with the fields every record has (run id, attempt, kind, claim), or None."""
     if not isinstance(rec, dict):
         return f"a record is a mapping; got {type(rec).__name__}"
     missing = sorted({"run_id", "attempt", "kind", "key", "value"} - rec.keys())
@@ -208,29 +99,40 @@ def problem_of(rec: Any) -> str | None:
         names.check_run_id(rec["run_id"], "run_id")
     except ConfigError as e:
         return str(e)
-    kind, attempt, key, value = rec["kind"], rec["attempt"], rec["key"], rec["value"]
+    kind, attempt = rec["kind"], rec["attempt"]
     if _CLAIM(rec.get("claim")):
         return f"{kind} record: claim must be {_CLAIM(rec.get('claim'))}; got {_show(rec.get('claim'))}"
     if kind not in SCHEMAS:
         return (f"unknown record kind {kind!r} (this code knows {', '.join(SCHEMAS)}): is the journal from a "
                 "newer augstudy?")
-    if _int(attempt) or not 1 <= attempt <= MAX_ATTEMPT:
+    if fields.integer(attempt) or not 1 <= attempt <= MAX_ATTEMPT:
         return f"{kind} record: attempt must be an integer in [1, {MAX_ATTEMPT:,}]; got {attempt!r}"
+    return None
+
+
+def _key_problem(kind: str, key: Any) -> str | None:
+    """What is wrong with the key of a record of a known ``kind``, or None."""
     if not isinstance(key, str):
         return f"{kind} record: key must be a string; got {key!r}"
-    required, optional, int_key = SCHEMAS[kind]
-    if int_key and not (key.isascii() and key.isdigit() and len(key) <= 10 and int(key) <= INT_MAX):
-        return (f"{kind} record: key must be a frame or step (an integer in [0, {INT_MAX:,}] as a string); got "
+    _, _, int_key = SCHEMAS[kind]
+    if int_key and not (key.isascii() and key.isdigit() and len(key) <= 10 and int(key) <= fields.INT_MAX):
+        return (f"{kind} record: key must be a frame or step (an integer in [0, {fields.INT_MAX:,}] as a string); got "
                 f"{_show(key)}")
     if kind in ("start", "finish", "fail") and key != "":
         return f"{kind} record: key must be empty (one {kind} per attempt); got {key!r}"
     if kind == "release" and key not in CHECKPOINT_KINDS:
         return f"release record: key must be the kind of checkpoint deleted, one of {', '.join(CHECKPOINT_KINDS)}; " \
                f"got {key[:80]!r}"
+    return None
+
+
+def _value_problem(kind: str, key: str, value: Any) -> str | None:
+    """What is wrong with the value of a record of a known ``kind`` whose key is right, or None."""
     if not isinstance(value, dict):
         return f"{kind} record: value must be a mapping; got {type(value).__name__}"
     if kind == "metrics":
         return _metrics_problem(value)
+    required, optional, _ = SCHEMAS[kind]
     unknown = sorted(value.keys() - required.keys() - optional.keys())
     if unknown:
         return f"{kind} record: unknown field {unknown[0]!r}; fields: {', '.join([*required, *optional])}"
@@ -249,7 +151,7 @@ def _metrics_problem(value: dict[str, Any]) -> str | None:
     for name, v in value.items():
         if not name or len(name) > 100:
             return f"metrics record: a metric name is 1 to 100 characters; got {name!r}"
-        if _num(v):
+        if fields.number(v):
             return f"metrics record: {name} must be a number; got {_show(v)}"
     return None
 
@@ -300,7 +202,7 @@ Time = str | None | _Now
 
 def now() -> str:
     """The time now as records hold it: UTC, naive, ISO 8601 (``2026-01-31T12:00:00.123456``)."""
-    return dt.datetime.now(dt.timezone.utc).replace(tzinfo=None).isoformat()
+    return utcnow().isoformat()
 
 
 def _at(time: Time) -> str | None:

@@ -22,8 +22,7 @@ from study import results
 from study.grid import load_grid
 from study.launch.rehearsal import rehearsal_overrides, simulate_grids
 from study.read import bootstrap
-from study.reports import aggregate, style
-from study.reports import common as c
+from study.reports import aggregate, common, style
 from study.reports.build import report_all
 from study.reports.registry import load_all
 from study.reports.render import SIMULATED, Context
@@ -31,7 +30,7 @@ from study.reports.studies import learning_curves
 from study.reports.text_boxes import text_problems
 from study.store import Store
 from tests.conftest import ROOT
-from tests.study.test_bootstrap import (
+from tests.study.read.test_bootstrap import (
     assert_improvement_within_bootstrap_noise,
     assert_within_bootstrap_noise,
     rliable_estimates,
@@ -118,8 +117,8 @@ def test_the_index_says_the_data_are_simulated(rehearsal):
 
 
 def _iqm(ctx, study: str, by: list[str]) -> pd.DataFrame:
-    sd = ctx.data(study)
-    return c.iqm_by(ctx, sd, by, sd.runs.op != "none")
+    data = ctx.data(study)
+    return common.iqm_by(ctx, data, by, data.runs.op != "none")
 
 
 def test_planted_hardness_lowers_every_operation(rehearsal):
@@ -128,7 +127,7 @@ def test_planted_hardness_lowers_every_operation(rehearsal):
     assert res.groupby(["op", "diversity"]).size().eq(5).all() and len(res) == 30
     for key, g in res.groupby(["op", "diversity"]):
         assert g.sort_values("strength").iqm.is_monotonic_decreasing, key
-    baseline = c.iqm_by(ctx, ctx.data("hardness"), ["op"], ctx.data("hardness").runs.op == "none")
+    baseline = common.iqm_by(ctx, ctx.data("hardness"), ["op"], ctx.data("hardness").runs.op == "none")
     assert baseline.iqm.item() < res.iqm.min()  # the gray line: w/o DA, below every DA at this budget
 
 
@@ -205,7 +204,7 @@ def test_planted_best_method_wins_table1_and_the_api_agrees(rehearsal):
         finals = results.final_returns(url, study=["dmc", "dmc_without_da"])
     finals["method"] = finals.cell.map({"base": "w/o DA", "augmentation=pad_crop": "DrQ-V2",
                                         "augmentation=rand_pr": "Rand PR"}).fillna("CycAug")
-    api = finals.assign(task=finals.task.map(c.task_title)).groupby(["task", "method"])["score"].mean()
+    api = finals.assign(task=finals.task.map(common.task_title)).groupby(["task", "method"])["score"].mean()
     report = ours.set_index(["task", "method"])["mean"]
     assert np.allclose(api.sort_index().to_numpy(), report.sort_index().to_numpy())
     scores = results.final_scores(url, study="dmc", protocol="runs")
@@ -240,7 +239,7 @@ def test_the_site_reads_well_in_a_real_browser(rehearsal):
     """index.html of every artifact, opened from file:// in headless Chromium: every image loads, no text runs
     past its box or the page, the console is clean, and the banner says the data are simulated. The
     screenshot is kept beside the report (screenshots/index.png)."""
-    from browser import check_page
+    from tests.study.browser import check_page
 
     *_, out = rehearsal
     problems = check_page(out / "index.html", out / "screenshots" / "index.png")
@@ -259,7 +258,7 @@ def test_the_site_reads_well_in_a_real_browser(rehearsal):
 def test_the_browser_check_fails_on_a_broken_image_and_overflowing_text(rehearsal, tmp_path):
     import shutil
 
-    from browser import check_page
+    from tests.study.browser import check_page
 
     *_, out = rehearsal
     site = tmp_path / "site"
@@ -279,9 +278,8 @@ def test_the_site_opens_with_a_verdict_panel_whose_links_resolve(rehearsal):
     every link leads to a figure file beside the page or to a section on it; the API gives the same verdicts."""
     from urllib.parse import unquote, urlparse
 
-    from browser import panel_contents
-
     from study.read import claims
+    from tests.study.browser import panel_contents
 
     url, _, _, _, out = rehearsal
     page = (out / "index.html").read_text()
