@@ -2,7 +2,7 @@
 # every hyper-parameter of table:DMC) on cartpole_balance, judged against DrQ-v2's published curve for that
 # task (facebookresearch/drqv2 curves/, 10 seeds: 835 +- 203 at 40k frames, 985 +- 10 at 60k; imported with
 # `study import drqv2-curves`). `study report --study fidelity` draws both curves with their intervals and says
-# whether ours falls within the published band at 60k frames (study/reports/fidelity.py).
+# whether ours falls within the published band at 60k frames (study/reports/artifacts/fidelity.py).
 # The paper's evaluation protocol (profiles/dmc_defaults.yaml): 10 episodes every 10k frames, and at frame 0.
 # 60k frames: the published curve has settled by then (985 +- 10) and 3 runs of 60k fit one GPU call.
 # The 3 runs are packed on one GPU (runs_per_job 3: one job, one process per run); docker/gpu_proof.sh runs

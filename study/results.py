@@ -182,10 +182,11 @@ def verdicts(db=None, *, level: float = 0.05, reps: int = 2000, seed: int = 0, f
     ``1 - level`` interval of the first deciding part), runs, seeds, excluded, needs, figure, study, finding.
     ``parts=True``: one row per part instead (claim, part, detail, effect, low, high, relative, verdict, runs,
     seeds, excluded, needs). The rule and ``level``: docs/reports.md, "Claim verdicts"."""
-    from study.read import claims as registry
+    from study.read import claim_verdicts
+    from study.read.claims import select
 
-    by_claim, by_part = registry.verdicts(registry.StoreSource(open_store(db)), registry.select(finding, claims),
-                                          level, reps, seed)
+    by_claim, by_part = claim_verdicts.verdicts(claim_verdicts.StoreSource(open_store(db)), select(finding, claims),
+                                                level, reps, seed)
     return by_part if parts else by_claim
 
 

@@ -85,20 +85,12 @@ def test_every_module_of_study_is_in_a_stage():
 
 
 UPWARD_TO_MEND = [  # being mended: each entry goes when its arrow does; none may be added
-    "study.read.claims -> study.launch.adaptive",
-    "study.read.claims -> study.reports.findings",
-    "study.read.claims -> study.reports.registry",
-    "study.read.claims -> study.reports.render",
 ]
 CYCLES_TO_MEND = [  # being mended, likewise
     ["agent.augment", "agent.augment.common", "agent.augment.fusion", "agent.augment.geometric", "agent.augment.hd",
      "agent.augment.ops", "agent.augment.photometric", "agent.augment.resample", "agent.config", "agent.plugins"],
     ["agent.carla", "agent.envs"],
     ["study.cli", "study.commands.runs"],
-    ["study.job.simulate", "study.launch.adaptive", "study.launch.calibration", "study.launch.launcher",
-     "study.read.claims", "study.reports.evaluation", "study.reports.fidelity", "study.reports.findings",
-     "study.reports.illustrations", "study.reports.registry", "study.reports.render", "study.reports.setup",
-     "study.reports.site"],
     ["study.launch.packing", "study.launch.resources", "study.launch.slurm"],
 ]
 

@@ -60,15 +60,16 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
     95% CIs. Artifacts without data say "no runs yet" (in the file and the index) and the command exits 0.
     """
     from study.job.runner import code_version
-    from study.reports import registry
+    from study.reports import catalogue
     from study.reports.build import build, listing, summary
-    from study.reports.render import Context, to_markdown
+    from study.reports.formats import to_markdown
+    from study.reports.render import Context
 
     store = Store(resolve_db(db_url))
     sync_first(store, run_root)
     ctx = Context(store, reps=reps, seed=seed, protocol=protocol, bootstrap=bootstrap, study_override=study_name)
     if list_only:
-        click.echo(to_markdown(listing(ctx, list(registry.load_all().values()))))
+        click.echo(to_markdown(listing(ctx, list(catalogue.load_all().values()))))
         return
     if claims_only or finding:
         _verdicts(store, finding, level, reps, seed)
@@ -95,8 +96,8 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
         return
     selected: list = []
     if finding:
-        selected += registry.finding(finding)
-    selected += [registry.lookup(n, "figure") for n in figures] + [registry.lookup(n, "table") for n in tables]
+        selected += catalogue.finding(finding)
+    selected += [catalogue.lookup(n, "figure") for n in figures] + [catalogue.lookup(n, "table") for n in tables]
     if not selected:
         _per_study(ctx, study_name, out_dir)
         return
@@ -112,10 +113,12 @@ def report(db_url, finding, figures, tables, everything, list_only, study_name, 
 
 
 def _verdicts(store, finding, level, reps, seed):
-    from study.read import claims
+    from study.read import claim_verdicts, claims
+    from study.reports import verdicts
 
-    by_claim, by_part = claims.verdicts(claims.StoreSource(store), claims.select(finding), level, reps, seed)
-    for line in claims.lines(by_claim, by_part, level):
+    by_claim, by_part = claim_verdicts.verdicts(claim_verdicts.StoreSource(store), claims.select(finding), level, reps,
+                                                seed)
+    for line in verdicts.lines(by_claim, by_part, level):
         click.echo(line)
 
 
@@ -231,7 +234,7 @@ def bench_verdicts(grids_dir, sims, reps, level, seed_counts):
     import pandas as pd
 
     from study.launch import calibration
-    from study.reports.render import to_markdown
+    from study.reports.formats import to_markdown
 
     t = time.perf_counter()
     by_claim, by_part = calibration.wrong_rates(grids_dir, sims, reps=reps, level=level)
@@ -266,7 +269,7 @@ def bench_adaptive(grids_dir, sims, reps, waves, plants):
 
     from study.launch import adaptive
     from study.launch.calibration import grid_file
-    from study.reports.render import to_markdown
+    from study.reports.formats import to_markdown
 
     asked = [int(x) for x in waves.split(",") if x.strip()]
     rows = []

@@ -228,7 +228,7 @@ def _waves(text: str | None, grid, db_url: str) -> tuple[int, ...] | None:
 def _registered_waves(db_url: str, grid) -> tuple[int, ...] | None:
     from sqlalchemy.engine import make_url
 
-    from study.launch.adaptive import registered_waves
+    from study.read.waves import registered_waves
 
     url = make_url(db_url)
     if url.get_backend_name() == "sqlite" and not (url.database and Path(url.database).is_file()):

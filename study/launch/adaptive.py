@@ -9,7 +9,7 @@ seeds (a cell stopped earlier on the seeds it had). A cell whose every claim par
 remaining seeds are *skipped*. Cells no claim uses get every seed (their figures are still drawn).
 
 The schedule is a pure function of the data (:func:`schedule`): the database's finished runs
-(:class:`study.read.claims.StoreSource`) or many simulated studies at once
+(:class:`study.read.claim_verdicts.StoreSource`) or many simulated studies at once
 (:class:`study.launch.calibration.PlantSource`), so relaunching after a wave, on any host, continues from
 what the database holds, and the calibration judges the very rule the launcher follows. A seed is known by its
 rank among the grid's seeds.
@@ -24,18 +24,20 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from study.read import claims as cl
-from study.read import verdicts as v
+from study.read import claim_verdicts
+from study.read.claims import CLAIMS, Claim
+from study.read.verdicts import LEVEL, MISSING, UNDECIDED, decide, look_level
+from study.read.waves import registered_waves
 
 REPS = 1000
 """Bootstrap samples of each look (a decision, not a figure: fewer than the report's)."""
 
 
-class Truncated(cl.Source):
+class Truncated(claim_verdicts.Source):
     """``source``'s units with each cell's values cut to its first ``limit`` seeds (``limit``: ``(cells, sims)``
     seed counts, cells in ``cells`` order): what a study stopped as ``limit`` says would hold."""
 
-    def __init__(self, source: cl.Source, cells: Sequence[str], limit: np.ndarray):
+    def __init__(self, source: claim_verdicts.Source, cells: Sequence[str], limit: np.ndarray):
         self.source, self.sims, self.simulated = source, source.sims, source.simulated
         self.index = {c: i for i, c in enumerate(cells)}
         self.limit = limit
@@ -75,26 +77,8 @@ class Schedule:
     """cell -> the parts still undecided that kept it running, at the last look (first simulation)."""
 
 
-def registered_waves(store, study: str) -> tuple[int, ...] | None:
-    """The waves of ``study``'s grid as registered (None: not adaptive, or a grid that no longer reads)."""
-    from study.errors import ConfigError
-    from study.grid import settings
-    from study.grid.profiles import top_keys
-    from study.grid.syntax import Source, parse_yaml
-
-    if study not in store.studies():
-        return None
-    path, text = store.study_grid(study)
-    try:  # its top-level keys and profiles only: building every run of a paper grid takes a second
-        src = Source(parse_yaml(text, path or study), path or study)
-        top = top_keys(src, None)
-        return settings.adaptive(src, top.get("adaptive"), settings.seeds(src, top.get("seeds", 1)))
-    except (ConfigError, OSError):
-        return None
-
-
-def claims_of(study: str) -> list[cl.Claim]:
-    return [c for c in cl.CLAIMS.values() if c.study == study]
+def claims_of(study: str) -> list[Claim]:
+    return [c for c in CLAIMS.values() if c.study == study]
 
 
 def part_cells(built: Sequence) -> dict[tuple[str, str], set[str]]:
@@ -109,8 +93,8 @@ def part_cells(built: Sequence) -> dict[tuple[str, str], set[str]]:
     return out
 
 
-def schedule(source: cl.Source, study: str, cells: Sequence[str], waves: Sequence[int],
-             wave_done: Callable[[int, np.ndarray], bool] = lambda k, seeds: True, level: float = v.LEVEL,
+def schedule(source: claim_verdicts.Source, study: str, cells: Sequence[str], waves: Sequence[int],
+             wave_done: Callable[[int, np.ndarray], bool] = lambda k, seeds: True, level: float = LEVEL,
              reps: int = REPS, seed: int = 0) -> Schedule:
     """The waves of ``study`` on ``source``: every cell starts with ``waves[0]`` seeds; after each wave whose
     runs are finished (``wave_done(k, seeds)``, ``seeds`` ``(cells, sims)``: default, always: simulated data
@@ -132,14 +116,14 @@ def schedule(source: cl.Source, study: str, cells: Sequence[str], waves: Sequenc
             seeds = np.full_like(seeds, waves[k + 1])
             continue
         truncated = Truncated(source, cells, seeds)
-        built = cl.build(truncated, claims)
+        built = claim_verdicts.build(truncated, claims)
         uses = part_cells(built)
-        matrices, parts, _ = cl.matrices(built, sims)
-        _, by_part = v.decide(matrices, parts, v.look_level(level, waves), reps, seed + k)
+        matrices, parts, _ = claim_verdicts.matrices(built, sims)
+        _, by_part = decide(matrices, parts, look_level(level, waves), reps, seed + k)
         by_part = by_part[~by_part.detail.astype(bool)]
         sim = by_part.claim.str.split("|", n=1).str[0].astype(int).to_numpy()
         key = by_part.claim.str.split("|", n=1).str[1].to_numpy()
-        open_ = np.isin(by_part.verdict.to_numpy(), (v.UNDECIDED, v.MISSING))
+        open_ = np.isin(by_part.verdict.to_numpy(), (UNDECIDED, MISSING))
         keep = np.zeros((len(cells), sims), dtype=bool)
         undecided = {}
         for s, claim, part, still in zip(sim, key, by_part.part, open_, strict=True):
@@ -182,7 +166,7 @@ class Plan:
     frames_done: int = 0
 
 
-def plan(store, grid, waves: Sequence[int], level: float = v.LEVEL, reps: int = REPS, seed: int = 0) -> Plan:
+def plan(store, grid, waves: Sequence[int], level: float = LEVEL, reps: int = REPS, seed: int = 0) -> Plan:
     """The current wave of ``grid`` (registered in ``store``) from the database: which of its runs to launch,
     which are skipped and why, and every stop decision made so far."""
     runs = pd.DataFrame([{"run_id": r.run_id, "cell": r.cell_key, "seed": r.config.seed} for r in grid.runs])
@@ -191,7 +175,7 @@ def plan(store, grid, waves: Sequence[int], level: float = v.LEVEL, reps: int = 
     runs["rank"] = runs.seed.map(order)
     states = store.run_states(list(runs.run_id))
     runs["done"] = runs.run_id.map(lambda rid: states[rid]["status"] == "done")
-    source = _CellKeyed(cl.StoreSource(store), grid)
+    source = _CellKeyed(claim_verdicts.StoreSource(store), grid)
     cells = [c.key for c in grid.cells]
     at = {c: i for i, c in enumerate(cells)}
     position = runs.cell.map(at).to_numpy()
@@ -214,14 +198,14 @@ def plan(store, grid, waves: Sequence[int], level: float = v.LEVEL, reps: int = 
     todo = () if complete else tuple(runs.run_id[wanted & ~runs.done.to_numpy()])
     frames = runs.run_id.map({r.run_id: r.config.train_frames for r in grid.runs})
     return Plan(got.look, todo, skipped, complete, decisions, int((got.stopped[:, 0] < 0).sum()),
-                v.look_level(level, waves), int(runs.done.sum()), int(frames[runs.run_id.isin(skipped)].sum()),
+                look_level(level, waves), int(runs.done.sum()), int(frames[runs.run_id.isin(skipped)].sum()),
                 int(frames[runs.done].sum()))
 
 
-class _CellKeyed(cl.Source):
+class _CellKeyed(claim_verdicts.Source):
     """The database's units of a grid's study with ``cell`` as the grid's cell key (the database labels them)."""
 
-    def __init__(self, source: cl.StoreSource, grid):
+    def __init__(self, source: claim_verdicts.StoreSource, grid):
         self.source, self.sims, self.simulated = source, 1, False
         self.key_of = {r.run_id: r.cell_key for r in grid.runs}
 
@@ -236,7 +220,7 @@ class _CellKeyed(cl.Source):
 
 # -- rehearsed on simulated studies ---------------------------------------------------------------------------
 
-def rehearse(grids_dir, study: str, plant: str, sims: int, waves: Sequence[int], level: float = v.LEVEL,
+def rehearse(grids_dir, study: str, plant: str, sims: int, waves: Sequence[int], level: float = LEVEL,
              reps: int = REPS, seed: int = 0) -> dict:
     """``sims`` simulated studies of ``study`` under ``plant``, each run adaptively and in full: per part the
     share of studies where the adaptive verdict (its last look, :func:`study.read.verdicts.look_level`) equals the full study's (at
@@ -249,16 +233,16 @@ def rehearse(grids_dir, study: str, plant: str, sims: int, waves: Sequence[int],
     cells = [c.key for c in grid.cells]
     claims = claims_of(study)
     got = schedule(source, study, cells, waves, level=level, reps=reps, seed=seed)
-    _, full = cl.verdicts(source, claims, level, reps, seed)
-    _, final = cl.verdicts(Truncated(source, cells, got.seeds), claims, v.look_level(level, waves), reps,
+    _, full = claim_verdicts.verdicts(source, claims, level, reps, seed)
+    _, final = claim_verdicts.verdicts(Truncated(source, cells, got.seeds), claims, look_level(level, waves), reps,
                            seed + len(waves))
     full, final = full[~full.detail.astype(bool)], final[~final.detail.astype(bool)]
-    decided = ~final.verdict.isin((v.UNDECIDED, v.MISSING))
+    decided = ~final.verdict.isin((UNDECIDED, MISSING))
     ever = decided.to_numpy() | _ever_decided(source, study, cells, got, waves, level, reps, seed, final)
     return {"study": study, "plant": plant, "sims": sims, "parts": len(full) // max(sims, 1),
             "agreement": float((final.verdict.to_numpy() == full.verdict.to_numpy()).mean()),
             "decided_any_look": float(ever.mean()), "decided_full": float((~full.verdict.isin(
-                (v.UNDECIDED, v.MISSING))).mean()),
+                (UNDECIDED, MISSING))).mean()),
             "gpu_share": float(frame_share(grid, got.seeds).mean()),
             "frames": float(sum(r.config.train_frames for r in grid.runs)), "looks": got.look}
 
@@ -269,10 +253,10 @@ def _ever_decided(source, study, cells, got: Schedule, waves, level, reps, seed,
     for k in range(len(waves) - 1):
         # the seeds each cell had at look k: its wave's, or its final count if it stopped before
         seeds = np.where((got.stopped >= 0) & (got.stopped < k), got.seeds, np.minimum(got.seeds, waves[k]))
-        _, table = cl.verdicts(Truncated(source, cells, seeds), claims_of(study), v.look_level(level, waves), reps,
+        _, table = claim_verdicts.verdicts(Truncated(source, cells, seeds), claims_of(study), look_level(level, waves), reps,
                                seed + k)
         table = table[~table.detail.astype(bool)]
-        ever |= ~table.verdict.isin((v.UNDECIDED, v.MISSING)).to_numpy()
+        ever |= ~table.verdict.isin((UNDECIDED, MISSING)).to_numpy()
     return ever
 
 
@@ -398,7 +382,7 @@ def dry_run_line(grid, waves: Sequence[int], fps: float, sims: int = 20, reps: i
     source.adopt(grid)
     got = schedule(source, grid.name, [c.key for c in grid.cells], waves, reps=reps)
     expected = float(frame_share(grid, got.seeds).mean())
-    return (f"adaptive (waves {'/'.join(map(str, waves))}, level {v.look_level(v.LEVEL, waves):.4g} per look): worst "
+    return (f"adaptive (waves {'/'.join(map(str, waves))}, level {look_level(LEVEL, waves):.4g} per look): worst "
             f"case ~{full:,.1f} GPU-hours (every seed), expected ~{expected * full:,.1f} ({expected:.0%}; {sims} "
             f"studies simulated under the as_paper plant), at least ~{first * full:,.1f} (the first wave)"
             + ("" if claims_of(grid.name) else f"; no claim rests on study {grid.name}: every seed runs"))

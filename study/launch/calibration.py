@@ -1,6 +1,6 @@
 """The claim verdicts, calibrated: many simulated studies of the real grids at once, drawn as arrays from the
 simulate executor's plant (:mod:`study.job.simulate`: the same levels, profiles and seed-to-seed spread its runs
-get), judged in one vectorised pass (:func:`study.read.claims.verdicts` on a :class:`PlantSource`).
+get), judged in one vectorised pass (:func:`study.read.claim_verdicts.verdicts` on a :class:`PlantSource`).
 
 - :func:`wrong_rates`: under the ``null`` profile (no effect anywhere) how often each part, and each claim, is
   wrongly decided (HOLDS or CONTRADICTED); the rule promises at most the level.
@@ -19,9 +19,9 @@ import numpy as np
 import pandas as pd
 
 from study.job import simulate
-from study.read import claims as cl
-from study.read import verdicts as v
+from study.read.claim_verdicts import RETURN_SCALE, UNIT_COLUMNS, Source, verdicts
 from study.read.study_data import cell_attributes
+from study.read.verdicts import CONTRADICTED, HOLDS, LEVEL
 
 
 @functools.lru_cache(maxsize=64)
@@ -37,7 +37,7 @@ def grid_file(path: Path, seeds: int | None = None):
     return _load_grid(path.resolve(), path.stat().st_mtime, seeds)
 
 
-class PlantSource(cl.Source):
+class PlantSource(Source):
     """``sims`` simulated studies of each grid in ``grids_dir`` under plant profile ``plant``, at ``seeds``
     seeds (default: the grid's own), every run counted."""
 
@@ -63,12 +63,12 @@ class PlantSource(cl.Source):
         for r in grid.runs:
             a = cell_attributes(r.config.augmentation)
             rows.append({"run_id": r.run_id, "cell": r.cell_key, "task": r.config.task, "seed": r.config.seed,
-                         "counted": True, "reason": "", **{k: a[k] for k in cl.UNIT_COLUMNS[6:]}})
+                         "counted": True, "reason": "", **{k: a[k] for k in UNIT_COLUMNS[6:]}})
             key = (r.cell_key, r.config.task)
             if key not in levels:
                 levels[key] = simulate.level(r.config, self.plant)
             spread.append(simulate.run_noise(r.config.task, self.plant))
-        units = pd.DataFrame(rows, columns=cl.UNIT_COLUMNS)
+        units = pd.DataFrame(rows, columns=UNIT_COLUMNS)
         level = np.array([levels[(r.cell_key, r.config.task)] for r in grid.runs])
         rng = np.random.default_rng([self.seed, *grid.name.encode()])
         z = rng.standard_normal((len(grid.runs), self.sims))
@@ -88,7 +88,7 @@ class PlantSource(cl.Source):
             mean = target * (1 - math.exp(-4.0 * frame / config.final_frame))
             episodes = config.eval_episodes
             noise = simulate.EPISODE_NOISE * np.maximum(target, 1.0) / math.sqrt(episodes)
-            return units, np.clip(mean + noise * rng.standard_normal(mean.shape), 0, 1000) / cl.RETURN_SCALE
+            return units, np.clip(mean + noise * rng.standard_normal(mean.shape), 0, 1000) / RETURN_SCALE
         frames = [f for f in config.eval_frames() if f]
         growth = float(np.mean([0.2 + f / config.final_frame for f in frames]))
         scale = np.array([simulate.variance(s, self.plant) for s in units.scheme])[:, None]
@@ -120,27 +120,27 @@ def _split(table: pd.DataFrame) -> pd.DataFrame:
     return table.assign(sim=sim.astype(int), claim=claim)
 
 
-def wrong_rates(grids_dir, sims: int, seeds: int | None = None, reps: int = 1000, level: float = v.LEVEL,
+def wrong_rates(grids_dir, sims: int, seeds: int | None = None, reps: int = 1000, level: float = LEVEL,
                 claims=None, seed: int = 0) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Under ``null``: per claim and per part, the fraction of ``sims`` studies wrongly decided (HOLDS or
     CONTRADICTED). Columns: claim, (part), wrong, holds, contradicted, sims."""
     source = PlantSource(grids_dir, "null", sims, seeds, seed)
-    by_claim, by_part = (_split(t) for t in cl.verdicts(source, claims, level, reps, seed))
+    by_claim, by_part = (_split(t) for t in verdicts(source, claims, level, reps, seed))
     out = []
     for table, keys in ((by_claim, ["claim"]), (by_part, ["claim", "part"])):
         g = table.groupby(keys, sort=False).verdict
-        out.append(pd.DataFrame({"holds": g.agg(lambda x: (x == v.HOLDS).mean()),
-                                 "contradicted": g.agg(lambda x: (x == v.CONTRADICTED).mean()),
+        out.append(pd.DataFrame({"holds": g.agg(lambda x: (x == HOLDS).mean()),
+                                 "contradicted": g.agg(lambda x: (x == CONTRADICTED).mean()),
                                  "sims": g.size()}).assign(wrong=lambda d: d.holds + d.contradicted).reset_index())
     return out[0], out[1]
 
 
-def power(grids_dir, sims: int, seeds: int, reps: int = 1000, level: float = v.LEVEL, claims=None,
+def power(grids_dir, sims: int, seeds: int, reps: int = 1000, level: float = LEVEL, claims=None,
           seed: int = 0, plant: str = "as_paper") -> pd.DataFrame:
     """Per claim: how often it HOLDS (and is CONTRADICTED) in ``sims`` studies under ``plant`` at ``seeds``."""
     source = PlantSource(grids_dir, plant, sims, seeds, seed)
-    by_claim, _ = cl.verdicts(source, claims, level, reps, seed)
+    by_claim, _ = verdicts(source, claims, level, reps, seed)
     g = _split(by_claim).groupby("claim", sort=False).verdict
-    return pd.DataFrame({"holds": g.agg(lambda x: (x == v.HOLDS).mean()),
-                         "contradicted": g.agg(lambda x: (x == v.CONTRADICTED).mean()),
+    return pd.DataFrame({"holds": g.agg(lambda x: (x == HOLDS).mean()),
+                         "contradicted": g.agg(lambda x: (x == CONTRADICTED).mean()),
                          "sims": g.size()}).reset_index().assign(seeds=seeds)

@@ -10,8 +10,8 @@ units (data.POLICY) enter a score matrix. Verdicts use one run as one sample (it
 episode: episodes of one run are not independent, and resampling them as if they were would narrow every
 interval (the calibration shows how much).
 
-Where the data come from is a :class:`Source`: the database (:class:`StoreSource`) or the plant of the simulate
-executor drawn directly as arrays, many simulated studies at once (:mod:`study.launch.calibration`).
+The verdicts themselves, on the data of a source (the database, or the plant of the simulate executor drawn
+directly as arrays), are :mod:`study.read.claim_verdicts`'s.
 """
 
 from __future__ import annotations
@@ -20,24 +20,22 @@ import csv
 import dataclasses
 import functools
 import math
-import warnings
+import re
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from study.read import verdicts as v
+from study.read import paper_cells
+from study.read.cells import Cells
+from study.read.paper_cells import FUSION_OPS as PAPER_ORDER
+from study.read.paper_cells import HD_OPS
+from study.read.paper_text import plain_text
 from study.read.study_data import abbreviation
-from study.reports.findings import FUSION_OPS as PAPER_ORDER
-from study.reports.findings import HD_OPS
-from study.reports.registry import Cells
 
 # PAPER_ORDER: the fusion study's six ops, best first as the paper ranks them alone: Finding 4's "better" op of a
 # pair is the one first there (fixed before the data, so that choosing it cannot favour the claim).
-RETURN_SCALE = 1000.0
-"""Returns are compared normalised (return / 1000), as the figures' IQMs."""
-DEFAULT_REPS = 2000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,14 +58,9 @@ class Claim:
     """What it compares: ``final`` (the final score), ``frame:F`` (the score at frame F), a training metric's
     name (its mean over training), ``probe`` (hardness of probe augmentations on policies)."""
     parts: Callable[[Callable[[str], pd.DataFrame]], list[PartSpec]]
-    draws: tuple[Cells, ...] | None = None
-    """The cells it rests on; None: those its figure draws (the figure's ``draws``). Probe hardness rests on the
-    figure's policies and probe augmentations, which its reader applies."""
-
-    def rests_on(self) -> tuple[Cells, ...]:
-        from study.reports.registry import lookup
-
-        return lookup(self.figure).draws if self.draws is None else self.draws
+    draws: tuple[Cells, ...]
+    """The cells it rests on: those its figure draws (:mod:`study.read.paper_cells`, the figure's ``draws``).
+    Probe hardness rests on the figure's policies and probe augmentations, which its reader applies."""
 
     @property
     def title(self) -> str:
@@ -76,10 +69,6 @@ class Claim:
     @property
     def words(self) -> str:
         """The paper's words, as plain text."""
-        import re
-
-        from study.reports.registry import plain_text
-
         text = re.sub(r"\\(Figure|Table|Section)~?\\ref\{([^}]*)\}", r"\1 \2", _words()[self.key][1])
         return plain_text(text).replace("\\%", "%")
 
@@ -278,16 +267,19 @@ def _quantities(get) -> list[PartSpec]:
 
 
 CLAIMS: dict[str, Claim] = {c.key: c for c in (
-    Claim("finding-1", 1, "hardness", "Hardness", ("final",), _finding_1),
-    Claim("finding-2", 2, "strength", "Strength Diversity", ("final",), _finding_2),
-    Claim("finding-3", 3, "spatial", "Spatial Diversity", ("final",), _finding_3),
-    Claim("finding-4", 4, "fusion", "Results of Type Diversity", ("final",), _finding_4),
-    Claim("table1-cycaug", None, "dmc", "DM Control Results", ("final",), _table1(CYCAUG)),
-    Claim("table1-randpr", None, "dmc", "DM Control Results", ("final",), _table1({"op": "rand_pr"})),
-    Claim("carla-cycaug", None, "carla", "CARLA Results", ("frame:400000", "final"), _carla),
-    Claim("stability", None, "stability", "Variance", ("q_variance", "q_target_variance"), _stability),
-    Claim("padresize-hardness", None, "hardness_probe", "PadResize", ("probe",), _padresize),
-    Claim("scalability-quantities", None, "scalability", "scalability", ("final",), _quantities),
+    Claim("finding-1", 1, "hardness", "Hardness", ("final",), _finding_1, paper_cells.HARDNESS),
+    Claim("finding-2", 2, "strength", "Strength Diversity", ("final",), _finding_2, paper_cells.STRENGTH_DIVERSITY),
+    Claim("finding-3", 3, "spatial", "Spatial Diversity", ("final",), _finding_3, paper_cells.SPATIAL_DIVERSITY),
+    Claim("finding-4", 4, "fusion", "Results of Type Diversity", ("final",), _finding_4, paper_cells.TYPE_DIVERSITY),
+    Claim("table1-cycaug", None, "dmc", "DM Control Results", ("final",), _table1(CYCAUG), paper_cells.METHODS),
+    Claim("table1-randpr", None, "dmc", "DM Control Results", ("final",), _table1({"op": "rand_pr"}),
+          paper_cells.METHODS),
+    Claim("carla-cycaug", None, "carla", "CARLA Results", ("frame:400000", "final"), _carla, paper_cells.METHODS),
+    Claim("stability", None, "stability", "Variance", ("q_variance", "q_target_variance"), _stability,
+          paper_cells.VARIANCE),
+    Claim("padresize-hardness", None, "hardness_probe", "PadResize", ("probe",), _padresize, paper_cells.PADRESIZE),
+    Claim("scalability-quantities", None, "scalability", "scalability", ("final",), _quantities,
+          paper_cells.SCALABILITY),
 )}
 """Every claim, in the order the verdict table prints them."""
 
@@ -306,326 +298,3 @@ def select(finding: int | None = None, keys: Sequence[str] | None = None) -> lis
     return claims
 
 
-# -- where the units come from ----------------------------------------------------------------------------
-
-UNIT_COLUMNS = ["run_id", "cell", "task", "seed", "counted", "reason", "op", "strength", "strength_range",
-                "diversity", "scheme", "ops"]
-
-
-class Source:
-    """The units of a study for one value: ``(units, values)``, ``units`` a DataFrame of :data:`UNIT_COLUMNS`
-    indexed 0..n-1, ``values`` ``(n, sims)`` (NaN where a unit does not count). None: the study is absent."""
-
-    sims = 1
-    simulated = True
-    """Whether the data are simulated (not results of training): said above every verdict table."""
-
-    def units(self, study: str, value: str) -> tuple[pd.DataFrame, np.ndarray] | None:
-        raise NotImplementedError
-
-    def waves(self, study: str) -> tuple[int, ...] | None:
-        """The seed waves of ``study`` if it was run adaptively (study.launch.adaptive), else None."""
-        return None
-
-
-class StoreSource(Source):
-    """The database: every registered run (counted or not, data.POLICY), its value where it counts."""
-
-    def __init__(self, store):
-        from study.reports.render import Context
-
-        self.ctx = Context(store, protocol="runs")
-        self._cache: dict = {}
-        self.simulated = False
-
-    def units(self, study: str, value: str):
-        if (study, value) not in self._cache:
-            self._cache[study, value] = self._read(study, value)
-        return self._cache[study, value]
-
-    def waves(self, study: str) -> tuple[int, ...] | None:
-        if ("waves", study) not in self._cache:
-            from study.launch.adaptive import registered_waves
-
-            self._cache["waves", study] = registered_waves(self.ctx.store, study)
-        return self._cache["waves", study]
-
-    def _read(self, study: str, value: str):
-        if study not in self.ctx.store.studies():
-            return None
-        sd = self.ctx.data(study)
-        self.simulated |= sd.simulated
-        if value == "probe":
-            return self._probes(study)
-        runs = sd.runs.reset_index(drop=True)
-        if value == "final":
-            score = sd.run_scores().set_index("run_id")["score"] / RETURN_SCALE
-        elif value.startswith("frame:"):
-            points = sd.curves[sd.curves.frame == int(value.split(":", 1)[1])]
-            score = points.groupby("run_id")["mean_return"].mean() / RETURN_SCALE
-        else:
-            from study.store import reading
-
-            m = reading.train_metrics(self.ctx.store, study, [value])
-            score = m.groupby("run_id")["value"].mean()
-        values = runs.run_id.map(score).astype(float).where(runs.counted.astype(bool))
-        units = runs[UNIT_COLUMNS].copy()
-        units["reason"] = units.reason.where(values.notna() | (units.reason != ""), "no value")
-        units["counted"] = values.notna().to_numpy()
-        return units, values.to_numpy()[:, None]
-
-    def _probes(self, study: str):
-        from study.reports import findings
-        from study.reports.registry import lookup
-
-        self.ctx.current = lookup("PadResize")
-        h = findings.probe_hardness(self.ctx, study)
-        runs = self.ctx.data(study).runs.set_index("run_id")
-        units = pd.DataFrame({"run_id": h.run_id.to_numpy(), "cell": h.run_id.map(runs.cell).to_numpy(),
-                              "task": h.run_id.map(runs.task).to_numpy(), "seed": h.run_id.map(runs.seed).to_numpy(),
-                              "counted": True, "reason": "", "op": h.op.to_numpy(),
-                              "strength": h.strength.astype(float).to_numpy(), "strength_range": np.nan,
-                              "diversity": np.nan, "scheme": None, "ops": None})
-        return units, h.hardness.astype(float).to_numpy()[:, None]
-
-
-# -- verdicts ----------------------------------------------------------------------------------------------
-
-@dataclasses.dataclass
-class _Built:
-    claim: Claim
-    parts: list[PartSpec]
-    units: dict[str, tuple[pd.DataFrame, np.ndarray]]
-    missing: str = ""
-
-
-def build(source: Source, claims: Sequence[Claim]) -> list[_Built]:
-    out = []
-    for claim in claims:
-        got = {value: source.units(claim.study, value) for value in claim.values}
-        if any(g is None for g in got.values()):
-            out.append(_Built(claim, [], {}, f"study {claim.study} not in the database"))
-            continue
-        got = {value: (_drawn(units, claim.rests_on()) if value != "probe" else units, values)
-               for value, (units, values) in got.items()}
-        parts = claim.parts(lambda value, got=got: got[value][0])
-        out.append(_Built(claim, [p for p in parts if p is not None], got))
-    return out
-
-
-def _drawn(units: pd.DataFrame, cells: Sequence[Cells]) -> pd.DataFrame:
-    """The units the declared ``cells`` select (their positions kept: they index the values)."""
-    if not cells:
-        return units
-    keep = pd.Series(False, index=units.index)
-    for sel in cells:
-        keep |= sel.mask(units)
-    return units[keep]
-
-
-def _layout(units: pd.DataFrame, rows: np.ndarray, tasks: list[str]) -> np.ndarray:
-    """``(runs, tasks)`` positions of a cell's counted units (-1: no run), each task's in seed order."""
-    rows = np.asarray(rows, dtype=np.int64)
-    rows = rows[units.counted.to_numpy(bool)[rows]]
-    task = units.task.to_numpy()[rows]
-    rows = rows[np.lexsort((units.seed.to_numpy()[rows], task))]
-    task = units.task.to_numpy()[rows]
-    columns = [rows[task == t] for t in tasks]
-    out = np.full((max([len(c) for c in columns] + [0]), len(tasks)), -1, dtype=np.int64)
-    for j, c in enumerate(columns):
-        out[:len(c), j] = c
-    return out
-
-
-def matrices(built: Sequence[_Built], sims: int) -> tuple[dict[str, np.ndarray], list[v.Part], pd.DataFrame]:
-    """Every part's cells as score matrices (``"sim|cell"`` for each simulation), the parts (``"sim|claim"``)
-    and, per part, the runs and seeds behind it and what was excluded (``info``)."""
-    cells: dict[str, np.ndarray] = {}
-    parts: list[v.Part] = []
-    info = []
-    for b in built:
-        for p in b.parts:
-            tasks = sorted({t for value, rows in p.cells.values() for t in b.units[value][0].loc[rows, "task"]})
-            layouts = {}
-            for name, (value, rows) in p.cells.items():
-                units, values = b.units[value]
-                layout = _layout(units, rows, tasks)
-                if layout.shape[0]:
-                    layouts[name] = layout
-                    padded = np.where(layout[None] >= 0, values.T[:, np.maximum(layout, 0)], np.nan)
-                    for s in range(sims):
-                        cells[f"{s}|{name}"] = padded[s]
-            behind = [b.units[value][0].loc[rows] for value, rows in p.cells.values()]
-            every = pd.concat(behind) if behind else pd.DataFrame(columns=UNIT_COLUMNS)
-            counted = every[every.counted.astype(bool)]
-            excluded = every[~every.counted.astype(bool)]
-            info.append({"claim": b.claim.key, "part": p.name, "runs": counted.run_id.nunique(),
-                         "seeds": counted.seed.nunique(), "excluded": len(excluded),
-                         "needs": _needs(excluded, p, layouts)})
-            for s in range(sims):
-                parts.append(v.Part(f"{s}|{b.claim.key}", p.name, {f"{s}|{n}": w for n, w in p.weights.items()},
-                                    p.detail))
-    return cells, parts, pd.DataFrame(info, columns=["claim", "part", "runs", "seeds", "excluded", "needs"])
-
-
-def _needs(excluded: pd.DataFrame, part: PartSpec, layouts: Mapping[str, np.ndarray]) -> str:
-    """What is missing, in words: empty cells and how many of their runs are not counted yet, and why."""
-    empty = [n for n in part.cells if n not in layouts]
-    if not empty and excluded.empty:
-        return ""
-    why = excluded.reason.str.split(":").str[0].value_counts()
-    reasons = ", ".join(f"{k} {n}" for k, n in why.items())
-    if empty:
-        return f"{len(empty)} of {len(part.cells)} cells without a counted run; {len(excluded)} runs to finish" + (
-            f" ({reasons})" if reasons else "")
-    return f"{len(excluded)} runs excluded ({reasons})"
-
-
-def _count(column: pd.Series) -> pd.Series:
-    """A count column that may hold NaN (a claim with no counted run) as integers, 0 for none."""
-    return pd.to_numeric(column, errors="coerce").fillna(0).astype(int)
-
-
-def verdicts(source: Source, claims: Sequence[Claim] | None = None, level: float = v.LEVEL, reps: int = DEFAULT_REPS,
-             seed: int = 0) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """``(claims, parts)`` verdict tables of ``claims`` (default: every one) on ``source``'s data, at ``level``;
-    the claims on an adaptive study at its per-look level (study.read.verdicts.look_level: its verdicts were
-    decided at every look), said in ``attrs["adaptive"]`` (study -> words). With a simulated source of
-    ``sims`` studies, every column ``claim`` is ``"sim|key"``."""
-
-    claims = list(CLAIMS.values()) if claims is None else list(claims)
-    waves = {c.study: source.waves(c.study) for c in claims}
-    if not any(waves.values()):
-        return _verdicts(source, claims, level, reps, seed)
-    groups: dict[float, list[Claim]] = {}
-    for c in claims:
-        groups.setdefault(v.look_level(level, waves[c.study]) if waves[c.study] else level, []).append(c)
-    tables = [_verdicts(source, members, at, reps, seed) for at, members in groups.items()]
-    order = {c.key: i for i, c in enumerate(claims)}
-    def joined(i: int) -> pd.DataFrame:
-        frames = [t[i] for t in tables if len(t[i])] or [tables[0][i]]
-        with warnings.catch_warnings():  # all-NA columns of MISSING claims: their dtype is the others'
-            warnings.simplefilter("ignore", FutureWarning)
-            frame = pd.concat(frames, ignore_index=True).infer_objects()
-        return frame.sort_values(
-            "claim", key=lambda k: k.map(order), kind="stable").reset_index(drop=True)
-
-    by_claim, by_part = joined(0), joined(1)
-    by_claim.attrs.update(tables[0][0].attrs)
-    by_claim.attrs["simulated"] = any(t[0].attrs.get("simulated") for t in tables)
-    by_claim.attrs["adaptive"] = {
-        study: f"seeds in waves {'/'.join(map(str, w))}; its claims judged at {level:g}/{len(w)} = "
-               f"{v.look_level(level, w):.4g} per look (Bonferroni over the looks)" for study, w in waves.items() if w}
-    return by_claim, by_part
-
-
-def _verdicts(source: Source, claims: list[Claim], level: float, reps: int, seed: int
-              ) -> tuple[pd.DataFrame, pd.DataFrame]:
-    built = build(source, claims)
-    cells, parts, info = matrices(built, source.sims)
-    by_claim, by_part = v.decide(cells, parts, level, reps, seed)
-    if source.sims == 1:
-        by_claim["claim"] = by_claim.claim.str.split("|", n=1).str[1]
-        by_part["claim"] = by_part.claim.str.split("|", n=1).str[1]
-        by_part = by_part.merge(info, on=["claim", "part"], how="left")
-        behind = info[~info.part.isin(by_part[by_part.detail.astype(bool)].part)].groupby("claim", sort=False).agg(
-            runs=("runs", "sum"), seeds=("seeds", "max"), excluded=("excluded", "sum"))
-        by_claim = by_claim.join(behind, on="claim")
-        lost = [b for b in built if b.missing]
-        extra = pd.DataFrame([{"claim": b.claim.key, "verdict": v.MISSING, "parts": 0, "holds": 0, "contradicted": 0,
-                               "undecided": 0, "missing": 0, "runs": 0, "seeds": 0, "excluded": 0, "needs": b.missing}
-                              for b in lost])
-        by_claim = pd.concat([by_claim, extra], ignore_index=True) if len(extra) else by_claim
-        needs = by_part.groupby("claim").needs.agg(lambda n: "; ".join(x for x in n if x))
-        by_claim["needs"] = by_claim.get("needs", pd.Series(index=by_claim.index, dtype=object)).fillna(
-            by_claim.claim.map(needs)).fillna("")
-        order = {c.key: i for i, c in enumerate(claims)}
-        by_claim = by_claim.sort_values("claim", key=lambda k: k.map(order), kind="stable").reset_index(drop=True)
-        meta = {c.key: (c.title, c.figure, c.study, c.finding) for c in claims}
-        by_claim.insert(1, "title", by_claim.claim.map(lambda k: meta[k][0]))
-        by_claim["figure"] = by_claim.claim.map(lambda k: meta[k][1])
-        by_claim["study"] = by_claim.claim.map(lambda k: meta[k][2])
-        by_claim["finding"] = by_claim.claim.map(lambda k: meta[k][3])
-        by_claim.attrs["simulated"] = source.simulated
-    return by_claim, by_part
-
-
-def _interval(effect: float, low: float, high: float, relative: float = math.nan) -> str:
-    if not np.isfinite(effect):
-        return "-"
-    text = f"{effect:+.3f} [{low:+.3f}, {high:+.3f}]"
-    return text + (f" ({relative:+.1%})" if np.isfinite(relative) else "")
-
-
-def lines(by_claim: pd.DataFrame, by_part: pd.DataFrame | None = None, level: float = v.LEVEL) -> list[str]:
-    """The verdict table as text: one line per claim, then (with ``by_part``) one per part."""
-    from study.reports.render import SIMULATED, to_markdown
-
-    out = [f"{SIMULATED}: these verdicts rehearse the analysis, they are not findings"] \
-        if by_claim.attrs.get("simulated") else []
-    out += [f"claim verdicts ({1 - level:.0%} stratified-bootstrap intervals of each IQM contrast, one run one "
-           "sample; rule: docs/reports.md, Claim verdicts)"]
-    out += [f"adaptive study {study}: {words} (docs/reports.md, Adaptive studies)"
-            for study, words in by_claim.attrs.get("adaptive", {}).items()]
-    table = pd.DataFrame({
-        "claim": by_claim.claim, "verdict": by_claim.verdict,
-        "effect [interval]": [_interval(e, lo, hi) for e, lo, hi in
-                              zip(by_claim.effect, by_claim.low, by_claim.high, strict=True)],
-        "parts held": [f"{h} of {n}" for h, n in zip(by_claim.holds, by_claim.parts, strict=True)],
-        "runs": _count(by_claim.runs), "seeds": _count(by_claim.seeds),
-        "excluded / needs": [n or (f"{int(e)} excluded" if e else "") for n, e in
-                             zip(by_claim.needs, _count(by_claim.excluded), strict=True)]})
-    out.append(to_markdown(table))
-    if by_part is not None and len(by_part):
-        parts = pd.DataFrame({
-            "claim": by_part.claim, "part": by_part.part + np.where(by_part.detail, " (detail)", ""),
-            "verdict": by_part.verdict,
-            "effect [interval]": [_interval(*r) for r in
-                                  zip(by_part.effect, by_part.low, by_part.high, by_part.relative, strict=True)],
-            "runs": by_part.runs.fillna(0).astype(int), "seeds": by_part.seeds.fillna(0).astype(int),
-            "excluded / needs": by_part.needs.fillna("")})
-        out.append(to_markdown(parts))
-    return out
-
-
-PANEL_STYLE = (".verdicts td{white-space:normal}.badge.holds{background:#e3f4e6;color:#1b5e20}"
-               ".badge.contradicted{background:#fde7ea;color:#8a0016}.badge.undecided{background:#fff5d6;"
-               "color:#6b4e00}.badge.missing{background:#eee;color:#555}")
-
-
-def panel_html(store, reps: int, seed: int, figures: Mapping[str, str], level: float = v.LEVEL) -> str:
-    """The report site's verdict panel: per claim its title and the paper's words, a verdict badge, the effect
-    and interval, the parts held, and a link to the figure it rests on (``figures``: artifact label -> the
-    page's link to it; the artifact's section where the page has none)."""
-    import html
-
-    by_claim, _ = verdicts(StoreSource(store), None, level, reps, seed)
-    e = lambda x: html.escape(str(x), quote=True)  # noqa: E731
-    rows = []
-    for r in by_claim.itertuples():
-        claim = CLAIMS[r.claim]
-        stem = _stem(claim.figure)
-        link = figures.get(claim.figure, f"#{stem}")
-        needs = f"<br><span class='behind'>{e(r.needs)}</span>" if r.needs else ""
-        rows.append(f"<tr id='claim-{e(r.claim)}'><td><b>{e(claim.title)}</b><br><span class='caption'>"
-                    f"{e(claim.words)}</span></td><td><span class='badge {r.verdict.lower()}'>{e(r.verdict)}</span>"
-                    f"</td><td>{e(_interval(r.effect, r.low, r.high))}</td><td>{r.holds} of {r.parts}</td>"
-                    f"<td>{int(r.runs or 0):,} runs, {int(r.seeds or 0)} seeds{needs}</td>"
-                    f"<td><a href='{e(link)}'>{e(claim.figure)}</a></td></tr>")
-    head = "".join(f"<th>{h}</th>" for h in ("claim (the paper's words)", "verdict", "effect [95% interval]",
-                                                "parts held", "behind it", "figure"))
-    return (f"<style>{PANEL_STYLE}</style><section class='artifact' id='verdicts'><h2>The paper's claims</h2>"
-            f"<p class='caption'>Each claim answered from the data: the IQM contrast it states with its "
-            f"{1 - level:.0%} stratified-bootstrap interval (one run one sample); HOLDS when every deciding part's "
-            "interval lies on the claimed side, CONTRADICTED when one lies on the other at the Bonferroni level, "
-            "else UNDECIDED (docs/reports.md, Claim verdicts).</p>"
-            + "".join(f"<p class='caption'>Adaptive study {e(study)}: {e(words)} (docs/reports.md, Adaptive "
-                      "studies).</p>" for study, words in by_claim.attrs.get("adaptive", {}).items())
-            + "<div class='scroll'><table class='verdicts'>"
-            f"<thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table></div></section>")
-
-
-def _stem(label: str) -> str:
-    from study.reports.registry import lookup
-
-    return lookup(label).stem

@@ -23,9 +23,10 @@ from rliable import metrics
 from agent.errors import ConfigError
 from study.read import bootstrap
 from study.read.stats import SCORE_SCALE, is_ragged, probability_of_improvement, seeded_global_numpy
-from study.reports import style
 from study.read.study_data import matrix
-from study.reports.render import FLOAT_FORMAT, Context, mark_simulated, to_markdown
+from study.reports import style
+from study.reports.formats import FLOAT_FORMAT, to_markdown
+from study.reports.render import Context, mark_simulated
 
 METRICS = bootstrap.METRICS
 LEGEND_CELLS = 10

@@ -87,9 +87,10 @@ def time_aggregates(store, reps: int, out_dir: Path, rliable_studies: set[str] |
 
 def time_verdicts(store, reps: int) -> str:
     """The verdict on every claim (``study report --claims``), from reading the database to the table."""
-    from study.read import claims
+    from study.read import claim_verdicts
 
-    (by_claim, by_part), wall, cpu = _timed(claims.verdicts, claims.StoreSource(store), None, reps=reps)
+    (by_claim, by_part), wall, cpu = _timed(claim_verdicts.verdicts, claim_verdicts.StoreSource(store), None,
+                                            reps=reps)
     counts = by_claim.verdict.value_counts()
     return (f"claim verdicts: {wall:.1f} s (CPU {cpu:.1f} s) for {len(by_claim)} claims, {len(by_part)} parts, "
             f"{reps} repetitions (" + ", ".join(f"{k} {n}" for k, n in counts.items()) + "); target < 10 s")

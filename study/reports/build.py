@@ -10,9 +10,10 @@ from pathlib import Path
 import pandas as pd
 
 from study.read import study_data
-from study.reports import registry
-from study.reports.registry import Artifact
-from study.reports.render import SIMULATED, Context, Outcome, exclusions, render, write_index
+from study.reports import catalogue
+from study.reports.artifact import Artifact
+from study.reports.index import exclusions, write_index
+from study.reports.render import SIMULATED, Context, Outcome, render
 
 
 def out_dir_for(ctx: Context, art: Artifact, out: str | None) -> Path:
@@ -35,7 +36,7 @@ def _draw(task: tuple[list[str], str | None]) -> tuple[list[Outcome], dict]:
     """The outcomes of ``task``'s artifacts and the digests of the studies they drew (the index's, so that the
     parent does not read them again)."""
     labels, out = task
-    ctx, arts = _worker["ctx"], registry.load_all()
+    ctx, arts = _worker["ctx"], catalogue.load_all()
     # Functions stay in the worker; labels travel back.
     outcomes = [dataclasses.replace(render(ctx, arts[label], out_dir_for(ctx, arts[label], out)), artifact=label)
                 for label in labels]
@@ -103,7 +104,7 @@ def report_all(ctx: Context, out: str | None, code_version: str, jobs: int = 1) 
     from study.names import study_name_problem
     from study.reports.studies import study_report
 
-    artifacts = list(registry.load_all().values())
+    artifacts = list(catalogue.load_all().values())
     empty = without_runs(ctx, artifacts)
     own, lines = {}, []
     for study in own_studies(ctx, artifacts):

@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from study.read.stats import SCORE_SCALE, interval_estimates
-from study.reports import style
 from study.read.progress import progress
+from study.read.stats import SCORE_SCALE, interval_estimates
 from study.read.study_data import StudyData, matrix
 from study.read.study_data import title as title
+from study.reports import style
 
 FRAMES = "environment frames"
 IQM_LABEL = "IQM normalised return (return / 1000)"

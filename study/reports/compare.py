@@ -19,7 +19,8 @@ from study.read.stats import (
     probability_of_improvement,
 )
 from study.read.study_data import matrix
-from study.reports.render import FLOAT_FORMAT, Context, to_markdown
+from study.reports.formats import FLOAT_FORMAT, to_markdown
+from study.reports.render import Context
 
 
 def _matrix(ctx: Context, study: str, cell: str) -> np.ndarray:

@@ -4,23 +4,20 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Iterable
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from study.read import PROTOCOLS  # noqa: E402
+from study.read import PROTOCOLS, study_data  # noqa: E402
 from study.read.stats import DEFAULT_REPS  # noqa: E402
-from study.read import study_data  # noqa: E402
 from study.reports import style  # noqa: E402
-from study.reports.registry import Artifact  # noqa: E402
+from study.reports.artifact import Artifact  # noqa: E402
+from study.reports.formats import FLOAT_FORMAT, to_latex, to_markdown  # noqa: E402
 
-FLOAT_FORMAT = "%.6g"
 NO_RUNS = "no runs yet"
 SIMULATED = "SIMULATED DATA (study.job.simulate): not results of training"
 IN_PROGRESS = "IN PROGRESS: unfinished runs drawn up to their latest evaluation"
@@ -225,40 +222,6 @@ def _figure(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[st
     return save_figure(fig, path), used, problems if ctx.check_text else ()
 
 
-def fmt(v) -> str:
-    if isinstance(v, (float, np.floating)):
-        return "" if np.isnan(v) else FLOAT_FORMAT % v
-    return "" if v is None else str(v)
-
-
-def to_markdown(df: pd.DataFrame, bold: pd.DataFrame | None = None) -> str:
-    cells = [[fmt(v) for v in row] for row in df.itertuples(index=False)]
-    if bold is not None:
-        cells = [[f"**{c}**" if bold.iat[i, j] and c else c for j, c in enumerate(r)] for i, r in enumerate(cells)]
-    lines = ["| " + " | ".join(map(str, df.columns)) + " |", "|" + "|".join("---" for _ in df.columns) + "|"]
-    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in cells]) + "\n"
-
-
-def _tex(s: str) -> str:
-    s = str(s)
-    for a, b in (("\\", r"\textbackslash{}"), ("&", r"\&"), ("%", r"\%"), ("_", r"\_"), ("#", r"\#")):
-        s = s.replace(a, b)
-    return s.replace("±", r"$\pm$")
-
-
-def to_latex(df: pd.DataFrame, label: str, caption: str, bold: pd.DataFrame | None = None) -> str:
-    cells = [[_tex(fmt(v)) for v in row] for row in df.itertuples(index=False)]
-    if bold is not None:
-        cells = [[rf"\textbf{{{c}}}" if bold.iat[i, j] and c else c for j, c in enumerate(r)]
-                 for i, r in enumerate(cells)]
-    body = [r"\begin{table}[htbp]", r"\centering", rf"\caption{{{_tex(caption)}}}", rf"\label{{{label}}}",
-            r"\begin{tabular}{l" + "c" * (len(df.columns) - 1) + "}", r"\toprule",
-            " & ".join(_tex(c) for c in df.columns) + r" \\", r"\midrule"]
-    body += [" & ".join(r) + r" \\" for r in cells]
-    body += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
-    return "\n".join(body) + "\n"
-
-
 def _table(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[str], Table]:
     table, result = art.func(ctx)
     used = {ILLUSTRATION} if result is True else set(result or ())
@@ -299,67 +262,3 @@ def render(ctx: Context, art: Artifact, out_dir: Path) -> Outcome:
                    run_ids=frozenset(behind.run_id), simulated=simulated_runs(ctx, study, behind.run_id),
                    cpu_seconds=time.process_time() - start, table=table, in_progress=IN_PROGRESS in used,
                    text_problems=problems)
-
-
-def exclusions(ctx: Context, studies: Iterable[str]) -> pd.DataFrame:
-    frames = [ctx.digest(s)[0].assign(study=s) for s in sorted(set(studies))]
-    frames = [f for f in frames if len(f)]
-    cols = ["study", "cell", "task", "seed", "run_id", "reason"]
-    return pd.concat(frames)[cols].reset_index(drop=True) if frames else pd.DataFrame(columns=cols)
-
-
-def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_version: str,
-                own: dict[str, list[Path]] | None = None, empty: list[Artifact] = ()) -> list[Path]:
-    """index.md and index.html of ``outcomes``; first the user's ``own`` studies (study -> its per-study report's
-    files), and after the artifacts drawn, one line naming the ``empty`` ones (no runs yet, not drawn)."""
-    rows = [{"artifact": o.artifact.label, "kind": o.artifact.kind, "study": o.study or "-",
-             "finding": o.artifact.finding or "", "status": "ok" if o.has_data else NO_RUNS,
-             "runs": o.runs, "seeds": o.seeds, "eval episodes": o.episodes,
-             "missing cells": len(o.missing_cells),
-             "files": " ".join(str(f.relative_to(out_dir)) for f in o.files)} for o in outcomes]
-    index = pd.DataFrame(rows)
-    excluded = exclusions(ctx, [o.study for o in outcomes if o.study])
-    missing = sorted({(o.study, c) for o in outcomes for c in o.missing_cells})
-    settings = (f"Code version: `{code_version}`. Database: `{ctx.store.url}`. Statistics: IQM of scores "
-                f"normalised by 1000 (DMC), 95% stratified-bootstrap interval ({ctx.bootstrap}, {ctx.reps} "
-                f"repetitions, seed {ctx.seed}); protocol: {ctx.protocol}.")
-    simulated = any(o.simulated for o in outcomes)
-    banner = [f"**{SIMULATED}**: artifacts marked simulated below are drawn from simulated runs.", ""] \
-        if simulated else []
-    index.insert(5, "data", [("simulated" if o.simulated else ("trained" if o.has_data and o.study else ""))
-                             + (", in progress" if o.in_progress else "") for o in outcomes])
-    md = ["# Report index", "", *banner, settings, ""]
-    if own:
-        md += [f"## Your studies ({len(own)})", ""]
-        md += [f"- {s}: " + ", ".join(f"[{p.name}]({p.relative_to(out_dir).as_posix()})" for p in files)
-               for s, files in own.items()] + [""]
-    md += ["## Artifacts", "", to_markdown(index) if len(index) else "none drawn\n"]
-    if empty:
-        md += [f"No runs yet, not drawn ({len(empty)}): " + "; ".join(f"{a.label} (`{a.study}`)" for a in empty), ""]
-    md += ["## What counts", ""]
-    md += [f"{i}. {p}" for i, p in enumerate(study_data.POLICY, 1)]
-    studies = ctx.store.status_counts().pivot_table(index="study", columns="status", values="runs", aggfunc="sum",
-                                                    fill_value=0)
-    md += ["", "## Studies in the database (runs by status)", ""]
-    md += [to_markdown(studies.reset_index()) if len(studies) else "none"]
-    progress = progress_tables(ctx, [o.study for o in outcomes if o.study])
-    md += ["", f"## Progress of the unfinished studies ({len(progress)})", ""]
-    md += [part for s, table in progress.items() for part in (f"### {s}", "", to_markdown(table))] or ["none"]
-    md += ["", f"## Excluded runs of the artifacts' studies ({len(excluded)})", ""]
-    md += [to_markdown(excluded) if len(excluded) else "none", "", f"## Missing cells ({len(missing)})", ""]
-    md += [f"- {s}: {c}" for s, c in missing] or ["none"]
-    md_path, html_path = out_dir / "index.md", out_dir / "index.html"
-    md_path.write_text("\n".join(md) + "\n")
-
-    from study.reports import site
-
-    site.write(html_path, ctx, outcomes, code_version=code_version, studies=studies.reset_index(),
-               excluded=excluded, missing=missing, progress=progress, own=own, empty=empty)
-    return [md_path, html_path]
-
-
-def progress_tables(ctx: Context, studies: Iterable[str]) -> dict[str, pd.DataFrame]:
-    """Per study of ``studies`` with a run not done: how far each of its cells has got
-    (:func:`study.reports.common.progress_table`)."""
-    tables = {s: ctx.digest(s)[1] for s in sorted(set(studies))}
-    return {s: table for s, table in tables.items() if table is not None}

@@ -44,7 +44,7 @@ def write(path: Path, ctx, outcomes: Sequence, *, code_version: str, studies: pd
           progress: Mapping[str, pd.DataFrame] | None = None, own: Mapping[str, Sequence[Path]] | None = None,
           empty: Sequence = ()) -> None:
     """Write the site's page ``path`` (``index.html``) for the rendered ``outcomes``; ``progress``: per unfinished
-    study, how far each cell has got (:func:`study.reports.render.progress_tables`); ``own``: the user's own
+    study, how far each cell has got (:func:`study.reports.index.progress_tables`); ``own``: the user's own
     studies (study -> its per-study report's files), first; ``empty``: the artifacts not drawn (no runs yet),
     in one line."""
     out_dir = path.parent
@@ -82,12 +82,12 @@ def write(path: Path, ctx, outcomes: Sequence, *, code_version: str, studies: pd
 
 
 def _verdicts(ctx, outcomes: Sequence, out_dir: Path) -> str:
-    """The verdict panel (:func:`study.read.claims.panel_html`), each claim linked to its figure's PNG."""
-    from study.read import claims
+    """The verdict panel (:func:`study.reports.verdicts.panel_html`), each claim linked to its figure's PNG."""
+    from study.reports import verdicts
 
     figures = {o.artifact.label: f.relative_to(out_dir).as_posix() for o in outcomes for f in o.files
                if f.suffix == ".png"}
-    return claims.panel_html(ctx.store, ctx.reps, ctx.seed, figures)
+    return verdicts.panel_html(ctx.store, ctx.reps, ctx.seed, figures)
 
 
 def _own(study: str, files: Sequence[Path], out_dir: Path) -> str:
@@ -194,7 +194,7 @@ def _aggregates(studies: Sequence[str], out_dir: Path) -> str:
 
 
 def _table(table) -> str:
-    from study.reports.render import fmt
+    from study.reports.formats import fmt
 
     display = table.display if table.display is not None else table.frame
     head = "".join(f"<th>{_e(c)}</th>" for c in display.columns)

@@ -14,12 +14,12 @@ import matplotlib.pyplot as plt
 import pandas as pd
 
 from study.errors import ConfigError
+from study.read import study_data
 from study.read.progress import progress as run_progress
 from study.reports import common as c
-from study.read import study_data
 from study.reports import style
+from study.reports.formats import FLOAT_FORMAT, to_markdown
 from study.reports.render import (
-    FLOAT_FORMAT,
     IN_PROGRESS,
     IN_PROGRESS_COLOR,
     SIMULATED,
@@ -28,7 +28,6 @@ from study.reports.render import (
     in_progress,
     lay_out,
     save_figure,
-    to_markdown,
 )
 
 TABLE_COLUMNS = ["cell", "task", "runs", "frame", "mean_return", "std_return", "iqm_norm", "ci95_low_norm",
@@ -209,11 +208,11 @@ def study_report(ctx: Context, study: str, out_dir: str | Path) -> tuple[list[Pa
     """The per-study report of ``study`` (:func:`write_study_report` and the study's own artifacts, e.g. the
     fidelity verdict) into ``out_dir``: the files and the lines to print (the table of final returns, the
     artifacts' lines, then the exclusions)."""
-    from study.reports import registry
+    from study.reports import catalogue
 
     paths, table = _write(ctx, study, out_dir)
     lines = terminal_lines(ctx, ctx.data(study), table)
-    for draw in registry.study_artifacts(study):
+    for draw in catalogue.study_artifacts(study):
         files, said = draw(ctx, ctx.data(study), Path(out_dir))
         paths += files
         lines += said

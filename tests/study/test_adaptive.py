@@ -16,8 +16,9 @@ from study import results
 from study.errors import ConfigError
 from study.grid import parse_grid
 from study.launch import adaptive, calibration
-from study.read import claims
+from study.read import claim_verdicts, claims
 from study.read import verdicts as v
+from study.reports.verdicts import lines, panel_html
 from study.store import Store
 from tests.conftest import ROOT, study_cmd, study_main
 
@@ -141,10 +142,10 @@ def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subproce
     assert {cell: m.shape for cell, m in scores.items()} == {
         c.label: (3 if "cycling" in c.label else 6, 2) for c in grid.cells}
     assert not np.isnan(np.concatenate(list(scores.values()))).any()
-    by_claim, _ = claims.verdicts(claims.StoreSource(store), [claims.CLAIMS['table1-cycaug'], claims.CLAIMS['table1-randpr']], reps=300)
-    said = "\n".join(claims.lines(by_claim))
+    by_claim, _ = claim_verdicts.verdicts(claim_verdicts.StoreSource(store), [claims.CLAIMS['table1-cycaug'], claims.CLAIMS['table1-randpr']], reps=300)
+    said = "\n".join(lines(by_claim))
     assert "adaptive study dmc: seeds in waves 3/6; its claims judged at 0.05/2 = 0.025 per look" in said, said
-    assert "Adaptive study dmc: seeds in waves 3/6" in claims.panel_html(store, 200, 0, {})  # the site's index
+    assert "Adaptive study dmc: seeds in waves 3/6" in panel_html(store, 200, 0, {})  # the site's index
     store.close()
     code, shown = study_main(monkeypatch, capsys, "status", "--db", db, "--runs", "0")
     assert code == 0 and "dmc: adaptive (waves 3/6, level 0.025 per look), every wave done" in shown, shown

@@ -15,7 +15,7 @@ from study.grid import load_grid
 from study.launch.rehearsal import simulate_grids
 from study.reports import common as c
 from study.reports.build import build
-from study.reports.registry import load_all
+from study.reports.catalogue import load_all
 from study.reports.render import Context
 from study.store import Store
 from tests.conftest import ROOT

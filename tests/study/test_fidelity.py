@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from study.grid import load_grid
-from study.reports import fidelity
+from study.reports.artifacts import fidelity
 from tests.conftest import ROOT, study_cmd
 
 GRID = ROOT / "grids" / "fidelity.yaml"

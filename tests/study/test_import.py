@@ -72,7 +72,7 @@ def test_a_copy_without_the_index_column_imports_the_same(published, tmp_path):
 
 def test_published_curves_stand_beside_ours_in_dmc_training_and_table_1(published, tmp_path):
     from study.reports.build import build
-    from study.reports.registry import lookup
+    from study.reports.catalogue import lookup
     from study.reports.render import Context
 
     url, _ = published

@@ -18,7 +18,7 @@ from study.read import study_data
 from study.read.progress import progress
 from study.reports import common as c
 from study.reports.build import build
-from study.reports.registry import load_all
+from study.reports.catalogue import load_all
 from study.reports.render import IN_PROGRESS, Context
 from study.reports.studies import curve_label, final_table, write_study_report
 from study.store import Store

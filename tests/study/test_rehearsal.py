@@ -25,7 +25,7 @@ from study.read.study_data import cell_attributes
 from study.reports import aggregate, style
 from study.reports import common as c
 from study.reports.build import report_all
-from study.reports.registry import load_all
+from study.reports.catalogue import load_all
 from study.reports.render import SIMULATED, Context
 from study.reports.studies import learning_curves
 from study.reports.text_boxes import text_problems

@@ -15,7 +15,7 @@ from study.cli import _register, cli
 from study.grid import parse_grid
 from study.journal import records
 from study.read import study_data
-from study.reports.registry import load_all
+from study.reports.catalogue import load_all
 from study.store import Store
 
 MICRO = """

@@ -8,8 +8,10 @@ import re
 
 import pytest
 
+from study.read.paper_text import plain_text
 from study.reports import style
-from study.reports.registry import CAPTIONS, load_all, plain_text
+from study.reports.artifact import CAPTIONS
+from study.reports.catalogue import load_all
 from tests.conftest import ROOT
 
 TEX = ROOT.parent / "shared" / "paper" / "learning-better-with-less.tex"

@@ -1,4 +1,4 @@
-"""Claim verdicts (study/read/verdicts.py, study/read/claims.py): the paper's words held to its LaTeX, the
+"""Claim verdicts (study/read/verdicts.py, study/read/claims.py, study/read/claim_verdicts.py): the paper's words held to its LaTeX, the
 rule on hand-made matrices, the verdicts following the simulate executor's plant profiles on the real grids
 (drawn as arrays, study/launch/calibration.py), a small null calibration with its measured rates printed, and
 the database path through the command line with unfinished runs."""
@@ -17,7 +17,7 @@ from study.cli import _register, cli
 from study.grid import load_grid
 from study.launch import calibration
 from study.launch.rehearsal import rehearsal_overrides, simulate_grids
-from study.read import claims
+from study.read import claim_verdicts, claims
 from study.read import verdicts as v
 from study.store import Store
 from tests.conftest import ROOT
@@ -66,7 +66,7 @@ def test_the_rule_on_hand_made_matrices():
 @pytest.fixture(scope="module")
 def planted():
     """One simulated study of every grid (at the grids' own seeds) per profile, judged."""
-    return {name: claims.verdicts(calibration.PlantSource(GRIDS, name, 1), reps=1000) for name in
+    return {name: claim_verdicts.verdicts(calibration.PlantSource(GRIDS, name, 1), reps=1000) for name in
             ("as_paper", "reversed", "null")}
 
 

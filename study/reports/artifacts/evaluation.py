@@ -5,23 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from study.read import paper_cells
+from study.read.cells import Cells
 from study.reports import common as c
 from study.reports import style
-from study.read.study_data import FUSION_SCHEMES
-from study.reports.registry import Cells, artifact
+from study.reports.artifact import artifact
 from study.reports.render import Table, no_runs
 from study.store import reading
 
 OURS = {"none": "w/o DA", "pad_crop": "DrQ-V2", "rand_pr": "Rand PR", "cycling": "CycAug"}
 """How our DMC cells map onto the paper's methods (DrQ-V2 = DrQ-v2 with its PadCrop)."""
 TRAINING_TASKS = ("finger_turn_hard", "hopper_hop", "quadruped_run", "walker_run")
-
-
-def _methods(tasks: tuple[str, ...] = (), *, without_da: bool = True) -> tuple[Cells, ...]:
-    """Our methods of Table 1 (CycAug: PadCrop + Rand PR cycled), w/o DA first unless ``without_da`` is false."""
-    return ((Cells("w/o DA", {"op": "none"}, tasks=tasks),) if without_da else ()) + (
-        Cells("DrQ-V2 (PadCrop)", {"op": "pad_crop"}, tasks=tasks), Cells("Rand PR", {"op": "rand_pr"}, tasks=tasks),
-        Cells("CycAug (PC+PR)", {"scheme": "cycling", "ops": "PC+PR"}, tasks=tasks))
 
 
 DMC_WITHOUT_DA = "dmc_without_da"
@@ -91,7 +85,7 @@ def _ours(ctx, studies: list[str]) -> tuple[pd.DataFrame, set[str]]:
 
 @artifact("DM Control Results", "table", "dmc",
           "done runs of DrQ-V2 (pad_crop), Rand PR and CycAug on the 12 DMC tasks at 1.5M frames, and of w/o DA "
-          f"where the database holds the opt-in study {DMC_WITHOUT_DA}", draws=_methods(), also=(DMC_WITHOUT_DA,))
+          f"where the database holds the opt-in study {DMC_WITHOUT_DA}", draws=paper_cells.METHODS, also=(DMC_WITHOUT_DA,))
 def table1(ctx):
     paper = c.paper_csv("table1_dmc.csv").assign(source="paper", runs=np.nan, frame=1_500_000)
     ours, used = _ours(ctx, ctx.studies_of(ctx.current))
@@ -159,7 +153,7 @@ def table1(ctx):
 
 
 @artifact("DMC Training", "figure", "dmc", "evaluation curves of the DMC runs on the four representative tasks",
-          grid=(1, 4), panel=(4.0, 3.2), draws=_methods(TRAINING_TASKS, without_da=False))
+          grid=(1, 4), panel=(4.0, 3.2), draws=paper_cells.methods(TRAINING_TASKS, without_da=False))
 def dmc_training(ctx, axes):
     """Our methods' curves on the four tasks and, where the database holds them (``study import drqv2-curves``),
     DrQ-v2's published curves up to the same budget, dashed."""
@@ -214,7 +208,7 @@ def _carla_at_steps(ctx, study: str) -> tuple[pd.DataFrame, set[str]]:
 
 
 @artifact("CARLA Results", "table", "carla", "done runs of grids/carla.yaml (4 weathers x 4 methods x 5 seeds), "
-          "read after 100k and 200k agent steps", draws=_methods())
+          "read after 100k and 200k agent steps", draws=paper_cells.METHODS)
 def carla_table(ctx):
     paper = c.paper_csv("table2_carla.csv")
     ours, used = _carla_at_steps(ctx, ctx.study_name(ctx.current))
@@ -231,7 +225,7 @@ def carla_table(ctx):
 
 
 @artifact("CARLA Training", "figure", "carla", "evaluation curves of the done runs of grids/carla.yaml, per weather",
-          grid=(1, 4), panel=(4.0, 3.2), draws=_methods())
+          grid=(1, 4), panel=(4.0, 3.2), draws=paper_cells.methods())
 def carla_training(ctx, axes):
     from agent.carla import WEATHERS
 
@@ -255,8 +249,7 @@ def carla_training(ctx, axes):
 @artifact("Variance", "figure", "stability",
           "train metrics q_variance and q_target_variance of runs with CycAug and the other fusion schemes",
           grid=(1, 2), panel=(5.0, 3.5),
-          draws=(Cells("PC+PR under CycAug, composing, sampling and mixing", {"scheme": FUSION_SCHEMES, "ops": "PC+PR"},
-                       groups=4),))
+          draws=paper_cells.VARIANCE)
 def variance(ctx, axes):
     sd = ctx.data(ctx.study_name(ctx.current))
     m = reading.train_metrics(ctx.store, sd.name, ["q_variance", "q_target_variance"]) if sd.name else None
@@ -296,15 +289,9 @@ def _bars(ctx, ax, res: pd.DataFrame, labels: list[str], title: str) -> None:
     ax.tick_params(axis="x", rotation=90)  # upright labels of neighbouring bars would run together
 
 
-MORE_TYPES = Cells("CycAug of PadCrop and one other op", {"scheme": "cycling",
-                   "ops": lambda v: isinstance(v, str) and v.startswith("PC+") and v.count("+") == 1}, groups=2)
-MORE_QUANTITIES = Cells("CycAug of PC+PR and a third op", {"scheme": "cycling",
-                        "ops": lambda v: isinstance(v, str) and v.startswith("PC+PR+")}, groups=1)
-
-
 @artifact("scalability", "figure", "scalability",
           "done runs of CycAug over PC + one other op (more types) and PC+PR + a third op (more quantities)",
-          grid=(1, 3), panel=(4.0, 4.8), draws=(MORE_TYPES, MORE_QUANTITIES))
+          grid=(1, 3), panel=(4.0, 4.8), draws=paper_cells.SCALABILITY)
 def scalability(ctx, axes):
     """The paper's three panels (0.34, 0.32 and 0.32 of the line; its images are not in the LaTeX): left, more
     types, and for more quantities the final performance (middle) and the sample efficiency its text speaks of,

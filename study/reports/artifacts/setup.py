@@ -7,7 +7,7 @@ import json
 import pandas as pd
 
 from study.reports import common as c
-from study.reports.registry import artifact
+from study.reports.artifact import artifact
 from study.reports.render import Table
 
 

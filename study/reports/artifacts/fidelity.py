@@ -17,11 +17,13 @@ import matplotlib.pyplot as plt
 import pandas as pd
 from scipy import stats
 
+from study.read.cells import Cells
 from study.reports import common as c
 from study.reports import style
-from study.reports.evaluation import published_study
-from study.reports.registry import Cells, study_artifact
-from study.reports.render import FLOAT_FORMAT, mark_simulated, to_markdown
+from study.reports.artifact import study_artifact
+from study.reports.artifacts.evaluation import published_study
+from study.reports.formats import FLOAT_FORMAT, to_markdown
+from study.reports.render import mark_simulated
 
 STUDY = "fidelity"
 TASK = "cartpole_balance"

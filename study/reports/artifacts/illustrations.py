@@ -8,17 +8,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from study.reports.registry import artifact
+from study.reports.artifact import artifact
 
 FRAME_TASK = "cartpole_balance"
 
 
 def _samples(spec, n: int, seed: int = 0):
-    from study.reports.illustrate import augment_samples, render_frame  # first: fail fast where it is missing
-
     import torch
 
     from agent import augment
+    from study.reports.illustrate import augment_samples, render_frame  # first: fail fast where it is missing
 
     frame = render_frame(FRAME_TASK, seed=seed)
     op = augment.build(spec, where="illustration")

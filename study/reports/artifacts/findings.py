@@ -1,32 +1,18 @@
-"""The rethinking part: Motivation and Findings 1-4 (hardness, strength, spatial and type diversity),
-with their appendix figures, PadResize's hardness and the hardness-strength relation."""
+"""The rethinking part: Motivation and Findings 1-3 (hardness, strength and spatial diversity), with their
+appendix figures. Finding 4 (type diversity): :mod:`study.reports.artifacts.type_diversity`; the hardness
+probes: :mod:`study.reports.artifacts.hardness_probes`."""
 
 from __future__ import annotations
 
-import json
 import math
 
-import numpy as np
-import pandas as pd
-
+from study.read import paper_cells
+from study.read.cells import Cells
+from study.read.paper_cells import HD_OPS, WITHOUT_DA
 from study.reports import common as c
 from study.reports import style
-from study.read.study_data import abbreviation, cell_attributes
-from study.reports.registry import Cells, artifact
-from study.reports.render import Table, no_runs
-from study.store import reading
-
-HD_OPS = ("pad_resize_hd", "crop_shift_hd", "translate_hd")
-FUSION_OPS = ("pad_crop", "rand_pr", "crop_shift_hd", "translate_hd", "rotate", "cutout")
-FIXED_STRENGTH = 0.0
-"""strength_range of a cell whose strength is one value (no strength diversity)."""
-WITHOUT_DA = Cells("w/o DA (the gray line)", {"op": "none"})
-
-
-def _fixed_hd(tasks: tuple[str, ...] = ()) -> Cells:
-    return Cells("the three -HD ops, each at two fixed diversities (six operations), at 2+ strengths",
-                 {"op": HD_OPS, "strength_range": FIXED_STRENGTH}, tasks=tasks, per=("op", "diversity"),
-                 groups=6, levels=2)
+from study.reports.artifact import artifact
+from study.reports.render import no_runs
 
 
 @artifact("Motivation", "figure", "motivation", "done runs with and without augmentation (any tasks)",
@@ -60,7 +46,7 @@ def _operation_title(op: str, diversity: float) -> str:
 
 
 @artifact("Hardness", "figure", "hardness", "done runs per -HD op, fixed diversity and strength, plus w/o DA runs",
-          finding=1, grid=(2, 3), draws=(WITHOUT_DA, _fixed_hd()))
+          finding=1, grid=(2, 3), draws=paper_cells.HARDNESS)
 def hardness(ctx, axes):
     sd = ctx.data(ctx.study_name(ctx.current))
     baseline = c.iqm_by(ctx, sd, ["op"], c.drawn(ctx, sd, 0))
@@ -130,12 +116,7 @@ def _appendix_hardness(ctx, axes):
 
 for _key, _task in c.PAPER_TASKS.items():
     artifact(f"fig:hardness_{_key}", "figure", "hardness", f"done runs of the HD ops on {_task}",
-             finding=1, grid=(6, 2), panel=(5.0, 2.6), draws=(_fixed_hd((_task,)),))(_appendix_hardness)
-
-
-def _ranges(tasks: tuple[str, ...] = ()) -> Cells:
-    return Cells("the three -HD ops, each at two fixed spatial diversities (six operations), at 2+ strength ranges",
-                 {"op": HD_OPS}, tasks=tasks, per=("op", "diversity"), groups=6, levels=2)
+             finding=1, grid=(6, 2), panel=(5.0, 2.6), draws=(paper_cells.fixed_hd((_task,)),))(_appendix_hardness)
 
 
 RANGE_LABEL = "strength range hi - lo (strength diversity)"
@@ -145,7 +126,7 @@ D_STYLES = ("-", "--", "-.", ":")
 
 @artifact("Strength Diversity", "figure", "strength",
           "done runs per op, spatial diversity and strength range (constant mean), plus w/o DA runs",
-          finding=2, grid=(1, 3), draws=(WITHOUT_DA, _ranges()))
+          finding=2, grid=(1, 3), draws=paper_cells.STRENGTH_DIVERSITY)
 def strength_diversity(ctx, axes):
     """One panel per -HD op: IQM vs strength range, one line per spatial diversity (Spatial D inf and 4: Finding 2's
     "particularly when the individual DA's spatial diversity is constrained"), the gray line w/o DA."""
@@ -199,7 +180,7 @@ def _iqm_panels(ctx, axes, by: list[str], xlabel: str):
 
 
 @artifact("fig:strength_diversity", "figure", "strength", "done runs per op, spatial diversity and strength range on "
-          "the three tasks", finding=2, grid=(6, 2), panel=(5.0, 2.6), draws=(_ranges(tuple(c.PAPER_TASKS.values())),))
+          "the three tasks", finding=2, grid=(6, 2), panel=(5.0, 2.6), draws=(paper_cells.strength_ranges(tuple(c.PAPER_TASKS.values())),))
 def strength_diversity_curves(ctx, axes):
     """One row per operation (op x Spatial D, as the hardness figures): the training curves per strength range
     (normalised return, over the three tasks), and the final IQM vs strength range."""
@@ -240,13 +221,8 @@ def strength_diversity_curves(ctx, axes):
     return c.used(*results)
 
 
-def _spatial(tasks: tuple[str, ...] = ()) -> Cells:
-    return Cells("the three -HD ops at 2+ spatial diversities D, at each strength", {"op": HD_OPS}, tasks=tasks,
-                 per=("op", "strength"), groups=3, levels=2)
-
-
 @artifact("Spatial Diversity", "figure", "spatial", "done runs per op, strength (hardness) and D", finding=3,
-          grid=(1, 3), draws=(_spatial(),))
+          grid=(1, 3), draws=paper_cells.SPATIAL_DIVERSITY)
 def spatial_diversity(ctx, axes):
     results, drawn = _iqm_panels(ctx, axes, ["strength", "diversity"], "spatial diversity D (parameter sets)")
     for ax, res in drawn:
@@ -310,178 +286,4 @@ def _spatial_task(ctx, axes, key):
 
 for _key in c.PAPER_TASKS:
     artifact(f"fig:spatial_{_key}", "figure", "spatial", f"done runs per op, strength and D on {c.PAPER_TASKS[_key]}",
-             finding=3, grid=(3, 4), panel=(4.0, 2.9), draws=(_spatial((c.PAPER_TASKS[_key],)),))(lambda ctx, axes, _key=_key: _spatial_task(ctx, axes, _key))
-
-
-SINGLES = Cells("the six operations alone", {"scheme": None, "op": FUSION_OPS}, groups=6)
-PAIRS = Cells("pairs of the six under composing, sampling and mixing",
-              {"scheme": ("composing", "sampling", "mixing"), "ops": lambda v: isinstance(v, str) and v.count("+") == 1},
-              per=("scheme",), groups=3, levels=2)
-
-
-def _fusion_scores(ctx):
-    sd = ctx.data(ctx.study_name(ctx.current))
-    scores = sd.run_scores().merge(sd.runs[["run_id", "op", "scheme", "ops"]], on="run_id")
-    singles = scores[scores.run_id.isin(sd.runs.run_id[c.drawn_by(sd, SINGLES)])]
-    singles = singles.assign(pair=singles.op.map(abbreviation))
-    pairs = scores[scores.run_id.isin(sd.runs.run_id[c.drawn_by(sd, PAIRS)])].assign(pair=lambda d: d.ops)
-    return sd, singles, pairs
-
-
-def _canonical(pair: str, order: list[str]) -> str:
-    parts = pair.split("+")
-    return "+".join(sorted(parts, key=lambda p: order.index(p) if p in order else len(order)))
-
-
-@artifact("Results of Type Diversity", "figure", "fusion",
-          "done runs of single ops and of every pair under composing, sampling and mixing fusion", finding=4,
-          grid=(1, 3), panel=(4.4, 4.8), draws=(SINGLES, PAIRS))
-def type_diversity(ctx, axes):
-    sd, singles, pairs = _fusion_scores(ctx)
-    order = [abbreviation(o) for o in FUSION_OPS]
-    diag = singles.groupby("pair")["score"].mean()
-    used = set(singles.run_id)
-    grids = {}
-    for scheme in ("composing", "sampling", "mixing"):
-        grid = np.full((len(order), len(order)), np.nan)  # lower triangle: a pair once, singles on the diagonal
-        mean = pairs[pairs.scheme == scheme].groupby("pair")["score"].mean()
-        for i, a in enumerate(order):
-            if a in diag:
-                grid[i, i] = diag[a]
-        for pair, v in mean.items():
-            parts = pair.split("+")
-            if len(parts) == 2 and all(p in order for p in parts):
-                i, j = sorted((order.index(parts[0]), order.index(parts[1])), reverse=True)
-                grid[i, j] = v
-        grids[scheme] = grid
-        used |= set(pairs.loc[pairs.scheme == scheme, "run_id"])
-    finite = [g[np.isfinite(g)] for g in grids.values()]
-    values = np.concatenate(finite) if finite else np.array([])
-    low, high = (float(values.min()), float(values.max())) if values.size else (0.0, 1.0)
-    for ax, (scheme, grid) in zip(axes.flat, grids.items(), strict=True):
-        im = ax.imshow(np.ma.masked_invalid(grid), cmap="viridis", vmin=low, vmax=max(high, low + 1))
-        ax.set_xticks(range(len(order)), order)
-        ax.set_yticks(range(len(order)), order)
-        ax.set_aspect("auto")  # an equal aspect would move the panel after tight_layout placed its ticks
-        ax.tick_params(length=0)
-        ax.spines[:].set_visible(False)
-        for i in range(len(order)):
-            for j in range(i + 1):
-                if np.isfinite(grid[i, j]):
-                    dark = (grid[i, j] - low) / max(high - low, 1e-9) < 0.6
-                    ax.text(j, i, f"{grid[i, j]:.0f}", ha="center", va="center", fontsize=4.5,
-                            color="white" if dark else "black")
-        ax.set_title(f"{c.title(scheme)}-based fusion")
-        if not np.isfinite(grid).any():
-            no_runs(ax)
-    # one colour scale for the three panels, so its bar is drawn once, beside the last
-    # (in an inset of the last panel: tight_layout then keeps room for it and for every panel's ticks)
-    axes[0, -1].figure.colorbar(im, cax=axes[0, -1].inset_axes([1.05, 0.0, 0.06, 1.0]),
-                                 label="final return\n(mean over seeds)")
-    return used
-
-
-@artifact("table:fusion", "table", "fusion", "done runs of every pair under each fusion scheme", finding=4,
-          draws=(PAIRS,))
-def fusion_table(ctx):
-    sd, _, pairs = _fusion_scores(ctx)
-    order = [abbreviation(o) for o in FUSION_OPS]
-    paper = c.paper_csv("table_fusion_quadruped_run.csv")
-    ours = (pairs.assign(pair=pairs.pair.map(lambda p: _canonical(p, order)))
-            .groupby(["scheme", "pair"])["score"].agg(runs="count", mean="mean", std="std").reset_index())
-    frame = paper.rename(columns={"mean": "paper_mean", "std": "paper_std"}).merge(ours, on=["scheme", "pair"],
-                                                                                   how="left")
-    extra = ours.merge(paper[["scheme", "pair"]], on=["scheme", "pair"], how="left", indicator=True)
-    frame = pd.concat([frame, extra[extra._merge == "left_only"].drop(columns="_merge")], ignore_index=True)
-    # (the paper's order first, then pairs or schemes it does not report)
-    frame["runs"] = frame["runs"].fillna(0).astype(int)
-    frame = frame[["scheme", "pair", "runs", "mean", "std", "paper_mean", "paper_std"]]
-    display = pd.DataFrame({"scheme": frame.scheme, "pair": frame.pair, "runs": frame.runs,
-                            "ours (mean ± std)": [c.pm(m, s, 1, 0) for m, s in
-                                                  zip(frame["mean"], frame["std"], strict=True)],
-                            "paper (mean ± std)": [c.pm(m, s, 1, 0) for m, s in
-                                                   zip(frame.paper_mean, frame.paper_std, strict=True)]})
-    budgets = ", ".join(style.frames(f) for f in sorted(set(pairs.frame)))
-    note = ("Final return on the fusion study's task(s) (paper: Quadruped Run), mean ± std over seeds "
-            "of each run's mean final evaluation return" + (f", at our runs' frame budget ({budgets} frames)."
-                                                             if budgets else "."))
-    return Table(frame, display, note=note), set(pairs.run_id)
-
-
-def probe_hardness(ctx, study: str) -> pd.DataFrame:
-    """Per probed policy run and probe augmentation: hardness = R(pi, M) / R(pi, M_aug).
-
-    R(pi, M) is the run's probe return under ``none`` when probed, else its own final evaluation.
-    Only the policies the current artifact draws (its ``draws``, e.g. w/o DA) and the probe augmentations
-    it declares (its ``probes``) are kept. Columns: run_id, op, strength, hardness, and the probe
-    augmentation's cell attributes.
-    """
-    sd = ctx.data(study)
-    policies = sd.counted.run_id[c.drawn(ctx, sd).reindex(sd.counted.index, fill_value=False)]
-    probes = reading.probes(ctx.store, study, list(policies))
-    cols = ["run_id", "op", "strength", "hardness"]
-    if probes.empty:
-        return pd.DataFrame(columns=cols)
-    probes["spec"] = probes.op_spec.map(lambda v: json.dumps(v, sort_keys=True))
-    mean = probes.groupby(["run_id", "spec"], as_index=False)["return"].mean()
-    specs = {k: json.loads(k) for k in mean.spec.unique()}
-    attrs = pd.DataFrame([cell_attributes(specs[k]) for k in mean.spec], index=mean.index)
-    mean = pd.concat([mean, attrs], axis=1)
-    clean = mean[mean.op == "none"].groupby("run_id")["return"].mean()
-    clean = clean.combine_first(sd.run_scores().set_index("run_id")["score"])
-    declared = pd.Series(False, index=mean.index)
-    for cells in ctx.current.probes:
-        declared |= cells.mask(mean)
-    aug = mean[declared & (mean.op != "none")].copy()
-    aug["hardness"] = aug.run_id.map(clean) / aug["return"].replace(0, np.nan)
-    return aug.dropna(subset=["hardness"]).drop(columns=["spec", "return"])
-
-
-@artifact("PadResize", "figure", "hardness_probe",
-          "left: the augmentation library; right: probe_results of no-DA policies under pad_crop and rand_pr",
-          grid=(1, 2), panel=(5.0, 3.6), draws=(Cells("w/o DA policies (probed)", {"op": "none"}),),
-          probes=(Cells("PadCrop, pad 4", {"op": "pad_crop", "strength": 4.0}),
-                  Cells("PadResize, strength 16", {"op": ("rand_pr", "pad_resize_hd"), "strength": 16.0})))
-def pad_resize(ctx, axes):
-    from study.reports.illustrations import draw_op_samples
-
-    draw_op_samples(axes[0, 0], {"name": "rand_pr", "strength": 16}, n=4,
-                    title="Random PadResize (strength 16): the frame, then 4 samples")
-    ax = axes[0, 1]
-    sel = probe_hardness(ctx, ctx.study_name(ctx.current))
-    ax.set_title("Hardness on Cartpole Balance (lower is better)")
-    ax.set_ylabel("hardness R(π, M) / R(π, M_aug)")
-    if sel.empty:
-        no_runs(ax, "probe_results: pad_crop pad 4, rand_pr strength 16")
-        return set()
-    agg = sel.groupby("op")["hardness"].agg(["mean", "std", "count"]).reset_index()
-    labels = [f"{c.title(o)}\n(n={n})" for o, n in zip(agg.op, agg["count"], strict=True)]
-    ax.bar(labels, agg["mean"], yerr=agg["std"].fillna(0), capsize=4, color=[style.color(o) for o in agg.op])
-    ax.axhline(1.0, color=style.WITHOUT_DA_GREY, lw=1, ls="--")
-    return set(sel.run_id)
-
-
-@artifact("Hardness and Strength", "figure", "hardness_probe",
-          "probe_results of no-DA policies over a range of strengths per op", grid=(1, 3),
-          draws=(Cells("w/o DA policies (probed)", {"op": "none"}),),
-          probes=(Cells("the three -HD ops at 2+ strengths", {"op": HD_OPS}, per=("op",), groups=3, levels=2),))
-def hardness_and_strength(ctx, axes):
-    h = probe_hardness(ctx, ctx.study_name(ctx.current))
-    for ax, op in zip(axes.flat, HD_OPS, strict=True):
-        g = h[h.op == op]
-        ax.set_title(c.title(op))
-        ax.set_xlabel(f"strength, {c.strength_unit(op)}")
-        ax.set_ylabel("hardness R(π, M) / R(π, M_aug)")
-        ax.grid(alpha=0.3)
-        if g.empty:
-            no_runs(ax)
-            continue
-        agg = g.groupby("strength")["hardness"].agg(["mean", "std"]).reset_index()
-        ax.errorbar(agg.strength, agg["mean"], yerr=agg["std"].fillna(0), fmt="o", capsize=3)
-        if len(agg) >= 2:
-            slope, intercept = np.polyfit(g.strength, g.hardness, 1)
-            r = np.corrcoef(g.strength, g.hardness)[0, 1]
-            xs = np.linspace(agg.strength.min(), agg.strength.max(), 20)
-            ax.plot(xs, slope * xs + intercept, "--", color="C3", label=f"linear fit, r = {r:.3f}")
-            ax.legend()
-    return set(h.run_id)
+             finding=3, grid=(3, 4), panel=(4.0, 2.9), draws=(paper_cells.spatial((c.PAPER_TASKS[_key],)),))(lambda ctx, axes, _key=_key: _spatial_task(ctx, axes, _key))
