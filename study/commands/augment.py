@@ -56,7 +56,7 @@ def _title(spec: dict, task: str) -> str:
     """``Rand PR (pad 8) on Walker Run``; a fusion names its members by the paper's abbreviations
     (``CycAug of PC+PR, interval_steps 10000``), not as the nested mappings its spec holds."""
     from study.read.study_data import abbreviation, title
-    from study.reports.common import task_title
+    from study.reports.labels import task_title
 
     def short(value) -> str:
         if isinstance(value, dict):

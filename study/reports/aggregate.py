@@ -84,12 +84,12 @@ def score_matrices(ctx: Context, study: str) -> tuple[dict[str, np.ndarray], dic
     """Score matrices of the study's cells the estimator takes, each cell's method key, and the cells left out:
     with ``--bootstrap rliable``, those with unequal runs per task (rliable cannot resample them); the
     vectorised estimator takes every cell (NaN-padded, each task's runs resampled on their own)."""
-    sd = ctx.data(study)
-    if sd.runs.empty:
+    data = ctx.data(study)
+    if data.runs.empty:
         known = ctx.store.studies()
         raise ConfigError(f"no study {study!r} in {ctx.store.url}; studies there: {', '.join(known) or '(none)'}")
     scores, ragged = {}, []
-    for cell, finals in sd.finals.groupby("cell"):
+    for cell, finals in data.finals.groupby("cell"):
         m = matrix(finals, ctx.protocol) / SCORE_SCALE["dmc"]
         if m.size == 0:
             continue
@@ -97,7 +97,7 @@ def score_matrices(ctx: Context, study: str) -> tuple[dict[str, np.ndarray], dic
             ragged.append(cell)
         else:
             scores[cell] = m
-    runs = sd.runs.drop_duplicates("cell").set_index("cell")
+    runs = data.runs.drop_duplicates("cell").set_index("cell")
     keys = {cell: style.key(runs.op.get(cell), runs.scheme.get(cell), runs.published.get(cell)) for cell in scores}
     return scores, keys, ragged
 

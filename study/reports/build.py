@@ -148,15 +148,15 @@ def summary(ctx: Context, outcomes: list[Outcome]) -> list[str]:
 def listing(ctx: Context, artifacts: list[Artifact]) -> pd.DataFrame:
     """Per artifact: its study and, among the runs its declaration selects, how many count and how many cells
     have data (the numbers behind the figure once it is drawn)."""
-    from study.reports.common import declared
+    from study.reports.selection import declared
 
     rows = []
     for a in artifacts:
         study = ctx.study_name(a)
-        sd = ctx.data(study)
+        data = ctx.data(study)
         drawn = [ctx.data(s) for s in ctx.studies_of(a)]
         mine = (pd.concat([d.runs[declared(a, d)] for d in drawn], ignore_index=True).drop_duplicates("run_id")
-                if study else sd.runs)
+                if study else data.runs)
         counted = mine[mine.counted]
         rows.append({"artifact": a.label, "kind": a.kind, "finding": a.finding or "", "study": study or "-",
                      "runs (counted/all)": f"{len(counted)}/{len(mine)}" if study else "-",

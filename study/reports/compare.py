@@ -24,11 +24,11 @@ from study.reports.render import Context
 
 
 def _matrix(ctx: Context, study: str, cell: str) -> np.ndarray:
-    sd = ctx.data(study)
-    cells = sorted(set(sd.runs.cell))
+    data = ctx.data(study)
+    cells = sorted(set(data.runs.cell))
     if cell not in cells:
         raise ConfigError(f"no cell {cell!r} in study {study!r}; cells: {', '.join(cells) or '(none)'}")
-    return matrix(sd.finals[sd.finals.cell == cell], ctx.protocol) / SCORE_SCALE["dmc"]
+    return matrix(data.finals[data.finals.cell == cell], ctx.protocol) / SCORE_SCALE["dmc"]
 
 
 def compare(ctx: Context, study: str, a: str, b: str, out: Path) -> list[Path]:

@@ -72,6 +72,6 @@ def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_versi
 
 def progress_tables(ctx: Context, studies: Iterable[str]) -> dict[str, pd.DataFrame]:
     """Per study of ``studies`` with a run not done: how far each of its cells has got
-    (:func:`study.reports.common.progress_table`)."""
+    (:func:`study.reports.progress.progress_table`)."""
     tables = {s: ctx.digest(s)[1] for s in sorted(set(studies))}
     return {s: table for s, table in tables.items() if table is not None}

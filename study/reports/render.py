@@ -77,13 +77,13 @@ class Context:
 
     def digest(self, study: str) -> tuple[pd.DataFrame, pd.DataFrame | None]:
         """What the index says of ``study``: its excluded runs and, when a run is not done, how far each cell has
-        got (:func:`study.reports.common.progress_table`). Kept apart from :meth:`data` so that a process that
+        got (:func:`study.reports.progress.progress_table`). Kept apart from :meth:`data` so that a process that
         drew the study hands it back (``_digests``) and the index does not read the study again."""
         if study not in self._digests:
-            from study.reports.common import progress_table
+            from study.reports.progress import progress_table
 
-            sd = self.data(study)
-            self._digests[study] = (sd.excluded, progress_table(sd.runs) if sd.unfinished.any() else None)
+            data = self.data(study)
+            self._digests[study] = (data.excluded, progress_table(data.runs) if data.unfinished.any() else None)
         return self._digests[study]
 
     def data(self, study: str | None) -> study_data.StudyData:
@@ -133,7 +133,7 @@ def mark_simulated(fig) -> None:
 
 
 def in_progress(fig) -> bool:
-    """Whether a panel of ``fig`` draws a curve of unfinished runs (:func:`study.reports.common.plot_curve`
+    """Whether a panel of ``fig`` draws a curve of unfinished runs (:func:`study.reports.curves.plot_curve`
     marks its panel)."""
     return any(getattr(ax, "augstudy_in_progress", False) for ax in fig.axes)
 
@@ -251,14 +251,14 @@ def render(ctx: Context, art: Artifact, out_dir: Path) -> Outcome:
     else:
         files, used, table = _table(ctx, art, path)
     study = ctx.study_name(art)
-    sd = ctx.data(study)
+    data = ctx.data(study)
     counted = ctx.counted(art)
     behind = counted[counted.run_id.isin(used)]
-    curves = pd.concat([sd.curves, *[ctx.data(s).curves for s in ctx.studies_of(art)[1:]]], ignore_index=True)
+    curves = pd.concat([data.curves, *[ctx.data(s).curves for s in ctx.studies_of(art)[1:]]], ignore_index=True)
     curves = curves.drop_duplicates(["run_id", "frame"])
     episodes = int(curves[curves.run_id.isin(used)].episodes.sum()) if len(behind) else 0
     return Outcome(art, study, files, runs=len(behind), seeds=behind.seed.nunique(), episodes=episodes,
-                   missing_cells=sd.missing_cells() if study else [], has_data=bool(used),
+                   missing_cells=data.missing_cells() if study else [], has_data=bool(used),
                    run_ids=frozenset(behind.run_id), simulated=simulated_runs(ctx, study, behind.run_id),
                    cpu_seconds=time.process_time() - start, table=table, in_progress=IN_PROGRESS in used,
                    text_problems=problems)

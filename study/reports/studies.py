@@ -16,9 +16,13 @@ import pandas as pd
 from study.errors import ConfigError
 from study.read import study_data
 from study.read.progress import progress as run_progress
-from study.reports import common as c
+from study.read.study_data import title
 from study.reports import style
+from study.reports.curves import curves_by, frames_axis, plot_curve
 from study.reports.formats import FLOAT_FORMAT, to_markdown
+from study.reports.iqm import IQM_LABEL, iqm_by
+from study.reports.labels import strength_unit, task_title
+from study.reports.progress import progress_table
 from study.reports.render import (
     IN_PROGRESS,
     IN_PROGRESS_COLOR,
@@ -34,17 +38,17 @@ TABLE_COLUMNS = ["cell", "task", "runs", "frame", "mean_return", "std_return", "
                  "ci95_high_norm", "unfinished"]
 
 
-def final_table(ctx: Context, sd: study_data.StudyData) -> pd.DataFrame:
+def final_table(ctx: Context, data: study_data.StudyData) -> pd.DataFrame:
     """Per cell and task: counted runs, the final frame, mean and std over runs of each run's mean final
     return; per cell: IQM of normalised scores over runs x tasks with its 95% interval; and how many of its
     runs are unfinished (not counted). A cell and task with unfinished runs only has a row of no numbers."""
-    scores = sd.run_scores()
+    scores = data.run_scores()
     per_task = (scores.groupby(["cell", "task"])
                 .agg(runs=("score", "size"), frame=("frame", "max"), mean_return=("score", "mean"),
                      std_return=("score", "std")).reset_index())
-    iqm = c.iqm_by(ctx, sd, ["cell"]).rename(columns={"iqm": "iqm_norm", "low": "ci95_low_norm",
+    iqm = iqm_by(ctx, data, ["cell"]).rename(columns={"iqm": "iqm_norm", "low": "ci95_low_norm",
                                                       "high": "ci95_high_norm"})
-    reached = run_progress(sd.runs, ["cell", "task"])[["cell", "task", "unfinished"]]
+    reached = run_progress(data.runs, ["cell", "task"])[["cell", "task", "unfinished"]]
     table = (reached.merge(per_task, on=["cell", "task"], how="left")
              .merge(iqm[["cell", "iqm_norm", "ci95_low_norm", "ci95_high_norm"]], on="cell", how="left"))
     table = table[table.runs.notna() | (table.unfinished > 0)].assign(runs=lambda t: t.runs.fillna(0).astype(int))
@@ -69,25 +73,25 @@ def write_study_report(ctx: Context, study: str, out_dir: str | Path) -> list[Pa
 
 def _write(ctx: Context, study: str, out_dir: str | Path) -> tuple[list[Path], pd.DataFrame]:
     """:func:`write_study_report`'s files, and the table of final returns they hold (:func:`final_table`)."""
-    sd = ctx.data(study)
-    if sd.runs.empty:
+    data = ctx.data(study)
+    if data.runs.empty:
         known = ctx.store.studies()
         raise ConfigError(f"no study {study!r} in {ctx.store.url}; studies there: {', '.join(known) or '(none)'}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    table = final_table(ctx, sd)
-    hardness = hardness_figure(ctx, sd)
-    return [*save_figure(learning_curves(sd), out / "learning_curves", dpi=120),
-            *_final_returns(ctx, sd, out, table),
+    table = final_table(ctx, data)
+    hardness = hardness_figure(ctx, data)
+    return [*save_figure(learning_curves(data), out / "learning_curves", dpi=120),
+            *_final_returns(ctx, data, out, table),
             *(save_figure(hardness, out / "hardness", dpi=120) if hardness else [])], table
 
 
-def terminal_lines(ctx: Context, sd: study_data.StudyData, table: pd.DataFrame) -> list[str]:
+def terminal_lines(ctx: Context, data: study_data.StudyData, table: pd.DataFrame) -> list[str]:
     """The table of final returns as the terminal shows it: a heading saying what the numbers are (the frame
     budget the runs had, the protocol, the interval), then one aligned row per cell and task."""
     budgets = sorted({int(f) for f in table.frame.dropna()})
     at = f"({', '.join(style.frames(f) for f in budgets)} frames)" if budgets else "(no run done yet)"
-    heading = (f"{sd.name}{' (SIMULATED)' if sd.simulated else ''}: final return at each run's frame budget "
+    heading = (f"{data.name}{' (SIMULATED)' if data.simulated else ''}: final return at each run's frame budget "
                f"{at}, mean ± std over runs; IQM of return/1000 over runs x tasks (protocol "
                f"{ctx.protocol}) [95% interval]")
     if table.empty:
@@ -107,24 +111,24 @@ def terminal_lines(ctx: Context, sd: study_data.StudyData, table: pd.DataFrame) 
     return [heading, *rows.to_string(index=False, justify="left").splitlines()]
 
 
-def learning_curves(sd: study_data.StudyData):
+def learning_curves(data: study_data.StudyData):
     """The figure of one panel per task, one curve per cell: done runs and unfinished ones so far (the latter
     marked), each cell in its method's colour (:func:`style.cell_looks`)."""
-    tasks = sorted(sd.runs.task.unique())
-    curves = c.curves_by(sd, ["cell", "task"])
+    tasks = sorted(data.runs.task.unique())
+    curves = curves_by(data, ["cell", "task"])
     cells = sorted(curves.cell.unique())
-    first = sd.runs.drop_duplicates("cell")
+    first = data.runs.drop_duplicates("cell")
     look = style.cell_looks(cells, {r.cell: style.key(r.op, r.scheme, r.published) for r in first.itertuples()})
-    progress = run_progress(sd.runs, ["cell"])
+    progress = run_progress(data.runs, ["cell"])
     cols = min(len(tasks), 4)
     rows = -(-len(tasks) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.3 * rows), squeeze=False)
     for ax, task in zip(axes.flat, tasks, strict=False):
         sub = curves[curves.task == task]
         for cell, g in sub.groupby("cell"):
-            c.plot_curve(ax, g, curve_label(cell, progress), **look[cell])
-        c.frames_axis(ax)
-        ax.set_title(c.task_title(task))
+            plot_curve(ax, g, curve_label(cell, progress), **look[cell])
+        frames_axis(ax)
+        ax.set_title(task_title(task))
         if sub.empty:
             ax.text(0.5, 0.5, "no evaluations yet", ha="center", va="center", transform=ax.transAxes)
     for ax in list(axes.flat)[len(tasks):]:
@@ -132,18 +136,18 @@ def learning_curves(sd: study_data.StudyData):
     long = bool(progress.unfinished.any())  # "in progress: ..." labels: one legend column per panel at most
     style.figure_legend(axes.flat, ncol=min(cols, 3) if long else 3)  # one legend below: the same cells
     drawn_in_progress = in_progress(fig)
-    notes = [(SIMULATED, SIMULATED_COLOR)] if sd.simulated else []
+    notes = [(SIMULATED, SIMULATED_COLOR)] if data.simulated else []
     notes += [(IN_PROGRESS, IN_PROGRESS_COLOR)] if drawn_in_progress else []
-    lay_out(fig, f"{sd.name}: evaluation return (mean over runs, band = 1 std"
+    lay_out(fig, f"{data.name}: evaluation return (mean over runs, band = 1 std"
             + ("; dotted: in progress)" if drawn_in_progress else ")"), notes=notes, pad=1.08)
     return fig
 
 
-def hardness_figure(ctx: Context, sd: study_data.StudyData):
+def hardness_figure(ctx: Context, data: study_data.StudyData):
     """Finding 1's view of any op (a plugin's too): one panel per op that runs at 2+ fixed strengths, the IQM of
     normalised final scores vs its strength in its own unit with its 95% interval; every op the study runs at
     one setting (PadCrop, Rand PR, w/o DA) a horizontal line at its IQM, in its colour. None without such an op."""
-    runs = sd.counted
+    runs = data.counted
     fixed = runs[runs.strength_range.fillna(0) == 0]
     levels = fixed.groupby("op").strength.nunique()
     swept = [op for op in style.order() if op in levels and levels[op] >= 2]
@@ -151,54 +155,54 @@ def hardness_figure(ctx: Context, sd: study_data.StudyData):
     if not swept:
         return None
     settings = runs.groupby("op").cell.nunique()
-    references = c.iqm_by(ctx, sd, ["op", "cell"], sd.runs.op.isin([o for o in settings.index if settings[o] == 1]))
+    references = iqm_by(ctx, data, ["op", "cell"], data.runs.op.isin([o for o in settings.index if settings[o] == 1]))
     fig, axes = plt.subplots(1, len(swept), figsize=(4.6 * len(swept), 3.4), squeeze=False)
     for ax, op in zip(axes.flat, swept, strict=True):
-        res = c.iqm_by(ctx, sd, ["strength"], (sd.runs.op == op) & (sd.runs.strength_range.fillna(0) == 0))
-        ax.plot(res.strength, res.iqm, marker=style.marker(op), color=style.color(op), label=c.title(op), gid=op)
+        res = iqm_by(ctx, data, ["strength"], (data.runs.op == op) & (data.runs.strength_range.fillna(0) == 0))
+        ax.plot(res.strength, res.iqm, marker=style.marker(op), color=style.color(op), label=title(op), gid=op)
         ax.fill_between(res.strength.astype(float), res.low.astype(float), res.high.astype(float), alpha=0.2,
                         color=style.color(op))
         for ref in references.itertuples():
             color = style.WITHOUT_DA_GREY if ref.op == "none" else style.color(ref.op)
             ax.axhline(ref.iqm, color=color, lw=1.2, ls="-" if ref.op == "none" else "--", gid=ref.op,
-                       label=_reference_label(sd, ref.op, ref.cell))
-        ax.set_title(f"{c.title(op)}: hardness")
-        ax.set_xlabel(f"strength (hardness), {c.strength_unit(op)}")
+                       label=_reference_label(data, ref.op, ref.cell))
+        ax.set_title(f"{title(op)}: hardness")
+        ax.set_xlabel(f"strength (hardness), {strength_unit(op)}")
         ax.set_xticks(sorted(res.strength.astype(float).unique()))
-        ax.set_ylabel(c.IQM_LABEL)
+        ax.set_ylabel(IQM_LABEL)
         ax.grid(alpha=0.3)
     style.figure_legend(axes.flat, ncol=3)
-    lay_out(fig, f"{sd.name}: IQM of final scores vs hardness (band: 95% CI; dashed: ops at one setting)",
-            notes=[(SIMULATED, SIMULATED_COLOR)] if sd.simulated else [], pad=1.08)
+    lay_out(fig, f"{data.name}: IQM of final scores vs hardness (band: 95% CI; dashed: ops at one setting)",
+            notes=[(SIMULATED, SIMULATED_COLOR)] if data.simulated else [], pad=1.08)
     return fig
 
 
-def _reference_label(sd: study_data.StudyData, op: str, cell: str) -> str:
+def _reference_label(data: study_data.StudyData, op: str, cell: str) -> str:
     """``w/o DA``, ``PadCrop``, a fusion scheme with its members' abbreviations (``CycAug of PC+St``)."""
     if op == "none":
         return "w/o DA"
-    members = sd.runs.loc[sd.runs.cell == cell, "ops"].dropna()
-    return f"{c.title(op)} of {members.iloc[0]}" if len(members) else c.title(op)
+    members = data.runs.loc[data.runs.cell == cell, "ops"].dropna()
+    return f"{title(op)} of {members.iloc[0]}" if len(members) else title(op)
 
 
-def _final_returns(ctx: Context, sd: study_data.StudyData, out: Path, table: pd.DataFrame) -> list[Path]:
+def _final_returns(ctx: Context, data: study_data.StudyData, out: Path, table: pd.DataFrame) -> list[Path]:
     """The done-only table as CSV and Markdown; the Markdown says what is still running and what was excluded."""
     table.to_csv(out / "final_returns.csv", index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
-    notes = [f"# {sd.name}: final evaluation returns", ""]
-    if sd.simulated:
+    notes = [f"# {data.name}: final evaluation returns", ""]
+    if data.simulated:
         notes += ["**Simulated data** (study.job.simulate): not results of training.", ""]
-    unfinished = int(sd.unfinished.sum())
+    unfinished = int(data.unfinished.sum())
     if unfinished:
-        notes += [f"**In progress**: {unfinished} of {len(sd.runs)} runs are not done yet. The learning curves draw "
+        notes += [f"**In progress**: {unfinished} of {len(data.runs)} runs are not done yet. The learning curves draw "
                   "them up to their latest evaluation (dotted where a curve averages only the runs that got that "
                   "far); this table counts done runs only (column unfinished: the runs of each cell not counted "
-                  "yet).", "", to_markdown(c.progress_table(sd.runs)), ""]
+                  "yet).", "", to_markdown(progress_table(data.runs)), ""]
     notes += ["Per cell and task: counted runs, the evaluated frame (environment frames), mean and std over runs "
               "of each run's mean final return. Per cell: IQM of scores normalised by 1000 over runs x tasks "
               f"(protocol {ctx.protocol}), with a 95% stratified-bootstrap interval ({ctx.bootstrap}, {ctx.reps} "
               f"repetitions, seed {ctx.seed}).", "", "What counts: " + "; ".join(study_data.POLICY) + ".", "",
               to_markdown(table)]
-    excluded = sd.excluded
+    excluded = data.excluded
     notes += ["", f"Excluded runs ({len(excluded)}):", "", to_markdown(excluded) if len(excluded) else "none"]
     (out / "final_returns.md").write_text("\n".join(notes) + "\n")
     return [out / "final_returns.csv", out / "final_returns.md"]
@@ -219,10 +223,10 @@ def study_report(ctx: Context, study: str, out_dir: str | Path) -> tuple[list[Pa
     return paths, lines + (excluded_counts(ctx.data(study)) or [f"excluded: none of {study}"])
 
 
-def excluded_counts(sd: study_data.StudyData) -> list[str]:
+def excluded_counts(data: study_data.StudyData) -> list[str]:
     """One line per reason: how many runs of the study it excluded."""
-    counts = sd.excluded.groupby("reason").size() if len(sd.excluded) else pd.Series(dtype=int)
-    return [f"excluded {int(n)} run(s) of {sd.name}: {reason}" for reason, n in counts.items()]
+    counts = data.excluded.groupby("reason").size() if len(data.excluded) else pd.Series(dtype=int)
+    return [f"excluded {int(n)} run(s) of {data.name}: {reason}" for reason, n in counts.items()]
 
 
 __all__ = ["final_table", "learning_curves", "write_study_report", "study_report", "terminal_lines",

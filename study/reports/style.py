@@ -63,8 +63,6 @@ def fit_to_print(axes) -> None:
     """Make a drawn grid of panels (a 2-D array of axes) read at print size. A y label that every panel shares
     is written once, beside the figure; one the next panel of a row repeats, on the first panel only; an x label
     every panel of a column shares, on its lowest. Titles and labels wrap to their panel's size."""
-    import textwrap
-
     rows, cols = axes.shape
     live = [[ax if ax.get_visible() else None for ax in row] for row in axes]
     shown = [ax for row in live for ax in row if ax is not None]
@@ -74,29 +72,41 @@ def fit_to_print(axes) -> None:
         fig.augstudy_left = 0.2 / fig.get_figwidth()  # inches kept for it
         for ax in shown:
             ax.set_ylabel("")
-    for r in range(rows):  # a y label repeated by the next panel of the row goes from that panel
-        row = [ax for ax in live[r] if ax is not None]
+    _drop_repeated_labels(live)
+    # The room a panel gets once labels, ticks and legends have theirs (tight_layout runs after this)
+    _wrap_texts(shown, 0.7 * fig.get_figwidth() / cols, 0.65 * fig.get_figheight() / rows)
+
+
+def _drop_repeated_labels(live: list[list]) -> None:
+    """A y label the next panel of a row repeats goes from that panel; an x label every panel of a column
+    shares stays on its lowest only (``live``: rows of axes, None where a panel is hidden)."""
+    for panels in live:
+        row = [ax for ax in panels if ax is not None]
         for left, right in reversed(list(zip(row, row[1:], strict=False))):
             if right.get_ylabel() == left.get_ylabel():
                 right.set_ylabel("")
-    for c in range(cols):
-        column = [live[r][c] for r in range(rows) if live[r][c] is not None]
+    for c in range(len(live[0]) if live else 0):
+        column = [panels[c] for panels in live if panels[c] is not None]
         if len(column) > 1 and len({ax.get_xlabel() for ax in column}) == 1:
             for ax in column[:-1]:
                 ax.set_xlabel("")
 
-    def wrapped(text: str, points: float, length_in: float) -> str:
-        return "\n".join(textwrap.wrap(text, max(12, int(length_in * 72 / (0.52 * points)))))
 
-    # The room a panel gets once labels, ticks and legends have theirs (tight_layout runs after this)
-    width, height = 0.7 * fig.get_figwidth() / cols, 0.65 * fig.get_figheight() / rows
+def _wrapped(text: str, points: float, length_in: float) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, max(12, int(length_in * 72 / (0.52 * points)))))
+
+
+def _wrap_texts(shown: list, width: float, height: float) -> None:
+    """Wrap each panel's title and x label to ``width`` inches, its y label to ``height``."""
     for ax in shown:
         if ax.get_title():
-            ax.set_title(wrapped(ax.get_title(), ax.title.get_fontsize(), width))
+            ax.set_title(_wrapped(ax.get_title(), ax.title.get_fontsize(), width))
         if ax.get_ylabel():
-            ax.set_ylabel(wrapped(ax.get_ylabel(), ax.yaxis.label.get_fontsize(), height))
+            ax.set_ylabel(_wrapped(ax.get_ylabel(), ax.yaxis.label.get_fontsize(), height))
         if ax.get_xlabel():
-            ax.set_xlabel(wrapped(ax.get_xlabel(), ax.xaxis.label.get_fontsize(), width))
+            ax.set_xlabel(_wrapped(ax.get_xlabel(), ax.xaxis.label.get_fontsize(), width))
 
 
 def order() -> tuple[str, ...]:

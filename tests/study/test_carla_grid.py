@@ -13,9 +13,9 @@ import pytest
 from agent import carla
 from study.grid import load_grid
 from study.launch.rehearsal import simulate_grids
-from study.reports import common as c
 from study.reports.build import build
 from study.reports.catalogue import load_all
+from study.reports.paper import paper_csv
 from study.reports.render import Context
 from study.store import Store
 from tests.conftest import ROOT
@@ -42,7 +42,7 @@ def test_the_grid_is_4_weathers_x_4_methods_x_5_seeds(grid):
 
 def test_the_grid_has_the_papers_table_carla(grid):
     """Every value of table:CARLA (paper_data/hyperparameters.csv) is what each run's resolved config says."""
-    paper = c.paper_csv("hyperparameters.csv")
+    paper = paper_csv("hyperparameters.csv")
     paper = paper[(paper.suite == "carla") & paper.key.notna()]
     assert len(paper) >= 15
     for r in grid.runs:

@@ -16,9 +16,9 @@ from study.job.recorder import JournaledRecorder
 from study.launch.rehearsal import simulate_grids
 from study.read import study_data
 from study.read.progress import progress
-from study.reports import common as c
 from study.reports.build import build
 from study.reports.catalogue import load_all
+from study.reports.curves import curves_by
 from study.reports.render import IN_PROGRESS, Context
 from study.reports.studies import curve_label, final_table, write_study_report
 from study.store import Store
@@ -73,13 +73,13 @@ def test_the_database_holds_a_study_in_progress(study):
 
 def test_curves_draw_unfinished_runs_and_average_only_the_runs_at_each_frame(study):
     store, _, ids, _ = study
-    sd = study_data.load(store, "micro")
-    assert len(sd.counted) == 4 and int(sd.unfinished.sum()) == 5
-    assert set(sd.partial.run_id) == {ids[k] for k in (("augmentation=none", 2), ("augmentation=pad_crop", 2),
+    data = study_data.load(store, "micro")
+    assert len(data.counted) == 4 and int(data.unfinished.sum()) == 5
+    assert set(data.partial.run_id) == {ids[k] for k in (("augmentation=none", 2), ("augmentation=pad_crop", 2),
                                                        (PAD8, 0), (PAD8, 1))}
-    assert not set(sd.partial.run_id) & set(sd.curves.run_id)  # the counted curves stay done-only
-    curves = c.curves_by(sd, ["cell", "task"]).set_index(["cell", "frame"])
-    done = sd.curves[sd.curves.cell == "augmentation=none"].groupby("frame").mean_return
+    assert not set(data.partial.run_id) & set(data.curves.run_id)  # the counted curves stay done-only
+    curves = curves_by(data, ["cell", "task"]).set_index(["cell", "frame"])
+    done = data.curves[data.curves.cell == "augmentation=none"].groupby("frame").mean_return
     none = curves.loc["augmentation=none"]
     assert list(none.reached) == [3, 3, 2] and set(none.drawn) == {3} and set(none.unfinished) == {1}
     # The running run has reached 1000 frames: it is in the mean there, and absent (not a zero, not its
@@ -144,9 +144,9 @@ def test_a_finished_study_is_drawn_as_before(tmp_path):
     store = Store(f"sqlite:///{tmp_path / 'done.db'}", migrate=True)
     (tmp_path / "micro.yaml").write_text(MICRO)
     simulate_grids([tmp_path / "micro.yaml"], store.url, tmp_path / "runs", seeds=1, evaluations=3)
-    sd = study_data.load(store, "micro")
-    curves = c.curves_by(sd, ["cell"])
-    assert sd.partial.empty and (curves.unfinished == 0).all() and (curves.reached == curves.drawn).all()
+    data = study_data.load(store, "micro")
+    curves = curves_by(data, ["cell"])
+    assert data.partial.empty and (curves.unfinished == 0).all() and (curves.reached == curves.drawn).all()
     assert np.isfinite(curves["mean"]).all()
     index = build(Context(store, reps=50, study_override="micro"), [load_all()["Motivation"]], str(tmp_path / "r"),
                   index=True, code_version="test")[0][0]

@@ -211,7 +211,7 @@ def test_a_report_titles_colours_and_plots_a_plugin_op_from_what_its_runs_record
     from agent.augment import AUGMENTATIONS
     from study.read.study_data import cell_attributes, remember_vocabulary, title
     from study.reports import style
-    from study.reports.common import strength_unit
+    from study.reports.labels import strength_unit
 
     words = {"title": "Blur Recorded", "abbreviation": "Br", "strength_param": "sigma", "strength_unit": "pixels",
              "is_fusion": False}

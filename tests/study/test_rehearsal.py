@@ -23,9 +23,10 @@ from study.launch.rehearsal import rehearsal_overrides, simulate_grids
 from study.read import bootstrap
 from study.read.study_data import cell_attributes
 from study.reports import aggregate, style
-from study.reports import common as c
 from study.reports.build import report_all
 from study.reports.catalogue import load_all
+from study.reports.iqm import iqm_by
+from study.reports.labels import task_title
 from study.reports.render import SIMULATED, Context
 from study.reports.studies import learning_curves
 from study.reports.text_boxes import text_problems
@@ -118,8 +119,8 @@ def test_the_index_says_the_data_are_simulated(rehearsal):
 
 
 def _iqm(ctx, study: str, by: list[str]) -> pd.DataFrame:
-    sd = ctx.data(study)
-    return c.iqm_by(ctx, sd, by, sd.runs.op != "none")
+    data = ctx.data(study)
+    return iqm_by(ctx, data, by, data.runs.op != "none")
 
 
 def test_planted_hardness_lowers_every_operation(rehearsal):
@@ -128,7 +129,7 @@ def test_planted_hardness_lowers_every_operation(rehearsal):
     assert res.groupby(["op", "diversity"]).size().eq(5).all() and len(res) == 30
     for key, g in res.groupby(["op", "diversity"]):
         assert g.sort_values("strength").iqm.is_monotonic_decreasing, key
-    baseline = c.iqm_by(ctx, ctx.data("hardness"), ["op"], ctx.data("hardness").runs.op == "none")
+    baseline = iqm_by(ctx, ctx.data("hardness"), ["op"], ctx.data("hardness").runs.op == "none")
     assert baseline.iqm.item() < res.iqm.min()  # the gray line: w/o DA, below every DA at this budget
 
 
@@ -205,7 +206,7 @@ def test_planted_best_method_wins_table1_and_the_api_agrees(rehearsal):
         finals = results.final_returns(url, study=["dmc", "dmc_without_da"])
     finals["method"] = finals.cell.map({"base": "w/o DA", "augmentation=pad_crop": "DrQ-V2",
                                         "augmentation=rand_pr": "Rand PR"}).fillna("CycAug")
-    api = finals.assign(task=finals.task.map(c.task_title)).groupby(["task", "method"])["score"].mean()
+    api = finals.assign(task=finals.task.map(task_title)).groupby(["task", "method"])["score"].mean()
     report = ours.set_index(["task", "method"])["mean"]
     assert np.allclose(api.sort_index().to_numpy(), report.sort_index().to_numpy())
     scores = results.final_scores(url, study="dmc", protocol="runs")

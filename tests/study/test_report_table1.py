@@ -12,7 +12,7 @@ from agent.config import RunConfig
 from study.cli import _register, cli
 from study.grid import Cell, Grid, LauncherSettings, RunSpec, run_id
 from study.journal import records
-from study.reports.common import paper_csv
+from study.reports.paper import paper_csv
 from study.store import Store
 
 METHODS = {"DrQ-V2": {"name": "pad_crop", "pad": 4}, "Rand PR": {"name": "rand_pr", "strength": [0, 16]},

@@ -228,7 +228,7 @@ def test_cell_attributes_read_a_resolved_augmentation_through_the_ops_vocabulary
 
 
 def test_paper_data_is_packaged():
-    from study.reports.common import PAPER_DATA
+    from study.reports.paper import PAPER_DATA
 
     assert {p.name for p in Path(PAPER_DATA).glob("*.csv")} >= {"table1_dmc.csv", "table2_carla.csv",
                                                               "table_fusion_quadruped_run.csv"}

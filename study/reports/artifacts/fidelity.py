@@ -18,11 +18,12 @@ import pandas as pd
 from scipy import stats
 
 from study.read.cells import Cells
-from study.reports import common as c
 from study.reports import style
 from study.reports.artifact import study_artifact
 from study.reports.artifacts.evaluation import published_study
+from study.reports.curves import curves_by, frames_axis
 from study.reports.formats import FLOAT_FORMAT, to_markdown
+from study.reports.labels import task_title
 from study.reports.render import mark_simulated
 
 STUDY = "fidelity"
@@ -35,9 +36,9 @@ COLUMNS = ["frame", "runs", "mean", "ci95_low", "ci95_high", "published_runs", "
            "band_low", "band_high", "verdict"]
 
 
-def _ours(sd) -> pd.DataFrame:
+def _ours(data) -> pd.DataFrame:
     """Our curve: per evaluated frame, counted runs, mean and a 95% t-interval of the mean over runs."""
-    curve = c.curves_by(sd, ["task"], DRAWS.mask(sd.runs))
+    curve = curves_by(data, ["task"], DRAWS.mask(data.runs))
     rows = []
     for r in curve.itertuples():
         n = int(r.runs)
@@ -48,13 +49,13 @@ def _ours(sd) -> pd.DataFrame:
                                                            "ci95_low": float, "ci95_high": float})
 
 
-def _published(ctx, sd) -> pd.DataFrame:
+def _published(ctx, data) -> pd.DataFrame:
     """The published curve of the task: per frame, seeds, mean, std and the band mean +- std."""
-    pub = published_study(ctx, sd.name)
+    pub = published_study(ctx, data.name)
     cols = ["frame", "published_runs", "published_mean", "published_std", "band_low", "band_high"]
     if pub is None:
         return pd.DataFrame(columns=cols).astype({"frame": int, "published_runs": int, **dict.fromkeys(cols[2:], float)})
-    curve = c.curves_by(pub, ["task"], pub.runs.task == TASK)
+    curve = curves_by(pub, ["task"], pub.runs.task == TASK)
     return pd.DataFrame({"frame": curve.frame.astype(int), "published_runs": curve.runs.astype(int),
                          "published_mean": curve["mean"], "published_std": curve["std"],
                          "band_low": curve["mean"] - curve["std"], "band_high": curve["mean"] + curve["std"]},
@@ -73,11 +74,11 @@ def _row_verdict(r, tiny: bool) -> str:
     return "above band" if r.mean > r.band_high else "within band"
 
 
-def comparison(ctx, sd) -> tuple[pd.DataFrame, str]:
+def comparison(ctx, data) -> tuple[pd.DataFrame, str]:
     """The table (one row per frame either curve has, up to the larger of our budget and VERDICT_FRAME) and
     the verdict line."""
-    ours, pub = _ours(sd), _published(ctx, sd)
-    drawn = sd.counted[DRAWS.mask(sd.counted)]
+    ours, pub = _ours(data), _published(ctx, data)
+    drawn = data.counted[DRAWS.mask(data.counted)]
     budget = int(drawn.final_frame.max()) if len(drawn) else 0
     pub = pub[pub.frame <= max(budget, VERDICT_FRAME)]
     table = ours.merge(pub, on="frame", how="outer").sort_values("frame").reset_index(drop=True)
@@ -108,7 +109,7 @@ def _verdict(table: pd.DataFrame, budget: int, runs: int, tiny: bool) -> str:
             f"({r.band_low:.0f}-{r.band_high:.0f}, {r.published_runs} seeds)")
 
 
-def _figure(table: pd.DataFrame, sd, out: Path) -> list[Path]:
+def _figure(table: pd.DataFrame, data, out: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(5.6, 3.6))
     ours = table.dropna(subset=["mean"])
     color = style.color("pad_crop")
@@ -120,12 +121,12 @@ def _figure(table: pd.DataFrame, sd, out: Path) -> list[Path]:
     ax.plot(pub.frame, pub.published_mean, color=grey, ls="--", lw=1.4, label="DrQ-v2 (published), ± 1 std")
     ax.fill_between(pub.frame, pub.band_low, pub.band_high, color=grey, alpha=0.15, lw=0)
     ax.axvline(VERDICT_FRAME, color="0.5", lw=0.8, ls=":")
-    c.frames_axis(ax)
-    ax.set_title(f"{c.task_title(TASK)}: our DrQ-v2 vs the published curve")
+    frames_axis(ax)
+    ax.set_title(f"{task_title(TASK)}: our DrQ-v2 vs the published curve")
     if ours.empty and pub.empty:
         ax.text(0.5, 0.5, "no runs yet", ha="center", va="center", transform=ax.transAxes)
     ax.legend(loc="lower right", fontsize=8, frameon=False)
-    if sd.simulated:
+    if data.simulated:
         mark_simulated(fig)
     fig.tight_layout()
     paths = [out / "fidelity.png", out / "fidelity.pdf"]
@@ -137,14 +138,14 @@ def _figure(table: pd.DataFrame, sd, out: Path) -> list[Path]:
 
 
 @study_artifact(STUDY)
-def fidelity(ctx, sd, out: Path) -> tuple[list[Path], list[str]]:
-    """The figure, the table and the verdict line of the fidelity study ``sd`` into ``out``."""
-    table, verdict = comparison(ctx, sd)
-    paths = _figure(table, sd, out)
+def fidelity(ctx, data, out: Path) -> tuple[list[Path], list[str]]:
+    """The figure, the table and the verdict line of the fidelity study ``data`` into ``out``."""
+    table, verdict = comparison(ctx, data)
+    paths = _figure(table, data, out)
     table.to_csv(out / "fidelity.csv", index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
-    notes = [f"# {sd.name}: our DrQ-v2 vs its published curve on {c.task_title(TASK)}", "",
+    notes = [f"# {data.name}: our DrQ-v2 vs its published curve on {task_title(TASK)}", "",
              f"**{verdict}**", ""]
-    if sd.simulated:
+    if data.simulated:
         notes += ["**Simulated data** (study.job.simulate): not results of training.", ""]
     notes += ["Ours: mean over counted runs of each run's mean evaluation return, with a 95% Student-t interval "
               "over runs. Published: DrQ-v2's curves (facebookresearch/drqv2, `study import drqv2-curves`), mean "

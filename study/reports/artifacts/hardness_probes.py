@@ -10,9 +10,10 @@ from study.read import paper_cells
 from study.read.cells import Cells
 from study.read.paper_cells import HD_OPS
 from study.read.probes import probe_hardness
-from study.reports import common as c
+from study.read.study_data import title
 from study.reports import style
 from study.reports.artifact import artifact
+from study.reports.labels import strength_unit
 from study.reports.render import no_runs
 
 
@@ -39,7 +40,7 @@ def pad_resize(ctx, axes):
         no_runs(ax, "probe_results: pad_crop pad 4, rand_pr strength 16")
         return set()
     agg = sel.groupby("op")["hardness"].agg(["mean", "std", "count"]).reset_index()
-    labels = [f"{c.title(o)}\n(n={n})" for o, n in zip(agg.op, agg["count"], strict=True)]
+    labels = [f"{title(o)}\n(n={n})" for o, n in zip(agg.op, agg["count"], strict=True)]
     ax.bar(labels, agg["mean"], yerr=agg["std"].fillna(0), capsize=4, color=[style.color(o) for o in agg.op])
     ax.axhline(1.0, color=style.WITHOUT_DA_GREY, lw=1, ls="--")
     return set(sel.run_id)
@@ -53,8 +54,8 @@ def hardness_and_strength(ctx, axes):
     h = _probe_hardness(ctx)
     for ax, op in zip(axes.flat, HD_OPS, strict=True):
         g = h[h.op == op]
-        ax.set_title(c.title(op))
-        ax.set_xlabel(f"strength, {c.strength_unit(op)}")
+        ax.set_title(title(op))
+        ax.set_xlabel(f"strength, {strength_unit(op)}")
         ax.set_ylabel("hardness R(π, M) / R(π, M_aug)")
         ax.grid(alpha=0.3)
         if g.empty:

@@ -6,23 +6,24 @@ import json
 
 import pandas as pd
 
-from study.reports import common as c
 from study.reports.artifact import artifact
+from study.reports.labels import task_title
+from study.reports.paper import paper_csv
 from study.reports.render import Table
 
 
 @artifact("DMC_descriptions", "table", "dmc", "the DMC study's tasks (traits and dimensions from the paper)",
           every_run=True)
 def dmc_descriptions(ctx):
-    desc = c.paper_csv("dmc_descriptions.csv")
-    sd = ctx.data(ctx.study_name(ctx.current))
-    runs = sd.counted.assign(task=sd.counted.task.map(c.task_title)).groupby("task").size().rename("runs")
+    desc = paper_csv("dmc_descriptions.csv")
+    data = ctx.data(ctx.study_name(ctx.current))
+    runs = data.counted.assign(task=data.counted.task.map(task_title)).groupby("task").size().rename("runs")
     frame = desc.merge(runs, left_on="task", right_index=True, how="outer")
     frame["runs"] = frame.runs.fillna(0).astype(int)
     display = frame.rename(columns={"task": "Task", "traits": "Traits", "dim_s": "dim(S)", "dim_a": "dim(A)",
                                     "runs": "runs (ours)"})
     return Table(frame, display, note="Traits and dimensions as in the paper; runs counted in our DMC study."), set(
-        sd.counted.run_id)
+        data.counted.run_id)
 
 
 def _lookup(config: dict, key: str):
@@ -37,10 +38,10 @@ def _lookup(config: dict, key: str):
 
 
 def hyperparameters(ctx, suite: str):
-    ref = c.paper_csv("hyperparameters.csv")
+    ref = paper_csv("hyperparameters.csv")
     ref = ref[ref.suite == suite]
-    sd = ctx.data(ctx.study_name(ctx.current))
-    configs = list(sd.counted.config) or list(sd.runs.config)
+    data = ctx.data(ctx.study_name(ctx.current))
+    configs = list(data.counted.config) or list(data.runs.config)
     rows = []
     for r in ref.itertuples():
         values = sorted({json.dumps(v) for v in (_lookup(cfg, r.key) for cfg in configs) if v is not None}) \
@@ -50,8 +51,8 @@ def hyperparameters(ctx, suite: str):
                      ("" if not configs else "not in the runs' configs"), "paper": r.paper})
     frame = pd.DataFrame(rows)
     note = (f"Values read from the resolved configs of the {len(configs)} runs of study "
-            f"{sd.name or ctx.study_name(ctx.current)!r} (several values: all that occur); paper values beside.")
-    return Table(frame, note=note), set(sd.counted.run_id)
+            f"{data.name or ctx.study_name(ctx.current)!r} (several values: all that occur); paper values beside.")
+    return Table(frame, note=note), set(data.counted.run_id)
 
 
 @artifact("table:DMC", "table", "dmc", "the resolved configs (runs.config) of the DMC study's runs", every_run=True)

@@ -8,20 +8,21 @@ import pandas as pd
 
 from study.read import paper_cells
 from study.read.paper_cells import FUSION_OPS, PAIRS, SINGLES
-from study.read.study_data import abbreviation
-from study.reports import common as c
+from study.read.study_data import abbreviation, title
 from study.reports import style
 from study.reports.artifact import artifact
+from study.reports.paper import paper_csv, pm
 from study.reports.render import Table, no_runs
+from study.reports.selection import drawn_by
 
 
 def _fusion_scores(ctx):
-    sd = ctx.data(ctx.study_name(ctx.current))
-    scores = sd.run_scores().merge(sd.runs[["run_id", "op", "scheme", "ops"]], on="run_id")
-    singles = scores[scores.run_id.isin(sd.runs.run_id[c.drawn_by(sd, SINGLES)])]
+    data = ctx.data(ctx.study_name(ctx.current))
+    scores = data.run_scores().merge(data.runs[["run_id", "op", "scheme", "ops"]], on="run_id")
+    singles = scores[scores.run_id.isin(data.runs.run_id[drawn_by(data, SINGLES)])]
     singles = singles.assign(pair=singles.op.map(abbreviation))
-    pairs = scores[scores.run_id.isin(sd.runs.run_id[c.drawn_by(sd, PAIRS)])].assign(pair=lambda d: d.ops)
-    return sd, singles, pairs
+    pairs = scores[scores.run_id.isin(data.runs.run_id[drawn_by(data, PAIRS)])].assign(pair=lambda d: d.ops)
+    return data, singles, pairs
 
 
 def _canonical(pair: str, order: list[str]) -> str:
@@ -29,27 +30,32 @@ def _canonical(pair: str, order: list[str]) -> str:
     return "+".join(sorted(parts, key=lambda p: order.index(p) if p in order else len(order)))
 
 
+def _pair_grid(pairs: pd.DataFrame, singles: pd.Series, order: list[str]) -> np.ndarray:
+    """One scheme's mean final return per pair (``pairs``) in the lower triangle, a pair once, and the ops
+    alone (``singles``, by abbreviation) on the diagonal; rows and columns in ``order``."""
+    grid = np.full((len(order), len(order)), np.nan)
+    for i, a in enumerate(order):
+        if a in singles:
+            grid[i, i] = singles[a]
+    for pair, v in pairs.groupby("pair")["score"].mean().items():
+        parts = pair.split("+")
+        if len(parts) == 2 and all(p in order for p in parts):
+            i, j = sorted((order.index(parts[0]), order.index(parts[1])), reverse=True)
+            grid[i, j] = v
+    return grid
+
+
 @artifact("Results of Type Diversity", "figure", "fusion",
           "done runs of single ops and of every pair under composing, sampling and mixing fusion", finding=4,
           grid=(1, 3), panel=(4.4, 4.8), draws=paper_cells.TYPE_DIVERSITY)
 def type_diversity(ctx, axes):
-    sd, singles, pairs = _fusion_scores(ctx)
+    data, singles, pairs = _fusion_scores(ctx)
     order = [abbreviation(o) for o in FUSION_OPS]
     diag = singles.groupby("pair")["score"].mean()
     used = set(singles.run_id)
     grids = {}
     for scheme in ("composing", "sampling", "mixing"):
-        grid = np.full((len(order), len(order)), np.nan)  # lower triangle: a pair once, singles on the diagonal
-        mean = pairs[pairs.scheme == scheme].groupby("pair")["score"].mean()
-        for i, a in enumerate(order):
-            if a in diag:
-                grid[i, i] = diag[a]
-        for pair, v in mean.items():
-            parts = pair.split("+")
-            if len(parts) == 2 and all(p in order for p in parts):
-                i, j = sorted((order.index(parts[0]), order.index(parts[1])), reverse=True)
-                grid[i, j] = v
-        grids[scheme] = grid
+        grids[scheme] = _pair_grid(pairs[pairs.scheme == scheme], diag, order)
         used |= set(pairs.loc[pairs.scheme == scheme, "run_id"])
     finite = [g[np.isfinite(g)] for g in grids.values()]
     values = np.concatenate(finite) if finite else np.array([])
@@ -67,7 +73,7 @@ def type_diversity(ctx, axes):
                     dark = (grid[i, j] - low) / max(high - low, 1e-9) < 0.6
                     ax.text(j, i, f"{grid[i, j]:.0f}", ha="center", va="center", fontsize=4.5,
                             color="white" if dark else "black")
-        ax.set_title(f"{c.title(scheme)}-based fusion")
+        ax.set_title(f"{title(scheme)}-based fusion")
         if not np.isfinite(grid).any():
             no_runs(ax)
     # one colour scale for the three panels, so its bar is drawn once, beside the last
@@ -80,9 +86,9 @@ def type_diversity(ctx, axes):
 @artifact("table:fusion", "table", "fusion", "done runs of every pair under each fusion scheme", finding=4,
           draws=(PAIRS,))
 def fusion_table(ctx):
-    sd, _, pairs = _fusion_scores(ctx)
+    data, _, pairs = _fusion_scores(ctx)
     order = [abbreviation(o) for o in FUSION_OPS]
-    paper = c.paper_csv("table_fusion_quadruped_run.csv")
+    paper = paper_csv("table_fusion_quadruped_run.csv")
     ours = (pairs.assign(pair=pairs.pair.map(lambda p: _canonical(p, order)))
             .groupby(["scheme", "pair"])["score"].agg(runs="count", mean="mean", std="std").reset_index())
     frame = paper.rename(columns={"mean": "paper_mean", "std": "paper_std"}).merge(ours, on=["scheme", "pair"],
@@ -93,9 +99,9 @@ def fusion_table(ctx):
     frame["runs"] = frame["runs"].fillna(0).astype(int)
     frame = frame[["scheme", "pair", "runs", "mean", "std", "paper_mean", "paper_std"]]
     display = pd.DataFrame({"scheme": frame.scheme, "pair": frame.pair, "runs": frame.runs,
-                            "ours (mean ± std)": [c.pm(m, s, 1, 0) for m, s in
+                            "ours (mean ± std)": [pm(m, s, 1, 0) for m, s in
                                                   zip(frame["mean"], frame["std"], strict=True)],
-                            "paper (mean ± std)": [c.pm(m, s, 1, 0) for m, s in
+                            "paper (mean ± std)": [pm(m, s, 1, 0) for m, s in
                                                    zip(frame.paper_mean, frame.paper_std, strict=True)]})
     budgets = ", ".join(style.frames(f) for f in sorted(set(pairs.frame)))
     note = ("Final return on the fusion study's task(s) (paper: Quadruped Run), mean ± std over seeds "
