@@ -8,7 +8,7 @@ from study.read.study_data import StudyData
 
 
 def drawn_by(data: StudyData, *cells) -> pd.Series:
-    """Which runs of ``data`` any of ``cells`` (:class:`study.reports.registry.Cells`) selects."""
+    """Which runs of ``data`` any of ``cells`` (:class:`study.read.cells.Cells`) selects."""
     keep = pd.Series(False, index=data.runs.index)
     for sel in cells:
         keep |= sel.mask(data.runs)

@@ -1,5 +1,5 @@
-"""Claim verdicts (study/read/verdicts.py, study/read/claims.py, study/read/claim_verdicts.py): the paper's words held to its LaTeX, the
-rule on hand-made matrices, the verdicts following the simulate executor's plant profiles on the real grids
+"""Claim verdicts (study/read/verdicts.py, study/read/claims.py, study/read/claim_verdicts.py): the paper's
+words held to its LaTeX, the rule on hand-made matrices, the verdicts following the simulate executor's plant profiles on the real grids
 (drawn as arrays, study/launch/calibration.py), a small null calibration with its measured rates printed, and
 the database path through the command line with unfinished runs."""
 
@@ -35,6 +35,15 @@ def test_claim_words_are_the_papers_word_for_word():
     for row in rows:
         assert " ".join(row["words"].split()) in tex, row["claim"]
         assert "\\" not in claims.CLAIMS[row["claim"]].words, row["claim"]  # printed as plain text
+
+
+def test_each_claim_rests_on_the_cells_its_figure_draws():
+    """The claims (read stage) and the figures (reports) share one declaration of the cells, in
+    study/read/paper_cells.py: a claim is judged on exactly the runs its figure draws."""
+    from study.reports.catalogue import lookup
+
+    for claim in claims.CLAIMS.values():
+        assert claim.draws == lookup(claim.figure).draws, claim.key
 
 
 def _cells(rng, means: dict[str, float], runs: int = 10, tasks: int = 3, sd: float = 0.05) -> dict:
