@@ -88,16 +88,9 @@ def test_every_module_of_study_is_in_a_stage():
 
 
 UPWARD_TO_MEND = [  # being mended: each entry goes when its arrow does; none may be added
-    "study.read.claims -> study.launch.adaptive",
-    "study.read.claims -> study.reports.findings",
-    "study.read.claims -> study.reports.registry",
-    "study.read.claims -> study.reports.render",
 ]
 CYCLES_TO_MEND = [  # being mended, likewise
     ["study.cli", "study.commands.runs"],
-    ["study.launch.adaptive", "study.launch.calibration", "study.read.claims", "study.reports.evaluation",
-     "study.reports.fidelity", "study.reports.findings", "study.reports.illustrations", "study.reports.registry",
-     "study.reports.render", "study.reports.setup", "study.reports.site"],
     ["study.launch.packing", "study.launch.resources", "study.launch.slurm"],
 ]
 
@@ -148,9 +141,8 @@ def sizes() -> tuple[list[str], list[str]]:
 
 
 LONG_TO_MEND = (  # being mended, likewise
-    ["study.commands.runs", "study.launch.adaptive", "study.launch.launcher", "study.read.claims",
-     "study.reports.findings", "study.store.ingest", "study.store.store"],
-    ["study.reports.evaluation.table1"],
+    ["study.commands.runs", "study.launch.launcher", "study.store.ingest", "study.store.store"],
+    [],
 )
 
 

@@ -22,9 +22,11 @@ from study import results
 from study.grid import load_grid
 from study.launch.rehearsal import rehearsal_overrides, simulate_grids
 from study.read import bootstrap
-from study.reports import aggregate, common, style
+from study.reports import aggregate, style
 from study.reports.build import report_all
-from study.reports.registry import load_all
+from study.reports.catalogue import load_all
+from study.reports.iqm import iqm_by
+from study.reports.labels import task_title
 from study.reports.render import SIMULATED, Context
 from study.reports.studies import learning_curves
 from study.reports.text_boxes import text_problems
@@ -118,7 +120,7 @@ def test_the_index_says_the_data_are_simulated(rehearsal):
 
 def _iqm(ctx, study: str, by: list[str]) -> pd.DataFrame:
     data = ctx.data(study)
-    return common.iqm_by(ctx, data, by, data.runs.op != "none")
+    return iqm_by(ctx, data, by, data.runs.op != "none")
 
 
 def test_planted_hardness_lowers_every_operation(rehearsal):
@@ -127,7 +129,7 @@ def test_planted_hardness_lowers_every_operation(rehearsal):
     assert res.groupby(["op", "diversity"]).size().eq(5).all() and len(res) == 30
     for key, g in res.groupby(["op", "diversity"]):
         assert g.sort_values("strength").iqm.is_monotonic_decreasing, key
-    baseline = common.iqm_by(ctx, ctx.data("hardness"), ["op"], ctx.data("hardness").runs.op == "none")
+    baseline = iqm_by(ctx, ctx.data("hardness"), ["op"], ctx.data("hardness").runs.op == "none")
     assert baseline.iqm.item() < res.iqm.min()  # the gray line: w/o DA, below every DA at this budget
 
 
@@ -204,7 +206,7 @@ def test_planted_best_method_wins_table1_and_the_api_agrees(rehearsal):
         finals = results.final_returns(url, study=["dmc", "dmc_without_da"])
     finals["method"] = finals.cell.map({"base": "w/o DA", "augmentation=pad_crop": "DrQ-V2",
                                         "augmentation=rand_pr": "Rand PR"}).fillna("CycAug")
-    api = finals.assign(task=finals.task.map(common.task_title)).groupby(["task", "method"])["score"].mean()
+    api = finals.assign(task=finals.task.map(task_title)).groupby(["task", "method"])["score"].mean()
     report = ours.set_index(["task", "method"])["mean"]
     assert np.allclose(api.sort_index().to_numpy(), report.sort_index().to_numpy())
     scores = results.final_scores(url, study="dmc", protocol="runs")
@@ -239,7 +241,7 @@ def test_the_site_reads_well_in_a_real_browser(rehearsal):
     """index.html of every artifact, opened from file:// in headless Chromium: every image loads, no text runs
     past its box or the page, the console is clean, and the banner says the data are simulated. The
     screenshot is kept beside the report (screenshots/index.png)."""
-    from tests.study.browser import check_page
+    from browser import check_page
 
     *_, out = rehearsal
     problems = check_page(out / "index.html", out / "screenshots" / "index.png")
@@ -258,7 +260,7 @@ def test_the_site_reads_well_in_a_real_browser(rehearsal):
 def test_the_browser_check_fails_on_a_broken_image_and_overflowing_text(rehearsal, tmp_path):
     import shutil
 
-    from tests.study.browser import check_page
+    from browser import check_page
 
     *_, out = rehearsal
     site = tmp_path / "site"
@@ -278,8 +280,9 @@ def test_the_site_opens_with_a_verdict_panel_whose_links_resolve(rehearsal):
     every link leads to a figure file beside the page or to a section on it; the API gives the same verdicts."""
     from urllib.parse import unquote, urlparse
 
+    from browser import panel_contents
+
     from study.read import claims
-    from tests.study.browser import panel_contents
 
     url, _, _, _, out = rehearsal
     page = (out / "index.html").read_text()

@@ -16,7 +16,7 @@ from study.cli import _register, cli
 from study.grid import parse_grid
 from study.journal import records
 from study.read import study_data
-from study.reports.registry import load_all
+from study.reports.catalogue import load_all
 from study.store import Store
 
 MICRO = """
@@ -229,7 +229,7 @@ def test_cell_attributes_read_a_resolved_augmentation_through_the_ops_vocabulary
 
 
 def test_paper_data_is_packaged():
-    from study.reports.common import PAPER_DATA
+    from study.reports.paper import PAPER_DATA
 
     assert {p.name for p in Path(PAPER_DATA).glob("*.csv")} >= {"table1_dmc.csv", "table2_carla.csv",
                                                               "table_fusion_quadruped_run.csv"}

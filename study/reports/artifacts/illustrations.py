@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from study.reports.registry import artifact
+from study.reports.artifact import artifact
 
 FRAME_TASK = "cartpole_balance"
 
