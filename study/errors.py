@@ -5,7 +5,7 @@ from __future__ import annotations
 from agent.errors import AugstudyError, ConfigError, UnknownKeyError
 
 __all__ = ["AugstudyError", "ConfigError", "UnknownKeyError", "GridError", "DatabaseError",
-           "SchemaVersionError", "LaunchError", "LauncherSettingError", "RunClaimedError", "ClaimLostError", "ValueRefusedError", "JournalError", "JournalConflictError"]
+           "SchemaVersionError", "LaunchError", "LauncherSettingError", "RunClaimedError", "ClaimLostError", "PackFailedError", "ValueRefusedError", "JournalError", "JournalConflictError"]
 
 
 class GridError(ConfigError):
@@ -49,6 +49,18 @@ class RunClaimedError(LaunchError):
 class ClaimLostError(RunClaimedError):
     """A running job's claim was taken by another launcher (its lease lapsed, e.g. the job was frozen): the job
     stops and writes nothing more; the launcher that holds the run now runs it."""
+
+
+class PackFailedError(LaunchError):
+    """Runs of a packed job failed (study.launch.packing); ``claimed``: those of them another launcher held (a
+    :class:`RunClaimedError`: not run here, not failed); ``failures``: how many failed in all."""
+
+    def __init__(self, message: str, claimed: tuple[str, ...] = (), failures: int = 0):
+        super().__init__(message)
+        self.claimed, self.failures = tuple(claimed), failures
+
+    def __reduce__(self):  # pickles whole, like any error a job's process hands back
+        return type(self), (str(self), self.claimed, self.failures)
 
 
 class JournalError(DatabaseError):

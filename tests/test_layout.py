@@ -99,7 +99,6 @@ CYCLES_TO_MEND = [  # being mended, likewise
      "study.read.claims", "study.reports.evaluation", "study.reports.fidelity", "study.reports.findings",
      "study.reports.illustrations", "study.reports.registry", "study.reports.render", "study.reports.setup",
      "study.reports.site"],
-    ["study.launch.packing", "study.launch.resources", "study.launch.slurm"],
 ]
 
 

@@ -62,7 +62,8 @@ def print_plan(grid, fps: float, console: Console, db_url: str | None = None) ->
 def _resources(grid, needs: list, keep: str, fps: float) -> str:
     """The grid's needs of a machine (study.launch.resources): per run at its peak, per packed job, and in all."""
     from study.errors import LaunchError
-    from study.launch import packing, resources
+    from study.launch import resources
+    from study.launch.executors import executor_for
 
     fmt, settings = resources.fmt, grid.launcher
     big = max(needs, key=lambda n: n.ram)
@@ -70,7 +71,7 @@ def _resources(grid, needs: list, keep: str, fps: float) -> str:
     hours = [run.config.train_frames / fps / 3600 for run in grid.runs]
     ram_hours = sum(n.ram / resources.GB * h for n, h in zip(needs, hours, strict=True))
     try:
-        packing.check_fits([("a run", n.ram) for n in needs], settings.runs_per_job, settings)
+        resources.check_fits([("a run", n.ram) for n in needs], settings.runs_per_job, settings)
         node, where = resources.node_memory(settings) if settings.runs_per_job > 1 else (None, "")
         fits = f"fits a node's {fmt(node)} ({where})" if node else "node memory not known"
     except LaunchError as e:
@@ -82,7 +83,7 @@ def _resources(grid, needs: list, keep: str, fps: float) -> str:
             f"{fmt(big.models)}); disk up to {fmt(max(n.disk_running for n in needs))} while it runs, "
             f"{fmt(max(n.disk_done for n in needs))} once done\n"
             f"RAM per job of {settings.runs_per_job} run(s): {fmt(per_job)}, {fits}"
-            + (f"; Slurm --mem {mem}" if settings.executor == "slurm" else "") + "\n"
+            + (f"; Slurm --mem {mem}" if executor_for(settings).requests_memory else "") + "\n"
             f"{grid.name} in all: {ram_hours:,.0f} RAM-GB-hours at {fps:g} frames/s; disk "
             f"{fmt(sum(n.disk_running for n in needs))} if every run's state stayed, "
             f"{fmt(sum(n.disk_done for n in needs))} left once all are done")
@@ -168,6 +169,7 @@ def launch(grid_path, assignments, db_url, overrides, run_root, no_progress, dry
 
             console.print(dry_run_line(grid, planned, fps), soft_wrap=True)
         return
+    from study.launch.executors import executor_for
     from study.launch.launcher import launch as run_launch
 
     settings = grid.launcher.with_overrides(**overrides)
@@ -191,7 +193,7 @@ def launch(grid_path, assignments, db_url, overrides, run_root, no_progress, dry
         sys.exit(1)
     else:
         report = run_launch(grid, resolve_db(db_url), settings, run_root=run_root, progress=not no_progress)
-    if settings.executor == "slurm":
+    if executor_for(settings).submits:
         click.echo(f"{grid.name}: {report.already_done}/{report.total} runs done, {report.submitted} submitted"
                    + (f", {report.still_running} already queued or running" if report.still_running else ""))
         return

@@ -296,10 +296,11 @@ def launch(grid, db_url: str, settings, waves: Sequence[int], *, run_root="runs"
     """Launch ``grid`` in ``waves``: each wave's runs of the cells still running seeds, then the next look,
     until the last wave is done (local executors), or one wave submitted (Slurm: launch again once it ends).
     A launcher killed between waves loses nothing: the next launch reads where the study stands from the
-    database. Returns the last wave's :class:`study.launch.launcher.LaunchReport` (None when nothing was left) and the
+    database. Returns the last wave's :class:`study.launch.outcomes.LaunchReport` (None when nothing was left) and the
     :class:`Plan` the study stands at."""
     from study.console import say
     from study.launch import launcher
+    from study.launch.executors import executor_for
 
     console = console or launcher.launcher_console()
     settings = settings or grid.launcher
@@ -318,7 +319,7 @@ def launch(grid, db_url: str, settings, waves: Sequence[int], *, run_root="runs"
             return report, now
         report = launcher.launch(grid, db_url, settings, run_root=run_root, console=console, progress=progress,
                                  only=frozenset(now.run))
-        if settings.executor == "slurm" or not report.ok or report.still_running or not report.launched:
+        if executor_for(settings).submits or not report.ok or report.still_running or not report.launched:
             return report, current(db_url, grid, waves, run_root)
 
 

@@ -1,7 +1,7 @@
-"""Launch a grid: register its runs, then execute those not done through submitit.
+"""Launch a grid: register its runs, then execute those not done on the executor its settings name.
 
-Executors differ by one setting: ``debug`` runs in this process, ``local`` in child processes
-(at most ``max_parallel`` at once), ``slurm`` as job arrays (:mod:`study.launch.slurm`). A run whose process
+The executors (debug in this process, local in child processes, slurm as job arrays, simulate) are classes
+behind one interface: :mod:`study.launch.executors`. A run whose process
 died (launcher killed, machine rebooted) is found by its host and pid and launched again: it resumes
 its attempt from its latest checkpoint (see :mod:`agent.checkpoint`); one still alive is left alone,
 so relaunching never runs anything twice at once.
@@ -10,109 +10,36 @@ so relaunching never runs anything twice at once.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import os
-import signal
 import socket
-import time
 import uuid
 from collections.abc import Callable, Collection, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import submitit
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from agent.plugins import Plugin
-from study import journal, names
+from study import names
 from study.console import data_console, say
-from study.errors import ConfigError, DatabaseError, LaunchError
+from study.errors import ConfigError, LaunchError
 from study.grid import Grid
 from study.grid.launcher_settings import LauncherSettings
 from study.job import retention
 from study.job.runner import RunJob, code_version
-from study.launch import packing, placement, resources
+from study.launch import placement, resources
+from study.launch.executors import Executor, executor_for
 from study.launch.liveness import claim_token, plan, recover
+from study.launch.outcomes import LaunchReport, Outcome
 from study.launch.preflight import refuse_unready
 from study.store import Store
-
-JOB_LOG_LINES, JOB_LOG_WIDTH = 40, 300
-"""How much of a dead job's error log its failure message keeps: the last lines, each cut to a width
-(faulthandler's list of extension modules is one line of thousands of characters)."""
-
-
-OUTCOMES = ("done", "failed", "submitted", "claimed")
-"""What became of one job's run: it finished, it failed, it was handed to Slurm (which now holds it), or
-another launcher claimed it before the job started (so it was not run twice)."""
-
-
-@dataclasses.dataclass(frozen=True)
-class Outcome:
-    """What :func:`run_jobs` says of one job's run."""
-
-    run_id: str
-    state: str
-    """One of OUTCOMES."""
-    job_id: str | None = None
-    """The scheduler's job id (``submitted``)."""
-    log_path: str | None = None
-    """The file the scheduler's job writes its stdout to (``submitted``)."""
-    error: str = ""
-    """Why it failed (``failed``): the run's own error, or the end of a dead job's log."""
-
-
-@dataclasses.dataclass(frozen=True)
-class LaunchReport:
-    """The account of a launch, retry or probe: runs asked for, found done or held elsewhere, and the
-    outcome of each job started."""
-
-    total: int
-    already_done: int
-    held: int
-    """Runs another launcher or the scheduler already held (not started again)."""
-    outcomes: tuple[Outcome, ...] = ()
-
-    def _ids(self, state: str) -> list[str]:
-        return [o.run_id for o in self.outcomes if o.state == state]
-
-    @property
-    def done(self) -> int:
-        return len(self._ids("done"))
-
-    @property
-    def failed(self) -> list[str]:
-        return self._ids("failed")
-
-    @property
-    def submitted(self) -> int:
-        return len(self._ids("submitted"))
-
-    @property
-    def launched(self) -> int:
-        """Jobs started or submitted (a run claimed elsewhere first was not)."""
-        return len(self.outcomes) - len(self._ids("claimed"))
-
-    @property
-    def still_running(self) -> int:
-        return self.held + len(self._ids("claimed"))
-
-    @property
-    def ok(self) -> bool:
-        return not self.failed
 
 
 def launcher_console() -> Console:
     """Where the launcher speaks: stderr, each message on one line however wide the terminal (a run id, a
     path or an error stays whole for grep and for a log file; a terminal wraps it for the eye)."""
     return data_console(stderr=True, soft_wrap=True)
-
-
-def threads_per_job(settings: LauncherSettings) -> int:
-    """CPU threads of each job: ``cpus_per_task``, else this host's CPUs shared by ``max_parallel`` jobs (one
-    job at a time for the in-process executors)."""
-    parallel = 1 if settings.executor in ("debug", "simulate") else settings.max_parallel
-    return settings.cpus_per_task or max(1, packing.available_cpus() // parallel)
 
 
 def claim(store: Store, todo: list[str], console: Console) -> tuple[list[str], list[str], str]:
@@ -190,7 +117,8 @@ def start_runs(store: Store, run_dirs: dict[str, str], settings: LauncherSetting
                from_scratch: bool = False, plugins: Sequence[Plugin] = ()) -> list[Outcome]:
     """Run (debug, local, simulate) or submit (slurm) the runs of ``run_dirs`` (``{run_id: its directory}``),
     claimed by ``owner`` (:func:`claim`). Local executions drop their claims when they end; Slurm jobs hold
-    theirs (each job renews its run's lease while it trains, and Slurm's queue holds the rest)."""
+    theirs (each job renews its run's lease while it trains, and Slurm's queue holds the rest):
+    :meth:`study.launch.executors.Executor.settle`."""
     if not run_dirs:
         return []
     try:
@@ -202,8 +130,9 @@ def start_runs(store: Store, run_dirs: dict[str, str], settings: LauncherSetting
         jobs = run_jobs_for(store, run_dirs, settings, owner, from_scratch, plugins)
         columns = (TextColumn("{task.description}", style="bold", markup=False), BarColumn(), MofNCompleteColumn(),
                    TimeElapsedColumn())
-        lines = _launch_lines(console, settings, progress, title, total or len(jobs), already_done, store, len(jobs))
-        with Progress(*columns, console=console, disable=not progress or settings.executor == "slurm") as bar:
+        executor = executor_for(settings)
+        lines = _launch_lines(console, executor, progress, title, total or len(jobs), already_done, store, len(jobs))
+        with Progress(*columns, console=console, disable=not progress or executor.submits) as bar:
             task = bar.add_task(f"{title} runs done", total=total or len(jobs), completed=already_done)
             outcomes = run_jobs(jobs, settings, console=console, store=store, on_done=lambda: bar.advance(task),
                                 lines=lines)
@@ -213,23 +142,16 @@ def start_runs(store: Store, run_dirs: dict[str, str], settings: LauncherSetting
         with contextlib.suppress(Exception):  # nothing more starts: the runs are free for the next launch
             store.release(owner, list(run_dirs))
         raise
-    if settings.executor == "slurm":
-        store.set_submitted({o.run_id: o.job_id for o in outcomes}, run_dirs,
-                            {o.run_id: o.log_path for o in outcomes if o.log_path})
-    else:
-        with contextlib.suppress(Exception):  # a lapsed lease frees the runs all the same
-            store.release(owner, list(run_dirs))
-    if settings.executor == "simulate":  # one sync lands every simulated journal, as `study sync` would
-        landed = sum(store.sync(folder).inserted for folder in sorted({Path(d).parent for d in run_dirs.values()}))
-        say(console, f"simulated {sum(o.state == 'done' for o in outcomes)} runs; landed {landed} records")
+    executor.settle(store, outcomes, run_dirs, owner, console)
     return outcomes
 
 
-def _launch_lines(console: Console, settings: LauncherSettings, progress: bool, title: str, total: int,
+def _launch_lines(console: Console, executor: Executor, progress: bool, title: str, total: int,
                   done: int, store: Store, queued: int):
     """Off a terminal (a log file, a pipe: rich's bar is silent there), the stamped line per run of
-    :mod:`study.launch.launch_lines`; None on a terminal, without progress, or for Slurm (which returns at once)."""
-    if not progress or console.is_terminal or settings.executor == "slurm":
+    :mod:`study.launch.launch_lines`; None on a terminal, without progress, or for an executor that submits
+    (Slurm: it returns at once)."""
+    if not progress or console.is_terminal or executor.submits:
         return None
     from study.launch.launch_lines import LaunchLines
 
@@ -252,15 +174,15 @@ def run_jobs_for(store: Store, run_dirs: dict[str, str], settings: LauncherSetti
     """One job per run of ``run_dirs``, as ``settings`` say (a :class:`study.job.simulate.SimulatedRunJob` for the
     simulate executor). A pack of ``runs_per_job`` runs shares one GPU (``device_index``). ``plugins``: the
     grid's (the job imports those its run's config records; none when the runs are read from the database)."""
+    executor = executor_for(settings)
+    simulated, per_job = executor.simulated, executor.runs_per_job()
     job_class: type[RunJob] = RunJob
-    if settings.executor == "simulate":
+    if simulated:
         from study.job.simulate import SimulatedRunJob as job_class
-    simulated = settings.executor == "simulate"
     direct = placement.direct_writes(settings, store.url)
-    per_job = settings.runs_per_job if settings.executor in ("local", "slurm") else 1
     # Journal-only runs cannot read their config from the database: it travels with the job.
     configs = {rid: store.run_config(rid) for rid in run_dirs} if not direct else {}
-    threads, version = threads_per_job(settings), code_version()
+    threads, version = executor.threads_per_job(), code_version()
     keep = retention.keeps(store, list(run_dirs))
     return [job_class(run_id=rid, db_url=store.url, run_dir=run_dir, device=settings.device, device_index=i // per_job,
                       threads=threads, code_version=version, checkpointing=settings.checkpoint and not simulated,
@@ -286,47 +208,16 @@ def run_jobs(jobs: Sequence, settings: LauncherSettings, *, console: Console | N
         return []
     console = console or launcher_console()
     settings = resources.for_jobs(jobs, settings, store)  # packs that fit a node; Slurm's --mem from the plan
-    if settings.executor == "slurm":
-        return _submit(jobs, settings, console)
+    executor = executor_for(settings)
+    if executor.submits:  # the scheduler's jobs answer to the database themselves
+        return executor.run(jobs, store, console, on_done, lines)
     own = store is None
     store = store or Store(jobs[0].db_url)
     try:
-        if settings.executor == "simulate":
-            return _in_this_process(jobs, console, on_done, lines)
-        return _execute(jobs, settings, store, console, on_done, lines)
+        return executor.run(jobs, store, console, on_done, lines)
     finally:
         if own:
             store.close()
-
-
-def _submit(jobs: Sequence, settings: LauncherSettings, console: Console) -> list[Outcome]:
-    from study.launch import slurm
-
-    folder = Path(jobs[0].run_dir).parent / "submitit" / time.strftime("%Y%m%d-%H%M%S")
-    ids = slurm.submit(jobs, settings, folder)
-    arrays = sorted({j.split("_")[0] for j, _ in ids.values()})
-    say(console, f"submitted {len(ids)} runs as Slurm job array(s) {', '.join(arrays)} ",
-        (f"(submitit logs: {folder}); follow with: study status --watch", "dim"))
-    return [Outcome(job.run_id, "submitted", job_id=ids[job.run_id][0], log_path=ids[job.run_id][1])
-            for job in jobs]
-
-
-def _in_this_process(jobs: Sequence, console: Console, on_done: Callable[[], None], lines=None) -> list[Outcome]:
-    """The simulate executor: each job called here, one after the other (no environment, network or GPU)."""
-    outcomes = []
-    for job in jobs:
-        if lines is not None:
-            lines.started([job.run_id])
-        try:
-            job()
-            outcomes.append(Outcome(job.run_id, "done"))
-        except Exception as e:  # noqa: BLE001 - one bad run must not stop the others; its journal says why
-            outcomes.append(Outcome(job.run_id, "failed", error=f"{type(e).__name__}: {e}"))
-            say(console, (f"run {job.run_id} failed", "red"), f": {type(e).__name__}: {e}")
-        on_done()
-        if lines is not None:
-            lines.ended(job.run_id, outcomes[-1].state)
-    return outcomes
 
 
 def retry(db_url: str, *, statuses: tuple[str, ...] = ("failed",), study: str | None = None,
@@ -424,154 +315,3 @@ def cancel(db_url: str, study: str) -> list[str]:
     store.mark(list(open_runs["run_id"]), "failed", error="cancelled with study cancel")
     store.close()
     return job_ids
-
-
-@contextlib.contextmanager
-def _controller_stderr(folder: Path | None):
-    """While submitit starts a local job, point this process's stderr at ``folder/controller.err``: the job's
-    controller process inherits it. A Ctrl-C reaches the controller too (it shares the terminal), and it then
-    prints its own KeyboardInterrupt traceback; that belongs in a file next to the job's logs, not under the
-    launcher's "aborted". Nothing when ``folder`` is None."""
-    if folder is None:
-        yield
-        return
-    folder.mkdir(parents=True, exist_ok=True)
-    with open(folder / "controller.err", "ab") as log:
-        saved = os.dup(2)
-        try:
-            os.dup2(log.fileno(), 2)
-            yield
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-
-
-def _executor(kind: str, folder: Path, timeout_min: int, cpus: int) -> submitit.Executor:
-    ex = submitit.AutoExecutor(folder=folder, cluster=kind)
-    ex.update_parameters(timeout_min=timeout_min, cpus_per_task=cpus)
-    return ex
-
-
-def _execute(jobs: Sequence, settings: LauncherSettings, store: Store, console: Console,
-             on_done: Callable[[], None], lines=None) -> list[Outcome]:
-    """The debug and local executors: each unit (one job, or several packed into one: study.launch.packing) as one
-    submitit job, ``max_parallel`` at a time (debug: one, in this process). Returns outcomes in job order."""
-    kind = settings.executor
-    parallel = 1 if kind == "debug" else settings.max_parallel
-    queue = packing.units(jobs, 1 if kind == "debug" else settings.runs_per_job)
-    in_flight: list[tuple[list, submitit.Job]] = []
-    outcomes: dict[str, Outcome] = {}
-
-    def collect(unit: list, handle: submitit.Job) -> None:
-        for outcome in _collect(unit, handle, store, console):
-            outcomes[outcome.run_id] = outcome
-            if outcome.state != "claimed":
-                on_done()
-            if lines is not None:
-                lines.ended(outcome.run_id, outcome.state)
-
-    def stop(signum, _frame):
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, stop) if kind != "debug" else None
-    try:
-        while queue or in_flight:
-            while queue and len(in_flight) < parallel:
-                unit = queue.pop(0)
-                folder = Path(unit[0].run_dir) / "submitit"
-                ex = _executor(kind, folder, settings.timeout_min, unit[0].threads)
-                with _controller_stderr(folder if kind == "local" else None):
-                    in_flight.append((unit, ex.submit(packing.submission(unit, threads=unit[0].threads))))
-                if lines is not None:
-                    lines.started([j.run_id for j in unit])
-                if kind == "debug":
-                    collect(*in_flight.pop())
-            for pair in [p for p in in_flight if p[1].done()]:
-                in_flight.remove(pair)
-                collect(*pair)
-            if in_flight:
-                time.sleep(0.5)
-                if lines is not None:
-                    lines.poll()
-    except KeyboardInterrupt:
-        for _unit, handle in in_flight:
-            handle.cancel(check=False)
-        if in_flight:
-            store.mark([j.run_id for unit, _ in in_flight for j in unit], "preempted", error="launch interrupted")
-        raise
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
-    return [outcomes[job.run_id] for job in jobs]
-
-
-def _collect(unit: list, handle: submitit.Job, store: Store, console: Console) -> list[Outcome]:
-    """The outcome of each run of a finished submitit job (one run, or a pack), said on ``console``."""
-    try:
-        handle.result()
-        return [Outcome(job.run_id, "done") for job in unit]
-    except Exception as e:  # the runs marked themselves failed in the database; say why and go on
-        job_error = _job_error(e)
-    failed, claimed = _failed_runs(unit, store), set()
-    if "is claimed by another launcher" in job_error:  # RunClaimedError: the job did not run it
-        claimed, failed = failed, set()
-        say(console, (f"{', '.join(sorted(claimed))}: claimed by another launcher before the job started; not run "
-                      "twice", "yellow"))
-    if not failed and len(claimed) < len(unit):  # e.g. a crash while the process tore down, after every result
-        say(console, (f"job of {', '.join(j.run_id for j in unit if j.run_id not in claimed)} ended badly after its "
-                      "runs finished", "yellow"), f": {job_error.splitlines()[0]}  ", (f"(log: {_log_of(handle)})", "dim"))
-    outcomes = []
-    for job in unit:
-        if job.run_id in claimed:
-            outcomes.append(Outcome(job.run_id, "claimed"))
-        elif job.run_id not in failed:
-            outcomes.append(Outcome(job.run_id, "done"))
-        else:
-            own, error = _run_error(job, store, job_error)
-            # A run's own error keeps its traceback in the database; a job that died without a
-            # result left only the end of its log, which is worth seeing here.
-            shown = error.strip().splitlines()[0] if own else error.replace("\n", "\n  ")
-            say(console, (f"run {job.run_id} failed", "red"), f": {shown}  ", (f"(log: {_log_of(handle)})", "dim"))
-            outcomes.append(Outcome(job.run_id, "failed", error=error))
-    return outcomes
-
-
-def _failed_runs(unit: list, store: Store) -> set[str]:
-    """Which runs of a job that raised did not finish: those the database does not call done (all, if
-    it cannot say). A job can fail after its runs finished, e.g. a crash while its process exits."""
-    ids = [j.run_id for j in unit]
-    try:
-        states = store.run_states(ids)
-    except Exception:  # noqa: BLE001 - unknown: every run of the job counts failed
-        return set(ids)
-    return {rid for rid in ids if (states.get(rid) or {}).get("status") != "done"}
-
-
-def _job_error(e: Exception) -> str:
-    """What a job's failure says: the run's exception, or for a process that died without a result
-    (killed, or a crash in native code) submitit's account with the end of the job's error log."""
-    lines = f"{type(e).__name__}: {e}".strip().splitlines()
-    kept = lines[:2] + lines[2:][-JOB_LOG_LINES:]
-    return "\n".join(line if len(line) <= JOB_LOG_WIDTH else line[:JOB_LOG_WIDTH] + " ..." for line in kept)
-
-
-def _run_error(job, store: Store, job_error: str) -> tuple[bool, str]:
-    """``(True, the error the run recorded)`` (its journal landed first: a journal-only run's), or when its
-    process died before it could record one, ``(False, job_error)``, which becomes the run's error so that
-    ``study status`` says why, not 'running' or 'pending'."""
-    run_id = job.run_id
-    with contextlib.suppress(DatabaseError, OSError):  # unreadable: the journal stays for `study sync`
-        store.sync_journal(journal.journal_path(job.run_dir))
-    error = store.run_error(run_id)
-    if error:
-        return True, error
-    if store.run_states([run_id])[run_id]["status"] in ("running", "pending"):
-        store.mark([run_id], "failed", error=job_error)
-    return False, job_error
-
-
-def _log_of(handle: submitit.Job) -> str:
-    try:
-        return str(handle.paths.stdout)
-    except Exception:
-        return "?"

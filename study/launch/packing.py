@@ -14,11 +14,11 @@ from __future__ import annotations
 import dataclasses
 import multiprocessing
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
-from study.errors import LaunchError
+from study.errors import LaunchError, PackFailedError, RunClaimedError
 
 
 def split_threads(total: int, k: int) -> list[int]:
@@ -38,25 +38,6 @@ def available_cpus() -> int:
         cpus = os.cpu_count() or 1
     cap = os.environ.get("OMP_NUM_THREADS", "").strip()
     return min(cpus, int(cap)) if cap.isdigit() and int(cap) > 0 else cpus
-
-
-def check_fits(per_run_ram: Iterable[tuple[str, int]], runs_per_job: int, settings) -> None:
-    """Refuse, in one line naming the numbers, ``runs_per_job`` runs per job that cannot fit a node's memory:
-    the largest ``runs_per_job`` of ``per_run_ram`` (``(label, bytes)``) together."""
-    from study.launch.resources import fmt, node_memory
-
-    if runs_per_job < 2:
-        return
-    ram = sorted(per_run_ram, key=lambda pair: -pair[1])[:runs_per_job]
-    node, where = node_memory(settings)
-    if not ram or node is None:
-        return
-    need = sum(size for _, size in ram)
-    if need > node:
-        fits = max(1, sum(1 for i in range(1, len(ram) + 1) if sum(s for _, s in ram[:i]) <= node))
-        raise LaunchError(f"launcher.runs_per_job {runs_per_job}: {len(ram)} runs of up to {fmt(ram[0][1])} peak RAM "
-                          f"each ({ram[0][0]}) need {fmt(need)}, more than a node's {fmt(node)} ({where}); "
-                          f"pack at most {fits} runs per job, or set launcher.memory_per_node")
 
 
 def units(jobs: Sequence[Any], per_job: int) -> list[list[Any]]:
@@ -107,8 +88,8 @@ class PackedJob:
     """CPU threads of the whole pack (0: every CPU this process may use)."""
 
     def __call__(self) -> list[Any]:
-        """Results in job order (None for a run already done); raises LaunchError naming every job
-        that failed, after all have ended."""
+        """Results in job order (None for a run already done); raises PackFailedError naming every job
+        that failed, after all have ended (and which of them another launcher held)."""
         todo = [i for i, job in enumerate(self.jobs) if not _already_done(job)]
         outcomes: dict[int, tuple[bool, Any]] = {i: (True, None) for i in range(len(self.jobs)) if i not in todo}
         if todo:
@@ -125,7 +106,9 @@ class PackedJob:
         if failed:
             names = "; ".join(f"job {i} ({getattr(self.jobs[i], 'run_id', type(self.jobs[i]).__name__)}): "
                               f"{type(e).__name__}: {e}" for i, e in failed)
-            raise LaunchError(f"{len(failed)} of {len(self.jobs)} packed runs failed: {names}")
+            claimed = tuple(self.jobs[i].run_id for i, e in failed if isinstance(e, RunClaimedError))
+            raise PackFailedError(f"{len(failed)} of {len(self.jobs)} packed runs failed: {names}", claimed,
+                                  len(failed))
         return [outcomes[i][1] for i in range(len(self.jobs))]
 
     def checkpoint(self, *args, **kwargs):

@@ -15,6 +15,7 @@ import re
 from pathlib import Path
 
 from study.grid.launcher_settings import LauncherSettings
+from study.launch.executors import executor_for
 
 MOUNTS = "/proc/mounts"
 NETWORK_FILESYSTEMS = frozenset({
@@ -70,11 +71,12 @@ def direct_writes(settings: LauncherSettings, db_url: str) -> bool:
     """Whether the jobs of ``settings`` write their results to the database as they come (else their journals
     only): the grid's ``direct_db`` where it sets one; else all but a Slurm launch on a SQLite database.
     Simulated runs always write journals only (one sync lands them)."""
-    if settings.executor == "simulate":
+    executor = executor_for(settings)
+    if executor.simulated:
         return False
     if settings.direct_db is not None:
         return settings.direct_db
-    return not (settings.executor == "slurm" and sqlite_path(db_url) is not None)
+    return not (executor.on_other_hosts and sqlite_path(db_url) is not None)
 
 
 def _on_network(db_url: str, run_root: str | Path, mounts: str | Path = MOUNTS) -> list[str]:
@@ -105,11 +107,11 @@ def writes_line(settings: LauncherSettings | None, db_url: str, run_root: str | 
         return on_network, (f"SQLite at {db_file}: debug and local jobs write it directly; Slurm jobs write "
                             "their journals only (SQLite's locks hold on one host), landed by `study sync`, "
                             f"`study status` or `study report`{where}")
-    target = f"the SQLite file {db_file}" if db_file else "the database"
+    target, executor = f"the SQLite file {db_file}" if db_file else "the database", executor_for(settings)
     if direct_writes(settings, db_url):
-        explicit = " (launcher.direct_db: true)" if db_file and settings.executor == "slurm" else ""
+        explicit = " (launcher.direct_db: true)" if db_file and executor.on_other_hosts else ""
         return on_network, f"jobs write results straight into {target}{explicit}{where}"
-    why = ("simulated runs" if settings.executor == "simulate" else "launcher.direct_db: false"
+    why = ("simulated runs" if executor.simulated else "launcher.direct_db: false"
            if settings.direct_db is False else "Slurm jobs run on other hosts, where SQLite's locks do not hold")
     return False, (f"jobs write their journals only ({why}); `study status`, `study report` or `study sync` "
                    f"land them in {target}{where}")
@@ -118,9 +120,10 @@ def writes_line(settings: LauncherSettings | None, db_url: str, run_root: str | 
 def is_quiet(settings: LauncherSettings, db_url: str, run_root: str | Path) -> bool:
     """Whether the launcher need not say how its jobs write: simulated runs (one sync lands them at once), or
     debug and local jobs writing a SQLite file on a local disk directly (the usual case on one machine)."""
-    if settings.executor == "simulate":
+    executor = executor_for(settings)
+    if executor.simulated:
         return True
-    return direct_writes(settings, db_url) and settings.executor != "slurm" and not _on_network(db_url, run_root)
+    return direct_writes(settings, db_url) and not executor.on_other_hosts and not _on_network(db_url, run_root)
 
 
 __all__ = ["NETWORK_FILESYSTEMS", "direct_writes", "filesystem", "network_filesystem", "sqlite_path",

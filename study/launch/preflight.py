@@ -13,6 +13,7 @@ import functools
 
 from study.errors import LaunchError
 from study.grid.launcher_settings import LauncherSettings
+from study.launch.executors import executor_for
 
 OK, WARN, FAIL, SKIP = "ok", "warn", "FAIL", "skip"
 
@@ -62,7 +63,8 @@ def refuse_unready(settings: LauncherSettings) -> None:
     """Raise :class:`LaunchError` in one line if the jobs ``settings`` run on this host (debug, local) could
     not start here: a CUDA device torch does not see, or no rendering backend that renders a frame. Nothing
     for Slurm (the jobs' nodes are not this host) or simulated runs (no device, no rendering)."""
-    if settings.executor not in ("debug", "local"):
+    executor = executor_for(settings)
+    if executor.on_other_hosts or executor.simulated:
         return
     checks = [("launcher.device", check_torch, settings.device)] if settings.device.startswith("cuda") \
         else []  # auto and cpu always run (torch's own import is the job's to fail)

@@ -7,7 +7,9 @@ from pathlib import Path
 
 from study.job.probe import ProbeJob
 from study.job.simulate import SimulatedProbeJob
-from study.launch.launcher import LaunchReport, recorded_dirs, run_jobs, threads_per_job
+from study.launch.executors import executor_for
+from study.launch.launcher import recorded_dirs, run_jobs
+from study.launch.outcomes import LaunchReport
 from study.store import Store
 
 
@@ -24,10 +26,11 @@ def probe_grid(grid, db_url: str, settings, console, run_root: str | Path = "run
         if not done:
             return None
         dirs = recorded_dirs(store, done, run_root, console)
-        kind = SimulatedProbeJob if settings.executor == "simulate" else ProbeJob
+        executor = executor_for(settings)
+        kind = SimulatedProbeJob if executor.simulated else ProbeJob
         jobs = [kind(run_id=rid, db_url=db_url, run_dir=str(dirs[rid]), augmentations=list(grid.probe.augmentations),
                      episodes=grid.probe.episodes, device="cpu" if settings.device == "auto" else settings.device,
-                     threads=threads_per_job(settings), plugins=[p.to_dict() for p in grid.plugins])
+                     threads=executor.threads_per_job(), plugins=[p.to_dict() for p in grid.plugins])
                 for rid in done if dirs[rid] is not None]
         outcomes = run_jobs(jobs, settings, console=console, store=store)
     finally:

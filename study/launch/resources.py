@@ -21,9 +21,10 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import os
-import re
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
+
+from study.errors import LaunchError
+from study.launch.executors import executor_for
 
 PROCESS_BYTES = 500_000_000
 """One run's process before its replay and networks: Python, torch, MuJoCo and the first GL context (measured:
@@ -140,45 +141,28 @@ def fmt(size: float) -> str:
 
 def node_memory(settings) -> tuple[int | None, str]:
     """Bytes of memory of a node the jobs of ``settings`` run on, and where that figure comes from:
-    ``launcher.memory_per_node``, else the Slurm partition's RealMemory (scontrol), else this host's (local);
-    None where it cannot be read."""
+    ``launcher.memory_per_node``, else what their executor knows (the Slurm partition's RealMemory, this host's
+    memory: study.launch.executors); None where it cannot be read."""
     if settings.memory_per_node:
         return int(settings.memory_per_node * GB), "launcher.memory_per_node"
-    if settings.executor == "slurm":
-        return _slurm_memory(settings.partition)
-    if settings.executor == "local":
-        try:
-            pages, size = os.sysconf("SC_PHYS_PAGES"), os.sysconf("SC_PAGE_SIZE")
-            return pages * size, "this host's memory"
-        except (ValueError, OSError, AttributeError):
-            return None, "this host's memory (unknown)"
-    return None, "no node"
+    return executor_for(settings).node_memory()
 
 
-def _slurm_memory(partition: str) -> tuple[int | None, str]:
-    """The smallest RealMemory of the partition's nodes (``scontrol show partition`` / ``show node``)."""
-    from study.errors import LaunchError
-    from study.launch.slurm import _run
-
-    try:
-        text = _run(["scontrol", "show", "partition", "-o", *([partition] if partition else [])],
-                    "reading the partition's nodes")
-        lines = [line for line in text.splitlines() if line.strip()]
-        line = next((ln for ln in lines if partition or "Default=YES" in ln), lines[0] if lines else "")
-        name = re.search(r"PartitionName=(\S+)", line)
-        nodes = re.search(r"\bNodes=(\S+)", line)
-        if not nodes or nodes.group(1) in ("(null)", ""):
-            return None, "the Slurm partition's RealMemory (no nodes)"
-        hosts = _run(["scontrol", "show", "hostnames", nodes.group(1)], "expanding the partition's nodes").split()
-        memory = []
-        for host in hosts[:64]:  # the nodes of a partition are alike; 64 is plenty to find the smallest
-            m = re.search(r"\bRealMemory=(\d+)", _run(["scontrol", "show", "node", "-o", host], "reading a node"))
-            if m and int(m.group(1)) > 1:  # 1 is Slurm's default where slurm.conf sets no RealMemory: not known
-                memory.append(int(m.group(1)) * 1024 * 1024)  # MB (MiB) in Slurm's units
-        where = f"partition {name.group(1) if name else partition or '(default)'} RealMemory"
-        return (min(memory), where) if memory else (None, where + " (not set in slurm.conf)")
-    except LaunchError:
-        return None, "the Slurm partition's RealMemory (scontrol not available)"
+def check_fits(per_run_ram: Iterable[tuple[str, int]], runs_per_job: int, settings) -> None:
+    """Refuse, in one line naming the numbers, ``runs_per_job`` runs per job that cannot fit a node's memory:
+    the largest ``runs_per_job`` of ``per_run_ram`` (``(label, bytes)``) together."""
+    if runs_per_job < 2:
+        return
+    ram = sorted(per_run_ram, key=lambda pair: -pair[1])[:runs_per_job]
+    node, where = node_memory(settings)
+    if not ram or node is None:
+        return
+    need = sum(size for _, size in ram)
+    if need > node:
+        fits = max(1, sum(1 for i in range(1, len(ram) + 1) if sum(s for _, s in ram[:i]) <= node))
+        raise LaunchError(f"launcher.runs_per_job {runs_per_job}: {len(ram)} runs of up to {fmt(ram[0][1])} peak RAM "
+                          f"each ({ram[0][0]}) need {fmt(need)}, more than a node's {fmt(node)} ({where}); "
+                          f"pack at most {fits} runs per job, or set launcher.memory_per_node")
 
 
 def job_memory(per_run_ram: Sequence[int], runs_per_job: int) -> int:
@@ -195,8 +179,9 @@ def for_jobs(jobs: Sequence, settings, store=None):
     from study.job.runner import RunJob
 
     runs = [job for job in jobs if isinstance(job, RunJob)]
-    asks_memory = settings.executor == "slurm" and not settings.mem_gb
-    if not runs or settings.executor not in ("local", "slurm") or (settings.runs_per_job < 2 and not asks_memory):
+    executor = executor_for(settings)
+    asks_memory = executor.requests_memory and not settings.mem_gb
+    if not runs or (executor.runs_per_job() < 2 and not asks_memory):
         return settings
     configs = {job.run_id: job.config for job in runs if job.config is not None}
     missing = [job.run_id for job in runs if job.run_id not in configs]
@@ -211,8 +196,6 @@ def for_jobs(jobs: Sequence, settings, store=None):
             if own:
                 store.close()
     ram = [(job.run_id, of_run(RunConfig.from_dict(configs[job.run_id]), job.keep).ram) for job in runs]
-    from study.launch.packing import check_fits
-
     check_fits([(f"run {rid}", size) for rid, size in ram], settings.runs_per_job, settings)
     if asks_memory and node_memory(settings)[0] is not None:  # a cluster that tracks no node memory refuses any --mem
         need = job_memory([size for _, size in ram], settings.runs_per_job)

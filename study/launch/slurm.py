@@ -87,6 +87,32 @@ def submit(jobs: Sequence[RunJob], settings: LauncherSettings, folder: Path) -> 
     return ids
 
 
+def partition_memory(partition: str) -> tuple[int | None, str]:
+    """Bytes of memory of a node of ``partition`` (empty: the default one), the smallest RealMemory of its nodes
+    (``scontrol show partition`` / ``show node``), and where that figure comes from; None where unknown."""
+    try:
+        text = _run(["scontrol", "show", "partition", "-o", *([partition] if partition else [])],
+                    "reading the partition's nodes")
+        lines = [line for line in text.splitlines() if line.strip()]
+        line = next((ln for ln in lines if partition or "Default=YES" in ln), lines[0] if lines else "")
+        name = re.search(r"PartitionName=(\S+)", line)
+        nodes = re.search(r"\bNodes=(\S+)", line)
+        if not nodes or nodes.group(1) in ("(null)", ""):
+            return None, "the Slurm partition's RealMemory (no nodes)"
+        hosts = _run(["scontrol", "show", "hostnames", nodes.group(1)], "expanding the partition's nodes").split()
+        memory = [m for m in map(_real_memory, hosts[:64]) if m]  # a partition's nodes are alike: 64 is plenty
+        where = f"partition {name.group(1) if name else partition or '(default)'} RealMemory"
+        return (min(memory), where) if memory else (None, where + " (not set in slurm.conf)")
+    except LaunchError:
+        return None, "the Slurm partition's RealMemory (scontrol not available)"
+
+
+def _real_memory(host: str) -> int | None:
+    """A node's RealMemory in bytes; None where slurm.conf sets none (Slurm's default, 1)."""
+    m = re.search(r"\bRealMemory=(\d+)", _run(["scontrol", "show", "node", "-o", host], "reading a node"))
+    return int(m.group(1)) * 1024 * 1024 if m and int(m.group(1)) > 1 else None  # MB (MiB) in Slurm's units
+
+
 def active_jobs(job_ids: Sequence[str]) -> set[str]:
     """Which of ``job_ids`` (``123_4`` array elements or plain ids) the scheduler still holds."""
     if not job_ids:

@@ -15,7 +15,7 @@ from study import cli
 from study.errors import GridError, LaunchError
 from study.grid import load_grid, parse_grid
 from study.launch import resources
-from study.launch.packing import check_fits
+from study.launch.resources import check_fits
 from tests.conftest import ROOT
 
 
