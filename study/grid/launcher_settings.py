@@ -8,11 +8,27 @@ import typing
 from study.errors import LauncherSettingError
 
 EXECUTORS = ("debug", "local", "slurm", "simulate")
+"""The executors a grid may name (``executor``): study.launch.executors has one class for each, and its registry
+follows this list."""
 KEEPS = ("auto", "policy", "resume", "nothing")
 """What a finished run keeps on disk (``keep``): auto (its policy where a grid probes it, else nothing), policy
 (the policy file alone), resume (the policy and the whole resume state: checkpoint and replay), nothing."""
 AT_LEAST_ONE = ("max_parallel", "timeout_min", "array_parallelism", "runs_per_job")
 """Settings that count something that must exist: a run at once, a minute, a job, a run per job."""
+
+
+def _check_field(name: str, kind, value) -> None:
+    """A setting's type, and a count's least value (:data:`AT_LEAST_ONE`, else 0)."""
+    if kind is int and not (isinstance(value, int) and not isinstance(value, bool)):
+        raise LauncherSettingError(name, f"must be int; got {value!r}")
+    if kind is bool and not isinstance(value, bool):
+        raise LauncherSettingError(name, f"must be bool; got {value!r}")
+    if kind == (bool | None) and not (value is None or isinstance(value, bool)):
+        raise LauncherSettingError(name, f"must be bool or null (unset); got {value!r}")
+    if kind is str and not isinstance(value, str):
+        raise LauncherSettingError(name, f"must be str; got {value!r}")
+    if kind is int and value < (1 if name in AT_LEAST_ONE else 0):
+        raise LauncherSettingError(name, f"must be >= {1 if name in AT_LEAST_ONE else 0}; got {value}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,18 +86,7 @@ class LauncherSettings:
         and settings built in code all come through it. Raises :class:`LauncherSettingError` naming the field."""
         hints = typing.get_type_hints(type(self))
         for field in dataclasses.fields(self):
-            value, kind = getattr(self, field.name), hints[field.name]
-            if kind is int and not (isinstance(value, int) and not isinstance(value, bool)):
-                raise LauncherSettingError(field.name, f"must be int; got {value!r}")
-            if kind is bool and not isinstance(value, bool):
-                raise LauncherSettingError(field.name, f"must be bool; got {value!r}")
-            if kind == (bool | None) and not (value is None or isinstance(value, bool)):
-                raise LauncherSettingError(field.name, f"must be bool or null (unset); got {value!r}")
-            if kind is str and not isinstance(value, str):
-                raise LauncherSettingError(field.name, f"must be str; got {value!r}")
-            if kind is int and value < (1 if field.name in AT_LEAST_ONE else 0):
-                raise LauncherSettingError(field.name, f"must be >= {1 if field.name in AT_LEAST_ONE else 0}; "
-                                                       f"got {value}")
+            _check_field(field.name, hints[field.name], getattr(self, field.name))
         if self.executor not in EXECUTORS:
             raise LauncherSettingError("executor", f"unknown executor {self.executor!r}; valid: {', '.join(EXECUTORS)}")
         if self.keep not in KEEPS:

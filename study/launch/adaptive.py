@@ -120,7 +120,6 @@ def schedule(source: cl.Source, study: str, cells: Sequence[str], waves: Sequenc
     seeds = np.full((len(cells), sims), waves[0])
     stopped = np.full((len(cells), sims), -1)
     claims = claims_of(study)
-    at = {c: i for i, c in enumerate(cells)}
     by_part, undecided, look = None, {}, 0
     for k in range(len(waves)):
         if not wave_done(k, seeds):
@@ -128,37 +127,39 @@ def schedule(source: cl.Source, study: str, cells: Sequence[str], waves: Sequenc
         look = k + 1
         if k == len(waves) - 1:
             break
-        if not claims:  # nothing to decide: every cell gets every wave
-            seeds = np.full_like(seeds, waves[k + 1])
-            continue
-        truncated = Truncated(source, cells, seeds)
-        built = cl.build(truncated, claims)
-        uses = part_cells(built)
-        matrices, parts, _ = cl.matrices(built, sims)
-        _, by_part = v.decide(matrices, parts, v.look_level(level, waves), reps, seed + k)
-        by_part = by_part[~by_part.detail.astype(bool)]
-        sim = by_part.claim.str.split("|", n=1).str[0].astype(int).to_numpy()
-        key = by_part.claim.str.split("|", n=1).str[1].to_numpy()
-        open_ = np.isin(by_part.verdict.to_numpy(), (v.UNDECIDED, v.MISSING))
-        keep = np.zeros((len(cells), sims), dtype=bool)
-        undecided = {}
-        for s, claim, part, still in zip(sim, key, by_part.part, open_, strict=True):
-            if not still:
-                continue
-            for c in uses.get((claim, part), ()):
-                if c in at:
-                    keep[at[c], s] = True
-                    if s == 0:
-                        undecided.setdefault(c, []).append(f"{claim}: {part}")
-        used = np.zeros(len(cells), dtype=bool)
-        for members in uses.values():
-            used[[at[c] for c in members if c in at]] = True
-        keep |= ~used[:, None]  # no claim decides them: every seed, for the figures
+        keep = np.ones_like(seeds, dtype=bool)  # nothing to decide: every cell gets every wave
+        if claims:
+            keep, by_part, undecided = _look(Truncated(source, cells, seeds), cells, claims, v.look_level(level, waves),
+                                             reps, seed + k)
         running = stopped < 0
-        stop_now = running & ~keep
-        stopped[stop_now] = k
+        stopped[running & ~keep] = k
         seeds = np.where(running & keep, waves[k + 1], seeds)
     return Schedule(cells, tuple(waves), seeds, stopped, look, by_part, undecided)
+
+
+def _look(truncated: Truncated, cells: tuple[str, ...], claims, level: float, reps: int, seed: int):
+    """One look at ``claims`` on ``truncated`` at ``level``: ``(keep, by_part, undecided)``, ``keep`` ``(cells,
+    sims)`` the cells a part still undecided uses (or that no claim uses) in each simulation, ``by_part`` the
+    deciding parts' verdicts, ``undecided`` cell -> the parts that keep it running (first simulation)."""
+    at = {c: i for i, c in enumerate(cells)}
+    built = cl.build(truncated, claims)
+    uses = part_cells(built)
+    matrices, parts, _ = cl.matrices(built, truncated.sims)
+    _, by_part = v.decide(matrices, parts, level, reps, seed)
+    by_part = by_part[~by_part.detail.astype(bool)]
+    sim = by_part.claim.str.split("|", n=1).str[0].astype(int).to_numpy()
+    key = by_part.claim.str.split("|", n=1).str[1].to_numpy()
+    open_ = np.isin(by_part.verdict.to_numpy(), (v.UNDECIDED, v.MISSING))
+    keep, undecided = np.zeros((len(cells), truncated.sims), dtype=bool), {}
+    for s, claim, part in zip(sim[open_], key[open_], by_part.part[open_], strict=True):
+        for c in (c for c in uses.get((claim, part), ()) if c in at):
+            keep[at[c], s] = True
+            if s == 0:
+                undecided.setdefault(c, []).append(f"{claim}: {part}")
+    used = np.zeros(len(cells), dtype=bool)
+    for members in uses.values():
+        used[[at[c] for c in members if c in at]] = True
+    return keep | ~used[:, None], by_part, undecided  # a cell no claim decides gets every seed, for the figures
 
 
 # -- the database ---------------------------------------------------------------------------------------------

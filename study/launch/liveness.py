@@ -61,12 +61,7 @@ def sweep(store: Store, run_ids: list[str]) -> tuple[list[str], list[str], int, 
     job_ids = [s["job_id"] for s in states.values() if s["job_id"] and s["status"] != "done"]
     scheduled = _slurm_active(job_ids)
     todo, running, done, dead, unstarted = [], [], 0, [], []
-    orphaned: dict[str, list[str]] = {}  # a killed launcher's claims whose job is gone too: they lapse now
-    for rid, s in states.items():
-        if s["leased"] and _owner_gone(s["leased"], host) and not _job_alive_here(s, host):
-            orphaned.setdefault(s["leased"], []).append(rid)
-    for owner, rids in orphaned.items():
-        store.release(owner, rids)
+    _release_orphaned(store, states, host)
     for rid in run_ids:
         state = states[rid]
         if state["status"] == "done":
@@ -84,6 +79,16 @@ def sweep(store: Store, run_ids: list[str]) -> tuple[list[str], list[str], int, 
     if unstarted:
         _fail_unstarted(store, {rid: states[rid] for rid in unstarted})
     return todo, running, done, dead + unstarted
+
+
+def _release_orphaned(store: Store, states: dict[str, dict], host: str) -> None:
+    """Release a killed launcher's claims whose job is gone too (``states``: run_states entries): they lapse now."""
+    orphaned: dict[str, list[str]] = {}
+    for rid, s in states.items():
+        if s["leased"] and _owner_gone(s["leased"], host) and not _job_alive_here(s, host):
+            orphaned.setdefault(s["leased"], []).append(rid)
+    for owner, rids in orphaned.items():
+        store.release(owner, rids)
 
 
 def _fail_unstarted(store: Store, states: dict[str, dict]) -> None:

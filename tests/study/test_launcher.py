@@ -16,7 +16,7 @@ from study.errors import SchemaVersionError
 from study.grid import parse_grid
 from study.grid.launcher_settings import LauncherSettings
 from study.job.runner import RunJob
-from study.launch import executors, launcher
+from study.launch import launcher, pool
 from study.launch.launcher import LaunchReport, launch
 from study.store import Store
 from tests.conftest import ROOT, one_line_error, study_cmd, study_main
@@ -126,7 +126,7 @@ def test_a_run_whose_process_dies_is_marked_failed_with_the_end_of_its_log(tmp_p
     # submitit's account of the dead job, and the Python stack that faulthandler wrote to the job's log
     for text in (run.error, said):
         assert "has not produced any output" in text and "Segmentation fault" in text and "_start" in text
-    assert len(run.error.splitlines()) <= 2 + executors.JOB_LOG_LINES
+    assert len(run.error.splitlines()) <= 2 + pool.JOB_LOG_LINES
 
 
 def test_a_job_that_dies_after_its_run_finished_counts_the_run_done(tmp_path, monkeypatch):
