@@ -12,6 +12,7 @@ import contextlib
 import dataclasses
 import os
 import signal
+import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -50,9 +51,11 @@ class ClaimAware:
         except PackFailedError as e:
             if not e.claimed:
                 raise
+            _said(e)
             failures = len(e.claimed) < e.failures
             return NotRun(tuple(e.claimed), error=f"{type(e).__name__}: {e}" if failures else "")
-        except RunClaimedError:
+        except RunClaimedError as e:
+            _said(e)
             return NotRun((self.call.run_id,))
 
     def checkpoint(self, *args, **kwargs):
@@ -63,6 +66,11 @@ class ClaimAware:
         if delayed is not None:
             delayed.function = ClaimAware(delayed.function)
         return delayed
+
+
+def _said(e: Exception) -> None:
+    """The job's log keeps why it ran nothing more (it ends as a success in submitit's eyes)."""
+    print(f"augstudy: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
 
 
 def _stop(signum, _frame):

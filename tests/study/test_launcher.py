@@ -4,6 +4,7 @@
 import dataclasses
 import io
 import os
+import pickle
 import signal
 import subprocess
 import time
@@ -241,3 +242,47 @@ def test_jobs_that_die_before_their_first_record_are_failed_with_why_and_retried
     assert runs.status.to_dict() == {cuda: "done", blocked: "failed"} and runs.loc[cuda, "attempt"] == 2
     assert "IsADirectoryError" in runs.loc[blocked, "error"] and runs.loc[blocked, "attempt"] == 0
     assert len(store.episodes_frame("tiny")) == 2
+
+
+def test_a_job_whose_run_another_launcher_holds_comes_back_claimed_not_failed(tmp_path):
+    # A real local job (a child process) whose run another launcher claimed before the job started: the job does
+    # not run it and hands that back through submitit's pickle as a value; the launcher counts the run claimed
+    # (still running elsewhere), says so, and leaves the run as the other launcher holds it.
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    grid = parse_grid(tiny(tmp_path, executor="local").read_text(), "tiny.yaml")
+    store = Store(url, migrate=True)
+    store.register(grid)
+    rid = grid.runs[0].run_id
+    assert store.claim([rid], "elsewhere:1:other") == [rid]
+    job = RunJob(run_id=rid, db_url=url, run_dir=str(tmp_path / "runs" / rid), device="cpu", lease="here:2:mine")
+    said = io.StringIO()
+    outcomes = launcher.run_jobs([job], LauncherSettings(executor="local", max_parallel=1, timeout_min=30),
+                                 console=Console(file=said, width=200), store=store)
+    assert [o.state for o in outcomes] == ["claimed"], said.getvalue()
+    report = LaunchReport(total=1, already_done=0, held=0, outcomes=tuple(outcomes))
+    assert report.ok and report.still_running == 1 and report.launched == 0
+    assert f"{rid}: claimed by another launcher before the job started; not run twice" in said.getvalue()
+    assert store.run_states([rid])[rid]["status"] == "pending" and not store.run_error(rid)
+    assert store.claim([rid], "here:2:mine") == []  # the other launcher's claim still holds
+
+
+class _Raises:
+    def __init__(self, error):
+        self.error, self.run_id = error, "a"
+
+    def __call__(self):
+        raise self.error
+
+
+def test_a_packs_claimed_runs_come_back_as_a_value_and_its_other_failures_as_its_error():
+    from study.errors import LaunchError, PackFailedError, RunClaimedError
+
+    mixed = PackFailedError("2 of 3 packed runs failed: ...", ("b",), 2)
+    back = pickle.loads(pickle.dumps(mixed))  # as a pack's error crosses a process
+    assert (type(back), str(back), back.claimed, back.failures) == (PackFailedError, str(mixed), ("b",), 2)
+    assert pool.ClaimAware(_Raises(mixed))() == pool.NotRun(("b",), error=f"PackFailedError: {mixed}")
+    assert pool.ClaimAware(_Raises(PackFailedError("1 of 2", ("b",), 1)))() == pool.NotRun(("b",))
+    assert pool.ClaimAware(_Raises(RunClaimedError("run a is claimed")))() == pool.NotRun(("a",))
+    for error in (PackFailedError("1 of 2 packed runs failed", (), 1), LaunchError("not a claim")):
+        with pytest.raises(type(error)):  # a failure that is no claim stays the job's failure
+            pool.ClaimAware(_Raises(error))()
