@@ -91,7 +91,6 @@ UPWARD_TO_MEND = [  # being mended: each entry goes when its arrow does; none ma
 ]
 CYCLES_TO_MEND = [  # being mended, likewise
     ["study.cli", "study.commands.runs"],
-    ["study.launch.packing", "study.launch.resources", "study.launch.slurm"],
 ]
 
 
@@ -141,7 +140,7 @@ def sizes() -> tuple[list[str], list[str]]:
 
 
 LONG_TO_MEND = (  # being mended, likewise
-    ["study.commands.runs", "study.launch.launcher", "study.store.ingest", "study.store.store"],
+    ["study.commands.runs", "study.store.ingest", "study.store.store"],
     [],
 )
 

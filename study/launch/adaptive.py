@@ -104,7 +104,6 @@ def schedule(source: claim_verdicts.Source, study: str, cells: Sequence[str], wa
     seeds = np.full((len(cells), sims), waves[0])
     stopped = np.full((len(cells), sims), -1)
     claims = claims_of(study)
-    at = {c: i for i, c in enumerate(cells)}
     by_part, undecided, look = None, {}, 0
     for k in range(len(waves)):
         if not wave_done(k, seeds):
@@ -112,37 +111,39 @@ def schedule(source: claim_verdicts.Source, study: str, cells: Sequence[str], wa
         look = k + 1
         if k == len(waves) - 1:
             break
-        if not claims:  # nothing to decide: every cell gets every wave
-            seeds = np.full_like(seeds, waves[k + 1])
-            continue
-        truncated = Truncated(source, cells, seeds)
-        built = claim_verdicts.build(truncated, claims)
-        uses = part_cells(built)
-        matrices, parts, _ = claim_verdicts.matrices(built, sims)
-        _, by_part = decide(matrices, parts, look_level(level, waves), reps, seed + k)
-        by_part = by_part[~by_part.detail.astype(bool)]
-        sim = by_part.claim.str.split("|", n=1).str[0].astype(int).to_numpy()
-        key = by_part.claim.str.split("|", n=1).str[1].to_numpy()
-        open_ = np.isin(by_part.verdict.to_numpy(), (UNDECIDED, MISSING))
-        keep = np.zeros((len(cells), sims), dtype=bool)
-        undecided = {}
-        for s, claim, part, still in zip(sim, key, by_part.part, open_, strict=True):
-            if not still:
-                continue
-            for c in uses.get((claim, part), ()):
-                if c in at:
-                    keep[at[c], s] = True
-                    if s == 0:
-                        undecided.setdefault(c, []).append(f"{claim}: {part}")
-        used = np.zeros(len(cells), dtype=bool)
-        for members in uses.values():
-            used[[at[c] for c in members if c in at]] = True
-        keep |= ~used[:, None]  # no claim decides them: every seed, for the figures
+        keep = np.ones_like(seeds, dtype=bool)  # nothing to decide: every cell gets every wave
+        if claims:
+            keep, by_part, undecided = _look(Truncated(source, cells, seeds), cells, claims, look_level(level, waves),
+                                             reps, seed + k)
         running = stopped < 0
-        stop_now = running & ~keep
-        stopped[stop_now] = k
+        stopped[running & ~keep] = k
         seeds = np.where(running & keep, waves[k + 1], seeds)
     return Schedule(cells, tuple(waves), seeds, stopped, look, by_part, undecided)
+
+
+def _look(truncated: Truncated, cells: tuple[str, ...], claims, level: float, reps: int, seed: int):
+    """One look at ``claims`` on ``truncated`` at ``level``: ``(keep, by_part, undecided)``, ``keep`` ``(cells,
+    sims)`` the cells a part still undecided uses (or that no claim uses) in each simulation, ``by_part`` the
+    deciding parts' verdicts, ``undecided`` cell -> the parts that keep it running (first simulation)."""
+    at = {c: i for i, c in enumerate(cells)}
+    built = claim_verdicts.build(truncated, claims)
+    uses = part_cells(built)
+    matrices, parts, _ = claim_verdicts.matrices(built, truncated.sims)
+    _, by_part = decide(matrices, parts, level, reps, seed)
+    by_part = by_part[~by_part.detail.astype(bool)]
+    sim = by_part.claim.str.split("|", n=1).str[0].astype(int).to_numpy()
+    key = by_part.claim.str.split("|", n=1).str[1].to_numpy()
+    open_ = np.isin(by_part.verdict.to_numpy(), (UNDECIDED, MISSING))
+    keep, undecided = np.zeros((len(cells), truncated.sims), dtype=bool), {}
+    for s, claim, part in zip(sim[open_], key[open_], by_part.part[open_], strict=True):
+        for c in (c for c in uses.get((claim, part), ()) if c in at):
+            keep[at[c], s] = True
+            if s == 0:
+                undecided.setdefault(c, []).append(f"{claim}: {part}")
+    used = np.zeros(len(cells), dtype=bool)
+    for members in uses.values():
+        used[[at[c] for c in members if c in at]] = True
+    return keep | ~used[:, None], by_part, undecided  # a cell no claim decides gets every seed, for the figures
 
 
 # -- the database ---------------------------------------------------------------------------------------------
@@ -280,10 +281,11 @@ def launch(grid, db_url: str, settings, waves: Sequence[int], *, run_root="runs"
     """Launch ``grid`` in ``waves``: each wave's runs of the cells still running seeds, then the next look,
     until the last wave is done (local executors), or one wave submitted (Slurm: launch again once it ends).
     A launcher killed between waves loses nothing: the next launch reads where the study stands from the
-    database. Returns the last wave's :class:`study.launch.launcher.LaunchReport` (None when nothing was left) and the
+    database. Returns the last wave's :class:`study.launch.outcomes.LaunchReport` (None when nothing was left) and the
     :class:`Plan` the study stands at."""
     from study.console import say
     from study.launch import launcher
+    from study.launch.executors import executor_for
 
     console = console or launcher.launcher_console()
     settings = settings or grid.launcher
@@ -302,7 +304,7 @@ def launch(grid, db_url: str, settings, waves: Sequence[int], *, run_root="runs"
             return report, now
         report = launcher.launch(grid, db_url, settings, run_root=run_root, console=console, progress=progress,
                                  only=frozenset(now.run))
-        if settings.executor == "slurm" or not report.ok or report.still_running or not report.launched:
+        if executor_for(settings).submits or not report.ok or report.still_running or not report.launched:
             return report, current(db_url, grid, waves, run_root)
 
 
