@@ -173,6 +173,26 @@ def _replace(source_lines: list[str], node: ast.AST, new_text: str) -> tuple[tup
     return (first, last), before.rstrip("\n"), (head + new_text + tail).rstrip("\n")
 
 
+def _operator_mutations(node: ast.AST, in_fstrings: set) -> list[str]:
+    """The texts ``node`` is replaced by: a swapped comparison, arithmetic or boolean operator, a dropped
+    ``not``, a number one more and one less."""
+    if isinstance(node, ast.Compare):
+        return [ast.unparse(ast.Compare(node.left, [*node.ops[:i], SWAPS[type(op)](), *node.ops[i + 1:]],
+                                        node.comparators))
+                for i, op in enumerate(node.ops) if type(op) in SWAPS]
+    if isinstance(node, ast.BinOp) and type(node.op) in SWAPS:
+        return [ast.unparse(ast.BinOp(node.left, SWAPS[type(node.op)](), node.right))]
+    if isinstance(node, ast.BoolOp):
+        return [ast.unparse(ast.BoolOp(SWAPS[type(node.op)](), node.values))]
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.Not):
+        grouped = isinstance(node.operand, (ast.BoolOp, ast.Compare))
+        return [f"({ast.unparse(node.operand)})" if grouped else ast.unparse(node.operand)]
+    is_number = isinstance(node, ast.Constant) and type(node.value) in (int, float)
+    if is_number and node not in in_fstrings and not isinstance(node.value, bool):
+        return [repr(node.value + 1)] + ([repr(node.value - 1)] if node.value != 0 else [])
+    return []
+
+
 def mutants_of(target: Target) -> list[Mutant]:
     source = (ROOT / target.path).read_text()
     lines = source.splitlines(keepends=True)
@@ -187,28 +207,10 @@ def mutants_of(target: Target) -> list[Mutant]:
     in_fstrings = {n for f in ast.walk(tree) if isinstance(f, ast.JoinedStr) for n in ast.walk(f)}
     for qual, fn in _scopes(tree, target.functions):
         for node in ast.walk(fn):
-            if node is fn:
-                continue
-            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            if node is fn or isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 continue  # a nested function is walked with its parent; mutations below still reach it
-            if isinstance(node, ast.Compare):
-                for i, op in enumerate(node.ops):
-                    if type(op) in SWAPS:
-                        mutated = ast.Compare(node.left, [*node.ops[:i], SWAPS[type(op)](), *node.ops[i + 1:]],
-                                              node.comparators)
-                        add(qual, node, ast.unparse(mutated))
-            elif isinstance(node, ast.BinOp) and type(node.op) in SWAPS:
-                add(qual, node, ast.unparse(ast.BinOp(node.left, SWAPS[type(node.op)](), node.right)))
-            elif isinstance(node, ast.BoolOp):
-                add(qual, node, ast.unparse(ast.BoolOp(SWAPS[type(node.op)](), node.values)))
-            elif isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.Not):
-                add(qual, node, ast.unparse(node.operand) if not isinstance(node.operand, (ast.BoolOp, ast.Compare))
-                    else f"({ast.unparse(node.operand)})")
-            elif (isinstance(node, ast.Constant) and type(node.value) in (int, float) and node not in in_fstrings
-                  and not isinstance(node.value, bool)):
-                add(qual, node, repr(node.value + 1))
-                if node.value != 0:
-                    add(qual, node, repr(node.value - 1))
+            for text in _operator_mutations(node, in_fstrings):
+                add(qual, node, text)
             own_line = isinstance(node, ast.stmt) and lines[node.lineno - 1][:node.col_offset].strip() == ""
             if own_line and not _docstring(node) and _deletable(node):
                 add(qual, node, "pass")
