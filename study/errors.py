@@ -5,7 +5,8 @@ from __future__ import annotations
 from agent.errors import AugstudyError, ConfigError, UnknownKeyError
 
 __all__ = ["AugstudyError", "ConfigError", "UnknownKeyError", "GridError", "DatabaseError",
-           "SchemaVersionError", "LaunchError", "LauncherSettingError", "RunClaimedError", "ClaimLostError", "ValueRefusedError", "JournalError", "JournalConflictError"]
+           "SchemaVersionError", "LaunchError", "LauncherSettingError", "RunClaimedError", "ClaimLostError",
+           "RecordError", "ValueRefusedError", "JournalError", "JournalConflictError"]
 
 
 class GridError(ConfigError):
@@ -21,7 +22,14 @@ class DatabaseError(AugstudyError):
     """The results database cannot be used as asked (unreachable, locked for too long, ...)."""
 
 
-class ValueRefusedError(DatabaseError):
+class RecordError(DatabaseError):
+    """A journal record cannot land by its own fault, not the database's (a bad line, another run's record, a
+    result past the run's budget, a disagreement with the database, a value it cannot hold): ``study sync`` sets
+    its journal aside and lands the others. Says where the record came from (a :class:`ValueRefusedError` says
+    the database instead: the caller names the record)."""
+
+
+class ValueRefusedError(RecordError):
     """The database refused a value a record carried (out of its column's range or width): the record's fault,
     set aside like any bad record, not the database's trouble."""
 
@@ -51,9 +59,9 @@ class ClaimLostError(RunClaimedError):
     stops and writes nothing more; the launcher that holds the run now runs it."""
 
 
-class JournalError(DatabaseError):
+class JournalError(RecordError):
     """A run journal cannot be read: names the file and the byte offset of the bad line."""
 
 
-class JournalConflictError(DatabaseError):
+class JournalConflictError(RecordError):
     """A journal record disagrees with the row already in the database for the same key: names both."""

@@ -21,6 +21,7 @@ from rich.console import Console
 
 from study.console import say
 from study.progress import eta, stamp
+from study.store import reading
 
 SUMMARY_SECONDS = 300.0
 """Seconds between two summary lines."""
@@ -69,7 +70,7 @@ class LaunchLines:
 
     def _evaluations(self) -> None:
         try:
-            latest = self.store.latest_evaluations(list(self.running))
+            latest = reading.latest_evaluations(self.store, list(self.running))
         except Exception:  # noqa: BLE001 - a busy database: the next poll says it
             return
         for r in latest.itertuples(index=False):

@@ -33,7 +33,7 @@ from study.liveness import claim_token, plan, recover
 from study.preflight import refuse_unready
 from study.runner import RunJob, code_version
 from study.settings import LauncherSettings
-from study.store import Store
+from study.store import Store, reading
 
 JOB_LOG_LINES, JOB_LOG_WIDTH = 40, 300
 """How much of a dead job's error log its failure message keeps: the last lines, each cut to a width
@@ -164,7 +164,7 @@ def refuse_changed_plugins(store: Store, grid: Grid) -> None:
     hashes = {p.module: p.sha256 for p in grid.plugins}
     if not hashes or grid.name not in store.studies():
         return
-    for config in store.runs_frame(grid.name)["config"]:
+    for config in reading.runs(store, grid.name)["config"]:
         for entry in config.get("plugins", ()):
             now = hashes.get(entry["module"])
             if now is not None and now != entry["sha256"]:
@@ -338,7 +338,7 @@ def retry(db_url: str, *, statuses: tuple[str, ...] = ("failed",), study: str | 
     try:
         store.sync(run_root)  # land journal-only results first, so finished runs are not run again
         recover(store, study)  # runs whose process or Slurm job is gone, failed or preempted as they are
-        runs = store.runs_frame(study)
+        runs = reading.runs(store, study)
         chosen = runs[runs["status"].isin(statuses)].drop_duplicates("run_id").set_index("run_id")  # shared: once
         groups = _settings_groups(store, chosen["study"], overrides or {})
         for settings, _members in groups:
@@ -413,7 +413,7 @@ def cancel(db_url: str, study: str) -> list[str]:
     from study import slurm
 
     store = Store(db_url)
-    runs = store.runs_frame(study)
+    runs = reading.runs(store, study)
     if runs.empty:
         raise LaunchError(f"no study {study!r} in {store.url}; studies: {', '.join(store.studies()) or '(none)'}")
     open_runs = runs[(runs["status"] != "done") & runs["job_id"].notna()]

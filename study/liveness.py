@@ -16,7 +16,7 @@ import shutil
 import socket
 
 from study.errors import LaunchError
-from study.store import Store
+from study.store import Store, reading
 
 TOKEN_HOST_CHARS = 38
 """How much of the host name a claim token ``host:pid:random`` keeps: with a pid of up to 7 digits and 16 random
@@ -106,7 +106,7 @@ def recover(store: Store, study: str | None = None) -> list[str]:
     claim, a dead pid on this host, a Slurm job the scheduler no longer holds), and its pending runs whose Slurm
     job ended without a record failed, so that ``study status`` shows them as they are and ``study retry
     --preempted`` / ``--failed`` runs them again. Returns the ids it marked."""
-    candidates = store.run_ids(study, status="running") + store.run_ids(study, status="pending")
+    candidates = reading.run_ids(store, study, status="running") + reading.run_ids(store, study, status="pending")
     if not candidates:
         return []
     return sweep(store, candidates)[3]

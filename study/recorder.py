@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from study import journal, records
-from study.errors import ClaimLostError, DatabaseError, JournalConflictError, ValueRefusedError
+from study.errors import ClaimLostError, DatabaseError, JournalConflictError, RecordError
 from study.store import Store
 from study.store.ingest import mark_synced
 
@@ -95,7 +95,7 @@ class JournaledRecorder:
                runtime: Mapping[str, Any] | None = None) -> int:
         """Continue ``attempt`` from its checkpoint at ``frame`` (agent step ``step``); return the attempt.
 
-        The attempt's results past the checkpoint are superseded (see ``study.store.ingest._resume``):
+        The attempt's results past the checkpoint are superseded (see ``study.store.kinds._resume``):
         the resumed run writes them again from the same state.
         """
         self._refuse_foreign_journal()
@@ -202,13 +202,9 @@ class JournaledRecorder:
             return 0
         except JournalConflictError:
             raise  # it disagrees with the database: a person decides which is right
-        except ValueRefusedError as e:  # a value of the journal's that the database cannot hold
+        except RecordError as e:  # the journal's fault: a bad line or record, a value the database cannot hold
             reason = str(e)
-        except DatabaseError as e:  # a bad line or record names the journal; the database's trouble does not
-            if not str(e).startswith(str(path)):
-                return 0  # locked, unreachable: start() falls back to journal-only as ever
-            reason = str(e)
-        except Exception:  # noqa: BLE001 - the database's trouble, not the journal's: start() falls back
+        except Exception:  # noqa: BLE001 - the database's trouble (locked, unreachable): start() falls back
             return 0
         salvaged = journal.salvaged_attempt(path, self.run_id)
         self.journal.close()

@@ -67,7 +67,9 @@ def hold_for_tests(run_dir: str | Path) -> None:
 
 def keeps(store, run_ids: Sequence[str]) -> dict[str, str]:
     """The resolved keep setting of each of ``run_ids``: the most that any study registering it asks for."""
-    studies = store.run_studies(list(run_ids))
+    from study.store import reading
+
+    studies = reading.run_studies(store, list(run_ids))
     of_study = {name: study_keep(store, name) for name in sorted(set(studies["study"]))}
     out = dict.fromkeys(run_ids, "nothing")
     for rid, name in zip(studies["run_id"], studies["study"], strict=True):
@@ -115,9 +117,10 @@ def leftovers(store, run_root: str | Path, run_ids: Sequence[str] | None = None)
     does not keep, and a line per done run left alone because a launcher's lease still holds it (its job may be
     deleting them now). Runs not done are never looked at: their state may still be resumed."""
     from study import names
+    from study.store import reading
 
     root = Path(run_root).resolve()
-    ids = list(run_ids) if run_ids is not None else store.run_ids(status="done")
+    ids = list(run_ids) if run_ids is not None else reading.run_ids(store, status="done")
     states = {rid: s for rid, s in store.run_states(ids).items() if s["status"] == "done" and s["run_dir"]}
     held = [f"run {rid}: held by a launcher ({s['leased']}); left alone" for rid, s in states.items() if s["leased"]]
     states = {rid: s for rid, s in states.items() if not s["leased"]}

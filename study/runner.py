@@ -20,7 +20,7 @@ from pathlib import Path
 from study.errors import ClaimLostError, RunClaimedError
 from study.recorder import JournaledRecorder
 from study.store import Store
-from study.store.store import HEARTBEAT_SECONDS
+from study.store.leases import HEARTBEAT_SECONDS
 
 
 @cache

@@ -60,12 +60,15 @@ TARGETS = (
     Target("run id", "study/grid/model.py", ("run_id", "digest"), ("tests/study/test_grid.py",)),
     Target("journal", "study/journal.py", ("record", "Journal", "read", "head", "continues_at", "salvaged_attempt",
                                            "last_attempt", "finished"), ("tests/study/test_journal.py",)),
-    Target("ingest", "study/store/ingest.py", (
-        "_superseded", "_after", "apply_records", "_stale_claim", "_same", "_start", "_resume", "_current",
-        "_landing", "_within_budget", "_finish", "_fail", "_eval", "_metrics", "_advance", "_schedule",
-        "_checkpoint"), ("tests/study/test_journal.py", "tests/study/test_records.py", "tests/study/test_claims.py"),
+    Target("landing", "study/store/landing.py", ("_superseded", "_after", "apply_records", "_stale_claim", "_same"),
+           ("tests/study/test_journal.py", "tests/study/test_records.py", "tests/study/test_claims.py"),
+           "test_journal or test_records or claim_the_attempt_went_on_without"),
+    Target("record kinds", "study/store/kinds.py", (
+        "_start", "_begin_attempt", "_run_at", "_resume", "_current", "_landing", "_within_budget", "_finish",
+        "_fail", "_eval", "_metrics", "_advance", "_schedule", "_checkpoint"),
+        ("tests/study/test_journal.py", "tests/study/test_records.py", "tests/study/test_claims.py"),
         "test_journal or test_records or claim_the_attempt_went_on_without"),
-    Target("lease claim", "study/store/store.py", ("Store.claim", "Store.renew_leases", "Store.release"),
+    Target("lease claim", "study/store/leases.py", ("Leases.claim", "Leases.renew_leases", "Leases.release"),
            ("tests/study/test_leases.py",)),
     Target("grid reader", "study/grid/syntax.py", (), ("tests/study/test_grids_catalogue.py",
                                                        "tests/study/test_grid_language.py")),
@@ -89,9 +92,9 @@ EQUIVALENT = (
      "differs only for a first line of MAX_LINE_BYTES + 1 bytes, which read() refuses anyway"),
     ("study/journal.py", 'last = max((r["attempt"] for r in records), default=0)', "default=1",
      "the default is read only when there is no record, and then no record is a finish either way"),
-    ("study/store/store.py", "for chunk in _chunks(list(run_ids), 500)", "if run_ids is not None else",
+    ("study/store/leases.py", "for chunk in chunks(list(run_ids), 500)", "if run_ids is not None else",
      "the size of the batches of bound parameters, not what is released"),
-    ("study/store/store.py", "RunRow.lease_until <= now))", "lease_until < now",
+    ("study/store/leases.py", "RunRow.lease_until <= now))", "lease_until < now",
      "a lease ending at the very microsecond of the claim"),
 )
 """Mutants known to change no behaviour a result or a user can see: listed with the table, not hidden."""

@@ -7,7 +7,7 @@ import functools
 import click
 
 from study.settings import EXECUTORS
-from study.store.store import ENV_VAR, database_url
+from study.store.engine import ENV_VAR, database_url
 
 db_option = click.option(
     "--db", "db_url", default=None, metavar="PATH|URL",

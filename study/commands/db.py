@@ -32,7 +32,7 @@ def info(db_url):
     """Print the database URL, its schema version, and row counts per table and per study."""
     from study.errors import SchemaVersionError
     from study.store import Store, migrations
-    from study.store.store import make_engine
+    from study.store.engine import make_engine
 
     url = resolve_db(db_url)
     try:
@@ -140,12 +140,12 @@ def drqv2_curves(files, db_url, study_name):
     Importing the same files again adds nothing; a file disagreeing with an earlier import is an error."""
     from study.importers import drqv2_curves as run_import
     from study.names import check_study_name
-    from study.store import Store
+    from study.store import Store, reading
 
     check_study_name(study_name, "--study")
     store = Store(resolve_db(db_url), migrate=True)
     counts = run_import(store, files, study=study_name)
-    runs = store.runs_frame(study_name)
+    runs = reading.runs(store, study_name)
     click.echo(f"{study_name}: {len(runs)} runs in {store.url}; {counts.inserted} records added, "
                f"{counts.present} already there")
 

@@ -12,7 +12,7 @@ from rich.table import Table
 
 from study.commands.common import db_option, launcher_options, resolve_db, run_root_option, sync_first
 from study.console import data_console
-from study.store import RUN_STATUSES, Store
+from study.store import RUN_STATUSES, Store, reading
 
 # DrQ-v2 (Yarats et al., 2021): about 1M frames in 8 hours on one V100, i.e. ~35 frames/s; rounded up to
 # 40 for a current GPU. An estimate only: measure yours and pass --fps.
@@ -97,7 +97,7 @@ def _shared(grid, fps: float, db_url: str) -> str:
     except DatabaseError as e:
         return f"shared runs: none counted ({e})"
     try:
-        held = store.run_studies([r.run_id for r in grid.runs])
+        held = reading.run_studies(store, [r.run_id for r in grid.runs])
     finally:
         store.close()
     held = held[held.study != grid.name]
@@ -311,7 +311,7 @@ def _status_view(store: Store, study_name: str | None, show_runs: int):
     from study.progress import progress
 
     recovered = recover(store, study_name)
-    counts = store.status_counts(study_name)
+    counts = reading.status_counts(store, study_name)
     now = dt.datetime.now()
     if counts.empty:
         return f"no runs in {store.url}" + (f" for study {study_name!r}" if study_name else "")
@@ -319,7 +319,7 @@ def _status_view(store: Store, study_name: str | None, show_runs: int):
     for col in ("study", "cell", *RUN_STATUSES, "total", "frames done"):
         table.add_column(col, justify="left" if col in ("study", "cell") else "right")
     wide = counts.pivot_table(index=["study", "cell"], columns="status", values="runs", fill_value=0)
-    percent = progress(store.run_frames(study_name), by=["study", "cell"]).set_index(["study", "cell"]).percent
+    percent = progress(reading.run_frames(store, study_name), by=["study", "cell"]).set_index(["study", "cell"]).percent
     for (study, cell), row in wide.iterrows():
         values = [int(row.get(s, 0)) for s in RUN_STATUSES]
         table.add_row(study, cell, *(str(v) for v in values), str(sum(values)), f"{percent.loc[(study, cell)]:.1f}%")
@@ -348,10 +348,10 @@ def _open_runs_table(store: Store, study_name: str | None, show_runs: int, count
     import numpy as np
 
     from study.progress import eta, remaining_seconds
-    from study.store.store import LEASE_SECONDS, STALLED_SECONDS
+    from study.store.leases import LEASE_SECONDS, STALLED_SECONDS
 
-    runs = store.open_runs(study_name, limit=show_runs)
-    short = store.short_ids()
+    runs = reading.open_runs(store, study_name, limit=show_runs)
+    short = reading.short_ids(store)
     if runs.empty:
         return _done_runs_table(store, study_name, show_runs, counts, short)
     unfinished = int(counts.loc[counts.status != "done", "runs"].sum())
@@ -383,7 +383,7 @@ def _done_runs_table(store: Store, study_name: str | None, show_runs: int, count
     """When every run is done: the done runs (their ids for `study logs`), frames and final evaluation."""
     import numpy as np
 
-    runs = store.open_runs(study_name, limit=show_runs, done=True)
+    runs = reading.open_runs(store, study_name, limit=show_runs, done=True)
     if runs.empty:
         return []
     total = int(counts.runs.sum())

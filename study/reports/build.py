@@ -13,6 +13,7 @@ from study.reports import data as study_data
 from study.reports import registry
 from study.reports.registry import Artifact
 from study.reports.render import SIMULATED, Context, Outcome, exclusions, render, write_index
+from study.store import reading
 
 
 def out_dir_for(ctx: Context, art: Artifact, out: str | None) -> Path:
@@ -77,7 +78,7 @@ def own_studies(ctx: Context, artifacts: list[Artifact]) -> list[str]:
 def without_runs(ctx: Context, artifacts: list[Artifact]) -> list[Artifact]:
     """The artifacts whose studies hold no run past pending (none started: nothing to draw but "no runs yet");
     illustrations need none."""
-    counts = ctx.store.status_counts()
+    counts = reading.status_counts(ctx.store)
     started = set(counts.study[counts.status != "pending"]) if len(counts) else set()
     return [a for a in artifacts if a.study and not started & {ctx.study_name(a), *a.also}]
 

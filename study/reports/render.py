@@ -19,6 +19,7 @@ from study.analysis.stats import DEFAULT_REPS  # noqa: E402
 from study.reports import data as study_data  # noqa: E402
 from study.reports import style  # noqa: E402
 from study.reports.registry import Artifact  # noqa: E402
+from study.store import reading  # noqa: E402
 
 FLOAT_FORMAT = "%.6g"
 NO_RUNS = "no runs yet"
@@ -338,7 +339,7 @@ def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_versi
         md += [f"No runs yet, not drawn ({len(empty)}): " + "; ".join(f"{a.label} (`{a.study}`)" for a in empty), ""]
     md += ["## What counts", ""]
     md += [f"{i}. {p}" for i, p in enumerate(study_data.POLICY, 1)]
-    studies = ctx.store.status_counts().pivot_table(index="study", columns="status", values="runs", aggfunc="sum",
+    studies = reading.status_counts(ctx.store).pivot_table(index="study", columns="status", values="runs", aggfunc="sum",
                                                     fill_value=0)
     md += ["", "## Studies in the database (runs by status)", ""]
     md += [to_markdown(studies.reset_index()) if len(studies) else "none"]

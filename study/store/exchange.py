@@ -154,15 +154,7 @@ def read_export(path: str | Path) -> Export:
     cells, runs, located = [], [], []
     try:
         with _open(path, "r") as f:
-            header = json.loads(_line(f, path, 1))
-            if not isinstance(header, dict) or header.get("format") != FORMAT:
-                raise ConfigError(f"{path}: not an augstudy study export (no {FORMAT!r} header)")
-            if header["version"] > VERSION:
-                raise ConfigError(f"{path}: export format version {header['version']} is newer than this "
-                                  f"code's {VERSION}: upgrade augstudy")
-            if not isinstance(header.get("schema_version", 0), int) or header.get("schema_version", 0) > SCHEMA_VERSION:
-                raise ConfigError(f"{path}: exported from a database of schema {header.get('schema_version')!r}, "
-                                  f"newer than this code's {SCHEMA_VERSION}: upgrade augstudy")
+            header = _header(json.loads(_line(f, path, 1)), path)
             study = dict(header["study"])
             names.check_study_name(study.get("name"), f"{path}:1: study.name")
             n = 1
@@ -175,10 +167,7 @@ def read_export(path: str | Path) -> Export:
                     _check_run(obj, f"{path}:{n}", header.get("schema_version", 0))
                     runs.append(obj)
                 elif kind == "record":
-                    problem = records.problem_of(obj)
-                    if problem:
-                        raise ConfigError(f"{path}:{n}: {problem}")
-                    located.append((f"{path}:{n}", obj))
+                    located.append(_record(obj, f"{path}:{n}"))
                 else:
                     raise ConfigError(f"{path}:{n}: unknown line type {kind!r} (cell, run, record)")
     except ConfigError:
@@ -187,6 +176,26 @@ def read_export(path: str | Path) -> Export:
         raise ConfigError(f"{path}: cannot read the export: {e}") from None
     _refuse_records_of_other_runs(located, runs, study["name"])
     return Export(path, study, cells, runs, located)
+
+
+def _header(header: Any, path: Path) -> dict[str, Any]:
+    """An export's first line, if it is one this code reads."""
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        raise ConfigError(f"{path}: not an augstudy study export (no {FORMAT!r} header)")
+    if header["version"] > VERSION:
+        raise ConfigError(f"{path}: export format version {header['version']} is newer than this "
+                          f"code's {VERSION}: upgrade augstudy")
+    if not isinstance(header.get("schema_version", 0), int) or header.get("schema_version", 0) > SCHEMA_VERSION:
+        raise ConfigError(f"{path}: exported from a database of schema {header.get('schema_version')!r}, "
+                          f"newer than this code's {SCHEMA_VERSION}: upgrade augstudy")
+    return header
+
+
+def _record(obj: dict[str, Any], where: str) -> tuple[str, dict[str, Any]]:
+    problem = records.problem_of(obj)
+    if problem:
+        raise ConfigError(f"{where}: {problem}")
+    return where, obj
 
 
 def _refuse_records_of_other_runs(located: list[tuple[str, dict[str, Any]]], runs: list[dict[str, Any]],

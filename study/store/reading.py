@@ -1,6 +1,6 @@
 """The read layer: every bulk read of results, as Core selects straight into DataFrames (ORM rows never
 leave the store layer). One reader per kind of data; reports, the notebook API and ``study status``
-all read through these (``Store.runs_frame`` and friends are the same functions).
+all read through these, each given an open :class:`study.store.Store` (which has no readers of its own for them).
 
 A run belongs to every study that needs it (``study_runs``): readers of one study see its runs under that
 study's cells; a reader of every study lists a shared run once per study it belongs to (the ``study``

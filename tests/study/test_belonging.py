@@ -11,7 +11,7 @@ import pytest
 from study import records
 from study.errors import ConfigError
 from study.grid import parse_grid
-from study.store import Store
+from study.store import Store, reading
 from study.store.exchange import export_study, load_study
 
 GRID = """
@@ -56,7 +56,7 @@ def test_a_journal_holding_another_runs_records_is_set_aside(tmp_path):
     assert counts.set_aside[0].startswith(f"{journal} (byte 0): a record of run {two} in the folder of run {one}")
     states = store.run_states([one, two])
     assert states[one]["status"] == "pending" and states[two]["run_dir"] is None  # A's folder is not B's now
-    assert store.episodes_frame("two").frame.tolist() == [1000]
+    assert reading.episodes(store, "two").frame.tolist() == [1000]
 
 
 def test_an_export_carrying_records_of_another_studys_run_is_refused(tmp_path):
@@ -68,4 +68,4 @@ def test_an_export_carrying_records_of_another_studys_run_is_refused(tmp_path):
     out.write_text("\n".join([*lines, json.dumps(stray)]) + "\n")
     with pytest.raises(ConfigError, match=rf"{out}:{len(lines) + 1}: a record of run {two}, which is not one of"):
         load_study(store, out)
-    assert store.episodes_frame("two").frame.tolist() == [1000]  # nothing added to the other study's run
+    assert reading.episodes(store, "two").frame.tolist() == [1000]  # nothing added to the other study's run

@@ -17,7 +17,7 @@ import pytest
 
 from agent.checkpoint import Checkpoint
 from study.grid import load_grid
-from study.store import Store
+from study.store import Store, reading
 from tests.conftest import ROOT, study_cmd
 
 # action repeat 10: a 1000-frame episode is 100 agent steps; a checkpoint follows each evaluation
@@ -130,9 +130,9 @@ def test_a_run_trains_once_whatever_becomes_of_its_launcher_or_its_lease(tmp_pat
     claims = {r.get("claim") for r in records[after:]}
     assert claims == {records[after]["claim"]}, claims  # every record after the resume is the new job's
     store = Store(db)
-    run = store.runs_frame("claims").iloc[0]
+    run = reading.runs(store, "claims").iloc[0]
     assert run.status == "done" and run.attempt == 1, run
-    assert store.episodes_frame("claims").frame.tolist() == [0, 1000, 2000, 3000]
+    assert reading.episodes(store, "claims").frame.tolist() == [0, 1000, 2000, 3000]
     logs = "".join(p.read_text(errors="replace") for p in run_root.rglob("*_log.*"))
     assert "lost its claim" in logs, logs[-3000:]
     synced = subprocess.run(study_cmd("sync", "--db", db, "--run-root", str(run_root)), env=_env(),
@@ -169,8 +169,8 @@ def test_records_written_under_a_claim_the_attempt_went_on_without_are_refused(t
     assert counts.set_aside == [] and len(counts.stale) == 1, counts
     assert str(folder / "journal.jsonl") in counts.stale[0] and "(byte " in counts.stale[0]
     assert "claim A" in counts.stale[0] and "claim B" in counts.stale[0]
-    episodes = store.episodes_frame("claims")
+    episodes = reading.episodes(store, "claims")
     assert episodes["return"].tolist() == [1.0, 2.0]
-    assert store.runs_frame("claims").status.tolist() == ["done"]
+    assert reading.runs(store, "claims").status.tolist() == ["done"]
     late = store.ingest([("direct", under("A", records.metrics(run_id, 1, 1000, {"fps": 1.0})))])
     assert len(late.stale) == 1 and late.inserted == 0

@@ -12,6 +12,7 @@ from study import records
 from study.grid import parse_grid
 from study.store import Store
 from study.store.models import EvalEpisodeRow
+from tests.study.attempts import begin
 
 WRITERS = 32
 ROWS_PER_WRITER = 500
@@ -58,8 +59,7 @@ def _setup(tmp_path):
     grid = parse_grid(GRID, "concurrency.yaml")
     store.register(grid)
     for r in grid.runs:  # results belong to a started attempt
-        store.start_run(r.run_id, host="h", pid=1, device="cpu", job_id=None, code_version="v", run_dir=None,
-                        log_path=None)
+        begin(store, r.run_id, host="h", code_version="v")
     return url, store, [r.run_id for r in grid.runs]
 
 

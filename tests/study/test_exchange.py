@@ -12,7 +12,7 @@ from study import results
 from study.cli import _register, cli
 from study.errors import ConfigError, DatabaseError
 from study.recorder import JournaledRecorder
-from study.store import Store
+from study.store import Store, reading
 from study.store.models import SCHEMA_VERSION
 
 
@@ -50,11 +50,11 @@ def test_export_then_load_into_another_database(source, tmp_path, suffix):
     assert a.row_counts() | {"journal_progress": 0} == b.row_counts() | {"journal_progress": 0}
     cols = ["run_id", "cell", "task", "seed", "status", "attempt", "frames_done", "host", "started_at",
             "finished_at", "wall_seconds", "error", "config", "params"]
-    assert a.runs_frame()[cols].astype(str).equals(b.runs_frame()[cols].astype(str))
-    ea, eb = a.episodes_frame(), b.episodes_frame()
+    assert reading.runs(a)[cols].astype(str).equals(reading.runs(b)[cols].astype(str))
+    ea, eb = reading.episodes(a), reading.episodes(b)
     assert ea.drop(columns="return").equals(eb.drop(columns="return"))
     assert ea["return"].equals(eb["return"])  # NaN where NaN
-    pa, pb = a.probes_frame(), b.probes_frame()
+    pa, pb = reading.probes(a), reading.probes(b)
     assert math.isnan(pb["return"].iloc[1]) and pa.drop(columns="return").equals(pb.drop(columns="return"))
     with b.engine.connect() as conn:
         metrics = dict(conn.exec_driver_sql("SELECT name, value FROM train_metrics").all())

@@ -16,8 +16,9 @@ import study.launcher  # noqa: F401  (submitit binds its log handlers at import)
 from study import cli, records
 from study.grid import parse_grid
 from study.launcher import retry
-from study.store import Store
+from study.store import Store, reading
 from tests.conftest import ROOT, one_line_error, study_main
+from tests.study.attempts import begin
 
 DRQV2_CSV = ROOT.parent / "shared" / "reference" / "drqv2-curves" / "dmc_cartpole_balance.csv"
 
@@ -110,8 +111,7 @@ def test_retry_never_follows_a_recorded_directory_outside_the_run_root(tmp_path)
     store.register(grid)
     rid = grid.runs[0].run_id
     # as an imported export or an edited row would say: the run's directory is some other folder
-    attempt = store.start_run(rid, host="h", pid=1, device="cpu", job_id=None, code_version="v",
-                              run_dir=str(elsewhere), log_path=None)
+    attempt = begin(store, rid, host="h", code_version="v", run_dir=str(elsewhere))
     store.ingest([("test", records.fail(rid, attempt, error="boom"))])
     from io import StringIO
 
@@ -173,9 +173,9 @@ def test_a_sync_racing_a_live_resumed_run_deletes_nothing_it_did_not_read(tmp_pa
     store.ingest(read)  # ... and the sync applies what it read
     live.finish(frames=150, wall_seconds=1.0)
     live.close()
-    assert store.episodes_frame("tiny").frame.tolist() == [0, 50, 100, 150]
+    assert reading.episodes(store, "tiny").frame.tolist() == [0, 50, 100, 150]
     assert store.sync(tmp_path / "runs").inserted == 0  # and it is all there: nothing left to land
-    assert store.episodes_frame("tiny")["return"].tolist() == [0.0, 50.0, 100.0, 150.0]
+    assert reading.episodes(store, "tiny")["return"].tolist() == [0.0, 50.0, 100.0, 150.0]
 
 
 @pytest.mark.parametrize("url, fragment", [
@@ -240,7 +240,7 @@ def test_one_malformed_journal_is_set_aside_and_the_others_land(tmp_path, monkey
     code, out = study_main(monkeypatch, capsys, "sync", "--db", url, "--run-root", str(root))
     assert code == 1 and "Traceback" not in out, out
     assert f"set aside: {bad_journal} (byte " in out and "malformed journal line" in out, out
-    runs = Store(url).runs_frame("tiny").set_index("run_id")
+    runs = reading.runs(Store(url), "tiny").set_index("run_id")
     assert runs.loc[good, "status"] == "done", (first, out)
     # status and report go on, with the warning
     code, out = study_main(monkeypatch, capsys, "status", "--db", url, "--run-root", str(root))
@@ -264,7 +264,7 @@ def test_a_journal_that_is_not_a_regular_file_under_the_run_root_is_not_read(tmp
     code, out = study_main(monkeypatch, capsys, "sync", "--db", url, "--run-root", str(root))
     assert "Traceback" not in out and "SECRET" not in out, out
     assert f"set aside: {target}: not a regular file inside the run root" in out, out
-    assert set(Store(url).runs_frame("tiny").status) == {"done"}
+    assert set(reading.runs(Store(url), "tiny").status) == {"done"}
 
 
 def _append(journal_path: Path, **record) -> int:
@@ -294,7 +294,7 @@ def test_a_journal_record_that_breaks_its_schema_is_set_aside_with_its_offset(tm
     code, out = study_main(monkeypatch, capsys, "sync", "--db", url, "--run-root", str(root))
     assert code == 1 and "Traceback" not in out, out
     assert f"set aside: {path} (byte {offset}): " in out and fragment in out, out
-    assert Store(url).runs_frame("tiny").set_index("run_id").loc[first, "status"] == "done"
+    assert reading.runs(Store(url), "tiny").set_index("run_id").loc[first, "status"] == "done"
     assert _evaluations(url) == before  # nothing of it landed
 
 
@@ -371,7 +371,7 @@ def test_journals_of_another_database_are_left_alone(tmp_path, monkeypatch, caps
     code, out = study_main(monkeypatch, capsys, "sync", "--db", second, "--run-root", str(root))
     assert code == 0 and "Traceback" not in out, out
     assert f"left alone: {journals[0]}: written for the results database {Store(first).database_id}" in out, out
-    assert set(Store(second).runs_frame("tiny").status) == {"pending"}  # nothing of the other database landed
+    assert set(reading.runs(Store(second), "tiny").status) == {"pending"}  # nothing of the other database landed
     code, out = study_main(monkeypatch, capsys, "status", "--db", second, "--run-root", str(root))
     assert code == 0 and "belong to another results database; left alone" in out, out
     # a run of the second database does not write into the first's run folder
@@ -399,8 +399,7 @@ def test_an_unreadable_checkpoint_says_why_and_retry_from_scratch_restarts(tmp_p
     store.register(grid)
     rid = grid.runs[0].run_id
     run_dir = root / "tiny" / rid
-    store.start_run(rid, host=__import__("socket").gethostname(), pid=_dead_pid(), device="cpu", job_id=None,
-                    code_version="test", run_dir=str(run_dir), log_path=None)
+    begin(store, rid, host=__import__("socket").gethostname(), pid=_dead_pid(), run_dir=str(run_dir))
     checkpoint = run_dir / "checkpoint" / "checkpoint.pt"
     checkpoint.parent.mkdir(parents=True)
     torch.save({"frame": 1000, "counters": {"step": 100}, "tag": {"attempt": 1}, "x": pathlib.PurePosixPath("x")},
@@ -410,13 +409,13 @@ def test_an_unreadable_checkpoint_says_why_and_retry_from_scratch_restarts(tmp_p
     code, out = study_main(monkeypatch, capsys, "launch", str(grid_path), "--db", url, "--run-root", str(root),
                            "--no-progress")
     assert code == 1 and f"{checkpoint}: cannot be read (" in out and "Traceback" not in out, out
-    state = Store(url).runs_frame("tiny").iloc[0]
+    state = reading.runs(Store(url), "tiny").iloc[0]
     assert state["status"] == "failed" and f"{checkpoint}: cannot be read" in state["error"], state["error"]
     assert "study retry --failed --from-scratch" in state["error"] and "died" not in state["error"]
     code, out = study_main(monkeypatch, capsys, "retry", "--failed", "--from-scratch", "--executor", "debug",
                            "--device", "cpu", "--db", url, "--run-root", str(root), "--no-progress")
     assert code == 0 and "retried 1: 1 done" in out, out
-    state = Store(url).runs_frame("tiny").iloc[0]
+    state = reading.runs(Store(url), "tiny").iloc[0]
     assert (state["status"], state["attempt"]) == ("done", 2)
 
 
@@ -457,7 +456,7 @@ def test_ctrl_c_on_launch_says_aborted_without_a_traceback(tmp_path):
     os.killpg(launcher.pid, signal.SIGINT)  # what the terminal does on Ctrl-C
     out = launcher.communicate(timeout=120)[0]
     assert launcher.returncode == 130 and out.rstrip().endswith("aborted") and "Traceback" not in out, out
-    state = Store(url).runs_frame("tiny").iloc[0]
+    state = reading.runs(Store(url), "tiny").iloc[0]
     assert state["status"] == "preempted", state
 
 

@@ -20,7 +20,7 @@ from study.errors import DatabaseError, JournalConflictError, JournalError
 from study.grid import parse_grid
 from study.recorder import JournaledRecorder
 from study.runner import RunJob
-from study.store import Store
+from study.store import Store, reading
 
 GRID = """
 study: journal-test
@@ -76,9 +76,9 @@ def test_run_without_database_lands_everything_once_on_sync(tmp_path):
     assert counts["eval_episodes"] == 2  # two evaluations (frame 0 and 1000) of one episode
     metric_names = sum(len(r["value"]) for _, r in records if r["kind"] == "metrics")
     assert counts["train_metrics"] == metric_names
-    runs = store.runs_frame("journal-test")
+    runs = reading.runs(store, "journal-test")
     assert runs.status.tolist() == ["done"] and runs.attempt.tolist() == [1] and runs.frames_done.tolist() == [1000]
-    episodes = store.episodes_frame("journal-test")
+    episodes = reading.episodes(store, "journal-test")
     journal_returns = [r["value"]["returns"][0] for _, r in records if r["kind"] == "eval"]
     assert episodes["return"].tolist() == journal_returns
 
@@ -114,9 +114,9 @@ def test_direct_writes_then_sync_finds_everything_present(tmp_path):
         conn.execute("DELETE FROM journal_progress")
     counts = store.sync(tmp_path / "runs")
     assert (counts.inserted, counts.present) == (0, 7)
-    episodes = store.episodes_frame("journal-test")
+    episodes = reading.episodes(store, "journal-test")
     assert episodes["return"].iloc[0] == 1.5 and math.isnan(episodes["return"].iloc[1])
-    assert store.probes_frame()["return"].tolist() == [3.0, 4.0]
+    assert reading.probes(store)["return"].tolist() == [3.0, 4.0]
     assert store.checkpoints(rid).path.tolist() == ["/ckpt/0.pt"]
     # A second attempt of a done run is refused before anything is journaled.
     again = JournaledRecorder(rid, tmp_path / "runs" / rid, url)
@@ -126,11 +126,11 @@ def test_direct_writes_then_sync_finds_everything_present(tmp_path):
 
 
 def test_locked_database_falls_back_to_the_journal(tmp_path, monkeypatch):
-    import study.store.store as store_module
+    import study.store.engine as engine_module
 
     grid, store, url = _grid_store(tmp_path)
     rid = grid.runs[0].run_id
-    monkeypatch.setattr(store_module, "BUSY_TIMEOUT_MS", 100)
+    monkeypatch.setattr(engine_module, "BUSY_TIMEOUT_MS", 100)
     rec = JournaledRecorder(rid, tmp_path / "runs" / rid, url)
     _start(rec)
     rec.evaluation(0, [1.0], [5])
@@ -142,8 +142,8 @@ def test_locked_database_falls_back_to_the_journal(tmp_path, monkeypatch):
     locker.close()
     rec.finish(frames=1000, wall_seconds=1.0)
     rec.close()  # a direct run that fell back lands its journal when it ends
-    assert store.episodes_frame()["return"].tolist() == [1.0, 2.0]
-    assert store.runs_frame().status.tolist() == ["done"]
+    assert reading.episodes(store)["return"].tolist() == [1.0, 2.0]
+    assert reading.runs(store).status.tolist() == ["done"]
 
 
 def test_journal_only_attempts_count_on(tmp_path):
@@ -158,9 +158,9 @@ def test_journal_only_attempts_count_on(tmp_path):
         rec.close()
     assert store.row_counts()["eval_episodes"] == 0
     store.sync(tmp_path / "runs")
-    runs = store.runs_frame()
+    runs = reading.runs(store)
     assert runs.attempt.tolist() == [2] and runs.status.tolist() == ["failed"]
-    assert store.episodes_frame()["return"].tolist() == [2.0]  # current attempt only
+    assert reading.episodes(store)["return"].tolist() == [2.0]  # current attempt only
     assert store.row_counts()["eval_episodes"] == 2  # the earlier attempt's rows are kept
 
 
@@ -201,7 +201,7 @@ def test_conflicting_duplicate_is_an_error_naming_the_record(tmp_path):
     counts = store.sync(tmp_path / "runs")  # the journal is set aside, the others would land
     (aside,) = counts.set_aside
     assert re.search(r"eval, key '0'.*episode 0 return.*1\.0.*99\.0", aside) and aside.startswith(str(path)), aside
-    assert store.episodes_frame()["return"].tolist() == [1.0]  # not overwritten
+    assert reading.episodes(store)["return"].tolist() == [1.0]  # not overwritten
     with pytest.raises(JournalConflictError, match=r"eval, key '0'.*episode 0 return.*1\.0.*99\.0"):
         store.sync_journal(path)  # one journal, asked for by name: the error itself
 
@@ -268,7 +268,7 @@ def test_any_mix_of_direct_writes_and_syncs_gives_one_copy(returns, metric, dire
         _, other, _ = _grid_store(fresh)
         other.sync(tmp / "runs")
         assert _dump(fresh / "study.db") == once  # same as syncing the journal into an empty database
-        assert sum(len(r) for r in returns) == len(other.episodes_frame())
+        assert sum(len(r) for r in returns) == len(reading.episodes(other))
         store.close()
         other.close()
 
@@ -322,7 +322,7 @@ def test_a_start_record_of_another_config_than_the_runs_is_refused_naming_it(tmp
                           run_dir=None, log_path=None, config=other)
     with pytest.raises(JournalConflictError, match="config"):
         store.ingest([("forged", start), ("forged", records.evaluation(run.run_id, 1, 0, [1.0], [5]))])
-    assert store.episodes_frame().empty and store.run_states([run.run_id])[run.run_id]["status"] == "pending"
+    assert reading.episodes(store).empty and store.run_states([run.run_id])[run.run_id]["status"] == "pending"
     store.ingest([("real", {**start, "value": {**start["value"], "config": run.config.to_dict()}})])
     assert store.run_states([run.run_id])[run.run_id]["status"] == "running"  # its own config is taken
 
@@ -338,7 +338,7 @@ def test_a_result_past_the_runs_budget_is_refused(tmp_path):
     store.ingest([("j", records.evaluation(run.run_id, 1, budget, [1.0], [5]))])  # at the budget: the final one
     with pytest.raises(DatabaseError, match=f"at frame {budget + 1000:,}, past the run's budget of {budget:,}"):
         store.ingest([("j", records.evaluation(run.run_id, 1, budget + 1000, [2.0], [5]))])
-    assert store.episodes_frame()["return"].tolist() == [1.0]
+    assert reading.episodes(store)["return"].tolist() == [1.0]
 
 
 def test_reading_from_an_offset_gives_only_the_records_after_it_and_where_the_file_ends(tmp_path):
@@ -379,4 +379,4 @@ def test_ingest_checks_every_record_against_its_schema_before_applying_any(tmp_p
     bad["value"]["returns"] = "lots"
     with pytest.raises(JournalError, match=r"^forged.jsonl \(byte 99\): "):
         store.ingest([("j", start), ("forged.jsonl (byte 99)", bad)])
-    assert store.run_states([run.run_id])[run.run_id]["status"] == "pending" and store.episodes_frame().empty
+    assert store.run_states([run.run_id])[run.run_id]["status"] == "pending" and reading.episodes(store).empty

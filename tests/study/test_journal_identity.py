@@ -13,7 +13,7 @@ from tiny_grids import tiny_grid
 from study import records
 from study.grid import parse_grid
 from study.recorder import JournaledRecorder
-from study.store import Store
+from study.store import Store, reading
 
 GRID = tiny_grid("ident", launcher="{executor: debug, device: cpu}")
 WHERE = dict(host="h", pid=1, device="cpu", job_id=None, code_version="v", log_path=None)
@@ -44,9 +44,9 @@ def test_a_journal_replaced_at_its_path_is_read_from_its_start(tmp_path):
                     records.finish(rid, 2, frames=1000, wall_seconds=1.0)])
     counts = store.sync(tmp_path / "runs")
     assert counts.set_aside == [] and counts.inserted == 4, counts
-    run = store.runs_frame("ident").iloc[0]
+    run = reading.runs(store, "ident").iloc[0]
     assert run.status == "done" and run.attempt == 2
-    assert store.episodes_frame("ident")["return"].tolist() == [2.0, 3.0]  # the current attempt's
+    assert reading.episodes(store, "ident")["return"].tolist() == [2.0, 3.0]  # the current attempt's
 
 
 def test_a_new_attempt_sets_aside_a_journal_that_cannot_land_and_lands_directly(tmp_path):
@@ -62,6 +62,6 @@ def test_a_new_attempt_sets_aside_a_journal_that_cannot_land_and_lands_directly(
     rec.close()
     aside = list(folder.glob("journal.set-aside-*.jsonl"))
     assert len(aside) == 1 and "not a record" in aside[0].read_text()  # kept for a person to look at
-    run = store.runs_frame("ident").iloc[0]
+    run = reading.runs(store, "ident").iloc[0]
     assert run.status == "done" and run.attempt == 2
     assert store.sync(tmp_path / "runs").set_aside == []  # the new journal lands; the old one is not read

@@ -18,7 +18,7 @@ from study.grid import parse_grid
 from study.launcher import LaunchReport, launch
 from study.runner import RunJob
 from study.settings import LauncherSettings
-from study.store import Store
+from study.store import Store, reading
 from tests.conftest import ROOT, one_line_error, study_cmd, study_main
 
 TINY = """
@@ -48,7 +48,7 @@ def test_debug_executor_runs_and_records(tmp_path):
     report = launch(grid, url, run_root=tmp_path / "runs", progress=False)
     assert report.ok and report.done == 1
     store = Store(url)
-    runs = store.runs_frame("tiny")
+    runs = reading.runs(store, "tiny")
     (run,) = runs.itertuples()
     assert run.status == "done" and run.attempt == 1 and run.frames_done == 200
     assert run.host and run.device == "cpu" and run.code_version and run.started_at <= run.finished_at
@@ -58,7 +58,7 @@ def test_debug_executor_runs_and_records(tmp_path):
     assert run.runtime["torch"] and run.runtime["threads"] >= 1
     assert run.runtime["speed"]["channels_last"] is False and run.runtime["speed"]["fused_optim"] is True
     assert run.runtime["augment_kernels"]["kernels"] == "torch"  # the grid switched the compiled ones off
-    eps = store.episodes_frame("tiny")
+    eps = reading.episodes(store, "tiny")
     assert eps.frame.tolist() == [0, 200] and (eps.length == 100).all()  # agent steps: 1000 frames / repeat 10
     ckpts = store.checkpoints(run.run_id)  # recorded through the journal as the run writes them
     resume, policy = ckpts[ckpts.kind == "resume"], ckpts[ckpts.kind == "policy"]
@@ -67,7 +67,7 @@ def test_debug_executor_runs_and_records(tmp_path):
     assert ckpts.deleted_at.notna().all() and (ckpts.bytes > 0).all()  # done: released (the grid probes nothing)
     again = launch(grid, url, run_root=tmp_path / "runs", progress=False)
     assert again.launched == 0 and again.already_done == 1
-    assert store.runs_frame("tiny").equals(runs) and store.episodes_frame("tiny").equals(eps)
+    assert reading.runs(store, "tiny").equals(runs) and reading.episodes(store, "tiny").equals(eps)
 
 
 def test_a_failing_run_is_marked_failed_with_its_error(tmp_path):
@@ -76,7 +76,7 @@ def test_a_failing_run_is_marked_failed_with_its_error(tmp_path):
     grid = parse_grid(tiny(tmp_path, capacity=10).read_text(), "tiny.yaml")
     report = launch(grid, url, run_root=tmp_path / "runs", progress=False)
     assert not report.ok and report.failed == [grid.runs[0].run_id]
-    run = Store(url).runs_frame("tiny").iloc[0]
+    run = reading.runs(Store(url), "tiny").iloc[0]
     assert run.status == "failed" and "smaller than one episode" in run.error
     assert "Traceback" in run.error
 
@@ -121,7 +121,7 @@ def _run_segfaulting(tmp_path, monkeypatch, when: str) -> tuple[LaunchReport, st
 def test_a_run_whose_process_dies_is_marked_failed_with_the_end_of_its_log(tmp_path, monkeypatch):
     report, rid, said = _run_segfaulting(tmp_path, monkeypatch, when="start")
     assert report.failed == [rid] and report.done == 0
-    run = Store(f"sqlite:///{tmp_path / 'db.sqlite'}").runs_frame("tiny").iloc[0]
+    run = reading.runs(Store(f"sqlite:///{tmp_path / 'db.sqlite'}"), "tiny").iloc[0]
     assert run.status == "failed"  # not left 'running' by a process that cannot say so any more
     # submitit's account of the dead job, and the Python stack that faulthandler wrote to the job's log
     for text in (run.error, said):
@@ -133,14 +133,14 @@ def test_a_job_that_dies_after_its_run_finished_counts_the_run_done(tmp_path, mo
     report, rid, said = _run_segfaulting(tmp_path, monkeypatch, when="exit")
     assert report.failed == [] and report.done == 1
     store = Store(f"sqlite:///{tmp_path / 'db.sqlite'}")
-    run = store.runs_frame("tiny").iloc[0]
+    run = reading.runs(store, "tiny").iloc[0]
     assert run.status == "done" and run.error is None and run.frames_done == 200
-    assert store.episodes_frame("tiny").frame.tolist() == [0, 200]
+    assert reading.episodes(store, "tiny").frame.tolist() == [0, 200]
     assert "ended badly after its runs finished" in said and rid in said
 
 
 def _counts(url):
-    runs = Store(url).runs_frame("tiny")
+    runs = reading.runs(Store(url), "tiny")
     return dict(runs.status.value_counts())
 
 
@@ -164,23 +164,23 @@ def test_killed_launch_relaunch_finishes_only_the_missing_runs(tmp_path, subproc
     else:
         proc.kill()
         pytest.fail(f"the launch did not get going: {proc.communicate()[0]}")
-    first_done = Store(url).runs_frame("tiny").query("status == 'done'").run_id.tolist()
+    first_done = reading.runs(Store(url), "tiny").query("status == 'done'").run_id.tolist()
     os.killpg(proc.pid, signal.SIGKILL)  # the launcher and its running job die at once
     proc.wait()
-    runs = Store(url).runs_frame("tiny")
+    runs = reading.runs(Store(url), "tiny")
     killed = runs.query("status == 'running'").run_id.tolist()
     assert len(killed) == 1
 
     out = subprocess.run(cmd, env=subprocess_env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stdout + out.stderr
     assert f"{len(first_done)} done" in out.stderr and f"{3 - len(first_done)} to launch" in out.stderr
-    after = Store(url).runs_frame("tiny").set_index("run_id")
+    after = reading.runs(Store(url), "tiny").set_index("run_id")
     assert (after.status == "done").all()
     for rid in first_done:  # untouched
         assert after.loc[rid, "attempt"] == 1
         assert after.loc[rid, "started_at"] == runs.set_index("run_id").loc[rid, "started_at"]
     assert after.loc[killed[0], "attempt"] == 2  # rerun from scratch
-    eps = Store(url).episodes_frame("tiny")
+    eps = reading.episodes(Store(url), "tiny")
     assert len(eps) == 3 * 2  # two evaluations of one episode per run, no duplicates
 
 
@@ -224,20 +224,20 @@ def test_jobs_that_die_before_their_first_record_are_failed_with_why_and_retried
     outcomes = launcher.run_jobs(jobs, LauncherSettings(executor="local", max_parallel=2, timeout_min=30),
                                  console=Console(file=said, width=200), store=store)
     assert [o.state for o in outcomes] == ["failed", "failed"], said.getvalue()
-    runs = store.runs_frame("tiny").set_index("run_id")
+    runs = reading.runs(store, "tiny").set_index("run_id")
     assert runs.loc[cuda, "status"] == "failed" and runs.loc[cuda, "attempt"] == 1  # an attempt that never ran
     assert "Torch not compiled with CUDA enabled" in runs.loc[cuda, "error"]
     assert runs.loc[cuda, "device"] == "cuda" and runs.loc[cuda, "frames_done"] == 0
     assert runs.loc[blocked, "status"] == "failed" and runs.loc[blocked, "attempt"] == 0
     assert "IsADirectoryError" in runs.loc[blocked, "error"] and "journal.jsonl" in runs.loc[blocked, "error"]
-    assert store.episodes_frame("tiny").empty
+    assert reading.episodes(store, "tiny").empty
 
     # Retried (in this process: quick), the first runs on the grid's CPU; the second, its journal still
     # blocked, is run again and fails again with the same reason.
     code, out = study_main(monkeypatch, capsys, "retry", "--failed", "--db", url, "--run-root",
                            str(tmp_path / "runs"), "--no-progress", "--executor", "debug")
     assert code == 1 and f"retried 2: 1 done, 1 failed: {blocked}" in out, out
-    runs = store.runs_frame("tiny").set_index("run_id")
+    runs = reading.runs(store, "tiny").set_index("run_id")
     assert runs.status.to_dict() == {cuda: "done", blocked: "failed"} and runs.loc[cuda, "attempt"] == 2
     assert "IsADirectoryError" in runs.loc[blocked, "error"] and runs.loc[blocked, "attempt"] == 0
-    assert len(store.episodes_frame("tiny")) == 2
+    assert len(reading.episodes(store, "tiny")) == 2

@@ -13,7 +13,8 @@ from study import records
 from study.errors import LaunchError
 from study.grid import load_grid, parse_grid
 from study.launcher import plan, retry
-from study.store import Store
+from study.store import Store, reading
+from tests.study.attempts import begin
 from tests.study.tiny_grids import training_grid
 
 MICRO = Path(__file__).resolve().parents[2] / "grids" / "micro.yaml"
@@ -33,8 +34,7 @@ def _dead_pid() -> int:
 
 
 def _start(store: Store, run_id: str, pid: int, job_id: str | None = None) -> int:
-    return store.start_run(run_id, host=socket.gethostname(), pid=pid, device="cpu", job_id=job_id,
-                           code_version="test", run_dir=None, log_path=None)
+    return begin(store, run_id, host=socket.gethostname(), pid=pid, job_id=job_id)
 
 
 def test_plan_launches_dead_and_pending_runs_and_leaves_live_ones(tmp_path):
@@ -83,9 +83,9 @@ def test_retry_failed_runs_a_failed_run_again(tmp_path):
     report = retry(url, statuses=("failed",), overrides={"executor": "debug", "device": "cpu"},
                    progress=False, run_root=tmp_path / "runs")
     assert report.launched == 1 and report.ok
-    runs = store.runs_frame()
+    runs = reading.runs(store)
     assert list(runs["status"]) == ["done"] and list(runs["attempt"]) == [2]  # no checkpoint: a new attempt
-    assert sorted(set(store.episodes_frame()["frame"])) == [0, 1000]
+    assert sorted(set(reading.episodes(store)["frame"])) == [0, 1000]
 
 
 def test_probe_evaluates_the_final_policy_under_each_augmentation(tmp_path):
@@ -118,7 +118,7 @@ def test_probe_evaluates_the_final_policy_under_each_augmentation(tmp_path):
     out = json.loads(next((tmp_path / "runs").rglob("probe.json")).read_text())
     assert [r["augmentation"]["name"] for r in out["results"]] == ["none", "pad_crop"]
     assert out["results"][0]["hardness"] == 1.0 and out["step"] == 100
-    probes = Store(url).probes_frame()
+    probes = reading.probes(Store(url))
     assert sorted(probes.op.unique()) == ["none", "pad_crop"]
     assert len(probes) == 2 and set(probes.strength) == {0.0, 4.0}  # one episode per augmentation
     clean = probes[probes.op == "none"]["return"].iloc[0]

@@ -14,8 +14,9 @@ from pathlib import Path
 import pytest
 
 from study.errors import DatabaseError
-from study.store import Store
+from study.store import Store, reading
 from tests.conftest import ROOT
+from tests.study.attempts import begin
 
 GRID = """
 study: leases
@@ -48,7 +49,7 @@ def each_run_once(tmp_path: Path, launchers: list[subprocess.Popen], url: str | 
     outputs = [p.communicate(timeout=400)[0] for p in launchers]
     assert all(p.returncode == 0 for p in launchers), "\n---\n".join(outputs)
     store = Store(url or _url(tmp_path))
-    runs = store.runs_frame("leases")
+    runs = reading.runs(store, "leases")
     assert len(runs) == 3 and set(runs.status) == {"done"}, runs[["run_id", "status", "attempt", "error"]]
     assert runs.attempt.tolist() == [1, 1, 1], "\n---\n".join(outputs)
     assert store.row_counts()["eval_episodes"] == 3 * 2  # frames 0 and 200, once each
@@ -68,7 +69,7 @@ def test_three_launchers_run_each_run_once(tmp_path, staggered):
         deadline = time.time() + 120
         while time.time() < deadline:
             with contextlib.suppress(DatabaseError):  # not there yet, or being migrated
-                if "running" in set(Store(f"sqlite:///{db}").runs_frame("leases").status):
+                if "running" in set(reading.runs(Store(f"sqlite:///{db}"), "leases").status):
                     break
             time.sleep(0.2)
     each_run_once(tmp_path, [first, launch(tmp_path), launch(tmp_path)])
@@ -89,8 +90,7 @@ def test_a_claimed_run_whose_heartbeat_stopped_is_recovered_even_if_its_pid_live
     store.register(grid)
     a, b, c = (r.run_id for r in grid.runs)
     for rid in (a, b, c):  # all "running" here under a live pid (this one: as if the dead run's was reused)
-        store.start_run(rid, host=socket.gethostname(), pid=os.getpid(), device="cpu", job_id=None,
-                        code_version="v", run_dir=None, log_path=None)
+        begin(store, rid, host=socket.gethostname(), pid=os.getpid(), code_version="v")
     assert store.claim([a, b], "launcher-1") == [a, b] and store.claim([a, b, c], "launcher-2") == [c]
     lapsed = dt.datetime.now(dt.timezone.utc).replace(tzinfo=None) - dt.timedelta(seconds=1)
     store.write(lambda s: s.execute(update(RunRow).where(RunRow.id == b).values(lease_until=lapsed)))
@@ -104,7 +104,7 @@ def _lease_left(store: Store, run_id: str) -> float:
     """Seconds left on ``run_id``'s lease, by the database's clock (naive UTC), read through the status reader."""
     import pandas as pd
 
-    until = store.open_runs().set_index("run_id").lease_until[run_id]
+    until = reading.open_runs(store).set_index("run_id").lease_until[run_id]
     return (until - pd.Timestamp.now(tz="UTC").tz_localize(None)).total_seconds()
 
 

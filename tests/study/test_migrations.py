@@ -13,7 +13,7 @@ from sqlalchemy import create_engine, inspect, text
 
 from study import records
 from study.errors import SchemaVersionError
-from study.store import Store
+from study.store import Store, reading
 from study.store.migrations import VIEWS
 from study.store.models import SCHEMA_VERSION, Base
 
@@ -104,9 +104,9 @@ def test_v1_fixture_upgrades_and_keeps_its_rows(tmp_path):
     curve = after.execute("SELECT frame, mean_return, episodes FROM v_curves ORDER BY frame").fetchall()
     assert curve == [(0, 11.0, 2), (2000, None, 2)]  # NaN episode -> NULL mean, not the mean of the rest
     after.close()
-    episodes = store.episodes_frame("micro")
+    episodes = reading.episodes(store, "micro")
     assert len(episodes) == 4 and math.isnan(episodes["return"].iloc[-1])
-    runs = store.runs_frame("micro")
+    runs = reading.runs(store, "micro")
     assert sorted(runs.status) == ["done", "failed", "pending", "pending"]
     store.write(lambda s: None)
     store.ingest([("test", records.checkpoint(runs.run_id[runs.status == "done"].iloc[0], 1, 2000, 1000,

@@ -7,7 +7,7 @@ import pytest
 
 from study.grid import load_grid, parse_grid
 from study.launcher import registered_settings
-from study.store import Store
+from study.store import Store, reading
 from tests.conftest import ROOT, one_line_error, study_main
 from tests.study.tiny_grids import tiny_grid
 
@@ -61,4 +61,4 @@ def test_a_study_keeps_its_overrides_and_retry_runs_with_them(monkeypatch, capsy
     monkeypatch.chdir(tmp_path)
     code, out = study_main(monkeypatch, capsys, "retry", "--db", url, "--no-progress")
     assert code == 0 and "simulated 1 runs" in out and "retried 1: 1 done" in out, out  # not trained locally
-    assert store.runs_frame("kept").status.tolist() == ["done"]
+    assert reading.runs(store, "kept").status.tolist() == ["done"]

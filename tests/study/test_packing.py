@@ -55,7 +55,7 @@ def test_local_executor_packs_real_runs_into_one_job_with_split_threads(tmp_path
 
     from study.grid import parse_grid
     from study.launcher import launch
-    from study.store import Store
+    from study.store import Store, reading
 
     text = tiny(tmp_path, seeds=2, executor="local").read_text().replace(
         "max_parallel: 1, device: cpu}", "max_parallel: 1, device: cpu, runs_per_job: 2, cpus_per_task: 2}")
@@ -64,7 +64,7 @@ def test_local_executor_packs_real_runs_into_one_job_with_split_threads(tmp_path
     report = launch(grid, url, run_root=tmp_path / "runs", progress=False)
     assert report.ok and report.done == 2
     store = Store(url)
-    runs = store.runs_frame("tiny")
+    runs = reading.runs(store, "tiny")
     assert list(runs.status) == ["done", "done"]
     pids = {state["pid"] for state in store.run_states(list(runs.run_id)).values()}
     assert len(pids) == 2 and os.getpid() not in pids
@@ -76,11 +76,11 @@ def test_a_requeued_pack_skips_its_done_runs(tmp_path):
     from test_results import build_small_db
 
     from study.packing import _already_done, done_runs
-    from study.store import Store
+    from study.store import Store, reading
 
     url = f"sqlite:///{tmp_path / 'small.db'}"
     build_small_db(url)
-    runs = Store(url).runs_frame()
+    runs = reading.runs(Store(url))
     done, other = runs[runs.status == "done"].run_id.iloc[0], runs[runs.status != "done"].run_id.iloc[0]
     job = dataclasses.make_dataclass("Job", ["run_id", "db_url"])
     assert _already_done(job(done, url)) and not _already_done(job(other, url))

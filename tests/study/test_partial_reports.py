@@ -21,7 +21,7 @@ from study.reports.registry import load_all
 from study.reports.render import IN_PROGRESS, Context
 from study.reports.studies import curve_label, final_table, write_study_report
 from study.simulate import simulate_grids
-from study.store import Store
+from study.store import Store, reading
 from tests.conftest import ROOT
 
 MICRO = (ROOT / "grids" / "micro.yaml").read_text().replace("every_frames: 2000", "every_frames: 1000")
@@ -66,7 +66,7 @@ def study(tmp_path_factory):
 
 def test_the_database_holds_a_study_in_progress(study):
     store, _, ids, _ = study
-    status = store.runs_frame("micro").set_index("run_id").status
+    status = reading.runs(store, "micro").set_index("run_id").status
     assert status[ids["augmentation=none", 0]] == "done" and status[ids["augmentation=none", 2]] == "running"
     assert status[ids["augmentation=pad_crop", 2]] == "preempted" and status[ids[PAD8, 2]] == "pending"
 
@@ -93,14 +93,14 @@ def test_curves_draw_unfinished_runs_and_average_only_the_runs_at_each_frame(stu
 
 def test_progress_per_cell_from_the_runs_frame(study):
     store, *_ = study
-    p = progress(store.runs_frame("micro")).set_index("cell")
+    p = progress(reading.runs(store, "micro")).set_index("cell")
     assert p.loc["augmentation=none", ["runs", "done", "unfinished", "frames_done", "train_frames"]].tolist() == \
         [3, 2, 1, 5000, 6000]
     assert p.loc["augmentation=none", "percent"] == pytest.approx(500 / 6) and p.loc["augmentation=none",
                                                                                       "latest_frame"] == 1000
     assert p.loc["augmentation=pad_crop", ["done", "frames_done", "latest_frame"]].tolist() == [2, 4000, 0]
     assert p.loc[PAD8, ["runs", "done", "frames_done", "latest_frame"]].tolist() == [3, 0, 1000, 1000]
-    finished = progress(store.runs_frame("micro")[lambda r: r.status == "done"])
+    finished = progress(reading.runs(store, "micro")[lambda r: r.status == "done"])
     assert (finished.percent == 100).all() and finished.latest_frame.isna().all()
     assert curve_label(PAD8, p.reset_index()) == "pad_crop(pad=8) (in progress: 0 of 3 runs done, latest frame 1k)"
     assert curve_label("augmentation=none", finished) == "none"

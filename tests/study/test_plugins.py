@@ -17,7 +17,7 @@ import pytest
 from sqlalchemy import update
 
 from agent.plugins import PluginError, file_hash, load_checked, locate
-from study.store import Store
+from study.store import Store, reading
 from study.store.models import RunRow
 from tests.conftest import one_line_error, study_cmd, study_main
 from tests.study.tiny_grids import tiny_grid
@@ -89,12 +89,12 @@ def test_a_users_op_trains_through_the_local_executor_and_its_curve_and_figure_c
                          cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stdout + run.stderr
     store = Store(url)
-    [config] = store.runs_frame("mine").config
+    [config] = reading.runs(store, "mine").config
     assert config["augmentation"] == {"name": op, "amount": 0.5}
     [recorded] = config["plugins"]
     assert recorded["module"] == module and recorded["sha256"] == file_hash(path) and recorded["version"] is None
     assert recorded["ops"][op]["title"] == "Random Dim" and recorded["ops"][op]["strength_param"] == "amount"
-    episodes = store.episodes_frame("mine")
+    episodes = reading.episodes(store, "mine")
     assert sorted(episodes.frame.unique()) == [0, 500, 1000] and episodes["return"].notna().all()
     out = tmp_path / "report"
     report = subprocess.run(study_cmd("report", "--study", "mine", "--out", str(out), "--run-root",
@@ -118,7 +118,7 @@ def test_a_plugin_file_changed_after_registration_is_refused_in_one_line(tmp_pat
                               str(tmp_path / "runs"))
     one_line_error(code, output, f"plugin {module} changed since study changing registered its runs",
                    registered[:12], "a new study: name")
-    assert len(Store(url).runs_frame("changing")) == 2  # nothing of the new version registered
+    assert len(reading.runs(Store(url), "changing")) == 2  # nothing of the new version registered
     # A job given the plugin by its grid refuses the changed file too, and imports nothing.
     (path.parent / "IMPORTED").unlink()
     entry = {"module": module, "sha256": registered, "version": None, "ops": {}}
@@ -148,7 +148,7 @@ def test_an_export_a_journal_and_a_grid_read_back_naming_a_plugin_are_refused_wi
     one_line_error(code, output, f"names plugin {module}", "never an export", "nothing loaded")
     # A journal whose start record names the plugin where the database's run does not: set aside.
     store = Store(url)
-    frame = store.runs_frame("shared")
+    frame = reading.runs(store, "shared")
     builtin = frame[frame.config.map(lambda c: "plugins" not in c)].run_id.iloc[0]
     plugin_entry = frame[frame.config.map(lambda c: "plugins" in c)].config.iloc[0]["plugins"]
     journal = runs / "shared" / builtin / "journal.jsonl"

@@ -23,7 +23,7 @@ from test_results import build_small_db  # tests/study is on sys.path (pytest's 
 from study import results
 from study.errors import SchemaVersionError
 from study.recorder import JournaledRecorder
-from study.store import Store
+from study.store import Store, reading
 from study.store.models import SCHEMA_VERSION
 
 psycopg = pytest.importorskip("psycopg", reason="the psycopg driver is not installed (pip install 'psycopg[binary]')")
@@ -149,9 +149,9 @@ def test_three_launchers_run_each_run_once_on_postgres(pg_url, tmp_path):
 
 def _register(url: str, text: str, barrier, races: int) -> None:
     from study import grid as grids
-    from study.store import store as store_module
+    from study.store import registration
 
-    store_module.REGISTER_RACES = races
+    registration.REGISTER_RACES = races
     store = Store(url)
     barrier.wait()
     store.register(grids.parse_grid(text, "race.yaml"))
@@ -167,7 +167,7 @@ def test_launchers_registering_one_study_at_once_on_postgres(pg_url):
 
     from test_leases import GRID
 
-    from study.store.store import REGISTER_RACES
+    from study.store.registration import REGISTER_RACES
 
     url = _new_database(pg_url, "register_race")
     Store(url, migrate=True).close()
@@ -286,7 +286,7 @@ def test_every_record_kind_at_and_past_each_bound_lands_or_is_set_aside(backend,
              for rid, (name, _kind, _change, lands) in zip(ids, cases, strict=True) if (rid not in aside) != lands]
     assert not wrong, (wrong, counts.set_aside)
     assert all("journal.jsonl (byte " in line or "refused a value" in line for line in counts.set_aside)
-    started = store.runs_frame(study).set_index("run_id").started_at
+    started = reading.runs(store, study).set_index("run_id").started_at
     offset_case = next(i for i, c in enumerate(cases) if c[0] == "start time offset")
     assert str(started[ids[offset_case]]) == "2026-01-31 07:00:00"  # one form: naive UTC
 

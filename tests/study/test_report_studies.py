@@ -9,6 +9,7 @@ from study.grid import parse_grid
 from study.reports.render import Context
 from study.reports.studies import write_study_report
 from study.store import Store
+from tests.study.attempts import begin
 from tests.study.test_grid import MICRO
 
 
@@ -23,8 +24,7 @@ def filled(tmp_path):
     grid = parse_grid(MICRO, "micro.yaml")
     store.register(grid)
     for i, run in enumerate(grid.runs):
-        a = store.start_run(run.run_id, host="h", pid=1, device="cpu", job_id=None, code_version="v",
-                            run_dir=None, log_path=None)
+        a = begin(store, run.run_id, host="h", code_version="v")
         written = [records.evaluation(run.run_id, a, frame, [100.0 * (i + 1), 100.0 * (i + 1) + 1], [500, 500])
                    for frame in (0, 1000, 2000)]
         written.append(records.fail(run.run_id, a, error="boom") if i == 3

@@ -14,6 +14,7 @@ from study.cli import _register, cli
 from study.grid import Cell, Grid, LauncherSettings, RunSpec, run_id
 from study.reports.common import paper_csv
 from study.store import Store
+from tests.study.attempts import begin
 
 METHODS = {"DrQ-V2": {"name": "pad_crop", "pad": 4}, "Rand PR": {"name": "rand_pr", "strength": [0, 16]},
            "CycAug": {"name": "cycling", "ops": ["pad_crop", "rand_pr"], "interval_steps": 100_000}}
@@ -47,8 +48,7 @@ def test_table1_from_paper_valued_runs_reproduces_the_paper(tmp_path):
     store = Store(url, migrate=True)
     store.register(grid)
     for spec in runs:
-        attempt = store.start_run(spec.run_id, host="t", pid=1, device="cpu", job_id=None, code_version="t",
-                                  run_dir=None, log_path=None)
+        attempt = begin(store, spec.run_id, host="t", code_version="t")
         store.ingest([("test", records.evaluation(spec.run_id, attempt, FRAMES, [values[spec.run_id]] * 10,
                                                   [500] * 10)),
                       ("test", records.finish(spec.run_id, attempt, frames=FRAMES, wall_seconds=1.0))])

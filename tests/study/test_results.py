@@ -11,6 +11,7 @@ import pytest
 from study import records, results
 from study.grid import parse_grid
 from study.store import Store
+from tests.study.attempts import begin
 
 SMALL_GRID = """
 study: small
@@ -42,8 +43,7 @@ def build_small_db(path_or_url) -> str:
     tasks = sorted(grid.tasks)
     for n, spec in enumerate(grid.runs):
         c, t, seed = cell_index[spec.cell_key], tasks.index(spec.config.task), spec.config.seed
-        attempt = store.start_run(spec.run_id, host="test", pid=1, device="cpu", job_id=None, code_version="t",
-                                  run_dir=None, log_path=None)
+        attempt = begin(store, spec.run_id, code_version="t")
         last = n == len(grid.runs) - 1
         written = []
         for frame in FRAMES[:2] if last else FRAMES:

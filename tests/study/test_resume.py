@@ -18,7 +18,7 @@ import pytest
 
 from agent.checkpoint import Checkpoint
 from study.grid import load_grid
-from study.store import Store
+from study.store import Store, reading
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -54,7 +54,7 @@ def _db(tmp_path: Path, name: str = "killed") -> str:
 
 
 def _evals(store: Store, study: str) -> list[tuple]:
-    df = store.episodes_frame(study)
+    df = reading.episodes(store, study)
     return [tuple(r) for r in df[["frame", "episode", "return", "length"]].itertuples(index=False)]
 
 
@@ -82,7 +82,7 @@ def test_sigkill_then_relaunch_matches_uninterrupted_twin(tmp_path):
     assert twin.wait(timeout=300) == 0, twin.communicate()[0]
     twin_store = Store(_db(tmp_path, "twin"))
     for s in (store, twin_store):
-        runs = s.runs_frame()
+        runs = reading.runs(s)
         assert set(runs["status"]) == {"done"} and set(runs["attempt"]) == {1}, runs[["study", "status", "attempt"]]
     killed_rows, twin_rows = _evals(store, "killed"), _evals(twin_store, "twin")
     assert [r[0] for r in twin_rows] == [0, 1000, 2000]

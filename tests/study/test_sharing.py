@@ -16,7 +16,7 @@ from study import cli, results
 from study.commands.runs import print_plan
 from study.grid import load_grid
 from study.launcher import launch
-from study.store import Store
+from study.store import Store, reading
 from tests.conftest import ROOT
 
 MICRO_SCALE = {"tasks": ["walker_run"], "seeds": 1, "train_frames": 200, "eval": {"every_frames": 200, "episodes": 1},
@@ -44,14 +44,14 @@ def test_motivation_after_dmc_trains_nothing_new(tmp_path):
     assert first.ok and first.done == 3
     assert launch(baseline, url, run_root=root, progress=False).done == 1
     store = Store(url)
-    before = store.runs_frame("dmc")
+    before = reading.runs(store, "dmc")
 
     second = launch(motivation, url, run_root=root, progress=False)
     assert second.ok and second.launched == 0 and second.already_done == 2
     assert store.row_counts()["runs"] == 4 and not (root / "motivation").exists()  # nothing trained or written
-    assert store.runs_frame("dmc").drop(columns="study").equals(before.drop(columns="study"))
+    assert reading.runs(store, "dmc").drop(columns="study").equals(before.drop(columns="study"))
 
-    mine = store.runs_frame("motivation")
+    mine = reading.runs(store, "motivation")
     assert set(mine.run_id) == shared and (mine.status == "done").all()
     assert sorted(mine.cell) == ["augmentation=none", "augmentation=pad_crop"]
     states = store.run_states(sorted(shared))
@@ -59,7 +59,7 @@ def test_motivation_after_dmc_trains_nothing_new(tmp_path):
     assert homes == {"dmc", "dmc_without_da"}
 
     # every reader, per study: status counts, the notebook API, episodes, the export
-    counts = store.status_counts("motivation")
+    counts = reading.status_counts(store, "motivation")
     assert counts.runs.sum() == 2 and set(counts.status) == {"done"}
     assert len(results.runs(url, study="motivation")) == 2 and len(results.runs(url, study="dmc")) == 3
     eps = results.episodes(url, study="motivation")
@@ -86,7 +86,7 @@ def test_motivation_after_dmc_trains_nothing_new(tmp_path):
     fresh = f"sqlite:///{tmp_path / 'fresh.sqlite'}"
     loaded = CliRunner().invoke(cli.cli, ["db", "load", str(exported), "--db", fresh])
     assert loaded.exit_code == 0, loaded.output
-    assert set(Store(fresh).runs_frame("motivation").run_id) == shared
+    assert set(reading.runs(Store(fresh), "motivation").run_id) == shared
 
     # the dry run of the (micro-scale) motivation grid says what it shares and saves
     console = Console(file=io.StringIO(), width=200)

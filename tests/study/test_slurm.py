@@ -19,7 +19,7 @@ from submitit.core.utils import DelayedSubmission
 from agent.checkpoint import Checkpoint
 from study import journal
 from study.grid import load_grid
-from study.store import Store
+from study.store import Store, reading
 
 ROOT = Path(__file__).resolve().parents[2]
 REASON = slurm_cluster.available()
@@ -76,12 +76,12 @@ def _wait_done(store: Store, cluster, run_root: Path, timeout: float = 200) -> N
     deadline = time.time() + timeout
     while time.time() < deadline:
         store.sync(run_root)
-        runs = store.runs_frame()
+        runs = reading.runs(store)
         if set(runs["status"]) == {"done"}:
             return
         assert "failed" not in set(runs["status"]), runs[["run_id", "status", "error", "job_id"]].to_string()
         time.sleep(1)
-    pytest.fail("runs not done in time:\n" + store.runs_frame()[["run_id", "status", "job_id"]].to_string()
+    pytest.fail("runs not done in time:\n" + reading.runs(store)[["run_id", "status", "job_id"]].to_string()
                 + "\n" + cluster.run("squeue") + cluster.log("slurmctld")[-2000:])
 
 
@@ -99,10 +99,10 @@ def test_packed_runs_share_one_job(cluster, tmp_path):
     _launch(tmp_path, "packed", augs="[none, {name: pad_crop, pad: 4}]", launcher="cpus_per_task: 2, runs_per_job: 2")
     store = Store(_db(tmp_path))
     _wait_done(store, cluster, tmp_path / "runs")
-    runs = store.runs_frame()
+    runs = reading.runs(store)
     assert len(runs) == 2 and len(set(runs["job_id"])) == 1, runs[["run_id", "job_id"]]
     assert [r["threads"] for r in runs["runtime"]] == [1, 1]
-    assert len(store.episodes_frame("packed")) == 4
+    assert len(reading.episodes(store, "packed")) == 4
 
 
 def test_usr2_requeues_and_resumes_exactly(cluster, tmp_path):
@@ -131,12 +131,12 @@ def test_usr2_requeues_and_resumes_exactly(cluster, tmp_path):
     cluster.run("scancel", "--signal=USR2", job_id)
     _wait_done(store, cluster, tmp_path / "runs", timeout=240)
     _wait_done(twin_store, cluster, twin_root / "runs", timeout=120)
-    assert store.runs_frame().attempt.tolist() == [1] and twin_store.runs_frame().attempt.tolist() == [1]
+    assert reading.runs(store).attempt.tolist() == [1] and reading.runs(twin_store).attempt.tolist() == [1]
     logs = "".join(p.read_text() for p in (tmp_path / "runs" / "preempted").rglob("*_log.out"))
     assert f"run {run_id} resumes attempt 1 from its checkpoint at frame 1000" in logs, logs[-3000:]
     cols = ["frame", "episode", "return", "length"]
-    pre = [tuple(r) for r in store.episodes_frame("preempted")[cols].itertuples(index=False)]
-    twin = [tuple(r) for r in twin_store.episodes_frame("twin")[cols].itertuples(index=False)]
+    pre = [tuple(r) for r in reading.episodes(store, "preempted")[cols].itertuples(index=False)]
+    twin = [tuple(r) for r in reading.episodes(twin_store, "twin")[cols].itertuples(index=False)]
     assert [r[0] for r in twin] == [0, 1000, 2000] and pre == twin
 
 
@@ -155,18 +155,18 @@ def test_retry_and_probe_run_on_slurm_with_the_grids_resources(cluster, tmp_path
     rid = load_grid(path).runs[0].run_id
     first_job = store.run_states([rid])[rid]["job_id"]
     _study(tmp_path, "cancel", "--study", "retried")
-    assert store.runs_frame().error.tolist() == ["cancelled with study cancel"]
+    assert reading.runs(store).error.tolist() == ["cancelled with study cancel"]
 
     out = _study(tmp_path, "retry", "--failed", "--run-root", str(run_root), "--no-progress")
     assert "retried 1: 1 submitted to Slurm" in out, out
     state = store.run_states([rid])[rid]
     assert state["job_id"] != first_job and state["run_dir"] == str(run_root.resolve() / "retried" / rid)
-    assert state["status"] == "pending" and store.runs_frame().error.isna().all()  # queued, not "failed"
+    assert state["status"] == "pending" and reading.runs(store).error.isna().all()  # queued, not "failed"
     job = cluster.run("scontrol", "show", "job", state["job_id"])
     assert "TimeLimit=00:15:00" in job and "NumCPUs=2" in job and "Comment=augstudy-retry" in job, job
     cluster.run("scontrol", "release", state["job_id"])
     _wait_done(store, cluster, run_root)
-    assert store.runs_frame().attempt.tolist() == [1]
+    assert reading.runs(store).attempt.tolist() == [1]
 
     out = _study(tmp_path, "probe", str(path), "--run-root", str(run_root), "--no-progress")
     assert "submitted 1 probe jobs to Slurm for 1 runs" in out, out
@@ -174,11 +174,11 @@ def test_retry_and_probe_run_on_slurm_with_the_grids_resources(cluster, tmp_path
     assert len(held) == 1 and "Comment=augstudy-retry" in cluster.run("scontrol", "show", "job", held[0])
     cluster.run("scontrol", "release", held[0])
     deadline = time.time() + 150
-    while len(store.probes_frame()) < 2:
+    while len(reading.probes(store)) < 2:
         assert time.time() < deadline, cluster.run("squeue") + "".join(
             p.read_text()[-2000:] for p in run_root.rglob("*_log.err"))
         time.sleep(1)
-    assert sorted(store.probes_frame().op) == ["none", "pad_crop"]
+    assert sorted(reading.probes(store).op) == ["none", "pad_crop"]
     assert (run_root / "retried" / rid / "probe.json").exists()
 
 
@@ -210,7 +210,7 @@ def test_a_job_array_that_cannot_start_fails_with_why_then_retried_lands_through
         assert time.time() < deadline, cluster.run("squeue")
         time.sleep(1)
     said = _study(tmp_path, "status", "--run-root", str(run_root))
-    runs = store.runs_frame().set_index("run_id")
+    runs = reading.runs(store).set_index("run_id")
     assert runs.status.to_dict() == {cuda: "failed", blocked: "failed"}, said
     assert "Torch not compiled with CUDA enabled" in runs.loc[cuda, "error"] and runs.loc[cuda, "attempt"] == 1
     error = runs.loc[blocked, "error"]
@@ -223,7 +223,7 @@ def test_a_job_array_that_cannot_start_fails_with_why_then_retried_lands_through
     (run_root / "array" / blocked / journal.JOURNAL_NAME).rmdir()
     out = _study(tmp_path, "retry", "--failed", "--device", "cpu", "--run-root", str(run_root), "--no-progress")
     assert "retried 2: 2 submitted to Slurm" in out, out
-    job_ids = list(store.runs_frame()["job_id"])
+    job_ids = list(reading.runs(store)["job_id"])
     arrays = {j.split("_")[0] for j in job_ids}
     assert len(arrays) == 1 and arrays != {jobs[cuda].split("_")[0]}  # one new array
     assert {j.split("_")[1] for j in job_ids} == {"0", "1"}
@@ -231,13 +231,13 @@ def test_a_job_array_that_cannot_start_fails_with_why_then_retried_lands_through
                if p.name.split("_")[0] in arrays]
     assert len(retried) == 2 and {j.direct_db for j in retried} == {False} and all(j.config for j in retried)
     _wait_journals([run_root / "array" / rid / journal.JOURNAL_NAME for rid in (cuda, blocked)], cluster)
-    assert set(store.runs_frame()["status"]) == {"pending"} and store.episodes_frame("array").empty  # not written
+    assert set(reading.runs(store)["status"]) == {"pending"} and reading.episodes(store, "array").empty  # not written
     _study(tmp_path, "status", "--run-root", str(run_root))  # lands them
-    runs = store.runs_frame().set_index("run_id")
+    runs = reading.runs(store).set_index("run_id")
     assert set(runs.status) == {"done"} and runs.attempt.to_dict() == {cuda: 2, blocked: 1}
-    evals = store.episodes_frame("array")
+    evals = reading.episodes(store, "array")
     assert sorted(set(evals["frame"])) == [0, 1000] and len(evals) == 4
-    assert list(store.runs_frame()["job_id"]) == job_ids
+    assert list(reading.runs(store)["job_id"]) == job_ids
     # Relaunching a finished grid submits nothing.
     assert "0 to launch" in _study(tmp_path, "launch", str(path), "--run-root", str(run_root), "--no-progress")
-    assert list(store.runs_frame()["job_id"]) == job_ids
+    assert list(reading.runs(store)["job_id"]) == job_ids

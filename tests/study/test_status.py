@@ -17,7 +17,7 @@ import pytest
 
 from agent.checkpoint import Checkpoint
 from study.grid import load_grid
-from study.store import Store
+from study.store import Store, reading
 from tests.conftest import ROOT, study_cmd
 
 # action repeat 10: a 1000-frame episode is 100 agent steps; a checkpoint follows each evaluation
@@ -82,7 +82,7 @@ def test_a_silent_run_is_stalled_then_preempted_and_retry_resumes_it(tmp_path):
         _until(checkpointed, 240)
         pid = Store(db).run_states([run_id])[run_id]["pid"]
         os.kill(pid, signal.SIGSTOP)  # alive but silent: no heartbeat, no record
-        until = Store(db).open_runs("stall").lease_until.iloc[0]  # naive UTC, as the database keeps time
+        until = reading.open_runs(Store(db), "stall").lease_until.iloc[0]  # naive UTC, as the database keeps time
 
         def left() -> float:
             return (until - pd.Timestamp.now(tz="UTC").tz_localize(None)).total_seconds()
@@ -90,7 +90,7 @@ def test_a_silent_run_is_stalled_then_preempted_and_retry_resumes_it(tmp_path):
         # timed from the last heartbeat the database holds, not from the stop (a beat may be 4 s old by then):
         # status then judges half a lease before the lapse, however slowly a loaded host starts it
         time.sleep(max(left() - (LEASE - STALLED) + 0.5, 0))
-        short = run_id[:Store(db).short_ids()]  # status lists ids by their shortest unique prefix
+        short = run_id[:reading.short_ids(Store(db))]  # status lists ids by their shortest unique prefix
         row = next(line for line in _status(db, run_root).splitlines() if short in line)
         assert left() > 0, "status took longer than half a lease: it could not judge the stall"
         assert "stalled" in row and "s ago" in row, row
@@ -109,7 +109,7 @@ def test_a_silent_run_is_stalled_then_preempted_and_retry_resumes_it(tmp_path):
                                      "--executor", "local", "--device", "cpu", "--no-progress"),
                            cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=300)
     assert retry.returncode == 0, retry.stdout + retry.stderr
-    runs = Store(db).runs_frame()
+    runs = reading.runs(Store(db))
     assert list(runs.status) == ["done"] and list(runs.attempt) == [1], runs[["status", "attempt"]]  # resumed
     logs = "".join(p.read_text() for p in run_root.rglob("*_log.out"))
     assert f"run {run_id} resumes attempt 1 from its checkpoint" in logs, logs[-3000:]

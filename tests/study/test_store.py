@@ -6,8 +6,9 @@ import pytest
 from study import records
 from study.errors import SchemaVersionError
 from study.grid import parse_grid
-from study.store import Store
+from study.store import Store, reading
 from study.store.models import SCHEMA_VERSION, Base
+from tests.study.attempts import begin
 from tests.study.test_grid import MICRO
 
 
@@ -21,9 +22,9 @@ def store(tmp_path):
 def test_register_is_idempotent(store):
     grid = parse_grid(MICRO, "micro.yaml")
     assert store.register(grid) == {"runs": 4, "new": 4, "shared": 0}
-    before = store.runs_frame("micro")
+    before = reading.runs(store, "micro")
     assert store.register(grid) == {"runs": 4, "new": 0, "shared": 0}
-    assert store.runs_frame("micro").equals(before)
+    assert reading.runs(store, "micro").equals(before)
     assert store.row_counts()["runs"] == 4
 
 
@@ -40,15 +41,14 @@ def test_a_run_two_studies_describe_alike_is_one_run(store):
     shared = sorted({r.run_id for r in micro.runs} & {r.run_id for r in other.runs})
     assert len(shared) == 2
     rid = shared[0]
-    attempt = store.start_run(rid, host="h", pid=1, device="cpu", job_id=None, code_version="v", run_dir=None,
-                              log_path=None)
+    attempt = begin(store, rid)
     store.ingest([("test", records.finish(rid, attempt, frames=2000, wall_seconds=1.0))])
     for name, label in (("micro", "augmentation=pad_crop"), ("other", "augmentation=pad_crop")):
-        runs = store.runs_frame(name)
+        runs = reading.runs(store, name)
         assert len(runs) == 4 and set(shared) <= set(runs.run_id)
         row = runs.set_index("run_id").loc[rid]
         assert row.status == "done" and row.cell == label and row.study == name  # each study's own cell
-    everything = store.runs_frame()
+    everything = reading.runs(store)
     assert len(everything) == 8 and everything.groupby("study").size().to_dict() == {"micro": 4, "other": 4}
     counts = store.study_row_counts().set_index("study")["runs"].to_dict()
     assert counts == {"micro": 4, "other": 4}
@@ -83,33 +83,36 @@ def test_a_study_registered_under_the_old_run_identity_is_refused(store):
     assert store.row_counts()["runs"] == 4
 
 
-def test_a_run_life_and_attempts(store):
+def test_a_run_life_and_attempts(store, tmp_path):
+    from study.recorder import JournaledRecorder
+
     grid = parse_grid(MICRO, "micro.yaml")
     store.register(grid)
     rid = grid.runs[0].run_id
-    kw = dict(host="h", pid=1, device="cpu", job_id=None, code_version="v", run_dir=None, log_path=None)
-    first = store.start_run(rid, **kw)
+    kw = dict(host="h", pid=1, device="cpu", job_id=None, code_version="v", log_path=None)
+    first = begin(store, rid, **kw)
     store.ingest([("test", records.evaluation(rid, first, 0, [10.0, math.nan], [500, 500])),
                   ("test", records.fail(rid, first, error="boom", status="preempted"))])
-    second = store.start_run(rid, **kw)
+    second = begin(store, rid, **kw)
     assert second == first + 1
     store.ingest([("test", records.evaluation(rid, second, 0, [11.0, 12.0], [500, 500])),
                   ("test", records.finish(rid, second, frames=2000, wall_seconds=1.0))])
-    eps = store.episodes_frame("micro")
+    eps = reading.episodes(store, "micro")
     assert eps["return"].tolist() == [11.0, 12.0]  # the current attempt only
     assert store.row_counts()["eval_episodes"] == 4  # the earlier attempt's rows are kept
+    again = JournaledRecorder(rid, tmp_path / "runs" / rid, store.url)  # a job beginning one more attempt
     with pytest.raises(Exception, match="already done"):
-        store.start_run(rid, **kw)
+        again.start(**kw)
+    again.close()
 
 
 def test_nan_is_kept(store):
     grid = parse_grid(MICRO, "micro.yaml")
     store.register(grid)
     rid = grid.runs[0].run_id
-    a = store.start_run(rid, host="h", pid=1, device="cpu", job_id=None, code_version="v", run_dir=None,
-                        log_path=None)
+    a = begin(store, rid)
     store.ingest([("test", records.evaluation(rid, a, 0, [math.nan], [3]))])
-    assert math.isnan(store.episodes_frame()["return"].iloc[0])
+    assert math.isnan(reading.episodes(store)["return"].iloc[0])
 
 
 def test_status_check_constraint(store, tmp_path):

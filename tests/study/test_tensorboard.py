@@ -142,7 +142,7 @@ def test_without_tensorboard_the_export_and_the_setting_say_what_to_install(micr
         launch(grid, f"sqlite:///{tmp_path / 't.db'}", run_root=tmp_path / "runs", console=Console(quiet=True),
                progress=False)
     assert not (tmp_path / "runs").exists()  # refused before any run started, and none left claimed
-    runs = Store(f"sqlite:///{tmp_path / 't.db'}").runs_frame("tiny")
+    runs = reading.runs(Store(f"sqlite:///{tmp_path / 't.db'}"), "tiny")
     assert runs.status.tolist() == ["pending"]
     from sqlalchemy import select
 
@@ -213,9 +213,9 @@ def test_a_run_job_with_the_setting_on_writes_its_results_as_events(tmp_path, mo
     RunJob(run_id=rid, db_url=url, run_dir=str(run_dir), device="cpu", tensorboard=True, database=store.database_id)()
     assert isinstance(given[0], ProgressRecorder)  # the log's progress lines, around
     assert isinstance(given[0].inner, tensorboard_events.TensorBoardRecorder)  # the tee, around the journal
-    assert store.runs_frame("tiny").status.tolist() == ["done"]
+    assert reading.runs(store, "tiny").status.tolist() == ["done"]
     acc = events(run_dir / "tensorboard")
-    evals = store.episodes_frame("tiny").groupby("frame")
+    evals = reading.episodes(store, "tiny").groupby("frame")
     same(series(acc, "eval/return_mean"), [(f, g["return"].mean()) for f, g in evals])
     same(series(acc, "eval/length_mean"), [(f, g["length"].mean()) for f, g in evals])
     assert [f for f, _ in series(acc, "eval/return_mean")] == [0, 1000]

@@ -17,7 +17,7 @@ from rich.console import Console
 from study import cli
 from study.commands import doctor
 from study.launch_lines import LaunchLines
-from study.store import Store
+from study.store import Store, reading
 from tests.conftest import one_line_error, study_cmd, study_main
 from tests.study.tiny_grids import tiny_grid
 
@@ -59,7 +59,7 @@ def test_a_launch_to_a_file_says_each_run_and_its_eta_holds_and_agrees_with_stat
         assert launcher.wait(timeout=300) == 0, (tmp_path / "launch.log").read_text()
     said = (tmp_path / "launch.log").read_text()
     store = Store(url)
-    (run,) = store.runs_frame("watch").itertuples()
+    (run,) = reading.runs(store, "watch").itertuples()
     assert run.status == "done" and run.train_frames == 4000, said  # the overrides reached the run
     rid = run.run_id
 
@@ -128,7 +128,7 @@ def test_status_off_a_terminal_keeps_every_label_whole_and_says_why_sync_skipped
     assert re.search(rf"^{STAMP} labels: 4/4 runs done, 0 running, 0 failed, 0 to start", said, re.M), said
     code, out = study_main(monkeypatch, capsys, "status", "--db", url)
     assert code == 0 and "augmentation=pad_crop(pad=6)" in out and "…" not in out, out
-    ids = Store(url).runs_frame("labels").run_id
+    ids = reading.runs(Store(url), "labels").run_id
     assert all(rid[:8] in out for rid in ids), out
     code, out = study_main(monkeypatch, capsys, "sync", "--db", url)
     assert "4 journals (4 skipped: 4 unchanged since the last sync)" in out, out

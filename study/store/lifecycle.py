@@ -1,0 +1,117 @@
+"""A run's life in the database: handed to the scheduler, marked (e.g. preempted), and the attempts its journal
+records (:mod:`study.store.ingest`, :mod:`study.store.kinds`); what a launcher and a job read of a run's state."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from sqlalchemy import select, update
+from sqlalchemy.orm import Session
+
+from study.errors import DatabaseError
+from study.store import ingest
+from study.store.engine import Database, chunks, utcnow
+from study.store.models import CheckpointRow, RunRow
+
+
+class RunLifecycle(Database):
+    """The part of :class:`study.store.Store` that moves runs through their life and lands their journals."""
+
+    def ingest(self, records, attempts: int = 8) -> ingest.IngestCounts:
+        """Apply journal records ``[(where, record)]`` idempotently (see :mod:`study.store.ingest`)."""
+        return ingest.ingest(self, records, attempts=attempts)
+
+    def sync(self, run_root: str | Path) -> ingest.IngestCounts:
+        """Ingest every run journal under ``run_root``; returns :class:`study.store.ingest.IngestCounts`."""
+        return ingest.sync(self, run_root)
+
+    def sync_journal(self, path: str | Path) -> ingest.IngestCounts | None:
+        """Ingest one run journal (its part not ingested yet)."""
+        return ingest.sync_one(self, Path(path)) if Path(path).exists() else None
+
+    def run_states(self, run_ids: Sequence[str]) -> dict[str, dict[str, Any]]:
+        """``{run_id: {status, host, pid, attempt, job_id, run_dir, log_path, leased, claimed}}`` for the given
+        runs; ``leased``: the token of the launcher whose claim on the run holds now, else None; ``claimed``:
+        whether a launcher claimed the run and has not released it (its lease may have lapsed)."""
+        out: dict[str, dict[str, Any]] = {}
+        now = utcnow()
+        with self.session() as s:
+            for chunk in chunks(list(run_ids), 500):
+                rows = s.execute(select(RunRow.id, RunRow.status, RunRow.host, RunRow.pid, RunRow.attempt,
+                                        RunRow.job_id, RunRow.run_dir, RunRow.log_path, RunRow.lease_owner,
+                                        RunRow.lease_until)
+                                 .where(RunRow.id.in_(chunk)))
+                for rid, status, host, pid, attempt, job_id, run_dir, log_path, owner, until in rows:
+                    out[rid] = {"status": status, "host": host, "pid": pid, "attempt": attempt, "job_id": job_id,
+                                "run_dir": run_dir, "log_path": log_path,
+                                "leased": owner if until is not None and until > now else None,
+                                "claimed": owner is not None}
+        return out
+
+    def run_config(self, run_id: str) -> dict[str, Any]:
+        with self.session() as s:
+            text = s.scalar(select(RunRow.config).where(RunRow.id == run_id))
+        if text is None:
+            raise DatabaseError(f"{self.url}: no run {run_id!r}")
+        return json.loads(text)
+
+    def run_error(self, run_id: str) -> str | None:
+        with self.session() as s:
+            return s.scalar(select(RunRow.error).where(RunRow.id == run_id))
+
+    def set_submitted(self, job_ids: Mapping[str, str], run_dirs: Mapping[str, str] | None = None,
+                      log_paths: Mapping[str, str] | None = None) -> None:
+        """Runs handed to the scheduler: each one's job id (``{run_id: job_id}``), directory and job log
+        (``{run_id: path}``: a job that dies before its run's first record is known by it); a failed or
+        preempted one is pending again, without the error its last attempt ended with (its journal keeps it),
+        until its job starts it."""
+
+        def work(s: Session) -> None:
+            for rid, jid in job_ids.items():
+                values: dict[str, Any] = {"job_id": jid}
+                if run_dirs and rid in run_dirs:
+                    values["run_dir"] = str(run_dirs[rid])
+                if log_paths and rid in log_paths:
+                    values["log_path"] = str(log_paths[rid])
+                s.execute(update(RunRow).where(RunRow.id == rid).values(**values))
+                s.execute(update(RunRow).where(RunRow.id == rid, RunRow.status.in_(("failed", "preempted")))
+                          .values(status="pending", error=None))
+
+        self.write(work)
+
+    def mark(self, run_ids: Iterable[str], status: str, error: str | None = None) -> None:
+        """Set the status of runs that are not done (e.g. preempted after their process died)."""
+        ids = list(run_ids)
+
+        def work(s: Session) -> None:
+            for chunk in chunks(ids, 500):
+                s.execute(update(RunRow).where(RunRow.id.in_(chunk), RunRow.status != "done")
+                          .values(status=status, error=error))
+
+        self.write(work)
+
+    def checkpoints(self, run_id: str, attempt: int | None = None) -> pd.DataFrame:
+        """Checkpoints of a run (its current attempt unless ``attempt`` is given), oldest first.
+        Columns: run_id, attempt, frame, step, path, created_at, kind (resume or policy), bytes, deleted_at."""
+        columns = ["run_id", "attempt", "frame", "step", "path", "created_at", "kind", "bytes", "deleted_at"]
+        with self.session() as s:
+            if attempt is None:
+                attempt = s.scalar(select(RunRow.attempt).where(RunRow.id == run_id))
+            rows = s.execute(select(*(getattr(CheckpointRow, c) for c in columns))
+                             .where(CheckpointRow.run_id == run_id, CheckpointRow.attempt == attempt)
+                             .order_by(CheckpointRow.frame)).all()
+        return pd.DataFrame(rows, columns=columns)
+
+    def undeleted_checkpoints(self, run_ids: Sequence[str]) -> dict[str, set[str]]:
+        """``{run_id: kinds}``: the checkpoint kinds of each run with a row whose file is not recorded deleted."""
+        out: dict[str, set[str]] = {}
+        with self.session() as s:
+            for chunk in chunks(list(run_ids), 500):
+                for rid, kind in s.execute(select(CheckpointRow.run_id, CheckpointRow.kind).distinct()
+                                           .where(CheckpointRow.run_id.in_(chunk), CheckpointRow.deleted_at.is_(None))):
+                    out.setdefault(rid, set()).add(kind)
+        return out
