@@ -20,7 +20,9 @@ def bench() -> None:
     """Benchmarks that print figures (ratios measured in one run); they never assert timings."""
 
 
-def _register() -> None:
+def register_commands() -> None:
+    """Add every command family of :mod:`study.commands` to the ``study`` group (again: no change); ``main`` does it
+    first, and so does whatever runs :data:`cli` itself (tests: ``CliRunner().invoke(cli, ...)``)."""
     # Imported here so that `study --help` stays cheap and each module stays independent.
     from study.commands import augment as augment_cmds
     from study.commands import bench_agent as bench_agent_cmds
@@ -40,7 +42,7 @@ def _register() -> None:
 
 
 def main() -> None:
-    _register()
+    register_commands()
     try:
         cli.main(standalone_mode=False)
     except click.exceptions.Abort:

@@ -5,10 +5,10 @@ import subprocess
 import click
 import pytest
 
-from study.cli import _register, cli
+from study.cli import cli, register_commands
 from tests.conftest import study_cmd
 
-_register()
+register_commands()
 
 
 def _commands(group: click.Group, prefix=()):

@@ -34,7 +34,7 @@ from click.testing import CliRunner
 
 import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
 from study import records
-from study.cli import _register, cli
+from study.cli import cli, register_commands
 from study.grid import parse_grid
 from tests.conftest import ROOT, study_main
 
@@ -113,7 +113,7 @@ def commands(body: str) -> list[list[str]]:
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory) -> Path:
     """A user's folder: ``grids/`` (this checkout's) and ``study.db`` holding the micro study, simulated."""
-    _register()
+    register_commands()
     home = tmp_path_factory.mktemp("user")
     (home / "grids").symlink_to(ROOT / "grids")
     launched = CliRunner().invoke(cli, ["launch", str(ROOT / "grids" / "micro.yaml"), "--executor", "simulate",
@@ -157,7 +157,7 @@ def test_shell_example(example, folder, monkeypatch, capsys):
 
 def _exists(example: Example, argv: list[str]) -> None:
     """``study COMMAND`` exists, and so does each ``--option`` the line names (``[--a|--b]`` synopses too)."""
-    _register()
+    register_commands()
     group, words = cli, argv[1:]
     while words and hasattr(group, "commands") and words[0] in group.commands:
         group, words = group.commands[words[0]], words[1:]

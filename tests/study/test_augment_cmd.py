@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from agent.augment.bench import BENCH_SPECS, run_bench
-from study.cli import _register, cli
+from study.cli import cli, register_commands
 
 matplotlib.use("Agg")
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -17,7 +17,7 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 @pytest.fixture(scope="module")
 def runner():
-    _register()
+    register_commands()
     return CliRunner()
 
 

@@ -11,7 +11,7 @@ from rich.console import Console
 from tiny_grids import tiny_grid
 
 import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
-from study.cli import _register, cli
+from study.cli import cli, register_commands
 from study.grid import parse_grid
 from study.launcher import launch
 from study.settings import LauncherSettings
@@ -28,7 +28,7 @@ def test_status_shows_markup_in_a_label_and_an_error_as_written(tmp_path):
                         [{"run_id": "0123456789abcdef", "cell_key": "c1", "task": "cartpole_balance", "seed": 1,
                           "config": {}, "train_frames": 1000}])
     store.mark(["0123456789abcdef"], "failed", error=ERROR)
-    _register()
+    register_commands()
     out = CliRunner().invoke(cli, ["status", "--db", store.url, "--run-root", str(tmp_path / "runs")],
                              catch_exceptions=False, terminal_width=300)
     assert out.exit_code == 0, out.output

@@ -9,7 +9,7 @@ from click.testing import CliRunner
 from test_results import build_small_db  # tests/study is on sys.path (pytest's rootdir-relative import)
 
 from study import results
-from study.cli import _register, cli
+from study.cli import cli, register_commands
 from study.errors import ConfigError, DatabaseError
 from study.recorder import JournaledRecorder
 from study.store import Store, reading
@@ -17,7 +17,7 @@ from study.store.models import SCHEMA_VERSION
 
 
 def _cli(*args: str) -> str:
-    _register()
+    register_commands()
     result = CliRunner().invoke(cli, list(args), catch_exceptions=False)
     assert result.exit_code == 0, result.output
     return result.output
@@ -85,7 +85,7 @@ def test_db_info_counts_per_table_and_study(source):
 
 
 def test_every_option_has_help():
-    _register()
+    register_commands()
     from study.commands.db import BENCH_COMMANDS, COMMANDS
 
     def walk(cmd):

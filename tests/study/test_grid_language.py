@@ -166,7 +166,7 @@ def test_dry_run_prints_counts_and_writes_nothing(tmp_path, monkeypatch):
 
     from study import cli
 
-    cli._register()
+    cli.register_commands()
     monkeypatch.chdir(tmp_path)
     grid_file = Path(__file__).resolve().parents[2] / "grids" / "micro.yaml"
     result = CliRunner().invoke(cli.cli, ["launch", str(grid_file), "--dry-run", "--fps", "100",

@@ -224,7 +224,7 @@ def test_mistake_gives_a_clear_error_and_writes_nothing(name, tmp_path, monkeypa
     path = tmp_path / "bad.yaml"
     path.write_text(text)
     monkeypatch.chdir(tmp_path)
-    cli._register()
+    cli.register_commands()
     # The grid is read, and refused, before launch or --dry-run part ways; --dry-run is what a broken refusal
     # costs nothing with (a real launch would train the grid's four runs). One case, whose grid could not be
     # launched even if accepted, shows a real launch refusing before it writes anything.

@@ -27,7 +27,7 @@ def export_of(tmp_path: Path, edit=None) -> Path:
     """A real export of a small study, each line passed through ``edit(obj) -> obj`` first."""
     url = build_small_db(tmp_path / "source.db")
     out = tmp_path / "study.jsonl"
-    cli._register()
+    cli.register_commands()
     from study.store.exchange import export_study
 
     export_study(Store(url), "small", out)

@@ -11,7 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 from study import results
-from study.cli import _register, cli
+from study.cli import cli, register_commands
 from study.errors import ConfigError, JournalConflictError
 from study.importers import drqv2_curves
 from study.store import Store
@@ -30,7 +30,7 @@ TRAINING = ("finger_turn_hard", "hopper_hop", "quadruped_run", "walker_run")  # 
 def published(tmp_path_factory):
     """All 24 published files imported through the command line."""
     url = f"sqlite:///{tmp_path_factory.mktemp('pub') / 'pub.db'}"
-    _register()
+    register_commands()
     out = CliRunner().invoke(cli, ["import", "drqv2-curves", *map(str, FILES), "--db", url],
                              catch_exceptions=False).output
     return url, out

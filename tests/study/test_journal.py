@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from study import journal
-from study.cli import _register, cli
+from study.cli import cli, register_commands
 from study.errors import DatabaseError, JournalConflictError, JournalError
 from study.grid import parse_grid
 from study.recorder import JournaledRecorder
@@ -36,7 +36,7 @@ axes:
 
 
 def _cli(*args: str):
-    _register()
+    register_commands()
     result = CliRunner().invoke(cli, list(args), catch_exceptions=False)
     assert result.exit_code == 0, result.output
     return result.output

@@ -111,7 +111,7 @@ def test_probe_evaluates_the_final_policy_under_each_augmentation(tmp_path):
     rows = Store(url).checkpoints(grid.runs[0].run_id).set_index("kind")
     assert pd.notna(rows.loc["resume", "deleted_at"])
     assert pd.isna(rows.loc["policy", "deleted_at"]) and rows.loc["policy", "bytes"] > 0
-    cli._register()
+    cli.register_commands()
     result = CliRunner().invoke(cli.cli, ["probe", str(path), "--db", url, "--no-progress",
                                               "--run-root", str(tmp_path / "runs")])
     assert result.exit_code == 0, (result.output, result.exception)

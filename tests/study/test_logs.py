@@ -15,13 +15,13 @@ import time
 import pytest
 from click.testing import CliRunner
 
-from study.cli import _register, cli
+from study.cli import cli, register_commands
 from study.grid import load_grid
 from study.recorder import JournaledRecorder
 from study.store import Store
 from tests.conftest import ROOT, study_cmd
 
-_register()
+register_commands()
 
 
 @pytest.fixture

@@ -137,9 +137,9 @@ def test_foreign_database_is_refused(tmp_path):
 def test_db_upgrade_and_info_commands(tmp_path):
     from click.testing import CliRunner
 
-    from study.cli import _register, cli
+    from study.cli import cli, register_commands
 
-    _register()
+    register_commands()
     db = tmp_path / "v1.db"
     shutil.copy(FIXTURE_V1, db)
     url = f"sqlite:///{db}"

@@ -11,7 +11,7 @@ from click.testing import CliRunner
 import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
 from study import results
 from study.analysis import stats
-from study.cli import _register, cli
+from study.cli import cli, register_commands
 from study.errors import AugstudyError
 from tests.conftest import ROOT, one_line_error, study_main
 
@@ -21,7 +21,7 @@ REPS = 200
 @pytest.fixture(scope="module")
 def micro(tmp_path_factory) -> tuple[str, str]:
     """The micro grid, simulated (seconds), and its per-study report's table: (database URL, run root)."""
-    _register()
+    register_commands()
     tmp = tmp_path_factory.mktemp("micro")
     url, run_root = f"sqlite:///{tmp / 'study.db'}", str(tmp / "runs")
     launched = CliRunner().invoke(cli, ["launch", str(ROOT / "grids" / "micro.yaml"), "--executor", "simulate",

@@ -11,14 +11,14 @@ import pytest
 from click.testing import CliRunner
 
 import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under, not a CliRunner's
-from study.cli import _register, cli
+from study.cli import cli, register_commands
 from tests.conftest import ROOT
 from tests.study.test_reports import invoke
 
 
 @pytest.fixture(scope="module")
 def runner():
-    _register()
+    register_commands()
     return CliRunner()
 
 

@@ -10,7 +10,7 @@ from click.testing import CliRunner
 
 from agent.config import RunConfig
 from study import records
-from study.cli import _register, cli
+from study.cli import cli, register_commands
 from study.grid import Cell, Grid, LauncherSettings, RunSpec, run_id
 from study.reports.common import paper_csv
 from study.store import Store
@@ -53,7 +53,7 @@ def test_table1_from_paper_valued_runs_reproduces_the_paper(tmp_path):
                                                   [500] * 10)),
                       ("test", records.finish(spec.run_id, attempt, frames=FRAMES, wall_seconds=1.0))])
 
-    _register()
+    register_commands()
     result = CliRunner().invoke(cli, ["report", "--table", "DM Control Results", "--study", "t1", "--db", url,
                                       "--out", str(tmp_path / "out"), "--jobs", "1"], catch_exceptions=False)
     assert result.exit_code == 0, result.output

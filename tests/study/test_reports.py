@@ -12,7 +12,7 @@ from click.testing import CliRunner
 
 import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under, not a CliRunner's
 from study import records
-from study.cli import _register, cli
+from study.cli import cli, register_commands
 from study.grid import parse_grid
 from study.reports import data as study_data
 from study.reports.registry import load_all
@@ -79,7 +79,7 @@ def micro_db(tmp_path_factory) -> str:
 
 @pytest.fixture(scope="module")
 def runner():
-    _register()
+    register_commands()
     return CliRunner()
 
 

@@ -41,7 +41,7 @@ def _measured_bytes_per_transition(tmp_path, frame_shape=(3, 84, 84), action_sha
 
 
 def test_the_dry_runs_figures_hold_to_the_replays_measured_bytes_per_transition(tmp_path):
-    cli._register()
+    cli.register_commands()
     out = CliRunner().invoke(cli.cli, ["launch", str(ROOT / "grids" / "dmc.yaml"), "--dry-run",
                                        "--db", f"sqlite:///{tmp_path / 'x.db'}"]).output
     m = re.search(r"peak RAM up to ([\d,.]+) GB \(replay ([\d,.]+) GB: ([\d,]+) transitions x ([\d,]+) B;", out)

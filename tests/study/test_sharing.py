@@ -36,7 +36,7 @@ def test_motivation_after_dmc_trains_nothing_new(tmp_path):
     assert len(dmc.runs) == 3 and len(baseline.runs) == 1 and len(shared) == 2
     assert shared <= {r.run_id for r in dmc.runs + baseline.runs}
 
-    cli._register()
+    cli.register_commands()
     dry = CliRunner().invoke(cli.cli, ["launch", str(ROOT / "grids" / "motivation.yaml"), "--dry-run", "--db", url])
     assert dry.exit_code == 0 and "shared runs: none counted (no results database" in dry.output, dry.output
 

@@ -12,13 +12,13 @@ from agent.augment import build
 from agent.config import AgentConfig, EnvConfig, RunConfig
 from agent.train import train
 from study import results, simulate
-from study.cli import _register, cli
+from study.cli import cli, register_commands
 from study.store import Store
 from tests.conftest import ROOT
 
 
 def test_launch_with_the_simulate_executor_fills_the_real_grid_and_says_so(tmp_path):
-    _register()
+    register_commands()
     url = f"sqlite:///{tmp_path / 'sim.db'}"
     args = ["launch", str(ROOT / "grids" / "micro.yaml"), "--executor", "simulate", "--db", url,
             "--run-root", str(tmp_path / "runs"), "--no-progress"]
@@ -102,7 +102,7 @@ def test_each_runs_d_bank_is_recorded_and_read_back_from_the_database(tmp_path):
     members each their own, and each recorded bank is the one the training loop builds for that run."""
     from agent.augment import d_banks
 
-    _register()
+    register_commands()
     grid = tmp_path / "banks.yaml"
     grid.write_text(BANK_GRID)
     url = f"sqlite:///{tmp_path / 'sim.db'}"

@@ -154,7 +154,7 @@ def test_without_tensorboard_the_export_and_the_setting_say_what_to_install(micr
 
 def test_importing_study_and_agent_needs_no_tensorboard():
     code = ("import sys; import agent.train, study.runner, study.launcher, study.simulate, study.tensorboard_events; "
-            "from study.cli import _register; _register(); "
+            "from study.cli import register_commands; register_commands(); "
             "bad = [m for m in sys.modules if m.split('.')[0] == 'tensorboard' or m == 'torch.utils.tensorboard']; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True, timeout=120)

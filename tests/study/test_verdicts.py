@@ -14,7 +14,7 @@ from click.testing import CliRunner
 import study.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
 from study import results
 from study.analysis import verdicts as v
-from study.cli import _register, cli
+from study.cli import cli, register_commands
 from study.grid import load_grid
 from study.reports import calibration, claims
 from study.simulate import rehearsal_overrides, simulate_grids
@@ -99,7 +99,7 @@ def test_null_calibration_wrong_verdicts_at_most_the_level():
 
 
 def test_unfinished_runs_say_how_many_a_claim_still_needs(tmp_path):
-    _register()
+    register_commands()
     url = f"sqlite:///{tmp_path / 'claims.db'}"
     path = GRIDS / "scalability.yaml"
     simulate_grids([path], url, tmp_path / "runs", seeds=3, evaluations=1, plant="as_paper")

@@ -49,7 +49,7 @@ def _status_pace(url: str, launcher: subprocess.Popen) -> tuple[float, str, int]
 
 
 def test_a_launch_to_a_file_says_each_run_and_its_eta_holds_and_agrees_with_status(tmp_path, subprocess_env):
-    cli._register()
+    cli.register_commands()
     (tmp_path / "watch.yaml").write_text(tiny_grid("watch", launcher="{executor: local, device: cpu}"))
     url = subprocess_env["AUGSTUDY_DB"]
     with open(tmp_path / "launch.log", "w") as log:
