@@ -3,7 +3,7 @@
 Each record is keyed by ``(run_id, attempt, kind, key)``. Landing inserts what is missing and checks that what
 exists holds equal values (NaN equals NaN); a record that disagrees with the database raises
 :class:`JournalConflictError` naming both, and nothing of that batch is written. A start record is the one way
-an attempt begins (:func:`_begin_attempt`); a resume record continues one.
+an attempt begins (:mod:`study.store.kinds`); a resume record continues one.
 """
 
 from __future__ import annotations

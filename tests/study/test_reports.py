@@ -17,6 +17,7 @@ from study.grid import parse_grid
 from study.reports import data as study_data
 from study.reports.registry import load_all
 from study.store import Store
+from tests.study.attempts import begin
 
 MICRO = """
 study: {name}
@@ -33,13 +34,6 @@ axes:
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-def started(store: Store, run_id: str) -> int:
-    """Attempt 1 of ``run_id`` begins, as a job's journal says it: a start record, ingested."""
-    store.ingest([("test", records.start(run_id, 1, host="test", pid=1, device="cpu", job_id=None,
-                                         code_version="test", run_dir=None, log_path=None))])
-    return 1
-
-
 def fill(store: Store, grid, returns=lambda run, frame: 100.0 + frame / 10 + run.config.seed, skip=(),
          episodes=lambda run, frame: 2) -> None:
     """Run every run of ``grid`` through the store as a job would: start, evaluate at 0/1000/2000 (``episodes``
@@ -47,7 +41,7 @@ def fill(store: Store, grid, returns=lambda run, frame: 100.0 + frame / 10 + run
     for run in grid.runs:
         if run.config.seed in skip:
             continue
-        attempt = started(store, run.run_id)
+        attempt = begin(store, run.run_id)
         written = []
         for frame in range(0, run.config.train_frames + 1, run.config.eval_every_frames):
             value, n = returns(run, frame), episodes(run, frame)
@@ -66,9 +60,9 @@ def micro_db(tmp_path_factory) -> str:
     fill(store, grid, skip=(2,))
     by_seed = {(r.config.augmentation["name"], r.config.seed): r for r in grid.runs}
     failed, short = by_seed[("none", 2)], by_seed[("pad_crop", 2)]
-    attempt = started(store, failed.run_id)
+    attempt = begin(store, failed.run_id)
     store.ingest([("test", records.fail(failed.run_id, attempt, error="boom"))])
-    attempt = started(store, short.run_id)
+    attempt = begin(store, short.run_id)
     store.ingest([("test", records.evaluation(short.run_id, attempt, 1000, [5.0, 6.0], [500, 500])),
                   ("test", records.finish(short.run_id, attempt, frames=1000, wall_seconds=1.0))])
     # a registered study with no run done (seed 7: runs of its own, not micro's, which it would share)
@@ -197,7 +191,7 @@ def test_a_done_run_without_any_evaluation_does_not_count(tmp_path):
     store.register(grid)
     fill(store, grid, skip=(1,))
     for run in (r for r in grid.runs if r.config.seed == 1):  # finished, but no evaluation ever landed
-        store.ingest([("test", records.finish(run.run_id, started(store, run.run_id), frames=2000, wall_seconds=1.0))])
+        store.ingest([("test", records.finish(run.run_id, begin(store, run.run_id), frames=2000, wall_seconds=1.0))])
     sd = study_data.load(store, "none")
     assert set(sd.excluded.reason) == {"incomplete: no evaluation"} and set(sd.excluded.seed) == {1}
     assert set(sd.counted.seed) == {0} and len(sd.counted) == 2
