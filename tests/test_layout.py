@@ -140,7 +140,7 @@ def sizes() -> tuple[list[str], list[str]]:
 
 
 LONG_TO_MEND = (  # being mended, likewise
-    ["study.commands.runs", "study.store.ingest", "study.store.store"],
+    ["study.commands.runs"],
     [],
 )
 

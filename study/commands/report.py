@@ -269,11 +269,12 @@ def bench_adaptive(grids_dir, sims, reps, waves, plants):
 
     from study.launch import adaptive
     from study.launch.calibration import grid_file
+    from study.read.claims import CLAIMS
     from study.reports.formats import to_markdown
 
     asked = [int(x) for x in waves.split(",") if x.strip()]
     rows = []
-    for study in sorted({c.study for c in adaptive.cl.CLAIMS.values()}):
+    for study in sorted({c.study for c in CLAIMS.values()}):
         path = Path(grids_dir) / f"{study}.yaml"
         if not path.exists():
             continue

@@ -33,7 +33,7 @@ from study.launch.executors import Executor, executor_for
 from study.launch.liveness import claim_token, plan, recover
 from study.launch.outcomes import LaunchReport, Outcome
 from study.launch.preflight import refuse_unready
-from study.store import Store
+from study.store import Store, reading
 
 
 def launcher_console() -> Console:
@@ -93,7 +93,7 @@ def refuse_changed_plugins(store: Store, grid: Grid) -> None:
     hashes = {p.module: p.sha256 for p in grid.plugins}
     if not hashes or grid.name not in store.studies():
         return
-    for config in store.runs_frame(grid.name)["config"]:
+    for config in reading.runs(store, grid.name)["config"]:
         for entry in config.get("plugins", ()):
             now = hashes.get(entry["module"])
             if now is not None and now != entry["sha256"]:
@@ -231,7 +231,7 @@ def retry(db_url: str, *, statuses: tuple[str, ...] = ("failed",), study: str | 
     try:
         store.sync(run_root)  # land journal-only results first, so finished runs are not run again
         recover(store, study)  # runs whose process or Slurm job is gone, failed or preempted as they are
-        runs = store.runs_frame(study)
+        runs = reading.runs(store, study)
         chosen = runs[runs["status"].isin(statuses)].drop_duplicates("run_id").set_index("run_id")  # shared: once
         groups = _settings_groups(store, chosen["study"], overrides or {})
         for settings, _members in groups:
@@ -306,7 +306,7 @@ def cancel(db_url: str, study: str) -> list[str]:
     from study.launch import slurm
 
     store = Store(db_url)
-    runs = store.runs_frame(study)
+    runs = reading.runs(store, study)
     if runs.empty:
         raise LaunchError(f"no study {study!r} in {store.url}; studies: {', '.join(store.studies()) or '(none)'}")
     open_runs = runs[(runs["status"] != "done") & runs["job_id"].notna()]

@@ -14,6 +14,7 @@ from study.reports import catalogue
 from study.reports.artifact import Artifact
 from study.reports.index import exclusions, write_index
 from study.reports.render import SIMULATED, Context, Outcome, render
+from study.store import reading
 
 
 def out_dir_for(ctx: Context, art: Artifact, out: str | None) -> Path:
@@ -78,7 +79,7 @@ def own_studies(ctx: Context, artifacts: list[Artifact]) -> list[str]:
 def without_runs(ctx: Context, artifacts: list[Artifact]) -> list[Artifact]:
     """The artifacts whose studies hold no run past pending (none started: nothing to draw but "no runs yet");
     illustrations need none."""
-    counts = ctx.store.status_counts()
+    counts = reading.status_counts(ctx.store)
     started = set(counts.study[counts.status != "pending"]) if len(counts) else set()
     return [a for a in artifacts if a.study and not started & {ctx.study_name(a), *a.also}]
 

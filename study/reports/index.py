@@ -13,6 +13,7 @@ from study.reports import site
 from study.reports.artifact import Artifact
 from study.reports.formats import to_markdown
 from study.reports.render import NO_RUNS, SIMULATED, Context, Outcome
+from study.store import reading
 
 
 def exclusions(ctx: Context, studies: Iterable[str]) -> pd.DataFrame:
@@ -52,7 +53,7 @@ def write_index(ctx: Context, outcomes: list[Outcome], out_dir: Path, code_versi
         md += [f"No runs yet, not drawn ({len(empty)}): " + "; ".join(f"{a.label} (`{a.study}`)" for a in empty), ""]
     md += ["## What counts", ""]
     md += [f"{i}. {p}" for i, p in enumerate(study_data.POLICY, 1)]
-    studies = ctx.store.status_counts().pivot_table(index="study", columns="status", values="runs", aggfunc="sum",
+    studies = reading.status_counts(ctx.store).pivot_table(index="study", columns="status", values="runs", aggfunc="sum",
                                                     fill_value=0)
     md += ["", "## Studies in the database (runs by status)", ""]
     md += [to_markdown(studies.reset_index()) if len(studies) else "none"]

@@ -11,7 +11,7 @@ import shutil
 from study.grid import parse_grid
 from study.job.recorder import JournaledRecorder
 from study.journal import records
-from study.store import Store
+from study.store import Store, reading
 from tests.study.tiny_grids import tiny_grid
 
 GRID = tiny_grid("ident", launcher="{executor: debug, device: cpu}")
@@ -43,9 +43,9 @@ def test_a_journal_replaced_at_its_path_is_read_from_its_start(tmp_path):
                     records.finish(rid, 2, frames=1000, wall_seconds=1.0)])
     counts = store.sync(tmp_path / "runs")
     assert counts.set_aside == [] and counts.inserted == 4, counts
-    run = store.runs_frame("ident").iloc[0]
+    run = reading.runs(store, "ident").iloc[0]
     assert run.status == "done" and run.attempt == 2
-    assert store.episodes_frame("ident")["return"].tolist() == [2.0, 3.0]  # the current attempt's
+    assert reading.episodes(store, "ident")["return"].tolist() == [2.0, 3.0]  # the current attempt's
 
 
 def test_a_new_attempt_sets_aside_a_journal_that_cannot_land_and_lands_directly(tmp_path):
@@ -61,6 +61,6 @@ def test_a_new_attempt_sets_aside_a_journal_that_cannot_land_and_lands_directly(
     rec.close()
     aside = list(folder.glob("journal.set-aside-*.jsonl"))
     assert len(aside) == 1 and "not a record" in aside[0].read_text()  # kept for a person to look at
-    run = store.runs_frame("ident").iloc[0]
+    run = reading.runs(store, "ident").iloc[0]
     assert run.status == "done" and run.attempt == 2
     assert store.sync(tmp_path / "runs").set_aside == []  # the new journal lands; the old one is not read

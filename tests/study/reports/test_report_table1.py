@@ -9,11 +9,12 @@ import pytest
 from click.testing import CliRunner
 
 from agent.config import RunConfig
-from study.cli import _register, cli
+from study.cli import cli, register_commands
 from study.grid import Cell, Grid, LauncherSettings, RunSpec, run_id
 from study.journal import records
 from study.reports.paper import paper_csv
 from study.store import Store
+from tests.study.attempts import begin
 
 METHODS = {"DrQ-V2": {"name": "pad_crop", "pad": 4}, "Rand PR": {"name": "rand_pr", "strength": [0, 16]},
            "CycAug": {"name": "cycling", "ops": ["pad_crop", "rand_pr"], "interval_steps": 100_000}}
@@ -47,13 +48,12 @@ def test_table1_from_paper_valued_runs_reproduces_the_paper(tmp_path):
     store = Store(url, migrate=True)
     store.register(grid)
     for spec in runs:
-        attempt = store.start_run(spec.run_id, host="t", pid=1, device="cpu", job_id=None, code_version="t",
-                                  run_dir=None, log_path=None)
+        attempt = begin(store, spec.run_id, host="t", code_version="t")
         store.ingest([("test", records.evaluation(spec.run_id, attempt, FRAMES, [values[spec.run_id]] * 10,
                                                   [500] * 10)),
                       ("test", records.finish(spec.run_id, attempt, frames=FRAMES, wall_seconds=1.0))])
 
-    _register()
+    register_commands()
     result = CliRunner().invoke(cli, ["report", "--table", "DM Control Results", "--study", "t1", "--db", url,
                                       "--out", str(tmp_path / "out"), "--jobs", "1"], catch_exceptions=False)
     assert result.exit_code == 0, result.output

@@ -8,16 +8,16 @@ import pytest
 from click.testing import CliRunner
 
 from study import results
-from study.cli import _register, cli
+from study.cli import cli, register_commands
 from study.errors import ConfigError, DatabaseError
 from study.job.recorder import JournaledRecorder
-from study.store import Store
+from study.store import Store, reading
 from study.store.models import SCHEMA_VERSION
 from tests.study.test_results import build_small_db
 
 
 def _cli(*args: str) -> str:
-    _register()
+    register_commands()
     result = CliRunner().invoke(cli, list(args), catch_exceptions=False)
     assert result.exit_code == 0, result.output
     return result.output
@@ -50,11 +50,11 @@ def test_export_then_load_into_another_database(source, tmp_path, suffix):
     assert a.row_counts() | {"journal_progress": 0} == b.row_counts() | {"journal_progress": 0}
     cols = ["run_id", "cell", "task", "seed", "status", "attempt", "frames_done", "host", "started_at",
             "finished_at", "wall_seconds", "error", "config", "params"]
-    assert a.runs_frame()[cols].astype(str).equals(b.runs_frame()[cols].astype(str))
-    ea, eb = a.episodes_frame(), b.episodes_frame()
+    assert reading.runs(a)[cols].astype(str).equals(reading.runs(b)[cols].astype(str))
+    ea, eb = reading.episodes(a), reading.episodes(b)
     assert ea.drop(columns="return").equals(eb.drop(columns="return"))
     assert ea["return"].equals(eb["return"])  # NaN where NaN
-    pa, pb = a.probes_frame(), b.probes_frame()
+    pa, pb = reading.probes(a), reading.probes(b)
     assert math.isnan(pb["return"].iloc[1]) and pa.drop(columns="return").equals(pb.drop(columns="return"))
     with b.engine.connect() as conn:
         metrics = dict(conn.exec_driver_sql("SELECT name, value FROM train_metrics").all())
@@ -85,7 +85,7 @@ def test_db_info_counts_per_table_and_study(source):
 
 
 def test_every_option_has_help():
-    _register()
+    register_commands()
     from study.commands.db import BENCH_COMMANDS, COMMANDS
 
     def walk(cmd):
