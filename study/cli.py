@@ -22,17 +22,9 @@ def bench() -> None:
 
 def _register() -> None:
     # Imported here so that `study --help` stays cheap and each module stays independent.
-    from study.commands import augment as augment_cmds
-    from study.commands import bench_agent as bench_agent_cmds
-    from study.commands import db as db_cmds
-    from study.commands import doctor as doctor_cmds
-    from study.commands import export as export_cmds
-    from study.commands import logs as logs_cmds
-    from study.commands import report as report_cmds
-    from study.commands import runs as run_cmds
+    from study.commands import augment, bench_agent, db, doctor, export, gc, launch, logs, report, status
 
-    for module in (run_cmds, report_cmds, augment_cmds, db_cmds, export_cmds, bench_agent_cmds, doctor_cmds,
-                   logs_cmds):
+    for module in (launch, status, gc, report, augment, db, export, bench_agent, doctor, logs):
         for command in getattr(module, "COMMANDS", ()):
             cli.add_command(command)
         for command in getattr(module, "BENCH_COMMANDS", ()):

@@ -6,7 +6,7 @@ import sys
 
 import click
 
-from study.commands.common import db_option, resolve_db, run_root_option
+from study.commands.options import db_option, resolve_db, run_root_option
 
 
 @click.group()

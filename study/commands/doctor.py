@@ -10,7 +10,7 @@ from pathlib import Path
 
 import click
 
-from study.commands.common import db_option, resolve_db
+from study.commands.options import db_option, resolve_db
 from study.preflight import FAIL, OK, SKIP, WARN, check_render, check_torch, gpu_of
 
 __all__ = ["FAIL", "OK", "SKIP", "WARN", "check_render", "check_torch", "doctor"]

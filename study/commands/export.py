@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import click
 
-from study.commands.common import db_option, resolve_db, run_root_option, sync_first
+from study.commands.journals import sync_first
+from study.commands.options import db_option, resolve_db, run_root_option
 
 
 @click.group()

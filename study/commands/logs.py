@@ -24,7 +24,8 @@ from typing import BinaryIO
 import click
 import pandas as pd
 
-from study.commands.common import db_option, resolve_db, run_root_option, sync_first
+from study.commands.journals import sync_first
+from study.commands.options import db_option, resolve_db, run_root_option
 from study.store import Store
 
 POLL_SECONDS = 0.5

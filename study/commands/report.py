@@ -7,7 +7,8 @@ from pathlib import Path
 import click
 
 from study.analysis import DEFAULT_REPS, PROTOCOLS
-from study.commands.common import db_option, resolve_db, run_root_option, sync_first
+from study.commands.journals import sync_first
+from study.commands.options import db_option, resolve_db, run_root_option
 from study.store import Store
 
 

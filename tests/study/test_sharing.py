@@ -13,7 +13,7 @@ from rich.console import Console
 
 import study.launcher  # noqa: F401  (submitit binds its log handlers at import: before CliRunner swaps streams)
 from study import cli, results
-from study.commands.runs import print_plan
+from study.commands.plan import print_plan
 from study.grid import load_grid
 from study.launcher import launch
 from study.store import Store
