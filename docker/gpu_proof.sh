@@ -77,7 +77,7 @@ fidelity() {
   python3 docker/gpu_proof.py launch "$db" "$work/runs" --device "$device" $tiny_flag
 }
 report() {
-  python3 -m study report --study fidelity --db "$db" --out "$work/report" --reps 1000 --jobs 1 | tee "$work/report.txt"
+  python3 -m study report study fidelity --db "$db" --out "$work/report" --reps 1000 | tee "$work/report.txt"
   local rc=${PIPESTATUS[0]}
   cp "$work/report.txt" "$work/report/"
   tar -czf "$out/report.tar.gz" -C "$work" report

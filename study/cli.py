@@ -22,9 +22,21 @@ def bench() -> None:
 
 def _register() -> None:
     # Imported here so that `study --help` stays cheap and each module stays independent.
-    from study.commands import augment, bench_agent, db, doctor, export, gc, launch, logs, report, status
+    from study.commands import (
+        augment,
+        bench_agent,
+        bench_report,
+        db,
+        doctor,
+        export,
+        gc,
+        launch,
+        logs,
+        report,
+        status,
+    )
 
-    for module in (launch, status, gc, report, augment, db, export, bench_agent, doctor, logs):
+    for module in (launch, status, gc, report, bench_report, augment, db, export, bench_agent, doctor, logs):
         for command in getattr(module, "COMMANDS", ()):
             cli.add_command(command)
         for command in getattr(module, "BENCH_COMMANDS", ()):

@@ -12,8 +12,8 @@ comment on the line before the block, which this test reads: ``<!-- example: DIR
 - ``not run: REASON``: the block is not run; each of its ``study`` commands is checked to exist with its options
   (a synopsis such as ``study status [--study NAME]`` is checked the same way);
 - ``simulate``: ``study launch``/``retry``/``probe`` commands run with ``--executor simulate``;
-- ``add ARGS to study COMMAND``: those commands run with ARGS added (``add --jobs 1 to study report``: one
-  process, not a pool that costs more to start than its two drawings);
+- ``add ARGS to study COMMAND``: those commands run with ARGS added (``add --jobs 1 to study report paper``:
+  one process, not a pool that costs more to start than its two drawings; COMMAND may name a subcommand);
 - ``skip PROGRAM: REASON``: the block's commands of ``PROGRAM`` (``pip``, ``python``, ``tensorboard``) are not
   run; every other command is.
 
@@ -57,7 +57,7 @@ class Example:
     not_run: str | None = None
     simulate: bool = False
     skip: dict[str, str] = field(default_factory=dict)
-    add: dict[str, list[str]] = field(default_factory=dict)
+    add: dict[tuple[str, ...], list[str]] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -77,8 +77,8 @@ def examples() -> list[Example]:
                     example.not_run = directive.removeprefix("not run:").strip()
                 elif directive == "simulate":
                     example.simulate = True
-                elif m_add := re.fullmatch(r"add (.+) to study ([\w-]+)", directive):
-                    example.add[m_add[2]] = shlex.split(m_add[1])
+                elif m_add := re.fullmatch(r"add (.+) to study ([\w-]+(?: [\w-]+)*)", directive):
+                    example.add[tuple(m_add[2].split())] = shlex.split(m_add[1])
                 elif directive.startswith("skip ") and ":" in directive:
                     program, reason = directive.removeprefix("skip ").split(":", 1)
                     example.skip[program.strip()] = reason.strip()
@@ -149,8 +149,9 @@ def test_shell_example(example, folder, monkeypatch, capsys):
         args = argv[1:]
         if example.simulate and args and args[0] in LAUNCHING:
             args = [*args, "--executor", "simulate"]
-        if args and args[0] in example.add:
-            args = [*args, *example.add[args[0]]]
+        for command, extra in example.add.items():
+            if tuple(args[:len(command)]) == command:
+                args = [*args, *extra]
         code, out = study_main(monkeypatch, capsys, *args)
         assert code == 0 and "Traceback" not in out, f"{example.name}: `{shlex.join(argv)}` exited {code}:\n{out}"
 

@@ -83,7 +83,7 @@ def test_micro_grid_end_to_end(tmp_path, subprocess_env):
     assert again.returncode == 0 and "0 to launch" in again.stderr
     assert table_digest(db) == before  # launching again starts no run and changes no row
 
-    report = subprocess.run(study_cmd("report", "--study", "micro", "--reps", "500"), env=subprocess_env,
+    report = subprocess.run(study_cmd("report", "study", "micro", "--reps", "500"), env=subprocess_env,
                             capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert report.returncode == 0, report.stderr
     out_dir = tmp_path / "reports" / "micro"

@@ -1,4 +1,10 @@
-"""``study report`` and ``study bench report``."""
+"""``study report``: one subcommand per kind of report, each with only its own options.
+
+``paper`` (the paper's artifacts, all or a selection), ``study`` (one study's curves and final table, or every
+study's), ``compare`` (two cells of a study), ``aggregate`` (rliable's metrics for every cell of a study),
+``list`` (the catalogue of artifacts) and ``claims`` (the verdict on each claim of the paper). The spellings of
+before (``study report --study S --aggregate``...) still work for one release: :mod:`study.commands.report_old`.
+"""
 
 from __future__ import annotations
 
@@ -7,141 +13,107 @@ from pathlib import Path
 import click
 
 from study.analysis import DEFAULT_REPS, PROTOCOLS
+from study.commands import report_old
 from study.commands.journals import sync_first
 from study.commands.options import db_option, resolve_db, run_root_option
 from study.store import Store
 
+_STATISTICS = (
+    click.option("--reps", default=DEFAULT_REPS, show_default=True, type=click.IntRange(min=100),
+                 help="Bootstrap repetitions for the 95% confidence intervals."),
+    click.option("--seed", default=0, show_default=True, type=int,
+                 help="Seed of the bootstrap: the same database and seed give identical tables."),
+    click.option("--protocol", type=click.Choice(PROTOCOLS), default=PROTOCOLS[0], show_default=True,
+                 help="episodes: the paper's (IQM over every final evaluation episode of every seed); runs: a "
+                      "run's score is the mean of its final evaluation episodes."),
+    click.option("--bootstrap", type=click.Choice(["vectorised", "rliable"]), default="vectorised",
+                 show_default=True, help="Stratified bootstrap implementation: vectorised numpy (fast; tested "
+                                         "against rliable) or rliable itself."),
+)
+_FINDING = click.option("--finding", type=click.IntRange(1, 4), default=None, metavar="1..4",
+                        help="Draw the figures (and tables) of one of the paper's findings 1-4 with their appendix "
+                             "figures, after printing its claims' verdicts.")
+_LEVEL = click.option("--level", default=0.05, show_default=True,
+                      type=click.FloatRange(0, 1, min_open=True, max_open=True),
+                      help="Level of the claim verdicts: each part's interval is 1 - LEVEL (docs/reports.md).")
+_OUT = click.option("--out", "out_dir", default=None, type=click.Path(file_okay=False),
+                    help="Output folder. Default: reports/STUDY/.")
 
-@click.command()
-@db_option
-@click.option("--finding", type=click.IntRange(1, 4), default=None,
-              help="Draw the figures (and tables) of one of the paper's findings 1-4 with their appendix figures.")
+
+def _options(*options):
+    """``options``, then ``--db`` and ``--run-root`` (every report reads the database, landing journals first)."""
+    def decorate(command):
+        for option in reversed((*options, db_option, run_root_option)):
+            command = option(command)
+        return command
+    return decorate
+
+
+def _context(db_url, run_root, study_override=None, **statistics):
+    """What every artifact is drawn with: the database (its journals landed first) and the statistics' options."""
+    from study.reports.render import Context
+
+    store = Store(resolve_db(db_url))
+    sync_first(store, run_root)
+    return Context(store, study_override=study_override, **statistics)
+
+
+@click.group(cls=report_old.ReportGroup)
+def report() -> None:
+    """Regenerate the paper's figures (PNG, PDF) and tables (CSV, Markdown, LaTeX) from the database, or report
+    on one study. Artifacts without data say "no runs yet" (in the file and the index) and the command exits 0."""
+
+
+@report.command()
 @click.option("--figure", "figures", multiple=True, metavar="NAME",
               help="Draw one figure by its LaTeX label or file stem (repeatable), e.g. 'Spatial Diversity'.")
 @click.option("--table", "tables", multiple=True, metavar="NAME",
               help="Write one table by its LaTeX label or file stem (repeatable), e.g. 'DM Control Results'.")
-@click.option("--all", "everything", is_flag=True,
-              help="Draw every artifact of the paper and write the index page (Markdown and HTML).")
-@click.option("--list", "list_only", is_flag=True,
-              help="List every artifact, the study it is drawn from, what data it needs and how much is there.")
+@_FINDING
 @click.option("--study", "study_name", default=None, metavar="NAME",
-              help="Draw the selected artifacts from this study. Default: the study (grid stem) each belongs "
-                   "to; without an artifact option, the per-study report of every study.")
+              help="Draw the artifacts from this study. Default: the study (grid stem) each belongs to.")
 @click.option("--out", "out_dir", default=None, type=click.Path(file_okay=False),
-              help="Output folder for every file. Default: reports/<study>/ (per artifact's study; the index "
-                   "goes to reports/). The per-study report of every study writes OUT/<study>/ for each.")
-@click.option("--reps", default=DEFAULT_REPS, show_default=True, type=click.IntRange(min=100),
-              help="Bootstrap repetitions for the 95% confidence intervals.")
-@click.option("--seed", default=0, show_default=True, type=int,
-              help="Seed of the bootstrap: the same database and seed give identical tables.")
-@click.option("--protocol", type=click.Choice(PROTOCOLS), default=PROTOCOLS[0], show_default=True,
-              help="episodes: the paper's (IQM over every final evaluation episode of every seed); runs: a run's "
-                   "score is the mean of its final evaluation episodes.")
-@click.option("--bootstrap", type=click.Choice(["vectorised", "rliable"]), default="vectorised", show_default=True,
-              help="Stratified bootstrap implementation: vectorised numpy (fast; tested against rliable) or "
-                   "rliable itself.")
+              help="Output folder for every file. Default: reports/<study>/ (per artifact's study; the index goes "
+                   "to reports/).")
 @click.option("--jobs", default=2, show_default=True, type=click.IntRange(min=1),
               help="Processes drawing artifacts at once (drawing is CPU-bound; results do not depend on it).")
-@click.option("--compare", nargs=2, default=None, metavar="CELL_A CELL_B",
-              help="With --study: IQMs, performance profiles and probability of improvement of two cells (labels).")
-@click.option("--aggregate", is_flag=True,
-              help="With --study: rliable's aggregate metrics (median, IQM, mean, optimality gap) with intervals, "
-                   "performance profiles and probability of improvement over the baseline, for every cell.")
-@click.option("--claims", "claims_only", is_flag=True,
-              help="Print the verdict on every claim of the paper (HOLDS, CONTRADICTED, UNDECIDED, MISSING) with "
-                   "its effect and interval, per claim and per part; --finding N prints its claims' first.")
-@click.option("--level", default=0.05, show_default=True, type=click.FloatRange(0, 1, min_open=True, max_open=True),
-              help="Level of the claim verdicts: each part's interval is 1 - LEVEL (docs/reports.md).")
-@run_root_option
-def report(db_url, finding, figures, tables, everything, list_only, study_name, out_dir, reps, seed, protocol,
-           bootstrap, jobs, compare, aggregate, claims_only, level, run_root):
-    """Regenerate the paper's figures (PNG, PDF) and tables (CSV, Markdown, LaTeX) from the database.
-
-    Without an artifact option: per study, learning curves and a table of final returns with IQM and
-    95% CIs. Artifacts without data say "no runs yet" (in the file and the index) and the command exits 0.
-    """
+@_LEVEL
+@_options(*_STATISTICS)
+def paper(figures, tables, finding, study_name, out_dir, jobs, level, db_url, run_root, **statistics):
+    """Draw the paper's artifacts: without --figure, --table or --finding every one of them with runs (your own
+    studies' reports first) and the index page (Markdown and HTML); else only those named."""
     from study.reports import registry
-    from study.reports.build import build, listing, summary
-    from study.reports.render import Context, to_markdown
+    from study.reports.build import build, summary
     from study.runner import code_version
 
-    store = Store(resolve_db(db_url))
-    sync_first(store, run_root)
-    ctx = Context(store, reps=reps, seed=seed, protocol=protocol, bootstrap=bootstrap, study_override=study_name)
-    if list_only:
-        click.echo(to_markdown(listing(ctx, list(registry.load_all().values()))))
-        return
-    if claims_only or finding:
-        _verdicts(store, finding, level, reps, seed)
-        if claims_only:
-            return
-    if compare:
-        from study.reports.compare import compare as compare_cells
-
-        if not study_name:
-            raise click.UsageError("--compare needs --study NAME")
-        for path in compare_cells(ctx, study_name, *compare, Path(out_dir or f"reports/{study_name}")):
-            click.echo(str(path))
-        return
-    if aggregate:
-        from study.reports import aggregate as aggregates
-
-        if not study_name:
-            raise click.UsageError("--aggregate needs --study NAME")
-        for path in aggregates.write(ctx, study_name, Path(out_dir or f"reports/{study_name}")):
-            click.echo(str(path))
-        return
-    if everything:
+    ctx = _context(db_url, run_root, study_name, **statistics)
+    if finding:
+        _verdicts(ctx.store, finding, level, statistics["reps"], statistics["seed"])
+    if not (figures or tables or finding):
         _everything(ctx, out_dir, jobs, code_version())
         return
-    selected: list = []
-    if finding:
-        selected += registry.finding(finding)
+    selected = registry.finding(finding) if finding else []
     selected += [registry.lookup(n, "figure") for n in figures] + [registry.lookup(n, "table") for n in tables]
-    if not selected:
-        _per_study(ctx, study_name, out_dir)
-        return
     selected = list({a.label: a for a in selected}.values())
     outcomes, extra = build(ctx, selected, out_dir, index=False, code_version=code_version(), jobs=jobs)
-    for line in summary(ctx, outcomes):
-        click.echo(line)
-    for o in outcomes:
-        for path in o.files:
-            click.echo(str(path))
-    for path in extra:
-        click.echo(str(path))
+    _echo(*summary(ctx, outcomes), *(path for o in outcomes for path in o.files), *extra)
 
 
-def _verdicts(store, finding, level, reps, seed):
-    from study.reports import claims
-
-    by_claim, by_part = claims.verdicts(claims.StoreSource(store), claims.select(finding), level, reps, seed)
-    for line in claims.lines(by_claim, by_part, level):
-        click.echo(line)
-
-
-def _everything(ctx, out_dir, jobs, version):
-    from study.reports.build import not_drawn, report_all, summary
-
-    done = report_all(ctx, out_dir, version, jobs=jobs)
-    for study, files in done.own.items():
-        click.echo(f"your study {study}: " + " ".join(str(f) for f in files))
-    for line in [*done.lines, *summary(ctx, done.outcomes), not_drawn(done.empty)]:
-        if line:
-            click.echo(line)
-    for o in done.outcomes:
-        for path in o.files:
-            click.echo(str(path))
-    for path in done.index:
-        click.echo(str(path))
-
-
-def _per_study(ctx, study_name, out_dir):
+@report.command(name="study")
+@click.argument("study_name", metavar="[NAME]", required=False)
+@click.option("--out", "out_dir", default=None, type=click.Path(file_okay=False),
+              help="Output folder. Default: reports/NAME/; without NAME, OUT/<study>/ for each study "
+                   "(OUT: reports).")
+@_options(*_STATISTICS)
+def study_report(study_name, out_dir, db_url, run_root, **statistics):
+    """Per study NAME (default: every study), learning curves and a table of final returns with IQM and 95%
+    CIs, with the study's own artifacts (e.g. the fidelity verdict)."""
     from study.errors import ConfigError
     from study.names import study_name_problem
     from study.reports import data as study_data
-    from study.reports.studies import study_report
+    from study.reports.studies import study_report as write
 
+    ctx = _context(db_url, run_root, **statistics)
     known = ctx.store.studies()
     studies = [study_name] if study_name else known
     if not studies:
@@ -156,140 +128,88 @@ def _per_study(ctx, study_name, out_dir):
             continue
         # one study: into --out itself; every study: each into a folder of its own, never over another's
         out = out_dir if study_name and out_dir else Path(out_dir or "reports") / name
-        paths, lines = study_report(ctx, name, out)  # with its own artifacts, e.g. the fidelity verdict
-        for line in lines:
-            click.echo(line)
-        for path in paths:
-            click.echo(str(path))
+        paths, lines = write(ctx, name, out)  # with its own artifacts, e.g. the fidelity verdict
+        _echo(*lines, *paths)
 
 
-@click.command("report")
-@click.option("--db", "db_path", default="bench/report_paper_scale.db", show_default=True, metavar="PATH|URL",
-              help="SQLite file of the simulated paper-scale database (built when missing or with --rebuild): its "
-                   "path or sqlite:/// URL, as every --db.")
-@click.option("--rebuild", is_flag=True, help="Rebuild the simulated database even if it exists.")
-@click.option("--scale", default=1.0, show_default=True, type=click.FloatRange(min=0.0, min_open=True, max=1.0),
-              help="Fraction of the grids' evaluations per run to simulate (1 = every 10k frames; smaller is quicker).")
-@click.option("--seeds", default=None, type=click.IntRange(min=1),
-              help="Seeds per cell and task. Default: the grids' own (10).")
+@report.command()
+@click.argument("study_name", metavar="STUDY")
+@click.argument("cells", metavar="CELL_A CELL_B", nargs=2)
+@_OUT
+@_options(*_STATISTICS)
+def compare(study_name, cells, out_dir, db_url, run_root, **statistics):
+    """IQMs, performance profiles and probability of improvement of two cells (by their labels) of STUDY."""
+    from study.reports.compare import compare as compare_cells
+
+    ctx = _context(db_url, run_root, **statistics)
+    _echo(*compare_cells(ctx, study_name, *cells, Path(out_dir or f"reports/{study_name}")))
+
+
+@report.command()
+@click.argument("study_name", metavar="STUDY")
+@_OUT
+@_options(*_STATISTICS)
+def aggregate(study_name, out_dir, db_url, run_root, **statistics):
+    """rliable's aggregate metrics (median, IQM, mean, optimality gap) with intervals, performance profiles and
+    probability of improvement over the baseline, for every cell of STUDY."""
+    from study.reports import aggregate as aggregates
+
+    ctx = _context(db_url, run_root, **statistics)
+    _echo(*aggregates.write(ctx, study_name, Path(out_dir or f"reports/{study_name}")))
+
+
+@report.command(name="list")
+@click.option("--study", "study_name", default=None, metavar="NAME",
+              help="Count the runs of this study for every artifact. Default: each artifact's own study.")
+@_options()
+def list_artifacts(study_name, db_url, run_root):
+    """List every artifact, the study it is drawn from, what data it needs and how much is there."""
+    from study.reports import registry
+    from study.reports.build import listing
+    from study.reports.render import to_markdown
+
+    ctx = _context(db_url, run_root, study_name)
+    click.echo(to_markdown(listing(ctx, list(registry.load_all().values()))))
+
+
+@report.command()
+@click.option("--finding", type=click.IntRange(1, 4), default=None, metavar="1..4",
+              help="Print the claims of this finding first.")
+@_LEVEL
 @click.option("--reps", default=DEFAULT_REPS, show_default=True, type=click.IntRange(min=100),
-              help="Bootstrap repetitions of the timed report.")
-@click.option("--out", "out_dir", default="bench/report_paper_scale", show_default=True,
-              type=click.Path(file_okay=False), help="Output folder of the timed `study report --all`.")
-@click.option("--jobs", default=2, show_default=True, type=click.IntRange(min=1),
-              help="Processes drawing artifacts at once.")
-@click.option("--grids", "grids_dir", default="grids", show_default=True, type=click.Path(file_okay=False),
-              help="Folder of grid files: every *.yaml there is simulated into the database.")
-@click.option("--rliable", "rliable_studies", default="hardness", show_default=True, metavar="STUDIES",
-              help="Comma-separated studies whose aggregate statistics are also timed through rliable's own "
-                   "functions (minutes per large study), 'all' or 'none'.")
-def bench_report(db_path, rebuild, scale, seeds, reps, out_dir, jobs, grids_dir, rliable_studies):
-    """Simulate every grid at paper scale (study.simulate); time `study report --all`, `--aggregate` of every
-    study, and the same aggregate statistics through rliable's own functions (prints figures)."""
-    from study.errors import ConfigError
-    from study.placement import sqlite_path
-    from study.reports.bench import run_bench
-    from study.store import database_url
-
-    db_path = sqlite_path(database_url(db_path))
-    if db_path is None:
-        raise ConfigError("--db: the bench builds an SQLite file of its own; give its path (or a sqlite:/// URL)")
-    studies = None if rliable_studies == "all" else set() if rliable_studies == "none" else \
-        {s.strip() for s in rliable_studies.split(",") if s.strip()}
-    for line in run_bench(db_path, rebuild=rebuild, scale=scale, seeds=seeds, reps=reps, out_dir=out_dir,
-                          jobs=jobs, grids_dir=grids_dir, rliable_studies=studies):
-        click.echo(line)
+              help="Bootstrap repetitions for the verdicts' intervals.")
+@click.option("--seed", default=0, show_default=True, type=int,
+              help="Seed of the bootstrap: the same database and seed give the same verdicts.")
+@_options()
+def claims(finding, level, reps, seed, db_url, run_root):
+    """Print the verdict on every claim of the paper (HOLDS, CONTRADICTED, UNDECIDED, MISSING) with its effect
+    and interval, per claim and per part."""
+    store = Store(resolve_db(db_url))
+    sync_first(store, run_root)
+    _verdicts(store, finding, level, reps, seed)
 
 
-def _simulation_options(sims: int, least: int, per: str):
-    """The options every bench over simulated studies of the grids takes: ``--grids``, ``--sims`` (default
-    ``sims``, at least ``least``, simulated studies ``per`` what) and ``--reps``."""
-    def decorate(command):
-        for option in reversed([
-                click.option("--grids", "grids_dir", default="grids", show_default=True,
-                             type=click.Path(file_okay=False), help="Folder of the grid files whose studies are simulated."),
-                click.option("--sims", default=sims, show_default=True, type=click.IntRange(min=least),
-                             help=f"Simulated studies per {per}."),
-                click.option("--reps", default=1000, show_default=True, type=click.IntRange(min=100),
-                             help="Bootstrap repetitions per verdict.")]):
-            command = option(command)
-        return command
-    return decorate
+def _echo(*lines) -> None:
+    for line in lines:
+        click.echo(str(line))
 
 
-@click.command("verdicts")
-@_simulation_options(200, 10, "profile and number of seeds")
-@click.option("--level", default=0.05, show_default=True, type=click.FloatRange(0, 1, min_open=True, max_open=True),
-              help="Level of the claim verdicts: each part's interval is 1 - LEVEL (docs/reports.md).")
-@click.option("--seeds", "seed_counts", default="3,5,10", show_default=True, metavar="N,N,...",
-              help="Seeds per cell and task at which the power is measured.")
-def bench_verdicts(grids_dir, sims, reps, level, seed_counts):
-    """Calibrate the claim verdicts on simulated studies of the grids (study.simulate's plant, drawn as arrays):
-    the rate of wrong HOLDS or CONTRADICTED per claim and part under the null profile (at the grids' seeds), and
-    the power, how often each claim HOLDS under as_paper, at each number of seeds (prints figures)."""
-    import time
+def _verdicts(store, finding, level, reps, seed):
+    from study.reports import claims as verdicts
 
-    import pandas as pd
-
-    from study.reports import calibration
-    from study.reports.render import to_markdown
-
-    t = time.perf_counter()
-    by_claim, by_part = calibration.wrong_rates(grids_dir, sims, reps=reps, level=level)
-    click.echo(f"null profile, {sims} simulated studies at the grids' seeds, {reps} repetitions, level {level:g}: "
-               f"{time.perf_counter() - t:.1f} s; wrong verdicts per part: mean {by_part.wrong.mean():.3f}, "
-               f"max {by_part.wrong.max():.3f} over {len(by_part)} parts")
-    click.echo(to_markdown(by_claim[["claim", "wrong", "holds", "contradicted", "sims"]]))
-    click.echo(to_markdown(by_part[["claim", "part", "wrong", "holds", "contradicted"]]))
-    rows = []
-    for n in (int(x) for x in seed_counts.split(",") if x.strip()):
-        t = time.perf_counter()
-        got = calibration.power(grids_dir, sims, n, reps=reps, level=level)
-        click.echo(f"as_paper at {n} seeds: {time.perf_counter() - t:.1f} s")
-        rows.append(got.set_index("claim").holds.rename(f"HOLDS at {n} seeds"))
-    click.echo("power: how often each claim HOLDS under as_paper")
-    click.echo(to_markdown(pd.concat(rows, axis=1).reset_index()))
+    by_claim, by_part = verdicts.verdicts(verdicts.StoreSource(store), verdicts.select(finding), level, reps, seed)
+    _echo(*verdicts.lines(by_claim, by_part, level))
 
 
-@click.command("adaptive")
-@_simulation_options(50, 1, "grid and profile")
-@click.option("--waves", default="3,5,10", show_default=True, metavar="N,N,...",
-              help="Seed counts of the waves (a grid of fewer seeds: those under its count, then its count).")
-@click.option("--plant", "plants", default="as_paper,null", show_default=True, metavar="NAME,...",
-              help="Plant profiles simulated (study.simulate).")
-def bench_adaptive(grids_dir, sims, reps, waves, plants):
-    """Rehearse adaptive studies on simulated paper grids (study.adaptive): per grid and plant, how often the
-    adaptive study's verdict of a claim part equals the full study's, how often either decides (wrong under
-    null: the adaptive one at any look), and the share of the full grid's GPU-hours it uses (prints figures)."""
-    import time
+def _everything(ctx, out_dir, jobs, version):
+    from study.reports.build import not_drawn, report_all, summary
 
-    import pandas as pd
-
-    from study import adaptive
-    from study.reports.calibration import grid_file
-    from study.reports.render import to_markdown
-
-    asked = [int(x) for x in waves.split(",") if x.strip()]
-    rows = []
-    for study in sorted({c.study for c in adaptive.cl.CLAIMS.values()}):
-        path = Path(grids_dir) / f"{study}.yaml"
-        if not path.exists():
-            continue
-        seeds = len(grid_file(path).seeds)
-        own = tuple([w for w in asked if w < seeds] + [seeds])
-        for plant in plants.split(","):
-            t = time.perf_counter()
-            got = adaptive.rehearse(grids_dir, study, plant.strip(), sims, own, reps=reps)
-            rows.append({**got, "waves": "/".join(map(str, own)), "seconds": round(time.perf_counter() - t, 1)})
-    table = pd.DataFrame(rows)
-    click.echo(to_markdown(table[["study", "plant", "waves", "parts", "sims", "agreement", "decided_any_look",
-                                  "decided_full", "gpu_share", "seconds"]]))
-    for plant, group in table.groupby("plant", sort=False):
-        weight = group.parts * group.sims
-        click.echo(f"{plant}: agreement {(group.agreement * weight).sum() / weight.sum():.3f} of claim parts, "
-                   f"GPU-hours {(group.gpu_share * group.frames).sum() / group.frames.sum():.3f} of the full "
-                   f"grids' ({len(group)} grids, {sims} studies each)")
+    done = report_all(ctx, out_dir, version, jobs=jobs)
+    for study, files in done.own.items():
+        click.echo(f"your study {study}: " + " ".join(str(f) for f in files))
+    _echo(*(line for line in [*done.lines, *summary(ctx, done.outcomes), not_drawn(done.empty)] if line))
+    _echo(*(path for o in done.outcomes for path in o.files), *done.index)
 
 
+report_old.add_old_spellings(report)
 COMMANDS = [report]
-BENCH_COMMANDS = [bench_report, bench_verdicts, bench_adaptive]

@@ -168,13 +168,13 @@ def _section(o, out_dir: Path) -> str:
 
 
 AGGREGATE = "aggregate.png"
-"""What ``study report --study S --aggregate --out DIR/S`` writes beside the index in ``DIR``."""
+"""What ``study report aggregate S --out DIR/S`` writes beside the index in ``DIR``."""
 
 
 def _aggregates(studies: Sequence[str], out_dir: Path) -> str:
-    """rliable's aggregate figure of each study, where ``study report --aggregate`` has written one beside the
-    page (it bootstraps every cell, minutes per large study, so ``--all`` does not draw it), with its date;
-    for the others, the command that draws it."""
+    """rliable's aggregate figure of each study, where ``study report aggregate`` has written one beside the
+    page (it bootstraps every cell, minutes per large study, so ``study report paper`` does not draw it), with
+    its date; for the others, the command that draws it."""
     body = ["<section class='artifact' id='aggregates'><h2>rliable's aggregate metrics per study</h2>"
             "<p class='caption'>Median, IQM, mean and optimality gap with 95% intervals, performance profiles and "
             "each cell's probability of improvement over w/o DA, for every cell of a study.</p>"]
@@ -188,8 +188,8 @@ def _aggregates(studies: Sequence[str], out_dir: Path) -> str:
                         f"<p><a href='{rel}' title='full size'><img src='{rel}' alt='aggregate metrics of "
                         f"{_e(study)}'></a></p>")
         else:
-            body.append(f"<p class='behind'>{_e(study)}: not drawn yet: <code>study report --study {_e(study)} "
-                        f"--aggregate --out {_e((out_dir / study).as_posix())}</code></p>")
+            body.append(f"<p class='behind'>{_e(study)}: not drawn yet: <code>study report aggregate {_e(study)} "
+                        f"--out {_e((out_dir / study).as_posix())}</code></p>")
     return "".join(body) + "</section>"
 
 

@@ -75,10 +75,10 @@ def test_report_of_a_simulated_fidelity_study_draws_both_curves_and_says_the_ver
         return out.stdout
 
     study("launch", str(GRID), "--db", db, "--executor", "simulate", "--no-progress", "--run-root", "runs")
-    out = study("report", "--study", "fidelity", "--db", db, "--out", "rep", "--reps", "200", "--jobs", "1")
+    out = study("report", "study", "fidelity", "--db", db, "--out", "rep", "--reps", "200")
     assert "no finished run of ours" not in out and "no published point at 60,000" in out  # not imported yet
     study("import", "drqv2-curves", str(CURVE), "--db", db)
-    out = study("report", "--study", "fidelity", "--db", db, "--out", "rep", "--reps", "200", "--jobs", "1")
+    out = study("report", "study", "fidelity", "--db", db, "--out", "rep", "--reps", "200")
     verdict = next(line for line in out.splitlines() if line.startswith("fidelity verdict"))
     # the simulator plants returns far below DrQ-v2's on this task: a fidelity run would fail
     assert "3 counted runs" in verdict and "FAIL: below the published band at 60,000 frames" in verdict

@@ -140,7 +140,7 @@ def test_reports_of_every_study_go_to_folders_of_their_own_and_never_outside(tmp
     con.commit()
     con.close()
     out = tmp_path / "reports"
-    code, said = study_main(monkeypatch, capsys, "report", "--db", url, "--out", str(out), "--reps", "100",
+    code, said = study_main(monkeypatch, capsys, "report", "study", "--db", url, "--out", str(out), "--reps", "100",
                             "--run-root", str(tmp_path / "runs"))
     assert code == 0 and "Traceback" not in said, said
     assert "warning: study '../escaped'" in said and "not reported: a study name is" in said
@@ -200,7 +200,7 @@ def test_a_text_file_named_db_is_one_line(tmp_path, monkeypatch, capsys):
 def test_report_into_an_unwritable_place_is_one_line(tmp_path, monkeypatch, capsys):
     url = build_small_db(tmp_path / "r.db")
     (tmp_path / "file").write_text("a file, not a folder")
-    code, out = study_main(monkeypatch, capsys, "report", "--db", url, "--study", "small", "--out",
+    code, out = study_main(monkeypatch, capsys, "report", "study", "small", "--db", url, "--out",
                            str(tmp_path / "file" / "reports"), "--reps", "100", "--run-root", str(tmp_path / "runs"))
     one_line_error(code, out, str(tmp_path / "file"))
 

@@ -97,7 +97,7 @@ def test_a_users_op_trains_through_the_local_executor_and_its_curve_and_figure_c
     episodes = store.episodes_frame("mine")
     assert sorted(episodes.frame.unique()) == [0, 500, 1000] and episodes["return"].notna().all()
     out = tmp_path / "report"
-    report = subprocess.run(study_cmd("report", "--study", "mine", "--out", str(out), "--run-root",
+    report = subprocess.run(study_cmd("report", "study", "mine", "--out", str(out), "--run-root",
                                       str(tmp_path / "runs")), env=subprocess_env, cwd=tmp_path,
                             capture_output=True, text=True, timeout=300)
     assert report.returncode == 0, report.stdout + report.stderr

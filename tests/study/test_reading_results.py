@@ -56,7 +56,7 @@ def test_a_filter_of_a_known_value_with_no_run_now_is_an_empty_table(micro):
 def test_the_notebook_gives_the_reports_numbers(micro, tmp_path):
     url, run_root = micro
     out = tmp_path / "report"
-    reported = CliRunner().invoke(cli, ["report", "--db", url, "--study", "micro", "--out", str(out),
+    reported = CliRunner().invoke(cli, ["report", "study", "micro", "--db", url, "--out", str(out),
                                         "--reps", str(REPS), "--run-root", run_root], catch_exceptions=False)
     assert reported.exit_code == 0, reported.output
     table = pd.read_csv(out / "final_returns.csv").set_index("cell")
@@ -72,7 +72,7 @@ def test_the_notebook_gives_the_reports_numbers(micro, tmp_path):
 
 def test_report_of_a_study_prints_its_table(micro, tmp_path, monkeypatch, capsys):
     url, run_root = micro
-    code, out = study_main(monkeypatch, capsys, "report", "--db", url, "--study", "micro", "--out", str(tmp_path),
+    code, out = study_main(monkeypatch, capsys, "report", "study", "micro", "--db", url, "--out", str(tmp_path),
                            "--reps", str(REPS), "--run-root", run_root)
     assert code == 0, out
     policy = next(line for line in out.splitlines() if line.startswith("what counts: "))
@@ -85,14 +85,14 @@ def test_report_of_a_study_prints_its_table(micro, tmp_path, monkeypatch, capsys
 
 
 def test_report_of_an_unknown_study_is_one_line_and_nothing_else(micro, tmp_path, monkeypatch, capsys):
-    code, out = study_main(monkeypatch, capsys, "report", "--db", micro[0], "--study", "mikro", "--out",
+    code, out = study_main(monkeypatch, capsys, "report", "study", "mikro", "--db", micro[0], "--out",
                            str(tmp_path), "--run-root", micro[1])
     one_line_error(code, out, "no study 'mikro'", "studies there: micro")
     assert len(out.strip().splitlines()) == 1 and not any(tmp_path.iterdir())
 
 
 def test_the_paper_table_names_the_budget_of_the_runs_it_holds(micro, tmp_path, monkeypatch, capsys):
-    code, out = study_main(monkeypatch, capsys, "report", "--db", micro[0], "--table", "DM Control Results",
+    code, out = study_main(monkeypatch, capsys, "report", "paper", "--db", micro[0], "--table", "DM Control Results",
                            "--study", "micro", "--out", str(tmp_path), "--reps", str(REPS), "--run-root", micro[1])
     assert code == 0, out
     header = next(line for line in (tmp_path / "dm_control_results.md").read_text().splitlines()

@@ -253,7 +253,7 @@ def test_the_site_reads_well_in_a_real_browser(rehearsal):
         if art.kind == "figure":
             assert f"<a href='{art.stem}.png'" in page, art.label
     assert "<img src='motivation/aggregate.png'" in page  # the aggregate figure a study has, linked (and loaded)
-    assert "not drawn yet: <code>study report --study hardness --aggregate" in page  # the command for the others
+    assert "not drawn yet: <code>study report aggregate hardness --out" in page  # the command for the others
 
 
 def test_the_browser_check_fails_on_a_broken_image_and_overflowing_text(rehearsal, tmp_path):

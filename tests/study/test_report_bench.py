@@ -38,7 +38,7 @@ def test_bench_simulates_the_grids_it_is_given_and_reports_as_the_command_does(r
     assert re.search(r"--aggregate --study motivation \(2 cells\): .* rliable's own functions on the same 2 matrices: "
                      r".* s \(CPU .* s\): --aggregate [\d.]+x faster, its statistics [\d.]+x", bench.output), bench.output
     assert (tmp_path / "a" / "aggregate" / "motivation" / "aggregate.csv").exists()
-    invoke(runner, "--all", "--db", f"sqlite:///{db}", "--out", str(tmp_path / "b"), "--reps", "100", "--jobs", "1")
+    invoke(runner, "paper", "--db", f"sqlite:///{db}", "--out", str(tmp_path / "b"), "--reps", "100", "--jobs", "1")
     a, b = tmp_path / "a", tmp_path / "b"
 
     def artifacts(out: Path) -> str:  # the index's table of artifacts drawn, the numbers behind each, and the rest

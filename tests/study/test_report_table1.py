@@ -54,7 +54,7 @@ def test_table1_from_paper_valued_runs_reproduces_the_paper(tmp_path):
                       ("test", records.finish(spec.run_id, attempt, frames=FRAMES, wall_seconds=1.0))])
 
     _register()
-    result = CliRunner().invoke(cli, ["report", "--table", "DM Control Results", "--study", "t1", "--db", url,
+    result = CliRunner().invoke(cli, ["report", "paper", "--table", "DM Control Results", "--study", "t1", "--db", url,
                                       "--out", str(tmp_path / "out"), "--jobs", "1"], catch_exceptions=False)
     assert result.exit_code == 0, result.output
     table = pd.read_csv(tmp_path / "out" / "dm_control_results.csv")

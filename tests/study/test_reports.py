@@ -98,7 +98,7 @@ def test_all_leads_with_the_users_own_study_and_lists_artifacts_without_runs_in_
     """On a database of a user's own grid (micro) and a paper study with no run started (motivation), ``--all``
     reports micro first (its curves and table), draws the illustrations, and names every other artifact in one
     line instead of drawing "no runs yet"."""
-    out = invoke(runner, "--all", "--db", micro_db, "--out", str(tmp_path), "--reps", "200", "--jobs", "2").output
+    out = invoke(runner, "paper", "--db", micro_db, "--out", str(tmp_path), "--reps", "200", "--jobs", "2").output
     a = tmp_path
     drawn = [x for x in load_all().values() if x.study is None]
     names = {p.name for p in a.iterdir()}
@@ -122,9 +122,9 @@ def test_all_leads_with_the_users_own_study_and_lists_artifacts_without_runs_in_
 
 
 def test_study_override_draws_micro_runs_into_an_artifact(micro_db, runner, tmp_path):
-    invoke(runner, "--figure", "Motivation", "--study", "micro", "--db", micro_db, "--out", str(tmp_path), "--jobs", "1")
+    invoke(runner, "paper", "--figure", "Motivation", "--study", "micro", "--db", micro_db, "--out", str(tmp_path), "--jobs", "1")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["motivation.pdf", "motivation.png"]
-    out = invoke(runner, "--table", "table:DMC", "--study", "micro", "--db", micro_db, "--out", str(tmp_path),
+    out = invoke(runner, "paper", "--table", "table:DMC", "--study", "micro", "--db", micro_db, "--out", str(tmp_path),
                  "--jobs", "1").output
     assert "table:DMC [micro]: ok, 4 runs, 2 seeds" in out
     assert "excluded 1 run(s) of micro: status failed" in out
@@ -134,31 +134,31 @@ def test_study_override_draws_micro_runs_into_an_artifact(micro_db, runner, tmp_
 
 
 def test_finding_3_writes_the_spatial_figures_and_nothing_else(micro_db, runner, tmp_path):
-    invoke(runner, "--finding", "3", "--db", micro_db, "--out", str(tmp_path), "--reps", "100", "--jobs", "1")
+    invoke(runner, "paper", "--finding", "3", "--db", micro_db, "--out", str(tmp_path), "--reps", "100", "--jobs", "1")
     stems = ["spatial_diversity", "fig_spatial_cup", "fig_spatial_finger", "fig_spatial_cheetah"]
     assert {p.name for p in tmp_path.iterdir()} == {f"{s}.{e}" for s in stems for e in ("png", "pdf")}
 
 
 def test_default_out_is_reports_per_study(micro_db, runner, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    invoke(runner, "--figure", "spatial diversity", "--db", micro_db, "--jobs", "1")
+    invoke(runner, "paper", "--figure", "spatial diversity", "--db", micro_db, "--jobs", "1")
     assert (tmp_path / "reports" / "spatial" / "spatial_diversity.png").exists()
 
 
 def test_per_study_report_is_kept(micro_db, runner, tmp_path):
-    out = invoke(runner, "--study", "micro", "--db", micro_db, "--out", str(tmp_path), "--reps", "100").output
+    out = invoke(runner, "study", "micro", "--db", micro_db, "--out", str(tmp_path), "--reps", "100").output
     assert {p.name for p in tmp_path.iterdir()} >= {"learning_curves.png", "final_returns.csv"}
     assert "final_returns.md" in out
 
 
 def test_list_says_what_each_artifact_needs_and_has(micro_db, runner):
-    out = invoke(runner, "--list", "--db", micro_db).output
+    out = invoke(runner, "list", "--db", micro_db).output
     assert "| Spatial Diversity | figure | 3 | spatial | 0/0 | 0/0 |" in out
     assert "| Motivation | figure |  | motivation | 0/2 | 0/2 |" in out
 
 
 def test_unknown_names_are_errors_that_list_the_valid_ones(micro_db, runner):
-    result = runner.invoke(cli, ["report", "--figure", "Nope", "--db", micro_db])
+    result = runner.invoke(cli, ["report", "paper", "--figure", "Nope", "--db", micro_db])
     assert result.exit_code != 0
     assert "no figure 'Nope'; valid:" in str(result.exception) and "Spatial Diversity" in str(result.exception)
 
@@ -235,21 +235,21 @@ def test_paper_data_is_packaged():
 
 
 def test_compare_two_cells(micro_db, runner, tmp_path):
-    out = invoke(runner, "--study", "micro", "--compare", "augmentation=pad_crop", "augmentation=none", "--db",
+    out = invoke(runner, "compare", "micro", "augmentation=pad_crop", "augmentation=none", "--db",
                  micro_db, "--out", str(tmp_path), "--reps", "100").output
     assert "compare_augmentation_pad_crop_vs_augmentation_none.png" in out
     md = (tmp_path / "compare_augmentation_pad_crop_vs_augmentation_none.md").read_text()
     assert "| P(augmentation=pad_crop > augmentation=none) | 4 | 1 | 0.5 |" in md  # --protocol episodes: a row per episode
-    bad = runner.invoke(cli, ["report", "--study", "micro", "--compare", "x", "augmentation=none", "--db", micro_db])
+    bad = runner.invoke(cli, ["report", "compare", "micro", "x", "augmentation=none", "--db", micro_db])
     assert bad.exit_code != 0 and "no cell 'x' in study 'micro'" in str(bad.exception)
 
 
 def test_aggregate_metrics_of_every_cell(micro_db, runner, tmp_path):
-    """--aggregate: rliable's four metrics with intervals for every cell, profiles, and improvement over w/o DA;
+    """``report aggregate``: rliable's four metrics with intervals for every cell, profiles, and improvement over w/o DA;
     the IQM is the value worked out by hand from the scores the fixture wrote."""
     import pandas as pd
 
-    out = invoke(runner, "--study", "micro", "--aggregate", "--db", micro_db, "--out", str(tmp_path), "--reps",
+    out = invoke(runner, "aggregate", "micro", "--db", micro_db, "--out", str(tmp_path), "--reps",
                  "100").output
     assert "aggregate.png" in out and (tmp_path / "aggregate.pdf").exists()
     table = pd.read_csv(tmp_path / "aggregate.csv")
@@ -264,5 +264,3 @@ def test_aggregate_metrics_of_every_cell(micro_db, runner, tmp_path):
     got = table[(table.cell == "augmentation=pad_crop") & (table.metric == "IQM")].iloc[0]
     assert got.value == pytest.approx(0.3015) and got.low <= got.value <= got.high
     assert np.isfinite(table.value).all()
-    bad = runner.invoke(cli, ["report", "--aggregate", "--db", micro_db])
-    assert bad.exit_code != 0 and "--aggregate needs --study" in bad.output

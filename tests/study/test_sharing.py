@@ -71,10 +71,10 @@ def test_motivation_after_dmc_trains_nothing_new(tmp_path):
 
     # both studies' reports read the shared runs: the Motivation figure (study motivation) and dmc's own
     out = tmp_path / "reports"
-    rep = CliRunner().invoke(cli.cli, ["report", "--db", url, "--figure", "Motivation", "--out", str(out),
+    rep = CliRunner().invoke(cli.cli, ["report", "paper", "--db", url, "--figure", "Motivation", "--out", str(out),
                                        "--reps", "100", "--run-root", str(root)])
     assert rep.exit_code == 0 and "Motivation [motivation]: ok, 2 runs, 1 seeds" in rep.output, rep.output
-    per_study = CliRunner().invoke(cli.cli, ["report", "--db", url, "--study", "motivation", "--out",
+    per_study = CliRunner().invoke(cli.cli, ["report", "study", "motivation", "--db", url, "--out",
                                              str(tmp_path / "motivation"), "--reps", "100", "--run-root", str(root)])
     assert per_study.exit_code == 0, per_study.output
     table = (tmp_path / "motivation" / "final_returns.md").read_text()

@@ -110,6 +110,6 @@ def test_unfinished_runs_say_how_many_a_claim_still_needs(tmp_path):
     assert row.runs == 6 and row.seeds == 3 and row.excluded == 2 and "status pending 2" in row.needs
     absent = table.set_index("claim").loc["finding-1"]
     assert absent.verdict == v.MISSING and absent.needs == "study hardness not in the database"
-    out = CliRunner().invoke(cli, ["report", "--db", url, "--claims", "--reps", "300"], catch_exceptions=False)
+    out = CliRunner().invoke(cli, ["report", "claims", "--db", url, "--reps", "300"], catch_exceptions=False)
     assert out.exit_code == 0 and "| scalability-quantities |" in out.output and "| MISSING |" in out.output
     assert "2 runs excluded (status pending 2)" in out.output and out.output.startswith("SIMULATED DATA")
