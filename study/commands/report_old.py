@@ -59,7 +59,9 @@ def add_old_spellings(group: click.Group) -> None:
             if isinstance(param, click.Option):
                 options.setdefault(param.name, param)
     group.add_command(_OldSpelling(OLD, params=[*options.values(), *_OLD_ONLY], hidden=True,
-                                    callback=click.pass_context(_run_old_spelling)))
+                                   callback=click.pass_context(_run_old_spelling),
+                                   help="The spellings of `study report` from before its subcommands, for this "
+                                        "release: each runs its new spelling and says which on stderr."))
 
 
 def _run_old_spelling(ctx: click.Context, **given) -> None:
