@@ -105,13 +105,13 @@ def paper(figures, tables, finding, study_name, out_dir, jobs, level, db_url, ru
               help="Output folder. Default: reports/NAME/; without NAME, OUT/<study>/ for each study "
                    "(OUT: reports).")
 @_options(*_STATISTICS)
-def study_report(study_name, out_dir, db_url, run_root, **statistics):
+def per_study(study_name, out_dir, db_url, run_root, **statistics):
     """Per study NAME (default: every study), learning curves and a table of final returns with IQM and 95%
     CIs, with the study's own artifacts (e.g. the fidelity verdict)."""
     from study.errors import ConfigError
     from study.names import study_name_problem
     from study.reports import data as study_data
-    from study.reports.studies import study_report as write
+    from study.reports.studies import study_report
 
     ctx = _context(db_url, run_root, **statistics)
     known = ctx.store.studies()
@@ -128,7 +128,7 @@ def study_report(study_name, out_dir, db_url, run_root, **statistics):
             continue
         # one study: into --out itself; every study: each into a folder of its own, never over another's
         out = out_dir if study_name and out_dir else Path(out_dir or "reports") / name
-        paths, lines = write(ctx, name, out)  # with its own artifacts, e.g. the fidelity verdict
+        paths, lines = study_report(ctx, name, out)  # with its own artifacts, e.g. the fidelity verdict
         _echo(*lines, *paths)
 
 
@@ -195,10 +195,10 @@ def _echo(*lines) -> None:
 
 
 def _verdicts(store, finding, level, reps, seed):
-    from study.reports import claims as verdicts
+    from study.reports.claims import StoreSource, lines, select, verdicts
 
-    by_claim, by_part = verdicts.verdicts(verdicts.StoreSource(store), verdicts.select(finding), level, reps, seed)
-    _echo(*verdicts.lines(by_claim, by_part, level))
+    by_claim, by_part = verdicts(StoreSource(store), select(finding), level, reps, seed)
+    _echo(*lines(by_claim, by_part, level))
 
 
 def _everything(ctx, out_dir, jobs, version):
