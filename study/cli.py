@@ -24,17 +24,21 @@ def register_commands() -> None:
     """Add every command family of :mod:`study.commands` to the ``study`` group (again: no change); ``main`` does it
     first, and so does whatever runs :data:`cli` itself (tests: ``CliRunner().invoke(cli, ...)``)."""
     # Imported here so that `study --help` stays cheap and each module stays independent.
-    from study.commands import augment as augment_cmds
-    from study.commands import bench_agent as bench_agent_cmds
-    from study.commands import db as db_cmds
-    from study.commands import doctor as doctor_cmds
-    from study.commands import export as export_cmds
-    from study.commands import logs as logs_cmds
-    from study.commands import report as report_cmds
-    from study.commands import runs as run_cmds
+    from study.commands import (
+        augment,
+        bench_agent,
+        bench_report,
+        db,
+        doctor,
+        export,
+        gc,
+        launch,
+        logs,
+        report,
+        status,
+    )
 
-    for module in (run_cmds, report_cmds, augment_cmds, db_cmds, export_cmds, bench_agent_cmds, doctor_cmds,
-                   logs_cmds):
+    for module in (launch, status, gc, report, bench_report, augment, db, export, bench_agent, doctor, logs):
         for command in getattr(module, "COMMANDS", ()):
             cli.add_command(command)
         for command in getattr(module, "BENCH_COMMANDS", ()):

@@ -177,7 +177,7 @@ def final_scores(db=None, *, scale: float | None = None, protocol: str = PROTOCO
 
 def verdicts(db=None, *, level: float = 0.05, reps: int = 2000, seed: int = 0, finding: int | None = None,
              claims: list[str] | None = None, parts: bool = False) -> pd.DataFrame:
-    """The verdict on each claim of the paper (``study report --claims``): claim, title, verdict (HOLDS,
+    """The verdict on each claim of the paper (``study report claims``): claim, title, verdict (HOLDS,
     CONTRADICTED, UNDECIDED, MISSING), parts, holds, contradicted, undecided, missing, effect, low, high (the
     ``1 - level`` interval of the first deciding part), runs, seeds, excluded, needs, figure, study, finding.
     ``parts=True``: one row per part instead (claim, part, detail, effect, low, high, relative, verdict, runs,

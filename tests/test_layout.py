@@ -87,17 +87,10 @@ def test_every_module_of_study_is_in_a_stage():
     assert strays == []
 
 
-UPWARD_TO_MEND = [  # being mended: each entry goes when its arrow does; none may be added
-]
-CYCLES_TO_MEND = [  # being mended, likewise
-    ["study.cli", "study.commands.runs"],
-]
-
-
 def test_no_stage_imports_a_stage_above_it():
     upward = sorted(f"{a} -> {b}" for a, b in graph().edges
                     if stage(a) is not None and stage(b) is not None and stage(b) > stage(a))
-    assert upward == UPWARD_TO_MEND
+    assert upward == []
 
 
 def test_agent_never_imports_study():
@@ -106,7 +99,7 @@ def test_agent_never_imports_study():
 
 def test_no_module_imports_itself_through_others():
     cycles = sorted(sorted(c) for c in nx.strongly_connected_components(graph()) if len(c) > 1)
-    assert cycles == CYCLES_TO_MEND
+    assert cycles == []
 
 
 def test_the_checker_sees_an_upward_arrow_and_a_cycle(tmp_path):
@@ -139,11 +132,5 @@ def sizes() -> tuple[list[str], list[str]]:
     return sorted(long_modules), sorted(long_functions)
 
 
-LONG_TO_MEND = (  # being mended, likewise
-    ["study.commands.runs"],
-    [],
-)
-
-
 def test_modules_and_functions_are_short_enough_to_read_in_one_sitting():
-    assert sizes() == LONG_TO_MEND
+    assert sizes() == ([], [])

@@ -1,4 +1,4 @@
-"""rliable's standard figures for every cell of a study (``study report --study S --aggregate``): the four
+"""rliable's standard figures for every cell of a study (``study report aggregate S``): the four
 aggregate metrics (median, IQM, mean, optimality gap) with 95% stratified-bootstrap intervals, performance
 profiles, and each cell's probability of improvement over the study's baseline (w/o DA where the study has
 it, else its first cell).

@@ -37,7 +37,7 @@ class Artifact:
     study: str | None
     """The study (grid stem) it is drawn from by default; None for illustrations and fixed tables."""
     needs: str
-    """What data it needs, in words (shown by ``study report --list``)."""
+    """What data it needs, in words (shown by ``study report list``)."""
     func: Callable
     finding: int | None = None
     grid: tuple[int, int] = (1, 1)
@@ -52,7 +52,7 @@ class Artifact:
     """It draws every run of its study (e.g. the hyper-parameter tables), whatever the cells."""
     also: tuple[str, ...] = ()
     """Other studies whose runs it draws too, selected by the same ``draws``, where the database holds them (Table 1's
-    opt-in w/o DA column, grids/dmc_without_da.yaml); not when ``study report --study`` names the study to draw."""
+    opt-in w/o DA column, grids/dmc_without_da.yaml); not when ``study report paper --study`` names the study to draw."""
 
     @property
     def title(self) -> str:
@@ -108,7 +108,7 @@ STUDY_ARTIFACTS: dict[str, list[Callable]] = {}
 
 def study_artifact(study: str) -> Callable:
     """Register an artifact of our own (not the paper's: no LaTeX label, caption or index entry) drawn by the
-    per-study report of ``study`` (``study report --study NAME``) beside its curves and table; the lines it
+    per-study report of ``study`` (``study report study NAME``) beside its curves and table; the lines it
     returns are printed, e.g. the fidelity verdict."""
 
     def add(func: Callable) -> Callable:

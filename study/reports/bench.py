@@ -1,5 +1,5 @@
 """``study bench report``: the paper-scale database of every grid in ``grids/``, simulated (study.job.simulate),
-the time of ``study report --all`` on it, of ``study report --study S --aggregate`` for every study, and of the
+the time of ``study report paper`` on it, of ``study report aggregate S`` for every study, and of the
 same aggregate computations through rliable's own functions (``get_interval_estimates`` per cell and metric
 function, as rliable is meant to be called), on the same matrices in the same run.
 
@@ -86,7 +86,7 @@ def time_aggregates(store, reps: int, out_dir: Path, rliable_studies: set[str] |
 
 
 def time_verdicts(store, reps: int) -> str:
-    """The verdict on every claim (``study report --claims``), from reading the database to the table."""
+    """The verdict on every claim (``study report claims``), from reading the database to the table."""
     from study.read import claim_verdicts
 
     (by_claim, by_part), wall, cpu = _timed(claim_verdicts.verdicts, claim_verdicts.StoreSource(store), None,
@@ -115,7 +115,7 @@ def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int | None, r
     total, cpu = time.perf_counter() - t, _cpu_seconds() - cpu
     load = os.getloadavg()[0]
     drawn = sum(o.has_data for o in outcomes)
-    lines.append(f"study report --all: {total:.1f} s for {len(outcomes)} artifacts ({drawn} with data; "
+    lines.append(f"study report paper: {total:.1f} s for {len(outcomes)} artifacts ({drawn} with data; "
                  f"{len(done.empty)} without runs not drawn) and {len(done.own)} studies of no artifact, "
                  f"{reps} bootstrap repetitions, {jobs} processes; target < 30 s on 2 cores")
     per_study: dict[str, float] = {}

@@ -86,7 +86,7 @@ def without_runs(ctx: Context, artifacts: list[Artifact]) -> list[Artifact]:
 
 @dataclasses.dataclass
 class Everything:
-    """What ``study report --all`` wrote."""
+    """What ``study report paper`` wrote."""
 
     outcomes: list[Outcome]
     """The paper's artifacts drawn."""
@@ -100,7 +100,7 @@ class Everything:
 
 
 def report_all(ctx: Context, out: str | None, code_version: str, jobs: int = 1) -> Everything:
-    """``study report --all``: the per-study report of each of the user's own studies (first), every paper
+    """``study report paper``: the per-study report of each of the user's own studies (first), every paper
     artifact whose studies have runs, and the index listing the rest in one line."""
     from study.names import study_name_problem
     from study.reports.studies import study_report

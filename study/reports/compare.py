@@ -1,5 +1,5 @@
 """Any two cells of a study side by side: IQMs with intervals, performance profiles and the
-probability of improvement (``study report --study S --compare CELL_A CELL_B``)."""
+probability of improvement (``study report compare S CELL_A CELL_B``)."""
 
 from __future__ import annotations
 

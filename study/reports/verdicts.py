@@ -1,4 +1,4 @@
-"""The verdicts on the paper's claims as the reports print them: a text table (``study report --claims``) and
+"""The verdicts on the paper's claims as the reports print them: a text table (``study report claims``) and
 the report site's panel (:func:`panel_html`). The verdicts: :mod:`study.read.claim_verdicts`."""
 
 from __future__ import annotations

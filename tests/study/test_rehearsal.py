@@ -94,7 +94,7 @@ def rehearsal(tmp_path_factory, grids):
     simulate_grids(GRIDS, url, root / "runs", seeds=2, evaluations=2)
     ctx = Context(Store(url), reps=200, check_text=True)  # each figure's texts, measured where it is drawn
     aggregate.write(ctx, "motivation", root / "reports" / "motivation")  # the site links it (its own command)
-    done = report_all(ctx, str(root / "reports"), "test", jobs=2)  # study report --all
+    done = report_all(ctx, str(root / "reports"), "test", jobs=2)  # study report paper
     assert not done.empty and set(done.own) == {"fidelity", "micro"}  # the grids no paper artifact draws
     small = {p.stem: load_grid(p, rehearsal_overrides(p, 2, 2)) for p in GRIDS}  # the grids as simulated
     return url, ctx, {o.artifact.label: o for o in done.outcomes}, small, root / "reports"
@@ -254,7 +254,7 @@ def test_the_site_reads_well_in_a_real_browser(rehearsal):
         if art.kind == "figure":
             assert f"<a href='{art.stem}.png'" in page, art.label
     assert "<img src='motivation/aggregate.png'" in page  # the aggregate figure a study has, linked (and loaded)
-    assert "not drawn yet: <code>study report --study hardness --aggregate" in page  # the command for the others
+    assert "not drawn yet: <code>study report aggregate hardness --out" in page  # the command for the others
 
 
 def test_the_browser_check_fails_on_a_broken_image_and_overflowing_text(rehearsal, tmp_path):

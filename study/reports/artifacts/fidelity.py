@@ -1,6 +1,6 @@
 """The fidelity verdict (grids/fidelity.yaml): does our DrQ-v2 learn as the published DrQ-v2 does?
 
-Part of the per-study report of study ``fidelity`` (``study report --study fidelity``): at each evaluated
+Part of the per-study report of study ``fidelity`` (``study report study fidelity``): at each evaluated
 frame, our mean return over counted runs with its 95% interval (Student t over seeds) beside DrQ-v2's
 published curve for the task (mean +- 1 std over its seeds: the band "985 +- 10 at 60k" is quoted as), read
 from the study ``study import drqv2-curves`` wrote. The verdict is judged at ``VERDICT_FRAME``: our mean

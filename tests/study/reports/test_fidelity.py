@@ -1,5 +1,5 @@
 """grids/fidelity.yaml and its verdict: the grid is DrQ-v2 as published under the paper's protocol, the tiny
-overrides of the GPU proof derive from it, and `study report --study fidelity` draws our curve against the
+overrides of the GPU proof derive from it, and `study report study fidelity` draws our curve against the
 imported published one and says whether ours is within the band at 60k frames (real SQLite, real CLI)."""
 
 from __future__ import annotations
@@ -75,10 +75,10 @@ def test_report_of_a_simulated_fidelity_study_draws_both_curves_and_says_the_ver
         return out.stdout
 
     study("launch", str(GRID), "--db", db, "--executor", "simulate", "--no-progress", "--run-root", "runs")
-    out = study("report", "--study", "fidelity", "--db", db, "--out", "rep", "--reps", "200", "--jobs", "1")
+    out = study("report", "study", "fidelity", "--db", db, "--out", "rep", "--reps", "200")
     assert "no finished run of ours" not in out and "no published point at 60,000" in out  # not imported yet
     study("import", "drqv2-curves", str(CURVE), "--db", db)
-    out = study("report", "--study", "fidelity", "--db", db, "--out", "rep", "--reps", "200", "--jobs", "1")
+    out = study("report", "study", "fidelity", "--db", db, "--out", "rep", "--reps", "200")
     verdict = next(line for line in out.splitlines() if line.startswith("fidelity verdict"))
     # the simulator plants returns far below DrQ-v2's on this task: a fidelity run would fail
     assert "3 counted runs" in verdict and "FAIL: below the published band at 60,000 frames" in verdict

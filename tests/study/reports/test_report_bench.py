@@ -1,5 +1,5 @@
 """``study bench report``: it simulates the grids it is given, times the report, and its index lists the artifacts
-and the numbers behind each as a ``study report --all`` of the same database does. (A file of its own: the slowest of the report tests, so that
+and the numbers behind each as a ``study report paper`` of the same database does. (A file of its own: the slowest of the report tests, so that
 ``pytest -n 2 --dist loadfile`` runs it beside tests/study/reports/test_reports.py rather than after it.)"""
 
 from __future__ import annotations
@@ -34,11 +34,11 @@ def test_bench_simulates_the_grids_it_is_given_and_reports_as_the_command_does(r
                           catch_exceptions=False)
     assert bench.exit_code == 0, bench.output
     assert "simulated 2 grids" in bench.output and "(18 runs, 3 cells)" in bench.output
-    assert "study report --all:" in bench.output and "CPU time of the report" in bench.output
+    assert "study report paper:" in bench.output and "CPU time of the report" in bench.output
     assert re.search(r"--aggregate --study motivation \(2 cells\): .* rliable's own functions on the same 2 matrices: "
                      r".* s \(CPU .* s\): --aggregate [\d.]+x faster, its statistics [\d.]+x", bench.output), bench.output
     assert (tmp_path / "a" / "aggregate" / "motivation" / "aggregate.csv").exists()
-    invoke(runner, "--all", "--db", f"sqlite:///{db}", "--out", str(tmp_path / "b"), "--reps", "100", "--jobs", "1")
+    invoke(runner, "paper", "--db", f"sqlite:///{db}", "--out", str(tmp_path / "b"), "--reps", "100", "--jobs", "1")
     a, b = tmp_path / "a", tmp_path / "b"
 
     def artifacts(out: Path) -> str:  # the index's table of artifacts drawn, the numbers behind each, and the rest
