@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from agent.errors import AugstudyError, ConfigError, UnknownKeyError
 
-__all__ = ["AugstudyError", "ConfigError", "UnknownKeyError", "GridError", "DatabaseError",
+__all__ = ["AugstudyError", "ConfigError", "UnknownKeyError", "GridError", "DatabaseError", "NoDatabaseError",
            "SchemaVersionError", "LaunchError", "LauncherSettingError", "RunClaimedError", "ClaimLostError",
            "PackFailedError", "RecordError", "ValueRefusedError", "JournalError", "JournalConflictError"]
 
@@ -20,6 +20,11 @@ class GridError(ConfigError):
 
 class DatabaseError(AugstudyError):
     """The results database cannot be used as asked (unreachable, locked for too long, ...)."""
+
+
+class NoDatabaseError(DatabaseError):
+    """The SQLite file a command would read does not exist (and the command does not create one): says what
+    creates it."""
 
 
 class RecordError(DatabaseError):

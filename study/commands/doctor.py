@@ -20,7 +20,7 @@ def check_db(db_url: str) -> tuple[str, str, str]:
     from sqlalchemy import text
 
     from agent.errors import AugstudyError
-    from study.errors import DatabaseError, SchemaVersionError
+    from study.errors import DatabaseError, NoDatabaseError, SchemaVersionError
     from study.store import Store
 
     try:
@@ -34,9 +34,9 @@ def check_db(db_url: str) -> tuple[str, str, str]:
             store.close()
     except SchemaVersionError as e:
         return FAIL, f"{db_url}: {e}", "run the command it names (study db upgrade) before launching jobs"
+    except NoDatabaseError:
+        return _creatable(db_url)
     except DatabaseError as e:
-        if "no results database" in str(e):
-            return _creatable(db_url)
         return FAIL, f"{db_url}: {e}", "check the --db URL / $AUGSTUDY_DB, the file's folder permissions, " \
                                       "or that the database server is up"
     except (AugstudyError, Exception) as e:  # any driver error means the same advice

@@ -26,7 +26,7 @@ from sqlalchemy.exc import ArgumentError, DataError, IntegrityError, NoSuchModul
 from sqlalchemy.exc import DatabaseError as SQLAlchemyDatabaseError
 from sqlalchemy.orm import Session, sessionmaker
 
-from study.errors import DatabaseError, ValueRefusedError
+from study.errors import DatabaseError, NoDatabaseError, ValueRefusedError
 from study.store import migrations
 from study.store.models import DatabaseInfoRow
 
@@ -175,7 +175,7 @@ class Database:
         parsed = make_url(self.url)
         if (not migrate and parsed.get_backend_name() == "sqlite" and parsed.database not in (None, "", ":memory:")
                 and not Path(parsed.database).exists()):
-            raise DatabaseError(f"no results database at {self.url}: run `study launch GRID` (or "
+            raise NoDatabaseError(f"no results database at {self.url}: run `study launch GRID` (or "
                                 f"`study db upgrade --db {self.url}`) to create it")
         try:
             self.engine = _engine_or_error(self.url, parsed)
