@@ -20,12 +20,13 @@ from study.grid import load_grid
 from study.store import Store, reading
 from tests.conftest import ROOT, study_cmd
 
-# action repeat 10: a 1000-frame episode is 100 agent steps; a checkpoint follows each evaluation
+# action repeat 10: a 1000-frame episode is 100 agent steps; a checkpoint follows each evaluation. The budget
+# leaves the job training for a while after its first checkpoint: a second launch starts and looks meanwhile.
 GRID = """\
 study: claims
 tasks: [cartpole_balance]
 seeds: [7]
-train_frames: 3000
+train_frames: 5000
 eval: {every_frames: 1000, episodes: 1}
 augmentation: {name: pad_crop, pad: 4}
 env: {action_repeat: 10, image_size: 32}
@@ -132,7 +133,7 @@ def test_a_run_trains_once_whatever_becomes_of_its_launcher_or_its_lease(tmp_pat
     store = Store(db)
     run = reading.runs(store, "claims").iloc[0]
     assert run.status == "done" and run.attempt == 1, run
-    assert reading.episodes(store, "claims").frame.tolist() == [0, 1000, 2000, 3000]
+    assert reading.episodes(store, "claims").frame.tolist() == [0, 1000, 2000, 3000, 4000, 5000]
     logs = "".join(p.read_text(errors="replace") for p in run_root.rglob("*_log.*"))
     assert "lost its claim" in logs, logs[-3000:]
     synced = subprocess.run(study_cmd("sync", "--db", db, "--run-root", str(run_root)), env=_env(),
