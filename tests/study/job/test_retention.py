@@ -16,7 +16,7 @@ import pytest
 from study.grid import load_grid
 from study.job.retention import HOLD_ENV, HOLD_FILE, checkpoint_of
 from study.store import Store
-from tests.conftest import ROOT
+from tests.study.processes import child_env
 from tests.study.tiny_grids import training_grid
 
 TINY = training_grid()
@@ -24,12 +24,9 @@ TINY = training_grid()
 
 def _study(tmp_path: Path, *args: str, env: dict | None = None, timeout: int = 300) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "study", *args, "--db", f"sqlite:///{tmp_path / 'db.sqlite'}",
-                           "--run-root", str(tmp_path / "runs")], cwd=tmp_path, env=env or _env(),
+                           "--run-root", str(tmp_path / "runs")], cwd=tmp_path, env=env or child_env(),
                           capture_output=True, text=True, timeout=timeout)
 
-
-def _env(**extra: str) -> dict:
-    return {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), **extra}
 
 
 def _rows(tmp_path: Path, run_id: str):
@@ -43,7 +40,7 @@ def test_sigkill_between_finish_and_release_leaves_a_done_run_that_gc_cleans(tmp
     run_dir = tmp_path / "runs" / "tiny" / run_id
     launch = subprocess.Popen([sys.executable, "-m", "study", "launch", str(grid), "--db",
                                f"sqlite:///{tmp_path / 'db.sqlite'}", "--run-root", str(tmp_path / "runs"),
-                               "--no-progress"], cwd=tmp_path, env=_env(**{HOLD_ENV: "1"}),
+                               "--no-progress"], cwd=tmp_path, env=child_env(**{HOLD_ENV: "1"}),
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.time() + 240
     while not (run_dir / HOLD_FILE).exists():  # the job holds after its finish record, before its release

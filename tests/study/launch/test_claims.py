@@ -10,7 +10,6 @@ import json
 import os
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
@@ -18,7 +17,8 @@ import pytest
 from agent.checkpoint import Checkpoint
 from study.grid import load_grid
 from study.store import Store, reading
-from tests.conftest import ROOT, study_cmd
+from tests.conftest import study_cmd
+from tests.study.processes import alive, child_env, until
 
 # action repeat 10: a 1000-frame episode is 100 agent steps; a checkpoint follows each evaluation. The budget
 # leaves the job training for a while after its first checkpoint: a second launch starts and looks meanwhile.
@@ -37,26 +37,9 @@ LEASE = 10  # seconds: heartbeats every 2 s
 
 
 def _env() -> dict:
-    return {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
-            "AUGSTUDY_LEASE_SECONDS": str(LEASE)}
+    return child_env(AUGSTUDY_LEASE_SECONDS=str(LEASE))
 
 
-def _until(what, seconds: float, step: float = 0.3):
-    deadline = time.time() + seconds
-    while time.time() < deadline:
-        value = what()
-        if value:
-            return value
-        time.sleep(step)
-    pytest.fail(f"not within {seconds} s: {what.__doc__}")
-
-
-def _alive(pid: int) -> bool:
-    """Whether ``pid`` runs (a zombie nobody reaped has ended)."""
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except (OSError, IndexError):
-        return False
 
 
 def _records(journal: Path) -> list[dict]:
@@ -87,7 +70,7 @@ def test_a_run_trains_once_whatever_becomes_of_its_launcher_or_its_lease(tmp_pat
                 return None
             return info is not None and info["frame"] >= 1000
 
-        _until(checkpointed, 240)
+        until(checkpointed, 240)
         job = Store(db).run_states([run_id])[run_id]["pid"]
         os.kill(first.pid, signal.SIGKILL)  # the launcher alone: its controller and job train on
         first.wait()
@@ -96,11 +79,11 @@ def test_a_run_trains_once_whatever_becomes_of_its_launcher_or_its_lease(tmp_pat
         again = subprocess.run(cmd, cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=120)
         assert again.returncode == 0, again.stdout + again.stderr
         assert "1 running elsewhere, 0 to launch" in again.stderr, again.stderr
-        assert _alive(job) and Store(db).run_states([run_id])[run_id]["status"] == "running"
+        assert alive(job) and Store(db).run_states([run_id])[run_id]["status"] == "running"
 
         # 2. the job frozen past its lease: a third launch takes the run and resumes it from its checkpoint
         os.kill(job, signal.SIGSTOP)
-        _until(lambda: Store(db).run_states([run_id])[run_id]["leased"] is None, LEASE + 10)
+        until(lambda: Store(db).run_states([run_id])[run_id]["leased"] is None, LEASE + 10)
         others.append(subprocess.Popen(cmd, cwd=tmp_path, env=_env(), start_new_session=True,
                                        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
 
@@ -109,13 +92,13 @@ def test_a_run_trains_once_whatever_becomes_of_its_launcher_or_its_lease(tmp_pat
             assert others[0].poll() is None, others[0].communicate()[0]
             return any(r["kind"] == "resume" for r in _records(journal))
 
-        _until(resumed, 120)
+        until(resumed, 120)
         os.kill(job, signal.SIGCONT)  # the frozen job wakes beside the one that took its run
         out = others[0].communicate(timeout=300)[0]
         assert others[0].returncode == 0, out
-        _until(lambda: not _alive(job), 60)
+        until(lambda: not alive(job), 60)
     finally:
-        if job is not None and _alive(job):
+        if job is not None and alive(job):
             os.kill(job, signal.SIGCONT)
             os.kill(job, signal.SIGKILL)
         for p in [first, *others]:

@@ -18,7 +18,8 @@ import pytest
 from agent.checkpoint import Checkpoint
 from study.grid import load_grid
 from study.store import Store, reading
-from tests.conftest import ROOT, study_cmd
+from tests.conftest import study_cmd
+from tests.study.processes import child_env, until
 
 # action repeat 10: a 1000-frame episode is 100 agent steps; a checkpoint follows each evaluation
 GRID = """\
@@ -37,8 +38,7 @@ STALLED = LEASE / 5 * 2.5
 
 
 def _env() -> dict:
-    return {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
-            "AUGSTUDY_LEASE_SECONDS": str(LEASE)}
+    return child_env(AUGSTUDY_LEASE_SECONDS=str(LEASE))
 
 
 def _status(db: str, run_root: Path) -> str:
@@ -47,15 +47,6 @@ def _status(db: str, run_root: Path) -> str:
     assert out.returncode == 0, out.stdout + out.stderr
     return out.stdout
 
-
-def _until(what, seconds: float, step: float = 0.3):
-    deadline = time.time() + seconds
-    while time.time() < deadline:
-        value = what()
-        if value:
-            return value
-        time.sleep(step)
-    pytest.fail(f"not within {seconds} s: {what.__doc__}")
 
 
 @pytest.mark.slow
@@ -79,13 +70,13 @@ def test_a_silent_run_is_stalled_then_preempted_and_retry_resumes_it(tmp_path):
                 return None
             return info is not None and info["frame"] >= 1000  # then the retry has one episode left to train
 
-        _until(checkpointed, 240)
+        until(checkpointed, 240)
         pid = Store(db).run_states([run_id])[run_id]["pid"]
         os.kill(pid, signal.SIGSTOP)  # alive but silent: no heartbeat, no record
-        until = reading.open_runs(Store(db), "stall").lease_until.iloc[0]  # naive UTC, as the database keeps time
+        lease_until = reading.open_runs(Store(db), "stall").lease_until.iloc[0]  # naive UTC, as the database keeps time
 
         def left() -> float:
-            return (until - pd.Timestamp.now(tz="UTC").tz_localize(None)).total_seconds()
+            return (lease_until - pd.Timestamp.now(tz="UTC").tz_localize(None)).total_seconds()
 
         # timed from the last heartbeat the database holds, not from the stop (a beat may be 4 s old by then):
         # status then judges half a lease before the lapse, however slowly a loaded host starts it

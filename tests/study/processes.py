@@ -1,0 +1,38 @@
+"""What the fault tests that drive real ``study`` processes share: the environment a child process runs in, a wait
+for a condition with a deadline, and whether a process still runs."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import ROOT
+
+
+def child_env(**extra: str) -> dict:
+    """This process's environment for a ``study`` child: this checkout on its path, headless rendering, and
+    ``extra`` (e.g. ``AUGSTUDY_LEASE_SECONDS``)."""
+    return {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), **extra}
+
+
+def until(what, seconds: float, step: float = 0.3):
+    """``what()``'s first truthy value, polled every ``step`` s; fails the test, naming ``what``'s docstring, when
+    none comes within ``seconds``."""
+    deadline = time.time() + seconds
+    while time.time() < deadline:
+        value = what()
+        if value:
+            return value
+        time.sleep(step)
+    pytest.fail(f"not within {seconds} s: {what.__doc__}")
+
+
+def alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie nobody reaped has ended)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
