@@ -1,6 +1,7 @@
 """`study --help` and every subcommand's --help describe every option."""
 
 import subprocess
+import sys
 
 import click
 import pytest
@@ -44,3 +45,11 @@ def test_help_through_the_real_entry_point(subprocess_env):
     for path, _ in COMMANDS:
         if len(path) == 1:
             assert path[0] in out.stdout
+
+
+def test_the_command_line_starts_without_torch(subprocess_env):
+    """Every command's module loads (as `study --help` loads them) without importing torch: reading a grid or
+    training does, on demand, so `study --help`, `status` and `logs` start in a moment."""
+    code = "import sys; from study.cli import register_commands; register_commands(); print('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], env=subprocess_env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False", out.stdout + out.stderr

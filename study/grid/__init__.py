@@ -13,20 +13,29 @@ that name them), ``profiles`` (``base:`` and merging), ``axes`` (axes, zip, excl
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from study.grid import assemble
-from study.grid import overrides as cli_overrides
-from study.grid.augmentations import AUG_PREFIX
-from study.grid.axes import MAX_RUNS, axis_names
 from study.grid.launcher_settings import EXECUTORS, LauncherSettings
-from study.grid.model import Cell, Grid, Probe, RunSpec, run_id
-from study.grid.syntax import TOP_KEYS, Source, parse_yaml, read_text
+
+if TYPE_CHECKING:
+    from study.grid.model import Grid
 
 __all__ = ["AUG_PREFIX", "EXECUTORS", "MAX_RUNS", "TOP_KEYS", "Cell", "Grid", "LauncherSettings", "Probe",
            "RunSpec", "axis_names", "load_grid", "parse_grid", "run_id"]
+
+_HEAVY = {"AUG_PREFIX": "augmentations", "MAX_RUNS": "axes", "axis_names": "axes", "TOP_KEYS": "syntax",
+          "Cell": "model", "Grid": "model", "Probe": "model", "RunSpec": "model", "run_id": "model"}
+"""Names imported when first asked for: reading a grid imports the augmentations (torch), which the launcher's
+settings, ``study --help`` and ``study status`` do not need."""
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _HEAVY:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{_HEAVY[name]}"), name)
 
 
 def load_grid(path: str | Path, overrides: dict[str, Any] | None = None, assignments: Sequence[str] = ()) -> Grid:
@@ -34,6 +43,8 @@ def load_grid(path: str | Path, overrides: dict[str, Any] | None = None, assignm
     such as ``eval`` key by key), e.g. ``{"seeds": 2, "eval": {"every_frames": 250000}}`` for a rehearsal
     at fewer seeds and evaluations; ``assignments`` are command-line overrides (``KEY=VALUE``:
     :mod:`study.grid.overrides`), recorded in the grid's text. Overridden values are validated like the file's."""
+    from study.grid.syntax import read_text
+
     path = Path(path)
     return parse_grid(read_text(path), str(path), overrides, assignments)
 
@@ -44,6 +55,10 @@ def parse_grid(text: str, source: str, overrides: dict[str, Any] | None = None,
     (:func:`study.grid.overrides.recorded`), then ``overrides`` and ``assignments``. ``import_plugins=False``
     for a grid's text read back from a database: one that names plugins is refused without importing them
     (importing a plugin runs its code)."""
+    from study.grid import assemble
+    from study.grid import overrides as cli_overrides
+    from study.grid.syntax import Source, parse_yaml
+
     text = cli_overrides.record(text, assignments)
     every, _body = cli_overrides.recorded(text, source)
     src = Source(parse_yaml(text, source), source)
