@@ -123,7 +123,9 @@ def _split(table: pd.DataFrame) -> pd.DataFrame:
 def wrong_rates(grids_dir, sims: int, seeds: int | None = None, reps: int = 1000, level: float = LEVEL,
                 claims=None, seed: int = 0) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Under ``null``: per claim and per part, the fraction of ``sims`` studies wrongly decided (HOLDS or
-    CONTRADICTED). Columns: claim, (part), wrong, holds, contradicted, sims."""
+    CONTRADICTED). Columns: claim, (part), wrong, holds, contradicted, sims. ``attrs["per_study"]`` of the
+    parts' table: ``(sims,)`` the share of parts each study decided wrongly (the studies are independent,
+    the parts of one study are not: the spread of the pooled rate is measured over studies)."""
     source = PlantSource(grids_dir, "null", sims, seeds, seed)
     by_claim, by_part = (_split(t) for t in verdicts(source, claims, level, reps, seed))
     out = []
@@ -132,6 +134,7 @@ def wrong_rates(grids_dir, sims: int, seeds: int | None = None, reps: int = 1000
         out.append(pd.DataFrame({"holds": g.agg(lambda x: (x == HOLDS).mean()),
                                  "contradicted": g.agg(lambda x: (x == CONTRADICTED).mean()),
                                  "sims": g.size()}).assign(wrong=lambda d: d.holds + d.contradicted).reset_index())
+    out[1].attrs["per_study"] = by_part.verdict.isin((HOLDS, CONTRADICTED)).groupby(by_part.sim).mean().to_numpy()
     return out[0], out[1]
 
 

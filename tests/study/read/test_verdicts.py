@@ -95,16 +95,45 @@ def test_null_no_claim_holds_or_is_contradicted(planted):
     assert by_part.runs.gt(0).all() and by_part.needs.eq("").all()
 
 
+CALIBRATION_SIMS, CALIBRATION_REPS = 300, 300
+
+
+def binomial_bound(sims: int, level: float, family: int, false_alarm: float = 0.01) -> int:
+    """The most wrong verdicts in ``sims`` studies a part (or claim) wrong at exactly ``level`` shows, but
+    for ``false_alarm`` of the time over a ``family`` of them (one-sided binomial, Bonferroni): a rule at
+    the level fails the check at most 1 time in 100."""
+    from scipy import stats
+
+    return int(stats.binom.ppf(1 - false_alarm / family, sims, level))
+
+
+def test_binomial_bound_fails_a_part_wrong_twice_as_often_as_the_level():
+    """What the calibration below can see: at 300 studies and 73 parts the bound is 30 (10%); a part wrong at
+    2 x the level exceeds it in 45% of calibrations; the pooled rate (73 parts x 300 studies) fails at any
+    1.2 x the level."""
+    from scipy import stats
+
+    bound = binomial_bound(CALIBRATION_SIMS, verdicts.LEVEL, 73)
+    assert bound == 30 and stats.binom.sf(bound, CALIBRATION_SIMS, 2 * verdicts.LEVEL) > 0.4
+
+
 def test_null_calibration_wrong_verdicts_at_most_the_level():
-    """20 simulated null studies of every grid at once (the full size: ``study bench verdicts``)."""
-    sims = 20
-    by_claim, by_part = calibration.wrong_rates(GRIDS, sims, reps=300)
-    print(f"\nwrong HOLDS or CONTRADICTED under null, {sims} studies, level {verdicts.LEVEL}: per part mean "
-          f"{by_part.wrong.mean():.3f}, max {by_part.wrong.max():.2f} ({len(by_part)} parts)")
+    """300 simulated null studies of every grid at once, every claim part (the full size: ``study bench
+    verdicts``). Per part and per claim the wrong HOLDS or CONTRADICTED stay within the binomial bound of the
+    level; the pooled rate (each study's share of wrong parts, averaged over the independent studies) stays
+    within 3 of its standard errors measured over the studies."""
+    sims, level = CALIBRATION_SIMS, verdicts.LEVEL
+    by_claim, by_part = calibration.wrong_rates(GRIDS, sims, reps=CALIBRATION_REPS)
+    per_study = by_part.attrs["per_study"]
+    pooled, se = per_study.mean(), per_study.std(ddof=1) / np.sqrt(sims)
+    print(f"\nwrong HOLDS or CONTRADICTED under null, {sims} studies, {CALIBRATION_REPS} repetitions, level "
+          f"{level}: pooled {pooled:.4f} (se {se:.4f}); per part mean {by_part.wrong.mean():.4f}, max "
+          f"{by_part.wrong.max():.3f} ({len(by_part)} parts; bound {binomial_bound(sims, level, len(by_part)) / sims:.3f})")
     print(by_claim.to_string())
-    assert by_part.wrong.mean() <= verdicts.LEVEL
-    # each claim: 5 of 20 or more would have chance < 0.3% at the level
-    assert (by_claim.wrong * sims < 5).all(), by_claim.to_string()
+    print(by_part.sort_values("wrong", ascending=False).head(10).to_string())
+    assert pooled <= level + 3 * se
+    assert (by_part.wrong * sims <= binomial_bound(sims, level, len(by_part)) + 1e-9).all(), by_part.to_string()
+    assert (by_claim.wrong * sims <= binomial_bound(sims, level, len(by_claim)) + 1e-9).all(), by_claim.to_string()
 
 
 def test_unfinished_runs_say_how_many_a_claim_still_needs(tmp_path):
