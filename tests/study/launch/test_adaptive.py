@@ -65,12 +65,9 @@ def test_schedule_stops_exactly_the_cells_whose_every_part_is_decided():
     assert stopped.any() and (~stopped).any()  # the point of it: some cells stop, some run on
     assert (got.seeds[stopped] == np.array([3, 5])[got.stopped[stopped]]).all()
     assert (got.seeds[~stopped] == 10).all()
-    # the last look's undecided parts (first simulation) kept the cells still running then running; a part
-    # decided earlier and judged again on its shared cells' later seeds may be undecided now: the cells it
-    # stopped then stay stopped
-    last = len(got.waves) - 2
+    # the last look's undecided parts (first simulation) kept their cells running
     for cell in got.undecided:
-        assert got.stopped[cells.index(cell), 0] != last
+        assert got.stopped[cells.index(cell), 0] < 0
 
 
 def test_a_study_no_claim_rests_on_runs_every_wave():
