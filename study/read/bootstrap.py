@@ -119,27 +119,6 @@ def iqm(x: np.ndarray, counts: np.ndarray) -> np.ndarray:
     return np.where(keep, flat, 0.0).sum(axis=-1) / (total - 2 * cut)[..., 0]
 
 
-def iqm_variance(x: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """The IQM's variance over runs drawn anew, each task's count fixed (the stratified design), from the
-    data alone: the trimmed mean is to first order ``(1/h) sum_i W(x_i)``, ``W`` the scores winsorized at the
-    first kept and last kept order statistics and ``h`` the kept count (Huber's influence function of the
-    trimmed mean; with one task the Tukey-McLaughlin standard error that Yuen's test uses), so its variance
-    is ``sum_t n_t s_t^2 / h^2``, ``s_t^2`` the unbiased variance of task ``t``'s winsorized scores. NaN where
-    some task has one run (no spread can be estimated from it)."""
-    flat = np.sort(x.reshape(*x.shape[:-2], -1), axis=-1)
-    n = np.asarray(counts)
-    total = n.sum(axis=-1)
-    cut = (total * 0.25).astype(np.int64)
-    lo = np.take_along_axis(flat, np.broadcast_to(cut[..., None], (*flat.shape[:-1], 1)), axis=-1)
-    hi = np.take_along_axis(flat, np.broadcast_to((total - cut - 1)[..., None], (*flat.shape[:-1], 1)), axis=-1)
-    w = np.clip(x, lo[..., None], hi[..., None])  # NaN (no run) stays NaN
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = np.nansum(w, axis=-2, keepdims=True) / n[..., None, :]
-        ss = np.nansum((w - mean) ** 2, axis=-2)
-        per_task = np.where(n >= 2, n * ss / (n - 1), np.where(n == 0, 0.0, np.nan))
-    return per_task.sum(axis=-1) / (total - 2 * cut) ** 2
-
-
 AGGREGATES = (median_of_means, iqm, mean_of_means, optimality_gap)
 """The functions of :data:`METRICS`, each ``(x: (..., runs, tasks), counts: (..., tasks)) -> (...)``."""
 

@@ -2,10 +2,9 @@
 
 A claim is one or more *parts*; a part is a linear contrast of cells' IQMs, ``effect = sum_c w_c IQM(c)``, whose
 sign the claim states (``effect > 0``): a difference (``{a: 1, b: -1}``), a slope over ordered levels, or the
-mean of several differences. Its interval is the studentized (bootstrap-t) interval of the contrast over the
-cells' stratified-bootstrap resamples (:func:`study.read.bootstrap.bootstrap_statistics`; cells resampled
-independently, each task's runs among themselves), each IQM studentized by its own standard error
-(:func:`study.read.bootstrap.iqm_variance`). The rule (docs/reports.md, "Claim verdicts"):
+mean of several differences. Its interval is the percentile interval of the same contrast over the cells'
+stratified-bootstrap IQMs (:func:`study.read.bootstrap.bootstrap_statistics`; cells resampled
+independently, each task's runs among themselves). The rule (docs/reports.md, "Claim verdicts"):
 
 - a part HOLDS when its ``1 - level`` interval lies above 0, is CONTRADICTED when it lies below 0, else is
   UNDECIDED; so under no effect a part is wrongly decided at most at ``level`` (``level / 2`` each way);
@@ -16,10 +15,7 @@ independently, each task's runs among themselves), each IQM studentized by its o
   but do not decide;
 - a part without data is MISSING, and so is a claim with a missing deciding part.
 
-Why studentized: with 3 to 10 seeds the percentile interval is too narrow (the bootstrap's spread is the
-sample's ``(n - 1) / n`` and its tails are normal where the effect over its estimated standard error has
-heavier ones); the bootstrap-t pivot cancels the first and draws the second from the data
-(:func:`studentized_bounds`).
+Each cell's bootstrap IQMs are spread for its few seeds (:func:`small_sample_factor`) before the contrast.
 Cells are names into ``cells`` (``{name: (runs, tasks)}``, NaN-padded; cells of different task counts are
 stacked apart). Many simulated studies are judged at once by naming their cells and parts apart (the
 calibration does).
@@ -33,7 +29,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from study.read.bootstrap import bootstrap_statistics, iqm, iqm_variance, stack
+from study.read.bootstrap import bootstrap_statistics, iqm, stack
 
 LEVEL = 0.05
 """The default level: a part's interval is 95%; under no effect at most 5% of parts are wrongly decided."""
@@ -61,38 +57,42 @@ class Part:
         return None
 
 
-def cell_iqms(cells: Mapping[str, np.ndarray], reps: int, seed: int) -> dict[str, np.ndarray]:
-    """``{cell: (2, reps + 1)}``: row 0 the IQM, row 1 its variance (:func:`study.read.bootstrap.iqm_variance`),
-    column 0 on the observed scores, then on each of ``reps`` stratified-bootstrap resamples; cells of equal
-    task counts stacked together."""
+def small_sample_factor(counts: np.ndarray, level: float) -> np.ndarray:
+    """``(cells,)`` how much wider than the plain percentile bootstrap a cell's deviations are drawn.
+
+    The bootstrap resamples a spread of ``(n - 1) / n`` of the sample's (``n`` runs per task) and its tails
+    are normal, not Student's: with 3 to 10 seeds its 95% interval covers less than 95% (the calibration
+    measures it). So each cell's bootstrap IQMs are spread about its observed IQM by
+    ``sqrt(n / (n - 1)) * t(1 - level / 2, runs - tasks) / z(1 - level / 2)``, ``n`` the harmonic mean of
+    its runs per task; a cell with one run of some task cannot be judged (NaN)."""
+    from scipy import stats
+
+    present = np.where(counts > 0, counts, np.nan)
+    n = np.nanmin(present, axis=-1)
+    harmonic = (counts > 0).sum(axis=-1) / np.nansum(1.0 / present, axis=-1)
+    df = np.maximum(counts.sum(axis=-1) - (counts > 0).sum(axis=-1), 1)
+    ratio = stats.t.ppf(1 - level / 2, df) / stats.norm.ppf(1 - level / 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(n >= 2, np.sqrt(harmonic / (harmonic - 1)) * ratio, np.nan)
+
+
+def cell_iqms(cells: Mapping[str, np.ndarray], reps: int, seed: int, level: float = LEVEL
+              ) -> tuple[dict[str, float], dict[str, np.ndarray]]:
+    """Point IQM and ``(reps,)`` bootstrap IQMs of every cell (spread by :func:`small_sample_factor`; NaN
+    where a cell cannot be judged), cells of equal task counts stacked together."""
     by_tasks: dict[int, dict[str, np.ndarray]] = {}
     for name, m in cells.items():
         by_tasks.setdefault(np.asarray(m).shape[1], {})[name] = m
-    out = {}
+    points, samples = {}, {}
     for group in by_tasks.values():
         stacked = stack(group)
-        resampled = bootstrap_statistics(stacked, (iqm, iqm_variance), reps, seed)  # (2, cells, reps)
-        observed = np.stack([iqm(stacked.data[:, :-1], stacked.counts),
-                             iqm_variance(stacked.data[:, :-1], stacked.counts)])  # (2, cells)
+        stats = bootstrap_statistics(stacked, (iqm,), reps, seed)[0]
+        observed = iqm(stacked.data[:, :-1], stacked.counts)
+        factor = small_sample_factor(stacked.counts, level)
+        stats = observed[:, None] + (stats - observed[:, None]) * factor[:, None]
         for c, name in enumerate(stacked.names):
-            out[name] = np.concatenate([observed[:, c, None], resampled[:, c]], axis=1)
-    return out
-
-
-def studentized_bounds(effect: float, variance: float, resampled: np.ndarray, resampled_variance: np.ndarray,
-                       tails: Sequence[float]) -> np.ndarray:
-    """The bootstrap-t bounds ``effect - q_p(T*) se`` for each tail probability ``p`` of ``tails``: ``T* =
-    (effect* - effect) / se*`` over the resamples, ``se`` the effect's standard error on the data. NaN where a
-    variance is (a cell with one run of some task). A resample without spread (``se* = 0``, e.g. every
-    score equal) is taken as having the data's smallest measurable one, so it widens, never narrows."""
-    if np.isnan(variance) or np.isnan(resampled_variance).any():
-        return np.full(len(tails), np.nan)
-    se = np.sqrt(resampled_variance)
-    floor = 1e-9 * max(1.0, abs(effect))
-    t = (resampled - effect) / np.maximum(se, floor)
-    # the (reps + 1) p-th ordered T* (Davison & Hinkley 1997, 5.2): numpy's default, the (reps - 1) p-th,
-    # lies inside the tail and at 300 repetitions narrows a 95% interval to about 94.4%
-    return effect - np.percentile(t, 100 * np.asarray(tails), method="weibull") * np.sqrt(variance)
+            points[name], samples[name] = float(observed[c]), stats[c]
+    return points, samples
 
 
 def decide_parts(cells: Mapping[str, np.ndarray], parts: Sequence[Part], level: float = LEVEL, reps: int = 2000,
@@ -101,22 +101,21 @@ def decide_parts(cells: Mapping[str, np.ndarray], parts: Sequence[Part], level: 
     difference's effect over its baseline's IQM), verdict, and ``strict_high`` (the upper bound at ``level / n``
     for the claim's Bonferroni step, filled by :func:`decide`)."""
     wanted = {c for p in parts for c in p.weights if c in cells}
-    got = cell_iqms({c: cells[c] for c in wanted}, reps, seed) if wanted else {}
+    points, samples = cell_iqms({c: cells[c] for c in wanted}, reps, seed, level) if wanted else ({}, {})
     deciding = pd.Series([p.claim for p in parts if not p.detail]).value_counts().to_dict()
     rows = []
     for p in parts:
         row = {"claim": p.claim, "part": p.name, "detail": p.detail, "effect": np.nan, "low": np.nan,
                "high": np.nan, "relative": np.nan, "verdict": MISSING, "strict_high": np.nan}
-        if p.weights and all(c in got for c in p.weights):
-            value = sum(w * got[c][0] for c, w in p.weights.items())  # (reps + 1,): the data, then resamples
-            variance = sum(w * w * got[c][1] for c, w in p.weights.items())  # cells are independent
+        if p.weights and all(c in points for c in p.weights):
+            effect = sum(w * points[c] for c, w in p.weights.items())
+            stats = sum(w * samples[c] for c, w in p.weights.items())
             n = max(1, deciding.get(p.claim, 1))
-            effect = float(value[0])
-            low, high, strict = studentized_bounds(effect, variance[0], value[1:], variance[1:],
-                                                   [1 - level / 2, level / 2, level / (2 * n)])
+            low, high, strict = np.percentile(stats, [50 * level, 100 - 50 * level, 100 - 50 * level / n])
             base = p.baseline
-            relative = effect / got[base][0, 0] if base is not None and got[base][0, 0] else np.nan
-            verdict = HOLDS if low > 0 else CONTRADICTED if high < 0 else UNDECIDED  # NaN bounds: UNDECIDED
+            relative = effect / points[base] if base is not None and points[base] else np.nan
+            verdict = UNDECIDED if np.isnan(stats).any() else HOLDS if low > 0 else CONTRADICTED if high < 0 \
+                else UNDECIDED  # NaN: a cell with one run of some task (no interval can be drawn from it)
             row.update(effect=effect, low=low, high=high, relative=relative, verdict=verdict, strict_high=strict)
         rows.append(row)
     return pd.DataFrame(rows, columns=[*PART_COLUMNS, "strict_high"])

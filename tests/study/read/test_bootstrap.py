@@ -176,26 +176,3 @@ def test_performance_profiles_count_the_scores_above_each_threshold_and_padding_
     profiles = bootstrap.performance_profiles({"c": np.array([[0.1, 0.5], [0.9, np.nan]])}, np.array([0.0, 0.5, 1.0]))
     np.testing.assert_allclose(profiles["c"], [1.0, 1 / 3, 0.0])
     assert bootstrap.performance_profiles({}, np.array([0.5])) == {}
-
-
-def test_iqm_variance_is_the_trimmed_means_standard_error_per_task_and_summed_over_tasks():
-    """One task: the Tukey-McLaughlin standard error of the 25% trimmed mean (scipy's, where 25% of the runs
-    is a whole number); several tasks: each task's winsorized spread, winsorized at the pooled kept range,
-    summed over h^2; a task of one run has no spread to estimate (NaN); padding is no run."""
-    from scipy.stats import mstats
-
-    rng = np.random.default_rng(3)
-    one = rng.standard_normal((12, 1))
-    got = bootstrap.iqm_variance(one, np.array([12]))
-    assert got == pytest.approx(mstats.trimmed_stde(one[:, 0], (0.25, 0.25)) ** 2, rel=1e-12)
-    two = np.full((6, 2), np.nan)
-    two[:, 0], two[:4, 1] = rng.standard_normal(6), 3 + rng.standard_normal(4)
-    flat = np.sort(two[~np.isnan(two)])  # 10 runs: 2 cut each side, 6 kept
-    w = np.clip(two, flat[2], flat[-3])
-    expected = sum(np.nanvar(w[:, t], ddof=1) * n for t, n in enumerate((6, 4))) / 6 ** 2
-    assert bootstrap.iqm_variance(two, np.array([6, 4])) == pytest.approx(expected, rel=1e-12)
-    lone = two.copy()
-    lone[1:, 1] = np.nan
-    assert np.isnan(bootstrap.iqm_variance(lone, np.array([6, 1])))
-    resampled = np.stack([two, two[::-1]])  # (reps, runs, tasks) with counts (1, tasks): the bootstrap's shapes
-    assert bootstrap.iqm_variance(resampled[None], np.array([[[6, 4]]]))[0] == pytest.approx([expected] * 2)
