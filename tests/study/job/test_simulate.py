@@ -123,3 +123,38 @@ def test_each_runs_d_bank_is_recorded_and_read_back_from_the_database(tmp_path):
     assert len(pinned) == 10 and len({s[0] for s in pinned.sets}) == 1 and pinned.pinned.all()
     assert set(composed.place) == {"augmentation.ops[0]", "augmentation.ops[1]"} and len(composed) == 20
     assert composed.bank_seed.nunique() == 20
+
+
+class _Discard:
+    """A recorder that keeps nothing."""
+
+    def __getattr__(self, name):
+        return lambda *args, **kwargs: None
+
+
+def test_the_executors_null_runs_vary_as_the_calibrations_plant_draws_them(monkeypatch):
+    """Under ``null`` a simulated run's final score about its level has the mean and the seed-to-seed spread
+    of calibration.PlantSource's arrays (the claim verdicts are calibrated on those), seeded by run id."""
+    import numpy as np
+
+    from study.grid import load_grid
+    from study.launch.calibration import PlantSource
+    from study.launch.rehearsal import rehearsal_overrides
+
+    monkeypatch.setenv(simulate.PROFILE_ENV, "null")
+    path = ROOT / "grids" / "fusion.yaml"  # 510 runs on one task, one null level
+    grid = load_grid(path, rehearsal_overrides(path, evaluations=2))
+    plant = simulate.profile("null")
+    job = simulate.SimulatedRunJob.__new__(simulate.SimulatedRunJob)
+    executor = []
+    for r in grid.runs:
+        job.run_id = r.run_id
+        executor.append(job._simulate(r.config, _Discard()).final_eval_return / simulate.level(r.config, plant))
+    source = PlantSource(ROOT / "grids", "null", sims=4)
+    source.adopt(grid)
+    units, values = source.units(grid.name, "final")
+    arrays = (values * 1000 / np.array([simulate.level(r.config, plant) for r in grid.runs])[:, None]).ravel()
+    executor = np.asarray(executor)
+    assert len(set(r.run_id for r in grid.runs)) == len(grid.runs) == len(units)
+    assert abs(executor.mean() - arrays.mean()) < 0.03  # standard error about 0.007
+    assert abs(executor.std() / arrays.std() - 1) < 0.15  # standard error about 0.035
