@@ -7,6 +7,7 @@ the same path. A test checks that the ladder's result equals the ORM models.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import uuid
 from collections.abc import Callable
@@ -217,6 +218,48 @@ def _v7(conn: Connection) -> None:
     conn.execute(text(f"ALTER TABLE journal_progress ADD COLUMN head {token}"))
 
 
+_V1_STATUSES = "status IN ('pending', 'running', 'done', 'failed', 'preempted')"
+_V8_STATUSES = "status IN ('pending', 'running', 'done', 'failed', 'preempted', 'skipped')"
+V8_V_RUNS = V4_VIEWS["v_runs"].replace("r.config, r.runtime", "r.config, r.runtime, r.skip_reason")
+
+
+def _v8(conn: Connection) -> None:
+    """Runs may be ``skipped`` (an adaptive study will not run them), with why in ``runs.skip_reason``. SQLite
+    cannot alter a CHECK constraint: its runs table is rebuilt from its own stored definition with only the
+    status list changed (every column, named constraint and foreign key kept), its rows copied, its indexes made
+    again; the tables whose foreign keys name runs name the new one (rebuilt under the same name, with
+    foreign-key actions off: :func:`upgrade`). The views read runs: made again, v_runs with skip_reason."""
+    for name in reversed(VIEWS):
+        conn.execute(text(f"DROP VIEW {name}"))
+    if conn.dialect.name == "sqlite":
+        _rebuild_sqlite_runs(conn, _V1_STATUSES, _V8_STATUSES)
+    else:
+        conn.execute(text("ALTER TABLE runs DROP CONSTRAINT ck_runs_status"))
+        conn.execute(text(f"ALTER TABLE runs ADD CONSTRAINT ck_runs_status CHECK ({_V8_STATUSES})"))
+    conn.execute(text("ALTER TABLE runs ADD COLUMN skip_reason TEXT"))
+    for name in VIEWS:
+        conn.execute(text(f"CREATE VIEW {name} AS {V8_V_RUNS if name == 'v_runs' else V4_VIEWS[name]}"))
+
+
+def _rebuild_sqlite_runs(conn: Connection, old: str, new: str) -> None:
+    """SQLite's table rebuild (https://sqlite.org/lang_altertable.html#otheralter): a new table from the stored
+    CREATE with ``old`` replaced by ``new``, the rows copied, the old table dropped, the new one renamed."""
+    table_sql = conn.execute(text("SELECT sql FROM sqlite_master WHERE type = 'table' AND name = 'runs'")).scalar()
+    indexes = conn.execute(text("SELECT sql FROM sqlite_master WHERE type = 'index' AND tbl_name = 'runs' "
+                                "AND sql IS NOT NULL")).scalars().all()
+    head = "CREATE TABLE runs ("
+    if not table_sql or not table_sql.startswith(head) or table_sql.count(old) != 1:
+        raise SchemaVersionError("the runs table is not as this schema version made it (its status constraint "
+                                 "differs): not an augstudy database, or one changed by hand")
+    conn.execute(text("CREATE TABLE runs_rebuilt (" + table_sql[len(head):].replace(old, new)))
+    columns = ", ".join(f'"{row[1]}"' for row in conn.execute(text("PRAGMA table_info(runs)")))
+    conn.execute(text(f"INSERT INTO runs_rebuilt ({columns}) SELECT {columns} FROM runs"))
+    conn.execute(text("DROP TABLE runs"))
+    conn.execute(text("ALTER TABLE runs_rebuilt RENAME TO runs"))
+    for sql in indexes:
+        conn.execute(text(sql))
+
+
 MIGRATIONS: tuple[Migration, ...] = (
     Migration(1, "initial schema: studies, cells, runs, eval_episodes, train_metrics, aug_schedule", _v1),
     Migration(2, "probe_results, checkpoints, journal_progress, index runs(study, task, seed), SQL views", _v2),
@@ -229,6 +272,8 @@ MIGRATIONS: tuple[Migration, ...] = (
                  "its release or `study gc` deleted", _v6),
     Migration(7, "runs.claim: ingest refuses a record of a job that lost its claim; journal_progress.head: a "
                  "journal is known by its first record", _v7),
+    Migration(8, "runs.status may be skipped (a seed an adaptive study does not run), runs.skip_reason says why",
+              _v8),
 )
 VIEWS = tuple(V2_VIEWS)
 """Names of the SQL views of the current schema."""
@@ -253,7 +298,7 @@ def upgrade(engine: Engine, url_for_messages: str) -> list[int]:
     """
     applied = []
     while True:
-        with engine.begin() as conn:
+        with engine.connect() as conn, _foreign_key_actions_off(conn), conn.begin():
             _hold_write_lock(conn)
             version = _ours_and_not_newer(current_version(conn), url_for_messages)
             pending = [m for m in MIGRATIONS if m.version > version]
@@ -261,11 +306,39 @@ def upgrade(engine: Engine, url_for_messages: str) -> list[int]:
                 return applied
             migration = pending[0]
             migration.upgrade(conn)
+            _refuse_broken_keys(conn, migration)
             md = MetaData()
             table = Table("schema_version", md, autoload_with=conn)
             conn.execute(table.insert().values(version=migration.version, description=migration.description,
                                                applied_at=utcnow()))
         applied.append(migration.version)
+
+
+@contextlib.contextmanager
+def _foreign_key_actions_off(conn: Connection):
+    """SQLite: foreign keys off while a migration runs (a table rebuilt drops the old one: with them on, that drop
+    would cascade to every row that names it); checked before it commits (:func:`_refuse_broken_keys`), and on
+    again before the connection goes back to the pool. The pragma is a no-op inside a transaction: set before."""
+    sqlite = conn.dialect.name == "sqlite"
+    if sqlite:
+        conn.exec_driver_sql("PRAGMA foreign_keys=OFF")
+        conn.commit()  # ends SQLAlchemy's autobegun transaction (the driver began none for a pragma)
+    try:
+        yield
+    finally:
+        if sqlite:
+            conn.rollback()  # whatever a failed migration left open, before the pragma
+            conn.exec_driver_sql("PRAGMA foreign_keys=ON")
+            conn.commit()
+
+
+def _refuse_broken_keys(conn: Connection, migration: Migration) -> None:
+    """SQLite: a migration that leaves a row whose foreign key names nothing is rolled back, never committed."""
+    if conn.dialect.name == "sqlite":
+        broken = conn.exec_driver_sql("PRAGMA foreign_key_check").fetchall()
+        if broken:
+            raise SchemaVersionError(f"schema migration {migration.version} would leave {len(broken)} rows whose "
+                                     f"foreign key names nothing (first: table {broken[0][0]}); nothing was changed")
 
 
 _MIGRATION_LOCK_KEY = 0x61756773  # "augs": PostgreSQL advisory-lock key, held only while migrating

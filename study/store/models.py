@@ -31,8 +31,9 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
 from study.clock import utcnow
 
-SCHEMA_VERSION = 7
-RUN_STATUSES = ("pending", "running", "done", "failed", "preempted")
+SCHEMA_VERSION = 8
+RUN_STATUSES = ("pending", "running", "done", "failed", "preempted", "skipped")
+"""``skipped``: a seed an adaptive study does not run (``runs.skip_reason`` says why); a launch that wants it runs it."""
 
 NAMING = {
     "ix": "ix_%(table_name)s_%(column_0_N_name)s",
@@ -90,7 +91,7 @@ class CellRow(Base):
 class RunRow(Base):
     __tablename__ = "runs"
     __table_args__ = (
-        CheckConstraint("status IN ('pending', 'running', 'done', 'failed', 'preempted')", name="status"),
+        CheckConstraint("status IN ('pending', 'running', 'done', 'failed', 'preempted', 'skipped')", name="status"),
         Index(None, "study_id", "status"),
         Index(None, "cell_id"),
         Index(None, "study_id", "task", "seed"),
@@ -122,6 +123,8 @@ class RunRow(Base):
     lease_owner: Mapped[str | None] = mapped_column(String(64))  # the launcher that claimed the run (a token)
     lease_until: Mapped[dt.datetime | None]  # the claim holds until then unless renewed (a heartbeat)
     claim: Mapped[str | None] = mapped_column(String(64))  # the claim the attempt last (re)started under
+    # why an adaptive study skipped the run, kept (with when a launch that wanted it ran it after all) once it runs
+    skip_reason: Mapped[str | None] = mapped_column(Text)
 
 
 class StudyRunRow(Base):

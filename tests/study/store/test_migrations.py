@@ -152,3 +152,96 @@ def test_db_upgrade_and_info_commands(tmp_path):
     info = CliRunner().invoke(cli, ["db", "info", "--db", url], catch_exceptions=False).output
     assert f"schema version: {SCHEMA_VERSION}" in info and "eval_episodes      4" in info
     assert info.splitlines()[-1].split()[:3] == ["micro", "4", "4"]
+
+
+RUN_CHILDREN = ("eval_episodes", "train_metrics", "aug_schedule", "probe_results", "checkpoints", "study_runs")
+"""The tables whose foreign keys name runs (schema 7)."""
+
+
+def previous_schema_db(url: str, runs: int = 3, evaluations: int = 2, episodes: int = 2) -> None:
+    """A database as the previous schema's ladder made it (the released migrations but the last, each in its
+    own transaction as upgrade applies them), holding one study of ``runs`` runs (the last pending, the others
+    done) with a row in every table that names runs: ``evaluations`` x ``episodes`` evaluation episodes each."""
+    from study.store.migrations import MIGRATIONS
+
+    engine = create_engine(url)
+    for m in MIGRATIONS[:-1]:
+        with engine.begin() as conn:
+            m.upgrade(conn)
+            conn.execute(text("INSERT INTO schema_version VALUES (:v, :d, CURRENT_TIMESTAMP)"),
+                         {"v": m.version, "d": m.description})
+    ids = [f"{i:016x}" for i in range(runs)]
+    status = ["done"] * (runs - 1) + ["pending"]
+    with engine.begin() as conn:
+        conn.execute(text("INSERT INTO studies VALUES (1, 'old', 'old.yaml', 'study: old', 'h', CURRENT_TIMESTAMP)"))
+        conn.execute(text("INSERT INTO cells VALUES (1, 1, 'c', 'augmentation=none', '{}')"))
+        conn.execute(text("INSERT INTO runs (id, study_id, cell_id, task, seed, config, train_frames, status, "
+                          "attempt, created_at, frames_done, claim) VALUES (:id, 1, 1, 'walker_walk', :seed, '{}', "
+                          "2000, :status, 1, CURRENT_TIMESTAMP, 2000, 'tok')"),
+                     [{"id": rid, "seed": n, "status": s} for n, (rid, s) in enumerate(zip(ids, status, strict=True))])
+        conn.execute(text("INSERT INTO study_runs VALUES (1, :id, 1)"), [{"id": rid} for rid in ids])
+        conn.execute(text('INSERT INTO eval_episodes (run_id, attempt, frame, episode, "return", length) '
+                          "VALUES (:id, 1, :f, :e, :r, 500)"),
+                     [{"id": rid, "f": f * 1000, "e": e, "r": n + f + e / 4} for n, rid in enumerate(ids)
+                      for f in range(evaluations) for e in range(episodes)])
+        conn.execute(text("INSERT INTO train_metrics (run_id, attempt, frame, name, value) "
+                          "VALUES (:id, 1, 1000, 'loss', 0.5)"), [{"id": rid} for rid in ids])
+        conn.execute(text("INSERT INTO aug_schedule (run_id, attempt, step, op) VALUES (:id, 1, 0, 'none')"),
+                     [{"id": rid} for rid in ids])
+        conn.execute(text("INSERT INTO probe_results (run_id, attempt, frame, op, op_spec, strength, episode, "
+                          '"return", created_at) VALUES (:id, 1, 2000, \'none\', \'{}\', 0, 0, 1.5, '
+                          "CURRENT_TIMESTAMP)"), [{"id": rid} for rid in ids])
+        conn.execute(text("INSERT INTO checkpoints (run_id, attempt, frame, step, path, created_at, kind) "
+                          "VALUES (:id, 1, 2000, 1000, '/x/p.pt', CURRENT_TIMESTAMP, 'policy')"),
+                     [{"id": rid} for rid in ids])
+    engine.dispose()
+
+
+def _contents(url: str) -> dict:
+    engine = create_engine(url)
+    with engine.connect() as conn:
+        tables = inspect(conn).get_table_names()
+        out = {t: sorted(map(tuple, conn.execute(text(f"SELECT * FROM {t}")).all()), key=repr)
+               for t in tables if t != "schema_version"}
+    engine.dispose()
+    return out
+
+
+def assert_skipped_status_upgrade(url: str) -> None:
+    """The previous schema's database upgrades to one whose runs may be skipped, keeping every row, index, named
+    constraint and foreign key (those that name runs still cascade), on SQLite or PostgreSQL."""
+    previous_schema_db(url)
+    before_schema, before = _schema(url), _contents(url)
+    store = Store(url, migrate=True)
+    assert store.applied == [SCHEMA_VERSION]
+    after_schema, after = _schema(url), _contents(url)
+    assert before_schema.keys() == after_schema.keys()
+    for table in before_schema:
+        for part in ("unique", "indexes", "fks", "checks"):
+            assert after_schema[table][part] == before_schema[table][part], (table, part)
+    assert set(after_schema["runs"]["columns"]) - set(before_schema["runs"]["columns"]) == {"skip_reason"}
+    assert {t: rows for t, rows in after.items() if t != "runs"} == {t: rows for t, rows in before.items()
+                                                                     if t != "runs"}
+    assert [row[:-1] for row in after["runs"]] == before["runs"]  # skip_reason, the new last column, is NULL
+    assert all(row[-1] is None for row in after["runs"])
+    pending = f"{2:016x}"  # the pending run
+    store.write(lambda s: s.execute(text("UPDATE runs SET status = 'skipped', skip_reason = 'why' WHERE id = :id"),
+                                    {"id": pending}))
+    assert reading.runs(store, "old").set_index("run_id").loc[pending, "status"] == "skipped"
+    with pytest.raises(Exception, match="(?i)check"):
+        store.write(lambda s: s.execute(text("UPDATE runs SET status = 'lost' WHERE id = :id"), {"id": pending}))
+    with store.engine.connect() as conn:
+        assert conn.execute(text("SELECT skip_reason FROM v_runs WHERE run_id = :id"), {"id": pending}).scalar() == "why"
+    store.write(lambda s: s.execute(text("DELETE FROM runs WHERE id = :id"), {"id": f"{0:016x}"}))
+    counts = store.row_counts()
+    assert [counts[t] for t in RUN_CHILDREN] == [8, 2, 2, 2, 2, 2]  # the run's rows went with it: keys still act
+    store.close()
+
+
+def test_previous_schema_upgrades_to_skipped_runs_keeping_everything(tmp_path):
+    url = f"sqlite:///{tmp_path / 'v7.db'}"
+    assert_skipped_status_upgrade(url)
+    conn = sqlite3.connect(tmp_path / "v7.db")
+    assert conn.execute("PRAGMA integrity_check").fetchone() == ("ok",)
+    assert conn.execute("SELECT COUNT(*) FROM sqlite_master WHERE name = 'runs_rebuilt'").fetchone() == (0,)
+    conn.close()

@@ -136,6 +136,12 @@ def test_ladder_builds_the_models_on_postgres(pg_url):
     assert _schema(pg_url) == _schema(models_url)
 
 
+def test_previous_schema_upgrades_to_skipped_runs_on_postgres(pg_url):
+    from tests.study.store.test_migrations import assert_skipped_status_upgrade
+
+    assert_skipped_status_upgrade(_new_database(pg_url, "previous"))
+
+
 def test_three_launchers_run_each_run_once_on_postgres(pg_url, tmp_path):
     """Three launchers of one grid (as in test_leases.py), started together, on PostgreSQL: a claim is one
     conditional UPDATE there too, so each run executes once."""
