@@ -55,7 +55,8 @@ def runs(db=None, *, study=None, task=None, seed=None, status=None, params: Mapp
          **config_filters) -> pd.DataFrame:
     """One row per run. Columns: run_id, study, cell (label), cell_key, params (the cell's axis values as
     its grid wrote them), task, seed, status, attempt, train_frames, frames_done, host, device, job_id,
-    code_version, started_at, finished_at, wall_seconds, error, config (the resolved RunConfig), runtime."""
+    code_version, started_at, finished_at, wall_seconds, error, config (the resolved RunConfig), runtime,
+    skip_reason (why an adaptive study skipped the run, or None)."""
     unknown = sorted(set(config_filters) - set(CONFIG_KEYS))
     if unknown:
         raise UnknownKeyError("keyword", unknown[0], {*FILTERS, *CONFIG_KEYS})
@@ -191,12 +192,12 @@ def verdicts(db=None, *, level: float = 0.05, reps: int = 2000, seed: int = 0, f
 
 
 def skipped(db=None, *, study: str | None = None) -> pd.DataFrame:
-    """The runs adaptive studies skip (their cells' every claim part was decided before these seeds' wave), and
-    why: study, cell, task, seed, run_id, reason (docs/reports.md, "Adaptive studies"). They count in no score."""
-    from study.launch import adaptive
-
-    store = open_store(db)
-    return adaptive.skipped(store, [study] if study else store.studies())
+    """The runs stored ``skipped``: seeds an adaptive study does not run (their cell's every claim part was decided
+    before their wave), and why: study, cell, task, seed, run_id, reason (docs/reports.md, "Adaptive studies").
+    They count in no score; a run shared with another study is listed under each."""
+    got = reading.runs(open_store(db), study)
+    got = got[got.status == "skipped"].rename(columns={"skip_reason": "reason"})
+    return got[["study", "cell", "task", "seed", "run_id", "reason"]].reset_index(drop=True)
 
 
 def excluded(db=None, **filters) -> pd.DataFrame:

@@ -63,8 +63,8 @@ def launch(grid_path, assignments, db_url, overrides, run_root, no_progress, dry
         from study.launch import adaptive
 
         if grid.waves is None:  # the grid as registered says it was adaptive (its report states the rule)
-            grid = dataclasses.replace(grid, waves=waves, text=grid.text.rstrip("\n") + "\nadaptive: {waves: "
-                                       f"[{', '.join(map(str, waves))}]}}  # study launch --adaptive\n")
+            grid = dataclasses.replace(grid, waves=waves,
+                                       text=grid.text.rstrip("\n") + "\n" + adaptive.waves_line(waves) + "\n")
 
         report, now = adaptive.launch(grid, resolve_db(db_url), settings, waves, run_root=run_root,
                                       progress=not no_progress)

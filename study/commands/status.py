@@ -130,7 +130,7 @@ def _open_runs_table(store: Store, study_name: str | None, show_runs: int, count
     short = reading.short_ids(store)
     if runs.empty:
         return _done_runs_table(store, study_name, show_runs, counts, short)
-    unfinished = int(counts.loc[counts.status != "done", "runs"].sum())
+    unfinished = int(counts.loc[~counts.status.isin(("done", "skipped")), "runs"].sum())
     detail = Table(title=f"unfinished runs ({unfinished:,}" + (f", first {show_runs}" if unfinished > show_runs
                                                                else "") + f"; run ids by their first {short} "
                                                                           "characters, as `study logs` takes them)")

@@ -75,6 +75,8 @@ class Schedule:
     by_part: pd.DataFrame | None = None
     undecided: dict[str, list[str]] = dataclasses.field(default_factory=dict)
     """cell -> the parts still undecided that kept it running, at the last look (first simulation)."""
+    serves: dict[str, list[str]] = dataclasses.field(default_factory=dict)
+    """cell -> the claim parts that read it ("claim: part"): those decided when it stopped."""
 
 
 def claims_of(study: str) -> list[Claim]:
@@ -104,7 +106,7 @@ def schedule(source: claim_verdicts.Source, study: str, cells: Sequence[str], wa
     seeds = np.full((len(cells), sims), waves[0])
     stopped = np.full((len(cells), sims), -1)
     claims = claims_of(study)
-    by_part, undecided, look = None, {}, 0
+    by_part, undecided, serves, look = None, {}, {}, 0
     for k in range(len(waves)):
         if not wave_done(k, seeds):
             break
@@ -113,18 +115,21 @@ def schedule(source: claim_verdicts.Source, study: str, cells: Sequence[str], wa
             break
         keep = np.ones_like(seeds, dtype=bool)  # nothing to decide: every cell gets every wave
         if claims:
-            keep, by_part, undecided = _look(Truncated(source, cells, seeds), cells, claims, look_level(level, waves),
-                                             reps, seed + k)
+            keep, by_part, undecided, uses = _look(Truncated(source, cells, seeds), cells, claims,
+                                                   look_level(level, waves), reps, seed + k)
+            serves = serves or {c: sorted(f"{claim}: {part}" for (claim, part), members in uses.items()
+                                          if c in members) for c in cells}
         running = stopped < 0
         stopped[running & ~keep] = k
         seeds = np.where(running & keep, waves[k + 1], seeds)
-    return Schedule(cells, tuple(waves), seeds, stopped, look, by_part, undecided)
+    return Schedule(cells, tuple(waves), seeds, stopped, look, by_part, undecided, serves)
 
 
 def _look(truncated: Truncated, cells: tuple[str, ...], claims, level: float, reps: int, seed: int):
-    """One look at ``claims`` on ``truncated`` at ``level``: ``(keep, by_part, undecided)``, ``keep`` ``(cells,
+    """One look at ``claims`` on ``truncated`` at ``level``: ``(keep, by_part, undecided, uses)``, ``keep`` ``(cells,
     sims)`` the cells a part still undecided uses (or that no claim uses) in each simulation, ``by_part`` the
-    deciding parts' verdicts, ``undecided`` cell -> the parts that keep it running (first simulation)."""
+    deciding parts' verdicts, ``undecided`` cell -> the parts that keep it running (first simulation), ``uses``
+    :func:`part_cells`."""
     at = {c: i for i, c in enumerate(cells)}
     built = claim_verdicts.build(truncated, claims)
     uses = part_cells(built)
@@ -143,7 +148,7 @@ def _look(truncated: Truncated, cells: tuple[str, ...], claims, level: float, re
     used = np.zeros(len(cells), dtype=bool)
     for members in uses.values():
         used[[at[c] for c in members if c in at]] = True
-    return keep | ~used[:, None], by_part, undecided  # a cell no claim decides gets every seed, for the figures
+    return keep | ~used[:, None], by_part, undecided, uses  # a cell no claim decides gets every seed (figures)
 
 
 # -- the database ---------------------------------------------------------------------------------------------
@@ -189,8 +194,8 @@ def plan(store, grid, waves: Sequence[int], level: float = LEVEL, reps: int = RE
     limit = got.seeds[position, 0]
     wanted = runs["rank"].to_numpy() < limit
     stop = got.stopped[position, 0]
-    skipped = {r.run_id: f"adaptive: cell {label[r.cell]} stopped after wave {s + 1} ({waves[s]} seeds): every "
-               "claim part it serves was decided"
+    skipped = {r.run_id: f"adaptive study {grid.name}: cell {label[r.cell]} stopped after wave {s + 1} ({waves[s]} "
+               f"seeds): every claim part it serves was decided ({'; '.join(got.serves.get(r.cell, ()))})"
                for r, w, s in zip(runs.itertuples(), wanted, stop, strict=True) if not w and s >= 0 and not r.done}
     decisions = tuple(f"cell {label[c]}: stopped after wave {got.stopped[i, 0] + 1} ({waves[got.stopped[i, 0]]} "
                       "seeds), every claim part it serves decided" for i, c in enumerate(cells)
@@ -264,16 +269,26 @@ def _ever_decided(source, study, cells, got: Schedule, waves, level, reps, seed,
 # -- launching in waves ---------------------------------------------------------------------------------------
 
 def current(db_url: str, grid, waves: Sequence[int], run_root) -> Plan:
-    """The plan of ``grid`` now: registered, journals landed, then judged (:func:`plan`)."""
+    """The plan of ``grid`` now: registered (a study registered without waves records these), journals landed,
+    judged (:func:`plan`), and its skipped runs stored as such (``Store.skip``: never one another launch holds)."""
     from study.store import Store
 
     store = Store(db_url, migrate=True)
     try:
         store.register(grid)
+        if registered_waves(store, grid.name) is None:
+            store.amend_grid_text(grid.name, waves_line(waves))
         store.sync(run_root)
-        return plan(store, grid, waves)
+        now = plan(store, grid, waves)
+        store.skip(now.skipped)
+        return now
     finally:
         store.close()
+
+
+def waves_line(waves: Sequence[int]) -> str:
+    """The grid key that ``study launch --adaptive`` adds to a grid (as registered) that has none."""
+    return f"adaptive: {{waves: [{', '.join(map(str, waves))}]}}  # study launch --adaptive"
 
 
 def launch(grid, db_url: str, settings, waves: Sequence[int], *, run_root="runs", console=None,
@@ -332,20 +347,6 @@ def _adaptive_plans(store, studies: Sequence[str]):
             yield study, grid, waves, plan(store, grid, waves)
 
 
-SKIPPED_COLUMNS = ["study", "cell", "task", "seed", "run_id", "reason"]
-
-
-def skipped(store, studies: Sequence[str]) -> pd.DataFrame:
-    """The runs the adaptive ``studies`` skip, and why (:data:`SKIPPED_COLUMNS`)."""
-    rows = []
-    for study, grid, _, now in _adaptive_plans(store, studies):
-        reasons = now.skipped
-        label = {c.key: c.label for c in grid.cells}
-        rows += [{"study": study, "cell": label[r.cell_key], "task": r.config.task, "seed": r.config.seed,
-                  "run_id": r.run_id, "reason": reasons[r.run_id]} for r in grid.runs if r.run_id in reasons]
-    return pd.DataFrame(rows, columns=SKIPPED_COLUMNS)
-
-
 def status_lines(store, studies: Sequence[str], fps: float) -> list[str]:
     """Per adaptive study of ``studies``: its wave, the cells still running seeds, the runs skipped, and the
     GPU-hours (at ``fps`` frames/s) spent and saved against the full grid, one line each."""
@@ -355,7 +356,7 @@ def status_lines(store, studies: Sequence[str], fps: float) -> list[str]:
         where = f"every wave done, {now.running_cells} of {len(grid.cells)} cells got every seed" if now.complete \
             else f"wave {now.wave + 1} of {len(waves)}, {now.running_cells} of {len(grid.cells)} cells still running seeds"
         out.append(f"{study}: adaptive (waves {'/'.join(map(str, waves))}, level {now.level:.4g} per look), {where}, "
-                   f"{len(now.skipped)} runs skipped (listed as pending above); {hours(now.frames_done):,.1f} GPU-hours spent, {hours(now.frames_skipped):,.1f} saved "
+                   f"{len(now.skipped)} runs skipped; {hours(now.frames_done):,.1f} GPU-hours spent, {hours(now.frames_skipped):,.1f} saved "
                    f"of the full grid's {hours(sum(r.config.train_frames for r in grid.runs)):,.1f} (at {fps:g} "
                    "frames/s)")
     return out

@@ -70,6 +70,9 @@ def launch(grid: Grid, db_url: str, settings: LauncherSettings | None = None, *,
         store.sync(run_root)  # land journal-only results first, so finished runs are not run again
         todo, running, done = plan(store, [r.run_id for r in grid.runs if only is None or r.run_id in only])
         todo, lost, owner = claim(store, todo, console)
+        taken_back = store.unskip(todo, f"study {grid.name}")
+        if taken_back:
+            say(console, f"{len(taken_back)} runs an adaptive study skipped are wanted here: pending again, run now")
         joined = f", {counts['shared']} registered by other studies" if counts["shared"] else ""
         say(console, "study ", (grid.name, "bold"), f": {counts['runs']} runs ({counts['new']} new{joined}), "
             f"{done} done, {len(running) + len(lost)} running elsewhere, {len(todo)} to launch ",

@@ -22,8 +22,9 @@ import pandas as pd
 
 def is_unfinished(runs: pd.DataFrame) -> pd.Series:
     """Which of ``runs`` (a runs frame) are not done yet (pending, running, failed, preempted): their curves are
-    drawn in progress, their scores never count."""
-    return runs.status != "done"
+    drawn in progress, their scores never count. A skipped run (a seed an adaptive study does not run) is not
+    unfinished: nothing waits for it."""
+    return ~runs.status.isin(("done", "skipped"))
 
 
 PROGRESS_COLUMNS = ["runs", "done", "unfinished", "frames_done", "train_frames", "percent", "latest_frame"]
@@ -34,20 +35,20 @@ def progress(runs: pd.DataFrame, by: list[str] | tuple[str, ...] = ("cell",)) ->
 
     ``runs`` is a runs frame (:func:`study.store.reading.runs`, ``StudyData.runs``, ``study.results.runs``):
     it needs the ``by`` columns, status, frames_done and train_frames. Columns: *by, runs (all of the group's),
-    done (status done), unfinished (the others), frames_done (environment frames trained, summed over runs:
+    done (status done), unfinished (the others but the skipped, which count in ``runs`` alone), frames_done (environment frames trained, summed over runs:
     a done run's whole budget, since its last frame is its budget in whole agent steps and may fall short of
     ``train_frames`` by part of an action repeat; an unfinished run's ``frames_done``, its latest evaluation
     or the checkpoint it resumed from), train_frames (the budgets, summed), percent (100 frames_done /
-    train_frames), latest_frame (the furthest frame an unfinished run has reached; 0 when none has started;
+    train_frames; a skipped run's budget is not in it), latest_frame (the furthest frame an unfinished run has reached; 0 when none has started;
     NaN when every run is done).
     """
     by = list(by)
     if runs.empty:
         return pd.DataFrame(columns=[*by, *PROGRESS_COLUMNS])
-    open_ = is_unfinished(runs)
-    budget = pd.to_numeric(runs.train_frames).astype(float)
+    open_, done = is_unfinished(runs), runs.status == "done"
+    budget = pd.to_numeric(runs.train_frames).astype(float).where(open_ | done, 0.0)
     frames = pd.to_numeric(runs.frames_done).astype(float).where(open_, budget)
-    table = runs[by].assign(runs=1, done=(~open_).astype(int), unfinished=open_.astype(int), frames_done=frames,
+    table = runs[by].assign(runs=1, done=done.astype(int), unfinished=open_.astype(int), frames_done=frames,
                             train_frames=budget, latest_frame=frames.where(open_))
     out = table.groupby(by, sort=True, dropna=False).agg(
         runs=("runs", "sum"), done=("done", "sum"), unfinished=("unfinished", "sum"),

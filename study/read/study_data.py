@@ -8,7 +8,8 @@ augmentation (``runs.config``), never by the grid's axis syntax, so ``augmentati
 What counts (one rule, printed in every report and in docs/reports.md):
 
 1. Only runs with status ``done`` count. Pending, running, failed and preempted runs are excluded
-   ("status failed", ...), so a partial study reports on what has finished.
+   ("status failed", ...), so a partial study reports on what has finished; skipped ones (seeds an adaptive
+   study does not run) with why ("skipped: <reason>").
 2. A run's final score is its evaluation at its frame budget (``RunConfig.final_frame``). A done run
    without that evaluation, with fewer episodes there than its config asked for, or with a non-finite
    return there is excluded as incomplete, with the reason.
@@ -37,7 +38,7 @@ from study.read.progress import is_unfinished
 from study.store import reading
 
 POLICY = [
-    "only runs with status done count (pending, running, failed, preempted are excluded)",
+    "only runs with status done count (pending, running, failed, preempted and skipped are excluded)",
     "a run's final score is its evaluation at its frame budget; a done run without it, with fewer episodes there "
     "than its config asked for, or with a non-finite return there is excluded as incomplete",
     "no counted run is dropped: cells with unequal runs per task are bootstrapped per task (stratified)",
@@ -103,7 +104,7 @@ def is_simulated(runtime: Any) -> bool:
 
 def empty(name: str) -> StudyData:
     runs = pd.DataFrame(columns=["run_id", "study", "cell", "cell_key", "params", "task", "seed", "status",
-                                 "train_frames", "config", "runtime", *ATTRIBUTES, "final_frame", "eval_episodes",
+                                 "train_frames", "config", "runtime", "skip_reason", *ATTRIBUTES, "final_frame", "eval_episodes",
                                  "last_frame", "last_episodes", "counted", "reason"])
     return StudyData(name, runs.astype({"counted": bool}), pd.DataFrame(columns=CURVE_COLUMNS),
                      pd.DataFrame(columns=["run_id", "cell", "task", "seed", "frame", "episode", "return"]))
@@ -130,11 +131,13 @@ def reasons(runs: pd.DataFrame, finals: pd.DataFrame) -> pd.Series:
     """Why each run does not count ('' if it counts); ``runs`` has status, final_frame, eval_episodes,
     last_frame and last_episodes (its last evaluation, whose episodes are ``finals``)."""
     finite = finals.groupby("run_id")["return"].agg(lambda r: bool(np.isfinite(r.to_numpy(float)).all()))
-    j = runs[["run_id", "status", "final_frame", "eval_episodes", "last_frame", "last_episodes"]].join(
+    j = runs[["run_id", "status", "skip_reason", "final_frame", "eval_episodes", "last_frame", "last_episodes"]].join(
         finite.rename("finite"), on="run_id")
     out = []
     for r in j.itertuples():
-        if r.status != "done":
+        if r.status == "skipped":
+            out.append(f"skipped: {r.skip_reason}")
+        elif r.status != "done":
             out.append(f"status {r.status}")
         elif math.isnan(r.final_frame):
             out.append("unreadable config")

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
-from sqlalchemy import select, update
+from sqlalchemy import or_, select, update
 from sqlalchemy.orm import Session
 
 from study.clock import utcnow
@@ -94,6 +94,42 @@ class RunLifecycle(Database):
                           .values(status=status, error=error))
 
         self.write(work)
+
+    def skip(self, reasons: Mapping[str, str]) -> list[str]:
+        """Mark ``skipped`` the runs of ``reasons`` (``{run_id: why}``) that were never handed to anything: pending,
+        never submitted, unclaimed, never skipped before (a run a launch took back from a skip is wanted, and stays
+        so). Each is one conditional UPDATE, so a launcher claiming the run at the same moment keeps it. Returns the
+        runs marked."""
+
+        def work(s: Session) -> list[str]:
+            now, got = utcnow(), []
+            for rid, why in reasons.items():
+                result = s.execute(update(RunRow).where(
+                    RunRow.id == rid, RunRow.status == "pending", RunRow.job_id.is_(None),
+                    RunRow.skip_reason.is_(None), or_(RunRow.lease_until.is_(None), RunRow.lease_until <= now))
+                    .values(status="skipped", skip_reason=why))
+                if result.rowcount:
+                    got.append(rid)
+            return got
+
+        return self.write(work)
+
+    def unskip(self, run_ids: Sequence[str], wanted_by: str) -> list[str]:
+        """The skipped runs of ``run_ids`` pending again, because ``wanted_by`` (a study's launch) runs them: their
+        ``skip_reason`` keeps why they were skipped and says when and for whom they were taken back. Returns them."""
+
+        def work(s: Session) -> list[str]:
+            got = []
+            for chunk in chunks(list(run_ids), 500):
+                for rid, why in s.execute(select(RunRow.id, RunRow.skip_reason)
+                                          .where(RunRow.id.in_(chunk), RunRow.status == "skipped")).all():
+                    s.execute(update(RunRow).where(RunRow.id == rid, RunRow.status == "skipped").values(
+                        status="pending", skip_reason=f"{why}; launched after all for {wanted_by} at "
+                                                      f"{utcnow():%Y-%m-%d %H:%M:%S} UTC"))
+                    got.append(rid)
+            return got
+
+        return self.write(work)
 
     def checkpoints(self, run_id: str, attempt: int | None = None) -> pd.DataFrame:
         """Checkpoints of a run (its current attempt unless ``attempt`` is given), oldest first.

@@ -33,7 +33,7 @@ from study.store.models import (
 
 RUN_COLUMNS = ["run_id", "study", "cell", "cell_key", "params", "task", "seed", "status", "attempt", "train_frames",
                "frames_done", "host", "device", "job_id", "code_version", "started_at", "finished_at",
-               "wall_seconds", "error", "config", "runtime"]
+               "wall_seconds", "error", "config", "runtime", "skip_reason"]
 
 
 def _frame(store, query, columns: Sequence[str]) -> pd.DataFrame:
@@ -61,11 +61,13 @@ def runs(store, study: str | None = None) -> pd.DataFrame:
     """One row per run. Columns: run_id, study, cell (label), cell_key, params (the cell's axis values, as
     the grid wrote them), task, seed, status, attempt, train_frames, frames_done, host, device, job_id,
     code_version, started_at, finished_at, wall_seconds, error, config (the resolved RunConfig as a
-    dict), runtime (dict, or None before the run started or before schema 3)."""
+    dict), runtime (dict, or None before the run started or before schema 3), skip_reason (why an adaptive study
+    skipped the run; kept once a launch took it back)."""
     q = (select(RunRow.id, StudyRow.name, CellRow.label, CellRow.key, CellRow.params, RunRow.task,
                 RunRow.seed, RunRow.status, RunRow.attempt, RunRow.train_frames, RunRow.frames_done,
                 RunRow.host, RunRow.device, RunRow.job_id, RunRow.code_version, RunRow.started_at,
-                RunRow.finished_at, RunRow.wall_seconds, RunRow.error, RunRow.config, RunRow.runtime)
+                RunRow.finished_at, RunRow.wall_seconds, RunRow.error, RunRow.config, RunRow.runtime,
+                RunRow.skip_reason)
          .order_by(StudyRow.name, CellRow.key, RunRow.task, RunRow.seed))
     df = _frame(store, _of_study(_studies(q.select_from(RunRow)), study), RUN_COLUMNS)
     df["params"] = df["params"].map(json.loads)
@@ -207,7 +209,7 @@ OPEN_RUN_COLUMNS = ["run_id", "study", "cell", "task", "seed", "status", "attemp
 
 
 def open_runs(store, study: str | None = None, limit: int | None = None, done: bool = False) -> pd.DataFrame:
-    """The unfinished runs (status not done; with ``done``, the done ones instead), by status, study and run
+    """The unfinished runs (status neither done nor skipped; with ``done``, the done ones instead), by status, study and run
     id, at most ``limit``; the columns a
     progress view needs and no config (fast on a paper-scale database). Columns: OPEN_RUN_COLUMNS, then
     eval_frame, eval_return (the mean return of the current attempt's latest evaluation, NaN before one) and
@@ -216,7 +218,7 @@ def open_runs(store, study: str | None = None, limit: int | None = None, done: b
     q = (select(RunRow.id, StudyRow.name, CellRow.label, RunRow.task, RunRow.seed, RunRow.status, RunRow.attempt,
                 RunRow.train_frames, RunRow.frames_done, RunRow.host, RunRow.pid, RunRow.job_id, RunRow.log_path,
                 RunRow.started_at, RunRow.resumed_at, RunRow.lease_until, RunRow.error)
-         .where((RunRow.status == "done") if done else (RunRow.status != "done"))
+         .where((RunRow.status == "done") if done else RunRow.status.notin_(("done", "skipped")))
          .order_by(RunRow.status, StudyRow.name, RunRow.id))
     q = _of_study(_studies(q.select_from(RunRow)), study)
     runs = _frame(store, q.limit(limit) if limit is not None else q, OPEN_RUN_COLUMNS)

@@ -135,8 +135,13 @@ def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subproce
     now = adaptive.plan(store, grid, grid.waves, reps=300)
     assert set(now.skipped) == {rid for rid in cycling if rank[rid] >= 3} and now.complete
     assert "stopped after wave 1" in next(iter(now.skipped.values()))
-    listed = results.skipped(store)
+    listed = results.skipped(store)  # stored as skipped, with why
     assert set(listed.run_id) == set(now.skipped) and (listed.cell == "augmentation=cycling").all()
+    assert {states[rid]["status"] for rid in now.skipped} == {"skipped"}
+    assert listed.reason.str.startswith("adaptive study dmc: cell augmentation=cycling stopped after wave 1 (3 "
+                                        "seeds): every claim part it serves was decided (table1-cycaug: ").all()
+    excluded = results.excluded(store, study="dmc")
+    assert set(excluded.run_id) == set(now.skipped) and excluded.reason.str.startswith("skipped: adaptive").all()
     scores = results.final_scores(store, protocol="runs")  # the skipped seeds are in no score
     assert {cell: m.shape for cell, m in scores.items()} == {
         c.label: (3 if "cycling" in c.label else 6, 2) for c in grid.cells}
@@ -151,8 +156,10 @@ def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subproce
     assert "6 runs skipped" in " ".join(shown.split()), shown
 
     code, full = study_main(monkeypatch, capsys, *cmd[3:], "--adaptive", "off")  # the skipped seeds still run
-    assert code == 0 and "6 to launch" in full, full
+    assert code == 0 and "6 to launch" in full and "6 runs an adaptive study skipped are wanted here" in full, full
     assert {s["status"] for s in Store(db).run_states(list(rank)).values()} == {"done"}
+    kept = results.runs(Store(db), study="dmc").set_index("run_id").skip_reason[sorted(now.skipped)]
+    assert kept.str.contains("stopped after wave 1 .*; launched after all for study dmc at ").all(), kept
 
 
 def test_dry_run_prints_the_worst_expected_and_least_case_and_writes_nothing(tmp_path, monkeypatch, capsys):
@@ -166,3 +173,53 @@ def test_dry_run_prints_the_worst_expected_and_least_case_and_writes_nothing(tmp
     assert "as_paper plant" in said and not db.exists()
     code, out = study_main(monkeypatch, capsys, "launch", str(path), "--dry-run", "--adaptive", "3,4")
     assert code == 2 and "the last wave must be the grid's seed count (6)" in out, out
+
+
+def test_a_run_one_study_skips_runs_for_another_that_wants_it_and_is_not_skipped_again(tmp_path):
+    from study.launch.launcher import launch
+    from tests.study.tiny_grids import tiny_grid
+
+    db = f"sqlite:///{tmp_path / 'shared.db'}"
+    first, second = (parse_grid(tiny_grid(name, seeds="[1, 2, 3]"), f"{name}.yaml") for name in ("a", "b"))
+    ids = [r.run_id for r in first.runs]
+    assert ids == [r.run_id for r in second.runs]  # the same configurations: the two studies share the runs
+    store = Store(db, migrate=True)
+    store.register(first)
+    store.register(second)
+    store.claim([ids[2]], "host:1:launcher")  # another launcher is about to run it: not skipped under it
+    assert store.skip({rid: "adaptive study a: cell none stopped after wave 1" for rid in ids[1:]}) == [ids[1]]
+    listed = results.skipped(store)
+    assert list(listed.study) == ["a", "b"] and set(listed.run_id) == {ids[1]}  # under each study that holds it
+    assert results.excluded(store, study="b").set_index("run_id").reason[ids[1]] == \
+        "skipped: adaptive study a: cell none stopped after wave 1"
+    store.release("host:1:launcher")
+    assert store.unskip([ids[1]], "study b") == [ids[1]]  # b's launch takes it back (here by hand, as it does)
+    assert store.skip({ids[1]: "adaptive study a: again"}) == []  # wanted once: a's next look leaves it pending
+    report = launch(second, db, run_root=tmp_path / "runs", progress=False)  # study b wants every seed
+    assert report.ok and report.done == 3
+    states = store.run_states(ids)
+    assert {s["status"] for s in states.values()} == {"done"}
+    why = results.runs(store, study="a").set_index("run_id").skip_reason
+    assert why[ids[1]].startswith("adaptive study a: cell none stopped after wave 1; launched after all for study b")
+    store.close()
+
+
+def test_a_study_registered_without_waves_and_launched_again_adaptive_is_recorded_adaptive(tmp_path, monkeypatch,
+                                                                                           capsys):
+    from study.read.waves import registered_waves
+    from tests.study.tiny_grids import tiny_grid
+
+    path = tmp_path / "plain.yaml"
+    path.write_text(tiny_grid("plain", seeds="[1, 2, 3]"))
+    db = f"sqlite:///{tmp_path / 'plain.db'}"
+    store = Store(db, migrate=True)
+    store.register(parse_grid(path.read_text(), str(path)))  # a first, plain launch registered it (then stopped)
+    assert registered_waves(store, "plain") is None
+    code, out = study_main(monkeypatch, capsys, "launch", str(path), "--db", db, "--run-root", str(tmp_path / "runs"),
+                           "--no-progress", "--adaptive", "2,3")
+    assert code == 0 and "plain: adaptive, 3/3 runs done" in out, out
+    assert registered_waves(store, "plain") == (2, 3)  # the database knows, so do status and the report
+    assert store.study_grid("plain")[1].rstrip().endswith("adaptive: {waves: [2, 3]}  # study launch --adaptive")
+    code, shown = study_main(monkeypatch, capsys, "status", "--db", db, "--runs", "0")
+    assert code == 0 and "plain: adaptive (waves 2/3" in shown, shown
+    store.close()
