@@ -32,7 +32,10 @@ from study.store import Store
               help="Run seeds in waves of these seed counts (the last: the grid's seeds); a cell gets the next wave "
                    "only while a claim on it is undecided (docs/reports.md, Adaptive studies). Overrides the grid's "
                    "adaptive: key; off: every seed, the skipped ones included.")
-def launch(grid_path, assignments, db_url, overrides, run_root, no_progress, dry_run, fps, waves):
+@click.option("--no-wait", is_flag=True,
+              help="An adaptive study on Slurm: submit the current wave and return (launch again once it has "
+                   "ended). Without it the launcher waits and submits each wave as the previous one ends.")
+def launch(grid_path, assignments, db_url, overrides, run_root, no_progress, dry_run, fps, waves, no_wait):
     """Run every run of GRID that is not finished yet, recording results in the database.
 
     KEY=VALUE overrides set keys of GRID as Hydra's do (seeds=1 train_frames=400 agent.batch_size=64), checked
@@ -60,14 +63,14 @@ def launch(grid_path, assignments, db_url, overrides, run_root, no_progress, dry
     if waves:
         import dataclasses
 
-        from study.launch import adaptive
+        from study.launch import in_waves
 
         if grid.waves is None:  # the grid as registered says it was adaptive (its report states the rule)
             grid = dataclasses.replace(grid, waves=waves,
-                                       text=grid.text.rstrip("\n") + "\n" + adaptive.waves_line(waves) + "\n")
+                                       text=grid.text.rstrip("\n") + "\n" + in_waves.waves_line(waves) + "\n")
 
-        report, now = adaptive.launch(grid, resolve_db(db_url), settings, waves, run_root=run_root,
-                                      progress=not no_progress)
+        report, now = in_waves.launch(grid, resolve_db(db_url), settings, waves, run_root=run_root,
+                                      progress=not no_progress, wait=not no_wait)
         click.echo(f"{grid.name}: adaptive, {now.done}/{len(grid.runs)} runs done, {len(now.skipped)} skipped"
                    + (", every wave done" if now.complete else f", in wave {now.wave + 1} of {len(waves)}")
                    + (f", {len(report.failed)} failed: {' '.join(report.failed)}" if report and report.failed else ""))

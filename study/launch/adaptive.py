@@ -266,63 +266,6 @@ def _ever_decided(source, study, cells, got: Schedule, waves, level, reps, seed,
     return ever
 
 
-# -- launching in waves ---------------------------------------------------------------------------------------
-
-def current(db_url: str, grid, waves: Sequence[int], run_root) -> Plan:
-    """The plan of ``grid`` now: registered (a study registered without waves records these), journals landed,
-    judged (:func:`plan`), and its skipped runs stored as such (``Store.skip``: never one another launch holds)."""
-    from study.store import Store
-
-    store = Store(db_url, migrate=True)
-    try:
-        store.register(grid)
-        if registered_waves(store, grid.name) is None:
-            store.amend_grid_text(grid.name, waves_line(waves))
-        store.sync(run_root)
-        now = plan(store, grid, waves)
-        store.skip(now.skipped)
-        return now
-    finally:
-        store.close()
-
-
-def waves_line(waves: Sequence[int]) -> str:
-    """The grid key that ``study launch --adaptive`` adds to a grid (as registered) that has none."""
-    return f"adaptive: {{waves: [{', '.join(map(str, waves))}]}}  # study launch --adaptive"
-
-
-def launch(grid, db_url: str, settings, waves: Sequence[int], *, run_root="runs", console=None,
-           progress: bool = True):
-    """Launch ``grid`` in ``waves``: each wave's runs of the cells still running seeds, then the next look,
-    until the last wave is done (local executors), or one wave submitted (Slurm: launch again once it ends).
-    A launcher killed between waves loses nothing: the next launch reads where the study stands from the
-    database. Returns the last wave's :class:`study.launch.outcomes.LaunchReport` (None when nothing was left) and the
-    :class:`Plan` the study stands at."""
-    from study.console import say
-    from study.launch import launcher
-    from study.launch.executors import executor_for
-
-    console = console or launcher.launcher_console()
-    settings = settings or grid.launcher
-    report, said = None, set()
-    while True:
-        now = current(db_url, grid, waves, run_root)
-        for line in now.decisions:
-            if line not in said:
-                say(console, "adaptive ", (grid.name, "bold"), f": {line}")
-                said.add(line)
-        say(console, "adaptive ", (grid.name, "bold"), f": waves {'/'.join(map(str, waves))} seeds, per-look level "
-            f"{now.level:.4g} (Bonferroni over {len(waves)} looks); " + (
-                "every wave done" if now.complete else f"wave {now.wave + 1}: {len(now.run)} runs of "
-                f"{now.running_cells} cells still running seeds") + f", {len(now.skipped)} runs skipped")
-        if now.complete or not now.run:
-            return report, now
-        report = launcher.launch(grid, db_url, settings, run_root=run_root, console=console, progress=progress,
-                                 only=frozenset(now.run))
-        if executor_for(settings).submits or not report.ok or report.still_running or not report.launched:
-            return report, current(db_url, grid, waves, run_root)
-
-
 def registered_grid(store, study: str):
     """``(grid as registered, its waves)`` of an adaptive ``study``, else None."""
     from study.errors import ConfigError

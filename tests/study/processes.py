@@ -1,9 +1,12 @@
 """What the fault tests that drive real ``study`` processes share: the environment a child process runs in, a wait
-for a condition with a deadline, and whether a process still runs."""
+for a condition with a deadline, whether a process still runs, and a command run to its end or SIGKILLed at a
+line of its output."""
 
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
 import time
 from pathlib import Path
 
@@ -36,3 +39,24 @@ def alive(pid: int) -> bool:
         return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
     except (OSError, IndexError):
         return False
+
+
+def run_or_kill_at(cmd: list[str], env: dict, kill_at: str | None = None, timeout: float = 120) -> str:
+    """``cmd`` run to its end (which must succeed), or SIGKILLed as soon as its output says ``kill_at``; its
+    output (stdout and stderr)."""
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
+    out = []
+    try:
+        for line in p.stdout:
+            out.append(line)
+            if kill_at and kill_at in line:
+                os.kill(p.pid, signal.SIGKILL)
+                break
+        p.wait(timeout=timeout)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert kill_at or p.returncode == 0, "".join(out)
+    return "".join(out)

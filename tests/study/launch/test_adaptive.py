@@ -4,10 +4,6 @@ whose launcher is SIGKILLed between its waves, launched again, then launched wit
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-
 import numpy as np
 import pytest
 
@@ -20,6 +16,7 @@ from study.read import claim_verdicts, claims, verdicts
 from study.reports.verdicts import lines, panel_html
 from study.store import Store
 from tests.conftest import ROOT, study_cmd, study_main
+from tests.study.processes import run_or_kill_at
 
 GRIDS = ROOT / "grids"
 
@@ -85,26 +82,6 @@ def test_under_no_effect_wrong_verdicts_over_every_look_stay_under_the_level():
     assert np.mean([r["decided_any_look"] for r in rates]) <= verdicts.LEVEL
 
 
-def _launch(cmd, env, kill_at: str | None = None) -> str:
-    """``cmd`` run to its end, or SIGKILLed as soon as its output says ``kill_at``; its output."""
-    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                         start_new_session=True)
-    out = []
-    try:
-        for line in p.stdout:
-            out.append(line)
-            if kill_at and kill_at in line:
-                os.kill(p.pid, signal.SIGKILL)
-                break
-        p.wait(timeout=120)
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
-    assert kill_at or p.returncode == 0, "".join(out)
-    return "".join(out)
-
-
 def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subprocess_env, monkeypatch, capsys):
     path = tmp_path / "dmc.yaml"
     path.write_text(GRID.replace("adaptive: {waves: [3, 6]}", ""))  # the waves on the first command line only
@@ -118,7 +95,7 @@ def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subproce
     rank = {r.run_id: grid.seeds.index(r.config.seed) for r in grid.runs}
     cycling = {r.run_id for r in grid.runs if "cycling" in label[r.cell_key]}
 
-    first = _launch([*cmd, "--adaptive", "3,6"], env, kill_at="wave 2:")  # killed as the second wave is about to start
+    first = run_or_kill_at([*cmd, "--adaptive", "3,6"], env, kill_at="wave 2:")  # killed as the second wave is about to start
     assert "cell augmentation=cycling: stopped after wave 1 (3 seeds)" in first, first
     assert "every wave done" not in first, first
     states = Store(db).run_states([r.run_id for r in grid.runs])
