@@ -1,4 +1,5 @@
-"""Registering a grid: its study, cells and runs inserted where missing, never an existing row touched."""
+"""Registering a grid: its study, cells and runs inserted where missing, never an existing row touched (but by
+``amend_grid_text``, asked for by name: what a launch adds to a study's grid as registered)."""
 
 from __future__ import annotations
 

@@ -159,13 +159,13 @@ RUN_CHILDREN = ("eval_episodes", "train_metrics", "aug_schedule", "probe_results
 
 
 def previous_schema_db(url: str, runs: int = 3, evaluations: int = 2, episodes: int = 2) -> None:
-    """A database as the previous schema's ladder made it (the released migrations but the last, each in its
-    own transaction as upgrade applies them), holding one study of ``runs`` runs (the last pending, the others
+    """A database as schema 7's ladder made it (the released migrations up to 7, each in its own transaction as
+    upgrade applies them), holding one study of ``runs`` runs (the last pending, the others
     done) with a row in every table that names runs: ``evaluations`` x ``episodes`` evaluation episodes each."""
     from study.store.migrations import MIGRATIONS
 
     engine = create_engine(url)
-    for m in MIGRATIONS[:-1]:
+    for m in MIGRATIONS[:7]:
         with engine.begin() as conn:
             m.upgrade(conn)
             conn.execute(text("INSERT INTO schema_version VALUES (:v, :d, CURRENT_TIMESTAMP)"),
@@ -197,12 +197,15 @@ def previous_schema_db(url: str, runs: int = 3, evaluations: int = 2, episodes: 
     engine.dispose()
 
 
-def _contents(url: str) -> dict:
+def _contents(url: str, schema: dict) -> dict:
+    """Every row of every table of ``schema`` (:func:`_schema`), its columns only, but schema_version's."""
     engine = create_engine(url)
+    out = {}
     with engine.connect() as conn:
-        tables = inspect(conn).get_table_names()
-        out = {t: sorted(map(tuple, conn.execute(text(f"SELECT * FROM {t}")).all()), key=repr)
-               for t in tables if t != "schema_version"}
+        for table, part in schema.items():
+            if table != "schema_version":
+                columns = ", ".join(f'"{c}"' for c in part["columns"])
+                out[table] = sorted(map(tuple, conn.execute(text(f"SELECT {columns} FROM {table}")).all()), key=repr)
     engine.dispose()
     return out
 
@@ -211,19 +214,18 @@ def assert_skipped_status_upgrade(url: str) -> None:
     """The previous schema's database upgrades to one whose runs may be skipped, keeping every row, index, named
     constraint and foreign key (those that name runs still cascade), on SQLite or PostgreSQL."""
     previous_schema_db(url)
-    before_schema, before = _schema(url), _contents(url)
+    before_schema = _schema(url)
+    before = _contents(url, before_schema)
     store = Store(url, migrate=True)
-    assert store.applied == [SCHEMA_VERSION]
-    after_schema, after = _schema(url), _contents(url)
+    assert store.applied == list(range(8, SCHEMA_VERSION + 1))
+    after_schema, after = _schema(url), _contents(url, before_schema)
     assert before_schema.keys() == after_schema.keys()
     for table in before_schema:
         for part in ("unique", "indexes", "fks", "checks"):
             assert after_schema[table][part] == before_schema[table][part], (table, part)
-    assert set(after_schema["runs"]["columns"]) - set(before_schema["runs"]["columns"]) == {"skip_reason"}
-    assert {t: rows for t, rows in after.items() if t != "runs"} == {t: rows for t, rows in before.items()
-                                                                     if t != "runs"}
-    assert [row[:-1] for row in after["runs"]] == before["runs"]  # skip_reason, the new last column, is NULL
-    assert all(row[-1] is None for row in after["runs"])
+    assert "skip_reason" in set(after_schema["runs"]["columns"]) - set(before_schema["runs"]["columns"])
+    assert after == before  # every row of every table, runs included, as it was
+    assert reading.runs(store, "old").skip_reason.isna().all()
     pending = f"{2:016x}"  # the pending run
     store.write(lambda s: s.execute(text("UPDATE runs SET status = 'skipped', skip_reason = 'why' WHERE id = :id"),
                                     {"id": pending}))
