@@ -192,7 +192,7 @@ class RunConfig:
     stability_every_updates: int = 0
     """Log Q variance and Q-target variance every this many updates (0: off)."""
     plugins: tuple[dict[str, Any], ...] = ()
-    """The user's plugin modules whose ops the augmentation uses: module, sha256 of its file, version and each op's vocabulary (agent.plugins.identity); none for the built-in ops."""
+    """The user's plugin modules whose ops the augmentation uses: module, sha256 of its code, version and each op's vocabulary (agent.plugins.identity); none for the built-in ops."""
 
     def __post_init__(self):
         _check_bounds(self, "")

@@ -1,7 +1,8 @@
 """A user's own augmentations, in a module of their own: found, hashed, imported, and checked again in the job.
 
 Importing a plugin runs its code. Only a grid (or a command line's ``--plugin``) names one; a run's resolved
-config records what it used, :func:`identity` (module, the sha256 of its file, its package's version) and the
+config records what it used, :func:`identity` (module, the sha256 of its code (:func:`code_hash`), its package's
+version) and the
 paper's vocabulary of each op it registered, so that what reads a run (reports, sync, exports) needs no import.
 A job imports only the plugins its launcher read from the grid (:class:`Plugin`, with the file's location), and
 only when the file still has the hash the run was registered with (:func:`load_checked`).
@@ -22,7 +23,7 @@ from agent.errors import PluginError
 
 @dataclasses.dataclass(frozen=True)
 class Plugin:
-    """A plugin module as found on disk: where, and the hash of its file's bytes."""
+    """A plugin module as found on disk: where, and the hash of the code it runs (:func:`code_hash`)."""
 
     module: str
     """The dotted module name the grid gives, e.g. ``my_lab.ops``."""
@@ -31,7 +32,7 @@ class Plugin:
     file: str
     """The module's file, absolute."""
     sha256: str
-    """The sha256 of the file's bytes when it was found."""
+    """:func:`code_hash` of its code when it was found."""
     version: str | None = None
     """The version of the installed distribution that holds the file; None for a loose file."""
     ops: tuple[str, ...] = ()
@@ -45,8 +46,25 @@ class Plugin:
         return cls(**{**data, "ops": tuple(data.get("ops", ()))})
 
 
-def file_hash(path: str | Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+def code_hash(module: str, root: str | Path) -> str:
+    """The sha256 of the code ``module`` (found under ``root``) runs, read without running it.
+
+    A module of a package (``my_lab.ops``, or a package ``my_lab`` itself): every ``.py`` file under the top
+    package's folder (``root/my_lab``, at any depth), sorted by path, each as its path relative to ``root`` and
+    its bytes, so a changed sibling module the op imports (``my_lab/util.py``) changes the hash as the op's own
+    file does. A loose module (``ops.py`` directly in ``root``): its file alone, since its folder is the grid's
+    folder or a ``sys.path`` entry whose other files are not its code (a loose module's own imports of other
+    loose files are not covered: make them a package to cover them)."""
+    base = Path(root)
+    top = base / module.split(".")[0]
+    packaged = "." in module or (top / "__init__.py").is_file()  # (a namespace package has no __init__.py)
+    files = sorted(top.rglob("*.py")) if packaged else [base / f"{module}.py"]
+    digest = hashlib.sha256()
+    for file in files:
+        digest.update(file.relative_to(base).as_posix().encode() + b"\0")
+        data = file.read_bytes()
+        digest.update(len(data).to_bytes(8, "big") + data)
+    return digest.hexdigest()
 
 
 def locate(module: str, roots: Sequence[str | Path]) -> Plugin:
@@ -56,7 +74,7 @@ def locate(module: str, roots: Sequence[str | Path]) -> Plugin:
         base = Path(root or ".").resolve()
         for candidate in (base.joinpath(*parts).with_suffix(".py"), base.joinpath(*parts, "__init__.py")):
             if candidate.is_file():
-                return Plugin(module=module, root=str(base), file=str(candidate), sha256=file_hash(candidate),
+                return Plugin(module=module, root=str(base), file=str(candidate), sha256=code_hash(module, base),
                               version=_version_of(candidate, module, base))
     raise PluginError(f"plugin {module!r} not found: no {'/'.join(parts)}.py (or package) in "
                       f"{', '.join(str(Path(r).resolve()) for r in roots)}, nor on sys.path")
@@ -170,9 +188,10 @@ def load_checked(run_id: str, recorded: Sequence[Mapping[str, Any]], given: Sequ
             raise PluginError(f"run {run_id} names plugin {entry['module']!r}, which its launcher did not read from "
                               f"a grid: only a grid names a plugin (importing one runs its code); launch the run from "
                               f"{grid_hint} (study launch GRID)")
-        now = file_hash(plugin.file) if Path(plugin.file).is_file() else "missing"
+        now = code_hash(plugin.module, plugin.root) if Path(plugin.file).is_file() else "missing"
         if now != entry["sha256"]:
-            raise PluginError(f"run {run_id}: plugin {plugin.module} ({plugin.file}) changed since the run was "
+            raise PluginError(f"run {run_id}: plugin {plugin.module} ({plugin.file}, or a file of its package) "
+                              "changed since the run was "
                               f"registered (sha256 {entry['sha256'][:12]}, now {now[:12]}): restore the file, or "
                               "register the new version as a study of its own (a new study: name in the grid, "
                               "then study launch GRID)")

@@ -8,6 +8,7 @@ plugin *without importing it* runs that command in a fresh process and finds no 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import subprocess
 import uuid
@@ -17,7 +18,7 @@ import pytest
 from sqlalchemy import update
 
 from agent.errors import PluginError
-from agent.plugins import file_hash, load_checked, locate
+from agent.plugins import code_hash, load_checked, locate
 from study.store import Store, reading
 from study.store.models import RunRow
 from tests.conftest import one_line_error, study_cmd, study_main
@@ -93,7 +94,7 @@ def test_a_users_op_trains_through_the_local_executor_and_its_curve_and_figure_c
     [config] = reading.runs(store, "mine").config
     assert config["augmentation"] == {"name": op, "amount": 0.5}
     [recorded] = config["plugins"]
-    assert recorded["module"] == module and recorded["sha256"] == file_hash(path) and recorded["version"] is None
+    assert recorded["module"] == module and recorded["sha256"] == code_hash(module, lab) and recorded["version"] is None
     assert recorded["ops"][op]["title"] == "Random Dim" and recorded["ops"][op]["strength_param"] == "amount"
     episodes = reading.episodes(store, "mine")
     assert sorted(episodes.frame.unique()) == [0, 500, 1000] and episodes["return"].notna().all()
@@ -113,12 +114,16 @@ def test_a_plugin_file_changed_after_registration_is_refused_in_one_line(tmp_pat
     code, output = study_main(monkeypatch, capsys, "launch", str(grid), "--db", url, "--run-root",
                               str(tmp_path / "runs"))
     assert code == 0, output
-    registered = file_hash(path)
-    path.write_text(path.read_text().replace("Random Dim", "Random Dim, edited"))
-    code, output = study_main(monkeypatch, capsys, "launch", str(grid), "--db", url, "--run-root",
-                              str(tmp_path / "runs"))
-    one_line_error(code, output, f"plugin {module} changed since study changing registered its runs",
-                   registered[:12], "a new study: name")
+    registered = code_hash(module, tmp_path)
+    original = path.read_text()
+    sibling = path.with_name("helpers.py")  # a module of the same package the op could import
+    for edit in (lambda: path.write_text(original.replace("Random Dim", "Random Dim, edited")),
+                 lambda: (path.write_text(original), sibling.write_text("SCALE = 2\n"))):
+        edit()
+        code, output = study_main(monkeypatch, capsys, "launch", str(grid), "--db", url, "--run-root",
+                                  str(tmp_path / "runs"))
+        one_line_error(code, output, f"plugin {module} changed since study changing registered its runs",
+                       registered[:12], "a new study: name")
     assert len(reading.runs(Store(url), "changing")) == 2  # nothing of the new version registered
     # A job given the plugin by its grid refuses the changed file too, and imports nothing.
     (path.parent / "IMPORTED").unlink()
@@ -171,8 +176,21 @@ def test_a_plugin_installed_as_a_package_is_recorded_with_its_version_and_a_loos
     from importlib import metadata
 
     module, _, path = write_plugin(tmp_path)
-    loose = locate(module, [tmp_path])
-    assert (loose.file, loose.sha256, loose.version) == (str(path), file_hash(path), None)
+    packaged = locate(module, [tmp_path])
+    assert (packaged.file, packaged.sha256, packaged.version) == (str(path), code_hash(module, tmp_path), None)
+    digest = hashlib.sha256()  # every .py file of the package, sorted: its path from the root, then its bytes
+    for file in sorted(path.parent.rglob("*.py")):
+        data = file.read_bytes()
+        digest.update(file.relative_to(tmp_path).as_posix().encode() + b"\0" + len(data).to_bytes(8, "big") + data)
+    assert packaged.sha256 == digest.hexdigest()
+    alone = tmp_path / f"alone_{uuid.uuid4().hex[:8]}.py"  # a loose module: its file alone is its code
+    alone.write_text("X = 1\n")
+    loose = locate(alone.stem, [tmp_path])
+    (tmp_path / "unrelated.py").write_text("Y = 2\n")
+    data = alone.read_bytes()
+    assert (loose.version, loose.sha256) == (None, hashlib.sha256(
+        alone.name.encode() + b"\0" + len(data).to_bytes(8, "big") + data).hexdigest())
+    assert code_hash(alone.stem, tmp_path) == loose.sha256  # a file beside it is not its code
     installed = locate("yaml.loader", [tmp_path])  # found in site-packages, nothing imported
     assert installed.version == metadata.version("PyYAML") and installed.file.endswith("yaml/loader.py")
 
