@@ -74,6 +74,7 @@ def export_study(store, name: str, out: str | Path) -> dict[str, int]:
         members = s.execute(select(RunRow, StudyRunRow.cell_id).join(StudyRunRow, StudyRunRow.run_id == RunRow.id)
                             .where(StudyRunRow.study_id == study.id).order_by(RunRow.id)).all()
         runs, cell_keys = [r for r, _ in members], {r.id: key_of[cell_id] for r, cell_id in members}
+        _refuse_plugins(name, runs)
         counts = {"cells": len(cells), "runs": len(runs), "records": 0}
         out.parent.mkdir(parents=True, exist_ok=True)
         with _open(out, "w") as f:
@@ -91,6 +92,19 @@ def export_study(store, name: str, out: str | Path) -> dict[str, int]:
                     put({"type": "record", **rec})
                     counts["records"] += 1
     return counts
+
+
+def _refuse_plugins(name: str, runs: list[RunRow]) -> None:
+    """An export's load checks each run's configuration, which for a run of a plugin's op needs the plugin
+    imported, and only a grid may name a plugin: so a study whose runs name one is not exported (refused before
+    anything is written, rather than a file that no load would take)."""
+    modules = sorted({p.get("module") for r in runs for p in json.loads(r.config).get("plugins") or ()
+                      if isinstance(p, dict)})
+    if modules:
+        raise ConfigError(f"study {name}: its runs use plugin {', '.join(map(str, modules))}, and only a grid names "
+                          "a plugin (importing one runs its code), never an export: nothing written; move the "
+                          "study by copying its database (the SQLite file, or a PostgreSQL dump), or register it "
+                          "from its grid and plugin elsewhere (study launch GRID)")
 
 
 def _run_records(s, r: RunRow) -> list[dict[str, Any]]:

@@ -20,7 +20,8 @@ from sqlalchemy import update
 from agent.errors import PluginError
 from agent.plugins import code_hash, load_checked, locate
 from study.store import Store, reading
-from study.store.models import RunRow
+from study.store.exchange import FORMAT, VERSION
+from study.store.models import SCHEMA_VERSION, RunRow
 from tests.conftest import one_line_error, study_cmd, study_main
 from tests.study.tiny_grids import tiny_grid
 
@@ -148,13 +149,20 @@ def test_an_export_a_journal_and_a_grid_read_back_naming_a_plugin_are_refused_wi
                               timeout=120)
         return done.returncode, done.stdout + done.stderr
 
-    export = tmp_path / "shared.jsonl"
-    assert study("db", "export", "--study", "shared", "--out", str(export))[0] == 0
+    export = tmp_path / "shared.jsonl"  # an export names no plugin: refused before anything is written
+    code, output = study("db", "export", "--study", "shared", "--out", str(export))
+    one_line_error(code, output, f"study shared: its runs use plugin {module}", "never an export", "nothing written")
+    assert not export.exists()
+    store = Store(url)
+    frame = reading.runs(store, "shared")
+    # A file that names one all the same (written by hand, or by another tool) is refused at load.
+    mine = frame[frame.config.map(lambda c: "plugins" in c)].iloc[0]
+    export.write_text("\n".join(json.dumps(line) for line in (
+        {"format": FORMAT, "version": VERSION, "schema_version": SCHEMA_VERSION, "study": {"name": "shared"}},
+        {"type": "run", "run_id": mine.run_id, "config": mine.config})) + "\n")
     code, output = study("db", "load", str(export), "--db", f"sqlite:///{tmp_path / 'other.db'}")
     one_line_error(code, output, f"names plugin {module}", "never an export", "nothing loaded")
     # A journal whose start record names the plugin where the database's run does not: set aside.
-    store = Store(url)
-    frame = reading.runs(store, "shared")
     builtin = frame[frame.config.map(lambda c: "plugins" not in c)].run_id.iloc[0]
     plugin_entry = frame[frame.config.map(lambda c: "plugins" in c)].config.iloc[0]["plugins"]
     journal = runs / "shared" / builtin / "journal.jsonl"
