@@ -64,3 +64,17 @@ def parse_grid(text: str, source: str, overrides: dict[str, Any] | None = None,
     src = Source(parse_yaml(text, source), source)
     src.overridden = cli_overrides.keys(every)
     return assemble.grid(src, text, overrides, every, import_plugins)
+
+
+def registered_keep(text: str, source: str) -> tuple[str, bool]:
+    """``(launcher.keep, whether it probes)`` of a grid's text as a database registered it, its recorded overrides
+    applied (:func:`parse_grid`), read without building its cells: a grid that names plugins is read all the same,
+    and none is imported (a grid read back from a database never imports one)."""
+    from study.grid import assemble
+    from study.grid import overrides as cli_overrides
+    from study.grid.syntax import Source, parse_yaml
+
+    every, _body = cli_overrides.recorded(text, source)
+    src = Source(parse_yaml(text, source), source)
+    src.overridden = cli_overrides.keys(every)
+    return assemble.keep_setting(src, None, every)

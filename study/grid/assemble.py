@@ -61,6 +61,16 @@ def grid(src: Source, text: str, overrides: dict[str, Any] | None = None, assign
                 launcher=launcher, probe=probe, plugins=loaded, waves=waves)
 
 
+def keep_setting(src: Source, overrides: dict[str, Any] | None = None, assignments: Sequence[str] = ()
+                 ) -> tuple[str, bool]:
+    """The grid's ``launcher.keep`` and whether it probes, read from its launcher and probe keys alone: its cells
+    are not built, so the ops of its plugins need not be registered and no plugin is imported."""
+    top = top_keys(src, overrides)
+    if assignments:
+        top = cli_overrides.apply(top, assignments, list(TOP_KEYS))
+    return settings.launcher(src, top.get("launcher")).keep, top.get("probe") is not None
+
+
 def _check_cells(src: Source, cells: list[dict[str, Any]], base_augmentation: bool, tasks: list[str],
                  seeds: list[int]) -> None:
     """The grid has cells, an augmentation for each, and no more runs than MAX_RUNS."""

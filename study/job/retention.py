@@ -78,20 +78,21 @@ def keeps(store, run_ids: Sequence[str]) -> dict[str, str]:
 
 
 def study_keep(store, study: str) -> str:
-    """The resolved keep setting of ``study``'s runs, from its grid as registered: ``resume`` (keep everything)
-    when that grid no longer reads; ``nothing`` for imported curves (no files)."""
+    """The resolved keep setting of ``study``'s runs, from its grid as registered (its launcher and probe keys:
+    a grid naming plugins is read without importing them): ``resume`` (keep everything) when those no longer
+    read; ``nothing`` for imported curves (no files)."""
     from study.errors import ConfigError
-    from study.grid import parse_grid
+    from study.grid import registered_keep
     from study.store.importers import IMPORTED
 
     path, text = store.study_grid(study)
     if path == IMPORTED:
         return "nothing"
     try:
-        grid = parse_grid(text, path or study, import_plugins=False)
-    except ConfigError:  # (a grid naming plugins among them: it is not imported from here)
+        keep, probed = registered_keep(text, path or study)
+    except ConfigError:
         return "resume"
-    return resolve(grid.launcher.keep, grid.probe is not None)
+    return resolve(keep, probed)
 
 
 @dataclasses.dataclass(frozen=True)

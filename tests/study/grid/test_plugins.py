@@ -252,3 +252,19 @@ def test_a_report_titles_colours_and_plots_a_plugin_op_from_what_its_runs_record
     colour = style.color("blur_recorded")
     assert colour == style.color("blur_recorded") != style.WITHOUT_DA_GREY and colour.startswith("#")
     assert style.color("pad_crop") == "#1f77b4"  # the paper's ops keep theirs
+
+
+def test_a_plugin_studys_keep_setting_is_read_from_its_registered_grid_without_importing_the_plugin(tmp_path):
+    from study.grid import load_grid
+    from study.job.retention import study_keep
+
+    module, op, path = write_plugin(tmp_path)
+    store = Store(f"sqlite:///{tmp_path / 'study.db'}", migrate=True)
+    for study, launcher, keep in (("kept", "{executor: simulate, keep: policy}", "policy"),
+                                  ("released", "{executor: simulate}", "nothing")):  # auto, not probed: nothing
+        grid = plugin_grid(tmp_path, module, op, study, launcher)
+        store.register(load_grid(grid))
+        (path.parent / "IMPORTED").unlink(missing_ok=True)
+        grid.unlink()  # the registered text alone is read
+        assert study_keep(store, study) == keep  # (not resume, as a grid that does not read would give)
+        assert not (path.parent / "IMPORTED").exists()
