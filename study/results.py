@@ -179,14 +179,16 @@ def verdicts(db=None, *, level: float = 0.05, reps: int = 2000, seed: int = 0, f
              claims: list[str] | None = None, parts: bool = False) -> pd.DataFrame:
     """The verdict on each claim of the paper (``study report claims``): claim, title, verdict (HOLDS,
     CONTRADICTED, UNDECIDED, MISSING), parts, holds, contradicted, undecided, missing, effect, low, high (the
-    ``1 - level`` interval of the first deciding part), runs, seeds, excluded, needs, figure, study, finding.
+    ``1 - level`` interval of the first deciding part), runs, seeds, excluded, needs, figure, study, finding, by.
     ``parts=True``: one row per part instead (claim, part, detail, effect, low, high, relative, verdict, runs,
-    seeds, excluded, needs). The rule and ``level``: docs/reports.md, "Claim verdicts"."""
+    seeds, excluded, needs). The rule and ``level``: docs/reports.md, "Claim verdicts". Column ``by`` says whose
+    claim it is: ``paper``, or ``yours`` for the claims on a plugin's op of your studies (``yours:STUDY:OP:...``,
+    docs/your-augmentation.md; not asked for with ``finding``)."""
     from study.read import claim_verdicts
-    from study.read.claims import select
+    from study.read.user_claims import every_claim
 
-    by_claim, by_part = claim_verdicts.verdicts(claim_verdicts.StoreSource(open_store(db)), select(finding, claims),
-                                                level, reps, seed)
+    source = claim_verdicts.StoreSource(open_store(db))
+    by_claim, by_part = claim_verdicts.verdicts(source, every_claim(source, finding, claims), level, reps, seed)
     return by_part if parts else by_claim
 
 

@@ -183,7 +183,7 @@ def list_artifacts(study_name, db_url, run_root):
 @_options()
 def claims(finding, level, reps, seed, db_url, run_root):
     """Print the verdict on every claim of the paper (HOLDS, CONTRADICTED, UNDECIDED, MISSING) with its effect
-    and interval, per claim and per part."""
+    and interval, per claim and per part; then your claims: the paper's rules on the ops of your plugins."""
     store = Store(resolve_db(db_url))
     sync_first(store, run_root)
     _verdicts(store, finding, level, reps, seed)
@@ -196,10 +196,11 @@ def _echo(*lines) -> None:
 
 def _verdicts(store, finding, level, reps, seed):
     from study.read.claim_verdicts import StoreSource, verdicts
-    from study.read.claims import select
+    from study.read.user_claims import every_claim
     from study.reports.verdicts import lines
 
-    by_claim, by_part = verdicts(StoreSource(store), select(finding), level, reps, seed)
+    source = StoreSource(store)
+    by_claim, by_part = verdicts(source, every_claim(source, finding), level, reps, seed)
     _echo(*lines(by_claim, by_part, level))
 
 

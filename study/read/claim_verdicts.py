@@ -255,5 +255,6 @@ def _verdicts(source: Source, claims: list[Claim], level: float, reps: int, seed
         by_claim["figure"] = by_claim.claim.map(lambda k: meta[k][1])
         by_claim["study"] = by_claim.claim.map(lambda k: meta[k][2])
         by_claim["finding"] = by_claim.claim.map(lambda k: meta[k][3])
+        by_claim["by"] = by_claim.claim.map({c.key: c.by for c in claims})
         by_claim.attrs["simulated"] = source.simulated
     return by_claim, by_part

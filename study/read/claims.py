@@ -23,6 +23,7 @@ import math
 import re
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pandas as pd
@@ -60,6 +61,8 @@ class Claim:
     draws: tuple[Cells, ...]
     """The cells it rests on: those its figure draws (:mod:`study.read.paper_cells`, the figure's ``draws``).
     Probe hardness rests on the figure's policies and probe augmentations, which its reader applies."""
+    by: ClassVar[str] = "paper"
+    """Whose claim it is: the paper's, or ``yours`` (a claim on a user's op, :mod:`study.read.user_claims`)."""
 
     @property
     def title(self) -> str:
