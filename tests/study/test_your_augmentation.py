@@ -72,3 +72,5 @@ def test_the_tutorials_commands_run_and_give_its_figures(tmp_path, subprocess_en
                 "reports/stripe_micro/learning_curves.png"):
         assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG", png
     assert "augmentation.name=stripe, augmentation.rows=12" in (tmp_path / "reports/stripe_micro/final_returns.md").read_text()
+    for claim in ("over-none", "over-padcrop", "hardness"):  # the claims the tutorial names, on the micro study
+        assert f"| yours:stripe_micro:stripe:{claim} |" in output, claim
