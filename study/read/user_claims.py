@@ -86,8 +86,14 @@ def user_claims(source) -> list[UserClaim]:
 def every_claim(source, finding: int | None = None, keys: Sequence[str] | None = None) -> list[Claim]:
     """The paper's claims (:func:`study.read.claims.select`) and, unless one finding is asked for, the user's
     claims of ``source``'s studies; ``keys`` select among both."""
+    from agent.errors import ConfigError
+    from study.read.claims import CLAIMS
+
     mine = user_claims(source) if finding is None else []
     theirs = [k for k in keys or () if k not in {c.key for c in mine}]
+    unknown = [k for k in theirs if k not in CLAIMS]
+    if unknown:
+        raise ConfigError(f"no claim {', '.join(unknown)}; valid: {', '.join([*CLAIMS, *(c.key for c in mine)])}")
     paper = select(finding, theirs) if not keys or theirs else []
     return [*paper, *(c for c in mine if not keys or c.key in keys)]
 

@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import uuid
 
+import pytest
+
+from agent.errors import ConfigError
 from study.read.claim_verdicts import StoreSource, verdicts
 from study.read.user_claims import every_claim
 from study.store import Store
@@ -108,6 +111,9 @@ def test_a_study_of_a_users_op_gets_the_papers_rules_as_its_own_claims(tmp_path,
                     f"{prefix}{op}_hd:diversity"]
     assert mine[0].title == "Random Dim over w/o DA" and "Table 1's rule" in mine[0].words
     assert every_claim(source, finding=1) == [c for c in every_claim(source) if c.finding == 1]  # the paper's
+    assert [c.key for c in every_claim(source, keys=[keys[2], "finding-1"])] == ["finding-1", keys[2]]
+    with pytest.raises(ConfigError, match=f"no claim nowhere; valid: finding-1, .*, {keys[-1]}"):
+        every_claim(source, keys=["nowhere"])
     by_claim, by_part = verdicts(source, mine, reps=200)
     assert list(by_claim.claim) == keys and set(by_claim.by) == {"yours"}
     assert not (by_claim.verdict == "MISSING").any(), by_claim
