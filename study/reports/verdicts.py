@@ -1,4 +1,4 @@
-"""The verdicts on the paper's claims as the reports print them: a text table (``study report claims``) and
+"""The verdicts on the paper's claims (and on your plugins' ops) as the reports print them: a text table (``study report claims``) and
 the report site's panel (:func:`panel_html`). The verdicts: :mod:`study.read.claim_verdicts`."""
 
 from __future__ import annotations
@@ -70,7 +70,8 @@ PANEL_STYLE = (".verdicts td{white-space:normal}.badge.holds{background:#e3f4e6;
 def panel_html(store, reps: int, seed: int, figures: Mapping[str, str], level: float = LEVEL) -> str:
     """The report site's verdict panel: per claim its title and the paper's words, a verdict badge, the effect
     and interval, the parts held, and a link to the figure it rests on (``figures``: artifact label -> the
-    page's link to it; the artifact's section where the page has none)."""
+    page's link to it; the artifact's section where the page has none); then, in a section of their own, the
+    claims on your plugins' ops (:mod:`study.read.user_claims`), each linked to its study's section."""
     source = StoreSource(store)
     claims = {c.key: c for c in every_claim(source)}
     by_claim, _ = verdicts(source, list(claims.values()), level, reps, seed)
