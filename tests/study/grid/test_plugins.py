@@ -268,3 +268,15 @@ def test_a_plugin_studys_keep_setting_is_read_from_its_registered_grid_without_i
         grid.unlink()  # the registered text alone is read
         assert study_keep(store, study) == keep  # (not resume, as a grid that does not read would give)
         assert not (path.parent / "IMPORTED").exists()
+
+
+def test_a_plugin_grids_builtin_runs_keep_their_ids_and_its_ops_runs_record_the_packages_hash(tmp_path):
+    from study.grid import load_grid, parse_grid
+
+    module, op, _ = write_plugin(tmp_path)
+    grid = load_grid(plugin_grid(tmp_path, module, op, "ids", "{executor: simulate}"))
+    builtin = parse_grid(tiny_grid("ids").replace("augmentation: none", "augmentation: pad_crop"), "builtin.yaml")
+    [padcrop] = [r for r in grid.runs if r.config.augmentation["name"] == "pad_crop"]
+    assert padcrop.run_id == builtin.runs[0].run_id and not padcrop.config.plugins
+    [mine] = [r for r in grid.runs if r.config.augmentation["name"] == op]
+    assert [p["sha256"] for p in mine.config.plugins] == [code_hash(module, tmp_path)]
