@@ -8,6 +8,7 @@ plugin *without importing it* runs that command in a fresh process and finds no 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import subprocess
 import uuid
@@ -17,9 +18,10 @@ import pytest
 from sqlalchemy import update
 
 from agent.errors import PluginError
-from agent.plugins import file_hash, load_checked, locate
+from agent.plugins import code_hash, load_checked, locate
 from study.store import Store, reading
-from study.store.models import RunRow
+from study.store.exchange import FORMAT, VERSION
+from study.store.models import SCHEMA_VERSION, RunRow
 from tests.conftest import one_line_error, study_cmd, study_main
 from tests.study.tiny_grids import tiny_grid
 
@@ -93,7 +95,7 @@ def test_a_users_op_trains_through_the_local_executor_and_its_curve_and_figure_c
     [config] = reading.runs(store, "mine").config
     assert config["augmentation"] == {"name": op, "amount": 0.5}
     [recorded] = config["plugins"]
-    assert recorded["module"] == module and recorded["sha256"] == file_hash(path) and recorded["version"] is None
+    assert recorded["module"] == module and recorded["sha256"] == code_hash(module, lab) and recorded["version"] is None
     assert recorded["ops"][op]["title"] == "Random Dim" and recorded["ops"][op]["strength_param"] == "amount"
     episodes = reading.episodes(store, "mine")
     assert sorted(episodes.frame.unique()) == [0, 500, 1000] and episodes["return"].notna().all()
@@ -113,12 +115,16 @@ def test_a_plugin_file_changed_after_registration_is_refused_in_one_line(tmp_pat
     code, output = study_main(monkeypatch, capsys, "launch", str(grid), "--db", url, "--run-root",
                               str(tmp_path / "runs"))
     assert code == 0, output
-    registered = file_hash(path)
-    path.write_text(path.read_text().replace("Random Dim", "Random Dim, edited"))
-    code, output = study_main(monkeypatch, capsys, "launch", str(grid), "--db", url, "--run-root",
-                              str(tmp_path / "runs"))
-    one_line_error(code, output, f"plugin {module} changed since study changing registered its runs",
-                   registered[:12], "a new study: name")
+    registered = code_hash(module, tmp_path)
+    original = path.read_text()
+    sibling = path.with_name("helpers.py")  # a module of the same package the op could import
+    for edit in (lambda: path.write_text(original.replace("Random Dim", "Random Dim, edited")),
+                 lambda: (path.write_text(original), sibling.write_text("SCALE = 2\n"))):
+        edit()
+        code, output = study_main(monkeypatch, capsys, "launch", str(grid), "--db", url, "--run-root",
+                                  str(tmp_path / "runs"))
+        one_line_error(code, output, f"plugin {module} changed since study changing registered its runs",
+                       registered[:12], "a new study: name")
     assert len(reading.runs(Store(url), "changing")) == 2  # nothing of the new version registered
     # A job given the plugin by its grid refuses the changed file too, and imports nothing.
     (path.parent / "IMPORTED").unlink()
@@ -143,13 +149,20 @@ def test_an_export_a_journal_and_a_grid_read_back_naming_a_plugin_are_refused_wi
                               timeout=120)
         return done.returncode, done.stdout + done.stderr
 
-    export = tmp_path / "shared.jsonl"
-    assert study("db", "export", "--study", "shared", "--out", str(export))[0] == 0
+    export = tmp_path / "shared.jsonl"  # an export names no plugin: refused before anything is written
+    code, output = study("db", "export", "--study", "shared", "--out", str(export))
+    one_line_error(code, output, f"study shared: its runs use plugin {module}", "never an export", "nothing written")
+    assert not export.exists()
+    store = Store(url)
+    frame = reading.runs(store, "shared")
+    # A file that names one all the same (written by hand, or by another tool) is refused at load.
+    mine = frame[frame.config.map(lambda c: "plugins" in c)].iloc[0]
+    export.write_text("\n".join(json.dumps(line) for line in (
+        {"format": FORMAT, "version": VERSION, "schema_version": SCHEMA_VERSION, "study": {"name": "shared"}},
+        {"type": "run", "run_id": mine.run_id, "config": mine.config})) + "\n")
     code, output = study("db", "load", str(export), "--db", f"sqlite:///{tmp_path / 'other.db'}")
     one_line_error(code, output, f"names plugin {module}", "never an export", "nothing loaded")
     # A journal whose start record names the plugin where the database's run does not: set aside.
-    store = Store(url)
-    frame = reading.runs(store, "shared")
     builtin = frame[frame.config.map(lambda c: "plugins" not in c)].run_id.iloc[0]
     plugin_entry = frame[frame.config.map(lambda c: "plugins" in c)].config.iloc[0]["plugins"]
     journal = runs / "shared" / builtin / "journal.jsonl"
@@ -171,8 +184,21 @@ def test_a_plugin_installed_as_a_package_is_recorded_with_its_version_and_a_loos
     from importlib import metadata
 
     module, _, path = write_plugin(tmp_path)
-    loose = locate(module, [tmp_path])
-    assert (loose.file, loose.sha256, loose.version) == (str(path), file_hash(path), None)
+    packaged = locate(module, [tmp_path])
+    assert (packaged.file, packaged.sha256, packaged.version) == (str(path), code_hash(module, tmp_path), None)
+    digest = hashlib.sha256()  # every .py file of the package, sorted: its path from the root, then its bytes
+    for file in sorted(path.parent.rglob("*.py")):
+        data = file.read_bytes()
+        digest.update(file.relative_to(tmp_path).as_posix().encode() + b"\0" + len(data).to_bytes(8, "big") + data)
+    assert packaged.sha256 == digest.hexdigest()
+    alone = tmp_path / f"alone_{uuid.uuid4().hex[:8]}.py"  # a loose module: its file alone is its code
+    alone.write_text("X = 1\n")
+    loose = locate(alone.stem, [tmp_path])
+    (tmp_path / "unrelated.py").write_text("Y = 2\n")
+    data = alone.read_bytes()
+    assert (loose.version, loose.sha256) == (None, hashlib.sha256(
+        alone.name.encode() + b"\0" + len(data).to_bytes(8, "big") + data).hexdigest())
+    assert code_hash(alone.stem, tmp_path) == loose.sha256  # a file beside it is not its code
     installed = locate("yaml.loader", [tmp_path])  # found in site-packages, nothing imported
     assert installed.version == metadata.version("PyYAML") and installed.file.endswith("yaml/loader.py")
 
@@ -226,3 +252,31 @@ def test_a_report_titles_colours_and_plots_a_plugin_op_from_what_its_runs_record
     colour = style.color("blur_recorded")
     assert colour == style.color("blur_recorded") != style.WITHOUT_DA_GREY and colour.startswith("#")
     assert style.color("pad_crop") == "#1f77b4"  # the paper's ops keep theirs
+
+
+def test_a_plugin_studys_keep_setting_is_read_from_its_registered_grid_without_importing_the_plugin(tmp_path):
+    from study.grid import load_grid
+    from study.job.retention import study_keep
+
+    module, op, path = write_plugin(tmp_path)
+    store = Store(f"sqlite:///{tmp_path / 'study.db'}", migrate=True)
+    for study, launcher, keep in (("kept", "{executor: simulate, keep: policy}", "policy"),
+                                  ("released", "{executor: simulate}", "nothing")):  # auto, not probed: nothing
+        grid = plugin_grid(tmp_path, module, op, study, launcher)
+        store.register(load_grid(grid))
+        (path.parent / "IMPORTED").unlink(missing_ok=True)
+        grid.unlink()  # the registered text alone is read
+        assert study_keep(store, study) == keep  # (not resume, as a grid that does not read would give)
+        assert not (path.parent / "IMPORTED").exists()
+
+
+def test_a_plugin_grids_builtin_runs_keep_their_ids_and_its_ops_runs_record_the_packages_hash(tmp_path):
+    from study.grid import load_grid, parse_grid
+
+    module, op, _ = write_plugin(tmp_path)
+    grid = load_grid(plugin_grid(tmp_path, module, op, "ids", "{executor: simulate}"))
+    builtin = parse_grid(tiny_grid("ids").replace("augmentation: none", "augmentation: pad_crop"), "builtin.yaml")
+    [padcrop] = [r for r in grid.runs if r.config.augmentation["name"] == "pad_crop"]
+    assert padcrop.run_id == builtin.runs[0].run_id and not padcrop.config.plugins
+    [mine] = [r for r in grid.runs if r.config.augmentation["name"] == op]
+    assert [p["sha256"] for p in mine.config.plugins] == [code_hash(module, tmp_path)]
