@@ -31,8 +31,9 @@ from study.read import DEFAULT_REPS
               help="Comma-separated studies whose aggregate statistics are also timed through rliable's own "
                    "functions (minutes per large study), 'all' or 'none'.")
 def bench_report(db_path, rebuild, scale, seeds, reps, out_dir, jobs, grids_dir, rliable_studies):
-    """Simulate every grid at paper scale (study.job.simulate); time `study report paper`, `--aggregate` of every
-    study, and the same aggregate statistics through rliable's own functions (prints figures)."""
+    """Simulate every grid at paper scale (study.job.simulate); time `study report paper`, `study report
+    aggregate` of every study, the claim verdicts, and the same aggregate statistics through rliable's own
+    functions (prints figures)."""
     from study.errors import ConfigError
     from study.launch.placement import sqlite_path
     from study.reports.bench import run_bench

@@ -53,7 +53,8 @@ def _timed(function, *args, **kwargs) -> tuple[object, float, float]:
 
 
 def _statistics(cells: dict, base: str | None, reps: int, seed: int, method: str) -> None:
-    """What ``--aggregate`` computes: rliable's four metrics of every cell and each one's improvement over base."""
+    """What ``study report aggregate`` computes: rliable's four metrics of every cell and each one's improvement
+    over base."""
     from study.reports import aggregate
 
     aggregate.estimates(cells, reps, seed, method)
@@ -61,8 +62,9 @@ def _statistics(cells: dict, base: str | None, reps: int, seed: int, method: str
 
 
 def time_aggregates(store, reps: int, out_dir: Path, rliable_studies: set[str] | None) -> list[str]:
-    """Per study: ``--aggregate`` end to end (reading the database, the estimator, the figure), its statistics
-    alone, and, for ``rliable_studies`` (None: every study), the same statistics through rliable's functions."""
+    """Per study: ``study report aggregate`` end to end (reading the database, the estimator, the figure), its
+    statistics alone, and, for ``rliable_studies`` (None: every study), the same statistics through rliable's
+    functions."""
     from study.reports import aggregate
     from study.reports.render import Context
 
@@ -74,12 +76,12 @@ def time_aggregates(store, reps: int, out_dir: Path, rliable_studies: set[str] |
         base = aggregate.baseline(keys)
         rectangular = {c: m for c, m in scores.items() if not np.isnan(m).any()}  # what rliable can take
         _, stats, _ = _timed(_statistics, rectangular, base, reps, ctx.seed, "vectorised")
-        line = (f"--aggregate --study {study} ({len(scores)} cells): {whole:.1f} s (CPU {whole_cpu:.1f} s), "
+        line = (f"study report aggregate {study} ({len(scores)} cells): {whole:.1f} s (CPU {whole_cpu:.1f} s), "
                 f"of which statistics {stats:.2f} s")
         if rliable_studies is None or study in rliable_studies:
             _, slow, slow_cpu = _timed(_statistics, rectangular, base, reps, ctx.seed, "rliable")
             line += (f"; rliable's own functions on the same {len(rectangular)} matrices: {slow:.1f} s (CPU "
-                     f"{slow_cpu:.1f} s): --aggregate {slow / whole:.1f}x faster, its statistics "
+                     f"{slow_cpu:.1f} s): report aggregate {slow / whole:.1f}x faster, its statistics "
                      f"{slow / max(stats, 1e-9):.1f}x")
         lines.append(line)
     return lines
@@ -132,5 +134,5 @@ def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int | None, r
     lines.append(time_verdicts(store, reps))
     lines += time_aggregates(store, reps, Path(out_dir) / "aggregate", rliable_studies)
     lines.append(f"load average after the aggregates: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; "
-                 f"targets: --aggregate of hardness < 30 s and >= 20x faster than rliable's functions")
+                 f"targets: report aggregate hardness < 30 s and >= 20x faster than rliable's functions")
     return lines

@@ -35,8 +35,8 @@ def test_bench_simulates_the_grids_it_is_given_and_reports_as_the_command_does(r
     assert bench.exit_code == 0, bench.output
     assert "simulated 2 grids" in bench.output and "(18 runs, 3 cells)" in bench.output
     assert "study report paper:" in bench.output and "CPU time of the report" in bench.output
-    assert re.search(r"--aggregate --study motivation \(2 cells\): .* rliable's own functions on the same 2 matrices: "
-                     r".* s \(CPU .* s\): --aggregate [\d.]+x faster, its statistics [\d.]+x", bench.output), bench.output
+    assert re.search(r"study report aggregate motivation \(2 cells\): .* rliable's own functions on the same 2 matrices: "
+                     r".* s \(CPU .* s\): report aggregate [\d.]+x faster, its statistics [\d.]+x", bench.output), bench.output
     assert (tmp_path / "a" / "aggregate" / "motivation" / "aggregate.csv").exists()
     invoke(runner, "paper", "--db", f"sqlite:///{db}", "--out", str(tmp_path / "b"), "--reps", "100", "--jobs", "1")
     a, b = tmp_path / "a", tmp_path / "b"
