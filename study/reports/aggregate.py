@@ -17,8 +17,6 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
-from rliable import library as rly
-from rliable import metrics
 
 from agent.errors import ConfigError
 from study.read import bootstrap
@@ -26,7 +24,7 @@ from study.read.stats import SCORE_SCALE, is_ragged, probability_of_improvement,
 from study.read.study_data import matrix
 from study.reports import style
 from study.reports.formats import FLOAT_FORMAT, to_markdown
-from study.reports.render import Context, mark_simulated
+from study.reports.render import SIMULATED, SIMULATED_COLOR, Context, lay_out, save_checked
 
 METRICS = bootstrap.METRICS
 LEGEND_CELLS = 10
@@ -35,6 +33,8 @@ LEGEND_CELLS = 10
 
 def _rliable_aggregates(scores: np.ndarray) -> np.ndarray:
     """The four metrics of one ``(runs, tasks)`` matrix through rliable's own functions (gap below a score of 1)."""
+    from rliable import metrics
+
     return np.array([metrics.aggregate_median(scores), metrics.aggregate_iqm(scores), metrics.aggregate_mean(scores),
                      metrics.aggregate_optimality_gap(scores)])
 
@@ -54,6 +54,9 @@ def estimates(score_dict: dict[str, np.ndarray], reps: int, seed: int, method: s
         return _rows(bootstrap.aggregate_intervals(score_dict, reps, seed))
     if method != "rliable":
         raise ValueError(f"unknown bootstrap method {method!r}; valid: vectorised, rliable")
+    # imported where used: rliable's library imports arch, a second of every report's start
+    from rliable import library as rly
+
     est = {}
     for cell in sorted(score_dict):
         with seeded_global_numpy(seed), warnings.catch_warnings():  # rliable draws from numpy's global RNG
@@ -124,23 +127,21 @@ def write(ctx: Context, study: str, out: Path) -> list[Path]:
         note += f" Left out (unequal runs per task, which rliable cannot resample): {', '.join(ragged)}."
     (out / "aggregate.md").write_text(f"# {study}: aggregate metrics\n\n{note}\n\n"
                                       + (to_markdown(table) if len(table) else "no runs yet\n"))
-    files = [out / "aggregate.csv", out / "aggregate.md"]
-    fig = _figure(study, scores, keys, est, improvement, base)
-    if ctx.data(study).simulated:
-        mark_simulated(fig)
-    for ext in ("png", "pdf"):
-        fig.savefig(out / f"aggregate.{ext}", dpi=style.PNG_DPI, bbox_inches="tight",
-                    metadata={"CreationDate": None} if ext == "pdf" else None)
-        files.append(out / f"aggregate.{ext}")
-    plt.close(fig)
-    return files
+    fig = _figure(scores, keys, est, improvement, base)
+    notes = [(SIMULATED, SIMULATED_COLOR)] if ctx.data(study).simulated else []
+    lay_out(fig, f"{study}: aggregate metrics with 95% intervals (rliable)", notes=notes)
+    return [out / "aggregate.csv", out / "aggregate.md", *save_checked(ctx, fig, out / "aggregate")]
 
 
-def _figure(study: str, scores, keys, est: pd.DataFrame, improvement: pd.DataFrame, base):
+def _figure(scores, keys, est: pd.DataFrame, improvement: pd.DataFrame, base):
+    """The four metrics' intervals in a row (a row per cell), below them the performance profiles and the
+    probability of improvement (not laid out: :func:`study.reports.render.lay_out`)."""
     cells = sorted(scores, key=lambda c: (style.rank(keys[c]), c))
     names = [style.short_label(c) for c in cells]
     height = max(1.6, 0.12 * len(cells) + 0.9)  # inches at print size: a row per cell in the interval plots
     lower = max(2.4, height)
+    # Two grids of panels (tight_layout lays out one): the metrics share their cells' labels, the probability of
+    # improvement has its own
     fig = plt.figure(figsize=(style.TEXT_WIDTH_IN, height + lower), layout="constrained")
     top, bottom = fig.subfigures(2, 1, height_ratios=(height, lower))
     colours = _colours(cells, keys)
@@ -169,7 +170,7 @@ def _figure(study: str, scores, keys, est: pd.DataFrame, improvement: pd.DataFra
         profile.set_title("Performance profiles")
         style.legend(profile)
     else:  # a legend of dozens of cells would crowd out the curves; the intervals above name each colour
-        profile.set_title("Performance profiles (colours as in the intervals above)")
+        profile.set_title("Performance profiles (colours as above)")
     if len(improvement):
         imp = improvement.set_index("cell").reindex([c for c in cells if c in set(improvement.cell)])
         for y, (cell, r) in enumerate(imp.iterrows()):
@@ -181,7 +182,6 @@ def _figure(study: str, scores, keys, est: pd.DataFrame, improvement: pd.DataFra
     poi.set_xlabel(f"P(cell > {style.short_label(base)})" if base else "probability of improvement")
     poi.set_title("Probability of improvement")
     poi.grid(alpha=0.3, axis="x")
-    fig.suptitle(f"{study}: aggregate metrics with 95% intervals (rliable)")
     return fig
 
 

@@ -20,7 +20,7 @@ from study.read.stats import (
 )
 from study.read.study_data import matrix
 from study.reports.formats import FLOAT_FORMAT, to_markdown
-from study.reports.render import Context
+from study.reports.render import SIMULATED, SIMULATED_COLOR, Context, lay_out, save_checked
 
 
 def _matrix(ctx: Context, study: str, cell: str) -> np.ndarray:
@@ -61,16 +61,11 @@ def compare(ctx: Context, study: str, a: str, b: str, out: Path) -> list[Path]:
             ax.plot(taus, performance_profile(m, taus), label=f"{cell} (n={m.shape[0]})")
     ax.set_xlabel("normalised score τ (return / 1000)")
     ax.set_ylabel("fraction of runs with score > τ")
-    ax.set_title(f"Performance profiles ({study})")
     ax.grid(alpha=0.3)
     if x.size or y.size:
         ax.legend()
     else:
         ax.text(0.5, 0.5, "no runs yet", ha="center", va="center", transform=ax.transAxes)
-    fig.tight_layout()
-    files = [out / f"{stem}.csv", out / f"{stem}.md"]
-    for ext in ("png", "pdf"):
-        fig.savefig(out / f"{stem}.{ext}", dpi=110, metadata={"CreationDate": None} if ext == "pdf" else None)
-        files.append(out / f"{stem}.{ext}")
-    plt.close(fig)
-    return files
+    simulated = [(SIMULATED, SIMULATED_COLOR)] if ctx.data(study).simulated else []
+    lay_out(fig, f"Performance profiles ({study})", notes=simulated)
+    return [out / f"{stem}.csv", out / f"{stem}.md", *save_checked(ctx, fig, out / stem, dpi=110)]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import time
 from pathlib import Path
@@ -11,6 +12,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib.layout_engine import ConstrainedLayoutEngine  # noqa: E402
 
 from study.read import PROTOCOLS, study_data  # noqa: E402
 from study.read.stats import DEFAULT_REPS  # noqa: E402
@@ -56,6 +58,11 @@ class Context:
     draw per figure) and say so in its outcome."""
     current: Artifact | None = None
     """The artifact being drawn (its functions read ``ctx.study_name(ctx.current)``)."""
+    text_found: dict = dataclasses.field(default_factory=dict)
+    """With ``check_text``: a figure's path (no suffix) -> its texts that overlap another or leave it, for the
+    figures saved with :func:`save_checked` (the per-study, aggregate and compare figures)."""
+    worker_cpu: dict = dataclasses.field(default_factory=dict)
+    """pid -> CPU seconds of each worker process that drew artifacts for this context (:func:`build.build`)."""
     _cache: dict = dataclasses.field(default_factory=dict)
     _digests: dict = dataclasses.field(default_factory=dict)
 
@@ -118,29 +125,13 @@ class Outcome:
     """CPU time this artifact took (including reading its study, when it was the first to need it)."""
 
 
-def note_below(fig, text: str, color: str) -> None:
-    """Write ``text`` below everything drawn on ``fig``, earlier notes included: no label or legend to cover."""
-    lowest = fig.get_tightbbox(fig.canvas.get_renderer()).y0 / fig.get_figheight()  # inches -> figure fraction
-    fig.text(0.005, min(lowest, 0.0), text, ha="left", va="top", fontsize=6.5, color=color)
-
-
 SIMULATED_COLOR, IN_PROGRESS_COLOR = "#b00020", "#8a6100"
-
-
-def mark_simulated(fig) -> None:
-    """Say below ``fig`` that what it shows was simulated."""
-    note_below(fig, SIMULATED, SIMULATED_COLOR)
 
 
 def in_progress(fig) -> bool:
     """Whether a panel of ``fig`` draws a curve of unfinished runs (:func:`study.reports.curves.plot_curve`
     marks its panel)."""
     return any(getattr(ax, "augstudy_in_progress", False) for ax in fig.axes)
-
-
-def mark_in_progress(fig) -> None:
-    """Say below ``fig`` (below a simulated mark too) that it draws unfinished runs."""
-    note_below(fig, IN_PROGRESS, IN_PROGRESS_COLOR)
 
 
 def simulated_runs(ctx: Context, study: str | None, run_ids) -> bool:
@@ -181,6 +172,27 @@ NOTE_IN, LABEL_IN, TITLE_IN = 0.13, 0.11, 0.22
 """Inches of a note line, of the paper's label and of the title (at their print sizes)."""
 
 
+@contextlib.contextmanager
+def _measured_once(axes):
+    """Each panel's extent measured once while the block runs: tight_layout given a rect measures every panel
+    twice (a second pass for the rect's margins) with nothing moved between, a fifth of a figure's time."""
+    for ax in axes:
+        measured: dict = {}
+
+        def once(*args, _ax=ax, _measured=measured, **kwargs):
+            key = (tuple(map(id, args)), tuple(sorted((k, id(v)) for k, v in kwargs.items())))
+            if key not in _measured:
+                _measured[key] = type(_ax).get_tightbbox(_ax, *args, **kwargs)
+            return _measured[key]
+
+        ax.get_tightbbox = once
+    try:
+        yield
+    finally:
+        for ax in axes:
+            del ax.get_tightbbox
+
+
 def lay_out(fig, title: str, label: str = "", notes: list[tuple[str, str]] = (), pad: float = 0.4) -> None:
     """Lay ``fig`` out with every text inside it: the paper's ``label`` in small grey at the top left, the
     ``title`` below it, the panels (tight_layout), any figure legend (:func:`style.figure_legend`) and, at the
@@ -193,10 +205,19 @@ def lay_out(fig, title: str, label: str = "", notes: list[tuple[str, str]] = (),
         legend.set_bbox_to_anchor((0.5, below / height), transform=fig.transFigure)
     if label:
         fig.text(0.005, 1 - 0.01 / height, label, ha="left", va="top", fontsize=5.5, color="0.55")
-    fig.suptitle(title, y=1 - label_in / height, va="top")
+    heading = fig.suptitle(title, y=1 - label_in / height, va="top")
     bottom = (getattr(fig, "augstudy_bottom", 0.0) * old + below) / height
-    top = 1 - (TITLE_IN + label_in) / height
-    fig.tight_layout(rect=(getattr(fig, "augstudy_left", 0.0), bottom, 1, top), pad=pad)
+    rect = (getattr(fig, "augstudy_left", 0.0), bottom, 1, 1 - (TITLE_IN + label_in) / height)
+    engine = fig.get_layout_engine()
+    if isinstance(engine, ConstrainedLayoutEngine):  # subfigures (tight_layout lays out one grid of panels)
+        heading.set_in_layout(False)  # its room is the rect's
+        engine.set(rect=(rect[0], rect[1], rect[2] - rect[0], rect[3] - rect[1]))  # left, bottom, width, height
+        engine.execute(fig)
+        fig.set_layout_engine("none")  # laid out once: not again at each draw
+        heading.set_in_layout(True)  # in the crop of save_figure
+    else:
+        with _measured_once(fig.axes):
+            fig.tight_layout(rect=rect, pad=pad)
     for i, (text, color) in enumerate(notes):
         fig.text(0.005, (below - i * NOTE_IN) / height, text, ha="left", va="top", fontsize=6.5, color=color)
 
@@ -211,6 +232,15 @@ def save_figure(fig, path: Path, dpi: int = style.PNG_DPI) -> list[Path]:
         files.append(p)
     plt.close(fig)
     return files
+
+
+def save_checked(ctx: Context, fig, path: Path, dpi: int = style.PNG_DPI) -> list[Path]:
+    """:func:`save_figure`, with ``ctx.check_text`` its text problems measured first (``ctx.text_found``)."""
+    if ctx.check_text:
+        from study.reports.text_boxes import text_problems
+
+        ctx.text_found[str(path)] = tuple(text_problems(fig))
+    return save_figure(fig, path, dpi)
 
 
 def _figure(ctx: Context, art: Artifact, path: Path) -> tuple[list[Path], set[str], tuple[str, ...]]:

@@ -31,7 +31,7 @@ from study.reports.render import (
     Context,
     in_progress,
     lay_out,
-    save_figure,
+    save_checked,
 )
 
 TABLE_COLUMNS = ["cell", "task", "runs", "frame", "mean_return", "std_return", "iqm_norm", "ci95_low_norm",
@@ -81,9 +81,9 @@ def _write(ctx: Context, study: str, out_dir: str | Path) -> tuple[list[Path], p
     out.mkdir(parents=True, exist_ok=True)
     table = final_table(ctx, data)
     hardness = hardness_figure(ctx, data)
-    return [*save_figure(learning_curves(data), out / "learning_curves", dpi=120),
+    return [*save_checked(ctx, learning_curves(data), out / "learning_curves", dpi=120),
             *_final_returns(ctx, data, out, table),
-            *(save_figure(hardness, out / "hardness", dpi=120) if hardness else [])], table
+            *(save_checked(ctx, hardness, out / "hardness", dpi=120) if hardness else [])], table
 
 
 def terminal_lines(ctx: Context, data: study_data.StudyData, table: pd.DataFrame) -> list[str]:

@@ -299,16 +299,18 @@ def test_the_site_opens_with_a_verdict_panel_whose_links_resolve(rehearsal):
 
 
 def test_no_figure_puts_text_on_text_or_outside_itself(rehearsal):
-    """Every figure of the paper as ``--all`` drew it from the simulated grids, and a study's learning curves: no
-    title, axis or tick label, text or legend overlaps another or leaves the figure (window extents after
-    drawing, at the dpi it was laid out at)."""
-    _, ctx, outcomes, _, _ = rehearsal
+    """Every figure of the paper as ``study report paper`` drew it from the simulated grids, the learning curves
+    and the fidelity figure of the studies no artifact draws, and the aggregate figure: no title, axis or tick
+    label, text or legend overlaps another or leaves the figure (window extents after drawing, at the dpi it was
+    laid out at)."""
+    _, ctx, outcomes, _, out = rehearsal
     figures = [o for o in outcomes.values() if o.artifact.kind == "figure"]
     assert len(figures) == sum(a.kind == "figure" for a in load_all().values())
     problems = [f"{o.artifact.label}: {p}" for o in figures for p in o.text_problems]
-    fig = learning_curves(ctx.data("micro"))
-    problems += [f"micro's learning curves: {p}" for p in text_problems(fig)]
-    plt.close(fig)
+    others = {Path(path).relative_to(out).as_posix() for path in ctx.text_found}
+    assert {"micro/learning_curves", "fidelity/learning_curves", "fidelity/fidelity",
+            "motivation/aggregate"} <= others, others
+    problems += [f"{path}: {p}" for path, found in ctx.text_found.items() for p in found]
     assert problems == [], "\n".join(problems)
 
 

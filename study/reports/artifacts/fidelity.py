@@ -15,7 +15,6 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import pandas as pd
-from scipy import stats
 
 from study.read.cells import Cells
 from study.reports import style
@@ -24,7 +23,7 @@ from study.reports.artifacts.evaluation import published_study
 from study.reports.curves import curves_by, frames_axis
 from study.reports.formats import FLOAT_FORMAT, to_markdown
 from study.reports.labels import task_title
-from study.reports.render import mark_simulated
+from study.reports.render import SIMULATED, SIMULATED_COLOR, lay_out, save_checked
 
 STUDY = "fidelity"
 TASK = "cartpole_balance"
@@ -38,6 +37,8 @@ COLUMNS = ["frame", "runs", "mean", "ci95_low", "ci95_high", "published_runs", "
 
 def _ours(data) -> pd.DataFrame:
     """Our curve: per evaluated frame, counted runs, mean and a 95% t-interval of the mean over runs."""
+    from scipy import stats
+
     curve = curves_by(data, ["task"], DRAWS.mask(data.runs))
     rows = []
     for r in curve.itertuples():
@@ -109,7 +110,7 @@ def _verdict(table: pd.DataFrame, budget: int, runs: int, tiny: bool) -> str:
             f"({r.band_low:.0f}-{r.band_high:.0f}, {r.published_runs} seeds)")
 
 
-def _figure(table: pd.DataFrame, data, out: Path) -> list[Path]:
+def _figure(ctx, table: pd.DataFrame, data, out: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(5.6, 3.6))
     ours = table.dropna(subset=["mean"])
     color = style.color("pad_crop")
@@ -122,26 +123,19 @@ def _figure(table: pd.DataFrame, data, out: Path) -> list[Path]:
     ax.fill_between(pub.frame, pub.band_low, pub.band_high, color=grey, alpha=0.15, lw=0)
     ax.axvline(VERDICT_FRAME, color="0.5", lw=0.8, ls=":")
     frames_axis(ax)
-    ax.set_title(f"{task_title(TASK)}: our DrQ-v2 vs the published curve")
     if ours.empty and pub.empty:
         ax.text(0.5, 0.5, "no runs yet", ha="center", va="center", transform=ax.transAxes)
     ax.legend(loc="lower right", fontsize=8, frameon=False)
-    if data.simulated:
-        mark_simulated(fig)
-    fig.tight_layout()
-    paths = [out / "fidelity.png", out / "fidelity.pdf"]
-    for path in paths:
-        fig.savefig(path, dpi=120, metadata={"CreationDate": None} if path.suffix == ".pdf" else None,
-                    bbox_inches="tight")
-    plt.close(fig)
-    return paths
+    lay_out(fig, f"{task_title(TASK)}: our DrQ-v2 vs the published curve",
+            notes=[(SIMULATED, SIMULATED_COLOR)] if data.simulated else [])
+    return save_checked(ctx, fig, out / "fidelity", dpi=120)
 
 
 @study_artifact(STUDY)
 def fidelity(ctx, data, out: Path) -> tuple[list[Path], list[str]]:
     """The figure, the table and the verdict line of the fidelity study ``data`` into ``out``."""
     table, verdict = comparison(ctx, data)
-    paths = _figure(table, data, out)
+    paths = _figure(ctx, table, data, out)
     table.to_csv(out / "fidelity.csv", index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
     notes = [f"# {data.name}: our DrQ-v2 vs its published curve on {task_title(TASK)}", "",
              f"**{verdict}**", ""]
