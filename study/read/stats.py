@@ -19,8 +19,6 @@ import warnings
 from collections.abc import Iterator, Mapping
 
 import numpy as np
-from rliable import library as rly
-from rliable import metrics
 
 from study.read import DEFAULT_REPS, bootstrap
 
@@ -40,6 +38,8 @@ def seeded_global_numpy(seed: int) -> Iterator[None]:
 
 def iqm(scores: np.ndarray) -> float:
     """Interquartile mean of all entries of ``scores`` (any shape; NaN entries are absent runs)."""
+    from rliable import metrics
+
     scores = np.asarray(scores, dtype=float)
     return float(metrics.aggregate_iqm(scores[~np.isnan(scores)]))
 
@@ -52,6 +52,10 @@ def is_ragged(scores: np.ndarray) -> bool:
 def iqm_intervals(score_dict: Mapping[str, np.ndarray], reps: int = DEFAULT_REPS, seed: int = 0,
                   confidence: float = 0.95) -> dict[str, tuple[float, float, float]]:
     """``{name: (iqm, low, high)}`` for ``score_dict[name]: (runs, tasks)``, stratified over tasks."""
+    # imported where used: rliable's library imports arch, a second of every report's start
+    from rliable import library as rly
+    from rliable import metrics
+
     out: dict[str, tuple[float, float, float]] = {}
     for name in sorted(score_dict):  # one seeded draw per entry: adding a cell never moves another's CI
         scores = np.asarray(score_dict[name], dtype=float)
@@ -108,6 +112,9 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray, reps: int = DEFAULT
         return bootstrap.improvement_intervals({"xy": (x, y)}, reps=reps, seed=seed)["xy"]
     if method != "rliable":
         raise ValueError(f"unknown bootstrap method {method!r}; valid: vectorised, rliable")
+    from rliable import library as rly
+    from rliable import metrics
+
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     with seeded_global_numpy(seed), warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)

@@ -20,9 +20,22 @@ import numpy as np
 
 
 def _cpu_seconds() -> float:
-    """User + system CPU of this process and its finished children (the drawing workers)."""
+    """User + system CPU of this process and its finished children."""
     own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def _forkserver_cpu() -> float:
+    """CPU seconds of multiprocessing's fork server (it imports the artifacts once for the drawing workers, which
+    are its children, not this process's), from /proc; 0 where it has not started."""
+    from multiprocessing import forkserver
+
+    pid = getattr(forkserver._forkserver, "_forkserver_pid", None)  # no public way to its pid
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime
 
 
 def build_database(db_path: Path, grids_dir: str | Path, seeds: int | None, scale: float) -> list[str]:
@@ -110,11 +123,12 @@ def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int | None, r
     path.parent.mkdir(parents=True, exist_ok=True)
     lines = build_database(path, grids_dir, seeds, scale) if rebuild or not path.exists() else []
     store = Store(f"sqlite:///{path.resolve()}")
-    t, cpu = time.perf_counter(), _cpu_seconds()
+    t, cpu = time.perf_counter(), _cpu_seconds() + _forkserver_cpu()
     ctx = Context(store, reps=reps)
     done = report_all(ctx, out_dir, "bench", jobs=jobs)
     outcomes = done.outcomes
-    total, cpu = time.perf_counter() - t, _cpu_seconds() - cpu
+    total = time.perf_counter() - t
+    cpu = _cpu_seconds() + _forkserver_cpu() + sum(ctx.worker_cpu.values()) - cpu
     load = os.getloadavg()[0]
     drawn = sum(o.has_data for o in outcomes)
     lines.append(f"study report paper: {total:.1f} s for {len(outcomes)} artifacts ({drawn} with data; "

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing as mp
+import os
+import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -33,20 +35,30 @@ def _init(options: dict) -> None:
     _worker["ctx"] = Context(Store(options.pop("url")), **options)
 
 
-def _draw(task: tuple[list[str], str | None]) -> tuple[list[Outcome], dict]:
-    """The outcomes of ``task``'s artifacts and the digests of the studies they drew (the index's, so that the
-    parent does not read them again)."""
+def _draw(task: tuple[list[str], str | None]) -> tuple[list[Outcome], dict, tuple[int, float]]:
+    """The outcomes of ``task``'s artifacts, the digests of the studies they drew (the index's, so that the
+    parent does not read them again) and this worker's pid and CPU seconds so far."""
     labels, out = task
     ctx, arts = _worker["ctx"], catalogue.load_all()
     # Functions stay in the worker; labels travel back.
     outcomes = [dataclasses.replace(render(ctx, arts[label], out_dir_for(ctx, arts[label], out)), artifact=label)
                 for label in labels]
-    return outcomes, {s: ctx.digest(s) for s in {o.study for o in outcomes if o.study}}
+    digests = {s: ctx.digest(s) for s in {o.study for o in outcomes if o.study}}
+    return outcomes, digests, (os.getpid(), time.process_time())
+
+
+def _workers_context():
+    """Processes forked from a fresh server process that imported the artifacts once (not fork: the parent may
+    hold threads; not spawn: each worker would import matplotlib, pandas, torch and every artifact again, a tenth
+    of a report's CPU time). The server lives until this process ends, for the next report too."""
+    context = mp.get_context("forkserver")
+    context.set_forkserver_preload(["study.reports.catalogue"])  # read when the server starts, its first use
+    return context
 
 
 def build(ctx: Context, artifacts: list[Artifact], out: str | None, index: bool, code_version: str,
           jobs: int = 1) -> tuple[list[Outcome], list[Path]]:
-    """Render ``artifacts``; with ``jobs`` > 1 in that many spawned processes (figures are CPU-bound; fork could deadlock on threads the parent holds).
+    """Render ``artifacts``; with ``jobs`` > 1 in that many worker processes (figures are CPU-bound).
 
     Work is handed out a study at a time (largest first) so that each study is read by one process.
     """
@@ -57,12 +69,13 @@ def build(ctx: Context, artifacts: list[Artifact], out: str | None, index: bool,
         for a in artifacts:
             groups.setdefault(ctx.study_name(a) or "", []).append(a.label)
         tasks = [(labels, out) for labels in sorted(groups.values(), key=len, reverse=True)]
-        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_init,
+        with ProcessPoolExecutor(jobs, mp_context=_workers_context(), initializer=_init,
                                  initargs=(options,)) as pool:
             done = {}
-            for batch, digests in pool.map(_draw, tasks):
+            for batch, digests, (pid, cpu) in pool.map(_draw, tasks):
                 done.update({o.artifact: o for o in batch})
                 ctx._digests.update(digests)
+                ctx.worker_cpu[pid] = max(cpu, ctx.worker_cpu.get(pid, 0.0))
         outcomes = [dataclasses.replace(done[a.label], artifact=a) for a in artifacts]
     else:
         outcomes = [render(ctx, art, out_dir_for(ctx, art, out)) for art in artifacts]

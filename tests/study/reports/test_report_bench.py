@@ -35,6 +35,7 @@ def test_bench_simulates_the_grids_it_is_given_and_reports_as_the_command_does(r
     assert bench.exit_code == 0, bench.output
     assert "simulated 2 grids" in bench.output and "(18 runs, 3 cells)" in bench.output
     assert "study report paper:" in bench.output and "CPU time of the report" in bench.output
+    assert re.search(r"claim verdicts: [\d.]+ s \(CPU [\d.]+ s\) for \d+ claims", bench.output), bench.output
     assert re.search(r"study report aggregate motivation \(2 cells\): .* rliable's own functions on the same 2 matrices: "
                      r".* s \(CPU .* s\): report aggregate [\d.]+x faster, its statistics [\d.]+x", bench.output), bench.output
     assert (tmp_path / "a" / "aggregate" / "motivation" / "aggregate.csv").exists()
