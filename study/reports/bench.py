@@ -20,9 +20,22 @@ import numpy as np
 
 
 def _cpu_seconds() -> float:
-    """User + system CPU of this process and its finished children (the drawing workers)."""
+    """User + system CPU of this process and its finished children."""
     own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def _forkserver_cpu() -> float:
+    """CPU seconds of multiprocessing's fork server (it imports the artifacts once for the drawing workers, which
+    are its children, not this process's), from /proc; 0 where it has not started."""
+    from multiprocessing import forkserver
+
+    pid = getattr(forkserver._forkserver, "_forkserver_pid", None)  # no public way to its pid
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime
 
 
 def build_database(db_path: Path, grids_dir: str | Path, seeds: int | None, scale: float) -> list[str]:
@@ -53,7 +66,8 @@ def _timed(function, *args, **kwargs) -> tuple[object, float, float]:
 
 
 def _statistics(cells: dict, base: str | None, reps: int, seed: int, method: str) -> None:
-    """What ``--aggregate`` computes: rliable's four metrics of every cell and each one's improvement over base."""
+    """What ``study report aggregate`` computes: rliable's four metrics of every cell and each one's improvement
+    over base."""
     from study.reports import aggregate
 
     aggregate.estimates(cells, reps, seed, method)
@@ -61,8 +75,9 @@ def _statistics(cells: dict, base: str | None, reps: int, seed: int, method: str
 
 
 def time_aggregates(store, reps: int, out_dir: Path, rliable_studies: set[str] | None) -> list[str]:
-    """Per study: ``--aggregate`` end to end (reading the database, the estimator, the figure), its statistics
-    alone, and, for ``rliable_studies`` (None: every study), the same statistics through rliable's functions."""
+    """Per study: ``study report aggregate`` end to end (reading the database, the estimator, the figure), its
+    statistics alone, and, for ``rliable_studies`` (None: every study), the same statistics through rliable's
+    functions."""
     from study.reports import aggregate
     from study.reports.render import Context
 
@@ -74,12 +89,12 @@ def time_aggregates(store, reps: int, out_dir: Path, rliable_studies: set[str] |
         base = aggregate.baseline(keys)
         rectangular = {c: m for c, m in scores.items() if not np.isnan(m).any()}  # what rliable can take
         _, stats, _ = _timed(_statistics, rectangular, base, reps, ctx.seed, "vectorised")
-        line = (f"--aggregate --study {study} ({len(scores)} cells): {whole:.1f} s (CPU {whole_cpu:.1f} s), "
+        line = (f"study report aggregate {study} ({len(scores)} cells): {whole:.1f} s (CPU {whole_cpu:.1f} s), "
                 f"of which statistics {stats:.2f} s")
         if rliable_studies is None or study in rliable_studies:
             _, slow, slow_cpu = _timed(_statistics, rectangular, base, reps, ctx.seed, "rliable")
             line += (f"; rliable's own functions on the same {len(rectangular)} matrices: {slow:.1f} s (CPU "
-                     f"{slow_cpu:.1f} s): --aggregate {slow / whole:.1f}x faster, its statistics "
+                     f"{slow_cpu:.1f} s): report aggregate {slow / whole:.1f}x faster, its statistics "
                      f"{slow / max(stats, 1e-9):.1f}x")
         lines.append(line)
     return lines
@@ -108,11 +123,12 @@ def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int | None, r
     path.parent.mkdir(parents=True, exist_ok=True)
     lines = build_database(path, grids_dir, seeds, scale) if rebuild or not path.exists() else []
     store = Store(f"sqlite:///{path.resolve()}")
-    t, cpu = time.perf_counter(), _cpu_seconds()
+    t, cpu = time.perf_counter(), _cpu_seconds() + _forkserver_cpu()
     ctx = Context(store, reps=reps)
     done = report_all(ctx, out_dir, "bench", jobs=jobs)
     outcomes = done.outcomes
-    total, cpu = time.perf_counter() - t, _cpu_seconds() - cpu
+    total = time.perf_counter() - t
+    cpu = _cpu_seconds() + _forkserver_cpu() + sum(ctx.worker_cpu.values()) - cpu
     load = os.getloadavg()[0]
     drawn = sum(o.has_data for o in outcomes)
     lines.append(f"study report paper: {total:.1f} s for {len(outcomes)} artifacts ({drawn} with data; "
@@ -132,5 +148,5 @@ def run_bench(db_path: str, *, rebuild: bool, scale: float, seeds: int | None, r
     lines.append(time_verdicts(store, reps))
     lines += time_aggregates(store, reps, Path(out_dir) / "aggregate", rliable_studies)
     lines.append(f"load average after the aggregates: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; "
-                 f"targets: --aggregate of hardness < 30 s and >= 20x faster than rliable's functions")
+                 f"targets: report aggregate hardness < 30 s and >= 20x faster than rliable's functions")
     return lines
