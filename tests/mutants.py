@@ -11,6 +11,7 @@ with a seed (``--per-module``, ``--seed``), so a run is repeatable and bounded.
     python -m tests.mutants                      # every target, 2 workers
     python -m tests.mutants --only bootstrap -j 1
     python -m tests.mutants --list               # the mutants that would run, without running them
+    python -m tests.mutants --retest before.txt  # only the survivors of an earlier run's output, again
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import concurrent.futures
 import dataclasses
 import os
 import random
+import re
 import shutil
 import subprocess
 import sys
@@ -44,6 +46,14 @@ class Target:
     """a ``pytest -k`` expression narrowing ``tests`` to those of the functions mutated (empty: all)."""
 
 
+NOT_THE_REAL_RUN = "not run_without_database_lands"
+"""The journal's acceptance test trains a real run (30-45 s at load 13): left out, a break only it sees shows as a
+survivor, and gets an in-process test of its own."""
+GRID_TESTS = ("tests/study/grid/test_grids_catalogue.py", "tests/study/grid/test_grid_language.py",
+              "tests/study/grid/test_grid.py")
+"""The grid reader's refusals and what it reads (20-30 s in all)."""
+# The covering tests are chosen for speed as well: the in-process lease test, not the three real launchers
+# (minutes); pytest's start-up (10-20 s) is most of what a killed mutant costs.
 TARGETS = (
     Target("augment ops", "agent/augment/ops.py", ("PadCrop",), ("tests/agent/augment/test_augment.py",),
            "pad_crop or moves_pixels or identity or exact or seed or build_errors"),
@@ -63,23 +73,24 @@ TARGETS = (
     Target("run id", "study/grid/model.py", ("run_id", "digest"), ("tests/study/grid/test_grid.py",)),
     Target("journal", "study/journal/__init__.py", ("record", "Journal", "read", "head", "continues_at",
                                                      "salvaged_attempt", "last_attempt", "finished"),
-           ("tests/study/journal/test_journal.py",)),
+           ("tests/study/journal/test_journal.py",), NOT_THE_REAL_RUN),
     Target("landing", "study/store/landing.py", ("_superseded", "_after", "apply_records", "_stale_claim"),
            ("tests/study/journal/test_journal.py", "tests/study/journal/test_records.py",
-            "tests/study/launch/test_claims.py"),
-           "test_journal or test_records or claim_the_attempt_went_on_without"),
+            "tests/study/launch/test_claims.py", "tests/study/store/test_landing.py"),
+           f"(test_journal or test_records or test_landing or claim_the_attempt_went_on_without) and {NOT_THE_REAL_RUN}"),
     Target("record kinds", "study/store/kinds.py", (
         "_same", "_start", "_begin_attempt", "_run_at", "_resume", "_current", "_landing", "_within_budget", "_finish",
         "_fail", "_eval", "_metrics", "_advance", "_schedule", "_checkpoint"),
         ("tests/study/journal/test_journal.py", "tests/study/journal/test_records.py",
-         "tests/study/launch/test_claims.py"),
-        "test_journal or test_records or claim_the_attempt_went_on_without"),
+         "tests/study/launch/test_claims.py", "tests/study/store/test_landing.py"),
+        f"(test_journal or test_records or test_landing or claim_the_attempt_went_on_without) and {NOT_THE_REAL_RUN}"),
     Target("lease claim", "study/store/leases.py", ("Leases.claim", "Leases.renew_leases", "Leases.release"),
-           ("tests/study/launch/test_leases.py",)),
-    Target("grid reader", "study/grid/syntax.py", (), ("tests/study/grid/test_grids_catalogue.py",
-                                                       "tests/study/grid/test_grid_language.py")),
-    Target("grid yaml", "study/grid/yamlsource.py", (), ("tests/study/grid/test_grids_catalogue.py",
-                                                    "tests/study/grid/test_grid_language.py")),
+           ("tests/study/launch/test_leases.py",), "lease_is_held or heartbeat_stopped"),
+    Target("grid reader", "study/grid/syntax.py", (), GRID_TESTS),
+    Target("grid yaml", "study/grid/yamlsource.py", (), GRID_TESTS),
+    Target("grid settings", "study/grid/settings.py", (), GRID_TESTS),
+    Target("grid axes", "study/grid/axes.py", (), GRID_TESTS),
+    Target("grid assemble", "study/grid/assemble.py", (), GRID_TESTS),
 )
 
 EQUIVALENT = (
@@ -261,6 +272,70 @@ def _worker(job: tuple[Mutant, Path, float]) -> tuple[Mutant, str, float]:
         path.write_text(original)
 
 
+def _baseline(job: tuple[Target, Path]) -> tuple[Target, str, float]:
+    target, copy = job
+    start = time.monotonic()
+    return target, _run_tests(copy, target, 1800), time.monotonic() - start
+
+
+def _baselines(targets: list[Target], copies: list[Path]) -> dict[str, float] | None:
+    """Each target's limit: its unmutated tests must pass, and a mutant may take three times as long plus
+    start-up. The targets' baselines run as many at once as there are copies."""
+    timeouts = {}
+    with concurrent.futures.ThreadPoolExecutor(len(copies)) as pool:
+        jobs = [(t, copies[i % len(copies)]) for i, t in enumerate(targets)]
+        for target, outcome, seconds in pool.map(_baseline, jobs):
+            if outcome != "survived":
+                print(f"{target.name}: the tests fail on the unmutated tree; fix that first", file=sys.stderr)
+                return None
+            timeouts[target.name] = 3 * seconds + 20
+            print(f"baseline {target.name}: {seconds:.0f} s", flush=True)
+    return timeouts
+
+
+def _carried(log: Path, drawn: list[Mutant]) -> tuple[list[tuple[Mutant, str, float]], list[Mutant]]:
+    """``--retest LOG``: the outcomes LOG (an earlier run's output, same seed and draw) gives the mutants it
+    killed, and the mutants to run again: those it lists as survivors, those that timed out (on a loaded machine
+    a survivor may just be slow) and any it did not test. Sound because tests are only added between the runs:
+    a test that failed on a mutant fails on it still."""
+    text = log.read_text()
+    listed = text.split("\nsurvivors (", 1)[1].split("\n", 1)[1] if "\nsurvivors (" in text else ""
+    survivors = {"\n".join(line for line in block.splitlines() if not line.startswith("  (equivalent"))
+                 for block in listed.split("\n\n")}
+    outcomes: dict[tuple[str, str], list[str]] = {}
+    for found in re.finditer(r"^\[\d+/\d+\] (killed)\s+\d+ s  (.+)  (\S+)$", text, re.M):
+        outcomes.setdefault((found[2], found[3]), []).append(found[1])
+    carried, again = [], []
+    for m in drawn:
+        left = outcomes.get((m.target.name, m.where), [])
+        if m.diff() in survivors or not left:
+            again.append(m)
+        else:
+            carried.append((m, left.pop(0), 0.0))
+    return carried, again
+
+
+def _run(drawn: list[Mutant], copies: list[Path], timeouts: dict[str, float]) -> list[tuple[Mutant, str, float]]:
+    """Each mutant on a free copy, as many at once as there are copies."""
+    results: list[tuple[Mutant, str, float]] = []
+    with concurrent.futures.ThreadPoolExecutor(len(copies)) as pool:
+        free = list(copies)
+        pending: dict = {}
+        queue = list(drawn)
+        while queue or pending:
+            while queue and free:
+                m, c = queue.pop(0), free.pop()
+                pending[pool.submit(_worker, (m, c, timeouts[m.target.name]))] = c
+            done, _ = concurrent.futures.wait(pending, return_when=concurrent.futures.FIRST_COMPLETED)
+            for f in done:
+                free.append(pending.pop(f))
+                results.append(f.result())
+                m, outcome, seconds = results[-1]
+                print(f"[{len(results)}/{len(drawn)}] {outcome:8} {seconds:5.0f} s  {m.target.name}  {m.where}",
+                      flush=True)
+    return results
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tests.mutants", description=__doc__.split("\n\n")[0])
     parser.add_argument("--per-module", type=int, default=30, help="mutants drawn per target (0: all)")
@@ -268,6 +343,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("-j", "--jobs", type=int, default=2, help="mutants tested at once (one copy each)")
     parser.add_argument("--only", action="append", default=[], help="targets whose name contains this")
     parser.add_argument("--list", action="store_true", help="print the mutants drawn and stop")
+    parser.add_argument("--retest", type=Path, metavar="LOG",
+                        help="run again only the survivors and time-outs of an earlier run's output LOG (same draw)")
     args = parser.parse_args(argv)
     targets = [t for t in TARGETS if not args.only or any(o in t.name for o in args.only)]
     rng = random.Random(args.seed)
@@ -282,34 +359,17 @@ def main(argv: list[str] | None = None) -> int:
             print(m.diff())
         print(f"{len(drawn)} mutants")
         return 0
+    carried, to_run = _carried(args.retest, drawn) if args.retest else ([], drawn)
+    if args.retest:
+        print(f"{len(carried)} outcomes kept from {args.retest}; {len(to_run)} mutants run again", flush=True)
     started = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="mutants-") as tmp:
         copies = [_copy_checkout(Path(tmp) / f"w{i}") for i in range(max(1, args.jobs))]
-        timeouts = {}
-        for t in targets:  # the unmutated tests must pass; a mutant may take three times as long, plus start-up
-            t0 = time.monotonic()
-            if _run_tests(copies[0], t, 1800) != "survived":
-                print(f"{t.name}: the tests fail on the unmutated tree; fix that first", file=sys.stderr)
-                return 2
-            timeouts[t.name] = 3 * (time.monotonic() - t0) + 20
-            print(f"baseline {t.name}: {time.monotonic() - t0:.0f} s", flush=True)
-        results: list[tuple[Mutant, str, float]] = []
-        with concurrent.futures.ThreadPoolExecutor(len(copies)) as pool:
-            free = list(copies)
-            pending: dict = {}
-            queue = list(drawn)
-            while queue or pending:
-                while queue and free:
-                    m, c = queue.pop(0), free.pop()
-                    pending[pool.submit(_worker, (m, c, timeouts[m.target.name]))] = c
-                done, _ = concurrent.futures.wait(pending, return_when=concurrent.futures.FIRST_COMPLETED)
-                for f in done:
-                    free.append(pending.pop(f))
-                    results.append(f.result())
-                    m, outcome, seconds = results[-1]
-                    print(f"[{len(results)}/{len(drawn)}] {outcome:8} {seconds:5.0f} s  {m.target.name}  {m.where}",
-                          flush=True)
-    print_table(targets, results, time.monotonic() - started)
+        timeouts = _baselines([t for t in targets if any(m.target is t for m in to_run)], copies)
+        if timeouts is None:
+            return 2
+        results = carried + _run(to_run, copies, timeouts)
+    print_table(targets, sorted(results, key=lambda r: drawn.index(r[0])), time.monotonic() - started)
     return 0
 
 
