@@ -72,3 +72,53 @@ def test_a_resume_replaces_only_its_own_attempts_results(store_and_run):
              records.start(rid, 2, **WHERE), records.resume(rid, 2, frame=1000, step=500, **WHERE)]
     counts = store.ingest([("journal", r) for r in batch])
     assert (counts.inserted, counts.present) == (5, 0)
+
+
+def _metric_frames(store: Store) -> list[int]:
+    return sorted(int(f) for f in reading.train_metrics(store, "micro", None).frame)
+
+
+def test_a_resume_in_a_later_batch_deletes_the_results_past_its_checkpoint_and_keeps_those_at_it(store_and_run):
+    """A sync landed the dead job's results; the resumed job's first record arrives in a later batch. Results past
+    the checkpoint's frame go (the resumed job writes them again); those at the checkpoint's frame stay."""
+    store, rid = store_and_run
+    store.ingest([("journal", r) for r in (
+        records.start(rid, 1, **WHERE), records.evaluation(rid, 1, 1000, [10.0], [5]),
+        records.metrics(rid, 1, 1000, {"loss": 1.0}), records.checkpoint(rid, 1, 1000, 500, "/c/1000.pt"),
+        records.evaluation(rid, 1, 2000, [99.0], [5]), records.metrics(rid, 1, 2000, {"loss": 9.0}))])
+    store.ingest([("journal", records.resume(rid, 1, frame=1000, step=500, **WHERE, resumed_at="2026-01-31T12:00:00"))])
+    assert _returns(store) == {1000: [10.0]} and _metric_frames(store) == [1000]
+    assert store.checkpoints(rid).path.tolist() == ["/c/1000.pt"]
+
+
+def test_a_resume_read_again_deletes_nothing_the_resumed_job_wrote_since(store_and_run):
+    """A sync that read the journal before the resumed job went on lands its resume again after the job wrote
+    an evaluation past the checkpoint: the resume, applied once already, deletes nothing."""
+    store, rid = store_and_run
+    head = [records.start(rid, 1, **WHERE), records.checkpoint(rid, 1, 1000, 500, "/c/1000.pt"),
+            records.resume(rid, 1, frame=1000, step=500, **WHERE, resumed_at="2026-01-31T12:00:00")]
+    store.ingest([("journal", r) for r in head])
+    store.ingest([("direct", records.evaluation(rid, 1, 2000, [20.0], [5]))])  # the live job, straight in
+    counts = store.ingest([("journal", r) for r in head])
+    assert _returns(store) == {2000: [20.0]}
+    assert (counts.inserted, counts.present) == (0, 3)
+
+
+def test_an_evaluation_with_fewer_episodes_than_landed_is_a_conflict_and_changes_nothing(store_and_run):
+    from study.errors import JournalConflictError
+
+    store, rid = store_and_run
+    store.ingest([("journal", records.start(rid, 1, **WHERE)),
+                  ("journal", records.evaluation(rid, 1, 1000, [10.0, 11.0], [5, 5]))])
+    with pytest.raises(JournalConflictError, match="disagrees with the database on episodes"):
+        store.ingest([("edited", records.evaluation(rid, 1, 1000, [10.0], [5]))])
+    assert _returns(store) == {1000: [10.0, 11.0]}
+
+
+def test_a_failure_without_an_error_message_marks_the_attempt_failed_once(store_and_run):
+    store, rid = store_and_run
+    store.ingest([("journal", records.start(rid, 1, **WHERE))])
+    fail = records.fail(rid, 1, error=None, status="preempted")
+    assert store.ingest([("journal", fail)]).inserted == 1
+    assert store.run_states([rid])[rid]["status"] == "preempted"
+    assert (store.ingest([("journal", fail)]).inserted, store.ingest([("journal", fail)]).present) == (0, 1)
