@@ -50,8 +50,9 @@ NOT_THE_REAL_RUN = "not run_without_database_lands"
 """The journal's acceptance test trains a real run (30-45 s at load 13): left out, a break only it sees shows as a
 survivor, and gets an in-process test of its own."""
 GRID_TESTS = ("tests/study/grid/test_grids_catalogue.py", "tests/study/grid/test_grid_language.py",
-              "tests/study/grid/test_grid.py")
-"""The grid reader's refusals and what it reads (20-30 s in all)."""
+              "tests/study/grid/test_grid.py", "tests/study/grid/test_overrides.py", "tests/study/grid/test_grid_lines.py")
+GRID_SELECT = "not retry_runs_with_them"
+"""The grid reader's refusals and what it reads (20-30 s in all; not the override test that trains a run)."""
 # The covering tests are chosen for speed as well: the in-process lease test, not the three real launchers
 # (minutes); pytest's start-up (10-20 s) is most of what a killed mutant costs.
 TARGETS = (
@@ -88,11 +89,11 @@ TARGETS = (
         f"(test_journal or test_records or test_landing or claim_the_attempt_went_on_without) and {NOT_THE_REAL_RUN}"),
     Target("lease claim", "study/store/leases.py", ("Leases.claim", "Leases.renew_leases", "Leases.release"),
            ("tests/study/launch/test_leases.py",), "lease_is_held or heartbeat_stopped"),
-    Target("grid reader", "study/grid/syntax.py", (), GRID_TESTS),
-    Target("grid yaml", "study/grid/yamlsource.py", (), GRID_TESTS),
-    Target("grid settings", "study/grid/settings.py", (), GRID_TESTS),
-    Target("grid axes", "study/grid/axes.py", (), GRID_TESTS),
-    Target("grid assemble", "study/grid/assemble.py", (), GRID_TESTS),
+    Target("grid reader", "study/grid/syntax.py", (), GRID_TESTS, GRID_SELECT),
+    Target("grid yaml", "study/grid/yamlsource.py", (), GRID_TESTS, GRID_SELECT),
+    Target("grid settings", "study/grid/settings.py", (), GRID_TESTS, GRID_SELECT),
+    Target("grid axes", "study/grid/axes.py", (), GRID_TESTS, GRID_SELECT),
+    Target("grid assemble", "study/grid/assemble.py", (), GRID_TESTS, GRID_SELECT),
 )
 
 EQUIVALENT = (
@@ -115,6 +116,8 @@ EQUIVALENT = (
      "differs only for a first line of MAX_LINE_BYTES + 1 bytes, which read() refuses anyway"),
     ("study/journal/__init__.py", 'last = max((r["attempt"] for r in records), default=0)', "default=1",
      "the default is read only when there is no record, and then no record is a finish either way"),
+    ("study/grid/yamlsource.py", "super().__init__(message)", "pass",
+     "BaseException.__new__ already keeps the arguments (the message) as args; __init__ only sets them again"),
     ("study/store/landing.py", "batch = _Batch(s, preload=len(records) > PRELOAD_ABOVE)", ">= PRELOAD_ABOVE",
      "how the existing rows are read (one query per run, or per record) at a batch of exactly 20, not what lands"),
     ("study/store/leases.py", "for chunk in chunks(list(run_ids), 500)", "if run_ids is not None else",
