@@ -50,7 +50,7 @@ NOT_THE_REAL_RUN = "not run_without_database_lands"
 """The journal's acceptance test trains a real run (30-45 s at load 13): left out, a break only it sees shows as a
 survivor, and gets an in-process test of its own."""
 GRID_TESTS = ("tests/study/grid/test_grids_catalogue.py", "tests/study/grid/test_grid_language.py",
-              "tests/study/grid/test_grid.py", "tests/study/grid/test_overrides.py", "tests/study/grid/test_grid_lines.py")
+              "tests/study/grid/test_grid.py", "tests/study/grid/test_overrides.py", "tests/study/grid/test_grid_refusals.py")
 GRID_SELECT = "not retry_runs_with_them"
 """The grid reader's refusals and what it reads (20-30 s in all; not the override test that trains a run)."""
 # The covering tests are chosen for speed as well: the in-process lease test, not the three real launchers
