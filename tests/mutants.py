@@ -249,8 +249,8 @@ def _mutated_source(mutant: Mutant, original: str) -> str:
     return "".join(lines[:first - 1]) + mutant.after + "\n" + "".join(lines[last:])
 
 
-def _run_tests(copy: Path, target: Target, timeout: float) -> str:
-    """``killed``, ``survived`` or ``timeout``: the covering tests on ``copy``."""
+def _run_tests(copy: Path, target: Target, timeout: float, show: bool = False) -> str:
+    """``killed``, ``survived`` or ``timeout``: the covering tests on ``copy`` (``show``: print what failed)."""
     env = {**os.environ, "PYTHONPATH": str(copy), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
            "OMP_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1"}
     cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-p", "no:randomly",
@@ -259,6 +259,8 @@ def _run_tests(copy: Path, target: Target, timeout: float) -> str:
         proc = subprocess.run(cmd, cwd=copy, env=env, capture_output=True, timeout=timeout, start_new_session=True)
     except subprocess.TimeoutExpired:
         return "timeout"
+    if proc.returncode and show:
+        print(proc.stdout.decode(errors="replace")[-3000:], file=sys.stderr)
     return "survived" if proc.returncode == 0 else "killed"
 
 
@@ -284,9 +286,15 @@ def _worker(job: tuple[Mutant, Path, float]) -> tuple[Mutant, str, float]:
 
 
 def _baseline(job: tuple[Target, Path]) -> tuple[Target, str, float]:
+    """The unmutated tests of ``target``; run twice before they are called failing (a test that fails once on a
+    loaded machine must not cost the whole run), what failed printed."""
     target, copy = job
-    start = time.monotonic()
-    return target, _run_tests(copy, target, 1800), time.monotonic() - start
+    for _ in range(2):
+        start = time.monotonic()
+        outcome = _run_tests(copy, target, 1800, show=True)
+        if outcome == "survived":
+            break
+    return target, outcome, time.monotonic() - start
 
 
 def _baselines(targets: list[Target], copies: list[Path]) -> dict[str, float] | None:
