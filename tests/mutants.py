@@ -252,7 +252,8 @@ def _mutated_source(mutant: Mutant, original: str) -> str:
 def _run_tests(copy: Path, target: Target, timeout: float, show: bool = False) -> str:
     """``killed``, ``survived`` or ``timeout``: the covering tests on ``copy`` (``show``: print what failed)."""
     env = {**os.environ, "PYTHONPATH": str(copy), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
-           "OMP_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1"}
+           "OMP_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1",
+           "COLUMNS": "250"}  # the copy's longer paths must not wrap the console lines tests read
     cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-p", "no:randomly",
            "--no-header", "-W", "ignore", *target.tests, *(["-k", target.select] if target.select else [])]
     try:
