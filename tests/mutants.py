@@ -51,8 +51,9 @@ NOT_THE_REAL_RUN = "not run_without_database_lands"
 survivor, and gets an in-process test of its own."""
 GRID_TESTS = ("tests/study/grid/test_grids_catalogue.py", "tests/study/grid/test_grid_language.py",
               "tests/study/grid/test_grid.py", "tests/study/grid/test_overrides.py", "tests/study/grid/test_grid_refusals.py")
-GRID_SELECT = "not retry_runs_with_them"
-"""The grid reader's refusals and what it reads (20-30 s in all; not the override test that trains a run)."""
+GRID_SELECT = "not retry_runs_with_them and not dry_run_with_overrides"
+"""The grid reader's refusals and what it reads (20-30 s in all): not the override test that trains a run, nor the
+dry run's, whose console line wraps at the copy's longer path."""
 # The covering tests are chosen for speed as well: the in-process lease test, not the three real launchers
 # (minutes); pytest's start-up (10-20 s) is most of what a killed mutant costs.
 TARGETS = (
@@ -252,8 +253,7 @@ def _mutated_source(mutant: Mutant, original: str) -> str:
 def _run_tests(copy: Path, target: Target, timeout: float, show: bool = False) -> str:
     """``killed``, ``survived`` or ``timeout``: the covering tests on ``copy`` (``show``: print what failed)."""
     env = {**os.environ, "PYTHONPATH": str(copy), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
-           "OMP_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1",
-           "COLUMNS": "250"}  # the copy's longer paths must not wrap the console lines tests read
+           "OMP_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1"}
     cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-p", "no:randomly",
            "--no-header", "-W", "ignore", *target.tests, *(["-k", target.select] if target.select else [])]
     try:
