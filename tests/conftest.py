@@ -80,7 +80,10 @@ def one_line_error(code: int, output: str, *fragments: str) -> str:
 # proof on CPU 80 s, the Slurm cluster's 4 minutes) run first: with `-n 2 --dist loadfile` a file runs on one
 # worker, and the longest started last would leave the other worker idle at the end (longest first balances).
 # xdist would reorder files by their number of tests (the one-test micro file last): it keeps this order instead.
-LONGEST_FIRST = ("tests/test_e2e_micro.py", "tests/study/launch/test_slurm.py", "tests/test_gpu_proof.py")
+LONGEST_FIRST = ("tests/test_e2e_micro.py", "tests/study/launch/test_slurm.py", "tests/test_gpu_proof.py",
+                 "tests/study/launch/test_launcher.py", "tests/study/launch/test_claims.py",
+                 "tests/study/launch/test_status.py", "tests/study/launch/test_sharing.py", "tests/agent/test_train.py",
+                 "tests/study/reports/test_report_bench.py", "tests/study/test_rehearsal.py")
 
 
 def pytest_configure(config):

@@ -64,7 +64,7 @@ def test_micro_grid_end_to_end(tmp_path, subprocess_env):
     assert con.execute("SELECT status, count(*) FROM runs GROUP BY status").fetchall() == [("done", 4)]
     per_run = con.execute("SELECT run_id, count(*), group_concat(DISTINCT frame) FROM eval_episodes "
                           "GROUP BY run_id").fetchall()
-    assert len(per_run) == 4 and all(n == 4 and frames == "0,2000" for _, n, frames in per_run)
+    assert len(per_run) == 4 and all(n == 2 and frames == "0,2000" for _, n, frames in per_run)
     host, device, version, config = con.execute("SELECT host, device, code_version, config FROM runs").fetchone()
     assert host and device == "cpu" and version and '"pad_crop"' in "".join(
         r[0] for r in con.execute("SELECT config FROM runs"))

@@ -200,8 +200,8 @@ def test_follow_prints_lines_appended_later_until_ctrl_c(study, tmp_path, subpro
             f.write("a later\n")
         with log_b.open("a") as f:
             f.write("ished\n")
-        assert sorted(_until(out, f"{a[:8]} | a later", f"{b[:8]} | b unfinished")) == [
-            f"{a[:8]} | a later", f"{b[:8]} | b unfinished"]  # the unfinished line waited for its end
+        assert sorted(_until(out, f"{a[:8]} | a later", f"{b[:8]} | b unfinished")) == sorted([
+            f"{a[:8]} | a later", f"{b[:8]} | b unfinished"])  # the unfinished line waited for its end
         proc.send_signal(signal.SIGINT)
         rc = proc.wait(timeout=10)
     finally:

@@ -19,14 +19,14 @@ def test_micro_grid_cells_and_runs():
     assert len(grid.runs) == 4 and len({r.run_id for r in grid.runs}) == 4
     run = grid.runs[-1].config
     assert run.augmentation["name"] == "pad_crop" and run.augmentation["pad"] == 4
-    assert run.agent.batch_size == 32 and run.agent.lr == AgentConfig().lr  # overrides only where named
-    assert run.train_frames == 2000 and run.eval_episodes == 2
+    assert run.agent.batch_size == 16 and run.agent.lr == AgentConfig().lr  # overrides only where named
+    assert run.train_frames == 2000 and run.eval_episodes == 1
 
 
 def test_run_ids_are_stable_and_depend_on_the_config():
     a, b = parse_grid(MICRO, "a.yaml"), parse_grid(MICRO, "b.yaml")
     assert [r.run_id for r in a.runs] == [r.run_id for r in b.runs]  # not on the file's path
-    c = parse_grid(MICRO.replace("batch_size: 32", "batch_size: 64"), "c.yaml")
+    c = parse_grid(MICRO.replace("batch_size: 16", "batch_size: 64"), "c.yaml")
     assert not {r.run_id for r in a.runs} & {r.run_id for r in c.runs}
     # Spelling a default explicitly resolves to the same run.
     d = parse_grid(MICRO.replace("{name: pad_crop, pad: 4}", "pad_crop"), "d.yaml")
@@ -43,7 +43,7 @@ def test_a_run_id_is_sixteen_hex_digits_of_the_sha256_of_its_canonical_config():
 
 
 @pytest.mark.parametrize("change, key, valid", [
-    (("batch_size: 32", "batchsize: 32"), "agent.batchsize", "batch_size"),
+    (("batch_size: 16", "batchsize: 16"), "agent.batchsize", "batch_size"),
     (("{name: pad_crop, pad: 4}", "{name: padcrop}"), "axes.augmentation[1].name", "pad_crop"),
     (("{name: pad_crop, pad: 4}", "{name: pad_crop, pads: 4}"), "axes.augmentation[1]", "valid: pad"),
     (("tasks: [cartpole_balance]", "tasks: [cartpole_balanse]"), "tasks[0]", "cartpole_balance"),
@@ -51,7 +51,7 @@ def test_a_run_id_is_sixteen_hex_digits_of_the_sha256_of_its_canonical_config():
     (("train_frames: 2000", "train_frames: 2e3"), "train_frames", "must be int"),
     (("executor: local", "executor: kubernetes"), "launcher.executor", "debug, local, slurm"),
     (("study: micro", "study: micro\nseed: 3"), "seed", "seeds"),
-    (("  episodes: 2", "  episodes: 2\n  every: 3"), "eval.every", "every_frames"),
+    (("  episodes: 1", "  episodes: 1\n  every: 3"), "eval.every", "every_frames"),
     (("axes:", "axes:\n  agent.batchsize: [1]\n"), "axes.agent.batchsize", "agent.batch_size"),
 ])
 def test_mistakes_name_file_line_key_and_valid_values(change, key, valid):

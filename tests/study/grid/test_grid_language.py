@@ -148,7 +148,7 @@ def test_micro_grid_ids_are_stable():
     # purpose, when runs got DrQ-v2's per-task settings: cartpole_balance's easy exploration schedule; and again
     # when a run's identity became its resolved configuration alone, without the study's name: schema 4.)
     g = load_grid(Path(__file__).resolve().parents[3] / "grids" / "micro.yaml")
-    assert len(g.runs) == 4 and g.runs[0].run_id == "e7ff57a19af495d2"
+    assert len(g.runs) == 4 and g.runs[0].run_id == "de9d6a738845f65c"
     assert g.runs[0].config.agent.stddev_schedule == "linear(1.0,0.1,100000)"
 
 

@@ -31,7 +31,7 @@ def test_launch_with_the_simulate_executor_fills_the_real_grid_and_says_so(tmp_p
     assert all(r["simulated"] and r["model"] == simulate.MODEL for r in runs.runtime)
     assert all((tmp_path / "runs" / "micro" / rid / "journal.jsonl").exists() for rid in runs.run_id)
     eps = results.episodes(url, study="micro")
-    assert sorted(set(eps.frame)) == [0, 2000] and len(eps) == 4 * 2 * 2  # the grid's schedule and episodes
+    assert sorted(set(eps.frame)) == [0, 2000] and len(eps) == 4 * 2 * 1  # the grid's schedule and episodes
     before = Store(url).row_counts()
     again = CliRunner().invoke(cli, args, catch_exceptions=False)
     assert again.exit_code == 0 and Store(url).row_counts() == before  # nothing is simulated twice
