@@ -23,42 +23,8 @@ from study.store import Store, reading
 from study.store.exchange import FORMAT, VERSION
 from study.store.models import SCHEMA_VERSION, RunRow
 from tests.conftest import one_line_error, study_cmd, study_main
+from tests.study.plugin_sources import DIM_OP
 from tests.study.tiny_grids import tiny_grid
-
-OP = '''
-import dataclasses
-import pathlib
-
-import torch
-
-from agent.augment import Augmentation, register
-from agent.augment.checks import check_number
-
-pathlib.Path(__file__).with_name("IMPORTED").touch()  # the tests' proof that this module was imported
-
-
-@register("{op}")
-@dataclasses.dataclass
-class Dim(Augmentation):
-    """Darken each frame by a random fraction up to ``amount``."""
-
-    title = "Random Dim"
-    abbreviation = "Dm"
-    strength_param = "amount"
-    strength_unit = "fraction"
-
-    amount: float = 0.3
-    """The largest fraction of brightness taken away (the strength)."""
-
-    def __post_init__(self):
-        check_number(self.amount, "amount", minimum=0.0, maximum=1.0)
-
-    def sample(self, shape, *, generator, device):
-        return {{"keep": 1 - self.amount * torch.rand(shape[0], 1, 1, 1, generator=generator, device=device)}}
-
-    def apply(self, x, params):
-        return (x.float() * params["keep"]).round().to(x.dtype)
-'''
 
 
 def write_plugin(folder: Path) -> tuple[str, str, Path]:
@@ -68,7 +34,7 @@ def write_plugin(folder: Path) -> tuple[str, str, Path]:
     (folder / package).mkdir(parents=True)
     (folder / package / "__init__.py").write_text("")
     path = folder / package / "ops.py"
-    path.write_text(OP.format(op=op))
+    path.write_text(DIM_OP.format(op=op))
     return f"{package}.ops", op, path
 
 

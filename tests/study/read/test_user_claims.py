@@ -17,51 +17,9 @@ from study.read.claim_verdicts import StoreSource, verdicts
 from study.read.user_claims import every_claim
 from study.store import Store
 from tests.conftest import study_main
+from tests.study.plugin_sources import DIM_OP, HD_OP
 
-OPS = '''
-import dataclasses
-
-import torch
-
-from agent.augment import Augmentation, register
-from agent.augment.checks import check_number
-from agent.augment.hd import ControlledOperation
-from agent.augment.strength import MAX_PIXELS, uniform_upto
-
-
-@register("{op}")
-@dataclasses.dataclass
-class Dim(Augmentation):
-    title = "Random Dim"
-    abbreviation = "Dm"
-    strength_param = "amount"
-    strength_unit = "fraction"
-
-    amount: float = 0.3
-
-    def __post_init__(self):
-        check_number(self.amount, "amount", minimum=0.0, maximum=1.0)
-
-    def sample(self, shape, *, generator, device):
-        return {{"keep": 1 - self.amount * torch.rand(shape[0], 1, 1, 1, generator=generator, device=device)}}
-
-    def apply(self, x, params):
-        return (x.float() * params["keep"]).round().to(x.dtype)
-
-
-@register("{op}_hd")
-@dataclasses.dataclass
-class StripeHD(ControlledOperation):
-    title = "Stripe-HD"
-
-    def draw_sets(self, total, generator):
-        return torch.stack([uniform_upto(MAX_PIXELS - total, generator), total], dim=1)
-
-    def apply_sets(self, x, sets):
-        top = sets[:, :1].clamp(max=x.shape[-2] - sets[:, 1:])
-        i = torch.arange(x.shape[-2], device=x.device) - top
-        return x.masked_fill(((i >= 0) & (i < sets[:, 1:]))[:, None, :, None], 0)
-'''
+OPS = DIM_OP + HD_OP
 
 
 def grid_text(study: str, module: str, op: str) -> str:
