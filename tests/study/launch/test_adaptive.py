@@ -4,10 +4,6 @@ whose launcher is SIGKILLed between its waves, launched again, then launched wit
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-
 import numpy as np
 import pytest
 
@@ -20,6 +16,7 @@ from study.read import claim_verdicts, claims, verdicts
 from study.reports.verdicts import lines, panel_html
 from study.store import Store
 from tests.conftest import ROOT, study_cmd, study_main
+from tests.study.processes import run_or_kill_at
 
 GRIDS = ROOT / "grids"
 
@@ -85,26 +82,6 @@ def test_under_no_effect_wrong_verdicts_over_every_look_stay_under_the_level():
     assert np.mean([r["decided_any_look"] for r in rates]) <= verdicts.LEVEL
 
 
-def _launch(cmd, env, kill_at: str | None = None) -> str:
-    """``cmd`` run to its end, or SIGKILLed as soon as its output says ``kill_at``; its output."""
-    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                         start_new_session=True)
-    out = []
-    try:
-        for line in p.stdout:
-            out.append(line)
-            if kill_at and kill_at in line:
-                os.kill(p.pid, signal.SIGKILL)
-                break
-        p.wait(timeout=120)
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
-    assert kill_at or p.returncode == 0, "".join(out)
-    return "".join(out)
-
-
 def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subprocess_env, monkeypatch, capsys):
     path = tmp_path / "dmc.yaml"
     path.write_text(GRID.replace("adaptive: {waves: [3, 6]}", ""))  # the waves on the first command line only
@@ -118,7 +95,7 @@ def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subproce
     rank = {r.run_id: grid.seeds.index(r.config.seed) for r in grid.runs}
     cycling = {r.run_id for r in grid.runs if "cycling" in label[r.cell_key]}
 
-    first = _launch([*cmd, "--adaptive", "3,6"], env, kill_at="wave 2:")  # killed as the second wave is about to start
+    first = run_or_kill_at([*cmd, "--adaptive", "3,6"], env, kill_at="wave 2:")  # killed as the second wave is about to start
     assert "cell augmentation=cycling: stopped after wave 1 (3 seeds)" in first, first
     assert "every wave done" not in first, first
     states = Store(db).run_states([r.run_id for r in grid.runs])
@@ -135,8 +112,13 @@ def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subproce
     now = adaptive.plan(store, grid, grid.waves, reps=300)
     assert set(now.skipped) == {rid for rid in cycling if rank[rid] >= 3} and now.complete
     assert "stopped after wave 1" in next(iter(now.skipped.values()))
-    listed = results.skipped(store)
+    listed = results.skipped(store)  # stored as skipped, with why
     assert set(listed.run_id) == set(now.skipped) and (listed.cell == "augmentation=cycling").all()
+    assert {states[rid]["status"] for rid in now.skipped} == {"skipped"}
+    assert listed.reason.str.startswith("adaptive study dmc: cell augmentation=cycling stopped after wave 1 (3 "
+                                        "seeds): every claim part it serves was decided (table1-cycaug: ").all()
+    excluded = results.excluded(store, study="dmc")
+    assert set(excluded.run_id) == set(now.skipped) and excluded.reason.str.startswith("skipped: adaptive").all()
     scores = results.final_scores(store, protocol="runs")  # the skipped seeds are in no score
     assert {cell: m.shape for cell, m in scores.items()} == {
         c.label: (3 if "cycling" in c.label else 6, 2) for c in grid.cells}
@@ -151,8 +133,10 @@ def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subproce
     assert "6 runs skipped" in " ".join(shown.split()), shown
 
     code, full = study_main(monkeypatch, capsys, *cmd[3:], "--adaptive", "off")  # the skipped seeds still run
-    assert code == 0 and "6 to launch" in full, full
+    assert code == 0 and "6 to launch" in full and "6 runs an adaptive study skipped are wanted here" in full, full
     assert {s["status"] for s in Store(db).run_states(list(rank)).values()} == {"done"}
+    kept = results.runs(Store(db), study="dmc").set_index("run_id").skip_reason[sorted(now.skipped)]
+    assert kept.str.contains("stopped after wave 1 .*; launched after all for study dmc at ").all(), kept
 
 
 def test_dry_run_prints_the_worst_expected_and_least_case_and_writes_nothing(tmp_path, monkeypatch, capsys):
@@ -166,3 +150,53 @@ def test_dry_run_prints_the_worst_expected_and_least_case_and_writes_nothing(tmp
     assert "as_paper plant" in said and not db.exists()
     code, out = study_main(monkeypatch, capsys, "launch", str(path), "--dry-run", "--adaptive", "3,4")
     assert code == 2 and "the last wave must be the grid's seed count (6)" in out, out
+
+
+def test_a_run_one_study_skips_runs_for_another_that_wants_it_and_is_not_skipped_again(tmp_path):
+    from study.launch.launcher import launch
+    from tests.study.tiny_grids import tiny_grid
+
+    db = f"sqlite:///{tmp_path / 'shared.db'}"
+    first, second = (parse_grid(tiny_grid(name, seeds="[1, 2, 3]"), f"{name}.yaml") for name in ("a", "b"))
+    ids = [r.run_id for r in first.runs]
+    assert ids == [r.run_id for r in second.runs]  # the same configurations: the two studies share the runs
+    store = Store(db, migrate=True)
+    store.register(first)
+    store.register(second)
+    store.claim([ids[2]], "host:1:launcher")  # another launcher is about to run it: not skipped under it
+    assert store.skip({rid: "adaptive study a: cell none stopped after wave 1" for rid in ids[1:]}) == [ids[1]]
+    listed = results.skipped(store)
+    assert list(listed.study) == ["a", "b"] and set(listed.run_id) == {ids[1]}  # under each study that holds it
+    assert results.excluded(store, study="b").set_index("run_id").reason[ids[1]] == \
+        "skipped: adaptive study a: cell none stopped after wave 1"
+    store.release("host:1:launcher")
+    assert store.unskip([ids[1]], "study b") == [ids[1]]  # b's launch takes it back (here by hand, as it does)
+    assert store.skip({ids[1]: "adaptive study a: again"}) == []  # wanted once: a's next look leaves it pending
+    report = launch(second, db, run_root=tmp_path / "runs", progress=False)  # study b wants every seed
+    assert report.ok and report.done == 3
+    states = store.run_states(ids)
+    assert {s["status"] for s in states.values()} == {"done"}
+    why = results.runs(store, study="a").set_index("run_id").skip_reason
+    assert why[ids[1]].startswith("adaptive study a: cell none stopped after wave 1; launched after all for study b")
+    store.close()
+
+
+def test_a_study_registered_without_waves_and_launched_again_adaptive_is_recorded_adaptive(tmp_path, monkeypatch,
+                                                                                           capsys):
+    from study.read.waves import registered_waves
+    from tests.study.tiny_grids import tiny_grid
+
+    path = tmp_path / "plain.yaml"
+    path.write_text(tiny_grid("plain", seeds="[1, 2, 3]"))
+    db = f"sqlite:///{tmp_path / 'plain.db'}"
+    store = Store(db, migrate=True)
+    store.register(parse_grid(path.read_text(), str(path)))  # a first, plain launch registered it (then stopped)
+    assert registered_waves(store, "plain") is None
+    code, out = study_main(monkeypatch, capsys, "launch", str(path), "--db", db, "--run-root", str(tmp_path / "runs"),
+                           "--no-progress", "--adaptive", "2,3")
+    assert code == 0 and "plain: adaptive, 3/3 runs done" in out, out
+    assert registered_waves(store, "plain") == (2, 3)  # the database knows, so do status and the report
+    assert store.study_grid("plain")[1].rstrip().endswith("adaptive: {waves: [2, 3]}  # study launch --adaptive")
+    code, shown = study_main(monkeypatch, capsys, "status", "--db", db, "--runs", "0")
+    assert code == 0 and "plain: adaptive (waves 2/3" in shown, shown
+    store.close()
