@@ -107,7 +107,7 @@ def _slope(levels: Sequence[float], sign: int) -> np.ndarray:
     return sign * d / (d ** 2).sum()
 
 
-def _diversity_position(d: float, finite_max: float) -> float:
+def diversity_position(d: float, finite_max: float) -> float:
     """log2 D, unlimited one octave past the largest finite D (as the figures draw it)."""
     return math.log2(finite_max) + 1 if math.isinf(d) else math.log2(d)
 
@@ -116,18 +116,18 @@ def _name(*parts) -> str:
     return " ".join(str(p) for p in parts)
 
 
-def _d(d: float) -> str:
+def d_label(d: float) -> str:
     return "∞" if math.isinf(d) else f"{d:g}"
 
 
-def _series(units: pd.DataFrame, level: str, fixed: Mapping[str, object]) -> list[tuple[float, np.ndarray]]:
+def level_series(units: pd.DataFrame, level: str, fixed: Mapping[str, object]) -> list[tuple[float, np.ndarray]]:
     """``[(level value, rows)]`` of the cells of ``units`` where ``fixed`` holds, by increasing ``level``."""
     rows = _rows(units, **fixed)
     sub = units.loc[rows]
     return [(float(x), sub.index[sub[level] == x].to_numpy()) for x in sorted(sub[level].dropna().unique())]
 
 
-def _trend_parts(claim: str, value: str, series: list[tuple[float, np.ndarray]], label: str, sign: int,
+def trend_parts(claim: str, value: str, series: list[tuple[float, np.ndarray]], label: str, sign: int,
                  positions: Sequence[float] | None = None, what: str = "level") -> list[PartSpec]:
     """Two parts of one series: its last vs first level and its slope over every level (sign: +1 rises)."""
     if len(series) < 2:
@@ -147,8 +147,8 @@ def _finding_1(get) -> list[PartSpec]:
     out = []
     for op in HD_OPS:
         for d in sorted(units.loc[units.op == op, "diversity"].unique(), key=lambda x: -x):
-            series = _series(units, "strength", {"op": op, "diversity": float(d)})
-            out += _trend_parts("finding-1", "final", series, f"{op} D={_d(d)}", -1, what="strength")
+            series = level_series(units, "strength", {"op": op, "diversity": float(d)})
+            out += trend_parts("finding-1", "final", series, f"{op} D={d_label(d)}", -1, what="strength")
     return out
 
 
@@ -158,10 +158,10 @@ def _finding_2(get) -> list[PartSpec]:
     out = []
     for d in sorted(units.diversity.unique(), key=lambda x: -x):
         cells, mod_narrow, mod_wide = {}, {}, {}
-        ops = [op for op in HD_OPS if len(_series(units, "strength_range", {"op": op, "diversity": float(d)})) >= 3]
+        ops = [op for op in HD_OPS if len(level_series(units, "strength_range", {"op": op, "diversity": float(d)})) >= 3]
         for op in ops:
-            series = _series(units, "strength_range", {"op": op, "diversity": float(d)})
-            named = {f"finding-2: {op} D={_d(d)} range {x:g}": ("final", rows) for x, rows in series}
+            series = level_series(units, "strength_range", {"op": op, "diversity": float(d)})
+            named = {f"finding-2: {op} D={d_label(d)} range {x:g}": ("final", rows) for x, rows in series}
             names = list(named)
             cells.update(named)
             narrow, moderate, wide = names[0], names[len(names) // 2], names[-1]
@@ -170,7 +170,7 @@ def _finding_2(get) -> list[PartSpec]:
                 target[other] = target.get(other, 0.0) - 1 / len(ops)
         if ops:
             for label, w in (("moderate vs narrowest range", mod_narrow), ("moderate vs widest range", mod_wide)):
-                out.append(PartSpec(f"D={_d(d)}: {label} (mean over {len(ops)} ops)", {n: cells[n] for n in w}, w))
+                out.append(PartSpec(f"D={d_label(d)}: {label} (mean over {len(ops)} ops)", {n: cells[n] for n in w}, w))
     return out
 
 
@@ -180,10 +180,10 @@ def _finding_3(get) -> list[PartSpec]:
     out = []
     for op in HD_OPS:
         for s in sorted(units.loc[units.op == op, "strength"].dropna().unique()):
-            series = _series(units, "diversity", {"op": op, "strength": float(s)})
+            series = level_series(units, "diversity", {"op": op, "strength": float(s)})
             finite = [x for x, _ in series if math.isfinite(x)] or [1.0]
-            positions = [_diversity_position(x, max(finite)) for x, _ in series]
-            out += _trend_parts("finding-3", "final", series, f"{op} strength {s:g}", 1, positions, what="D")
+            positions = [diversity_position(x, max(finite)) for x, _ in series]
+            out += trend_parts("finding-3", "final", series, f"{op} strength {s:g}", 1, positions, what="D")
     return out
 
 
@@ -211,7 +211,7 @@ def _finding_4(get) -> list[PartSpec]:
     return out
 
 
-def _versus(claim: str, value: str, units: pd.DataFrame, better: dict, worse: dict, label: str,
+def versus(claim: str, value: str, units: pd.DataFrame, better: dict, worse: dict, label: str,
             detail: bool = False) -> PartSpec | None:
     a, b = _rows(units, **better), _rows(units, **worse)
     names = (f"{claim}: {label}: {_describe(better)}", f"{claim}: {label}: {_describe(worse)}")
@@ -231,10 +231,10 @@ def _table1(better: dict):
         units = get("final")
         claim = "table1-cycaug" if better is CYCAUG else "table1-randpr"
         tasks = sorted(units.task.unique())
-        out = [_versus(claim, "final", units, better, DRQV2, f"IQM over the {len(tasks)} tasks")]
+        out = [versus(claim, "final", units, better, DRQV2, f"IQM over the {len(tasks)} tasks")]
         for task in tasks:
             mine = units[units.task == task]
-            out.append(_versus(claim, "final", mine, better, DRQV2, task, detail=True))
+            out.append(versus(claim, "final", mine, better, DRQV2, task, detail=True))
         return out
     return parts
 
@@ -242,7 +242,7 @@ def _table1(better: dict):
 def _carla(get) -> list[PartSpec]:
     out = []
     for steps, value in (("100k", "frame:400000"), ("200k", "final")):
-        out.append(_versus("carla-cycaug", value, get(value), CYCAUG, DRQV2, f"{steps} steps"))
+        out.append(versus("carla-cycaug", value, get(value), CYCAUG, DRQV2, f"{steps} steps"))
     return out
 
 
@@ -251,20 +251,20 @@ def _stability(get) -> list[PartSpec]:
     for metric in ("q_variance", "q_target_variance"):
         units = get(metric)
         for scheme in ("composing", "sampling", "mixing"):
-            out.append(_versus("stability", metric, units, {"scheme": scheme}, {"scheme": "cycling"},
+            out.append(versus("stability", metric, units, {"scheme": scheme}, {"scheme": "cycling"},
                                f"{metric}: {scheme} over CycAug"))
     return out
 
 
 def _padresize(get) -> list[PartSpec]:
     units = get("probe")
-    return [_versus("padresize-hardness", "probe", units, {"op": "pad_crop", "strength": 4.0},
+    return [versus("padresize-hardness", "probe", units, {"op": "pad_crop", "strength": 4.0},
                     {"op": "rand_pr", "strength": 16.0}, "hardness of PadCrop (pad 4) over Rand PR (strength 16)")]
 
 
 def _quantities(get) -> list[PartSpec]:
     units = get("final")
-    return [_versus("scalability-quantities", "final", units, {"scheme": "cycling", "ops": "PC+PR+CS"},
+    return [versus("scalability-quantities", "final", units, {"scheme": "cycling", "ops": "PC+PR+CS"},
                     {"scheme": "cycling", "ops": "PC+PR"}, "CycAug PC+PR+CS over PC+PR")]
 
 

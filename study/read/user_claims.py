@@ -26,16 +26,18 @@ from typing import ClassVar
 import pandas as pd
 
 from agent.augment.vocabulary import abbreviation, strength_unit, title
+from agent.errors import ConfigError
 from study.read.claims import (
+    CLAIMS,
     DRQV2,
     Claim,
     PartSpec,
-    _d,
-    _diversity_position,
-    _series,
-    _trend_parts,
-    _versus,
+    d_label,
+    diversity_position,
+    level_series,
     select,
+    trend_parts,
+    versus,
 )
 
 WITHOUT_DA = {"op": "none"}
@@ -64,9 +66,10 @@ def user_ops(configs: Sequence) -> list[str]:
     """The ops (not fusion schemes) that runs' configs record as a plugin's, sorted."""
     ops = set()
     for config in configs:
-        for plugin in config.get("plugins") or () if isinstance(config, dict) else ():
-            recorded = plugin.get("ops") if isinstance(plugin, dict) else None
-            ops |= {op for op, words in (recorded or {}).items()
+        plugins = config.get("plugins") if isinstance(config, dict) else None
+        for plugin in plugins or ():
+            recorded = (plugin.get("ops") if isinstance(plugin, dict) else None) or {}
+            ops |= {op for op, words in recorded.items()
                     if isinstance(op, str) and isinstance(words, dict) and not words.get("is_fusion")}
     return sorted(ops)
 
@@ -86,9 +89,6 @@ def user_claims(source) -> list[UserClaim]:
 def every_claim(source, finding: int | None = None, keys: Sequence[str] | None = None) -> list[Claim]:
     """The paper's claims (:func:`study.read.claims.select`) and, unless one finding is asked for, the user's
     claims of ``source``'s studies; ``keys`` select among both."""
-    from agent.errors import ConfigError
-    from study.read.claims import CLAIMS
-
     mine = user_claims(source) if finding is None else []
     theirs = [k for k in keys or () if k not in {c.key for c in mine}]
     unknown = [k for k in theirs if k not in CLAIMS]
@@ -140,8 +140,8 @@ def _claim(study: str, op: str, key: str, claim_title: str, parts, words: str) -
 
 def _with_tasks(claim: str, units: pd.DataFrame, better: dict, worse: dict, label: str) -> list[PartSpec]:
     """A difference over every task (deciding), then one per task (detail), as Table 1's claims."""
-    out = [_versus(claim, "final", units, better, worse, label)]
-    out += [_versus(claim, "final", units[units.task == t], better, worse, f"{label}: {t}", detail=True)
+    out = [versus(claim, "final", units, better, worse, label)]
+    out += [versus(claim, "final", units[units.task == t], better, worse, f"{label}: {t}", detail=True)
             for t in sorted(units.task.unique())]
     return out
 
@@ -162,8 +162,8 @@ def _hardness(op: str, key: str = "hardness"):
         out = []
         for d in sorted(units.diversity.unique(), key=lambda x: -x if not math.isnan(x) else math.inf):
             fixed = {"op": op, "diversity": float(d)}
-            label = op if math.isnan(d) else f"{op} D={_d(d)}"
-            out += _trend_parts(key, "final", _series(units, "strength", fixed), label, -1, what="strength")
+            label = op if math.isnan(d) else f"{op} D={d_label(d)}"
+            out += trend_parts(key, "final", level_series(units, "strength", fixed), label, -1, what="strength")
         return out
     return parts
 
@@ -174,9 +174,9 @@ def _diversity(op: str, key: str = "diversity"):
         units = units[(units.op == op) & units.scheme.isna()]
         out = []
         for s in sorted(units.strength.dropna().unique()):
-            series = _series(units, "diversity", {"op": op, "strength": float(s)})
+            series = level_series(units, "diversity", {"op": op, "strength": float(s)})
             finite = [x for x, _ in series if math.isfinite(x)] or [1.0]
-            positions = [_diversity_position(x, max(finite)) for x, _ in series]
-            out += _trend_parts(key, "final", series, f"{op} strength {s:g}", 1, positions, what="D")
+            positions = [diversity_position(x, max(finite)) for x, _ in series]
+            out += trend_parts(key, "final", series, f"{op} strength {s:g}", 1, positions, what="D")
         return out
     return parts
