@@ -57,12 +57,9 @@ def parse_grid(text: str, source: str, overrides: dict[str, Any] | None = None,
     (importing a plugin runs its code)."""
     from study.grid import assemble
     from study.grid import overrides as cli_overrides
-    from study.grid.syntax import Source, parse_yaml
 
     text = cli_overrides.record(text, assignments)
-    every, _body = cli_overrides.recorded(text, source)
-    src = Source(parse_yaml(text, source), source)
-    src.overridden = cli_overrides.keys(every)
+    src, every = _source(text, source)
     return assemble.grid(src, text, overrides, every, import_plugins)
 
 
@@ -71,10 +68,18 @@ def registered_keep(text: str, source: str) -> tuple[str, bool]:
     applied (:func:`parse_grid`), read without building its cells: a grid that names plugins is read all the same,
     and none is imported (a grid read back from a database never imports one)."""
     from study.grid import assemble
+
+    src, every = _source(text, source)
+    return assemble.keep_setting(src, None, every)
+
+
+def _source(text: str, source: str):
+    """``(the parsed grid, the overrides its first line records)`` of ``text``, the recorded keys marked as
+    overridden (their errors name the override, not a line of the file)."""
     from study.grid import overrides as cli_overrides
     from study.grid.syntax import Source, parse_yaml
 
     every, _body = cli_overrides.recorded(text, source)
     src = Source(parse_yaml(text, source), source)
     src.overridden = cli_overrides.keys(every)
-    return assemble.keep_setting(src, None, every)
+    return src, every

@@ -29,9 +29,7 @@ def grid(src: Source, text: str, overrides: dict[str, Any] | None = None, assign
     """The grid ``src`` holds (``text``, its file's text), with ``overrides`` over its top-level keys, then the
     command-line ``assignments`` (:mod:`study.grid.overrides`); ``import_plugins=False``: one that names
     plugins is refused without importing them."""
-    top = top_keys(src, overrides)
-    if assignments:
-        top = cli_overrides.apply(top, assignments, list(TOP_KEYS))
+    top = _top(src, overrides, assignments)
     if top.get("plugins") is not None and not import_plugins:
         src.fail("plugins", "a grid read back from a database imports no plugin (importing one runs its code): "
                             "launch it from its file, study launch GRID")
@@ -65,10 +63,14 @@ def keep_setting(src: Source, overrides: dict[str, Any] | None = None, assignmen
                  ) -> tuple[str, bool]:
     """The grid's ``launcher.keep`` and whether it probes, read from its launcher and probe keys alone: its cells
     are not built, so the ops of its plugins need not be registered and no plugin is imported."""
-    top = top_keys(src, overrides)
-    if assignments:
-        top = cli_overrides.apply(top, assignments, list(TOP_KEYS))
+    top = _top(src, overrides, assignments)
     return settings.launcher(src, top.get("launcher")).keep, top.get("probe") is not None
+
+
+def _top(src: Source, overrides: dict[str, Any] | None, assignments: Sequence[str]) -> dict[str, Any]:
+    """The grid's top-level keys, its profiles merged, then ``overrides`` and the command-line ``assignments``."""
+    top = top_keys(src, overrides)
+    return cli_overrides.apply(top, assignments, list(TOP_KEYS)) if assignments else top
 
 
 def _check_cells(src: Source, cells: list[dict[str, Any]], base_augmentation: bool, tasks: list[str],

@@ -61,7 +61,12 @@ class Grid:
 
     @property
     def text_hash(self) -> str:
-        return hashlib.sha256(self.text.encode()).hexdigest()
+        return text_hash(self.text)
+
+
+def text_hash(text: str) -> str:
+    """The hash a study's grid text is registered with (``studies.grid_hash``)."""
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def run_id(config: RunConfig) -> str:

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -75,18 +74,18 @@ class Registration(Database):
             raise DatabaseError(f"{self.url}: no study {study!r}; studies: {', '.join(self.studies()) or '(none)'}")
         return row[0] or "", row[1] or ""
 
-
     def amend_grid_text(self, study: str, addition: str) -> None:
         """Append ``addition`` (a top-level key and a comment saying who added it) to ``study``'s registered grid
         text, its hash made again: what a launch decided about the study (``study launch --adaptive`` on a study
         registered without waves) is then part of the grid as registered, which the reports read."""
+        from study.grid.model import text_hash  # (the grid's model imports the agent: not at start-up)
 
         def work(s: Session) -> None:
             row = s.scalar(select(StudyRow).where(StudyRow.name == study))
             if row is None:
                 raise DatabaseError(f"{self.url}: no study {study!r}")
             row.grid_text = row.grid_text.rstrip("\n") + "\n" + addition.strip("\n") + "\n"
-            row.grid_hash = hashlib.sha256(row.grid_text.encode()).hexdigest()
+            row.grid_hash = text_hash(row.grid_text)
 
         self.write(work)
 
