@@ -84,7 +84,9 @@ def load(file, db_url):
     store = Store(resolve_db(db_url), migrate=True)
     name, counts = load_export(store, export)
     click.echo(f"{file}: study {name} into {store.url}: {counts.inserted} records added, "
-               f"{counts.present} already there")
+               f"{counts.present} already there" + (
+                   f"; {counts.skips} runs skipped as exported, {counts.skips_kept} kept as this database has them "
+                   "(done, running, claimed, or skipped for another reason)" if counts.skips or counts.skips_kept else ""))
 
 
 def skipped_why(counts) -> str:

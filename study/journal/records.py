@@ -101,7 +101,7 @@ def _envelope_problem(rec: Any) -> str | None:
         return str(e)
     kind, attempt = rec["kind"], rec["attempt"]
     if _CLAIM(rec.get("claim")):
-        return f"{kind} record: claim must be {_CLAIM(rec.get('claim'))}; got {_show(rec.get('claim'))}"
+        return f"{kind} record: claim must be {_CLAIM(rec.get('claim'))}; got {show(rec.get('claim'))}"
     if kind not in SCHEMAS:
         return (f"unknown record kind {kind!r} (this code knows {', '.join(SCHEMAS)}): is the journal from a "
                 "newer augstudy?")
@@ -117,7 +117,7 @@ def _key_problem(kind: str, key: Any) -> str | None:
     _, _, int_key = SCHEMAS[kind]
     if int_key and not (key.isascii() and key.isdigit() and len(key) <= 10 and int(key) <= fields.INT_MAX):
         return (f"{kind} record: key must be a frame or step (an integer in [0, {fields.INT_MAX:,}] as a string); got "
-                f"{_show(key)}")
+                f"{show(key)}")
     if kind in ("start", "finish", "fail") and key != "":
         return f"{kind} record: key must be empty (one {kind} per attempt); got {key!r}"
     if kind == "release" and key not in CHECKPOINT_KINDS:
@@ -141,7 +141,7 @@ def _value_problem(kind: str, key: str, value: Any) -> str | None:
             return f"{kind} record: missing field {field!r}; required: {', '.join(required)}"
     for field, rule in {**required, **optional}.items():
         if field in value and rule(value[field]):
-            return f"{kind} record: {field} must be {rule(value[field])}; got {_show(value[field])}"
+            return f"{kind} record: {field} must be {rule(value[field])}; got {show(value[field])}"
     return _consistency_problem(kind, key, value)
 
 
@@ -152,7 +152,7 @@ def _metrics_problem(value: dict[str, Any]) -> str | None:
         if not name or len(name) > 100:
             return f"metrics record: a metric name is 1 to 100 characters; got {name!r}"
         if fields.number(v):
-            return f"metrics record: {name} must be a number; got {_show(v)}"
+            return f"metrics record: {name} must be a number; got {show(v)}"
     return None
 
 
@@ -180,7 +180,8 @@ def probe_key(frame: int, op_spec: dict[str, Any], strength: float) -> str:
     return f"{frame}:{json.dumps(op_spec, sort_keys=True)}:{float(strength)!r}"
 
 
-def _show(v: Any) -> str:
+def show(v: Any) -> str:
+    """``v`` as a refusal quotes it: its repr, cut to 60 characters."""
     text = repr(v)
     return text if len(text) <= 60 else text[:57] + "..."
 

@@ -1,7 +1,8 @@
 """``study db export`` / ``study db load``: a study as one portable JSON-lines file (gzip if it ends in .gz).
 
 Line 1 is a header (format, version, schema version, the study's row); then one line per cell and
-per run, then the run's results as journal records (:mod:`study.journal`), every attempt kept. Loading
+per run (a skipped run's with its status and reason), then the run's results as journal records
+(:mod:`study.journal`), every attempt kept. Loading
 registers what is missing and ingests the records, so loading twice adds nothing and a file that
 disagrees with the database is an error naming the record. Floats are Python json's (NaN, Infinity).
 """
@@ -19,7 +20,7 @@ from sqlalchemy import select
 from agent.config import RunConfig
 from study import names
 from study.errors import ConfigError, DatabaseError
-from study.journal import records
+from study.journal import fields, records
 from study.store.ingest import IngestCounts
 from study.store.models import (
     SCHEMA_VERSION,
@@ -35,6 +36,8 @@ from study.store.models import (
 )
 
 FORMAT, VERSION = "augstudy-study-export", 1
+# A run line's skip (status skipped, skip_reason) is optional, so exports without one load as before; it exists
+# from schema 8 on, and code older than that refuses an export of schema 8 by its header's schema_version.
 
 
 def _open(path: Path, mode: str) -> IO[str]:
@@ -85,13 +88,20 @@ def export_study(store, name: str, out: str | Path) -> dict[str, int]:
             for c in cells:
                 put({"type": "cell", "key": c.key, "label": c.label, "params": json.loads(c.params)})
             for r in runs:
-                put({"type": "run", "run_id": r.id, "cell_key": cell_keys[r.id],
-                     "task": r.task, "seed": r.seed, "config": json.loads(r.config), "train_frames": r.train_frames})
+                put({"type": "run", "run_id": r.id, "cell_key": cell_keys[r.id], "task": r.task, "seed": r.seed,
+                     "config": json.loads(r.config), "train_frames": r.train_frames, **_skip_of(r)})
             for r in runs:
                 for rec in _run_records(s, r):
                     put({"type": "record", **rec})
                     counts["records"] += 1
     return counts
+
+
+def _skip_of(r: RunRow) -> dict[str, str]:
+    """What a run line says of a skip: ``status`` skipped for a skipped run (a run's other statuses are its
+    records'), and the ``skip_reason`` of a run skipped or taken back from a skip; nothing for any other run."""
+    return {**({"status": "skipped"} if r.status == "skipped" else {}),
+            **({"skip_reason": r.skip_reason} if r.skip_reason is not None else {})}
 
 
 def _refuse_plugins(name: str, runs: list[RunRow]) -> None:
@@ -224,10 +234,17 @@ def _refuse_records_of_other_runs(located: list[tuple[str, dict[str, Any]]], run
                               f"of study {study} in this export: the file was edited or assembled; nothing loaded")
 
 
+SKIP_REASON_MAX = 10_000
+"""Longest ``skip_reason`` an export's run line may carry (an adaptive study's reason names the cell and the
+claim parts it serves: a few hundred characters)."""
+_SKIP_REASON = fields.optional(fields.text(SKIP_REASON_MAX))
+
+
 def _check_run(run: dict[str, Any], where: str, schema_version: int) -> None:
     from study.grid import run_id
 
     rid = names.check_run_id(run.get("run_id"), f"{where}: run_id")
+    _check_skip(run, f"{where}: run {rid}")
     config = run.get("config")
     if not isinstance(config, dict):
         raise ConfigError(f"{where}: run {rid}: config must be a mapping; got {config!r}")
@@ -244,6 +261,18 @@ def _check_run(run: dict[str, Any], where: str, schema_version: int) -> None:
         if expected != rid:
             raise ConfigError(f"{where}: run {rid}: its configuration is run {expected}'s (edited?); "
                               "a run id names one configuration")
+
+
+def _check_skip(run: dict[str, Any], where: str) -> None:
+    """A run line's skip (:func:`_skip_of`): status, if there, skipped, with a skip_reason; the reason a string."""
+    if "status" in run and run["status"] != "skipped":
+        raise ConfigError(f"{where}: status must be skipped (a run line's only status; the others come from the "
+                          f"run's records) or absent; got {records.show(run['status'])}")
+    if _SKIP_REASON(run.get("skip_reason")):
+        raise ConfigError(f"{where}: skip_reason must be {_SKIP_REASON(run['skip_reason'])}; got "
+                          f"{records.show(run['skip_reason'])}")
+    if "status" in run and run.get("skip_reason") is None:
+        raise ConfigError(f"{where}: a skipped run needs its skip_reason (why it was skipped); got none")
 
 
 def load_study(store, path: str | Path) -> tuple[str, IngestCounts]:

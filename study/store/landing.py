@@ -41,6 +41,11 @@ class IngestCounts:
     :attr:`foreign`)."""
     unchanged: int = 0
     """Journals skipped because they are unchanged since the last sync (all of them landed already)."""
+    skips: int = 0
+    """Runs an export says skipped that are skipped here with its reason (by this load or an earlier one)."""
+    skips_kept: int = 0
+    """Runs an export says skipped that this database holds otherwise (done, running, claimed, or skipped for
+    another reason): left as they are."""
     unknown: list[str] = dataclasses.field(default_factory=list)
     """Runs whose journals were left alone because the database does not hold them (another database's)."""
     foreign: list[str] = dataclasses.field(default_factory=list)

@@ -19,6 +19,25 @@ from study.store.engine import Database, chunks
 from study.store.models import CheckpointRow, RunRow
 
 
+def _skippable(now) -> tuple:
+    """Which runs a skip may mark: pending, never submitted, unclaimed (or their claim lapsed), never skipped
+    before (a run a launch took back from a skip is wanted, and stays so)."""
+    return (RunRow.status == "pending", RunRow.job_id.is_(None), RunRow.skip_reason.is_(None),
+            or_(RunRow.lease_until.is_(None), RunRow.lease_until <= now))
+
+
+def skip_many_in(s: Session, reasons: Mapping[str, str]) -> None:
+    """:meth:`RunLifecycle.skip` of many runs in the caller's transaction (``study db load``): one conditional
+    UPDATE per reason and 500 runs (a study's skips share a reason per cell), not one per run."""
+    now, by_reason = utcnow(), {}
+    for rid, why in reasons.items():
+        by_reason.setdefault(why, []).append(rid)
+    for why, rids in by_reason.items():
+        for chunk in chunks(rids, 500):
+            s.execute(update(RunRow).where(RunRow.id.in_(chunk), *_skippable(now))
+                      .values(status="skipped", skip_reason=why))
+
+
 class RunLifecycle(Database):
     """The part of :class:`study.store.Store` that moves runs through their life and lands their journals."""
 
@@ -104,10 +123,8 @@ class RunLifecycle(Database):
         def work(s: Session) -> list[str]:
             now, got = utcnow(), []
             for rid, why in reasons.items():
-                result = s.execute(update(RunRow).where(
-                    RunRow.id == rid, RunRow.status == "pending", RunRow.job_id.is_(None),
-                    RunRow.skip_reason.is_(None), or_(RunRow.lease_until.is_(None), RunRow.lease_until <= now))
-                    .values(status="skipped", skip_reason=why))
+                result = s.execute(update(RunRow).where(RunRow.id == rid, *_skippable(now))
+                                   .values(status="skipped", skip_reason=why))
                 if result.rowcount:
                     got.append(rid)
             return got

@@ -8,7 +8,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
 from study import names
@@ -16,6 +16,7 @@ from study.clock import utcnow
 from study.errors import DatabaseError
 from study.store.engine import Database, chunks
 from study.store.landing import apply_records
+from study.store.lifecycle import skip_many_in
 from study.store.models import CellRow, RunRow, StudyRow, StudyRunRow
 
 REGISTER_RACES = 3
@@ -52,12 +53,15 @@ class Registration(Database):
     def register_and_ingest(self, study: Mapping[str, str], cells: Sequence[Mapping[str, Any]],
                             runs: Sequence[Mapping[str, Any]], records):
         """:meth:`register_rows` and the ingest of ``records`` in one transaction (``study db load``, imports): a
-        refused record leaves nothing of the study behind. Returns the ingest's counts."""
+        refused record leaves nothing of the study behind. Runs may carry their ``skip_reason``, and ``status``
+        skipped (an export's: :func:`_carry_skips`). Returns the ingest's counts."""
         _check_names(study, runs)
 
         def work(s: Session):
             _register_in(s, self.url, study, cells, runs)
-            return apply_records(s, records)
+            counts = apply_records(s, records)
+            counts.skips, counts.skips_kept = _carry_skips(s, runs)
+            return counts
 
         return self.write(work, races=REGISTER_RACES)
 
@@ -120,6 +124,25 @@ def _register_in(s: Session, url: str, study: Mapping[str, str], cells: Sequence
               for r in runs if r["run_id"] not in members]
     s.add_all(joined)
     return {"runs": len(configs), "new": len(new), "shared": len(joined) - len(new)}
+
+
+def _carry_skips(s: Session, runs: Sequence[Mapping[str, Any]]) -> tuple[int, int]:
+    """The skips the runs carry, after their records landed: a run skipped there is skipped here, with its reason,
+    where this database never handed it to anything and has no reason of its own (the rule of ``Store.skip``: a
+    run done, running, claimed or submitted here, or skipped or taken back here, stays as it is); a run taken
+    back there keeps its reason here where this database has none. Nothing is appended, so a second load writes
+    nothing. Returns (runs skipped here as there, runs skipped there that this database holds otherwise)."""
+    skipped = {r["run_id"]: r["skip_reason"] for r in runs if r.get("status") == "skipped"}
+    skip_many_in(s, skipped)
+    for r in runs:
+        if r.get("skip_reason") is not None and r.get("status") != "skipped":
+            s.execute(update(RunRow).where(RunRow.id == r["run_id"], RunRow.skip_reason.is_(None))
+                      .values(skip_reason=r["skip_reason"]))
+    same = 0
+    for chunk in chunks(list(skipped), 500):
+        same += sum(why == skipped[rid] for rid, why in s.execute(
+            select(RunRow.id, RunRow.skip_reason).where(RunRow.id.in_(chunk), RunRow.status == "skipped")))
+    return same, len(skipped) - same
 
 
 def _study_row(s: Session, study: Mapping[str, str]) -> StudyRow:

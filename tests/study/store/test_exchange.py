@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
@@ -99,3 +100,106 @@ def test_every_option_has_help():
             for param in cmd.params:
                 if param.param_type_name == "option":
                     assert param.help, (cmd.name, param.name)
+
+
+def _skipping_study(tmp_path, seeds: int = 5):
+    """Study ``tiny`` of ``seeds`` runs in a real SQLite file: the first run done (simulate executor), the others
+    skipped by an adaptive study with reason ``"adaptive study tiny: cell none stopped after wave 1"``, the last
+    one then taken back and run by a launch that wanted it. Returns (url, grid, run ids, reason)."""
+    from study.grid import parse_grid
+    from study.launch.launcher import launch
+    from tests.study.tiny_grids import tiny_grid
+
+    url = f"sqlite:///{tmp_path / 'source.db'}"
+    grid = parse_grid(tiny_grid("tiny", seeds=str(list(range(1, seeds + 1)))), "tiny.yaml")
+    ids, why = [r.run_id for r in grid.runs], "adaptive study tiny: cell none stopped after wave 1"
+    store = Store(url, migrate=True)
+    store.register(grid)
+    assert launch(grid, url, run_root=tmp_path / "runs", progress=False, only={ids[0]}).ok
+    assert store.skip({rid: why for rid in ids[1:]}) == ids[1:]
+    assert launch(grid, url, run_root=tmp_path / "runs", progress=False, only={ids[-1]}).ok  # taken back, run
+    store.close()
+    return url, grid, ids, why
+
+
+def _export(url, tmp_path) -> str:
+    out = tmp_path / "tiny.jsonl"
+    _cli("db", "export", "--db", url, "--study", "tiny", "--out", str(out))
+    return str(out)
+
+
+def test_a_skipped_run_comes_back_skipped_with_its_reason_and_a_launch_still_runs_it(tmp_path):
+    from study.launch.launcher import launch
+
+    source, grid, ids, why = _skipping_study(tmp_path)
+    out = _export(source, tmp_path)
+    target = f"sqlite:///{tmp_path / 'target.db'}"
+    assert "3 runs skipped as exported, 0 kept" in _cli("db", "load", out, "--db", target)
+    again = _cli("db", "load", out, "--db", target)  # twice: nothing added, no reason written twice
+    assert " 0 records added" in again and "3 runs skipped as exported, 0 kept" in again, again
+    store = Store(target)
+    states = store.run_states(ids)
+    assert [states[rid]["status"] for rid in ids] == ["done", "skipped", "skipped", "skipped", "done"]
+    listed = results.skipped(store)
+    assert sorted(listed.run_id) == sorted(ids[1:4]) and (listed.reason == why).all()
+    reasons = results.runs(store, study="tiny").set_index("run_id").skip_reason
+    assert reasons[ids[-1]].startswith(f"{why}; launched after all for study tiny at ")  # its history travels
+    assert reasons[ids[-1]] == results.runs(Store(source), study="tiny").set_index("run_id").skip_reason[ids[-1]]
+    assert set(results.excluded(store, study="tiny").run_id) == set(ids[1:4])
+    with pytest.warns(results.ExcludedRunsWarning, match="3 skipped: adaptive study tiny"):
+        assert results.final_scores(store, protocol="runs")["base"].shape == (2, 1)  # the skipped runs in no score
+    assert launch(grid, target, run_root=tmp_path / "target-runs", progress=False).ok  # wants every seed
+    states = store.run_states(ids)
+    assert {s["status"] for s in states.values()} == {"done"}
+    reasons = results.runs(store, study="tiny").set_index("run_id").skip_reason
+    assert reasons[ids[1:4]].str.startswith(f"{why}; launched after all for study tiny at ").all()
+    store.close()
+
+
+def test_a_skip_in_an_export_never_downgrades_what_the_target_database_holds(tmp_path):
+    from study.launch.launcher import launch
+
+    source, grid, ids, why = _skipping_study(tmp_path)
+    out = _export(source, tmp_path)
+    target = f"sqlite:///{tmp_path / 'target.db'}"
+    store = Store(target, migrate=True)
+    store.register(grid)
+    assert launch(grid, target, run_root=tmp_path / "target-runs", progress=False, only={ids[1]}).ok  # done here
+    assert store.skip({ids[3]: "adaptive study other: cell none stopped after wave 2"}) == [ids[3]]
+    assert store.claim([ids[2]], "host:1:launcher") == [ids[2]]  # a launcher here is about to run it
+    before = results.runs(store, study="tiny").set_index("run_id")
+    loaded = _cli("db", "load", out, "--db", target)
+    assert "0 runs skipped as exported, 3 kept as this database has them" in loaded, loaded
+    _cli("db", "load", out, "--db", target)
+    states = store.run_states(ids)
+    assert [states[rid]["status"] for rid in ids] == ["done", "done", "pending", "skipped", "done"]
+    assert states[ids[2]]["leased"] == "host:1:launcher"
+    after = results.runs(store, study="tiny").set_index("run_id")
+    assert after.skip_reason[ids[3]] == "adaptive study other: cell none stopped after wave 2"  # this database's
+    assert after.skip_reason[ids[1]] is None and after.skip_reason[ids[2]] is None  # run or claimed here: not skipped
+    assert after.loc[ids[1], ["finished_at", "frames_done"]].equals(before.loc[ids[1], ["finished_at", "frames_done"]])
+    store.close()
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"status": "done"}, r"status must be skipped \(a run line's only status; the others come from the run's "
+                         r"records\) or absent; got 'done'"),
+    ({"skip_reason": 7}, "skip_reason must be a string of at most 10000 characters or null; got 7"),
+    ({"skip_reason": "x" * 10_001}, "skip_reason must be a string of at most 10000 characters or null; got 'xxx"),
+    ({"status": "skipped", "skip_reason": None}, "a skipped run needs its skip_reason"),
+], ids=["status-done", "reason-not-a-string", "reason-too-long", "skipped-without-reason"])
+def test_load_refuses_a_run_line_whose_skip_is_malformed(tmp_path, change, message):
+    import json
+
+    from study.store.exchange import load_study
+
+    source, _, ids, _ = _skipping_study(tmp_path, seeds=2)  # its second run taken back: a reason, no status
+    out = _export(source, tmp_path)
+    lines = [json.loads(line) for line in Path(out).read_text().splitlines()]
+    n = next(i for i, obj in enumerate(lines) if obj.get("run_id") == ids[1] and obj.get("type") == "run")
+    lines[n].update(change)
+    Path(out).write_text("".join(json.dumps(obj) + "\n" for obj in lines))
+    target = Store(f"sqlite:///{tmp_path / 'target.db'}", migrate=True)
+    with pytest.raises(ConfigError, match=f"^{out}:{n + 1}: run {ids[1]}: {message}"):
+        load_study(target, out)
+    assert target.studies() == []  # nothing loaded
