@@ -41,9 +41,11 @@ def alive(pid: int) -> bool:
         return False
 
 
-def run_or_kill_at(cmd: list[str], env: dict, kill_at: str | None = None, timeout: float = 120) -> str:
-    """``cmd`` run to its end (which must succeed), or SIGKILLed as soon as its output says ``kill_at``; its
-    output (stdout and stderr)."""
+def run_or_kill_at(cmd: list[str], env: dict, kill_at: str | None = None, timeout: float = 120,
+                   with_children: bool = False) -> str:
+    """``cmd`` run to its end (which must succeed), or SIGKILLed as soon as its output says ``kill_at`` (with
+    ``with_children``, together with every process it started: its whole session); its output (stdout and
+    stderr)."""
     p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          start_new_session=True)
     out = []
@@ -51,7 +53,7 @@ def run_or_kill_at(cmd: list[str], env: dict, kill_at: str | None = None, timeou
         for line in p.stdout:
             out.append(line)
             if kill_at and kill_at in line:
-                os.kill(p.pid, signal.SIGKILL)
+                (os.killpg if with_children else os.kill)(p.pid, signal.SIGKILL)
                 break
         p.wait(timeout=timeout)
     finally:

@@ -5,6 +5,7 @@ whose launcher is SIGKILLed between its waves, launched again, then launched wit
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 
 import study.launch.launcher  # noqa: F401 - submitit binds its log handlers to the streams it is imported under
@@ -137,6 +138,50 @@ def test_a_killed_adaptive_launch_continues_from_the_database(tmp_path, subproce
     assert {s["status"] for s in Store(db).run_states(list(rank)).values()} == {"done"}
     kept = results.runs(Store(db), study="dmc").set_index("run_id").skip_reason[sorted(now.skipped)]
     assert kept.str.contains("stopped after wave 1 .*; launched after all for study dmc at ").all(), kept
+
+
+def test_a_real_adaptive_launch_killed_between_its_waves_starts_only_the_undecided_cells_seeds(
+        tmp_path, monkeypatch, capsys):
+    # Real DrQ-v2 runs through the local executor, on a grid whose first wave decides CycAug's claim and leaves
+    # Rand PR's open whatever the seeds (tests/study/tiny_grids.py says why): the launcher is SIGKILLed as it
+    # reaches wave 2 (with any job it had started), launched again, and wave 2 runs PadCrop's and Rand PR's third
+    # seed only; CycAug's stays skipped, never started.
+    from study.clock import utcnow
+    from tests.study.processes import child_env
+    from tests.study.tiny_grids import decided_after_one_wave_grid
+
+    path = tmp_path / "dmc.yaml"
+    path.write_text(decided_after_one_wave_grid("{executor: local, max_parallel: 2, device: cpu, runs_per_job: 3}"))
+    grid = parse_grid(path.read_text(), str(path))
+    db = f"sqlite:///{tmp_path / 'study.db'}"
+    cmd = study_cmd("launch", str(path), "--db", db, "--run-root", str(tmp_path / "runs"), "--no-progress")
+    label = {c.key: c.label for c in grid.cells}
+    rank = {r.run_id: grid.seeds.index(r.config.seed) for r in grid.runs}
+    cycling = {r.run_id for r in grid.runs if label[r.cell_key].startswith("augmentation=cycling")}
+    first_wave = {rid for rid in rank if rank[rid] < 2}
+
+    first = run_or_kill_at(cmd, child_env(), kill_at="wave 2:", timeout=300, with_children=True)
+    assert "cell augmentation=cycling, agent.lr=1.0, train_frames=2000: stopped after wave 1 (2 seeds)" in first, first
+    store = Store(db)
+    states = store.run_states(list(rank))
+    assert {rid for rid, s in states.items() if s["status"] == "done"} == first_wave, states
+    (skipped,) = cycling - first_wave
+    assert states[skipped]["status"] == "skipped", states[skipped]
+    store.close()
+
+    before = utcnow()
+    code, again = study_main(monkeypatch, capsys, *cmd[3:])  # launched again, in this process, as registered
+    assert code == 0 and "dmc: adaptive, 8/9 runs done, 1 skipped, every wave done" in again, again
+    store = Store(db)
+    runs = results.runs(store, study="dmc").set_index("run_id")
+    started_again = set(runs.index[runs.started_at >= before])
+    assert started_again == {rid for rid in rank if rank[rid] == 2} - cycling, runs[["cell", "seed", "started_at"]]
+    assert runs.status[skipped] == "skipped" and pd.isna(runs.started_at[skipped]) and runs.attempt[skipped] == 0
+    _, by_part = claim_verdicts.verdicts(claim_verdicts.StoreSource(store), [claims.CLAIMS["table1-cycaug"],
+                                         claims.CLAIMS["table1-randpr"]], reps=300)
+    deciding = by_part[~by_part.detail.astype(bool)].set_index("claim").verdict
+    assert deciding.to_dict() == {"table1-cycaug": "CONTRADICTED", "table1-randpr": "UNDECIDED"}, by_part
+    store.close()
 
 
 def test_dry_run_prints_the_worst_expected_and_least_case_and_writes_nothing(tmp_path, monkeypatch, capsys):
