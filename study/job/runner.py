@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -139,6 +140,7 @@ class RunJob:
         return {**self.__dict__, "_heartbeat": None}  # a live claim (a thread) never travels with a requeued job
 
     def __call__(self) -> dict:
+        stop_on_sigterm()
         heartbeat = self._claim()
         recorder = None
         try:
@@ -320,7 +322,7 @@ class RunJob:
 
 
 REQUEUED = "preempted or timed out; requeued to resume from its latest checkpoint"
-INTERRUPTED = "interrupted (Ctrl-C or SIGINT); launch it again to resume from its latest checkpoint"
+INTERRUPTED = "interrupted (Ctrl-C, SIGINT or SIGTERM); launch it again to resume from its latest checkpoint"
 
 
 def _failure(e: BaseException) -> tuple[str, str]:
@@ -354,6 +356,34 @@ def runtime_info(device: str, speed) -> dict:
         native.set_enabled(speed.native_augment)
         info["augment_kernels"] = native.status()
     return info
+
+
+def in_local_job() -> bool:
+    """Whether this process is a job of submitit's local executor, or a pack's worker under one (it inherits the
+    job's environment)."""
+    import submitit
+
+    try:
+        return submitit.JobEnvironment().cluster == "local"
+    except (RuntimeError, KeyError):  # not inside a submitit job (debug executor, direct call)
+        return False
+
+
+def stop_on_sigterm(handler=None) -> None:
+    """In a local job's process, SIGTERM stops the run as Ctrl-C does (``handler``: what it does instead, e.g. a
+    pack passing it on to its runs). submitit's job process logs and ignores SIGTERM, which Slurm wants: there it
+    comes with a preemption or a time limit after USR2 began the requeue, and the job must live to finish it; the
+    Slurm jobs keep that. On this host nothing requeues a job, and an ignored SIGTERM left only SIGKILL to stop
+    one, with no record that it was interrupted."""
+    if in_local_job() and threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, handler or _interrupted)
+
+
+def _interrupted(signum, _frame):
+    """Once: the controller passes on the SIGTERM its process group got too, and a second KeyboardInterrupt
+    would cut the run's fail record short."""
+    signal.signal(signum, signal.SIG_IGN)
+    raise KeyboardInterrupt
 
 
 def _job_info() -> tuple[str | None, str | None]:

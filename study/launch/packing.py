@@ -11,6 +11,7 @@ failing run never takes the others' results with it. The launcher decides k and 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import multiprocessing
 import os
@@ -90,6 +91,8 @@ class PackedJob:
     def __call__(self) -> list[Any]:
         """Results in job order (None for a run already done); raises PackFailedError naming every job
         that failed, after all have ended (and which of them another launcher held)."""
+        from study.job.runner import stop_on_sigterm
+
         todo = [i for i, job in enumerate(self.jobs) if not _already_done(job)]
         outcomes: dict[int, tuple[bool, Any]] = {i: (True, None) for i in range(len(self.jobs)) if i not in todo}
         if todo:
@@ -97,6 +100,7 @@ class PackedJob:
             ctx = multiprocessing.get_context("spawn")  # fresh interpreters: no forked CUDA or GL state
             with ProcessPoolExecutor(max_workers=len(todo), mp_context=ctx, max_tasks_per_child=1) as pool:
                 futures = {i: pool.submit(_run_one, self.jobs[i], t) for i, t in zip(todo, per_job, strict=True)}
+                stop_on_sigterm(_pass_on)  # each run records that it was interrupted; their ends end the pack
                 for i, future in futures.items():
                     try:
                         outcomes[i] = (True, future.result())
@@ -119,6 +123,13 @@ class PackedJob:
             if hasattr(job, "checkpoint"):
                 job.checkpoint()
         return submitit.helpers.DelayedSubmission(self)
+
+
+def _pass_on(signum, _frame) -> None:
+    """A pack's SIGTERM to its runs' processes (each stops as told: study.job.runner.stop_on_sigterm)."""
+    for child in multiprocessing.active_children():
+        with contextlib.suppress(OSError):  # ended meanwhile
+            os.kill(child.pid, signum)
 
 
 def _already_done(job: Any) -> bool:

@@ -1,6 +1,7 @@
 """The launcher with real submitit executors and real (tiny) runs: 32x32 frames, no updates, action repeat 10
 (an evaluation episode is 100 rendered steps, not 500: these tests are about launching, not learning)."""
 
+import contextlib
 import dataclasses
 import io
 import os
@@ -286,3 +287,60 @@ def test_a_packs_claimed_runs_come_back_as_a_value_and_its_other_failures_as_its
     for error in (PackFailedError("1 of 2 packed runs failed", (), 1), LaunchError("not a claim")):
         with pytest.raises(type(error)):  # a failure that is no claim stays the job's failure
             pool.ClaimAware(_Raises(error))()
+
+
+
+def _parent_of(pid: int) -> int:
+    return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+
+
+@pytest.mark.parametrize("told", ["the job, orphaned", "a pack's job, orphaned", "the launcher's process group"])
+def test_a_local_job_told_to_terminate_stops_at_once_and_records_it_was_interrupted(tmp_path, told):
+    """SIGTERM is how a process is asked to stop (``kill PID``, ``timeout``, a service manager): a local job ends
+    within seconds of it, not only on SIGKILL, whether it was orphaned by a SIGKILLed launcher (a pack's job
+    passes it on to its runs' processes) or its launcher's whole process group was told; each run records that
+    it was interrupted (journal and database), preempted, as after Ctrl-C, so that the next launch resumes it."""
+    from tests.study.processes import alive, child_env, until
+    from tests.study.tiny_grids import training_grid
+
+    runs = 2 if told.startswith("a pack") else 1
+    grid = tmp_path / "tiny.yaml"
+    grid.write_text(training_grid(f"{{executor: local, max_parallel: 1, device: cpu, runs_per_job: {runs}}}")
+                    .replace("train_frames: 1000", "train_frames: 50000").replace("seeds: [1]", f"seeds: {[1, 2][:runs]}"))
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    launcher_proc = subprocess.Popen(study_cmd("launch", str(grid), "--db", url, "--run-root", str(tmp_path / "runs"),
+                                               "--no-progress"), cwd=tmp_path, env=child_env(), text=True,
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        def training():
+            """every run's process wrote its start record"""
+            assert launcher_proc.poll() is None, launcher_proc.communicate()[0]
+            started = [j for j in (tmp_path / "runs").rglob("journal.jsonl") if '"kind":"start"' in j.read_text()]
+            return started if len(started) == runs else None
+
+        journals = until(training, 120)
+        run_id = journals[0].parent.name
+        job = Store(url).run_states([run_id])[run_id]["pid"]  # the process of the run
+        job = _parent_of(job) if runs > 1 else job  # the pack's, whose runs' processes are its children
+        if told == "the launcher's process group":
+            os.killpg(launcher_proc.pid, signal.SIGTERM)
+            out = launcher_proc.communicate(timeout=30)[0]
+            assert launcher_proc.returncode == 130 and out.rstrip().endswith("aborted"), out
+        else:
+            os.kill(launcher_proc.pid, signal.SIGKILL)  # the launcher alone: its job trains on
+            launcher_proc.wait()
+            os.kill(job, signal.SIGTERM)
+
+        def ended():
+            """the job ended on SIGTERM"""
+            return not alive(job)
+
+        until(ended, 20)
+    finally:
+        with contextlib.suppress(ProcessLookupError):  # whatever is left of the launch: controller, job, runs
+            os.killpg(launcher_proc.pid, signal.SIGKILL)
+        launcher_proc.wait()
+    for journal in journals:
+        assert '"kind":"fail"' in journal.read_text().splitlines()[-1], journal.read_text()[-2000:]
+    for _, state in reading.runs(Store(url), "tiny").iterrows():
+        assert state["status"] == "preempted" and "SIGTERM" in state["error"], state
