@@ -64,9 +64,22 @@ def parse_yaml(text: str, source: str) -> Located:
         raise GridError(source, e.line, e.key, str(e)) from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
-        raise GridError(source, mark.line + 1 if mark else None, "yaml", f"not valid YAML: {e}") from None
+        raise GridError(source, mark.line + 1 if mark else None, "yaml", f"not valid YAML: {_problem(e)}") from None
     except RecursionError:
         raise GridError(source, None, "yaml", "nested too deeply") from None
+
+
+def _problem(e: yaml.YAMLError) -> str:
+    """PyYAML's complaint in one line: its problem with the column (the line is the error's own), and what it
+    was reading, from where. Its own text spans lines: each place quoted, with a caret under it."""
+    problem, mark = getattr(e, "problem", None), getattr(e, "problem_mark", None)
+    if not problem or mark is None:  # e.g. a character YAML does not accept: one line, then where
+        return str(e).strip().splitlines()[0]
+    said = f"{problem} (column {mark.column + 1})"
+    context, since = getattr(e, "context", None), getattr(e, "context_mark", None)
+    if context and since is not None:
+        said += f" {context} that starts at line {since.line + 1}, column {since.column + 1}"
+    return said
 
 
 def is_int(value: Any) -> bool:

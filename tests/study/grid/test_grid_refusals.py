@@ -24,9 +24,19 @@ def refusal(text: str) -> GridError:
     return refused.value
 
 
-def test_text_that_is_not_yaml_is_refused_at_the_line_of_the_mistake():
-    e = refusal("study: a\ntasks: [cartpole_balance]\nseeds: 2: 3\ntrain_frames: 1000\n")
-    assert e.line == 3 and str(e).startswith("g.yaml:3: yaml: not valid YAML: ")
+@pytest.mark.parametrize(("text", "line", "problem"), [
+    ("study: a\ntasks: [cartpole_balance]\nseeds: 2: 3\ntrain_frames: 1000\n", 3,
+     "mapping values are not allowed here (column 9)"),
+    ("study: a\ntasks: [cartpole_balance\nseeds: 1\n", 3,
+     "expected ',' or ']', but got ':' (column 6) while parsing a flow sequence that starts at line 2, column 8"),
+    ("study: a\n\ttasks: [cartpole_balance]\n", 2, "found character '\\t' that cannot start any token (column 1)"),
+    ("study: 'a\ntasks: [cartpole_balance]\n", 3,
+     "found unexpected end of stream (column 1) while scanning a quoted scalar that starts at line 1, column 8"),
+])
+def test_text_that_is_not_yaml_is_refused_in_one_line_at_the_line_and_column_of_the_mistake(text, line, problem):
+    """PyYAML's own text spans lines (each place quoted, a caret under it): the refusal is one line."""
+    e = refusal(text)
+    assert (e.line, str(e)) == (line, f"g.yaml:{line}: yaml: not valid YAML: {problem}")
 
 
 def test_a_probe_of_one_episode_is_read():
