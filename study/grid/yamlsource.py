@@ -14,10 +14,12 @@ class Located:
         self.data, self.lines = data, lines
 
     def line(self, path: str) -> int | None:
+        """The line of ``path`` (``a.b[2].c``), else of the deepest part of it the text writes (``a.b[2]``,
+        ``a.b``, ``a``: one step, a key or an index, at a time); None if not even its first."""
         while path:
             if path in self.lines:
                 return self.lines[path]
-            path = path.rpartition(".")[0] if "." in path else path.rpartition("[")[0]
+            path = path[:max(path.rfind("."), path.rfind("["), 0)]
         return None
 
 

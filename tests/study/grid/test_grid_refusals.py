@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from study.errors import GridError
-from study.grid import axes, parse_grid
+from study.grid import axes, parse_grid, yamlsource
 
 HEAD = """\
 study: edges
@@ -37,6 +37,18 @@ def test_text_that_is_not_yaml_is_refused_in_one_line_at_the_line_and_column_of_
     """PyYAML's own text spans lines (each place quoted, a caret under it): the refusal is one line."""
     e = refusal(text)
     assert (e.line, str(e)) == (line, f"g.yaml:{line}: yaml: not valid YAML: {problem}")
+
+
+@pytest.mark.parametrize(("key", "line"), [
+    ("launcher.gpus[5]", 3),  # an item the list lacks: the list's line, not its section's
+    ("launcher.gpus[1][0]", 5),  # under an item: the item's
+    ("launcher.gpus[1].id", 5),
+    ("launcher.cpus", 1),  # a key the section lacks: the section's
+    ("augmentation.pad", None),  # nothing of it written
+])
+def test_a_key_the_text_does_not_write_is_placed_at_the_deepest_line_of_its_path_it_does(key, line):
+    doc = yamlsource.load("launcher:\n  executor: local\n  gpus:\n    - 0\n    - 1\n", "g.yaml")
+    assert doc.line(key) == line
 
 
 def test_a_probe_of_one_episode_is_read():
