@@ -29,8 +29,9 @@ def test_a_dry_run_with_overrides_shows_them_and_the_plan_they_give(monkeypatch,
     code, out = study_main(monkeypatch, capsys, "launch", MICRO, "seeds=1", "train_frames=4000",
                            "agent.batch_size=64", "--dry-run", "--db", f"sqlite:///{tmp_path / 'd.db'}")
     assert code == 0, out
-    assert "with seeds=1 train_frames=4000 agent.batch_size=64" in out
-    assert "2 cells x 1 tasks x 1 seeds = 2 runs, 8,000 frames" in out and not (tmp_path / "d.db").exists()
+    flat = " ".join(out.split())  # the plan's title holds the grid's path: a long checkout's folds it over lines
+    assert "with seeds=1 train_frames=4000 agent.batch_size=64" in flat
+    assert "2 cells x 1 tasks x 1 seeds = 2 runs, 8,000 frames" in flat and not (tmp_path / "d.db").exists()
 
 
 @pytest.mark.parametrize(("assignment", "fragments"), [
