@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from study.errors import GridError
-from study.grid import axes, parse_grid
+from study.grid import axes, parse_grid, yamlsource
 
 HEAD = """\
 study: edges
@@ -24,9 +24,31 @@ def refusal(text: str) -> GridError:
     return refused.value
 
 
-def test_text_that_is_not_yaml_is_refused_at_the_line_of_the_mistake():
-    e = refusal("study: a\ntasks: [cartpole_balance]\nseeds: 2: 3\ntrain_frames: 1000\n")
-    assert e.line == 3 and str(e).startswith("g.yaml:3: yaml: not valid YAML: ")
+@pytest.mark.parametrize(("text", "line", "problem"), [
+    ("study: a\ntasks: [cartpole_balance]\nseeds: 2: 3\ntrain_frames: 1000\n", 3,
+     "mapping values are not allowed here (column 9)"),
+    ("study: a\ntasks: [cartpole_balance\nseeds: 1\n", 3,
+     "expected ',' or ']', but got ':' (column 6) while parsing a flow sequence that starts at line 2, column 8"),
+    ("study: a\n\ttasks: [cartpole_balance]\n", 2, "found character '\\t' that cannot start any token (column 1)"),
+    ("study: 'a\ntasks: [cartpole_balance]\n", 3,
+     "found unexpected end of stream (column 1) while scanning a quoted scalar that starts at line 1, column 8"),
+])
+def test_text_that_is_not_yaml_is_refused_in_one_line_at_the_line_and_column_of_the_mistake(text, line, problem):
+    """PyYAML's own text spans lines (each place quoted, a caret under it): the refusal is one line."""
+    e = refusal(text)
+    assert (e.line, str(e)) == (line, f"g.yaml:{line}: yaml: not valid YAML: {problem}")
+
+
+@pytest.mark.parametrize(("key", "line"), [
+    ("launcher.gpus[5]", 3),  # an item the list lacks: the list's line, not its section's
+    ("launcher.gpus[1][0]", 5),  # under an item: the item's
+    ("launcher.gpus[1].id", 5),
+    ("launcher.cpus", 1),  # a key the section lacks: the section's
+    ("augmentation.pad", None),  # nothing of it written
+])
+def test_a_key_the_text_does_not_write_is_placed_at_the_deepest_line_of_its_path_it_does(key, line):
+    doc = yamlsource.load("launcher:\n  executor: local\n  gpus:\n    - 0\n    - 1\n", "g.yaml")
+    assert doc.line(key) == line
 
 
 def test_a_probe_of_one_episode_is_read():
