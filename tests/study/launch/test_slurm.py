@@ -12,7 +12,6 @@ import sys
 import time
 from pathlib import Path
 
-import pandas as pd
 import pytest
 from submitit.core.utils import DelayedSubmission
 
@@ -244,44 +243,46 @@ def test_a_job_array_that_cannot_start_fails_with_why_then_retried_lands_through
     assert list(reading.runs(store)["job_id"]) == job_ids
 
 
-WAVES_GRID = """\
-study: waves
-tasks: [cartpole_balance]
-seeds: [1, 2, 3]
-train_frames: 1000
-eval: {every_frames: 1000, episodes: 1}
-env: {action_repeat: 100, image_size: 32, frame_stack: 1}
-agent: {seed_frames: 990}
-augmentation: none
-adaptive: {waves: [2, 3]}
-launcher: {executor: slurm, device: cpu, timeout_min: 15, cpus_per_task: 2, runs_per_job: 2}
-"""
-
-
 def test_a_waiting_adaptive_launcher_submits_each_wave_as_the_last_ends_and_a_killed_one_loses_nothing(
         cluster, tmp_path, monkeypatch, capsys):
-    # No claim rests on the study (every cell gets every wave: which cells do is the schedule's test, on the
-    # simulate executor): here the waves' order on Slurm. The cheapest runs that are real: 10 agent steps an
-    # episode (action repeat 100), seed frames at the budget (no update), an evaluation at 0 and at the end.
+    # Real runs on a grid whose first wave decides CycAug's claim and leaves Rand PR's open whatever the seeds
+    # (tests/study/tiny_grids.py): the launcher is SIGKILLed while Slurm holds wave 1, one launch with --no-wait
+    # submits nothing twice, and a waiting one submits wave 2 as wave 1 ends: PadCrop's and Rand PR's third seed,
+    # not CycAug's (skipped, never submitted).
+    from study.grid import parse_grid
     from tests.conftest import study_main
     from tests.study.processes import child_env, run_or_kill_at
+    from tests.study.tiny_grids import decided_after_one_wave_grid
 
-    path = tmp_path / "waves.yaml"
-    path.write_text(WAVES_GRID)
+    path = tmp_path / "dmc.yaml"
+    path.write_text(decided_after_one_wave_grid(
+        "{executor: slurm, device: cpu, timeout_min: 15, cpus_per_task: 1, runs_per_job: 3}"))
+    grid = parse_grid(path.read_text(), str(path))
+    label = {c.key: c.label for c in grid.cells}
+    cell = {r.run_id: label[r.cell_key].split("(")[0].split(",")[0] for r in grid.runs}
     args = ["launch", str(path), "--db", _db(tmp_path), "--run-root", str(tmp_path / "runs"), "--no-progress"]
-    out = run_or_kill_at([sys.executable, "-m", "study", *args], child_env(), kill_at="waiting for waves wave 1")
-    assert "2 to launch" in out and "submitted 2 runs" in out, out  # wave 1 submitted, then the launcher killed
+    out = run_or_kill_at([sys.executable, "-m", "study", *args], child_env(), kill_at="waiting for dmc wave 1")
+    assert "6 to launch" in out and "submitted 6 runs" in out, out  # wave 1 submitted, then the launcher killed
     store = Store(_db(tmp_path))
-    runs = reading.runs(store, "waves").set_index("seed")
-    first = runs.job_id[[1, 2]]
-    assert first.notna().all() and pd.isna(runs.job_id[3]), runs
+    runs = reading.runs(store, "dmc").set_index("run_id")
+    first = runs.job_id[runs.seed < 2]
+    assert first.notna().all() and runs.job_id[runs.seed == 2].isna().all(), runs
     code, out = study_main(monkeypatch, capsys, *args, "--no-wait")  # one wave per launch: it is Slurm's, back
-    assert code == 0 and "0 to launch" in out and "waves: adaptive, 0/3 runs done, 0 skipped, in wave 1 of 2" in out
+    assert code == 0 and "0 to launch" in out and "in wave 1 of 2" in out, out
     code, out = study_main(monkeypatch, capsys, *args)  # started again: waits, then submits wave 2 as wave 1 ends
     assert code == 0, out
-    assert out.index("waiting for waves wave 1") < out.index("wave 2: 1 runs") < out.index("every wave done, 0 runs"), out
-    assert "waves: adaptive, 3/3 runs done" in out, out
-    runs = reading.runs(store, "waves").set_index("seed")
-    assert set(runs.status) == {"done"} and runs.job_id[[1, 2]].tolist() == first.tolist(), runs  # not resubmitted
-    assert runs.started_at[3] >= runs.finished_at[[1, 2]].max(), runs[["started_at", "finished_at"]]
+    said = " ".join(out.split())
+    assert said.index("waiting for dmc wave 1") < said.index("cell augmentation=cycling, agent.lr=1.0, train_frames="
+                                                            "2000: stopped after wave 1 (2 seeds)") \
+        < said.index("wave 2: 2 runs of 2 cells") < said.index("every wave done, 1 runs skipped"), out
+    assert "dmc: adaptive, 8/9 runs done, 1 skipped, every wave done" in said, out
+    runs = reading.runs(store, "dmc").set_index("run_id")
+    assert runs.job_id[first.index].tolist() == first.tolist(), runs  # wave 1 not resubmitted
+    third = runs[runs.seed == 2]
+    assert {cell[rid]: status for rid, status in third.status.items()} == {
+        "augmentation=pad_crop": "done", "augmentation=rand_pr": "done", "augmentation=cycling": "skipped"}, third
+    skipped = third.index[third.status == "skipped"]
+    assert third.job_id[skipped].isna().all() and third.started_at[skipped].isna().all(), third  # never submitted
+    ran = third.index[third.status == "done"]
+    assert (third.started_at[ran] >= runs.finished_at[runs.seed < 2].max()).all(), runs[["started_at", "finished_at"]]
     store.close()
