@@ -181,7 +181,8 @@ def cancel(db_url, study_name):
 def probe(grid_path, db_url, overrides, run_root, no_progress):
     """Evaluate the final policy of every finished run of GRID under each augmentation of its `probe:`
     section (hardness = clean return / augmented return); results go to the database (probe_results) and
-    probe.json in each run's directory under --run-root. Slurm probes return once submitted."""
+    probe.json in each run's directory under --run-root. Slurm probes return once submitted (on a SQLite
+    database they write their journals only: `study sync`, `status` or `report` land them)."""
     from study.grid import load_grid
     from study.launch.launcher import launcher_console
     from study.launch.probe import probe_grid

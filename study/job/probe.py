@@ -4,7 +4,9 @@ grid's ``probe:`` section, ``episodes`` episodes each, with the same eval-env se
 augmentation (so the ratio compares like with like).
 
 Results go to the database's ``probe_results`` table through the run's journal (so an unreachable
-database loses nothing: ``study sync`` lands them), and to ``probe.json`` in the run directory.
+database loses nothing: ``study sync`` lands them), and to ``probe.json`` in the run directory. A journal-only
+probe (``direct_db`` false: Slurm on a SQLite database, as for training runs) never opens the database: the
+run's config travels with the job and its launcher lands the journal.
 """
 
 from __future__ import annotations
@@ -42,22 +44,31 @@ class ProbeJob:
     plugins: list = dataclasses.field(default_factory=list)
     """The grid's plugin modules (``agent.plugins.Plugin.to_dict``): those the run's config records and those
     whose ops the probe evaluates under are imported, each only with the hash it had (agent.plugins.load_checked)."""
+    direct_db: bool = True
+    """Write the results to the database as they come; False: journal only, never opening the database (the
+    launcher's ``direct_db``, as for :class:`study.job.runner.RunJob`), its launcher or ``study sync`` lands them."""
+    config: dict | None = None
+    """The probed run's resolved RunConfig (to_dict), checked here as any input; None: read it from the database."""
+    database: str | None = None
+    """The id of the run's database (``Store.database_id``): a journal-only probe appends only to a journal of
+    its own database's run (``JournaledRecorder``)."""
 
     def __call__(self) -> dict[str, Any]:
         import numpy as np
 
         from agent.config import RunConfig
-        from study.store import Store
 
-        store = Store(self.db_url)
-        config = RunConfig.from_dict(store.run_config(self.run_id))
-        store.close()
-        self._import_plugins(config)
-        step, results = self._evaluate(config)
-        clean = results[0]["mean_return"]
-        for r in results:
-            r["hardness"] = clean / r["mean_return"] if r["mean_return"] else float("inf")
-        self._record(step * config.env.action_repeat, results)
+        recorder = self._recorder()
+        try:
+            config = RunConfig.from_dict(self.config if self.config is not None else recorder.run_config())
+            self._import_plugins(config)
+            step, results = self._evaluate(config)
+            clean = results[0]["mean_return"]
+            for r in results:
+                r["hardness"] = clean / r["mean_return"] if r["mean_return"] else float("inf")
+            self._record(recorder, step * config.env.action_repeat, results)
+        finally:
+            recorder.close()
         out = {"run_id": self.run_id, "step": step, "episodes": self.episodes, "results": results}
         path = Path(self.run_dir) / PROBE_FILE
         tmp = path.with_name(path.name + ".tmp")
@@ -102,16 +113,17 @@ class ProbeJob:
                             "mean_return": float(np.mean(returns))})
         return step, results
 
-    def _record(self, frame: int, results: list[dict[str, Any]]) -> None:
+    def _recorder(self):
         from study.job.recorder import JournaledRecorder
 
-        recorder = JournaledRecorder(self.run_id, self.run_dir, self.db_url)
-        try:
-            recorder.attempt = recorder.last_attempt()  # the probed policy's attempt
-            for r in results:
-                recorder.probe(frame, r["augmentation"], strength_of(r["augmentation"]), r["returns"])
-        finally:
-            recorder.close()
+        return JournaledRecorder(self.run_id, self.run_dir, self.db_url, direct=self.direct_db,
+                                 database=self.database)
+
+    @staticmethod
+    def _record(recorder, frame: int, results: list[dict[str, Any]]) -> None:
+        recorder.attempt = recorder.last_attempt()  # the probed policy's attempt
+        for r in results:
+            recorder.probe(frame, r["augmentation"], strength_of(r["augmentation"]), r["returns"])
 
 
 def strength_of(spec: dict[str, Any]) -> float:

@@ -170,16 +170,32 @@ def test_retry_and_probe_run_on_slurm_with_the_grids_resources(cluster, tmp_path
 
     out = _study(tmp_path, "probe", str(path), "--run-root", str(run_root), "--no-progress")
     assert "submitted 1 probe jobs to Slurm for 1 runs" in out, out
+    assert "jobs write their journals only (Slurm jobs run on other hosts" in out, out
     held = cluster.run("squeue", "-h", "-o", "%i").split()
     assert len(held) == 1 and "Comment=augstudy-retry" in cluster.run("scontrol", "show", "job", held[0])
+    # A probe job, like a training job, never opens the SQLite file from a compute node: taken away while the
+    # job runs, the probe still ends with its results in the run's journal, which sync lands once it is back.
+    store.close()
+    away = tmp_path / "away"
+    away.mkdir()
+    db_files = sorted(tmp_path.glob("study.db*"))  # with SQLite's -wal and -shm, if any
+    for f in db_files:
+        f.rename(away / f.name)
     cluster.run("scontrol", "release", held[0])
     deadline = time.time() + 150
-    while len(reading.probes(store)) < 2:
-        assert time.time() < deadline, cluster.run("squeue") + "".join(
-            p.read_text()[-2000:] for p in run_root.rglob("*_log.err"))
+    while cluster.run("squeue", "-h", "-o", "%i").split():
+        assert time.time() < deadline, cluster.run("squeue")
         time.sleep(1)
+    logs = "".join(p.read_text()[-2000:] for p in run_root.rglob("*_log.err"))
+    probed, _ = journal.read(run_root / "retried" / rid / journal.JOURNAL_NAME)
+    ops = [rec["value"]["op_spec"]["name"] for _, rec in probed if rec["kind"] == "probe"]
+    assert sorted(ops) == ["none", "pad_crop"], logs
+    assert not list(tmp_path.glob("study.db*")) and (run_root / "retried" / rid / "probe.json").exists()
+    for f in db_files:
+        (away / f.name).rename(f)
+    assert reading.probes(store).empty
+    assert "2 records landed" in _study(tmp_path, "sync", "--run-root", str(run_root))
     assert sorted(reading.probes(store).op) == ["none", "pad_crop"]
-    assert (run_root / "retried" / rid / "probe.json").exists()
 
 
 def _study(tmp_path: Path, *args: str) -> str:
