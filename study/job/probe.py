@@ -16,7 +16,7 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 PROBE_FILE = "probe.json"
 
@@ -52,6 +52,8 @@ class ProbeJob:
     database: str | None = None
     """The id of the run's database (``Store.database_id``): a journal-only probe appends only to a journal of
     its own database's run (``JournaledRecorder``)."""
+    of_done_run: ClassVar[bool] = True
+    """Its run is done (what it probes): a pack of jobs (study.launch.packing) runs it, never skips it as done."""
 
     def __call__(self) -> dict[str, Any]:
         import numpy as np

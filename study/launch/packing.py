@@ -134,9 +134,10 @@ def _pass_on(signum, _frame) -> None:
 
 def _already_done(job: Any) -> bool:
     """Whether the database says ``job``'s run is done (a requeued pack skips it), or for a journal-only job
-    (the database is not its host's to read) its journal; False when unknown: the run's own start decides."""
+    (the database is not its host's to read) its journal; False when unknown: the run's own start decides, and
+    for a job whose run is done by design (a probe: ``of_done_run``)."""
     run_id, db_url = getattr(job, "run_id", None), getattr(job, "db_url", None)
-    if run_id is None or db_url is None:
+    if run_id is None or db_url is None or getattr(job, "of_done_run", False):
         return False
     if getattr(job, "direct_db", True) is False:
         from study import journal

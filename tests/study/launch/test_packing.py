@@ -96,3 +96,27 @@ def test_omp_num_threads_caps_the_cpus_a_run_may_use(monkeypatch):
     for unset in ("", "zero", "0"):
         monkeypatch.setenv("OMP_NUM_THREADS", unset)
         assert available_cpus() == affinity
+
+
+def test_a_pack_of_probe_jobs_probes_its_done_runs(tmp_path):
+    """A probe job's run is done by design: a pack of two (``runs_per_job: 2``) probes both, in their own
+    processes, never skipping them as a requeued pack of training jobs skips its done runs."""
+    from study.grid import parse_grid
+    from study.job.simulate import SimulatedProbeJob
+    from study.launch.launcher import launch
+    from study.store import Store, reading
+    from tests.study.tiny_grids import tiny_grid
+
+    probe = "probe:\n  episodes: 1\n  include:\n    - {augmentation: {name: pad_crop, pad: 4}}\n"
+    grid = parse_grid(tiny_grid("packed", seeds="[1, 2]") + probe, "packed.yaml")
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    assert launch(grid, url, run_root=tmp_path / "runs", progress=False).done == 2
+    store = Store(url)
+    states = store.run_states([r.run_id for r in grid.runs])
+    jobs = [SimulatedProbeJob(run_id=rid, db_url=url, run_dir=s["run_dir"], augmentations=list(grid.probe.augmentations),
+                              episodes=1, direct_db=False, config=store.run_config(rid), database=store.database_id)
+            for rid, s in states.items()]
+    results = PackedJob(jobs, threads=2)()
+    assert [r and r["run_id"] for r in results] == list(states)
+    store.sync(tmp_path / "runs")
+    assert len(reading.probes(store)) == 4  # clean and pad_crop, one episode each, for both runs
