@@ -123,3 +123,19 @@ def test_probe_evaluates_the_final_policy_under_each_augmentation(tmp_path):
     assert len(probes) == 2 and set(probes.strength) == {0.0, 4.0}  # one episode per augmentation
     clean = probes[probes.op == "none"]["return"].iloc[0]
     assert clean == out["results"][0]["returns"][0]
+
+
+def test_journal_only_probes_are_landed_before_probe_returns(tmp_path):
+    """Simulated probe jobs write their journals only (as Slurm jobs on SQLite do): `study probe` lands them."""
+    from study.launch.launcher import launch, launcher_console
+    from study.launch.probe import probe_grid
+    from tests.study.tiny_grids import tiny_grid
+
+    probe = "probe:\n  episodes: 1\n  include:\n    - {augmentation: {name: pad_crop, pad: 4}}\n"
+    grid = parse_grid(tiny_grid("sim", seeds="[1, 2]") + probe, "sim.yaml")
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    assert launch(grid, url, run_root=tmp_path / "runs", progress=False).done == 2
+    report = probe_grid(grid, url, grid.launcher, launcher_console(), run_root=tmp_path / "runs")
+    assert report.ok and report.done == 2
+    probes = reading.probes(Store(url))
+    assert len(probes) == 4 and sorted(probes.op.unique()) == ["none", "pad_crop"]
