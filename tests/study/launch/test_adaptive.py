@@ -151,7 +151,7 @@ def test_a_real_adaptive_launch_killed_between_its_waves_starts_only_the_undecid
     from tests.study.tiny_grids import decided_after_one_wave_grid
 
     path = tmp_path / "dmc.yaml"
-    path.write_text(decided_after_one_wave_grid("{executor: local, max_parallel: 2, device: cpu, runs_per_job: 3}"))
+    path.write_text(decided_after_one_wave_grid("{executor: local, max_parallel: 2, device: cpu}"))
     grid = parse_grid(path.read_text(), str(path))
     db = f"sqlite:///{tmp_path / 'study.db'}"
     cmd = study_cmd("launch", str(path), "--db", db, "--run-root", str(tmp_path / "runs"), "--no-progress")

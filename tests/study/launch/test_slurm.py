@@ -266,13 +266,14 @@ def test_a_waiting_adaptive_launcher_submits_each_wave_as_the_last_ends_and_a_ki
     # submits nothing twice, and a waiting one submits wave 2 as wave 1 ends: PadCrop's and Rand PR's third seed,
     # not CycAug's (skipped, never submitted).
     from study.grid import parse_grid
+    from study.launch import in_waves
     from tests.conftest import study_main
     from tests.study.processes import child_env, run_or_kill_at
     from tests.study.tiny_grids import decided_after_one_wave_grid
 
     path = tmp_path / "dmc.yaml"
     path.write_text(decided_after_one_wave_grid(
-        "{executor: slurm, device: cpu, timeout_min: 15, cpus_per_task: 1, runs_per_job: 3}"))
+        "{executor: slurm, device: cpu, timeout_min: 15, cpus_per_task: 1}"))
     grid = parse_grid(path.read_text(), str(path))
     label = {c.key: c.label for c in grid.cells}
     cell = {r.run_id: label[r.cell_key].split("(")[0].split(",")[0] for r in grid.runs}
@@ -285,6 +286,7 @@ def test_a_waiting_adaptive_launcher_submits_each_wave_as_the_last_ends_and_a_ki
     assert first.notna().all() and runs.job_id[runs.seed == 2].isna().all(), runs
     code, out = study_main(monkeypatch, capsys, *args, "--no-wait")  # one wave per launch: it is Slurm's, back
     assert code == 0 and "0 to launch" in out and "in wave 1 of 2" in out, out
+    monkeypatch.setattr(in_waves, "POLL_MAX_SECONDS", 2.0)  # these waves take seconds, a paper grid's hours
     code, out = study_main(monkeypatch, capsys, *args)  # started again: waits, then submits wave 2 as wave 1 ends
     assert code == 0, out
     said = " ".join(out.split())
