@@ -82,8 +82,8 @@ def one_line_error(code: int, output: str, *fragments: str) -> str:
 # xdist would reorder files by their number of tests (the one-test micro file last): it keeps this order instead.
 LONGEST_FIRST = ("tests/test_e2e_micro.py", "tests/study/launch/test_slurm.py", "tests/test_gpu_proof.py",
                  "tests/study/launch/test_launcher.py", "tests/study/launch/test_claims.py",
-                 "tests/study/launch/test_status.py", "tests/study/launch/test_sharing.py", "tests/study/launch/test_adaptive.py",
-                 "tests/agent/test_train.py",
+                 "tests/study/launch/test_status.py", "tests/study/launch/test_sharing.py",
+                 "tests/study/launch/test_adaptive.py", "tests/agent/test_train.py",
                  "tests/study/reports/test_report_bench.py", "tests/study/test_rehearsal.py")
 
 
