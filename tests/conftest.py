@@ -76,8 +76,8 @@ def one_line_error(code: int, output: str, *fragments: str) -> str:
     return lines[0]
 
 
-# The files whose tests take minutes (measured with --durations: the micro grid end to end about 280 s, the GPU
-# proof on CPU 80 s, the Slurm cluster's 4 minutes) run first: with `-n 2 --dist loadfile` a file runs on one
+# The files whose tests take minutes (measured with --durations: the micro grid end to end 300-480 s, the GPU
+# proof on CPU 90 s, the Slurm cluster's 5 minutes) run first: with `-n 2 --dist loadfile` a file runs on one
 # worker, and the longest started last would leave the other worker idle at the end (longest first balances).
 # xdist would reorder files by their number of tests (the one-test micro file last): it keeps this order instead.
 LONGEST_FIRST = ("tests/test_e2e_micro.py", "tests/study/launch/test_slurm.py", "tests/test_gpu_proof.py",
