@@ -84,9 +84,15 @@ def load(file, db_url):
     store = Store(resolve_db(db_url), migrate=True)
     name, counts = load_export(store, export)
     click.echo(f"{file}: study {name} into {store.url}: {counts.inserted} records added, "
-               f"{counts.present} already there" + (
-                   f"; {counts.skips} runs skipped as exported, {counts.skips_kept} kept as this database has them "
-                   "(done, running, claimed, or skipped for another reason)" if counts.skips or counts.skips_kept else ""))
+               f"{counts.present} already there{_skips_said(counts)}")
+
+
+def _skips_said(counts) -> str:
+    """``; N runs skipped as exported, M kept ...`` for an export that carries skipped runs (empty when none)."""
+    if not (counts.skips or counts.skips_kept):
+        return ""
+    return (f"; {counts.skips} runs skipped as exported, {counts.skips_kept} kept as this database has them "
+            "(done, running, claimed, or skipped for another reason)")
 
 
 def skipped_why(counts) -> str:

@@ -182,9 +182,7 @@ def run_jobs_for(store: Store, run_dirs: dict[str, str], settings: LauncherSetti
     job_class: type[RunJob] = RunJob
     if simulated:
         from study.job.simulate import SimulatedRunJob as job_class
-    direct = placement.direct_writes(settings, store.url)
-    # Journal-only runs cannot read their config from the database: it travels with the job.
-    configs = {rid: store.run_config(rid) for rid in run_dirs} if not direct else {}
+    direct, configs = placement.carried_configs(settings, store, list(run_dirs))
     threads, version = executor.threads_per_job(), code_version()
     keep = retention.keeps(store, list(run_dirs))
     return [job_class(run_id=rid, db_url=store.url, run_dir=run_dir, device=settings.device, device_index=i // per_job,

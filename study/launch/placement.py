@@ -12,6 +12,7 @@ launcher and ``study doctor``.
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from pathlib import Path
 
 from study.grid.launcher_settings import LauncherSettings
@@ -77,6 +78,14 @@ def direct_writes(settings: LauncherSettings, db_url: str) -> bool:
     if settings.direct_db is not None:
         return settings.direct_db
     return not (executor.on_other_hosts and sqlite_path(db_url) is not None)
+
+
+def carried_configs(settings: LauncherSettings, store, run_ids: Sequence[str]) -> tuple[bool, dict[str, dict]]:
+    """Whether the jobs of ``settings`` write the database directly (:func:`direct_writes`), and each run's config
+    for jobs that do not: a journal-only job never opens the database, so its config travels with it (``{}``
+    for direct jobs, which read it there). ``store``: the :class:`study.store.Store` the runs are in."""
+    direct = direct_writes(settings, store.url)
+    return direct, {} if direct else store.run_configs(list(run_ids))
 
 
 def _on_network(db_url: str, run_root: str | Path, mounts: str | Path = MOUNTS) -> list[str]:

@@ -31,7 +31,7 @@ def probe_grid(grid, db_url: str, settings, console, run_root: str | Path = "run
             return None
         dirs = recorded_dirs(store, done, run_root, console)
         executor = executor_for(settings)
-        jobs = _probe_jobs(grid, store, {rid: dirs[rid] for rid in done if dirs[rid] is not None}, settings)
+        jobs = _probe_jobs(grid, store, {rid: dirs[rid] for rid in done if dirs[rid] is not None}, settings, executor)
         if jobs and not placement.is_quiet(settings, store.url, run_root):
             say(console, placement.writes_line(settings, store.url, run_root)[1])
         outcomes = run_jobs(jobs, settings, console=console, store=store)
@@ -42,13 +42,11 @@ def probe_grid(grid, db_url: str, settings, console, run_root: str | Path = "run
     return LaunchReport(total=len(done), already_done=0, held=0, outcomes=tuple(outcomes))
 
 
-def _probe_jobs(grid, store: Store, run_dirs: dict, settings) -> list[ProbeJob]:
-    """One probe job per run of ``run_dirs`` (a :class:`SimulatedProbeJob` for the simulate executor)."""
-    executor = executor_for(settings)
+def _probe_jobs(grid, store: Store, run_dirs: dict, settings, executor) -> list[ProbeJob]:
+    """One probe job per run of ``run_dirs`` on ``executor`` (``settings``'), a :class:`SimulatedProbeJob` for the
+    simulate executor."""
     kind = SimulatedProbeJob if executor.simulated else ProbeJob
-    direct = placement.direct_writes(settings, store.url)
-    # A journal-only probe cannot read its run's config from the database: it travels with the job.
-    configs = {rid: store.run_config(rid) for rid in run_dirs} if not direct else {}
+    direct, configs = placement.carried_configs(settings, store, list(run_dirs))
     return [kind(run_id=rid, db_url=store.url, run_dir=str(run_dir), augmentations=list(grid.probe.augmentations),
                  episodes=grid.probe.episodes, device="cpu" if settings.device == "auto" else settings.device,
                  threads=executor.threads_per_job(), plugins=[p.to_dict() for p in grid.plugins],

@@ -191,7 +191,7 @@ def for_jobs(jobs: Sequence, settings, store=None):
         own = store is None
         store = store or Store(runs[0].db_url)
         try:
-            configs.update({rid: store.run_config(rid) for rid in missing})
+            configs.update(store.run_configs(missing))
         finally:
             if own:
                 store.close()

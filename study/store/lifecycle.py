@@ -79,6 +79,20 @@ class RunLifecycle(Database):
             raise DatabaseError(f"{self.url}: no run {run_id!r}")
         return json.loads(text)
 
+    def run_configs(self, run_ids: Sequence[str]) -> dict[str, dict[str, Any]]:
+        """:meth:`run_config` of many runs, one query per 500 (a launch's journal-only jobs carry theirs); a run
+        the database does not hold is an error naming it."""
+        out: dict[str, dict[str, Any]] = {}
+        with self.session() as s:
+            for chunk in chunks(list(run_ids), 500):
+                out.update((rid, json.loads(text)) for rid, text in
+                           s.execute(select(RunRow.id, RunRow.config).where(RunRow.id.in_(chunk))))
+        missing = [rid for rid in run_ids if rid not in out]
+        if missing:
+            raise DatabaseError(f"{self.url}: no run {missing[0]!r}" + (f" (nor {len(missing) - 1} more)"
+                                                                         if len(missing) > 1 else ""))
+        return {rid: out[rid] for rid in run_ids}
+
     def run_error(self, run_id: str) -> str | None:
         with self.session() as s:
             return s.scalar(select(RunRow.error).where(RunRow.id == run_id))

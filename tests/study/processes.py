@@ -33,12 +33,23 @@ def until(what, seconds: float, step: float = 0.3):
     pytest.fail(f"not within {seconds} s: {what.__doc__}")
 
 
+def _stat(pid: int) -> list[str]:
+    """The fields of /proc/PID/stat after the command's name (state, parent, ...): the name, in parentheses,
+    may hold spaces and parentheses itself."""
+    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+
+
 def alive(pid: int) -> bool:
     """Whether ``pid`` runs (a zombie nobody reaped has ended)."""
     try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+        return _stat(pid)[0] != "Z"
     except (OSError, IndexError):
         return False
+
+
+def parent_of(pid: int) -> int:
+    """The process id of ``pid``'s parent."""
+    return int(_stat(pid)[1])
 
 
 def run_or_kill_at(cmd: list[str], env: dict, kill_at: str | None = None, timeout: float = 120,

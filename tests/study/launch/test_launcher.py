@@ -289,18 +289,13 @@ def test_a_packs_claimed_runs_come_back_as_a_value_and_its_other_failures_as_its
             pool.ClaimAware(_Raises(error))()
 
 
-
-def _parent_of(pid: int) -> int:
-    return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
-
-
 @pytest.mark.parametrize("told", ["the job, orphaned", "a pack's job, orphaned", "the launcher's process group"])
 def test_a_local_job_told_to_terminate_stops_at_once_and_records_it_was_interrupted(tmp_path, told):
     """SIGTERM is how a process is asked to stop (``kill PID``, ``timeout``, a service manager): a local job ends
     within seconds of it, not only on SIGKILL, whether it was orphaned by a SIGKILLed launcher (a pack's job
     passes it on to its runs' processes) or its launcher's whole process group was told; each run records that
     it was interrupted (journal and database), preempted, as after Ctrl-C, so that the next launch resumes it."""
-    from tests.study.processes import alive, child_env, until
+    from tests.study.processes import alive, child_env, parent_of, until
     from tests.study.tiny_grids import training_grid
 
     runs = 2 if told.startswith("a pack") else 1
@@ -321,7 +316,7 @@ def test_a_local_job_told_to_terminate_stops_at_once_and_records_it_was_interrup
         journals = until(training, 120)
         run_id = journals[0].parent.name
         job = Store(url).run_states([run_id])[run_id]["pid"]  # the process of the run
-        job = _parent_of(job) if runs > 1 else job  # the pack's, whose runs' processes are its children
+        job = parent_of(job) if runs > 1 else job  # the pack's, whose runs' processes are its children
         if told == "the launcher's process group":
             os.killpg(launcher_proc.pid, signal.SIGTERM)
             out = launcher_proc.communicate(timeout=30)[0]

@@ -3,7 +3,7 @@ import sqlite3
 
 import pytest
 
-from study.errors import SchemaVersionError
+from study.errors import DatabaseError, SchemaVersionError
 from study.grid import parse_grid
 from study.journal import records
 from study.store import Store, reading
@@ -154,3 +154,13 @@ def test_a_missing_database_is_not_created(tmp_path):
     with pytest.raises(DatabaseError, match="no results database"):
         Store(f"sqlite:///{tmp_path / 'missing.db'}")
     assert not (tmp_path / "missing.db").exists()
+
+
+def test_run_configs_reads_many_runs_in_order_and_names_one_it_lacks(store):
+    grid = parse_grid(MICRO, "micro.yaml")
+    store.register(grid)
+    ids = [r.run_id for r in grid.runs][::-1]
+    assert store.run_configs(ids) == {rid: store.run_config(rid) for rid in ids}
+    assert list(store.run_configs(ids)) == ids
+    with pytest.raises(DatabaseError, match=r"no run 'nope' \(nor 1 more\)"):
+        store.run_configs([ids[0], "nope", "nope2"])
